@@ -1,0 +1,2 @@
+//! Command-line subcommands. Each subcommand lives in its own module with its `Args` and `run`.
+//! `anyhow` is used only here, at the binary edge.
