@@ -4,4 +4,6 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 export CARGO_TERM_COLOR=never
 cargo test --release 2>&1
+# Closed loop over real SocketCAN (vcan) inside a qemu VM; installs its own packages.
+tests/vcan/run.sh
 echo "all tiers passed"

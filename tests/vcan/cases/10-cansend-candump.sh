@@ -1,0 +1,19 @@
+# A contract frame (GBX_SENSORS example of can-interface.md, 29-bit id) sent with cansend on each
+# vcan interface comes back byte-exact from candump, with only that interface seeing it.
+. "$REPO/tests/vcan/lib.sh"
+frame=0CFF1080#A00F0000E01F00A5
+for i in vcan0 vcan1; do
+  other=$([ $i = vcan0 ] && echo vcan1 || echo vcan0)
+  candump -L -n 1 -T 3000 $i >$i.log &
+  a=$!
+  candump -L -T 1500 $other >$other.leak &
+  b=$!
+  wait_listening
+  cansend $i $frame
+  wait $a || fail "candump on $i got nothing"
+  wait $b || true
+  got=$(awk '{print $2, $3}' $i.log)
+  [ "$got" = "$i $frame" ] || fail "on $i expected '$i $frame', got '$got'"
+  [ ! -s $other.leak ] || fail "frame sent on $i appeared on $other: $(cat $other.leak)"
+  echo "ok: $i round-trips $frame"
+done
