@@ -30,6 +30,7 @@ command -v qemu-system-x86_64 >/dev/null || need+=(qemu-system-x86)
 command -v cpio >/dev/null || need+=(cpio)
 command -v candump >/dev/null || need+=(can-utils)
 command -v gcc >/dev/null || need+=(gcc libc6-dev)
+[ -x /usr/bin/python3 ] || need+=(python3)   # the guest's checker (tests/vcan/canlog.py) uses it
 updated=0
 apt_update() { [ $updated = 1 ] || { log "apt-get update"; apt-get update -qq; updated=1; }; }
 if [ ${#need[@]} -gt 0 ]; then
@@ -56,6 +57,14 @@ fi
 kver=$(ls "$kroot/lib/modules" | head -1)
 vmlinuz=$kroot/boot/vmlinuz-$kver
 moddir=$kroot/lib/modules/$kver
+
+# the independent bus checker the cases rely on must itself be right
+log "self-test of tests/vcan/canlog.py"
+mkdir -p "$WORK"
+if ! /usr/bin/python3 -m unittest tests/vcan/test_canlog.py >"$WORK/test_canlog.out" 2>&1; then
+  cat "$WORK/test_canlog.out"; echo "vcan: 0 passed, 1 failed"; exit 1
+fi
+tail -3 "$WORK/test_canlog.out"
 
 # ---- build what the guest runs --------------------------------------------------------------------
 log "building (cargo build --release)"

@@ -1,0 +1,328 @@
+#!/usr/bin/env python3
+"""Independent checker for candump captures of the dogsync buses (stdlib only).
+
+Written from ../shared/spec/can-interface.md, not from the Rust codec, so that the closed-loop
+tests over vcan judge the gateway and plant by what actually went over the bus.
+
+  canlog.py check CAPTURE [--allow-pgn N ...]    every frame known, DLC, counter, checksum, ranges
+  canlog.py shifts CAPTURE                       per synchronization: load pulses, dog enables, result
+  canlog.py safe CAPTURE --after T               time from the last GBX_SENSORS before a silence
+                                                 starting after T to the gateway's first safe frame
+  canlog.py latency CAPTURE --in IF:ID --out IF:ID   frame-in -> frame-out latency (pairs by time)
+
+CAPTURE is `candump -l`/`-L` form: `(secs.usecs) iface ID#DATA`. Prints JSON; exit 1 on a violation.
+"""
+import argparse
+import json
+import sys
+
+# PGN -> (name, dlc, has counter/checksum)
+PGNS = {
+    61444: ("EEC1", 8, False),
+    65265: ("CCVS1", 8, False),
+    256: ("TC1", 8, False),
+    61442: ("ETC1", 8, False),
+    61445: ("ETC2", 8, False),
+    0xFF10: ("GBX_SENSORS", 8, True),
+    0xFF11: ("GBX_STATUS", 8, True),
+    0xFF20: ("GW_CSB_CMD", 8, True),
+    0xFF21: ("GW_SYNC_STATUS", 8, False),
+    60928: ("ADDRESS_CLAIMED", 8, False),
+    59904: ("REQUEST", 3, False),
+}
+# which bus each message may appear on (vehicle = vcan0, gearbox = vcan1 in the tests)
+BUS = {
+    "EEC1": {"vehicle"}, "CCVS1": {"vehicle"}, "ETC1": {"vehicle"}, "ETC2": {"vehicle"},
+    "TC1": {"vehicle", "gearbox"},  # the gateway forwards TC1 to the gearbox bus
+    "GBX_SENSORS": {"gearbox"}, "GBX_STATUS": {"gearbox"},
+    "GW_CSB_CMD": {"gearbox"}, "GW_SYNC_STATUS": {"gearbox"},
+    "ADDRESS_CLAIMED": {"vehicle", "gearbox"}, "REQUEST": {"vehicle", "gearbox"},
+}
+
+
+class Frame:
+    __slots__ = ("t", "iface", "id", "data", "line")
+
+    def __init__(self, t, iface, can_id, data, line):
+        self.t, self.iface, self.id, self.data, self.line = t, iface, can_id, data, line
+
+
+def parse(path):
+    frames, errors = [], []
+    with open(path) as f:
+        for n, line in enumerate(f, 1):
+            line = line.strip()
+            if not line:
+                continue
+            try:
+                ts, iface, body = line.split()
+                if not (ts.startswith("(") and ts.endswith(")")):
+                    raise ValueError("timestamp not in parentheses")
+                ident, data = body.split("#", 1)
+                if len(ident) != 8:
+                    raise ValueError("not a 29-bit (8 hex digit) identifier")
+                if len(data) % 2:
+                    raise ValueError("odd number of data hex digits")
+                frames.append(Frame(float(ts[1:-1]), iface, int(ident, 16), bytes.fromhex(data), n))
+            except ValueError as e:
+                errors.append(f"{path}:{n}: malformed candump line ({e}): {line!r}")
+    return frames, errors
+
+
+def pgn_of(can_id):
+    pf = (can_id >> 16) & 0xFF
+    dp = (can_id >> 24) & 3
+    if pf < 240:
+        return (dp << 16) | (pf << 8)
+    return (dp << 16) | (pf << 8) | ((can_id >> 8) & 0xFF)
+
+
+def checksum(can_id, data):
+    counter = data[7] & 0x0F
+    s = sum(data[0:7]) + counter + sum((can_id >> (8 * i)) & 0xFF for i in range(4))
+    return (((s >> 6) & 3) + (s >> 3) + s) & 7
+
+
+def u16(d, byte):
+    return d[byte] | (d[byte + 1] << 8)
+
+
+def decode(name, d):
+    """Physical values per the contract; None for 'not available'."""
+    na16 = lambda v, f, o=0.0: None if v == 0xFFFF else v * f + o
+    na8 = lambda v, f, o=0.0: None if v == 0xFF else v * f + o
+    if name == "EEC1":
+        return {"EngSpeed": na16(u16(d, 3), 0.125)}
+    if name == "CCVS1":
+        return {"WheelBasedVehicleSpeed": na16(u16(d, 1), 1 / 256)}
+    if name == "TC1":
+        return {"TransRqedGear": na8(d[2], 1, -125)}
+    if name == "ETC1":
+        return {"TransShiftInProcess": (d[0] >> 4) & 3, "TransOutputShaftSpeed": na16(u16(d, 1), 0.125),
+                "TransInputShaftSpeed": na16(u16(d, 5), 0.125)}
+    if name == "ETC2":
+        return {"TransSelectedGear": na8(d[0], 1, -125), "TransActualGearRatio": na16(u16(d, 1), 0.001),
+                "TransCurrentGear": na8(d[3], 1, -125)}
+    if name == "GBX_SENSORS":
+        return {"InputShaftSpeed": na16(u16(d, 0), 0.125), "OutputShaftSpeed": na16(u16(d, 2), 0.125),
+                "CsbChamberPressure": na16(u16(d, 4), 0.05), "ClutchPosition": na8(d[6], 0.4)}
+    if name == "GBX_STATUS":
+        return {"RequestedGear": na8(d[0], 1, -125), "CurrentGear": na8(d[1], 1, -125),
+                "ShiftPhase": d[2] & 0x0F, "SplitShifting": (d[2] >> 4) & 3, "RangeShifting": (d[2] >> 6) & 3,
+                "MainShiftPosition": na8(d[3], 0.01, -1.25), "SplitPosition": na8(d[4], 0.01, -1.25),
+                "RangePosition": na8(d[5], 0.01, -1.25)}
+    if name == "GW_CSB_CMD":
+        return {"CsbSolenoidDuty": na8(d[0], 0.4), "DogEnable": d[1] & 3, "SyncMode": (d[1] >> 2) & 3,
+                "SyncPhase": (d[1] >> 4) & 0x0F}
+    if name == "GW_SYNC_STATUS":
+        return {"EstChamberPressure": na16(u16(d, 0), 0.05), "MismatchSpeed": na16(u16(d, 2), 1 / 128, -256),
+                "SyncTimeCurve": na16(u16(d, 4), 1.0)}
+    return {}
+
+
+RANGES = {  # enumerations and physical ranges a valid frame stays within
+    "ShiftPhase": set(range(9)) | {15}, "SyncPhase": set(range(7)), "DogEnable": {0, 1, 2, 3},
+    "SyncMode": {0, 1, 2, 3}, "TransShiftInProcess": {0, 1, 2, 3},
+    "CsbSolenoidDuty": (0.0, 100.0), "ClutchPosition": (0.0, 100.0),
+    "RequestedGear": (-5, 12), "CurrentGear": (-5, 12), "TransRqedGear": (-5, 12),
+    "TransSelectedGear": (-5, 12), "TransCurrentGear": (-5, 12),
+}
+
+
+def bus_of(iface, vehicle, gearbox):
+    return "vehicle" if iface == vehicle else "gearbox" if iface == gearbox else None
+
+
+def cmd_check(a):
+    frames, errors = parse(a.capture)
+    allow = set(a.allow_pgn or [])
+    counts, last_counter = {}, {}
+    for fr in frames:
+        where = f"{a.capture}:{fr.line}"
+        pgn = pgn_of(fr.id)
+        if pgn in allow:
+            counts["allowed-extra"] = counts.get("allowed-extra", 0) + 1
+            continue
+        if pgn not in PGNS:
+            errors.append(f"{where}: unknown PGN {pgn:#x} (id {fr.id:08X}) on {fr.iface}")
+            continue
+        name, dlc, cc = PGNS[pgn]
+        bus = bus_of(fr.iface, a.vehicle, a.gearbox)
+        if bus not in BUS[name]:
+            errors.append(f"{where}: {name} on {fr.iface}, which is not its bus")
+        if len(fr.data) != dlc:
+            errors.append(f"{where}: {name} with DLC {len(fr.data)}, expected {dlc}")
+            continue
+        counts[name] = counts.get(name, 0) + 1
+        if cc:
+            c = fr.data[7] & 0x0F
+            if (fr.data[7] >> 4) != checksum(fr.id, fr.data):
+                errors.append(f"{where}: {name} checksum {fr.data[7] >> 4}, expected {checksum(fr.id, fr.data)}")
+            key = (fr.iface, fr.id)
+            if key in last_counter and c != (last_counter[key] + 1) % 16:
+                errors.append(f"{where}: {name} counter {c} after {last_counter[key]} (expected +1 mod 16)")
+            last_counter[key] = c
+        for sig, v in decode(name, fr.data).items():
+            r = RANGES.get(sig)
+            if r is None or v is None:
+                continue
+            ok = v in r if isinstance(r, set) else r[0] - 1e-9 <= v <= r[1] + 1e-9
+            if not ok:
+                errors.append(f"{where}: {name}.{sig} = {v} outside its range")
+    out = {"frames": len(frames), "per_message": counts, "errors": len(errors)}
+    return out, errors
+
+
+def messages(frames, name):
+    pgn = next(p for p, v in PGNS.items() if v[0] == name)
+    return [(f.t, decode(name, f.data)) for f in frames if pgn_of(f.id) == pgn and len(f.data) == 8]
+
+
+def cmd_shifts(a):
+    frames, errors = parse(a.capture)
+    status = messages(frames, "GBX_STATUS")
+    cmd = messages(frames, "GW_CSB_CMD")
+    if not status:
+        return {"syncs": []}, errors + ["no GBX_STATUS in the capture"]
+    # a synchronization window starts when the sequencer's requested gear changes to a gear
+    starts = []
+    prev = status[0][1]["RequestedGear"]
+    if prev not in (None, 0) and status[0][1]["CurrentGear"] != prev:
+        starts.append((status[0][0], prev))
+    for t, s in status[1:]:
+        if s["RequestedGear"] != prev and s["RequestedGear"] not in (None, 0):
+            starts.append((t, s["RequestedGear"]))
+        prev = s["RequestedGear"]
+    ends = [t for t, _ in starts[1:]] + [float("inf")]
+    syncs = []
+    for (t0, gear), t1 in zip(starts, ends):
+        st = [s for t, s in status if t0 <= t < t1]
+        cm = [c for t, c in cmd if t0 <= t < t1]
+        phases = [s["ShiftPhase"] for s in st]
+        load = sum(1 for i, c in enumerate(cm)
+                   if (c["CsbSolenoidDuty"] or 0) > 0 and (i == 0 or (cm[i - 1]["CsbSolenoidDuty"] or 0) == 0))
+        enables = sum(1 for i, c in enumerate(cm) if c["DogEnable"] == 1 and (i == 0 or cm[i - 1]["DogEnable"] != 1))
+        engaged_at = next((t for t, s in status if t0 <= t < t1 and s["ShiftPhase"] == 6), None)
+        syncs.append({
+            "t0": round(t0 - frames[0].t, 3), "gear": gear,
+            "engaged": engaged_at is not None,
+            "engage_time_s": None if engaged_at is None else round(engaged_at - t0, 3),
+            "tooth_on_tooth": 7 in phases,
+            "load_pulses": load, "dog_enables": enables,
+            "final_gear": st[-1]["CurrentGear"] if st else None,
+        })
+    for s in syncs:
+        bad = []
+        if not s["engaged"]:
+            bad.append("never engaged")
+        if s["tooth_on_tooth"]:
+            bad.append("tooth-on-tooth")
+        if s["load_pulses"] != 1:
+            bad.append(f"{s['load_pulses']} load phases (expected exactly 1)")
+        if s["dog_enables"] != 1:
+            bad.append(f"{s['dog_enables']} dog enables (expected exactly 1)")
+        if s["final_gear"] != s["gear"]:
+            bad.append(f"ended in gear {s['final_gear']}")
+        if bad:
+            errors.append(f"synchronization into gear {s['gear']} at {s['t0']} s: " + ", ".join(bad))
+    if a.expect is not None and [s["gear"] for s in syncs] != a.expect:
+        errors.append(f"gears shifted {[s['gear'] for s in syncs]}, expected {a.expect}")
+    return {"syncs": syncs}, errors
+
+
+def cmd_safe(a):
+    frames, errors = parse(a.capture)
+    t_start = frames[0].t if frames else 0.0
+    sens = [f.t for f in frames if pgn_of(f.id) == 0xFF10]
+    cmd = [(f.t, decode("GW_CSB_CMD", f.data)) for f in frames if pgn_of(f.id) == 0xFF20 and len(f.data) == 8]
+    # the first gap in GBX_SENSORS longer than --gap after --after seconds into the capture
+    gap = None
+    for t_prev, t_next in zip(sens, sens[1:]):
+        if t_prev - t_start >= a.after and t_next - t_prev > a.gap:
+            gap = (t_prev, t_next)
+            break
+    if gap is None:
+        return {}, errors + [f"no GBX_SENSORS silence longer than {a.gap} s after {a.after} s"]
+    last, back = gap
+    during = [(t, c) for t, c in cmd if last < t < back]
+    first_safe = next((t for t, c in during if (c["CsbSolenoidDuty"] or 0) == 0 and c["DogEnable"] == 0), None)
+    before = [(t, c) for t, c in cmd if t <= last][-1:]
+    out = {"silence_s": round(back - last, 4),
+           "cmd_before": before[0][1] if before else None,
+           "safe_after_ms": None if first_safe is None else round((first_safe - last) * 1000, 2),
+           "frames_during": len(during)}
+    if first_safe is None:
+        errors.append("no GW_CSB_CMD with exhaust and dog enable off during the silence")
+    else:
+        if (first_safe - last) * 1000 > a.limit_ms:
+            errors.append(f"safe frame {out['safe_after_ms']} ms after the last GBX_SENSORS (limit {a.limit_ms} ms)")
+        unsafe_later = [t for t, c in during if t > first_safe and ((c["CsbSolenoidDuty"] or 0) > 0 or c["DogEnable"] == 1)]
+        if unsafe_later:
+            errors.append(f"{len(unsafe_later)} unsafe GW_CSB_CMD after the safe one while inputs were still stale")
+    if not during:
+        errors.append("the gateway sent no GW_CSB_CMD at all while its input was silent")
+    return out, errors
+
+
+def spec(s):
+    iface, ident = s.split(":")
+    return iface, int(ident, 16)
+
+
+def cmd_latency(a):
+    frames, errors = parse(a.capture)
+    (ii, iid), (oi, oid) = spec(a.inp), spec(a.out)
+    ins = [f.t for f in frames if f.iface == ii and f.id == iid]
+    outs = [f.t for f in frames if f.iface == oi and f.id == oid]
+    lat, j = [], 0
+    for k, t in enumerate(ins):
+        nxt = ins[k + 1] if k + 1 < len(ins) else float("inf")
+        while j < len(outs) and outs[j] < t:
+            j += 1
+        if j < len(outs) and outs[j] < nxt:
+            lat.append((outs[j] - t) * 1e6)
+            j += 1
+    lat.sort()
+    if not lat:
+        return {"pairs": 0}, errors + ["no frame-in/frame-out pairs"]
+    q = lambda p: round(lat[min(len(lat) - 1, int(p * len(lat)))], 1)
+    out = {"pairs": len(lat), "inputs": len(ins), "p50_us": q(0.5), "p90_us": q(0.9), "p99_us": q(0.99),
+           "max_us": round(lat[-1], 1)}
+    if len(lat) < a.min_pairs:
+        errors.append(f"only {len(lat)} of {len(ins)} input frames were answered")
+    return out, errors
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    sub = ap.add_subparsers(dest="cmd", required=True)
+    c = sub.add_parser("check")
+    c.add_argument("capture")
+    c.add_argument("--vehicle", default="vcan0")
+    c.add_argument("--gearbox", default="vcan1")
+    c.add_argument("--allow-pgn", type=lambda s: int(s, 0), action="append")
+    s = sub.add_parser("shifts")
+    s.add_argument("capture")
+    s.add_argument("--expect", type=lambda v: [int(x) for x in v.split(",")])
+    f = sub.add_parser("safe")
+    f.add_argument("capture")
+    f.add_argument("--after", type=float, default=0.0)
+    f.add_argument("--gap", type=float, default=0.1)
+    f.add_argument("--limit-ms", type=float, default=40.0)
+    l = sub.add_parser("latency")
+    l.add_argument("capture")
+    l.add_argument("--in", dest="inp", required=True)
+    l.add_argument("--out", required=True)
+    l.add_argument("--min-pairs", type=int, default=1)
+    a = ap.parse_args()
+    out, errors = {"check": cmd_check, "shifts": cmd_shifts, "safe": cmd_safe, "latency": cmd_latency}[a.cmd](a)
+    print(json.dumps(out))
+    for e in errors[:50]:
+        print("error:", e, file=sys.stderr)
+    if len(errors) > 50:
+        print(f"error: ... and {len(errors) - 50} more", file=sys.stderr)
+    sys.exit(1 if errors else 0)
+
+
+if __name__ == "__main__":
+    main()

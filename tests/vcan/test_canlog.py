@@ -1,0 +1,104 @@
+"""Self-test of tests/vcan/canlog.py, the independent bus checker the vcan cases rely on.
+Run: python3 -m unittest tests/vcan/test_canlog.py (host, no CAN needed)."""
+import json
+import os
+import subprocess
+import sys
+import tempfile
+import unittest
+
+HERE = os.path.dirname(os.path.abspath(__file__))
+sys.path.insert(0, HERE)
+import canlog  # noqa: E402
+
+
+def run(*args, lines):
+    with tempfile.NamedTemporaryFile("w", suffix=".log", delete=False) as f:
+        f.write("\n".join(lines) + "\n")
+    try:
+        p = subprocess.run([sys.executable, os.path.join(HERE, "canlog.py"), args[0], f.name, *args[1:]],
+                           capture_output=True, text=True)
+        return p.returncode, json.loads(p.stdout), p.stderr
+    finally:
+        os.unlink(f.name)
+
+
+def sensors(t, counter, payload="A00F0000E01F00"):
+    d = bytearray.fromhex(payload + "00")
+    d[7] = counter
+    d[7] |= canlog.checksum(0x0CFF1080, d) << 4
+    return f"({t:.6f}) vcan1 0CFF1080#{d.hex().upper()}"
+
+
+def cmd(t, counter, duty_pct, enable, phase=0):
+    d = bytearray(8)
+    d[0] = round(duty_pct / 0.4)
+    d[1] = enable | (phase << 4)
+    d[7] = counter
+    d[7] |= canlog.checksum(0x0CFF2003, d) << 4
+    return f"({t:.6f}) vcan1 0CFF2003#{d.hex().upper()}"
+
+
+class Checksum(unittest.TestCase):
+    def test_hand_computed_value(self):
+        # bytes A0 0F 00 00 E0 1F 00 = 430, counter 5, id bytes 80 10 FF 0C = 411: s = 846;
+        # ((846 >> 6) & 3) + (846 >> 3) + 846 = 1 + 105 + 846 = 952; 952 & 7 = 0
+        self.assertEqual(canlog.checksum(0x0CFF1080, bytes.fromhex("A00F0000E01F0005")), 0)
+
+    def test_j1939_pgn(self):
+        self.assertEqual(canlog.pgn_of(0x0C010305), 256)       # PDU1: DA dropped
+        self.assertEqual(canlog.pgn_of(0x0CF00400), 61444)     # PDU2
+        self.assertEqual(canlog.pgn_of(0x18EEFF03), 60928)
+        self.assertEqual(canlog.pgn_of(0x0CFF1080), 0xFF10)
+
+
+class Check(unittest.TestCase):
+    def test_valid_sequence_passes(self):
+        rc, out, err = run("check", lines=[sensors(0.01 * i, i % 16) for i in range(40)])
+        self.assertEqual((rc, out["per_message"]["GBX_SENSORS"]), (0, 40), err)
+
+    def test_bit_flip_repeat_dlc_unknown_and_garbage_are_each_reported(self):
+        good = [sensors(0.01 * i, i % 16) for i in range(5)]
+        flipped = good[3].replace("A00F", "A10F")
+        lines = good[:3] + [flipped, good[2].replace("(0.020000)", "(0.035000)"),
+                            "(0.05) vcan1 0CFF1080#A00F", "(0.06) vcan1 0CFFAA80#0000000000000000",
+                            "garbage", "(0.07) vcan0 0CFF1080#" + good[0].split("#")[1]]
+        rc, out, err = run("check", lines=lines)
+        self.assertEqual(rc, 1)
+        for needle in ("checksum", "counter 2 after 3", "DLC 2", "unknown PGN 0xffaa", "malformed", "not its bus"):
+            self.assertIn(needle, err)
+
+
+class Safe(unittest.TestCase):
+    def test_measures_from_last_sensor_frame_to_first_safe_command(self):
+        lines = []
+        for i in range(100):  # sensors every 10 ms until 0.50 s, silent until 0.80 s
+            t = 0.01 * i
+            if not 50 < i < 80:
+                lines.append(sensors(t, i % 16))
+            safe = 53 <= i < 80  # the gateway goes safe in the cycle at 0.532 s
+            lines.append(cmd(t + 0.002, i % 16, 0 if safe else 100, 0 if safe else 1))
+        rc, out, err = run("safe", "--after", "0.1", lines=sorted(lines))
+        self.assertEqual(rc, 0, err)
+        self.assertAlmostEqual(out["safe_after_ms"], 32.0, delta=0.01)  # 0.532 - 0.500
+
+    def test_too_late_fails(self):
+        lines = [sensors(0.0, 0), cmd(0.005, 0, 100, 1), cmd(0.045, 1, 100, 1), cmd(0.055, 2, 0, 0), sensors(0.3, 1)]
+        rc, out, err = run("safe", "--gap", "0.1", lines=lines)
+        self.assertEqual((rc, out["safe_after_ms"]), (1, 55.0))
+        self.assertIn("limit 40", err)
+
+
+class Latency(unittest.TestCase):
+    def test_pairs_each_input_with_the_next_output(self):
+        lines = []
+        for i in range(10):
+            lines.append(f"({i:.6f}) vcan0 0C010305#FFFF7EFFFFFFFFFF")
+            lines.append(f"({i + 0.0001 * (i + 1):.6f}) vcan1 0C010305#FFFF7EFFFFFFFFFF")
+        rc, out, err = run("latency", "--in", "vcan0:0C010305", "--out", "vcan1:0C010305", lines=lines)
+        self.assertEqual((rc, out["pairs"], out["max_us"]), (0, 10, 1000.0), err)
+        self.assertAlmostEqual(out["p50_us"], 600.0, delta=0.5)
+
+
+if __name__ == "__main__":
+    unittest.main()
