@@ -107,10 +107,7 @@ impl Curve {
         PIJ {
             p: self.p[k] + (self.p[k + 1] - self.p[k]) * w,
             i: self.i[k] + e0 * x + de * x * x / (2.0 * self.dt),
-            j: self.j[k]
-                + self.i[k] * x
-                + e0 * x * x / 2.0
-                + de * x * x * x / (6.0 * self.dt),
+            j: self.j[k] + self.i[k] * x + e0 * x * x / 2.0 + de * x * x * x / (6.0 * self.dt),
         }
     }
 
@@ -272,7 +269,9 @@ impl Schedule {
     fn eval_seg(ch: &Chamber, s: &Seg, t: f64) -> PIJ {
         let x = t - s.t0;
         let (c, tau0, base) = match &s.kind {
-            Kind::Master { load, tau0, base } => (if *load { &ch.load } else { &ch.exhaust }, *tau0, *base),
+            Kind::Master { load, tau0, base } => {
+                (if *load { &ch.load } else { &ch.exhaust }, *tau0, *base)
+            }
             Kind::Own(c) => (c, 0.0, c.at(0.0)),
         };
         let v = c.at(tau0 + x);
@@ -370,13 +369,26 @@ mod tests {
     fn schedule_matches_direct_integration() {
         let p = Params::thesis();
         let pn = &p.pneumatics;
-        for (p0, u, t) in [(5e5, 0.0, 0.2), (1.2e5, 1.0, 0.08), (3e5, 0.5, 0.1), (7e5, 0.0, 0.5)] {
+        for (p0, u, t) in [
+            (5e5, 0.0, 0.2),
+            (1.2e5, 1.0, 0.08),
+            (3e5, 0.5, 0.1),
+            (7e5, 0.0, 0.5),
+        ] {
             let s = Schedule::new(pn, p0, &[(0.0, u)], t);
             let v = s.at(t);
             let (pr, ir, jr) = rk4(pn, p0, u, t);
             assert!((v.p - pr).abs() < 20.0, "p0 {p0} u {u}: {} vs {pr}", v.p);
-            assert!((v.i - ir).abs() < 1e-4 * ir.abs() + 1.0, "I {} vs {ir}", v.i);
-            assert!((v.j - jr).abs() < 1e-4 * jr.abs() + 0.1, "J {} vs {jr}", v.j);
+            assert!(
+                (v.i - ir).abs() < 1e-4 * ir.abs() + 1.0,
+                "I {} vs {ir}",
+                v.i
+            );
+            assert!(
+                (v.j - jr).abs() < 1e-4 * jr.abs() + 0.1,
+                "J {} vs {jr}",
+                v.j
+            );
         }
     }
 

@@ -90,7 +90,9 @@ impl Duty {
                 return bad(format!("u = {u} must be within [0, 1]"));
             }
             if !t.is_finite() || t < last {
-                return bad(format!("t = {t} s must be finite and not before the previous step"));
+                return bad(format!(
+                    "t = {t} s must be finite and not before the previous step"
+                ));
             }
             last = t;
         }
@@ -462,7 +464,11 @@ impl Engine<'_> {
         let tb = a.t + h;
         let pb = self.sched.at(tb);
         if mode == Mode::Rest {
-            return St { t: tb, pij: pb, ..*a };
+            return St {
+                t: tb,
+                pij: pb,
+                ..*a
+            };
         }
         let d_i = pb.i - a.pij.i;
         let d_j = pb.j - a.pij.j - a.pij.i * h;
@@ -604,7 +610,11 @@ fn free_fly(en: &Engine, mut a: St, t_b: f64, step: f64, mut trace: Option<&mut 
             }
             return b;
         }
-        let h = if back { rest.max(-step) } else { rest.min(step) };
+        let h = if back {
+            rest.max(-step)
+        } else {
+            rest.min(step)
+        };
         let mut b = en.advance(Mode::Free, &a, h);
         if !back && b.w1 < 0.0 {
             let (_, r) = en.root(Mode::Free, &a, h, |s| s.w1);
@@ -778,8 +788,9 @@ fn simulate(p: &Params, c: &Case, o: &Options, mut trace: Option<&mut Trace>) ->
                     next = Mode::Rest;
                 } else if s.hold_ratio(en.e(&b.pij), en.force(b.t)) > 1.0 {
                     events += 1;
-                    let (_, r) =
-                        en.root(mode, &a, h, |q| 1.0 - s.hold_ratio(en.e(&q.pij), en.force(q.t)));
+                    let (_, r) = en.root(mode, &a, h, |q| {
+                        1.0 - s.hold_ratio(en.e(&q.pij), en.force(q.t))
+                    });
                     b = r;
                     next = Mode::Slip(-1.0);
                 }
@@ -901,7 +912,10 @@ mod tests {
                     let num = engage(&p, &c, &o).p_engage;
                     let ana = analytical::prob(&p, &g, rig, dw);
                     worst = worst.max((num - ana).abs());
-                    assert!((num - ana).abs() < 0.005, "gear {n} {rig:?} dw {dw}: {num} vs {ana}");
+                    assert!(
+                        (num - ana).abs() < 0.005,
+                        "gear {n} {rig:?} dw {dw}: {num} vs {ana}"
+                    );
                 }
             }
         }
@@ -915,7 +929,10 @@ mod tests {
         // after the transient, the impulse beyond F_act t equals the dog's momentum m2 v1
         let (g1, _) = imp.integrals(0.01);
         let excess = g1 - p.dog.f_act_n * 0.01;
-        assert!((excess - p.dog.m2_kg * p.dog.v1_m_s).abs() < 1e-9, "{excess}");
+        assert!(
+            (excess - p.dog.m2_kg * p.dog.v1_m_s).abs() < 1e-9,
+            "{excess}"
+        );
         // force starts at d_f v1 and never clips (over-damped, positive)
         assert!((imp.force(0.0) - p.dog.d_f_ns_m * p.dog.v1_m_s).abs() < 1e-6);
         let mut e_diss = 0.0;
@@ -945,7 +962,11 @@ mod tests {
         }
         // a 0.01 rad/s mismatch is used up during the impact (K m2 v1 = 0.016)
         assert!(out.w1_end_rad_s - out.w2_end_rad_s < 1e-9);
-        assert!((out.p_engage - analytical::p_min(&p)).abs() < 1e-3, "{}", out.p_engage);
+        assert!(
+            (out.p_engage - analytical::p_min(&p)).abs() < 1e-3,
+            "{}",
+            out.p_engage
+        );
     }
 
     #[test]

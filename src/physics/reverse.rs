@@ -72,7 +72,10 @@ mod tests {
                 let (dw1, p1) = free_step(&p, &g, Rig::Bench, w2, dw, p0, u, dt, &o);
                 assert!(dw1 < dw, "the input decelerates");
                 let (dw0, p0b) = carry_back(&p, &g, Rig::Bench, w2, dw1, p1, u, dt, &o);
-                assert!((dw0 - dw).abs() < 1e-6, "gear {n}: dw {dw} -> {dw1} -> {dw0}");
+                assert!(
+                    (dw0 - dw).abs() < 1e-6,
+                    "gear {n}: dw {dw} -> {dw1} -> {dw0}"
+                );
                 assert!((p0b - p0).abs() < 2.0, "gear {n}: p {p0} -> {p1} -> {p0b}");
             }
         }
@@ -86,12 +89,35 @@ mod tests {
         let (dw0, p0) = carry_back(&p, &g, Rig::Vehicle, 2.0, 1.0, 2e5, 0.0, 0.1, &o);
         assert!(p0 > 2e5 && dw0 > 1.0);
         let (dw1, p1) = free_step(&p, &g, Rig::Vehicle, 2.0, dw0, p0, 0.0, 0.1, &o);
-        assert!((dw1 - 1.0).abs() < 1e-6 && (p1 - 2e5).abs() < 2.0, "{dw1} {p1}");
+        assert!(
+            (dw1 - 1.0).abs() < 1e-6 && (p1 - 2e5).abs() < 2.0,
+            "{dw1} {p1}"
+        );
         // without brake and losses nothing changes the input speed
-        let (dw2, _) = carry_back(&p, &g, Rig::Vehicle, 2.0, 1.0, 2e5, 0.0, 0.1, &Options::frictionless());
+        let (dw2, _) = carry_back(
+            &p,
+            &g,
+            Rig::Vehicle,
+            2.0,
+            1.0,
+            2e5,
+            0.0,
+            0.1,
+            &Options::frictionless(),
+        );
         assert!((dw2 - 1.0).abs() < 1e-12);
         // equilibrium ends stay (as the thesis' reverse integration)
-        let (_, pa) = carry_back(&p, &g, Rig::Vehicle, 2.0, 1.0, p.pneumatics.p_amb_pa, 0.0, 0.1, &o);
+        let (_, pa) = carry_back(
+            &p,
+            &g,
+            Rig::Vehicle,
+            2.0,
+            1.0,
+            p.pneumatics.p_amb_pa,
+            0.0,
+            0.1,
+            &o,
+        );
         assert_eq!(pa, p.pneumatics.p_amb_pa);
         let (dws, _) = carry_back(&p, &g, Rig::Vehicle, 2.0, -2.0, 3e5, 0.0, 0.1, &o);
         assert_eq!(dws, -2.0);
