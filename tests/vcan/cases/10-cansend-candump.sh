@@ -10,7 +10,7 @@ for i in vcan0 vcan1; do
   b=$!
   wait_listening
   cansend $i $frame
-  wait $a || fail "candump on $i got nothing"
+  wait $a || true
   wait $b || true
   got=$(awk '{print $2, $3}' $i.log)
   [ "$got" = "$i $frame" ] || fail "on $i expected '$i $frame', got '$got'"

@@ -9,7 +9,8 @@ for n in $(seq 0 49); do
   printf -v d '%02X' $n
   cansend vcan0 0CF00400#${d}7D7D0000000000
 done
-wait $a || fail "only $(wc -l <out.log) of 50 frames arrived on vcan1"
+wait $a || true
+[ "$(wc -l <out.log)" = 50 ] || fail "only $(wc -l <out.log) of 50 frames arrived on vcan1"
 want=$(for n in $(seq 0 49); do printf '0CF00400#%02X7D7D0000000000\n' $n; done)
 got=$(awk '$2=="vcan1"{print $3}' out.log)
 [ "$got" = "$want" ] || fail "vcan1 frames differ from what was sent on vcan0"

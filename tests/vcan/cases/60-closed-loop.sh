@@ -1,0 +1,34 @@
+# Closed loop over real SocketCAN: `dogsync gateway` and `dogsync plant` on vcan0 (vehicle) and vcan1
+# (gearbox) run the launch and two upshifts of scenarios/launch_two_upshifts.toml. Judged by an
+# independent candump capture of both buses (tests/vcan/canlog.py, written from the contract):
+# every frame known, right bus, DLC 8, counter +1 and checksum valid; each synchronization engaged,
+# no tooth-on-tooth, exactly one load phase and one dog enable; SIGTERM: safe frames, clean exit
+# within 100 ms.
+. "$REPO/tests/vcan/lib.sh"
+need_dogsync gateway plant
+capture_start cap.log vcan0 vcan1
+RUST_LOG=info "$DOGSYNC" gateway --config "$REPO/config/gateway.toml" >gateway.log 2>&1 &
+gw=$!
+wait_frame vcan1 0CFF2003 120 || { cat gateway.log; fail "the gateway sent no GW_CSB_CMD within 120 s"; }
+t0=$(now_ms)
+RUST_LOG=info "$DOGSYNC" plant --config "$REPO/config/plant.toml" \
+  --scenario "$REPO/scenarios/launch_two_upshifts.toml" >plant.log 2>&1 || { rc=$?; tail -20 plant.log; fail "plant exited $rc"; }
+echo "plant ran $(( $(now_ms) - t0 )) ms"
+kill -0 $gw 2>/dev/null || { tail -20 gateway.log; fail "the gateway died during the scenario"; }
+t_term=$(now_ms)
+kill -TERM $gw
+rc=0; wait $gw || rc=$?
+exit_ms=$(( $(now_ms) - t_term ))
+sleep 0.2
+capture_stop
+tail -5 gateway.log
+[ $rc = 0 ] || fail "gateway exit status $rc after SIGTERM"
+result sigterm_exit_ms "$exit_ms"
+[ "$exit_ms" -le 100 ] || fail "gateway took $exit_ms ms to exit after SIGTERM (limit 100)"
+# the last GW_CSB_CMD on the bus is the safe one
+last=$(grep ' vcan1 0CFF2003#' cap.log | tail -1 | cut -d'#' -f2)
+[ "${last:0:2}" = 00 ] && [ $(( 0x${last:2:2} & 3 )) = 0 ] || fail "last GW_CSB_CMD $last is not exhaust + enable off"
+$CANLOG check cap.log | tee check.json || fail "capture check failed"
+$CANLOG shifts cap.log --expect 1,2,3 | tee shifts.json || fail "closed-loop shifts failed"
+result frames "$(cat check.json)"
+result shifts "$(cat shifts.json)"
