@@ -1,6 +1,7 @@
 //! dogsync: dog-clutch synchronization with a countershaft brake — physics, controller, CAN gateway.
 //!
 //! Pure core (no tokio, no sockets): [`params`], [`physics`]. Thin shells live in `cli` and the daemons.
+pub mod can;
 pub mod cli;
 pub mod params;
 pub mod physics;

@@ -1,0 +1,663 @@
+//! The async `Bus` trait (send a frame / receive a frame with its timestamp) and its three
+//! implementations: SocketCAN (`socketcan::tokio::CanSocket`), in-memory (tokio broadcast channel,
+//! many endpoints on one virtual bus), and candump files (replay with recorded timing / record).
+//! [`Recorder`] wraps any bus and writes everything it sends and receives to a candump file.
+//!
+//! This is the I/O shell around the pure codec; nothing here decodes.
+
+use super::candump::{self, CandumpError, ReadOptions, Reader, Writer};
+use super::frame::Frame;
+use std::future::Future;
+use std::path::Path;
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, SystemTime, UNIX_EPOCH};
+
+/// Bus errors.
+#[derive(Debug, thiserror::Error)]
+pub enum BusError {
+    #[error("CAN interface {iface}: {source}")]
+    Io {
+        iface: String,
+        source: std::io::Error,
+    },
+    #[error("bus {0} is closed (end of log or all senders gone)")]
+    Closed(String),
+    #[error("bus {bus}: receiver fell behind and lost {lost} frames")]
+    Overrun { bus: String, lost: u64 },
+    #[error("bus {bus}: {what} is not supported")]
+    Unsupported { bus: String, what: String },
+    #[error("bus {bus}: {source}")]
+    Candump { bus: String, source: CandumpError },
+}
+
+/// A received frame with its timestamp (time since the UNIX epoch; for replayed logs, the
+/// recorded time).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Received {
+    pub frame: Frame,
+    pub t: Duration,
+}
+
+/// One CAN bus endpoint. `recv` futures are cancel-safe (no frame is lost when a `select!`
+/// drops them), so a loop may `select!` between `recv` and a timer.
+pub trait Bus: Send {
+    /// Queue one frame for transmission.
+    fn send(&mut self, frame: &Frame) -> impl Future<Output = Result<(), BusError>> + Send;
+    /// Wait for the next frame.
+    fn recv(&mut self) -> impl Future<Output = Result<Received, BusError>> + Send;
+    /// The interface name (for logs and recordings).
+    fn name(&self) -> &str;
+}
+
+/// Wall-clock time since the UNIX epoch.
+pub fn now_since_epoch() -> Duration {
+    SystemTime::now()
+        .duration_since(UNIX_EPOCH)
+        .unwrap_or(Duration::ZERO)
+}
+
+// ---------------------------------------------------------------- in-memory
+
+/// A virtual bus: every frame sent by one endpoint reaches every other endpoint (not the sender,
+/// like SocketCAN without `recv_own_msgs`). Cloning gives another handle to the same bus.
+#[derive(Clone)]
+pub struct VirtualBus {
+    tx: tokio::sync::broadcast::Sender<(u64, Received)>,
+    next: Arc<AtomicU64>,
+    name: Arc<str>,
+}
+
+impl VirtualBus {
+    /// A bus named `name` buffering up to `capacity` frames per slow receiver.
+    pub fn new(name: &str, capacity: usize) -> VirtualBus {
+        let (tx, _) = tokio::sync::broadcast::channel(capacity.max(1));
+        VirtualBus {
+            tx,
+            next: Arc::new(AtomicU64::new(0)),
+            name: name.into(),
+        }
+    }
+    /// A new endpoint; it receives frames sent after this call.
+    pub fn endpoint(&self) -> MemoryBus {
+        MemoryBus {
+            id: self.next.fetch_add(1, Ordering::Relaxed),
+            tx: self.tx.clone(),
+            rx: self.tx.subscribe(),
+            name: self.name.to_string(),
+        }
+    }
+}
+
+/// An endpoint of a [`VirtualBus`].
+pub struct MemoryBus {
+    id: u64,
+    tx: tokio::sync::broadcast::Sender<(u64, Received)>,
+    rx: tokio::sync::broadcast::Receiver<(u64, Received)>,
+    name: String,
+}
+
+impl MemoryBus {
+    /// Non-blocking receive: `Ok(None)` when nothing is queued.
+    pub fn try_recv(&mut self) -> Result<Option<Received>, BusError> {
+        use tokio::sync::broadcast::error::TryRecvError;
+        loop {
+            match self.rx.try_recv() {
+                Ok((from, r)) if from != self.id => return Ok(Some(r)),
+                Ok(_) => continue,
+                Err(TryRecvError::Empty) => return Ok(None),
+                Err(TryRecvError::Closed) => return Err(BusError::Closed(self.name.clone())),
+                Err(TryRecvError::Lagged(n)) => {
+                    return Err(BusError::Overrun {
+                        bus: self.name.clone(),
+                        lost: n,
+                    })
+                }
+            }
+        }
+    }
+}
+
+impl Bus for MemoryBus {
+    async fn send(&mut self, frame: &Frame) -> Result<(), BusError> {
+        let r = Received {
+            frame: *frame,
+            t: now_since_epoch(),
+        };
+        // Our own receiver keeps the channel open, so this cannot fail.
+        let _ = self.tx.send((self.id, r));
+        Ok(())
+    }
+
+    async fn recv(&mut self) -> Result<Received, BusError> {
+        use tokio::sync::broadcast::error::RecvError;
+        loop {
+            match self.rx.recv().await {
+                Ok((from, r)) if from != self.id => return Ok(r),
+                Ok(_) => continue,
+                Err(RecvError::Closed) => return Err(BusError::Closed(self.name.clone())),
+                Err(RecvError::Lagged(n)) => {
+                    return Err(BusError::Overrun {
+                        bus: self.name.clone(),
+                        lost: n,
+                    })
+                }
+            }
+        }
+    }
+
+    fn name(&self) -> &str {
+        &self.name
+    }
+}
+
+// ---------------------------------------------------------------- candump file
+
+/// Replay pacing: frames are released at `start + (t - t0) / speed`, computed from the log's own
+/// timestamps against one fixed start instant, so the error does not accumulate over long logs.
+#[derive(Debug, Clone, Copy)]
+struct Pacing {
+    speed: f64,
+    anchor: Option<(tokio::time::Instant, Duration)>,
+}
+
+/// A candump file as a bus: `replay` reads frames (optionally with the recorded timing),
+/// `record` writes every sent frame in `candump -l` form.
+pub struct CandumpBus {
+    name: String,
+    reader: Option<Reader<std::io::BufReader<std::fs::File>>>,
+    iface: Option<String>,
+    pacing: Option<Pacing>,
+    pending: Option<Received>,
+    writer: Option<Writer>,
+}
+
+impl CandumpBus {
+    /// Read `path`. `speed`: `Some(x)` releases frames with the recorded timing scaled by x
+    /// (2.0 = twice as fast), `None` as fast as possible. `iface`: only frames recorded on it.
+    pub fn replay(
+        path: &Path,
+        speed: Option<f64>,
+        iface: Option<&str>,
+        opts: ReadOptions,
+    ) -> Result<CandumpBus, BusError> {
+        let name = path.display().to_string();
+        if let Some(s) = speed {
+            if !(s.is_finite() && s > 0.0) {
+                return Err(BusError::Unsupported {
+                    bus: name,
+                    what: format!("replay speed {s} (must be > 0)"),
+                });
+            }
+        }
+        let reader = candump::open(path, opts).map_err(|source| BusError::Candump {
+            bus: name.clone(),
+            source,
+        })?;
+        Ok(CandumpBus {
+            name,
+            reader: Some(reader),
+            iface: iface.map(str::to_string),
+            pacing: speed.map(|speed| Pacing {
+                speed,
+                anchor: None,
+            }),
+            pending: None,
+            writer: None,
+        })
+    }
+
+    /// Write every sent frame to `path` as interface `iface`, rotating at `max_bytes`.
+    /// `recv` on a record-only bus waits forever (a silent bus).
+    pub fn record(
+        path: &Path,
+        iface: &str,
+        max_bytes: Option<u64>,
+    ) -> Result<CandumpBus, BusError> {
+        let writer = Writer::create(path, max_bytes).map_err(|source| BusError::Io {
+            iface: path.display().to_string(),
+            source,
+        })?;
+        Ok(CandumpBus {
+            name: iface.to_string(),
+            reader: None,
+            iface: None,
+            pacing: None,
+            pending: None,
+            writer: Some(writer),
+        })
+    }
+
+    /// Reader statistics (lines, records, skipped), if replaying.
+    pub fn read_stats(&self) -> Option<candump::ReadStats> {
+        self.reader.as_ref().map(|r| r.stats())
+    }
+
+    fn next_record(&mut self) -> Result<Received, BusError> {
+        let reader = self
+            .reader
+            .as_mut()
+            .ok_or_else(|| BusError::Closed(self.name.clone()))?;
+        loop {
+            match reader.next() {
+                None => return Err(BusError::Closed(self.name.clone())),
+                Some(Err(source)) => {
+                    return Err(BusError::Candump {
+                        bus: self.name.clone(),
+                        source,
+                    })
+                }
+                Some(Ok(rec)) => {
+                    if let Some(want) = &self.iface {
+                        if rec.iface.as_str() != want {
+                            continue;
+                        }
+                    }
+                    return Ok(Received {
+                        frame: rec.frame,
+                        t: rec.t.unwrap_or_else(now_since_epoch),
+                    });
+                }
+            }
+        }
+    }
+}
+
+impl Bus for CandumpBus {
+    async fn send(&mut self, frame: &Frame) -> Result<(), BusError> {
+        match self.writer.as_mut() {
+            Some(w) => w
+                .write(now_since_epoch(), &self.name, frame)
+                .map_err(|source| BusError::Io {
+                    iface: self.name.clone(),
+                    source,
+                }),
+            None => Err(BusError::Unsupported {
+                bus: self.name.clone(),
+                what: "sending on a replayed log".into(),
+            }),
+        }
+    }
+
+    async fn recv(&mut self) -> Result<Received, BusError> {
+        if self.reader.is_none() {
+            std::future::pending::<()>().await;
+        }
+        let r = match self.pending {
+            Some(r) => r,
+            None => {
+                let r = self.next_record()?;
+                self.pending = Some(r);
+                r
+            }
+        };
+        if let Some(p) = self.pacing.as_mut() {
+            let (start, t0) = *p.anchor.get_or_insert((tokio::time::Instant::now(), r.t));
+            let offset = r.t.saturating_sub(t0).as_secs_f64() / p.speed;
+            tokio::time::sleep_until(start + Duration::from_secs_f64(offset)).await;
+        }
+        self.pending = None;
+        Ok(r)
+    }
+
+    fn name(&self) -> &str {
+        &self.name
+    }
+}
+
+// ---------------------------------------------------------------- recorder
+
+/// Wraps a bus and appends every frame it sends or receives to a shared candump writer, as
+/// interface `iface` (so several buses can record into one file).
+pub struct Recorder<B> {
+    inner: B,
+    writer: Arc<Mutex<Writer>>,
+    iface: String,
+    errors: u64,
+}
+
+impl<B: Bus> Recorder<B> {
+    /// Record `inner` as `iface` into `writer`.
+    pub fn new(inner: B, iface: &str, writer: Arc<Mutex<Writer>>) -> Recorder<B> {
+        Recorder {
+            inner,
+            writer,
+            iface: iface.to_string(),
+            errors: 0,
+        }
+    }
+    /// Frames that could not be written to the recording.
+    pub fn write_errors(&self) -> u64 {
+        self.errors
+    }
+    /// The wrapped bus.
+    pub fn inner(&mut self) -> &mut B {
+        &mut self.inner
+    }
+    fn log(&mut self, t: Duration, frame: &Frame) {
+        let ok = match self.writer.lock() {
+            Ok(mut w) => w.write(t, &self.iface, frame).is_ok(),
+            Err(_) => false,
+        };
+        if !ok {
+            if self.errors == 0 {
+                tracing::error!(iface = %self.iface, "Writing the recording failed; further failures are only counted.");
+            }
+            self.errors += 1;
+        }
+    }
+}
+
+impl<B: Bus> Bus for Recorder<B> {
+    async fn send(&mut self, frame: &Frame) -> Result<(), BusError> {
+        self.inner.send(frame).await?;
+        self.log(now_since_epoch(), frame);
+        Ok(())
+    }
+    async fn recv(&mut self) -> Result<Received, BusError> {
+        let r = self.inner.recv().await?;
+        self.log(r.t, &r.frame);
+        Ok(r)
+    }
+    fn name(&self) -> &str {
+        self.inner.name()
+    }
+}
+
+// ---------------------------------------------------------------- SocketCAN
+
+/// A classic-CAN SocketCAN raw socket through `socketcan::tokio::CanSocket`.
+pub struct SocketCanBus {
+    sock: socketcan::tokio::CanSocket,
+    name: String,
+    kernel_timestamps: bool,
+}
+
+/// Convert our frame to a socketcan frame.
+pub fn to_socketcan(frame: &Frame) -> Result<socketcan::CanFrame, String> {
+    use socketcan::{EmbeddedFrame, ExtendedId, Id, StandardId};
+    if frame.is_fd() {
+        return Err("CAN FD frames need a CAN FD socket".into());
+    }
+    if frame.is_error() {
+        return socketcan::CanErrorFrame::new_error(frame.id(), frame.data())
+            .map(socketcan::CanFrame::Error)
+            .map_err(|e| e.to_string());
+    }
+    let id: Id = if frame.is_extended() {
+        ExtendedId::new(frame.id()).map(Id::Extended)
+    } else {
+        StandardId::new(frame.id() as u16).map(Id::Standard)
+    }
+    .ok_or_else(|| format!("identifier 0x{:X} out of range", frame.id()))?;
+    let f = if frame.is_rtr() {
+        socketcan::CanFrame::new_remote(id, frame.dlc() as usize)
+    } else {
+        socketcan::CanFrame::new(id, frame.data())
+    };
+    f.ok_or_else(|| "frame does not fit a classic CAN frame".into())
+}
+
+/// Convert a socketcan frame to ours.
+pub fn from_socketcan(frame: &socketcan::CanFrame) -> Result<Frame, String> {
+    use socketcan::{EmbeddedFrame, Frame as _};
+    let r = match frame {
+        socketcan::CanFrame::Error(e) => Frame::new_error(e.error_bits(), e.data()),
+        socketcan::CanFrame::Remote(r) => {
+            Frame::new_remote(r.raw_id(), r.is_extended(), r.dlc().min(8) as u8)
+        }
+        socketcan::CanFrame::Data(d) => Frame::new(d.raw_id(), d.is_extended(), d.data()),
+    };
+    r.map_err(|e| e.to_string())
+}
+
+impl SocketCanBus {
+    /// Open interface `iface` (e.g. `vcan0`). Kernel receive timestamps are used when available.
+    pub fn open(iface: &str) -> Result<SocketCanBus, BusError> {
+        use socketcan::SocketOptions;
+        let io = |source| BusError::Io {
+            iface: iface.to_string(),
+            source,
+        };
+        let sock = socketcan::tokio::CanSocket::open(iface).map_err(io)?;
+        let kernel_timestamps = sock.set_recv_timestamp(true).is_ok();
+        // Error frames are useful in recordings; ignore failure on drivers that refuse.
+        let _ = sock.set_error_filter_accept_all();
+        Ok(SocketCanBus {
+            sock,
+            name: iface.to_string(),
+            kernel_timestamps,
+        })
+    }
+}
+
+impl Bus for SocketCanBus {
+    async fn send(&mut self, frame: &Frame) -> Result<(), BusError> {
+        let f = to_socketcan(frame).map_err(|what| BusError::Unsupported {
+            bus: self.name.clone(),
+            what,
+        })?;
+        self.sock
+            .write_frame(f)
+            .await
+            .map_err(|source| BusError::Io {
+                iface: self.name.clone(),
+                source,
+            })
+    }
+
+    async fn recv(&mut self) -> Result<Received, BusError> {
+        let io = |source| BusError::Io {
+            iface: self.name.clone(),
+            source,
+        };
+        let (f, t) = if self.kernel_timestamps {
+            let (f, st) = self.sock.read_frame_with_timestamp().await.map_err(io)?;
+            (f, st.duration_since(UNIX_EPOCH).unwrap_or(Duration::ZERO))
+        } else {
+            (self.sock.read_frame().await.map_err(io)?, now_since_epoch())
+        };
+        let frame = from_socketcan(&f).map_err(|what| BusError::Unsupported {
+            bus: self.name.clone(),
+            what,
+        })?;
+        Ok(Received { frame, t })
+    }
+
+    fn name(&self) -> &str {
+        &self.name
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn rt() -> tokio::runtime::Runtime {
+        tokio::runtime::Builder::new_current_thread()
+            .enable_time()
+            .build()
+            .unwrap()
+    }
+
+    #[test]
+    fn memory_bus_delivers_to_others_not_self() {
+        rt().block_on(async {
+            let bus = VirtualBus::new("vcan0", 64);
+            let mut a = bus.endpoint();
+            let mut b = bus.endpoint();
+            let mut c = bus.endpoint();
+            let f = Frame::new_extended(0x0CFF1080, &[1, 2, 3]).unwrap();
+            a.send(&f).await.unwrap();
+            assert_eq!(b.recv().await.unwrap().frame, f);
+            assert_eq!(c.recv().await.unwrap().frame, f);
+            assert_eq!(a.try_recv().unwrap(), None, "no echo to the sender");
+            let g = Frame::new_standard(0x10, &[]).unwrap();
+            b.send(&g).await.unwrap();
+            assert_eq!(a.recv().await.unwrap().frame, g);
+            assert_eq!(c.try_recv().unwrap().map(|r| r.frame), Some(g));
+        });
+    }
+
+    #[test]
+    fn memory_bus_reports_overrun_instead_of_losing_silently() {
+        rt().block_on(async {
+            let bus = VirtualBus::new("vcan0", 4);
+            let mut a = bus.endpoint();
+            let mut b = bus.endpoint();
+            let f = Frame::new_standard(1, &[]).unwrap();
+            for _ in 0..10 {
+                a.send(&f).await.unwrap();
+            }
+            match b.recv().await {
+                Err(BusError::Overrun { lost, .. }) => assert_eq!(lost, 6),
+                other => panic!("expected overrun, got {other:?}"),
+            }
+            assert!(
+                b.recv().await.is_ok(),
+                "receiving continues after an overrun"
+            );
+        });
+    }
+
+    #[test]
+    fn recv_is_cancel_safe_in_select() {
+        rt().block_on(async {
+            let bus = VirtualBus::new("vcan0", 64);
+            let mut a = bus.endpoint();
+            let mut b = bus.endpoint();
+            let mut got = Vec::new();
+            let mut tick = tokio::time::interval(Duration::from_millis(10));
+            for i in 0..20u32 {
+                a.send(&Frame::new_standard(i, &[]).unwrap()).await.unwrap();
+                tokio::select! {
+                    r = b.recv() => got.push(r.unwrap().frame.id()),
+                    _ = tick.tick() => {}
+                }
+            }
+            while let Some(r) = b.try_recv().unwrap() {
+                got.push(r.frame.id());
+            }
+            assert_eq!(got, (0..20).collect::<Vec<_>>());
+        });
+    }
+
+    fn tmp(name: &str) -> std::path::PathBuf {
+        let d = std::env::temp_dir().join(format!("dogsync-bus-{}-{name}", std::process::id()));
+        std::fs::create_dir_all(&d).unwrap();
+        d
+    }
+
+    #[test]
+    fn candump_replay_keeps_recorded_timing_scaled_without_drift() {
+        let dir = tmp("replay");
+        let p = dir.join("in.log");
+        let mut text = String::new();
+        for i in 0..400u64 {
+            // 1 ms apart, over 0.4 s; iface alternates.
+            let t = 1_700_000_000_000_000 + i * 1_000;
+            let iface = if i % 2 == 0 { "vcan0" } else { "vcan1" };
+            text.push_str(&format!(
+                "({}.{:06}) {iface} {:03X}#{:02X}\n",
+                t / 1_000_000,
+                t % 1_000_000,
+                i % 0x7FF,
+                i % 256
+            ));
+        }
+        text.push_str("garbage\n");
+        std::fs::write(&p, text).unwrap();
+        rt().block_on(async {
+            let mut bus =
+                CandumpBus::replay(&p, Some(4.0), Some("vcan1"), ReadOptions::default()).unwrap();
+            let start = tokio::time::Instant::now();
+            let first = bus.recv().await.unwrap();
+            let mut n = 1;
+            let mut last = first;
+            loop {
+                match bus.recv().await {
+                    Ok(r) => {
+                        last = r;
+                        n += 1;
+                    }
+                    Err(BusError::Closed(_)) => break,
+                    Err(e) => panic!("{e}"),
+                }
+            }
+            assert_eq!(n, 200);
+            let logged = (last.t - first.t).as_secs_f64();
+            let took = start.elapsed().as_secs_f64();
+            assert!((logged - 0.398).abs() < 1e-9, "{logged}");
+            // 4x speed: 0.0995 s. Deadlines come from one anchor, so per-frame sleep overshoot does
+            // not add up: never early, and late by at most scheduling noise (not 200 overshoots).
+            assert!(took >= logged / 4.0, "took {took}, log {logged}");
+            assert!(took < logged / 4.0 + 0.08, "took {took}, log {logged}");
+            assert_eq!(bus.read_stats().unwrap().skipped, 1);
+        });
+        std::fs::remove_dir_all(&dir).ok();
+    }
+
+    #[test]
+    fn recorder_writes_both_directions_readably() {
+        let dir = tmp("rec");
+        let p = dir.join("rec.log");
+        rt().block_on(async {
+            let w = Arc::new(Mutex::new(Writer::create(&p, None).unwrap()));
+            let bus = VirtualBus::new("vcan1", 64);
+            let mut a = Recorder::new(bus.endpoint(), "vcan1", w.clone());
+            let mut b = bus.endpoint();
+            let f = Frame::new_extended(0x0CFF2003, &[0, 1, 2, 3, 4, 5, 6, 7]).unwrap();
+            let g = Frame::new_extended(0x0CFF1080, &[8; 8]).unwrap();
+            a.send(&f).await.unwrap();
+            b.send(&g).await.unwrap();
+            assert_eq!(a.recv().await.unwrap().frame, g);
+            w.lock().unwrap().flush().unwrap();
+        });
+        let recs: Vec<_> = candump::open(
+            &p,
+            ReadOptions {
+                strict: true,
+                ..Default::default()
+            },
+        )
+        .unwrap()
+        .map(|r| r.unwrap())
+        .collect();
+        assert_eq!(recs.len(), 2);
+        assert_eq!(recs[0].frame.id(), 0x0CFF2003);
+        assert_eq!(recs[1].frame.id(), 0x0CFF1080);
+        assert_eq!(recs[1].iface.as_str(), "vcan1");
+        std::fs::remove_dir_all(&dir).ok();
+    }
+
+    #[test]
+    fn socketcan_frame_conversion_roundtrips() {
+        let frames = [
+            Frame::new_extended(0x0CFF1080, &[1, 2, 3, 4, 5, 6, 7, 8]).unwrap(),
+            Frame::new_standard(0x7FF, &[]).unwrap(),
+            Frame::new_remote(0x123, false, 4).unwrap(),
+            Frame::new_remote(0x1ABCDEF, true, 0).unwrap(),
+            Frame::new_error(0x04, &[0, 4, 0, 0, 0, 0, 0, 0]).unwrap(),
+        ];
+        for f in frames {
+            let s = to_socketcan(&f).unwrap();
+            assert_eq!(from_socketcan(&s).unwrap(), f, "{f:?}");
+        }
+        assert!(to_socketcan(&Frame::new_fd(1, false, &[0; 12], false, false).unwrap()).is_err());
+    }
+
+    #[test]
+    fn socketcan_open_fails_cleanly_without_the_interface() {
+        let rt = tokio::runtime::Builder::new_current_thread()
+            .enable_all()
+            .build()
+            .unwrap();
+        rt.block_on(async {
+            match SocketCanBus::open("nosuchcan9") {
+                Err(BusError::Io { iface, .. }) => assert_eq!(iface, "nosuchcan9"),
+                Err(e) => panic!("unexpected error {e}"),
+                Ok(_) => panic!("interface nosuchcan9 should not exist"),
+            }
+        });
+    }
+}
