@@ -8,7 +8,7 @@ tests over vcan judge the gateway and plant by what actually went over the bus.
   canlog.py shifts CAPTURE                       per synchronization: load pulses, dog enables, result
   canlog.py safe CAPTURE --after T               time from the last GBX_SENSORS before a silence
                                                  starting after T to the gateway's first safe frame
-  canlog.py latency CAPTURE --in IF:ID --out IF:ID   frame-in -> frame-out latency (pairs by time)
+  canlog.py latency CAPTURE --in IF:ID --out IF:ID   frame-in -> frame-out latency (k-th out answers k-th in)
 
 CAPTURE is `candump -l`/`-L` form: `(secs.usecs) iface ID#DATA`. Prints JSON; exit 1 on a violation.
 """
@@ -274,14 +274,12 @@ def cmd_latency(a):
     (ii, iid), (oi, oid) = spec(a.inp), spec(a.out)
     ins = [f.t for f in frames if f.iface == ii and f.id == iid]
     outs = [f.t for f in frames if f.iface == oi and f.id == oid]
-    lat, j = [], 0
-    for k, t in enumerate(ins):
-        nxt = ins[k + 1] if k + 1 < len(ins) else float("inf")
-        while j < len(outs) and outs[j] < t:
-            j += 1
-        if j < len(outs) and outs[j] < nxt:
-            lat.append((outs[j] - t) * 1e6)
-            j += 1
+    # the forwarders keep order and the frames are identical: the k-th output answers the k-th input
+    lat = [(o - i) * 1e6 for i, o in zip(ins, outs)]
+    if len(outs) != len(ins):
+        errors.append(f"{len(ins)} input frames but {len(outs)} output frames")
+    if any(x < 0 for x in lat):
+        errors.append("an output frame precedes its input: the forwarder lost or reordered frames")
     lat.sort()
     if not lat:
         return {"pairs": 0}, errors + ["no frame-in/frame-out pairs"]
@@ -289,7 +287,7 @@ def cmd_latency(a):
     out = {"pairs": len(lat), "inputs": len(ins), "p50_us": q(0.5), "p90_us": q(0.9), "p99_us": q(0.99),
            "max_us": round(lat[-1], 1)}
     if len(lat) < a.min_pairs:
-        errors.append(f"only {len(lat)} of {len(ins)} input frames were answered")
+        errors.append(f"only {len(lat)} pairs, expected {a.min_pairs}")
     return out, errors
 
 

@@ -17,6 +17,10 @@ mount -t proc proc $h/proc
 mount -t sysfs sys $h/sys
 mount -t devtmpfs dev $h/dev
 mkdir -p $h/dev/pts $h/dev/shm
+ln -sf /proc/self/fd $h/dev/fd
+ln -sf /proc/self/fd/0 $h/dev/stdin
+ln -sf /proc/self/fd/1 $h/dev/stdout
+ln -sf /proc/self/fd/2 $h/dev/stderr
 mount -t devpts devpts $h/dev/pts
 mount -t tmpfs shm $h/dev/shm
 mount -t tmpfs tmp $h/tmp

@@ -23,7 +23,19 @@ capture_start() {
   CAPTURE_PID=$!
   wait_listening
 }
-capture_stop() { kill -INT "$CAPTURE_PID" 2>/dev/null || true; wait "$CAPTURE_PID" 2>/dev/null || true; }
+# `capture_stop`: call once the traffic of interest is over. candump, slow under the VM's emulated
+# CPU, may still be reading queued frames, and it exits on SIGINT without draining its socket, so
+# wait until the file has not grown for 1 s (candump writes in 4 KiB blocks) before stopping it.
+capture_stop() {
+  local f=/proc/$CAPTURE_PID/fd/1 last=-1 size quiet=0 i
+  for i in $(seq 60); do
+    size=$(stat -L -c %s "$f" 2>/dev/null || echo gone)
+    [ "$size" = gone ] && break
+    if [ "$size" = "$last" ]; then quiet=$((quiet+1)); [ $quiet -ge 2 ] && break; else quiet=0; fi
+    last=$size; sleep 0.5
+  done
+  kill -INT "$CAPTURE_PID" 2>/dev/null || true; wait "$CAPTURE_PID" 2>/dev/null || true
+}
 # `wait_frame IFACE ID_HEX SECONDS`: wait until a frame with that 29-bit id appears on IFACE.
 # (candump -T exits 0 on timeout too, so look at what it printed)
 wait_frame() { [ -n "$(candump -L -n 1 -T $(( ${3:-30} * 1000 )) "$1,$2:1FFFFFFF")" ]; }

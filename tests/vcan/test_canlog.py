@@ -90,6 +90,13 @@ class Safe(unittest.TestCase):
 
 
 class Latency(unittest.TestCase):
+    def test_a_lost_frame_is_an_error(self):
+        lines = [f"({i:.6f}) vcan0 0C010305#FFFF7EFFFFFFFFFF" for i in range(3)]
+        lines += [f"({i + 0.5:.6f}) vcan1 0C010305#FFFF7EFFFFFFFFFF" for i in range(2)]
+        rc, out, err = run("latency", "--in", "vcan0:0C010305", "--out", "vcan1:0C010305", lines=sorted(lines))
+        self.assertEqual(rc, 1)
+        self.assertIn("3 input frames but 2 output", err)
+
     def test_pairs_each_input_with_the_next_output(self):
         lines = []
         for i in range(10):

@@ -32,7 +32,7 @@ recv=$!
 "$VB" echo vcan0 vcan1 2>echo.err &
 echo=$!
 wait_listening
-head -8 frames.txt >first.txt
+head -8 frames.txt | sed "s/^/(1700000000.000000) vcan0 /" >first.txt
 "$VB" send vcan0 first.txt
 tail -n +9 frames.txt | while read -r f; do cansend vcan0 "$f"; done
 for _ in $(seq 50); do [ "$(wc -l <bus_recv.log)" -ge "$n" ] && break; sleep 0.1; done
