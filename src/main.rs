@@ -11,9 +11,24 @@ struct Cli {
 #[derive(Subcommand)]
 enum Cmd {
     // Each subcommand: `Name(dogsync::cli::name::Args)`, dispatched below.
+    /// Decode a candump log with the DBC files: one CSV/JSON row per signal.
+    Decode(dogsync::cli::decode::Args),
+    /// Round-trip or forward frames through the SocketCAN bus (VM tests).
+    #[command(hide = true)]
+    CansockEcho(dogsync::cli::cansock_echo::Args),
 }
 
 fn main() -> anyhow::Result<()> {
+    tracing_subscriber::fmt()
+        .with_writer(std::io::stderr)
+        .with_env_filter(
+            tracing_subscriber::EnvFilter::try_from_default_env()
+                .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info")),
+        )
+        .init();
     let cli = Cli::parse();
-    match cli.cmd {}
+    match cli.cmd {
+        Cmd::Decode(a) => dogsync::cli::decode::run(a),
+        Cmd::CansockEcho(a) => dogsync::cli::cansock_echo::run(a),
+    }
 }

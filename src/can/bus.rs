@@ -431,6 +431,38 @@ impl SocketCanBus {
     }
 }
 
+impl SocketCanBus {
+    /// Receive only 29-bit data frames with exactly these identifiers (kernel filter).
+    pub fn filter_extended_ids(&self, ids: &[u32]) -> Result<(), BusError> {
+        use socketcan::SocketOptions;
+        const EFF: u32 = 0x8000_0000;
+        const RTR: u32 = 0x4000_0000;
+        let filters: Vec<socketcan::CanFilter> = ids
+            .iter()
+            .map(|&id| socketcan::CanFilter::new(id | EFF, 0x1FFF_FFFF | EFF | RTR))
+            .collect();
+        self.sock
+            .set_filters(&filters)
+            .map_err(|source| BusError::Io {
+                iface: self.name.clone(),
+                source,
+            })
+    }
+
+    /// Receive nothing (a transmit-only socket).
+    pub fn drop_all_rx(&self) -> Result<(), BusError> {
+        use socketcan::SocketOptions;
+        self.sock
+            .set_filter_drop_all()
+            .map_err(|source| BusError::Io {
+                iface: self.name.clone(),
+                source,
+            })?;
+        let _ = self.sock.set_error_filter_drop_all();
+        Ok(())
+    }
+}
+
 impl Bus for SocketCanBus {
     async fn send(&mut self, frame: &Frame) -> Result<(), BusError> {
         let f = to_socketcan(frame).map_err(|what| BusError::Unsupported {

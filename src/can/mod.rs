@@ -8,6 +8,7 @@ pub mod candump;
 pub mod codec;
 pub mod dbc;
 pub mod frame;
+pub mod gate;
 pub mod j1939;
 
 pub use codec::Codec;
