@@ -68,7 +68,7 @@ tail -3 "$WORK/test_canlog.out"
 
 # ---- build what the guest runs --------------------------------------------------------------------
 log "building (cargo build --release)"
-cargo build --release --quiet --bins --examples
+cargo build --release --quiet --bins
 mkdir -p "$WORK/bin"
 for c in tests/vcan/c/*.c; do
   [ -e "$c" ] || continue

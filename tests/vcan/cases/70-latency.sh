@@ -1,6 +1,6 @@
 # Frame-in -> frame-out latency, side by side in the same VM: TC1 frames (gear 1) sent on vcan0 at
 # 200 Hz are forwarded to vcan1 by (a) a minimal C SocketCAN read->write loop (tests/vcan/c/echo.c),
-# (b) the project's SocketCAN Bus in a tokio echo (examples/vcan_bus.rs), (c) `dogsync gateway`,
+# (b) the project's SocketCAN Bus in a tokio loop (`dogsync cansock-echo forward`), (c) `dogsync gateway`,
 # which forwards TC1 from the vehicle bus to the gearbox bus as it arrives. Timed from an independent
 # candump capture of both interfaces (kernel timestamps). Under the VM's software CPU emulation the
 # absolute figures are far above native ones; the ratio is what compares.
@@ -24,8 +24,8 @@ measure() { # NAME CMD...: start CMD, send N TC1 frames, stop it, print the late
   result "${name}_latency" "$(cat "$name.json")"
 }
 measure c_echo "$VBIN/echo" vcan0 vcan1 0C010305
-if [ -x "$TARGET/release/examples/vcan_bus" ]; then
-  measure bus_echo "$TARGET/release/examples/vcan_bus" echo vcan0 vcan1 0C010305
+if "$DOGSYNC" cansock-echo --help >/dev/null 2>&1; then
+  measure bus_echo "$DOGSYNC" cansock-echo forward vcan0 vcan1 --id 0C010305
 fi
 if "$DOGSYNC" gateway --help >/dev/null 2>&1; then
   measure gateway "$DOGSYNC" gateway --config "$REPO/config/gateway.toml"
