@@ -4,6 +4,8 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 export CARGO_TERM_COLOR=never
 cargo test --release 2>&1
+# CAN codec vs cantools, candump files vs python-can / canplayer syntax (installs what it needs).
+tests/can/tools.sh
 # systemd units in systemd/ pass `systemd-analyze verify` (host; installs systemd if missing).
 tests/systemd/verify.sh
 # Closed loop over real SocketCAN (vcan) inside a qemu VM; installs its own packages. Keep last.

@@ -1,0 +1,26 @@
+#!/usr/bin/env bash
+# CAN tool cross-checks: dogsync's codec against cantools (tests/cantools_check.py) and its candump
+# writer against python-can's log reader and canplayer's syntax (tests/candump_compat.py).
+# Installs python3 / cantools / python-can if missing (apt-get, then a venv under the target dir).
+set -euo pipefail
+cd "$(dirname "$0")/../.."
+TARGET=${CARGO_TARGET_DIR:-target}
+PY=python3
+if ! command -v python3 >/dev/null; then
+  apt-get update -qq && apt-get install -y -qq python3 python3-venv >/dev/null
+fi
+if ! python3 -c "import cantools, can" 2>/dev/null; then
+  VENV="$TARGET/pyenv-can"
+  if [ ! -x "$VENV/bin/python" ]; then
+    python3 -m venv "$VENV" 2>/dev/null || {
+      apt-get update -qq && apt-get install -y -qq python3-venv >/dev/null
+      python3 -m venv "$VENV"
+    }
+  fi
+  "$VENV/bin/python" -m pip install -q cantools python-can
+  PY="$VENV/bin/python"
+fi
+cargo build --release -q --bin dogsync --example encode_contract --example write_candump
+"$PY" tests/cantools_check.py "$TARGET/release/dogsync" "$TARGET/release/examples/encode_contract"
+"$PY" tests/candump_compat.py "$TARGET/release/examples/write_candump"
+echo "can tools: passed"

@@ -1,0 +1,150 @@
+#!/usr/bin/env python3
+"""Cross-check dogsync's DBC codec against cantools (independent implementation).
+
+1. The DBC files load in cantools and describe the contract ids.
+2. A log of random and edge-case payloads for every contract message (random source addresses,
+   a random DA for the PDU1 TC1) is decoded by `dogsync decode --csv` and by cantools (matching on
+   PGN, as the contract says); every row must agree, "not available" must be empty exactly where
+   the raw value is all ones.
+3. Frames produced by dogsync's encoder (examples/encode_contract) decode in cantools to the values
+   they were encoded from, and their counter/checksum follow the contract formula computed here.
+
+Usage: cantools_check.py DOGSYNC_BINARY ENCODE_CONTRACT_BINARY
+"""
+import csv
+import io
+import json
+import os
+import random
+import subprocess
+import sys
+import tempfile
+
+import cantools
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+DBCS = [os.path.join(ROOT, "dbc", f) for f in ("vehicle.dbc", "gearbox.dbc")]
+
+failures = []
+
+
+def check(cond, what):
+    if not cond:
+        failures.append(what)
+        if len(failures) <= 20:
+            print("FAIL:", what)
+
+
+def pgn_of(frame_id):
+    pf = (frame_id >> 16) & 0xFF
+    pgn = (frame_id >> 8) & 0x3FFFF
+    return pgn & 0x3FF00 if pf < 240 else pgn
+
+
+def tsc1(frame_id, data, counter):
+    s = sum(data[:7]) + counter + sum(frame_id.to_bytes(4, "little"))
+    return (((s >> 6) & 3) + (s >> 3) + s) & 7
+
+
+def na_capable(sig):
+    return (not sig.is_signed and not sig.is_float and sig.length in (2, 4, 8, 16, 24, 32)
+            and sig.name not in ("Counter", "Checksum"))
+
+
+def main():
+    dogsync, encoder = sys.argv[1], sys.argv[2]
+    db = cantools.database.Database()
+    for f in DBCS:
+        db.add_dbc_file(f)
+    by_pgn = {pgn_of(m.frame_id): m for m in db.messages}
+    contract_ids = {"EEC1": 0x0CF00400, "CCVS1": 0x18FEF100, "TC1": 0x0C010305, "ETC1": 0x0CF00203,
+                    "ETC2": 0x18F00503, "GBX_SENSORS": 0x0CFF1080, "GBX_STATUS": 0x0CFF1180,
+                    "GW_CSB_CMD": 0x0CFF2003, "GW_SYNC_STATUS": 0x18FF2103}
+    for name, fid in contract_ids.items():
+        m = db.get_message_by_name(name)
+        check(m.frame_id == fid and m.is_extended_frame and m.length == 8, f"{name} id/length in cantools")
+
+    # --- 2. random payloads decoded by both -----------------------------------------------------
+    rng = random.Random(1)
+    lines, expect = [], []
+    t = 1702468800_000000
+    for m in db.messages:
+        for k in range(400):
+            sa = rng.randrange(256)
+            fid = (m.frame_id & ~0xFF) | sa
+            if pgn_of(m.frame_id) < 0xF000:  # PDU1: random destination too
+                fid = (fid & ~0xFF00) | (rng.randrange(256) << 8)
+            if k == 0:
+                data = bytes([0xFF] * 8)
+            elif k == 1:
+                data = bytes(8)
+            else:
+                data = bytes(rng.randrange(256) for _ in range(8))
+            t += 1000
+            ts = f"({t // 1000000}.{t % 1000000:06d})"
+            lines.append(f"{ts} vcan0 {fid:08X}#{data.hex().upper()}")
+            raw = m.decode(data, decode_choices=False, scaling=False)
+            phys = m.decode(data, decode_choices=False)
+            for sig in m.signals:
+                v = None if na_capable(sig) and raw[sig.name] == (1 << sig.length) - 1 else phys[sig.name]
+                expect.append((ts[1:-1], "vcan0", m.name, sig.name, v))
+    lines.append("(1702468900.000000) vcan0 18FECA00#0011223344556677")  # DM1: not in the DBC
+    lines.append("this line is malformed")
+    with tempfile.TemporaryDirectory() as d:
+        log = os.path.join(d, "random.log")
+        with open(log, "w") as f:
+            f.write("\n".join(lines) + "\n")
+        out = subprocess.run([dogsync, "decode", log, "--csv"], capture_output=True, text=True)
+        check(out.returncode == 0, f"dogsync decode exit {out.returncode}: {out.stderr[-500:]}")
+        rows = list(csv.reader(io.StringIO(out.stdout)))
+        check(rows[0] == ["t", "interface", "message", "signal", "value"], f"CSV header {rows[0]}")
+        rows = rows[1:]
+        check(len(rows) == len(expect), f"{len(rows)} rows from dogsync, {len(expect)} from cantools")
+        na_rows = 0
+        for got, want in zip(rows, expect):
+            key = tuple(got[:4])
+            check(key == tuple(want[:4]), f"row key {key} != {want[:4]}")
+            if want[4] is None:
+                na_rows += 1
+                check(got[4] == "", f"{key}: n/a expected, dogsync wrote {got[4]!r}")
+            else:
+                ok = got[4] != "" and abs(float(got[4]) - want[4]) <= 1e-9 * max(1.0, abs(want[4]))
+                check(ok, f"{key}: dogsync {got[4]!r}, cantools {want[4]!r}")
+        check(na_rows > 0, "some n/a values were exercised")
+        check("malformed_lines=1" in out.stderr.replace("\x1b[0m", "").replace("\x1b[2m", "").replace("\x1b[3m", ""),
+              "the malformed line was counted")
+        print(f"cantools_check: {len(rows)} decoded rows agree with cantools ({na_rows} n/a)")
+
+    # --- 3. our encoder, decoded by cantools ------------------------------------------------------
+    enc = subprocess.run([encoder], capture_output=True, text=True, check=True).stdout.splitlines()
+    n_enc = 0
+    counters = {}
+    for ln in enc:
+        obj = json.loads(ln)
+        _, _, frame = obj["line"].split()
+        fid_s, data_s = frame.split("#")
+        fid, data = int(fid_s, 16), bytes.fromhex(data_s)
+        m = by_pgn[pgn_of(fid)]
+        check(m.name == obj["message"], f"encoded {obj['message']} matched {m.name}")
+        phys = m.decode(data, decode_choices=False)
+        for sig, v in obj["values"].items():
+            check(abs(phys[sig] - v) <= 1e-9 * max(1.0, abs(v)), f"{m.name}.{sig}: encoded {v}, cantools {phys[sig]}")
+        names = [s.name for s in m.signals]
+        if "Checksum" in names:
+            c = phys["Counter"]
+            check(phys["Checksum"] == tsc1(fid, data, int(c)), f"{m.name}: checksum {phys['Checksum']} != contract formula")
+            prev = counters.get(m.name)
+            check(prev is None or c == (prev + 1) % 16, f"{m.name}: counter {prev} -> {c}")
+            counters[m.name] = c
+        n_enc += 1
+    check(len(counters) == 3, f"counter/checksum messages seen: {sorted(counters)}")
+    print(f"cantools_check: {n_enc} frames from dogsync's encoder decode in cantools to their values")
+
+    if failures:
+        print(f"cantools_check: {len(failures)} failures")
+        sys.exit(1)
+    print("cantools_check: passed")
+
+
+if __name__ == "__main__":
+    main()
