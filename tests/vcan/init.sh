@@ -23,9 +23,12 @@ ln -sf /proc/self/fd/1 $h/dev/stdout
 ln -sf /proc/self/fd/2 $h/dev/stderr
 mount -t devpts devpts $h/dev/pts
 mount -t tmpfs shm $h/dev/shm
+# writable scratch dirs; keep the repo and target dir visible if they live below one of them
+for p in "$REPO" "$TARGET"; do mkdir -p /keep$p; mount -o bind $h$p /keep$p; done
 mount -t tmpfs tmp $h/tmp
 mount -t tmpfs run $h/run
 mount -t tmpfs vartmp $h/var/tmp
+for p in "$REPO" "$TARGET"; do mkdir -p $h$p; mount -o bind /keep$p $h$p; done
 mount -o bind /results $h$RUN
 echo "init: guest up after $(cut -d' ' -f1 /proc/uptime) s"
 chroot $h /usr/bin/env -i PATH=/usr/local/sbin:/usr/local/bin:/usr/sbin:/usr/bin:/sbin:/bin \

@@ -130,7 +130,7 @@ log "VM ran $(( $(date +%s) - tb )) s (qemu exit $qrc)"
 # ---- report ---------------------------------------------------------------------------------------
 pass=0; fail=0; skip=0
 for c in $cases; do
-  r=$(awk -v c="$c" '$2==c{print $1}' "$RUN/results" 2>/dev/null | tail -1)
+  r=$(awk -v c="$c" '$2==c{print $1}' "$RUN/results" 2>/dev/null | tail -1 || true)
   case "$r" in
     PASS) pass=$((pass+1)); echo "PASS $c"; grep '^RESULT' "$RUN/cases/$c.log" 2>/dev/null | sed 's/^/    /' || true;;
     SKIP) skip=$((skip+1)); echo "SKIP $c: $(tail -1 "$RUN/cases/$c.log" 2>/dev/null)";;
