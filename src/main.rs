@@ -10,6 +10,12 @@ struct Cli {
 
 #[derive(Subcommand)]
 enum Cmd {
+    /// Engagement probability of one case (analytical eq 24 or numerical eq 30–45 model).
+    Prob(dogsync::cli::prob::Args),
+    /// Engagement probability map over a (dw, p) grid: CSV + JSON + SVG heat map.
+    Map(dogsync::cli::map::Args),
+    /// Both models against the thesis' bench engagement statistics (Tables 9–11).
+    Stats(dogsync::cli::stats::Args),
     // Each subcommand: `Name(dogsync::cli::name::Args)`, dispatched below.
     /// Decode a candump log with the DBC files: one CSV/JSON row per signal.
     Decode(dogsync::cli::decode::Args),
@@ -28,6 +34,9 @@ fn main() -> anyhow::Result<()> {
         .init();
     let cli = Cli::parse();
     match cli.cmd {
+        Cmd::Prob(a) => dogsync::cli::prob::run(a),
+        Cmd::Map(a) => dogsync::cli::map::run(a),
+        Cmd::Stats(a) => dogsync::cli::stats::run(a),
         Cmd::Decode(a) => dogsync::cli::decode::run(a),
         Cmd::CansockEcho(a) => dogsync::cli::cansock_echo::run(a),
     }

@@ -2,3 +2,6 @@
 //! `anyhow` is used only here, at the binary edge.
 pub mod cansock_echo;
 pub mod decode;
+pub mod map;
+pub mod prob;
+pub mod stats;

@@ -1,0 +1,116 @@
+//! `dogsync stats --data FILE`: both models against the thesis' bench statistics (Tables 9–11):
+//! per class mean model P, frequency, interval half-width, inside/outside, binomial log-likelihood.
+
+use crate::physics::stats::{self, ClassResult};
+use crate::svg::{Figure, Panel};
+use anyhow::Context;
+use serde_json::json;
+use std::path::PathBuf;
+
+#[derive(clap::Args, Debug)]
+pub struct Args {
+    /// CSV `gear,class_low_rad_s,class_high_rad_s,trials,successes` (thesis: data/engagement_statistics.csv).
+    #[arg(long, default_value = "data/engagement_statistics.csv")]
+    pub data: PathBuf,
+    /// Parameter file (default: the embedded config/gearbox.toml).
+    #[arg(long)]
+    pub params: Option<PathBuf>,
+    /// Draw model curves and measured frequencies (with their intervals) per gear to this SVG.
+    #[arg(long)]
+    pub svg: Option<PathBuf>,
+    #[arg(long)]
+    pub json: bool,
+}
+
+fn summary(v: &[ClassResult]) -> serde_json::Value {
+    json!({
+        "loglik": v.iter().map(|c| c.loglik).sum::<f64>(),
+        "outside_ci": v.iter().filter(|c| !c.inside_ci).count(),
+        "classes": v,
+    })
+}
+
+pub fn run(a: Args) -> anyhow::Result<()> {
+    let p = super::prob::load_params(a.params.as_deref())?;
+    let classes = stats::load_csv(&a.data)?;
+    let r = stats::report(&p, &classes)?;
+    let mut gears: Vec<u8> = classes.iter().map(|c| c.gear).collect();
+    gears.dedup();
+    let per_gear: Vec<_> = gears
+        .iter()
+        .map(|&g| {
+            let la: f64 = r.analytical.iter().filter(|c| c.gear == g).map(|c| c.loglik).sum();
+            let ln: f64 = r.numerical.iter().filter(|c| c.gear == g).map(|c| c.loglik).sum();
+            json!({
+                "gear": g,
+                "analytical_loglik": la,
+                "numerical_loglik": ln,
+                "loglik_gain": ln - la,
+                "analytical_outside_ci": r.analytical.iter().filter(|c| c.gear == g && !c.inside_ci).count(),
+                "numerical_outside_ci": r.numerical.iter().filter(|c| c.gear == g && !c.inside_ci).count(),
+                "classes": r.analytical.iter().filter(|c| c.gear == g).count(),
+            })
+        })
+        .collect();
+    let an = summary(&r.analytical);
+    let nu = summary(&r.numerical);
+    let gain = nu["loglik"].as_f64().unwrap_or(0.0) - an["loglik"].as_f64().unwrap_or(0.0);
+    let out = json!({
+        "analytical": an,
+        "numerical": nu,
+        "per_gear": per_gear,
+        "loglik_gain": gain,
+        "classes": classes.len(),
+        "setup": "bench J2, not moving (w2 = 0), no brake, chamber at ambient; numerical with friction losses, from face contact t1; P averaged uniformly over each class",
+        "loglik_convention": "sum k ln P + (N-k) ln(1-P), P clipped to [1/(2N), 1-1/(2N)] (half a trial) so that P = 1 with a failure is finite",
+        "delta_conf": p.stats.delta_conf,
+    });
+    if let Some(path) = &a.svg {
+        let mut fig = Figure::new("Engagement probability: models and bench statistics");
+        for &g in &gears {
+            let gr = p.gear(g)?;
+            let hi = classes.iter().filter(|c| c.gear == g).map(|c| c.hi_rad_s).fold(0.0, f64::max);
+            let xs: Vec<f64> = (0..=200).map(|k| hi * k as f64 / 200.0).collect();
+            let o = crate::physics::numerical::Options {
+                brake: false,
+                ..Default::default()
+            };
+            let ana: Vec<(f64, f64)> = xs
+                .iter()
+                .map(|&x| (x, crate::physics::analytical::prob(&p, &gr, crate::params::Rig::Bench, x)))
+                .collect();
+            let num: Vec<(f64, f64)> = xs
+                .iter()
+                .map(|&x| {
+                    let c = crate::physics::numerical::Case::at_t1(gr, crate::params::Rig::Bench, 0.0, x, p.pneumatics.p_amb_pa);
+                    (x, crate::physics::numerical::engage(&p, &c, &o).p_engage)
+                })
+                .collect();
+            let sel: Vec<&ClassResult> = r.analytical.iter().filter(|c| c.gear == g).collect();
+            let mid = |c: &ClassResult| 0.5 * (c.lo_rad_s + c.hi_rad_s);
+            fig = fig.panel(
+                Panel::new(&format!("gear {g}, test bench"), "mismatch speed at face contact [rad/s]", "P")
+                    .line("analytical", ana)
+                    .line("numerical (losses)", num)
+                    .points("measured", sel.iter().map(|c| (mid(c), c.frequency)).collect())
+                    .points("interval low", sel.iter().map(|c| (mid(c), c.frequency - c.ci_half_width)).collect())
+                    .points("interval high", sel.iter().map(|c| (mid(c), c.frequency + c.ci_half_width)).collect()),
+            );
+        }
+        fig.save(path).with_context(|| format!("cannot write {}", path.display()))?;
+    }
+    if a.json {
+        println!("{}", serde_json::to_string_pretty(&out)?);
+    } else {
+        println!(
+            "analytical: loglik {:.2}, {} of {} classes outside; numerical: loglik {:.2}, {} outside; gain {:.2}",
+            out["analytical"]["loglik"].as_f64().unwrap_or(0.0),
+            out["analytical"]["outside_ci"],
+            classes.len(),
+            out["numerical"]["loglik"].as_f64().unwrap_or(0.0),
+            out["numerical"]["outside_ci"],
+            gain
+        );
+    }
+    Ok(())
+}
