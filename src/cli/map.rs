@@ -3,9 +3,9 @@
 //! A progress bar is drawn only when stderr is a terminal.
 
 use crate::params::Rig;
+use crate::physics::analytical;
 use crate::physics::map::{self, Grid, MapSpec};
 use crate::physics::numerical::{Options, Start};
-use crate::physics::analytical;
 use crate::svg::{Figure, Heat, Panel};
 use anyhow::Context;
 use serde_json::json;
@@ -62,14 +62,17 @@ pub fn run(a: Args) -> anyhow::Result<()> {
         },
     };
     spec.validate(&p)?;
-    std::fs::create_dir_all(&a.out).with_context(|| format!("cannot create {}", a.out.display()))?;
+    std::fs::create_dir_all(&a.out)
+        .with_context(|| format!("cannot create {}", a.out.display()))?;
     let points = spec.dw.n * spec.p.n;
     tracing::info!(points, gear = a.gear, rig = ?a.rig, w_is4_rpm = a.w_is4_rpm, threads = rayon::current_num_threads(), "computing the engagement probability map");
     let bar = if std::io::stderr().is_terminal() {
         let b = indicatif::ProgressBar::new(spec.p.n as u64);
         b.set_style(
-            indicatif::ProgressStyle::with_template("{bar:40} {pos}/{len} pressure rows {elapsed} (eta {eta})")
-                .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
+            indicatif::ProgressStyle::with_template(
+                "{bar:40} {pos}/{len} pressure rows {elapsed} (eta {eta})",
+            )
+            .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
         );
         Some(b)
     } else {
@@ -113,7 +116,8 @@ pub fn run(a: Args) -> anyhow::Result<()> {
         "P": m.p_pa.iter().enumerate().map(|(ip, _)| (0..m.dw_rad_s.len()).map(|i| m.at(i, ip)).collect::<Vec<f64>>()).collect::<Vec<_>>(),
     });
     let js = a.out.join("map.json");
-    std::fs::write(&js, serde_json::to_string(&full)?).with_context(|| format!("cannot write {}", js.display()))?;
+    std::fs::write(&js, serde_json::to_string(&full)?)
+        .with_context(|| format!("cannot write {}", js.display()))?;
     let rig = match a.rig {
         Rig::Bench => "test bench",
         Rig::Vehicle => "vehicle",
@@ -124,7 +128,12 @@ pub fn run(a: Args) -> anyhow::Result<()> {
     ))
     .size(900.0, 520.0)
     .panel(
-        Panel::new("P(dw, p)", "mismatch speed dw [rad/s]", "brake chamber pressure [bar]").heat(Heat {
+        Panel::new(
+            "P(dw, p)",
+            "mismatch speed dw [rad/s]",
+            "brake chamber pressure [bar]",
+        )
+        .heat(Heat {
             x: m.dw_rad_s.clone(),
             y: m.p_pa.iter().map(|v| v / 1e5).collect(),
             z: m.prob.clone(),

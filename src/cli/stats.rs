@@ -69,7 +69,11 @@ pub fn run(a: Args) -> anyhow::Result<()> {
         let mut fig = Figure::new("Engagement probability: models and bench statistics");
         for &g in &gears {
             let gr = p.gear(g)?;
-            let hi = classes.iter().filter(|c| c.gear == g).map(|c| c.hi_rad_s).fold(0.0, f64::max);
+            let hi = classes
+                .iter()
+                .filter(|c| c.gear == g)
+                .map(|c| c.hi_rad_s)
+                .fold(0.0, f64::max);
             let xs: Vec<f64> = (0..=200).map(|k| hi * k as f64 / 200.0).collect();
             let o = crate::physics::numerical::Options {
                 brake: false,
@@ -77,27 +81,56 @@ pub fn run(a: Args) -> anyhow::Result<()> {
             };
             let ana: Vec<(f64, f64)> = xs
                 .iter()
-                .map(|&x| (x, crate::physics::analytical::prob(&p, &gr, crate::params::Rig::Bench, x)))
+                .map(|&x| {
+                    (
+                        x,
+                        crate::physics::analytical::prob(&p, &gr, crate::params::Rig::Bench, x),
+                    )
+                })
                 .collect();
             let num: Vec<(f64, f64)> = xs
                 .iter()
                 .map(|&x| {
-                    let c = crate::physics::numerical::Case::at_t1(gr, crate::params::Rig::Bench, 0.0, x, p.pneumatics.p_amb_pa);
+                    let c = crate::physics::numerical::Case::at_t1(
+                        gr,
+                        crate::params::Rig::Bench,
+                        0.0,
+                        x,
+                        p.pneumatics.p_amb_pa,
+                    );
                     (x, crate::physics::numerical::engage(&p, &c, &o).p_engage)
                 })
                 .collect();
             let sel: Vec<&ClassResult> = r.analytical.iter().filter(|c| c.gear == g).collect();
             let mid = |c: &ClassResult| 0.5 * (c.lo_rad_s + c.hi_rad_s);
             fig = fig.panel(
-                Panel::new(&format!("gear {g}, test bench"), "mismatch speed at face contact [rad/s]", "P")
-                    .line("analytical", ana)
-                    .line("numerical (losses)", num)
-                    .points("measured", sel.iter().map(|c| (mid(c), c.frequency)).collect())
-                    .points("interval low", sel.iter().map(|c| (mid(c), c.frequency - c.ci_half_width)).collect())
-                    .points("interval high", sel.iter().map(|c| (mid(c), c.frequency + c.ci_half_width)).collect()),
+                Panel::new(
+                    &format!("gear {g}, test bench"),
+                    "mismatch speed at face contact [rad/s]",
+                    "P",
+                )
+                .line("analytical", ana)
+                .line("numerical (losses)", num)
+                .points(
+                    "measured",
+                    sel.iter().map(|c| (mid(c), c.frequency)).collect(),
+                )
+                .points(
+                    "interval low",
+                    sel.iter()
+                        .map(|c| (mid(c), c.frequency - c.ci_half_width))
+                        .collect(),
+                )
+                .points(
+                    "interval high",
+                    sel.iter()
+                        .map(|c| (mid(c), c.frequency + c.ci_half_width))
+                        .collect(),
+                ),
             );
         }
-        fig.save(path).with_context(|| format!("cannot write {}", path.display()))?;
+        fig.save(path)
+            .with_context(|| format!("cannot write {}", path.display()))?;
     }
     if a.json {
         println!("{}", serde_json::to_string_pretty(&out)?);

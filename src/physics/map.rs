@@ -208,14 +208,31 @@ mod tests {
         assert_eq!((g.at(0), g.at(399), g.n), (0.0, 12.0, 400));
         assert!(Grid::parse("0:12", "dw").is_err());
         assert!(Grid::parse("5:1:10", "dw").is_err());
-        assert!(Grid::parse("0:1:0", "dw").unwrap_err().to_string().contains("dw"));
+        assert!(Grid::parse("0:1:0", "dw")
+            .unwrap_err()
+            .to_string()
+            .contains("dw"));
     }
 
     #[test]
     fn not_moving_right_border_moves_to_higher_dw_with_pressure() {
         let p = Params::thesis();
         for gear in [1u8, 3, 5] {
-            let s = spec(&p, gear, 0.0, Grid { lo: 0.0, hi: 12.0, n: 241 }, Grid { lo: 1.04e5, hi: 5e5, n: 5 });
+            let s = spec(
+                &p,
+                gear,
+                0.0,
+                Grid {
+                    lo: 0.0,
+                    hi: 12.0,
+                    n: 241,
+                },
+                Grid {
+                    lo: 1.04e5,
+                    hi: 5e5,
+                    n: 5,
+                },
+            );
             let m = compute(&p, &s, &|_| {});
             let borders: Vec<f64> = (0..5).map(|i| m.right_border(i).unwrap()).collect();
             for w in borders.windows(2) {
@@ -241,7 +258,21 @@ mod tests {
         for rpm in [3.0, 6.0, 9.0, 50.0] {
             let w2 = crate::params::rpm_to_rad_s(rpm) / (g.i_sp * g.i_ma);
             let lo = (-w2).max(-4.0);
-            let s = spec(&p, 5, rpm, Grid { lo, hi: 10.0, n: 120 }, Grid { lo: 1.04e5, hi: 5e5, n: 30 });
+            let s = spec(
+                &p,
+                5,
+                rpm,
+                Grid {
+                    lo,
+                    hi: 10.0,
+                    n: 120,
+                },
+                Grid {
+                    lo: 1.04e5,
+                    hi: 5e5,
+                    n: 30,
+                },
+            );
             maps.push(compute(&p, &s, &|_| {}));
         }
         // on the common part of the domain (Δω >= 0) compare consecutive maps
@@ -258,9 +289,17 @@ mod tests {
         };
         let c: Vec<Vec<f64>> = maps.iter().map(common).collect();
         for k in 0..3 {
-            let max_diff = c[k].iter().zip(&c[k + 1]).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
+            let max_diff = c[k]
+                .iter()
+                .zip(&c[k + 1])
+                .map(|(a, b)| (a - b).abs())
+                .fold(0.0, f64::max);
             let frac = |v: &[f64]| v.iter().filter(|&&x| x < 1.0).count() as f64 / v.len() as f64;
-            eprintln!("step {k}: max |dP| {max_diff:.3}, zone {:.3} -> {:.3}", frac(&c[k]), frac(&c[k + 1]));
+            eprintln!(
+                "step {k}: max |dP| {max_diff:.3}, zone {:.3} -> {:.3}",
+                frac(&c[k]),
+                frac(&c[k + 1])
+            );
             assert!(max_diff > 0.2, "step {k}: {max_diff}");
             assert!(frac(&c[k + 1]) <= frac(&c[k]), "step {k}");
         }
@@ -278,7 +317,21 @@ mod tests {
         let p = Params::thesis();
         let mut f = Vec::new();
         for rpm in [600.0, 700.0, 800.0, 900.0] {
-            let s = spec(&p, 5, rpm, Grid { lo: -2.0, hi: 8.0, n: 120 }, Grid { lo: 1.04e5, hi: 2.5e5, n: 30 });
+            let s = spec(
+                &p,
+                5,
+                rpm,
+                Grid {
+                    lo: -2.0,
+                    hi: 8.0,
+                    n: 120,
+                },
+                Grid {
+                    lo: 1.04e5,
+                    hi: 2.5e5,
+                    n: 30,
+                },
+            );
             f.push(compute(&p, &s, &|_| {}).uncertain_fraction());
         }
         for w in f.windows(2) {

@@ -249,34 +249,58 @@ fn dopri_step(
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::params::rpm_to_rad_s;
     use crate::params::Rig;
     use crate::physics::numerical::{self, Duty};
-    use crate::params::rpm_to_rad_s;
 
     /// A case drawn from the whole domain: gears, rigs, vehicle speeds from standstill to moving,
     /// mismatch down to −ω2 (eq 48), pressures, both start times, exhaust / load / pulsed duty.
     fn random_case(p: &Params, r: &mut crate::rng::Rng) -> Case {
         let n = [1u8, 2, 3, 5, 6, 9, 12][(r.uniform() * 7.0) as usize % 7];
         let g = p.gear(n).unwrap();
-        let rig = if r.uniform() < 0.5 { Rig::Bench } else { Rig::Vehicle };
+        let rig = if r.uniform() < 0.5 {
+            Rig::Bench
+        } else {
+            Rig::Vehicle
+        };
         let rpm = [0.0, 3.0, 6.0, 9.0, 50.0, 600.0, 900.0][(r.uniform() * 7.0) as usize % 7];
         let w2 = rpm_to_rad_s(rpm) / (g.i_sp * g.i_ma);
         let dw = r.range((-w2).max(-4.0), 8.0);
         let p0 = r.range(p.pneumatics.p_amb_pa, 5e5);
-        let start = if r.uniform() < 0.3 { Start::T0 } else { Start::T1 };
+        let start = if r.uniform() < 0.3 {
+            Start::T0
+        } else {
+            Start::T1
+        };
         let duty = match (r.uniform() * 3.0) as usize {
             0 => Duty::Const(0.0),
             1 => Duty::Steps(vec![(0.0, 1.0), (r.range(0.005, 0.08), 0.0)]),
-            _ => Duty::Steps(vec![(0.0, 0.0), (r.range(0.0, 0.1), 1.0), (r.range(0.1, 0.2), 0.0)]),
+            _ => Duty::Steps(vec![
+                (0.0, 0.0),
+                (r.range(0.0, 0.1), 1.0),
+                (r.range(0.1, 0.2), 0.0),
+            ]),
         };
-        Case { gear: g, rig, w2_rad_s: w2, start, dw0_rad_s: dw, p0_pa: p0, duty }
+        Case {
+            gear: g,
+            rig,
+            w2_rad_s: w2,
+            start,
+            dw0_rad_s: dw,
+            p0_pa: p0,
+            duty,
+        }
     }
 
     fn compare(p: &Params, c: &Case, o: &Options) -> f64 {
         let t0 = std::time::Instant::now();
         let r = engage(p, c, o, 1e-9);
         if t0.elapsed().as_secs_f64() > 0.1 {
-            eprintln!("slow reference {:?}: {c:?} steps {:?}", t0.elapsed(), r.steps);
+            eprintln!(
+                "slow reference {:?}: {c:?} steps {:?}",
+                t0.elapsed(),
+                r.steps
+            );
         }
         let f = numerical::engage(p, c, o);
         let d = (r.p_engage - f.p_engage).abs();
@@ -286,8 +310,18 @@ mod tests {
             r.p_engage,
             f.p_engage
         );
-        assert!((r.dw1_rad_s - f.dw1_rad_s).abs() < 1e-3, "{c:?}: dw1 {} vs {}", r.dw1_rad_s, f.dw1_rad_s);
-        assert!((r.p1_pa - f.p1_pa).abs() < 50.0, "{c:?}: p1 {} vs {}", r.p1_pa, f.p1_pa);
+        assert!(
+            (r.dw1_rad_s - f.dw1_rad_s).abs() < 1e-3,
+            "{c:?}: dw1 {} vs {}",
+            r.dw1_rad_s,
+            f.dw1_rad_s
+        );
+        assert!(
+            (r.p1_pa - f.p1_pa).abs() < 50.0,
+            "{c:?}: p1 {} vs {}",
+            r.p1_pa,
+            f.p1_pa
+        );
         d
     }
 
@@ -298,7 +332,14 @@ mod tests {
         let mut worst: f64 = 0.0;
         for _ in 0..60 {
             let c = random_case(&p, &mut r);
-            let o = if r.uniform() < 0.15 { Options { losses: false, ..Options::default() } } else { Options::default() };
+            let o = if r.uniform() < 0.15 {
+                Options {
+                    losses: false,
+                    ..Options::default()
+                }
+            } else {
+                Options::default()
+            };
             worst = worst.max(compare(&p, &c, &o));
         }
         eprintln!("worst |P_fast - P_ref| over random cases: {worst:.2e}");
@@ -340,11 +381,26 @@ mod tests {
             (5, Rig::Vehicle, 600.0, 1.0, 2e5, Start::T1),
             (5, Rig::Vehicle, 600.0, 4.0, 2e5, Start::T0),
             (3, Rig::Bench, 0.0, 2.0, 1.04e5, Start::T1),
-            (1, Rig::Vehicle, 9.0, 7.281741489370561, 491482.6992851655, Start::T0),
+            (
+                1,
+                Rig::Vehicle,
+                9.0,
+                7.281741489370561,
+                491482.6992851655,
+                Start::T0,
+            ),
         ] {
             let g = p.gear(n).unwrap();
             let w2 = rpm_to_rad_s(rpm) / (g.i_sp * g.i_ma);
-            let c = Case { gear: g, rig, w2_rad_s: w2, start, dw0_rad_s: dw, p0_pa: p0, duty: Duty::Const(0.0) };
+            let c = Case {
+                gear: g,
+                rig,
+                w2_rad_s: w2,
+                start,
+                dw0_rad_s: dw,
+                p0_pa: p0,
+                duty: Duty::Const(0.0),
+            };
             let t = std::time::Instant::now();
             let r = engage(&p, &c, &o, 1e-9);
             let el = t.elapsed();

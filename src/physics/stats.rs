@@ -53,9 +53,18 @@ pub fn parse_csv(text: &str, path: &str) -> Result<Vec<Class>, StatsError> {
         };
         let f: Vec<&str> = l.split(',').map(|s| s.trim()).collect();
         if !header {
-            let want = ["gear", "class_low_rad_s", "class_high_rad_s", "trials", "successes"];
+            let want = [
+                "gear",
+                "class_low_rad_s",
+                "class_high_rad_s",
+                "trials",
+                "successes",
+            ];
             if f != want {
-                return Err(err(format!("header must be {}, found {l:?}", want.join(","))));
+                return Err(err(format!(
+                    "header must be {}, found {l:?}",
+                    want.join(",")
+                )));
             }
             header = true;
             continue;
@@ -236,7 +245,10 @@ mod tests {
         let r = report(&p, &thesis_classes()).unwrap();
         assert_eq!(r.analytical.len(), 27);
         let out = |v: &[ClassResult]| -> Vec<(u8, f64)> {
-            v.iter().filter(|c| !c.inside_ci).map(|c| (c.gear, c.lo_rad_s)).collect()
+            v.iter()
+                .filter(|c| !c.inside_ci)
+                .map(|c| (c.gear, c.lo_rad_s))
+                .collect()
         };
         // numerical model with friction losses: 1 of 27 outside (issue 2)
         assert_eq!(out(&r.numerical).len(), 1, "{:?}", out(&r.numerical));
@@ -261,7 +273,10 @@ mod tests {
             .sum();
         assert!((68.0..78.0).contains(&gain), "{gain}");
         for g in [1u8, 3, 5] {
-            assert!(sum(&r.numerical, g) >= sum(&r.analytical, g) - 1e-9, "gear {g}");
+            assert!(
+                sum(&r.numerical, g) >= sum(&r.analytical, g) - 1e-9,
+                "gear {g}"
+            );
         }
         // the data: 5072 shifts
         let n: u32 = r.analytical.iter().map(|c| c.trials).sum();
@@ -280,9 +295,13 @@ mod tests {
     #[test]
     fn bad_csv_rows_are_named() {
         let h = "gear,class_low_rad_s,class_high_rad_s,trials,successes\n";
-        let e = parse_csv(&format!("{h}1,0,0.5,10,11\n"), "f.csv").unwrap_err().to_string();
+        let e = parse_csv(&format!("{h}1,0,0.5,10,11\n"), "f.csv")
+            .unwrap_err()
+            .to_string();
         assert!(e.contains("f.csv:2") && e.contains("successes"), "{e}");
-        let e = parse_csv(&format!("{h}1,0,x,10,1\n"), "f.csv").unwrap_err().to_string();
+        let e = parse_csv(&format!("{h}1,0,x,10,1\n"), "f.csv")
+            .unwrap_err()
+            .to_string();
         assert!(e.contains("class_high_rad_s"), "{e}");
         let e = parse_csv("a,b\n", "f.csv").unwrap_err().to_string();
         assert!(e.contains("header"), "{e}");
