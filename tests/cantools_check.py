@@ -46,9 +46,20 @@ def tsc1(frame_id, data, counter):
     return (((s >> 6) & 3) + (s >> 3) + s) & 7
 
 
-def na_capable(sig):
-    return (not sig.is_signed and not sig.is_float and sig.length in (2, 4, 8, 16, 24, 32)
-            and sig.name not in ("Counter", "Checksum"))
+def na_capable(sig, message):
+    """The n/a rule of dogsync, stated independently: unsigned 2/4/8/16/24/32-bit signals other than
+    a TSC1 counter/checksum pair, unless the DBC range includes the all-ones value."""
+    names = {s.name for s in message.signals}
+    tsc1 = {"Counter", "Checksum"} <= names
+    if sig.is_signed or sig.is_float or sig.length not in (2, 4, 8, 16, 24, 32):
+        return False
+    if tsc1 and sig.name in ("Counter", "Checksum"):
+        return False
+    ones = ((1 << sig.length) - 1) * sig.scale + sig.offset
+    if sig.minimum is not None and sig.maximum is not None and sig.minimum < sig.maximum:
+        if sig.minimum - abs(sig.scale) / 4 <= ones <= sig.maximum + abs(sig.scale) / 4:
+            return False
+    return True
 
 
 def main():
@@ -86,7 +97,7 @@ def main():
             raw = m.decode(data, decode_choices=False, scaling=False)
             phys = m.decode(data, decode_choices=False)
             for sig in m.signals:
-                v = None if na_capable(sig) and raw[sig.name] == (1 << sig.length) - 1 else phys[sig.name]
+                v = None if na_capable(sig, m) and raw[sig.name] == (1 << sig.length) - 1 else phys[sig.name]
                 expect.append((ts[1:-1], "vcan0", m.name, sig.name, v))
     lines.append("(1702468900.000000) vcan0 18FECA00#0011223344556677")  # DM1: not in the DBC
     lines.append("this line is malformed")

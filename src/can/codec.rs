@@ -597,6 +597,13 @@ impl Codec {
     }
 }
 
+/// Fuzz entry point: decode arbitrary bytes with the contract codec (see [`Codec::decode_bytes`]
+/// for the byte layout). Pure, never panics; returns how many signals decoded to a number.
+pub fn decode(bytes: &[u8]) -> usize {
+    static CODEC: std::sync::OnceLock<Codec> = std::sync::OnceLock::new();
+    CODEC.get_or_init(Codec::contract).decode_bytes(bytes)
+}
+
 /// Stamp `counter` and the TSC1 checksum into byte 7 of an 8-byte frame (for layers that must
 /// re-sequence frames, e.g. the TX gate). Frames shorter than 8 bytes are returned unchanged.
 pub fn stamp_tsc1(frame: &Frame, counter: u8) -> Frame {
@@ -683,6 +690,25 @@ mod tests {
         let d = codec.decode(&f).unwrap();
         assert_eq!(d.get("MismatchSpeed"), Some(Some(1.0)));
         assert_eq!(d.get("SyncTimeCurve"), Some(None));
+    }
+
+    #[test]
+    fn address_claim_frames_decode_as_name_fields() {
+        use crate::can::j1939::{AddressClaimer, Name};
+        let name = Name::from_fields(true, 0, 0, 0, 0xFF, 0, 0, 0x7FF, 0x12345);
+        let mut c = AddressClaimer::new(name, 0x03, (128, 247));
+        let f = c.start(std::time::Duration::ZERO);
+        let codec = Codec::contract();
+        let d = codec.decode(&f).unwrap();
+        assert_eq!(d.message.name, "AC");
+        assert_eq!(d.get("IdentityNumber"), Some(Some(0x12345 as f64)));
+        assert_eq!(d.get("ManufacturerCode"), Some(Some(2047.0)));
+        // The DBC range [0|255] makes 0xFF a value here, not "not available".
+        assert_eq!(d.get("Function"), Some(Some(255.0)));
+        assert_eq!(d.get("ArbitraryAddressCapable"), Some(Some(1.0)));
+        // Cannot Claim (SA 0xFE) is the same PGN.
+        let cc = Frame::new_extended(0x18EEFFFE, f.data()).unwrap();
+        assert_eq!(codec.decode(&cc).unwrap().message.name, "AC");
     }
 
     #[test]
@@ -854,6 +880,7 @@ mod tests {
                 b.truncate(12);
             }
             n += codec.decode_bytes(&b);
+            assert_eq!(decode(&b), codec.decode_bytes(&b));
         }
         assert!(n > 0, "some random frames must decode");
     }

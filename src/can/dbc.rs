@@ -164,10 +164,16 @@ pub struct SignalDef {
     lsb: u16,
 }
 
-/// Messages whose J1939 convention gives an "all ones = not available" meaning to a signal:
-/// unsigned integer signals of 2, 4, 8, 16, 24 or 32 bits that are not a counter or checksum.
-pub fn na_capable(size: u8, kind: Kind, role: Role) -> bool {
-    role == Role::Plain && kind == Kind::Unsigned && matches!(size, 2 | 4 | 8 | 16 | 24 | 32)
+/// Signals whose J1939 convention gives an "all ones = not available" meaning: unsigned integer
+/// signals of 2, 4, 8, 16, 24 or 32 bits that are not a counter or checksum, unless the DBC range
+/// (`min < max`) explicitly includes the all-ones value (e.g. a NAME field `Function [0|255]`).
+pub fn na_capable(size: u8, kind: Kind, role: Role, scale: Scale, min: f64, max: f64) -> bool {
+    if role != Role::Plain || kind != Kind::Unsigned || !matches!(size, 2 | 4 | 8 | 16 | 24 | 32) {
+        return false;
+    }
+    let ones = scale.to_phys(((1u64 << size) - 1) as f64);
+    let tol = scale.factor().abs() * 0.25;
+    !(min < max && ones >= min - tol && ones <= max + tol)
 }
 
 /// Read up to 16 bytes starting at `byte` (zero past the buffer).
@@ -464,6 +470,8 @@ pub fn parse_str(text: &str, origin: &str) -> Result<Vec<MessageDef>, DbcError> 
                 ("Checksum", Order::Little, 60, 4, 8) => Role::Checksum,
                 _ => Role::Plain,
             };
+            let scale = Scale::new(s.factor, s.offset);
+            let (min, max) = (num(&s.min), num(&s.max));
             signals.push(SignalDef {
                 name: s.name.clone(),
                 unit: s.unit.clone(),
@@ -471,11 +479,11 @@ pub fn parse_str(text: &str, origin: &str) -> Result<Vec<MessageDef>, DbcError> 
                 size,
                 order,
                 kind,
-                scale: Scale::new(s.factor, s.offset),
-                min: num(&s.min),
-                max: num(&s.max),
+                scale,
+                min,
+                max,
                 role,
-                na_capable: na_capable(size, kind, role),
+                na_capable: na_capable(size, kind, role, scale, min, max),
                 mux_value,
                 is_multiplexor,
                 mask: if size == 64 {
@@ -496,7 +504,7 @@ pub fn parse_str(text: &str, origin: &str) -> Result<Vec<MessageDef>, DbcError> 
             _ => {
                 for s in signals.iter_mut() {
                     s.role = Role::Plain;
-                    s.na_capable = na_capable(s.size, s.kind, s.role);
+                    s.na_capable = na_capable(s.size, s.kind, s.role, s.scale, s.min, s.max);
                 }
                 None
             }
@@ -588,6 +596,11 @@ mod tests {
             Some(7.0),
             "3-bit all ones is a value"
         );
+        // A DBC range that includes the all-ones value makes it a value.
+        let m = one(" SG_ F : 0|8@1+ (1,0) [0|255] \"\" A", 8);
+        assert_eq!(m.signals[0].to_phys(0xFF), Some(255.0));
+        let m = one(" SG_ F : 0|8@1+ (1,0) [0|250] \"\" A", 8);
+        assert_eq!(m.signals[0].to_phys(0xFF), None);
     }
 
     #[test]
