@@ -8,6 +8,7 @@ tests over vcan judge the gateway and plant by what actually went over the bus.
   canlog.py shifts CAPTURE                       per synchronization: load pulses, dog enables, result
   canlog.py safe CAPTURE --after T               time from the last GBX_SENSORS before a silence
                                                  starting after T to the gateway's first safe frame
+  canlog.py compare CAPTURE CSV                  `dogsync decode --csv` of CAPTURE agrees with this decoder
   canlog.py latency CAPTURE --in IF:ID --out IF:ID   frame-in -> frame-out latency (k-th out answers k-th in)
 
 CAPTURE is `candump -l`/`-L` form: `(secs.usecs) iface ID#DATA`. Prints JSON; exit 1 on a violation.
@@ -291,6 +292,37 @@ def cmd_latency(a):
     return out, errors
 
 
+def cmd_compare(a):
+    """Compare `dogsync decode --csv` output with this decoder, frame by frame, signal by signal."""
+    import csv
+    frames, errors = parse(a.capture)
+    want = {}
+    for fr in frames:
+        pgn = pgn_of(fr.id)
+        if pgn not in PGNS or len(fr.data) != PGNS[pgn][1]:
+            continue
+        name = PGNS[pgn][0]
+        for sig, v in decode(name, fr.data).items():
+            want.setdefault((f"{fr.t:.6f}", fr.iface, name, sig), []).append(v)
+    got = {}
+    with open(a.csv) as f:
+        for row in csv.DictReader(f):
+            v = None if row["value"] == "" else float(row["value"])
+            got.setdefault((f"{float(row['t']):.6f}", row["interface"], row["message"], row["signal"]), []).append(v)
+    same = 0
+    for k, vs in want.items():
+        gs = got.get(k)
+        if gs is None:
+            errors.append(f"dogsync decode has no {k[2]}.{k[3]} for the frame at {k[0]} on {k[1]}")
+            continue
+        for v, g in zip(vs, gs):
+            if (v is None) != (g is None) or (v is not None and abs(v - g) > 1e-6 * max(1.0, abs(v))):
+                errors.append(f"{k[2]}.{k[3]} at {k[0]} on {k[1]}: dogsync decode {g}, contract {v}")
+            else:
+                same += 1
+    return {"values_compared": len(want), "values_equal": same}, errors
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     sub = ap.add_subparsers(dest="cmd", required=True)
@@ -312,8 +344,11 @@ def main():
     l.add_argument("--in", dest="inp", required=True)
     l.add_argument("--out", required=True)
     l.add_argument("--min-pairs", type=int, default=1)
+    m = sub.add_parser("compare")
+    m.add_argument("capture")
+    m.add_argument("csv")
     a = ap.parse_args()
-    out, errors = {"check": cmd_check, "shifts": cmd_shifts, "safe": cmd_safe, "latency": cmd_latency}[a.cmd](a)
+    out, errors = {"check": cmd_check, "shifts": cmd_shifts, "safe": cmd_safe, "latency": cmd_latency, "compare": cmd_compare}[a.cmd](a)
     print(json.dumps(out))
     for e in errors[:50]:
         print("error:", e, file=sys.stderr)

@@ -89,6 +89,27 @@ class Safe(unittest.TestCase):
         self.assertIn("limit 40", err)
 
 
+class Compare(unittest.TestCase):
+    def test_agreeing_and_disagreeing_decoders(self):
+        cap = ["(1.000000) vcan1 0CFF2003#FA1100000000000F"]  # duty 250*0.4 = 100 %, enable 1, phase 1
+        rows = ["t,interface,message,signal,value", "1.000000,vcan1,GW_CSB_CMD,CsbSolenoidDuty,100",
+                "1.000000,vcan1,GW_CSB_CMD,DogEnable,1", "1.000000,vcan1,GW_CSB_CMD,SyncMode,0",
+                "1.000000,vcan1,GW_CSB_CMD,SyncPhase,1", "1.000000,vcan1,GW_CSB_CMD,Counter,15"]
+        with tempfile.NamedTemporaryFile("w", suffix=".csv", delete=False) as f:
+            f.write("\n".join(rows) + "\n")
+        try:
+            rc, out, err = run("compare", f.name, lines=cap)
+            self.assertEqual((rc, out["values_equal"]), (0, 4), err)
+            with open(f.name, "w") as g:
+                g.write("\n".join(rows[:2] + [rows[2].replace(",1", ",2")] + rows[3:4]) + "\n")
+            rc, out, err = run("compare", f.name, lines=cap)
+            self.assertEqual(rc, 1)
+            self.assertIn("DogEnable at 1.000000 on vcan1: dogsync decode 2.0, contract 1", err)
+            self.assertIn("no GW_CSB_CMD.SyncPhase", err)
+        finally:
+            os.unlink(f.name)
+
+
 class Latency(unittest.TestCase):
     def test_a_lost_frame_is_an_error(self):
         lines = [f"({i:.6f}) vcan0 0C010305#FFFF7EFFFFFFFFFF" for i in range(3)]

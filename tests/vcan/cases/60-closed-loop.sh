@@ -30,5 +30,14 @@ last=$(grep ' vcan1 0CFF2003#' cap.log | tail -1 | cut -d'#' -f2)
 [ "${last:0:2}" = 00 ] && [ $(( 0x${last:2:2} & 3 )) = 0 ] || fail "last GW_CSB_CMD $last is not exhaust + enable off"
 $CANLOG check cap.log | tee check.json || fail "capture check failed"
 $CANLOG shifts cap.log --expect 1,2,3 | tee shifts.json || fail "closed-loop shifts failed"
+# the project's own decoder over the same capture: nothing unknown/bad, and the same values
+"$DOGSYNC" decode cap.log --csv --check -o decoded.csv 2>decode.err || { cat decode.err; fail "dogsync decode failed"; }
+summary=$(sed 's/\x1b\[[0-9;]*m//g' decode.err | grep 'Decoded the log')
+echo "$summary"
+for k in unknown not_data wrong_length bad_checksum repeated_counter malformed_lines; do
+  echo "$summary" | grep -q " $k=0" || fail "dogsync decode of the capture: $k is not 0"
+done
+$CANLOG compare cap.log decoded.csv | tee compare.json || fail "dogsync decode and the contract checker disagree"
 result frames "$(cat check.json)"
+result decode_agreement "$(cat compare.json)"
 result shifts "$(cat shifts.json)"
