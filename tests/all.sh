@@ -3,6 +3,10 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 export CARGO_TERM_COLOR=never
+# Host tools some Rust tests call (they skip without them): systemd-analyze for the unit tests.
+if ! command -v systemd-analyze >/dev/null; then
+  apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq --no-install-recommends systemd >/dev/null
+fi
 cargo test --release 2>&1
 # CAN codec vs cantools, candump files vs python-can / canplayer syntax (installs what it needs).
 tests/can/tools.sh
