@@ -7,8 +7,21 @@ result() { echo "RESULT $*"; }
 # Kill the background jobs this case started.
 cleanup_jobs() { local p; for p in $(jobs -p); do kill "$p" 2>/dev/null || true; done; wait 2>/dev/null || true; }
 trap cleanup_jobs EXIT
-# Wait until a candump started in the background has bound its socket (no frame lost at start).
-wait_listening() { sleep 0.3; }
+# Number of CAN_RAW receivers bound in the kernel (all interfaces, with or without filters).
+can_receivers() { cat /proc/net/can/rcvlist_* 2>/dev/null | grep -c ' raw$' || true; }
+# `listen CMD...`: start a receiving command in the background ($LAST_PID) and return once it has
+# bound its CAN socket, so that no frame sent afterwards is missed (fixed sleeps are flaky here).
+listen() {
+  local n0 i
+  n0=$(can_receivers)
+  "$@" &
+  LAST_PID=$!
+  for i in $(seq 200); do
+    [ "$(can_receivers)" -gt "$n0" ] && { sleep 0.05; return 0; }
+    sleep 0.025
+  done
+  echo "warning: $1 bound no CAN socket within 5 s"
+}
 CANLOG="python3 $REPO/tests/vcan/canlog.py"
 # `need_dogsync SUB...`: skip the case while a dogsync subcommand does not exist yet.
 need_dogsync() {
@@ -19,9 +32,8 @@ need_dogsync() {
 # `capture_start FILE IFACE...`: independent candump capture (log form, kernel timestamps, big buffer).
 capture_start() {
   local f=$1; shift
-  candump -L -r 8388608 "$@" >"$f" &
-  CAPTURE_PID=$!
-  wait_listening
+  listen candump -L -r 8388608 "$@" >"$f"
+  CAPTURE_PID=$LAST_PID
 }
 # `capture_stop`: call once the traffic of interest is over. candump, slow under the VM's emulated
 # CPU, may still be reading queued frames, and it exits on SIGINT without draining its socket, so

@@ -4,11 +4,10 @@
 frame=0CFF1080#A00F0000E01F00A5
 for i in vcan0 vcan1; do
   other=$([ $i = vcan0 ] && echo vcan1 || echo vcan0)
-  candump -L -n 1 -T 3000 $i >$i.log &
-  a=$!
-  candump -L -T 1500 $other >$other.leak &
-  b=$!
-  wait_listening
+  listen candump -L -n 1 -T 3000 $i >$i.log
+  a=$LAST_PID
+  listen candump -L -T 1500 $other >$other.leak
+  b=$LAST_PID
   cansend $i $frame
   wait $a || true
   wait $b || true

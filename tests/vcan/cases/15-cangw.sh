@@ -2,9 +2,8 @@
 # vcan1 complete and in order, and the route's own counter agrees.
 . "$REPO/tests/vcan/lib.sh"
 cangw -A -s vcan0 -d vcan1 -e || fail "cangw -A failed"
-candump -L -n 50 -T 5000 vcan1 >out.log &
-a=$!
-wait_listening
+listen candump -L -n 50 -T 5000 vcan1 >out.log
+a=$LAST_PID
 for n in $(seq 0 49); do
   printf -v d '%02X' $n
   cansend vcan0 0CF00400#${d}7D7D0000000000

@@ -28,9 +28,8 @@ cat >frames.txt <<'F'
 F
 n=$(wc -l <frames.txt)
 capture_start cap.log vcan0 vcan1
-"$DOGSYNC" cansock-echo forward vcan0 vcan1 2>forward.err &
-fwd=$!
-wait_listening
+listen "$DOGSYNC" cansock-echo forward vcan0 vcan1 2>forward.err
+fwd=$LAST_PID
 while read -r f; do cansend vcan0 "$f"; done <frames.txt
 for _ in $(seq 50); do [ "$(grep -c ' vcan1 ' cap.log)" -ge "$n" ] && break; sleep 0.1; done
 kill -0 $fwd || { cat forward.err; fail "the Bus forwarder died"; }

@@ -8,9 +8,8 @@
 N=${LAT_FRAMES:-400}
 measure() { # NAME CMD...: start CMD, send N TC1 frames, stop it, print the latency JSON
   local name=$1; shift
-  "$@" >"$name.out" 2>&1 &
-  local pid=$!
-  sleep 0.5
+  listen "$@" >"$name.out" 2>&1
+  local pid=$LAST_PID
   if [ "$name" = gateway ]; then
     wait_frame vcan1 0CFF2003 120 || { cat "$name.out"; fail "the gateway sent nothing within 120 s"; }
   fi
