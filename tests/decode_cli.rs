@@ -1,0 +1,113 @@
+//! `dogsync decode` end to end: CSV header and rows, n/a as empty/null, filters, strict mode, errors.
+use std::process::Command;
+
+const LOG: &str = "\
+(1702468800.010000) vcan1 0CFF1080#A00F0000E01F0030
+(1702468800.020000) vcan1 0CFF1080#A00F0000FFFF0031
+(1702468800.020000) vcan0 0CF00400#FFFFFF401FFFFFFF
+not a candump line
+(1702468800.030000) vcan0 18FEF122#FF0032FFFFFFFFFF
+  vcan0  0CF00401   [8]  FF FF FF 40 1F FF FF FF
+(1702468800.040000) vcan0 123#11
+(1702468800.050000) vcan1 0CFF1080#A00F0000E01F0041
+";
+
+fn run(args: &[&str]) -> (i32, String, String) {
+    static N: std::sync::atomic::AtomicUsize = std::sync::atomic::AtomicUsize::new(0);
+    let n = N.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+    let dir = std::env::temp_dir().join(format!("dogsync-decode-cli-{}-{n}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let log = dir.join("in.log");
+    std::fs::write(&log, LOG).unwrap();
+    let out = Command::new(env!("CARGO_BIN_EXE_dogsync"))
+        .arg("decode")
+        .arg(&log)
+        .args(args)
+        .env("RUST_LOG", "info")
+        .env("NO_COLOR", "1")
+        .output()
+        .unwrap();
+    std::fs::remove_dir_all(&dir).ok();
+    (
+        out.status.code().unwrap_or(-1),
+        String::from_utf8(out.stdout).unwrap(),
+        String::from_utf8(out.stderr).unwrap(),
+    )
+}
+
+#[test]
+fn csv_rows_with_exact_header_and_empty_na() {
+    let (code, out, err) = run(&["--csv", "--message", "GBX_SENSORS"]);
+    assert_eq!(code, 0, "{err}");
+    let lines: Vec<&str> = out.lines().collect();
+    assert_eq!(lines[0], "t,interface,message,signal,value");
+    assert_eq!(
+        lines[1],
+        "1702468800.010000,vcan1,GBX_SENSORS,InputShaftSpeed,500"
+    );
+    assert_eq!(
+        lines[3],
+        "1702468800.010000,vcan1,GBX_SENSORS,CsbChamberPressure,408"
+    );
+    assert_eq!(
+        lines[9],
+        "1702468800.020000,vcan1,GBX_SENSORS,CsbChamberPressure,"
+    );
+    // Third GBX_SENSORS frame repeats counter 1 and is still decoded (counted, not dropped).
+    assert_eq!(lines.len(), 1 + 3 * 6);
+    assert!(err.contains("repeated_counter=1"), "{err}");
+    assert!(
+        err.contains("malformed_lines=1") && err.contains("line 4"),
+        "{err}"
+    );
+}
+
+#[test]
+fn check_drops_bad_frames_like_a_receiver() {
+    let (code, out, _) = run(&["--csv", "--message", "GBX_SENSORS", "--check"]);
+    assert_eq!(code, 0);
+    assert_eq!(out.lines().count(), 1 + 2 * 6);
+}
+
+#[test]
+fn json_signal_and_time_filters_and_pgn_matching() {
+    let (code, out, err) = run(&[
+        "--json",
+        "--signal",
+        "EngSpeed,WheelBasedVehicleSpeed",
+        "--from",
+        "0.005",
+        "--to",
+        "0.015",
+    ]);
+    assert_eq!(code, 0, "{err}");
+    let rows: Vec<serde_json::Value> = out
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap())
+        .collect();
+    assert_eq!(rows.len(), 1, "{out}");
+    assert_eq!(rows[0]["message"], "EEC1");
+    assert_eq!(rows[0]["value"], 1000.0);
+    assert_eq!(rows[0]["interface"], "vcan0");
+    // Without a window: CCVS1 from SA 0x22 matches on PGN; the screen-form line has no time.
+    let (_, out, _) = run(&["--json", "--signal", "EngSpeed,WheelBasedVehicleSpeed"]);
+    let rows: Vec<serde_json::Value> = out
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap())
+        .collect();
+    assert_eq!(rows.len(), 3);
+    assert_eq!(rows[1]["value"], 50.0);
+    assert!(rows[2]["t"].is_null());
+}
+
+#[test]
+fn strict_stops_and_bad_filters_are_errors() {
+    let (code, _, err) = run(&["--csv", "--strict"]);
+    assert_ne!(code, 0);
+    assert!(err.contains("line 4"), "{err}");
+    let (code, _, err) = run(&["--csv", "--signal", "NoSuchSignal"]);
+    assert_ne!(code, 0);
+    assert!(err.contains("NoSuchSignal"), "{err}");
+    let (code, _, _) = run(&[]);
+    assert_ne!(code, 0, "one of --csv/--json is required");
+}
