@@ -305,6 +305,39 @@ impl Bus for CandumpBus {
     }
 }
 
+// ---------------------------------------------------------------- runtime choice
+
+/// One of the bus implementations, chosen at run time (e.g. from a config's interface name).
+pub enum AnyBus {
+    SocketCan(SocketCanBus),
+    Memory(MemoryBus),
+    Candump(CandumpBus),
+}
+
+impl Bus for AnyBus {
+    async fn send(&mut self, frame: &Frame) -> Result<(), BusError> {
+        match self {
+            AnyBus::SocketCan(b) => b.send(frame).await,
+            AnyBus::Memory(b) => b.send(frame).await,
+            AnyBus::Candump(b) => b.send(frame).await,
+        }
+    }
+    async fn recv(&mut self) -> Result<Received, BusError> {
+        match self {
+            AnyBus::SocketCan(b) => b.recv().await,
+            AnyBus::Memory(b) => b.recv().await,
+            AnyBus::Candump(b) => b.recv().await,
+        }
+    }
+    fn name(&self) -> &str {
+        match self {
+            AnyBus::SocketCan(b) => b.name(),
+            AnyBus::Memory(b) => b.name(),
+            AnyBus::Candump(b) => b.name(),
+        }
+    }
+}
+
 // ---------------------------------------------------------------- recorder
 
 /// Wraps a bus and appends every frame it sends or receives to a shared candump writer, as
@@ -528,6 +561,19 @@ mod tests {
             b.send(&g).await.unwrap();
             assert_eq!(a.recv().await.unwrap().frame, g);
             assert_eq!(c.try_recv().unwrap().map(|r| r.frame), Some(g));
+        });
+    }
+
+    #[test]
+    fn any_bus_dispatches() {
+        rt().block_on(async {
+            let bus = VirtualBus::new("vcan9", 8);
+            let mut a = AnyBus::Memory(bus.endpoint());
+            let mut b = AnyBus::Memory(bus.endpoint());
+            let f = Frame::new_standard(0x42, &[1]).unwrap();
+            a.send(&f).await.unwrap();
+            assert_eq!(b.recv().await.unwrap().frame, f);
+            assert_eq!(a.name(), "vcan9");
         });
     }
 

@@ -85,14 +85,27 @@ pub enum Form {
 
 const CAN_ERR_FLAG: u32 = 0x2000_0000;
 
+/// Hex digit values; 0xFF = not a hex digit.
+static HEX_LUT: [u8; 256] = {
+    let mut t = [0xFFu8; 256];
+    let mut i = 0;
+    while i < 10 {
+        t[b'0' as usize + i] = i as u8;
+        i += 1;
+    }
+    let mut i = 0;
+    while i < 6 {
+        t[b'A' as usize + i] = 10 + i as u8;
+        t[b'a' as usize + i] = 10 + i as u8;
+        i += 1;
+    }
+    t
+};
+
 #[inline]
 fn hex(c: u8) -> Option<u8> {
-    match c {
-        b'0'..=b'9' => Some(c - b'0'),
-        b'A'..=b'F' => Some(c - b'A' + 10),
-        b'a'..=b'f' => Some(c - b'a' + 10),
-        _ => None,
-    }
+    let v = HEX_LUT[c as usize];
+    (v != 0xFF).then_some(v)
 }
 
 fn hex_u32(s: &[u8]) -> Option<u32> {
@@ -151,6 +164,18 @@ enum IdKind {
 
 /// Hex bytes with optional `.` separators between bytes.
 fn parse_hex_bytes(s: &[u8], out: &mut [u8; 64]) -> Res<usize> {
+    // Fast path: plain pairs, as candump writes them.
+    if s.len() % 2 == 0 && s.len() <= 128 {
+        let mut bad = 0u8;
+        for (o, p) in out.iter_mut().zip(s.chunks_exact(2)) {
+            let (h, l) = (HEX_LUT[p[0] as usize], HEX_LUT[p[1] as usize]);
+            bad |= h | l;
+            *o = (h << 4) | (l & 0xF);
+        }
+        if bad & 0xF0 == 0 {
+            return Ok(s.len() / 2);
+        }
+    }
     let mut n = 0;
     let mut i = 0;
     while i < s.len() {
@@ -289,7 +314,45 @@ pub fn parse_line(line: &str) -> Result<Option<Record>, String> {
     parse_line_bytes(line.as_bytes())
 }
 
+/// Fast path for the common `(sec.usec) iface ID#DATA` line with single spaces and nothing after
+/// the frame; `None` means "use the general parser".
+#[inline]
+fn parse_log_fast(line: &[u8]) -> Option<Res<Record>> {
+    if line.first() != Some(&b'(') {
+        return None;
+    }
+    let close = line.iter().position(|&c| c == b')')?;
+    if line.get(close + 1) != Some(&b' ') {
+        return None;
+    }
+    let rest = &line[close + 2..];
+    let sp = rest.iter().position(|&c| c == b' ')?;
+    let (iface, frame) = (&rest[..sp], &rest[sp + 1..]);
+    let frame = frame.strip_suffix(b"\r").unwrap_or(frame);
+    if iface.is_empty() || iface.len() > 15 || frame.is_empty() || frame.contains(&b' ') {
+        return None;
+    }
+    let t = match parse_time(&line[1..close]) {
+        Ok(t) => t,
+        Err(_) => return None, // the general parser gives the precise reason
+    };
+    let iface = match ifname(iface) {
+        Ok(i) => i,
+        Err(_) => return None,
+    };
+    Some(parse_frame_bytes(frame).map(|frame| Record {
+        t: Some(t),
+        iface,
+        frame,
+        form: Form::Log,
+    }))
+}
+
 fn parse_line_bytes(line: &[u8]) -> Res<Option<Record>> {
+    let line = line.strip_suffix(b"\n").unwrap_or(line);
+    if let Some(r) = parse_log_fast(line) {
+        return r.map(Some);
+    }
     let mut line = line;
     while let [rest @ .., b'\n' | b'\r'] = line {
         line = rest;
