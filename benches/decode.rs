@@ -69,10 +69,10 @@ fn make_log(path: &std::path::Path, frames: usize) -> Vec<Frame> {
                 ],
             ),
         ];
-        if tick % 5 == 0 {
+        if tick.is_multiple_of(5) {
             batch.push(codec.encode("TC1", &[("TransRqedGear", 5.0)]));
         }
-        if tick % 10 == 0 {
+        if tick.is_multiple_of(10) {
             batch.push(codec.encode("CCVS1", &[("WheelBasedVehicleSpeed", 42.0)]));
             batch.push(codec.encode(
                 "ETC2",

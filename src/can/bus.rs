@@ -308,6 +308,7 @@ impl Bus for CandumpBus {
 // ---------------------------------------------------------------- runtime choice
 
 /// One of the bus implementations, chosen at run time (e.g. from a config's interface name).
+#[allow(clippy::large_enum_variant)]
 pub enum AnyBus {
     SocketCan(SocketCanBus),
     Memory(MemoryBus),

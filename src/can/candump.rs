@@ -165,7 +165,7 @@ enum IdKind {
 /// Hex bytes with optional `.` separators between bytes.
 fn parse_hex_bytes(s: &[u8], out: &mut [u8; 64]) -> Res<usize> {
     // Fast path: plain pairs, as candump writes them.
-    if s.len() % 2 == 0 && s.len() <= 128 {
+    if s.len().is_multiple_of(2) && s.len() <= 128 {
         let mut bad = 0u8;
         for (o, p) in out.iter_mut().zip(s.chunks_exact(2)) {
             let (h, l) = (HEX_LUT[p[0] as usize], HEX_LUT[p[1] as usize]);

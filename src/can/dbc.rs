@@ -395,7 +395,7 @@ pub fn parse_str(text: &str, origin: &str) -> Result<Vec<MessageDef>, DbcError> 
                 can_dbc::ByteOrder::LittleEndian => Order::Little,
                 can_dbc::ByteOrder::BigEndian => Order::Big,
             };
-            let bits = m.size as u64 * 8;
+            let bits = m.size * 8;
             if s.start_bit >= bits.max(1) {
                 return Err(serr(format!(
                     "start bit {} is outside the {}-byte message",

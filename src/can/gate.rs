@@ -144,6 +144,9 @@ impl GateConfig {
     }
 }
 
+/// Safe signals (layout, raw value, physical value) and the complete safe frame.
+type SafeTemplate = (Vec<(SignalDef, u64, f64)>, Frame);
+
 #[derive(Debug, Clone)]
 struct Rule {
     name: String,
@@ -154,7 +157,7 @@ struct Rule {
     tsc1: bool,
     limits: Vec<(SignalDef, f64, f64, bool)>,
     /// Safe signals (layout, raw value, physical value) and the full safe frame.
-    safe: Option<(Vec<(SignalDef, u64, f64)>, Frame)>,
+    safe: Option<SafeTemplate>,
     next_counter: u8,
     passed: u64,
     rejected: u64,
@@ -239,7 +242,7 @@ impl Gate {
             let r = codec
                 .signal_ref(&l.message, &l.signal)
                 .map_err(|e| cerr(format!("limits: {e}")))?;
-            if !(l.min <= l.max) {
+            if l.min.is_nan() || l.max.is_nan() || l.min > l.max {
                 return Err(cerr(format!(
                     "limits: {}.{} min {} > max {}",
                     l.message, l.signal, l.min, l.max
