@@ -167,13 +167,13 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     for rec in reader.by_ref() {
         let rec: Record = rec.with_context(|| format!("reading {}", args.log.display()))?;
         s.frames += 1;
+        if let Some(t) = rec.t {
+            t0.get_or_insert(t);
+        }
         if let Some(want) = &args.interface {
             if rec.iface.as_str() != want {
                 continue;
             }
-        }
-        if let Some(t) = rec.t {
-            t0.get_or_insert(t);
         }
         if window.0.is_some() || window.1.is_some() {
             let Some(t) = rec.t else {
