@@ -81,8 +81,11 @@ pub struct LimitRule {
 #[serde(deny_unknown_fields)]
 pub struct SafeRule {
     pub message: String,
-    /// Signal → safe physical value (e.g. CsbSolenoidDuty = 0, DogEnable = 0).
+    /// Signal → safe physical value (e.g. CsbSolenoidDuty = 0, DogEnable = 0), enforced while safe.
     pub values: BTreeMap<String, f64>,
+    /// Other signals of the safe frame (not enforced), e.g. SyncMode = 0; the rest are "not available".
+    #[serde(default)]
+    pub fill: BTreeMap<String, f64>,
 }
 
 /// Gate configuration (embeddable in the gateway's TOML as `[gate]`).
@@ -136,6 +139,12 @@ impl GateConfig {
                 values: [
                     ("CsbSolenoidDuty".to_string(), 0.0),
                     ("DogEnable".to_string(), 0.0),
+                ]
+                .into_iter()
+                .collect(),
+                fill: [
+                    ("SyncMode".to_string(), 0.0),
+                    ("SyncPhase".to_string(), 0.0),
                 ]
                 .into_iter()
                 .collect(),
@@ -270,6 +279,15 @@ impl Gate {
                     .to_raw(*v)
                     .map_err(|e| cerr(format!("safe: {}.{sig}: {e}", sr.message)))?;
                 sigs.push((s, raw, *v));
+                values.push((sig.as_str(), *v));
+            }
+            for (sig, v) in &sr.fill {
+                if sr.values.contains_key(sig) {
+                    return Err(cerr(format!(
+                        "safe: {}.{sig} is in both values and fill",
+                        sr.message
+                    )));
+                }
                 values.push((sig.as_str(), *v));
             }
             let frame = codec
@@ -567,6 +585,11 @@ mod tests {
         let d = rx.receive(&safe[0]).unwrap();
         assert_eq!(d.get("CsbSolenoidDuty"), Some(Some(0.0)));
         assert_eq!(d.get("DogEnable"), Some(Some(0.0)));
+        assert_eq!(d.get("SyncMode"), Some(Some(0.0)));
+        assert_eq!(d.get("SyncPhase"), Some(Some(0.0)));
+        // The safe frame itself passes the gate's own checks (limits included).
+        let mut g2 = g.clone();
+        assert!(g2.check(131 * MS, &safe[0]).is_ok());
         // Recovery when inputs return.
         g.note_input(200 * MS);
         assert!(!g.is_safe_state(200 * MS));
