@@ -151,6 +151,87 @@ def main():
     check(len(counters) == 3, f"counter/checksum messages seen: {sorted(counters)}")
     print(f"cantools_check: {n_enc} frames from dogsync's encoder decode in cantools to their values")
 
+    # --- 4. generic DBC features: Motorola, signed, float, multiplexing, 11-bit ids ------------------
+    generic = '''VERSION ""
+
+BS_:
+
+BU_: A
+
+BO_ 291 MOTO: 8 A
+ SG_ BeU16 : 7|16@0+ (0.1,-20) [0|0] "" A
+ SG_ BeS12 : 19|12@0- (1,0) [0|0] "" A
+ SG_ BeOdd : 38|7@0+ (2,1) [0|0] "" A
+ SG_ LeS8 : 40|8@1- (0.5,0) [0|0] "" A
+ SG_ LeBit : 56|1@1+ (1,0) [0|0] "" A
+ SG_ Be9 : 55|9@0+ (1,0) [0|0] "" A
+
+BO_ 2147484160 FLT: 8 A
+ SG_ F32 : 0|32@1- (1,0) [0|0] "" A
+ SG_ U32 : 32|32@1+ (1,0) [0|0] "" A
+
+BO_ 1280 MUX: 8 A
+ SG_ Sel M : 0|8@1+ (1,0) [0|0] "" A
+ SG_ A0 m0 : 8|16@1+ (1,0) [0|0] "" A
+ SG_ A1 m1 : 8|16@1- (0.01,0) [0|0] "" A
+ SG_ Common : 56|8@1+ (1,0) [0|0] "" A
+
+SIG_VALTYPE_ 2147484160 F32 : 1;
+'''
+    with tempfile.TemporaryDirectory() as d:
+        path = os.path.join(d, "generic.dbc")
+        with open(path, "w") as f:
+            f.write(generic)
+        gdb = cantools.database.load_file(path, strict=False)
+        lines, expect = [], []
+        t = 1702468800_000000
+        for k in range(3000):
+            m = gdb.messages[k % 3]
+            data = bytearray(rng.randrange(256) for _ in range(8))
+            if m.name == "MUX":
+                data[0] = rng.choice([0, 1, 0, 1, 7])
+            if m.name == "FLT" and k % 2:
+                import struct
+                data[0:4] = struct.pack("<f", rng.uniform(-1e6, 1e6))
+            data = bytes(data)
+            t += 1000
+            ts = f"{t // 1000000}.{t % 1000000:06d}"
+            ident = f"{m.frame_id:08X}" if m.is_extended_frame else f"{m.frame_id:03X}"
+            lines.append(f"({ts}) can0 {ident}#{data.hex().upper()}")
+            try:
+                raw = m.decode(data, decode_choices=False, scaling=False)
+                phys = m.decode(data, decode_choices=False)
+            except Exception:
+                continue  # cantools refuses unknown multiplexer values; dogsync decodes the plain signals
+            for sig in m.signals:
+                if sig.name not in phys:
+                    continue
+                v = phys[sig.name]
+                if na_capable(sig, m) and raw[sig.name] == (1 << sig.length) - 1:
+                    v = None
+                expect.append((ts, "can0", m.name, sig.name, v))
+        log = os.path.join(d, "generic.log")
+        with open(log, "w") as f:
+            f.write("\n".join(lines) + "\n")
+        out = subprocess.run([dogsync, "decode", log, "--dbc", path, "--csv"], capture_output=True, text=True)
+        check(out.returncode == 0, f"generic decode exit {out.returncode}: {out.stderr[-300:]}")
+        rows = [r for r in csv.reader(io.StringIO(out.stdout))][1:]
+        got = {tuple(r[:4]): r[4] for r in rows}
+        for ts, iface, mname, sname, v in expect:
+            key = (ts, iface, mname, sname)
+            g = got.get(key)
+            if v is None:
+                check(g == "", f"generic {key}: n/a expected, got {g!r}")
+            elif isinstance(v, float) and (v != v):
+                check(g in ("NaN", ""), f"generic {key}: NaN expected, got {g!r}")
+            else:
+                ok = g not in (None, "") and abs(float(g) - v) <= 1e-6 * max(1.0, abs(v))
+                check(ok, f"generic {key}: dogsync {g!r}, cantools {v!r}")
+        for name in ("MOTO", "FLT", "MUX"):
+            n = sum(1 for e in expect if e[2] == name)
+            check(n >= 900, f"generic: only {n} cantools rows for {name}")
+        print(f"cantools_check: {len(expect)} rows of a Motorola/signed/float/multiplexed DBC agree with cantools")
+
     if failures:
         print(f"cantools_check: {len(failures)} failures")
         sys.exit(1)
