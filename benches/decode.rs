@@ -180,6 +180,40 @@ fn main() {
         r.map(|rec| rec.expect("bench log parses").frame.len() as f64)
             .sum()
     });
+    let mut enc = Codec::contract();
+    let cmd = enc.message_id("GW_CSB_CMD").unwrap();
+    let n_enc = 1_000_000usize;
+    let t_enc_names = best_of(3, || {
+        let mut acc = 0.0;
+        for i in 0..n_enc {
+            let f = enc
+                .encode(
+                    "GW_CSB_CMD",
+                    &[
+                        ("CsbSolenoidDuty", (i % 250) as f64 * 0.4),
+                        ("DogEnable", 1.0),
+                        ("SyncMode", 2.0),
+                        ("SyncPhase", 2.0),
+                    ],
+                )
+                .unwrap();
+            acc += f.data()[0] as f64;
+        }
+        acc
+    });
+    let t_enc_idx = best_of(3, || {
+        let mut acc = 0.0;
+        for i in 0..n_enc {
+            let v = [
+                Some((i % 250) as f64 * 0.4),
+                Some(1.0),
+                Some(2.0),
+                Some(2.0),
+            ];
+            acc += enc.encode_indexed(cmd, &v).unwrap().data()[0] as f64;
+        }
+        acc
+    });
     let ours_dec = frames as f64 / t_dec;
     let ours_parse = frames as f64 / t_parse;
 
@@ -226,5 +260,10 @@ fn main() {
         println!("cantools not available (pip install cantools, or set DOGSYNC_PYTHON)");
     }
     println!("target: >= 50x cantools, i.e. >= 5.5e6 frames/s decode");
+    println!(
+        "encode GW_CSB_CMD (counter + checksum): {:.0} ns/frame by signal names, {:.0} ns/frame by index",
+        t_enc_names / n_enc as f64 * 1e9,
+        t_enc_idx / n_enc as f64 * 1e9
+    );
     std::fs::remove_dir_all(&dir).ok();
 }

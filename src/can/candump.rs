@@ -755,7 +755,12 @@ pub struct Writer {
     index: u32,
     line: Vec<u8>,
     files: Vec<PathBuf>,
+    last_flush: Option<Duration>,
 }
+
+/// The writer flushes to the file at least this often in record time, so a crash loses at most
+/// about this much of a recording.
+pub const FLUSH_INTERVAL: Duration = Duration::from_secs(1);
 
 impl Writer {
     /// Create (truncate) `path`; rotate when a file would grow past `max_bytes`.
@@ -770,6 +775,7 @@ impl Writer {
             index: 0,
             line: Vec::with_capacity(256),
             files: vec![path.to_path_buf()],
+            last_flush: None,
         })
     }
 
@@ -800,6 +806,14 @@ impl Writer {
         }
         self.out.write_all(&self.line)?;
         self.written += self.line.len() as u64;
+        match self.last_flush {
+            None => self.last_flush = Some(t),
+            Some(l) if t.saturating_sub(l) >= FLUSH_INTERVAL => {
+                self.out.flush()?;
+                self.last_flush = Some(t);
+            }
+            Some(_) => {}
+        }
         Ok(())
     }
 
@@ -1108,6 +1122,19 @@ mod tests {
             }
         }
         assert_eq!(n, 20);
+        // Lines reach the file within FLUSH_INTERVAL of record time, without an explicit flush.
+        let p = dir.join("live.log");
+        let mut w = Writer::create(&p, None).unwrap();
+        w.write(Duration::from_secs(10), "vcan1", &f).unwrap();
+        w.write(Duration::from_millis(10_500), "vcan1", &f).unwrap();
+        assert_eq!(std::fs::metadata(&p).unwrap().len(), 0, "buffered");
+        w.write(Duration::from_secs(11), "vcan1", &f).unwrap();
+        assert_eq!(
+            std::fs::metadata(&p).unwrap().len(),
+            3 * 52,
+            "flushed after 1 s"
+        );
+        drop(w);
         std::fs::remove_dir_all(&dir).ok();
     }
 }

@@ -517,17 +517,7 @@ impl Codec {
     ) -> Result<Frame, CodecError> {
         let i = id.0 as usize;
         let m = &self.messages[i];
-        let mut data = [0u8; 64];
-        let mut covered = [0u8; 64];
-        for s in &m.signals {
-            let fill = if s.na_capable { s.mask } else { 0 };
-            s.insert(&mut data, fill);
-            s.insert(&mut covered, u64::MAX);
-        }
-        // Unused bits are 1 (J1939 convention).
-        for (d, c) in data.iter_mut().zip(covered.iter()).take(m.size as usize) {
-            *d |= !c;
-        }
+        let mut data = m.template;
         let mut counter_given = None;
         for (key, v) in values {
             let s_i = match key {

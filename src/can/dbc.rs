@@ -224,6 +224,15 @@ impl SignalDef {
     /// Write raw bits (masked to `size`) into the payload, leaving other bits unchanged.
     pub fn insert(&self, data: &mut [u8; 64], raw: u64) {
         let raw = raw & self.mask;
+        if self.order == Order::Little && self.lsb as usize + self.size as usize <= 64 {
+            let mut w8 = [0u8; 8];
+            w8.copy_from_slice(&data[..8]);
+            let w = u64::from_le_bytes(w8);
+            let s = self.lsb as u32;
+            let w = (w & !(self.mask << s)) | (raw << s);
+            data[..8].copy_from_slice(&w.to_le_bytes());
+            return;
+        }
         for i in 0..self.size as usize {
             let bit = (raw >> i) & 1 != 0;
             let pos = match self.order {
@@ -323,6 +332,8 @@ pub struct MessageDef {
     pub tsc1: Option<(usize, usize)>,
     /// Which DBC this came from.
     pub origin: String,
+    /// Encode starting point: n/a-capable signals all ones, other signals 0, unused bits 1.
+    pub template: [u8; 64],
 }
 
 impl MessageDef {
@@ -509,6 +520,20 @@ pub fn parse_str(text: &str, origin: &str) -> Result<Vec<MessageDef>, DbcError> 
                 None
             }
         };
+        let mut template = [0u8; 64];
+        let mut covered = [0u8; 64];
+        for s in &signals {
+            s.insert(&mut template, if s.na_capable { s.mask } else { 0 });
+            s.insert(&mut covered, u64::MAX);
+        }
+        // Unused bits are 1 (J1939 convention).
+        for (d, c) in template
+            .iter_mut()
+            .zip(covered.iter())
+            .take(m.size as usize)
+        {
+            *d |= !c;
+        }
         out.push(MessageDef {
             name: m.name.clone(),
             id,
@@ -519,6 +544,7 @@ pub fn parse_str(text: &str, origin: &str) -> Result<Vec<MessageDef>, DbcError> 
             multiplexor,
             tsc1,
             origin: origin.to_string(),
+            template,
         });
     }
     Ok(out)
@@ -562,6 +588,29 @@ mod tests {
         assert_eq!(s.extract(&d), 0x3FF);
         s.insert(&mut d, 0x155);
         assert_eq!(s.extract(&d), 0x155);
+    }
+
+    #[test]
+    fn insert_changes_exactly_the_signal_bits() {
+        let mut rng = crate::rng::Rng::new(8);
+        for _ in 0..3000 {
+            let size = 1 + (rng.uniform() * 32.0) as u64;
+            let start = (rng.uniform() * (64 - size + 1) as f64) as u64;
+            let m = one(&format!(" SG_ S : {start}|{size}@1+ (1,0) [0|0] \"\" A"), 8);
+            let s = &m.signals[0];
+            let mut d = [0u8; 64];
+            for b in d.iter_mut().take(8) {
+                *b = (rng.uniform() * 256.0) as u8;
+            }
+            let before = u64::from_le_bytes(d[..8].try_into().unwrap());
+            let raw = (rng.uniform() * 2f64.powi(size as i32)) as u64;
+            s.insert(&mut d, raw);
+            let after = u64::from_le_bytes(d[..8].try_into().unwrap());
+            let field = s.mask << start;
+            assert_eq!(after & !field, before & !field, "other bits untouched");
+            assert_eq!((after & field) >> start, raw & s.mask);
+            assert_eq!(s.extract(&d), raw & s.mask);
+        }
     }
 
     #[test]
