@@ -2,7 +2,9 @@
 //!
 //! Pure core (no tokio, no sockets): [`params`], [`physics`]. Thin shells live in `cli` and the daemons.
 pub mod cli;
+pub mod diagnose;
 pub mod params;
 pub mod physics;
+pub mod plant;
 pub mod rng;
 pub mod svg;

@@ -1,0 +1,179 @@
+//! The measured time series a diagnosis works on, in SI units, built from decoded frames.
+
+use super::DiagnoseError;
+use crate::params::rpm_to_rad_s;
+use crate::plant::bench::BenchFrame;
+
+/// A recording: 10 ms sensor samples and the commanded duty, times relative to the first frame.
+#[derive(Debug, Clone, Default)]
+pub struct Recording {
+    /// Sensor frame times [s].
+    pub t: Vec<f64>,
+    /// Input shaft speed [rad/s].
+    pub w_is: Vec<f64>,
+    /// Output shaft speed [rad/s].
+    pub w_os: Vec<f64>,
+    /// Chamber pressure [Pa, absolute]; None when no sensor was fitted (0xFFFF throughout).
+    pub p: Option<Vec<f64>>,
+    /// Clutch position [%] (100 = fully open).
+    pub clutch_pct: Vec<f64>,
+    /// Commanded solenoid duty changes (time, duty 0…1), first entry at or before the first sample.
+    pub cmd: Vec<(f64, f64)>,
+    /// Split position from GBX_STATUS (true = high split); None when no status frames were seen.
+    pub split_high: Option<bool>,
+    /// Sequencer state per sample from GBX_STATUS (current gear, shift phase), when present.
+    pub status: Option<Vec<(i16, u8)>>,
+    /// Absolute time of the first frame [s] (log time base).
+    pub t0_abs: f64,
+}
+
+/// Builder that accepts decoded messages in time order.
+#[derive(Debug, Default)]
+pub struct RecordingBuilder {
+    t: Vec<f64>,
+    w_is: Vec<f64>,
+    w_os: Vec<f64>,
+    p: Vec<Option<f64>>,
+    clutch: Vec<f64>,
+    cmd: Vec<(f64, f64)>,
+    split_high: Option<bool>,
+    last_status: Option<(i16, u8)>,
+    status: Vec<Option<(i16, u8)>>,
+    t0: Option<f64>,
+}
+
+impl RecordingBuilder {
+    fn rel(&mut self, t: f64) -> f64 {
+        let t0 = *self.t0.get_or_insert(t);
+        t - t0
+    }
+    /// GBX_SENSORS: speeds in rpm, pressure in kPa (None = 0xFFFF), clutch in %.
+    pub fn sensors(
+        &mut self,
+        t_abs: f64,
+        input_rpm: f64,
+        output_rpm: f64,
+        pressure_kpa: Option<f64>,
+        clutch_pct: f64,
+    ) {
+        let t = self.rel(t_abs);
+        self.t.push(t);
+        self.w_is.push(rpm_to_rad_s(input_rpm));
+        self.w_os.push(rpm_to_rad_s(output_rpm));
+        self.p.push(pressure_kpa.map(|k| k * 1000.0));
+        self.clutch.push(clutch_pct);
+        self.status.push(self.last_status);
+    }
+    /// GW_CSB_CMD duty in %.
+    pub fn command(&mut self, t_abs: f64, duty_pct: f64) {
+        let t = self.rel(t_abs);
+        let d = (duty_pct / 100.0).clamp(0.0, 1.0);
+        match self.cmd.last() {
+            Some(&(_, last)) if (last - d).abs() < 1e-9 => {}
+            _ => self.cmd.push((t, d)),
+        }
+    }
+    /// GBX_STATUS: split position (−1 low … +1 high), current gear, shift phase.
+    pub fn status(&mut self, t_abs: f64, split_pos: f64, current_gear: i16, shift_phase: u8) {
+        let _ = self.rel(t_abs);
+        self.split_high = Some(split_pos > 0.0);
+        self.last_status = Some((current_gear, shift_phase));
+    }
+
+    pub fn finish(self, origin: &str) -> Result<Recording, DiagnoseError> {
+        if self.t.len() < 50 {
+            return Err(DiagnoseError::Empty(format!(
+                "{origin}: {} GBX_SENSORS frames (need at least 50)",
+                self.t.len()
+            )));
+        }
+        let n_p = self.p.iter().filter(|x| x.is_some()).count();
+        // a sensor counts as fitted when most frames carry a value; missing frames are filled by the
+        // neighbouring value (a dropped sample is not a pressure of zero)
+        let p = if n_p * 2 > self.p.len() {
+            let mut last = self.p.iter().flatten().next().copied().unwrap_or(0.0);
+            Some(
+                self.p
+                    .iter()
+                    .map(|x| {
+                        if let Some(v) = x {
+                            last = *v;
+                        }
+                        last
+                    })
+                    .collect(),
+            )
+        } else {
+            None
+        };
+        let mut cmd = self.cmd;
+        if cmd.is_empty() || cmd[0].0 > self.t[0] {
+            // before the first command the valve is taken to be exhausting (its safe state)
+            cmd.insert(0, (f64::NEG_INFINITY, 0.0));
+        }
+        let status = if self.status.iter().any(|s| s.is_some()) {
+            Some(
+                self.status
+                    .iter()
+                    .map(|s| s.unwrap_or((0, 15)))
+                    .collect(),
+            )
+        } else {
+            None
+        };
+        Ok(Recording {
+            t: self.t,
+            w_is: self.w_is,
+            w_os: self.w_os,
+            p,
+            clutch_pct: self.clutch,
+            cmd,
+            split_high: self.split_high,
+            status,
+            t0_abs: self.t0.unwrap_or(0.0),
+        })
+    }
+}
+
+impl Recording {
+    /// Build from bench frames in memory (same values the log carries).
+    pub fn from_bench_frames(frames: &[BenchFrame]) -> Result<Recording, DiagnoseError> {
+        let mut b = RecordingBuilder::default();
+        for f in frames {
+            match f {
+                BenchFrame::Sensors {
+                    t_s,
+                    input_rpm,
+                    output_rpm,
+                    pressure_kpa,
+                    clutch_pct,
+                } => b.sensors(*t_s, *input_rpm, *output_rpm, *pressure_kpa, *clutch_pct),
+                BenchFrame::Cmd { t_s, duty_pct } => b.command(*t_s, *duty_pct),
+                BenchFrame::Status { t_s, split_high } => {
+                    b.status(*t_s, if *split_high { 1.0 } else { -1.0 }, 0, 3)
+                }
+            }
+        }
+        b.finish("bench frames")
+    }
+
+    pub fn len(&self) -> usize {
+        self.t.len()
+    }
+    pub fn is_empty(&self) -> bool {
+        self.t.is_empty()
+    }
+    /// Commanded duty in force at time t.
+    pub fn duty_at(&self, t: f64) -> f64 {
+        let k = self.cmd.partition_point(|c| c.0 <= t);
+        if k == 0 {
+            self.cmd.first().map(|c| c.1).unwrap_or(0.0)
+        } else {
+            self.cmd[k - 1].1
+        }
+    }
+    /// Duration covered by the sensor samples.
+    pub fn duration_s(&self) -> f64 {
+        self.t.last().copied().unwrap_or(0.0) - self.t.first().copied().unwrap_or(0.0)
+    }
+}

@@ -1,0 +1,1 @@
+//! Report: JSON and SVG of a diagnosis.

@@ -1,0 +1,1 @@
+//! Statistics mode: engagement statistics against the candidate effects.

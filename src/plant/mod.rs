@@ -1,0 +1,2 @@
+//! Plants: simulated gearbox hardware for closed-loop runs and bench sessions.
+pub mod bench;
