@@ -78,7 +78,7 @@ impl Field {
             Field::TauP | Field::TauW => (0.01, 0.0, 1.0),
             Field::LeakArea => (1e-5, 0.0, 3e-4),
             Field::SupDp => (1e4, -4e5, 4e5),
-            Field::ThermalTau => (0.1, 0.002, 30.0),
+            Field::ThermalTau => (0.1, 1e-5, 30.0),
             Field::OutTorque => (1.0, 0.0, 1000.0),
         }
     }
@@ -183,7 +183,7 @@ pub const LIBRARY: &[Effect] = &[
     },
     Effect {
         id: "thermal_chamber",
-        params: &[("tau_s", Field::ThermalTau, 0.1)],
+        params: &[("tau_s", Field::ThermalTau, 0.002)],
         needs: Needs::PressureSensor,
         physics: "the chamber gas heats on loading and cools on exhaust (energy balance with wall heat exchange time constant tau) instead of staying isothermal",
         action: "use the thermal chamber model, or accept effective cross-sections that absorb it",

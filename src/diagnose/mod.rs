@@ -8,6 +8,8 @@
 pub mod effects;
 pub mod fit;
 pub mod identify;
+pub mod judge;
+pub mod locate;
 pub mod recording;
 pub mod report;
 pub mod segment;

@@ -2,7 +2,7 @@
 //! model (eq 30 without face friction, 37–44) with the candidate effects as optional extensions.
 //!
 //! Integrated with Heun's method on sub-steps of at most 0.5 ms between the recorded samples (the thermal
-//! chamber uses explicit flow steps of 0.5 ms with an exact wall heat-exchange relaxation).
+//! chamber uses explicit flow steps of 0.1 ms with an exact wall heat-exchange relaxation).
 
 use super::segment::Segment;
 use super::Recording;
@@ -197,6 +197,13 @@ pub fn initial_w_cs(rec: &Recording, seg: &Segment, i_sp: f64) -> f64 {
     (w0 / i_sp).max(0.0)
 }
 
+/// First-order lag over one step with the input going linearly from x0 to x1:
+/// y1 = x1 + (y0 − x0) e − (x1 − x0) c1, e = exp(−h/τ), c1 = τ/h (1 − e).
+#[inline]
+fn foh(y0: f64, x0: f64, x1: f64, e: f64, c1: f64) -> f64 {
+    x1 + (y0 - x0) * e - (x1 - x0) * c1
+}
+
 /// Simulate one segment with initial speeds from the measurement and the chamber at rest.
 pub fn simulate(c: &ModelConsts, m: &ModelParams, rec: &Recording, seg: &Segment) -> SimOut {
     let w0 = initial_w_cs(rec, seg, c.i_sp);
@@ -276,11 +283,12 @@ pub fn simulate_from(
         // integrate from t to the sample time t_next
         let span = t_next - t;
         if span > 0.0 {
-            let h_max = 0.0005;
+            let h_max = if thermal { 0.0001 } else { 0.0005 };
             let ns = (span / h_max).ceil().max(1.0) as usize;
             let h = span / ns as f64;
             for _ in 0..ns {
                 let u = u_mean(&sw, &mut cur, t, t + h);
+                let (w_prev, g_prev, p_prev, wos_prev) = (w, g, p, wos);
                 if !thermal {
                     let (dw1, dg1, dp1) = deriv(w, p, u);
                     let (w_e, p_e) = ((w + h * dw1).max(0.0), p + h * dp1);
@@ -320,19 +328,21 @@ pub fn simulate_from(
                 if m.out_torque_nm > 0.0 && wos > 0.0 {
                     wos = (wos - h * m.out_torque_nm / c.j_os).max(0.0);
                 }
-                // sensors: first-order lags
+                // sensors: first-order lags, exact for an input varying linearly over the step
                 if m.tau_w_s > 0.0 {
-                    let f = 1.0 - (-h / m.tau_w_s).exp();
-                    wm += f * (w - wm);
-                    gm += f * (g - gm);
-                    wosm += f * (wos - wosm);
+                    let e = (-h / m.tau_w_s).exp();
+                    let c1 = m.tau_w_s / h * (1.0 - e);
+                    wm = foh(wm, w_prev, w, e, c1);
+                    gm = foh(gm, g_prev, g, e, c1);
+                    wosm = foh(wosm, wos_prev, wos, e, c1);
                 } else {
                     wm = w;
                     gm = g;
                     wosm = wos;
                 }
                 if m.tau_p_s > 0.0 {
-                    pm += (1.0 - (-h / m.tau_p_s).exp()) * (p - pm);
+                    let e = (-h / m.tau_p_s).exp();
+                    pm = foh(pm, p_prev, p, e, m.tau_p_s / h * (1.0 - e));
                 } else {
                     pm = p;
                 }

@@ -496,7 +496,7 @@ pub fn generate(p: &Params, cfg: &BenchConfig) -> (Vec<BenchFrame>, SessionSumma
     // command history as the valve sees it: (time received, duty)
     let mut cmd_duty = 0.0; // last command sent
     let mut valve_events: Vec<(f64, f64)> = vec![(f64::NEG_INFINITY, 0.0)];
-    let mut valve_u = 0.0;
+    let mut valve_u;
     let mut ev_idx = 0usize;
     let mut next_sensor = 0.010;
     let mut next_sensor_sample = next_sensor + rng.range(-1.0, 1.0) * cfg.sensors.sample_jitter_s;
@@ -564,8 +564,14 @@ pub fn generate(p: &Params, cfg: &BenchConfig) -> (Vec<BenchFrame>, SessionSumma
         }
         while ev_idx + 1 < valve_events.len() && now >= valve_events[ev_idx + 1].0 {
             ev_idx += 1;
-            valve_u = valve_events[ev_idx].1;
         }
+        // valve position averaged over the step (a switch inside the step counts by its fraction)
+        valve_u = valve_events[ev_idx].1;
+        if ev_idx + 1 < valve_events.len() && valve_events[ev_idx + 1].0 < now + dt {
+            let f = (valve_events[ev_idx + 1].0 - now) / dt;
+            valve_u = f * valve_u + (1.0 - f) * valve_events[ev_idx + 1].1;
+        }
+        let prev = (st.p, st.w_cs, st.w_os);
         // ---- mechanics ----
         if clutch_closed {
             if let Phase::SpinUp { target, .. } = phase {
@@ -573,26 +579,25 @@ pub fn generate(p: &Params, cfg: &BenchConfig) -> (Vec<BenchFrame>, SessionSumma
             }
             // bench drive re-accelerates a turning output shaft
             st.w_os += (w_os_set - st.w_os) * (dt / 0.2);
-        } else {
-            let tcsb = c_csb * (st.p - p_amb - dp_pre).max(0.0);
-            if st.w_cs > 0.0 {
-                let tl = a + b * st.w_cs + c2 * st.w_cs * st.w_cs;
-                st.w_cs = (st.w_cs - dt * (tl + tcsb) / j).max(0.0);
-            }
-            if st.w_os > 0.0 {
-                st.w_os = (st.w_os - dt * t_load / j_os).max(0.0);
-            }
+        } else if st.w_os > 0.0 {
+            st.w_os = (st.w_os - dt * t_load / j_os).max(0.0);
         }
-        // ---- chamber ----
-        {
-            let pnl = crate::params::Pneumatics {
-                p_sup_pa: p_sup,
-                ..pn.clone()
-            };
-            let pr = st.p;
-            // flows: load from supply at T_sup; exhaust and leak from the chamber at its temperature
+        // ---- input side and chamber (Heun; thermal chamber: fine Euler steps) ----
+        let pnl = crate::params::Pneumatics {
+            p_sup_pa: p_sup,
+            ..pn.clone()
+        };
+        let mech = |w: f64, pr: f64| -> f64 {
+            if clutch_closed || w <= 0.0 {
+                return 0.0;
+            }
+            let tcsb = c_csb * (pr - p_amb - dp_pre).max(0.0);
+            -(a + b * w + c2 * w * w + tcsb) / j
+        };
+        // flows: load from supply at T_sup; exhaust and leak from the chamber at its temperature
+        let flows = |pr: f64, temp: f64| -> (f64, f64) {
             let th = if tau_th.is_some() {
-                (t_sup / st.temp).sqrt()
+                (t_sup / temp).sqrt()
             } else {
                 1.0
             };
@@ -602,31 +607,55 @@ pub fn generate(p: &Params, cfg: &BenchConfig) -> (Vec<BenchFrame>, SessionSumma
             } else {
                 0.0
             };
-            match tau_th {
-                None => {
-                    st.p += dt * r_gas * t_sup / v * (m_load - m_out);
+            (m_load, m_out)
+        };
+        match tau_th {
+            None => {
+                let k = r_gas * t_sup / v;
+                let (l1, o1) = flows(st.p, t_sup);
+                let (dw1, dp1) = (mech(st.w_cs, st.p), k * (l1 - o1));
+                let (we, pe) = ((st.w_cs + dt * dw1).max(0.0), st.p + dt * dp1);
+                let (l2, o2) = flows(pe, t_sup);
+                let (dw2, dp2) = (mech(we, pe), k * (l2 - o2));
+                if !clutch_closed {
+                    st.w_cs = (st.w_cs + 0.5 * dt * (dw1 + dw2)).max(0.0);
                 }
-                Some(tau) => {
-                    // energy balance: dp/dt = κR/V (T_sup ṁ_in − T ṁ_out) + p (T_w − T)/(T τ)
+                st.p += 0.5 * dt * (dp1 + dp2);
+            }
+            Some(tau) => {
+                let sub = 10;
+                let h = dt / sub as f64;
+                for _ in 0..sub {
+                    if !clutch_closed {
+                        st.w_cs = (st.w_cs + h * mech(st.w_cs, st.p)).max(0.0);
+                    }
+                    let pr = st.p;
+                    let (m_load, m_out) = flows(pr, st.temp);
+                    // energy balance: d(m c_v T)/dt = c_p (T_sup ṁ_in − T ṁ_out) + wall heat
                     let m = pr * v / (r_gas * st.temp);
                     let dp = kappa * r_gas / v * (t_sup * m_load - st.temp * m_out);
-                    let p_new = pr + dt * dp;
-                    let m_new = m + dt * (m_load - m_out);
+                    let p_new = pr + h * dp;
+                    let m_new = m + h * (m_load - m_out);
                     let temp_adi = p_new * v / (m_new * r_gas);
                     // wall heat exchange, exact relaxation of T towards T_sup at constant volume/mass
-                    let temp_new = t_sup + (temp_adi - t_sup) * (-dt / tau.max(1e-6)).exp();
+                    let temp_new = t_sup + (temp_adi - t_sup) * (-h / tau.max(1e-6)).exp();
                     st.p = p_new * temp_new / temp_adi;
                     st.temp = temp_new;
                 }
             }
-            st.p = st.p.max(1000.0);
         }
-        // ---- sensor dynamics ----
-        let fp = if tau_p > 0.0 { 1.0 - (-dt / tau_p).exp() } else { 1.0 };
-        let fw = if tau_w > 0.0 { 1.0 - (-dt / tau_w).exp() } else { 1.0 };
-        st.p_meas += fp * (st.p - st.p_meas);
-        st.w_meas += fw * (st.w_cs - st.w_meas);
-        st.wos_meas += fw * (st.w_os - st.wos_meas);
+        st.p = st.p.max(1000.0);
+        // ---- sensor dynamics: first-order lags, exact for inputs linear over the step ----
+        let lag = |y: f64, x0: f64, x1: f64, tau: f64| -> f64 {
+            if tau <= 0.0 {
+                return x1;
+            }
+            let e = (-dt / tau).exp();
+            x1 + (y - x0) * e - (x1 - x0) * tau / dt * (1.0 - e)
+        };
+        st.p_meas = lag(st.p_meas, prev.0, st.p, tau_p);
+        st.w_meas = lag(st.w_meas, prev.1, st.w_cs, tau_w);
+        st.wos_meas = lag(st.wos_meas, prev.2, st.w_os, tau_w);
     }
     let _ = cmd_duty;
     frames.sort_by(|x, y| x.t_s().total_cmp(&y.t_s()));
