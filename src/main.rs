@@ -16,6 +16,12 @@ enum Cmd {
     /// Round-trip or forward frames through the SocketCAN bus (VM tests).
     #[command(hide = true)]
     CansockEcho(dogsync::cli::cansock_echo::Args),
+    /// Generate a bench session (neutral, output held, spin-ups, coast-downs, brake pulses) as a candump log.
+    BenchSession(dogsync::cli::bench_session::Args),
+    /// Identify a, b, c_csb, A_load, A_exh from a bench recording (thesis eq 49-56, refined by a fit).
+    Identify(dogsync::cli::identify::Args),
+    /// Locate model misfits in a recording, name the missing physics, show the fit improve.
+    Diagnose(dogsync::cli::diagnose::Args),
 }
 
 fn main() -> anyhow::Result<()> {
@@ -30,5 +36,8 @@ fn main() -> anyhow::Result<()> {
     match cli.cmd {
         Cmd::Decode(a) => dogsync::cli::decode::run(a),
         Cmd::CansockEcho(a) => dogsync::cli::cansock_echo::run(a),
+        Cmd::BenchSession(a) => dogsync::cli::bench_session::run(a),
+        Cmd::Identify(a) => dogsync::cli::identify::run(a),
+        Cmd::Diagnose(a) => dogsync::cli::diagnose::run(a),
     }
 }

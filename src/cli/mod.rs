@@ -2,3 +2,6 @@
 //! `anyhow` is used only here, at the binary edge.
 pub mod cansock_echo;
 pub mod decode;
+pub mod bench_session;
+pub mod diagnose;
+pub mod identify;

@@ -135,6 +135,19 @@ impl RecordingBuilder {
     }
 }
 
+/// What reading a log found besides the samples.
+#[derive(Debug, Clone, Default, serde::Serialize)]
+pub struct LogStats {
+    pub lines: u64,
+    pub frames: u64,
+    /// Malformed lines skipped by the candump reader.
+    pub skipped_lines: u64,
+    /// Frames dropped by the codec (wrong checksum, repeated counter, wrong length).
+    pub dropped_frames: u64,
+    /// Frames of messages the diagnosis does not use.
+    pub other_frames: u64,
+}
+
 impl Recording {
     /// Build from bench frames in memory (same values the log carries).
     pub fn from_bench_frames(frames: &[BenchFrame]) -> Result<Recording, DiagnoseError> {
@@ -155,6 +168,102 @@ impl Recording {
             }
         }
         b.finish("bench frames")
+    }
+
+    /// Read a `candump -l` log (or the screen form with time stamps) through the contract codec.
+    pub fn from_candump<R: std::io::BufRead>(
+        reader: R,
+        origin: &str,
+    ) -> Result<(Recording, LogStats), DiagnoseError> {
+        use crate::can::candump::{ReadOptions, Reader};
+        let mut codec = crate::can::Codec::contract();
+        let ids = |c: &crate::can::Codec, n: &str| {
+            c.message_id(n).map_err(|e| DiagnoseError::Read {
+                path: origin.into(),
+                reason: e.to_string(),
+            })
+        };
+        let (m_sens, m_stat, m_cmd) = (
+            ids(&codec, "GBX_SENSORS")?,
+            ids(&codec, "GBX_STATUS")?,
+            ids(&codec, "GW_CSB_CMD")?,
+        );
+        let mut b = RecordingBuilder::default();
+        let mut st = LogStats::default();
+        let mut rd = Reader::new(reader, ReadOptions::default());
+        for r in rd.by_ref() {
+            let rec = r.map_err(|e| DiagnoseError::Read {
+                path: origin.into(),
+                reason: e.to_string(),
+            })?;
+            st.frames += 1;
+            let Some(t) = rec.t else {
+                return Err(DiagnoseError::Read {
+                    path: origin.into(),
+                    reason: format!("frame {} has no time stamp (record with candump -l or -t a)", st.frames),
+                });
+            };
+            let t = t.as_secs_f64();
+            let d = match codec.receive(&rec.frame) {
+                Ok(d) => d,
+                Err(crate::can::codec::CodecError::UnknownFrame { .. }) => {
+                    st.other_frames += 1;
+                    continue;
+                }
+                Err(e) => {
+                    st.dropped_frames += 1;
+                    tracing::debug!(error = %e, "Dropped a frame.");
+                    continue;
+                }
+            };
+            let v = |name: &str| d.get(name).flatten();
+            if d.id == m_sens {
+                let (Some(wi), Some(wo), Some(cl)) = (
+                    v("InputShaftSpeed"),
+                    v("OutputShaftSpeed"),
+                    v("ClutchPosition"),
+                ) else {
+                    st.dropped_frames += 1;
+                    continue;
+                };
+                let p = v("CsbChamberPressure").filter(|p| *p <= 3212.75);
+                b.sensors(t, wi, wo, p, cl);
+            } else if d.id == m_stat {
+                if let (Some(sp), Some(g), Some(ph)) =
+                    (v("SplitPosition"), v("CurrentGear"), v("ShiftPhase"))
+                {
+                    b.status(t, sp, g.round() as i16, ph.round() as u8);
+                }
+            } else if d.id == m_cmd {
+                if let Some(duty) = v("CsbSolenoidDuty") {
+                    b.command(t, duty);
+                }
+            } else {
+                st.other_frames += 1;
+            }
+        }
+        let rs = rd.stats();
+        st.lines = rs.lines;
+        st.skipped_lines = rs.skipped;
+        if st.dropped_frames > 0 || st.skipped_lines > 0 {
+            tracing::warn!(
+                origin,
+                dropped = st.dropped_frames,
+                skipped = st.skipped_lines,
+                "Some frames of the recording were unusable and are left out."
+            );
+        }
+        Ok((b.finish(origin)?, st))
+    }
+
+    /// Read a log file.
+    pub fn load(path: &std::path::Path) -> Result<(Recording, LogStats), DiagnoseError> {
+        let name = path.display().to_string();
+        let f = std::fs::File::open(path).map_err(|e| DiagnoseError::Read {
+            path: name.clone(),
+            reason: e.to_string(),
+        })?;
+        Self::from_candump(std::io::BufReader::with_capacity(1 << 16, f), &name)
     }
 
     pub fn len(&self) -> usize {

@@ -662,6 +662,78 @@ pub fn generate(p: &Params, cfg: &BenchConfig) -> (Vec<BenchFrame>, SessionSumma
     (frames, summary)
 }
 
+/// Absolute time of the first frame in written logs (2023-12-13 12:00:00 UTC, as the contract's example).
+pub const LOG_EPOCH_S: u64 = 1_702_468_800;
+
+/// Encode the frames through the contract DBC codec (counters, checksums) as `candump -l` lines on
+/// interface `iface`.
+pub fn to_candump(frames: &[BenchFrame], iface: &str) -> Result<Vec<u8>, BenchError> {
+    use crate::can::candump::format_line;
+    let mut codec = crate::can::Codec::contract();
+    let mut out = Vec::with_capacity(frames.len() * 40);
+    for f in frames {
+        let t_s = f.t_s();
+        let enc = |e: crate::can::codec::CodecError| BenchError::Encode {
+            t_s,
+            reason: e.to_string(),
+        };
+        let frame = match f {
+            BenchFrame::Sensors {
+                input_rpm,
+                output_rpm,
+                pressure_kpa,
+                clutch_pct,
+                ..
+            } => codec
+                .encode_opt(
+                    "GBX_SENSORS",
+                    &[
+                        ("InputShaftSpeed", Some(*input_rpm)),
+                        ("OutputShaftSpeed", Some(*output_rpm)),
+                        ("CsbChamberPressure", *pressure_kpa),
+                        ("ClutchPosition", Some(*clutch_pct)),
+                    ],
+                )
+                .map_err(enc)?,
+            BenchFrame::Status { split_high, .. } => codec
+                .encode_opt(
+                    "GBX_STATUS",
+                    &[
+                        ("RequestedGear", Some(0.0)),
+                        ("CurrentGear", Some(0.0)),
+                        ("ShiftPhase", Some(3.0)),
+                        ("SplitShifting", Some(0.0)),
+                        ("RangeShifting", Some(0.0)),
+                        ("MainShiftPosition", Some(0.0)),
+                        ("SplitPosition", Some(if *split_high { 1.0 } else { -1.0 })),
+                        ("RangePosition", Some(-1.0)),
+                    ],
+                )
+                .map_err(enc)?,
+            BenchFrame::Cmd { duty_pct, .. } => codec
+                .encode_opt(
+                    "GW_CSB_CMD",
+                    &[
+                        ("CsbSolenoidDuty", Some(*duty_pct)),
+                        ("DogEnable", Some(0.0)),
+                        ("SyncMode", Some(0.0)),
+                        ("SyncPhase", Some(0.0)),
+                    ],
+                )
+                .map_err(enc)?,
+        };
+        if !(t_s >= 0.0 && t_s.is_finite()) {
+            return Err(BenchError::Encode {
+                t_s,
+                reason: "negative time stamp".into(),
+            });
+        }
+        let t = std::time::Duration::from_secs(LOG_EPOCH_S) + std::time::Duration::from_secs_f64(t_s);
+        format_line(t, iface, &frame, &mut out);
+    }
+    Ok(out)
+}
+
 fn plan_until(p: &Phase) -> f64 {
     match p {
         Phase::SpinUp { until, .. } | Phase::Open { until, .. } => *until,

@@ -1,0 +1,74 @@
+//! `dogsync diagnose LOG --json` (time series) and `dogsync diagnose --stats FILE --json` (engagement
+//! statistics): locate where the model and the recording differ, name the missing physics, show the fit
+//! improve on held-out data.
+
+use crate::diagnose::judge::diagnose;
+use crate::diagnose::report::diagnosis_svg;
+use crate::diagnose::Recording;
+use crate::params::Params;
+use anyhow::bail;
+use std::path::PathBuf;
+
+#[derive(clap::Args, Debug)]
+pub struct Args {
+    /// candump log (bench session or recorded synchronizations).
+    pub log: Option<PathBuf>,
+    /// Diagnose engagement statistics (CSV as ../shared/data/engagement_statistics.csv) instead of a log.
+    #[arg(long)]
+    pub stats: Option<PathBuf>,
+    /// JSON on stdout (otherwise the explanation as text).
+    #[arg(long)]
+    pub json: bool,
+    /// SVG to write (default: LOG with extension .diagnose.svg; not written in --stats mode).
+    #[arg(long)]
+    pub svg: Option<PathBuf>,
+    /// Do not write the SVG.
+    #[arg(long)]
+    pub no_svg: bool,
+    /// Gearbox parameter file (default: the embedded config/gearbox.toml).
+    #[arg(long)]
+    pub params: Option<PathBuf>,
+}
+
+pub fn run(a: Args) -> anyhow::Result<()> {
+    let p = match &a.params {
+        Some(f) => Params::load(f)?,
+        None => Params::thesis(),
+    };
+    if let Some(file) = &a.stats {
+        if a.log.is_some() {
+            bail!("give either a LOG or --stats FILE, not both");
+        }
+        let v = crate::diagnose::stats::diagnose_stats(file, &p)?;
+        if a.json {
+            println!("{}", serde_json::to_string_pretty(&v)?);
+        } else {
+            println!("{}", v["explanation"].as_str().unwrap_or(""));
+        }
+        return Ok(());
+    }
+    let Some(log) = &a.log else {
+        bail!("give a candump LOG to diagnose, or --stats FILE");
+    };
+    let (rec, stats) = Recording::load(log)?;
+    let d = diagnose(&rec, &p)?;
+    let svg = a
+        .svg
+        .clone()
+        .unwrap_or_else(|| log.with_extension("diagnose.svg"));
+    if !a.no_svg {
+        diagnosis_svg(&d, &rec, &svg)?;
+        tracing::info!(svg = %svg.display(), "Wrote the diagnosis figure.");
+    }
+    let mut v = serde_json::to_value(&d)?;
+    v["log"] = serde_json::to_value(&stats)?;
+    if !a.no_svg {
+        v["svg"] = serde_json::Value::String(svg.display().to_string());
+    }
+    if a.json {
+        println!("{}", serde_json::to_string_pretty(&v)?);
+    } else {
+        println!("verdict: {}\n{}", d.verdict, d.explanation);
+    }
+    Ok(())
+}
