@@ -277,13 +277,29 @@ pub fn fit(ctx: &Ctx, segs: &[Segment], start: &ModelParams, free: &[Field], max
         let g: Vec<f64> = (0..k)
             .map(|a| jac[a].iter().zip(&r).map(|(p, q)| p * q).sum())
             .collect();
+        // parameters held at a bound by a gradient pointing outwards stay there (active set)
+        let active: Vec<bool> = (0..k)
+            .map(|i| {
+                let (s, lo, hi) = scales[i];
+                (x[i] * s <= lo && g[i] > 0.0) || (x[i] * s >= hi && g[i] < 0.0)
+            })
+            .collect();
         let mut improved = false;
         for _ in 0..8 {
             let mut a = jtj.clone();
+            let mut rhs: Vec<f64> = g.iter().map(|v| -v).collect();
             for d in 0..k {
                 a[d][d] += lambda * jtj[d][d].max(1e-12);
+                if active[d] {
+                    for e in 0..k {
+                        a[d][e] = 0.0;
+                        a[e][d] = 0.0;
+                    }
+                    a[d][d] = 1.0;
+                    rhs[d] = 0.0;
+                }
             }
-            let Some(dx) = solve(a, g.iter().map(|v| -v).collect()) else {
+            let Some(dx) = solve(a, rhs) else {
                 lambda *= 10.0;
                 continue;
             };
@@ -300,12 +316,13 @@ pub fn fit(ctx: &Ctx, segs: &[Segment], start: &ModelParams, free: &[Field], max
             let ssen: f64 = rn.iter().map(|v| v * v).sum();
             if ssen < sse {
                 let rel = (sse - ssen) / sse.max(1e-300);
+                let moved = x.iter().zip(&xn).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
                 x = xn;
                 r = rn;
                 sse = ssen;
                 lambda = (lambda / 3.0).max(1e-9);
                 improved = true;
-                if rel < 1e-7 {
+                if rel < 1e-6 || moved < 1e-6 {
                     improved = false; // converged
                 }
                 break;

@@ -50,6 +50,8 @@ pub struct Candidate {
     pub heldout_rmse_before: f64,
     pub heldout_rmse_after: f64,
     pub accepted: bool,
+    /// Levenberg–Marquardt iterations of the best start.
+    pub iterations: usize,
 }
 
 /// An effect named by the diagnosis.
@@ -274,6 +276,7 @@ fn candidate(t: &Tried, base_held: &Heldout, base_train_sse: f64, n_train: usize
         delta_bic: d_bic,
         heldout_rmse_before: base_held.rmse,
         heldout_rmse_after: t.held.rmse,
+        iterations: t.fr.iterations,
         accepted: gain > GAIN_MIN
             && t.z > Z_MIN
             && d_bic < 0.0

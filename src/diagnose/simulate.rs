@@ -283,7 +283,7 @@ pub fn simulate_from(
         // integrate from t to the sample time t_next
         let span = t_next - t;
         if span > 0.0 {
-            let h_max = if thermal { 0.0001 } else { 0.0005 };
+            let h_max = if thermal { 0.00025 } else { 0.0005 };
             let ns = (span / h_max).ceil().max(1.0) as usize;
             let h = span / ns as f64;
             for _ in 0..ns {

@@ -1,0 +1,38 @@
+//! Benchmark: full diagnosis (identification, every candidate of the library with multi-start refits,
+//! pairs, held-out judging) of a 60 s bench recording with a pressure sensor. Target ≤ 20 s.
+
+use dogsync::diagnose::judge::diagnose;
+use dogsync::diagnose::Recording;
+use dogsync::params::Params;
+use dogsync::plant::bench::{generate, to_candump, BenchConfig};
+use std::time::Instant;
+
+fn main() {
+    let p = Params::thesis();
+    for (name, toml) in [
+        ("null (no hidden effect)", "[session]\nseed = 11\nduration_s = 60.0\n"),
+        (
+            "valve dead time",
+            "[session]\nseed = 21\nduration_s = 60.0\n[effects.valve_dead_time]\nload_s = 0.0003\nexhaust_s = 0.0002\n",
+        ),
+        (
+            "thermal chamber",
+            "[session]\nseed = 29\nduration_s = 60.0\n[effects.thermal_chamber]\ntau_s = 0.0008\n",
+        ),
+    ] {
+        let cfg = BenchConfig::from_toml_str(toml, name).expect("scenario");
+        let (frames, _) = generate(&p, &cfg);
+        let log = to_candump(&frames, "vcan1").expect("encode");
+        let t0 = Instant::now();
+        let (rec, _) = Recording::from_candump(&log[..], name).expect("read");
+        let d = diagnose(&rec, &p).expect("diagnose");
+        let secs = t0.elapsed().as_secs_f64();
+        println!(
+            "diagnose 60 s recording, {name}: {secs:.2} s (target <= 20 s), {} candidates + {} pairs, verdict {} {:?}",
+            d.candidates.len(),
+            d.pairs.len(),
+            d.verdict,
+            d.effects.iter().map(|e| e.id.as_str()).collect::<Vec<_>>()
+        );
+    }
+}
