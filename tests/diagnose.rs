@@ -103,10 +103,7 @@ fn null_recording_without_pressure_sensor_yields_none() {
     let d = run("null_nosensor");
     assert!(!d.pressure_sensor);
     assert_eq!(d.verdict, "none", "{}", d.explanation);
-    assert!(d
-        .skipped
-        .iter()
-        .any(|s| s.id == "pressure_sensor_lag"));
+    assert!(d.skipped.iter().any(|s| s.id == "pressure_sensor_lag"));
 }
 
 #[test]
@@ -228,7 +225,11 @@ fn identification_recovers_perturbed_true_parameters() {
     close(id.direct.a_exh.unwrap().value, 3.9e-4, 0.03);
     for (k, se) in id.refined.se.iter().enumerate() {
         let v = id.refined.free[k].get(m);
-        assert!(*se > 0.0 && *se < 0.02 * v, "{:?}: {v} ± {se}", id.refined.free[k]);
+        assert!(
+            *se > 0.0 && *se < 0.02 * v,
+            "{:?}: {v} ± {se}",
+            id.refined.free[k]
+        );
     }
 }
 
@@ -259,7 +260,10 @@ fn corrupted_frames_are_dropped_and_counted_not_misread() {
         .collect();
     let text = lines.join("\n") + "\n";
     let (rec, stats) = Recording::from_candump(text.as_bytes(), "corrupt").unwrap();
-    assert!(stats.dropped_frames >= n_bad as u64 && n_bad > 5, "{stats:?}");
+    assert!(
+        stats.dropped_frames >= n_bad as u64 && n_bad > 5,
+        "{stats:?}"
+    );
     assert_eq!(stats.skipped_lines, 1);
     let n_sensor = frames
         .iter()

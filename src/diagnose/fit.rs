@@ -98,7 +98,12 @@ pub struct SegResid {
 
 impl SegResid {
     pub fn sse(&self) -> f64 {
-        self.w.iter().chain(&self.p).chain(&self.os).map(|r| r * r).sum()
+        self.w
+            .iter()
+            .chain(&self.p)
+            .chain(&self.os)
+            .map(|r| r * r)
+            .sum()
     }
     pub fn n(&self) -> usize {
         self.w.len() + self.p.len() + self.os.len()
@@ -160,7 +165,10 @@ impl<'a> Ctx<'a> {
     /// Sum of squared normalised residuals and their count.
     pub fn sse(&self, m: &ModelParams, segs: &[Segment]) -> (f64, usize) {
         let r = self.resid_all(m, segs);
-        (r.iter().map(|s| s.sse()).sum(), r.iter().map(|s| s.n()).sum())
+        (
+            r.iter().map(|s| s.sse()).sum(),
+            r.iter().map(|s| s.n()).sum(),
+        )
     }
 
     fn resid_vec(&self, m: &ModelParams, segs: &[Segment]) -> Vec<f64> {
@@ -220,11 +228,21 @@ fn invert(a: &[Vec<f64>]) -> Option<Vec<Vec<f64>>> {
         let e: Vec<f64> = (0..n).map(|i| if i == c { 1.0 } else { 0.0 }).collect();
         cols.push(solve(a.to_vec(), e)?);
     }
-    Some((0..n).map(|i| (0..n).map(|j| cols[j][i]).collect()).collect())
+    Some(
+        (0..n)
+            .map(|i| (0..n).map(|j| cols[j][i]).collect())
+            .collect(),
+    )
 }
 
 /// Levenberg–Marquardt fit of the `free` fields on `segs`, starting from `start`.
-pub fn fit(ctx: &Ctx, segs: &[Segment], start: &ModelParams, free: &[Field], max_iter: usize) -> FitResult {
+pub fn fit(
+    ctx: &Ctx,
+    segs: &[Segment],
+    start: &ModelParams,
+    free: &[Field],
+    max_iter: usize,
+) -> FitResult {
     let k = free.len();
     let scales: Vec<(f64, f64, f64)> = free.iter().map(|f| f.scale_bounds()).collect();
     let to_model = |x: &[f64]| {
@@ -316,7 +334,11 @@ pub fn fit(ctx: &Ctx, segs: &[Segment], start: &ModelParams, free: &[Field], max
             let ssen: f64 = rn.iter().map(|v| v * v).sum();
             if ssen < sse {
                 let rel = (sse - ssen) / sse.max(1e-300);
-                let moved = x.iter().zip(&xn).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
+                let moved = x
+                    .iter()
+                    .zip(&xn)
+                    .map(|(a, b)| (a - b).abs())
+                    .fold(0.0, f64::max);
                 x = xn;
                 r = rn;
                 sse = ssen;
@@ -456,8 +478,13 @@ mod tests {
     #[test]
     fn mad_sigma_recovers_white_noise_on_a_smooth_curve() {
         let mut rng = crate::rng::Rng::new(5);
-        let t: Vec<f64> = (0..3000).map(|i| i as f64 * 0.01 + rng.range(-2e-4, 2e-4)).collect();
-        let x: Vec<f64> = t.iter().map(|t| 100.0 - 5.0 * t + 0.2 * rng.normal()).collect();
+        let t: Vec<f64> = (0..3000)
+            .map(|i| i as f64 * 0.01 + rng.range(-2e-4, 2e-4))
+            .collect();
+        let x: Vec<f64> = t
+            .iter()
+            .map(|t| 100.0 - 5.0 * t + 0.2 * rng.normal())
+            .collect();
         let idx: Vec<usize> = (1..2999).collect();
         let s = mad_sigma(&t, &x, &idx);
         assert!((s - 0.2).abs() < 0.015, "{s}");

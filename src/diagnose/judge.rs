@@ -120,7 +120,11 @@ pub struct PlotData {
     pub focus: Vec<usize>,
 }
 
-fn param_map(free: &[Field], fr: &FitResult, effect: &Effect) -> (BTreeMap<&'static str, f64>, BTreeMap<&'static str, f64>) {
+fn param_map(
+    free: &[Field],
+    fr: &FitResult,
+    effect: &Effect,
+) -> (BTreeMap<&'static str, f64>, BTreeMap<&'static str, f64>) {
     let mut v = BTreeMap::new();
     let mut u = BTreeMap::new();
     for (name, f, _) in effect.params {
@@ -225,7 +229,11 @@ fn try_model(
             m
         })
         .collect();
-    let n_starts = if new_fields.is_empty() { 1 } else { starts.len() };
+    let n_starts = if new_fields.is_empty() {
+        1
+    } else {
+        starts.len()
+    };
     let fr = starts[..n_starts]
         .par_iter()
         .map(|m| fit(ctx, train, m, &free, 40))
@@ -240,7 +248,11 @@ fn try_model(
         .filter_map(|(_, f, _)| {
             let k = free.iter().position(|x| x == f)?;
             let se = fr.se[k];
-            Some(if se > 0.0 { f.get(&fr.params).abs() / se } else { 0.0 })
+            Some(if se > 0.0 {
+                f.get(&fr.params).abs() / se
+            } else {
+                0.0
+            })
         })
         .fold(0.0, f64::max);
     Tried {
@@ -262,12 +274,7 @@ fn candidate(t: &Tried, base_held: &Heldout, base_train_sse: f64, n_train: usize
     let d_aic = (t.train_sse - base_train_sse) + 2.0 * k;
     let d_bic = (t.train_sse - base_train_sse) + k * (n_train as f64).ln();
     Candidate {
-        id: t
-            .effects
-            .iter()
-            .map(|e| e.id)
-            .collect::<Vec<_>>()
-            .join("+"),
+        id: t.effects.iter().map(|e| e.id).collect::<Vec<_>>().join("+"),
         params,
         uncertainty,
         z: t.z,
@@ -502,7 +509,9 @@ pub fn diagnose(rec: &Recording, p: &Params) -> Result<Diagnosis, DiagnoseError>
             fit_percent_before: before
                 .fit_percent_pressure
                 .unwrap_or(before.fit_percent_speed),
-            fit_percent_after: after.fit_percent_pressure.unwrap_or(after.fit_percent_speed),
+            fit_percent_after: after
+                .fit_percent_pressure
+                .unwrap_or(after.fit_percent_speed),
             heldout_loglik_gain: c.heldout_loglik_gain,
             delta_aic: c.delta_aic,
             delta_bic: c.delta_bic,
@@ -525,7 +534,15 @@ pub fn diagnose(rec: &Recording, p: &Params) -> Result<Diagnosis, DiagnoseError>
     } else {
         "none"
     };
-    let explanation = explain(verdict, &effects, &located, &xcorr, &cands, &nom_held, residual_left);
+    let explanation = explain(
+        verdict,
+        &effects,
+        &located,
+        &xcorr,
+        &cands,
+        &nom_held,
+        residual_left,
+    );
 
     // plot data: nominal and final model on all segments, focus on the worst located segments
     let final_params = if chain.is_empty() {
@@ -575,7 +592,12 @@ pub fn diagnose(rec: &Recording, p: &Params) -> Result<Diagnosis, DiagnoseError>
 
 fn fmt_params(p: &BTreeMap<&'static str, f64>, u: &BTreeMap<&'static str, f64>) -> String {
     p.iter()
-        .map(|(k, v)| format!("{k} = {v:.4e} ± {:.1e}", u.get(k).copied().unwrap_or(f64::NAN)))
+        .map(|(k, v)| {
+            format!(
+                "{k} = {v:.4e} ± {:.1e}",
+                u.get(k).copied().unwrap_or(f64::NAN)
+            )
+        })
         .collect::<Vec<_>>()
         .join(", ")
 }
@@ -608,7 +630,10 @@ fn explain(
             nom.rmse
         );
     }
-    for x in xcorr.iter().filter(|x| x.significant && x.delay_estimate_s.abs() >= 0.002) {
+    for x in xcorr
+        .iter()
+        .filter(|x| x.significant && x.delay_estimate_s.abs() >= 0.002)
+    {
         s += &format!(
             "The measured {} lags the model by about {:.0} ms after duty changes. ",
             x.signal.replace('_', " "),

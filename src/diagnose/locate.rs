@@ -51,7 +51,11 @@ pub struct DutyXcorr {
     pub delay_estimate_s: f64,
 }
 
-pub const SIGNALS: [&str; 3] = ["input_shaft_speed", "chamber_pressure", "output_shaft_speed"];
+pub const SIGNALS: [&str; 3] = [
+    "input_shaft_speed",
+    "chamber_pressure",
+    "output_shaft_speed",
+];
 
 fn sig_res(r: &SegResid, s: usize) -> &[f64] {
     match s {
@@ -62,7 +66,12 @@ fn sig_res(r: &SegResid, s: usize) -> &[f64] {
 }
 
 /// Misfit by (signal, phase), strongest first; only entries clearly above the noise.
-pub fn locate(rec: &Recording, segs: &[Segment], res: &[SegResid], phases: &[Phase]) -> Vec<Located> {
+pub fn locate(
+    rec: &Recording,
+    segs: &[Segment],
+    res: &[SegResid],
+    phases: &[Phase],
+) -> Vec<Located> {
     // (signal, phase) -> (sum r², sum r, n, per segment excess, sample indices with |r| > 2)
     type Acc = (f64, f64, usize, BTreeMap<usize, f64>, Vec<(usize, f64)>);
     let mut acc: BTreeMap<(usize, Phase), Acc> = BTreeMap::new();
@@ -211,10 +220,7 @@ pub fn duty_xcorr(rec: &Recording, segs: &[Segment], res: &[SegResid]) -> Vec<Du
             }
             // rates of the measured and the simulated signal
             let (meas, simv): (Vec<f64>, Vec<f64>) = if sig == 0 {
-                (
-                    rec.w_is[seg.i0..seg.i1].to_vec(),
-                    r.sim.w_is.clone(),
-                )
+                (rec.w_is[seg.i0..seg.i1].to_vec(), r.sim.w_is.clone())
             } else {
                 match &rec.p {
                     Some(p) => (p[seg.i0..seg.i1].to_vec(), r.sim.p.clone()),

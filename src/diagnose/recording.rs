@@ -112,12 +112,7 @@ impl RecordingBuilder {
             cmd.insert(0, (f64::NEG_INFINITY, 0.0));
         }
         let status = if self.status.iter().any(|s| s.is_some()) {
-            Some(
-                self.status
-                    .iter()
-                    .map(|s| s.unwrap_or((0, 15)))
-                    .collect(),
-            )
+            Some(self.status.iter().map(|s| s.unwrap_or((0, 15))).collect())
         } else {
             None
         };
@@ -200,7 +195,10 @@ impl Recording {
             let Some(t) = rec.t else {
                 return Err(DiagnoseError::Read {
                     path: origin.into(),
-                    reason: format!("frame {} has no time stamp (record with candump -l or -t a)", st.frames),
+                    reason: format!(
+                        "frame {} has no time stamp (record with candump -l or -t a)",
+                        st.frames
+                    ),
                 });
             };
             let t = t.as_secs_f64();

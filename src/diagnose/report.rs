@@ -14,12 +14,7 @@ use std::path::Path;
 pub fn identify_json(id: &Identified, rec: &Recording, p: &Params) -> Value {
     let r = &id.refined;
     let m = &r.params;
-    let se = |f: super::effects::Field| {
-        r.free
-            .iter()
-            .position(|x| *x == f)
-            .map(|k| r.se[k])
-    };
+    let se = |f: super::effects::Field| r.free.iter().position(|x| *x == f).map(|k| r.se[k]);
     use super::effects::Field;
     let pressure = rec.p.is_some();
     let est = |e: &super::identify::Est| json!({"value": e.value, "se": e.se, "samples": e.n});
@@ -101,14 +96,10 @@ pub fn diagnosis_svg(d: &Diagnosis, rec: &Recording, path: &Path) -> Result<(), 
         let rpm = |x: f64| rad_s_to_rpm(x);
         let tt = format!("segment {k}, {:.2}–{:.2} s", t[0], t[t.len() - 1]);
         fig = fig.panel(
-            Panel::new(
-                &format!("input shaft speed, {tt}"),
-                "t [s]",
-                "rpm",
-            )
-            .points("measured", series(&rec.w_is[seg.i0..seg.i1], &rpm))
-            .line("nominal", series(&nom.sim.w_is, &rpm))
-            .line(&ext_name, series(&ext.sim.w_is, &rpm)),
+            Panel::new(&format!("input shaft speed, {tt}"), "t [s]", "rpm")
+                .points("measured", series(&rec.w_is[seg.i0..seg.i1], &rpm))
+                .line("nominal", series(&nom.sim.w_is, &rpm))
+                .line(&ext_name, series(&ext.sim.w_is, &rpm)),
         );
         if let Some(p) = &rec.p {
             let kpa = |x: f64| x / 1000.0;

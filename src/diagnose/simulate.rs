@@ -87,7 +87,9 @@ const PSI_TABLE: usize = 2048;
 impl ModelConsts {
     /// Constants for a recording: split from its GBX_STATUS (low split when absent).
     pub fn new(p: &Params, split_high: bool) -> Self {
-        let g = p.gear(if split_high { 2 } else { 1 }).expect("gears 1, 2 exist");
+        let g = p
+            .gear(if split_high { 2 } else { 1 })
+            .expect("gears 1, 2 exist");
         let pn = p.pneumatics.clone();
         let pi_lo = pi_crit(pn.kappa);
         // table of ψ² on [Π_crit, 1] (smooth; ψ itself has a square-root corner at Π = 1)
@@ -119,7 +121,9 @@ impl ModelConsts {
         let x = (pi - self.pi_lo) / (1.0 - self.pi_lo) * PSI_TABLE as f64;
         let k = (x as usize).min(PSI_TABLE - 1);
         let f = x - k as f64;
-        (self.psi2[k] * (1.0 - f) + self.psi2[k + 1] * f).max(0.0).sqrt()
+        (self.psi2[k] * (1.0 - f) + self.psi2[k + 1] * f)
+            .max(0.0)
+            .sqrt()
     }
 }
 
@@ -320,8 +324,8 @@ pub fn simulate_from(
                     let p_new = (p + h * dp).max(1000.0);
                     let mass_new = (mass + h * (m_load - m_out)).max(1e-9);
                     let temp_adi = p_new * pn.v_csb_m3 / (mass_new * pn.r_gas_j_kgk);
-                    let temp_new = pn.t_sup_k
-                        + (temp_adi - pn.t_sup_k) * (-h / m.thermal_tau_s).exp();
+                    let temp_new =
+                        pn.t_sup_k + (temp_adi - pn.t_sup_k) * (-h / m.thermal_tau_s).exp();
                     p = p_new * temp_new / temp_adi;
                     temp = temp_new;
                 }
@@ -387,7 +391,10 @@ mod tests {
         for k in 0..1000 {
             let x = 0.3 + 0.7 * k as f64 / 999.0;
             let a = psi(&p.pneumatics, x);
-            assert!((c.psi(x) - a).abs() <= 1e-5 * psi(&p.pneumatics, 0.5), "{x}");
+            assert!(
+                (c.psi(x) - a).abs() <= 1e-5 * psi(&p.pneumatics, 0.5),
+                "{x}"
+            );
         }
     }
 
@@ -416,7 +423,11 @@ mod tests {
         let p = Params::thesis();
         let c = ModelConsts::new(&p, false);
         let m = ModelParams::nominal(&p);
-        let rec = flat_rec(60, 0.0, vec![(f64::NEG_INFINITY, 0.0), (0.1, 1.0), (0.25, 0.0)]);
+        let rec = flat_rec(
+            60,
+            0.0,
+            vec![(f64::NEG_INFINITY, 0.0), (0.1, 1.0), (0.25, 0.0)],
+        );
         let seg = Segment { i0: 0, i1: 60 };
         let s = simulate_from(&c, &m, &rec, &seg, 0.0, p.pneumatics.p_amb_pa, 0.0);
         let mut pr = p.pneumatics.p_amb_pa;
@@ -438,7 +449,11 @@ mod tests {
         let p = Params::thesis();
         let c = ModelConsts::new(&p, false);
         let mut m = ModelParams::nominal(&p);
-        let rec = flat_rec(60, 0.0, vec![(f64::NEG_INFINITY, 0.0), (0.1, 1.0), (0.3, 0.0)]);
+        let rec = flat_rec(
+            60,
+            0.0,
+            vec![(f64::NEG_INFINITY, 0.0), (0.1, 1.0), (0.3, 0.0)],
+        );
         let seg = Segment { i0: 0, i1: 60 };
         let a = simulate_from(&c, &m, &rec, &seg, 0.0, 1.04e5, 0.0);
         m.dead_load_s = 0.03;
@@ -446,7 +461,12 @@ mod tests {
         let b = simulate_from(&c, &m, &rec, &seg, 0.0, 1.04e5, 0.0);
         // the delayed pressure at t equals the undelayed one at t − 30 ms
         for i in 14..50 {
-            assert!((b.p[i] - a.p[i - 3]).abs() < 2e3, "{i}: {} vs {}", b.p[i], a.p[i - 3]);
+            assert!(
+                (b.p[i] - a.p[i - 3]).abs() < 2e3,
+                "{i}: {} vs {}",
+                b.p[i],
+                a.p[i - 3]
+            );
         }
     }
 
@@ -455,7 +475,11 @@ mod tests {
         let p = Params::thesis();
         let c = ModelConsts::new(&p, false);
         let mut m = ModelParams::nominal(&p);
-        let rec = flat_rec(60, 0.0, vec![(f64::NEG_INFINITY, 0.0), (0.1, 1.0), (0.3, 0.0)]);
+        let rec = flat_rec(
+            60,
+            0.0,
+            vec![(f64::NEG_INFINITY, 0.0), (0.1, 1.0), (0.3, 0.0)],
+        );
         let seg = Segment { i0: 0, i1: 60 };
         let iso = simulate_from(&c, &m, &rec, &seg, 0.0, 1.04e5, 0.0);
         m.thermal_tau_s = 1e-5;
@@ -466,6 +490,11 @@ mod tests {
             assert!((iso.p[i] - fast.p[i]).abs() < 3e3, "{i}");
         }
         // adiabatic load rises faster (κ times the isothermal rate at the start)
-        assert!(adi.p[12] > iso.p[12] + 2e4, "{} vs {}", adi.p[12], iso.p[12]);
+        assert!(
+            adi.p[12] > iso.p[12] + 2e4,
+            "{} vs {}",
+            adi.p[12],
+            iso.p[12]
+        );
     }
 }

@@ -218,7 +218,9 @@ impl BenchConfig {
                 s.split
             ));
         }
-        if !(s.spinup_rpm[0] > 100.0 && s.spinup_rpm[1] >= s.spinup_rpm[0] && s.spinup_rpm[1] < 3000.0)
+        if !(s.spinup_rpm[0] > 100.0
+            && s.spinup_rpm[1] >= s.spinup_rpm[0]
+            && s.spinup_rpm[1] < 3000.0)
         {
             return bad(format!(
                 "session.spinup_rpm = {:?} must be increasing within (100, 3000)",
@@ -401,14 +403,22 @@ pub fn generate(p: &Params, cfg: &BenchConfig) -> (Vec<BenchFrame>, SessionSumma
     let dp_pre = e.spring_preload.as_ref().map(|x| x.dp_pa).unwrap_or(0.0);
     let a_leak = e.chamber_leak.as_ref().map(|x| x.area_m2).unwrap_or(0.0);
     let tau_th = e.thermal_chamber.as_ref().map(|x| x.tau_s);
-    let tau_p = e.pressure_sensor_lag.as_ref().map(|x| x.tau_s).unwrap_or(0.0);
+    let tau_p = e
+        .pressure_sensor_lag
+        .as_ref()
+        .map(|x| x.tau_s)
+        .unwrap_or(0.0);
     let tau_w = e.speed_sensor_lag.as_ref().map(|x| x.tau_s).unwrap_or(0.0);
     let (dead_load, dead_exh) = e
         .valve_dead_time
         .as_ref()
         .map(|x| (x.load_s, x.exhaust_s))
         .unwrap_or((0.0, 0.0));
-    let t_load = e.output_shaft_load.as_ref().map(|x| x.torque_nm).unwrap_or(0.0);
+    let t_load = e
+        .output_shaft_load
+        .as_ref()
+        .map(|x| x.torque_nm)
+        .unwrap_or(0.0);
     let j_os = p.inertia.j2_bench_kgm2;
     let w_os_set = rpm_to_rad_s(s.output_rpm);
 
@@ -449,7 +459,9 @@ pub fn generate(p: &Params, cfg: &BenchConfig) -> (Vec<BenchFrame>, SessionSumma
             }
             let mut pulse = (rng.range(s.pulse_ms[0], s.pulse_ms[1]) / 10.0).round() * 0.010;
             // keep some speed for what follows (the bench operator does not brake to a stop)
-            pulse = pulse.min(((0.6 * w_est / 250.0) / 0.010).floor() * 0.010).max(0.04);
+            pulse = pulse
+                .min(((0.6 * w_est / 250.0) / 0.010).floor() * 0.010)
+                .max(0.04);
             tt += pulse;
             plan.push(Phase::Open {
                 until: tt,
@@ -521,7 +533,8 @@ pub fn generate(p: &Params, cfg: &BenchConfig) -> (Vec<BenchFrame>, SessionSumma
         };
         if now >= next_sensor_sample {
             let w_rpm = rad_s_to_rpm(st.w_meas * i_sp) + sigma_w * rng.normal();
-            let wos_rpm = rad_s_to_rpm(st.wos_meas) + sigma_w * rng.normal() * (s.output_rpm > 0.0) as u8 as f64;
+            let wos_rpm = rad_s_to_rpm(st.wos_meas)
+                + sigma_w * rng.normal() * (s.output_rpm > 0.0) as u8 as f64;
             let pk = st.p_meas / 1000.0 + sigma_p * rng.normal();
             frames.push(BenchFrame::Sensors {
                 t_s: now + rng.range(-jit, jit),
@@ -535,8 +548,7 @@ pub fn generate(p: &Params, cfg: &BenchConfig) -> (Vec<BenchFrame>, SessionSumma
                 clutch_pct: if clutch_closed { 0.0 } else { 100.0 },
             });
             next_sensor += 0.010;
-            next_sensor_sample =
-                next_sensor + rng.range(-1.0, 1.0) * cfg.sensors.sample_jitter_s;
+            next_sensor_sample = next_sensor + rng.range(-1.0, 1.0) * cfg.sensors.sample_jitter_s;
         }
         // gateway command frame (10 ms): the duty in force now
         if now >= next_cmd {
@@ -728,7 +740,8 @@ pub fn to_candump(frames: &[BenchFrame], iface: &str) -> Result<Vec<u8>, BenchEr
                 reason: "negative time stamp".into(),
             });
         }
-        let t = std::time::Duration::from_secs(LOG_EPOCH_S) + std::time::Duration::from_secs_f64(t_s);
+        let t =
+            std::time::Duration::from_secs(LOG_EPOCH_S) + std::time::Duration::from_secs_f64(t_s);
         format_line(t, iface, &frame, &mut out);
     }
     Ok(out)
