@@ -7,5 +7,6 @@ pub mod diagnose;
 pub mod params;
 pub mod physics;
 pub mod plant;
+pub mod replay;
 pub mod rng;
 pub mod svg;

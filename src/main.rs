@@ -28,6 +28,10 @@ enum Cmd {
     Identify(dogsync::cli::identify::Args),
     /// Locate model misfits in a recording, name the missing physics, show the fit improve.
     Diagnose(dogsync::cli::diagnose::Args),
+    /// Re-inject a candump log onto CAN with scaled drift-free timing, or re-run the synchronizer offline.
+    Replay(dogsync::cli::replay::Args),
+    /// Plot signals of a candump log over time, one panel per signal (SVG).
+    Plot(dogsync::cli::plot::Args),
 }
 
 fn main() -> anyhow::Result<()> {
@@ -48,5 +52,7 @@ fn main() -> anyhow::Result<()> {
         Cmd::BenchSession(a) => dogsync::cli::bench_session::run(a),
         Cmd::Identify(a) => dogsync::cli::identify::run(a),
         Cmd::Diagnose(a) => dogsync::cli::diagnose::run(a),
+        Cmd::Replay(a) => dogsync::cli::replay::run(a),
+        Cmd::Plot(a) => dogsync::cli::plot::run(a),
     }
 }

@@ -7,6 +7,7 @@
 
 use super::candump::{self, CandumpError, ReadOptions, Reader, Writer};
 use super::frame::Frame;
+use super::schedule::Schedule;
 use std::future::Future;
 use std::path::Path;
 use std::sync::atomic::{AtomicU64, Ordering};
@@ -153,12 +154,12 @@ impl Bus for MemoryBus {
 
 // ---------------------------------------------------------------- candump file
 
-/// Replay pacing: frames are released at `start + (t - t0) / speed`, computed from the log's own
-/// timestamps against one fixed start instant, so the error does not accumulate over long logs.
-#[derive(Debug, Clone, Copy)]
+/// Replay pacing: a [`Schedule`] (offsets from one start instant, computed from the log's own
+/// timestamps, so the error does not accumulate over long logs) anchored at the first frame.
+#[derive(Debug, Clone)]
 struct Pacing {
-    speed: f64,
-    anchor: Option<(tokio::time::Instant, Duration)>,
+    schedule: Schedule,
+    start: Option<tokio::time::Instant>,
 }
 
 /// A candump file as a bus: `replay` reads frames (optionally with the recorded timing),
@@ -198,9 +199,9 @@ impl CandumpBus {
             name,
             reader: Some(reader),
             iface: iface.map(str::to_string),
-            pacing: speed.map(|speed| Pacing {
-                speed,
-                anchor: None,
+            pacing: speed.and_then(Schedule::new).map(|schedule| Pacing {
+                schedule,
+                start: None,
             }),
             pending: None,
             writer: None,
@@ -292,9 +293,11 @@ impl Bus for CandumpBus {
             }
         };
         if let Some(p) = self.pacing.as_mut() {
-            let (start, t0) = *p.anchor.get_or_insert((tokio::time::Instant::now(), r.t));
-            let offset = r.t.saturating_sub(t0).as_secs_f64() / p.speed;
-            tokio::time::sleep_until(start + Duration::from_secs_f64(offset)).await;
+            let start = *p.start.get_or_insert_with(tokio::time::Instant::now);
+            // `due` is called again after a cancelled sleep: harmless, it is monotonic and the
+            // same log time gives the same offset.
+            let off = p.schedule.due(r.t.as_secs_f64());
+            tokio::time::sleep_until(start + off).await;
         }
         self.pending = None;
         Ok(r)

@@ -51,6 +51,7 @@ pub mod dbc;
 pub mod frame;
 pub mod gate;
 pub mod j1939;
+pub mod schedule;
 
 pub use codec::Codec;
 pub use frame::Frame;

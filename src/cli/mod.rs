@@ -6,5 +6,8 @@ pub mod decode;
 pub mod diagnose;
 pub mod identify;
 pub mod map;
+pub mod plot;
 pub mod prob;
+pub mod replay;
+pub mod replay_offline;
 pub mod stats;

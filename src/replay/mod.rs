@@ -1,0 +1,27 @@
+//! Replaying candump logs: re-injection onto buses with drift-free scaled timing ([`play`]),
+//! offline re-computation of the observer and synchronizer on recorded inputs, and signal series
+//! for plots ([`series`]).
+pub mod play;
+pub mod series;
+
+use crate::can::bus::BusError;
+use crate::can::candump::CandumpError;
+
+/// Errors of replay, offline comparison and plotting.
+#[derive(Debug, thiserror::Error)]
+pub enum ReplayError {
+    #[error("--map {arg}: {why}")]
+    BadMap { arg: String, why: String },
+    #[error("reading the log: {0}")]
+    Read(#[from] CandumpError),
+    #[error("sending frame {frame} to {target}: {source}")]
+    Send {
+        target: String,
+        frame: u64,
+        source: BusError,
+    },
+    #[error("{0}")]
+    UnknownSignal(String),
+    #[error("{0}")]
+    Invalid(String),
+}
