@@ -1,0 +1,148 @@
+//! `dogsync replay` (to a candump file target, --map, --loop, timing) and `dogsync plot` end to end.
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+fn tmpdir(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("dogsync-replay-cli-{}-{name}", std::process::id()));
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+fn dogsync(args: &[&str]) -> (i32, String, String) {
+    let out = Command::new(env!("CARGO_BIN_EXE_dogsync"))
+        .args(args)
+        .env("NO_COLOR", "1")
+        .output()
+        .unwrap();
+    (
+        out.status.code().unwrap_or(-1),
+        String::from_utf8(out.stdout).unwrap(),
+        String::from_utf8(out.stderr).unwrap(),
+    )
+}
+
+/// (time s, iface, ID#DATA) of a candump -l file.
+fn lines(p: &Path) -> Vec<(f64, String, String)> {
+    std::fs::read_to_string(p)
+        .unwrap()
+        .lines()
+        .map(|l| {
+            let mut it = l.split_whitespace();
+            let t = it.next().unwrap().trim_matches(|c| c == '(' || c == ')');
+            (
+                t.parse().unwrap(),
+                it.next().unwrap().to_string(),
+                it.next().unwrap().to_string(),
+            )
+        })
+        .collect()
+}
+
+const GOLDEN: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/data/bench-null-10s.log");
+
+#[test]
+fn replay_to_files_maps_interfaces_loops_and_keeps_scaled_timing() {
+    let d = tmpdir("files");
+    let log = d.join("in.log");
+    // 0.4 s, two interfaces, 10 ms apart.
+    let mut text = String::new();
+    for k in 0..41u64 {
+        let iface = if k % 2 == 0 { "can0" } else { "can1" };
+        text.push_str(&format!(
+            "(1702468800.{:06}) {iface} {:03X}#{:02X}\n",
+            k * 10_000,
+            0x100 + k,
+            k
+        ));
+    }
+    std::fs::write(&log, &text).unwrap();
+    let a = d.join("a.log");
+    let b = d.join("b.log");
+    let (code, out, err) = dogsync(&[
+        "replay",
+        log.to_str().unwrap(),
+        "--to",
+        &format!("file:{}", a.display()),
+        "--map",
+        &format!("can1=file:{}", b.display()),
+        "--speed",
+        "4",
+        "--loop",
+        "2",
+        "--json",
+    ]);
+    assert_eq!(code, 0, "{err}");
+    let j: serde_json::Value = serde_json::from_str(out.trim()).unwrap();
+    assert_eq!(j["frames"], 82);
+    assert_eq!(j["passes"], 2);
+    let la = lines(&a);
+    let lb = lines(&b);
+    assert_eq!((la.len(), lb.len()), (42, 40));
+    let want_a: Vec<String> = (0..41u64)
+        .filter(|k| k % 2 == 0)
+        .map(|k| format!("{:03X}#{:02X}", 0x100 + k, k))
+        .collect();
+    let got_a: Vec<String> = la.iter().map(|l| l.2.clone()).collect();
+    assert_eq!(got_a, [want_a.clone(), want_a].concat());
+    // Timing: pass 1 spans 0.4 s / 4 = 0.1 s; pass 2 starts one mean gap (2.5 ms) later.
+    let t0 = la[0].0;
+    let pass2 = la[21].0 - t0;
+    let end = la[41].0 - t0;
+    assert!((0.1025..0.13).contains(&pass2), "pass 2 started at {pass2} s");
+    assert!((0.2025..0.24).contains(&end), "last frame at {end} s");
+    std::fs::remove_dir_all(&d).ok();
+}
+
+#[test]
+fn replay_refuses_bad_arguments_clearly() {
+    let (code, _, err) = dogsync(&["replay", GOLDEN, "--to", "mem", "--speed", "0"]);
+    assert_ne!(code, 0);
+    assert!(err.contains("--speed 0"), "{err}");
+    let (code, _, err) = dogsync(&["replay", GOLDEN, "--to", "mem", "--map", "vcan1"]);
+    assert_ne!(code, 0);
+    assert!(err.contains("rec_iface=live_iface"), "{err}");
+    let (code, _, err) = dogsync(&["replay", "/nonexistent.log", "--to", "mem"]);
+    assert_ne!(code, 0);
+    assert!(err.contains("/nonexistent.log"), "{err}");
+}
+
+#[test]
+fn plot_writes_one_panel_per_signal() {
+    let d = tmpdir("plot");
+    let out = d.join("p.svg");
+    let (code, _, err) = dogsync(&[
+        "plot",
+        GOLDEN,
+        "--signals",
+        "GBX_SENSORS.InputShaftSpeed,CsbSolenoidDuty,CsbChamberPressure",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert_eq!(code, 0, "{err}");
+    let svg = std::fs::read_to_string(&out).unwrap();
+    assert!(svg.starts_with("<svg") || svg.starts_with("<?xml"), "{}", &svg[..80]);
+    for s in [
+        "GBX_SENSORS.InputShaftSpeed (1000 values)",
+        "GW_CSB_CMD.CsbSolenoidDuty (1000 values)",
+        "GBX_SENSORS.CsbChamberPressure",
+    ] {
+        assert!(svg.contains(s), "missing panel {s}");
+    }
+    std::fs::remove_dir_all(&d).ok();
+}
+
+#[test]
+fn plot_unknown_signal_lists_close_matches() {
+    let (code, _, err) = dogsync(&[
+        "plot",
+        GOLDEN,
+        "--signals",
+        "InputShaftSpd",
+        "--out",
+        "/tmp/never.svg",
+    ]);
+    assert_ne!(code, 0);
+    assert!(err.contains("unknown signal \"InputShaftSpd\""), "{err}");
+    assert!(err.contains("GBX_SENSORS.InputShaftSpeed"), "{err}");
+    assert!(!Path::new("/tmp/never.svg").exists());
+}
