@@ -3,6 +3,7 @@
 //! Pure core (no tokio, no sockets): [`params`], [`physics`]. Thin shells live in `cli` and the daemons.
 pub mod can;
 pub mod cli;
+pub mod fuzz_targets;
 pub mod params;
 pub mod physics;
 pub mod rng;

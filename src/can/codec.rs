@@ -179,6 +179,25 @@ impl Codec {
                 });
             }
         }
+        // Names select messages and signals (encode, filters): they must be unique (found by fuzzing).
+        for (i, m) in c.messages.iter().enumerate() {
+            if let Some(o) = c.messages[..i].iter().find(|o| o.name == m.name) {
+                return Err(CodecError::Duplicate {
+                    a: format!("{} ({})", o.name, o.origin),
+                    b: format!("{} ({})", m.name, m.origin),
+                    what: "the message name".into(),
+                });
+            }
+            for (k, s) in m.signals.iter().enumerate() {
+                if m.signals[..k].iter().any(|o| o.name == s.name) {
+                    return Err(CodecError::Duplicate {
+                        a: format!("{}.{}", m.name, s.name),
+                        b: format!("{}.{}", m.name, s.name),
+                        what: "the signal name".into(),
+                    });
+                }
+            }
+        }
         c.j1939.sort_by_key(|e| e.key);
         c.standard.sort_by_key(|e| e.key);
         for w in c.standard.windows(2) {

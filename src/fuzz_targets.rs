@@ -1,0 +1,272 @@
+//! Fuzz entry points: one function per target, shared by the cargo-fuzz crate in `fuzz/` (nightly,
+//! libFuzzer) and the stable-Rust tier in `tests/fuzz_stable.rs` (committed corpus + seeded mutations).
+//!
+//! Each function takes arbitrary bytes and must return without panicking. Beyond "no panic" each
+//! checks properties of what it parsed (round trips, ranges), and panics with a message if one fails:
+//! a panic here is a found bug, never product behaviour.
+
+use crate::can::candump::{self, ReadOptions, Reader};
+use crate::can::codec::Codec;
+use crate::can::frame::Frame;
+use crate::can::j1939::{AddressClaimer, Id, Name};
+use std::cell::RefCell;
+use std::time::Duration;
+
+/// Every target by name, as `(name, entry)`; the names are the `fuzz/fuzz_targets/*.rs` file stems
+/// and the `fuzz/corpus/*` directory names.
+pub const TARGETS: &[(&str, fn(&[u8]))] = &[
+    ("candump_line", candump_line),
+    ("dbc_parse", dbc_parse),
+    ("frame_decode", frame_decode),
+    ("j1939_id", j1939_id),
+    ("params_toml", params_toml),
+];
+
+/// Lossy text the way the DBC loader reads files (UTF-8, else byte-per-char Latin-1).
+fn text(data: &[u8]) -> String {
+    match std::str::from_utf8(data) {
+        Ok(s) => s.to_string(),
+        Err(_) => data.iter().map(|&b| b as char).collect(),
+    }
+}
+
+/// candump lines (both forms, several lines, bytes that are not UTF-8) through the streaming reader,
+/// with a short line cap. Every parsed record must survive `format_line` → `parse_line` unchanged
+/// (frame, interface; timestamp to the microsecond), and the reader's counters must add up.
+pub fn candump_line(data: &[u8]) {
+    let opts = ReadOptions {
+        strict: false,
+        max_line: 200,
+    };
+    let mut reader = Reader::new(std::io::Cursor::new(data), opts);
+    let mut records = 0u64;
+    let mut out = Vec::with_capacity(256);
+    while let Some(r) = reader.next() {
+        let rec = match r {
+            Ok(rec) => rec,
+            Err(e) => panic!("lenient reader returned an error: {e}"),
+        };
+        records += 1;
+        let t = rec.t.unwrap_or(Duration::ZERO);
+        out.clear();
+        candump::format_line(t, rec.iface.as_str(), &rec.frame, &mut out);
+        let line = std::str::from_utf8(&out).expect("format_line writes ASCII");
+        let back = match candump::parse_line(line) {
+            Ok(Some(b)) => b,
+            other => panic!("formatted line {line:?} of {rec:?} does not parse back: {other:?}"),
+        };
+        assert_eq!(back.frame, rec.frame, "frame changed through {line:?}");
+        assert_eq!(back.iface, rec.iface, "interface changed through {line:?}");
+        let micros = Duration::new(t.as_secs(), t.subsec_micros() * 1000);
+        assert_eq!(back.t, Some(micros), "timestamp changed through {line:?}");
+    }
+    let s = reader.stats();
+    assert_eq!(s.records, records, "record count");
+    assert!(s.records + s.skipped <= s.lines, "counters: {s:?}");
+    // Strict mode stops at the first problem and never yields after an error.
+    let strict = ReadOptions {
+        strict: true,
+        max_line: 200,
+    };
+    let mut seen_err = false;
+    for r in Reader::new(std::io::Cursor::new(data), strict) {
+        assert!(!seen_err, "strict reader continued after an error");
+        seen_err = r.is_err();
+    }
+}
+
+/// DBC text through the project's loader (can-dbc, then our layout and codec). For every message of
+/// a DBC that loads: encoding with defaults gives a frame of the DBC length and id that decodes, and
+/// a frame carrying the fuzz bytes decodes without panicking.
+pub fn dbc_parse(data: &[u8]) {
+    let t = text(data);
+    let Ok(msgs) = crate::can::dbc::parse_str(&t, "fuzz") else {
+        return;
+    };
+    let Ok(mut codec) = Codec::new(msgs) else {
+        return;
+    };
+    let names: Vec<(String, u32, bool, u8)> = codec
+        .messages()
+        .iter()
+        .map(|m| (m.name.clone(), m.id, m.extended, m.size))
+        .collect();
+    for (name, id, ext, size) in names {
+        if let Ok(f) = codec.encode_opt(&name, &[]) {
+            assert_eq!(f.len(), size as usize, "{name}: encoded length");
+            assert_eq!(f.id(), id, "{name}: encoded id");
+            let d = codec
+                .decode(&f)
+                .unwrap_or_else(|e| panic!("{name}: own frame does not decode: {e}"));
+            for (_, v) in d.iter() {
+                let _ = v;
+            }
+        }
+        let mut payload = [0u8; 64];
+        let n = (size as usize).min(64);
+        for (i, b) in payload.iter_mut().take(n).enumerate() {
+            *b = data.get(i).copied().unwrap_or(0xFF);
+        }
+        let f = if n <= 8 {
+            Frame::new(id, ext, &payload[..n])
+        } else {
+            Frame::new_fd(id, ext, &payload[..n], false, false)
+        };
+        if let Ok(f) = f {
+            if let Ok(d) = codec.decode(&f) {
+                let _ = d.iter().count();
+            }
+            let _ = codec.receive(&f);
+        }
+    }
+}
+
+thread_local! {
+    static CONTRACT: RefCell<Codec> = RefCell::new(Codec::contract());
+}
+
+/// Arbitrary id + flags + DLC + bytes through the contract codec: `decode` (pure) and `receive`
+/// (counter/checksum state). Byte 0 selects the frame kind, bytes 1..5 the id word (bit 31 =
+/// 29-bit), byte 5 the DLC/length, the rest the payload. Decoded values are finite or "not
+/// available"; `receive` never accepts a frame `decode` rejects; every rejection is counted.
+pub fn frame_decode(data: &[u8]) {
+    if data.len() < 6 {
+        return;
+    }
+    let kind = data[0];
+    let w = u32::from_le_bytes([data[1], data[2], data[3], data[4]]);
+    let ext = w & 0x8000_0000 != 0;
+    let id = if ext { w & 0x1FFF_FFFF } else { w & 0x7FF };
+    let len = data[5] as usize;
+    let body = &data[6..];
+    let mut payload = [0u8; 64];
+    let n = len.min(64).min(body.len());
+    payload[..n].copy_from_slice(&body[..n]);
+    let frame = match kind % 4 {
+        0 => Frame::new(id, ext, &payload[..len.min(8)]),
+        1 => Frame::new_fd(
+            id,
+            ext,
+            &payload[..len.min(64)],
+            kind & 4 != 0,
+            kind & 8 != 0,
+        ),
+        2 => Frame::new_remote(id, ext, data[5]),
+        _ => Frame::new_error(id, &payload[..len.min(8)]),
+    };
+    CONTRACT.with(|c| {
+        let mut c = c.borrow_mut();
+        let _ = c.decode_bytes(data);
+        let Ok(frame) = frame else { return };
+        let before = c.unknown_frames();
+        let pure_ok = match c.decode(&frame) {
+            Ok(d) => {
+                for (s, v) in d.iter() {
+                    if let Some(v) = v {
+                        assert!(v.is_finite() || s.kind != crate::can::dbc::Kind::Unsigned);
+                    }
+                }
+                true
+            }
+            Err(_) => false,
+        };
+        let stats_before = c
+            .lookup(frame.id(), frame.is_extended())
+            .map(|m| c.rx_stats(m));
+        let got = c.receive(&frame).is_ok();
+        assert!(
+            !got || pure_ok,
+            "receive accepted {frame:?} which decode rejects"
+        );
+        match (c.lookup(frame.id(), frame.is_extended()), stats_before) {
+            (Some(m), Some(b)) if frame.is_data() => {
+                let a = c.rx_stats(m);
+                let total = |s: crate::can::codec::RxStats| {
+                    s.accepted + s.bad_checksum + s.repeated_counter + s.wrong_length
+                };
+                assert_eq!(
+                    total(a),
+                    total(b) + 1,
+                    "receive of {frame:?} not counted once"
+                );
+            }
+            (None, _) => assert_eq!(c.unknown_frames(), before + 1, "unknown not counted"),
+            _ => {}
+        }
+    });
+}
+
+/// J1939 identifier handling: any 32-bit word gives fields in range, and rebuilding the identifier
+/// from its fields with `Id::new` gives the same 29 bits. Then the address-claim state machine is fed
+/// the remaining bytes as a sequence of received frames at increasing times.
+pub fn j1939_id(data: &[u8]) {
+    for chunk in data.chunks(4) {
+        let mut b = [0u8; 4];
+        b[..chunk.len()].copy_from_slice(chunk);
+        let raw = u32::from_le_bytes(b);
+        let id = Id::from_raw(raw);
+        assert_eq!(id.raw(), raw & 0x1FFF_FFFF);
+        assert!(id.priority() <= 7);
+        assert!(id.pgn() <= 0x3FFFF, "pgn {:X}", id.pgn());
+        let da = if id.is_pdu1() { id.da() } else { 0xFF };
+        if id.is_pdu1() {
+            assert_eq!(id.pgn() & 0xFF, 0, "PDU1 PGN carries the DA");
+        } else {
+            assert_eq!(id.da(), 0xFF, "PDU2 is broadcast");
+        }
+        let rebuilt = Id::new(id.priority(), id.pgn(), da, id.sa())
+            .unwrap_or_else(|e| panic!("fields of {raw:08X} do not rebuild: {e}"));
+        assert_eq!(rebuilt, id, "rebuild of {raw:08X}");
+        assert_eq!(id.with_sa(0x42).sa(), 0x42);
+        assert_eq!(id.with_sa(0x42).pgn(), id.pgn());
+        let _ = Id::new(b[0], raw >> 8, b[1], b[2]);
+    }
+    if data.len() < 10 {
+        return;
+    }
+    let name = Name(u64::from_le_bytes([
+        data[0], data[1], data[2], data[3], data[4], data[5], data[6], data[7],
+    ]));
+    // The preferred address is a unicast one (0..=253): the daemon config rejects others before
+    // the claimer is built (`AddressClaimer::new` itself does not check; see README).
+    let preferred = data[8] % 254;
+    let mut ac = AddressClaimer::new(name, preferred, (data[9].min(preferred), data[9]));
+    let mut now = Duration::from_millis(data[8] as u64);
+    let _ = ac.start(now);
+    for c in data[10..].chunks(13) {
+        if c.len() < 5 {
+            break;
+        }
+        let raw = u32::from_le_bytes([c[0], c[1], c[2], c[3]]) & 0x1FFF_FFFF;
+        let dt = c[4] as u64 * 3;
+        now += Duration::from_millis(dt);
+        ac.poll(now);
+        if let Ok(f) = Frame::new_extended(raw, &c[5..]) {
+            if let Some(reply) = ac.handle(now, &f) {
+                assert!(reply.is_extended() && reply.len() == 8, "reply {reply:?}");
+                assert_eq!(Id::from_raw(reply.id()).pgn(), 0xEE00, "reply is a claim");
+            }
+        }
+        if let Some(a) = ac.address() {
+            assert!(a != 0xFE && a != 0xFF, "claimed address {a}");
+        }
+    }
+}
+
+/// Gearbox parameter TOML through `Params::from_toml_str` (the `config` crate with
+/// `deny_unknown_fields`, then validation). A file that loads has no validation problems and every
+/// gear of its table gives finite, positive inertias.
+pub fn params_toml(data: &[u8]) {
+    let t = text(data);
+    let Ok(p) = crate::params::Params::from_toml_str(&t, "fuzz") else {
+        return;
+    };
+    assert!(p.problems().is_empty(), "loaded with problems");
+    for g in 1..=12u8 {
+        if let Ok(gear) = p.gear(g) {
+            let j1 = p.j1(&gear);
+            assert!(j1.is_finite() && j1 > 0.0, "j1 of gear {g} = {j1}");
+        }
+    }
+    let _ = p.hash_hex();
+}

@@ -1,0 +1,77 @@
+//! Inputs found by fuzzing (fuzz/run.sh), kept as regressions. Each file in tests/fuzz_regressions/
+//! is named `<target>-<what>` and must pass its fuzz target; the specific findings are also
+//! asserted directly below.
+
+use dogsync::can::codec::{Codec, CodecError};
+use dogsync::can::CanError;
+use dogsync::fuzz_targets::TARGETS;
+use std::path::Path;
+
+#[test]
+fn every_saved_input_passes_its_target() {
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fuzz_regressions");
+    let mut n = 0;
+    for e in std::fs::read_dir(&dir).expect("tests/fuzz_regressions") {
+        let p = e.expect("entry").path();
+        let file = p.file_name().unwrap().to_string_lossy().to_string();
+        let (target, f) = TARGETS
+            .iter()
+            .find(|(t, _)| file.starts_with(&format!("{t}-")))
+            .unwrap_or_else(|| panic!("{file}: name does not start with a fuzz target"));
+        let data = std::fs::read(&p).expect("read");
+        let r = std::panic::catch_unwind(|| f(&data));
+        assert!(r.is_ok(), "{file} fails fuzz target {target}");
+        n += 1;
+    }
+    assert!(n >= 1, "no saved inputs");
+}
+
+/// Found by `dbc_parse`: a DBC with two messages of the same name loaded, and encoding by name
+/// silently used the first one (the frame carried the other message's id). Now rejected, naming both.
+#[test]
+fn dbc_with_a_duplicate_message_name_is_rejected() {
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fuzz_regressions");
+    let bytes = std::fs::read(dir.join("dbc_parse-duplicate-message-name")).unwrap();
+    let text: String = bytes.iter().map(|&b| b as char).collect();
+    let err = Codec::from_strs(&[("found.dbc", &text)]).unwrap_err();
+    match err {
+        CanError::Codec(CodecError::Duplicate { a, b, what }) => {
+            assert!(
+                a.contains("GBX_SENSORS") && b.contains("GBX_SENSORS"),
+                "{a} / {b}"
+            );
+            assert_eq!(what, "the message name");
+        }
+        other => panic!("expected a duplicate-name error, got {other}"),
+    }
+    // The same two messages under distinct names load and encode with their own ids.
+    let ok =
+        "VERSION \"\"\nBS_:\nBU_: A\nBO_ 2365526144 M1: 8 A\n SG_ S : 0|16@1+ (1,0) [0|0] \"\" A\n\
+              BO_ 2366679699 M2: 8 A\n SG_ S : 0|16@1+ (1,0) [0|0] \"\" A\n";
+    let mut c = Codec::from_strs(&[("ok.dbc", ok)]).expect("distinct names load");
+    assert_eq!(
+        c.encode("M2", &[("S", 1.0)]).unwrap().id(),
+        2366679699 & 0x1FFF_FFFF
+    );
+    assert_eq!(
+        c.encode("M1", &[("S", 1.0)]).unwrap().id(),
+        2365526144 & 0x1FFF_FFFF
+    );
+}
+
+/// A message with two signals of one name is rejected too (encode/decode by name would be ambiguous).
+#[test]
+fn dbc_with_a_duplicate_signal_name_is_rejected() {
+    let t = "VERSION \"\"\nBS_:\nBU_: A\nBO_ 256 M: 8 A\n SG_ S : 0|8@1+ (1,0) [0|0] \"\" A\n\
+             SG_ S : 8|8@1+ (1,0) [0|0] \"\" A\n";
+    match Codec::from_strs(&[("x.dbc", t)]) {
+        Err(CanError::Codec(CodecError::Duplicate { what, .. })) => {
+            assert_eq!(what, "the signal name")
+        }
+        Err(e) => panic!("wrong error {e}"),
+        Ok(_) => {
+            // can-dbc may itself merge or reject duplicates; either way it must not load twice.
+            panic!("duplicate signal names loaded")
+        }
+    }
+}
