@@ -271,3 +271,24 @@ fn corrupted_frames_are_dropped_and_counted_not_misread() {
         .count();
     assert!(rec.len() <= n_sensor - n_bad && rec.len() + 2 * n_bad >= n_sensor);
 }
+
+#[test]
+fn statistics_mode_names_friction_loss_on_the_thesis_data() {
+    let file = Path::new(env!("CARGO_MANIFEST_DIR")).join("data/engagement_statistics.csv");
+    let v = dogsync::diagnose::stats::diagnose_stats(&file, &Params::thesis()).unwrap();
+    assert_eq!(v["verdict"], "effect", "{}", v["explanation"]);
+    assert_eq!(v["effects"][0]["id"], "friction_loss");
+    let gain = v["loglik_gain"].as_f64().unwrap();
+    assert!((68.0..78.0).contains(&gain), "{gain}");
+    // the analytical model's misfitting classes are located, most of them fixed
+    assert!(v["located"].as_array().unwrap().len() >= 4);
+    assert!(v["classes_fixed"].as_u64().unwrap() >= 3);
+    assert!(v["numerical"]["outside_ci"].as_u64().unwrap() <= 1);
+    // a is identifiable from the statistics alone and agrees with the bench identification; b is not
+    let f = &v["effects"][0]["fitted_from_statistics"];
+    let a = f["a_nm"].as_f64().unwrap();
+    let se = f["a_se"].as_f64().unwrap();
+    assert!(f["a_identifiable"].as_bool().unwrap());
+    assert!((a - 5.4668).abs() < 3.0 * se && se < 2.0, "{a} ± {se}");
+    assert!(!f["b_identifiable"].as_bool().unwrap());
+}
