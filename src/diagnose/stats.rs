@@ -88,7 +88,9 @@ pub fn diagnose_stats(file: &Path, p: &Params) -> Result<Value, DiagnoseError> {
         .iter()
         .map(|c| {
             let g = p.gear(c.gear).expect("gear checked");
-            evaluate(c, delta, points, |dw| analytical::prob(p, &g, Rig::Bench, dw))
+            evaluate(c, delta, points, |dw| {
+                analytical::prob(p, &g, Rig::Bench, dw)
+            })
         })
         .collect();
     let located: Vec<Value> = ana
@@ -130,7 +132,13 @@ pub fn diagnose_stats(file: &Path, p: &Params) -> Result<Value, DiagnoseError> {
     };
 
     // fit a (b at its configured value) from the statistics alone, then judge b by the curvature
-    let ll_ab = |a: f64, b: f64| loglik(&numerical_results(&with_losses(p, a, b), &classes, FIT_POINTS));
+    let ll_ab = |a: f64, b: f64| {
+        loglik(&numerical_results(
+            &with_losses(p, a, b),
+            &classes,
+            FIT_POINTS,
+        ))
+    };
     let b0 = p.losses.b_nms_rad;
     let (a_hat, l_hat) = golden_max(0.0, 4.0 * p.losses.a_nm.max(1.0), 14, |a| ll_ab(a, b0));
     let ha = 0.05 * a_hat.max(0.5);
@@ -144,9 +152,21 @@ pub fn diagnose_stats(file: &Path, p: &Params) -> Result<Value, DiagnoseError> {
     // observed information matrix I = −H; standard errors from its inverse
     let (i11, i22, i12) = (-d2a, -d2b, -dab);
     let det = i11 * i22 - i12 * i12;
-    let se_a_joint = if det > 0.0 { (i22 / det).sqrt() } else { f64::INFINITY };
-    let se_b_joint = if det > 0.0 { (i11 / det).sqrt() } else { f64::INFINITY };
-    let se_a_cond = if i11 > 0.0 { (1.0 / i11).sqrt() } else { f64::INFINITY };
+    let se_a_joint = if det > 0.0 {
+        (i22 / det).sqrt()
+    } else {
+        f64::INFINITY
+    };
+    let se_b_joint = if det > 0.0 {
+        (i11 / det).sqrt()
+    } else {
+        f64::INFINITY
+    };
+    let se_a_cond = if i11 > 0.0 {
+        (1.0 / i11).sqrt()
+    } else {
+        f64::INFINITY
+    };
     let a_identifiable = se_a_cond.is_finite() && se_a_cond < 0.5 * a_hat.abs().max(1e-9);
     let b_identifiable = se_b_joint.is_finite() && se_b_joint < 0.5 * b0;
     let accepted = l_num - l_ana > 12.0 && fixed.len() > 0;
