@@ -88,7 +88,10 @@ fn replay_to_files_maps_interfaces_loops_and_keeps_scaled_timing() {
     let t0 = la[0].0;
     let pass2 = la[21].0 - t0;
     let end = la[41].0 - t0;
-    assert!((0.1025..0.13).contains(&pass2), "pass 2 started at {pass2} s");
+    assert!(
+        (0.1025..0.13).contains(&pass2),
+        "pass 2 started at {pass2} s"
+    );
     assert!((0.2025..0.24).contains(&end), "last frame at {end} s");
     std::fs::remove_dir_all(&d).ok();
 }
@@ -120,7 +123,11 @@ fn plot_writes_one_panel_per_signal() {
     ]);
     assert_eq!(code, 0, "{err}");
     let svg = std::fs::read_to_string(&out).unwrap();
-    assert!(svg.starts_with("<svg") || svg.starts_with("<?xml"), "{}", &svg[..80]);
+    assert!(
+        svg.starts_with("<svg") || svg.starts_with("<?xml"),
+        "{}",
+        &svg[..80]
+    );
     for s in [
         "GBX_SENSORS.InputShaftSpeed (1000 values)",
         "GW_CSB_CMD.CsbSolenoidDuty (1000 values)",
