@@ -292,3 +292,14 @@ fn statistics_mode_names_friction_loss_on_the_thesis_data() {
     assert!((a - 5.4668).abs() < 3.0 * se && se < 2.0, "{a} ± {se}");
     assert!(!f["b_identifiable"].as_bool().unwrap());
 }
+
+#[test]
+fn effect_outside_the_library_is_unexplained_not_misnamed() {
+    let d = run("ripple");
+    assert_eq!(d.verdict, "unexplained", "{}", d.explanation);
+    assert!(d.effects.is_empty());
+    // located in the speed signal (the ripple acts on the countershaft in every phase), and said so
+    assert_eq!(d.located[0].signal, "input_shaft_speed", "{:?}", d.located);
+    assert!(d.located.iter().all(|l| l.signal == "input_shaft_speed"));
+    assert!(d.explanation.contains("no candidate"), "{}", d.explanation);
+}

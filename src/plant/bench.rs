@@ -143,6 +143,13 @@ pub struct Torque {
     pub torque_nm: f64,
 }
 
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct Ripple {
+    pub amplitude_nm: f64,
+    pub per_rev: f64,
+}
+
 /// The hidden effects (each absent = off).
 #[derive(Debug, Clone, Default, Serialize, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields, default)]
@@ -165,6 +172,9 @@ pub struct HiddenEffects {
     pub thermal_chamber: Option<Tau>,
     /// Torque decelerating the turning output shaft.
     pub output_shaft_load: Option<Torque>,
+    /// Countershaft torque varying with its angle, A·sin(n θ_cs) (eccentric gear, bearing damage). Not in
+    /// the diagnosis library on purpose: recordings with it must come out `unexplained`.
+    pub countershaft_ripple: Option<Ripple>,
 }
 
 /// A bench scenario file: `[session]`, `[sensors]`, `[truth]`, `[effects]`.
@@ -297,6 +307,10 @@ impl BenchConfig {
         if let Some(x) = &e.output_shaft_load {
             nonneg.push(("effects.output_shaft_load.torque_nm", x.torque_nm));
         }
+        if let Some(x) = &e.countershaft_ripple {
+            nonneg.push(("effects.countershaft_ripple.amplitude_nm", x.amplitude_nm));
+            nonneg.push(("effects.countershaft_ripple.per_rev", x.per_rev));
+        }
         for (name, v) in nonneg {
             if !(v.is_finite() && v >= 0.0) {
                 return bad(format!("{name} = {v} must be finite and >= 0"));
@@ -419,6 +433,12 @@ pub fn generate(p: &Params, cfg: &BenchConfig) -> (Vec<BenchFrame>, SessionSumma
         .as_ref()
         .map(|x| x.torque_nm)
         .unwrap_or(0.0);
+    let (rip_a, rip_n) = e
+        .countershaft_ripple
+        .as_ref()
+        .map(|x| (x.amplitude_nm, x.per_rev))
+        .unwrap_or((0.0, 0.0));
+    let mut theta = 0.0f64;
     let j_os = p.inertia.j2_bench_kgm2;
     let w_os_set = rpm_to_rad_s(s.output_rpm);
 
@@ -604,7 +624,8 @@ pub fn generate(p: &Params, cfg: &BenchConfig) -> (Vec<BenchFrame>, SessionSumma
                 return 0.0;
             }
             let tcsb = c_csb * (pr - p_amb - dp_pre).max(0.0);
-            -(a + b * w + c2 * w * w + tcsb) / j
+            let ripple = rip_a * (rip_n * theta).sin();
+            -(a + b * w + c2 * w * w + tcsb + ripple) / j
         };
         // flows: load from supply at T_sup; exhaust and leak from the chamber at its temperature
         let flows = |pr: f64, temp: f64| -> (f64, f64) {
@@ -657,6 +678,7 @@ pub fn generate(p: &Params, cfg: &BenchConfig) -> (Vec<BenchFrame>, SessionSumma
             }
         }
         st.p = st.p.max(1000.0);
+        theta += dt * st.w_cs;
         // ---- sensor dynamics: first-order lags, exact for inputs linear over the step ----
         let lag = |y: f64, x0: f64, x1: f64, tau: f64| -> f64 {
             if tau <= 0.0 {
