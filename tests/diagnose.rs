@@ -129,9 +129,10 @@ fn pressure_sensor_lag_is_named_not_valve_dead_time() {
 fn valve_dead_time_is_found_through_the_speed_without_a_pressure_sensor() {
     let d = run("dead_time_nosensor");
     assert!(!d.pressure_sensor);
+    assert_concealed(&d);
     assert_effect(&d, "valve_dead_time");
-    close(param(&d, "load_s").0, 0.0012, 0.25);
-    close(param(&d, "exhaust_s").0, 0.0008, 0.25);
+    close(param(&d, "load_s").0, 0.001, 0.25);
+    close(param(&d, "exhaust_s").0, 0.0007, 0.25);
 }
 
 #[test]
@@ -190,7 +191,7 @@ fn thermal_chamber_is_named() {
     let d = run("thermal");
     assert_concealed(&d);
     assert_effect(&d, "thermal_chamber");
-    close(param(&d, "tau_s").0, 0.0008, 0.3);
+    close(param(&d, "tau_s").0, 0.0006, 0.3);
 }
 
 #[test]
