@@ -13,8 +13,28 @@ fn main() {
             let (frames, _) = generate(&p, &cfg);
             let rec = Recording::from_bench_frames(&frames).unwrap();
             let d = diagnose(&rec, &p).unwrap();
-            let rms: Vec<String> = d.whiteness.iter().map(|w| format!("{:.2}", w.rms_ratio)).collect();
-            println!("{:40} seed {:4} {:12} {:?} rms {:?}", f, s, d.verdict, d.effects.iter().map(|e| (e.id.clone(), e.params.values().map(|v| format!("{v:.3e}")).collect::<Vec<_>>())).collect::<Vec<_>>(), rms);
+            let rms: Vec<String> = d
+                .whiteness
+                .iter()
+                .map(|w| format!("{:.2}", w.rms_ratio))
+                .collect();
+            println!(
+                "{:40} seed {:4} {:12} {:?} rms {:?}",
+                f,
+                s,
+                d.verdict,
+                d.effects
+                    .iter()
+                    .map(|e| (
+                        e.id.clone(),
+                        e.params
+                            .values()
+                            .map(|v| format!("{v:.3e}"))
+                            .collect::<Vec<_>>()
+                    ))
+                    .collect::<Vec<_>>(),
+                rms
+            );
         }
     }
 }
