@@ -304,3 +304,39 @@ fn effect_outside_the_library_is_unexplained_not_misnamed() {
     assert!(d.located.iter().all(|l| l.signal == "input_shaft_speed"));
     assert!(d.explanation.contains("no candidate"), "{}", d.explanation);
 }
+
+#[test]
+fn recording_without_modelled_stretches_is_a_clear_error() {
+    // clutch closed throughout: nothing to model
+    let p = Params::thesis();
+    let mut cfg = scenario("null");
+    cfg.session.duration_s = 5.0;
+    let (frames, _) = generate(&p, &cfg);
+    let closed: Vec<_> = frames
+        .into_iter()
+        .map(|f| match f {
+            dogsync::plant::bench::BenchFrame::Sensors {
+                t_s,
+                input_rpm,
+                output_rpm,
+                pressure_kpa,
+                ..
+            } => dogsync::plant::bench::BenchFrame::Sensors {
+                t_s,
+                input_rpm,
+                output_rpm,
+                pressure_kpa,
+                clutch_pct: 0.0,
+            },
+            other => other,
+        })
+        .collect();
+    let rec = Recording::from_candump(&to_candump(&closed, "vcan1").unwrap()[..], "closed")
+        .unwrap()
+        .0;
+    let e = diagnose(&rec, &p).unwrap_err().to_string();
+    assert!(e.contains("clutch fully open"), "{e}");
+    // and an empty log names the missing frames
+    let e = Recording::from_candump(&b""[..], "empty.log").unwrap_err().to_string();
+    assert!(e.contains("empty.log") && e.contains("GBX_SENSORS"), "{e}");
+}

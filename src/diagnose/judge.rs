@@ -614,7 +614,12 @@ fn explain(
     let mut s = String::new();
     if let Some(l) = located.first() {
         s += &format!(
-            "The nominal model misfits the {} most during {} (residual {:.2}× the sensor noise over {} samples",
+            "{} the {} during {} (residual {:.2}× the sensor noise over {} samples",
+            if verdict == "none" {
+                "The nominal model's largest local deviation is in"
+            } else {
+                "The nominal model misfits most"
+            },
             l.signal.replace('_', " "),
             l.phase,
             l.rms_ratio,

@@ -232,6 +232,28 @@ mod tests {
     }
 
     #[test]
+    fn synchronization_is_modelled_up_to_face_contact() {
+        // in gear (clutch open, gear 5) → neutral → dog moving at 1.0 s → engaged at 1.3 s
+        let n = 200;
+        let mut r = rec(&vec![100.0; n], &vec![150.0; n]);
+        r.status = Some(
+            (0..n)
+                .map(|i| match i {
+                    0..=19 => (5, 1),
+                    20..=99 => (0, 4),
+                    100..=129 => (0, 5),
+                    _ => (5, 6),
+                })
+                .collect(),
+        );
+        let s = segments(&r, 0.1);
+        assert_eq!(s.len(), 1, "{s:?}");
+        // starts after the release skip in neutral, ends t1 − t0 = 0.1 s after the dog starts moving
+        assert_eq!(s[0].i0, 23);
+        assert_eq!(s[0].i1, 110);
+    }
+
+    #[test]
     fn phases_follow_the_command() {
         let mut r = rec(&[100.0; 100], &[200.0; 100]);
         r.cmd = vec![(f64::NEG_INFINITY, 0.0), (0.2, 1.0), (0.5, 0.0)];
