@@ -337,6 +337,8 @@ fn recording_without_modelled_stretches_is_a_clear_error() {
     let e = diagnose(&rec, &p).unwrap_err().to_string();
     assert!(e.contains("clutch fully open"), "{e}");
     // and an empty log names the missing frames
-    let e = Recording::from_candump(&b""[..], "empty.log").unwrap_err().to_string();
+    let e = Recording::from_candump(&b""[..], "empty.log")
+        .unwrap_err()
+        .to_string();
     assert!(e.contains("empty.log") && e.contains("GBX_SENSORS"), "{e}");
 }
