@@ -6,3 +6,5 @@ pub mod params;
 pub mod physics;
 pub mod rng;
 pub mod svg;
+pub mod sync;
+pub mod plant;

@@ -1,0 +1,1 @@
+//! Gearbox plant (placeholder).
