@@ -13,6 +13,10 @@ enum Cmd {
     // Each subcommand: `Name(dogsync::cli::name::Args)`, dispatched below.
     /// Decode a candump log with the DBC files: one CSV/JSON row per signal.
     Decode(dogsync::cli::decode::Args),
+    /// Generate the synchronizer's look-up curves for every gear (bench and vehicle) with plots.
+    Curves(dogsync::cli::curves::Args),
+    /// Closed loop of gearbox plant and synchronizer at 10 ms: a demonstration or a shift scenario.
+    Sim(dogsync::cli::sim::Args),
     /// Round-trip or forward frames through the SocketCAN bus (VM tests).
     #[command(hide = true)]
     CansockEcho(dogsync::cli::cansock_echo::Args),
@@ -29,6 +33,8 @@ fn main() -> anyhow::Result<()> {
     let cli = Cli::parse();
     match cli.cmd {
         Cmd::Decode(a) => dogsync::cli::decode::run(a),
+        Cmd::Curves(a) => dogsync::cli::curves::run(a),
+        Cmd::Sim(a) => dogsync::cli::sim::run(a),
         Cmd::CansockEcho(a) => dogsync::cli::cansock_echo::run(a),
     }
 }

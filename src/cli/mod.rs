@@ -1,4 +1,6 @@
 //! Command-line subcommands. Each subcommand lives in its own module with its `Args` and `run`.
 //! `anyhow` is used only here, at the binary edge.
 pub mod cansock_echo;
+pub mod curves;
 pub mod decode;
+pub mod sim;

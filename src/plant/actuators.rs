@@ -14,7 +14,12 @@ pub struct Actuator {
 
 impl Actuator {
     pub fn new(pos: f64, t_full_s: f64, span: f64) -> Self {
-        Self { pos, target: pos, t_full_s, span }
+        Self {
+            pos,
+            target: pos,
+            t_full_s,
+            span,
+        }
     }
     /// Command a new position.
     pub fn go(&mut self, target: f64) {

@@ -88,7 +88,11 @@ pub fn contact(
             }
         }
     }
-    let t_of = |k: usize| tr.t_s.get(k).map_or(0.0, |t| t - tr.t_s.first().copied().unwrap_or(0.0));
+    let t_of = |k: usize| {
+        tr.t_s
+            .get(k)
+            .map_or(0.0, |t| t - tr.t_s.first().copied().unwrap_or(0.0))
+    };
     let (j1, j2) = (p.j1(g), p.j2(g, rig));
     let c = match hit {
         Some(k) => {
@@ -160,7 +164,19 @@ mod tests {
         let n = 400;
         let (mut ok, mut p_model) = (0, 0.0);
         for _ in 0..n {
-            let (c, _) = contact(&p, &g, Rig::Bench, 0.0, 3.6, p.pneumatics.p_amb_pa, 0.0, 0.0, 1, 1e4, &mut rng);
+            let (c, _) = contact(
+                &p,
+                &g,
+                Rig::Bench,
+                0.0,
+                3.6,
+                p.pneumatics.p_amb_pa,
+                0.0,
+                0.0,
+                1,
+                1e4,
+                &mut rng,
+            );
             ok += c.engaged as usize;
             p_model = c.p_engage;
             if c.engaged {
@@ -179,7 +195,19 @@ mod tests {
         let g = p.gear(1).unwrap();
         let mut rng = Rng::new(5);
         for _ in 0..50 {
-            let (c, _) = contact(&p, &g, Rig::Vehicle, 0.0, 15.0, 1.2e5, 0.0, 0.0, 1, 1e4, &mut rng);
+            let (c, _) = contact(
+                &p,
+                &g,
+                Rig::Vehicle,
+                0.0,
+                15.0,
+                1.2e5,
+                0.0,
+                0.0,
+                1,
+                1e4,
+                &mut rng,
+            );
             assert!(c.engaged && c.p_engage >= 1.0);
             if c.dphi_req_rad == 0.0 {
                 assert_eq!(c.dw3_rad_s, 15.0);

@@ -32,7 +32,11 @@ use serde::{Deserialize, Serialize};
 #[derive(Debug, thiserror::Error)]
 pub enum PlantError {
     #[error("plant config: {field} = {value} {why}")]
-    Config { field: &'static str, value: f64, why: &'static str },
+    Config {
+        field: &'static str,
+        value: f64,
+        why: &'static str,
+    },
     #[error("plant: gear {0} is not in the gear table")]
     UnknownGear(u8),
 }
@@ -92,10 +96,17 @@ impl PlantConfig {
             if value.is_finite() && value > 0.0 {
                 Ok(())
             } else {
-                Err(PlantError::Config { field, value, why: "must be a finite positive number" })
+                Err(PlantError::Config {
+                    field,
+                    value,
+                    why: "must be a finite positive number",
+                })
             }
         };
-        pos("torsional_stiffness_nm_rad", self.torsional_stiffness_nm_rad)?;
+        pos(
+            "torsional_stiffness_nm_rad",
+            self.torsional_stiffness_nm_rad,
+        )?;
         pos("clutch_open_s", self.clutch_open_s)?;
         pos("clutch_close_s", self.clutch_close_s)?;
         pos("main_to_neutral_s", self.main_to_neutral_s)?;
@@ -112,7 +123,11 @@ impl PlantConfig {
             });
         }
         if self.max_attempts == 0 {
-            return Err(PlantError::Config { field: "max_attempts", value: 0.0, why: "must be at least 1" });
+            return Err(PlantError::Config {
+                field: "max_attempts",
+                value: 0.0,
+                why: "must be at least 1",
+            });
         }
         Ok(())
     }
@@ -169,9 +184,17 @@ pub enum Initial {
 enum DogState {
     /// In neutral (or engaged, when `current_gear` ≠ 0).
     Idle,
-    Flying { t_start: f64 },
-    Contact { t1: f64, c: Contact, trace: Trace },
-    Retracting { t_start: f64 },
+    Flying {
+        t_start: f64,
+    },
+    Contact {
+        t1: f64,
+        c: Contact,
+        trace: Trace,
+    },
+    Retracting {
+        t_start: f64,
+    },
 }
 
 /// The gearbox plant.
@@ -212,7 +235,10 @@ fn main_pos_of(p: &Params, g: &Gear) -> f64 {
         }
     }
     stages.sort_by(|a, b| b.total_cmp(a));
-    let k = stages.iter().position(|s| (s - g.i_ma).abs() < 1e-9).unwrap_or(0);
+    let k = stages
+        .iter()
+        .position(|s| (s - g.i_ma).abs() < 1e-9)
+        .unwrap_or(0);
     if k % 2 == 0 {
         -1.0
     } else {
@@ -225,7 +251,10 @@ impl Plant {
         cfg.validate()?;
         let idle = p.idle_rad_s();
         let (gpos, w_os, current) = match init {
-            Initial::Neutral { gear_positions, w_os_rad_s } => (gear_positions, w_os_rad_s, 0),
+            Initial::Neutral {
+                gear_positions,
+                w_os_rad_s,
+            } => (gear_positions, w_os_rad_s, 0),
             Initial::InGear { gear, w_os_rad_s } => (gear, w_os_rad_s, gear),
         };
         let g = p.gear(gpos).map_err(|_| PlantError::UnknownGear(gpos))?;
@@ -235,7 +264,11 @@ impl Plant {
             let w_cs = g.i_ma * g.i_ra * w_os;
             (w_cs, g.i_sp * w_cs)
         };
-        let main = if current == 0 { 0.0 } else { main_pos_of(p, &g) };
+        let main = if current == 0 {
+            0.0
+        } else {
+            main_pos_of(p, &g)
+        };
         Ok(Self {
             p: p.clone(),
             rng: Rng::new(cfg.seed),
@@ -296,12 +329,25 @@ impl Plant {
         if dt <= 0.0 {
             return;
         }
-        let tg = self.gear(self.target).or_else(|| self.gear(1)).expect("gear table not empty");
+        let tg = self
+            .gear(self.target)
+            .or_else(|| self.gear(1))
+            .expect("gear table not empty");
         let i_sp = self.split_ratio(self.split.target);
         let g = Gear { i_sp, ..tg };
         let w2 = g.i_ra * self.w_os;
         let dw = self.w_cs / g.i_ma - w2;
-        let (dw2, p2) = free_step(&self.p, &g, self.cfg.rig, w2, dw, self.p_csb, u, dt, &self.opts);
+        let (dw2, p2) = free_step(
+            &self.p,
+            &g,
+            self.cfg.rig,
+            w2,
+            dw,
+            self.p_csb,
+            u,
+            dt,
+            &self.opts,
+        );
         self.w_cs = ((dw2 + w2) * g.i_ma).max(0.0);
         self.p_csb = p2;
         if self.split.moving() {
@@ -333,14 +379,25 @@ impl Plant {
         if now_s.is_finite() && self.t.is_none_or(|t| now_s > t) {
             self.t = Some(now_s);
         }
-        let u = if inp.duty.is_finite() { inp.duty.clamp(0.0, 1.0) } else { 0.0 };
+        let u = if inp.duty.is_finite() {
+            inp.duty.clamp(0.0, 1.0)
+        } else {
+            0.0
+        };
         self.duty = u;
         let mut contact = None;
         self.advance(t0, dt, u, inp, &mut contact);
         self.outputs(now_s, contact)
     }
 
-    fn advance(&mut self, t0: f64, dt: f64, u: f64, inp: &PlantInputs, contact: &mut Option<Contact>) {
+    fn advance(
+        &mut self,
+        t0: f64,
+        dt: f64,
+        u: f64,
+        inp: &PlantInputs,
+        contact: &mut Option<Contact>,
+    ) {
         let now = t0 + dt;
         let idle = self.p.idle_rad_s();
         // console request: start a shift from a settled state, or retarget before the dog moves
@@ -354,10 +411,18 @@ impl Plant {
                     self.clutch.go(1.0);
                     self.set_phase(ShiftPhase::OpeningClutch, t0);
                 }
-                ShiftPhase::OpeningClutch | ShiftPhase::ToNeutral | ShiftPhase::InNeutral | ShiftPhase::WaitingForDog => {
+                ShiftPhase::OpeningClutch
+                | ShiftPhase::ToNeutral
+                | ShiftPhase::InNeutral
+                | ShiftPhase::WaitingForDog => {
                     self.target = req;
                     self.attempts = 0;
-                    if req == 0 && matches!(self.phase, ShiftPhase::InNeutral | ShiftPhase::WaitingForDog) {
+                    if req == 0
+                        && matches!(
+                            self.phase,
+                            ShiftPhase::InNeutral | ShiftPhase::WaitingForDog
+                        )
+                    {
                         self.clutch.go(0.0);
                         self.set_phase(ShiftPhase::ClosingClutch, t0);
                     } else if matches!(self.phase, ShiftPhase::WaitingForDog) {
@@ -395,16 +460,12 @@ impl Plant {
                 }
             }
             (DogState::Contact { .. }, false) => {}
-            _ if !declutched || self.main.pos.abs() > 1e-9 && self.phase == ShiftPhase::ToNeutral => {
+            _ if !declutched => {
                 // clutch (partly) engaged in neutral: input shaft at the engine's low idle
-                if self.main.pos.abs() < 1e-9 || self.current == 0 {
-                    self.w_engine = idle;
-                    self.w_is = idle;
-                    self.w_cs = idle / self.split_ratio(self.split.pos);
-                    self.p_csb = chamber::advance(&self.p.pneumatics, self.p_csb, u, dt);
-                } else {
-                    self.free_input(dt, u);
-                }
+                self.w_engine = idle;
+                self.w_is = idle;
+                self.w_cs = idle / self.split_ratio(self.split.pos);
+                self.p_csb = chamber::advance(&self.p.pneumatics, self.p_csb, u, dt);
             }
             _ => {
                 self.w_engine = idle;
@@ -448,20 +509,30 @@ impl Plant {
             self.cfg.torsional_stiffness_nm_rad,
             &mut self.rng,
         );
-        self.dog = DogState::Contact { t1, c: c.clone(), trace };
+        self.dog = DogState::Contact {
+            t1,
+            c: c.clone(),
+            trace,
+        };
         c
     }
 
     /// Follow the contact-phase trace; finish with engagement or a tooth-on-tooth.
     fn contact_step(&mut self, now: f64, _dt: f64) {
-        let DogState::Contact { t1, c, trace } = &self.dog else { return };
+        let DogState::Contact { t1, c, trace } = &self.dog else {
+            return;
+        };
         let g = self.gear(self.target).expect("target gear valid");
         let tau = now - t1;
         let t_end = c.t_phase_s;
         let n = trace.t_s.len();
         if n > 0 {
             let t_first = trace.t_s[0];
-            let k = trace.t_s.partition_point(|&t| t - t_first <= tau.min(t_end)).clamp(1, n) - 1;
+            let k = trace
+                .t_s
+                .partition_point(|&t| t - t_first <= tau.min(t_end))
+                .clamp(1, n)
+                - 1;
             self.w_cs = (trace.w1_rad_s[k] * g.i_ma).max(0.0);
             self.p_csb = trace.p_pa[k];
         }
@@ -484,7 +555,12 @@ impl Plant {
             self.set_phase(ShiftPhase::Engaged, now);
         } else if !c.engaged && tau >= t_end.max(self.cfg.tot_detect_s) {
             self.w_cs = (c.w1_end_rad_s * g.i_ma).max(0.0);
-            self.p_csb = chamber::advance(&self.p.pneumatics, c.p_end_pa, self.duty, (tau - t_end).max(0.0));
+            self.p_csb = chamber::advance(
+                &self.p.pneumatics,
+                c.p_end_pa,
+                self.duty,
+                (tau - t_end).max(0.0),
+            );
             self.w_is = split_i * self.w_cs;
             self.dog = DogState::Retracting { t_start: now };
             self.set_phase(ShiftPhase::ToothOnTooth, now);
@@ -620,18 +696,36 @@ mod tests {
     #[test]
     fn launch_sequence_phases_and_free_input_decelerates_under_the_brake() {
         let p = Params::thesis();
-        let cfg = PlantConfig { pressure_sensor: true, ..Default::default() };
-        let mut pl = Plant::new(&p, cfg, Initial::Neutral { gear_positions: 1, w_os_rad_s: 0.0 }).unwrap();
+        let cfg = PlantConfig {
+            pressure_sensor: true,
+            ..Default::default()
+        };
+        let mut pl = Plant::new(
+            &p,
+            cfg,
+            Initial::Neutral {
+                gear_positions: 1,
+                w_os_rad_s: 0.0,
+            },
+        )
+        .unwrap();
         let mut t = 0.0;
         let o = pl.step(t, &PlantInputs::default());
         assert_eq!((o.phase, o.current_gear), (ShiftPhase::InGear, 0));
         assert!((o.w_is_rad_s - p.idle_rad_s()).abs() < 1e-9);
-        let req = PlantInputs { requested_gear: 1, ..Default::default() };
+        let req = PlantInputs {
+            requested_gear: 1,
+            ..Default::default()
+        };
         let o = run_to(&mut pl, &mut t, 0.05, &req);
         assert_eq!(o.phase, ShiftPhase::OpeningClutch);
         assert!(o.clutch_pos_pct > 0.0 && o.clutch_pos_pct < 100.0);
         let o = run_to(&mut pl, &mut t, 0.2, &req);
-        assert_eq!(o.phase, ShiftPhase::WaitingForDog, "already in neutral, stages in place");
+        assert_eq!(
+            o.phase,
+            ShiftPhase::WaitingForDog,
+            "already in neutral, stages in place"
+        );
         // load for 0.3 s: the input shaft slows much faster than on losses alone
         let w_a = o.w_is_rad_s;
         let load = PlantInputs { duty: 1.0, ..req };
@@ -648,10 +742,25 @@ mod tests {
         let mut engaged = 0;
         let mut tot = 0;
         for seed in 0..12 {
-            let cfg = PlantConfig { seed, rig: Rig::Bench, ..Default::default() };
-            let mut pl = Plant::new(&p, cfg, Initial::Neutral { gear_positions: 5, w_os_rad_s: 0.0 }).unwrap();
+            let cfg = PlantConfig {
+                seed,
+                rig: Rig::Bench,
+                ..Default::default()
+            };
+            let mut pl = Plant::new(
+                &p,
+                cfg,
+                Initial::Neutral {
+                    gear_positions: 5,
+                    w_os_rad_s: 0.0,
+                },
+            )
+            .unwrap();
             let mut t = 0.0;
-            let req = PlantInputs { requested_gear: 5, ..Default::default() };
+            let req = PlantInputs {
+                requested_gear: 5,
+                ..Default::default()
+            };
             run_to(&mut pl, &mut t, 0.2, &req);
             // brake the input shaft down to a small mismatch, then exhaust and enable
             let mut o = run_to(&mut pl, &mut t, 0.2, &PlantInputs { duty: 1.0, ..req });
@@ -663,14 +772,20 @@ mod tests {
                 t += 0.01;
                 o = pl.step(t, &req);
             }
-            let go = PlantInputs { dog_enable: true, ..req };
+            let go = PlantInputs {
+                dog_enable: true,
+                ..req
+            };
             let t_en = t + 0.01;
             let mut c = None;
             for _ in 0..200 {
                 t += 0.01;
                 let o = pl.step(t, &go);
                 if o.contact.is_some() && c.is_none() {
-                    assert!((t - t_en - p.dog.t_fly_s).abs() < 1e-6, "contact after the fly time");
+                    assert!(
+                        (t - t_en - p.dog.t_fly_s).abs() < 1e-6,
+                        "contact after the fly time"
+                    );
                     c = o.contact;
                 }
                 if o.phase == ShiftPhase::InGear && o.current_gear == 5 {
@@ -686,18 +801,38 @@ mod tests {
             assert!(c.dw1_rad_s > 0.0 && c.dw1_rad_s < 9.0, "{c:?}");
         }
         // from low mismatch at low pressure some attempts engage, some stick (P < 1 there)
-        assert!(engaged > 0 && engaged + tot == 12, "engaged {engaged}, tot {tot}");
+        assert!(
+            engaged > 0 && engaged + tot == 12,
+            "engaged {engaged}, tot {tot}"
+        );
     }
 
     #[test]
     fn upshift_with_range_takes_the_range_time_in_neutral() {
         let p = Params::thesis();
-        let mut pl = Plant::new(&p, PlantConfig::default(), Initial::InGear { gear: 5, w_os_rad_s: 40.0 }).unwrap();
+        let mut pl = Plant::new(
+            &p,
+            PlantConfig::default(),
+            Initial::InGear {
+                gear: 5,
+                w_os_rad_s: 40.0,
+            },
+        )
+        .unwrap();
         let mut t = 0.0;
-        let o = pl.step(t, &PlantInputs { requested_gear: 5, ..Default::default() });
+        let o = pl.step(
+            t,
+            &PlantInputs {
+                requested_gear: 5,
+                ..Default::default()
+            },
+        );
         let g5 = p.gear(5).unwrap();
         assert!((o.w_is_rad_s - g5.total() * 40.0).abs() < 1e-9);
-        let req = PlantInputs { requested_gear: 7, ..Default::default() };
+        let req = PlantInputs {
+            requested_gear: 7,
+            ..Default::default()
+        };
         let mut t_neutral = None;
         let mut t_wait = None;
         for _ in 0..200 {
@@ -715,24 +850,11 @@ mod tests {
         }
         let dt = t_wait.unwrap() - t_neutral.unwrap();
         assert!((dt - 0.4).abs() < 0.011, "range took {dt}");
-        assert!(PlantConfig { split_s: -1.0, ..Default::default() }.validate().is_err());
-    }
-}
-#[cfg(test)]
-mod dbg {
-    use super::*;
-    #[test]
-    #[ignore]
-    fn trace_plant() {
-        let p = Params::thesis();
-        let cfg = PlantConfig { seed: 0, rig: Rig::Bench, ..Default::default() };
-        let mut pl = Plant::new(&p, cfg, Initial::Neutral { gear_positions: 5, w_os_rad_s: 0.0 }).unwrap();
-        let req = PlantInputs { requested_gear: 5, ..Default::default() };
-        for k in 0..80 {
-            let t = k as f64 * 0.01;
-            let u = if (20..25).contains(&k) { 1.0 } else { 0.0 };
-            let o = pl.step(t, &PlantInputs { duty: u, ..req });
-            println!("{t:.2} {:?} w_is {:.2} dw {:.2} p {:.0}", o.phase, o.w_is_rad_s, o.w_is_rad_s / (0.95 * 1.0526), o.p_true_pa);
+        assert!(PlantConfig {
+            split_s: -1.0,
+            ..Default::default()
         }
+        .validate()
+        .is_err());
     }
 }

@@ -82,7 +82,11 @@ impl Policy for WindowPolicy {
         Decision {
             duty: if self.released { 0.0 } else { 1.0 },
             enable: self.released && c.stages_ready,
-            phase: if self.released { SyncPhase::Exhausting } else { SyncPhase::Loading },
+            phase: if self.released {
+                SyncPhase::Exhausting
+            } else {
+                SyncPhase::Loading
+            },
             t_sync_s: None,
         }
     }
@@ -115,7 +119,11 @@ impl Policy for GradientPolicy {
         Decision {
             duty: if self.released { 0.0 } else { 1.0 },
             enable,
-            phase: if self.released { SyncPhase::Exhausting } else { SyncPhase::Loading },
+            phase: if self.released {
+                SyncPhase::Exhausting
+            } else {
+                SyncPhase::Loading
+            },
             t_sync_s: None,
         }
     }
@@ -176,7 +184,11 @@ impl Policy for LeadTimePolicy {
         Decision {
             duty: if self.released { 0.0 } else { 1.0 },
             enable,
-            phase: if self.released { SyncPhase::Exhausting } else { SyncPhase::Loading },
+            phase: if self.released {
+                SyncPhase::Exhausting
+            } else {
+                SyncPhase::Loading
+            },
             t_sync_s: None,
         }
     }
@@ -200,10 +212,30 @@ pub fn by_name(
     rig: Rig,
 ) -> Result<Option<Box<dyn super::Controller>>, SyncError> {
     Ok(match name {
-        "thesis" => Some(Box::new(Synchronizer::new(params, lut, rig, super::synchronizer::ThesisPolicy)?)),
-        "window" => Some(Box::new(Synchronizer::new(params, lut, rig, WindowPolicy::default())?)),
-        "gradient" => Some(Box::new(Synchronizer::new(params, lut, rig, GradientPolicy::default())?)),
-        "leadtime" => Some(Box::new(Synchronizer::new(params, lut, rig, LeadTimePolicy::default())?)),
+        "thesis" => Some(Box::new(Synchronizer::new(
+            params,
+            lut,
+            rig,
+            super::synchronizer::ThesisPolicy,
+        )?)),
+        "window" => Some(Box::new(Synchronizer::new(
+            params,
+            lut,
+            rig,
+            WindowPolicy::default(),
+        )?)),
+        "gradient" => Some(Box::new(Synchronizer::new(
+            params,
+            lut,
+            rig,
+            GradientPolicy::default(),
+        )?)),
+        "leadtime" => Some(Box::new(Synchronizer::new(
+            params,
+            lut,
+            rig,
+            LeadTimePolicy::default(),
+        )?)),
         _ => None,
     })
 }
@@ -256,7 +288,9 @@ mod tests {
     fn gradient_starts_the_dog_one_fly_time_ahead_and_keeps_braking_to_the_window() {
         let p = Params::thesis();
         let lut = synthetic_lut(&p);
-        let mut s = by_name("gradient", &p, &lut, Rig::Vehicle).unwrap().unwrap();
+        let mut s = by_name("gradient", &p, &lut, Rig::Vehicle)
+            .unwrap()
+            .unwrap();
         // moving (gear 5 at 30 rad/s output); synthetic window [−8, −5], centre −6.5; slope −100 rad/s²
         let mut t = 0.0;
         let mut dw = 30.0;
@@ -275,7 +309,10 @@ mod tests {
             dw -= 1.0;
         }
         let e = enabled_at.unwrap();
-        assert!((e - (-6.5 + 100.0 * 0.1)).abs() <= 1.0 + 1e-9, "enabled at Δω = {e}");
+        assert!(
+            (e - (-6.5 + 100.0 * 0.1)).abs() <= 1.0 + 1e-9,
+            "enabled at Δω = {e}"
+        );
     }
 
     #[test]
@@ -287,7 +324,11 @@ mod tests {
         let mut dw = 30.0;
         let mut cut = None;
         for _ in 0..200 {
-            let ph = if s.policy().released && dw < 0.0 { ShiftPhase::DogMoving } else { ShiftPhase::WaitingForDog };
+            let ph = if s.policy().released && dw < 0.0 {
+                ShiftPhase::DogMoving
+            } else {
+                ShiftPhase::WaitingForDog
+            };
             let o = s.step(t, &inp(&p, 5, dw, 30.0, ph));
             if o.duty == 0.0 && cut.is_none() {
                 cut = Some(dw);

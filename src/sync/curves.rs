@@ -75,7 +75,17 @@ impl Oracle<'_> {
     }
     /// Carry a contact state back over the free fly (exhausting) → state at t0 (eq 61–68).
     fn back(&self, dw1: f64, p1: f64) -> (f64, f64) {
-        reverse::carry_back(self.p, &self.g, self.rig, self.w2, dw1, p1, 0.0, self.p.dog.t_fly_s, &self.o)
+        reverse::carry_back(
+            self.p,
+            &self.g,
+            self.rig,
+            self.w2,
+            dw1,
+            p1,
+            0.0,
+            self.p.dog.t_fly_s,
+            &self.o,
+        )
     }
     /// Bisect between `a` (certain = ca) and `b` (certain = !ca) along Δω at pressure p.
     fn bisect_dw(&self, mut a: f64, mut b: f64, p1: f64, tol: f64) -> f64 {
@@ -106,7 +116,9 @@ impl Oracle<'_> {
 
 fn pressures(p: &Params, n: usize) -> Vec<f64> {
     let (lo, hi) = (p.pneumatics.p_amb_pa, p.pneumatics.p_sup_pa);
-    (0..n).map(|k| lo + (hi - lo) * k as f64 / (n - 1).max(1) as f64).collect()
+    (0..n)
+        .map(|k| lo + (hi - lo) * k as f64 / (n - 1).max(1) as f64)
+        .collect()
 }
 
 /// Reverse exhaust trajectory from (dw, p) until p ≥ p_sup or `t_max` (thesis: 0.5 s, extended
@@ -151,9 +163,24 @@ fn prior_art(o: &Oracle, lo: f64, hi: f64) -> PriorArtWindow {
 }
 
 /// Not-moving curves (Appendix 8.2.2) for ω2 = 0.
-pub fn not_moving(p: &Params, g: &Gear, rig: Rig, s: &CurveSettings) -> Result<NotMoving, SyncError> {
-    let o = Oracle { p, g: *g, rig, w2: 0.0, o: Options::default() };
-    let err = |what: String| SyncError::Curves { gear: g.gear, rig, what };
+pub fn not_moving(
+    p: &Params,
+    g: &Gear,
+    rig: Rig,
+    s: &CurveSettings,
+) -> Result<NotMoving, SyncError> {
+    let o = Oracle {
+        p,
+        g: *g,
+        rig,
+        w2: 0.0,
+        o: Options::default(),
+    };
+    let err = |what: String| SyncError::Curves {
+        gear: g.gear,
+        rig,
+        what,
+    };
     // uncertain zone border at t1: Δω1(p), P = 1 right of it
     let mut zone_t1 = Polyline::new();
     let mut guess = analytical::dw_opt(p, g, rig).max(0.5);
@@ -164,7 +191,9 @@ pub fn not_moving(p: &Params, g: &Gear, rig: Rig, s: &CurveSettings) -> Result<N
             hi *= 1.5;
             n += 1;
             if n > 40 {
-                return Err(err(format!("no certain engagement up to {hi} rad/s at {p1} Pa")));
+                return Err(err(format!(
+                    "no certain engagement up to {hi} rad/s at {p1} Pa"
+                )));
             }
         }
         let mut lo = (hi * 0.8 - 1.0).max(0.0);
@@ -207,11 +236,15 @@ pub fn not_moving(p: &Params, g: &Gear, rig: Rig, s: &CurveSettings) -> Result<N
     let edge_t0 = carry_line(&o, &edge_t1);
     let starting_curve = Curve::from_points(&edge_t0.points());
     // exhaust zone: reverse exhaust trajectories from the starting zone's lowest and highest points
-    let (k_top, _) = start_zone
-        .p_pa
-        .iter()
-        .enumerate()
-        .fold((0, f64::NEG_INFINITY), |acc, (k, &q)| if q > acc.1 { (k, q) } else { acc });
+    let (k_top, _) =
+        start_zone
+            .p_pa
+            .iter()
+            .enumerate()
+            .fold(
+                (0, f64::NEG_INFINITY),
+                |acc, (k, &q)| if q > acc.1 { (k, q) } else { acc },
+            );
     let bottom = (edge_t0.dw_rad_s[n_edge], p.pneumatics.p_amb_pa + 1.0);
     let low = reverse_exhaust(&o, bottom.0, bottom.1, 3.0);
     let high = reverse_exhaust(&o, start_zone.dw_rad_s[k_top], start_zone.p_pa[k_top], 3.0);
@@ -264,13 +297,17 @@ fn moving_zone(o: &Oracle, s: &CurveSettings) -> Polyline {
         if !o.certain(mid, p1) {
             return Some(mid);
         }
-        (1..n).map(|k| a + (b - a) * k as f64 / n as f64).find(|&d| !o.certain(d, p1))
+        (1..n)
+            .map(|k| a + (b - a) * k as f64 / n as f64)
+            .find(|&d| !o.certain(d, p1))
     };
     let mut left = Vec::new();
     let mut right = Vec::new();
     let (mut a, mut b) = ((-span).max(lo_lim), span);
     for p1 in pressures(p, s.n_p) {
-        let Some(inside) = find_inside(p1, a, b) else { break };
+        let Some(inside) = find_inside(p1, a, b) else {
+            break;
+        };
         // left border: from `inside` towards lower Δω
         let mut l = inside - 1.0;
         while l > lo_lim && !o.certain(l, p1) {
@@ -339,14 +376,16 @@ fn intersect(a: &Polyline, b: &Polyline) -> Option<(usize, f64, f64)> {
     None
 }
 
-
 /// Insert `n − 1` points between successive points of a path.
 fn densify(pts: &[(f64, f64)], n: usize) -> Vec<(f64, f64)> {
     let mut out = Vec::new();
     for w in pts.windows(2) {
         for k in 0..n {
             let f = k as f64 / n as f64;
-            out.push((w[0].0 + f * (w[1].0 - w[0].0), w[0].1 + f * (w[1].1 - w[0].1)));
+            out.push((
+                w[0].0 + f * (w[1].0 - w[0].0),
+                w[0].1 + f * (w[1].1 - w[0].1),
+            ));
         }
     }
     out.extend(pts.last().copied());
@@ -374,9 +413,21 @@ fn verify_left(o: &Oracle, pts: &[(f64, f64)]) -> Vec<(f64, f64)> {
 }
 
 /// Moving curves (Appendix 8.2.3) for one vehicle-speed window.
-pub fn moving(p: &Params, g: &Gear, rig: Rig, w_is_rpm: f64, s: &CurveSettings) -> Result<MovingWindow, SyncError> {
+pub fn moving(
+    p: &Params,
+    g: &Gear,
+    rig: Rig,
+    w_is_rpm: f64,
+    s: &CurveSettings,
+) -> Result<MovingWindow, SyncError> {
     let w2 = w_is_rpm * std::f64::consts::PI / 30.0 / (g.i_sp * g.i_ma);
-    let o = Oracle { p, g: *g, rig, w2, o: Options::default() };
+    let o = Oracle {
+        p,
+        g: *g,
+        rig,
+        w2,
+        o: Options::default(),
+    };
     let pn = &p.pneumatics;
     let zone_t1 = moving_zone(&o, s);
     let zone_t0 = carry_line(&o, &zone_t1);
@@ -385,7 +436,10 @@ pub fn moving(p: &Params, g: &Gear, rig: Rig, w_is_rpm: f64, s: &CurveSettings) 
     let n = 25;
     let mut zero_t1 = Polyline::new();
     for k in 0..n {
-        zero_t1.push(0.0, pn.p_amb_pa + (p1_max - pn.p_amb_pa) * k as f64 / (n - 1) as f64);
+        zero_t1.push(
+            0.0,
+            pn.p_amb_pa + (p1_max - pn.p_amb_pa) * k as f64 / (n - 1) as f64,
+        );
     }
     let zero_speed = carry_line(&o, &zero_t1);
     // limit curve: the uncertain starting zone's left border up to the zero-speed curve, then that curve
@@ -399,12 +453,21 @@ pub fn moving(p: &Params, g: &Gear, rig: Rig, w_is_rpm: f64, s: &CurveSettings) 
         Some((i, x, y)) => {
             lim.extend(left_t0.points().into_iter().take(i));
             lim.push((x, y));
-            lim.extend(zero_speed.points().into_iter().filter(|&(d, q)| d > x && q > y));
+            lim.extend(
+                zero_speed
+                    .points()
+                    .into_iter()
+                    .filter(|&(d, q)| d > x && q > y),
+            );
         }
         None => {
             // the zone lies left of the zero-speed curve: guard its left border, then the zero-speed curve
             lim.extend(left_t0.points());
-            let top = left_t0.p_pa.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+            let top = left_t0
+                .p_pa
+                .iter()
+                .copied()
+                .fold(f64::NEG_INFINITY, f64::max);
             lim.extend(zero_speed.points().into_iter().filter(|&(_, q)| q > top));
         }
     }
@@ -420,7 +483,12 @@ pub fn moving(p: &Params, g: &Gear, rig: Rig, w_is_rpm: f64, s: &CurveSettings) 
     let start_zone = carry_line(&o, &sync_t1);
     // synchronization time curve: loading from ambient at Δω until the limit curve is crossed
     let mut t_sync = Table::default();
-    let d_first = limit_curve.dw_rad_s.first().copied().unwrap_or(0.0).max(0.0);
+    let d_first = limit_curve
+        .dw_rad_s
+        .first()
+        .copied()
+        .unwrap_or(0.0)
+        .max(0.0);
     let mut d = d_first;
     while d <= s.t_sync_end + 1e-9 {
         t_sync.x.push(d);
@@ -467,7 +535,13 @@ enum Job {
 
 /// Key of physically identical gears (same ratios seen by the dog and the same inertias).
 fn key(p: &Params, g: &Gear, rig: Rig) -> String {
-    format!("{:.9}|{:.9}|{:.9}|{:.9}", g.i_sp, g.i_ma, p.j1(g), p.j2(g, rig))
+    format!(
+        "{:.9}|{:.9}|{:.9}|{:.9}",
+        g.i_sp,
+        g.i_ma,
+        p.j1(g),
+        p.j2(g, rig)
+    )
 }
 
 /// Generate the full table for all gears on the given rigs, in parallel. `progress(done, total)`
@@ -529,11 +603,24 @@ pub fn generate(
     let mut curves = Vec::new();
     for (g, rig, u) in map {
         let not_moving = nm[u].clone().expect("every job ran");
-        let mut moving: Vec<MovingWindow> = mv[u].iter().map(|m| m.clone().expect("every job ran")).collect();
+        let mut moving: Vec<MovingWindow> = mv[u]
+            .iter()
+            .map(|m| m.clone().expect("every job ran"))
+            .collect();
         moving.sort_by(|a, b| a.w2_rad_s.total_cmp(&b.w2_rad_s));
-        let o = Oracle { p, g, rig, w2: moving[0].w2_rad_s, o: Options::default() };
+        let o = Oracle {
+            p,
+            g,
+            rig,
+            w2: moving[0].w2_rad_s,
+            o: Options::default(),
+        };
         let z = &moving[0].zone_t1;
-        let hi = if z.is_empty() { 0.0 } else { z.dw_min().min(0.0) };
+        let hi = if z.is_empty() {
+            0.0
+        } else {
+            z.dw_min().min(0.0)
+        };
         let moving_prior_art = prior_art(&o, hi - s.window_moving, hi);
         curves.push(GearCurves {
             gear: g.gear,
@@ -566,10 +653,18 @@ pub fn generate(
 /// SVG plots of one gear's zones (like thesis Figures 41–47 and 50–51). Pressures in bar.
 pub fn plot(c: &GearCurves, path: &std::path::Path) -> Result<(), SyncError> {
     use crate::svg::{Figure, Panel};
-    let bar = |l: &Polyline| l.points().into_iter().map(|(d, q)| (d, q / 1e5)).collect::<Vec<_>>();
+    let bar = |l: &Polyline| {
+        l.points()
+            .into_iter()
+            .map(|(d, q)| (d, q / 1e5))
+            .collect::<Vec<_>>()
+    };
     let nm = &c.not_moving;
     let p1 = Panel::new(
-        &format!("gear {} ({:?}), not moving: zones and curves", c.gear, c.rig),
+        &format!(
+            "gear {} ({:?}), not moving: zones and curves",
+            c.gear, c.rig
+        ),
         "mismatch speed Δω [rad/s]",
         "chamber pressure p [bar]",
     )
@@ -581,11 +676,18 @@ pub fn plot(c: &GearCurves, path: &std::path::Path) -> Result<(), SyncError> {
     .line("exhaust curve", bar(&nm.exhaust_curve.polyline()))
     .line("starting curve", bar(&nm.starting_curve.polyline()));
     let mut p2 = Panel::new(
-        &format!("gear {} ({:?}), moving: uncertain zones and limit curves per vehicle-speed window", c.gear, c.rig),
+        &format!(
+            "gear {} ({:?}), moving: uncertain zones and limit curves per vehicle-speed window",
+            c.gear, c.rig
+        ),
         "mismatch speed Δω [rad/s]",
         "chamber pressure p [bar]",
     );
-    let mut p3 = Panel::new("synchronization time curves", "mismatch speed Δω [rad/s]", "t_sync [s]");
+    let mut p3 = Panel::new(
+        "synchronization time curves",
+        "mismatch speed Δω [rad/s]",
+        "t_sync [s]",
+    );
     for w in &c.moving {
         let tag = format!("{:.0} rpm", w.w_is_after_rpm);
         if !w.zone_t1.is_empty() {
@@ -595,18 +697,32 @@ pub fn plot(c: &GearCurves, path: &std::path::Path) -> Result<(), SyncError> {
         }
         p2 = p2
             .line(&format!("zero-speed curve, {tag}"), bar(&w.zero_speed))
-            .line(&format!("limit curve, {tag}"), bar(&w.limit_curve.polyline()));
-        p3 = p3.line(&tag, w.t_sync_s.x.iter().copied().zip(w.t_sync_s.y.iter().copied()).collect());
+            .line(
+                &format!("limit curve, {tag}"),
+                bar(&w.limit_curve.polyline()),
+            );
+        p3 = p3.line(
+            &tag,
+            w.t_sync_s
+                .x
+                .iter()
+                .copied()
+                .zip(w.t_sync_s.y.iter().copied())
+                .collect(),
+        );
     }
-    Figure::new(&format!("dogsync look-up curves, gear {} {:?}", c.gear, c.rig))
-        .panel(p1)
-        .panel(p2)
-        .panel(p3)
-        .save(path)
-        .map_err(|e| SyncError::Plot {
-            path: path.display().to_string(),
-            what: e.to_string(),
-        })
+    Figure::new(&format!(
+        "dogsync look-up curves, gear {} {:?}",
+        c.gear, c.rig
+    ))
+    .panel(p1)
+    .panel(p2)
+    .panel(p3)
+    .save(path)
+    .map_err(|e| SyncError::Plot {
+        path: path.display().to_string(),
+        what: e.to_string(),
+    })
 }
 
 #[cfg(test)]
@@ -622,7 +738,10 @@ mod tests {
             let m = dw_exh_min(&p, &g, Rig::Bench, 0.0);
             // friction losses during 0.1 s: about (a i_ma / J1) · 0.1 s more at t0
             let approx = opt + p.losses.a_nm * g.i_ma / p.j1(&g) * p.dog.t_fly_s;
-            assert!(m > opt && (m - approx).abs() < 0.1 * (approx - opt) + 0.05, "gear {n}: {m} vs {approx}");
+            assert!(
+                m > opt && (m - approx).abs() < 0.1 * (approx - opt) + 0.05,
+                "gear {n}: {m} vs {approx}"
+            );
         }
     }
 
@@ -644,19 +763,35 @@ mod tests {
             assert!(nm.zone_t0.p_pa[k] >= nm.zone_t1.p_pa[k] - 1.0);
         }
         // starting the dog on the starting curve lands on the synchronized state's edge (forward check)
-        let o = Oracle { p: &p, g, rig: Rig::Bench, w2: 0.0, o: Options::default() };
+        let o = Oracle {
+            p: &p,
+            g,
+            rig: Rig::Bench,
+            w2: 0.0,
+            o: Options::default(),
+        };
         let w = nm.zone_t1.dw_min() + 2.0;
         // (the curve's last point is the window edge's top, on the zone border itself)
         for k in 0..nm.starting_curve.dw_rad_s.len() - 1 {
             let (d0, q0) = (nm.starting_curve.dw_rad_s[k], nm.starting_curve.p_pa[k]);
             let (d1, q1) = free_step(&p, &g, Rig::Bench, 0.0, d0, q0, 0.0, p.dog.t_fly_s, &o.o);
-            assert!((d1 - w).abs() < 0.05, "starting curve point {k} lands at {d1}, window edge {w}");
-            assert!(o.certain(d1 - 0.05, q1), "point {k}: ({d1}, {q1}) is uncertain");
+            assert!(
+                (d1 - w).abs() < 0.05,
+                "starting curve point {k} lands at {d1}, window edge {w}"
+            );
+            assert!(
+                o.certain(d1 - 0.05, q1),
+                "point {k}: ({d1}, {q1}) is uncertain"
+            );
         }
         // the exhaust curve is an exhaust trajectory ending at the starting zone's bottom corner
         let e = &nm.exhaust_curve;
         assert!(e.dw_rad_s.len() > 5);
-        assert!(*e.p_pa.last().unwrap() > 8e5, "reaches near supply: {}", e.p_pa.last().unwrap());
+        assert!(
+            *e.p_pa.last().unwrap() > 8e5,
+            "reaches near supply: {}",
+            e.p_pa.last().unwrap()
+        );
     }
 
     #[test]
@@ -666,7 +801,13 @@ mod tests {
         let s = CurveSettings::coarse(&p);
         let w = moving(&p, &g, Rig::Vehicle, 300.0, &s).unwrap();
         assert!(w.limit_curve.dw_rad_s.len() >= 3);
-        let o = Oracle { p: &p, g, rig: Rig::Vehicle, w2: w.w2_rad_s, o: Options::default() };
+        let o = Oracle {
+            p: &p,
+            g,
+            rig: Rig::Vehicle,
+            w2: w.w2_rad_s,
+            o: Options::default(),
+        };
         // just left of the limit curve (0.2 rad/s), exhausting during the fly: certain engagement, Δω1 < 0.5
         let mut checked = 0;
         for k in 0..w.limit_curve.dw_rad_s.len() {
@@ -674,7 +815,17 @@ mod tests {
             if q0 > p.pneumatics.p_sup_pa || q0 < p.pneumatics.p_amb_pa + 1e3 {
                 continue;
             }
-            let (d1, q1) = free_step(&p, &g, Rig::Vehicle, w.w2_rad_s, d0, q0, 0.0, p.dog.t_fly_s, &o.o);
+            let (d1, q1) = free_step(
+                &p,
+                &g,
+                Rig::Vehicle,
+                w.w2_rad_s,
+                d0,
+                q0,
+                0.0,
+                p.dog.t_fly_s,
+                &o.o,
+            );
             assert!(d1 < 0.5, "point {k}: lands at Δω1 = {d1}");
             assert!(o.certain(d1, q1), "point {k}: ({d1}, {q1}) is uncertain");
             checked += 1;
@@ -682,35 +833,9 @@ mod tests {
         assert!(checked >= 3);
         // the synchronization time grows with the mismatch to remove
         let t = &w.t_sync_s.y;
-        assert!(t.windows(2).all(|x| x[1] >= x[0]) && t.last().unwrap() > &0.1, "{t:?}");
-    }
-}
-#[cfg(test)]
-mod debug {
-    use super::*;
-    #[test]
-    #[ignore]
-    fn dump() {
-        let p = Params::thesis();
-        let s = CurveSettings::coarse(&p);
-        for (n, rig) in [(5u8, Rig::Bench), (1, Rig::Vehicle), (5, Rig::Vehicle)] {
-            let g = p.gear(n).unwrap();
-            let t = std::time::Instant::now();
-            let nm = not_moving(&p, &g, rig, &s).unwrap();
-            println!("gear {n} {rig:?} nm {:?}", t.elapsed());
-            println!(" zone_t1 {:?}", nm.zone_t1.points());
-            println!(" zone_t0 {:?}", nm.zone_t0.points());
-            println!(" starting {:?}", nm.starting_curve);
-            println!(" exhaust {:?}", nm.exhaust_curve.polyline().points().iter().step_by(5).collect::<Vec<_>>());
-            println!(" prior {:?}", nm.prior_art);
-            let t = std::time::Instant::now();
-            let w = moving(&p, &g, rig, 300.0, &s).unwrap();
-            println!(" moving {:?} w2 {}", t.elapsed(), w.w2_rad_s);
-            println!(" zone_t1 {:?}", w.zone_t1.points());
-            println!(" zone_t0 {:?}", w.zone_t0.points());
-            println!(" zero {:?}", w.zero_speed.points());
-            println!(" limit {:?}", w.limit_curve);
-            println!(" tsync {:?}", w.t_sync_s);
-        }
+        assert!(
+            t.windows(2).all(|x| x[1] >= x[0]) && t.last().unwrap() > &0.1,
+            "{t:?}"
+        );
     }
 }

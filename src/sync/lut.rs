@@ -357,10 +357,17 @@ mod tests {
         assert!(lut.check(&p, "x.json").is_ok());
         lut.params_hash = "0123456789abcdef".into();
         let e = lut.check(&p, "x.json").unwrap_err().to_string();
-        assert!(e.contains("x.json") && e.contains("0123456789abcdef") && e.contains(&p.hash_hex()), "{e}");
+        assert!(
+            e.contains("x.json") && e.contains("0123456789abcdef") && e.contains(&p.hash_hex()),
+            "{e}"
+        );
         lut.params_hash = p.hash_hex();
         lut.format_version = 99;
-        assert!(lut.check(&p, "x.json").unwrap_err().to_string().contains("99"));
+        assert!(lut
+            .check(&p, "x.json")
+            .unwrap_err()
+            .to_string()
+            .contains("99"));
         let dir = std::env::temp_dir().join(format!("dogsync-lut-{}", std::process::id()));
         let path = dir.join("bad.json");
         std::fs::create_dir_all(&dir).unwrap();

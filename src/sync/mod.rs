@@ -19,7 +19,10 @@ pub enum SyncError {
         path: String,
         source: std::io::Error,
     },
-    #[error("look-up table {path} is not valid JSON for format {}: {source}", lut::LUT_FORMAT_VERSION)]
+    #[error(
+        "look-up table {path} is not valid JSON for format {}: {source}",
+        lut::LUT_FORMAT_VERSION
+    )]
     LutParse {
         path: String,
         source: serde_json::Error,

@@ -38,7 +38,11 @@ impl PressureObserver {
     /// Integrate ṗ = R T / V · (u ṁ_load + (1 − u) ṁ_exh) (eq 39, 44) over `dt_s` with the duty `u`
     /// that was applied during that interval; returns the new estimate. RK4, clamped to [p_amb, p_sup].
     pub fn step(&mut self, dt_s: f64, u: f64) -> f64 {
-        let u = if u.is_finite() { u.clamp(0.0, 1.0) } else { 0.0 };
+        let u = if u.is_finite() {
+            u.clamp(0.0, 1.0)
+        } else {
+            0.0
+        };
         if !(dt_s.is_finite() && dt_s > 0.0) {
             return self.p_hat_pa;
         }

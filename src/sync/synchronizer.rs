@@ -318,27 +318,40 @@ impl<P: Policy> Controller for Synchronizer<P> {
             && (-1.0..=W_OS_MAX).contains(&inp.w_os_rad_s);
         let dw = gear.map_or(0.0, |g| mismatch(&g, inp.w_is_rad_s, inp.w_os_rad_s));
 
-        // stage actuation-time estimates (Figure 51)
-        if let Some(_g) = gear {
-            let split_needed = inp.split_shifting || (inp.split_pos - split_pos_of(req)).abs() > 0.5;
-            let range_needed = inp.range_shifting || (inp.range_pos - range_pos_of(req)).abs() > 0.5;
-            if split_needed && self.split_since.is_none() {
+        // stage actuation-time estimates (Figure 51): from the moment the actuator starts moving
+        // towards the new position the remaining time falls with slope −1 from its representative
+        // duration; a stage that must still move but has not started counts its full duration
+        let mut t_stage = 0.0f64;
+        let mut stages_ready = true;
+        if gear.is_some() {
+            let split_needed =
+                inp.split_shifting || (inp.split_pos - split_pos_of(req)).abs() > 0.5;
+            let range_needed =
+                inp.range_shifting || (inp.range_pos - range_pos_of(req)).abs() > 0.5;
+            if inp.split_shifting && self.split_since.is_none() {
                 self.split_since = Some(now_s);
             }
             if !split_needed {
                 self.split_since = None;
             }
-            if range_needed && self.range_since.is_none() {
+            if inp.range_shifting && self.range_since.is_none() {
                 self.range_since = Some(now_s);
             }
             if !range_needed {
                 self.range_since = None;
             }
+            let rem = |needed: bool, since: Option<f64>, t_rep: f64| match (needed, since) {
+                (false, _) => 0.0,
+                (true, None) => t_rep,
+                (true, s) => remaining(s, t_rep, now_s),
+            };
+            t_stage = rem(split_needed, self.split_since, self.t_split_s).max(rem(
+                range_needed,
+                self.range_since,
+                self.t_range_s,
+            ));
+            stages_ready = !split_needed && !range_needed;
         }
-        let stages_ready = self.split_since.is_none() && self.range_since.is_none();
-        let t_stage = remaining(self.split_since, self.t_split_s, now_s)
-            .max(remaining(self.range_since, self.t_range_s, now_s));
-
         let active = matches!(
             self.phase,
             SyncPhase::Waiting | SyncPhase::Loading | SyncPhase::Exhausting | SyncPhase::DogEnabled
@@ -370,10 +383,16 @@ impl<P: Policy> Controller for Synchronizer<P> {
             self.duty = 0.0;
             self.enable = false;
             self.t_sync_s = None;
-            tracing::debug!(gear = self.gear, actuations = self.actuations, "synchronization done");
+            tracing::debug!(
+                gear = self.gear,
+                actuations = self.actuations,
+                "synchronization done"
+            );
         }
-        if matches!(self.phase, SyncPhase::Done | SyncPhase::Aborted | SyncPhase::Idle)
-            && (req == 0 || req == inp.current_gear)
+        if matches!(
+            self.phase,
+            SyncPhase::Done | SyncPhase::Aborted | SyncPhase::Idle
+        ) && (req == 0 || req == inp.current_gear)
             && inp.phase == ShiftPhase::InGear
         {
             self.phase = SyncPhase::Idle;
@@ -471,7 +490,11 @@ impl<P: Policy> Controller for Synchronizer<P> {
             if d.enable {
                 self.enable = true;
             }
-            self.phase = if self.enable { SyncPhase::DogEnabled } else { d.phase };
+            self.phase = if self.enable {
+                SyncPhase::DogEnabled
+            } else {
+                d.phase
+            };
         } else {
             self.duty = 0.0;
             self.enable = false;
@@ -514,21 +537,33 @@ impl Policy for ThesisPolicy {
                     // load → exhaust curve → exhaust → starting curve → enable (3.2.3)
                     SyncPhase::Loading | SyncPhase::Waiting => {
                         if nm.starting_curve.crossed(dw, p) && c.stages_ready {
-                            Decision { enable: true, ..hold(SyncPhase::DogEnabled) }
+                            Decision {
+                                enable: true,
+                                ..hold(SyncPhase::DogEnabled)
+                            }
                         } else if nm.exhaust_curve.crossed(dw, p) {
                             hold(SyncPhase::Exhausting)
                         } else {
-                            Decision { duty: 1.0, ..hold(SyncPhase::Loading) }
+                            Decision {
+                                duty: 1.0,
+                                ..hold(SyncPhase::Loading)
+                            }
                         }
                     }
                     SyncPhase::Exhausting => {
                         if nm.starting_curve.crossed(dw, p) && c.stages_ready {
-                            Decision { enable: true, ..hold(SyncPhase::DogEnabled) }
+                            Decision {
+                                enable: true,
+                                ..hold(SyncPhase::DogEnabled)
+                            }
                         } else {
                             hold(SyncPhase::Exhausting)
                         }
                     }
-                    _ => Decision { enable: true, ..hold(SyncPhase::DogEnabled) },
+                    _ => Decision {
+                        enable: true,
+                        ..hold(SyncPhase::DogEnabled)
+                    },
                 }
             }
             SyncMode::Moving => {
@@ -541,22 +576,44 @@ impl Policy for ThesisPolicy {
                     // idle until max(t_sp, t_ra) ≤ t_sync(Δω) (3.2.4)
                     SyncPhase::Waiting => {
                         if crossed && c.stages_ready {
-                            Decision { enable: true, t_sync_s: Some(t_sync), ..hold(SyncPhase::DogEnabled) }
+                            Decision {
+                                enable: true,
+                                t_sync_s: Some(t_sync),
+                                ..hold(SyncPhase::DogEnabled)
+                            }
                         } else if !crossed && c.t_stage_s <= t_sync {
-                            Decision { duty: 1.0, t_sync_s: Some(t_sync), ..hold(SyncPhase::Loading) }
+                            Decision {
+                                duty: 1.0,
+                                t_sync_s: Some(t_sync),
+                                ..hold(SyncPhase::Loading)
+                            }
                         } else {
-                            Decision { t_sync_s: Some(t_sync), ..hold(SyncPhase::Waiting) }
+                            Decision {
+                                t_sync_s: Some(t_sync),
+                                ..hold(SyncPhase::Waiting)
+                            }
                         }
                     }
                     // load until the limit curve is crossed, then exhaust and enable together
                     SyncPhase::Loading => {
                         if crossed && c.stages_ready {
-                            Decision { enable: true, t_sync_s: Some(t_sync), ..hold(SyncPhase::DogEnabled) }
+                            Decision {
+                                enable: true,
+                                t_sync_s: Some(t_sync),
+                                ..hold(SyncPhase::DogEnabled)
+                            }
                         } else {
-                            Decision { duty: 1.0, t_sync_s: Some(t_sync), ..hold(SyncPhase::Loading) }
+                            Decision {
+                                duty: 1.0,
+                                t_sync_s: Some(t_sync),
+                                ..hold(SyncPhase::Loading)
+                            }
                         }
                     }
-                    _ => Decision { enable: true, ..hold(SyncPhase::DogEnabled) },
+                    _ => Decision {
+                        enable: true,
+                        ..hold(SyncPhase::DogEnabled)
+                    },
                 }
             }
         }
@@ -653,7 +710,10 @@ pub(crate) mod tests {
         // half of low idle in gear 1: 600 rpm / 2 / 12.55 → 2.503 rad/s at the output
         let w_sel = p.idle_rad_s() / (2.0 * g.total());
         assert!((w_sel - 62.83 / 2.0 / 12.554).abs() < 0.01, "{w_sel}");
-        assert_eq!(select_mode(p.idle_rad_s(), &g, w_sel * 0.99), SyncMode::NotMoving);
+        assert_eq!(
+            select_mode(p.idle_rad_s(), &g, w_sel * 0.99),
+            SyncMode::NotMoving
+        );
         assert_eq!(select_mode(p.idle_rad_s(), &g, w_sel), SyncMode::Moving);
     }
 
@@ -662,11 +722,17 @@ pub(crate) mod tests {
         let p = Params::thesis();
         let mut lut = synthetic_lut(&p);
         lut.params_hash = "deadbeefdeadbeef".into();
-        let e = Thesis::thesis(&p, &lut, Rig::Vehicle).err().unwrap().to_string();
+        let e = Thesis::thesis(&p, &lut, Rig::Vehicle)
+            .err()
+            .unwrap()
+            .to_string();
         assert!(e.contains("deadbeefdeadbeef"), "{e}");
         let mut lut = synthetic_lut(&p);
         lut.curves.retain(|c| c.gear != 7);
-        let e = Thesis::thesis(&p, &lut, Rig::Vehicle).err().unwrap().to_string();
+        let e = Thesis::thesis(&p, &lut, Rig::Vehicle)
+            .err()
+            .unwrap()
+            .to_string();
         assert!(e.contains("gear 7"), "{e}");
     }
 
@@ -675,7 +741,10 @@ pub(crate) mod tests {
         let (p, mut s) = sync();
         let mut i = at(&p, 1, 20.0, 0.0, ShiftPhase::OpeningClutch);
         let o = s.step(0.0, &i);
-        assert_eq!((o.phase, o.duty, o.dog_enable), (SyncPhase::Idle, 0.0, false));
+        assert_eq!(
+            (o.phase, o.duty, o.dog_enable),
+            (SyncPhase::Idle, 0.0, false)
+        );
         i.requested_gear = 0;
         i.phase = ShiftPhase::InNeutral;
         assert_eq!(s.step(0.01, &i).phase, SyncPhase::Idle);
@@ -686,7 +755,10 @@ pub(crate) mod tests {
         let (p, mut s) = sync();
         // right of the exhaust curve at ambient: load
         let o = s.step(0.0, &at(&p, 1, 20.0, 0.0, ShiftPhase::InNeutral));
-        assert_eq!((o.mode, o.phase, o.duty), (SyncMode::NotMoving, SyncPhase::Loading, 1.0));
+        assert_eq!(
+            (o.mode, o.phase, o.duty),
+            (SyncMode::NotMoving, SyncPhase::Loading, 1.0)
+        );
         assert_eq!(o.actuations, 1);
         // keep loading until the exhaust curve: at 20 rad/s the curve is at 7 bar
         let mut t = 0.0;
@@ -697,13 +769,23 @@ pub(crate) mod tests {
             assert!(t < 1.0);
         }
         assert_eq!((o.phase, o.duty), (SyncPhase::Exhausting, 0.0));
-        assert!(o.p_est_pa >= 7.0e5 - 1.0, "exhausts only once p̂ reached the curve: {}", o.p_est_pa);
+        assert!(
+            o.p_est_pa >= 7.0e5 - 1.0,
+            "exhausts only once p̂ reached the curve: {}",
+            o.p_est_pa
+        );
         // exhausting, right of the starting curve: stay
         let o = s.step(t + 0.01, &at(&p, 1, 12.0, 0.0, ShiftPhase::WaitingForDog));
-        assert_eq!((o.phase, o.duty, o.dog_enable), (SyncPhase::Exhausting, 0.0, false));
+        assert_eq!(
+            (o.phase, o.duty, o.dog_enable),
+            (SyncPhase::Exhausting, 0.0, false)
+        );
         // left of the starting curve: enable, no new load phase
         let o = s.step(t + 0.02, &at(&p, 1, 5.9, 0.0, ShiftPhase::WaitingForDog));
-        assert_eq!((o.phase, o.duty, o.dog_enable), (SyncPhase::DogEnabled, 0.0, true));
+        assert_eq!(
+            (o.phase, o.duty, o.dog_enable),
+            (SyncPhase::DogEnabled, 0.0, true)
+        );
         assert_eq!(o.actuations, 1);
         // engaged: done
         let mut i = at(&p, 1, 0.0, 0.0, ShiftPhase::Engaged);
@@ -718,7 +800,10 @@ pub(crate) mod tests {
     fn not_moving_already_left_of_the_exhaust_curve_does_not_load() {
         let (p, mut s) = sync();
         let o = s.step(0.0, &at(&p, 3, 5.5, 0.0, ShiftPhase::InNeutral));
-        assert_eq!((o.phase, o.duty, o.actuations), (SyncPhase::DogEnabled, 0.0, 0));
+        assert_eq!(
+            (o.phase, o.duty, o.actuations),
+            (SyncPhase::DogEnabled, 0.0, 0)
+        );
     }
 
     #[test]
@@ -741,7 +826,10 @@ pub(crate) mod tests {
         i.range_pos = -1.0;
         i.range_shifting = true;
         let o = s.step(0.0, &i);
-        assert_eq!((o.mode, o.phase, o.duty), (SyncMode::Moving, SyncPhase::Waiting, 0.0));
+        assert_eq!(
+            (o.mode, o.phase, o.duty),
+            (SyncMode::Moving, SyncPhase::Waiting, 0.0)
+        );
         assert!((o.t_sync_s.unwrap() - 0.2).abs() < 1e-9);
         // t_ra = 0.4 − t; loading starts once 0.4 − t ≤ 0.2
         let mut t = 0.0;
@@ -751,7 +839,10 @@ pub(crate) mod tests {
             o = s.step(t, &i);
         }
         assert!((t - 0.2).abs() < 0.011, "load started at {t}");
-        assert_eq!((o.phase, o.duty, o.actuations), (SyncPhase::Loading, 1.0, 1));
+        assert_eq!(
+            (o.phase, o.duty, o.actuations),
+            (SyncPhase::Loading, 1.0, 1)
+        );
     }
 
     #[test]
@@ -768,7 +859,10 @@ pub(crate) mod tests {
             assert!(t < 1.0);
         }
         assert!(o.p_est_pa >= 5e5);
-        assert_eq!((o.phase, o.duty, o.dog_enable, o.actuations), (SyncPhase::DogEnabled, 0.0, true, 1));
+        assert_eq!(
+            (o.phase, o.duty, o.dog_enable, o.actuations),
+            (SyncPhase::DogEnabled, 0.0, true, 1)
+        );
     }
 
     #[test]
@@ -782,10 +876,16 @@ pub(crate) mod tests {
         let mut j = at(&p, 7, -1.0, 30.0, ShiftPhase::InNeutral);
         j.range_shifting = true;
         let o = s.step(0.31, &j);
-        assert_eq!((o.phase, o.duty, o.dog_enable), (SyncPhase::Loading, 1.0, false));
+        assert_eq!(
+            (o.phase, o.duty, o.dog_enable),
+            (SyncPhase::Loading, 1.0, false)
+        );
         j.range_shifting = false;
         let o = s.step(0.32, &j);
-        assert_eq!((o.phase, o.duty, o.dog_enable, o.actuations), (SyncPhase::DogEnabled, 0.0, true, 1));
+        assert_eq!(
+            (o.phase, o.duty, o.dog_enable, o.actuations),
+            (SyncPhase::DogEnabled, 0.0, true, 1)
+        );
     }
 
     #[test]
@@ -796,21 +896,38 @@ pub(crate) mod tests {
         let mut i = at(&p, 1, 20.0, 0.0, ShiftPhase::InNeutral);
         i.requested_gear = 0;
         let o = s.step(0.01, &i);
-        assert_eq!((o.phase, o.duty, o.abort), (SyncPhase::Aborted, 0.0, Some(AbortReason::RequestWithdrawn)));
+        assert_eq!(
+            (o.phase, o.duty, o.abort),
+            (SyncPhase::Aborted, 0.0, Some(AbortReason::RequestWithdrawn))
+        );
         // new request: a new synchronization
         let o = s.step(0.02, &at(&p, 3, 20.0, 0.0, ShiftPhase::InNeutral));
         assert_eq!((o.phase, o.actuations), (SyncPhase::Loading, 1));
         // tooth-on-tooth reported
         let o = s.step(0.03, &at(&p, 3, 1.0, 0.0, ShiftPhase::ToothOnTooth));
-        assert_eq!((o.phase, o.abort, o.dog_enable), (SyncPhase::Aborted, Some(AbortReason::ToothOnTooth), false));
+        assert_eq!(
+            (o.phase, o.abort, o.dog_enable),
+            (SyncPhase::Aborted, Some(AbortReason::ToothOnTooth), false)
+        );
         // retry when the sequencer waits again: already left of both curves → enable without loading
         let o = s.step(0.5, &at(&p, 3, 1.0, 0.0, ShiftPhase::WaitingForDog));
-        assert_eq!((o.phase, o.dog_enable, o.actuations), (SyncPhase::DogEnabled, true, 0));
+        assert_eq!(
+            (o.phase, o.dog_enable, o.actuations),
+            (SyncPhase::DogEnabled, true, 0)
+        );
         // implausible speeds
         let mut i = at(&p, 3, 1.0, 0.0, ShiftPhase::DogMoving);
         i.w_is_rad_s = f64::NAN;
         let o = s.step(0.51, &i);
-        assert_eq!((o.phase, o.abort, o.duty, o.dog_enable), (SyncPhase::Aborted, Some(AbortReason::ImplausibleSpeeds), 0.0, false));
+        assert_eq!(
+            (o.phase, o.abort, o.duty, o.dog_enable),
+            (
+                SyncPhase::Aborted,
+                Some(AbortReason::ImplausibleSpeeds),
+                0.0,
+                false
+            )
+        );
         i.w_is_rad_s = 1e4;
         assert_eq!(s.step(0.52, &i).phase, SyncPhase::Aborted);
     }

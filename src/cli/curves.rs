@@ -1,0 +1,134 @@
+//! `dogsync curves`: generate the synchronizer's look-up tables for every gear (bench and vehicle)
+//! from the physics parameters, in parallel with a progress bar, plus SVG plots of the zones.
+
+use crate::params::{Params, Rig};
+use crate::sync::curves::{self, CurveSettings};
+use crate::sync::lut::{self, Lut};
+use anyhow::Context;
+use std::path::{Path, PathBuf};
+
+#[derive(clap::Args, Debug)]
+pub struct Args {
+    /// Physics parameter file (TOML); the embedded thesis parameters if omitted.
+    #[arg(long)]
+    pub params: Option<PathBuf>,
+    /// Directory of the table file `gearbox-<params hash>.json`.
+    #[arg(long, default_value = "config/lut")]
+    pub out: PathBuf,
+    /// Directory of the SVG plots (one per gear and rig); none if empty.
+    #[arg(long, default_value = "out/curves")]
+    pub plots: PathBuf,
+    /// Only this rig (default: both).
+    #[arg(long, value_enum)]
+    pub rig: Option<Rig>,
+    /// Coarse resolution (fast; for tests).
+    #[arg(long)]
+    pub coarse: bool,
+}
+
+/// Load parameters from a file or the embedded defaults.
+pub fn load_params(path: Option<&Path>) -> anyhow::Result<Params> {
+    Ok(match path {
+        Some(p) => Params::load(p)?,
+        None => Params::thesis(),
+    })
+}
+
+/// Generate a table with a progress bar on a terminal (hidden otherwise).
+pub fn generate(p: &Params, rigs: &[Rig], coarse: bool) -> anyhow::Result<Lut> {
+    let s = if coarse {
+        CurveSettings::coarse(p)
+    } else {
+        CurveSettings::thesis(p)
+    };
+    let bar = indicatif::ProgressBar::new(0);
+    bar.set_style(
+        indicatif::ProgressStyle::with_template("{msg} [{bar:40}] {pos}/{len} ({elapsed})")
+            .expect("valid template")
+            .progress_chars("=> "),
+    );
+    bar.set_message("look-up curves");
+    let t = std::time::Instant::now();
+    let lut = curves::generate(p, rigs, &s, &|done, total| {
+        bar.set_length(total as u64);
+        bar.set_position(done as u64);
+    })?;
+    bar.finish_and_clear();
+    tracing::info!(
+        gears = p.gears.len(),
+        rigs = rigs.len(),
+        seconds = t.elapsed().as_secs_f64(),
+        hash = %lut.params_hash,
+        "generated the look-up curves"
+    );
+    Ok(lut)
+}
+
+/// The table for these parameters: `dir/gearbox-<hash>.json` if it exists (refusing a mismatch),
+/// else generated on the fly. Returns the table and where it came from.
+pub fn load_or_generate(
+    p: &Params,
+    file: Option<&Path>,
+    dir: &Path,
+) -> anyhow::Result<(Lut, String)> {
+    if let Some(f) = file {
+        let l = Lut::load(f, p)?;
+        return Ok((l, f.display().to_string()));
+    }
+    let path = lut::default_path(dir, p);
+    if path.exists() {
+        let l = Lut::load(&path, p)?;
+        Ok((l, path.display().to_string()))
+    } else {
+        tracing::info!(path = %path.display(), "no look-up table for these parameters; generating it in memory");
+        let l = generate(p, &[Rig::Bench, Rig::Vehicle], false)?;
+        Ok((l, "generated in memory".into()))
+    }
+}
+
+pub fn run(a: Args) -> anyhow::Result<()> {
+    let p = load_params(a.params.as_deref())?;
+    let rigs: Vec<Rig> = match a.rig {
+        Some(r) => vec![r],
+        None => vec![Rig::Bench, Rig::Vehicle],
+    };
+    let lut = generate(&p, &rigs, a.coarse)?;
+    let path = lut::default_path(&a.out, &p);
+    lut.save(&path)?;
+    println!(
+        "Wrote the look-up table for {} gears on {} rig(s) to {} (parameter hash {}).",
+        p.gears.len(),
+        rigs.len(),
+        path.display(),
+        lut.params_hash
+    );
+    if !a.plots.as_os_str().is_empty() {
+        std::fs::create_dir_all(&a.plots)
+            .with_context(|| format!("creating {}", a.plots.display()))?;
+        for c in &lut.curves {
+            let f = a
+                .plots
+                .join(format!("curves_gear{:02}_{:?}.svg", c.gear, c.rig).to_lowercase());
+            curves::plot(c, &f)?;
+        }
+        println!(
+            "Wrote {} zone plots to {}.",
+            lut.curves.len(),
+            a.plots.display()
+        );
+    }
+    for c in lut.curves.iter().filter(|c| c.gear == 1 || c.gear == 5) {
+        let nm = &c.not_moving;
+        println!(
+            "Gear {} ({:?}): uncertain border at ambient {:.2} rad/s (Δω_opt {:.2}), starting curve from {:.2} rad/s, {} moving windows, limit curve from {:.2} rad/s.",
+            c.gear,
+            c.rig,
+            nm.zone_t1.dw_rad_s.first().copied().unwrap_or(f64::NAN),
+            c.dw_opt_rad_s,
+            nm.starting_curve.dw_rad_s.first().copied().unwrap_or(f64::NAN),
+            c.moving.len(),
+            c.moving[0].limit_curve.dw_rad_s.first().copied().unwrap_or(f64::NAN),
+        );
+    }
+    Ok(())
+}

@@ -1,0 +1,364 @@
+//! In-process closed loop of the gearbox plant and a synchronizer at a fixed control cycle
+//! (10 ms), no CAN. Shift scenarios, per-shift results and the summary the `sim` command prints.
+//!
+//! Pure: time is simulated, nothing is read from the clock; the same seed gives the same result.
+
+use crate::params::{Params, Rig};
+use crate::plant::{to_sync_inputs, Contact, Initial, Plant, PlantConfig, PlantInputs};
+use crate::rng::Rng;
+use crate::sync::{Controller, ShiftPhase, SyncOutputs};
+use serde::Serialize;
+
+/// Control cycle [s].
+pub const CYCLE_S: f64 = 0.010;
+
+/// Errors of the closed loop.
+#[derive(Debug, thiserror::Error)]
+pub enum SimError {
+    #[error(transparent)]
+    Plant(#[from] crate::plant::PlantError),
+    #[error("gear {0} is not in the gear table")]
+    UnknownGear(u8),
+}
+
+/// Kind of a shift.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Kind {
+    Launch,
+    Upshift,
+}
+
+/// One shift to simulate.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct Shift {
+    pub kind: Kind,
+    /// Gear before the shift (0 = neutral).
+    pub from: u8,
+    pub to: u8,
+    /// Output shaft speed [rad/s].
+    pub w_os_rad_s: f64,
+    /// Seed of this shift's ξ draws.
+    pub seed: u64,
+}
+
+/// Scenario families of the `sim` command.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum, Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Scenario {
+    Launch,
+    Upshift,
+    Mixed,
+}
+
+/// A launch in `gear` from standstill.
+pub fn launch(gear: u8, seed: u64) -> Shift {
+    Shift {
+        kind: Kind::Launch,
+        from: 0,
+        to: gear,
+        w_os_rad_s: 0.0,
+        seed,
+    }
+}
+
+/// Draw the shifts of a scenario: launches in gears 1–6 at standstill; upshifts into gears 3–12
+/// from two gears below (main or range stage) or one below (split and main), at engine speeds in
+/// the old gear spread over 1300–2000 rpm (the gear's usable range).
+pub fn scenario(p: &Params, sc: Scenario, n: usize, seed: u64) -> Vec<Shift> {
+    let mut rng = Rng::new(seed);
+    let n_gears = p.gears.len() as u8;
+    (0..n)
+        .map(|k| {
+            let s = rng.next_u64();
+            let is_launch = match sc {
+                Scenario::Launch => true,
+                Scenario::Upshift => false,
+                Scenario::Mixed => k % 2 == 0,
+            };
+            if is_launch {
+                let g = 1 + (rng.uniform() * 6.0).floor().min(5.0) as u8;
+                launch(g.min(n_gears), s)
+            } else {
+                let to = 3
+                    + (rng.uniform() * (n_gears - 2) as f64)
+                        .floor()
+                        .min((n_gears - 3) as f64) as u8;
+                let from = if to % 2 == 1 && rng.uniform() < 0.5 {
+                    to - 1
+                } else {
+                    to - 2
+                };
+                let g = p.gear(from).expect("gear in table");
+                let w_e = crate::params::rpm_to_rad_s(rng.range(1300.0, 2000.0));
+                Shift {
+                    kind: Kind::Upshift,
+                    from,
+                    to,
+                    w_os_rad_s: w_e / g.total(),
+                    seed: s,
+                }
+            }
+        })
+        .collect()
+}
+
+/// One recorded control cycle.
+#[derive(Debug, Clone, Copy, Serialize)]
+pub struct Sample {
+    pub t_s: f64,
+    pub dw_rad_s: f64,
+    pub p_est_pa: f64,
+    pub p_true_pa: f64,
+    pub duty: f64,
+    pub dog_enable: bool,
+    pub phase: u8,
+    pub sync_phase: u8,
+    pub w_is_rad_s: f64,
+    pub split_pos: f64,
+    pub range_pos: f64,
+    pub main_pos: f64,
+}
+
+/// Result of one shift.
+#[derive(Debug, Clone, Serialize)]
+pub struct ShiftResult {
+    pub shift: Shift,
+    /// Mode the synchronizer chose (1 not moving, 2 moving).
+    pub mode: u8,
+    pub contacts: Vec<Contact>,
+    pub engaged: bool,
+    pub tooth_on_tooth: bool,
+    /// Largest number of load phases within one synchronization.
+    pub actuations_max: u32,
+    /// From phase 3 (clutch open / main in neutral) to the first face contact [s].
+    pub sync_time_s: Option<f64>,
+    /// Time of phase 3 entry, and the end of the shift (in gear) [s, episode clock].
+    pub t_neutral_s: Option<f64>,
+    pub t_done_s: Option<f64>,
+    #[serde(skip)]
+    pub trace: Vec<Sample>,
+}
+
+impl ShiftResult {
+    pub fn first_contact(&self) -> Option<&Contact> {
+        self.contacts.first()
+    }
+}
+
+/// Run one shift with `ctl`, starting at global time `t0` (the controller's clock keeps running
+/// across shifts). Returns the result and the time at the end.
+pub fn run_shift(
+    p: &Params,
+    ctl: &mut dyn Controller,
+    rig: Rig,
+    shift: &Shift,
+    t0: f64,
+    record: bool,
+) -> Result<(ShiftResult, f64), SimError> {
+    let cfg = PlantConfig {
+        rig,
+        seed: shift.seed,
+        ..PlantConfig::default()
+    };
+    let init = match shift.kind {
+        Kind::Launch => Initial::Neutral {
+            gear_positions: shift.to,
+            w_os_rad_s: 0.0,
+        },
+        Kind::Upshift => Initial::InGear {
+            gear: shift.from,
+            w_os_rad_s: shift.w_os_rad_s,
+        },
+    };
+    p.gear(shift.to)
+        .map_err(|_| SimError::UnknownGear(shift.to))?;
+    let mut plant = Plant::new(p, cfg, init)?;
+    let mut res = ShiftResult {
+        shift: *shift,
+        mode: 0,
+        contacts: vec![],
+        engaged: false,
+        tooth_on_tooth: false,
+        actuations_max: 0,
+        sync_time_s: None,
+        t_neutral_s: None,
+        t_done_s: None,
+        trace: vec![],
+    };
+    let settle = 1.0;
+    let t_end = settle + 6.0;
+    let mut k = 0u64;
+    let mut out = SyncOutputs::default();
+    let mut started = false;
+    loop {
+        let te = k as f64 * CYCLE_S;
+        let now = t0 + te;
+        let req = if te >= settle { shift.to } else { shift.from };
+        let inp = PlantInputs {
+            duty: out.duty,
+            dog_enable: out.dog_enable,
+            requested_gear: req,
+        };
+        let po = plant.step(now, &inp);
+        if let Some(c) = &po.contact {
+            if res.sync_time_s.is_none() {
+                res.sync_time_s = res.t_neutral_s.map(|t| te - t);
+            }
+            res.tooth_on_tooth |= !c.engaged;
+            res.engaged |= c.engaged;
+            let mut c = c.clone();
+            c.t1_s -= t0;
+            res.contacts.push(c);
+        }
+        if po.phase == ShiftPhase::InNeutral && res.t_neutral_s.is_none() && te >= settle {
+            res.t_neutral_s = Some(te);
+        }
+        out = ctl.step(now, &to_sync_inputs(&po));
+        if out.mode as u8 != 0 && res.mode == 0 && te >= settle {
+            res.mode = out.mode as u8;
+        }
+        res.actuations_max = res
+            .actuations_max
+            .max(if te >= settle { out.actuations } else { 0 });
+        if record {
+            res.trace.push(Sample {
+                t_s: te,
+                dw_rad_s: out.dw_rad_s,
+                p_est_pa: out.p_est_pa,
+                p_true_pa: po.p_true_pa,
+                duty: out.duty,
+                dog_enable: out.dog_enable,
+                phase: po.phase.code(),
+                sync_phase: out.phase as u8,
+                w_is_rad_s: po.w_is_rad_s,
+                split_pos: po.split_pos,
+                range_pos: po.range_pos,
+                main_pos: po.main_pos,
+            });
+        }
+        started |= te >= settle && po.phase != ShiftPhase::InGear;
+        let done = started && po.phase == ShiftPhase::InGear && po.current_gear == shift.to;
+        let stuck = started
+            && po.phase == ShiftPhase::ToothOnTooth
+            && plant.attempts() >= plant.config().max_attempts;
+        if done {
+            res.t_done_s = Some(te);
+        }
+        k += 1;
+        if done || stuck || te >= t_end {
+            break;
+        }
+    }
+    Ok((res, t0 + k as f64 * CYCLE_S))
+}
+
+/// Summary of many shifts (the `sim --json` contract keys first).
+#[derive(Debug, Clone, Serialize)]
+pub struct Summary {
+    pub shifts: usize,
+    pub tooth_on_tooth: usize,
+    pub actuations_per_sync_max: u32,
+    pub mean_abs_dw_contact_rad_s: f64,
+    pub p95_abs_dw_contact_rad_s: f64,
+    pub mean_sync_time_s: f64,
+    pub torsional_peak_nm_mean: f64,
+    pub algorithm: String,
+    pub scenario: String,
+    pub rig: Rig,
+    pub seed: u64,
+    pub launches: usize,
+    pub upshifts: usize,
+    pub not_engaged: usize,
+    pub launch_mean_sync_time_s: f64,
+    pub upshift_mean_sync_time_s: f64,
+    pub launch_mean_abs_dw_contact_rad_s: f64,
+    pub upshift_mean_abs_dw_contact_rad_s: f64,
+}
+
+fn mean(v: &[f64]) -> f64 {
+    if v.is_empty() {
+        f64::NAN
+    } else {
+        v.iter().sum::<f64>() / v.len() as f64
+    }
+}
+
+fn p95(v: &[f64]) -> f64 {
+    if v.is_empty() {
+        return f64::NAN;
+    }
+    let mut s = v.to_vec();
+    s.sort_by(|a, b| a.total_cmp(b));
+    let idx = ((0.95 * s.len() as f64).ceil() as usize).clamp(1, s.len()) - 1;
+    s[idx]
+}
+
+/// Aggregate shift results.
+pub fn summarize(
+    rs: &[ShiftResult],
+    algorithm: &str,
+    scenario: &str,
+    rig: Rig,
+    seed: u64,
+) -> Summary {
+    let dw = |k: Option<Kind>| -> Vec<f64> {
+        rs.iter()
+            .filter(|r| k.is_none_or(|k| r.shift.kind == k))
+            .filter_map(|r| r.first_contact().map(|c| c.dw1_rad_s.abs()))
+            .collect()
+    };
+    let ts = |k: Option<Kind>| -> Vec<f64> {
+        rs.iter()
+            .filter(|r| k.is_none_or(|k| r.shift.kind == k))
+            .filter_map(|r| r.sync_time_s)
+            .collect()
+    };
+    let peaks: Vec<f64> = rs
+        .iter()
+        .flat_map(|r| {
+            r.contacts
+                .iter()
+                .filter(|c| c.engaged)
+                .map(|c| c.torsional_peak_nm)
+        })
+        .collect();
+    let all = dw(None);
+    Summary {
+        shifts: rs.len(),
+        tooth_on_tooth: rs.iter().filter(|r| r.tooth_on_tooth).count(),
+        actuations_per_sync_max: rs.iter().map(|r| r.actuations_max).max().unwrap_or(0),
+        mean_abs_dw_contact_rad_s: mean(&all),
+        p95_abs_dw_contact_rad_s: p95(&all),
+        mean_sync_time_s: mean(&ts(None)),
+        torsional_peak_nm_mean: mean(&peaks),
+        algorithm: algorithm.into(),
+        scenario: scenario.into(),
+        rig,
+        seed,
+        launches: rs.iter().filter(|r| r.shift.kind == Kind::Launch).count(),
+        upshifts: rs.iter().filter(|r| r.shift.kind == Kind::Upshift).count(),
+        not_engaged: rs.iter().filter(|r| !r.engaged).count(),
+        launch_mean_sync_time_s: mean(&ts(Some(Kind::Launch))),
+        upshift_mean_sync_time_s: mean(&ts(Some(Kind::Upshift))),
+        launch_mean_abs_dw_contact_rad_s: mean(&dw(Some(Kind::Launch))),
+        upshift_mean_abs_dw_contact_rad_s: mean(&dw(Some(Kind::Upshift))),
+    }
+}
+
+/// Run a list of shifts in order with one controller (as one TCU would).
+pub fn run_all(
+    p: &Params,
+    ctl: &mut dyn Controller,
+    rig: Rig,
+    shifts: &[Shift],
+) -> Result<Vec<ShiftResult>, SimError> {
+    let mut t = 0.0;
+    let mut out = Vec::with_capacity(shifts.len());
+    for s in shifts {
+        let (r, t2) = run_shift(p, ctl, rig, s, t, false)?;
+        t = t2;
+        out.push(r);
+    }
+    Ok(out)
+}
