@@ -3,4 +3,7 @@
 pub mod cansock_echo;
 pub mod curves;
 pub mod decode;
+pub mod map;
+pub mod prob;
 pub mod sim;
+pub mod stats;
