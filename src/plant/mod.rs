@@ -17,6 +17,7 @@
 //! the split synchromesh closes its slip linearly over the second half of the split stroke,
 //! conserving the input side's angular momentum; the brake torque in gear is not fed to the vehicle.
 pub mod actuators;
+pub mod bench;
 pub mod dog;
 
 use crate::params::{Gear, Params, Rig};
