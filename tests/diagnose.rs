@@ -129,9 +129,10 @@ fn pressure_sensor_lag_is_named_not_valve_dead_time() {
 fn valve_dead_time_is_found_through_the_speed_without_a_pressure_sensor() {
     let d = run("dead_time_nosensor");
     assert!(!d.pressure_sensor);
+    assert_concealed(&d);
     assert_effect(&d, "valve_dead_time");
-    close(param(&d, "load_s").0, 0.0012, 0.25);
-    close(param(&d, "exhaust_s").0, 0.0008, 0.25);
+    close(param(&d, "load_s").0, 0.001, 0.25);
+    close(param(&d, "exhaust_s").0, 0.0007, 0.25);
 }
 
 #[test]
@@ -190,7 +191,7 @@ fn thermal_chamber_is_named() {
     let d = run("thermal");
     assert_concealed(&d);
     assert_effect(&d, "thermal_chamber");
-    close(param(&d, "tau_s").0, 0.0008, 0.3);
+    close(param(&d, "tau_s").0, 0.0006, 0.3);
 }
 
 #[test]
@@ -270,4 +271,74 @@ fn corrupted_frames_are_dropped_and_counted_not_misread() {
         .filter(|f| matches!(f, dogsync::plant::bench::BenchFrame::Sensors { .. }))
         .count();
     assert!(rec.len() <= n_sensor - n_bad && rec.len() + 2 * n_bad >= n_sensor);
+}
+
+#[test]
+fn statistics_mode_names_friction_loss_on_the_thesis_data() {
+    let file = Path::new(env!("CARGO_MANIFEST_DIR")).join("data/engagement_statistics.csv");
+    let v = dogsync::diagnose::stats::diagnose_stats(&file, &Params::thesis()).unwrap();
+    assert_eq!(v["verdict"], "effect", "{}", v["explanation"]);
+    assert_eq!(v["effects"][0]["id"], "friction_loss");
+    let gain = v["loglik_gain"].as_f64().unwrap();
+    assert!((68.0..78.0).contains(&gain), "{gain}");
+    // the analytical model's misfitting classes are located, most of them fixed
+    assert!(v["located"].as_array().unwrap().len() >= 4);
+    assert!(v["classes_fixed"].as_u64().unwrap() >= 3);
+    assert!(v["numerical"]["outside_ci"].as_u64().unwrap() <= 1);
+    // a is identifiable from the statistics alone and agrees with the bench identification; b is not
+    let f = &v["effects"][0]["fitted_from_statistics"];
+    let a = f["a_nm"].as_f64().unwrap();
+    let se = f["a_se"].as_f64().unwrap();
+    assert!(f["a_identifiable"].as_bool().unwrap());
+    assert!((a - 5.4668).abs() < 3.0 * se && se < 2.0, "{a} ± {se}");
+    assert!(!f["b_identifiable"].as_bool().unwrap());
+}
+
+#[test]
+fn effect_outside_the_library_is_unexplained_not_misnamed() {
+    let d = run("ripple");
+    assert_eq!(d.verdict, "unexplained", "{}", d.explanation);
+    assert!(d.effects.is_empty());
+    // located in the speed signal (the ripple acts on the countershaft in every phase), and said so
+    assert_eq!(d.located[0].signal, "input_shaft_speed", "{:?}", d.located);
+    assert!(d.located.iter().all(|l| l.signal == "input_shaft_speed"));
+    assert!(d.explanation.contains("no candidate"), "{}", d.explanation);
+}
+
+#[test]
+fn recording_without_modelled_stretches_is_a_clear_error() {
+    // clutch closed throughout: nothing to model
+    let p = Params::thesis();
+    let mut cfg = scenario("null");
+    cfg.session.duration_s = 5.0;
+    let (frames, _) = generate(&p, &cfg);
+    let closed: Vec<_> = frames
+        .into_iter()
+        .map(|f| match f {
+            dogsync::plant::bench::BenchFrame::Sensors {
+                t_s,
+                input_rpm,
+                output_rpm,
+                pressure_kpa,
+                ..
+            } => dogsync::plant::bench::BenchFrame::Sensors {
+                t_s,
+                input_rpm,
+                output_rpm,
+                pressure_kpa,
+                clutch_pct: 0.0,
+            },
+            other => other,
+        })
+        .collect();
+    let rec = Recording::from_candump(&to_candump(&closed, "vcan1").unwrap()[..], "closed")
+        .unwrap()
+        .0;
+    let e = diagnose(&rec, &p).unwrap_err().to_string();
+    assert!(e.contains("clutch fully open"), "{e}");
+    // and an empty log names the missing frames
+    let e = Recording::from_candump(&b""[..], "empty.log")
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("empty.log") && e.contains("GBX_SENSORS"), "{e}");
 }

@@ -179,6 +179,25 @@ impl Codec {
                 });
             }
         }
+        // Names select messages and signals (encode, filters): they must be unique (found by fuzzing).
+        for (i, m) in c.messages.iter().enumerate() {
+            if let Some(o) = c.messages[..i].iter().find(|o| o.name == m.name) {
+                return Err(CodecError::Duplicate {
+                    a: format!("{} ({})", o.name, o.origin),
+                    b: format!("{} ({})", m.name, m.origin),
+                    what: "the message name".into(),
+                });
+            }
+            for (k, s) in m.signals.iter().enumerate() {
+                if m.signals[..k].iter().any(|o| o.name == s.name) {
+                    return Err(CodecError::Duplicate {
+                        a: format!("{}.{}", m.name, s.name),
+                        b: format!("{}.{}", m.name, s.name),
+                        what: "the signal name".into(),
+                    });
+                }
+            }
+        }
         c.j1939.sort_by_key(|e| e.key);
         c.standard.sort_by_key(|e| e.key);
         for w in c.standard.windows(2) {
@@ -517,17 +536,7 @@ impl Codec {
     ) -> Result<Frame, CodecError> {
         let i = id.0 as usize;
         let m = &self.messages[i];
-        let mut data = [0u8; 64];
-        let mut covered = [0u8; 64];
-        for s in &m.signals {
-            let fill = if s.na_capable { s.mask } else { 0 };
-            s.insert(&mut data, fill);
-            s.insert(&mut covered, u64::MAX);
-        }
-        // Unused bits are 1 (J1939 convention).
-        for (d, c) in data.iter_mut().zip(covered.iter()).take(m.size as usize) {
-            *d |= !c;
-        }
+        let mut data = m.template;
         let mut counter_given = None;
         for (key, v) in values {
             let s_i = match key {
