@@ -50,6 +50,17 @@ pub struct Args {
     /// Offline: gearbox parameters (default: the thesis values).
     #[arg(long)]
     pub params: Option<PathBuf>,
+    /// Offline: synchronizer (thesis | window | gradient | leadtime).
+    #[arg(long, default_value = "thesis")]
+    pub algorithm: String,
+    /// Offline: rig the look-up curves are for.
+    #[arg(long, value_enum, default_value_t = crate::params::Rig::Vehicle)]
+    pub rig: crate::params::Rig,
+    /// Offline: look-up table file; default `<lut-dir>/gearbox-<hash>.json`, generated if absent.
+    #[arg(long)]
+    pub lut: Option<PathBuf>,
+    #[arg(long, default_value = "config/lut")]
+    pub lut_dir: PathBuf,
 }
 
 fn open_target(name: &str) -> anyhow::Result<AnyBus> {

@@ -1,6 +1,8 @@
 //! Replaying candump logs: re-injection onto buses with drift-free scaled timing ([`play`]),
 //! offline re-computation of the observer and synchronizer on recorded inputs, and signal series
 //! for plots ([`series`]).
+pub mod closed_loop;
+pub mod offline;
 pub mod play;
 pub mod series;
 

@@ -1,0 +1,50 @@
+//! Write the golden closed-loop candump fixture `tests/data/closed-loop.log` (bench rig with the
+//! chamber pressure sensor, thesis synchronizer): a launch in gear 2 and an upshift 4 → 6, recorded
+//! through the contract codec by `dogsync::replay::closed_loop`.
+//! `cargo run --release --example closed_loop_log [OUT]`
+use dogsync::params::{rpm_to_rad_s, Params, Rig};
+use dogsync::plant::Initial;
+use dogsync::replay::closed_loop::{self, Episode};
+use dogsync::sync::curves::{generate, CurveSettings};
+use dogsync::sync::synchronizer::Thesis;
+use std::time::Duration;
+
+pub fn episodes(p: &Params) -> Vec<Episode> {
+    let g4 = p.gear(4).unwrap();
+    vec![
+        Episode {
+            init: Initial::Neutral {
+                gear_positions: 2,
+                w_os_rad_s: 0.0,
+            },
+            request: 2,
+            t_request_s: 0.5,
+            duration_s: 3.0,
+            seed: 11,
+        },
+        Episode {
+            init: Initial::InGear {
+                gear: 4,
+                w_os_rad_s: rpm_to_rad_s(1800.0) / g4.total(),
+            },
+            request: 6,
+            t_request_s: 0.5,
+            duration_s: 3.0,
+            seed: 12,
+        },
+    ]
+}
+
+fn main() -> anyhow::Result<()> {
+    let out = std::env::args()
+        .nth(1)
+        .unwrap_or_else(|| "tests/data/closed-loop.log".into());
+    let p = Params::thesis();
+    let lut = generate(&p, &[Rig::Bench], &CurveSettings::thesis(&p), &|_, _| {})?;
+    let mut ctl = Thesis::thesis(&p, &lut, Rig::Bench)?;
+    let t0 = Duration::from_secs(1_702_468_800);
+    let frames = closed_loop::run(&p, &mut ctl, Rig::Bench, true, &episodes(&p), t0)?;
+    std::fs::write(&out, closed_loop::to_candump(&frames))?;
+    println!("wrote {} frames to {out}", frames.len());
+    Ok(())
+}

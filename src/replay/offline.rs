@@ -1,0 +1,482 @@
+//! Offline replay (`dogsync replay LOG --offline`): the recorded gearbox inputs (GBX_SENSORS,
+//! GBX_STATUS; TC1 counted) drive a synchronizer as fast as possible with time taken from the log,
+//! and its decisions are compared with the recorded GW_CSB_CMD / GW_SYNC_STATUS.
+//!
+//! A control cycle is taken at every recorded GW_CSB_CMD (the gateway's own cycle instants), with
+//! the inputs received before it; a log without commands is cycled every 10 ms of log time. Safe
+//! state as the gateway: exhaust and enable off while no valid GBX_SENSORS arrived for 30 ms.
+//! Pure: frames and their log times in, a [`Report`] out.
+
+use super::ReplayError;
+use crate::can::codec::{Codec, MsgId, SigRef};
+use crate::can::frame::Frame;
+use crate::params::{rpm_to_rad_s, Pneumatics};
+use crate::sync::observer::PressureObserver;
+use crate::sync::{Controller, ShiftPhase, SyncInputs, SyncOutputs};
+use serde::Serialize;
+use std::time::Duration;
+
+/// Inputs older than this put the gateway in the safe state (can-interface.md).
+pub const STALE_S: f64 = 0.030;
+/// Cycle period for logs without recorded commands.
+pub const CYCLE_S: f64 = 0.010;
+
+/// Contract signals resolved once.
+#[derive(Debug, Clone, Copy)]
+struct Sigs {
+    sensors: MsgId,
+    w_is: SigRef,
+    w_os: SigRef,
+    p_ch: SigRef,
+    status: MsgId,
+    req: SigRef,
+    cur: SigRef,
+    phase: SigRef,
+    split_sh: SigRef,
+    range_sh: SigRef,
+    split_pos: SigRef,
+    range_pos: SigRef,
+    tc1: MsgId,
+    cmd: MsgId,
+    duty: SigRef,
+    enable: SigRef,
+    mode: SigRef,
+    sphase: SigRef,
+    sstat: MsgId,
+    est: SigRef,
+}
+
+impl Sigs {
+    fn new(c: &Codec) -> Result<Sigs, ReplayError> {
+        let s = |m: &str, n: &str| {
+            c.signal_ref(m, n)
+                .map_err(|e| ReplayError::Invalid(format!("the DBC lacks {m}.{n}: {e}")))
+        };
+        let m = |n: &str| {
+            c.message_id(n)
+                .map_err(|e| ReplayError::Invalid(format!("the DBC lacks {n}: {e}")))
+        };
+        Ok(Sigs {
+            sensors: m("GBX_SENSORS")?,
+            w_is: s("GBX_SENSORS", "InputShaftSpeed")?,
+            w_os: s("GBX_SENSORS", "OutputShaftSpeed")?,
+            p_ch: s("GBX_SENSORS", "CsbChamberPressure")?,
+            status: m("GBX_STATUS")?,
+            req: s("GBX_STATUS", "RequestedGear")?,
+            cur: s("GBX_STATUS", "CurrentGear")?,
+            phase: s("GBX_STATUS", "ShiftPhase")?,
+            split_sh: s("GBX_STATUS", "SplitShifting")?,
+            range_sh: s("GBX_STATUS", "RangeShifting")?,
+            split_pos: s("GBX_STATUS", "SplitPosition")?,
+            range_pos: s("GBX_STATUS", "RangePosition")?,
+            tc1: m("TC1")?,
+            cmd: m("GW_CSB_CMD")?,
+            duty: s("GW_CSB_CMD", "CsbSolenoidDuty")?,
+            enable: s("GW_CSB_CMD", "DogEnable")?,
+            mode: s("GW_CSB_CMD", "SyncMode")?,
+            sphase: s("GW_CSB_CMD", "SyncPhase")?,
+            sstat: m("GW_SYNC_STATUS")?,
+            est: s("GW_SYNC_STATUS", "EstChamberPressure")?,
+        })
+    }
+}
+
+/// The gateway's view of the gearbox inputs, built from received frames (the same mapping a live
+/// gateway applies, so a live run and its offline replay see identical inputs).
+#[derive(Debug, Clone)]
+pub struct InputState {
+    sigs: Sigs,
+    pub inputs: SyncInputs,
+    /// Log time of the last valid GBX_SENSORS [s].
+    pub last_sensors_s: Option<f64>,
+    pub tc1_frames: u64,
+    pub dropped: u64,
+}
+
+fn gear(v: Option<f64>) -> u8 {
+    v.map_or(0, |g| g.round().clamp(0.0, 255.0) as u8)
+}
+
+impl InputState {
+    pub fn new(codec: &Codec) -> Result<InputState, ReplayError> {
+        Ok(InputState {
+            sigs: Sigs::new(codec)?,
+            inputs: SyncInputs::default(),
+            last_sensors_s: None,
+            tc1_frames: 0,
+            dropped: 0,
+        })
+    }
+
+    /// Take a received frame at log time `t_s` (checksum and counter checked by `codec.receive`).
+    /// Returns true if it was a gearbox input.
+    pub fn receive(&mut self, codec: &mut Codec, t_s: f64, frame: &Frame) -> bool {
+        let s = self.sigs;
+        let id = match codec.lookup(frame.id(), frame.is_extended()) {
+            Some(id) if id == s.sensors || id == s.status || id == s.tc1 => id,
+            _ => return false,
+        };
+        let Ok(d) = codec.receive(frame) else {
+            self.dropped += 1;
+            return true;
+        };
+        let v = |r: SigRef| d.value(r.sig as usize);
+        let i = &mut self.inputs;
+        if id == s.sensors {
+            match (v(s.w_is), v(s.w_os)) {
+                (Some(a), Some(b)) => {
+                    i.w_is_rad_s = rpm_to_rad_s(a);
+                    i.w_os_rad_s = rpm_to_rad_s(b);
+                    i.p_sensor_pa = v(s.p_ch).map(|kpa| kpa * 1e3);
+                    self.last_sensors_s = Some(t_s);
+                }
+                _ => self.dropped += 1,
+            }
+        } else if id == s.status {
+            i.requested_gear = gear(v(s.req));
+            i.current_gear = gear(v(s.cur));
+            i.phase =
+                v(s.phase).map_or(ShiftPhase::NotAvailable, |x| ShiftPhase::from_code(x as u8));
+            i.split_shifting = v(s.split_sh) == Some(1.0);
+            i.range_shifting = v(s.range_sh) == Some(1.0);
+            if let Some(x) = v(s.split_pos) {
+                i.split_pos = x;
+            }
+            if let Some(x) = v(s.range_pos) {
+                i.range_pos = x;
+            }
+        } else {
+            self.tc1_frames += 1;
+        }
+        true
+    }
+
+    /// Inputs fresh at `now_s` (a valid GBX_SENSORS within [`STALE_S`])?
+    pub fn fresh(&self, now_s: f64) -> bool {
+        self.last_sensors_s
+            .is_some_and(|t| now_s - t <= STALE_S + 1e-9)
+    }
+}
+
+/// One cycle's command as on the wire (GW_CSB_CMD raw values).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+pub struct Command {
+    /// Duty in 0.4 % steps (0 … 250).
+    pub duty_raw: u8,
+    pub dog_enable: u8,
+    pub sync_mode: u8,
+    pub sync_phase: u8,
+}
+
+impl Command {
+    pub const SAFE: Command = Command {
+        duty_raw: 0,
+        dog_enable: 0,
+        sync_mode: 0,
+        sync_phase: 0,
+    };
+    /// What the gateway sends for these outputs (duty quantized as the codec does).
+    pub fn from_outputs(o: &SyncOutputs) -> Command {
+        Command {
+            duty_raw: (o.duty.clamp(0.0, 1.0) * 100.0 / 0.4).round() as u8,
+            dog_enable: u8::from(o.dog_enable),
+            sync_mode: o.mode as u8,
+            sync_phase: o.phase as u8,
+        }
+    }
+    /// Duty in percent.
+    pub fn duty_pct(&self) -> f64 {
+        self.duty_raw as f64 * 0.4
+    }
+}
+
+/// The gateway step shared by the live loop and the offline replay: safe state while inputs are
+/// stale, else the controller's decision. The controller steps every cycle either way.
+pub fn gateway_step(
+    ctl: &mut dyn Controller,
+    st: &InputState,
+    now_s: f64,
+) -> (SyncOutputs, Command) {
+    let out = ctl.step(now_s, &st.inputs);
+    let cmd = if st.fresh(now_s) {
+        Command::from_outputs(&out)
+    } else {
+        Command::SAFE
+    };
+    (out, cmd)
+}
+
+/// Seconds from `t0` to `t` as the gateway's clock: exact microseconds, then f64.
+pub fn log_seconds(t: Duration, t0: Duration) -> f64 {
+    t.saturating_sub(t0).as_micros() as f64 * 1e-6
+}
+
+/// The first cycle where recorded and recomputed differ.
+#[derive(Debug, Clone, Serialize, PartialEq)]
+pub struct Divergence {
+    /// Seconds after the log's first frame.
+    pub t: f64,
+    pub signal: String,
+    pub recorded: f64,
+    pub recomputed: f64,
+}
+
+/// Pressure comparison [kPa].
+#[derive(Debug, Clone, Default, Serialize)]
+pub struct PressureCmp {
+    pub samples: u64,
+    pub rms_kpa: f64,
+    pub max_abs_kpa: f64,
+}
+
+/// Counts of cycles where each recorded decision equals the recomputed one.
+#[derive(Debug, Clone, Default, Serialize)]
+pub struct Agreement {
+    pub compared: u64,
+    pub duty: u64,
+    pub dog_enable: u64,
+    pub sync_mode: u64,
+    pub sync_phase: u64,
+    /// All four equal.
+    pub all: u64,
+}
+
+/// The offline report (`--json`).
+#[derive(Debug, Clone, Default, Serialize)]
+pub struct Report {
+    pub frames: u64,
+    pub cycles: u64,
+    /// "GW_CSB_CMD" (recorded command instants) or "log clock" (every 10 ms).
+    pub cycle_source: String,
+    pub log_span_s: f64,
+    pub tc1_frames: u64,
+    /// Input frames dropped (bad checksum, repeated counter, n/a speeds).
+    pub dropped_inputs: u64,
+    /// Cycles in the safe state (stale inputs).
+    pub safe_cycles: u64,
+    pub decisions: Agreement,
+    /// Recomputed p̂ (the synchronizer's observer, driven by the recomputed duty) vs the chamber
+    /// pressure sensor, where fitted (null: no sensor).
+    pub estimate_vs_sensor: Option<PressureCmp>,
+    /// The pressure observer alone driven by the recorded duty vs the sensor: the observer's own
+    /// error on this recording, whatever the synchronizer decides.
+    pub observer_on_recorded_duty_vs_sensor: Option<PressureCmp>,
+    /// Recorded GW_SYNC_STATUS EstChamberPressure vs the sensor, where fitted.
+    pub recorded_estimate_vs_sensor: Option<PressureCmp>,
+    /// Recorded vs recomputed EstChamberPressure.
+    pub estimate_recorded_vs_recomputed: Option<PressureCmp>,
+    pub first_divergence: Option<Divergence>,
+    /// Per-signal: first divergence of each signal.
+    pub divergences: Vec<Divergence>,
+}
+
+#[derive(Default)]
+struct Acc {
+    n: u64,
+    sq: f64,
+    max: f64,
+}
+impl Acc {
+    fn add(&mut self, d_kpa: f64) {
+        self.n += 1;
+        self.sq += d_kpa * d_kpa;
+        self.max = self.max.max(d_kpa.abs());
+    }
+    fn get(&self) -> Option<PressureCmp> {
+        (self.n > 0).then(|| PressureCmp {
+            samples: self.n,
+            rms_kpa: (self.sq / self.n as f64).sqrt(),
+            max_abs_kpa: self.max,
+        })
+    }
+}
+
+/// Runs the comparison over a stream of (log time, frame).
+pub struct Offline<'a> {
+    codec: &'a mut Codec,
+    ctl: &'a mut dyn Controller,
+    st: InputState,
+    sigs: Sigs,
+    t0: Option<Duration>,
+    t_last: Duration,
+    last_cycle_s: Option<f64>,
+    saw_cmd: bool,
+    /// Recomputed outputs of the last cycle (for GW_SYNC_STATUS that follows its command).
+    last_out: Option<SyncOutputs>,
+    r: Report,
+    est_sensor: Acc,
+    rec_sensor: Acc,
+    est_rec: Acc,
+    obs: PressureObserver,
+    obs_u: f64,
+    obs_t: Option<f64>,
+    obs_acc: Acc,
+}
+
+impl<'a> Offline<'a> {
+    /// `pn`: pneumatics of the stand-alone observer driven by the recorded duty.
+    pub fn new(
+        codec: &'a mut Codec,
+        ctl: &'a mut dyn Controller,
+        pn: &Pneumatics,
+    ) -> Result<Self, ReplayError> {
+        let st = InputState::new(codec)?;
+        let sigs = st.sigs;
+        Ok(Offline {
+            codec,
+            ctl,
+            st,
+            sigs,
+            t0: None,
+            t_last: Duration::ZERO,
+            last_cycle_s: None,
+            saw_cmd: false,
+            last_out: None,
+            r: Report::default(),
+            est_sensor: Acc::default(),
+            rec_sensor: Acc::default(),
+            est_rec: Acc::default(),
+            obs: PressureObserver::new(pn),
+            obs_u: 0.0,
+            obs_t: None,
+            obs_acc: Acc::default(),
+        })
+    }
+
+    fn diverge(&mut self, t: f64, signal: &str, recorded: f64, recomputed: f64) {
+        if !self.r.divergences.iter().any(|d| d.signal == signal) {
+            let d = Divergence {
+                t,
+                signal: signal.into(),
+                recorded,
+                recomputed,
+            };
+            if self.r.first_divergence.is_none() {
+                self.r.first_divergence = Some(d.clone());
+            }
+            self.r.divergences.push(d);
+        }
+    }
+
+    fn cycle(&mut self, now_s: f64) -> (SyncOutputs, Command) {
+        let (out, cmd) = gateway_step(self.ctl, &self.st, now_s);
+        self.r.cycles += 1;
+        if !self.st.fresh(now_s) {
+            self.r.safe_cycles += 1;
+        }
+        if let Some(p) = self.st.inputs.p_sensor_pa.filter(|_| self.st.fresh(now_s)) {
+            self.est_sensor.add((out.p_est_pa - p) * 1e-3);
+        }
+        self.last_cycle_s = Some(now_s);
+        self.last_out = Some(out);
+        (out, cmd)
+    }
+
+    /// Take one recorded frame (records in log order; untimed records are refused by the caller).
+    pub fn feed(&mut self, t: Duration, frame: &Frame) {
+        self.r.frames += 1;
+        let t0 = *self.t0.get_or_insert(t);
+        self.t_last = self.t_last.max(t);
+        let now_s = log_seconds(t, t0);
+        let s = self.sigs;
+        let Some(id) = self.codec.lookup(frame.id(), frame.is_extended()) else {
+            return;
+        };
+        if id == s.cmd {
+            self.saw_cmd = true;
+            let (_, cmd) = self.cycle(now_s);
+            let Ok(d) = self.codec.decode(frame) else {
+                return;
+            };
+            let v = |r: SigRef| d.raw(r.sig as usize).unwrap_or(u64::MAX);
+            let rec = Command {
+                duty_raw: v(s.duty) as u8,
+                dog_enable: v(s.enable) as u8,
+                sync_mode: v(s.mode) as u8,
+                sync_phase: v(s.sphase) as u8,
+            };
+            // Stand-alone observer: integrate the duty in force since the last command, compare,
+            // then apply this command's duty.
+            if let Some(tp) = self.obs_t {
+                self.obs.step((now_s - tp).clamp(0.0, 0.1), self.obs_u);
+                if let Some(p) = self.st.inputs.p_sensor_pa.filter(|_| self.st.fresh(now_s)) {
+                    self.obs_acc.add((self.obs.p_hat_pa() - p) * 1e-3);
+                }
+            }
+            self.obs_t = Some(now_s);
+            self.obs_u = rec.duty_raw as f64 * 0.004;
+            let a = &mut self.r.decisions;
+            a.compared += 1;
+            a.duty += u64::from(rec.duty_raw == cmd.duty_raw);
+            a.dog_enable += u64::from(rec.dog_enable == cmd.dog_enable);
+            a.sync_mode += u64::from(rec.sync_mode == cmd.sync_mode);
+            a.sync_phase += u64::from(rec.sync_phase == cmd.sync_phase);
+            a.all += u64::from(rec == cmd);
+            if rec.duty_raw != cmd.duty_raw {
+                self.diverge(
+                    now_s,
+                    "GW_CSB_CMD.CsbSolenoidDuty",
+                    rec.duty_pct(),
+                    cmd.duty_pct(),
+                );
+            }
+            for (name, x, y) in [
+                ("GW_CSB_CMD.DogEnable", rec.dog_enable, cmd.dog_enable),
+                ("GW_CSB_CMD.SyncMode", rec.sync_mode, cmd.sync_mode),
+                ("GW_CSB_CMD.SyncPhase", rec.sync_phase, cmd.sync_phase),
+            ] {
+                if x != y {
+                    self.diverge(now_s, name, x as f64, y as f64);
+                }
+            }
+            return;
+        }
+        if id == s.sstat {
+            let Ok(d) = self.codec.decode(frame) else {
+                return;
+            };
+            if let Some(rec_kpa) = d.value(s.est.sig as usize) {
+                if let Some(p) = self.st.inputs.p_sensor_pa.filter(|_| self.st.fresh(now_s)) {
+                    self.rec_sensor.add(rec_kpa - p * 1e-3);
+                }
+                if let Some(o) = self.last_out {
+                    let mine = o.p_est_pa * 1e-3;
+                    self.est_rec.add(rec_kpa - mine);
+                    // Beyond one quantization step (0.05 kPa) is a divergence.
+                    if (rec_kpa - mine).abs() > 0.05 {
+                        self.diverge(now_s, "GW_SYNC_STATUS.EstChamberPressure", rec_kpa, mine);
+                    }
+                }
+            }
+            return;
+        }
+        if !self.saw_cmd {
+            // No recorded commands (yet): cycle on the log clock.
+            while self
+                .last_cycle_s
+                .map_or(true, |c| now_s - c >= CYCLE_S - 1e-9)
+            {
+                let at = self.last_cycle_s.map_or(now_s, |c| c + CYCLE_S);
+                self.cycle(at);
+            }
+        }
+        let codec = &mut *self.codec;
+        self.st.receive(codec, now_s, frame);
+    }
+
+    pub fn finish(mut self) -> Report {
+        self.r.cycle_source = if self.saw_cmd {
+            "GW_CSB_CMD".into()
+        } else {
+            "log clock".into()
+        };
+        self.r.log_span_s = log_seconds(self.t_last, self.t0.unwrap_or(self.t_last));
+        self.r.tc1_frames = self.st.tc1_frames;
+        self.r.dropped_inputs = self.st.dropped;
+        self.r.estimate_vs_sensor = self.est_sensor.get();
+        self.r.recorded_estimate_vs_sensor = self.rec_sensor.get();
+        self.r.observer_on_recorded_duty_vs_sensor = self.obs_acc.get();
+        self.r.estimate_recorded_vs_recomputed = self.est_rec.get();
+        self.r
+    }
+}

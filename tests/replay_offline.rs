@@ -1,0 +1,153 @@
+//! Offline replay: live run == replay (the recorded GW_CSB_CMD decisions are reproduced exactly),
+//! the golden closed-loop fixture, and a tampered command located as the first divergence.
+use dogsync::can::candump::{self, ReadOptions};
+use dogsync::can::Codec;
+use dogsync::params::{rpm_to_rad_s, Params, Rig};
+use dogsync::plant::Initial;
+use dogsync::replay::closed_loop::{self, Episode};
+use dogsync::replay::offline::{Offline, Report};
+use dogsync::sync::curves::{generate, CurveSettings};
+use dogsync::sync::lut::Lut;
+use dogsync::sync::synchronizer::Thesis;
+use std::time::Duration;
+
+const GOLDEN: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/data/closed-loop.log");
+
+fn lut(p: &Params) -> Lut {
+    generate(p, &[Rig::Bench], &CurveSettings::thesis(p), &|_, _| {}).unwrap()
+}
+
+fn offline(p: &Params, lut: &Lut, log: &[u8]) -> Report {
+    let mut ctl = Thesis::thesis(p, lut, Rig::Bench).unwrap();
+    let mut codec = Codec::contract();
+    let mut off = Offline::new(&mut codec, &mut ctl, &p.pneumatics).unwrap();
+    let opts = ReadOptions {
+        strict: true,
+        ..Default::default()
+    };
+    for rec in candump::Reader::new(log, opts) {
+        let rec = rec.unwrap();
+        off.feed(rec.t.unwrap(), &rec.frame);
+    }
+    off.finish()
+}
+
+#[test]
+fn live_closed_loop_replayed_offline_reproduces_every_command() {
+    let p = Params::thesis();
+    let lut = lut(&p);
+    let g5 = p.gear(5).unwrap();
+    let eps = [
+        Episode {
+            init: Initial::Neutral {
+                gear_positions: 3,
+                w_os_rad_s: 0.0,
+            },
+            request: 3,
+            t_request_s: 0.3,
+            duration_s: 2.5,
+            seed: 5,
+        },
+        Episode {
+            init: Initial::InGear {
+                gear: 5,
+                w_os_rad_s: rpm_to_rad_s(1600.0) / g5.total(),
+            },
+            request: 7,
+            t_request_s: 0.4,
+            duration_s: 3.0,
+            seed: 6,
+        },
+    ];
+    let mut live = Thesis::thesis(&p, &lut, Rig::Bench).unwrap();
+    let t0 = Duration::from_secs(1_750_000_000) + Duration::from_micros(123_456);
+    let frames = closed_loop::run(&p, &mut live, Rig::Bench, true, &eps, t0).unwrap();
+    let log = closed_loop::to_candump(&frames);
+    // The live run synchronized for real: load phases and dog enables were commanded.
+    let mut codec = Codec::contract();
+    let (mut loads, mut enables, mut cmds) = (0, 0, 0);
+    for (_, _, f) in &frames {
+        if let Ok(d) = codec.decode(f) {
+            if d.message.name == "GW_CSB_CMD" {
+                cmds += 1;
+                loads += (d.get("CsbSolenoidDuty").flatten().unwrap() > 0.0) as u32;
+                enables += (d.get("DogEnable").flatten() == Some(1.0)) as u32;
+            }
+        }
+    }
+    assert!(loads > 0 && enables > 0, "loads {loads}, enables {enables}");
+    let r = offline(&p, &lut, &log);
+    assert_eq!(r.decisions.compared, cmds);
+    assert_eq!(r.decisions.all, cmds, "{r:?}");
+    assert_eq!(r.first_divergence, None);
+    // The recorded GW_SYNC_STATUS estimate is the recomputed one to the wire resolution.
+    let e = r.estimate_recorded_vs_recomputed.unwrap();
+    assert!(e.max_abs_kpa <= 0.025 + 1e-9, "{e:?}");
+    // The observer is open loop against the plant's own pneumatics: close but not exact.
+    let s = r.estimate_vs_sensor.unwrap();
+    assert!(s.rms_kpa > 0.0 && s.rms_kpa < 10.0, "{s:?}");
+}
+
+#[test]
+fn golden_fixture_replays_without_divergence() {
+    let p = Params::thesis();
+    let lut = lut(&p);
+    let log = std::fs::read(GOLDEN).unwrap();
+    let r = offline(&p, &lut, &log);
+    assert_eq!(r.cycle_source, "GW_CSB_CMD");
+    assert_eq!(r.decisions.compared, 602);
+    assert_eq!(r.decisions.all, 602);
+    assert_eq!(r.first_divergence, None);
+    let o = r.observer_on_recorded_duty_vs_sensor.unwrap();
+    assert!(o.samples > 500 && o.rms_kpa < 5.0, "{o:?}");
+}
+
+#[test]
+fn a_tampered_command_is_the_first_divergence() {
+    let p = Params::thesis();
+    let lut = lut(&p);
+    let text = std::fs::read_to_string(GOLDEN).unwrap();
+    // Replace the 100th GW_CSB_CMD (a cycle with duty 0) by one commanding 60 %, with a valid
+    // counter and checksum.
+    let mut codec = Codec::contract();
+    let mut n = 0;
+    let mut when = String::new();
+    let mut out = String::new();
+    for line in text.lines() {
+        let mut l = line.to_string();
+        if line.contains(" 0CFF2003#") {
+            n += 1;
+            let rec = candump::parse_line(line).unwrap().unwrap();
+            let counter = rec.frame.data()[7] & 0x0F;
+            if n == 100 {
+                assert_eq!(rec.frame.data()[0], 0, "{line}");
+                let f = codec
+                    .encode(
+                        "GW_CSB_CMD",
+                        &[("CsbSolenoidDuty", 60.0), ("DogEnable", 0.0)],
+                    )
+                    .unwrap();
+                let f = dogsync::can::codec::stamp_tsc1(&f, counter);
+                let mut v = Vec::new();
+                candump::format_line(rec.t.unwrap(), "vcan1", &f, &mut v);
+                l = String::from_utf8(v).unwrap().trim_end().to_string();
+                when = line[1..18].to_string();
+            }
+        }
+        out.push_str(&l);
+        out.push('\n');
+    }
+    let r = offline(&p, &lut, out.as_bytes());
+    let d = r.first_divergence.clone().expect("a divergence");
+    assert_eq!(d.signal, "GW_CSB_CMD.CsbSolenoidDuty");
+    assert_eq!((d.recorded, d.recomputed), (60.0, 0.0));
+    let t_first: f64 = text[1..18].parse().unwrap();
+    let t_when: f64 = when.parse().unwrap();
+    assert!((d.t - (t_when - t_first)).abs() < 1e-6, "{d:?} at {when}");
+    assert_eq!(
+        r.decisions.compared - r.decisions.all,
+        1,
+        "{:?}",
+        r.decisions
+    );
+}
