@@ -17,7 +17,7 @@ fn main() {
         ),
         (
             "thermal chamber",
-            "[session]\nseed = 29\nduration_s = 60.0\n[effects.thermal_chamber]\ntau_s = 0.0008\n",
+            "[session]\nseed = 29\nduration_s = 60.0\n[effects.thermal_chamber]\ntau_s = 0.0006\n",
         ),
     ] {
         let cfg = BenchConfig::from_toml_str(toml, name).expect("scenario");

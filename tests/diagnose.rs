@@ -342,3 +342,17 @@ fn recording_without_modelled_stretches_is_a_clear_error() {
         .to_string();
     assert!(e.contains("empty.log") && e.contains("GBX_SENSORS"), "{e}");
 }
+
+#[test]
+fn two_hidden_effects_are_both_named() {
+    let d = run("pair_dead_time_leak");
+    assert_concealed(&d);
+    assert_eq!(d.verdict, "effect", "{}", d.explanation);
+    let mut ids: Vec<&str> = d.effects.iter().map(|e| e.id.as_str()).collect();
+    ids.sort();
+    assert_eq!(ids, ["chamber_leak", "valve_dead_time"], "{}", d.explanation);
+    // the second effect improves on the first on held-out data
+    assert!(d.effects[1].heldout_rmse_after < d.effects[1].heldout_rmse_before);
+    let leak = d.effects.iter().find(|e| e.id == "chamber_leak").unwrap();
+    close(leak.params["area_m2"], 1.0e-5, 0.2);
+}
