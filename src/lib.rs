@@ -8,5 +8,6 @@ pub mod fuzz_targets;
 pub mod params;
 pub mod physics;
 pub mod plant;
+pub mod replay;
 pub mod rng;
 pub mod svg;
