@@ -350,7 +350,12 @@ fn two_hidden_effects_are_both_named() {
     assert_eq!(d.verdict, "effect", "{}", d.explanation);
     let mut ids: Vec<&str> = d.effects.iter().map(|e| e.id.as_str()).collect();
     ids.sort();
-    assert_eq!(ids, ["chamber_leak", "valve_dead_time"], "{}", d.explanation);
+    assert_eq!(
+        ids,
+        ["chamber_leak", "valve_dead_time"],
+        "{}",
+        d.explanation
+    );
     // the second effect improves on the first on held-out data
     assert!(d.effects[1].heldout_rmse_after < d.effects[1].heldout_rmse_before);
     let leak = d.effects.iter().find(|e| e.id == "chamber_leak").unwrap();
