@@ -64,7 +64,7 @@ fn live_closed_loop_replayed_offline_reproduces_every_command() {
     let frames = closed_loop::run(&p, &mut live, Rig::Bench, true, &eps, t0).unwrap();
     let log = closed_loop::to_candump(&frames);
     // The live run synchronized for real: load phases and dog enables were commanded.
-    let mut codec = Codec::contract();
+    let codec = Codec::contract();
     let (mut loads, mut enables, mut cmds) = (0, 0, 0);
     for (_, _, f) in &frames {
         if let Ok(d) = codec.decode(f) {

@@ -88,7 +88,7 @@ pub fn run(
                 st.receive(&mut gw, log_seconds(t, t0), &f);
                 out.push((t, iface, f));
             };
-            if k % 5 == 0 {
+            if k.is_multiple_of(5) {
                 let f = enc(&mut console, "TC1", &[("TransRqedGear", req as f64)])?;
                 rx(&mut out, &mut st, 200, "vcan0", f);
             }

@@ -454,7 +454,7 @@ impl<'a> Offline<'a> {
             // No recorded commands (yet): cycle on the log clock.
             while self
                 .last_cycle_s
-                .map_or(true, |c| now_s - c >= CYCLE_S - 1e-9)
+                .is_none_or(|c| now_s - c >= CYCLE_S - 1e-9)
             {
                 let at = self.last_cycle_s.map_or(now_s, |c| c + CYCLE_S);
                 self.cycle(at);

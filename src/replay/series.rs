@@ -114,6 +114,9 @@ pub fn resolve(codec: &Codec, names: &[String]) -> Result<Vec<(SigRef, String)>,
     Ok(out)
 }
 
+/// Per wanted signal: its (t, value) points, and how many values were "not available".
+pub type Collected = (Vec<Vec<(f64, f64)>>, Vec<u64>);
+
 /// Collect (t − t_first, value) for each wanted signal; "not available" values are skipped and
 /// counted per signal. Frames that do not decode (unknown, wrong length) are ignored; untimed
 /// records are refused (a plot needs time).
@@ -121,7 +124,7 @@ pub fn collect<I>(
     codec: &Codec,
     wanted: &[(SigRef, String)],
     records: I,
-) -> Result<(Vec<Vec<(f64, f64)>>, Vec<u64>), ReplayError>
+) -> Result<Collected, ReplayError>
 where
     I: Iterator<Item = Result<Record, ReplayError>>,
 {
