@@ -8,6 +8,7 @@ pub mod fuzz_targets;
 pub mod params;
 pub mod physics;
 pub mod plant;
+pub mod replay;
 pub mod rng;
 pub mod sim;
 pub mod svg;
