@@ -142,7 +142,7 @@ pub struct SimOut {
     pub w_os: Vec<f64>,
 }
 
-/// Effective valve input: switching times of the command shifted by the dead times.
+/// Effective valve input u of eq 39: switching times of the command shifted by the dead times.
 fn valve_switches(rec: &Recording, m: &ModelParams) -> Vec<(f64, f64)> {
     let mut sw = Vec::with_capacity(rec.cmd.len());
     sw.push((f64::NEG_INFINITY, rec.cmd[0].1));
@@ -208,7 +208,8 @@ fn foh(y0: f64, x0: f64, x1: f64, e: f64, c1: f64) -> f64 {
     x1 + (y0 - x0) * e - (x1 - x0) * c1
 }
 
-/// Simulate one segment with initial speeds from the measurement and the chamber at rest.
+/// Simulate one segment (eq 30 without face friction, 37–44, plus the extensions) with initial speeds from
+/// the measurement and the chamber at rest.
 pub fn simulate(c: &ModelConsts, m: &ModelParams, rec: &Recording, seg: &Segment) -> SimOut {
     let w0 = initial_w_cs(rec, seg, c.i_sp);
     let p0 = match &rec.p {
@@ -230,7 +231,8 @@ pub fn simulate(c: &ModelConsts, m: &ModelParams, rec: &Recording, seg: &Segment
     simulate_from(c, m, rec, seg, w0, p0, wos0)
 }
 
-/// Simulate one segment from given initial countershaft speed, chamber pressure and output speed.
+/// Simulate one segment (eq 30, 37–44 plus extensions) from given initial countershaft speed, chamber
+/// pressure and output speed.
 pub fn simulate_from(
     c: &ModelConsts,
     m: &ModelParams,

@@ -390,7 +390,8 @@ struct State {
     wos_meas: f64,
 }
 
-/// Generate a bench session: frames in time order, plus a summary.
+/// Generate a bench session (eq 37, 38 with the brake, 39–44 chamber, plus the hidden effects): frames in
+/// time order, plus a summary.
 pub fn generate(p: &Params, cfg: &BenchConfig) -> (Vec<BenchFrame>, SessionSummary) {
     let s = &cfg.session;
     let e = &cfg.effects;
