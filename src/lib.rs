@@ -5,3 +5,4 @@ pub mod cli;
 pub mod params;
 pub mod physics;
 pub mod rng;
+pub mod daemon;

@@ -11,9 +11,20 @@ struct Cli {
 #[derive(Subcommand)]
 enum Cmd {
     // Each subcommand: `Name(dogsync::cli::name::Args)`, dispatched below.
+    /// Check a gateway/plant configuration file and report every problem.
+    Validate(dogsync::cli::validate::Args),
 }
 
 fn main() -> anyhow::Result<()> {
+    tracing_subscriber::fmt()
+        .with_writer(std::io::stderr)
+        .with_env_filter(
+            tracing_subscriber::EnvFilter::try_from_default_env()
+                .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info")),
+        )
+        .init();
     let cli = Cli::parse();
-    match cli.cmd {}
+    match cli.cmd {
+        Cmd::Validate(a) => dogsync::cli::validate::run(a),
+    }
 }

@@ -3,5 +3,9 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 export CARGO_TERM_COLOR=never
+# systemd-analyze: tests/systemd.rs verifies systemd/dogsync-gateway.service with it.
+if ! command -v systemd-analyze >/dev/null 2>&1; then
+  (apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq systemd) >/dev/null
+fi
 cargo test --release 2>&1
 echo "all tiers passed"

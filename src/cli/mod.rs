@@ -1,2 +1,3 @@
 //! Command-line subcommands. Each subcommand lives in its own module with its `Args` and `run`.
 //! `anyhow` is used only here, at the binary edge.
+pub mod validate;

@@ -1,0 +1,909 @@
+//! Typed daemon configuration (`config/gateway.toml`, `config/plant.toml`), units in the field names.
+//!
+//! Loaded with the `config` crate from TOML and layered with environment overrides
+//! `DOGSYNC__SECTION__KEY` (e.g. `DOGSYNC__TIMING__CYCLE_S=0.005`). Loading reports *every* problem
+//! at once — unknown, missing and mistyped fields, out-of-range values, unreadable or invalid
+//! referenced files — each naming the field and where its value came from (file or variable).
+//! Relative paths inside a config file are resolved against that file's directory.
+
+use serde::de::DeserializeOwned;
+use serde::{Deserialize, Deserializer, Serialize};
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+use super::DaemonError;
+
+/// Environment variable prefix of the overrides (`DOGSYNC__SECTION__KEY`).
+pub const ENV_PREFIX: &str = "DOGSYNC";
+/// Separator between prefix, section and key in override variables.
+pub const ENV_SEPARATOR: &str = "__";
+
+/// The repository's gateway configuration, embedded as the reference layout.
+pub const GATEWAY_TOML: &str = include_str!("../../config/gateway.toml");
+/// The repository's plant configuration, embedded as the reference layout.
+pub const PLANT_TOML: &str = include_str!("../../config/plant.toml");
+
+/// CAN interface names. Vehicle and gearbox may be the same interface.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct Interfaces {
+    pub vehicle: String,
+    pub gearbox: String,
+}
+
+/// Gateway timing.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct GatewayTiming {
+    /// Control cycle (GW_CSB_CMD, GW_SYNC_STATUS, ETC1 period).
+    pub cycle_s: f64,
+    /// Inputs are stale when no valid GBX_SENSORS arrived for this long.
+    pub stale_input_s: f64,
+    /// Cycle statistics are logged at this interval.
+    pub stats_interval_s: f64,
+}
+
+/// Files the gateway reads. Relative paths are relative to the config file's directory.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct GatewayFiles {
+    pub vehicle_dbc: PathBuf,
+    pub gearbox_dbc: PathBuf,
+    /// Gearbox physics parameters (`Params::load`).
+    pub gearbox_params: PathBuf,
+    /// Synchronizer look-up tables; absent → generated from the parameters at start-up.
+    #[serde(default)]
+    pub lookup_table: Option<PathBuf>,
+}
+
+/// The gateway's J1939 identity and optional source-address pins.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct GatewayJ1939 {
+    /// Address the gateway claims at start-up (contract: 0x03).
+    #[serde(deserialize_with = "de_u8")]
+    pub address: u8,
+    /// 64-bit J1939 NAME sent in the address claim (integer or "0x…" string).
+    #[serde(deserialize_with = "de_u64")]
+    pub name: u64,
+    /// Pin: accept EEC1/CCVS1 only from this SA (default: any SA).
+    #[serde(default, deserialize_with = "de_opt_u8")]
+    pub engine_sa: Option<u8>,
+    /// Pin: accept TC1 only from this SA.
+    #[serde(default, deserialize_with = "de_opt_u8")]
+    pub shift_console_sa: Option<u8>,
+    /// Pin: accept GBX_SENSORS/GBX_STATUS only from this SA.
+    #[serde(default, deserialize_with = "de_opt_u8")]
+    pub io_unit_sa: Option<u8>,
+}
+
+/// Plausibility limits on the gearbox sensors; a violation forces the safe state.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct Plausibility {
+    /// Largest plausible input or output shaft speed.
+    pub max_shaft_speed_rpm: f64,
+    /// Largest plausible change of a shaft speed between two consecutive GBX_SENSORS frames.
+    pub max_speed_step_rpm: f64,
+}
+
+/// Optional candump recording (`-l` form) with rotation by size.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct Record {
+    /// Record file; absent → no recording (the `--record` option overrides).
+    #[serde(default)]
+    pub file: Option<PathBuf>,
+    /// Rotate to a new file when the current one reaches this size.
+    pub rotate_bytes: u64,
+}
+
+/// `config/gateway.toml`.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct GatewayConfig {
+    pub interfaces: Interfaces,
+    pub timing: GatewayTiming,
+    pub files: GatewayFiles,
+    pub j1939: GatewayJ1939,
+    pub plausibility: Plausibility,
+    pub record: Record,
+}
+
+/// Plant timing.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct PlantTiming {
+    /// Plant integration and GBX_SENSORS/GBX_STATUS/EEC1 period.
+    pub cycle_s: f64,
+    /// No valid GW_CSB_CMD for this long → exhaust and dog enable off (contract: 50 ms).
+    pub command_timeout_s: f64,
+    /// CCVS1 period (contract: 100 ms).
+    pub ccvs1_period_s: f64,
+    /// TC1 period (contract: 50 ms).
+    pub tc1_period_s: f64,
+}
+
+/// Files the plant reads.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct PlantFiles {
+    pub vehicle_dbc: PathBuf,
+    pub gearbox_dbc: PathBuf,
+    pub gearbox_params: PathBuf,
+    /// Default scenario when `--scenario` is not given.
+    #[serde(default)]
+    pub scenario: Option<PathBuf>,
+}
+
+/// Source addresses the plant sends with (engine, shift console, I/O unit) and the gateway's.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct PlantJ1939 {
+    #[serde(deserialize_with = "de_u8")]
+    pub engine_sa: u8,
+    #[serde(deserialize_with = "de_u8")]
+    pub shift_console_sa: u8,
+    #[serde(deserialize_with = "de_u8")]
+    pub io_unit_sa: u8,
+    /// Pin: accept GW_CSB_CMD only from this SA (default: any SA).
+    #[serde(default, deserialize_with = "de_opt_u8")]
+    pub gateway_sa: Option<u8>,
+}
+
+/// Which output side the plant simulates.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct PlantModel {
+    /// "vehicle" or "bench".
+    pub rig: crate::params::Rig,
+    /// Seed of the plant's random tooth position at each engagement.
+    pub seed: u64,
+}
+
+/// `config/plant.toml`.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct PlantConfig {
+    pub interfaces: Interfaces,
+    pub timing: PlantTiming,
+    pub files: PlantFiles,
+    pub j1939: PlantJ1939,
+    pub plant: PlantModel,
+    pub record: Record,
+}
+
+/// Which daemon a config file belongs to.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum ConfigKind {
+    Gateway,
+    Plant,
+}
+
+/// Where the configuration came from: the file and the override variables that were applied.
+#[derive(Debug, Clone)]
+pub struct Origin {
+    pub file: PathBuf,
+    /// Override variables (upper-case name → value) with the `DOGSYNC__` prefix.
+    pub env: BTreeMap<String, String>,
+    /// Keys already reported as missing or mistyped: their semantic checks are skipped.
+    pub bad_keys: std::collections::BTreeSet<String>,
+}
+
+impl Origin {
+    /// The source of a dotted key: the override variable if one set it, else the file.
+    pub fn source_of(&self, key: &str) -> String {
+        let var = env_var_name(key);
+        if self.env.contains_key(&var) {
+            format!("environment {var}")
+        } else {
+            self.file.display().to_string()
+        }
+    }
+
+    fn dir(&self) -> PathBuf {
+        self.file
+            .parent()
+            .map(Path::to_path_buf)
+            .filter(|p| !p.as_os_str().is_empty())
+            .unwrap_or_else(|| PathBuf::from("."))
+    }
+}
+
+/// `timing.cycle_s` → `DOGSYNC__TIMING__CYCLE_S`.
+pub fn env_var_name(key: &str) -> String {
+    let mut s = String::from(ENV_PREFIX);
+    for part in key.split('.') {
+        s.push_str(ENV_SEPARATOR);
+        s.push_str(&part.to_uppercase());
+    }
+    s
+}
+
+/// The process environment's `DOGSYNC__…` variables.
+pub fn process_env() -> BTreeMap<String, String> {
+    let pre = format!("{ENV_PREFIX}{ENV_SEPARATOR}");
+    std::env::vars()
+        .filter(|(k, _)| k.to_uppercase().starts_with(&pre))
+        .map(|(k, v)| (k.to_uppercase(), v))
+        .collect()
+}
+
+/// A configuration together with its problems-free semantic check.
+pub trait DaemonConfig: Serialize + DeserializeOwned + Sized {
+    /// The embedded reference file (field layout, defaults of the repository).
+    fn reference() -> Self;
+    /// Resolve relative paths against the config file's directory.
+    fn resolve_paths(&mut self, dir: &Path);
+    /// Every semantic problem (ranges, cross-field rules, referenced files), each naming its field.
+    fn problems(&self, origin: &Origin) -> Vec<String>;
+}
+
+/// Load a configuration file with the process's `DOGSYNC__…` overrides.
+pub fn load<T: DaemonConfig>(path: &Path) -> Result<T, DaemonError> {
+    load_with_env(path, process_env())
+}
+
+/// Load a configuration file with explicit override variables (tests; `load` passes the process's).
+pub fn load_with_env<T: DaemonConfig>(
+    path: &Path,
+    env: BTreeMap<String, String>,
+) -> Result<T, DaemonError> {
+    let origin = Origin {
+        file: path.to_path_buf(),
+        env,
+        bad_keys: Default::default(),
+    };
+    let tree = merged_tree(&origin)?;
+    from_tree(tree, &origin)
+}
+
+/// Load from TOML text (tests), reporting problems as if it came from `origin_file`.
+pub fn load_str<T: DaemonConfig>(
+    text: &str,
+    origin_file: &Path,
+    env: BTreeMap<String, String>,
+) -> Result<T, DaemonError> {
+    let origin = Origin {
+        file: origin_file.to_path_buf(),
+        env,
+        bad_keys: Default::default(),
+    };
+    let cfg = config::Config::builder()
+        .add_source(config::File::from_str(text, config::FileFormat::Toml))
+        .add_source(env_source(&origin.env))
+        .build()
+        .map_err(|e| DaemonError::ConfigRead {
+            path: origin.file.display().to_string(),
+            reason: e.to_string(),
+        })?;
+    let tree = to_json(cfg, &origin)?;
+    from_tree(tree, &origin)
+}
+
+/// Guess the daemon of a config file from its sections (`[plant]` only exists in plant configs).
+pub fn detect_kind(path: &Path) -> Result<ConfigKind, DaemonError> {
+    let origin = Origin {
+        file: path.to_path_buf(),
+        env: BTreeMap::new(),
+        bad_keys: Default::default(),
+    };
+    let tree = merged_tree(&origin)?;
+    Ok(match tree.get("plant") {
+        Some(_) => ConfigKind::Plant,
+        None => ConfigKind::Gateway,
+    })
+}
+
+fn env_source(env: &BTreeMap<String, String>) -> config::Environment {
+    config::Environment::with_prefix(ENV_PREFIX)
+        .separator(ENV_SEPARATOR)
+        .try_parsing(true)
+        .source(Some(
+            env.iter()
+                .map(|(k, v)| (k.clone(), v.clone()))
+                .collect(),
+        ))
+}
+
+fn merged_tree(origin: &Origin) -> Result<serde_json::Value, DaemonError> {
+    let path = &origin.file;
+    let name = path.display().to_string();
+    let text = std::fs::read_to_string(path).map_err(|e| DaemonError::ConfigRead {
+        path: name.clone(),
+        reason: e.to_string(),
+    })?;
+    let cfg = config::Config::builder()
+        .add_source(config::File::from_str(&text, config::FileFormat::Toml))
+        .add_source(env_source(&origin.env))
+        .build()
+        .map_err(|e| DaemonError::ConfigRead {
+            path: name,
+            reason: e.to_string(),
+        })?;
+    to_json(cfg, origin)
+}
+
+fn to_json(cfg: config::Config, origin: &Origin) -> Result<serde_json::Value, DaemonError> {
+    cfg.try_deserialize::<serde_json::Value>()
+        .map_err(|e| DaemonError::ConfigRead {
+            path: origin.file.display().to_string(),
+            reason: e.to_string(),
+        })
+}
+
+fn from_tree<T: DaemonConfig>(
+    mut tree: serde_json::Value,
+    origin: &Origin,
+) -> Result<T, DaemonError> {
+    let reference = serde_json::to_value(T::reference()).expect("reference config serializes");
+    coerce_env_strings(&reference, &mut tree, "", origin);
+    let mut problems = Vec::new();
+    // The repaired tree has every unknown field dropped and every missing or mistyped field replaced
+    // by the reference value, so the semantic checks still run on all the other fields.
+    let mut repaired = tree.clone();
+    let mut bad = std::collections::BTreeSet::new();
+    structural_problems::<T>(
+        &reference,
+        &reference,
+        &tree,
+        &mut repaired,
+        "",
+        origin,
+        &mut problems,
+        &mut bad,
+    );
+    let origin = &Origin {
+        bad_keys: bad,
+        ..origin.clone()
+    };
+    match serde_json::from_value::<T>(repaired) {
+        Ok(mut cfg) => {
+            cfg.resolve_paths(&origin.dir());
+            problems.extend(cfg.problems(origin));
+            if problems.is_empty() {
+                return Ok(cfg);
+            }
+        }
+        Err(e) => problems.push(format!("{}: {e}", origin.file.display())),
+    }
+    Err(DaemonError::ConfigInvalid {
+        path: origin.file.display().to_string(),
+        problems,
+    })
+}
+
+/// Override variables are parsed as numbers when they look like one; a string field set from the
+/// environment gets its text back (e.g. an interface named `7`). Values from the file are not touched.
+fn coerce_env_strings(
+    reference: &serde_json::Value,
+    user: &mut serde_json::Value,
+    prefix: &str,
+    origin: &Origin,
+) {
+    use serde_json::Value as J;
+    match (reference, user) {
+        (J::Object(r), J::Object(u)) => {
+            for (k, uv) in u.iter_mut() {
+                if let Some(rv) = r.get(k) {
+                    coerce_env_strings(rv, uv, &join(prefix, k), origin);
+                }
+            }
+        }
+        (J::String(_), u @ (J::Number(_) | J::Bool(_)))
+            if origin.env.contains_key(&env_var_name(prefix)) =>
+        {
+            *u = J::String(u.to_string());
+        }
+        _ => {}
+    }
+}
+
+/// Collect unknown, missing and mistyped fields. A leaf is type-checked by deserializing the reference
+/// with only that leaf replaced by the user's value, so each field reports its own serde message.
+/// `repaired` (a copy of `user`) gets unknown fields removed and bad fields set to the reference.
+fn structural_problems<T: DaemonConfig>(
+    root_ref: &serde_json::Value,
+    reference: &serde_json::Value,
+    user: &serde_json::Value,
+    repaired: &mut serde_json::Value,
+    prefix: &str,
+    origin: &Origin,
+    out: &mut Vec<String>,
+    bad: &mut std::collections::BTreeSet<String>,
+) {
+    use serde_json::Value as J;
+    let (J::Object(r), J::Object(u)) = (reference, user) else {
+        return;
+    };
+    let J::Object(fix) = repaired else {
+        return;
+    };
+    for (k, uv) in u {
+        let key = join(prefix, k);
+        match r.get(k) {
+            None => {
+                let known: Vec<&str> = r.keys().map(String::as_str).collect();
+                out.push(format!(
+                    "{}: unknown field `{key}` (known in this table: {})",
+                    origin.source_of(&key),
+                    known.join(", ")
+                ));
+                fix.remove(k);
+            }
+            Some(rv @ J::Object(_)) => {
+                if uv.is_object() {
+                    if let Some(slot) = fix.get_mut(k) {
+                        structural_problems::<T>(root_ref, rv, uv, slot, &key, origin, out, bad);
+                    }
+                } else {
+                    out.push(format!(
+                        "{}: `{key}` must be a table [{key}], found {uv}",
+                        origin.source_of(&key)
+                    ));
+                    fix.insert(k.clone(), rv.clone());
+                    bad.insert(key);
+                }
+            }
+            Some(rv) => {
+                let mut candidate = root_ref.clone();
+                if let Some(slot) = pointer_mut(&mut candidate, &key) {
+                    *slot = uv.clone();
+                }
+                if let Err(e) = serde_json::from_value::<T>(candidate) {
+                    out.push(format!(
+                        "{}: field `{key}` = {uv}: {e}",
+                        origin.source_of(&key)
+                    ));
+                    fix.insert(k.clone(), rv.clone());
+                    bad.insert(key);
+                }
+            }
+        }
+    }
+    for (k, rv) in r {
+        if !u.contains_key(k) && !rv.is_null() {
+            let key = join(prefix, k);
+            out.push(format!("{}: missing field `{key}`", origin.file.display()));
+            fix.insert(k.clone(), rv.clone());
+            bad.insert(key);
+        }
+    }
+}
+
+fn join(prefix: &str, k: &str) -> String {
+    if prefix.is_empty() {
+        k.to_string()
+    } else {
+        format!("{prefix}.{k}")
+    }
+}
+
+fn pointer_mut<'a>(v: &'a mut serde_json::Value, key: &str) -> Option<&'a mut serde_json::Value> {
+    let mut cur = v;
+    for part in key.split('.') {
+        cur = cur.as_object_mut()?.get_mut(part)?;
+    }
+    Some(cur)
+}
+
+// ---------------------------------------------------------------------------------------------
+// Numbers that may be written as integers or "0x…" strings (hex is natural for J1939 addresses).
+
+#[derive(Deserialize)]
+#[serde(untagged)]
+enum IntOrText {
+    Int(u64),
+    Text(String),
+}
+
+fn parse_int(v: IntOrText) -> Result<u64, String> {
+    match v {
+        IntOrText::Int(i) => Ok(i),
+        IntOrText::Text(s) => {
+            let t = s.trim();
+            let r = if let Some(h) = t.strip_prefix("0x").or_else(|| t.strip_prefix("0X")) {
+                u64::from_str_radix(&h.replace('_', ""), 16)
+            } else {
+                t.replace('_', "").parse::<u64>()
+            };
+            r.map_err(|_| format!("`{s}` is not an integer (decimal or 0x-hex)"))
+        }
+    }
+}
+
+fn de_u64<'de, D: Deserializer<'de>>(d: D) -> Result<u64, D::Error> {
+    parse_int(IntOrText::deserialize(d)?).map_err(serde::de::Error::custom)
+}
+
+fn de_u8<'de, D: Deserializer<'de>>(d: D) -> Result<u8, D::Error> {
+    let v = de_u64(d)?;
+    u8::try_from(v).map_err(|_| serde::de::Error::custom(format!("{v} does not fit in 8 bits")))
+}
+
+fn de_opt_u8<'de, D: Deserializer<'de>>(d: D) -> Result<Option<u8>, D::Error> {
+    match Option::<IntOrText>::deserialize(d)? {
+        None => Ok(None),
+        Some(v) => {
+            let v = parse_int(v).map_err(serde::de::Error::custom)?;
+            u8::try_from(v)
+                .map(Some)
+                .map_err(|_| serde::de::Error::custom(format!("{v} does not fit in 8 bits")))
+        }
+    }
+}
+
+// ---------------------------------------------------------------------------------------------
+// Semantic checks shared by both daemons.
+
+struct Checker<'a> {
+    origin: &'a Origin,
+    out: Vec<String>,
+}
+
+impl<'a> Checker<'a> {
+    fn new(origin: &'a Origin) -> Self {
+        Self {
+            origin,
+            out: Vec::new(),
+        }
+    }
+
+    fn push(&mut self, key: &str, msg: String) {
+        let reported = self.origin.bad_keys.iter().any(|b| {
+            key == b || key.strip_prefix(b.as_str()).is_some_and(|r| r.starts_with('.'))
+        });
+        if reported {
+            return;
+        }
+        self.out
+            .push(format!("{}: `{key}` {msg}", self.origin.source_of(key)));
+    }
+
+    fn range(&mut self, key: &str, x: f64, lo: f64, hi: f64) {
+        if !(x.is_finite() && x >= lo && x <= hi) {
+            self.push(key, format!("= {x} must be within [{lo}, {hi}]"));
+        }
+    }
+
+    fn iface(&mut self, key: &str, name: &str) {
+        // Linux IFNAMSIZ is 16 including the terminating NUL.
+        let ok = !name.is_empty()
+            && name.len() <= 15
+            && !name
+                .chars()
+                .any(|c| c.is_whitespace() || c == '/' || c == ':' || c.is_control());
+        if !ok {
+            self.push(
+                key,
+                format!("= {name:?} is not a network interface name (1–15 characters, no spaces, '/' or ':')"),
+            );
+        }
+    }
+
+    fn address(&mut self, key: &str, sa: u8) {
+        if sa > 253 {
+            self.push(
+                key,
+                format!("= 0x{sa:02X} is not a unicast J1939 address (0x00–0xFD)"),
+            );
+        }
+    }
+
+    fn dbc(&mut self, key: &str, path: &Path) {
+        match std::fs::read_to_string(path) {
+            Err(e) => self.push(key, format!("= {}: cannot read: {e}", path.display())),
+            Ok(text) => {
+                if let Err(e) = can_dbc::Dbc::try_from(text.as_str()) {
+                    let e = format!("{e:?}");
+                    let e: String = e.chars().take(200).collect();
+                    self.push(key, format!("= {}: not a valid DBC file: {e}", path.display()));
+                }
+            }
+        }
+    }
+
+    fn params(&mut self, key: &str, path: &Path) {
+        if let Err(e) = crate::params::Params::load(path) {
+            self.push(key, format!("= {}: {e}", path.display()));
+        }
+    }
+
+    fn readable(&mut self, key: &str, path: &Path) {
+        if let Err(e) = std::fs::metadata(path) {
+            self.push(key, format!("= {}: cannot read: {e}", path.display()));
+        }
+    }
+
+    fn record(&mut self, r: &Record) {
+        if r.rotate_bytes < 4096 {
+            self.push(
+                "record.rotate_bytes",
+                format!("= {} must be at least 4096", r.rotate_bytes),
+            );
+        }
+        if let Some(f) = &r.file {
+            let dir = f
+                .parent()
+                .filter(|p| !p.as_os_str().is_empty())
+                .unwrap_or(Path::new("."));
+            if !dir.is_dir() {
+                self.push(
+                    "record.file",
+                    format!("= {}: directory {} does not exist", f.display(), dir.display()),
+                );
+            }
+        }
+    }
+}
+
+fn resolve(dir: &Path, p: &mut PathBuf) {
+    if p.is_relative() {
+        *p = dir.join(&*p);
+    }
+}
+
+impl DaemonConfig for GatewayConfig {
+    fn reference() -> Self {
+        toml::from_str(GATEWAY_TOML).expect("embedded config/gateway.toml parses")
+    }
+
+    fn resolve_paths(&mut self, dir: &Path) {
+        let f = &mut self.files;
+        resolve(dir, &mut f.vehicle_dbc);
+        resolve(dir, &mut f.gearbox_dbc);
+        resolve(dir, &mut f.gearbox_params);
+        if let Some(l) = &mut f.lookup_table {
+            resolve(dir, l);
+        }
+        if let Some(r) = &mut self.record.file {
+            resolve(dir, r);
+        }
+    }
+
+    fn problems(&self, origin: &Origin) -> Vec<String> {
+        let mut c = Checker::new(origin);
+        c.iface("interfaces.vehicle", &self.interfaces.vehicle);
+        c.iface("interfaces.gearbox", &self.interfaces.gearbox);
+        let t = &self.timing;
+        c.range("timing.cycle_s", t.cycle_s, 0.001, 0.1);
+        c.range("timing.stale_input_s", t.stale_input_s, 0.002, 1.0);
+        if t.cycle_s.is_finite() && t.stale_input_s.is_finite() && t.stale_input_s < 2.0 * t.cycle_s
+        {
+            c.push(
+                "timing.stale_input_s",
+                format!(
+                    "= {} must be at least 2 × timing.cycle_s = {} (one late frame must not trip it)",
+                    t.stale_input_s,
+                    2.0 * t.cycle_s
+                ),
+            );
+        }
+        c.range("timing.stats_interval_s", t.stats_interval_s, 0.1, 3600.0);
+        let f = &self.files;
+        c.dbc("files.vehicle_dbc", &f.vehicle_dbc);
+        c.dbc("files.gearbox_dbc", &f.gearbox_dbc);
+        c.params("files.gearbox_params", &f.gearbox_params);
+        if let Some(l) = &f.lookup_table {
+            c.readable("files.lookup_table", l);
+        }
+        let j = &self.j1939;
+        c.address("j1939.address", j.address);
+        for (k, v) in [
+            ("j1939.engine_sa", j.engine_sa),
+            ("j1939.shift_console_sa", j.shift_console_sa),
+            ("j1939.io_unit_sa", j.io_unit_sa),
+        ] {
+            if let Some(sa) = v {
+                c.address(k, sa);
+                if sa == j.address {
+                    c.push(k, format!("= 0x{sa:02X} is the gateway's own address"));
+                }
+            }
+        }
+        let p = &self.plausibility;
+        // 16-bit speed at 0.125 rpm: the largest valid (non-"n/a") value is 0xFAFF · 0.125.
+        c.range(
+            "plausibility.max_shaft_speed_rpm",
+            p.max_shaft_speed_rpm,
+            1.0,
+            8031.875,
+        );
+        c.range(
+            "plausibility.max_speed_step_rpm",
+            p.max_speed_step_rpm,
+            1.0,
+            8031.875,
+        );
+        c.record(&self.record);
+        c.out
+    }
+}
+
+impl DaemonConfig for PlantConfig {
+    fn reference() -> Self {
+        toml::from_str(PLANT_TOML).expect("embedded config/plant.toml parses")
+    }
+
+    fn resolve_paths(&mut self, dir: &Path) {
+        let f = &mut self.files;
+        resolve(dir, &mut f.vehicle_dbc);
+        resolve(dir, &mut f.gearbox_dbc);
+        resolve(dir, &mut f.gearbox_params);
+        if let Some(s) = &mut f.scenario {
+            resolve(dir, s);
+        }
+        if let Some(r) = &mut self.record.file {
+            resolve(dir, r);
+        }
+    }
+
+    fn problems(&self, origin: &Origin) -> Vec<String> {
+        let mut c = Checker::new(origin);
+        c.iface("interfaces.vehicle", &self.interfaces.vehicle);
+        c.iface("interfaces.gearbox", &self.interfaces.gearbox);
+        let t = &self.timing;
+        c.range("timing.cycle_s", t.cycle_s, 0.0005, 0.1);
+        c.range("timing.command_timeout_s", t.command_timeout_s, 0.002, 1.0);
+        if t.cycle_s.is_finite() && t.command_timeout_s < 2.0 * t.cycle_s {
+            c.push(
+                "timing.command_timeout_s",
+                format!(
+                    "= {} must be at least 2 × timing.cycle_s = {}",
+                    t.command_timeout_s,
+                    2.0 * t.cycle_s
+                ),
+            );
+        }
+        c.range("timing.ccvs1_period_s", t.ccvs1_period_s, 0.001, 10.0);
+        c.range("timing.tc1_period_s", t.tc1_period_s, 0.001, 10.0);
+        let f = &self.files;
+        c.dbc("files.vehicle_dbc", &f.vehicle_dbc);
+        c.dbc("files.gearbox_dbc", &f.gearbox_dbc);
+        c.params("files.gearbox_params", &f.gearbox_params);
+        if let Some(s) = &f.scenario {
+            if let Err(e) = super::scenario::Scenario::load(s) {
+                c.push("files.scenario", format!("= {}: {e}", s.display()));
+            }
+        }
+        let j = &self.j1939;
+        c.address("j1939.engine_sa", j.engine_sa);
+        c.address("j1939.shift_console_sa", j.shift_console_sa);
+        c.address("j1939.io_unit_sa", j.io_unit_sa);
+        if let Some(g) = j.gateway_sa {
+            c.address("j1939.gateway_sa", g);
+        }
+        c.record(&self.record);
+        c.out
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn repo(p: &str) -> PathBuf {
+        Path::new(env!("CARGO_MANIFEST_DIR")).join(p)
+    }
+
+    fn env(pairs: &[(&str, &str)]) -> BTreeMap<String, String> {
+        pairs
+            .iter()
+            .map(|(k, v)| (k.to_string(), v.to_string()))
+            .collect()
+    }
+
+    #[test]
+    fn repository_configs_load() {
+        let g: GatewayConfig =
+            load_with_env(&repo("config/gateway.toml"), BTreeMap::new()).unwrap();
+        assert_eq!(g.timing.cycle_s, 0.010);
+        assert_eq!(g.timing.stale_input_s, 0.030);
+        assert_eq!(g.j1939.address, 0x03);
+        assert!(g.files.gearbox_params.is_absolute());
+        let p: PlantConfig = load_with_env(&repo("config/plant.toml"), BTreeMap::new()).unwrap();
+        assert_eq!(p.timing.command_timeout_s, 0.050);
+        assert_eq!(p.j1939.io_unit_sa, 0x80);
+    }
+
+    #[test]
+    fn environment_overrides_layer_over_the_file() {
+        let g: GatewayConfig = load_with_env(
+            &repo("config/gateway.toml"),
+            env(&[
+                ("DOGSYNC__TIMING__CYCLE_S", "0.005"),
+                ("DOGSYNC__INTERFACES__GEARBOX", "can7"),
+                ("DOGSYNC__J1939__IO_UNIT_SA", "0x81"),
+            ]),
+        )
+        .unwrap();
+        assert_eq!(g.timing.cycle_s, 0.005);
+        assert_eq!(g.interfaces.gearbox, "can7");
+        assert_eq!(g.interfaces.vehicle, "vcan0");
+        assert_eq!(g.j1939.io_unit_sa, Some(0x81));
+    }
+
+    #[test]
+    fn numeric_interface_name_from_environment_stays_a_string() {
+        let g: GatewayConfig = load_with_env(
+            &repo("config/gateway.toml"),
+            env(&[("DOGSYNC__INTERFACES__VEHICLE", "7")]),
+        )
+        .unwrap();
+        assert_eq!(g.interfaces.vehicle, "7");
+    }
+
+    #[test]
+    fn every_problem_is_reported_with_field_and_source() {
+        let text = GATEWAY_TOML
+            .replace("cycle_s = 0.010", "cycle_s = \"fast\"")
+            .replace("stats_interval_s = 10.0", "stats_interval_s = 10.0\nstats_every = 3")
+            .replace("max_speed_step_rpm", "#max_speed_step_rpm")
+            .replace("rotate_bytes = 67108864", "rotate_bytes = 10")
+            .replace("gearbox = \"vcan1\"", "gearbox = 1");
+        let err = load_str::<GatewayConfig>(
+            &text,
+            &repo("config/x.toml"),
+            env(&[("DOGSYNC__J1939__ADDRESS", "300")]),
+        )
+        .unwrap_err()
+        .to_string();
+        assert!(err.contains("timing.cycle_s"), "{err}");
+        assert!(err.contains("timing.stats_every"), "{err}");
+        assert!(err.contains("plausibility.max_speed_step_rpm"), "{err}");
+        assert!(err.contains("environment DOGSYNC__J1939__ADDRESS"), "{err}");
+        assert!(err.contains("x.toml"), "{err}");
+        // A number is not an interface name when it comes from the file.
+        assert!(err.contains("interfaces.gearbox"), "{err}");
+        // Semantic checks still run on the fields that parsed.
+        assert!(err.contains("record.rotate_bytes"), "{err}");
+        assert_eq!(err.matches("\n  - ").count(), 6, "{err}");
+    }
+
+    #[test]
+    fn semantic_problems_are_all_reported() {
+        let text = GATEWAY_TOML
+            .replace("stale_input_s = 0.030", "stale_input_s = 0.012")
+            .replace("vehicle = \"vcan0\"", "vehicle = \"has space\"")
+            .replace("max_shaft_speed_rpm = 4000.0", "max_shaft_speed_rpm = -1.0")
+            .replace("rotate_bytes = 67108864", "rotate_bytes = 10");
+        let err = load_str::<GatewayConfig>(&text, &repo("config/x.toml"), BTreeMap::new())
+            .unwrap_err()
+            .to_string();
+        for k in [
+            "timing.stale_input_s",
+            "interfaces.vehicle",
+            "plausibility.max_shaft_speed_rpm",
+            "record.rotate_bytes",
+        ] {
+            assert!(err.contains(k), "{k} missing from: {err}");
+        }
+        assert_eq!(err.matches("\n  - ").count(), 4, "{err}");
+    }
+
+    #[test]
+    fn referenced_files_are_checked() {
+        let text = GATEWAY_TOML
+            .replace("../dbc/vehicle.dbc", "../dbc/nonexistent.dbc")
+            .replace("gearbox_params = \"gearbox.toml\"", "gearbox_params = \"gateway.toml\"");
+        let err = load_str::<GatewayConfig>(&text, &repo("config/x.toml"), BTreeMap::new())
+            .unwrap_err()
+            .to_string();
+        assert!(err.contains("files.vehicle_dbc"), "{err}");
+        assert!(err.contains("nonexistent.dbc"), "{err}");
+        assert!(err.contains("files.gearbox_params"), "{err}");
+    }
+
+    #[test]
+    fn hex_and_decimal_addresses() {
+        assert_eq!(parse_int(IntOrText::Text("0x1F".into())), Ok(31));
+        assert_eq!(parse_int(IntOrText::Text("31".into())), Ok(31));
+        assert_eq!(parse_int(IntOrText::Int(31)), Ok(31));
+        assert!(parse_int(IntOrText::Text("0xZZ".into())).is_err());
+    }
+
+    #[test]
+    fn env_var_names() {
+        assert_eq!(env_var_name("timing.cycle_s"), "DOGSYNC__TIMING__CYCLE_S");
+    }
+}

@@ -1,0 +1,18 @@
+//! The gateway and plant daemons: typed configuration, scenarios, and the pure per-cycle cores that
+//! the tokio shells in `cli::gateway` / `cli::plant` drive over a `Bus`.
+
+pub mod config;
+pub mod scenario;
+
+/// Errors of the daemon configuration, scenarios and cores.
+#[derive(Debug, thiserror::Error)]
+pub enum DaemonError {
+    #[error("cannot read configuration {path}: {reason}")]
+    ConfigRead { path: String, reason: String },
+    #[error("invalid configuration {path} ({} problem{}):\n  - {}", problems.len(), if problems.len() == 1 { "" } else { "s" }, problems.join("\n  - "))]
+    ConfigInvalid { path: String, problems: Vec<String> },
+    #[error("cannot read scenario {path}: {reason}")]
+    ScenarioRead { path: String, reason: String },
+    #[error("invalid scenario {path}:\n  - {}", problems.join("\n  - "))]
+    ScenarioInvalid { path: String, problems: Vec<String> },
+}

@@ -1,0 +1,286 @@
+//! Scripted plant scenarios (TOML): timed shift-console requests and fault injections.
+//!
+//! ```toml
+//! name = "launch and two upshifts"
+//! end_s = 6.0
+//! [[step]]
+//! at_s = 0.2
+//! gear = 1                 # TC1 TransRqedGear from now on (0 = neutral)
+//! [[step]]
+//! at_s = 4.0
+//! silence_sensors_s = 0.2  # the I/O unit stops sending GBX_SENSORS for this long
+//! ```
+
+use serde::{Deserialize, Serialize};
+use std::path::Path;
+
+use super::DaemonError;
+
+/// One timed step: exactly one action.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct Step {
+    /// Scenario time of the step.
+    pub at_s: f64,
+    /// The shift console requests this gear (0 = neutral) from now on.
+    #[serde(default)]
+    pub gear: Option<u8>,
+    /// The plant sends no GBX_SENSORS for this long (stale-input test of the gateway).
+    #[serde(default)]
+    pub silence_sensors_s: Option<f64>,
+    /// The plant sends no GBX_STATUS for this long.
+    #[serde(default)]
+    pub silence_status_s: Option<f64>,
+}
+
+/// The initial state of the plant.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct Initial {
+    /// Vehicle speed at the start.
+    #[serde(default)]
+    pub vehicle_speed_kmh: f64,
+    /// Engaged gear at the start (0 = neutral).
+    #[serde(default)]
+    pub gear: u8,
+}
+
+impl Default for Initial {
+    fn default() -> Self {
+        Self {
+            vehicle_speed_kmh: 0.0,
+            gear: 0,
+        }
+    }
+}
+
+/// A scenario file.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct Scenario {
+    pub name: String,
+    /// The plant exits (with its summary) at this scenario time.
+    pub end_s: f64,
+    #[serde(default)]
+    pub initial: Initial,
+    #[serde(default, rename = "step")]
+    pub steps: Vec<Step>,
+}
+
+/// Largest gear number a scenario may request.
+pub const MAX_GEAR: u8 = 12;
+
+impl Scenario {
+    /// Load and validate a scenario file.
+    pub fn load(path: &Path) -> Result<Self, DaemonError> {
+        let text = std::fs::read_to_string(path).map_err(|e| DaemonError::ScenarioRead {
+            path: path.display().to_string(),
+            reason: e.to_string(),
+        })?;
+        Self::from_toml_str(&text, &path.display().to_string())
+    }
+
+    /// Parse and validate scenario text; `origin` names it in errors.
+    pub fn from_toml_str(text: &str, origin: &str) -> Result<Self, DaemonError> {
+        let s: Scenario = toml::from_str(text).map_err(|e| DaemonError::ScenarioRead {
+            path: origin.to_string(),
+            reason: e.to_string(),
+        })?;
+        let problems = s.problems();
+        if problems.is_empty() {
+            Ok(s)
+        } else {
+            Err(DaemonError::ScenarioInvalid {
+                path: origin.to_string(),
+                problems,
+            })
+        }
+    }
+
+    /// Every problem, naming the step.
+    pub fn problems(&self) -> Vec<String> {
+        let mut v = Vec::new();
+        if !(self.end_s.is_finite() && self.end_s > 0.0) {
+            v.push(format!("end_s = {} must be a positive time", self.end_s));
+        }
+        if !(self.initial.vehicle_speed_kmh.is_finite() && self.initial.vehicle_speed_kmh >= 0.0) {
+            v.push(format!(
+                "initial.vehicle_speed_kmh = {} must be >= 0",
+                self.initial.vehicle_speed_kmh
+            ));
+        }
+        if self.initial.gear > MAX_GEAR {
+            v.push(format!(
+                "initial.gear = {} must be 0..={MAX_GEAR}",
+                self.initial.gear
+            ));
+        }
+        let mut last = f64::NEG_INFINITY;
+        for (k, s) in self.steps.iter().enumerate() {
+            let n = k + 1;
+            if !(s.at_s.is_finite() && s.at_s >= 0.0) {
+                v.push(format!("step {n}: at_s = {} must be >= 0", s.at_s));
+            } else {
+                if s.at_s < last {
+                    v.push(format!(
+                        "step {n}: at_s = {} is earlier than the previous step ({last}); steps must be in time order",
+                        s.at_s
+                    ));
+                }
+                if s.at_s > self.end_s {
+                    v.push(format!(
+                        "step {n}: at_s = {} is after end_s = {}",
+                        s.at_s, self.end_s
+                    ));
+                }
+                last = s.at_s;
+            }
+            let actions = s.gear.is_some() as u8
+                + s.silence_sensors_s.is_some() as u8
+                + s.silence_status_s.is_some() as u8;
+            if actions != 1 {
+                v.push(format!(
+                    "step {n}: needs exactly one action (gear, silence_sensors_s or silence_status_s), found {actions}"
+                ));
+            }
+            if let Some(g) = s.gear {
+                if g > MAX_GEAR {
+                    v.push(format!("step {n}: gear = {g} must be 0..={MAX_GEAR}"));
+                }
+            }
+            for (name, d) in [
+                ("silence_sensors_s", s.silence_sensors_s),
+                ("silence_status_s", s.silence_status_s),
+            ] {
+                if let Some(d) = d {
+                    if !(d.is_finite() && d > 0.0) {
+                        v.push(format!("step {n}: {name} = {d} must be a positive duration"));
+                    }
+                }
+            }
+        }
+        v
+    }
+
+    /// Requested gear at scenario time `t_s` (the last `gear` step at or before it).
+    pub fn requested_gear(&self, t_s: f64) -> u8 {
+        self.steps
+            .iter()
+            .filter(|s| s.at_s <= t_s)
+            .filter_map(|s| s.gear)
+            .last()
+            .unwrap_or(self.initial.gear)
+    }
+
+    /// Whether GBX_SENSORS is silenced at `t_s` (inside any `silence_sensors_s` window).
+    pub fn sensors_silent(&self, t_s: f64) -> bool {
+        self.steps.iter().any(|s| {
+            s.silence_sensors_s
+                .is_some_and(|d| t_s >= s.at_s && t_s < s.at_s + d)
+        })
+    }
+
+    /// Whether GBX_STATUS is silenced at `t_s`.
+    pub fn status_silent(&self, t_s: f64) -> bool {
+        self.steps.iter().any(|s| {
+            s.silence_status_s
+                .is_some_and(|d| t_s >= s.at_s && t_s < s.at_s + d)
+        })
+    }
+
+    /// Number of gear requests that change the requested gear (shifts the scenario asks for).
+    pub fn shift_requests(&self) -> usize {
+        let mut g = self.initial.gear;
+        let mut n = 0;
+        for s in &self.steps {
+            if let Some(x) = s.gear {
+                if x != g {
+                    n += 1;
+                    g = x;
+                }
+            }
+        }
+        n
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const EX: &str = r#"
+name = "t"
+end_s = 5.0
+[[step]]
+at_s = 0.2
+gear = 1
+[[step]]
+at_s = 2.0
+gear = 3
+[[step]]
+at_s = 3.0
+silence_sensors_s = 0.1
+"#;
+
+    #[test]
+    fn timeline_queries() {
+        let s = Scenario::from_toml_str(EX, "ex").unwrap();
+        assert_eq!(s.requested_gear(0.0), 0);
+        assert_eq!(s.requested_gear(0.2), 1);
+        assert_eq!(s.requested_gear(1.99), 1);
+        assert_eq!(s.requested_gear(4.0), 3);
+        assert!(!s.sensors_silent(2.99));
+        assert!(s.sensors_silent(3.05));
+        assert!(!s.sensors_silent(3.1));
+        assert_eq!(s.shift_requests(), 2);
+    }
+
+    #[test]
+    fn all_problems_named_by_step() {
+        let bad = r#"
+name = "t"
+end_s = 1.0
+[[step]]
+at_s = 0.5
+gear = 14
+[[step]]
+at_s = 0.2
+gear = 1
+silence_sensors_s = 0.1
+[[step]]
+at_s = 3.0
+silence_status_s = -1.0
+"#;
+        let e = Scenario::from_toml_str(bad, "bad.toml")
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("bad.toml"), "{e}");
+        assert!(e.contains("step 1: gear = 14"), "{e}");
+        assert!(e.contains("step 2: at_s = 0.2 is earlier"), "{e}");
+        assert!(e.contains("step 2: needs exactly one action"), "{e}");
+        assert!(e.contains("step 3: at_s = 3 is after end_s"), "{e}");
+        assert!(e.contains("step 3: silence_status_s"), "{e}");
+    }
+
+    #[test]
+    fn unknown_field_is_rejected() {
+        let e = Scenario::from_toml_str("name=\"x\"\nend_s=1.0\n[[step]]\nat_s=0.1\ngaer=1\n", "x")
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("gaer"), "{e}");
+    }
+
+    #[test]
+    fn repository_scenarios_are_valid() {
+        let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("scenarios");
+        let mut n = 0;
+        for e in std::fs::read_dir(dir).unwrap() {
+            let p = e.unwrap().path();
+            if p.extension().is_some_and(|x| x == "toml") {
+                Scenario::load(&p).unwrap();
+                n += 1;
+            }
+        }
+        assert!(n >= 2, "expected the repository's scenarios, found {n}");
+    }
+}
