@@ -6,3 +6,4 @@ pub mod params;
 pub mod physics;
 pub mod rng;
 pub mod daemon;
+pub mod svg;

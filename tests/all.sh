@@ -8,4 +8,6 @@ if ! command -v systemd-analyze >/dev/null 2>&1; then
   (apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq systemd) >/dev/null
 fi
 cargo test --release 2>&1
+# Closed loop over real SocketCAN (vcan) inside a qemu VM; installs its own packages.
+tests/vcan/run.sh
 echo "all tiers passed"
