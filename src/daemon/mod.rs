@@ -2,7 +2,11 @@
 //! the tokio shells in `cli::gateway` / `cli::plant` drive over a `Bus`.
 
 pub mod config;
+pub mod notify;
 pub mod scenario;
+pub mod schedule;
+pub mod stats;
+// pub mod wire; (enabled when src/can lands)
 
 /// Errors of the daemon configuration, scenarios and cores.
 #[derive(Debug, thiserror::Error)]
@@ -13,6 +17,8 @@ pub enum DaemonError {
     ConfigInvalid { path: String, problems: Vec<String> },
     #[error("cannot read scenario {path}: {reason}")]
     ScenarioRead { path: String, reason: String },
+    #[error("CAN contract: {0}")]
+    Contract(String),
     #[error("invalid scenario {path}:\n  - {}", problems.join("\n  - "))]
     ScenarioInvalid { path: String, problems: Vec<String> },
 }
