@@ -3,8 +3,8 @@
 //! Pure core (no tokio, no sockets): [`params`], [`physics`]. Thin shells live in `cli` and the daemons.
 pub mod can;
 pub mod cli;
+pub mod daemon;
 pub mod params;
 pub mod physics;
 pub mod rng;
-pub mod daemon;
 pub mod svg;

@@ -30,7 +30,9 @@ fn unit_in_tmp() -> (PathBuf, PathBuf) {
 #[test]
 fn gateway_unit_passes_systemd_analyze_verify_without_warnings() {
     if !have_systemd_analyze() {
-        eprintln!("SKIPPED: systemd-analyze is not installed (tests/all.sh installs the systemd package)");
+        eprintln!(
+            "SKIPPED: systemd-analyze is not installed (tests/all.sh installs the systemd package)"
+        );
         return;
     }
     let (dir, unit) = unit_in_tmp();
@@ -46,8 +48,14 @@ fn gateway_unit_passes_systemd_analyze_verify_without_warnings() {
         .filter(|l| l.contains("dogsync-gateway.service") || l.contains("Unknown"))
         .collect();
     std::fs::remove_dir_all(&dir).ok();
-    assert!(out.status.success(), "systemd-analyze verify failed:\n{stderr}");
-    assert!(ours.is_empty(), "systemd-analyze verify warnings:\n{stderr}");
+    assert!(
+        out.status.success(),
+        "systemd-analyze verify failed:\n{stderr}"
+    );
+    assert!(
+        ours.is_empty(),
+        "systemd-analyze verify warnings:\n{stderr}"
+    );
 }
 
 #[test]
@@ -97,7 +105,11 @@ fn gateway_unit_is_hardened() {
     std::fs::remove_dir_all(&dir).ok();
     let stdout = String::from_utf8_lossy(&out.stdout);
     let last = stdout.lines().last().unwrap_or("").to_string();
-    assert!(out.status.success(), "exposure above 2.0: {last}\n{}", String::from_utf8_lossy(&out.stderr));
+    assert!(
+        out.status.success(),
+        "exposure above 2.0: {last}\n{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     eprintln!("{last}");
 }
 
@@ -107,7 +119,11 @@ fn allowed(section: &str) -> &'static [&'static str] {
         "NetDev" => &["Name", "Kind", "Description", "MTUBytes"],
         "Match" => &["Name"],
         "Link" => &["RequiredForOnline", "ActivationPolicy", "MTUBytes"],
-        "Network" => &["ConfigureWithoutCarrier", "LinkLocalAddressing", "IPv6AcceptRA"],
+        "Network" => &[
+            "ConfigureWithoutCarrier",
+            "LinkLocalAddressing",
+            "IPv6AcceptRA",
+        ],
         _ => &[],
     }
 }
@@ -150,10 +166,16 @@ fn vcan_networkd_files_create_and_raise_both_interfaces() {
                 .find(|(a, b, _)| a == s && b == k)
                 .map(|x| x.2.clone())
         };
-        assert_eq!(get(&netdev, "NetDev", "Name").as_deref(), Some(name.as_str()));
+        assert_eq!(
+            get(&netdev, "NetDev", "Name").as_deref(),
+            Some(name.as_str())
+        );
         assert_eq!(get(&netdev, "NetDev", "Kind").as_deref(), Some("vcan"));
         let network = parse_ini(&repo(&format!("systemd/80-{name}.network")));
-        assert_eq!(get(&network, "Match", "Name").as_deref(), Some(name.as_str()));
+        assert_eq!(
+            get(&network, "Match", "Name").as_deref(),
+            Some(name.as_str())
+        );
         assert_eq!(
             get(&network, "Link", "ActivationPolicy").as_deref(),
             Some("always-up")

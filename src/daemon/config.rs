@@ -300,9 +300,7 @@ fn env_source(env: &BTreeMap<String, String>) -> config::Environment {
         .separator(ENV_SEPARATOR)
         .try_parsing(true)
         .source(Some(
-            env.iter()
-                .map(|(k, v)| (k.clone(), v.clone()))
-                .collect(),
+            env.iter().map(|(k, v)| (k.clone(), v.clone())).collect(),
         ))
 }
 
@@ -551,7 +549,10 @@ impl<'a> Checker<'a> {
 
     fn push(&mut self, key: &str, msg: String) {
         let reported = self.origin.bad_keys.iter().any(|b| {
-            key == b || key.strip_prefix(b.as_str()).is_some_and(|r| r.starts_with('.'))
+            key == b
+                || key
+                    .strip_prefix(b.as_str())
+                    .is_some_and(|r| r.starts_with('.'))
         });
         if reported {
             return;
@@ -590,16 +591,23 @@ impl<'a> Checker<'a> {
         }
     }
 
-    fn dbc(&mut self, key: &str, path: &Path) {
-        match std::fs::read_to_string(path) {
-            Err(e) => self.push(key, format!("= {}: cannot read: {e}", path.display())),
-            Ok(text) => {
-                if let Err(e) = can_dbc::Dbc::try_from(text.as_str()) {
-                    let e = format!("{e:?}");
-                    let e: String = e.chars().take(200).collect();
-                    self.push(key, format!("= {}: not a valid DBC file: {e}", path.display()));
-                }
+    fn dbc(&mut self, key: &str, path: &Path) -> bool {
+        match crate::can::dbc::load_file(path) {
+            Ok(_) => true,
+            Err(e) => {
+                self.push(key, format!("= {}: {e}", path.display()));
+                false
             }
+        }
+    }
+
+    /// Both DBC files together must define every contract message and signal.
+    fn contract(&mut self, vehicle: &Path, gearbox: &Path) {
+        let r = crate::can::Codec::from_files(&[vehicle, gearbox])
+            .map_err(|e| e.to_string())
+            .and_then(|c| super::wire::Wire::new(c).map_err(|e| e.to_string()));
+        if let Err(e) = r {
+            self.push("files.vehicle_dbc", format!("+ files.gearbox_dbc: {e}"));
         }
     }
 
@@ -630,7 +638,11 @@ impl<'a> Checker<'a> {
             if !dir.is_dir() {
                 self.push(
                     "record.file",
-                    format!("= {}: directory {} does not exist", f.display(), dir.display()),
+                    format!(
+                        "= {}: directory {} does not exist",
+                        f.display(),
+                        dir.display()
+                    ),
                 );
             }
         }
@@ -681,8 +693,9 @@ impl DaemonConfig for GatewayConfig {
         }
         c.range("timing.stats_interval_s", t.stats_interval_s, 0.1, 3600.0);
         let f = &self.files;
-        c.dbc("files.vehicle_dbc", &f.vehicle_dbc);
-        c.dbc("files.gearbox_dbc", &f.gearbox_dbc);
+        if c.dbc("files.vehicle_dbc", &f.vehicle_dbc) & c.dbc("files.gearbox_dbc", &f.gearbox_dbc) {
+            c.contract(&f.vehicle_dbc, &f.gearbox_dbc);
+        }
         c.params("files.gearbox_params", &f.gearbox_params);
         if let Some(l) = &f.lookup_table {
             c.readable("files.lookup_table", l);
@@ -758,8 +771,9 @@ impl DaemonConfig for PlantConfig {
         c.range("timing.ccvs1_period_s", t.ccvs1_period_s, 0.001, 10.0);
         c.range("timing.tc1_period_s", t.tc1_period_s, 0.001, 10.0);
         let f = &self.files;
-        c.dbc("files.vehicle_dbc", &f.vehicle_dbc);
-        c.dbc("files.gearbox_dbc", &f.gearbox_dbc);
+        if c.dbc("files.vehicle_dbc", &f.vehicle_dbc) & c.dbc("files.gearbox_dbc", &f.gearbox_dbc) {
+            c.contract(&f.vehicle_dbc, &f.gearbox_dbc);
+        }
         c.params("files.gearbox_params", &f.gearbox_params);
         if let Some(s) = &f.scenario {
             if let Err(e) = super::scenario::Scenario::load(s) {
@@ -837,7 +851,10 @@ mod tests {
     fn every_problem_is_reported_with_field_and_source() {
         let text = GATEWAY_TOML
             .replace("cycle_s = 0.010", "cycle_s = \"fast\"")
-            .replace("stats_interval_s = 10.0", "stats_interval_s = 10.0\nstats_every = 3")
+            .replace(
+                "stats_interval_s = 10.0",
+                "stats_interval_s = 10.0\nstats_every = 3",
+            )
             .replace("max_speed_step_rpm", "#max_speed_step_rpm")
             .replace("rotate_bytes = 67108864", "rotate_bytes = 10")
             .replace("gearbox = \"vcan1\"", "gearbox = 1");
@@ -885,7 +902,10 @@ mod tests {
     fn referenced_files_are_checked() {
         let text = GATEWAY_TOML
             .replace("../dbc/vehicle.dbc", "../dbc/nonexistent.dbc")
-            .replace("gearbox_params = \"gearbox.toml\"", "gearbox_params = \"gateway.toml\"");
+            .replace(
+                "gearbox_params = \"gearbox.toml\"",
+                "gearbox_params = \"gateway.toml\"",
+            );
         let err = load_str::<GatewayConfig>(&text, &repo("config/x.toml"), BTreeMap::new())
             .unwrap_err()
             .to_string();

@@ -6,7 +6,7 @@ pub mod notify;
 pub mod scenario;
 pub mod schedule;
 pub mod stats;
-// pub mod wire; (enabled when src/can lands)
+pub mod wire;
 
 /// Errors of the daemon configuration, scenarios and cores.
 #[derive(Debug, thiserror::Error)]

@@ -154,7 +154,9 @@ impl Scenario {
             ] {
                 if let Some(d) = d {
                     if !(d.is_finite() && d > 0.0) {
-                        v.push(format!("step {n}: {name} = {d} must be a positive duration"));
+                        v.push(format!(
+                            "step {n}: {name} = {d} must be a positive duration"
+                        ));
                     }
                 }
             }

@@ -170,8 +170,16 @@ mod tests {
             h.record(k as f64 * 1e-6 - 0.5e-6);
         }
         assert_eq!(h.count(), 1000);
-        assert!((h.quantile_s(0.5) - 500e-6).abs() < 1.01e-6, "{}", h.quantile_s(0.5));
-        assert!((h.quantile_s(0.99) - 990e-6).abs() < 1.01e-6, "{}", h.quantile_s(0.99));
+        assert!(
+            (h.quantile_s(0.5) - 500e-6).abs() < 1.01e-6,
+            "{}",
+            h.quantile_s(0.5)
+        );
+        assert!(
+            (h.quantile_s(0.99) - 990e-6).abs() < 1.01e-6,
+            "{}",
+            h.quantile_s(0.99)
+        );
         assert!((h.max_s() - 999.5e-6).abs() < 1e-12);
         assert!((h.mean_s() - 500e-6).abs() < 1e-9);
     }
@@ -192,7 +200,13 @@ mod tests {
         c.record(None, 5e-6);
         for k in 0..199 {
             // periods alternate 9.9 / 10.1 ms, one late cycle at 25 ms
-            let p = if k == 50 { 0.025 } else if k % 2 == 0 { 0.0099 } else { 0.0101 };
+            let p = if k == 50 {
+                0.025
+            } else if k % 2 == 0 {
+                0.0099
+            } else {
+                0.0101
+            };
             c.record(Some(p), 10e-6);
         }
         let r = c.take_report();

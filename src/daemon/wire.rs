@@ -517,7 +517,7 @@ mod tests {
             .unwrap();
         assert_eq!(f.id(), 0x0CFF2003);
         assert_eq!(f.data()[0], 250); // 100 % / 0.4
-        // DogEnable 1 at bits 8-9, SyncMode 2 at 10-11, SyncPhase 2 at 12-15.
+                                      // DogEnable 1 at bits 8-9, SyncMode 2 at 10-11, SyncPhase 2 at 12-15.
         assert_eq!(f.data()[1], 0b0010_1001, "{f:?}");
         let f = w
             .encode_tc1(
