@@ -13,6 +13,11 @@ enum Cmd {
     // Each subcommand: `Name(dogsync::cli::name::Args)`, dispatched below.
     /// Check a gateway/plant configuration file and report every problem.
     Validate(dogsync::cli::validate::Args),
+    /// Decode a candump log with the DBC files: one CSV/JSON row per signal.
+    Decode(dogsync::cli::decode::Args),
+    /// Round-trip or forward frames through the SocketCAN bus (VM tests).
+    #[command(hide = true)]
+    CansockEcho(dogsync::cli::cansock_echo::Args),
 }
 
 fn main() -> anyhow::Result<()> {
@@ -26,5 +31,7 @@ fn main() -> anyhow::Result<()> {
     let cli = Cli::parse();
     match cli.cmd {
         Cmd::Validate(a) => dogsync::cli::validate::run(a),
+        Cmd::Decode(a) => dogsync::cli::decode::run(a),
+        Cmd::CansockEcho(a) => dogsync::cli::cansock_echo::run(a),
     }
 }

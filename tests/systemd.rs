@@ -17,10 +17,10 @@ fn have_systemd_analyze() -> bool {
 }
 
 /// The unit with its binary path pointed at the freshly built `dogsync` (verify checks executables).
-fn unit_in_tmp() -> (PathBuf, PathBuf) {
+fn unit_in_tmp(test: &str) -> (PathBuf, PathBuf) {
     let text = std::fs::read_to_string(repo("systemd/dogsync-gateway.service")).unwrap();
     let text = text.replace("/usr/local/bin/dogsync", env!("CARGO_BIN_EXE_dogsync"));
-    let dir = std::env::temp_dir().join(format!("dogsync-sdv-{}", std::process::id()));
+    let dir = std::env::temp_dir().join(format!("dogsync-sdv-{}-{test}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
     let unit = dir.join("dogsync-gateway.service");
     std::fs::write(&unit, text).unwrap();
@@ -35,7 +35,7 @@ fn gateway_unit_passes_systemd_analyze_verify_without_warnings() {
         );
         return;
     }
-    let (dir, unit) = unit_in_tmp();
+    let (dir, unit) = unit_in_tmp("verify");
     let out = Command::new("systemd-analyze")
         .arg("verify")
         .arg(&unit)
@@ -65,7 +65,7 @@ fn verify_catches_a_misspelt_key() {
         eprintln!("SKIPPED: systemd-analyze is not installed");
         return;
     }
-    let (dir, unit) = unit_in_tmp();
+    let (dir, unit) = unit_in_tmp("typo");
     let text = std::fs::read_to_string(&unit).unwrap();
     std::fs::write(&unit, text.replace("WatchdogSec=", "WatchdogSc=")).unwrap();
     let out = Command::new("systemd-analyze")
@@ -95,7 +95,7 @@ fn gateway_unit_is_hardened() {
         eprintln!("SKIPPED: security score (systemd-analyze is not installed)");
         return;
     }
-    let (dir, unit) = unit_in_tmp();
+    let (dir, unit) = unit_in_tmp("security");
     // Exposure score 0 (locked down) … 10 (unprotected); --threshold is in tenths. Require ≤ 2.0 "OK".
     let out = Command::new("systemd-analyze")
         .args(["security", "--offline=yes", "--threshold=20", "--no-pager"])
