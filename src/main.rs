@@ -10,6 +10,12 @@ struct Cli {
 
 #[derive(Subcommand)]
 enum Cmd {
+    /// Engagement probability of one case (analytical eq 24 or numerical eq 30–45 model).
+    Prob(dogsync::cli::prob::Args),
+    /// Engagement probability map over a (dw, p) grid: CSV + JSON + SVG heat map.
+    Map(dogsync::cli::map::Args),
+    /// Both models against the thesis' bench engagement statistics (Tables 9–11).
+    Stats(dogsync::cli::stats::Args),
     // Each subcommand: `Name(dogsync::cli::name::Args)`, dispatched below.
     /// Check a gateway/plant configuration file and report every problem.
     Validate(dogsync::cli::validate::Args),
@@ -31,6 +37,9 @@ fn main() -> anyhow::Result<()> {
     let cli = Cli::parse();
     match cli.cmd {
         Cmd::Validate(a) => dogsync::cli::validate::run(a),
+        Cmd::Prob(a) => dogsync::cli::prob::run(a),
+        Cmd::Map(a) => dogsync::cli::map::run(a),
+        Cmd::Stats(a) => dogsync::cli::stats::run(a),
         Cmd::Decode(a) => dogsync::cli::decode::run(a),
         Cmd::CansockEcho(a) => dogsync::cli::cansock_echo::run(a),
     }

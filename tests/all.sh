@@ -8,6 +8,8 @@ if ! command -v systemd-analyze >/dev/null 2>&1; then
   (apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq systemd) >/dev/null
 fi
 cargo test --release 2>&1
+# CAN codec vs cantools, candump files vs python-can / canplayer syntax (installs what it needs).
+tests/can/tools.sh
 # systemd units in systemd/ pass `systemd-analyze verify` (host; installs systemd if missing).
 tests/systemd/verify.sh
 # Closed loop over real SocketCAN (vcan) inside a qemu VM; installs its own packages. Keep last.
