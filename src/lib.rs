@@ -3,11 +3,8 @@
 //! Pure core (no tokio, no sockets): [`params`], [`physics`]. Thin shells live in `cli` and the daemons.
 pub mod can;
 pub mod cli;
-<<<<<<< HEAD
 pub mod daemon;
-=======
 pub mod diagnose;
->>>>>>> main
 pub mod params;
 pub mod physics;
 pub mod plant;
