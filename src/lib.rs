@@ -11,4 +11,6 @@ pub mod physics;
 pub mod plant;
 pub mod replay;
 pub mod rng;
+pub mod sim;
 pub mod svg;
+pub mod sync;

@@ -2,6 +2,7 @@
 //! `anyhow` is used only here, at the binary edge.
 pub mod bench_session;
 pub mod cansock_echo;
+pub mod curves;
 pub mod decode;
 pub mod diagnose;
 pub mod identify;
@@ -10,5 +11,6 @@ pub mod plot;
 pub mod prob;
 pub mod replay;
 pub mod replay_offline;
+pub mod sim;
 pub mod stats;
 pub mod validate;
