@@ -123,7 +123,7 @@ impl Default for Options {
             brake: true,
             t_end_s: 0.5,
             creep: true,
-            step_s: 2.5e-3,
+            step_s: 1e-2,
         }
     }
 }
@@ -322,6 +322,9 @@ impl Impact {
         if tau < 0.0 {
             return 0.0;
         }
+        if tau > 0.01 {
+            return self.f_act;
+        }
         let (x, v) = self.delta(tau);
         (self.k * x + self.d * v).max(0.0)
     }
@@ -332,7 +335,8 @@ impl Impact {
         if tau <= 0.0 {
             return (0.0, 0.0);
         }
-        let (x, v) = if tau > 0.05 {
+        // both contact modes have decayed below 1e-16 after 10 ms
+        let (x, v) = if tau > 0.01 {
             (self.de, 0.0)
         } else {
             self.delta(tau)
@@ -492,9 +496,11 @@ impl Engine<'_> {
             } else {
                 (1.0, h)
             };
+            // ∫e^{−λ(h−s)} q ≈ Q1 − λ Q2 with Q2 = ∫(h−s) q; for the angle ∫(h−s)²/2 q ≈ Q2 h/2 − Q1 h²/12
+            // (exact for q linear in s)
             (
-                e * w + (q1 - lam * (h * q1 - q2)) / j,
-                w * em + (q2 - lam * h * h * q1 / 6.0) / j,
+                e * w + (q1 - lam * q2) / j,
+                w * em + (q2 - lam * (0.5 * q2 * h - q1 * h * h / 12.0)) / j,
             )
         };
         match mode {
@@ -525,9 +531,9 @@ impl Engine<'_> {
                 let (w, _) = lin(a.w1, -gq1, -gq2, s.j1 + s.j2);
                 let creep = if s.creep {
                     let tm = a.t + 0.5 * h;
-                    let pm = self.sched.at(tm);
+                    let em = 0.5 * (self.e(&a.pij) + self.e(&pb));
                     let f = s.imp.force(tm - self.tc);
-                    -s.creep_speed(s.stick_ratio(0.5 * (a.w1 + w), self.e(&pm), f))
+                    -s.creep_speed(s.stick_ratio(0.5 * (a.w1 + w), em, f))
                 } else {
                     0.0
                 };
@@ -544,9 +550,9 @@ impl Engine<'_> {
                 let th2 = a.w2 * h - fq2 / s.j2;
                 let creep = if s.creep {
                     let tm = a.t + 0.5 * h;
-                    let pm = self.sched.at(tm);
+                    let em = 0.5 * (self.e(&a.pij) + self.e(&pb));
                     let f = s.imp.force(tm - self.tc);
-                    s.creep_speed(s.hold_ratio(self.e(&pm), f))
+                    s.creep_speed(s.hold_ratio(em, f))
                 } else {
                     0.0
                 };
@@ -562,24 +568,50 @@ impl Engine<'_> {
         }
     }
 
-    /// Smallest x in (0, h] where `g(advance(mode, a, x)) <= 0`, given it holds at h (bisection).
+    /// Smallest x in (0, h] where `g(advance(mode, a, x)) <= 0`, given it holds at h: Illinois
+    /// (modified regula falsi) on the bracket, bisection when g(a) is not positive.
     fn root(&self, mode: Mode, a: &St, h: f64, g: impl Fn(&St) -> f64) -> (f64, St) {
-        let (mut lo, mut hi) = (0.0, h);
         let mut best = self.advance(mode, a, h);
-        for _ in 0..48 {
-            let mid = 0.5 * (lo + hi);
-            let m = self.advance(mode, a, mid);
-            if g(&m) <= 0.0 {
-                hi = mid;
-                best = m;
-            } else {
-                lo = mid;
-            }
-            if hi - lo < 1e-13 {
+        let (mut x0, mut g0) = (0.0, g(a));
+        let (mut x1, mut g1) = (h, g(&best));
+        let mut side = 0i8;
+        for _ in 0..80 {
+            if x1 - x0 < 1e-12 {
                 break;
             }
+            let x = if g0 > 0.0 && g0 - g1 > 0.0 {
+                let x = x1 - g1 * (x1 - x0) / (g1 - g0);
+                if x > x0 && x < x1 {
+                    x
+                } else {
+                    0.5 * (x0 + x1)
+                }
+            } else {
+                0.5 * (x0 + x1)
+            };
+            let m = self.advance(mode, a, x);
+            let gx = g(&m);
+            if gx <= 0.0 && gx > -1e-13 {
+                return (x, m);
+            }
+            if gx <= 0.0 {
+                x1 = x;
+                g1 = gx;
+                best = m;
+                if side == -1 {
+                    g0 *= 0.5;
+                }
+                side = -1;
+            } else {
+                x0 = x;
+                g0 = gx;
+                if side == 1 {
+                    g1 *= 0.5;
+                }
+                side = 1;
+            }
         }
-        (hi, best)
+        (x1, best)
     }
 
     fn force(&self, t: f64) -> f64 {
@@ -700,6 +732,7 @@ fn simulate(p: &Params, c: &Case, o: &Options, mut trace: Option<&mut Trace>) ->
     let mut stop = Stop::TimeUp;
     let mut guard = 0u32;
     let tracing = trace.is_some();
+    let switches: Vec<f64> = c.duty.steps().iter().map(|s| s.0).collect();
     while a.t < t_end - 1e-15 {
         guard += 1;
         if guard > 200_000 {
@@ -711,8 +744,9 @@ fn simulate(p: &Params, c: &Case, o: &Options, mut trace: Option<&mut Trace>) ->
         }
         let tau = a.t - tc;
         let mut h = step;
-        if mode == Mode::Stick && !tracing {
-            h = 4.0 * step;
+        // duty switches bound the steps (inside a constant-duty stretch p(t) is monotone)
+        if let Some(&ts) = switches.iter().find(|&&ts| ts > a.t + 1e-12) {
+            h = h.min(ts - a.t);
         }
         if tracing && tau < 2e-3 {
             h = h.min((0.5 * tau).max(2e-7));
@@ -988,5 +1022,98 @@ mod tests {
         let lo = engage(&p, &Case::at_t1(g, Rig::Vehicle, 0.0, 2.0, 1.04e5), &o).p_engage;
         let hi = engage(&p, &Case::at_t1(g, Rig::Vehicle, 0.0, 2.0, 5e5), &o).p_engage;
         assert!(hi < lo, "{hi} {lo}");
+    }
+
+    #[test]
+    fn symmetric_without_external_torques_and_reversal_with_them() {
+        let p = Params::thesis();
+        let o = Options::frictionless();
+        for n in [1u8, 5, 10] {
+            let g = gear(&p, n);
+            for rig in [Rig::Bench, Rig::Vehicle] {
+                for k in 0..40 {
+                    let dw = 0.15 * k as f64;
+                    let a = engage(&p, &Case::at_t1(g, rig, 20.0, dw, 3e5), &o).p_engage;
+                    let b = engage(&p, &Case::at_t1(g, rig, 20.0, -dw, 3e5), &o).p_engage;
+                    assert!((a - b).abs() < 1e-9, "gear {n} {rig:?} dw {dw}: {a} vs {b}");
+                }
+            }
+        }
+        // with brake and loss, a negative mismatch on a moving vehicle is helped (the brake drives
+        // the mismatch away from zero), a positive one is hurt
+        let g = gear(&p, 5);
+        let od = Options::default();
+        let pos = engage(&p, &Case::at_t1(g, Rig::Vehicle, 1.047, 0.3, 3e5), &od).p_engage;
+        let neg = engage(&p, &Case::at_t1(g, Rig::Vehicle, 1.047, -0.3, 3e5), &od).p_engage;
+        assert!(neg > pos, "{neg} {pos}");
+    }
+
+    #[test]
+    fn bad_cases_are_rejected_naming_the_problem() {
+        let p = Params::thesis();
+        let g = gear(&p, 1);
+        let o = Options::default();
+        let c = Case::at_t1(g, Rig::Bench, 1.0, -2.0, 2e5);
+        assert!(matches!(
+            c.validate(&p, &o),
+            Err(NumericalError::BackwardsInput { .. })
+        ));
+        let c = Case::at_t1(g, Rig::Bench, 0.0, 1.0, 3e6);
+        assert!(c
+            .validate(&p, &o)
+            .unwrap_err()
+            .to_string()
+            .contains("pressure"));
+        let c = Case {
+            duty: Duty::Steps(vec![(0.1, 1.0), (0.05, 0.0)]),
+            ..Case::at_t1(g, Rig::Bench, 0.0, 1.0, 2e5)
+        };
+        assert!(c
+            .validate(&p, &o)
+            .unwrap_err()
+            .to_string()
+            .contains("duty step 1"));
+        let c = Case {
+            duty: Duty::Const(1.5),
+            ..Case::at_t1(g, Rig::Bench, 0.0, 1.0, 2e5)
+        };
+        assert!(c.validate(&p, &o).is_err());
+        let mut q = p.clone();
+        q.dog.d_f_ns_m = 1e4;
+        let c = Case::at_t1(g, Rig::Bench, 0.0, 1.0, 2e5);
+        assert!(matches!(
+            c.validate(&q, &o),
+            Err(NumericalError::Underdamped { .. })
+        ));
+        assert!(c.validate(&p, &o).is_ok());
+    }
+
+    #[test]
+    fn trace_is_consistent_with_outcome() {
+        let p = Params::thesis();
+        let g = gear(&p, 3);
+        let c = Case {
+            start: Start::T0,
+            duty: Duty::Steps(vec![(0.0, 1.0), (0.04, 0.0)]),
+            ..Case::at_t1(g, Rig::Vehicle, 5.0, 20.0, 1.04e5)
+        };
+        let (out, tr) = engage_trace(&p, &c, &Options::default());
+        let plain = engage(&p, &c, &Options::default());
+        assert_eq!((out.p_engage, out.stop), (plain.p_engage, plain.stop));
+        assert!(
+            (out.dw1_rad_s - plain.dw1_rad_s).abs() < 1e-9
+                && (out.p1_pa - plain.p1_pa).abs() < 1e-6
+        );
+        let n = tr.t_s.len();
+        assert!(n > 20 && tr.w1_rad_s.len() == n && tr.f_contact_n.len() == n);
+        assert!(tr.t_s.windows(2).all(|w| w[1] >= w[0]));
+        // pressure rises while loading, falls after; contact force peaks at the impact (d_f v1)
+        let k40 = tr.t_s.iter().position(|&t| t >= 0.04).unwrap();
+        assert!(tr.p_pa[k40] > 3e5 && tr.p_pa[n - 1] < tr.p_pa[k40]);
+        let fmax = tr.f_contact_n.iter().cloned().fold(0.0, f64::max);
+        assert!(fmax > 0.5 * p.dog.d_f_ns_m * p.dog.v1_m_s, "{fmax}");
+        let th_max = tr.dtheta_rad.iter().cloned().fold(f64::MIN, f64::max);
+        let th_min = tr.dtheta_rad.iter().cloned().fold(f64::MAX, f64::min);
+        assert!((th_max - th_min - out.dphi_max_rad).abs() < 1e-12);
     }
 }

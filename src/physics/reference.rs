@@ -371,41 +371,24 @@ mod tests {
     }
 
     #[test]
-    fn probe() {
+    fn reference_is_converged_and_matches_the_analytical_model() {
         let p = Params::thesis();
-        let o = Options::default();
-        for (n, rig, rpm, dw, p0, start) in [
-            (5u8, Rig::Bench, 0.0, 3.6, 1.04e5, Start::T1),
-            (1, Rig::Vehicle, 0.0, 2.0, 3e5, Start::T1),
-            (5, Rig::Vehicle, 6.0, 0.5, 4e5, Start::T1),
-            (5, Rig::Vehicle, 600.0, 1.0, 2e5, Start::T1),
-            (5, Rig::Vehicle, 600.0, 4.0, 2e5, Start::T0),
-            (3, Rig::Bench, 0.0, 2.0, 1.04e5, Start::T1),
-            (
-                1,
-                Rig::Vehicle,
-                9.0,
-                7.281741489370561,
-                491482.6992851655,
-                Start::T0,
-            ),
+        let g = p.gear(5).unwrap();
+        let w2 = rpm_to_rad_s(6.0) / (g.i_sp * g.i_ma);
+        for c in [
+            Case::at_t1(g, Rig::Bench, 0.0, 3.6, 1.04e5),
+            Case::at_t1(g, Rig::Vehicle, w2, -0.3, 4e5),
         ] {
-            let g = p.gear(n).unwrap();
-            let w2 = rpm_to_rad_s(rpm) / (g.i_sp * g.i_ma);
-            let c = Case {
-                gear: g,
-                rig,
-                w2_rad_s: w2,
-                start,
-                dw0_rad_s: dw,
-                p0_pa: p0,
-                duty: Duty::Const(0.0),
-            };
-            let t = std::time::Instant::now();
-            let r = engage(&p, &c, &o, 1e-9);
-            let el = t.elapsed();
-            let f = numerical::engage(&p, &c, &o);
-            eprintln!("g{n} {rig:?} {rpm} dw {dw} p {p0} {start:?}: ref P {:.5} dphi {:.5} dw1 {:.4} steps {:?} {:?} | fast P {:.5} dphi {:.5} dw1 {:.4} {:?} ev {}", r.p_engage, r.dphi_max_rad, r.dw1_rad_s, r.steps, el, f.p_engage, f.dphi_max_rad, f.dw1_rad_s, f.stop, f.events);
+            let a = engage(&p, &c, &Options::default(), 1e-8);
+            let b = engage(&p, &c, &Options::default(), 1e-11);
+            assert!((a.p_engage - b.p_engage).abs() < 1e-4, "{a:?} {b:?}");
         }
+        // without brake and losses the thesis formulation reproduces eq 24 (P(3.6) = 0.651, gear 5 bench)
+        let c = Case::at_t1(g, Rig::Bench, 0.0, 3.6, 1.04e5);
+        let r = engage(&p, &c, &Options::frictionless(), 1e-9);
+        assert!((r.p_engage - 0.651).abs() < 2e-3, "{}", r.p_engage);
+        // the sigmoid sgn (58)
+        assert_eq!(sgn_sigmoid(0.0, 1000.0), 0.0);
+        assert!((sgn_sigmoid(0.01, 1000.0) - (5.0f64).tanh()).abs() < 1e-12);
     }
 }
