@@ -3,7 +3,10 @@
 //! Pure core (no tokio, no sockets): [`params`], [`physics`]. Thin shells live in `cli` and the daemons.
 pub mod can;
 pub mod cli;
+pub mod diagnose;
+pub mod fuzz_targets;
 pub mod params;
 pub mod physics;
+pub mod plant;
 pub mod rng;
 pub mod svg;

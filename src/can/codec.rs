@@ -179,6 +179,25 @@ impl Codec {
                 });
             }
         }
+        // Names select messages and signals (encode, filters): they must be unique (found by fuzzing).
+        for (i, m) in c.messages.iter().enumerate() {
+            if let Some(o) = c.messages[..i].iter().find(|o| o.name == m.name) {
+                return Err(CodecError::Duplicate {
+                    a: format!("{} ({})", o.name, o.origin),
+                    b: format!("{} ({})", m.name, m.origin),
+                    what: "the message name".into(),
+                });
+            }
+            for (k, s) in m.signals.iter().enumerate() {
+                if m.signals[..k].iter().any(|o| o.name == s.name) {
+                    return Err(CodecError::Duplicate {
+                        a: format!("{}.{}", m.name, s.name),
+                        b: format!("{}.{}", m.name, s.name),
+                        what: "the signal name".into(),
+                    });
+                }
+            }
+        }
         c.j1939.sort_by_key(|e| e.key);
         c.standard.sort_by_key(|e| e.key);
         for w in c.standard.windows(2) {
@@ -517,17 +536,7 @@ impl Codec {
     ) -> Result<Frame, CodecError> {
         let i = id.0 as usize;
         let m = &self.messages[i];
-        let mut data = [0u8; 64];
-        let mut covered = [0u8; 64];
-        for s in &m.signals {
-            let fill = if s.na_capable { s.mask } else { 0 };
-            s.insert(&mut data, fill);
-            s.insert(&mut covered, u64::MAX);
-        }
-        // Unused bits are 1 (J1939 convention).
-        for (d, c) in data.iter_mut().zip(covered.iter()).take(m.size as usize) {
-            *d |= !c;
-        }
+        let mut data = m.template;
         let mut counter_given = None;
         for (key, v) in values {
             let s_i = match key {
@@ -595,6 +604,13 @@ impl Codec {
             reason: e.to_string(),
         })
     }
+}
+
+/// Fuzz entry point: decode arbitrary bytes with the contract codec (see [`Codec::decode_bytes`]
+/// for the byte layout). Pure, never panics; returns how many signals decoded to a number.
+pub fn decode(bytes: &[u8]) -> usize {
+    static CODEC: std::sync::OnceLock<Codec> = std::sync::OnceLock::new();
+    CODEC.get_or_init(Codec::contract).decode_bytes(bytes)
 }
 
 /// Stamp `counter` and the TSC1 checksum into byte 7 of an 8-byte frame (for layers that must
@@ -683,6 +699,25 @@ mod tests {
         let d = codec.decode(&f).unwrap();
         assert_eq!(d.get("MismatchSpeed"), Some(Some(1.0)));
         assert_eq!(d.get("SyncTimeCurve"), Some(None));
+    }
+
+    #[test]
+    fn address_claim_frames_decode_as_name_fields() {
+        use crate::can::j1939::{AddressClaimer, Name};
+        let name = Name::from_fields(true, 0, 0, 0, 0xFF, 0, 0, 0x7FF, 0x12345);
+        let mut c = AddressClaimer::new(name, 0x03, (128, 247));
+        let f = c.start(std::time::Duration::ZERO);
+        let codec = Codec::contract();
+        let d = codec.decode(&f).unwrap();
+        assert_eq!(d.message.name, "AC");
+        assert_eq!(d.get("IdentityNumber"), Some(Some(0x12345 as f64)));
+        assert_eq!(d.get("ManufacturerCode"), Some(Some(2047.0)));
+        // The DBC range [0|255] makes 0xFF a value here, not "not available".
+        assert_eq!(d.get("Function"), Some(Some(255.0)));
+        assert_eq!(d.get("ArbitraryAddressCapable"), Some(Some(1.0)));
+        // Cannot Claim (SA 0xFE) is the same PGN.
+        let cc = Frame::new_extended(0x18EEFFFE, f.data()).unwrap();
+        assert_eq!(codec.decode(&cc).unwrap().message.name, "AC");
     }
 
     #[test]
@@ -854,6 +889,7 @@ mod tests {
                 b.truncate(12);
             }
             n += codec.decode_bytes(&b);
+            assert_eq!(decode(&b), codec.decode_bytes(&b));
         }
         assert!(n > 0, "some random frames must decode");
     }

@@ -164,10 +164,16 @@ pub struct SignalDef {
     lsb: u16,
 }
 
-/// Messages whose J1939 convention gives an "all ones = not available" meaning to a signal:
-/// unsigned integer signals of 2, 4, 8, 16, 24 or 32 bits that are not a counter or checksum.
-pub fn na_capable(size: u8, kind: Kind, role: Role) -> bool {
-    role == Role::Plain && kind == Kind::Unsigned && matches!(size, 2 | 4 | 8 | 16 | 24 | 32)
+/// Signals whose J1939 convention gives an "all ones = not available" meaning: unsigned integer
+/// signals of 2, 4, 8, 16, 24 or 32 bits that are not a counter or checksum, unless the DBC range
+/// (`min < max`) explicitly includes the all-ones value (e.g. a NAME field `Function [0|255]`).
+pub fn na_capable(size: u8, kind: Kind, role: Role, scale: Scale, min: f64, max: f64) -> bool {
+    if role != Role::Plain || kind != Kind::Unsigned || !matches!(size, 2 | 4 | 8 | 16 | 24 | 32) {
+        return false;
+    }
+    let ones = scale.to_phys(((1u64 << size) - 1) as f64);
+    let tol = scale.factor().abs() * 0.25;
+    !(min < max && ones >= min - tol && ones <= max + tol)
 }
 
 /// Read up to 16 bytes starting at `byte` (zero past the buffer).
@@ -218,6 +224,15 @@ impl SignalDef {
     /// Write raw bits (masked to `size`) into the payload, leaving other bits unchanged.
     pub fn insert(&self, data: &mut [u8; 64], raw: u64) {
         let raw = raw & self.mask;
+        if self.order == Order::Little && self.lsb as usize + self.size as usize <= 64 {
+            let mut w8 = [0u8; 8];
+            w8.copy_from_slice(&data[..8]);
+            let w = u64::from_le_bytes(w8);
+            let s = self.lsb as u32;
+            let w = (w & !(self.mask << s)) | (raw << s);
+            data[..8].copy_from_slice(&w.to_le_bytes());
+            return;
+        }
         for i in 0..self.size as usize {
             let bit = (raw >> i) & 1 != 0;
             let pos = match self.order {
@@ -317,6 +332,8 @@ pub struct MessageDef {
     pub tsc1: Option<(usize, usize)>,
     /// Which DBC this came from.
     pub origin: String,
+    /// Encode starting point: n/a-capable signals all ones, other signals 0, unused bits 1.
+    pub template: [u8; 64],
 }
 
 impl MessageDef {
@@ -389,7 +406,7 @@ pub fn parse_str(text: &str, origin: &str) -> Result<Vec<MessageDef>, DbcError> 
                 can_dbc::ByteOrder::LittleEndian => Order::Little,
                 can_dbc::ByteOrder::BigEndian => Order::Big,
             };
-            let bits = m.size as u64 * 8;
+            let bits = m.size * 8;
             if s.start_bit >= bits.max(1) {
                 return Err(serr(format!(
                     "start bit {} is outside the {}-byte message",
@@ -464,6 +481,8 @@ pub fn parse_str(text: &str, origin: &str) -> Result<Vec<MessageDef>, DbcError> 
                 ("Checksum", Order::Little, 60, 4, 8) => Role::Checksum,
                 _ => Role::Plain,
             };
+            let scale = Scale::new(s.factor, s.offset);
+            let (min, max) = (num(&s.min), num(&s.max));
             signals.push(SignalDef {
                 name: s.name.clone(),
                 unit: s.unit.clone(),
@@ -471,11 +490,11 @@ pub fn parse_str(text: &str, origin: &str) -> Result<Vec<MessageDef>, DbcError> 
                 size,
                 order,
                 kind,
-                scale: Scale::new(s.factor, s.offset),
-                min: num(&s.min),
-                max: num(&s.max),
+                scale,
+                min,
+                max,
                 role,
-                na_capable: na_capable(size, kind, role),
+                na_capable: na_capable(size, kind, role, scale, min, max),
                 mux_value,
                 is_multiplexor,
                 mask: if size == 64 {
@@ -496,11 +515,25 @@ pub fn parse_str(text: &str, origin: &str) -> Result<Vec<MessageDef>, DbcError> 
             _ => {
                 for s in signals.iter_mut() {
                     s.role = Role::Plain;
-                    s.na_capable = na_capable(s.size, s.kind, s.role);
+                    s.na_capable = na_capable(s.size, s.kind, s.role, s.scale, s.min, s.max);
                 }
                 None
             }
         };
+        let mut template = [0u8; 64];
+        let mut covered = [0u8; 64];
+        for s in &signals {
+            s.insert(&mut template, if s.na_capable { s.mask } else { 0 });
+            s.insert(&mut covered, u64::MAX);
+        }
+        // Unused bits are 1 (J1939 convention).
+        for (d, c) in template
+            .iter_mut()
+            .zip(covered.iter())
+            .take(m.size as usize)
+        {
+            *d |= !c;
+        }
         out.push(MessageDef {
             name: m.name.clone(),
             id,
@@ -511,6 +544,7 @@ pub fn parse_str(text: &str, origin: &str) -> Result<Vec<MessageDef>, DbcError> 
             multiplexor,
             tsc1,
             origin: origin.to_string(),
+            template,
         });
     }
     Ok(out)
@@ -557,6 +591,29 @@ mod tests {
     }
 
     #[test]
+    fn insert_changes_exactly_the_signal_bits() {
+        let mut rng = crate::rng::Rng::new(8);
+        for _ in 0..3000 {
+            let size = 1 + (rng.uniform() * 32.0) as u64;
+            let start = (rng.uniform() * (64 - size + 1) as f64) as u64;
+            let m = one(&format!(" SG_ S : {start}|{size}@1+ (1,0) [0|0] \"\" A"), 8);
+            let s = &m.signals[0];
+            let mut d = [0u8; 64];
+            for b in d.iter_mut().take(8) {
+                *b = (rng.uniform() * 256.0) as u8;
+            }
+            let before = u64::from_le_bytes(d[..8].try_into().unwrap());
+            let raw = (rng.uniform() * 2f64.powi(size as i32)) as u64;
+            s.insert(&mut d, raw);
+            let after = u64::from_le_bytes(d[..8].try_into().unwrap());
+            let field = s.mask << start;
+            assert_eq!(after & !field, before & !field, "other bits untouched");
+            assert_eq!((after & field) >> start, raw & s.mask);
+            assert_eq!(s.extract(&d), raw & s.mask);
+        }
+    }
+
+    #[test]
     fn motorola_matches_hand_layout() {
         // Motorola start bit 7 (MSB of byte 0), 16 bits: big-endian u16 in bytes 0..2.
         let m = one(" SG_ S : 7|16@0+ (1,0) [0|0] \"\" A", 8);
@@ -588,6 +645,11 @@ mod tests {
             Some(7.0),
             "3-bit all ones is a value"
         );
+        // A DBC range that includes the all-ones value makes it a value.
+        let m = one(" SG_ F : 0|8@1+ (1,0) [0|255] \"\" A", 8);
+        assert_eq!(m.signals[0].to_phys(0xFF), Some(255.0));
+        let m = one(" SG_ F : 0|8@1+ (1,0) [0|250] \"\" A", 8);
+        assert_eq!(m.signals[0].to_phys(0xFF), None);
     }
 
     #[test]

@@ -1,7 +1,10 @@
 //! Command-line subcommands. Each subcommand lives in its own module with its `Args` and `run`.
 //! `anyhow` is used only here, at the binary edge.
+pub mod bench_session;
 pub mod cansock_echo;
 pub mod decode;
+pub mod diagnose;
+pub mod identify;
 pub mod map;
 pub mod prob;
 pub mod stats;
