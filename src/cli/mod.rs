@@ -2,6 +2,7 @@
 //! `anyhow` is used only here, at the binary edge.
 pub mod bench_session;
 pub mod cansock_echo;
+pub mod curves;
 pub mod decode;
 pub mod diagnose;
 pub mod identify;
@@ -10,4 +11,5 @@ pub mod plot;
 pub mod prob;
 pub mod replay;
 pub mod replay_offline;
+pub mod sim;
 pub mod stats;
