@@ -1,5 +1,6 @@
 #!/bin/bash
-# Runs inside the VM, chrooted into the host's (read-only) root. Brings up vcan0/vcan1 and runs the
+# Runs inside the VM, chrooted into the host's (read-only) root. Brings up vcan0/vcan1 (and vcan2, the
+# plant side of a fault proxy) and runs the
 # cases named in $RUN/env.sh, writing `PASS|FAIL|SKIP name` lines to $RUN/results.
 set -u
 . "$RUN/env.sh"
@@ -8,7 +9,7 @@ export DOGSYNC=$TARGET/release/dogsync
 cd "$REPO"
 results=$RUN/results
 vcan_up() {
-  for i in vcan0 vcan1; do
+  for i in vcan0 vcan1 vcan2; do
     ip link del dev $i 2>/dev/null
     ip link add dev $i type vcan && ip link set up $i || return 1
   done
