@@ -3,6 +3,7 @@
 //! Pure core (no tokio, no sockets): [`params`], [`physics`]. Thin shells live in `cli` and the daemons.
 pub mod can;
 pub mod cli;
+pub mod daemon;
 pub mod diagnose;
 pub mod fuzz_targets;
 pub mod params;
