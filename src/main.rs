@@ -17,6 +17,8 @@ enum Cmd {
     /// Both models against the thesis' bench engagement statistics (Tables 9–11).
     Stats(dogsync::cli::stats::Args),
     // Each subcommand: `Name(dogsync::cli::name::Args)`, dispatched below.
+    /// Check a gateway/plant configuration file and report every problem.
+    Validate(dogsync::cli::validate::Args),
     /// Decode a candump log with the DBC files: one CSV/JSON row per signal.
     Decode(dogsync::cli::decode::Args),
     /// Generate the synchronizer's look-up curves for every gear (bench and vehicle) with plots.
@@ -48,6 +50,7 @@ fn main() -> anyhow::Result<()> {
         .init();
     let cli = Cli::parse();
     match cli.cmd {
+        Cmd::Validate(a) => dogsync::cli::validate::run(a),
         Cmd::Prob(a) => dogsync::cli::prob::run(a),
         Cmd::Map(a) => dogsync::cli::map::run(a),
         Cmd::Stats(a) => dogsync::cli::stats::run(a),
