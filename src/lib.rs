@@ -4,6 +4,7 @@
 pub mod can;
 pub mod cli;
 pub mod diagnose;
+pub mod fault;
 pub mod fuzz_targets;
 pub mod params;
 pub mod physics;
