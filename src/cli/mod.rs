@@ -3,6 +3,7 @@
 pub mod bench;
 pub mod bench_session;
 pub mod cansock_echo;
+pub mod curves;
 pub mod decode;
 pub mod diagnose;
 pub mod identify;
@@ -11,4 +12,5 @@ pub mod plot;
 pub mod prob;
 pub mod replay;
 pub mod replay_offline;
+pub mod sim;
 pub mod stats;
