@@ -36,6 +36,9 @@ pub struct Args {
     pub lut: Option<PathBuf>,
     #[arg(long, default_value = "config/lut")]
     pub lut_dir: PathBuf,
+    /// Also print every shift that suffered a tooth-on-tooth (one JSON line each, to stderr).
+    #[arg(long)]
+    pub failures: bool,
     /// SVG of the demonstration's trajectories.
     #[arg(long, default_value = "out/sim.svg")]
     pub svg: PathBuf,
@@ -66,6 +69,11 @@ pub fn run(a: Args) -> anyhow::Result<()> {
     let shifts = sim::scenario(&p, sc, a.shifts, a.seed);
     let t = std::time::Instant::now();
     let rs = sim::run_all(&p, ctl.as_mut(), a.rig, &shifts)?;
+    if a.failures {
+        for r in rs.iter().filter(|r| r.tooth_on_tooth) {
+            eprintln!("{}", serde_json::to_string(r)?);
+        }
+    }
     let name = format!("{sc:?}").to_lowercase();
     let s = sim::summarize(&rs, &a.algorithm, &name, a.rig, a.seed);
     tracing::info!(

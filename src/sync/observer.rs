@@ -61,6 +61,17 @@ impl PressureObserver {
         p
     }
 
+    /// Predicted p̂ after `dt_s` more at duty `u`, without changing the estimate (no allocation).
+    pub fn predict(&self, dt_s: f64, u: f64) -> f64 {
+        let mut o = PressureObserver {
+            pn: self.pn.clone(),
+            p_hat_pa: self.p_hat_pa,
+            last_residual_pa: None,
+            max_abs_residual_pa: 0.0,
+        };
+        o.step(dt_s, u)
+    }
+
     /// Compare with a bench sensor reading (never used for control). Returns p_sensor − p̂.
     pub fn compare(&mut self, p_sensor_pa: Option<f64>) -> Option<f64> {
         let r = p_sensor_pa

@@ -122,6 +122,8 @@ pub struct Ctx<'a> {
     pub dt_s: f64,
     pub dw_rad_s: f64,
     pub p_hat_pa: f64,
+    /// p̂ one control cycle ahead if the chamber keeps loading (observer model, no sensor derivative).
+    pub p_next_load_pa: f64,
     /// Sliding-dog speed ω2 = i_ra ω_os of the requested gear.
     pub w2_rad_s: f64,
     pub gear: Gear,
@@ -254,6 +256,10 @@ impl<P: Policy> Synchronizer<P> {
         &self.observer
     }
 
+    fn observer_predict(&self, dt: f64) -> f64 {
+        self.observer.predict(dt, 1.0)
+    }
+
     fn gear_of(&self, g: u8) -> Option<Gear> {
         self.gears.iter().copied().find(|x| x.gear == g)
     }
@@ -309,6 +315,11 @@ impl<P: Policy> Controller for Synchronizer<P> {
         self.observer.step(dt, self.duty);
         let resid = self.observer.compare(inp.p_sensor_pa);
         let p_hat = self.observer.p_hat_pa();
+        let p_next = if self.duty > 0.5 || self.phase != SyncPhase::Loading {
+            self.observer_predict(if dt > 0.0 { dt } else { 0.01 })
+        } else {
+            p_hat
+        };
 
         let req = inp.requested_gear;
         let gear = self.gear_of(req);
@@ -441,6 +452,7 @@ impl<P: Policy> Controller for Synchronizer<P> {
                 dt_s: dt,
                 dw_rad_s: dw,
                 p_hat_pa: p_hat,
+                p_next_load_pa: p_next,
                 w2_rad_s: w2,
                 gear: g,
                 mode: self.mode,
@@ -465,6 +477,7 @@ impl<P: Policy> Controller for Synchronizer<P> {
                 dt_s: dt,
                 dw_rad_s: dw,
                 p_hat_pa: p_hat,
+                p_next_load_pa: p_next,
                 w2_rad_s: w2,
                 gear: g,
                 mode: self.mode,
@@ -541,7 +554,10 @@ impl Policy for ThesisPolicy {
                                 enable: true,
                                 ..hold(SyncPhase::DogEnabled)
                             }
-                        } else if nm.exhaust_curve.crossed(dw, p) {
+                        } else if nm.exhaust_curve.crossed(dw, c.p_next_load_pa.max(p)) {
+                            // stop loading when the next cycle would cross the exhaust curve: ending
+                            // right of the curve is safe (the starting zone is entered at its bottom),
+                            // overshooting it is not (the exhaust may pass above the starting zone)
                             hold(SyncPhase::Exhausting)
                         } else {
                             Decision {
