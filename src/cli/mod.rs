@@ -13,3 +13,4 @@ pub mod replay;
 pub mod replay_offline;
 pub mod sim;
 pub mod stats;
+pub mod validate;
