@@ -786,8 +786,8 @@ pub(crate) mod tests {
         }
         assert_eq!((o.phase, o.duty), (SyncPhase::Exhausting, 0.0));
         assert!(
-            o.p_est_pa >= 7.0e5 - 1.0,
-            "exhausts only once p̂ reached the curve: {}",
+            o.p_est_pa > 5.0e5 && o.p_est_pa < 7.0e5,
+            "exhausts one cycle before p̂ would cross the curve's 7 bar: {}",
             o.p_est_pa
         );
         // exhausting, right of the starting curve: stay
