@@ -8,7 +8,14 @@ result() { echo "RESULT $*"; }
 cleanup_jobs() { local p; for p in $(jobs -p); do kill "$p" 2>/dev/null || true; done; wait 2>/dev/null || true; }
 trap cleanup_jobs EXIT
 # Number of CAN_RAW receivers bound in the kernel (all interfaces, with or without filters).
-can_receivers() { cat /proc/net/can/rcvlist_* 2>/dev/null | grep -c ' raw$' || true; }
+# (bash builtins only: spawning processes is slow in the emulated guest under load)
+can_receivers() {
+  local n=0 l f
+  for f in /proc/net/can/rcvlist_*; do
+    while IFS= read -r l; do [[ $l == *" raw" ]] && n=$((n + 1)); done <"$f"
+  done
+  echo $n
+}
 # `listen CMD...`: start a receiving command in the background ($LAST_PID) and return once it has
 # bound its CAN socket, so that no frame sent afterwards is missed (fixed sleeps are flaky here).
 listen() {
@@ -18,6 +25,7 @@ listen() {
   LAST_PID=$!
   for i in $(seq 200); do
     [ "$(can_receivers)" -gt "$n0" ] && { sleep 0.05; return 0; }
+    kill -0 "$LAST_PID" 2>/dev/null || return 0 # already done (or failed): nothing to wait for
     sleep 0.025
   done
   echo "warning: $1 bound no CAN socket within 5 s"

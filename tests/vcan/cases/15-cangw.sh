@@ -2,7 +2,7 @@
 # vcan1 complete and in order, and the route's own counter agrees.
 . "$REPO/tests/vcan/lib.sh"
 cangw -A -s vcan0 -d vcan1 -e || fail "cangw -A failed"
-listen candump -L -n 50 -T 5000 vcan1 >out.log
+listen candump -L -n 50 -T 60000 vcan1 >out.log
 a=$LAST_PID
 for n in $(seq 0 49); do
   printf -v d '%02X' $n
