@@ -5,6 +5,7 @@ pub mod can;
 pub mod cli;
 pub mod daemon;
 pub mod diagnose;
+pub mod fault;
 pub mod fuzz_targets;
 pub mod params;
 pub mod physics;
