@@ -30,6 +30,8 @@ enum Cmd {
     CansockEcho(dogsync::cli::cansock_echo::Args),
     /// Generate a bench session (neutral, output held, spin-ups, coast-downs, brake pulses) as a candump log.
     BenchSession(dogsync::cli::bench_session::Args),
+    /// Record closed-loop synchronizations (plant with hidden effects, synchronizer, codec) as a candump log.
+    SyncSession(dogsync::cli::sync_session::Args),
     /// Performance figures side by side with their peers (cantools, SciPy) as one JSON object.
     Bench(dogsync::cli::bench::Args),
     /// Identify a, b, c_csb, A_load, A_exh from a bench recording (thesis eq 49-56, refined by a fit).
@@ -61,6 +63,7 @@ fn main() -> anyhow::Result<()> {
         Cmd::Sim(a) => dogsync::cli::sim::run(a),
         Cmd::CansockEcho(a) => dogsync::cli::cansock_echo::run(a),
         Cmd::BenchSession(a) => dogsync::cli::bench_session::run(a),
+        Cmd::SyncSession(a) => dogsync::cli::sync_session::run(a),
         Cmd::Bench(a) => dogsync::cli::bench::run(a),
         Cmd::Identify(a) => dogsync::cli::identify::run(a),
         Cmd::Diagnose(a) => dogsync::cli::diagnose::run(a),

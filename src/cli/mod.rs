@@ -14,4 +14,5 @@ pub mod replay;
 pub mod replay_offline;
 pub mod sim;
 pub mod stats;
+pub mod sync_session;
 pub mod validate;

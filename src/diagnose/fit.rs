@@ -18,6 +18,11 @@ pub struct Noise {
     pub p: Option<f64>,
     /// Output shaft speed [rad/s], when the output shaft turns.
     pub w_os: Option<f64>,
+    /// Standard deviation of the sampling instant around the frame's time stamp [s] (estimated from the
+    /// nominal model's residuals, see [`estimate_jitter`]; 0 before). A sample taken δ late reads
+    /// y + ẏ·δ: on a fast transient that is far above the sensor noise, so every residual is weighted
+    /// with its own standard deviation √(σ² + σ_j² ẏ²).
+    pub jitter_s: f64,
 }
 
 /// Robust noise level of a sampled signal: MAD of the time-weighted second difference.
@@ -77,7 +82,97 @@ pub fn estimate_noise(rec: &Recording, segs: &[Segment]) -> Noise {
     } else {
         None
     };
-    Noise { w_is, p, w_os }
+    Noise {
+        w_is,
+        p,
+        w_os,
+        jitter_s: 0.0,
+    }
+}
+
+/// Largest one-sided slope of a sampled signal at every sample (|dy/dt|, the local rate a sampling
+/// instant error multiplies).
+pub fn slopes(t: &[f64], x: &[f64]) -> Vec<f64> {
+    let n = x.len();
+    (0..n)
+        .map(|i| {
+            let mut m: f64 = 0.0;
+            if i > 0 && t[i] > t[i - 1] {
+                m = m.max(((x[i] - x[i - 1]) / (t[i] - t[i - 1])).abs());
+            }
+            if i + 1 < n && t[i + 1] > t[i] {
+                m = m.max(((x[i + 1] - x[i]) / (t[i + 1] - t[i])).abs());
+            }
+            m
+        })
+        .collect()
+}
+
+/// The sampling-instant scatter σ_j from the first differences of the residuals of a fitted model (in
+/// physical units): d_k = r_k − r_(k−1) has variance 2σ² + σ_j² (ẏ_k² + ẏ_(k−1)²) when the model is
+/// right, while a smooth model error hardly enters a first difference. Maximum likelihood over σ_j
+/// (golden section on log σ_j in [1 µs, 3 ms]) with every sample's contribution d²/v capped at 9 (3 sd),
+/// so that a few sharp misfits (an unmodelled dead time at the onsets) do not inflate it.
+pub fn estimate_jitter(ctx: &Ctx, m: &ModelParams, segs: &[Segment]) -> f64 {
+    let rec = ctx.rec;
+    let res = ctx.resid_all(m, segs);
+    // (d², 2σ², g) per difference
+    let mut q: Vec<(f64, f64, f64)> = Vec::new();
+    let mut push = |r: &[f64], sd: f64, slope: &[f64], i0: usize| {
+        for k in 1..r.len() {
+            let g = slope[i0 + k].powi(2) + slope[i0 + k - 1].powi(2);
+            let d = r[k] - r[k - 1];
+            q.push((d * d, 2.0 * sd * sd, g));
+        }
+    };
+    for (seg, s) in segs.iter().zip(&res) {
+        let rw: Vec<f64> = (0..seg.len())
+            .map(|k| rec.w_is[seg.i0 + k] - s.sim.w_is[k])
+            .collect();
+        push(&rw, ctx.noise.w_is, &ctx.slope_w, seg.i0);
+        if let (Some(p), Some(sp), Some(sl)) = (&rec.p, ctx.noise.p, &ctx.slope_p) {
+            let rp: Vec<f64> = (0..seg.len()).map(|k| p[seg.i0 + k] - s.sim.p[k]).collect();
+            push(&rp, sp, sl, seg.i0);
+        }
+    }
+    if q.len() < 30 {
+        return 0.0;
+    }
+    let nll = |lj: f64| -> f64 {
+        let j2 = (lj.exp()).powi(2);
+        q.iter()
+            .map(|&(d2, s2, g)| {
+                let v = s2 + j2 * g;
+                v.ln() + (d2 / v).min(9.0)
+            })
+            .sum()
+    };
+    let (mut lo, mut hi) = ((1e-6f64).ln(), (3e-3f64).ln());
+    let phi = 0.5 * (5f64.sqrt() - 1.0);
+    let (mut x1, mut x2) = (hi - phi * (hi - lo), lo + phi * (hi - lo));
+    let (mut f1, mut f2) = (nll(x1), nll(x2));
+    for _ in 0..60 {
+        if f1 < f2 {
+            hi = x2;
+            x2 = x1;
+            f2 = f1;
+            x1 = hi - phi * (hi - lo);
+            f1 = nll(x1);
+        } else {
+            lo = x1;
+            x1 = x2;
+            f1 = f2;
+            x2 = lo + phi * (hi - lo);
+            f2 = nll(x2);
+        }
+    }
+    let best = 0.5 * (lo + hi);
+    // at the lower end of the range: no jitter to speak of
+    if best < (2e-6f64).ln() {
+        0.0
+    } else {
+        best.exp()
+    }
 }
 
 /// Everything a fit needs.
@@ -85,6 +180,9 @@ pub struct Ctx<'a> {
     pub rec: &'a Recording,
     pub consts: &'a ModelConsts,
     pub noise: Noise,
+    /// Measured slopes |dy/dt| per sample (see [`slopes`]).
+    pub slope_w: Vec<f64>,
+    pub slope_p: Option<Vec<f64>>,
 }
 
 /// Residuals of one segment, per signal, normalised by the noise (initial speeds profiled out).
@@ -111,6 +209,43 @@ impl SegResid {
 }
 
 impl<'a> Ctx<'a> {
+    pub fn new(rec: &'a Recording, consts: &'a ModelConsts, noise: Noise) -> Self {
+        Ctx {
+            rec,
+            consts,
+            noise,
+            slope_w: slopes(&rec.t, &rec.w_is),
+            slope_p: rec.p.as_ref().map(|p| slopes(&rec.t, p)),
+        }
+    }
+
+    /// The same context with another noise model (e.g. with the jitter estimated).
+    pub fn with_noise(&self, noise: Noise) -> Ctx<'a> {
+        Ctx {
+            rec: self.rec,
+            consts: self.consts,
+            noise,
+            slope_w: self.slope_w.clone(),
+            slope_p: self.slope_p.clone(),
+        }
+    }
+
+    /// Standard deviation of the input shaft speed sample i (sensor noise and sampling jitter).
+    #[inline]
+    pub fn sd_w(&self, i: usize) -> f64 {
+        let j = self.noise.jitter_s * self.slope_w[i];
+        (self.noise.w_is * self.noise.w_is + j * j).sqrt()
+    }
+
+    /// Standard deviation of the chamber pressure sample i, with a sensor.
+    #[inline]
+    pub fn sd_p(&self, i: usize) -> Option<f64> {
+        let sp = self.noise.p?;
+        let sl = self.slope_p.as_ref()?;
+        let j = self.noise.jitter_s * sl[i];
+        Some((sp * sp + j * j).sqrt())
+    }
+
     /// Simulate a segment and form its residuals. The initial countershaft speed and output speed are
     /// nuisance parameters: their least-squares correction is applied through the simulated sensitivity.
     pub fn resid(&self, m: &ModelParams, seg: &Segment) -> SegResid {
@@ -130,12 +265,15 @@ impl<'a> Ctx<'a> {
                 sim.w_is[k] += delta * sim.g_w0[k];
             }
         }
-        for r in w.iter_mut() {
-            *r /= self.noise.w_is;
+        for (k, r) in w.iter_mut().enumerate() {
+            *r /= self.sd_w(seg.i0 + k);
         }
         let p = match (&rec.p, self.noise.p) {
-            (Some(p), Some(sp)) => (0..seg.len())
-                .map(|k| (p[seg.i0 + k] - sim.p[k]) / sp)
+            (Some(p), Some(_)) => (0..seg.len())
+                .map(|k| {
+                    let i = seg.i0 + k;
+                    (p[i] - sim.p[k]) / self.sd_p(i).unwrap_or(1.0)
+                })
                 .collect(),
             _ => Vec::new(),
         };

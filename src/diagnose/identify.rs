@@ -2,7 +2,7 @@
 //! then refined by fitting the full model to the time series.
 
 use super::effects::nominal_fields;
-use super::fit::{estimate_noise, fit, Ctx, FitResult, Noise};
+use super::fit::{estimate_jitter, estimate_noise, fit, Ctx, FitResult, Noise};
 use super::segment::{segments, Segment};
 use super::simulate::{simulate, ModelConsts, ModelParams};
 use super::{DiagnoseError, Recording};
@@ -237,12 +237,17 @@ pub fn identify(rec: &Recording, p: &Params) -> Result<Identified, DiagnoseError
             start.a_exh = e.value;
         }
     }
-    let ctx = Ctx {
-        rec,
-        consts: &consts,
-        noise,
+    let ctx = Ctx::new(rec, &consts, noise);
+    let free = nominal_fields(rec.p.is_some());
+    let first = fit(&ctx, &segs, &start, &free, 30);
+    // the sampling jitter from the first fit's residuals, then the fit again with every residual
+    // weighted by its own standard deviation
+    let noise = Noise {
+        jitter_s: estimate_jitter(&ctx, &first.params, &segs),
+        ..noise
     };
-    let refined = fit(&ctx, &segs, &start, &nominal_fields(rec.p.is_some()), 30);
+    let ctx = ctx.with_noise(noise);
+    let refined = fit(&ctx, &segs, &first.params, &free, 30);
     Ok(Identified {
         consts,
         segments: segs,

@@ -156,14 +156,14 @@ fn heldout(ctx: &Ctx, m: &ModelParams, segs: &[Segment]) -> (Heldout, Vec<SegRes
         for k in 0..seg.len() {
             yw.push(rec.w_is[seg.i0 + k]);
             hw.push(s.sim.w_is[k]);
-            sw += (s.w[k] * ctx.noise.w_is).powi(2);
+            sw += (rec.w_is[seg.i0 + k] - s.sim.w_is[k]).powi(2);
             nw += 1;
         }
-        if let (Some(p), Some(sig)) = (&rec.p, ctx.noise.p) {
+        if let (Some(p), Some(_)) = (&rec.p, ctx.noise.p) {
             for k in 0..seg.len() {
                 yp.push(p[seg.i0 + k]);
                 hp.push(s.sim.p[k]);
-                sp += (s.p[k] * sig).powi(2);
+                sp += (p[seg.i0 + k] - s.sim.p[k]).powi(2);
             }
         }
     }
@@ -309,11 +309,7 @@ pub fn diagnose(rec: &Recording, p: &Params) -> Result<Diagnosis, DiagnoseError>
             segs.len()
         )));
     }
-    let ctx = Ctx {
-        rec,
-        consts: &id.consts,
-        noise: id.noise,
-    };
+    let ctx = Ctx::new(rec, &id.consts, id.noise);
     // locate on the nominal model identified from all segments
     let nominal_all = ctx.resid_all(&id.refined.params, &segs);
     let w_split = {

@@ -19,11 +19,7 @@ pub fn identify_json(id: &Identified, rec: &Recording, p: &Params) -> Value {
     let pressure = rec.p.is_some();
     let est = |e: &super::identify::Est| json!({"value": e.value, "se": e.se, "samples": e.n});
     let d = &id.direct;
-    let ctx = super::fit::Ctx {
-        rec,
-        consts: &id.consts,
-        noise: id.noise,
-    };
+    let ctx = super::fit::Ctx::new(rec, &id.consts, id.noise);
     let res = ctx.resid_all(m, &id.segments);
     let white = super::locate::whiteness(&res);
     json!({

@@ -61,6 +61,10 @@ impl Phase {
 const SKIP_AFTER_OPEN: usize = 3;
 /// Shortest modelled stretch.
 const MIN_LEN: usize = 50;
+/// Shortest modelled synchronization (closed-loop recordings: clutch open to face contact).
+const MIN_LEN_SYNC: usize = 15;
+/// Sensor frame period: the shift phase of a sample is the one of the previous GBX_STATUS frame.
+const PERIOD_S: f64 = 0.01;
 /// Kept standstill after the input shaft stopped.
 const STANDSTILL_KEEP_S: f64 = 0.5;
 /// Input shaft speed regarded as standstill [rad/s].
@@ -85,6 +89,18 @@ fn modelled(rec: &Recording, i: usize) -> bool {
 /// Modelled stretches of the recording, in time order. `t_fly_s` is the dog's free-fly time t1 − t0.
 pub fn segments(rec: &Recording, t_fly_s: f64) -> Vec<Segment> {
     let n = rec.len();
+    // A recording of synchronizations (the sequencer reports waiting for / moving the dog): the clutch
+    // position of 100 % is the end of the release and the synchronizer may load at once, so nothing is
+    // skipped; short stretches (an upshift's synchronization) are kept.
+    let sync = rec
+        .status
+        .as_ref()
+        .is_some_and(|st| st.iter().any(|s| s.1 == 4 || s.1 == PHASE_DOG_MOVING));
+    let (skip, min_len) = if sync {
+        (0, MIN_LEN_SYNC)
+    } else {
+        (SKIP_AFTER_OPEN, MIN_LEN)
+    };
     let mut out = Vec::new();
     let mut i = 0;
     while i < n {
@@ -107,8 +123,11 @@ pub fn segments(rec: &Recording, t_fly_s: f64) -> Vec<Segment> {
             }
             if let Some(st) = &rec.status {
                 if st[end].1 == PHASE_DOG_MOVING {
+                    // the dog started up to two frame periods before the first sample that reports it
+                    // (status frame period, status sent after the sensors): stop that much earlier so
+                    // that no sample after face contact is modelled
                     let s = *dog_since.get_or_insert(rec.t[end]);
-                    if rec.t[end] - s >= t_fly_s {
+                    if rec.t[end] - s >= t_fly_s - 2.0 * PERIOD_S {
                         break;
                     }
                 }
@@ -120,8 +139,8 @@ pub fn segments(rec: &Recording, t_fly_s: f64) -> Vec<Segment> {
         while next < n && modelled(rec, next) && rec.w_is[next] < STANDSTILL_RAD_S {
             next += 1;
         }
-        let i0 = start + SKIP_AFTER_OPEN;
-        if end > i0 && end - i0 >= MIN_LEN {
+        let i0 = start + skip;
+        if end > i0 && end - i0 >= min_len {
             // a stretch that starts at rest with nothing happening carries no information
             let moving = (i0..end).any(|k| rec.w_is[k] > 5.0 * STANDSTILL_RAD_S);
             if moving {
@@ -248,9 +267,10 @@ mod tests {
         );
         let s = segments(&r, 0.1);
         assert_eq!(s.len(), 1, "{s:?}");
-        // starts after the release skip in neutral, ends t1 − t0 = 0.1 s after the dog starts moving
-        assert_eq!(s[0].i0, 23);
-        assert_eq!(s[0].i1, 110);
+        // a synchronization recording: starts as soon as the clutch is open in neutral (no release skip),
+        // ends t1 − t0 − 2 frame periods = 80 ms after the first sample reporting the dog moving
+        assert_eq!(s[0].i0, 20);
+        assert_eq!(s[0].i1, 108);
     }
 
     #[test]

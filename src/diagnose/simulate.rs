@@ -214,10 +214,10 @@ pub fn simulate(c: &ModelConsts, m: &ModelParams, rec: &Recording, seg: &Segment
     let w0 = initial_w_cs(rec, seg, c.i_sp);
     let p0 = match &rec.p {
         Some(p) => {
-            let n = seg.len().min(3);
-            let mean = p[seg.i0..seg.i0 + n].iter().sum::<f64>() / n as f64;
-            if (mean - c.pn.p_amb_pa).abs() > 5e3 {
-                mean
+            // the first sample (a mean over the first few would lag a chamber that is loading)
+            let first = p[seg.i0];
+            if (first - c.pn.p_amb_pa).abs() > 5e3 {
+                first
             } else {
                 c.pn.p_amb_pa
             }

@@ -177,6 +177,65 @@ pub struct HiddenEffects {
     pub countershaft_ripple: Option<Ripple>,
 }
 
+impl HiddenEffects {
+    /// Check every switched-on effect; `prefix` names the table in messages (e.g. "effects").
+    pub fn validate(&self, prefix: &str) -> Result<(), String> {
+        let e = self;
+        let mut nonneg: Vec<(String, f64)> = Vec::new();
+        if let Some(x) = &e.valve_dead_time {
+            nonneg.push((format!("{prefix}.valve_dead_time.load_s"), x.load_s));
+            nonneg.push((format!("{prefix}.valve_dead_time.exhaust_s"), x.exhaust_s));
+        }
+        if let Some(x) = &e.spring_preload {
+            nonneg.push((format!("{prefix}.spring_preload.dp_pa"), x.dp_pa));
+        }
+        if let Some(x) = &e.quadratic_drag {
+            nonneg.push((format!("{prefix}.quadratic_drag.c_nms2"), x.c_nms2));
+        }
+        if let Some(x) = &e.pressure_sensor_lag {
+            nonneg.push((format!("{prefix}.pressure_sensor_lag.tau_s"), x.tau_s));
+        }
+        if let Some(x) = &e.speed_sensor_lag {
+            nonneg.push((format!("{prefix}.speed_sensor_lag.tau_s"), x.tau_s));
+        }
+        if let Some(x) = &e.chamber_leak {
+            nonneg.push((format!("{prefix}.chamber_leak.area_m2"), x.area_m2));
+        }
+        if let Some(x) = &e.thermal_chamber {
+            nonneg.push((format!("{prefix}.thermal_chamber.tau_s"), x.tau_s));
+        }
+        if let Some(x) = &e.output_shaft_load {
+            nonneg.push((format!("{prefix}.output_shaft_load.torque_nm"), x.torque_nm));
+        }
+        if let Some(x) = &e.countershaft_ripple {
+            nonneg.push((
+                format!("{prefix}.countershaft_ripple.amplitude_nm"),
+                x.amplitude_nm,
+            ));
+            nonneg.push((format!("{prefix}.countershaft_ripple.per_rev"), x.per_rev));
+        }
+        for (name, v) in nonneg {
+            if !(v.is_finite() && v >= 0.0) {
+                return Err(format!("{name} = {v} must be finite and >= 0"));
+            }
+        }
+        if let Some(x) = &e.supply_pressure_offset {
+            if !(x.dp_pa.is_finite() && x.dp_pa.abs() < 4e5) {
+                return Err(format!(
+                    "{prefix}.supply_pressure_offset.dp_pa = {} must be finite with |dp| < 4e5",
+                    x.dp_pa
+                ));
+            }
+        }
+        Ok(())
+    }
+
+    /// Whether any effect is switched on.
+    pub fn any(&self) -> bool {
+        *self != HiddenEffects::default()
+    }
+}
+
 /// A bench scenario file: `[session]`, `[sensors]`, `[truth]`, `[effects]`.
 #[derive(Debug, Clone, Default, Serialize, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields, default)]
@@ -280,50 +339,12 @@ impl BenchConfig {
                 }
             }
         }
-        let e = &self.effects;
-        let mut nonneg: Vec<(&str, f64)> = Vec::new();
-        if let Some(x) = &e.valve_dead_time {
-            nonneg.push(("effects.valve_dead_time.load_s", x.load_s));
-            nonneg.push(("effects.valve_dead_time.exhaust_s", x.exhaust_s));
-        }
-        if let Some(x) = &e.spring_preload {
-            nonneg.push(("effects.spring_preload.dp_pa", x.dp_pa));
-        }
-        if let Some(x) = &e.quadratic_drag {
-            nonneg.push(("effects.quadratic_drag.c_nms2", x.c_nms2));
-        }
-        if let Some(x) = &e.pressure_sensor_lag {
-            nonneg.push(("effects.pressure_sensor_lag.tau_s", x.tau_s));
-        }
-        if let Some(x) = &e.speed_sensor_lag {
-            nonneg.push(("effects.speed_sensor_lag.tau_s", x.tau_s));
-        }
-        if let Some(x) = &e.chamber_leak {
-            nonneg.push(("effects.chamber_leak.area_m2", x.area_m2));
-        }
-        if let Some(x) = &e.thermal_chamber {
-            nonneg.push(("effects.thermal_chamber.tau_s", x.tau_s));
-        }
-        if let Some(x) = &e.output_shaft_load {
-            nonneg.push(("effects.output_shaft_load.torque_nm", x.torque_nm));
-        }
-        if let Some(x) = &e.countershaft_ripple {
-            nonneg.push(("effects.countershaft_ripple.amplitude_nm", x.amplitude_nm));
-            nonneg.push(("effects.countershaft_ripple.per_rev", x.per_rev));
-        }
-        for (name, v) in nonneg {
-            if !(v.is_finite() && v >= 0.0) {
-                return bad(format!("{name} = {v} must be finite and >= 0"));
-            }
-        }
-        if let Some(x) = &e.supply_pressure_offset {
-            if !(x.dp_pa.is_finite() && x.dp_pa.abs() < 4e5) {
-                return bad(format!(
-                    "effects.supply_pressure_offset.dp_pa = {} must be finite with |dp| < 4e5",
-                    x.dp_pa
-                ));
-            }
-        }
+        self.effects
+            .validate("effects")
+            .map_err(|problem| BenchError::Invalid {
+                path: origin.into(),
+                problem,
+            })?;
         Ok(())
     }
 }

@@ -19,6 +19,7 @@
 pub mod actuators;
 pub mod bench;
 pub mod dog;
+pub mod effects;
 
 use crate::params::{Gear, Params, Rig};
 use crate::physics::chamber;
@@ -40,6 +41,18 @@ pub enum PlantError {
     },
     #[error("plant: gear {0} is not in the gear table")]
     UnknownGear(u8),
+    #[error("plant config: {0}")]
+    Effects(String),
+}
+
+/// White noise on the plant's sensors (before the wire quantisation of 0.125 rpm / 0.05 kPa).
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct SensorNoise {
+    /// Standard deviation on the input and output shaft speed sensors [rpm].
+    pub speed_noise_rpm: f64,
+    /// Standard deviation on the chamber pressure sensor [kPa].
+    pub pressure_noise_kpa: f64,
 }
 
 /// Plant timing and rig settings.
@@ -68,6 +81,11 @@ pub struct PlantConfig {
     pub road_decel_m_s2: f64,
     /// Seed of the random ξ draws.
     pub seed: u64,
+    /// Hidden physical effects (all off by default): the same `[effects]` the bench scenarios have.
+    /// Nothing in the diagnosis reads them.
+    pub effects: bench::HiddenEffects,
+    /// Sensor noise (off by default; drawn from its own generator, seeded from `seed`).
+    pub sensor_noise: SensorNoise,
 }
 
 impl Default for PlantConfig {
@@ -87,6 +105,8 @@ impl Default for PlantConfig {
             pressure_sensor: false,
             road_decel_m_s2: 0.0,
             seed: 1,
+            effects: bench::HiddenEffects::default(),
+            sensor_noise: SensorNoise::default(),
         }
     }
 }
@@ -122,6 +142,27 @@ impl PlantConfig {
                 value: self.road_decel_m_s2,
                 why: "must be finite and >= 0",
             });
+        }
+        self.effects
+            .validate("effects")
+            .map_err(PlantError::Effects)?;
+        for (field, value) in [
+            (
+                "sensor_noise.speed_noise_rpm",
+                self.sensor_noise.speed_noise_rpm,
+            ),
+            (
+                "sensor_noise.pressure_noise_kpa",
+                self.sensor_noise.pressure_noise_kpa,
+            ),
+        ] {
+            if !(value.is_finite() && (0.0..=100.0).contains(&value)) {
+                return Err(PlantError::Config {
+                    field,
+                    value,
+                    why: "must be in [0, 100]",
+                });
+            }
         }
         if self.max_attempts == 0 {
             return Err(PlantError::Config {
@@ -225,6 +266,12 @@ pub struct Plant {
     attempts: u32,
     dog: DogState,
     duty: f64,
+    /// Hidden effects with their state (None: all off, the exact `free_step` path).
+    fx: Option<(effects::Fx, effects::FxState)>,
+    /// Where the sensor lags were last brought up to date: (t, w_cs, p, w_os).
+    lag_ref: (f64, f64, f64, f64),
+    /// Generator of the sensor noise (separate from the ξ draws).
+    noise_rng: Rng,
 }
 
 /// Main shift position of a gear: its main stage alternates −1 / +1 over the stages by ratio.
@@ -270,16 +317,26 @@ impl Plant {
         } else {
             main_pos_of(p, &g)
         };
+        let p_amb = p.pneumatics.p_amb_pa;
+        let fx = cfg.effects.any().then(|| {
+            (
+                effects::Fx::new(&cfg.effects),
+                effects::FxState::new(p.pneumatics.t_sup_k, p_amb, w_cs, w_os),
+            )
+        });
         Ok(Self {
             p: p.clone(),
             rng: Rng::new(cfg.seed),
+            fx,
+            lag_ref: (f64::NAN, w_cs, p_amb, w_os),
+            noise_rng: Rng::new(cfg.seed ^ 0x5e45_0a15_e000_0001),
             opts: Options::default(),
             t: None,
             w_cs,
             w_is,
             w_os,
             w_engine: w_is,
-            p_csb: p.pneumatics.p_amb_pa,
+            p_csb: p_amb,
             clutch: Actuator::new(0.0, cfg.clutch_open_s, 1.0),
             main: Actuator::new(main, cfg.main_to_neutral_s, 1.0),
             split: Actuator::new(split_pos_of(gpos), cfg.split_s, 2.0),
@@ -325,8 +382,41 @@ impl Plant {
         self.phase_t = now;
     }
 
-    /// Free input side (clutch open, main in neutral, no face contact) over dt at duty u.
-    fn free_input(&mut self, dt: f64, u: f64) {
+    /// Output-side inertia at the output shaft [kg m²]: J2 of the target gear reduced through the range.
+    fn j_out(&self, g: &Gear) -> f64 {
+        self.p.j2(g, self.cfg.rig) * g.i_ra * g.i_ra
+    }
+
+    /// Chamber only (input side driven or in gear) over [t_from, t_from + dt] at duty u.
+    fn chamber_only(&mut self, t_from: f64, dt: f64, u: f64) {
+        match &mut self.fx {
+            None => self.p_csb = chamber::advance(&self.p.pneumatics, self.p_csb, u, dt),
+            Some((fx, st)) => {
+                let side = effects::InputSide {
+                    j: 1.0,
+                    a_nm: 0.0,
+                    b_nms_rad: 0.0,
+                    c_csb_nm_pa: 0.0,
+                };
+                let mut w = self.w_cs;
+                st.advance(
+                    fx,
+                    &self.p.pneumatics,
+                    &side,
+                    false,
+                    t_from,
+                    dt,
+                    &mut w,
+                    &mut self.p_csb,
+                    (self.w_os, self.w_os),
+                );
+                self.lag_ref = (t_from + dt, self.w_cs, self.p_csb, self.w_os);
+            }
+        }
+    }
+
+    /// Free input side (clutch open, main in neutral, no face contact) over dt at duty u, from t_from.
+    fn free_input(&mut self, t_from: f64, dt: f64, u: f64) {
         if dt <= 0.0 {
             return;
         }
@@ -336,21 +426,48 @@ impl Plant {
             .expect("gear table not empty");
         let i_sp = self.split_ratio(self.split.target);
         let g = Gear { i_sp, ..tg };
-        let w2 = g.i_ra * self.w_os;
-        let dw = self.w_cs / g.i_ma - w2;
-        let (dw2, p2) = free_step(
-            &self.p,
-            &g,
-            self.cfg.rig,
-            w2,
-            dw,
-            self.p_csb,
-            u,
-            dt,
-            &self.opts,
-        );
-        self.w_cs = ((dw2 + w2) * g.i_ma).max(0.0);
-        self.p_csb = p2;
+        let w_os0 = self.w_os;
+        if let Some((fx, _)) = &self.fx {
+            if fx.out_torque_nm > 0.0 {
+                self.w_os = (self.w_os - dt * fx.out_torque_nm / self.j_out(&g)).max(0.0);
+            }
+        }
+        if let Some((fx, st)) = &mut self.fx {
+            let side = effects::InputSide {
+                j: self.p.j_cs_red(&g),
+                a_nm: self.p.losses.a_nm,
+                b_nms_rad: self.p.losses.b_nms_rad,
+                c_csb_nm_pa: self.p.losses.c_csb_nm_pa,
+            };
+            st.advance(
+                fx,
+                &self.p.pneumatics,
+                &side,
+                true,
+                t_from,
+                dt,
+                &mut self.w_cs,
+                &mut self.p_csb,
+                (w_os0, self.w_os),
+            );
+            self.lag_ref = (t_from + dt, self.w_cs, self.p_csb, self.w_os);
+        } else {
+            let w2 = g.i_ra * self.w_os;
+            let dw = self.w_cs / g.i_ma - w2;
+            let (dw2, p2) = free_step(
+                &self.p,
+                &g,
+                self.cfg.rig,
+                w2,
+                dw,
+                self.p_csb,
+                u,
+                dt,
+                &self.opts,
+            );
+            self.w_cs = ((dw2 + w2) * g.i_ma).max(0.0);
+            self.p_csb = p2;
+        }
         if self.split.moving() {
             // split synchromesh: over the second half of the stroke close the slip ω_is − i_sp ω_cs,
             // exchanging momentum between input shaft and countershaft (J_in ω_is + J_cs ω_cs / i_sp kept)
@@ -386,9 +503,54 @@ impl Plant {
             0.0
         };
         self.duty = u;
+        if let Some((fx, st)) = &mut self.fx {
+            // the command in force since the last step reaches the valve after its dead time
+            st.command(fx, t0, u);
+            if self.lag_ref.0.is_nan() {
+                self.lag_ref.0 = t0;
+            }
+        }
         let mut contact = None;
         self.advance(t0, dt, u, inp, &mut contact);
-        self.outputs(now_s, contact)
+        let now = t0 + dt;
+        if let Some((fx, st)) = &mut self.fx {
+            // sensor lags over what the effect integration did not cover (face contact, engagement)
+            let (tl, w0, p0, o0) = self.lag_ref;
+            if now - tl > 1e-12 {
+                st.follow(fx, now - tl, w0, self.w_cs, p0, self.p_csb, o0, self.w_os);
+            }
+            self.lag_ref = (now, self.w_cs, self.p_csb, self.w_os);
+        }
+        let mut o = self.outputs(now_s, contact);
+        self.measure(&mut o);
+        o
+    }
+
+    /// Sensor side of the outputs: lags of the hidden effects, then white noise (a speed sensor at rest
+    /// reads zero).
+    fn measure(&mut self, o: &mut PlantOutputs) {
+        if let Some((_, st)) = &self.fx {
+            let i_sp = self.split_ratio(self.split.pos);
+            o.w_is_rad_s = (o.w_is_rad_s + i_sp * (st.wcs_meas - self.w_cs)).max(0.0);
+            o.w_os_rad_s = st.wos_meas.max(0.0);
+            if let Some(ps) = &mut o.p_sensor_pa {
+                *ps = st.p_meas;
+            }
+        }
+        let n = &self.cfg.sensor_noise;
+        if n.speed_noise_rpm > 0.0 {
+            let s = crate::params::rpm_to_rad_s(n.speed_noise_rpm);
+            for w in [&mut o.w_is_rad_s, &mut o.w_os_rad_s] {
+                if *w > 0.5 {
+                    *w = (*w + s * self.noise_rng.normal()).max(0.0);
+                }
+            }
+        }
+        if n.pressure_noise_kpa > 0.0 {
+            if let Some(ps) = &mut o.p_sensor_pa {
+                *ps += 1000.0 * n.pressure_noise_kpa * self.noise_rng.normal();
+            }
+        }
     }
 
     fn advance(
@@ -455,7 +617,7 @@ impl Plant {
                 let g = self.gear(self.current).expect("current gear valid");
                 self.w_cs = g.i_ma * g.i_ra * self.w_os;
                 self.w_is = g.i_sp * self.w_cs;
-                self.p_csb = chamber::advance(&self.p.pneumatics, self.p_csb, u, dt);
+                self.chamber_only(t0, dt, u);
                 if !declutched {
                     self.w_engine = self.w_is;
                 }
@@ -466,7 +628,7 @@ impl Plant {
                 self.w_engine = idle;
                 self.w_is = idle;
                 self.w_cs = idle / self.split_ratio(self.split.pos);
-                self.p_csb = chamber::advance(&self.p.pneumatics, self.p_csb, u, dt);
+                self.chamber_only(t0, dt, u);
             }
             _ => {
                 self.w_engine = idle;
@@ -475,15 +637,15 @@ impl Plant {
                     let t1 = t_start + self.p.dog.t_fly_s;
                     if now >= t1 - 1e-9 {
                         let d1 = (t1 - t0).clamp(0.0, dt);
-                        self.free_input(d1, u);
+                        self.free_input(t0, d1, u);
                         *contact = Some(self.start_contact(t1, u));
                         let rest = dt - d1;
                         self.contact_step(now, rest);
                     } else {
-                        self.free_input(dt, u);
+                        self.free_input(t0, dt, u);
                     }
                 } else {
-                    self.free_input(dt, u);
+                    self.free_input(t0, dt, u);
                 }
             }
         }

@@ -5,6 +5,7 @@ pub mod closed_loop;
 pub mod offline;
 pub mod play;
 pub mod series;
+pub mod session;
 
 use crate::can::bus::BusError;
 use crate::can::candump::CandumpError;

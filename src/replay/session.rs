@@ -1,0 +1,373 @@
+//! Closed-loop synchronization sessions recorded by dogsync itself: launches (not moving: the thesis
+//! synchronizer's load/exhaust pulses with the output shaft at rest, the dog flying and contact) and
+//! upshifts (moving), the plant with its hidden effects switched on in its config, the gateway's
+//! controller deciding from what it decodes, everything through the contract codec, with sensor noise,
+//! sampling and time-stamp jitter — as a candump log a recorder on the bus would write.
+//!
+//! Timing of one 10 ms cycle k (base = t0 + 10 ms·k): TC1 every 50 ms at +0.2 ms; the I/O unit samples
+//! its sensors at +1 ms ± sample jitter and sends GBX_SENSORS / GBX_STATUS stamped +1 ms / +1.5 ms (±
+//! stamp jitter); the gateway decides at +3 ms and the valve receives the new duty then (the plant is
+//! advanced to +3 ms with the old one first). Pure: simulated time, nothing read from a clock.
+
+use super::closed_loop::{Episode, Logged};
+use super::offline::{gateway_step, log_seconds, InputState};
+use super::ReplayError;
+use crate::can::codec::Codec;
+use crate::can::frame::Frame;
+use crate::params::{rad_s_to_rpm, rpm_to_rad_s, Params, Rig};
+use crate::plant::bench::{HiddenEffects, Sensors};
+use crate::plant::{Initial, Plant, PlantConfig, PlantInputs, SensorNoise};
+use crate::rng::Rng;
+use crate::sync::Controller;
+use serde::{Deserialize, Serialize};
+use std::path::Path;
+use std::time::Duration;
+
+/// The session schedule.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct SyncSession {
+    /// Seed of every random choice (episodes, ξ, noise, jitter).
+    pub seed: u64,
+    /// Length of the recording (episodes are appended until it is reached).
+    pub duration_s: f64,
+    /// Output side: "bench" (drive holds the output speed) or "vehicle".
+    pub rig: Rig,
+    /// Whether a chamber pressure sensor is fitted (else 0xFFFF is sent).
+    pub pressure_sensor: bool,
+    /// Share of upshifts (moving synchronizations); the rest are launches from standstill (not moving).
+    pub moving_fraction: f64,
+    /// Engine speed range before an upshift.
+    pub engine_rpm: [f64; 2],
+}
+
+impl Default for SyncSession {
+    fn default() -> Self {
+        SyncSession {
+            seed: 1,
+            duration_s: 60.0,
+            rig: Rig::Bench,
+            pressure_sensor: true,
+            moving_fraction: 0.5,
+            engine_rpm: [1300.0, 1900.0],
+        }
+    }
+}
+
+/// A closed-loop session file: `[session]`, `[sensors]` (as the bench scenarios), `[effects]` (the
+/// plant's hidden effects).
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct SyncSessionConfig {
+    pub session: SyncSession,
+    pub sensors: Sensors,
+    pub effects: HiddenEffects,
+}
+
+impl SyncSessionConfig {
+    /// Parse from TOML text; `origin` names the source in errors.
+    pub fn from_toml_str(text: &str, origin: &str) -> Result<Self, ReplayError> {
+        let c: SyncSessionConfig = toml::from_str(text)
+            .map_err(|e| ReplayError::Invalid(format!("invalid session {origin}: {e}")))?;
+        c.validate()
+            .map_err(|e| ReplayError::Invalid(format!("invalid session {origin}: {e}")))?;
+        Ok(c)
+    }
+
+    /// Read a session file.
+    pub fn load(path: &Path) -> Result<Self, ReplayError> {
+        let text = std::fs::read_to_string(path)
+            .map_err(|e| ReplayError::Invalid(format!("cannot read {}: {e}", path.display())))?;
+        Self::from_toml_str(&text, &path.display().to_string())
+    }
+
+    pub fn validate(&self) -> Result<(), String> {
+        let s = &self.session;
+        if !(s.duration_s.is_finite() && s.duration_s >= 2.0 && s.duration_s <= 3600.0) {
+            return Err(format!(
+                "session.duration_s = {} must be in [2, 3600]",
+                s.duration_s
+            ));
+        }
+        if !(0.0..=1.0).contains(&s.moving_fraction) {
+            return Err(format!(
+                "session.moving_fraction = {} must be in [0, 1]",
+                s.moving_fraction
+            ));
+        }
+        if !(s.engine_rpm[0] >= 900.0
+            && s.engine_rpm[1] >= s.engine_rpm[0]
+            && s.engine_rpm[1] <= 2400.0)
+        {
+            return Err(format!(
+                "session.engine_rpm = {:?} must be increasing within [900, 2400]",
+                s.engine_rpm
+            ));
+        }
+        let n = &self.sensors;
+        for (name, v, hi) in [
+            ("sensors.speed_noise_rpm", n.speed_noise_rpm, 100.0),
+            ("sensors.pressure_noise_kpa", n.pressure_noise_kpa, 100.0),
+            ("sensors.sample_jitter_s", n.sample_jitter_s, 0.0009),
+            ("sensors.stamp_jitter_s", n.stamp_jitter_s, 0.0004),
+        ] {
+            if !(v.is_finite() && (0.0..=hi).contains(&v)) {
+                return Err(format!("{name} = {v} must be in [0, {hi}]"));
+            }
+        }
+        self.effects.validate("effects")
+    }
+
+    /// The plant configuration of an episode (effects and noise from this file).
+    pub fn plant_config(&self, seed: u64) -> PlantConfig {
+        PlantConfig {
+            rig: self.session.rig,
+            pressure_sensor: self.session.pressure_sensor,
+            seed,
+            effects: self.effects.clone(),
+            sensor_noise: SensorNoise {
+                speed_noise_rpm: self.sensors.speed_noise_rpm,
+                pressure_noise_kpa: self.sensors.pressure_noise_kpa,
+            },
+            ..PlantConfig::default()
+        }
+    }
+}
+
+/// Gears whose split is low (the odd ones): launches and upshifts that do not move the split, so every
+/// synchronization of a session runs on the same input-side ratio.
+fn odd_gears(p: &Params) -> Vec<u8> {
+    let low = p.gear(1).map(|g| g.i_sp).unwrap_or(1.0);
+    p.gears
+        .iter()
+        .filter(|g| (g.i_sp - low).abs() < 1e-12)
+        .map(|g| g.gear)
+        .collect()
+}
+
+/// Plan the episodes of a session: launches into gear 1 or 3 from standstill and upshifts two gears up
+/// within the low split, at engine speeds drawn from `engine_rpm`.
+pub fn plan(p: &Params, s: &SyncSession) -> Vec<Episode> {
+    let mut rng = Rng::new(s.seed);
+    let odd = odd_gears(p);
+    let mut out = Vec::new();
+    let mut t = 0.0;
+    while t < s.duration_s {
+        let seed = rng.next_u64();
+        let moving = rng.uniform() < s.moving_fraction && odd.len() >= 2;
+        let ep = if moving {
+            let k = (rng.uniform() * (odd.len() - 1) as f64).floor() as usize;
+            let (from, to) = (odd[k.min(odd.len() - 2)], odd[k.min(odd.len() - 2) + 1]);
+            let g = p.gear(from).expect("gear in table");
+            let w_e = rpm_to_rad_s(rng.range(s.engine_rpm[0], s.engine_rpm[1]));
+            Episode {
+                init: Initial::InGear {
+                    gear: from,
+                    w_os_rad_s: w_e / g.total(),
+                },
+                request: to,
+                t_request_s: rng.range(0.15, 0.35),
+                duration_s: 1.6,
+                seed,
+            }
+        } else {
+            let g = if rng.uniform() < 0.5 || odd.len() < 2 {
+                odd[0]
+            } else {
+                odd[1]
+            };
+            Episode {
+                init: Initial::Neutral {
+                    gear_positions: g,
+                    w_os_rad_s: 0.0,
+                },
+                request: g,
+                t_request_s: rng.range(0.15, 0.35),
+                duration_s: 1.8,
+                seed,
+            }
+        };
+        t += ep.duration_s + 0.01;
+        out.push(ep);
+    }
+    out
+}
+
+fn enc(c: &mut Codec, m: &str, v: &[(&str, f64)]) -> Result<Frame, ReplayError> {
+    c.encode(m, v)
+        .map_err(|e| ReplayError::Invalid(format!("encoding {m}: {e}")))
+}
+
+/// Record a session: the planned episodes back to back (the controller's clock keeps running) from
+/// absolute time `t0`. Gearbox frames on `vcan1`, TC1 on `vcan0`.
+pub fn record(
+    p: &Params,
+    ctl: &mut dyn Controller,
+    cfg: &SyncSessionConfig,
+    t0: Duration,
+) -> Result<Vec<Logged>, ReplayError> {
+    let episodes = plan(p, &cfg.session);
+    let mut rng = Rng::new(cfg.session.seed ^ 0x7177_e500_0000_0003);
+    let (jit_sample, jit_stamp) = (cfg.sensors.sample_jitter_s, cfg.sensors.stamp_jitter_s);
+    let mut io = Codec::contract();
+    let mut console = Codec::contract();
+    let mut gw = Codec::contract();
+    let mut st = InputState::new(&gw)?;
+    let mut out: Vec<Logged> = Vec::new();
+    let mut k: u64 = 0;
+    let mut inputs = PlantInputs::default();
+    let us = |x: f64| Duration::from_nanos((x * 1e9).round().max(0.0) as u64);
+    for ep in &episodes {
+        let mut plant = Plant::new(p, cfg.plant_config(ep.seed), ep.init)
+            .map_err(|e| ReplayError::Invalid(format!("plant: {e}")))?;
+        let start_gear = match ep.init {
+            Initial::InGear { gear, .. } => gear,
+            Initial::Neutral { .. } => 0,
+        };
+        let k_ep = k;
+        loop {
+            let te = (k - k_ep) as f64 * 0.01;
+            if te > ep.duration_s {
+                break;
+            }
+            let base = t0 + Duration::from_millis(10 * k);
+            inputs.requested_gear = if te >= ep.t_request_s {
+                ep.request
+            } else {
+                start_gear
+            };
+            if k.is_multiple_of(5) {
+                let f = enc(
+                    &mut console,
+                    "TC1",
+                    &[("TransRqedGear", inputs.requested_gear as f64)],
+                )?;
+                let t = base + Duration::from_micros(200);
+                st.receive(&mut gw, log_seconds(t, t0), &f);
+                out.push((t, "vcan0", f));
+            }
+            // the I/O unit samples its sensors
+            let t_sample = base + us(0.001 + rng.range(-1.0, 1.0) * jit_sample);
+            let po = plant.step(log_seconds(t_sample, t0), &inputs);
+            let mut sv = vec![
+                (
+                    "InputShaftSpeed",
+                    rad_s_to_rpm(po.w_is_rad_s).clamp(0.0, 8000.0),
+                ),
+                (
+                    "OutputShaftSpeed",
+                    rad_s_to_rpm(po.w_os_rad_s).clamp(0.0, 8000.0),
+                ),
+                ("ClutchPosition", po.clutch_pos_pct.clamp(0.0, 100.0)),
+            ];
+            if let Some(pa) = po.p_sensor_pa {
+                sv.push(("CsbChamberPressure", (pa * 1e-3).clamp(0.0, 3000.0)));
+            }
+            let f = enc(&mut io, "GBX_SENSORS", &sv)?;
+            let t = base + us(0.001 + rng.range(-1.0, 1.0) * jit_stamp);
+            st.receive(&mut gw, log_seconds(t, t0), &f);
+            out.push((t, "vcan1", f));
+            let b = |x: bool| if x { 1.0 } else { 0.0 };
+            let f = enc(
+                &mut io,
+                "GBX_STATUS",
+                &[
+                    ("RequestedGear", po.requested_gear as f64),
+                    ("CurrentGear", po.current_gear as f64),
+                    ("ShiftPhase", po.phase.code() as f64),
+                    ("SplitShifting", b(po.split_shifting)),
+                    ("RangeShifting", b(po.range_shifting)),
+                    ("MainShiftPosition", po.main_pos.clamp(-1.0, 1.0)),
+                    ("SplitPosition", po.split_pos.clamp(-1.0, 1.0)),
+                    ("RangePosition", po.range_pos.clamp(-1.0, 1.0)),
+                ],
+            )?;
+            let t = base + us(0.0015 + rng.range(-1.0, 1.0) * jit_stamp);
+            st.receive(&mut gw, log_seconds(t, t0), &f);
+            out.push((t, "vcan1", f));
+            // the gateway's cycle
+            let t_cmd = base + Duration::from_micros(3000);
+            let (o, cmd) = gateway_step(ctl, &st, log_seconds(t_cmd, t0));
+            let f = enc(
+                &mut gw,
+                "GW_CSB_CMD",
+                &[
+                    ("CsbSolenoidDuty", cmd.duty_pct()),
+                    ("DogEnable", cmd.dog_enable as f64),
+                    ("SyncMode", cmd.sync_mode as f64),
+                    ("SyncPhase", cmd.sync_phase as f64),
+                ],
+            )?;
+            out.push((t_cmd + us(rng.range(-1.0, 1.0) * jit_stamp), "vcan1", f));
+            // the plant runs on the old command until the new one arrives
+            plant.step(log_seconds(t_cmd, t0), &inputs);
+            let d = io
+                .decode(&f)
+                .map_err(|e| ReplayError::Invalid(format!("decoding GW_CSB_CMD: {e}")))?;
+            inputs.duty = d.get("CsbSolenoidDuty").flatten().unwrap_or(0.0) / 100.0;
+            inputs.dog_enable = d.get("DogEnable").flatten() == Some(1.0);
+            let mut ss = vec![
+                ("EstChamberPressure", (o.p_est_pa * 1e-3).clamp(0.0, 3000.0)),
+                ("MismatchSpeed", o.dw_rad_s.clamp(-255.0, 255.0)),
+            ];
+            if let Some(ts) = o.t_sync_s {
+                ss.push(("SyncTimeCurve", (ts * 1e3).clamp(0.0, 65000.0)));
+            }
+            let f = enc(&mut gw, "GW_SYNC_STATUS", &ss)?;
+            out.push((t_cmd + Duration::from_micros(200), "vcan1", f));
+            k += 1;
+        }
+    }
+    out.sort_by_key(|x| x.0);
+    Ok(out)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn plan_mixes_launches_and_upshifts_within_the_low_split() {
+        let p = Params::thesis();
+        let s = SyncSession {
+            duration_s: 60.0,
+            ..Default::default()
+        };
+        let eps = plan(&p, &s);
+        let total: f64 = eps.iter().map(|e| e.duration_s + 0.01).sum();
+        assert!(total >= 60.0 && total < 62.0, "{total}");
+        let moving = eps
+            .iter()
+            .filter(|e| matches!(e.init, Initial::InGear { .. }))
+            .count();
+        assert!(
+            moving >= 8 && moving + 8 <= eps.len(),
+            "{moving} of {}",
+            eps.len()
+        );
+        let low = p.gear(1).unwrap().i_sp;
+        for e in &eps {
+            assert!((p.gear(e.request).unwrap().i_sp - low).abs() < 1e-12);
+        }
+    }
+
+    #[test]
+    fn bad_session_values_are_named() {
+        let e = SyncSessionConfig::from_toml_str("[session]\nmoving_fraction = 2.0\n", "x.toml")
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("session.moving_fraction") && e.contains("x.toml"),
+            "{e}"
+        );
+        let e =
+            SyncSessionConfig::from_toml_str("[effects.chamber_leak]\narea_m2 = -1.0\n", "y.toml")
+                .unwrap_err()
+                .to_string();
+        assert!(e.contains("effects.chamber_leak.area_m2"), "{e}");
+        let e = SyncSessionConfig::from_toml_str("[session]\nrigg = \"bench\"\n", "z.toml")
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("rigg"), "{e}");
+    }
+}
