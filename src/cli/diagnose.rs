@@ -2,7 +2,7 @@
 //! statistics): locate where the model and the recording differ, name the missing physics, show the fit
 //! improve on held-out data.
 
-use crate::diagnose::judge::diagnose;
+use crate::diagnose::judge::diagnose_rig;
 use crate::diagnose::report::diagnosis_svg;
 use crate::diagnose::Recording;
 use crate::params::Params;
@@ -28,6 +28,9 @@ pub struct Args {
     /// Gearbox parameter file (default: the embedded config/gearbox.toml).
     #[arg(long)]
     pub params: Option<PathBuf>,
+    /// Where the recording was made: the output-side inertia `output_shaft_load` acts on.
+    #[arg(long, value_enum, default_value = "bench")]
+    pub rig: crate::params::Rig,
 }
 
 pub fn run(a: Args) -> anyhow::Result<()> {
@@ -51,7 +54,7 @@ pub fn run(a: Args) -> anyhow::Result<()> {
         bail!("give a candump LOG to diagnose, or --stats FILE");
     };
     let (rec, stats) = Recording::load(log)?;
-    let d = diagnose(&rec, &p)?;
+    let d = diagnose_rig(&rec, &p, a.rig)?;
     let svg = a
         .svg
         .clone()

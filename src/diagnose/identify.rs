@@ -211,9 +211,18 @@ pub fn direct(
     })
 }
 
-/// Identify from a recording: segmentation, noise, direct estimates, refinement on all segments.
+/// Identify from a bench recording: segmentation, noise, direct estimates, refinement on all segments.
 pub fn identify(rec: &Recording, p: &Params) -> Result<Identified, DiagnoseError> {
-    let consts = ModelConsts::new(p, rec.split_high.unwrap_or(false));
+    identify_rig(rec, p, crate::params::Rig::Bench)
+}
+
+/// Identify from a recording made on `rig` (bench or vehicle: the output-side inertia).
+pub fn identify_rig(
+    rec: &Recording,
+    p: &Params,
+    rig: crate::params::Rig,
+) -> Result<Identified, DiagnoseError> {
+    let consts = ModelConsts::for_rig(p, rec.split_high.unwrap_or(false), rig);
     let segs = segments(rec, p.dog.t_fly_s);
     if segs.is_empty() {
         return Err(DiagnoseError::NoSegments(
@@ -222,7 +231,30 @@ pub fn identify(rec: &Recording, p: &Params) -> Result<Identified, DiagnoseError
     }
     let noise = estimate_noise(rec, &segs);
     let nominal = ModelParams::nominal(p);
-    let d = direct(rec, &consts, &segs, &nominal)?;
+    // Recorded synchronizations are short (clutch open → face contact) and rarely coast with the chamber
+    // at ambient for long: when the direct procedure has too little to work on, the time-series fit
+    // starts from the configured parameters instead (and says so).
+    let d = match direct(rec, &consts, &segs, &nominal) {
+        Ok(d) => d,
+        Err(DiagnoseError::Identify(why)) => {
+            tracing::info!(reason = %why, "The direct eq 49-56 estimates are not available; the fit starts from the configured parameters.");
+            let cfg = |v: f64| Est {
+                value: v,
+                se: f64::NAN,
+                n: 0,
+            };
+            Direct {
+                a: cfg(nominal.a),
+                b: cfg(nominal.b),
+                c_csb: cfg(nominal.c_csb),
+                a_load: None,
+                a_exh: None,
+                pressure_source:
+                    "not estimated (too few stretches for eq 49-56): configured values",
+            }
+        }
+        Err(e) => return Err(e),
+    };
     let mut start = nominal.clone();
     start.a = d.a.value.max(0.0);
     start.b = d.b.value.max(0.0);

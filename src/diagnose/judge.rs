@@ -4,7 +4,7 @@
 
 use super::effects::{nominal_fields, Effect, Field, Needs, LIBRARY};
 use super::fit::{fit, fit_percent, Ctx, FitResult, SegResid};
-use super::identify::{identify, Identified};
+use super::identify::Identified;
 use super::locate::{duty_xcorr, locate, whiteness, DutyXcorr, Located, Whiteness};
 use super::segment::{split_train_heldout, Segment};
 use super::simulate::ModelParams;
@@ -297,10 +297,19 @@ fn structured(w: &[Whiteness]) -> bool {
         .any(|x| x.rms_ratio > 1.2 || x.ljung_box_q > 8.0 * x.q99)
 }
 
-/// Run the diagnosis on a recording.
+/// Run the diagnosis on a bench recording.
 pub fn diagnose(rec: &Recording, p: &Params) -> Result<Diagnosis, DiagnoseError> {
+    diagnose_rig(rec, p, crate::params::Rig::Bench)
+}
+
+/// Run the diagnosis on a recording made on `rig` (the output-side inertia of `output_shaft_load`).
+pub fn diagnose_rig(
+    rec: &Recording,
+    p: &Params,
+    rig: crate::params::Rig,
+) -> Result<Diagnosis, DiagnoseError> {
     let t_start = std::time::Instant::now();
-    let id: Identified = identify(rec, p)?;
+    let id: Identified = super::identify::identify_rig(rec, p, rig)?;
     let pressure = rec.p.is_some();
     let segs = id.segments.clone();
     if segs.len() < 2 {

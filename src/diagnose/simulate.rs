@@ -75,7 +75,8 @@ pub struct ModelConsts {
     pub j: f64,
     /// Split ratio of the selected split position.
     pub i_sp: f64,
-    /// Output shaft inertia on the bench [kg m²].
+    /// Output-side inertia at the output shaft [kg m²]: the bench's J2, or in the vehicle
+    /// J2(gear 1)·i_ra² (the vehicle term dominates: the range changes it by 0.1 %).
     pub j_os: f64,
     pub pn: Pneumatics,
     psi2: Vec<f64>,
@@ -87,6 +88,11 @@ const PSI_TABLE: usize = 2048;
 impl ModelConsts {
     /// Constants for a recording: split from its GBX_STATUS (low split when absent).
     pub fn new(p: &Params, split_high: bool) -> Self {
+        Self::for_rig(p, split_high, crate::params::Rig::Bench)
+    }
+
+    /// Constants for a recording made on `rig` (the output-side inertia differs).
+    pub fn for_rig(p: &Params, split_high: bool, rig: crate::params::Rig) -> Self {
         let g = p
             .gear(if split_high { 2 } else { 1 })
             .expect("gears 1, 2 exist");
@@ -102,7 +108,14 @@ impl ModelConsts {
         ModelConsts {
             j: p.j_cs_red(&g),
             i_sp: g.i_sp,
-            j_os: p.inertia.j2_bench_kgm2,
+            j_os: {
+                let g1 = p.gear(1).expect("gear 1 exists");
+                p.j2(&g1, rig)
+                    * match rig {
+                        crate::params::Rig::Bench => 1.0,
+                        crate::params::Rig::Vehicle => g1.i_ra * g1.i_ra,
+                    }
+            },
             pn,
             psi2,
             pi_lo,
