@@ -1,7 +1,7 @@
 //! `dogsync stats --data FILE`: both models against the thesis' bench statistics (Tables 9–11):
 //! per class mean model P, frequency, interval half-width, inside/outside, binomial log-likelihood.
 
-use crate::physics::stats::{self, ClassResult};
+use crate::physics::stats::{self, ClassMean, ClassResult, Clip, StatsOptions};
 use crate::svg::{Figure, Panel};
 use anyhow::Context;
 use serde_json::json;
@@ -18,8 +18,45 @@ pub struct Args {
     /// Draw model curves and measured frequencies (with their intervals) per gear to this SVG.
     #[arg(long)]
     pub svg: Option<PathBuf>,
+    /// How a class' model P is formed: uniform average over the class (default) or P at its midpoint.
+    #[arg(long, value_enum, default_value = "uniform")]
+    pub mean: MeanArg,
+    /// Points per class of the uniform average (midpoint rule).
+    #[arg(long, default_value_t = stats::POINTS_PER_CLASS)]
+    pub points: usize,
+    /// Clip of P in the log-likelihood: `half-trial` ([1/(2N), 1 − 1/(2N)], default) or a number ε
+    /// ([ε, 1 − ε], 0 < ε < 0.5).
+    #[arg(long, default_value = "half-trial")]
+    pub clip: String,
     #[arg(long)]
     pub json: bool,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum MeanArg {
+    Uniform,
+    Midpoint,
+}
+
+fn options(a: &Args) -> anyhow::Result<StatsOptions> {
+    let clip = if a.clip == "half-trial" {
+        Clip::HalfTrial
+    } else {
+        let e: f64 = a.clip.parse().map_err(|_| {
+            anyhow::anyhow!(
+                "--clip {:?}: expected `half-trial` or a number in (0, 0.5)",
+                a.clip
+            )
+        })?;
+        Clip::Eps(e)
+    };
+    let mean = match a.mean {
+        MeanArg::Uniform => ClassMean::Uniform { points: a.points },
+        MeanArg::Midpoint => ClassMean::Midpoint,
+    };
+    let o = StatsOptions { mean, clip };
+    o.validate()?;
+    Ok(o)
 }
 
 fn summary(v: &[ClassResult]) -> serde_json::Value {
@@ -33,7 +70,8 @@ fn summary(v: &[ClassResult]) -> serde_json::Value {
 pub fn run(a: Args) -> anyhow::Result<()> {
     let p = super::prob::load_params(a.params.as_deref())?;
     let classes = stats::load_csv(&a.data)?;
-    let r = stats::report(&p, &classes)?;
+    let o = options(&a)?;
+    let r = stats::report_with(&p, &classes, &o)?;
     let mut gears: Vec<u8> = classes.iter().map(|c| c.gear).collect();
     gears.dedup();
     let per_gear: Vec<_> = gears
@@ -61,8 +99,15 @@ pub fn run(a: Args) -> anyhow::Result<()> {
         "per_gear": per_gear,
         "loglik_gain": gain,
         "classes": classes.len(),
-        "setup": "bench J2, not moving (w2 = 0), no brake, chamber at ambient; numerical with friction losses, from face contact t1; P averaged uniformly over each class",
-        "loglik_convention": "sum k ln P + (N-k) ln(1-P), P clipped to [1/(2N), 1-1/(2N)] (half a trial) so that P = 1 with a failure is finite",
+        "setup": "bench J2, not moving (w2 = 0), no brake, chamber at ambient; numerical with friction losses on the gear wheel J1 (eq 30), from face contact t1",
+        "class_mean": match o.mean {
+            ClassMean::Uniform { points } => format!("uniform average over the class, midpoint rule with {points} points"),
+            ClassMean::Midpoint => "P at the class midpoint".to_string(),
+        },
+        "loglik_convention": match o.clip {
+            Clip::HalfTrial => "sum k ln P + (N-k) ln(1-P), P clipped to [1/(2N), 1-1/(2N)] (half a trial) so that P = 1 with a failure is finite".to_string(),
+            Clip::Eps(e) => format!("sum k ln P + (N-k) ln(1-P), P clipped to [{e}, 1-{e}]"),
+        },
         "delta_conf": p.stats.delta_conf,
     });
     if let Some(path) = &a.svg {

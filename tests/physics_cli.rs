@@ -1,0 +1,200 @@
+//! Issue 2's command contract end to end: `dogsync prob|map|stats --json` names and numbers, and bad
+//! input rejected with an error naming it.
+use serde_json::Value;
+use std::process::Command;
+
+fn dogsync(args: &[&str]) -> (i32, String, String) {
+    let out = Command::new(env!("CARGO_BIN_EXE_dogsync"))
+        .args(args)
+        .current_dir(env!("CARGO_MANIFEST_DIR"))
+        .env("NO_COLOR", "1")
+        .env_remove("RUST_BACKTRACE")
+        .output()
+        .unwrap();
+    (
+        out.status.code().unwrap_or(-1),
+        String::from_utf8(out.stdout).unwrap(),
+        String::from_utf8(out.stderr).unwrap(),
+    )
+}
+
+fn json(args: &[&str]) -> Value {
+    let (code, out, err) = dogsync(args);
+    assert_eq!(code, 0, "{args:?}: {err}");
+    serde_json::from_str(&out).unwrap_or_else(|e| panic!("{args:?}: {e}: {out}"))
+}
+
+#[test]
+fn prob_json_has_p() {
+    let v = json(&[
+        "prob",
+        "--model",
+        "analytical",
+        "--gear",
+        "5",
+        "--rig",
+        "bench",
+        "--dw",
+        "3.6",
+        "--json",
+    ]);
+    let p = v["P"].as_f64().unwrap();
+    assert!((p - 0.651).abs() < 5e-4, "{v}");
+    // numerical, losses and brake off: agrees with the analytical value
+    let v = json(&[
+        "prob",
+        "--model",
+        "numerical",
+        "--gear",
+        "5",
+        "--rig",
+        "bench",
+        "--dw",
+        "3.6",
+        "--no-losses",
+        "--no-brake",
+        "--start",
+        "t1",
+        "--json",
+    ]);
+    assert!((v["P"].as_f64().unwrap() - p).abs() < 5e-3, "{v}");
+    // with losses the gear wheel is slowed during the slip: lower P
+    let v = json(&[
+        "prob",
+        "--model",
+        "numerical",
+        "--gear",
+        "5",
+        "--rig",
+        "bench",
+        "--dw",
+        "3.6",
+        "--p",
+        "104000",
+        "--w-is4-rpm",
+        "0",
+        "--start",
+        "t1",
+        "--json",
+    ]);
+    assert!(v["P"].as_f64().unwrap() < p - 0.02, "{v}");
+}
+
+#[test]
+fn map_json_and_files() {
+    let dir = std::env::temp_dir().join(format!("dogsync-physics-cli-{}", std::process::id()));
+    let d = dir.to_str().unwrap();
+    let v = json(&[
+        "map",
+        "--gear",
+        "1",
+        "--rig",
+        "vehicle",
+        "--w-is4-rpm",
+        "0",
+        "--dw",
+        "0:12:21",
+        "--p",
+        "104000:500000:5",
+        "--out",
+        d,
+        "--json",
+    ]);
+    assert_eq!(v["points"].as_u64(), Some(21 * 5), "{v}");
+    assert!(v["seconds"].as_f64().unwrap() > 0.0);
+    for f in ["map.csv", "map.json", "map.svg"] {
+        let m = std::fs::metadata(dir.join(f)).unwrap_or_else(|e| panic!("{f}: {e}"));
+        assert!(m.len() > 100, "{f}");
+    }
+    let full: Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("map.json")).unwrap()).unwrap();
+    assert_eq!(full["P"].as_array().unwrap().len(), 5);
+    assert_eq!(full["P"][0].as_array().unwrap().len(), 21);
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+#[test]
+fn stats_json_contract_and_numbers() {
+    let v = json(&[
+        "stats",
+        "--data",
+        "data/engagement_statistics.csv",
+        "--json",
+    ]);
+    assert_eq!(
+        v["analytical"]["outside_ci"].as_u64(),
+        Some(5),
+        "{}",
+        v["analytical"]
+    );
+    assert_eq!(v["numerical"]["outside_ci"].as_u64(), Some(1));
+    let (la, ln) = (
+        v["analytical"]["loglik"].as_f64().unwrap(),
+        v["numerical"]["loglik"].as_f64().unwrap(),
+    );
+    assert!((ln - la - 73.01).abs() < 0.05, "{la} {ln}");
+    let pg = v["per_gear"].as_array().unwrap();
+    assert_eq!(pg.len(), 3);
+    let gains: Vec<f64> = pg
+        .iter()
+        .map(|g| g["loglik_gain"].as_f64().unwrap())
+        .collect();
+    for (g, want) in gains.iter().zip([23.71, 46.43, 2.87]) {
+        assert!((g - want).abs() < 0.02, "{gains:?}");
+    }
+    // midpoint reading selectable
+    let m = json(&[
+        "stats",
+        "--data",
+        "data/engagement_statistics.csv",
+        "--mean",
+        "midpoint",
+        "--json",
+    ]);
+    let g3 = m["per_gear"][1]["loglik_gain"].as_f64().unwrap();
+    assert!((g3 - 151.6).abs() < 0.2, "{g3}");
+}
+
+#[test]
+fn bad_input_is_named() {
+    let (code, _, err) = dogsync(&[
+        "stats",
+        "--data",
+        "data/engagement_statistics.csv",
+        "--clip",
+        "0.7",
+    ]);
+    assert_ne!(code, 0);
+    assert!(err.contains("clip epsilon"), "{err}");
+    let (code, _, err) = dogsync(&["stats", "--data", "/nonexistent/x.csv"]);
+    assert_ne!(code, 0);
+    assert!(err.contains("/nonexistent/x.csv"), "{err}");
+    let (code, _, err) = dogsync(&[
+        "prob",
+        "--model",
+        "analytical",
+        "--gear",
+        "13",
+        "--rig",
+        "bench",
+        "--dw",
+        "1",
+        "--json",
+    ]);
+    assert_ne!(code, 0);
+    assert!(err.contains("13"), "{err}");
+    let (code, _, err) = dogsync(&[
+        "prob",
+        "--model",
+        "numerical",
+        "--gear",
+        "5",
+        "--rig",
+        "bench",
+        "--dw",
+        "-1",
+        "--json",
+    ]);
+    assert_ne!(code, 0, "input shaft turning backwards must be refused");
+    assert!(!err.is_empty());
+}
