@@ -10,6 +10,10 @@ tests over vcan judge the gateway and plant by what actually went over the bus.
                                                  starting after T to the gateway's first safe frame
   canlog.py compare CAPTURE CSV                  `dogsync decode --csv` of CAPTURE agrees with this decoder
   canlog.py latency CAPTURE --in IF:ID --out IF:ID   frame-in -> frame-out latency (k-th out answers k-th in)
+  canlog.py period CAPTURE --id IF:ID --period-ms P --max-gap-ms G [--from S --to S]
+                                                 inter-arrival times of one periodic message: quantiles,
+                                                 gaps longer than G, counter steps other than +1 (if it
+                                                 has a counter), frames per expected cycle
 
 CAPTURE is `candump -l`/`-L` form: `(secs.usecs) iface ID#DATA`. Prints JSON; exit 1 on a violation.
 """
@@ -292,6 +296,37 @@ def cmd_latency(a):
     return out, errors
 
 
+def cmd_period(a):
+    """Inter-arrival times of one periodic message (e.g. the gateway's GW_CSB_CMD every 10 ms)."""
+    frames, errors = parse(a.capture)
+    iface, ident = spec(a.id)
+    sel = [f for f in frames if f.iface == iface and f.id == ident]
+    if sel and (a.start is not None or a.end is not None):
+        t_first = frames[0].t
+        sel = [f for f in sel if (a.start is None or f.t - t_first >= a.start) and (a.end is None or f.t - t_first < a.end)]
+    if len(sel) < 2:
+        return {"frames": len(sel)}, errors + [f"fewer than 2 frames {ident:08X} on {iface}"]
+    gaps = sorted((b.t - p.t) * 1e3 for p, b in zip(sel, sel[1:]))
+    q = lambda x: round(gaps[min(len(gaps) - 1, int(x * len(gaps)))], 3)
+    span = sel[-1].t - sel[0].t
+    pgn = pgn_of(ident)
+    counter_steps = None
+    if pgn in PGNS and PGNS[pgn][2]:
+        counter_steps = sum(1 for p, b in zip(sel, sel[1:])
+                            if len(p.data) == 8 and len(b.data) == 8 and (b.data[7] & 15) != ((p.data[7] & 15) + 1) % 16)
+    over = [g for g in gaps if g > a.max_gap_ms]
+    out = {"frames": len(sel), "span_s": round(span, 3),
+           "frames_per_cycle": round((len(sel) - 1) / (span * 1e3 / a.period_ms), 5) if span > 0 else None,
+           "p50_ms": q(0.5), "p99_ms": q(0.99), "p999_ms": q(0.999), "max_ms": round(gaps[-1], 3),
+           "min_ms": round(gaps[0], 3), "gaps_over_limit": len(over), "limit_ms": a.max_gap_ms,
+           "counter_breaks": counter_steps}
+    if over:
+        errors.append(f"{len(over)} gaps longer than {a.max_gap_ms} ms (longest {gaps[-1]:.3f} ms)")
+    if counter_steps:
+        errors.append(f"{counter_steps} counter steps other than +1: frames of this message were lost or repeated")
+    return out, errors
+
+
 def cmd_compare(a):
     """Compare `dogsync decode --csv` output with this decoder, frame by frame, signal by signal."""
     import csv
@@ -344,11 +379,19 @@ def main():
     l.add_argument("--in", dest="inp", required=True)
     l.add_argument("--out", required=True)
     l.add_argument("--min-pairs", type=int, default=1)
+    pr = sub.add_parser("period")
+    pr.add_argument("capture")
+    pr.add_argument("--id", required=True)
+    pr.add_argument("--period-ms", type=float, required=True)
+    pr.add_argument("--max-gap-ms", type=float, required=True)
+    pr.add_argument("--from", dest="start", type=float)
+    pr.add_argument("--to", dest="end", type=float)
     m = sub.add_parser("compare")
     m.add_argument("capture")
     m.add_argument("csv")
     a = ap.parse_args()
-    out, errors = {"check": cmd_check, "shifts": cmd_shifts, "safe": cmd_safe, "latency": cmd_latency, "compare": cmd_compare}[a.cmd](a)
+    out, errors = {"check": cmd_check, "shifts": cmd_shifts, "safe": cmd_safe, "latency": cmd_latency, "compare": cmd_compare,
+                    "period": cmd_period}[a.cmd](a)
     print(json.dumps(out))
     for e in errors[:50]:
         print("error:", e, file=sys.stderr)

@@ -21,7 +21,7 @@ for c in $CASES; do
   export CASE_DIR=$RUN/cases/$c
   mkdir -p "$CASE_DIR"
   start=$(date +%s%N)
-  (cd "$CASE_DIR" && timeout -k 5 240 bash "$REPO/tests/vcan/cases/$c.sh") >"$RUN/cases/$c.log" 2>&1
+  (cd "$CASE_DIR" && timeout -k 5 "${VCAN_CASE_TIMEOUT:-240}" bash "$REPO/tests/vcan/cases/$c.sh") >"$RUN/cases/$c.log" 2>&1
   rc=$?
   dur=$(( ($(date +%s%N) - start) / 1000000 ))
   case $rc in

@@ -9,7 +9,8 @@
 #
 # Installs what it needs on a fresh Debian machine (root): qemu-system-x86, busybox-static, cpio,
 # can-utils, and the kernel package (downloaded once, cached in /var/cache/dogsync-vcan).
-# Env: VCAN_CASES="10-foo 20-bar" runs only those cases; VCAN_TIMEOUT (s, default 900) bounds the VM.
+# Env: VCAN_CASES="10-foo 20-bar" runs only those cases; VCAN_TIMEOUT (s, default 900) bounds the VM;
+# VCAN_CASE_TIMEOUT (s, default 240) bounds each case. Every VCAN_* variable is visible to the cases.
 set -euo pipefail
 cd "$(dirname "$0")/../.."
 REPO=$(pwd -P)
@@ -110,6 +111,10 @@ RUN='$RUN'
 VBIN='$WORK/bin'
 CASES='$cases'
 ENV
+# every VCAN_* variable reaches the cases (e.g. VCAN_CASE_TIMEOUT, VCAN_SOAK_S)
+while IFS='=' read -r k v; do
+  printf 'export %s=%q\n' "$k" "$v" >>"$RUN/env.sh"
+done < <(env | grep '^VCAN_[A-Z0-9_]*=' || true)
 log "booting $kver (modules: ${order[*]})"
 accel=tcg
 tb=$(date +%s)

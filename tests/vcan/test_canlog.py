@@ -128,5 +128,28 @@ class Latency(unittest.TestCase):
         self.assertAlmostEqual(out["p50_us"], 600.0, delta=0.5)
 
 
+class Period(unittest.TestCase):
+    def test_quantiles_gaps_and_counter_breaks(self):
+        # 10 ms commands; from the 11th on 25 ms late (one 35 ms gap); the 7th lost (counter 5 -> 7,
+        # a 20 ms gap, under the limit)
+        ts = [0.01 * i + (0.025 if i >= 10 else 0.0) for i in range(20)]
+        lines = [cmd(t, i % 16, 0, 0) for i, t in enumerate(ts) if i != 6]
+        rc, out, err = run("period", "--id", "vcan1:0CFF2003", "--period-ms", "10", "--max-gap-ms", "30", lines=lines)
+        self.assertEqual(rc, 1)
+        self.assertEqual((out["frames"], out["gaps_over_limit"], out["counter_breaks"]), (19, 1, 1))
+        self.assertAlmostEqual(out["max_ms"], 35.0, delta=0.002)
+        self.assertAlmostEqual(out["min_ms"], 10.0, delta=0.002)
+        self.assertAlmostEqual(out["p50_ms"], 10.0, delta=0.002)
+        self.assertIn("1 gaps longer than 30.0 ms", err)
+        self.assertIn("1 counter steps", err)
+
+    def test_regular_stream_passes_and_counts_cycles(self):
+        lines = [cmd(0.01 * i, i % 16, 0, 0) for i in range(101)]
+        rc, out, err = run("period", "--id", "vcan1:0CFF2003", "--period-ms", "10", "--max-gap-ms", "15", lines=lines)
+        self.assertEqual((rc, out["gaps_over_limit"], out["counter_breaks"]), (0, 0, 0), err)
+        self.assertAlmostEqual(out["frames_per_cycle"], 1.0, delta=1e-4)
+        self.assertAlmostEqual(out["span_s"], 1.0, delta=1e-6)
+
+
 if __name__ == "__main__":
     unittest.main()
