@@ -486,6 +486,20 @@ impl SocketCanBus {
             })
     }
 
+    /// Stamp received frames with the time they are read (`now_since_epoch`) instead of the
+    /// kernel's receive timestamp: a plain read instead of recvmsg with a control message.
+    pub fn disable_kernel_timestamps(&mut self) -> Result<(), BusError> {
+        use socketcan::SocketOptions;
+        self.sock
+            .set_recv_timestamp(false)
+            .map_err(|source| BusError::Io {
+                iface: self.name.clone(),
+                source,
+            })?;
+        self.kernel_timestamps = false;
+        Ok(())
+    }
+
     /// Receive nothing (a transmit-only socket).
     pub fn drop_all_rx(&self) -> Result<(), BusError> {
         use socketcan::SocketOptions;

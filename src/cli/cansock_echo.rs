@@ -7,6 +7,12 @@
 //!   latency; exits non-zero on any mismatch or a 1 s timeout.
 //! - `forward IN OUT [--id HEX]`: like `tests/vcan/c/echo.c` — read every frame on IN (only 29-bit
 //!   id HEX when given) and write it unchanged to OUT, forever. For the latency comparison.
+//!   `--variant` picks the loop, to locate where a tokio forwarder's latency goes (VM case
+//!   70-latency runs them side by side with the C loop): `tokio` (current-thread runtime, the Bus,
+//!   kernel timestamps; the default and what the daemons do), `tokio-nots` (same without kernel
+//!   timestamps: plain read instead of recvmsg with a cmsg), `tokio-io` (runtime with the I/O driver
+//!   only, no timer), `tokio-multi` (multi-thread runtime, 1 worker), `blocking` (socketcan's
+//!   blocking socket, no runtime: Rust with the C loop's syscalls).
 
 use crate::can::bus::{Bus, SocketCanBus};
 use crate::can::frame::Frame;
@@ -34,7 +40,20 @@ enum Mode {
         /// Only this 29-bit identifier (hex).
         #[arg(long)]
         id: Option<String>,
+        /// Which loop forwards (see the module docs).
+        #[arg(long, value_enum, default_value_t = Variant::Tokio)]
+        variant: Variant,
     },
+}
+
+/// The forwarding loops compared by the VM latency case.
+#[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
+enum Variant {
+    Tokio,
+    TokioNots,
+    TokioIo,
+    TokioMulti,
+    Blocking,
 }
 
 /// The frame mix: i-th test frame.
@@ -100,8 +119,16 @@ async fn roundtrip(iface: &str, count: usize) -> anyhow::Result<()> {
     Ok(())
 }
 
-async fn forward(input: &str, output: &str, id: Option<u32>) -> anyhow::Result<()> {
+async fn forward(
+    input: &str,
+    output: &str,
+    id: Option<u32>,
+    timestamps: bool,
+) -> anyhow::Result<()> {
     let mut rx = SocketCanBus::open(input).with_context(|| format!("opening {input}"))?;
+    if !timestamps {
+        rx.disable_kernel_timestamps()?;
+    }
     let mut tx = SocketCanBus::open(output).with_context(|| format!("opening {output}"))?;
     tx.drop_all_rx()?;
     if let Some(id) = id {
@@ -114,13 +141,38 @@ async fn forward(input: &str, output: &str, id: Option<u32>) -> anyhow::Result<(
     }
 }
 
+/// The C loop's syscalls from Rust: blocking read, blocking write, no runtime.
+fn forward_blocking(input: &str, output: &str, id: Option<u32>) -> anyhow::Result<()> {
+    use socketcan::{CanFilter, Socket, SocketOptions};
+    let rx = socketcan::CanSocket::open(input).with_context(|| format!("opening {input}"))?;
+    let tx = socketcan::CanSocket::open(output).with_context(|| format!("opening {output}"))?;
+    tx.set_filter_drop_all()?;
+    if let Some(id) = id {
+        rx.set_filters(&[CanFilter::new(
+            id | 0x8000_0000,
+            0x1FFF_FFFF | 0x8000_0000 | 0x4000_0000,
+        )])?;
+    }
+    eprintln!("cansock-echo: forwarding {input} -> {output} (blocking)");
+    loop {
+        let f = rx.read_frame().with_context(|| format!("reading {input}"))?;
+        tx.write_frame(&f)
+            .with_context(|| format!("writing {output}"))?;
+    }
+}
+
 pub fn run(args: Args) -> anyhow::Result<()> {
-    let rt = tokio::runtime::Builder::new_current_thread()
-        .enable_all()
-        .build()?;
     match args.mode {
-        Mode::Roundtrip { iface, count } => rt.block_on(roundtrip(&iface, count)),
-        Mode::Forward { input, output, id } => {
+        Mode::Roundtrip { iface, count } => tokio::runtime::Builder::new_current_thread()
+            .enable_all()
+            .build()?
+            .block_on(roundtrip(&iface, count)),
+        Mode::Forward {
+            input,
+            output,
+            id,
+            variant,
+        } => {
             let id = match id {
                 Some(h) => Some(
                     u32::from_str_radix(h.trim_start_matches("0x"), 16)
@@ -128,7 +180,22 @@ pub fn run(args: Args) -> anyhow::Result<()> {
                 ),
                 None => None,
             };
-            rt.block_on(forward(&input, &output, id))
+            let rt = match variant {
+                Variant::Blocking => return forward_blocking(&input, &output, id),
+                Variant::Tokio | Variant::TokioNots => {
+                    tokio::runtime::Builder::new_current_thread()
+                        .enable_all()
+                        .build()?
+                }
+                Variant::TokioIo => tokio::runtime::Builder::new_current_thread()
+                    .enable_io()
+                    .build()?,
+                Variant::TokioMulti => tokio::runtime::Builder::new_multi_thread()
+                    .worker_threads(1)
+                    .enable_all()
+                    .build()?,
+            };
+            rt.block_on(forward(&input, &output, id, variant != Variant::TokioNots))
         }
     }
 }

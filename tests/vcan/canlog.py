@@ -5,7 +5,13 @@ Written from ../shared/spec/can-interface.md, not from the Rust codec, so that t
 tests over vcan judge the gateway and plant by what actually went over the bus.
 
   canlog.py check CAPTURE [--allow-pgn N ...]    every frame known, DLC, counter, checksum, ranges
-  canlog.py shifts CAPTURE                       per synchronization: load pulses, dog enables, result
+  canlog.py shifts CAPTURE [--strict-after T]    per synchronization: load pulses, dog enables, result
+                                                 (with --strict-after, synchronizations starting before
+                                                 the epoch time T, e.g. interrupted by a fault, need only
+                                                 end engaged in their gear)
+  canlog.py unsafe CAPTURE [--stale-ms S]        every actuating GW_CSB_CMD (duty > 0 or dog enable on)
+                                                 follows a valid GBX_SENSORS (checksum, new counter,
+                                                 speeds present) by at most S ms; enable only in phase 4
   canlog.py safe CAPTURE --after T               time from the last GBX_SENSORS before a silence
                                                  starting after T to the gateway's first safe frame
   canlog.py compare CAPTURE CSV                  `dogsync decode --csv` of CAPTURE agrees with this decoder
@@ -216,10 +222,17 @@ def cmd_shifts(a):
             "load_pulses": load, "dog_enables": enables,
             "final_gear": st[-1]["CurrentGear"] if st else None,
         })
-    for s in syncs:
+    for (t0, _), s in zip(starts, syncs):
         bad = []
         if not s["engaged"]:
             bad.append("never engaged")
+        if a.strict_after is not None and t0 < a.strict_after:
+            s["strict"] = False
+            if s["final_gear"] != s["gear"]:
+                bad.append(f"ended in gear {s['final_gear']}")
+            if bad:
+                errors.append(f"synchronization into gear {s['gear']} at {s['t0']} s (before the strict window): " + ", ".join(bad))
+            continue
         if s["tooth_on_tooth"]:
             bad.append("tooth-on-tooth")
         if s["load_pulses"] != 1:
@@ -233,6 +246,50 @@ def cmd_shifts(a):
     if a.expect is not None and [s["gear"] for s in syncs] != a.expect:
         errors.append(f"gears shifted {[s['gear'] for s in syncs]}, expected {a.expect}")
     return {"syncs": syncs}, errors
+
+
+def cmd_unsafe(a):
+    """No actuation from stale or invalid inputs, judged as a receiver would (contract rules)."""
+    frames, errors = parse(a.capture)
+    last_valid, last_counter = None, None
+    actuating, worst, enable_wrong_phase = 0, 0.0, 0
+    invalid = {"bad_checksum": 0, "repeated_counter": 0, "wrong_length": 0, "speed_na": 0}
+    for fr in frames:
+        pgn = pgn_of(fr.id)
+        if pgn == 0xFF10 and fr.iface == a.gearbox:
+            if len(fr.data) != 8:
+                invalid["wrong_length"] += 1
+                continue
+            if (fr.data[7] >> 4) != checksum(fr.id, fr.data):
+                invalid["bad_checksum"] += 1
+                continue
+            c = fr.data[7] & 15
+            if c == last_counter:
+                invalid["repeated_counter"] += 1
+                continue
+            last_counter = c
+            v = decode("GBX_SENSORS", fr.data)
+            if v["InputShaftSpeed"] is None or v["OutputShaftSpeed"] is None:
+                invalid["speed_na"] += 1
+                continue
+            last_valid = fr.t
+        elif pgn == 0xFF20 and fr.iface == a.gearbox and len(fr.data) == 8:
+            c = decode("GW_CSB_CMD", fr.data)
+            if (c["CsbSolenoidDuty"] or 0) > 0 or c["DogEnable"] == 1:
+                actuating += 1
+                age = None if last_valid is None else (fr.t - last_valid) * 1e3
+                if age is None or age > a.stale_ms:
+                    errors.append(f"{a.capture}:{fr.line}: actuating GW_CSB_CMD (duty {c['CsbSolenoidDuty']} %, enable "
+                                  f"{c['DogEnable']}) " + ("before any valid GBX_SENSORS" if age is None else
+                                                           f"{age:.1f} ms after the last valid GBX_SENSORS (limit {a.stale_ms} ms)"))
+                else:
+                    worst = max(worst, age)
+                if c["DogEnable"] == 1 and c["SyncPhase"] != 4:
+                    enable_wrong_phase += 1
+                    errors.append(f"{a.capture}:{fr.line}: dog enable on in SyncPhase {c['SyncPhase']} (expected 4, dog enabled)")
+    out = {"actuating_cmds": actuating, "max_input_age_ms": round(worst, 3), "limit_ms": a.stale_ms,
+           "invalid_sensors": invalid, "enable_outside_phase_4": enable_wrong_phase}
+    return out, errors
 
 
 def cmd_safe(a):
@@ -369,6 +426,11 @@ def main():
     s = sub.add_parser("shifts")
     s.add_argument("capture")
     s.add_argument("--expect", type=lambda v: [int(x) for x in v.split(",")])
+    s.add_argument("--strict-after", type=float)
+    u = sub.add_parser("unsafe")
+    u.add_argument("capture")
+    u.add_argument("--gearbox", default="vcan1")
+    u.add_argument("--stale-ms", type=float, default=40.0)
     f = sub.add_parser("safe")
     f.add_argument("capture")
     f.add_argument("--after", type=float, default=0.0)
@@ -391,7 +453,7 @@ def main():
     m.add_argument("csv")
     a = ap.parse_args()
     out, errors = {"check": cmd_check, "shifts": cmd_shifts, "safe": cmd_safe, "latency": cmd_latency, "compare": cmd_compare,
-                    "period": cmd_period}[a.cmd](a)
+                    "period": cmd_period, "unsafe": cmd_unsafe}[a.cmd](a)
     print(json.dumps(out))
     for e in errors[:50]:
         print("error:", e, file=sys.stderr)

@@ -61,3 +61,33 @@ capture_stop() {
 wait_frame() { [ -n "$(candump -L -n 1 -T $(( ${3:-30} * 1000 )) "$1,$2:1FFFFFFF")" ]; }
 # monotonic milliseconds
 now_ms() { echo $(( $(date +%s%N) / 1000000 )); }
+# ---- daemons (the closed-loop, fault and soak cases) ----
+GW_CONFIG=${GW_CONFIG:-$REPO/config/gateway.toml}
+PLANT_CONFIG=${PLANT_CONFIG:-$REPO/config/plant.toml}
+# `start_gateway LOG [ARGS...]`: dogsync gateway in the background ($GW_PID); returns once it sends
+# GW_CSB_CMD on ${GW_GEARBOX:-vcan1} (the look-up table may take a while under the emulated CPU).
+start_gateway() {
+  local log=$1; shift
+  RUST_LOG=${RUST_LOG:-info} "$DOGSYNC" gateway --config "$GW_CONFIG" "$@" >"$log" 2>&1 &
+  GW_PID=$!
+  wait_frame "${GW_GEARBOX:-vcan1}" 0CFF2003 120 || { tail -20 "$log"; fail "the gateway sent no GW_CSB_CMD within 120 s"; }
+}
+# `start_plant LOG SCENARIO [ARGS...]`: dogsync plant in the background ($PLANT_PID).
+start_plant() {
+  local log=$1 sc=$2; shift 2
+  RUST_LOG=${RUST_LOG:-info} "$DOGSYNC" plant --config "$PLANT_CONFIG" --scenario "$sc" "$@" >"$log" 2>&1 &
+  PLANT_PID=$!
+}
+# `stop_gateway`: SIGTERM, wait; fails the case on a non-zero exit status.
+stop_gateway() {
+  kill -TERM "$GW_PID" 2>/dev/null || true
+  local rc=0; wait "$GW_PID" || rc=$?
+  [ $rc = 0 ] || fail "gateway exit status $rc after SIGTERM"
+}
+# `rss_kb PID`: resident set size from /proc (kB), empty when the process is gone.
+rss_kb() { local l; while read -r l; do [[ $l == VmRSS:* ]] && { set -- $l; echo "$2"; return; }; done <"/proc/$1/status" 2>/dev/null; }
+# `log_field LOG MESSAGE FIELD`: values of a structured field (`FIELD=VALUE`) on every line of a
+# daemon's log containing MESSAGE, one per line (ANSI colours removed).
+log_field() { sed 's/\x1b\[[0-9;]*m//g' "$1" | grep -F -- "$2" | grep -o "[ ]$3=[^ ]*" | cut -d= -f2- || true; }
+# `count_lines LOG TEXT`: lines of a log containing TEXT.
+count_lines() { grep -c -F -- "$2" "$1" || true; }

@@ -151,5 +151,56 @@ class Period(unittest.TestCase):
         self.assertAlmostEqual(out["span_s"], 1.0, delta=1e-6)
 
 
+def cmd_phase(t, counter, duty_pct, enable, phase):
+    return cmd(t, counter, duty_pct, enable, phase)
+
+
+class Unsafe(unittest.TestCase):
+    def test_actuation_after_stale_or_invalid_inputs_is_caught(self):
+        lines = [sensors(0.000, 0), cmd_phase(0.005, 0, 100, 0, 2),            # 5 ms after valid input: fine
+                 sensors(0.010, 0),                                             # repeated counter: invalid
+                 sensors(0.020, 1).replace("A00F", "A10F"),                     # bit flip: invalid
+                 cmd_phase(0.039, 1, 100, 0, 2),                                # 39 ms after the last valid one
+                 cmd_phase(0.041, 2, 100, 0, 2),                                # 41 ms: too old
+                 cmd_phase(0.042, 3, 0, 0, 0),                                  # safe: not judged
+                 sensors(0.050, 2), cmd_phase(0.052, 4, 0, 1, 3)]               # enable on outside phase 4
+        rc, out, err = run("unsafe", lines=lines)
+        self.assertEqual(rc, 1)
+        self.assertEqual(out["actuating_cmds"], 4)
+        self.assertEqual(out["invalid_sensors"]["repeated_counter"], 1)
+        self.assertEqual(out["invalid_sensors"]["bad_checksum"], 1)
+        self.assertAlmostEqual(out["max_input_age_ms"], 39.0, delta=0.01)
+        self.assertIn("41.0 ms after the last valid GBX_SENSORS (limit 40.0 ms)", err)
+        self.assertIn("dog enable on in SyncPhase 3", err)
+        self.assertEqual(err.count("error:"), 2, err)
+
+    def test_actuation_before_any_input(self):
+        rc, out, err = run("unsafe", lines=[cmd_phase(0.0, 0, 0, 1, 4)])
+        self.assertEqual(rc, 1)
+        self.assertIn("before any valid GBX_SENSORS", err)
+
+
+class ShiftsStrictAfter(unittest.TestCase):
+    def status(self, t, counter, req, cur, phase):
+        d = bytearray(8)
+        d[0], d[1], d[2] = req + 125, cur + 125, phase
+        d[3] = d[4] = d[5] = 125
+        d[7] = counter
+        d[7] |= canlog.checksum(0x0CFF1180, d) << 4
+        return f"({t:.6f}) vcan1 0CFF1180#{d.hex().upper()}"
+
+    def test_interrupted_sync_only_needs_to_engage(self):
+        # sync into 1 at 0.0 with two load pulses (interrupted by a fault), sync into 3 at 1.0 clean
+        L = [self.status(0.0, 0, 1, 0, 4), cmd(0.01, 0, 100, 0), cmd(0.02, 1, 0, 0), cmd(0.03, 2, 100, 0),
+             cmd(0.04, 3, 0, 1), self.status(0.05, 1, 1, 1, 6), self.status(0.5, 2, 1, 1, 0),
+             self.status(1.0, 3, 3, 1, 4), cmd(1.01, 4, 100, 0), cmd(1.02, 5, 0, 1), self.status(1.05, 4, 3, 3, 6)]
+        rc, out, err = run("shifts", "--strict-after", "0.9", lines=L)
+        self.assertEqual(rc, 0, err)
+        self.assertEqual([s["load_pulses"] for s in out["syncs"]], [2, 1])
+        rc, out, err = run("shifts", lines=L)
+        self.assertEqual(rc, 1)
+        self.assertIn("2 load phases", err)
+
+
 if __name__ == "__main__":
     unittest.main()

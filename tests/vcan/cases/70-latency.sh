@@ -4,8 +4,10 @@
 # which forwards TC1 from the vehicle bus to the gearbox bus as it arrives. Timed from an independent
 # candump capture of both interfaces (kernel timestamps). Under the VM's software CPU emulation the
 # absolute figures are far above native ones; the ratio is what compares.
+# VCAN_LAT_VARIANTS="tokio tokio-nots tokio-io tokio-multi blocking" also measures the other
+# `cansock-echo forward --variant` loops (where a tokio forwarder's latency goes); default: tokio.
 . "$REPO/tests/vcan/lib.sh"
-N=${LAT_FRAMES:-400}
+N=${VCAN_LAT_FRAMES:-400}
 measure() { # NAME CMD...: start CMD, send N TC1 frames, stop it, print the latency JSON
   local name=$1; shift
   listen "$@" >"$name.out" 2>&1
@@ -24,7 +26,10 @@ measure() { # NAME CMD...: start CMD, send N TC1 frames, stop it, print the late
 }
 measure c_echo "$VBIN/echo" vcan0 vcan1 0C010305
 if "$DOGSYNC" cansock-echo --help >/dev/null 2>&1; then
-  measure bus_echo "$DOGSYNC" cansock-echo forward vcan0 vcan1 --id 0C010305
+  for v in ${VCAN_LAT_VARIANTS:-tokio}; do
+    name=bus_echo; [ "$v" = tokio ] || name=bus_echo_${v//-/_}
+    measure $name "$DOGSYNC" cansock-echo forward vcan0 vcan1 --id 0C010305 --variant "$v"
+  done
 fi
 if "$DOGSYNC" gateway --help >/dev/null 2>&1; then
   measure gateway "$DOGSYNC" gateway --config "$REPO/config/gateway.toml"
