@@ -155,7 +155,9 @@ fn forward_blocking(input: &str, output: &str, id: Option<u32>) -> anyhow::Resul
     }
     eprintln!("cansock-echo: forwarding {input} -> {output} (blocking)");
     loop {
-        let f = rx.read_frame().with_context(|| format!("reading {input}"))?;
+        let f = rx
+            .read_frame()
+            .with_context(|| format!("reading {input}"))?;
         tx.write_frame(&f)
             .with_context(|| format!("writing {output}"))?;
     }
