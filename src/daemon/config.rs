@@ -159,6 +159,10 @@ pub struct PlantModel {
     pub rig: crate::params::Rig,
     /// Seed of the plant's random tooth position at each engagement.
     pub seed: u64,
+    /// Vehicle rig: acceleration while driving in gear with the clutch closed (launch, between shifts).
+    pub drive_accel_m_s2: f64,
+    /// The vehicle stops accelerating when the engine reaches this speed in the engaged gear.
+    pub drive_max_engine_rpm: f64,
 }
 
 /// `config/plant.toml`.
@@ -787,6 +791,18 @@ impl DaemonConfig for PlantConfig {
         if let Some(g) = j.gateway_sa {
             c.address("j1939.gateway_sa", g);
         }
+        c.range(
+            "plant.drive_accel_m_s2",
+            self.plant.drive_accel_m_s2,
+            0.0,
+            5.0,
+        );
+        c.range(
+            "plant.drive_max_engine_rpm",
+            self.plant.drive_max_engine_rpm,
+            700.0,
+            4000.0,
+        );
         c.record(&self.record);
         c.out
     }

@@ -3,6 +3,7 @@
 
 pub mod config;
 pub mod notify;
+pub mod plant_core;
 pub mod scenario;
 pub mod schedule;
 pub mod stats;

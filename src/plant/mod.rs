@@ -66,6 +66,12 @@ pub struct PlantConfig {
     pub pressure_sensor: bool,
     /// Vehicle deceleration while coasting in neutral [m/s²] (0: constant speed).
     pub road_decel_m_s2: f64,
+    /// Vehicle rig: acceleration while driving in gear with the clutch (closing or) closed [m/s²]
+    /// (0: the vehicle keeps its speed, as in `sim`). The engine then runs at the input shaft speed,
+    /// at least low idle (the clutch slips below it).
+    pub drive_accel_m_s2: f64,
+    /// Driving stops accelerating when the engine reaches this speed in the engaged gear [rpm].
+    pub drive_max_engine_rpm: f64,
     /// Seed of the random ξ draws.
     pub seed: u64,
 }
@@ -86,6 +92,8 @@ impl Default for PlantConfig {
             max_attempts: 4,
             pressure_sensor: false,
             road_decel_m_s2: 0.0,
+            drive_accel_m_s2: 0.0,
+            drive_max_engine_rpm: 1900.0,
             seed: 1,
         }
     }
@@ -123,6 +131,14 @@ impl PlantConfig {
                 why: "must be finite and >= 0",
             });
         }
+        if !(self.drive_accel_m_s2.is_finite() && self.drive_accel_m_s2 >= 0.0) {
+            return Err(PlantError::Config {
+                field: "drive_accel_m_s2",
+                value: self.drive_accel_m_s2,
+                why: "must be finite and >= 0",
+            });
+        }
+        pos("drive_max_engine_rpm", self.drive_max_engine_rpm)?;
         if self.max_attempts == 0 {
             return Err(PlantError::Config {
                 field: "max_attempts",
@@ -438,6 +454,20 @@ impl Plant {
             let wdot = self.cfg.road_decel_m_s2 / self.p.inertia.r_wh_m * self.p.inertia.i_fd;
             self.w_os = (self.w_os - wdot * dt).max(0.0);
         }
+        // driving in gear: the engine pulls the vehicle up to its speed limit
+        let driving = self.cfg.rig == Rig::Vehicle
+            && self.current != 0
+            && self.cfg.drive_accel_m_s2 > 0.0
+            && matches!(self.phase, ShiftPhase::InGear | ShiftPhase::ClosingClutch);
+        if driving {
+            if let Some(g) = self.gear(self.current) {
+                let w_max = crate::params::rpm_to_rad_s(self.cfg.drive_max_engine_rpm) / g.total();
+                let wdot = self.cfg.drive_accel_m_s2 / self.p.inertia.r_wh_m * self.p.inertia.i_fd;
+                if self.w_os < w_max {
+                    self.w_os = (self.w_os + wdot * dt).min(w_max);
+                }
+            }
+        }
         // actuators
         let clutch_was_open = self.clutch.pos >= 1.0 - 1e-9;
         self.clutch.step(dt);
@@ -457,7 +487,11 @@ impl Plant {
                 self.w_is = g.i_sp * self.w_cs;
                 self.p_csb = chamber::advance(&self.p.pneumatics, self.p_csb, u, dt);
                 if !declutched {
-                    self.w_engine = self.w_is;
+                    self.w_engine = if driving {
+                        self.w_is.max(idle)
+                    } else {
+                        self.w_is
+                    };
                 }
             }
             (DogState::Contact { .. }, false) => {}
@@ -857,5 +891,59 @@ mod tests {
         }
         .validate()
         .is_err());
+    }
+
+    #[test]
+    fn driving_in_gear_accelerates_the_vehicle_up_to_the_engine_limit() {
+        let p = Params::thesis();
+        let cfg = PlantConfig {
+            drive_accel_m_s2: 1.0,
+            drive_max_engine_rpm: 1500.0,
+            ..PlantConfig::default()
+        };
+        let mut pl = Plant::new(
+            &p,
+            cfg,
+            Initial::InGear {
+                gear: 3,
+                w_os_rad_s: 0.0,
+            },
+        )
+        .unwrap();
+        let inp = PlantInputs {
+            requested_gear: 3,
+            ..Default::default()
+        };
+        let mut t = 0.0;
+        let o = run_to(&mut pl, &mut t, 1.0, &inp);
+        // 1 m/s² for 1 s: 1 m/s at the wheel → ω_os = v i_fd / r_wh
+        let want = 1.0 * p.inertia.i_fd / p.inertia.r_wh_m;
+        assert!(
+            (o.w_os_rad_s - want).abs() < 1e-6,
+            "{} vs {want}",
+            o.w_os_rad_s
+        );
+        // the clutch slips below low idle: the engine stays at idle
+        assert!((o.w_engine_rad_s - p.idle_rad_s()).abs() < 1e-9);
+        let o = run_to(&mut pl, &mut t, 20.0, &inp);
+        let g = p.gear(3).unwrap();
+        let w_max = crate::params::rpm_to_rad_s(1500.0) / g.total();
+        assert!(
+            (o.w_os_rad_s - w_max).abs() < 1e-9,
+            "held at the engine limit"
+        );
+        assert!((o.w_engine_rad_s - crate::params::rpm_to_rad_s(1500.0)).abs() < 1e-6);
+        // default: no drive, the speed is kept (as in `sim`)
+        let mut pl = Plant::new(
+            &p,
+            PlantConfig::default(),
+            Initial::InGear {
+                gear: 3,
+                w_os_rad_s: 5.0,
+            },
+        )
+        .unwrap();
+        let mut t = 0.0;
+        assert_eq!(run_to(&mut pl, &mut t, 1.0, &inp).w_os_rad_s, 5.0);
     }
 }

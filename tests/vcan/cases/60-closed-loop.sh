@@ -29,7 +29,7 @@ result sigterm_exit_ms "$exit_ms"
 last=$(grep ' vcan1 0CFF2003#' cap.log | tail -1 | cut -d'#' -f2)
 [ "${last:0:2}" = 00 ] && [ $(( 0x${last:2:2} & 3 )) = 0 ] || fail "last GW_CSB_CMD $last is not exhaust + enable off"
 $CANLOG check cap.log | tee check.json || fail "capture check failed"
-$CANLOG shifts cap.log --expect 1,2,3 | tee shifts.json || fail "closed-loop shifts failed"
+$CANLOG shifts cap.log --expect 1,3,5 | tee shifts.json || fail "closed-loop shifts failed"
 # the project's own decoder over the same capture: nothing unknown/bad, and the same values
 "$DOGSYNC" decode cap.log --csv --check -o decoded.csv 2>decode.err || { cat decode.err; fail "dogsync decode failed"; }
 summary=$(sed 's/\x1b\[[0-9;]*m//g' decode.err | grep 'Decoded the log')
