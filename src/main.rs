@@ -40,6 +40,8 @@ enum Cmd {
     Replay(dogsync::cli::replay::Args),
     /// Plot signals of a candump log over time, one panel per signal (SVG).
     Plot(dogsync::cli::plot::Args),
+    /// The gearbox plant daemon (engine, shift console, I/O unit) on the two buses, driving a scenario.
+    Plant(dogsync::cli::plant::Args),
 }
 
 fn main() -> anyhow::Result<()> {
@@ -66,5 +68,6 @@ fn main() -> anyhow::Result<()> {
         Cmd::Diagnose(a) => dogsync::cli::diagnose::run(a),
         Cmd::Replay(a) => dogsync::cli::replay::run(a),
         Cmd::Plot(a) => dogsync::cli::plot::run(a),
+        Cmd::Plant(a) => dogsync::cli::plant::run(a),
     }
 }

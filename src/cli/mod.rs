@@ -8,6 +8,7 @@ pub mod decode;
 pub mod diagnose;
 pub mod identify;
 pub mod map;
+pub mod plant;
 pub mod plot;
 pub mod prob;
 pub mod replay;

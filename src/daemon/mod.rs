@@ -4,6 +4,7 @@
 pub mod config;
 pub mod notify;
 pub mod plant_core;
+pub mod plant_loop;
 pub mod scenario;
 pub mod schedule;
 pub mod stats;

@@ -40,8 +40,8 @@ use super::DaemonError;
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize)]
 #[serde(rename_all = "lowercase")]
 pub enum Side {
-    Vehicle,
-    Gearbox,
+    Vehicle = 0,
+    Gearbox = 1,
 }
 
 /// Frames to send: (bus, frame). The shell reuses one buffer.
@@ -66,6 +66,8 @@ pub struct PlantSettings {
     pub seed: u64,
     pub drive_accel_m_s2: f64,
     pub drive_max_engine_rpm: f64,
+    /// Vehicle and gearbox are one interface: the I/O unit hears the shift console's TC1 directly.
+    pub same_bus: bool,
 }
 
 impl PlantSettings {
@@ -83,6 +85,7 @@ impl PlantSettings {
             seed: c.plant.seed,
             drive_accel_m_s2: c.plant.drive_accel_m_s2,
             drive_max_engine_rpm: c.plant.drive_max_engine_rpm,
+            same_bus: c.interfaces.vehicle == c.interfaces.gearbox,
         }
     }
 
@@ -637,6 +640,9 @@ impl PlantCore {
         }
         if self.scenario.is_some() && now >= self.next_tc1 {
             self.next_tc1 = next_due(self.next_tc1, now, self.s.tc1_period_s);
+            if self.s.same_bus {
+                self.io_request = self.console_request;
+            }
             frames[4].1 = Some(self.tx.encode_tc1(
                 self.s.shift_console_sa,
                 &Tc1 {

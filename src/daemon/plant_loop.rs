@@ -1,0 +1,326 @@
+//! The plant daemon's async shell: the cycle loop around [`PlantCore`] over any [`Bus`].
+//!
+//! The same loop whatever the bus is (SocketCAN in `dogsync plant`, `VirtualBus` endpoints in the
+//! tests, a fault-injecting wrapper): `open(iface)` opens each distinct interface once; a
+//! `tokio::time::interval` of `timing.cycle_s` ([`MissedTickBehavior::Skip`]: a late cycle does not
+//! cause a burst of catch-up cycles) calls `PlantCore::cycle`; received frames are handed to the
+//! core as they arrive (a command is applied at its arrival time); a control channel stops it
+//! (the CLI maps SIGTERM/SIGINT onto it). With a scenario the loop ends at the scenario's `end_s`.
+//!
+//! Time: the core's `now` is the time since the loop started on the tokio clock, truncated to
+//! whole microseconds, so `#[tokio::test(start_paused = true)]` runs are exact and deterministic.
+//! A recording (`--record`) stamps every frame with the start's wall-clock time plus that `now`.
+
+use std::path::Path;
+use std::sync::{Arc, Mutex};
+use std::time::Duration;
+
+use tokio::sync::mpsc;
+use tokio::time::{Instant, MissedTickBehavior};
+
+use crate::can::bus::{now_since_epoch, Bus, BusError, Received};
+use crate::can::candump::Writer;
+use crate::can::frame::Frame;
+use crate::can::Codec;
+use crate::params::Params;
+
+use super::config::PlantConfig;
+use super::plant_core::{Outbox, PlantCore, PlantEvent, PlantSettings, PlantSummary, Side};
+use super::scenario::Scenario;
+use super::wire::Wire;
+use super::DaemonError;
+
+/// Everything the loop needs, loaded from a configuration.
+pub struct Prepared {
+    pub config: PlantConfig,
+    pub params: Params,
+    pub wire: Wire,
+    pub scenario: Option<Scenario>,
+}
+
+/// Load the DBC files (GW_CSB_CMD pinned to `j1939.gateway_sa` when set), the gearbox parameters
+/// and the scenario (`scenario` overrides `files.scenario`).
+pub fn prepare(config: PlantConfig, scenario: Option<&Path>) -> Result<Prepared, DaemonError> {
+    let f = &config.files;
+    let setup = |what: String| DaemonError::Contract(what);
+    let codec = Codec::from_files(&[&f.vehicle_dbc, &f.gearbox_dbc])
+        .map_err(|e| setup(format!("loading the DBC files: {e}")))?;
+    let wire = Wire::new(codec)?;
+    let params = Params::load(&f.gearbox_params).map_err(|e| {
+        setup(format!(
+            "files.gearbox_params {}: {e}",
+            f.gearbox_params.display()
+        ))
+    })?;
+    let scenario = match scenario.or(f.scenario.as_deref()) {
+        Some(p) => Some(Scenario::load(p)?),
+        None => None,
+    };
+    Ok(Prepared {
+        config,
+        params,
+        wire,
+        scenario,
+    })
+}
+
+/// Commands to the running loop.
+#[derive(Debug)]
+pub enum Control {
+    /// Stop now (SIGTERM, SIGINT).
+    Shutdown,
+}
+
+/// Options of one run.
+#[derive(Default)]
+pub struct Options {
+    /// Record both buses' received and sent frames (candump `-l` form).
+    pub record: Option<Arc<Mutex<Writer>>>,
+}
+
+/// Why the loop ended.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum End {
+    ScenarioEnd,
+    Shutdown,
+}
+
+/// What a run did.
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct Report {
+    pub end: End,
+    pub run_s: f64,
+    pub summary: PlantSummary,
+    /// Frames the bus refused to send.
+    pub send_errors: u64,
+    /// Frames lost because the loop fell behind a bus.
+    pub overrun_frames: u64,
+    pub record_write_errors: u64,
+}
+
+/// The loop's clock: time since the start in whole microseconds, and its recording stamp.
+#[derive(Debug, Clone, Copy)]
+struct Clock {
+    start: Instant,
+    anchor: Duration,
+}
+
+impl Clock {
+    fn start() -> Clock {
+        Clock {
+            start: Instant::now(),
+            anchor: Duration::from_micros(now_since_epoch().as_micros() as u64),
+        }
+    }
+    fn now(&self) -> Duration {
+        Duration::from_micros(self.start.elapsed().as_micros() as u64)
+    }
+    fn stamp(&self, now: Duration) -> Duration {
+        self.anchor + now
+    }
+}
+
+/// One interface and the sides it serves (one slot serves both when vehicle = gearbox).
+struct Slot<B> {
+    iface: String,
+    bus: B,
+    rx_side: Side,
+}
+
+async fn recv_opt<B: Bus>(s: Option<&mut Slot<B>>) -> Result<Received, BusError> {
+    match s {
+        Some(s) => s.bus.recv().await,
+        None => std::future::pending().await,
+    }
+}
+
+/// Run the plant until the scenario ends or [`Control::Shutdown`] (or the channel closes).
+pub async fn run<B, F>(
+    prepared: Prepared,
+    mut open: F,
+    opts: Options,
+    mut control: mpsc::Receiver<Control>,
+) -> Result<Report, DaemonError>
+where
+    B: Bus,
+    F: FnMut(&str) -> Result<B, BusError>,
+{
+    let cfg = prepared.config;
+    let settings = PlantSettings::from_config(&cfg);
+    let mut core = PlantCore::new(
+        settings,
+        &prepared.params,
+        prepared.wire,
+        prepared.scenario.clone(),
+    )?;
+    let same_bus = cfg.interfaces.vehicle == cfg.interfaces.gearbox;
+    let names: Vec<(String, Side)> = if same_bus {
+        vec![(cfg.interfaces.gearbox.clone(), Side::Gearbox)]
+    } else {
+        vec![
+            (cfg.interfaces.vehicle.clone(), Side::Vehicle),
+            (cfg.interfaces.gearbox.clone(), Side::Gearbox),
+        ]
+    };
+    let mut slots = Vec::new();
+    for (iface, rx_side) in names {
+        let bus =
+            open(&iface).map_err(|e| DaemonError::Contract(format!("CAN bus {iface}: {e}")))?;
+        slots.push(Slot {
+            iface,
+            bus,
+            rx_side,
+        });
+    }
+    let clock = Clock::start();
+    tracing::info!(
+        vehicle = %cfg.interfaces.vehicle,
+        gearbox = %cfg.interfaces.gearbox,
+        scenario = prepared.scenario.as_ref().map(|s| s.name.as_str()).unwrap_or("none"),
+        end_s = prepared.scenario.as_ref().map(|s| s.end_s),
+        rig = ?cfg.plant.rig,
+        cycle_s = cfg.timing.cycle_s,
+        command_timeout_s = cfg.timing.command_timeout_s,
+        recording = opts.record.is_some(),
+        "Plant started: engine, shift console and gearbox I/O unit."
+    );
+    let cycle = Duration::from_secs_f64(cfg.timing.cycle_s);
+    let mut tick = tokio::time::interval_at(clock.start, cycle);
+    tick.set_missed_tick_behavior(MissedTickBehavior::Skip);
+    let mut out = Outbox::with_capacity(16);
+    let mut send_errors = 0u64;
+    let mut overrun_frames = 0u64;
+    let mut record_write_errors = 0u64;
+    let record = opts.record;
+    let mut rec = |t: Duration, iface: &str, f: &Frame| {
+        if let Some(w) = &record {
+            let ok = w
+                .lock()
+                .map(|mut w| w.write(t, iface, f).is_ok())
+                .unwrap_or(false);
+            if !ok {
+                if record_write_errors == 0 {
+                    tracing::error!(
+                        iface,
+                        "Writing the recording failed; further failures are only counted."
+                    );
+                }
+                record_write_errors += 1;
+            }
+        }
+    };
+    let end = loop {
+        enum Ev {
+            Control(Option<Control>),
+            Tick,
+            Rx(usize, Result<Received, BusError>),
+        }
+        let ev = {
+            let (a, b) = slots.split_at_mut(1);
+            tokio::select! {
+                biased;
+                c = control.recv() => Ev::Control(c),
+                _ = tick.tick() => Ev::Tick,
+                r = a[0].bus.recv() => Ev::Rx(0, r),
+                r = recv_opt(b.first_mut()) => Ev::Rx(1, r),
+            }
+        };
+        match ev {
+            Ev::Control(None) | Ev::Control(Some(Control::Shutdown)) => break End::Shutdown,
+            Ev::Tick => {
+                let now = clock.now();
+                if core.finished(now) {
+                    break End::ScenarioEnd;
+                }
+                out.clear();
+                core.cycle(now, &mut out);
+                for (side, f) in &out {
+                    let i = if same_bus { 0 } else { *side as usize };
+                    let slot = &mut slots[i];
+                    match slot.bus.send(f).await {
+                        Ok(()) => rec(clock.stamp(now), &slot.iface, f),
+                        Err(e) => {
+                            if send_errors == 0 {
+                                tracing::error!(iface = %slot.iface, error = %e, "Sending failed; further failures are only counted.");
+                            }
+                            send_errors += 1;
+                        }
+                    }
+                }
+                log_events(&mut core);
+            }
+            Ev::Rx(i, Ok(r)) => {
+                let now = clock.now();
+                let slot = &slots[i];
+                rec(clock.stamp(now), &slot.iface, &r.frame);
+                core.on_frame(now, slot.rx_side, &r.frame);
+            }
+            Ev::Rx(_, Err(BusError::Overrun { bus, lost })) => {
+                if overrun_frames == 0 {
+                    tracing::warn!(bus = %bus, lost, "The plant fell behind a bus and lost frames; further losses are only counted.");
+                }
+                overrun_frames += lost;
+            }
+            Ev::Rx(i, Err(e)) => {
+                return Err(DaemonError::Contract(format!(
+                    "CAN bus {}: {e}",
+                    slots[i].iface
+                )));
+            }
+        }
+    };
+    let now = clock.now();
+    log_events(&mut core);
+    if let Some(w) = &record {
+        if let Ok(mut w) = w.lock() {
+            let _ = w.flush();
+        }
+    }
+    let summary = core.summary(now);
+    tracing::info!(
+        end = ?end,
+        run_s = now.as_secs_f64(),
+        shifts = summary.shifts.len(),
+        engaged_all = summary.engaged_all,
+        command_timeouts = summary.command_timeouts,
+        rejected = summary.rejected.total(),
+        "Plant stopped."
+    );
+    Ok(Report {
+        end,
+        run_s: now.as_secs_f64(),
+        summary,
+        send_errors,
+        overrun_frames,
+        record_write_errors,
+    })
+}
+
+fn log_events(core: &mut PlantCore) {
+    for e in core.drain_events() {
+        match e {
+            PlantEvent::ShiftRequested { gear, t_s } => {
+                tracing::info!(gear, t_s, "The shift console requests a gear.")
+            }
+            PlantEvent::Contact { gear, contact: c } => tracing::info!(
+                gear,
+                t_s = c.t1_s,
+                attempt = c.attempt,
+                dw_rad_s = c.dw1_rad_s,
+                p_kpa = c.p1_pa * 1e-3,
+                engaged = c.engaged,
+                "The dog reached the faces."
+            ),
+            PlantEvent::Engaged { gear, t_s } => tracing::info!(gear, t_s, "The gear is engaged."),
+            PlantEvent::CommandTimeout { t_s, last_cmd_s } => tracing::warn!(
+                t_s,
+                last_cmd_s,
+                "No valid GW_CSB_CMD within the command timeout: exhausting with the dog enable off."
+            ),
+            PlantEvent::CommandsResumed { t_s } => {
+                tracing::info!(t_s, "Valid GW_CSB_CMD frames again: applying them.")
+            }
+        }
+    }
+}
