@@ -5,11 +5,21 @@ Written from ../shared/spec/can-interface.md, not from the Rust codec, so that t
 tests over vcan judge the gateway and plant by what actually went over the bus.
 
   canlog.py check CAPTURE [--allow-pgn N ...]    every frame known, DLC, counter, checksum, ranges
-  canlog.py shifts CAPTURE                       per synchronization: load pulses, dog enables, result
+  canlog.py shifts CAPTURE [--strict-after T]    per synchronization: load pulses, dog enables, result
+                                                 (with --strict-after, synchronizations starting before
+                                                 the epoch time T, e.g. interrupted by a fault, need only
+                                                 end engaged in their gear)
+  canlog.py unsafe CAPTURE [--stale-ms S]        every actuating GW_CSB_CMD (duty > 0 or dog enable on)
+                                                 follows a valid GBX_SENSORS (checksum, new counter,
+                                                 speeds present) by at most S ms; enable only in phase 4
   canlog.py safe CAPTURE --after T               time from the last GBX_SENSORS before a silence
                                                  starting after T to the gateway's first safe frame
   canlog.py compare CAPTURE CSV                  `dogsync decode --csv` of CAPTURE agrees with this decoder
   canlog.py latency CAPTURE --in IF:ID --out IF:ID   frame-in -> frame-out latency (k-th out answers k-th in)
+  canlog.py period CAPTURE --id IF:ID --period-ms P --max-gap-ms G [--from S --to S]
+                                                 inter-arrival times of one periodic message: quantiles,
+                                                 gaps longer than G, counter steps other than +1 (if it
+                                                 has a counter), frames per expected cycle
 
 CAPTURE is `candump -l`/`-L` form: `(secs.usecs) iface ID#DATA`. Prints JSON; exit 1 on a violation.
 """
@@ -212,10 +222,17 @@ def cmd_shifts(a):
             "load_pulses": load, "dog_enables": enables,
             "final_gear": st[-1]["CurrentGear"] if st else None,
         })
-    for s in syncs:
+    for (t0, _), s in zip(starts, syncs):
         bad = []
         if not s["engaged"]:
             bad.append("never engaged")
+        if a.strict_after is not None and t0 < a.strict_after:
+            s["strict"] = False
+            if s["final_gear"] != s["gear"]:
+                bad.append(f"ended in gear {s['final_gear']}")
+            if bad:
+                errors.append(f"synchronization into gear {s['gear']} at {s['t0']} s (before the strict window): " + ", ".join(bad))
+            continue
         if s["tooth_on_tooth"]:
             bad.append("tooth-on-tooth")
         if s["load_pulses"] != 1:
@@ -229,6 +246,50 @@ def cmd_shifts(a):
     if a.expect is not None and [s["gear"] for s in syncs] != a.expect:
         errors.append(f"gears shifted {[s['gear'] for s in syncs]}, expected {a.expect}")
     return {"syncs": syncs}, errors
+
+
+def cmd_unsafe(a):
+    """No actuation from stale or invalid inputs, judged as a receiver would (contract rules)."""
+    frames, errors = parse(a.capture)
+    last_valid, last_counter = None, None
+    actuating, worst, enable_wrong_phase = 0, 0.0, 0
+    invalid = {"bad_checksum": 0, "repeated_counter": 0, "wrong_length": 0, "speed_na": 0}
+    for fr in frames:
+        pgn = pgn_of(fr.id)
+        if pgn == 0xFF10 and fr.iface == a.gearbox:
+            if len(fr.data) != 8:
+                invalid["wrong_length"] += 1
+                continue
+            if (fr.data[7] >> 4) != checksum(fr.id, fr.data):
+                invalid["bad_checksum"] += 1
+                continue
+            c = fr.data[7] & 15
+            if c == last_counter:
+                invalid["repeated_counter"] += 1
+                continue
+            last_counter = c
+            v = decode("GBX_SENSORS", fr.data)
+            if v["InputShaftSpeed"] is None or v["OutputShaftSpeed"] is None:
+                invalid["speed_na"] += 1
+                continue
+            last_valid = fr.t
+        elif pgn == 0xFF20 and fr.iface == a.gearbox and len(fr.data) == 8:
+            c = decode("GW_CSB_CMD", fr.data)
+            if (c["CsbSolenoidDuty"] or 0) > 0 or c["DogEnable"] == 1:
+                actuating += 1
+                age = None if last_valid is None else (fr.t - last_valid) * 1e3
+                if age is None or age > a.stale_ms:
+                    errors.append(f"{a.capture}:{fr.line}: actuating GW_CSB_CMD (duty {c['CsbSolenoidDuty']} %, enable "
+                                  f"{c['DogEnable']}) " + ("before any valid GBX_SENSORS" if age is None else
+                                                           f"{age:.1f} ms after the last valid GBX_SENSORS (limit {a.stale_ms} ms)"))
+                else:
+                    worst = max(worst, age)
+                if c["DogEnable"] == 1 and c["SyncPhase"] != 4:
+                    enable_wrong_phase += 1
+                    errors.append(f"{a.capture}:{fr.line}: dog enable on in SyncPhase {c['SyncPhase']} (expected 4, dog enabled)")
+    out = {"actuating_cmds": actuating, "max_input_age_ms": round(worst, 3), "limit_ms": a.stale_ms,
+           "invalid_sensors": invalid, "enable_outside_phase_4": enable_wrong_phase}
+    return out, errors
 
 
 def cmd_safe(a):
@@ -292,6 +353,37 @@ def cmd_latency(a):
     return out, errors
 
 
+def cmd_period(a):
+    """Inter-arrival times of one periodic message (e.g. the gateway's GW_CSB_CMD every 10 ms)."""
+    frames, errors = parse(a.capture)
+    iface, ident = spec(a.id)
+    sel = [f for f in frames if f.iface == iface and f.id == ident]
+    if sel and (a.start is not None or a.end is not None):
+        t_first = frames[0].t
+        sel = [f for f in sel if (a.start is None or f.t - t_first >= a.start) and (a.end is None or f.t - t_first < a.end)]
+    if len(sel) < 2:
+        return {"frames": len(sel)}, errors + [f"fewer than 2 frames {ident:08X} on {iface}"]
+    gaps = sorted((b.t - p.t) * 1e3 for p, b in zip(sel, sel[1:]))
+    q = lambda x: round(gaps[min(len(gaps) - 1, int(x * len(gaps)))], 3)
+    span = sel[-1].t - sel[0].t
+    pgn = pgn_of(ident)
+    counter_steps = None
+    if pgn in PGNS and PGNS[pgn][2]:
+        counter_steps = sum(1 for p, b in zip(sel, sel[1:])
+                            if len(p.data) == 8 and len(b.data) == 8 and (b.data[7] & 15) != ((p.data[7] & 15) + 1) % 16)
+    over = [g for g in gaps if g > a.max_gap_ms]
+    out = {"frames": len(sel), "span_s": round(span, 3),
+           "frames_per_cycle": round((len(sel) - 1) / (span * 1e3 / a.period_ms), 5) if span > 0 else None,
+           "p50_ms": q(0.5), "p99_ms": q(0.99), "p999_ms": q(0.999), "max_ms": round(gaps[-1], 3),
+           "min_ms": round(gaps[0], 3), "gaps_over_limit": len(over), "limit_ms": a.max_gap_ms,
+           "counter_breaks": counter_steps}
+    if over:
+        errors.append(f"{len(over)} gaps longer than {a.max_gap_ms} ms (longest {gaps[-1]:.3f} ms)")
+    if counter_steps:
+        errors.append(f"{counter_steps} counter steps other than +1: frames of this message were lost or repeated")
+    return out, errors
+
+
 def cmd_compare(a):
     """Compare `dogsync decode --csv` output with this decoder, frame by frame, signal by signal."""
     import csv
@@ -334,6 +426,11 @@ def main():
     s = sub.add_parser("shifts")
     s.add_argument("capture")
     s.add_argument("--expect", type=lambda v: [int(x) for x in v.split(",")])
+    s.add_argument("--strict-after", type=float)
+    u = sub.add_parser("unsafe")
+    u.add_argument("capture")
+    u.add_argument("--gearbox", default="vcan1")
+    u.add_argument("--stale-ms", type=float, default=40.0)
     f = sub.add_parser("safe")
     f.add_argument("capture")
     f.add_argument("--after", type=float, default=0.0)
@@ -344,11 +441,19 @@ def main():
     l.add_argument("--in", dest="inp", required=True)
     l.add_argument("--out", required=True)
     l.add_argument("--min-pairs", type=int, default=1)
+    pr = sub.add_parser("period")
+    pr.add_argument("capture")
+    pr.add_argument("--id", required=True)
+    pr.add_argument("--period-ms", type=float, required=True)
+    pr.add_argument("--max-gap-ms", type=float, required=True)
+    pr.add_argument("--from", dest="start", type=float)
+    pr.add_argument("--to", dest="end", type=float)
     m = sub.add_parser("compare")
     m.add_argument("capture")
     m.add_argument("csv")
     a = ap.parse_args()
-    out, errors = {"check": cmd_check, "shifts": cmd_shifts, "safe": cmd_safe, "latency": cmd_latency, "compare": cmd_compare}[a.cmd](a)
+    out, errors = {"check": cmd_check, "shifts": cmd_shifts, "safe": cmd_safe, "latency": cmd_latency, "compare": cmd_compare,
+                    "period": cmd_period, "unsafe": cmd_unsafe}[a.cmd](a)
     print(json.dumps(out))
     for e in errors[:50]:
         print("error:", e, file=sys.stderr)
