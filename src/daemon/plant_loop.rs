@@ -97,6 +97,9 @@ pub struct Report {
     /// Frames lost because the loop fell behind a bus.
     pub overrun_frames: u64,
     pub record_write_errors: u64,
+    /// Socket failures (the plant kept running and reopened the socket).
+    pub bus_failures: u64,
+    pub bus_reopens: u64,
 }
 
 /// The loop's clock: time since the start in whole microseconds, and its recording stamp.
@@ -121,21 +124,71 @@ impl Clock {
     }
 }
 
-/// One interface and the sides it serves (one slot serves both when vehicle = gearbox).
+/// How often a failed socket is reopened.
+pub const REOPEN_INTERVAL: Duration = Duration::from_millis(100);
+
+/// One interface (one slot serves both sides when vehicle = gearbox); `bus` is None while failed.
 struct Slot<B> {
     iface: String,
-    bus: B,
+    bus: Option<B>,
     rx_side: Side,
+    /// Reopen attempts in the current outage.
+    attempts: u64,
 }
 
 async fn recv_opt<B: Bus>(s: Option<&mut Slot<B>>) -> Result<Received, BusError> {
-    match s {
-        Some(s) => s.bus.recv().await,
+    match s.and_then(|s| s.bus.as_mut()) {
+        Some(b) => b.recv().await,
         None => std::future::pending().await,
     }
 }
 
+/// Counters of the shell.
+#[derive(Default)]
+struct ShellCounts {
+    send_errors: u64,
+    overrun_frames: u64,
+    record_write_errors: u64,
+    bus_failures: u64,
+    bus_reopens: u64,
+}
+
+fn record(
+    w: &Option<Arc<Mutex<Writer>>>,
+    n: &mut ShellCounts,
+    t: Duration,
+    iface: &str,
+    f: &Frame,
+) {
+    if let Some(w) = w {
+        let ok = w
+            .lock()
+            .map(|mut w| w.write(t, iface, f).is_ok())
+            .unwrap_or(false);
+        if !ok {
+            if n.record_write_errors == 0 {
+                tracing::error!(
+                    iface,
+                    "Writing the recording failed; further failures are only counted."
+                );
+            }
+            n.record_write_errors += 1;
+        }
+    }
+}
+
+fn fail<B>(slot: &mut Slot<B>, n: &mut ShellCounts, e: &BusError) {
+    if slot.bus.take().is_some() {
+        n.bus_failures += 1;
+        slot.attempts = 0;
+        tracing::error!(iface = %slot.iface, error = %e, "CAN socket failed; the plant keeps running and reopens it.");
+    }
+}
+
 /// Run the plant until the scenario ends or [`Control::Shutdown`] (or the channel closes).
+/// `open(iface)` opens one interface; it is called once per distinct interface at the start and
+/// again every [`REOPEN_INTERVAL`] to reopen a failed one (the plant keeps simulating meanwhile;
+/// without commands its I/O unit goes safe after the command timeout).
 pub async fn run<B, F>(
     prepared: Prepared,
     mut open: F,
@@ -148,13 +201,13 @@ where
 {
     let cfg = prepared.config;
     let settings = PlantSettings::from_config(&cfg);
+    let same_bus = settings.same_bus;
     let mut core = PlantCore::new(
         settings,
         &prepared.params,
         prepared.wire,
         prepared.scenario.clone(),
     )?;
-    let same_bus = cfg.interfaces.vehicle == cfg.interfaces.gearbox;
     let names: Vec<(String, Side)> = if same_bus {
         vec![(cfg.interfaces.gearbox.clone(), Side::Gearbox)]
     } else {
@@ -169,8 +222,9 @@ where
             open(&iface).map_err(|e| DaemonError::Contract(format!("CAN bus {iface}: {e}")))?;
         slots.push(Slot {
             iface,
-            bus,
+            bus: Some(bus),
             rx_side,
+            attempts: 0,
         });
     }
     let clock = Clock::start();
@@ -188,42 +242,28 @@ where
     let cycle = Duration::from_secs_f64(cfg.timing.cycle_s);
     let mut tick = tokio::time::interval_at(clock.start, cycle);
     tick.set_missed_tick_behavior(MissedTickBehavior::Skip);
+    let mut reopen = tokio::time::interval(REOPEN_INTERVAL);
+    reopen.set_missed_tick_behavior(MissedTickBehavior::Delay);
     let mut out = Outbox::with_capacity(16);
-    let mut send_errors = 0u64;
-    let mut overrun_frames = 0u64;
-    let mut record_write_errors = 0u64;
-    let record = opts.record;
-    let mut rec = |t: Duration, iface: &str, f: &Frame| {
-        if let Some(w) = &record {
-            let ok = w
-                .lock()
-                .map(|mut w| w.write(t, iface, f).is_ok())
-                .unwrap_or(false);
-            if !ok {
-                if record_write_errors == 0 {
-                    tracing::error!(
-                        iface,
-                        "Writing the recording failed; further failures are only counted."
-                    );
-                }
-                record_write_errors += 1;
-            }
-        }
-    };
+    let mut n = ShellCounts::default();
+    let rec = opts.record;
     let end = loop {
         enum Ev {
             Control(Option<Control>),
             Tick,
             Rx(usize, Result<Received, BusError>),
+            Reopen,
         }
+        let any_failed = slots.iter().any(|s| s.bus.is_none());
         let ev = {
             let (a, b) = slots.split_at_mut(1);
             tokio::select! {
                 biased;
                 c = control.recv() => Ev::Control(c),
                 _ = tick.tick() => Ev::Tick,
-                r = a[0].bus.recv() => Ev::Rx(0, r),
+                r = recv_opt(a.first_mut()) => Ev::Rx(0, r),
                 r = recv_opt(b.first_mut()) => Ev::Rx(1, r),
+                _ = reopen.tick(), if any_failed => Ev::Reopen,
             }
         };
         match ev {
@@ -238,13 +278,16 @@ where
                 for (side, f) in &out {
                     let i = if same_bus { 0 } else { *side as usize };
                     let slot = &mut slots[i];
-                    match slot.bus.send(f).await {
-                        Ok(()) => rec(clock.stamp(now), &slot.iface, f),
+                    let Some(bus) = slot.bus.as_mut() else {
+                        n.send_errors += 1;
+                        continue;
+                    };
+                    match bus.send(f).await {
+                        Ok(()) => record(&rec, &mut n, clock.stamp(now), &slot.iface, f),
                         Err(e) => {
-                            if send_errors == 0 {
-                                tracing::error!(iface = %slot.iface, error = %e, "Sending failed; further failures are only counted.");
-                            }
-                            send_errors += 1;
+                            n.send_errors += 1;
+                            fail(slot, &mut n, &e);
+                            reopen.reset();
                         }
                     }
                 }
@@ -253,26 +296,40 @@ where
             Ev::Rx(i, Ok(r)) => {
                 let now = clock.now();
                 let slot = &slots[i];
-                rec(clock.stamp(now), &slot.iface, &r.frame);
+                record(&rec, &mut n, clock.stamp(now), &slot.iface, &r.frame);
                 core.on_frame(now, slot.rx_side, &r.frame);
             }
             Ev::Rx(_, Err(BusError::Overrun { bus, lost })) => {
-                if overrun_frames == 0 {
+                if n.overrun_frames == 0 {
                     tracing::warn!(bus = %bus, lost, "The plant fell behind a bus and lost frames; further losses are only counted.");
                 }
-                overrun_frames += lost;
+                n.overrun_frames += lost;
             }
             Ev::Rx(i, Err(e)) => {
-                return Err(DaemonError::Contract(format!(
-                    "CAN bus {}: {e}",
-                    slots[i].iface
-                )));
+                fail(&mut slots[i], &mut n, &e);
+                reopen.reset();
+            }
+            Ev::Reopen => {
+                for slot in slots.iter_mut().filter(|s| s.bus.is_none()) {
+                    slot.attempts += 1;
+                    match open(&slot.iface) {
+                        Ok(b) => {
+                            slot.bus = Some(b);
+                            n.bus_reopens += 1;
+                            tracing::info!(iface = %slot.iface, attempts = slot.attempts, "Reopened the CAN socket.");
+                        }
+                        Err(e) if slot.attempts == 1 => {
+                            tracing::warn!(iface = %slot.iface, error = %e, "Reopening the CAN socket failed; retrying every 100 ms.")
+                        }
+                        Err(_) => {}
+                    }
+                }
             }
         }
     };
     let now = clock.now();
     log_events(&mut core);
-    if let Some(w) = &record {
+    if let Some(w) = &rec {
         if let Ok(mut w) = w.lock() {
             let _ = w.flush();
         }
@@ -285,15 +342,18 @@ where
         engaged_all = summary.engaged_all,
         command_timeouts = summary.command_timeouts,
         rejected = summary.rejected.total(),
+        bus_failures = n.bus_failures,
         "Plant stopped."
     );
     Ok(Report {
         end,
         run_s: now.as_secs_f64(),
         summary,
-        send_errors,
-        overrun_frames,
-        record_write_errors,
+        send_errors: n.send_errors,
+        overrun_frames: n.overrun_frames,
+        record_write_errors: n.record_write_errors,
+        bus_failures: n.bus_failures,
+        bus_reopens: n.bus_reopens,
     })
 }
 
