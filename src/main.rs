@@ -38,6 +38,8 @@ enum Cmd {
     Diagnose(dogsync::cli::diagnose::Args),
     /// Re-inject a candump log onto CAN with scaled drift-free timing, or re-run the synchronizer offline.
     Replay(dogsync::cli::replay::Args),
+    /// The gateway daemon: observer + synchronizer every 10 ms between the vehicle and gearbox buses.
+    Gateway(dogsync::cli::gateway::Args),
     /// Plot signals of a candump log over time, one panel per signal (SVG).
     Plot(dogsync::cli::plot::Args),
 }
@@ -66,5 +68,6 @@ fn main() -> anyhow::Result<()> {
         Cmd::Diagnose(a) => dogsync::cli::diagnose::run(a),
         Cmd::Replay(a) => dogsync::cli::replay::run(a),
         Cmd::Plot(a) => dogsync::cli::plot::run(a),
+        Cmd::Gateway(a) => dogsync::cli::gateway::run(a),
     }
 }

@@ -351,7 +351,11 @@ pub struct Recorder<B> {
     writer: Arc<Mutex<Writer>>,
     iface: String,
     errors: u64,
+    clock: Option<RecordClock>,
 }
+
+/// A clock for [`Recorder::with_clock`]: the time (since the UNIX epoch) written for each frame.
+pub type RecordClock = Arc<dyn Fn() -> Duration + Send + Sync>;
 
 impl<B: Bus> Recorder<B> {
     /// Record `inner` as `iface` into `writer`.
@@ -361,6 +365,21 @@ impl<B: Bus> Recorder<B> {
             writer,
             iface: iface.to_string(),
             errors: 0,
+            clock: None,
+        }
+    }
+    /// As [`Recorder::new`], but every frame (sent or received) is stamped with `clock()` instead
+    /// of the bus timestamp / wall clock: a loop that records its own notion of time (e.g. the
+    /// gateway's cycle clock) so that an offline replay of the recording sees the same times.
+    pub fn with_clock(
+        inner: B,
+        iface: &str,
+        writer: Arc<Mutex<Writer>>,
+        clock: RecordClock,
+    ) -> Recorder<B> {
+        Recorder {
+            clock: Some(clock),
+            ..Recorder::new(inner, iface, writer)
         }
     }
     /// Frames that could not be written to the recording.
@@ -388,12 +407,14 @@ impl<B: Bus> Recorder<B> {
 impl<B: Bus> Bus for Recorder<B> {
     async fn send(&mut self, frame: &Frame) -> Result<(), BusError> {
         self.inner.send(frame).await?;
-        self.log(now_since_epoch(), frame);
+        let t = self.clock.as_ref().map_or_else(now_since_epoch, |c| c());
+        self.log(t, frame);
         Ok(())
     }
     async fn recv(&mut self) -> Result<Received, BusError> {
         let r = self.inner.recv().await?;
-        self.log(r.t, &r.frame);
+        let t = self.clock.as_ref().map_or(r.t, |c| c());
+        self.log(t, &r.frame);
         Ok(r)
     }
     fn name(&self) -> &str {

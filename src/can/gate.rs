@@ -316,6 +316,11 @@ impl Gate {
         })
     }
 
+    /// Change the stale timeout (configuration reload); counters and state are kept.
+    pub fn set_stale_after(&mut self, stale: Duration) {
+        self.stale_after = stale;
+    }
+
     /// A valid input (e.g. GBX_SENSORS that passed its checks) arrived at `now`.
     pub fn note_input(&mut self, now: Duration) {
         self.last_input = Some(now);

@@ -6,6 +6,7 @@ pub mod cansock_echo;
 pub mod curves;
 pub mod decode;
 pub mod diagnose;
+pub mod gateway;
 pub mod identify;
 pub mod map;
 pub mod plot;

@@ -1,40 +1,54 @@
 //! The gateway's per-cycle core, sans IO: feed it received frames and the time, send what it returns.
 //!
-//! Every cycle (`cycle(now)`): the latest GBX_SENSORS / GBX_STATUS become the synchronizer's inputs
-//! (observer + synchronizer step), and GW_CSB_CMD, GW_SYNC_STATUS (gearbox bus) and ETC1 (vehicle bus,
-//! ETC2 every 100 ms) are produced. TC1 from the vehicle bus is forwarded to the gearbox bus as it
-//! arrives. The safe state — exhaust, dog enable off — is commanded at once when the inputs are stale
-//! (no valid GBX_SENSORS for `stale_input_s`), implausible, or a bus failed, and left when valid
-//! inputs return. The J1939 address claim runs on the vehicle bus; everything leaves through the
-//! TX allowlist. Time is an argument (`Duration` since start), never read here.
+//! Every cycle (`cycle(now)`): the latest valid GBX_SENSORS / GBX_STATUS become the synchronizer's
+//! inputs (pressure observer + synchronizer step), and GW_CSB_CMD, GW_SYNC_STATUS (gearbox bus) and
+//! ETC1 (vehicle bus; ETC2 every 100 ms) are produced. TC1 from the vehicle bus is forwarded to the
+//! gearbox bus as it arrives. The safe state — exhaust, dog enable off — is commanded at once when
+//! the inputs are stale (no valid GBX_SENSORS for `stale_input_s`), implausible, or a bus failed,
+//! and left when valid inputs return. The J1939 address claim (PGN 60928) runs on the vehicle bus.
+//! Every frame leaves through the TX safety gate ([`crate::can::gate::Gate`]); every dropped or
+//! rejected frame is counted by reason ([`Drops`]). Time is an argument (`Duration` since the
+//! start), never read here.
 
 use std::time::Duration;
 
+use crate::can::codec::CodecError;
 use crate::can::frame::Frame;
-use crate::can::j1939::{AddressClaimer, Name};
-use crate::params::{rpm_to_rad_s, Params};
+use crate::can::gate::{AllowRule, Gate, GateConfig, GateStats, Rejection};
+use crate::can::j1939::{AddressClaimer, ClaimState, Id, Name, PGN_ADDRESS_CLAIMED, PGN_REQUEST};
+use crate::params::rpm_to_rad_s;
 use crate::sync::{Controller, ShiftPhase, SyncInputs, SyncOutputs, SyncPhase};
 
 use super::config::GatewayConfig;
 use super::wire::{CsbCmd, Eec1, Etc1, Etc2, GbxSensors, GbxStatus, Msg, SyncStatus, Wire};
+use super::DaemonError;
 
 /// Which bus a frame came from or goes to.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, serde::Serialize)]
 #[serde(rename_all = "lowercase")]
 pub enum Side {
-    Vehicle,
-    Gearbox,
+    Vehicle = 0,
+    Gearbox = 1,
+}
+
+impl Side {
+    pub fn name(self) -> &'static str {
+        match self {
+            Side::Vehicle => "vehicle",
+            Side::Gearbox => "gearbox",
+        }
+    }
 }
 
 /// Why the gateway commands the safe state.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
 #[serde(rename_all = "snake_case")]
 pub enum SafeReason {
-    /// No GBX_SENSORS received yet.
+    /// No valid GBX_SENSORS received yet.
     NoInput,
     /// No valid GBX_SENSORS for `stale_input_s`.
     StaleInput,
-    /// The latest GBX_SENSORS had an implausible or unavailable speed.
+    /// The latest GBX_SENSORS failed a plausibility check.
     Implausible,
     /// A bus (socket) failed.
     BusFailed,
@@ -42,47 +56,160 @@ pub enum SafeReason {
     Shutdown,
 }
 
-/// The settings of the core that a config reload may change.
+impl SafeReason {
+    pub fn describe(self) -> &'static str {
+        match self {
+            SafeReason::NoInput => "no valid GBX_SENSORS received yet",
+            SafeReason::StaleInput => {
+                "inputs are stale (no valid GBX_SENSORS within stale_input_s)"
+            }
+            SafeReason::Implausible => "the gearbox sensors are implausible",
+            SafeReason::BusFailed => "a CAN socket failed",
+            SafeReason::Shutdown => "the gateway is shutting down",
+        }
+    }
+}
+
+/// Why one GBX_SENSORS frame is not a usable input. Each check is its own function
+/// ([`GatewayCore::check_sensors`]) so that further checks can be added next to them.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum InputFault {
+    /// A shaft speed is "not available".
+    SpeedNotAvailable,
+    /// A shaft speed is above `plausibility.max_shaft_speed_rpm`.
+    SpeedTooHigh,
+    /// A shaft speed jumped by more than `plausibility.max_speed_step_rpm` since the previous frame.
+    SpeedStep,
+}
+
+/// The settings of the core (the part of the configuration a reload may change, plus identity).
 #[derive(Debug, Clone, PartialEq)]
 pub struct CoreSettings {
     pub cycle_s: f64,
-    pub stale_input_s: f64,
+    pub stale_input: Duration,
     pub max_shaft_speed_rpm: f64,
     pub max_speed_step_rpm: f64,
     pub address: u8,
     pub name: u64,
+    /// TC1 is accepted (and forwarded) only from this SA; default 0x05 (the contract's console).
+    pub shift_console_sa: u8,
     /// Vehicle and gearbox are one interface: TC1 is not forwarded (it is already there).
     pub same_bus: bool,
 }
+
+/// Default source address of the shift console (contract).
+pub const SHIFT_CONSOLE_SA: u8 = 0x05;
 
 impl CoreSettings {
     pub fn from_config(c: &GatewayConfig) -> Self {
         Self {
             cycle_s: c.timing.cycle_s,
-            stale_input_s: c.timing.stale_input_s,
+            stale_input: Duration::from_millis((c.timing.stale_input_s * 1000.0).round() as u64),
             max_shaft_speed_rpm: c.plausibility.max_shaft_speed_rpm,
             max_speed_step_rpm: c.plausibility.max_speed_step_rpm,
             address: c.j1939.address,
             name: c.j1939.name,
+            shift_console_sa: c.j1939.shift_console_sa.unwrap_or(SHIFT_CONSOLE_SA),
             same_bus: c.interfaces.vehicle == c.interfaces.gearbox,
         }
     }
+
+    /// The TX gate of these settings: the contract's allowlist with the gateway's address, the
+    /// console's SA for forwarded TC1, and Cannot Claim from the null address.
+    pub fn gate_config(&self) -> GateConfig {
+        let mut g = GateConfig::contract();
+        g.stale_ms = self.stale_input.as_millis() as u64;
+        for a in g.allow.iter_mut() {
+            match a.message.as_str() {
+                "TC1" => a.sa = Some(self.shift_console_sa),
+                "AddressClaim" => a.sa = Some(self.address),
+                _ => a.sa = Some(self.address),
+            }
+        }
+        g.allow.push(AllowRule {
+            message: "AddressClaim".into(),
+            sa: Some(crate::can::j1939::ADDR_NULL),
+            da: None,
+        });
+        g
+    }
 }
 
-/// Counters of the core (reported in the statistics log line and `--json` summaries).
+/// Dropped or rejected frames, by reason.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, serde::Serialize)]
+pub struct Drops {
+    /// Received: no DBC message matches (or a pinned source address did not).
+    pub rx_unknown: u64,
+    /// Received: remote or error frame.
+    pub rx_not_data: u64,
+    pub rx_wrong_length: u64,
+    pub rx_bad_checksum: u64,
+    pub rx_repeated_counter: u64,
+    /// Received on the other bus than the contract puts that message on.
+    pub rx_wrong_bus: u64,
+    /// GBX_SENSORS with a "not available" shaft speed.
+    pub rx_speed_not_available: u64,
+    /// GBX_SENSORS with a shaft speed above the plausibility limit.
+    pub rx_speed_too_high: u64,
+    /// GBX_SENSORS with a shaft speed jump above the plausibility limit.
+    pub rx_speed_step: u64,
+    /// Frames lost by a receiver that fell behind (reported by the bus).
+    pub rx_overrun: u64,
+    /// TC1 from another source address than the shift console's (not forwarded).
+    pub tc1_foreign_source: u64,
+    /// Refused by the TX gate: not on the allowlist.
+    pub tx_not_allowed: u64,
+    /// Refused by the TX gate: wrong length.
+    pub tx_wrong_length: u64,
+    /// Refused by the TX gate: a value outside its limit.
+    pub tx_out_of_limits: u64,
+    /// Refused by the TX gate: an actuating value while the gate is in its safe state (the gate's
+    /// safe frame was sent instead).
+    pub tx_unsafe: u64,
+    /// A frame could not be encoded (never expected).
+    pub tx_encode_failed: u64,
+    /// A send failed on the bus (socket error).
+    pub tx_send_failed: u64,
+}
+
+impl Drops {
+    /// All drops and rejections.
+    pub fn total(&self) -> u64 {
+        self.rx_unknown
+            + self.rx_not_data
+            + self.rx_wrong_length
+            + self.rx_bad_checksum
+            + self.rx_repeated_counter
+            + self.rx_wrong_bus
+            + self.rx_speed_not_available
+            + self.rx_speed_too_high
+            + self.rx_speed_step
+            + self.rx_overrun
+            + self.tc1_foreign_source
+            + self.tx_not_allowed
+            + self.tx_wrong_length
+            + self.tx_out_of_limits
+            + self.tx_unsafe
+            + self.tx_encode_failed
+            + self.tx_send_failed
+    }
+}
+
+/// Counters of the core (reported in the statistics log lines and the final summary).
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, serde::Serialize)]
 pub struct Counters {
     pub cycles: u64,
     pub rx_frames: u64,
-    /// Dropped on receive: unknown id, wrong length, bad checksum, repeated counter.
-    pub rx_dropped: u64,
-    pub implausible_frames: u64,
+    /// GBX_SENSORS accepted as inputs.
+    pub sensors_accepted: u64,
     pub tc1_forwarded: u64,
+    /// Address claims and requests (J1939 network management), not decoded further.
+    pub j1939_management: u64,
     pub tx_frames: u64,
-    /// Refused by the TX allowlist or failed to encode (never expected).
-    pub tx_refused: u64,
     pub safe_entries: u64,
     pub safe_cycles: u64,
+    pub drops: Drops,
 }
 
 /// A state change worth one log line.
@@ -91,77 +218,77 @@ pub enum Event {
     SafeEntered(SafeReason),
     SafeLeft,
     AddressClaimed(u8),
-    AddressLost,
+    /// Another ECU with a higher-priority NAME took our address; `None`: no address left.
+    AddressLost(Option<u8>),
 }
 
 /// Frames to send: (bus, frame). The shell reuses one buffer; pushing within capacity never allocates.
 pub type Outbox = Vec<(Side, Frame)>;
 
-/// Gearbox bus messages the gateway may send; vehicle bus messages by PGN.
-const PGN_GW_CSB_CMD: u32 = 0xFF20;
-const PGN_GW_SYNC_STATUS: u32 = 0xFF21;
-const PGN_TC1: u32 = 256;
-const PGN_ETC1: u32 = 61442;
-const PGN_ETC2: u32 = 61445;
-const PGN_ADDRESS_CLAIM: u32 = 60928;
-
-/// The TX allowlist: only these PGNs leave, each on its own bus.
-pub fn allowed(side: Side, frame: &Frame) -> bool {
-    if !frame.is_extended() || !frame.is_data() || frame.len() != 8 {
-        return false;
-    }
-    let pgn = crate::can::j1939::Id::from_raw(frame.id()).pgn();
-    match side {
-        Side::Gearbox => matches!(pgn, PGN_GW_CSB_CMD | PGN_GW_SYNC_STATUS | PGN_TC1),
-        Side::Vehicle => matches!(pgn, PGN_ETC1 | PGN_ETC2 | PGN_ADDRESS_CLAIM),
-    }
-}
+/// The command of the safe state (the same content as the TX gate's safe frame: exhaust, enable
+/// off, SyncMode 0, SyncPhase 0).
+pub const SAFE_CMD: CsbCmd = CsbCmd {
+    duty_pct: 0.0,
+    dog_enable: 0,
+    sync_mode: 0,
+    sync_phase: 0,
+};
 
 /// The gateway core.
 pub struct GatewayCore {
     s: CoreSettings,
     wire: Wire,
+    gate: Gate,
     ctrl: Box<dyn Controller>,
     claimer: AddressClaimer,
-    claimed: bool,
+    claimed: Option<u8>,
+    /// Latest valid GBX_SENSORS and when it arrived.
     sensors: Option<(Duration, GbxSensors)>,
     /// The previous GBX_SENSORS frame received (valid or not), for the speed-step check.
     prev_rx: Option<(Duration, GbxSensors)>,
-    implausible: bool,
+    /// The latest GBX_SENSORS failed a check.
+    fault: Option<InputFault>,
     status: Option<GbxStatus>,
+    eec1: Option<Eec1>,
     bus_failed: [bool; 2],
-    safe: Option<SafeReason>,
     shutdown: bool,
+    safe: Option<SafeReason>,
     last_out: SyncOutputs,
     last_cmd: CsbCmd,
     counters: Counters,
     events: Vec<Event>,
-    eec1: Option<Eec1>,
 }
 
 impl GatewayCore {
     /// A core over the contract wire layer with a controller (thesis synchronizer or a baseline).
-    pub fn new(s: CoreSettings, wire: Wire, ctrl: Box<dyn Controller>) -> Self {
+    pub fn new(
+        s: CoreSettings,
+        wire: Wire,
+        ctrl: Box<dyn Controller>,
+    ) -> Result<Self, DaemonError> {
+        let gate = Gate::new(&s.gate_config(), &wire.codec)
+            .map_err(|e| DaemonError::Contract(format!("TX gate: {e}")))?;
         let claimer = AddressClaimer::new(Name(s.name), s.address, (128, 247));
-        Self {
+        Ok(Self {
             s,
             wire,
+            gate,
             ctrl,
             claimer,
-            claimed: false,
+            claimed: None,
             sensors: None,
             prev_rx: None,
-            implausible: false,
+            fault: None,
             status: None,
+            eec1: None,
             bus_failed: [false; 2],
-            safe: Some(SafeReason::NoInput),
             shutdown: false,
+            safe: Some(SafeReason::NoInput),
             last_out: SyncOutputs::default(),
-            last_cmd: CsbCmd::SAFE,
+            last_cmd: SAFE_CMD,
             counters: Counters::default(),
             events: Vec::with_capacity(8),
-            eec1: None,
-        }
+        })
     }
 
     pub fn settings(&self) -> &CoreSettings {
@@ -170,6 +297,7 @@ impl GatewayCore {
     pub fn counters(&self) -> Counters {
         self.counters
     }
+    /// Why the last cycle commanded the safe state, if it did.
     pub fn safe_reason(&self) -> Option<SafeReason> {
         self.safe
     }
@@ -190,12 +318,24 @@ impl GatewayCore {
     pub fn engine_rpm(&self) -> Option<f64> {
         self.eec1.and_then(|e| e.engine_rpm)
     }
+    /// Per-message TX gate counts.
+    pub fn gate_stats(&self) -> Vec<GateStats> {
+        self.gate.stats()
+    }
     /// State changes since the last call (the shell logs them).
     pub fn drain_events(&mut self) -> std::vec::Drain<'_, Event> {
         self.events.drain(..)
     }
+    /// The bus reported lost frames (receiver overrun).
+    pub fn note_overrun(&mut self, lost: u64) {
+        self.counters.drops.rx_overrun += lost;
+    }
+    /// A send failed on the bus.
+    pub fn note_send_failed(&mut self) {
+        self.counters.drops.tx_send_failed += 1;
+    }
 
-    /// Is a synchronization in progress (loading, exhausting or dog enabled)?
+    /// Is a synchronization in progress (waiting, loading, exhausting or dog enabled)?
     pub fn synchronizing(&self) -> bool {
         matches!(
             self.last_out.phase,
@@ -204,7 +344,8 @@ impl GatewayCore {
     }
 
     /// Swap settings and (optionally) the controller, keeping inputs and codec state (config reload).
-    /// Refused while a synchronization runs: the new controller's observer would start from ambient.
+    /// Refused while a synchronization runs (a new controller's observer would start from ambient)
+    /// and for settings that need a restart.
     pub fn reconfigure(
         &mut self,
         s: CoreSettings,
@@ -222,6 +363,14 @@ impl GatewayCore {
         if s.same_bus != self.s.same_bus {
             return Err("changing the interfaces needs a restart".into());
         }
+        if s.cycle_s != self.s.cycle_s {
+            return Err("changing timing.cycle_s needs a restart".into());
+        }
+        if s.shift_console_sa != self.s.shift_console_sa {
+            return Err("changing j1939.shift_console_sa needs a restart".into());
+        }
+        // The gate keeps its counters (one GW_CSB_CMD counter sequence); only its timeout changes.
+        self.gate.set_stale_after(s.stale_input);
         self.s = s;
         if let Some(c) = ctrl {
             self.ctrl = c;
@@ -232,81 +381,157 @@ impl GatewayCore {
     /// Start-up: the address claim on the vehicle bus.
     pub fn start(&mut self, now: Duration, out: &mut Outbox) {
         let f = self.claimer.start(now);
-        self.emit(Side::Vehicle, f, out);
+        self.emit(now, Side::Vehicle, f, out);
     }
 
-    /// A bus failed (socket error) or recovered.
-    pub fn set_bus_failed(&mut self, side: Side, failed: bool) {
+    /// A bus (socket) failed or recovered. On failure the safe frames are produced at once (the
+    /// shell sends them on whatever bus still works); on recovery the receive counters restart.
+    pub fn set_bus_failed(&mut self, now: Duration, side: Side, failed: bool, out: &mut Outbox) {
+        let was = self.bus_failed[side as usize];
         self.bus_failed[side as usize] = failed;
+        if failed && !was {
+            self.gate.trip("a CAN socket failed");
+            self.safe_now(now, SafeReason::BusFailed, out);
+        } else if !failed && was {
+            self.wire.codec.reset_rx();
+            if !self.bus_failed.iter().any(|&b| b) && !self.shutdown && self.fault.is_none() {
+                self.gate.clear_trip();
+            }
+        }
+    }
+
+    /// Is this side's bus marked failed?
+    pub fn bus_failed(&self, side: Side) -> bool {
+        self.bus_failed[side as usize]
     }
 
     /// One received frame.
     pub fn on_frame(&mut self, now: Duration, side: Side, frame: &Frame, out: &mut Outbox) {
         self.counters.rx_frames += 1;
-        if side == Side::Vehicle || self.s.same_bus {
-            if let Some(resp) = self.claimer.handle(now, frame) {
-                self.emit(Side::Vehicle, resp, out);
+        let on_vehicle = side == Side::Vehicle || self.s.same_bus;
+        let on_gearbox = side == Side::Gearbox || self.s.same_bus;
+        if frame.is_extended() && frame.is_data() {
+            let pgn = Id::from_raw(frame.id()).pgn();
+            if pgn == PGN_ADDRESS_CLAIMED || pgn == PGN_REQUEST {
+                self.counters.j1939_management += 1;
+                if on_vehicle {
+                    let before = self.claimer.state();
+                    if let Some(resp) = self.claimer.handle(now, frame) {
+                        self.emit(now, Side::Vehicle, resp, out);
+                    }
+                    self.claim_changes(before);
+                }
+                return;
             }
         }
-        let tc1 = self.wire.is_tc1(frame);
         let msg = match self.wire.receive(frame) {
             Ok(Some(m)) => m,
             Ok(None) => return,
-            Err(_) => {
-                // Address claims and other J1939 traffic are not in the DBC: not an error of theirs.
-                if !matches!(
-                    crate::can::j1939::Id::from_raw(frame.id()).pgn(),
-                    PGN_ADDRESS_CLAIM | 59904
-                ) {
-                    self.counters.rx_dropped += 1;
-                }
+            Err(e) => {
+                self.count_rx_error(&e);
                 return;
             }
         };
         match msg {
-            Msg::Sensors(m) if side == Side::Gearbox || self.s.same_bus => {
-                let ok = self.plausible(now, &m);
-                self.prev_rx = Some((now, m));
-                if ok {
-                    self.sensors = Some((now, m));
-                    self.implausible = false;
-                } else {
-                    self.counters.implausible_frames += 1;
-                    self.implausible = true;
+            Msg::Sensors(m) if on_gearbox => self.take_sensors(now, m),
+            Msg::Status(m) if on_gearbox => self.status = Some(m),
+            Msg::Eec1(m) if on_vehicle => self.eec1 = Some(m),
+            Msg::Ccvs1(_) if on_vehicle => {}
+            Msg::Tc1(_) if on_vehicle => {
+                if Id::from_raw(frame.id()).sa() != self.s.shift_console_sa {
+                    self.counters.drops.tc1_foreign_source += 1;
+                } else if !self.s.same_bus {
+                    self.counters.tc1_forwarded += 1;
+                    self.emit(now, Side::Gearbox, *frame, out);
                 }
             }
-            Msg::Status(m) if side == Side::Gearbox || self.s.same_bus => self.status = Some(m),
-            Msg::Eec1(m) => self.eec1 = Some(m),
-            Msg::Tc1(_) if side == Side::Vehicle && tc1 && !self.s.same_bus => {
-                self.counters.tc1_forwarded += 1;
-                self.emit(Side::Gearbox, *frame, out);
-            }
-            _ => {}
+            // Our own messages sent by someone else, or a message on the wrong bus.
+            _ => self.counters.drops.rx_wrong_bus += 1,
         }
     }
 
-    fn plausible(&self, now: Duration, m: &GbxSensors) -> bool {
-        let max = self.s.max_shaft_speed_rpm;
-        let (Some(wi), Some(wo)) = (m.input_rpm, m.output_rpm) else {
-            return false;
-        };
-        if !(wi.is_finite() && wo.is_finite() && wi <= max && wo <= max) {
-            return false;
+    fn count_rx_error(&mut self, e: &CodecError) {
+        let d = &mut self.counters.drops;
+        match e {
+            CodecError::UnknownFrame { .. } => d.rx_unknown += 1,
+            CodecError::NotData { .. } => d.rx_not_data += 1,
+            CodecError::WrongLength { .. } => d.rx_wrong_length += 1,
+            CodecError::BadChecksum { .. } => d.rx_bad_checksum += 1,
+            CodecError::RepeatedCounter { .. } => d.rx_repeated_counter += 1,
+            _ => d.rx_unknown += 1,
         }
-        // A jump against the previous frame is only meaningful if that frame is recent.
+    }
+
+    /// A decoded GBX_SENSORS: checked, then the input of the next cycles (or a fault).
+    fn take_sensors(&mut self, now: Duration, m: GbxSensors) {
+        let verdict = self.check_sensors(now, &m);
+        self.prev_rx = Some((now, m));
+        match verdict {
+            Ok(()) => {
+                self.sensors = Some((now, m));
+                self.fault = None;
+                self.counters.sensors_accepted += 1;
+                self.gate.note_input(now);
+                if !self.shutdown && !self.bus_failed.iter().any(|&b| b) {
+                    self.gate.clear_trip();
+                }
+            }
+            Err(f) => {
+                let d = &mut self.counters.drops;
+                match f {
+                    InputFault::SpeedNotAvailable => d.rx_speed_not_available += 1,
+                    InputFault::SpeedTooHigh => d.rx_speed_too_high += 1,
+                    InputFault::SpeedStep => d.rx_speed_step += 1,
+                }
+                self.fault = Some(f);
+                self.gate.trip("implausible gearbox sensors");
+            }
+        }
+    }
+
+    /// Every input check of one GBX_SENSORS frame, in order; the first failing one is reported.
+    pub fn check_sensors(&self, now: Duration, m: &GbxSensors) -> Result<(), InputFault> {
+        let (wi, wo) = Self::check_available(m)?;
+        self.check_max_speed(wi, wo)?;
+        self.check_speed_step(now, wi, wo)?;
+        Ok(())
+    }
+
+    /// Both shaft speeds present (not "not available") and finite.
+    fn check_available(m: &GbxSensors) -> Result<(f64, f64), InputFault> {
+        match (m.input_rpm, m.output_rpm) {
+            (Some(a), Some(b)) if a.is_finite() && b.is_finite() => Ok((a, b)),
+            _ => Err(InputFault::SpeedNotAvailable),
+        }
+    }
+
+    /// Neither shaft above `plausibility.max_shaft_speed_rpm`.
+    fn check_max_speed(&self, wi: f64, wo: f64) -> Result<(), InputFault> {
+        let max = self.s.max_shaft_speed_rpm;
+        if wi > max || wo > max {
+            Err(InputFault::SpeedTooHigh)
+        } else {
+            Ok(())
+        }
+    }
+
+    /// No jump above `plausibility.max_speed_step_rpm` against the previous frame, if that frame
+    /// is recent (within `stale_input_s`; after a gap any speed is accepted).
+    fn check_speed_step(&self, now: Duration, wi: f64, wo: f64) -> Result<(), InputFault> {
         if let Some((t, p)) = &self.prev_rx {
-            if now.saturating_sub(*t).as_secs_f64() <= self.s.stale_input_s {
+            if now.saturating_sub(*t) <= self.s.stale_input {
                 let step = self.s.max_speed_step_rpm;
                 let jump = |a: Option<f64>, b: f64| a.is_some_and(|a| (a - b).abs() > step);
                 if jump(p.input_rpm, wi) || jump(p.output_rpm, wo) {
-                    return false;
+                    return Err(InputFault::SpeedStep);
                 }
             }
         }
-        true
+        Ok(())
     }
 
-    /// Why the inputs are not usable now, if they are not.
+    /// Why the inputs are not usable at `now`, if they are not (same stale rule as the TX gate:
+    /// older than `stale_input` is stale).
     fn unsafe_reason(&self, now: Duration) -> Option<SafeReason> {
         if self.shutdown {
             return Some(SafeReason::Shutdown);
@@ -317,10 +542,10 @@ impl GatewayCore {
         let Some((t, _)) = self.sensors else {
             return Some(SafeReason::NoInput);
         };
-        if self.implausible {
+        if self.fault.is_some() {
             return Some(SafeReason::Implausible);
         }
-        if now.saturating_sub(t).as_secs_f64() >= self.s.stale_input_s - 1e-9 {
+        if now.saturating_sub(t) > self.s.stale_input {
             return Some(SafeReason::StaleInput);
         }
         None
@@ -330,6 +555,7 @@ impl GatewayCore {
         let s = self.sensors.map(|x| x.1).unwrap_or_default();
         let st = self.status.unwrap_or_default();
         let gear = |g: Option<i16>| g.map_or(0, |g| g.clamp(0, 255) as u8);
+        let d = SyncInputs::default();
         SyncInputs {
             w_is_rad_s: rpm_to_rad_s(s.input_rpm.unwrap_or(0.0)),
             w_os_rad_s: rpm_to_rad_s(s.output_rpm.unwrap_or(0.0)),
@@ -343,25 +569,54 @@ impl GatewayCore {
                 .map_or(ShiftPhase::NotAvailable, ShiftPhase::from_code),
             split_shifting: st.split_shifting.unwrap_or(false),
             range_shifting: st.range_shifting.unwrap_or(false),
-            split_pos: st.split_position.unwrap_or(0.0),
-            range_pos: st.range_position.unwrap_or(0.0),
+            split_pos: st.split_position.unwrap_or(d.split_pos),
+            range_pos: st.range_position.unwrap_or(d.range_pos),
+        }
+    }
+
+    fn claim_changes(&mut self, before: ClaimState) {
+        let after = self.claimer.state();
+        if before == after {
+            return;
+        }
+        let now_addr = self
+            .claimer
+            .may_transmit()
+            .then(|| self.claimer.address())
+            .flatten();
+        match (self.claimed, now_addr) {
+            (Some(a), b) if b != Some(a) => {
+                self.events.push(Event::AddressLost(self.claimer.address()));
+                self.claimed = None;
+                if let Some(b) = b {
+                    self.claimed = Some(b);
+                    self.events.push(Event::AddressClaimed(b));
+                }
+            }
+            (None, Some(b)) => {
+                self.claimed = Some(b);
+                self.events.push(Event::AddressClaimed(b));
+            }
+            _ => {}
+        }
+        if matches!(after, ClaimState::CannotClaim) && self.claimed.is_some() {
+            self.claimed = None;
+            self.events.push(Event::AddressLost(None));
         }
     }
 
     /// One control cycle at `now`.
     pub fn cycle(&mut self, now: Duration, out: &mut Outbox) {
         self.counters.cycles += 1;
+        let before = self.claimer.state();
         self.claimer.poll(now);
-        match (self.claimed, self.claimer.may_transmit(), self.claimer.address()) {
-            (false, true, Some(a)) => {
-                self.claimed = true;
+        if self.claimed.is_none() {
+            if let (true, Some(a)) = (self.claimer.may_transmit(), self.claimer.address()) {
+                self.claimed = Some(a);
                 self.events.push(Event::AddressClaimed(a));
             }
-            (true, false, _) => {
-                self.claimed = false;
-                self.events.push(Event::AddressLost);
-            }
-            _ => {}
+        } else {
+            self.claim_changes(before);
         }
         let reason = self.unsafe_reason(now);
         match (self.safe, reason) {
@@ -378,7 +633,7 @@ impl GatewayCore {
         self.last_out = o;
         let cmd = if reason.is_some() {
             self.counters.safe_cycles += 1;
-            CsbCmd::SAFE
+            SAFE_CMD
         } else {
             CsbCmd {
                 duty_pct: (o.duty * 100.0).clamp(0.0, 100.0),
@@ -387,40 +642,39 @@ impl GatewayCore {
                 sync_phase: o.phase as u8,
             }
         };
-        self.last_cmd = cmd;
-        let sa = self.s.address;
-        match self.wire.encode_cmd(sa, &cmd) {
-            Ok(f) => self.emit(Side::Gearbox, f, out),
-            Err(_) => self.counters.tx_refused += 1,
-        }
+        self.send_cmd(now, cmd, out);
         let ss = SyncStatus {
             est_chamber_kpa: Some(o.p_est_pa / 1000.0),
             mismatch_rad_s: (inp.requested_gear != 0).then_some(o.dw_rad_s),
             sync_time_ms: o.t_sync_s.map(|t| t * 1000.0),
         };
-        match self.wire.encode_sync_status(sa, &ss) {
-            Ok(f) => self.emit(Side::Gearbox, f, out),
-            Err(_) => self.counters.tx_refused += 1,
+        match self.wire.encode_sync_status(self.s.address, &ss) {
+            Ok(f) => self.emit(now, Side::Gearbox, f, out),
+            Err(_) => self.counters.drops.tx_encode_failed += 1,
         }
         self.vehicle_frames(now, out);
     }
 
+    fn send_cmd(&mut self, now: Duration, cmd: CsbCmd, out: &mut Outbox) {
+        self.last_cmd = cmd;
+        match self.wire.encode_cmd(self.s.address, &cmd) {
+            Ok(f) => self.emit(now, Side::Gearbox, f, out),
+            Err(_) => self.counters.drops.tx_encode_failed += 1,
+        }
+    }
+
     /// ETC1 every cycle, ETC2 every 100 ms, from the gearbox sensors and status.
-    fn vehicle_frames(&mut self, _now: Duration, out: &mut Outbox) {
+    fn vehicle_frames(&mut self, now: Duration, out: &mut Outbox) {
         if !self.claimer.may_transmit() {
             return;
         }
         let Some(sa) = self.claimer.address() else {
             return;
         };
-        let fresh = matches!(
-            self.safe,
-            None | Some(SafeReason::Implausible) | Some(SafeReason::Shutdown)
-        );
-        let s = if fresh {
-            self.sensors.map(|x| x.1).unwrap_or_default()
-        } else {
-            GbxSensors::default()
+        // Speeds only from valid, fresh sensors; "not available" otherwise.
+        let s = match self.safe {
+            None | Some(SafeReason::Shutdown) => self.sensors.map(|x| x.1).unwrap_or_default(),
+            _ => GbxSensors::default(),
         };
         let st = self.status;
         let shifting = st.and_then(|st| st.shift_phase).map(|p| (p != 0) as u8);
@@ -430,11 +684,11 @@ impl GatewayCore {
             input_rpm: s.input_rpm,
         };
         match self.wire.encode_etc1(sa, &etc1) {
-            Ok(f) => self.emit(Side::Vehicle, f, out),
-            Err(_) => self.counters.tx_refused += 1,
+            Ok(f) => self.emit(now, Side::Vehicle, f, out),
+            Err(_) => self.counters.drops.tx_encode_failed += 1,
         }
         let every = ((0.100 / self.s.cycle_s).round() as u64).max(1);
-        if self.counters.cycles % every == 1 % every {
+        if (self.counters.cycles - 1).is_multiple_of(every) {
             let ratio = match (s.input_rpm, s.output_rpm, shifting) {
                 (Some(i), Some(o), Some(0)) if o > 1.0 => Some(i / o),
                 _ => None,
@@ -445,68 +699,84 @@ impl GatewayCore {
                 current_gear: st.and_then(|s| s.current_gear),
             };
             match self.wire.encode_etc2(sa, &etc2) {
-                Ok(f) => self.emit(Side::Vehicle, f, out),
-                Err(_) => self.counters.tx_refused += 1,
+                Ok(f) => self.emit(now, Side::Vehicle, f, out),
+                Err(_) => self.counters.drops.tx_encode_failed += 1,
             }
         }
     }
 
-    /// Shutting down (or a fatal error): command exhaust + enable off now, and from now on.
-    pub fn safe_frames(&mut self, out: &mut Outbox) {
+    /// Command the safe state now (outside the cycle), e.g. when a socket failed.
+    fn safe_now(&mut self, now: Duration, reason: SafeReason, out: &mut Outbox) {
+        if self.safe.is_none() {
+            self.counters.safe_entries += 1;
+            self.events.push(Event::SafeEntered(reason));
+        }
+        self.safe = Some(reason);
+        self.send_cmd(now, SAFE_CMD, out);
+    }
+
+    /// Shutting down: command exhaust + enable off now, and from now on.
+    pub fn safe_frames(&mut self, now: Duration, out: &mut Outbox) {
         self.shutdown = true;
-        self.last_cmd = CsbCmd::SAFE;
-        if let Ok(f) = self.wire.encode_cmd(self.s.address, &CsbCmd::SAFE) {
-            self.emit(Side::Gearbox, f, out);
-        }
+        self.gate.trip("the gateway is shutting down");
+        self.safe_now(now, SafeReason::Shutdown, out);
     }
 
-    fn emit(&mut self, side: Side, f: Frame, out: &mut Outbox) {
-        if allowed(side, &f) {
-            self.counters.tx_frames += 1;
-            out.push((side, f));
-        } else {
-            self.counters.tx_refused += 1;
+    /// Every frame leaves through the TX gate. An actuating frame the gate refuses because it is in
+    /// its safe state is replaced by the gate's safe frame.
+    fn emit(&mut self, now: Duration, side: Side, f: Frame, out: &mut Outbox) {
+        match self.gate.check(now, &f) {
+            Ok(f) => {
+                self.counters.tx_frames += 1;
+                out.push((side, f));
+            }
+            Err(e) => {
+                let d = &mut self.counters.drops;
+                match e {
+                    Rejection::NotAllowed { .. } | Rejection::Config(_) => d.tx_not_allowed += 1,
+                    Rejection::WrongLength { .. } => d.tx_wrong_length += 1,
+                    Rejection::OutOfLimits { .. } => d.tx_out_of_limits += 1,
+                    Rejection::Unsafe { .. } => {
+                        d.tx_unsafe += 1;
+                        for sf in self.gate.safe_frames(now) {
+                            self.counters.tx_frames += 1;
+                            out.push((side, sf));
+                        }
+                        self.last_cmd = SAFE_CMD;
+                    }
+                }
+            }
         }
     }
-}
-
-/// Build the controller named in the configuration from its parameter and look-up table files.
-pub fn thesis_controller(
-    params: &Params,
-    lut: &crate::sync::lut::Lut,
-    rig: crate::params::Rig,
-) -> Result<Box<dyn Controller>, crate::sync::SyncError> {
-    Ok(Box::new(crate::sync::synchronizer::Thesis::thesis(
-        params, lut, rig,
-    )?))
 }
 
 /// What a configuration reload (SIGHUP) changes.
 #[derive(Debug, Clone, PartialEq)]
 pub struct ReloadPlan {
     pub settings: CoreSettings,
-    /// The parameter or look-up table file changed: build a new controller.
-    pub new_controller: bool,
     /// Human-readable list of what changes, for the log line.
     pub changes: Vec<String>,
 }
 
 /// Decide whether `new` can replace the running `old` configuration without a restart.
-/// Interfaces, DBC files, J1939 identity and pins need a restart; timing, plausibility, parameters
-/// and look-up tables are applied live.
+/// Interfaces, DBC files, J1939 identity and pins, recording and the cycle time need a restart;
+/// stale timeout, statistics interval, plausibility limits, parameters and look-up tables
+/// (re-read on every reload) are applied live.
 pub fn reload_plan(old: &GatewayConfig, new: &GatewayConfig) -> Result<ReloadPlan, String> {
     let mut refuse = Vec::new();
     if old.interfaces != new.interfaces {
         refuse.push("interfaces");
     }
-    if old.files.vehicle_dbc != new.files.vehicle_dbc || old.files.gearbox_dbc != new.files.gearbox_dbc {
-        refuse.push("DBC files");
+    if old.files.vehicle_dbc != new.files.vehicle_dbc
+        || old.files.gearbox_dbc != new.files.gearbox_dbc
+    {
+        refuse.push("files.vehicle_dbc/gearbox_dbc");
     }
     if old.j1939 != new.j1939 {
-        refuse.push("j1939 address, NAME or source-address pins");
+        refuse.push("j1939 (address, NAME, source-address pins)");
     }
     if old.record != new.record {
-        refuse.push("record settings");
+        refuse.push("record");
     }
     if old.timing.cycle_s != new.timing.cycle_s {
         refuse.push("timing.cycle_s");
@@ -515,17 +785,444 @@ pub fn reload_plan(old: &GatewayConfig, new: &GatewayConfig) -> Result<ReloadPla
         return Err(format!("changing {} needs a restart", refuse.join(", ")));
     }
     let mut changes = Vec::new();
-    if old.timing != new.timing {
-        changes.push("timing".to_string());
+    if old.timing.stale_input_s != new.timing.stale_input_s {
+        changes.push(format!(
+            "timing.stale_input_s {} -> {}",
+            old.timing.stale_input_s, new.timing.stale_input_s
+        ));
+    }
+    if old.timing.stats_interval_s != new.timing.stats_interval_s {
+        changes.push(format!(
+            "timing.stats_interval_s {} -> {}",
+            old.timing.stats_interval_s, new.timing.stats_interval_s
+        ));
     }
     if old.plausibility != new.plausibility {
         changes.push("plausibility".to_string());
     }
+    if old.files.gearbox_params != new.files.gearbox_params
+        || old.files.lookup_table != new.files.lookup_table
+    {
+        changes.push("files.gearbox_params/lookup_table".to_string());
+    }
     // Parameter and table files are re-read on every reload: their contents may have changed.
-    changes.push("gearbox parameters and look-up table (re-read)".to_string());
+    changes.push("controller rebuilt from the parameter and look-up table files".to_string());
     Ok(ReloadPlan {
         settings: CoreSettings::from_config(new),
-        new_controller: true,
         changes,
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::daemon::config::{DaemonConfig, GatewayConfig};
+    use crate::daemon::wire::Tc1;
+
+    /// Loads whenever a gear is requested: makes the gateway's own safety logic visible.
+    struct AlwaysLoad;
+    impl Controller for AlwaysLoad {
+        fn name(&self) -> &'static str {
+            "always-load"
+        }
+        fn step(&mut self, _now_s: f64, inp: &SyncInputs) -> SyncOutputs {
+            SyncOutputs {
+                duty: if inp.requested_gear != 0 { 1.0 } else { 0.0 },
+                dog_enable: inp.requested_gear != 0,
+                phase: if inp.requested_gear != 0 {
+                    SyncPhase::Loading
+                } else {
+                    SyncPhase::Idle
+                },
+                p_est_pa: 1.04e5,
+                ..Default::default()
+            }
+        }
+    }
+
+    fn core() -> GatewayCore {
+        let s = CoreSettings::from_config(&GatewayConfig::reference());
+        GatewayCore::new(s, Wire::contract(), Box::new(AlwaysLoad)).unwrap()
+    }
+
+    fn ms(x: u64) -> Duration {
+        Duration::from_millis(x)
+    }
+
+    fn sensors(w: &mut Wire, rpm: f64) -> Frame {
+        w.encode_sensors(
+            0x80,
+            &GbxSensors {
+                input_rpm: Some(rpm),
+                output_rpm: Some(100.0),
+                chamber_kpa: None,
+                clutch_pct: Some(100.0),
+            },
+        )
+        .unwrap()
+    }
+
+    fn status(w: &mut Wire) -> Frame {
+        w.encode_status(
+            0x80,
+            &GbxStatus {
+                requested_gear: Some(1),
+                current_gear: Some(0),
+                shift_phase: Some(3),
+                ..Default::default()
+            },
+        )
+        .unwrap()
+    }
+
+    fn cmd_of(out: &Outbox) -> CsbCmd {
+        let dec = Wire::contract();
+        let cmds: Vec<CsbCmd> = out
+            .iter()
+            .filter_map(|(side, f)| match (side, dec.decode(f)) {
+                (Side::Gearbox, Ok(Some(Msg::Cmd(c)))) => Some(c),
+                _ => None,
+            })
+            .collect();
+        assert_eq!(cmds.len(), 1, "one GW_CSB_CMD per cycle: {out:?}");
+        cmds[0]
+    }
+
+    /// Feed sensors + status at `t` and run a cycle at `t + 5 ms`; returns the command.
+    fn step(g: &mut GatewayCore, io: &mut Wire, t: u64, rpm: f64) -> CsbCmd {
+        let mut out = Outbox::new();
+        g.on_frame(ms(t), Side::Gearbox, &sensors(io, rpm), &mut out);
+        g.on_frame(ms(t), Side::Gearbox, &status(io), &mut out);
+        out.clear();
+        g.cycle(ms(t + 5), &mut out);
+        cmd_of(&out)
+    }
+
+    #[test]
+    fn address_claim_first_then_etc1_every_cycle_and_etc2_every_100_ms() {
+        let mut g = core();
+        let mut out = Outbox::new();
+        g.start(Duration::ZERO, &mut out);
+        assert_eq!(out.len(), 1);
+        let (side, ac) = out[0];
+        assert_eq!(side, Side::Vehicle);
+        assert_eq!(ac.id(), 0x18EEFF03);
+        assert_eq!(
+            u64::from_le_bytes(ac.data().try_into().unwrap()),
+            0x8000_0300_0050_0003
+        );
+        let mut io = Wire::contract();
+        let dec = Wire::contract();
+        let (mut etc1, mut etc2) = (0, 0);
+        for k in 0..30u64 {
+            let mut out = Outbox::new();
+            g.on_frame(
+                ms(10 * k),
+                Side::Gearbox,
+                &sensors(&mut io, 1200.0),
+                &mut out,
+            );
+            g.on_frame(ms(10 * k), Side::Gearbox, &status(&mut io), &mut out);
+            out.clear();
+            g.cycle(ms(10 * k + 5), &mut out);
+            for (side, f) in &out {
+                match dec.decode(f).unwrap() {
+                    Some(Msg::Etc1(e)) => {
+                        assert_eq!(*side, Side::Vehicle);
+                        assert_eq!(f.id(), 0x0CF00203);
+                        etc1 += 1;
+                        if k > 0 {
+                            assert_eq!(e.input_rpm, Some(1200.0));
+                            assert_eq!(e.output_rpm, Some(100.0));
+                            assert_eq!(e.shift_in_process, Some(1), "phase 3 is shifting");
+                        }
+                    }
+                    Some(Msg::Etc2(e)) => {
+                        assert_eq!(f.id(), 0x18F00503);
+                        assert_eq!(e.selected_gear, Some(1));
+                        assert_eq!(e.current_gear, Some(0));
+                        assert_eq!(e.actual_ratio, None, "no ratio while shifting");
+                        etc2 += 1;
+                    }
+                    _ => {}
+                }
+            }
+        }
+        assert_eq!(etc1, 30);
+        assert_eq!(etc2, 3);
+        assert_eq!(
+            g.drain_events().collect::<Vec<_>>()[0],
+            Event::AddressClaimed(0x03)
+        );
+    }
+
+    #[test]
+    fn stale_sensors_force_exhaust_within_40_ms_and_recover() {
+        let mut g = core();
+        let mut io = Wire::contract();
+        let mut out = Outbox::new();
+        g.start(Duration::ZERO, &mut out);
+        for k in 0..30u64 {
+            let c = step(&mut g, &mut io, 10 * k, 600.0);
+            assert_eq!(c.duty_pct, 100.0, "cycle {k}");
+            assert_eq!(c.dog_enable, 1);
+            assert_eq!(g.safe_reason(), None);
+        }
+        let last_sensor = ms(290);
+        // Sensors stop: the first safe command comes no later than 40 ms after the last valid frame.
+        let mut first_safe = None;
+        for k in 30..40u64 {
+            out.clear();
+            let t = ms(10 * k + 5);
+            g.cycle(t, &mut out);
+            if cmd_of(&out).is_safe() && first_safe.is_none() {
+                first_safe = Some(t);
+            }
+        }
+        // 305: 15 ms, 315: 25 ms, 325: 35 ms > 30 ms → safe.
+        assert_eq!(first_safe.unwrap() - last_sensor, ms(35));
+        assert_eq!(g.safe_reason(), Some(SafeReason::StaleInput));
+        // Sensors return: loading again in the next cycle.
+        let c = step(&mut g, &mut io, 400, 600.0);
+        assert_eq!(c.duty_pct, 100.0);
+        assert_eq!(g.counters().safe_entries, 1);
+        let ev: Vec<Event> = g.drain_events().collect();
+        assert!(
+            ev.contains(&Event::SafeEntered(SafeReason::StaleInput)),
+            "{ev:?}"
+        );
+        assert_eq!(ev.last(), Some(&Event::SafeLeft));
+    }
+
+    #[test]
+    fn implausible_speeds_are_safe_at_once_counted_and_recover() {
+        let mut g = core();
+        let mut io = Wire::contract();
+        assert_eq!(step(&mut g, &mut io, 0, 600.0).duty_pct, 100.0);
+        // Above the 4000 rpm limit (and a jump).
+        assert!(step(&mut g, &mut io, 10, 4500.0).is_safe());
+        assert_eq!(g.safe_reason(), Some(SafeReason::Implausible));
+        // 4500 → 1200: a jump of 3300 rpm > 500.
+        assert!(step(&mut g, &mut io, 20, 1200.0).is_safe());
+        // 1200 → 1300 is plausible again: recovery.
+        assert_eq!(step(&mut g, &mut io, 30, 1300.0).duty_pct, 100.0);
+        let d = g.counters().drops;
+        assert_eq!(d.rx_speed_too_high, 1);
+        assert_eq!(d.rx_speed_step, 1);
+        assert_eq!(g.counters().sensors_accepted, 2);
+        // A not-available input speed.
+        let mut out = Outbox::new();
+        let f = io
+            .encode_sensors(
+                0x80,
+                &GbxSensors {
+                    input_rpm: None,
+                    output_rpm: Some(100.0),
+                    ..Default::default()
+                },
+            )
+            .unwrap();
+        g.on_frame(ms(40), Side::Gearbox, &f, &mut out);
+        g.cycle(ms(45), &mut out);
+        assert!(cmd_of(&out).is_safe());
+        assert_eq!(g.counters().drops.rx_speed_not_available, 1);
+    }
+
+    #[test]
+    fn bad_checksum_and_repeated_counter_are_dropped_and_counted() {
+        let mut g = core();
+        let mut io = Wire::contract();
+        let mut out = Outbox::new();
+        let f = sensors(&mut io, 600.0);
+        g.on_frame(ms(0), Side::Gearbox, &f, &mut out);
+        g.on_frame(ms(1), Side::Gearbox, &f, &mut out); // repeated counter
+        let mut bad = sensors(&mut io, 600.0);
+        bad.data_mut()[0] ^= 0x01; // bit flip: checksum no longer matches
+        g.on_frame(ms(10), Side::Gearbox, &bad, &mut out);
+        let short = Frame::new_extended(0x0CFF1080, &f.data()[..6]).unwrap();
+        g.on_frame(ms(11), Side::Gearbox, &short, &mut out);
+        let unknown = Frame::new_extended(0x0CFF3080, &[0; 8]).unwrap();
+        g.on_frame(ms(12), Side::Gearbox, &unknown, &mut out);
+        // GBX_SENSORS on the vehicle bus is not an input.
+        g.on_frame(ms(13), Side::Vehicle, &sensors(&mut io, 600.0), &mut out);
+        let d = g.counters().drops;
+        assert_eq!(d.rx_repeated_counter, 1);
+        assert_eq!(d.rx_bad_checksum, 1);
+        assert_eq!(d.rx_wrong_length, 1);
+        assert_eq!(d.rx_unknown, 1);
+        assert_eq!(d.rx_wrong_bus, 1);
+        assert_eq!(g.counters().sensors_accepted, 1);
+        assert_eq!(g.counters().rx_frames, 6);
+        assert!(out.is_empty());
+        // Only the first frame counts as input: stale 31 ms after it.
+        g.cycle(ms(30), &mut out);
+        assert_eq!(g.safe_reason(), None, "30 ms old is not stale yet");
+        out.clear();
+        g.cycle(ms(31), &mut out);
+        assert_eq!(g.safe_reason(), Some(SafeReason::StaleInput));
+    }
+
+    #[test]
+    fn tc1_is_forwarded_unchanged_only_from_the_console() {
+        let mut g = core();
+        let mut console = Wire::contract();
+        let mut out = Outbox::new();
+        let tc1 = console
+            .encode_tc1(
+                0x05,
+                &Tc1 {
+                    requested_gear: Some(2),
+                },
+            )
+            .unwrap();
+        g.on_frame(Duration::ZERO, Side::Vehicle, &tc1, &mut out);
+        assert_eq!(out, vec![(Side::Gearbox, tc1)]);
+        // From SA 0x06: counted, not forwarded.
+        out.clear();
+        let other = console
+            .encode_tc1(
+                0x06,
+                &Tc1 {
+                    requested_gear: Some(2),
+                },
+            )
+            .unwrap();
+        g.on_frame(ms(1), Side::Vehicle, &other, &mut out);
+        assert!(out.is_empty());
+        assert_eq!(g.counters().drops.tc1_foreign_source, 1);
+        assert_eq!(g.counters().tc1_forwarded, 1);
+    }
+
+    #[test]
+    fn failed_socket_is_safe_at_once_and_recovers() {
+        let mut g = core();
+        let mut io = Wire::contract();
+        assert_eq!(step(&mut g, &mut io, 0, 600.0).duty_pct, 100.0);
+        let mut out = Outbox::new();
+        g.set_bus_failed(ms(7), Side::Vehicle, true, &mut out);
+        assert!(cmd_of(&out).is_safe(), "safe frame at once");
+        assert!(step(&mut g, &mut io, 10, 600.0).is_safe());
+        assert_eq!(g.safe_reason(), Some(SafeReason::BusFailed));
+        out.clear();
+        g.set_bus_failed(ms(18), Side::Vehicle, false, &mut out);
+        assert!(out.is_empty());
+        // After recovery the receive counters restart (the I/O unit's counter continues anyway).
+        assert_eq!(step(&mut g, &mut io, 20, 600.0).duty_pct, 100.0);
+    }
+
+    #[test]
+    fn gate_replaces_a_command_that_would_actuate_on_stale_input() {
+        // A controller that ignores the withdrawn request and keeps loading: the core's own
+        // safe command and the gate's both stop it.
+        struct Rogue;
+        impl Controller for Rogue {
+            fn name(&self) -> &'static str {
+                "rogue"
+            }
+            fn step(&mut self, _: f64, _: &SyncInputs) -> SyncOutputs {
+                SyncOutputs {
+                    duty: 1.0,
+                    dog_enable: true,
+                    ..Default::default()
+                }
+            }
+        }
+        let s = CoreSettings::from_config(&GatewayConfig::reference());
+        let mut g = GatewayCore::new(s, Wire::contract(), Box::new(Rogue)).unwrap();
+        let mut out = Outbox::new();
+        g.cycle(ms(0), &mut out);
+        assert!(cmd_of(&out).is_safe(), "no input yet");
+        // The gate refuses an actuating GW_CSB_CMD while its inputs are stale and sends its safe frame.
+        let mut w = Wire::contract();
+        let loading = w
+            .encode_cmd(
+                0x03,
+                &CsbCmd {
+                    duty_pct: 100.0,
+                    dog_enable: 1,
+                    sync_mode: 1,
+                    sync_phase: 2,
+                },
+            )
+            .unwrap();
+        out.clear();
+        g.emit(ms(1), Side::Gearbox, loading, &mut out);
+        assert!(cmd_of(&out).is_safe());
+        assert_eq!(g.counters().drops.tx_unsafe, 1);
+        // Frames not on the allowlist never leave.
+        out.clear();
+        let eec1 = Frame::new_extended(0x0CF00400, &[0; 8]).unwrap();
+        g.emit(ms(2), Side::Vehicle, eec1, &mut out);
+        assert!(out.is_empty());
+        assert_eq!(g.counters().drops.tx_not_allowed, 1);
+    }
+
+    #[test]
+    fn shutdown_sends_the_safe_command_and_stays_safe() {
+        let mut g = core();
+        let mut io = Wire::contract();
+        assert_eq!(step(&mut g, &mut io, 0, 600.0).duty_pct, 100.0);
+        let mut out = Outbox::new();
+        g.safe_frames(ms(8), &mut out);
+        let c = cmd_of(&out);
+        assert_eq!(c, SAFE_CMD);
+        assert!(step(&mut g, &mut io, 10, 600.0).is_safe());
+        assert_eq!(g.safe_reason(), Some(SafeReason::Shutdown));
+    }
+
+    #[test]
+    fn counters_of_sent_commands_are_one_sequence() {
+        let mut g = core();
+        let mut io = Wire::contract();
+        let mut rx = Wire::contract();
+        let mut out = Outbox::new();
+        for k in 0..40u64 {
+            out.clear();
+            if k % 9 != 8 {
+                g.on_frame(
+                    ms(10 * k),
+                    Side::Gearbox,
+                    &sensors(&mut io, 600.0),
+                    &mut out,
+                );
+            }
+            g.cycle(ms(10 * k + 5), &mut out);
+            for (side, f) in &out {
+                if *side == Side::Gearbox {
+                    rx.receive(f).expect("counter and checksum valid");
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn reload_plan_refuses_what_needs_a_restart() {
+        let a = GatewayConfig::reference();
+        let mut b = a.clone();
+        b.interfaces.gearbox = "can9".into();
+        assert!(reload_plan(&a, &b).unwrap_err().contains("interfaces"));
+        let mut b = a.clone();
+        b.timing.cycle_s = 0.005;
+        assert!(reload_plan(&a, &b).unwrap_err().contains("timing.cycle_s"));
+        let mut c = a.clone();
+        c.timing.stale_input_s = 0.025;
+        let plan = reload_plan(&a, &c).unwrap();
+        assert_eq!(plan.settings.stale_input, ms(25));
+        assert!(
+            plan.changes[0].contains("stale_input_s"),
+            "{:?}",
+            plan.changes
+        );
+        // Applied to a core: the new stale timeout is in force.
+        let mut g = core();
+        g.reconfigure(plan.settings, None).unwrap();
+        let mut io = Wire::contract();
+        step(&mut g, &mut io, 0, 600.0);
+        let mut out = Outbox::new();
+        g.cycle(ms(25), &mut out);
+        assert!(!cmd_of(&out).is_safe());
+        out.clear();
+        g.cycle(ms(26), &mut out);
+        assert!(cmd_of(&out).is_safe(), "26 ms > 25 ms");
+    }
 }

@@ -2,6 +2,8 @@
 //! the tokio shells in `cli::gateway` / `cli::plant` drive over a `Bus`.
 
 pub mod config;
+pub mod gateway;
+pub mod gateway_loop;
 pub mod notify;
 pub mod scenario;
 pub mod schedule;
@@ -19,6 +21,10 @@ pub enum DaemonError {
     ScenarioRead { path: String, reason: String },
     #[error("CAN contract: {0}")]
     Contract(String),
+    #[error("gateway set-up: {0}")]
+    Setup(String),
+    #[error("CAN bus {iface}: {reason}")]
+    Bus { iface: String, reason: String },
     #[error("invalid scenario {path}:\n  - {}", problems.join("\n  - "))]
     ScenarioInvalid { path: String, problems: Vec<String> },
 }

@@ -1,0 +1,80 @@
+//! `dogsync gateway --config FILE [--record FILE]`: the gateway daemon on SocketCAN. Thin: loads the
+//! configuration, maps SIGTERM/SIGINT/SIGHUP onto the loop's control channel and runs
+//! [`dogsync::daemon::gateway_loop::run`] (the same loop the integration tests run over in-memory buses).
+
+use crate::can::bus::SocketCanBus;
+use crate::can::candump::Writer;
+use crate::daemon::config::{self, GatewayConfig};
+use crate::daemon::gateway_loop::{self, Control, Options};
+use crate::daemon::notify::Notifier;
+use anyhow::Context;
+use std::path::PathBuf;
+use std::sync::{Arc, Mutex};
+
+#[derive(clap::Args, Debug)]
+pub struct Args {
+    /// Gateway configuration (TOML, `DOGSYNC__SECTION__KEY` environment overrides).
+    #[arg(long)]
+    pub config: PathBuf,
+    /// Record both buses (received and sent frames) in candump -l form, rotated at
+    /// `record.rotate_bytes` (overrides `record.file`).
+    #[arg(long)]
+    pub record: Option<PathBuf>,
+}
+
+pub fn run(a: Args) -> anyhow::Result<()> {
+    let cfg: GatewayConfig = config::load(&a.config)?;
+    let record_path = a.record.clone().or_else(|| cfg.record.file.clone());
+    let rotate = cfg.record.rotate_bytes;
+    let prepared = gateway_loop::prepare(cfg)?;
+    let record = match &record_path {
+        Some(p) => Some(Arc::new(Mutex::new(
+            Writer::create(p, Some(rotate))
+                .with_context(|| format!("creating the recording {}", p.display()))?,
+        ))),
+        None => None,
+    };
+    let rt = tokio::runtime::Builder::new_current_thread()
+        .enable_all()
+        .build()
+        .context("starting the tokio runtime")?;
+    rt.block_on(async move {
+        let (tx, rx) = tokio::sync::mpsc::channel(8);
+        spawn_signals(tx)?;
+        let opts = Options {
+            config_path: Some(a.config.clone()),
+            record,
+            notifier: Notifier::from_env(),
+        };
+        let summary = gateway_loop::run(prepared, SocketCanBus::open, opts, rx).await?;
+        if summary.record_write_errors > 0 {
+            tracing::warn!(
+                errors = summary.record_write_errors,
+                "Some frames could not be written to the recording."
+            );
+        }
+        Ok(())
+    })
+}
+
+/// SIGTERM/SIGINT → shutdown, SIGHUP → reload.
+fn spawn_signals(tx: tokio::sync::mpsc::Sender<Control>) -> anyhow::Result<()> {
+    use tokio::signal::unix::{signal, SignalKind};
+    let mut term = signal(SignalKind::terminate()).context("installing the SIGTERM handler")?;
+    let mut int = signal(SignalKind::interrupt()).context("installing the SIGINT handler")?;
+    let mut hup = signal(SignalKind::hangup()).context("installing the SIGHUP handler")?;
+    tokio::spawn(async move {
+        loop {
+            let c = tokio::select! {
+                _ = term.recv() => { tracing::info!("SIGTERM: shutting down."); Control::Shutdown }
+                _ = int.recv() => { tracing::info!("SIGINT: shutting down."); Control::Shutdown }
+                _ = hup.recv() => { tracing::info!("SIGHUP: reloading the configuration."); Control::Reload { reply: None } }
+            };
+            let stop = matches!(c, Control::Shutdown);
+            if tx.send(c).await.is_err() || stop {
+                break;
+            }
+        }
+    });
+    Ok(())
+}

@@ -1,0 +1,702 @@
+//! The gateway daemon's async shell: the cycle loop around [`GatewayCore`] over any [`Bus`].
+//!
+//! One loop, whatever the bus is (SocketCAN in production, `VirtualBus` endpoints in the tests):
+//! a `tokio::time::interval` of `timing.cycle_s` with [`MissedTickBehavior::Skip`] (a late cycle
+//! does not cause a burst of catch-up cycles with the same inputs; the grid stays fixed and the
+//! missed cycle counts as an overrun), received frames handed to the core as they arrive, and a
+//! control channel ([`Control`]) for shutdown and configuration reload (the CLI maps
+//! SIGTERM/SIGINT/SIGHUP onto it; tests send on it directly).
+//!
+//! Time: the core's `now` is the time since the loop started (tokio clock, truncated to whole
+//! microseconds, so a `#[tokio::test(start_paused = true)]` run is exact). A recording (`--record`)
+//! stamps every frame with the start instant's wall-clock time plus that same `now`, so an offline
+//! replay of the recording feeds the core the very times the live loop used.
+//!
+//! A socket error marks its bus failed: the core commands exhaust + enable off at once (sent on
+//! whatever bus still works), and the socket is reopened every [`REOPEN_INTERVAL`] until it works.
+
+use std::path::{Path, PathBuf};
+use std::sync::{Arc, Mutex};
+use std::time::Duration;
+
+use tokio::sync::{mpsc, oneshot};
+use tokio::time::{Instant, MissedTickBehavior};
+
+use crate::can::bus::{now_since_epoch, Bus, BusError, Received, Recorder};
+use crate::can::candump::Writer;
+use crate::can::frame::Frame;
+use crate::can::Codec;
+use crate::params::{Params, Rig};
+use crate::sync::lut::Lut;
+use crate::sync::Controller;
+
+use super::config::GatewayConfig;
+use super::gateway::{reload_plan, CoreSettings, Counters, Event, GatewayCore, Outbox, Side};
+use super::notify::Notifier;
+use super::stats::{CycleReport, CycleStats};
+use super::wire::Wire;
+use super::DaemonError;
+
+/// How often a failed socket is reopened.
+pub const REOPEN_INTERVAL: Duration = Duration::from_millis(100);
+/// Longest time the shutdown waits for one safe frame to be queued.
+pub const SHUTDOWN_SEND_TIMEOUT: Duration = Duration::from_millis(20);
+
+/// Everything the core needs, loaded from a configuration (off the cycle loop: loading the
+/// look-up table may take a while).
+pub struct Prepared {
+    pub config: GatewayConfig,
+    pub wire: Wire,
+    pub controller: Box<dyn Controller>,
+    /// Where the look-up table came from (file path or "generated in memory").
+    pub lut_origin: String,
+}
+
+/// Load the DBC files (with the configured source-address pins), the gearbox parameters and the
+/// look-up table (the configured file, else `<parameters dir>/lut/gearbox-<hash>.json`, else
+/// generated in memory), and build the thesis synchronizer for the vehicle rig.
+pub fn prepare(config: GatewayConfig) -> Result<Prepared, DaemonError> {
+    let f = &config.files;
+    let setup = |what: &str, e: &dyn std::fmt::Display| DaemonError::Setup(format!("{what}: {e}"));
+    let mut codec = Codec::from_files(&[&f.vehicle_dbc, &f.gearbox_dbc])
+        .map_err(|e| setup("loading the DBC files", &e))?;
+    let j = &config.j1939;
+    let pins: [(&[&str], Option<u8>, &str); 3] = [
+        (&["EEC1", "CCVS1"], j.engine_sa, "j1939.engine_sa"),
+        (&["TC1"], j.shift_console_sa, "j1939.shift_console_sa"),
+        (
+            &["GBX_SENSORS", "GBX_STATUS"],
+            j.io_unit_sa,
+            "j1939.io_unit_sa",
+        ),
+    ];
+    for (msgs, sa, key) in pins {
+        if let Some(sa) = sa {
+            for m in msgs {
+                codec
+                    .pin_source(m, sa)
+                    .map_err(|e| setup(&format!("{key}: pinning {m}"), &e))?;
+            }
+        }
+    }
+    let wire = Wire::new(codec)?;
+    let params = Params::load(&f.gearbox_params).map_err(|e| {
+        setup(
+            &format!("files.gearbox_params {}", f.gearbox_params.display()),
+            &e,
+        )
+    })?;
+    let (lut, lut_origin) = load_lut(&params, f.lookup_table.as_deref(), &f.gearbox_params)?;
+    let controller: Box<dyn Controller> = Box::new(
+        crate::sync::synchronizer::Thesis::thesis(&params, &lut, Rig::Vehicle)
+            .map_err(|e| setup("building the synchronizer", &e))?,
+    );
+    Ok(Prepared {
+        config,
+        wire,
+        controller,
+        lut_origin,
+    })
+}
+
+fn load_lut(
+    params: &Params,
+    file: Option<&Path>,
+    params_file: &Path,
+) -> Result<(Lut, String), DaemonError> {
+    let setup = |p: &Path, e: &dyn std::fmt::Display| {
+        DaemonError::Setup(format!("look-up table {}: {e}", p.display()))
+    };
+    if let Some(p) = file {
+        return Lut::load(p, params)
+            .map(|l| (l, p.display().to_string()))
+            .map_err(|e| setup(p, &e));
+    }
+    let dir = params_file
+        .parent()
+        .filter(|d| !d.as_os_str().is_empty())
+        .unwrap_or(Path::new("."))
+        .join("lut");
+    let path = crate::sync::lut::default_path(&dir, params);
+    if path.exists() {
+        return Lut::load(&path, params)
+            .map(|l| (l, path.display().to_string()))
+            .map_err(|e| setup(&path, &e));
+    }
+    tracing::info!(path = %path.display(), "No look-up table for these parameters; generating it in memory.");
+    let s = crate::sync::curves::CurveSettings::thesis(params);
+    let lut = crate::sync::curves::generate(params, &[Rig::Vehicle], &s, &|_, _| {})
+        .map_err(|e| DaemonError::Setup(format!("generating the look-up table: {e}")))?;
+    Ok((lut, "generated in memory".into()))
+}
+
+/// Load a configuration file and prepare it.
+pub fn prepare_file(path: &Path) -> Result<Prepared, DaemonError> {
+    prepare(super::config::load(path)?)
+}
+
+/// Answer to a reload: the list of changes applied, or why it was refused.
+pub type Reply = oneshot::Sender<Result<Vec<String>, String>>;
+
+/// Commands to the running loop.
+pub enum Control {
+    /// Send the safe frames and return (SIGTERM, SIGINT).
+    Shutdown,
+    /// Re-read the configuration file the loop was started with (SIGHUP).
+    Reload { reply: Option<Reply> },
+    /// Apply an already prepared configuration (tests, or a caller that loads it itself).
+    Apply {
+        prepared: Box<Prepared>,
+        reply: Option<Reply>,
+    },
+}
+
+/// Options of one run.
+pub struct Options {
+    /// The configuration file, re-read on [`Control::Reload`].
+    pub config_path: Option<PathBuf>,
+    /// Record both buses' received and sent frames (candump `-l` form).
+    pub record: Option<Arc<Mutex<Writer>>>,
+    pub notifier: Notifier,
+}
+
+/// What a run did, logged at exit and returned.
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct Summary {
+    pub run_s: f64,
+    pub counters: Counters,
+    /// Cycle statistics over the whole run.
+    pub cycle: CycleReport,
+    pub reloads_applied: u64,
+    pub reloads_refused: u64,
+    pub bus_failures: u64,
+    pub bus_reopens: u64,
+    pub record_write_errors: u64,
+}
+
+/// The loop's clock: core time since the start (whole microseconds) and the recording stamp.
+#[derive(Debug, Clone, Copy)]
+pub struct Clock {
+    start: Instant,
+    anchor: Duration,
+}
+
+impl Clock {
+    pub fn start() -> Clock {
+        let e = now_since_epoch();
+        Clock {
+            start: Instant::now(),
+            anchor: Duration::from_micros(e.as_micros() as u64),
+        }
+    }
+    /// Time since the start, truncated to whole microseconds (the resolution of candump logs).
+    pub fn now(&self) -> Duration {
+        Duration::from_micros(self.start.elapsed().as_micros() as u64)
+    }
+    /// The recording time of `now()`: wall clock at the start + `now()`.
+    pub fn stamp(&self) -> Duration {
+        self.anchor + self.now()
+    }
+}
+
+/// A bus, recorded or not.
+enum Endpoint<B> {
+    Plain(B),
+    Recorded(Recorder<B>),
+}
+
+impl<B: Bus> Bus for Endpoint<B> {
+    async fn send(&mut self, frame: &Frame) -> Result<(), BusError> {
+        match self {
+            Endpoint::Plain(b) => b.send(frame).await,
+            Endpoint::Recorded(b) => b.send(frame).await,
+        }
+    }
+    async fn recv(&mut self) -> Result<Received, BusError> {
+        match self {
+            Endpoint::Plain(b) => b.recv().await,
+            Endpoint::Recorded(b) => b.recv().await,
+        }
+    }
+    fn name(&self) -> &str {
+        match self {
+            Endpoint::Plain(b) => b.name(),
+            Endpoint::Recorded(b) => b.name(),
+        }
+    }
+}
+
+impl<B: Bus> Endpoint<B> {
+    fn write_errors(&self) -> u64 {
+        match self {
+            Endpoint::Plain(_) => 0,
+            Endpoint::Recorded(r) => r.write_errors(),
+        }
+    }
+}
+
+/// One interface: its bus (None while failed) and the sides it serves.
+struct Slot<B> {
+    iface: String,
+    bus: Option<Endpoint<B>>,
+    sides: &'static [Side],
+    /// Reopen attempts in the current outage (logged once).
+    attempts: u64,
+}
+
+enum Ev {
+    Control(Option<Control>),
+    Tick,
+    Rx(usize, Result<Received, BusError>),
+    Reopen,
+    Reloaded(Result<Result<Prepared, DaemonError>, tokio::task::JoinError>),
+}
+
+async fn recv_slot<B: Bus>(b: &mut Option<Endpoint<B>>) -> Result<Received, BusError> {
+    match b {
+        Some(b) => b.recv().await,
+        None => std::future::pending().await,
+    }
+}
+
+struct Loop<B, F> {
+    core: GatewayCore,
+    running: GatewayConfig,
+    slots: Vec<Slot<B>>,
+    open: F,
+    clock: Clock,
+    record: Option<Arc<Mutex<Writer>>>,
+    notifier: Notifier,
+    out: Outbox,
+    stats: CycleStats,
+    total: CycleStats,
+    last_tick: Option<Instant>,
+    last_stats: Duration,
+    last_counters: Counters,
+    ready: bool,
+    reloads_applied: u64,
+    reloads_refused: u64,
+    bus_failures: u64,
+    bus_reopens: u64,
+    record_write_errors: u64,
+}
+
+/// Run the gateway until [`Control::Shutdown`] (or the control channel closes). `open(iface)`
+/// opens one interface; it is called once per distinct interface at the start and again to reopen
+/// a failed one. Returns the run's summary after the safe frames were sent.
+pub async fn run<B, F>(
+    prepared: Prepared,
+    mut open: F,
+    opts: Options,
+    mut control: mpsc::Receiver<Control>,
+) -> Result<Summary, DaemonError>
+where
+    B: Bus,
+    F: FnMut(&str) -> Result<B, BusError>,
+{
+    let cfg = prepared.config.clone();
+    let settings = CoreSettings::from_config(&cfg);
+    let controller_name = prepared.controller.name();
+    let core = GatewayCore::new(settings.clone(), prepared.wire, prepared.controller)?;
+    let clock = Clock::start();
+    let names: Vec<(String, &'static [Side])> = if settings.same_bus {
+        vec![(
+            cfg.interfaces.vehicle.clone(),
+            &[Side::Vehicle, Side::Gearbox],
+        )]
+    } else {
+        vec![
+            (cfg.interfaces.vehicle.clone(), &[Side::Vehicle]),
+            (cfg.interfaces.gearbox.clone(), &[Side::Gearbox]),
+        ]
+    };
+    let mut slots = Vec::new();
+    for (iface, sides) in names {
+        let b = open(&iface).map_err(|e| DaemonError::Bus {
+            iface: iface.clone(),
+            reason: e.to_string(),
+        })?;
+        let bus = Some(wrap(b, &iface, &opts.record, clock));
+        slots.push(Slot {
+            iface,
+            bus,
+            sides,
+            attempts: 0,
+        });
+    }
+    tracing::info!(
+        vehicle = %cfg.interfaces.vehicle,
+        gearbox = %cfg.interfaces.gearbox,
+        controller = controller_name,
+        lut = %prepared.lut_origin,
+        cycle_s = cfg.timing.cycle_s,
+        stale_input_s = cfg.timing.stale_input_s,
+        recording = opts.record.is_some(),
+        "Gateway started; claiming the J1939 address."
+    );
+    let mut l = Loop {
+        core,
+        running: cfg.clone(),
+        slots,
+        open,
+        clock,
+        record: opts.record,
+        notifier: opts.notifier,
+        out: Outbox::with_capacity(32),
+        stats: CycleStats::new(cfg.timing.cycle_s),
+        total: CycleStats::new(cfg.timing.cycle_s),
+        last_tick: None,
+        last_stats: Duration::ZERO,
+        last_counters: Counters::default(),
+        ready: false,
+        reloads_applied: 0,
+        reloads_refused: 0,
+        bus_failures: 0,
+        bus_reopens: 0,
+        record_write_errors: 0,
+    };
+    let now = l.clock.now();
+    l.core.start(now, &mut l.out);
+    l.flush_out().await;
+
+    let cycle = Duration::from_secs_f64(cfg.timing.cycle_s);
+    let mut tick = tokio::time::interval_at(l.clock.start, cycle);
+    tick.set_missed_tick_behavior(MissedTickBehavior::Skip);
+    let mut reopen = tokio::time::interval(REOPEN_INTERVAL);
+    reopen.set_missed_tick_behavior(MissedTickBehavior::Delay);
+    let config_path = opts.config_path;
+    let mut reload_task: Option<(
+        tokio::task::JoinHandle<Result<Prepared, DaemonError>>,
+        Option<Reply>,
+    )> = None;
+
+    loop {
+        let any_failed = l.slots.iter().any(|s| s.bus.is_none());
+        let ev = {
+            let (a, b) = l.slots.split_at_mut(1);
+            let b0 = &mut a[0].bus;
+            let mut none = None;
+            let b1: &mut Option<Endpoint<B>> = match b.first_mut() {
+                Some(s) => &mut s.bus,
+                None => &mut none,
+            };
+            tokio::select! {
+                biased;
+                c = control.recv() => Ev::Control(c),
+                r = async { (&mut reload_task.as_mut().expect("guarded").0).await }, if reload_task.is_some() => Ev::Reloaded(r),
+                _ = tick.tick() => Ev::Tick,
+                r = recv_slot(b0) => Ev::Rx(0, r),
+                r = recv_slot(b1) => Ev::Rx(1, r),
+                _ = reopen.tick(), if any_failed => Ev::Reopen,
+            }
+        };
+        match ev {
+            Ev::Control(None) | Ev::Control(Some(Control::Shutdown)) => break,
+            Ev::Control(Some(Control::Reload { reply })) => match &config_path {
+                Some(p) => {
+                    if reload_task.is_some() {
+                        let why = "a reload is already in progress".to_string();
+                        tracing::warn!(reason = %why, "Refused the configuration reload; keeping the running configuration.");
+                        l.reloads_refused += 1;
+                        if let Some(r) = reply {
+                            let _ = r.send(Err(why));
+                        }
+                    } else {
+                        l.notifier.reloading();
+                        tracing::info!(config = %p.display(), "Reloading the configuration.");
+                        let p = p.clone();
+                        let h = tokio::task::spawn_blocking(move || prepare_file(&p));
+                        reload_task = Some((h, reply));
+                    }
+                }
+                None => {
+                    l.refuse(
+                        reply,
+                        "the gateway was started without a configuration file".into(),
+                    );
+                }
+            },
+            Ev::Control(Some(Control::Apply { prepared, reply })) => {
+                l.notifier.reloading();
+                l.apply(*prepared, reply);
+            }
+            Ev::Reloaded(r) => {
+                let reply = reload_task.take().and_then(|(_, r)| r);
+                match r {
+                    Ok(Ok(p)) => l.apply(p, reply),
+                    Ok(Err(e)) => l.refuse(reply, e.to_string()),
+                    Err(e) => l.refuse(reply, format!("loading the configuration failed: {e}")),
+                }
+            }
+            Ev::Tick => l.on_tick().await,
+            Ev::Rx(i, Ok(r)) => {
+                let now = l.clock.now();
+                let side = l.slots[i].sides[0];
+                l.core.on_frame(now, side, &r.frame, &mut l.out);
+                if !l.out.is_empty() {
+                    l.flush_out().await;
+                }
+            }
+            Ev::Rx(_, Err(BusError::Overrun { lost, .. })) => l.core.note_overrun(lost),
+            Ev::Rx(i, Err(e)) => {
+                l.fail(i, &e);
+                l.flush_out().await;
+            }
+            Ev::Reopen => l.reopen().await,
+        }
+    }
+    Ok(l.shutdown().await)
+}
+
+fn wrap<B: Bus>(
+    b: B,
+    iface: &str,
+    record: &Option<Arc<Mutex<Writer>>>,
+    clock: Clock,
+) -> Endpoint<B> {
+    match record {
+        Some(w) => Endpoint::Recorded(Recorder::with_clock(
+            b,
+            iface,
+            w.clone(),
+            Arc::new(move || clock.stamp()),
+        )),
+        None => Endpoint::Plain(b),
+    }
+}
+
+impl<B, F> Loop<B, F>
+where
+    B: Bus,
+    F: FnMut(&str) -> Result<B, BusError>,
+{
+    fn slot_of(&self, side: Side) -> usize {
+        if self.slots.len() == 1 {
+            0
+        } else {
+            side as usize
+        }
+    }
+
+    /// Send what the core produced, in order; a failing send marks that bus failed.
+    async fn flush_out(&mut self) {
+        let mut k = 0;
+        while k < self.out.len() {
+            let (side, f) = self.out[k];
+            k += 1;
+            let i = self.slot_of(side);
+            let Some(bus) = self.slots[i].bus.as_mut() else {
+                self.core.note_send_failed();
+                continue;
+            };
+            if let Err(e) = bus.send(&f).await {
+                self.core.note_send_failed();
+                // The safe frames the failure produces are appended to `out` and sent in turn.
+                self.fail(i, &e);
+            }
+        }
+        self.out.clear();
+        self.log_events();
+    }
+
+    fn fail(&mut self, i: usize, e: &BusError) {
+        let now = self.clock.now();
+        let slot = &mut self.slots[i];
+        if let Some(b) = slot.bus.take() {
+            self.record_write_errors += b.write_errors();
+        }
+        slot.attempts = 0;
+        self.bus_failures += 1;
+        tracing::error!(iface = %slot.iface, error = %e, "CAN socket failed; commanding exhaust and dog enable off and reopening it.");
+        let sides = slot.sides;
+        for &side in sides {
+            self.core.set_bus_failed(now, side, true, &mut self.out);
+        }
+    }
+
+    async fn reopen(&mut self) {
+        for i in 0..self.slots.len() {
+            if self.slots[i].bus.is_some() {
+                continue;
+            }
+            let iface = self.slots[i].iface.clone();
+            self.slots[i].attempts += 1;
+            match (self.open)(&iface) {
+                Ok(b) => {
+                    let attempts = self.slots[i].attempts;
+                    self.slots[i].bus = Some(wrap(b, &iface, &self.record, self.clock));
+                    self.bus_reopens += 1;
+                    let now = self.clock.now();
+                    for &side in self.slots[i].sides {
+                        self.core.set_bus_failed(now, side, false, &mut self.out);
+                    }
+                    tracing::info!(iface = %iface, attempts, "Reopened the CAN socket; leaving the safe state when valid inputs arrive.");
+                }
+                Err(e) => {
+                    if self.slots[i].attempts == 1 {
+                        tracing::warn!(iface = %iface, error = %e, "Cannot reopen the CAN socket yet; retrying every 100 ms.");
+                    }
+                }
+            }
+        }
+        self.flush_out().await;
+    }
+
+    async fn on_tick(&mut self) {
+        let wake = Instant::now();
+        let period = self
+            .last_tick
+            .map(|t| wake.saturating_duration_since(t).as_secs_f64());
+        self.last_tick = Some(wake);
+        let now = self.clock.now();
+        let t_step = std::time::Instant::now();
+        self.core.cycle(now, &mut self.out);
+        let step_s = t_step.elapsed().as_secs_f64();
+        self.stats.record(period, step_s);
+        self.total.record(period, step_s);
+        self.flush_out().await;
+        self.notifier.cycle(std::time::Instant::now());
+        if (now - self.last_stats).as_secs_f64() >= self.running.timing.stats_interval_s {
+            self.last_stats = now;
+            self.log_stats();
+        }
+    }
+
+    fn log_stats(&mut self) {
+        let r = self.stats.take_report();
+        let c = self.core.counters();
+        let p = self.last_counters;
+        self.last_counters = c;
+        let d = c.drops;
+        tracing::info!(
+            cycles = r.cycles,
+            overruns = r.overruns,
+            period_mean_ms = r.period_mean_s * 1e3,
+            jitter_p99_ms = r.jitter_p99_s * 1e3,
+            jitter_max_ms = r.jitter_max_s * 1e3,
+            step_p50_us = r.step_p50_s * 1e6,
+            step_p99_us = r.step_p99_s * 1e6,
+            step_max_us = r.step_max_s * 1e6,
+            frames_in = c.rx_frames - p.rx_frames,
+            frames_out = c.tx_frames - p.tx_frames,
+            dropped = d.total() - p.drops.total(),
+            safe_entries = c.safe_entries - p.safe_entries,
+            safe_cycles = c.safe_cycles - p.safe_cycles,
+            drops_total = %serde_json::to_string(&d).unwrap_or_default(),
+            "Cycle statistics for the last interval."
+        );
+    }
+
+    fn log_events(&mut self) {
+        let events: Vec<Event> = self.core.drain_events().collect();
+        for e in events {
+            match e {
+                Event::SafeEntered(r) => tracing::warn!(
+                    reason = r.describe(),
+                    "Entered the safe state: commanding exhaust and dog enable off."
+                ),
+                Event::SafeLeft => {
+                    tracing::info!("Left the safe state: valid gearbox inputs again.")
+                }
+                Event::AddressClaimed(a) => {
+                    tracing::info!(address = %format!("0x{a:02X}"), "Claimed the J1939 address on the vehicle bus.");
+                    if !self.ready {
+                        self.ready = true;
+                        self.notifier.ready("running");
+                    }
+                }
+                Event::AddressLost(n) => tracing::warn!(
+                    new_address = ?n,
+                    "Lost the J1939 address to a higher-priority NAME; vehicle-bus messages stop unless the TX gate allows the new address."
+                ),
+            }
+        }
+    }
+
+    fn refuse(&mut self, reply: Option<Reply>, why: String) {
+        self.reloads_refused += 1;
+        tracing::warn!(reason = %why, "Refused the configuration reload; keeping the running configuration.");
+        if let Some(r) = reply {
+            let _ = r.send(Err(why));
+        }
+        self.notifier.ready("running (reload refused)");
+    }
+
+    fn apply(&mut self, p: Prepared, reply: Option<Reply>) {
+        let plan = match reload_plan(&self.running, &p.config) {
+            Ok(plan) => plan,
+            Err(why) => return self.refuse(reply, why),
+        };
+        if let Err(why) = self.core.reconfigure(plan.settings, Some(p.controller)) {
+            return self.refuse(reply, why);
+        }
+        self.running = p.config;
+        self.reloads_applied += 1;
+        tracing::info!(changes = %plan.changes.join("; "), lut = %p.lut_origin, "Reloaded the configuration.");
+        if let Some(r) = reply {
+            let _ = r.send(Ok(plan.changes));
+        }
+        self.notifier.ready("running (reloaded)");
+    }
+
+    async fn shutdown(mut self) -> Summary {
+        self.notifier.stopping();
+        let now = self.clock.now();
+        self.core.safe_frames(now, &mut self.out);
+        let out = std::mem::take(&mut self.out);
+        for (side, f) in &out {
+            let i = self.slot_of(*side);
+            if let Some(bus) = self.slots[i].bus.as_mut() {
+                match tokio::time::timeout(SHUTDOWN_SEND_TIMEOUT, bus.send(f)).await {
+                    Ok(Ok(())) => {}
+                    _ => self.core.note_send_failed(),
+                }
+            }
+        }
+        self.log_events();
+        for s in &self.slots {
+            if let Some(b) = &s.bus {
+                self.record_write_errors += b.write_errors();
+            }
+        }
+        if let Some(w) = &self.record {
+            if let Ok(mut w) = w.lock() {
+                if let Err(e) = w.flush() {
+                    tracing::error!(error = %e, "Flushing the recording failed.");
+                    self.record_write_errors += 1;
+                }
+            }
+        }
+        let s = Summary {
+            run_s: self.clock.now().as_secs_f64(),
+            counters: self.core.counters(),
+            cycle: self.total.take_report(),
+            reloads_applied: self.reloads_applied,
+            reloads_refused: self.reloads_refused,
+            bus_failures: self.bus_failures,
+            bus_reopens: self.bus_reopens,
+            record_write_errors: self.record_write_errors,
+        };
+        let c = &s.counters;
+        tracing::info!(
+            run_s = s.run_s,
+            cycles = c.cycles,
+            overruns = s.cycle.overruns,
+            jitter_p99_ms = s.cycle.jitter_p99_s * 1e3,
+            jitter_max_ms = s.cycle.jitter_max_s * 1e3,
+            step_p50_us = s.cycle.step_p50_s * 1e6,
+            step_p99_us = s.cycle.step_p99_s * 1e6,
+            step_max_us = s.cycle.step_max_s * 1e6,
+            frames_in = c.rx_frames,
+            frames_out = c.tx_frames,
+            dropped = c.drops.total(),
+            safe_entries = c.safe_entries,
+            reloads_applied = s.reloads_applied,
+            reloads_refused = s.reloads_refused,
+            bus_failures = s.bus_failures,
+            drops = %serde_json::to_string(&c.drops).unwrap_or_default(),
+            "Gateway stopped after sending the safe frames; run summary."
+        );
+        s
+    }
+}
