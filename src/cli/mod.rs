@@ -9,6 +9,7 @@ pub mod diagnose;
 pub mod gateway;
 pub mod identify;
 pub mod map;
+pub mod plant;
 pub mod plot;
 pub mod prob;
 pub mod replay;

@@ -5,6 +5,8 @@ pub mod config;
 pub mod gateway;
 pub mod gateway_loop;
 pub mod notify;
+pub mod plant_core;
+pub mod plant_loop;
 pub mod scenario;
 pub mod schedule;
 pub mod stats;
