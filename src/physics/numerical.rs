@@ -873,53 +873,47 @@ pub fn engage_trace(p: &Params, c: &Case, o: &Options) -> (Outcome, Trace) {
     (out, tr)
 }
 
-/// Input side with no face contact (free fly / synchronizing in neutral): advance (Δω, p) by dt ≥ 0
-/// under constant duty u; ω2 constant; ω1 stops at 0 and stays (eq 30, 37–44 without face friction).
-#[allow(clippy::too_many_arguments)]
-pub fn free_step(
-    p: &Params,
-    g: &Gear,
-    rig: Rig,
-    w2_rad_s: f64,
-    dw: f64,
-    p_pa: f64,
-    u: f64,
-    dt_s: f64,
-    o: &Options,
-) -> (f64, f64) {
-    let dt = dt_s.max(0.0);
-    let sched = Schedule::new(&p.pneumatics, p_pa, &[(0.0, u)], dt.max(1e-3));
-    let b = propagate(p, g, rig, &sched, w2_rad_s, dw, dt, o);
-    (b.0, b.1)
+/// The input side of one gear without face contact (free fly, synchronizing in neutral): gear, rig, the
+/// constant output speed ω2 and the model switches. [`FreeFly::step`] advances a state (Δω, p) in time,
+/// [`FreeFly::carry_back`] (the reverse-time model, `physics::reverse`) carries it back.
+#[derive(Debug, Clone, Copy)]
+pub struct FreeFly<'a> {
+    pub p: &'a Params,
+    pub g: &'a Gear,
+    pub rig: Rig,
+    /// Output side speed reduced to the gear wheel (eq 46).
+    pub w2_rad_s: f64,
+    pub o: &'a Options,
 }
 
-/// Free-fly propagation over signed dt on a given pressure schedule (shared with the reverse model).
-#[allow(clippy::too_many_arguments)]
-pub(crate) fn propagate(
-    p: &Params,
-    g: &Gear,
-    rig: Rig,
-    sched: &Schedule,
-    w2_rad_s: f64,
-    dw: f64,
-    dt: f64,
-    o: &Options,
-) -> (f64, f64) {
-    let en = Engine {
-        sys: Sys::new(p, g, rig, o),
-        sched,
-        tc: f64::INFINITY,
-        p_amb: p.pneumatics.p_amb_pa,
-    };
-    let a = St {
-        t: 0.0,
-        w1: (w2_rad_s + dw).max(0.0),
-        w2: w2_rad_s,
-        th: 0.0,
-        pij: sched.at(0.0),
-    };
-    let b = free_fly(&en, a, dt, o.step_s.min(5e-3), None);
-    (b.w1 - w2_rad_s, b.pij.p)
+impl FreeFly<'_> {
+    /// Advance (Δω, p) by dt ≥ 0 under constant duty u; ω2 constant; ω1 stops at 0 and stays (eq 30,
+    /// 37–44 without face friction).
+    pub fn step(&self, dw: f64, p_pa: f64, u: f64, dt_s: f64) -> (f64, f64) {
+        let dt = dt_s.max(0.0);
+        let sched = Schedule::new(&self.p.pneumatics, p_pa, &[(0.0, u)], dt.max(1e-3));
+        self.propagate(&sched, dw, dt)
+    }
+
+    /// Free-fly propagation of Δω over signed dt on a given pressure schedule → (Δω, p) at its end
+    /// (shared with the reverse model).
+    pub(crate) fn propagate(&self, sched: &Schedule, dw: f64, dt: f64) -> (f64, f64) {
+        let en = Engine {
+            sys: Sys::new(self.p, self.g, self.rig, self.o),
+            sched,
+            tc: f64::INFINITY,
+            p_amb: self.p.pneumatics.p_amb_pa,
+        };
+        let a = St {
+            t: 0.0,
+            w1: (self.w2_rad_s + dw).max(0.0),
+            w2: self.w2_rad_s,
+            th: 0.0,
+            pij: sched.at(0.0),
+        };
+        let b = free_fly(&en, a, dt, self.o.step_s.min(5e-3), None);
+        (b.w1 - self.w2_rad_s, b.pij.p)
+    }
 }
 
 #[cfg(test)]

@@ -3,7 +3,7 @@
 //! closes the loop in-process.
 //!
 //! - Input side (clutch disc, input shaft, countershaft, gear wheels): brake torque, friction loss
-//!   and the brake chamber pneumatics with `physics::numerical::free_step` (eq 30, 37–44, exact
+//!   and the brake chamber pneumatics with `physics::numerical::FreeFly::step` (eq 30, 37–44, exact
 //!   between control cycles).
 //! - Sliding dog: free fly t1 − t0, then face impact and face friction with
 //!   `physics::numerical::engage_trace` and a random ξ per attempt ([`dog`]).
@@ -22,7 +22,7 @@ pub mod dog;
 
 use crate::params::{Gear, Params, Rig};
 use crate::physics::chamber;
-use crate::physics::numerical::{free_step, Options, Trace};
+use crate::physics::numerical::{FreeFly, Options, Trace};
 use crate::rng::Rng;
 use crate::sync::{range_pos_of, split_pos_of, ShiftPhase};
 use actuators::Actuator;
@@ -338,17 +338,14 @@ impl Plant {
         let g = Gear { i_sp, ..tg };
         let w2 = g.i_ra * self.w_os;
         let dw = self.w_cs / g.i_ma - w2;
-        let (dw2, p2) = free_step(
-            &self.p,
-            &g,
-            self.cfg.rig,
-            w2,
-            dw,
-            self.p_csb,
-            u,
-            dt,
-            &self.opts,
-        );
+        let (dw2, p2) = FreeFly {
+            p: &self.p,
+            g: &g,
+            rig: self.cfg.rig,
+            w2_rad_s: w2,
+            o: &self.opts,
+        }
+        .step(dw, self.p_csb, u, dt);
         self.w_cs = ((dw2 + w2) * g.i_ma).max(0.0);
         self.p_csb = p2;
         if self.split.moving() {

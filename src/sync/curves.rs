@@ -3,14 +3,14 @@
 //!
 //! Every border is found with the numerical engagement model (`physics::numerical::engage`) and
 //! carried from face contact t1 back to the dog's start t0 with the reverse-time model
-//! (`physics::reverse::carry_back`, exhausting chamber during the free fly, as the algorithm does).
+//! (`FreeFly::carry_back` in `physics::reverse`, exhausting chamber during the free fly, as the algorithm does).
 
 use super::lut::*;
 use super::SyncError;
 use crate::params::{Gear, Params, Rig};
+use crate::physics::analytical;
 use crate::physics::chamber;
-use crate::physics::numerical::{engage, free_step, Case, Options};
-use crate::physics::{analytical, reverse};
+use crate::physics::numerical::{engage, Case, FreeFly, Options};
 use rayon::prelude::*;
 use std::collections::HashMap;
 use std::sync::atomic::{AtomicUsize, Ordering};
@@ -68,6 +68,16 @@ struct Oracle<'a> {
 }
 
 impl Oracle<'_> {
+    /// The input side without face contact at this oracle's gear, rig and ω2.
+    fn fly(&self) -> FreeFly<'_> {
+        FreeFly {
+            p: self.p,
+            g: &self.g,
+            rig: self.rig,
+            w2_rad_s: self.w2,
+            o: &self.o,
+        }
+    }
     fn certain(&self, dw1: f64, p1: f64) -> bool {
         let dw1 = dw1.max(-self.w2);
         let c = Case::at_t1(self.g, self.rig, self.w2, dw1, p1);
@@ -75,17 +85,7 @@ impl Oracle<'_> {
     }
     /// Carry a contact state back over the free fly (exhausting) → state at t0 (eq 61–68).
     fn back(&self, dw1: f64, p1: f64) -> (f64, f64) {
-        reverse::carry_back(
-            self.p,
-            &self.g,
-            self.rig,
-            self.w2,
-            dw1,
-            p1,
-            0.0,
-            self.p.dog.t_fly_s,
-            &self.o,
-        )
+        self.fly().carry_back(dw1, p1, 0.0, self.p.dog.t_fly_s)
     }
     /// Bisect between `a` (certain = ca) and `b` (certain = !ca) along Δω at pressure p.
     fn bisect_dw(&self, mut a: f64, mut b: f64, p1: f64, tol: f64) -> f64 {
@@ -130,7 +130,7 @@ fn reverse_exhaust(o: &Oracle, dw: f64, p1: f64, t_max: f64) -> Polyline {
     let h = 0.01;
     let mut t = 0.0;
     while t < t_max && pp < o.p.pneumatics.p_sup_pa - 1.0 {
-        let (d2, p2) = reverse::carry_back(o.p, &o.g, o.rig, o.w2, d, pp, 0.0, h, &o.o);
+        let (d2, p2) = o.fly().carry_back(d, pp, 0.0, h);
         d = d2;
         pp = p2.min(o.p.pneumatics.p_sup_pa);
         t += h;
@@ -401,7 +401,7 @@ fn verify_left(o: &Oracle, pts: &[(f64, f64)]) -> Vec<(f64, f64)> {
         .map(|&(d0, q0)| {
             let mut d = d0;
             for _ in 0..200 {
-                let (d1, q1) = free_step(o.p, &o.g, o.rig, o.w2, d, q0, 0.0, fly, &o.o);
+                let (d1, q1) = o.fly().step(d, q0, 0.0, fly);
                 if o.certain(d1, q1) && o.certain(d1 - 0.3, q1) || d1 <= -o.w2 {
                     break;
                 }
@@ -515,7 +515,7 @@ fn time_to_limit(o: &Oracle, c: &Curve, dw0: f64) -> f64 {
     let (mut d, mut q) = (dw0, o.p.pneumatics.p_amb_pa);
     let mut t = 0.0;
     while !c.crossed(d, q) && t < 5.0 {
-        let (d2, q2) = free_step(o.p, &o.g, o.rig, o.w2, d, q, 1.0, h, &o.o);
+        let (d2, q2) = o.fly().step(d, q, 1.0, h);
         d = d2;
         q = q2;
         t += h;
@@ -774,7 +774,7 @@ mod tests {
         // (the curve's last point is the window edge's top, on the zone border itself)
         for k in 0..nm.starting_curve.dw_rad_s.len() - 1 {
             let (d0, q0) = (nm.starting_curve.dw_rad_s[k], nm.starting_curve.p_pa[k]);
-            let (d1, q1) = free_step(&p, &g, Rig::Bench, 0.0, d0, q0, 0.0, p.dog.t_fly_s, &o.o);
+            let (d1, q1) = o.fly().step(d0, q0, 0.0, p.dog.t_fly_s);
             assert!(
                 (d1 - w).abs() < 0.05,
                 "starting curve point {k} lands at {d1}, window edge {w}"
@@ -815,17 +815,7 @@ mod tests {
             if q0 > p.pneumatics.p_sup_pa || q0 < p.pneumatics.p_amb_pa + 1e3 {
                 continue;
             }
-            let (d1, q1) = free_step(
-                &p,
-                &g,
-                Rig::Vehicle,
-                w.w2_rad_s,
-                d0,
-                q0,
-                0.0,
-                p.dog.t_fly_s,
-                &o.o,
-            );
+            let (d1, q1) = o.fly().step(d0, q0, 0.0, p.dog.t_fly_s);
             assert!(d1 < 0.5, "point {k}: lands at Δω1 = {d1}");
             assert!(o.certain(d1, q1), "point {k}: ({d1}, {q1}) is uncertain");
             checked += 1;
