@@ -6,7 +6,7 @@
 //! With an effect on, the free input side and the chamber are integrated on sub-steps of 0.1 ms (Heun;
 //! the thermal chamber with explicit 10 µs flow steps and an exact wall heat-exchange relaxation), the
 //! valve follows the command after its dead time, and the sensors' first-order lags are carried on the
-//! same sub-steps. With every effect off the plant keeps its exact `physics::numerical::free_step` path.
+//! same sub-steps. With every effect off the plant keeps its exact `physics::numerical::FreeFly::step` path.
 
 use super::bench::HiddenEffects;
 use crate::params::Pneumatics;
@@ -258,10 +258,10 @@ impl FxState {
 mod tests {
     use super::*;
     use crate::params::Params;
-    use crate::physics::numerical::{free_step, Options};
+    use crate::physics::numerical::{FreeFly, Options};
 
     #[test]
-    fn with_no_effect_the_sub_stepped_input_side_matches_free_step() {
+    fn with_no_effect_the_sub_stepped_input_side_matches_the_exact_free_fly() {
         // the effect integrator with everything off must be the plant's exact free fly (eq 30, 37–44)
         let p = Params::thesis();
         let g = p.gear(1).unwrap();
@@ -291,17 +291,14 @@ mod tests {
                 &mut pr,
                 (0.0, 0.0),
             );
-            let (dw, p2) = free_step(
-                &p,
-                &g,
-                crate::params::Rig::Bench,
-                0.0,
-                w_ref / g.i_ma,
-                p_ref,
-                u,
-                0.01,
-                &o,
-            );
+            let (dw, p2) = FreeFly {
+                p: &p,
+                g: &g,
+                rig: crate::params::Rig::Bench,
+                w2_rad_s: 0.0,
+                o: &o,
+            }
+            .step(w_ref / g.i_ma, p_ref, u, 0.01);
             w_ref = dw * g.i_ma;
             p_ref = p2;
             assert!((w - w_ref).abs() < 2e-3, "t = {t}: {w} vs {w_ref}");
