@@ -70,10 +70,11 @@ out = {"injected_up": inj, "injected_down": inj_down, "injected_total": sum(inj.
        "capture_receiver_view": bad, "gateway": theirs}
 print(json.dumps(out))
 errs = [f"{k}: gateway {theirs[k]}, capture {mine[k]}" for k in mine if theirs[k] != mine[k]]
-# the capture's invalid frames come from the injected faults (a dup of a flipped/short frame is
-# counted by its first fault, so these are upper bounds)
-if bad["bad_checksum"] < inj.get("flip", 0) or bad["wrong_length"] < inj.get("dlc", 0):
-    errs.append("the capture shows fewer invalid frames than the proxy injected")
+# the capture's invalid frames come from the injected faults: a detectable flip gives one bad
+# checksum (two if also duplicated), a 3-bit checksum misses about 1 in 8 random corruptions but
+# most single flips, so at least half the flips must show
+if bad["wrong_length"] < inj.get("dlc", 0) or 2 * bad["bad_checksum"] < inj.get("flip", 0):
+    errs.append("the capture shows far fewer invalid frames than the proxy injected")
 for e in errs:
     print("error:", e, file=sys.stderr)
 sys.exit(1 if errs else 0)
