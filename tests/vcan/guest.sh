@@ -17,12 +17,16 @@ vcan_up() {
 if ! vcan_up; then
   echo "FAIL setup (vcan interfaces)" >>"$results"
 fi
+# Each case runs in a scratch dir on the guest's tmpfs, copied to the results share afterwards:
+# every write to the 9p share is a synchronous round trip to qemu's main thread, which stalls a
+# 10 ms daemon loop that logs (or a capture) for milliseconds under the emulated CPU.
 for c in $CASES; do
-  export CASE_DIR=$RUN/cases/$c
-  mkdir -p "$CASE_DIR"
+  export CASE_DIR=/tmp/vcan-cases/$c
+  mkdir -p "$CASE_DIR" "$RUN/cases"
   start=$(date +%s%N)
-  (cd "$CASE_DIR" && timeout -k 5 "${VCAN_CASE_TIMEOUT:-240}" bash "$REPO/tests/vcan/cases/$c.sh") >"$RUN/cases/$c.log" 2>&1
+  (cd "$CASE_DIR" && timeout -k 5 "${VCAN_CASE_TIMEOUT:-240}" bash "$REPO/tests/vcan/cases/$c.sh") >"/tmp/vcan-cases/$c.log" 2>&1
   rc=$?
+  cp -r "$CASE_DIR" "$RUN/cases/" && cp "/tmp/vcan-cases/$c.log" "$RUN/cases/$c.log" && rm -rf "$CASE_DIR"
   dur=$(( ($(date +%s%N) - start) / 1000000 ))
   case $rc in
     0) r=PASS;; 77) r=SKIP;; 124) r=FAIL-timeout;; *) r=FAIL;;

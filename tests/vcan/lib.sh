@@ -59,8 +59,8 @@ capture_stop() {
 # `wait_frame IFACE ID_HEX SECONDS`: wait until a frame with that 29-bit id appears on IFACE.
 # (candump -T exits 0 on timeout too, so look at what it printed)
 wait_frame() { [ -n "$(candump -L -n 1 -T $(( ${3:-30} * 1000 )) "$1,$2:1FFFFFFF")" ]; }
-# monotonic milliseconds
-now_ms() { echo $(( $(date +%s%N) / 1000000 )); }
+# wall-clock milliseconds, without forking `date` (a fork + exec costs tens of ms in the emulated guest)
+now_ms() { local t=${EPOCHREALTIME/[.,]/}; echo $(( t / 1000 )); }
 # ---- daemons (the closed-loop, fault and soak cases) ----
 GW_CONFIG=${GW_CONFIG:-$REPO/config/gateway.toml}
 PLANT_CONFIG=${PLANT_CONFIG:-$REPO/config/plant.toml}

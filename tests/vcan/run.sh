@@ -10,7 +10,10 @@
 # Installs what it needs on a fresh Debian machine (root): qemu-system-x86, busybox-static, cpio,
 # can-utils, and the kernel package (downloaded once, cached in /var/cache/dogsync-vcan).
 # Env: VCAN_CASES="10-foo 20-bar" runs only those cases; VCAN_TIMEOUT (s, default 900) bounds the VM;
-# VCAN_CASE_TIMEOUT (s, default 240) bounds each case. Every VCAN_* variable is visible to the cases.
+# VCAN_CASE_TIMEOUT (s, default 240) bounds each case; VCAN_MEM_MB (default 1024) is the guest's memory; VCAN_NICE (default: unchanged) is the VM's nice value: the
+# closed-loop cases are real-time (10 ms cycles, 30/50 ms timeouts) on an emulated CPU, so on a host
+# busy with other jobs a negative value (root) keeps them meaningful. Every VCAN_* variable is
+# visible to the cases.
 set -euo pipefail
 cd "$(dirname "$0")/../.."
 REPO=$(pwd -P)
@@ -118,16 +121,31 @@ done < <(env | grep '^VCAN_[A-Z0-9_]*=' || true)
 log "booting $kver (modules: ${order[*]})"
 accel=tcg
 tb=$(date +%s)
+qemu=(qemu-system-x86_64 -nodefaults -no-user-config -accel $accel
+  -m "${VCAN_MEM_MB:-1024}" -smp 2 -display none -no-reboot
+  -serial "file:$RUN/console.log"
+  -kernel "$vmlinuz" -initrd "$WORK/initramfs.cpio"
+  -append "console=ttyS0 quiet loglevel=3 panic=-1"
+  -fsdev local,id=hostroot,path=/,security_model=none,readonly=on,multidevs=remap
+  -device virtio-9p-pci,fsdev=hostroot,mount_tag=hostroot
+  -fsdev local,id=results,path="$RUN",security_model=none
+  -device virtio-9p-pci,fsdev=results,mount_tag=results)
 set +e
-timeout "${VCAN_TIMEOUT:-900}" qemu-system-x86_64 -nodefaults -no-user-config -accel $accel \
-  -m 1024 -smp 2 -display none -no-reboot \
-  -serial "file:$RUN/console.log" \
-  -kernel "$vmlinuz" -initrd "$WORK/initramfs.cpio" \
-  -append "console=ttyS0 quiet loglevel=3 panic=-1" \
-  -fsdev local,id=hostroot,path=/,security_model=none,readonly=on,multidevs=remap \
-  -device virtio-9p-pci,fsdev=hostroot,mount_tag=hostroot \
-  -fsdev local,id=results,path="$RUN",security_model=none \
-  -device virtio-9p-pci,fsdev=results,mount_tag=results
+if [ -n "${VCAN_NICE:-}" ]; then
+  # The kernel groups CPU time per session (sched autogroup): a plain nice value only ranks the VM
+  # against this session's own processes. Give the VM its own session and set that group's nice.
+  setsid nice -n "$VCAN_NICE" timeout "${VCAN_TIMEOUT:-900}" "${qemu[@]}" &
+  qpid=$!
+  sleep 0.2
+  if [ -w /proc/$qpid/autogroup ] && echo "$VCAN_NICE" >/proc/$qpid/autogroup 2>/dev/null; then
+    log "VM priority: $(cat /proc/$qpid/autogroup 2>/dev/null) (VCAN_NICE)"
+  else
+    log "VM priority: nice $VCAN_NICE (no sched autogroup to adjust)"
+  fi
+  wait $qpid
+else
+  timeout "${VCAN_TIMEOUT:-900}" "${qemu[@]}"
+fi
 qrc=$?
 set -e
 log "VM ran $(( $(date +%s) - tb )) s (qemu exit $qrc)"

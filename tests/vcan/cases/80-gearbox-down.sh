@@ -11,11 +11,11 @@ start_gateway gateway.log
 start_plant plant.log "$REPO/scenarios/launch_two_upshifts.toml"
 t_plant=$(now_ms)
 sleep 3.15                              # the 1 -> 3 request is at 3.0 s of the scenario
-t_down=$(date +%s.%N)
+t_down=$EPOCHREALTIME
 ip link set vcan1 down
 sleep 0.3
 ip link set vcan1 up
-t_up=$(date +%s.%N)
+t_up=$EPOCHREALTIME
 echo "vcan1 down at $(( $(now_ms) - t_plant - 300 )) ms of the scenario, for 300 ms"
 rc=0; wait "$PLANT_PID" || rc=$?
 kill -0 "$GW_PID" 2>/dev/null || { tail -20 gateway.log; fail "the gateway died after the link went down"; }

@@ -9,13 +9,13 @@ need_dogsync gateway plant
 SC=$REPO/scenarios/launch_two_upshifts.toml
 capture_start cap.log vcan0 vcan1
 start_gateway gateway.log
-t0=$(date +%s.%N)
+t0=$EPOCHREALTIME
 start_plant plant1.log "$SC"
 sleep 3.15                              # the 1 -> 3 request is at 3.0 s of the scenario
 kill -KILL "$PLANT_PID"; wait "$PLANT_PID" 2>/dev/null || true
-t_kill=$(date +%s.%N)
+t_kill=$EPOCHREALTIME
 sleep 0.5
-t_restart=$(date +%s.%N)
+t_restart=$EPOCHREALTIME
 start_plant plant2.log "$SC"
 rc=0; wait "$PLANT_PID" || rc=$?
 kill -0 "$GW_PID" 2>/dev/null || { tail -20 gateway.log; fail "the gateway died while the plant was away"; }

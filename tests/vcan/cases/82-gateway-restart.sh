@@ -43,11 +43,11 @@ start_plant plant.log "$SC"
 sleep 3.15
 gw1=$(cat gw.pid)
 kill -KILL "$gw1"
-t_kill=$(date +%s.%N)
+t_kill=$EPOCHREALTIME
 for _ in $(seq 100); do [ "$(cat gw.pid)" != "$gw1" ] && break; sleep 0.1; done
 [ "$(cat gw.pid)" != "$gw1" ] || fail "the supervisor did not restart the gateway within 10 s"
 wait_frame vcan1 0CFF2003 60 || fail "the restarted gateway sent nothing within 60 s"
-t_back=$(date +%s.%N)
+t_back=$EPOCHREALTIME
 echo "gateway back on the bus $(awk -v a="$t_kill" -v b="$t_back" 'BEGIN{printf "%.0f", (b-a)*1000}') ms after the kill"
 rc=0; wait "$PLANT_PID" || rc=$?
 kill -TERM "$(cat gw.pid)"; wait $SUP || true

@@ -54,17 +54,17 @@ echo "soak: ${S} s, load target $TARGET frames/s on vcan0 (80 % of $FULL), loadg
 # capture everything except the load generator (SA 0x30) on vcan0, and all of vcan1
 capture_start cap.log vcan0,00000030~000000FF vcan1
 start_gateway gateway.log
-tx0=$(cat /sys/class/net/vcan0/statistics/tx_packets); t0=$(date +%s.%N)
+tx0=$(cat /sys/class/net/vcan0/statistics/tx_packets); t0=$EPOCHREALTIME
 "$VBIN/loadgen" vcan0 "$EXTRA" 2>loadgen.err &
 LG=$!
 DOGSYNC__PLANT__DRIVE_ACCEL_M_S2=0 start_plant plant.log soak.toml
 : >rss.csv
 while kill -0 "$PLANT_PID" 2>/dev/null; do
-  echo "$(date +%s.%N) $(rss_kb "$GW_PID") $(rss_kb "$PLANT_PID")" >>rss.csv
+  echo "$EPOCHREALTIME $(rss_kb "$GW_PID") $(rss_kb "$PLANT_PID")" >>rss.csv
   sleep 5
 done
 rc=0; wait "$PLANT_PID" || rc=$?
-tx1=$(cat /sys/class/net/vcan0/statistics/tx_packets); t1=$(date +%s.%N)
+tx1=$(cat /sys/class/net/vcan0/statistics/tx_packets); t1=$EPOCHREALTIME
 kill -TERM $LG; wait $LG || true
 kill -0 "$GW_PID" 2>/dev/null || { tail -20 gateway.log; fail "the gateway died during the soak"; }
 stop_gateway
