@@ -102,6 +102,7 @@ def decode(name, d):
     """Physical values per the contract; None for 'not available'."""
     na16 = lambda v, f, o=0.0: None if v == 0xFFFF else v * f + o
     na8 = lambda v, f, o=0.0: None if v == 0xFF else v * f + o
+    na2 = lambda v: None if v == 3 else v  # contract: "n/a values: 0xFF (8 bit), 0xFFFF (16 bit), 3 (2 bit)"
     if name == "EEC1":
         return {"EngSpeed": na16(u16(d, 3), 0.125)}
     if name == "CCVS1":
@@ -109,7 +110,7 @@ def decode(name, d):
     if name == "TC1":
         return {"TransRqedGear": na8(d[2], 1, -125)}
     if name == "ETC1":
-        return {"TransShiftInProcess": (d[0] >> 4) & 3, "TransOutputShaftSpeed": na16(u16(d, 1), 0.125),
+        return {"TransShiftInProcess": na2((d[0] >> 4) & 3), "TransOutputShaftSpeed": na16(u16(d, 1), 0.125),
                 "TransInputShaftSpeed": na16(u16(d, 5), 0.125)}
     if name == "ETC2":
         return {"TransSelectedGear": na8(d[0], 1, -125), "TransActualGearRatio": na16(u16(d, 1), 0.001),
@@ -119,11 +120,11 @@ def decode(name, d):
                 "CsbChamberPressure": na16(u16(d, 4), 0.05), "ClutchPosition": na8(d[6], 0.4)}
     if name == "GBX_STATUS":
         return {"RequestedGear": na8(d[0], 1, -125), "CurrentGear": na8(d[1], 1, -125),
-                "ShiftPhase": d[2] & 0x0F, "SplitShifting": (d[2] >> 4) & 3, "RangeShifting": (d[2] >> 6) & 3,
+                "ShiftPhase": None if d[2] & 0x0F == 15 else d[2] & 0x0F, "SplitShifting": na2((d[2] >> 4) & 3), "RangeShifting": na2((d[2] >> 6) & 3),
                 "MainShiftPosition": na8(d[3], 0.01, -1.25), "SplitPosition": na8(d[4], 0.01, -1.25),
                 "RangePosition": na8(d[5], 0.01, -1.25)}
     if name == "GW_CSB_CMD":
-        return {"CsbSolenoidDuty": na8(d[0], 0.4), "DogEnable": d[1] & 3, "SyncMode": (d[1] >> 2) & 3,
+        return {"CsbSolenoidDuty": na8(d[0], 0.4), "DogEnable": na2(d[1] & 3), "SyncMode": na2((d[1] >> 2) & 3),
                 "SyncPhase": (d[1] >> 4) & 0x0F}
     if name == "GW_SYNC_STATUS":
         return {"EstChamberPressure": na16(u16(d, 0), 0.05), "MismatchSpeed": na16(u16(d, 2), 1 / 128, -256),

@@ -110,6 +110,16 @@ class Compare(unittest.TestCase):
             os.unlink(f.name)
 
 
+class NotAvailable(unittest.TestCase):
+    def test_two_bit_all_ones_is_not_available(self):
+        # contract: "n/a values: 0xFF (8 bit), 0xFFFF (16 bit), 3 (2 bit)"
+        etc1 = canlog.decode("ETC1", bytes.fromhex("F0FFFFFFFFFFFFFF"))
+        self.assertIsNone(etc1["TransShiftInProcess"])
+        self.assertEqual(canlog.decode("ETC1", bytes.fromhex("D0FFFFFFFFFFFFFF"))["TransShiftInProcess"], 1)
+        cmd_ = canlog.decode("GW_CSB_CMD", bytes([0, 0x0F, 0, 0, 0, 0, 0, 0]))
+        self.assertEqual((cmd_["DogEnable"], cmd_["SyncMode"]), (None, None))
+
+
 class Latency(unittest.TestCase):
     def test_a_lost_frame_is_an_error(self):
         lines = [f"({i:.6f}) vcan0 0C010305#FFFF7EFFFFFFFFFF" for i in range(3)]
