@@ -1,5 +1,5 @@
 # Bus-level faults (issue #7 item 2) between plant and gateway: the plant's gearbox bus is vcan2,
-# the gateway's vcan1, joined by two tests/vcan/c/faultproxy instances (vcan2 -> vcan1 frames from
+# the gateway's vcan1, joined by tests/vcan/c/faultproxy instances (vcan2 -> vcan1 frames from
 # the I/O unit SA 0x80; vcan1 -> vcan2 frames from the gateway SA 0x03). The plant -> gateway
 # direction drops (single and bursts), duplicates (repeated counters), flips bits (bad checksums)
 # and shortens frames (wrong DLC); the other direction drops frames. Launch and two upshifts.
@@ -18,12 +18,15 @@ listen "$VBIN/faultproxy" vcan2 vcan1 80 --drop "$P" --burst 2 --dup "$P" --flip
 up=$LAST_PID
 listen "$VBIN/faultproxy" vcan1 vcan2 03 --drop 0.02 --seed 12 --log faults_down.log 2>proxy_down.err
 down=$LAST_PID
+# TC1 forwarded by the gateway keeps the shift console's SA 0x05: passed on unchanged
+listen "$VBIN/faultproxy" vcan1 vcan2 05 2>proxy_tc1.err
+tc1=$LAST_PID
 start_gateway gateway.log
 DOGSYNC__INTERFACES__GEARBOX=vcan2 start_plant plant.log "$SC"
 rc=0; wait "$PLANT_PID" || rc=$?
 kill -0 "$GW_PID" 2>/dev/null || { tail -20 gateway.log; fail "the gateway died under bus faults"; }
 stop_gateway
-kill -TERM $up $down; wait $up $down || true
+kill -TERM $up $down $tc1; wait $up $down $tc1 || true
 sleep 0.2
 capture_stop
 cat proxy_up.err proxy_down.err
