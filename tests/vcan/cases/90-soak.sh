@@ -16,9 +16,10 @@
 # of the run), growth <= VCAN_SOAK_RSS_KB (default 1024 kB); no missed cycle beyond the stated
 # jitter: GW_CSB_CMD inter-arrival in the capture <= VCAN_SOAK_MAX_GAP_MS (default 30 ms, 3 cycles:
 # the VM's CPU is emulated) with its counter +1 every frame, the gateway's own cycle statistics
-# (overruns, jitter) reported; counters consistent: the gateway's GW_CSB_CMD count equals the
-# capture's, every contract frame valid (canlog.py check), the plant's and gateway's logged drop
-# counters 0.
+# (overruns, jitter) reported; counters consistent: the gateway's frames out equal the capture's
+# frames from it, its frames in equal the capture's frames to it plus the load generator's count,
+# every contract frame valid (canlog.py check), its drop counters 0 except rx_unknown = the load
+# generator's frames.
 . "$REPO/tests/vcan/lib.sh"
 need_dogsync gateway plant
 S=${VCAN_SOAK_S:-75}
@@ -105,25 +106,48 @@ PY
 # cycles, from the capture (the gateway's GW_CSB_CMD) and from the gateway's own statistics
 $CANLOG period cap.log --id vcan1:0CFF2003 --period-ms 10 --max-gap-ms "$MAX_GAP" | tee period.json ||
   fail "missed cycles: GW_CSB_CMD gaps beyond $MAX_GAP ms or counter breaks"
-overruns=$(log_field gateway.log "Cycle statistics" overruns | paste -sd+ | bc 2>/dev/null || echo "?")
-jmax=$(log_field gateway.log "Cycle statistics" jitter_max_ms | sort -g | tail -1)
-jp99=$(log_field gateway.log "Cycle statistics" jitter_p99_ms | sort -g | tail -1)
-echo "gateway cycle statistics: overruns $overruns, worst interval jitter p99 $jp99 ms, max $jmax ms"
-# counters: every contract frame valid; the gateway's GW_CSB_CMD count equals the capture's
+# the gateway's run summary at exit: overruns and period jitter over the whole run
+overruns=$(log_field gateway.log "Gateway stopped" overruns | tail -1)
+jmax=$(log_field gateway.log "Gateway stopped" jitter_max_ms | tail -1)
+jp99=$(log_field gateway.log "Gateway stopped" jitter_p99_ms | tail -1)
+ivp99=$(log_field gateway.log "Cycle statistics" jitter_p99_ms | sort -g | tail -1)
+echo "gateway cycle statistics: overruns $overruns, period jitter p99 $jp99 ms, max $jmax ms (worst interval p99 $ivp99 ms)"
+# counters: every contract frame valid; the gateway's frames out = the capture's frames from it;
+# its frames in = the capture's frames to it + the load generator's; its only drops are the load
+# generator's unknown PGNs
 $CANLOG check cap.log | tee check.json || fail "capture check failed"
 python3 - <<'PY' | tee counters.json || fail "counters inconsistent"
-import json, re, sys
-chk = json.load(open("check.json"))
-cap_cmds = chk["per_message"].get("GW_CSB_CMD", 0)
+import json, os, re, sys
+sys.path.insert(0, os.environ["REPO"] + "/tests/vcan")
+import canlog
+frames, _ = canlog.parse("cap.log")
 log = re.sub(r"\x1b\[[0-9;]*m", "", open("gateway.log").read())
-drops = re.findall(r"drops_total=(\{[^ ]*\})", log)
-d = json.loads(drops[-1]) if drops else None
-out = {"capture_gw_csb_cmd": cap_cmds, "gateway_drops_nonzero": None if d is None else {k: v for k, v in d.items() if v}}
+summary = re.findall(r"Gateway stopped.*", log)
 errs = []
-if d is None:
-    errs.append("the gateway logged no drops_total")
-elif any(v for k, v in d.items() if k not in ("rx_unknown",)):
+if not summary:
+    print("{}"); print("error: the gateway logged no run summary at exit", file=sys.stderr); sys.exit(1)
+s = summary[-1]
+field = lambda k: int(float(re.search(rf" {k}=([0-9.]+)", s).group(1)))
+d = json.loads(re.search(r" drops=(\{[^ ]*\})", s).group(1))
+lg = re.search(r"loadgen: sent (\d+) frames", open("loadgen.err").read())
+loadgen = int(lg.group(1)) if lg else None
+# the gateway sends with SA 0x03 on both buses and forwards TC1 (SA 0x05) onto vcan1
+sent = sum(1 for f in frames if (f.id & 0xFF) == 0x03 or (f.iface == "vcan1" and canlog.pgn_of(f.id) == 256))
+heard = sum(1 for f in frames if not ((f.id & 0xFF) == 0x03 or (f.iface == "vcan1" and canlog.pgn_of(f.id) == 256)))
+out = {"gateway_frames_out": field("frames_out"), "capture_frames_from_gateway": sent,
+       "gateway_frames_in": field("frames_in"), "capture_frames_to_gateway_plus_loadgen": heard + (loadgen or 0),
+       "loadgen_sent": loadgen, "gateway_cycles": field("cycles"), "gateway_overruns": field("overruns"),
+       "gateway_drops_nonzero": {k: v for k, v in d.items() if v}}
+if out["gateway_frames_out"] != sent:
+    errs.append(f"the gateway says it sent {out['gateway_frames_out']} frames, the capture has {sent} from it")
+if loadgen is None:
+    errs.append("loadgen reported no count")
+elif out["gateway_frames_in"] != heard + loadgen:
+    errs.append(f"the gateway says it received {out['gateway_frames_in']} frames, the buses carried {heard + loadgen} to it")
+if any(v for k, v in d.items() if k != "rx_unknown"):
     errs.append(f"the gateway dropped frames in a fault-free soak: {out['gateway_drops_nonzero']}")
+if d.get("rx_unknown", 0) != (loadgen or 0):
+    errs.append(f"rx_unknown {d.get('rx_unknown')} differs from the load generator's {loadgen} frames")
 print(json.dumps(out))
 for e in errs:
     print("error:", e, file=sys.stderr)
@@ -133,5 +157,5 @@ $CANLOG shifts cap.log --expect "$expect" >shifts.json || { head -c 600 shifts.j
 nsync=$(python3 -c 'import json; print(len(json.load(open("shifts.json"))["syncs"]))')
 result soak "duration ${S} s; vehicle bus $fps frames/s = $load % of 250 kbit/s; $nsync synchronizations passed"
 result soak_rss "$(cat rss.json)"
-result soak_cycles "$(cat period.json); gateway overruns $overruns, jitter p99 max $jp99 ms, max $jmax ms"
+result soak_cycles "$(cat period.json); gateway overruns $overruns, period jitter p99 $jp99 ms, max $jmax ms, worst 10 s interval p99 $ivp99 ms"
 result soak_counters "$(cat counters.json) $(cat check.json)"
