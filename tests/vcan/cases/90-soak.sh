@@ -5,13 +5,18 @@
 # a 29-bit data frame with 8 bytes is 131 bits (SOF 1, arbitration 32, control 6, data 64, CRC 16,
 # ACK 2, EOF 7, intermission 3; stuff bits not counted, i.e. the most frames a bus can carry), so
 # 100 % = 250000 / 131 = 1908.4 frames/s and 80 % = 1526.7 frames/s. tests/vcan/c/loadgen.c adds
-# 1526.7 - 240 frames/s (the contract traffic on vcan0 is about 240 frames/s: EEC1 and ETC1 100,
-# TC1 20, CCVS1 and ETC2 10) of non-contract PGNs from SA 0x30; the load is then measured from the
-# kernel's vcan0 tx_packets counter over the run and must be >= 80 %.
-# Scenario: generated, the shift pattern VCAN_SOAK_PATTERN (default "1 3 5 0": launch, two
-# upshifts, back to neutral) repeated every VCAN_SOAK_STEP_S (default 2.5 s) per step for the
-# whole run, the vehicle held at standstill (DOGSYNC__PLANT__DRIVE_ACCEL_M_S2=0) so the pattern can
-# repeat; every synchronization must pass as in the closed-loop case.
+# 1526.7 - 200 frames/s of non-contract PGNs from SA 0x30 (the contract traffic on vcan0 is 230-240
+# frames/s: EEC1 and ETC1 100, TC1 20, CCVS1 and ETC2 10, less while a daemon starts); the load is
+# measured from the kernel's vcan0 tx_packets counter over the run and must be >= 80 %.
+# Scenario: generated, the shift pattern VCAN_SOAK_PATTERN (default "1 0": a launch from standstill
+# into gear 1, back to neutral) repeated every VCAN_SOAK_STEP_S (default 2.5 s) per step for the
+# whole run, the vehicle held at standstill (DOGSYNC__PLANT__DRIVE_ACCEL_M_S2=0) so that the pattern
+# can repeat; every synchronization must pass as in the closed-loop case. (Upshifts at standstill
+# meet tooth-on-tooth: both shafts stop, there is no relative speed for the dog to find a gap.)
+# Known plant artefact, tolerated and counted: when the clutch closes in neutral with the input
+# shaft stopped, the plant's InputShaftSpeed jumps 0 -> 600 rpm (idle) in one 10 ms step, above the
+# gateway's max_speed_step_rpm (500), so the gateway drops that frame (rx_speed_step) and enters its
+# safe state for a cycle: at most one per neutral request is accepted.
 # Checked: RSS of gateway and plant sampled from /proc every 5 s: after a warm-up (the first 20 %
 # of the run), growth <= VCAN_SOAK_RSS_KB (default 1024 kB); no missed cycle beyond the stated
 # jitter: GW_CSB_CMD inter-arrival in the capture <= VCAN_SOAK_MAX_GAP_MS (default 30 ms, 3 cycles:
@@ -24,12 +29,12 @@
 need_dogsync gateway plant
 S=${VCAN_SOAK_S:-75}
 STEP=${VCAN_SOAK_STEP_S:-2.5}
-PATTERN=${VCAN_SOAK_PATTERN:-1 3 5 0}
+PATTERN=${VCAN_SOAK_PATTERN:-1 0}
 MAX_GAP=${VCAN_SOAK_MAX_GAP_MS:-30}
 RSS_BOUND=${VCAN_SOAK_RSS_KB:-1024}
 FULL=$(awk 'BEGIN{printf "%.1f", 250000 / 131}')
 TARGET=$(awk -v f="$FULL" 'BEGIN{printf "%.1f", 0.8 * f}')
-EXTRA=$(awk -v t="$TARGET" 'BEGIN{printf "%.1f", t - 240}')
+EXTRA=$(awk -v t="$TARGET" 'BEGIN{printf "%.1f", t - 200}')
 # the scenario: the pattern repeated until S seconds
 python3 - "$S" "$STEP" "$PATTERN" >soak.toml <<'PY'
 import sys
@@ -51,6 +56,8 @@ while t < s - step:
 print(",".join(out))
 PY
 )
+neutrals=$(grep -c '^gear = 0' soak.toml || true)
+export SOAK_NEUTRALS=$neutrals
 echo "soak: ${S} s, load target $TARGET frames/s on vcan0 (80 % of $FULL), loadgen $EXTRA frames/s; shifts $expect"
 # capture everything except the load generator (SA 0x30) on vcan0, and all of vcan1
 capture_start cap.log vcan0,00000030~000000FF vcan1
@@ -144,8 +151,12 @@ if loadgen is None:
     errs.append("loadgen reported no count")
 elif out["gateway_frames_in"] != heard + loadgen:
     errs.append(f"the gateway says it received {out['gateway_frames_in']} frames, the buses carried {heard + loadgen} to it")
-if any(v for k, v in d.items() if k != "rx_unknown"):
+neutrals = int(os.environ["SOAK_NEUTRALS"])
+out["neutral_requests"] = neutrals
+if any(v for k, v in d.items() if k not in ("rx_unknown", "rx_speed_step")):
     errs.append(f"the gateway dropped frames in a fault-free soak: {out['gateway_drops_nonzero']}")
+if d.get("rx_speed_step", 0) > neutrals:
+    errs.append(f"rx_speed_step {d['rx_speed_step']} > {neutrals} neutral requests (the plant artefact allows one each)")
 if d.get("rx_unknown", 0) != (loadgen or 0):
     errs.append(f"rx_unknown {d.get('rx_unknown')} differs from the load generator's {loadgen} frames")
 print(json.dumps(out))
