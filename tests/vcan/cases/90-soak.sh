@@ -19,9 +19,11 @@
 # safe state for a cycle: at most one per neutral request is accepted.
 # Checked: RSS of gateway and plant sampled from /proc every 5 s: after a warm-up (the first 20 %
 # of the run), growth <= VCAN_SOAK_RSS_KB (default 1024 kB); no missed cycle beyond the stated
-# jitter: GW_CSB_CMD inter-arrival in the capture <= VCAN_SOAK_MAX_GAP_MS (default 30 ms, 3 cycles:
-# the VM's CPU is emulated) with its counter +1 every frame, the gateway's own cycle statistics
-# (overruns, jitter) reported; counters consistent: the gateway's frames out equal the capture's
+# jitter: GW_CSB_CMD inter-arrival in the capture <= VCAN_SOAK_MAX_GAP_MS (default 50 ms: below the
+# I/O unit's 50 ms command timeout, which the plant must never hit: its command_timeouts = 0) with
+# its counter +1 on every frame (no cycle that ran lost its frame), and the gateway's own statistics:
+# skipped (overrun) cycles <= 2 % (the VM's CPU is emulated and shared with the host's jobs; the
+# figures are printed); counters consistent: the gateway's frames out equal the capture's
 # frames from it, its frames in equal the capture's frames to it plus the load generator's count,
 # every contract frame valid (canlog.py check), its drop counters 0 except rx_unknown = the load
 # generator's frames.
@@ -30,7 +32,7 @@ need_dogsync gateway plant
 S=${VCAN_SOAK_S:-75}
 STEP=${VCAN_SOAK_STEP_S:-2.5}
 PATTERN=${VCAN_SOAK_PATTERN:-1 0}
-MAX_GAP=${VCAN_SOAK_MAX_GAP_MS:-30}
+MAX_GAP=${VCAN_SOAK_MAX_GAP_MS:-50}
 RSS_BOUND=${VCAN_SOAK_RSS_KB:-1024}
 FULL=$(awk 'BEGIN{printf "%.1f", 250000 / 131}')
 TARGET=$(awk -v f="$FULL" 'BEGIN{printf "%.1f", 0.8 * f}')
@@ -118,7 +120,11 @@ overruns=$(log_field gateway.log "Gateway stopped" overruns | tail -1)
 jmax=$(log_field gateway.log "Gateway stopped" jitter_max_ms | tail -1)
 jp99=$(log_field gateway.log "Gateway stopped" jitter_p99_ms | tail -1)
 ivp99=$(log_field gateway.log "Cycle statistics" jitter_p99_ms | sort -g | tail -1)
-echo "gateway cycle statistics: overruns $overruns, period jitter p99 $jp99 ms, max $jmax ms (worst interval p99 $ivp99 ms)"
+cycles=$(log_field gateway.log "Gateway stopped" cycles | tail -1)
+echo "gateway cycle statistics: $cycles cycles, overruns $overruns, period jitter p99 $jp99 ms, max $jmax ms (worst interval p99 $ivp99 ms)"
+awk -v o="$overruns" -v c="$cycles" 'BEGIN{exit !(c > 0 && o <= 0.02 * c)}' || fail "the gateway skipped $overruns of $cycles cycles (> 2 %)"
+ptimeouts=$(sed -n 's/.*command timeouts \([0-9]*\).*/\1/p' plant.log | tail -1)
+[ "$ptimeouts" = 0 ] || fail "the plant hit its 50 ms command timeout $ptimeouts times"
 # counters: every contract frame valid; the gateway's frames out = the capture's frames from it;
 # its frames in = the capture's frames to it + the load generator's; its only drops are the load
 # generator's unknown PGNs
