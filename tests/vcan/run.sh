@@ -10,7 +10,7 @@
 # Installs what it needs on a fresh Debian machine (root): qemu-system-x86, busybox-static, cpio,
 # can-utils, and the kernel package (downloaded once, cached in /var/cache/dogsync-vcan).
 # Env: VCAN_CASES="10-foo 20-bar" runs only those cases; VCAN_TIMEOUT (s, default 900) bounds the VM;
-# VCAN_CASE_TIMEOUT (s, default 240) bounds each case; VCAN_MEM_MB (default 1024) is the guest's memory; VCAN_NICE (default: unchanged) is the VM's nice value: the
+# VCAN_CASE_TIMEOUT (s, default 240) bounds each case; VCAN_MEM_MB (default 1024) is the guest's memory; VCAN_NICE (default -10 as root, empty: unchanged) is the VM's nice value: the
 # closed-loop cases are real-time (10 ms cycles, 30/50 ms timeouts) on an emulated CPU, so on a host
 # busy with other jobs a negative value (root) keeps them meaningful. Every VCAN_* variable is
 # visible to the cases.
@@ -131,6 +131,8 @@ qemu=(qemu-system-x86_64 -nodefaults -no-user-config -accel $accel
   -fsdev local,id=results,path="$RUN",security_model=none
   -device virtio-9p-pci,fsdev=results,mount_tag=results)
 set +e
+# default -10 when root (the VM tier is real time), VCAN_NICE= (empty) leaves the priority alone
+[ "$(id -u)" = 0 ] && VCAN_NICE=${VCAN_NICE--10}
 if [ -n "${VCAN_NICE:-}" ]; then
   # The kernel groups CPU time per session (sched autogroup): a plain nice value only ranks the VM
   # against this session's own processes. Give the VM its own session and set that group's nice.
