@@ -196,16 +196,19 @@ def cmd_shifts(a):
     cmd = messages(frames, "GW_CSB_CMD")
     if not status:
         return {"syncs": []}, errors + ["no GBX_STATUS in the capture"]
-    # a synchronization window starts when the sequencer's requested gear changes to a gear
-    starts = []
+    # a synchronization window starts when the sequencer's requested gear changes to a gear and
+    # ends at its next change (to another gear, or to neutral: not a synchronization)
+    starts, changes = [], []
     prev = status[0][1]["RequestedGear"]
     if prev not in (None, 0) and status[0][1]["CurrentGear"] != prev:
         starts.append((status[0][0], prev))
     for t, s in status[1:]:
-        if s["RequestedGear"] != prev and s["RequestedGear"] not in (None, 0):
-            starts.append((t, s["RequestedGear"]))
+        if s["RequestedGear"] != prev:
+            changes.append(t)
+            if s["RequestedGear"] not in (None, 0):
+                starts.append((t, s["RequestedGear"]))
         prev = s["RequestedGear"]
-    ends = [t for t, _ in starts[1:]] + [float("inf")]
+    ends = [next((c for c in changes if c > t0), float("inf")) for t0, _ in starts]
     syncs = []
     for (t0, gear), t1 in zip(starts, ends):
         st = [s for t, s in status if t0 <= t < t1]

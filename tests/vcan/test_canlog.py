@@ -211,6 +211,15 @@ class ShiftsStrictAfter(unittest.TestCase):
         self.assertEqual(rc, 1)
         self.assertIn("2 load phases", err)
 
+    def test_a_neutral_request_ends_the_window(self):
+        # launch into 1, engaged; neutral requested at 1.0 (no synchronization); launch again at 2.0
+        L = [self.status(0.0, 0, 1, 0, 4), cmd(0.01, 0, 100, 0), cmd(0.02, 1, 0, 1), self.status(0.05, 1, 1, 1, 6),
+             self.status(0.5, 2, 1, 1, 0), self.status(1.0, 3, 0, 0, 3), cmd(1.5, 2, 100, 0),
+             self.status(2.0, 4, 1, 0, 4), cmd(2.01, 3, 100, 0), cmd(2.02, 4, 0, 1), self.status(2.05, 5, 1, 1, 6)]
+        rc, out, err = run("shifts", "--expect", "1,1", lines=L)
+        self.assertEqual(rc, 0, err)
+        self.assertEqual([(s["final_gear"], s["load_pulses"]) for s in out["syncs"]], [(1, 1), (1, 1)])
+
 
 if __name__ == "__main__":
     unittest.main()
