@@ -1,7 +1,8 @@
 //! Benchmark: full diagnosis (identification, every candidate of the library with multi-start refits,
-//! pairs, held-out judging) of a 60 s bench recording with a pressure sensor. Target ≤ 20 s.
+//! pairs, held-out judging) of a 60 s bench recording with a pressure sensor, and of 60 s of closed-loop
+//! synchronizations recorded by dogsync (config/sync/), from the candump bytes. Target ≤ 20 s.
 
-use dogsync::diagnose::judge::diagnose;
+use dogsync::diagnose::judge::{diagnose, diagnose_rig};
 use dogsync::diagnose::Recording;
 use dogsync::params::Params;
 use dogsync::plant::bench::{generate, to_candump, BenchConfig};
@@ -29,6 +30,37 @@ fn main() {
         let secs = t0.elapsed().as_secs_f64();
         println!(
             "diagnose 60 s recording, {name}: {secs:.2} s (target <= 20 s), {} candidates + {} pairs, verdict {} {:?}",
+            d.candidates.len(),
+            d.pairs.len(),
+            d.verdict,
+            d.effects.iter().map(|e| e.id.as_str()).collect::<Vec<_>>()
+        );
+    }
+    closed_loop(&p);
+}
+
+/// 60 s of recorded synchronizations (launches and upshifts) with the thesis synchronizer.
+fn closed_loop(p: &Params) {
+    use dogsync::replay::closed_loop::to_candump;
+    use dogsync::replay::session::{record, SyncSessionConfig};
+    use dogsync::sync::lut::{default_path, Lut};
+    use dogsync::sync::synchronizer::Thesis;
+    let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
+    let lut = Lut::load(&default_path(&dir.join("config/lut"), p), p).expect("committed LUT");
+    for name in ["null", "dead_time", "leak", "output_load"] {
+        let cfg = SyncSessionConfig::load(&dir.join(format!("config/sync/{name}.toml")))
+            .expect("session");
+        let mut ctl = Thesis::thesis(p, &lut, cfg.session.rig).expect("controller");
+        let frames = record(p, &mut ctl, &cfg, std::time::Duration::from_secs(1_702_468_800))
+            .expect("record");
+        let log = to_candump(&frames);
+        let t0 = Instant::now();
+        let (rec, _) = Recording::from_candump(&log[..], name).expect("read");
+        let d = diagnose_rig(&rec, p, cfg.session.rig).expect("diagnose");
+        let secs = t0.elapsed().as_secs_f64();
+        println!(
+            "diagnose 60 s of closed-loop synchronizations, {name} ({} segments): {secs:.2} s (target <= 20 s), {} candidates + {} pairs, verdict {} {:?}",
+            d.segments,
             d.candidates.len(),
             d.pairs.len(),
             d.verdict,

@@ -112,8 +112,9 @@ fn valve_dead_time_is_named_not_pressure_sensor_lag() {
     assert_concealed(&d);
     assert_effect(&d, "valve_dead_time");
     assert!(d.effects.iter().all(|e| e.id != "pressure_sensor_lag"));
-    close(param(&d, "load_s").0, 0.0003, 0.25);
-    close(param(&d, "exhaust_s").0, 0.0002, 0.25);
+    // measured 0.275 / 0.207 ms (−8 % / +4 %)
+    close(param(&d, "load_s").0, 0.0003, 0.15);
+    close(param(&d, "exhaust_s").0, 0.0002, 0.15);
 }
 
 #[test]
@@ -191,7 +192,9 @@ fn thermal_chamber_is_named() {
     let d = run("thermal");
     assert_concealed(&d);
     assert_effect(&d, "thermal_chamber");
-    close(param(&d, "tau_s").0, 0.0006, 0.3);
+    // measured 0.612 ms (+2 %) since the model's energy balance is Strang-split on 0.1 ms steps
+    // (0.755 ms, +26 %, with the first-order split on 0.25 ms steps before)
+    close(param(&d, "tau_s").0, 0.0006, 0.12);
 }
 
 #[test]

@@ -302,7 +302,7 @@ pub fn simulate_from(
         // integrate from t to the sample time t_next
         let span = t_next - t;
         if span > 0.0 {
-            let h_max = if thermal { 0.00025 } else { 0.0005 };
+            let h_max = if thermal { 0.0001 } else { 0.0005 };
             let ns = (span / h_max).ceil().max(1.0) as usize;
             let h = span / ns as f64;
             for _ in 0..ns {
@@ -325,7 +325,15 @@ pub fn simulate_from(
                     if w <= 0.0 {
                         g = 0.0;
                     }
-                    // energy balance with flows from supply (T_sup) and out of the chamber (T)
+                    // Strang splitting: half a step of wall heat exchange (exact relaxation of T
+                    // towards T_sup at constant mass and volume, p ∝ T), the energy balance of the
+                    // flows from supply (T_sup) and out of the chamber (T) over h, the other half of
+                    // the heat exchange. (A plain split — flows, then the whole relaxation — is first
+                    // order in h/τ and made the fitted τ come out 25–40 % high at τ ≈ 0.6 ms.)
+                    let relax = (-0.5 * h / m.thermal_tau_s).exp();
+                    let t_half = pn.t_sup_k + (temp - pn.t_sup_k) * relax;
+                    p *= t_half / temp;
+                    temp = t_half;
                     let th = (pn.t_sup_k / temp).sqrt();
                     let m_load = u * m.a_load * p_sup * c.psi(p / p_sup);
                     let m_out = if p > p_amb {
@@ -339,8 +347,7 @@ pub fn simulate_from(
                     let p_new = (p + h * dp).max(1000.0);
                     let mass_new = (mass + h * (m_load - m_out)).max(1e-9);
                     let temp_adi = p_new * pn.v_csb_m3 / (mass_new * pn.r_gas_j_kgk);
-                    let temp_new =
-                        pn.t_sup_k + (temp_adi - pn.t_sup_k) * (-h / m.thermal_tau_s).exp();
+                    let temp_new = pn.t_sup_k + (temp_adi - pn.t_sup_k) * relax;
                     p = p_new * temp_new / temp_adi;
                     temp = temp_new;
                 }
