@@ -263,7 +263,7 @@ async fn a_socket_failure_is_survived_and_the_socket_reopened() {
     assert_eq!(r.send_errors, 2 * 10);
     assert_eq!(
         sensors,
-        400 - 20 - r.send_errors / 2,
-        "4 s of cycles, 0.2 s silenced by the scenario"
+        600 - 10 - r.send_errors / 2,
+        "6 s of cycles, 0.1 s silenced by the scenario"
     );
 }

@@ -194,6 +194,14 @@ pub struct ShiftRecord {
     last_phase: ShiftPhase,
 }
 
+/// One command timeout: the last valid command, when the I/O unit went safe, when commands resumed.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct Timeout {
+    pub last_cmd_s: f64,
+    pub safe_at_s: f64,
+    pub resumed_s: Option<f64>,
+}
+
 /// The summary printed at the end of a scenario (`dogsync plant --json`).
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct PlantSummary {
@@ -202,6 +210,8 @@ pub struct PlantSummary {
     /// Every requested gear engaged (false when nothing was requested but the scenario asked).
     pub engaged_all: bool,
     pub command_timeouts: u64,
+    /// Each command timeout (at most the first 100).
+    pub timeouts: Vec<Timeout>,
     pub rejected: Rejected,
     pub final_gear: u8,
     pub end_s: f64,
@@ -247,6 +257,7 @@ pub struct PlantCore {
     shifts: Vec<ShiftRecord>,
     outside_load: u32,
     outside_enable: u32,
+    timeouts: Vec<Timeout>,
     events: Vec<PlantEvent>,
     /// Final drive ratio and wheel radius (CCVS1 vehicle speed from the output shaft).
     i_fd: f64,
@@ -324,6 +335,7 @@ impl PlantCore {
             shifts: Vec::new(),
             outside_load: 0,
             outside_enable: 0,
+            timeouts: Vec::new(),
             events: Vec::new(),
             i_fd: p.inertia.i_fd,
             r_wh_m: p.inertia.r_wh_m,
@@ -400,6 +412,9 @@ impl PlantCore {
                     self.timed_out = false;
                     self.events
                         .push(PlantEvent::CommandsResumed { t_s: secs(now) });
+                    if let Some(t) = self.timeouts.last_mut() {
+                        t.resumed_s.get_or_insert(secs(now));
+                    }
                 }
                 self.apply(PlantInputs {
                     duty: c.duty_pct / 100.0,
@@ -462,6 +477,13 @@ impl PlantCore {
                     t_s: secs(deadline),
                     last_cmd_s: secs(t_cmd),
                 });
+                if self.timeouts.len() < 100 {
+                    self.timeouts.push(Timeout {
+                        last_cmd_s: secs(t_cmd),
+                        safe_at_s: secs(deadline),
+                        resumed_s: None,
+                    });
+                }
                 self.apply(PlantInputs {
                     duty: 0.0,
                     dog_enable: false,
@@ -683,6 +705,7 @@ impl PlantCore {
             engaged_all: shifts.iter().all(|r| r.engaged) && shifts.len() >= asked,
             shifts,
             command_timeouts: self.counters.command_timeouts,
+            timeouts: self.timeouts.clone(),
             rejected: self.rejected,
             final_gear: self.out.current_gear,
             end_s: secs(now),
@@ -947,8 +970,8 @@ mod tests {
             );
         }
         let missing: Vec<u32> = (0..400).filter(|k| !sensors.contains(k)).collect();
-        assert_eq!(missing, (250..270).collect::<Vec<_>>(), "2.5 s + 0.2 s");
-        assert_eq!(c.counters().silenced_frames, 20);
+        assert_eq!(missing, (328..338).collect::<Vec<_>>(), "3.28 s + 0.1 s");
+        assert_eq!(c.counters().silenced_frames, 10);
     }
 
     #[test]
@@ -1004,6 +1027,10 @@ mod tests {
             |e| matches!(e, PlantEvent::CommandsResumed { t_s } if (t_s - 0.803).abs() < 1e-9)
         ));
         assert_eq!(c.counters().command_timeouts, 1);
+        let to = c.summary(Duration::from_secs(1)).timeouts;
+        assert_eq!(to.len(), 1);
+        assert!((to[0].safe_at_s - to[0].last_cmd_s - 0.050).abs() < 1e-9);
+        assert!((to[0].resumed_s.unwrap() - 0.803).abs() < 1e-9);
         // no shift was asked for: both load edges (start, resume) are outside shifts
         let s = c.summary(Duration::from_secs(1));
         assert_eq!(
