@@ -224,6 +224,10 @@ async fn launch_and_two_upshifts_engage_with_one_actuation_each() {
         "{ss:#?}"
     );
     for s in &ss {
+        eprintln!(
+            "synchronization into {} from {:?}: engaged {}, load phases {}, dog enables {}",
+            s.gear, s.t0, s.engaged, s.load_phases, s.dog_enables
+        );
         assert!(s.engaged && !s.tooth_on_tooth, "{s:?}");
         assert_eq!((s.load_phases, s.dog_enables), (1, 1), "{s:?}");
         assert_eq!(s.final_gear, Some(s.gear), "{s:?}");
@@ -232,6 +236,7 @@ async fn launch_and_two_upshifts_engage_with_one_actuation_each() {
     let p = &r.plant.summary;
     assert!(p.engaged_all, "{p:#?}");
     for (rec, s) in p.shifts.iter().zip(&ss) {
+        eprintln!("plant: {}", serde_json::to_string(rec).unwrap());
         assert_eq!(rec.requested as i16, s.gear);
         assert_eq!((rec.load_phases, rec.enable_edges), (1, 1));
         assert!(!rec.tooth_on_tooth);
@@ -323,6 +328,7 @@ async fn stale_sensors_make_the_gateway_safe_within_40_ms_and_it_recovers() {
         .expect("a safe command during the silence")
         .0;
     let after = first_safe - last;
+    eprintln!("gateway safe {after:?} after the last GBX_SENSORS (loading before: {before:?})");
     assert!(after <= ms(40), "safe {after:?} after the last GBX_SENSORS");
     assert!(after > ms(20), "not before the 30 ms stale time: {after:?}");
     // safe until GBX_SENSORS are back
@@ -339,19 +345,34 @@ async fn stale_sensors_make_the_gateway_safe_within_40_ms_and_it_recovers() {
 #[tokio::test(start_paused = true)]
 async fn a_crashed_gateway_trips_the_plants_50_ms_command_timeout_and_the_next_one_finishes_the_shifts(
 ) {
-    // killed in the 1 → 3 synchronization (requested at 3.0 s), a new gateway 0.5 s later
+    // killed while loading the brake for 1 → 3 (requested at 3.0 s), a new gateway 0.5 s later
     let r = closed_loop(
         &repo("scenarios/launch_two_upshifts.toml"),
-        Some((ms(3150), ms(3650))),
+        Some((ms(3300), ms(3800))),
         "crash",
     )
     .await;
     let p = &r.plant.summary;
     assert_eq!(p.command_timeouts, 1, "{p:#?}");
     let to = p.timeouts[0];
+    eprintln!(
+        "plant timeout: {to:?}; shifts {}",
+        serde_json::to_string(&p.shifts).unwrap()
+    );
     // plant clock = test clock − 3 ms; the last command on the bus before the gap
     let cmds = of(&r.gearbox.0, 0x0CFF2003);
-    let last = *cmds.iter().filter(|t| **t <= ms(3150)).last().unwrap();
+    let last = *cmds.iter().filter(|t| **t <= ms(3300)).last().unwrap();
+    let w = Wire::contract();
+    let loading = r
+        .gearbox
+        .0
+        .iter()
+        .rev()
+        .find(|s| s.t == last && s.frame.id() == 0x0CFF2003);
+    match w.decode(&loading.unwrap().frame) {
+        Ok(Some(Msg::Cmd(c))) => assert!(c.duty_pct > 0.0, "the gateway died while loading: {c:?}"),
+        other => panic!("{other:?}"),
+    }
     assert!(
         (to.last_cmd_s - (last - ms(3)).as_secs_f64()).abs() < 1e-6,
         "{to:?} vs {last:?}"
@@ -360,9 +381,16 @@ async fn a_crashed_gateway_trips_the_plants_50_ms_command_timeout_and_the_next_o
         (to.safe_at_s - to.last_cmd_s - 0.050).abs() < 1e-6,
         "{to:?}"
     );
-    assert!(to.resumed_s.unwrap() > 3.6, "{to:?}");
+    assert!(to.resumed_s.unwrap() > 3.75, "{to:?}");
     assert!(p.engaged_all, "{p:#?}");
     assert_eq!(p.final_gear, 5);
+    // the interrupted shift: one load phase (the dead gateway's), then the new gateway enabled the dog
+    assert_eq!(
+        (p.shifts[1].load_phases, p.shifts[1].enable_edges),
+        (1, 1),
+        "{:?}",
+        p.shifts[1]
+    );
     // the shift after the crash: exactly one actuation
     let last = p.shifts.last().unwrap();
     assert_eq!((last.load_phases, last.enable_edges), (1, 1), "{last:?}");

@@ -422,6 +422,60 @@ impl<B: Bus> Bus for Recorder<B> {
     }
 }
 
+/// A bus that is recorded or not, chosen at run time (e.g. by a `--record` option): the loop
+/// driving it has one bus type either way.
+pub enum MaybeRecorded<B> {
+    Plain(B),
+    Recorded(Recorder<B>),
+}
+
+impl<B: Bus> MaybeRecorded<B> {
+    /// `inner` recorded as `iface` into `writer` (stamped by `clock`, else as [`Recorder::new`]),
+    /// or plain without a writer.
+    pub fn new(
+        inner: B,
+        iface: &str,
+        writer: Option<&Arc<Mutex<Writer>>>,
+        clock: Option<RecordClock>,
+    ) -> MaybeRecorded<B> {
+        match (writer, clock) {
+            (None, _) => MaybeRecorded::Plain(inner),
+            (Some(w), None) => MaybeRecorded::Recorded(Recorder::new(inner, iface, w.clone())),
+            (Some(w), Some(c)) => {
+                MaybeRecorded::Recorded(Recorder::with_clock(inner, iface, w.clone(), c))
+            }
+        }
+    }
+    /// Frames that could not be written to the recording.
+    pub fn write_errors(&self) -> u64 {
+        match self {
+            MaybeRecorded::Plain(_) => 0,
+            MaybeRecorded::Recorded(r) => r.write_errors(),
+        }
+    }
+}
+
+impl<B: Bus> Bus for MaybeRecorded<B> {
+    async fn send(&mut self, frame: &Frame) -> Result<(), BusError> {
+        match self {
+            MaybeRecorded::Plain(b) => b.send(frame).await,
+            MaybeRecorded::Recorded(b) => b.send(frame).await,
+        }
+    }
+    async fn recv(&mut self) -> Result<Received, BusError> {
+        match self {
+            MaybeRecorded::Plain(b) => b.recv().await,
+            MaybeRecorded::Recorded(b) => b.recv().await,
+        }
+    }
+    fn name(&self) -> &str {
+        match self {
+            MaybeRecorded::Plain(b) => b.name(),
+            MaybeRecorded::Recorded(b) => b.name(),
+        }
+    }
+}
+
 // ---------------------------------------------------------------- SocketCAN
 
 /// A classic-CAN SocketCAN raw socket through `socketcan::tokio::CanSocket`.

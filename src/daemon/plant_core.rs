@@ -36,16 +36,8 @@ use super::scenario::Scenario;
 use super::wire::{Ccvs1, CsbCmd, Eec1, GbxSensors, GbxStatus, Msg, Tc1, Wire};
 use super::DaemonError;
 
-/// Which bus a frame came from or goes to.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize)]
-#[serde(rename_all = "lowercase")]
-pub enum Side {
-    Vehicle = 0,
-    Gearbox = 1,
-}
-
-/// Frames to send: (bus, frame). The shell reuses one buffer.
-pub type Outbox = Vec<(Side, Frame)>;
+/// Which bus a frame came from or goes to, and the outbox of frames to send (shared with the gateway).
+pub use super::gateway::{Outbox, Side};
 
 /// PGN of GW_CSB_CMD (source-address pin check before decoding).
 const PGN_GW_CSB_CMD: u32 = 0xFF20;
@@ -306,7 +298,7 @@ impl PlantCore {
             ..PlantModelConfig::default()
         };
         let mut plant = Plant::new(p, cfg, init).map_err(|e: PlantError| {
-            DaemonError::Contract(format!("cannot build the gearbox plant: {e}"))
+            DaemonError::Setup(format!("cannot build the gearbox plant: {e}"))
         })?;
         let out = plant.step(0.0, &PlantInputs::default());
         let rx_vehicle = wire.clone();

@@ -18,13 +18,13 @@ use std::time::Duration;
 use tokio::sync::mpsc;
 use tokio::time::{Instant, MissedTickBehavior};
 
-use crate::can::bus::{now_since_epoch, Bus, BusError, Received};
+use crate::can::bus::{Bus, BusError, MaybeRecorded, Received, RecordClock};
 use crate::can::candump::Writer;
-use crate::can::frame::Frame;
 use crate::can::Codec;
 use crate::params::Params;
 
 use super::config::PlantConfig;
+use super::gateway_loop::Clock;
 use super::plant_core::{Outbox, PlantCore, PlantEvent, PlantSettings, PlantSummary, Side};
 use super::scenario::Scenario;
 use super::wire::Wire;
@@ -42,7 +42,7 @@ pub struct Prepared {
 /// and the scenario (`scenario` overrides `files.scenario`).
 pub fn prepare(config: PlantConfig, scenario: Option<&Path>) -> Result<Prepared, DaemonError> {
     let f = &config.files;
-    let setup = |what: String| DaemonError::Contract(what);
+    let setup = DaemonError::Setup;
     let codec = Codec::from_files(&[&f.vehicle_dbc, &f.gearbox_dbc])
         .map_err(|e| setup(format!("loading the DBC files: {e}")))?;
     let wire = Wire::new(codec)?;
@@ -102,35 +102,13 @@ pub struct Report {
     pub bus_reopens: u64,
 }
 
-/// The loop's clock: time since the start in whole microseconds, and its recording stamp.
-#[derive(Debug, Clone, Copy)]
-struct Clock {
-    start: Instant,
-    anchor: Duration,
-}
-
-impl Clock {
-    fn start() -> Clock {
-        Clock {
-            start: Instant::now(),
-            anchor: Duration::from_micros(now_since_epoch().as_micros() as u64),
-        }
-    }
-    fn now(&self) -> Duration {
-        Duration::from_micros(self.start.elapsed().as_micros() as u64)
-    }
-    fn stamp(&self, now: Duration) -> Duration {
-        self.anchor + now
-    }
-}
-
 /// How often a failed socket is reopened.
 pub const REOPEN_INTERVAL: Duration = Duration::from_millis(100);
 
 /// One interface (one slot serves both sides when vehicle = gearbox); `bus` is None while failed.
 struct Slot<B> {
     iface: String,
-    bus: Option<B>,
+    bus: Option<MaybeRecorded<B>>,
     rx_side: Side,
     /// Reopen attempts in the current outage.
     attempts: u64,
@@ -153,32 +131,9 @@ struct ShellCounts {
     bus_reopens: u64,
 }
 
-fn record(
-    w: &Option<Arc<Mutex<Writer>>>,
-    n: &mut ShellCounts,
-    t: Duration,
-    iface: &str,
-    f: &Frame,
-) {
-    if let Some(w) = w {
-        let ok = w
-            .lock()
-            .map(|mut w| w.write(t, iface, f).is_ok())
-            .unwrap_or(false);
-        if !ok {
-            if n.record_write_errors == 0 {
-                tracing::error!(
-                    iface,
-                    "Writing the recording failed; further failures are only counted."
-                );
-            }
-            n.record_write_errors += 1;
-        }
-    }
-}
-
-fn fail<B>(slot: &mut Slot<B>, n: &mut ShellCounts, e: &BusError) {
-    if slot.bus.take().is_some() {
+fn fail<B: Bus>(slot: &mut Slot<B>, n: &mut ShellCounts, e: &BusError) {
+    if let Some(b) = slot.bus.take() {
+        n.record_write_errors += b.write_errors();
         n.bus_failures += 1;
         slot.attempts = 0;
         tracing::error!(iface = %slot.iface, error = %e, "CAN socket failed; the plant keeps running and reopens it.");
@@ -216,18 +171,27 @@ where
             (cfg.interfaces.gearbox.clone(), Side::Gearbox),
         ]
     };
+    let clock = Clock::start();
+    let start = Instant::now();
+    let rec = opts.record;
+    let stamp: Option<RecordClock> = rec.as_ref().map(|_| {
+        let c: RecordClock = Arc::new(move || clock.stamp());
+        c
+    });
+    let wrap = |b: B, iface: &str| MaybeRecorded::new(b, iface, rec.as_ref(), stamp.clone());
     let mut slots = Vec::new();
     for (iface, rx_side) in names {
-        let bus =
-            open(&iface).map_err(|e| DaemonError::Contract(format!("CAN bus {iface}: {e}")))?;
+        let bus = open(&iface).map_err(|e| DaemonError::Bus {
+            iface: iface.clone(),
+            reason: e.to_string(),
+        })?;
         slots.push(Slot {
+            bus: Some(wrap(bus, &iface)),
             iface,
-            bus: Some(bus),
             rx_side,
             attempts: 0,
         });
     }
-    let clock = Clock::start();
     tracing::info!(
         vehicle = %cfg.interfaces.vehicle,
         gearbox = %cfg.interfaces.gearbox,
@@ -236,17 +200,16 @@ where
         rig = ?cfg.plant.rig,
         cycle_s = cfg.timing.cycle_s,
         command_timeout_s = cfg.timing.command_timeout_s,
-        recording = opts.record.is_some(),
+        recording = rec.is_some(),
         "Plant started: engine, shift console and gearbox I/O unit."
     );
     let cycle = Duration::from_secs_f64(cfg.timing.cycle_s);
-    let mut tick = tokio::time::interval_at(clock.start, cycle);
+    let mut tick = tokio::time::interval_at(start, cycle);
     tick.set_missed_tick_behavior(MissedTickBehavior::Skip);
     let mut reopen = tokio::time::interval(REOPEN_INTERVAL);
     reopen.set_missed_tick_behavior(MissedTickBehavior::Delay);
     let mut out = Outbox::with_capacity(16);
     let mut n = ShellCounts::default();
-    let rec = opts.record;
     let end = loop {
         enum Ev {
             Control(Option<Control>),
@@ -283,7 +246,7 @@ where
                         continue;
                     };
                     match bus.send(f).await {
-                        Ok(()) => record(&rec, &mut n, clock.stamp(now), &slot.iface, f),
+                        Ok(()) => {}
                         Err(e) => {
                             n.send_errors += 1;
                             fail(slot, &mut n, &e);
@@ -294,10 +257,7 @@ where
                 log_events(&mut core);
             }
             Ev::Rx(i, Ok(r)) => {
-                let now = clock.now();
-                let slot = &slots[i];
-                record(&rec, &mut n, clock.stamp(now), &slot.iface, &r.frame);
-                core.on_frame(now, slot.rx_side, &r.frame);
+                core.on_frame(clock.now(), slots[i].rx_side, &r.frame);
             }
             Ev::Rx(_, Err(BusError::Overrun { bus, lost })) => {
                 if n.overrun_frames == 0 {
@@ -314,7 +274,7 @@ where
                     slot.attempts += 1;
                     match open(&slot.iface) {
                         Ok(b) => {
-                            slot.bus = Some(b);
+                            slot.bus = Some(wrap(b, &slot.iface));
                             n.bus_reopens += 1;
                             tracing::info!(iface = %slot.iface, attempts = slot.attempts, "Reopened the CAN socket.");
                         }
@@ -329,6 +289,9 @@ where
     };
     let now = clock.now();
     log_events(&mut core);
+    for s in slots.iter().filter_map(|s| s.bus.as_ref()) {
+        n.record_write_errors += s.write_errors();
+    }
     if let Some(w) = &rec {
         if let Ok(mut w) = w.lock() {
             let _ = w.flush();
