@@ -102,6 +102,7 @@ def decode(name, d):
     """Physical values per the contract; None for 'not available'."""
     na16 = lambda v, f, o=0.0: None if v == 0xFFFF else v * f + o
     na8 = lambda v, f, o=0.0: None if v == 0xFF else v * f + o
+    na2 = lambda v: None if v == 3 else v  # contract: "n/a values: 0xFF (8 bit), 0xFFFF (16 bit), 3 (2 bit)"
     if name == "EEC1":
         return {"EngSpeed": na16(u16(d, 3), 0.125)}
     if name == "CCVS1":
@@ -109,7 +110,7 @@ def decode(name, d):
     if name == "TC1":
         return {"TransRqedGear": na8(d[2], 1, -125)}
     if name == "ETC1":
-        return {"TransShiftInProcess": (d[0] >> 4) & 3, "TransOutputShaftSpeed": na16(u16(d, 1), 0.125),
+        return {"TransShiftInProcess": na2((d[0] >> 4) & 3), "TransOutputShaftSpeed": na16(u16(d, 1), 0.125),
                 "TransInputShaftSpeed": na16(u16(d, 5), 0.125)}
     if name == "ETC2":
         return {"TransSelectedGear": na8(d[0], 1, -125), "TransActualGearRatio": na16(u16(d, 1), 0.001),
@@ -119,11 +120,11 @@ def decode(name, d):
                 "CsbChamberPressure": na16(u16(d, 4), 0.05), "ClutchPosition": na8(d[6], 0.4)}
     if name == "GBX_STATUS":
         return {"RequestedGear": na8(d[0], 1, -125), "CurrentGear": na8(d[1], 1, -125),
-                "ShiftPhase": d[2] & 0x0F, "SplitShifting": (d[2] >> 4) & 3, "RangeShifting": (d[2] >> 6) & 3,
+                "ShiftPhase": None if d[2] & 0x0F == 15 else d[2] & 0x0F, "SplitShifting": na2((d[2] >> 4) & 3), "RangeShifting": na2((d[2] >> 6) & 3),
                 "MainShiftPosition": na8(d[3], 0.01, -1.25), "SplitPosition": na8(d[4], 0.01, -1.25),
                 "RangePosition": na8(d[5], 0.01, -1.25)}
     if name == "GW_CSB_CMD":
-        return {"CsbSolenoidDuty": na8(d[0], 0.4), "DogEnable": d[1] & 3, "SyncMode": (d[1] >> 2) & 3,
+        return {"CsbSolenoidDuty": na8(d[0], 0.4), "DogEnable": na2(d[1] & 3), "SyncMode": na2((d[1] >> 2) & 3),
                 "SyncPhase": (d[1] >> 4) & 0x0F}
     if name == "GW_SYNC_STATUS":
         return {"EstChamberPressure": na16(u16(d, 0), 0.05), "MismatchSpeed": na16(u16(d, 2), 1 / 128, -256),
@@ -195,16 +196,19 @@ def cmd_shifts(a):
     cmd = messages(frames, "GW_CSB_CMD")
     if not status:
         return {"syncs": []}, errors + ["no GBX_STATUS in the capture"]
-    # a synchronization window starts when the sequencer's requested gear changes to a gear
-    starts = []
+    # a synchronization window starts when the sequencer's requested gear changes to a gear and
+    # ends at its next change (to another gear, or to neutral: not a synchronization)
+    starts, changes = [], []
     prev = status[0][1]["RequestedGear"]
     if prev not in (None, 0) and status[0][1]["CurrentGear"] != prev:
         starts.append((status[0][0], prev))
     for t, s in status[1:]:
-        if s["RequestedGear"] != prev and s["RequestedGear"] not in (None, 0):
-            starts.append((t, s["RequestedGear"]))
+        if s["RequestedGear"] != prev:
+            changes.append(t)
+            if s["RequestedGear"] not in (None, 0):
+                starts.append((t, s["RequestedGear"]))
         prev = s["RequestedGear"]
-    ends = [t for t, _ in starts[1:]] + [float("inf")]
+    ends = [next((c for c in changes if c > t0), float("inf")) for t0, _ in starts]
     syncs = []
     for (t0, gear), t1 in zip(starts, ends):
         st = [s for t, s in status if t0 <= t < t1]

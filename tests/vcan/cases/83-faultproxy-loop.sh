@@ -1,5 +1,5 @@
 # Bus-level faults (issue #7 item 2) between plant and gateway: the plant's gearbox bus is vcan2,
-# the gateway's vcan1, joined by two tests/vcan/c/faultproxy instances (vcan2 -> vcan1 frames from
+# the gateway's vcan1, joined by tests/vcan/c/faultproxy instances (vcan2 -> vcan1 frames from
 # the I/O unit SA 0x80; vcan1 -> vcan2 frames from the gateway SA 0x03). The plant -> gateway
 # direction drops (single and bursts), duplicates (repeated counters), flips bits (bad checksums)
 # and shortens frames (wrong DLC); the other direction drops frames. Launch and two upshifts.
@@ -18,20 +18,24 @@ listen "$VBIN/faultproxy" vcan2 vcan1 80 --drop "$P" --burst 2 --dup "$P" --flip
 up=$LAST_PID
 listen "$VBIN/faultproxy" vcan1 vcan2 03 --drop 0.02 --seed 12 --log faults_down.log 2>proxy_down.err
 down=$LAST_PID
+# TC1 forwarded by the gateway keeps the shift console's SA 0x05: passed on unchanged
+listen "$VBIN/faultproxy" vcan1 vcan2 05 2>proxy_tc1.err
+tc1=$LAST_PID
 start_gateway gateway.log
 DOGSYNC__INTERFACES__GEARBOX=vcan2 start_plant plant.log "$SC"
 rc=0; wait "$PLANT_PID" || rc=$?
 kill -0 "$GW_PID" 2>/dev/null || { tail -20 gateway.log; fail "the gateway died under bus faults"; }
 stop_gateway
-kill -TERM $up $down; wait $up $down || true
+kill -TERM $up $down $tc1; wait $up $down $tc1 || true
 sleep 0.2
 capture_stop
 cat proxy_up.err proxy_down.err
 tail -5 plant.log
 [ $rc = 0 ] || fail "the plant exited $rc"
-drops=$(log_field gateway.log "" drops_total | tail -1)
-echo "gateway drops_total (last logged): $drops"
-[ -n "$drops" ] || fail "the gateway logged no drops_total"
+# the gateway's final run summary (logged at exit) carries its drop counters since the start
+drops=$(log_field gateway.log "Gateway stopped" drops | tail -1)
+echo "gateway drops at exit: $drops"
+[ -n "$drops" ] || fail "the gateway logged no run summary with drops at exit"
 python3 - "$drops" <<'PY' | tee faults.json || fail "the gateway's counters disagree with the faults on the bus"
 import json, os, sys
 sys.path.insert(0, os.environ["REPO"] + "/tests/vcan")
@@ -70,10 +74,11 @@ out = {"injected_up": inj, "injected_down": inj_down, "injected_total": sum(inj.
        "capture_receiver_view": bad, "gateway": theirs}
 print(json.dumps(out))
 errs = [f"{k}: gateway {theirs[k]}, capture {mine[k]}" for k in mine if theirs[k] != mine[k]]
-# the capture's invalid frames come from the injected faults (a dup of a flipped/short frame is
-# counted by its first fault, so these are upper bounds)
-if bad["bad_checksum"] < inj.get("flip", 0) or bad["wrong_length"] < inj.get("dlc", 0):
-    errs.append("the capture shows fewer invalid frames than the proxy injected")
+# the capture's invalid frames come from the injected faults: a detectable flip gives one bad
+# checksum (two if also duplicated), a 3-bit checksum misses about 1 in 8 random corruptions but
+# most single flips, so at least half the flips must show
+if bad["wrong_length"] < inj.get("dlc", 0) or 2 * bad["bad_checksum"] < inj.get("flip", 0):
+    errs.append("the capture shows far fewer invalid frames than the proxy injected")
 for e in errs:
     print("error:", e, file=sys.stderr)
 sys.exit(1 if errs else 0)
