@@ -51,8 +51,13 @@ fn closed_loop(p: &Params) {
         let cfg = SyncSessionConfig::load(&dir.join(format!("config/sync/{name}.toml")))
             .expect("session");
         let mut ctl = Thesis::thesis(p, &lut, cfg.session.rig).expect("controller");
-        let frames = record(p, &mut ctl, &cfg, std::time::Duration::from_secs(1_702_468_800))
-            .expect("record");
+        let frames = record(
+            p,
+            &mut ctl,
+            &cfg,
+            std::time::Duration::from_secs(1_702_468_800),
+        )
+        .expect("record");
         let log = to_candump(&frames);
         let t0 = Instant::now();
         let (rec, _) = Recording::from_candump(&log[..], name).expect("read");
