@@ -41,9 +41,9 @@ fn main() -> anyhow::Result<()> {
         .unwrap_or_else(|| "tests/data/closed-loop.log".into());
     let p = Params::thesis();
     let lut = generate(&p, &[Rig::Bench], &CurveSettings::thesis(&p), &|_, _| {})?;
-    let mut ctl = Thesis::thesis(&p, &lut, Rig::Bench)?;
+    let ctl = Box::new(Thesis::thesis(&p, &lut, Rig::Bench)?);
     let t0 = Duration::from_secs(1_702_468_800);
-    let frames = closed_loop::run(&p, &mut ctl, Rig::Bench, true, &episodes(&p), t0)?;
+    let frames = closed_loop::run(&p, ctl, Rig::Bench, true, &episodes(&p), t0)?;
     std::fs::write(&out, closed_loop::to_candump(&frames))?;
     println!("wrote {} frames to {out}", frames.len());
     Ok(())

@@ -18,16 +18,16 @@ fn lut(p: &Params) -> Lut {
 }
 
 fn offline(p: &Params, lut: &Lut, log: &[u8]) -> Report {
-    let mut ctl = Thesis::thesis(p, lut, Rig::Bench).unwrap();
+    let ctl = Box::new(Thesis::thesis(p, lut, Rig::Bench).unwrap());
     let mut codec = Codec::contract();
-    let mut off = Offline::new(&mut codec, &mut ctl, &p.pneumatics).unwrap();
+    let mut off = Offline::new(&mut codec, ctl, &p.pneumatics).unwrap();
     let opts = ReadOptions {
         strict: true,
         ..Default::default()
     };
     for rec in candump::Reader::new(log, opts) {
         let rec = rec.unwrap();
-        off.feed(rec.t.unwrap(), &rec.frame);
+        off.feed_on(rec.t.unwrap(), Some(rec.iface.as_str()), &rec.frame);
     }
     off.finish()
 }
@@ -59,9 +59,9 @@ fn live_closed_loop_replayed_offline_reproduces_every_command() {
             seed: 6,
         },
     ];
-    let mut live = Thesis::thesis(&p, &lut, Rig::Bench).unwrap();
+    let live = Box::new(Thesis::thesis(&p, &lut, Rig::Bench).unwrap());
     let t0 = Duration::from_secs(1_750_000_000) + Duration::from_micros(123_456);
-    let frames = closed_loop::run(&p, &mut live, Rig::Bench, true, &eps, t0).unwrap();
+    let frames = closed_loop::run(&p, live, Rig::Bench, true, &eps, t0).unwrap();
     let log = closed_loop::to_candump(&frames);
     // The live run synchronized for real: load phases and dog enables were commanded.
     let codec = Codec::contract();

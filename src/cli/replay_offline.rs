@@ -10,7 +10,7 @@ use anyhow::{bail, Context};
 pub fn run(a: &super::replay::Args) -> anyhow::Result<()> {
     let p = load_params(a.params.as_deref())?;
     let (lut, origin) = load_or_generate(&p, a.lut.as_deref(), &a.lut_dir)?;
-    let Some(mut ctl) = baselines::by_name(&a.algorithm, &p, &lut, a.rig)? else {
+    let Some(ctl) = baselines::by_name(&a.algorithm, &p, &lut, a.rig)? else {
         bail!(
             "unknown algorithm {:?}; use one of {}",
             a.algorithm,
@@ -25,7 +25,7 @@ pub fn run(a: &super::replay::Args) -> anyhow::Result<()> {
     let mut reader =
         candump::open(&a.log, opts).with_context(|| format!("opening {}", a.log.display()))?;
     let started = std::time::Instant::now();
-    let mut off = Offline::new(&mut codec, ctl.as_mut(), &p.pneumatics)?;
+    let mut off = Offline::new(&mut codec, ctl, &p.pneumatics)?;
     for (k, rec) in reader.by_ref().enumerate() {
         let rec = rec.with_context(|| format!("reading {}", a.log.display()))?;
         let Some(t) = rec.t else {
@@ -35,7 +35,7 @@ pub fn run(a: &super::replay::Args) -> anyhow::Result<()> {
                 k + 1
             );
         };
-        off.feed(t, &rec.frame);
+        off.feed_on(t, Some(rec.iface.as_str()), &rec.frame);
     }
     let r = off.finish();
     let took = started.elapsed().as_secs_f64();

@@ -314,6 +314,11 @@ impl GatewayCore {
     pub fn address(&self) -> Option<u8> {
         self.claimer.address()
     }
+    /// The latest valid GBX_SENSORS, if it is still fresh at `now` (no fault, not stale).
+    pub fn fresh_sensors(&self, now: Duration) -> Option<GbxSensors> {
+        let (t, s) = self.sensors?;
+        (self.fault.is_none() && now.saturating_sub(t) <= self.s.stale_input).then_some(s)
+    }
     /// Engine speed from the latest EEC1 (for logs).
     pub fn engine_rpm(&self) -> Option<f64> {
         self.eec1.and_then(|e| e.engine_rpm)

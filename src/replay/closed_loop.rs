@@ -1,15 +1,19 @@
 //! An in-process closed loop over the CAN contract, recorded as a candump log: the gearbox plant
 //! (I/O unit side) sends GBX_SENSORS / GBX_STATUS every 10 ms, the console TC1 every 50 ms, the
-//! gateway (the same [`gateway_step`] and [`InputState`] mapping as the offline replay) answers with
-//! GW_CSB_CMD / GW_SYNC_STATUS, and the plant acts on the decoded command. Frames are encoded and
+//! gateway (the daemon's own [`GatewayCore`], as the offline replay) claims its address, forwards
+//! TC1, answers with GW_CSB_CMD / GW_SYNC_STATUS / ETC1 (ETC2) 3 ms after the plant's frames, and the
+//! plant acts on the decoded command. Frames are encoded and
 //! decoded through the codec (counters, checksums, quantization), so the log is what a recorder
 //! on the bus would see. Pure: simulated time. Used to make golden fixtures and for the
 //! live == replay determinism test.
 
-use super::offline::{gateway_step, log_seconds, InputState};
+use super::offline::log_seconds;
 use super::ReplayError;
 use crate::can::codec::Codec;
 use crate::can::frame::Frame;
+use crate::daemon::config::{DaemonConfig, GatewayConfig};
+use crate::daemon::gateway::{CoreSettings, GatewayCore, Outbox, Side};
+use crate::daemon::wire::Wire;
 use crate::params::{rad_s_to_rpm, Params, Rig};
 use crate::plant::{Initial, Plant, PlantConfig, PlantInputs};
 use crate::sync::Controller;
@@ -34,10 +38,11 @@ fn enc(c: &mut Codec, m: &str, v: &[(&str, f64)]) -> Result<Frame, ReplayError> 
 }
 
 /// Run the episodes back to back (the controller's clock keeps running) from absolute time `t0`.
-/// Gearbox frames are on `vcan1`, TC1 on `vcan0`. `pressure_sensor`: fit the bench sensor.
+/// Gearbox frames are on `vcan1`, TC1 / ETC on `vcan0`. `pressure_sensor`: fit the bench sensor.
+/// The gateway core runs with the settings of the repository's `config/gateway.toml`.
 pub fn run(
     p: &Params,
-    ctl: &mut dyn Controller,
+    ctl: Box<dyn Controller>,
     rig: Rig,
     pressure_sensor: bool,
     episodes: &[Episode],
@@ -45,9 +50,19 @@ pub fn run(
 ) -> Result<Vec<Logged>, ReplayError> {
     let mut io = Codec::contract();
     let mut console = Codec::contract();
-    let mut gw = Codec::contract();
-    let mut st = InputState::new(&gw)?;
+    let settings = CoreSettings::from_config(&GatewayConfig::reference());
+    let mut gw = GatewayCore::new(settings, Wire::contract(), ctl)
+        .map_err(|e| ReplayError::Invalid(format!("gateway core: {e}")))?;
+    let mut ob = Outbox::with_capacity(16);
     let mut out: Vec<Logged> = Vec::new();
+    let iface = |side: Side| match side {
+        Side::Vehicle => "vcan0",
+        Side::Gearbox => "vcan1",
+    };
+    gw.start(Duration::ZERO, &mut ob);
+    for (side, f) in ob.drain(..) {
+        out.push((t0, iface(side), f));
+    }
     let mut k: u64 = 0;
     let (mut duty, mut enable) = (0.0, false);
     for ep in episodes {
@@ -83,14 +98,18 @@ pub fn run(
                     requested_gear: req,
                 },
             );
-            let mut rx = |out: &mut Vec<Logged>, st: &mut InputState, dt_us, iface, f: Frame| {
-                let t = base + Duration::from_micros(dt_us);
-                st.receive(&mut gw, log_seconds(t, t0), &f);
-                out.push((t, iface, f));
-            };
+            let mut rx =
+                |out: &mut Vec<Logged>, gw: &mut GatewayCore, dt_us, side: Side, f: Frame| {
+                    let t = base + Duration::from_micros(dt_us);
+                    out.push((t, iface(side), f));
+                    gw.on_frame(t - t0, side, &f, &mut ob);
+                    for (s, f) in ob.drain(..) {
+                        out.push((t, iface(s), f));
+                    }
+                };
             if k.is_multiple_of(5) {
                 let f = enc(&mut console, "TC1", &[("TransRqedGear", req as f64)])?;
-                rx(&mut out, &mut st, 200, "vcan0", f);
+                rx(&mut out, &mut gw, 200, Side::Vehicle, f);
             }
             let mut sv = vec![
                 (
@@ -107,7 +126,7 @@ pub fn run(
                 sv.push(("CsbChamberPressure", (pa * 1e-3).clamp(0.0, 3000.0)));
             }
             let f = enc(&mut io, "GBX_SENSORS", &sv)?;
-            rx(&mut out, &mut st, 1000, "vcan1", f);
+            rx(&mut out, &mut gw, 1000, Side::Gearbox, f);
             let b = |x: bool| if x { 1.0 } else { 0.0 };
             let f = enc(
                 &mut io,
@@ -123,36 +142,22 @@ pub fn run(
                     ("RangePosition", po.range_pos.clamp(-1.0, 1.0)),
                 ],
             )?;
-            rx(&mut out, &mut st, 1500, "vcan1", f);
+            rx(&mut out, &mut gw, 1500, Side::Gearbox, f);
             // The gateway's cycle.
             let t_cmd = base + Duration::from_micros(3000);
-            let (o, cmd) = gateway_step(ctl, &st, log_seconds(t_cmd, t0));
-            let f = enc(
-                &mut gw,
-                "GW_CSB_CMD",
-                &[
-                    ("CsbSolenoidDuty", cmd.duty_pct()),
-                    ("DogEnable", cmd.dog_enable as f64),
-                    ("SyncMode", cmd.sync_mode as f64),
-                    ("SyncPhase", cmd.sync_phase as f64),
-                ],
-            )?;
-            out.push((t_cmd, "vcan1", f));
-            // The I/O unit acts on the command as decoded from the wire.
-            let d = io
-                .decode(&f)
-                .map_err(|e| ReplayError::Invalid(format!("decoding GW_CSB_CMD: {e}")))?;
-            duty = d.get("CsbSolenoidDuty").flatten().unwrap_or(0.0) / 100.0;
-            enable = d.get("DogEnable").flatten() == Some(1.0);
-            let mut ss = vec![
-                ("EstChamberPressure", (o.p_est_pa * 1e-3).clamp(0.0, 3000.0)),
-                ("MismatchSpeed", o.dw_rad_s.clamp(-255.0, 255.0)),
-            ];
-            if let Some(ts) = o.t_sync_s {
-                ss.push(("SyncTimeCurve", (ts * 1e3).clamp(0.0, 65000.0)));
+            gw.cycle(t_cmd - t0, &mut ob);
+            for (side, f) in ob.drain(..) {
+                out.push((t_cmd, iface(side), f));
+                // The I/O unit acts on the command as decoded from the wire.
+                if side == Side::Gearbox {
+                    if let Ok(d) = io.decode(&f) {
+                        if d.message.name == "GW_CSB_CMD" {
+                            duty = d.get("CsbSolenoidDuty").flatten().unwrap_or(0.0) / 100.0;
+                            enable = d.get("DogEnable").flatten() == Some(1.0);
+                        }
+                    }
+                }
             }
-            let f = enc(&mut gw, "GW_SYNC_STATUS", &ss)?;
-            out.push((t_cmd + Duration::from_micros(200), "vcan1", f));
             k += 1;
         }
     }

@@ -1,15 +1,26 @@
-//! Offline replay (`dogsync replay LOG --offline`): the recorded gearbox inputs (GBX_SENSORS,
-//! GBX_STATUS; TC1 counted) drive a synchronizer as fast as possible with time taken from the log,
-//! and its decisions are compared with the recorded GW_CSB_CMD / GW_SYNC_STATUS.
+//! Offline replay (`dogsync replay LOG --offline`): the recorded inputs drive the gateway's own
+//! per-cycle core ([`crate::daemon::gateway::GatewayCore`], the very code `dogsync gateway` runs:
+//! input checks, stale/implausible safe state, observer + synchronizer, TX gate) as fast as
+//! possible with time taken from the log, and its GW_CSB_CMD / GW_SYNC_STATUS are compared with the
+//! recorded ones.
 //!
 //! A control cycle is taken at every recorded GW_CSB_CMD (the gateway's own cycle instants), with
-//! the inputs received before it; a log without commands is cycled every 10 ms of log time. Safe
-//! state as the gateway: exhaust and enable off while no valid GBX_SENSORS arrived for 30 ms.
+//! the inputs received before it; a log without commands is cycled every 10 ms of log time. The
+//! gateway's own recorded outputs (ETC1/ETC2/address claim from its SA, the forwarded TC1 copy on
+//! the gearbox interface) are not fed back as inputs. The core's time is the log time since the
+//! first frame, so a recording of `dogsync gateway --record` (whose first frame is its address
+//! claim at its time zero) replays with the live run's exact times.
 //! Pure: frames and their log times in, a [`Report`] out.
+//!
+//! [`InputState`] and [`gateway_step`] are the older stand-alone input mapping, kept for tests of
+//! other modules; the replay no longer uses them.
 
 use super::ReplayError;
 use crate::can::codec::{Codec, MsgId, SigRef};
 use crate::can::frame::Frame;
+use crate::daemon::config::{DaemonConfig, GatewayConfig};
+use crate::daemon::gateway::{CoreSettings, Drops, GatewayCore, Outbox, Side};
+use crate::daemon::wire::Wire;
 use crate::params::{rpm_to_rad_s, Pneumatics};
 use crate::sync::observer::PressureObserver;
 use crate::sync::{Controller, ShiftPhase, SyncInputs, SyncOutputs};
@@ -250,9 +261,12 @@ pub struct Report {
     pub cycle_source: String,
     pub log_span_s: f64,
     pub tc1_frames: u64,
-    /// Input frames dropped (bad checksum, repeated counter, n/a speeds).
+    /// Input frames dropped by the gateway core (unknown, wrong length, bad checksum, repeated
+    /// counter, wrong bus, n/a or implausible speeds).
     pub dropped_inputs: u64,
-    /// Cycles in the safe state (stale inputs).
+    /// The core's drops by reason (its TX side included).
+    pub gateway_drops: Drops,
+    /// Cycles in the safe state (stale, implausible or no inputs).
     pub safe_cycles: u64,
     pub decisions: Agreement,
     /// Recomputed p̂ (the synchronizer's observer, driven by the recomputed duty) vs the chamber
@@ -294,15 +308,20 @@ impl Acc {
 /// Runs the comparison over a stream of (log time, frame).
 pub struct Offline<'a> {
     codec: &'a mut Codec,
-    ctl: &'a mut dyn Controller,
-    st: InputState,
+    core: GatewayCore,
+    out: Outbox,
     sigs: Sigs,
+    gw_sa: u8,
+    gearbox_iface: Option<String>,
+    vehicle_iface: Option<String>,
+    started: bool,
     t0: Option<Duration>,
     t_last: Duration,
     last_cycle_s: Option<f64>,
     saw_cmd: bool,
     /// Recomputed outputs of the last cycle (for GW_SYNC_STATUS that follows its command).
     last_out: Option<SyncOutputs>,
+    tc1_frames: u64,
     r: Report,
     est_sensor: Acc,
     rec_sensor: Acc,
@@ -314,24 +333,46 @@ pub struct Offline<'a> {
 }
 
 impl<'a> Offline<'a> {
+    /// `codec` decodes the recorded commands; the gateway core gets a copy of it (so its DBC files
+    /// and pins) with the settings of the repository's `config/gateway.toml`.
     /// `pn`: pneumatics of the stand-alone observer driven by the recorded duty.
     pub fn new(
         codec: &'a mut Codec,
-        ctl: &'a mut dyn Controller,
+        ctl: Box<dyn Controller>,
         pn: &Pneumatics,
     ) -> Result<Self, ReplayError> {
-        let st = InputState::new(codec)?;
-        let sigs = st.sigs;
+        Self::with_config(codec, ctl, pn, &GatewayConfig::reference())
+    }
+
+    /// As [`Offline::new`] with the gateway settings (timing, plausibility, J1939) of `cfg`.
+    pub fn with_config(
+        codec: &'a mut Codec,
+        ctl: Box<dyn Controller>,
+        pn: &Pneumatics,
+        cfg: &GatewayConfig,
+    ) -> Result<Self, ReplayError> {
+        let sigs = Sigs::new(codec)?;
+        let wire = Wire::new(codec.clone())
+            .map_err(|e| ReplayError::Invalid(format!("gateway core: {e}")))?;
+        let s = CoreSettings::from_config(cfg);
+        let gw_sa = s.address;
+        let core = GatewayCore::new(s, wire, ctl)
+            .map_err(|e| ReplayError::Invalid(format!("gateway core: {e}")))?;
         Ok(Offline {
             codec,
-            ctl,
-            st,
+            core,
+            out: Outbox::with_capacity(16),
             sigs,
+            gw_sa,
+            gearbox_iface: None,
+            vehicle_iface: None,
+            started: false,
             t0: None,
             t_last: Duration::ZERO,
             last_cycle_s: None,
             saw_cmd: false,
             last_out: None,
+            tc1_frames: 0,
             r: Report::default(),
             est_sensor: Acc::default(),
             rec_sensor: Acc::default(),
@@ -358,97 +399,97 @@ impl<'a> Offline<'a> {
         }
     }
 
-    fn cycle(&mut self, now_s: f64) -> (SyncOutputs, Command) {
-        let (out, cmd) = gateway_step(self.ctl, &self.st, now_s);
+    /// The chamber pressure sensor [Pa] of the core's fresh, valid inputs at `now`.
+    fn sensor_pa(&self, now: Duration) -> Option<f64> {
+        self.core
+            .fresh_sensors(now)
+            .and_then(|s| s.chamber_kpa)
+            .map(|kpa| kpa * 1e3)
+    }
+
+    /// One cycle of the core at `now`; its GW_CSB_CMD as on the wire.
+    fn cycle(&mut self, now: Duration) -> Command {
+        self.out.clear();
+        self.core.cycle(now, &mut self.out);
+        let out = *self.core.last_outputs();
         self.r.cycles += 1;
-        if !self.st.fresh(now_s) {
+        if self.core.safe_reason().is_some() {
             self.r.safe_cycles += 1;
         }
-        if let Some(p) = self.st.inputs.p_sensor_pa.filter(|_| self.st.fresh(now_s)) {
+        if let Some(p) = self.sensor_pa(now) {
             self.est_sensor.add((out.p_est_pa - p) * 1e-3);
         }
-        self.last_cycle_s = Some(now_s);
+        self.last_cycle_s = Some(log_seconds(now, Duration::ZERO));
         self.last_out = Some(out);
-        (out, cmd)
+        let s = self.sigs;
+        let mut cmd = Command::SAFE;
+        for (side, f) in &self.out {
+            if *side != Side::Gearbox {
+                continue;
+            }
+            if let Ok(d) = self.codec.decode(f) {
+                if d.id == s.cmd {
+                    let v = |r: SigRef| d.raw(r.sig as usize).unwrap_or(0) as u8;
+                    cmd = Command {
+                        duty_raw: v(s.duty),
+                        dog_enable: v(s.enable),
+                        sync_mode: v(s.mode),
+                        sync_phase: v(s.sphase),
+                    };
+                }
+            }
+        }
+        self.out.clear();
+        cmd
     }
 
     /// Take one recorded frame (records in log order; untimed records are refused by the caller).
     pub fn feed(&mut self, t: Duration, frame: &Frame) {
+        self.feed_on(t, None, frame)
+    }
+
+    /// Take one recorded frame with its interface (used to tell the gateway's forwarded TC1 copy
+    /// from the console's original, and the gearbox bus from the vehicle bus).
+    pub fn feed_on(&mut self, t: Duration, iface: Option<&str>, frame: &Frame) {
         self.r.frames += 1;
         let t0 = *self.t0.get_or_insert(t);
         self.t_last = self.t_last.max(t);
+        let now = t.saturating_sub(t0);
         let now_s = log_seconds(t, t0);
+        if !self.started {
+            self.started = true;
+            self.out.clear();
+            self.core.start(now, &mut self.out);
+            self.out.clear();
+        }
         let s = self.sigs;
-        let Some(id) = self.codec.lookup(frame.id(), frame.is_extended()) else {
-            return;
-        };
-        if id == s.cmd {
+        let id = self.codec.lookup(frame.id(), frame.is_extended());
+        if id == Some(s.cmd) {
             self.saw_cmd = true;
-            let (_, cmd) = self.cycle(now_s);
-            let Ok(d) = self.codec.decode(frame) else {
-                return;
-            };
-            let v = |r: SigRef| d.raw(r.sig as usize).unwrap_or(u64::MAX);
-            let rec = Command {
-                duty_raw: v(s.duty) as u8,
-                dog_enable: v(s.enable) as u8,
-                sync_mode: v(s.mode) as u8,
-                sync_phase: v(s.sphase) as u8,
-            };
-            // Stand-alone observer: integrate the duty in force since the last command, compare,
-            // then apply this command's duty.
-            if let Some(tp) = self.obs_t {
-                self.obs.step((now_s - tp).clamp(0.0, 0.1), self.obs_u);
-                if let Some(p) = self.st.inputs.p_sensor_pa.filter(|_| self.st.fresh(now_s)) {
-                    self.obs_acc.add((self.obs.p_hat_pa() - p) * 1e-3);
-                }
-            }
-            self.obs_t = Some(now_s);
-            self.obs_u = rec.duty_raw as f64 * 0.004;
-            let a = &mut self.r.decisions;
-            a.compared += 1;
-            a.duty += u64::from(rec.duty_raw == cmd.duty_raw);
-            a.dog_enable += u64::from(rec.dog_enable == cmd.dog_enable);
-            a.sync_mode += u64::from(rec.sync_mode == cmd.sync_mode);
-            a.sync_phase += u64::from(rec.sync_phase == cmd.sync_phase);
-            a.all += u64::from(rec == cmd);
-            if rec.duty_raw != cmd.duty_raw {
-                self.diverge(
-                    now_s,
-                    "GW_CSB_CMD.CsbSolenoidDuty",
-                    rec.duty_pct(),
-                    cmd.duty_pct(),
-                );
-            }
-            for (name, x, y) in [
-                ("GW_CSB_CMD.DogEnable", rec.dog_enable, cmd.dog_enable),
-                ("GW_CSB_CMD.SyncMode", rec.sync_mode, cmd.sync_mode),
-                ("GW_CSB_CMD.SyncPhase", rec.sync_phase, cmd.sync_phase),
-            ] {
-                if x != y {
-                    self.diverge(now_s, name, x as f64, y as f64);
-                }
-            }
+            let cmd = self.cycle(now);
+            self.compare_cmd(now, now_s, &cmd, frame);
             return;
         }
-        if id == s.sstat {
-            let Ok(d) = self.codec.decode(frame) else {
-                return;
-            };
-            if let Some(rec_kpa) = d.value(s.est.sig as usize) {
-                if let Some(p) = self.st.inputs.p_sensor_pa.filter(|_| self.st.fresh(now_s)) {
-                    self.rec_sensor.add(rec_kpa - p * 1e-3);
-                }
-                if let Some(o) = self.last_out {
-                    let mine = o.p_est_pa * 1e-3;
-                    self.est_rec.add(rec_kpa - mine);
-                    // Beyond one quantization step (0.05 kPa) is a divergence.
-                    if (rec_kpa - mine).abs() > 0.05 {
-                        self.diverge(now_s, "GW_SYNC_STATUS.EstChamberPressure", rec_kpa, mine);
-                    }
-                }
-            }
+        if id == Some(s.sstat) {
+            self.compare_status(now, now_s, frame);
             return;
+        }
+        let j = crate::can::j1939::Id::from_raw(frame.id());
+        let own = frame.is_extended() && j.sa() == self.gw_sa;
+        let is_gbx = id == Some(s.sensors) || id == Some(s.status);
+        if is_gbx && self.gearbox_iface.is_none() {
+            self.gearbox_iface = iface.map(str::to_string);
+        }
+        if id == Some(s.tc1) {
+            if self.vehicle_iface.is_none() {
+                self.vehicle_iface = iface.map(str::to_string);
+            }
+            if iface.is_some() && iface != self.vehicle_iface.as_deref() {
+                return; // the gateway's forwarded copy
+            }
+            self.tc1_frames += 1;
+        } else if own {
+            return; // ETC1, ETC2, address claim sent by the gateway
         }
         if !self.saw_cmd {
             // No recorded commands (yet): cycle on the log clock.
@@ -456,12 +497,91 @@ impl<'a> Offline<'a> {
                 .last_cycle_s
                 .is_none_or(|c| now_s - c >= CYCLE_S - 1e-9)
             {
-                let at = self.last_cycle_s.map_or(now_s, |c| c + CYCLE_S);
+                let at = self.last_cycle_s.map_or(now, |c| {
+                    Duration::from_micros(((c + CYCLE_S) * 1e6).round() as u64)
+                });
                 self.cycle(at);
             }
         }
-        let codec = &mut *self.codec;
-        self.st.receive(codec, now_s, frame);
+        let side = match (iface, &self.gearbox_iface) {
+            (Some(i), Some(g)) if i == g => Side::Gearbox,
+            (Some(_), Some(_)) => Side::Vehicle,
+            _ if is_gbx => Side::Gearbox,
+            _ => Side::Vehicle,
+        };
+        self.out.clear();
+        self.core.on_frame(now, side, frame, &mut self.out);
+        self.out.clear();
+    }
+
+    fn compare_cmd(&mut self, now: Duration, now_s: f64, cmd: &Command, frame: &Frame) {
+        let s = self.sigs;
+        let Ok(d) = self.codec.decode(frame) else {
+            return;
+        };
+        let v = |r: SigRef| d.raw(r.sig as usize).unwrap_or(u64::MAX);
+        let rec = Command {
+            duty_raw: v(s.duty) as u8,
+            dog_enable: v(s.enable) as u8,
+            sync_mode: v(s.mode) as u8,
+            sync_phase: v(s.sphase) as u8,
+        };
+        let cmd = *cmd;
+        // Stand-alone observer: integrate the duty in force since the last command, compare,
+        // then apply this command's duty.
+        if let Some(tp) = self.obs_t {
+            self.obs.step((now_s - tp).clamp(0.0, 0.1), self.obs_u);
+            if let Some(p) = self.sensor_pa(now) {
+                self.obs_acc.add((self.obs.p_hat_pa() - p) * 1e-3);
+            }
+        }
+        self.obs_t = Some(now_s);
+        self.obs_u = rec.duty_raw as f64 * 0.004;
+        let a = &mut self.r.decisions;
+        a.compared += 1;
+        a.duty += u64::from(rec.duty_raw == cmd.duty_raw);
+        a.dog_enable += u64::from(rec.dog_enable == cmd.dog_enable);
+        a.sync_mode += u64::from(rec.sync_mode == cmd.sync_mode);
+        a.sync_phase += u64::from(rec.sync_phase == cmd.sync_phase);
+        a.all += u64::from(rec == cmd);
+        if rec.duty_raw != cmd.duty_raw {
+            self.diverge(
+                now_s,
+                "GW_CSB_CMD.CsbSolenoidDuty",
+                rec.duty_pct(),
+                cmd.duty_pct(),
+            );
+        }
+        for (name, x, y) in [
+            ("GW_CSB_CMD.DogEnable", rec.dog_enable, cmd.dog_enable),
+            ("GW_CSB_CMD.SyncMode", rec.sync_mode, cmd.sync_mode),
+            ("GW_CSB_CMD.SyncPhase", rec.sync_phase, cmd.sync_phase),
+        ] {
+            if x != y {
+                self.diverge(now_s, name, x as f64, y as f64);
+            }
+        }
+    }
+
+    fn compare_status(&mut self, now: Duration, now_s: f64, frame: &Frame) {
+        let s = self.sigs;
+        let Ok(d) = self.codec.decode(frame) else {
+            return;
+        };
+        let Some(rec_kpa) = d.value(s.est.sig as usize) else {
+            return;
+        };
+        if let Some(p) = self.sensor_pa(now) {
+            self.rec_sensor.add(rec_kpa - p * 1e-3);
+        }
+        if let Some(o) = self.last_out {
+            let mine = o.p_est_pa * 1e-3;
+            self.est_rec.add(rec_kpa - mine);
+            // Beyond one quantization step (0.05 kPa) is a divergence.
+            if (rec_kpa - mine).abs() > 0.05 {
+                self.diverge(now_s, "GW_SYNC_STATUS.EstChamberPressure", rec_kpa, mine);
+            }
+        }
     }
 
     pub fn finish(mut self) -> Report {
@@ -471,8 +591,18 @@ impl<'a> Offline<'a> {
             "log clock".into()
         };
         self.r.log_span_s = log_seconds(self.t_last, self.t0.unwrap_or(self.t_last));
-        self.r.tc1_frames = self.st.tc1_frames;
-        self.r.dropped_inputs = self.st.dropped;
+        self.r.tc1_frames = self.tc1_frames;
+        let d = self.core.counters().drops;
+        self.r.dropped_inputs = d.rx_not_data
+            + d.rx_wrong_length
+            + d.rx_bad_checksum
+            + d.rx_repeated_counter
+            + d.rx_wrong_bus
+            + d.rx_speed_not_available
+            + d.rx_speed_too_high
+            + d.rx_speed_step
+            + d.tc1_foreign_source;
+        self.r.gateway_drops = d;
         self.r.estimate_vs_sensor = self.est_sensor.get();
         self.r.recorded_estimate_vs_sensor = self.rec_sensor.get();
         self.r.observer_on_recorded_duty_vs_sensor = self.obs_acc.get();
