@@ -2,7 +2,7 @@
 //! configuration, maps SIGTERM/SIGINT/SIGHUP onto the loop's control channel and runs
 //! [`dogsync::daemon::gateway_loop::run`] (the same loop the integration tests run over in-memory buses).
 
-use crate::can::bus::SocketCanBus;
+use crate::can::bus::{BusError, SocketCanBus};
 use crate::can::candump::Writer;
 use crate::daemon::config::{self, GatewayConfig};
 use crate::daemon::gateway_loop::{self, Control, Options};
@@ -46,7 +46,7 @@ pub fn run(a: Args) -> anyhow::Result<()> {
             record,
             notifier: Notifier::from_env(),
         };
-        let summary = gateway_loop::run(prepared, SocketCanBus::open, opts, rx).await?;
+        let summary = gateway_loop::run(prepared, open, opts, rx).await?;
         if summary.record_write_errors > 0 {
             tracing::warn!(
                 errors = summary.record_write_errors,
@@ -55,6 +55,24 @@ pub fn run(a: Args) -> anyhow::Result<()> {
         }
         Ok(())
     })
+}
+
+/// Open one SocketCAN interface for the loop: refused while the interface is down (so a reopen
+/// attempt succeeds only once it is up again), with plain reads (the loop stamps frames itself).
+fn open(iface: &str) -> Result<SocketCanBus, BusError> {
+    if let Ok(text) = std::fs::read_to_string(format!("/sys/class/net/{iface}/flags")) {
+        let t = text.trim();
+        let flags = u32::from_str_radix(t.trim_start_matches("0x"), 16).unwrap_or(1);
+        if flags & 1 == 0 {
+            return Err(BusError::Io {
+                iface: iface.to_string(),
+                source: std::io::Error::new(std::io::ErrorKind::NotConnected, "interface is down"),
+            });
+        }
+    }
+    let mut b = SocketCanBus::open(iface)?;
+    b.disable_kernel_timestamps()?;
+    Ok(b)
 }
 
 /// SIGTERM/SIGINT → shutdown, SIGHUP → reload.

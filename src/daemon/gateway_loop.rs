@@ -694,7 +694,7 @@ where
             reloads_applied = s.reloads_applied,
             reloads_refused = s.reloads_refused,
             bus_failures = s.bus_failures,
-            drops = %serde_json::to_string(&c.drops).unwrap_or_default(),
+            drops_total = %serde_json::to_string(&c.drops).unwrap_or_default(),
             "Gateway stopped after sending the safe frames; run summary."
         );
         s
