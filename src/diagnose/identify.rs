@@ -2,7 +2,7 @@
 //! then refined by fitting the full model to the time series.
 
 use super::effects::nominal_fields;
-use super::fit::{estimate_noise, fit, Ctx, FitResult, Noise};
+use super::fit::{estimate_jitter, estimate_noise, fit, Ctx, FitResult, Noise};
 use super::segment::{segments, Segment};
 use super::simulate::{simulate, ModelConsts, ModelParams};
 use super::{DiagnoseError, Recording};
@@ -211,9 +211,18 @@ pub fn direct(
     })
 }
 
-/// Identify from a recording: segmentation, noise, direct estimates, refinement on all segments.
+/// Identify from a bench recording: segmentation, noise, direct estimates, refinement on all segments.
 pub fn identify(rec: &Recording, p: &Params) -> Result<Identified, DiagnoseError> {
-    let consts = ModelConsts::new(p, rec.split_high.unwrap_or(false));
+    identify_rig(rec, p, crate::params::Rig::Bench)
+}
+
+/// Identify from a recording made on `rig` (bench or vehicle: the output-side inertia).
+pub fn identify_rig(
+    rec: &Recording,
+    p: &Params,
+    rig: crate::params::Rig,
+) -> Result<Identified, DiagnoseError> {
+    let consts = ModelConsts::for_rig(p, rec.split_high.unwrap_or(false), rig);
     let segs = segments(rec, p.dog.t_fly_s);
     if segs.is_empty() {
         return Err(DiagnoseError::NoSegments(
@@ -222,7 +231,30 @@ pub fn identify(rec: &Recording, p: &Params) -> Result<Identified, DiagnoseError
     }
     let noise = estimate_noise(rec, &segs);
     let nominal = ModelParams::nominal(p);
-    let d = direct(rec, &consts, &segs, &nominal)?;
+    // Recorded synchronizations are short (clutch open → face contact) and rarely coast with the chamber
+    // at ambient for long: when the direct procedure has too little to work on, the time-series fit
+    // starts from the configured parameters instead (and says so).
+    let d = match direct(rec, &consts, &segs, &nominal) {
+        Ok(d) => d,
+        Err(DiagnoseError::Identify(why)) => {
+            tracing::info!(reason = %why, "The direct eq 49-56 estimates are not available; the fit starts from the configured parameters.");
+            let cfg = |v: f64| Est {
+                value: v,
+                se: f64::NAN,
+                n: 0,
+            };
+            Direct {
+                a: cfg(nominal.a),
+                b: cfg(nominal.b),
+                c_csb: cfg(nominal.c_csb),
+                a_load: None,
+                a_exh: None,
+                pressure_source:
+                    "not estimated (too few stretches for eq 49-56): configured values",
+            }
+        }
+        Err(e) => return Err(e),
+    };
     let mut start = nominal.clone();
     start.a = d.a.value.max(0.0);
     start.b = d.b.value.max(0.0);
@@ -237,12 +269,17 @@ pub fn identify(rec: &Recording, p: &Params) -> Result<Identified, DiagnoseError
             start.a_exh = e.value;
         }
     }
-    let ctx = Ctx {
-        rec,
-        consts: &consts,
-        noise,
+    let ctx = Ctx::new(rec, &consts, noise);
+    let free = nominal_fields(rec.p.is_some());
+    let first = fit(&ctx, &segs, &start, &free, 30);
+    // the sampling jitter from the first fit's residuals, then the fit again with every residual
+    // weighted by its own standard deviation
+    let noise = Noise {
+        jitter_s: estimate_jitter(&ctx, &first.params, &segs),
+        ..noise
     };
-    let refined = fit(&ctx, &segs, &start, &nominal_fields(rec.p.is_some()), 30);
+    let ctx = ctx.with_noise(noise);
+    let refined = fit(&ctx, &segs, &first.params, &free, 30);
     Ok(Identified {
         consts,
         segments: segs,
