@@ -962,6 +962,41 @@ mod tests {
     }
 
     #[test]
+    fn address_claim_contention_is_answered_and_a_lost_address_is_reported() {
+        let mut g = core();
+        let mut out = Outbox::new();
+        g.start(Duration::ZERO, &mut out);
+        out.clear();
+        g.cycle(ms(1), &mut out);
+        assert_eq!(g.drain_events().next(), Some(Event::AddressClaimed(0x03)));
+        // A higher (lower-priority) NAME claims 0x03: we defend it with our own claim.
+        let weaker = Frame::new_extended(0x18EEFF03, &u64::MAX.to_le_bytes()).unwrap();
+        out.clear();
+        g.on_frame(ms(5), Side::Vehicle, &weaker, &mut out);
+        assert_eq!(out.len(), 1);
+        assert_eq!(out[0].1.id(), 0x18EEFF03);
+        assert_eq!(g.address(), Some(0x03));
+        // A lower (higher-priority) NAME claims 0x03: we move to 128 (arbitrary address capable).
+        let stronger = Frame::new_extended(0x18EEFF03, &1u64.to_le_bytes()).unwrap();
+        out.clear();
+        g.on_frame(ms(10), Side::Vehicle, &stronger, &mut out);
+        assert_eq!(g.address(), Some(128));
+        assert_eq!(g.drain_events().next(), Some(Event::AddressLost(Some(128))));
+        // The new claim from SA 128 is not on the gate's allowlist (configured address only).
+        assert!(out.is_empty());
+        assert_eq!(g.counters().drops.tx_not_allowed, 1);
+        assert_eq!(g.counters().j1939_management, 2);
+        // After the 250 ms contention window the new address is held; ETC1 from it is refused by
+        // the gate (counted), GW_CSB_CMD on the private gearbox bus continues.
+        out.clear();
+        g.cycle(ms(300), &mut out);
+        assert_eq!(g.drain_events().next(), Some(Event::AddressClaimed(128)));
+        assert!(out.iter().all(|(s, _)| *s == Side::Gearbox), "{out:?}");
+        cmd_of(&out);
+        assert_eq!(g.counters().drops.tx_not_allowed, 2);
+    }
+
+    #[test]
     fn stale_sensors_force_exhaust_within_40_ms_and_recover() {
         let mut g = core();
         let mut io = Wire::contract();
