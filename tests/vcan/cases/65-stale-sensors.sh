@@ -17,7 +17,7 @@ gear = 1
 at_s = 3.0
 gear = 3
 [[step]]
-at_s = 3.1
+at_s = 3.32
 silence_sensors_s = 0.2
 [[step]]
 at_s = 6.0
