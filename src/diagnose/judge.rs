@@ -4,7 +4,7 @@
 
 use super::effects::{nominal_fields, Effect, Field, Needs, LIBRARY};
 use super::fit::{fit, fit_percent, Ctx, FitResult, SegResid};
-use super::identify::{identify, Identified};
+use super::identify::Identified;
 use super::locate::{duty_xcorr, locate, whiteness, DutyXcorr, Located, Whiteness};
 use super::segment::{split_train_heldout, Segment};
 use super::simulate::ModelParams;
@@ -156,14 +156,14 @@ fn heldout(ctx: &Ctx, m: &ModelParams, segs: &[Segment]) -> (Heldout, Vec<SegRes
         for k in 0..seg.len() {
             yw.push(rec.w_is[seg.i0 + k]);
             hw.push(s.sim.w_is[k]);
-            sw += (s.w[k] * ctx.noise.w_is).powi(2);
+            sw += (rec.w_is[seg.i0 + k] - s.sim.w_is[k]).powi(2);
             nw += 1;
         }
-        if let (Some(p), Some(sig)) = (&rec.p, ctx.noise.p) {
+        if let (Some(p), Some(_)) = (&rec.p, ctx.noise.p) {
             for k in 0..seg.len() {
                 yp.push(p[seg.i0 + k]);
                 hp.push(s.sim.p[k]);
-                sp += (s.p[k] * sig).powi(2);
+                sp += (p[seg.i0 + k] - s.sim.p[k]).powi(2);
             }
         }
     }
@@ -297,10 +297,19 @@ fn structured(w: &[Whiteness]) -> bool {
         .any(|x| x.rms_ratio > 1.2 || x.ljung_box_q > 8.0 * x.q99)
 }
 
-/// Run the diagnosis on a recording.
+/// Run the diagnosis on a bench recording.
 pub fn diagnose(rec: &Recording, p: &Params) -> Result<Diagnosis, DiagnoseError> {
+    diagnose_rig(rec, p, crate::params::Rig::Bench)
+}
+
+/// Run the diagnosis on a recording made on `rig` (the output-side inertia of `output_shaft_load`).
+pub fn diagnose_rig(
+    rec: &Recording,
+    p: &Params,
+    rig: crate::params::Rig,
+) -> Result<Diagnosis, DiagnoseError> {
     let t_start = std::time::Instant::now();
-    let id: Identified = identify(rec, p)?;
+    let id: Identified = super::identify::identify_rig(rec, p, rig)?;
     let pressure = rec.p.is_some();
     let segs = id.segments.clone();
     if segs.len() < 2 {
@@ -309,11 +318,7 @@ pub fn diagnose(rec: &Recording, p: &Params) -> Result<Diagnosis, DiagnoseError>
             segs.len()
         )));
     }
-    let ctx = Ctx {
-        rec,
-        consts: &id.consts,
-        noise: id.noise,
-    };
+    let ctx = Ctx::new(rec, &id.consts, id.noise);
     // locate on the nominal model identified from all segments
     let nominal_all = ctx.resid_all(&id.refined.params, &segs);
     let w_split = {
