@@ -33,7 +33,8 @@ cat proxy_up.err proxy_down.err
 tail -5 plant.log
 [ $rc = 0 ] || fail "the plant exited $rc"
 # the gateway's final run summary (logged at exit) carries its drop counters since the start
-drops=$(log_field gateway.log "Gateway stopped" drops | tail -1)
+drops=$(log_field gateway.log "Gateway stopped" drops_total | tail -1)
+[ -n "$drops" ] || drops=$(log_field gateway.log "Gateway stopped" drops | tail -1)
 echo "gateway drops at exit: $drops"
 [ -n "$drops" ] || fail "the gateway logged no run summary with drops at exit"
 python3 - "$drops" <<'PY' | tee faults.json || fail "the gateway's counters disagree with the faults on the bus"

@@ -146,7 +146,7 @@ if not summary:
     print("{}"); print("error: the gateway logged no run summary at exit", file=sys.stderr); sys.exit(1)
 s = summary[-1]
 field = lambda k: int(float(re.search(rf" {k}=([0-9.]+)", s).group(1)))
-d = json.loads(re.search(r" drops=(\{[^ ]*\})", s).group(1))
+d = json.loads(re.search(r" drops(?:_total)?=(\{[^ ]*\})", s).group(1))
 lg = re.search(r"loadgen: sent (\d+) frames", open("loadgen.err").read())
 loadgen = int(lg.group(1)) if lg else None
 # the gateway sends with SA 0x03 on both buses and forwards TC1 (SA 0x05) onto vcan1
