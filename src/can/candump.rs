@@ -45,6 +45,17 @@ impl IfName {
             len: b.len() as u8,
         })
     }
+    /// Build from 1..=15 printable ASCII bytes (no whitespace), as checked by the caller.
+    #[inline]
+    fn from_printable_ascii(b: &[u8]) -> IfName {
+        debug_assert!(!b.is_empty() && b.len() <= 15 && b.iter().all(|c| c.is_ascii_graphic()));
+        let mut buf = [0u8; 15];
+        buf[..b.len()].copy_from_slice(b);
+        IfName {
+            buf,
+            len: b.len() as u8,
+        }
+    }
     /// The name.
     pub fn as_str(&self) -> &str {
         // Built only from a &str, cut at a char boundary by construction (whole string).
@@ -120,6 +131,48 @@ fn hex_u32(s: &[u8]) -> Option<u32> {
 }
 
 type Res<T> = Result<T, String>;
+
+/// `s` without its first byte when that is `c` (a byte compare, not a `memcmp` call).
+#[inline]
+fn strip_first(s: &[u8], c: u8) -> Option<&[u8]> {
+    match s {
+        [f, rest @ ..] if *f == c => Some(rest),
+        _ => None,
+    }
+}
+
+/// `s` without its last byte when that is `c`, else `s`.
+#[inline]
+fn trim_last(s: &[u8], c: u8) -> &[u8] {
+    match s {
+        [rest @ .., l] if *l == c => rest,
+        _ => s,
+    }
+}
+
+/// Position of the first `x` in `s`, eight bytes at a time (the lowest zero byte of `word ^ x…x` is
+/// found exactly by the borrow trick; higher false positives do not matter).
+#[inline]
+fn find_byte(s: &[u8], x: u8) -> Option<usize> {
+    const LO: u64 = 0x0101_0101_0101_0101;
+    const HI: u64 = 0x8080_8080_8080_8080;
+    let pat = LO * x as u64;
+    let mut chunks = s.chunks_exact(8);
+    let mut base = 0;
+    for c in &mut chunks {
+        let w = u64::from_le_bytes([c[0], c[1], c[2], c[3], c[4], c[5], c[6], c[7]]) ^ pat;
+        let z = w.wrapping_sub(LO) & !w & HI;
+        if z != 0 {
+            return Some(base + (z.trailing_zeros() / 8) as usize);
+        }
+        base += 8;
+    }
+    chunks
+        .remainder()
+        .iter()
+        .position(|&c| c == x)
+        .map(|p| base + p)
+}
 
 fn frame_err(e: FrameError) -> String {
     e.to_string()
@@ -216,7 +269,7 @@ fn parse_frame_bytes(s: &[u8]) -> Res<Frame> {
     let rest = &s[hash + 1..];
     let ext = kind != IdKind::Standard;
     let mut data = [0u8; 64];
-    if let Some(fd) = rest.strip_prefix(b"#") {
+    if let Some(fd) = strip_first(rest, b'#') {
         let (&f, body) = fd
             .split_first()
             .ok_or("CAN FD frame lacks the flags nibble after '##'")?;
@@ -228,7 +281,7 @@ fn parse_frame_bytes(s: &[u8]) -> Res<Frame> {
         return Frame::new_fd(id, ext, &data[..n], flags & 1 != 0, flags & 2 != 0)
             .map_err(frame_err);
     }
-    if let Some(r) = rest.strip_prefix(b"R").or_else(|| rest.strip_prefix(b"r")) {
+    if let Some(r) = strip_first(rest, b'R').or_else(|| strip_first(rest, b'r')) {
         if kind == IdKind::Error {
             return Err("an error frame cannot be a remote request".into());
         }
@@ -314,32 +367,85 @@ pub fn parse_line(line: &str) -> Result<Option<Record>, String> {
     parse_line_bytes(line.as_bytes())
 }
 
+/// 10^(9 − n): scales a timestamp fraction of n digits to nanoseconds.
+const FRAC_SCALE: [u32; 10] = [
+    1_000_000_000,
+    100_000_000,
+    10_000_000,
+    1_000_000,
+    100_000,
+    10_000,
+    1_000,
+    100,
+    10,
+    1,
+];
+
 /// Fast path for the common `(sec.usec) iface ID#DATA` line with single spaces and nothing after
-/// the frame; `None` means "use the general parser".
+/// the frame, in one pass over the timestamp and interface; `None` means "use the general parser"
+/// (which gives the precise reason for anything malformed).
 #[inline]
-fn parse_log_fast(line: &[u8]) -> Option<Res<Record>> {
-    if line.first() != Some(&b'(') {
+fn parse_log_fast(b: &[u8]) -> Option<Res<Record>> {
+    if b.first() != Some(&b'(') {
         return None;
     }
-    let close = line.iter().position(|&c| c == b')')?;
-    if line.get(close + 1) != Some(&b' ') {
+    // seconds: 1..=18 digits (the general parser handles 19 with its overflow check)
+    let mut i = 1;
+    let mut secs = 0u64;
+    while let Some(&c) = b.get(i) {
+        let d = c.wrapping_sub(b'0');
+        if d > 9 {
+            break;
+        }
+        if i > 18 {
+            return None;
+        }
+        secs = secs * 10 + d as u64;
+        i += 1;
+    }
+    if i == 1 || b.get(i) != Some(&b'.') {
         return None;
     }
-    let rest = &line[close + 2..];
-    let sp = rest.iter().position(|&c| c == b' ')?;
-    let (iface, frame) = (&rest[..sp], &rest[sp + 1..]);
-    let frame = frame.strip_suffix(b"\r").unwrap_or(frame);
-    if iface.is_empty() || iface.len() > 15 || frame.is_empty() || frame.contains(&b' ') {
+    i += 1;
+    let f0 = i;
+    let mut frac = 0u32;
+    while let Some(&c) = b.get(i) {
+        let d = c.wrapping_sub(b'0');
+        if d > 9 {
+            break;
+        }
+        if i - f0 == 9 {
+            return None;
+        }
+        frac = frac * 10 + d as u32;
+        i += 1;
+    }
+    let n_frac = i - f0;
+    if n_frac == 0 || b.get(i) != Some(&b')') || b.get(i + 1) != Some(&b' ') {
         return None;
     }
-    let t = match parse_time(&line[1..close]) {
-        Ok(t) => t,
-        Err(_) => return None, // the general parser gives the precise reason
-    };
-    let iface = match ifname(iface) {
-        Ok(i) => i,
-        Err(_) => return None,
-    };
+    let t = Duration::new(secs, frac * FRAC_SCALE[n_frac]);
+    i += 2;
+    // interface: 1..=15 printable ASCII bytes up to one space
+    let i0 = i;
+    while let Some(&c) = b.get(i) {
+        if c == b' ' {
+            break;
+        }
+        if c <= b' ' || c >= 0x7F || i - i0 == 15 {
+            return None;
+        }
+        i += 1;
+    }
+    if i == i0 || b.get(i) != Some(&b' ') {
+        return None;
+    }
+    let iface = IfName::from_printable_ascii(&b[i0..i]);
+    let frame = &b[i + 1..];
+    let frame = trim_last(frame, b'\r');
+    if frame.is_empty() || frame.iter().any(|&c| c == b' ' || c == b'\t') {
+        return None;
+    }
     Some(parse_frame_bytes(frame).map(|frame| Record {
         t: Some(t),
         iface,
@@ -349,7 +455,7 @@ fn parse_log_fast(line: &[u8]) -> Option<Res<Record>> {
 }
 
 fn parse_line_bytes(line: &[u8]) -> Res<Option<Record>> {
-    let line = line.strip_suffix(b"\n").unwrap_or(line);
+    let line = trim_last(line, b'\n');
     if let Some(r) = parse_log_fast(line) {
         return r.map(Some);
     }
@@ -600,7 +706,7 @@ impl<R: BufRead> Reader<R> {
                 return Ok(any);
             }
             any = true;
-            let (chunk, found) = match avail.iter().position(|&c| c == b'\n') {
+            let (chunk, found) = match find_byte(avail, b'\n') {
                 Some(p) => (&avail[..p], Some(p)),
                 None => (avail, None),
             };
@@ -639,6 +745,28 @@ impl<R: BufRead> Iterator for Reader<R> {
 
     fn next(&mut self) -> Option<Self::Item> {
         while !self.done {
+            // fast branch: the whole line is inside the reader's buffer, parse it in place (no copy)
+            if let Ok(avail) = self.inner.fill_buf() {
+                if let Some(p) = find_byte(avail, b'\n').filter(|&p| p <= self.opts.max_line) {
+                    let parsed = parse_line_bytes(&avail[..p]);
+                    self.inner.consume(p + 1);
+                    self.stats.lines += 1;
+                    match parsed {
+                        Ok(Some(rec)) => {
+                            self.stats.records += 1;
+                            return Some(Ok(rec));
+                        }
+                        Ok(None) => continue,
+                        Err(reason) => {
+                            let line = self.stats.lines;
+                            if let Some(r) = self.fail(CandumpError::Line { line, reason }) {
+                                return Some(r);
+                            }
+                            continue;
+                        }
+                    }
+                }
+            }
             let mut too_long = false;
             match self.read_line(&mut too_long) {
                 Err(e) => {
@@ -947,6 +1075,78 @@ mod tests {
         for (line, want) in cases {
             let e = parse_line(line).unwrap_err();
             assert!(e.contains(want), "{line:?}: {e:?} should mention {want:?}");
+        }
+    }
+
+    #[test]
+    fn find_byte_agrees_with_position() {
+        let mut rng = crate::rng::Rng::new(7);
+        for len in 0..40 {
+            for _ in 0..50 {
+                let s: Vec<u8> = (0..len)
+                    .map(|_| {
+                        [b'\n', b'a', 0x0A ^ 0x80, 0xFF, 0x09][(rng.uniform() * 5.0) as usize % 5]
+                    })
+                    .collect();
+                assert_eq!(
+                    find_byte(&s, b'\n'),
+                    s.iter().position(|&c| c == b'\n'),
+                    "{s:?}"
+                );
+            }
+        }
+    }
+
+    /// Lines inside the reader's buffer take the in-place branch, lines across its boundary the
+    /// copying one: both give the same records, counts, line numbers and reasons, and the cap.
+    #[test]
+    fn buffer_boundaries_do_not_change_what_is_read() {
+        let mut text = String::new();
+        for k in 0..60 {
+            match k % 7 {
+                3 => text.push_str("bad line here\n"),
+                5 => text.push_str(&format!("({k}.5) can0 {}#00\n", "1".repeat(40))),
+                6 => text.push_str("# comment\n\n"),
+                _ => text.push_str(&format!(
+                    "({k}.000100) vcan{} 1{:02X}#0011{k:02X}\r\n",
+                    k % 3,
+                    k
+                )),
+            }
+        }
+        text.push_str("(99.0) can0 7FF#01"); // last line without a newline
+        let opts = ReadOptions {
+            strict: false,
+            max_line: 48,
+        };
+        let read = |cap: usize| {
+            let mut r = Reader::new(
+                std::io::BufReader::with_capacity(cap, text.as_bytes()),
+                opts,
+            );
+            let recs: Vec<Record> = r.by_ref().map(|x| x.unwrap()).collect();
+            (recs, r.stats(), r.first_errors().to_vec())
+        };
+        let big = read(1 << 16);
+        // 60 lines: 9 malformed, 8 over the cap, 8 comment + blank pairs, 35 frames; plus the last
+        assert_eq!(big.0.len(), 36, "{:?}", big.1);
+        assert_eq!(
+            big.1,
+            ReadStats {
+                lines: 69,
+                records: 36,
+                skipped: 17
+            }
+        );
+        assert_eq!(big.0.last().unwrap().frame.id(), 0x7FF);
+        assert!(big.2[0].starts_with("line 4:"), "{:?}", big.2);
+        assert!(
+            big.2[1].contains("line 6") && big.2[1].contains("48"),
+            "{:?}",
+            big.2
+        );
+        for cap in [1, 7, 13, 31, 64] {
+            assert_eq!(read(cap), big, "buffer capacity {cap}");
         }
     }
 
