@@ -20,6 +20,7 @@ pub const TARGETS: &[(&str, fn(&[u8]))] = &[
     ("frame_decode", frame_decode),
     ("j1939_id", j1939_id),
     ("params_toml", params_toml),
+    ("daemon_config", daemon_config),
 ];
 
 /// Lossy text the way the DBC loader reads files (UTF-8, else byte-per-char Latin-1).
@@ -181,9 +182,7 @@ pub fn frame_decode(data: &[u8]) {
         match (c.lookup(frame.id(), frame.is_extended()), stats_before) {
             (Some(m), Some(b)) if frame.is_data() => {
                 let a = c.rx_stats(m);
-                let total = |s: crate::can::codec::RxStats| {
-                    s.accepted + s.bad_checksum + s.repeated_counter + s.wrong_length
-                };
+                let total = |s: crate::can::codec::RxStats| s.accepted + s.rejected();
                 assert_eq!(
                     total(a),
                     total(b) + 1,
@@ -227,10 +226,19 @@ pub fn j1939_id(data: &[u8]) {
     let name = Name(u64::from_le_bytes([
         data[0], data[1], data[2], data[3], data[4], data[5], data[6], data[7],
     ]));
-    // The preferred address is a unicast one (0..=253): the daemon config rejects others before
-    // the claimer is built (`AddressClaimer::new` itself does not check; see README).
-    let preferred = data[8] % 254;
-    let mut ac = AddressClaimer::new(name, preferred, (data[9].min(preferred), data[9]));
+    // Any preferred address: 0xFE/0xFF must be refused with an error naming it, the rest build.
+    let preferred = data[8];
+    let mut ac = match AddressClaimer::new(name, preferred, (data[9].min(preferred), data[9])) {
+        Ok(ac) => {
+            assert!(preferred < 0xFE, "claimer built for address {preferred:#x}");
+            ac
+        }
+        Err(e) => {
+            assert!(preferred >= 0xFE, "address {preferred:#x} refused: {e}");
+            assert!(e.to_string().contains(&format!("0x{preferred:02X}")), "{e}");
+            return;
+        }
+    };
     let mut now = Duration::from_millis(data[8] as u64);
     let _ = ac.start(now);
     for c in data[10..].chunks(13) {
@@ -269,4 +277,115 @@ pub fn params_toml(data: &[u8]) {
         }
     }
     let _ = p.hash_hex();
+}
+
+/// Gateway / plant daemon configuration through `daemon::config::load_str` with environment-override
+/// layering. Input: byte 0 selects the daemon (bit 0: gateway / plant) and the directory the file is
+/// "in" (bit 1: the repository's `config/`, so the referenced DBC and parameter files exist and a
+/// file can load; else a directory that does not exist, so every file check fails fast); then TOML
+/// text up to the first NUL byte; after it, one override per line `KEY=VALUE` (the `DOGSYNC__`
+/// prefix is added when missing, the key upper-cased, as `process_env` does).
+///
+/// Properties: loading never panics; an error names the file; a configuration that loads satisfies
+/// the validated ranges independently restated here, and survives `toml::to_string` → `load_str`
+/// (no overrides) unchanged.
+pub fn daemon_config(data: &[u8]) {
+    use crate::daemon::config::{load_str, GatewayConfig, PlantConfig, ENV_PREFIX, ENV_SEPARATOR};
+    use std::collections::BTreeMap;
+    use std::path::PathBuf;
+    let Some((&sel, rest)) = data.split_first() else {
+        return;
+    };
+    let (toml_bytes, env_bytes) = match rest.iter().position(|&b| b == 0) {
+        Some(i) => (&rest[..i], &rest[i + 1..]),
+        None => (rest, &[][..]),
+    };
+    let toml_text = text(toml_bytes);
+    let pre = format!("{ENV_PREFIX}{ENV_SEPARATOR}");
+    let mut env = BTreeMap::new();
+    for line in text(env_bytes).lines() {
+        let Some((k, v)) = line.split_once('=') else {
+            continue;
+        };
+        let mut k = k.trim().to_uppercase();
+        if !k.starts_with(&pre) {
+            k = format!("{pre}{k}");
+        }
+        env.insert(k, v.to_string());
+    }
+    let dir = if sel & 2 != 0 {
+        PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("config")
+    } else {
+        PathBuf::from("/nonexistent-dogsync-fuzz/config")
+    };
+    let origin = dir.join(if sel & 1 == 0 {
+        "gateway.toml"
+    } else {
+        "plant.toml"
+    });
+    let named = |e: &crate::daemon::DaemonError| {
+        let m = e.to_string();
+        assert!(
+            m.contains(&origin.display().to_string()),
+            "error does not name the file: {m}"
+        );
+    };
+    let unicast = |what: &str, sa: u8| assert!(sa <= 253, "{what} = {sa:#x} loaded");
+    if sel & 1 == 0 {
+        match load_str::<GatewayConfig>(&toml_text, &origin, env) {
+            Err(e) => named(&e),
+            Ok(c) => {
+                let t = &c.timing;
+                assert!((0.001..=0.1).contains(&t.cycle_s), "cycle_s {}", t.cycle_s);
+                assert!(t.stale_input_s >= 2.0 * t.cycle_s && t.stale_input_s <= 1.0);
+                assert!((1.0..=8031.875).contains(&c.plausibility.max_shaft_speed_rpm));
+                assert!((1.0..=8031.875).contains(&c.plausibility.max_speed_step_rpm));
+                assert!(c.record.rotate_bytes >= 4096);
+                unicast("j1939.address", c.j1939.address);
+                for sa in [
+                    c.j1939.engine_sa,
+                    c.j1939.shift_console_sa,
+                    c.j1939.io_unit_sa,
+                ]
+                .into_iter()
+                .flatten()
+                {
+                    unicast("pinned source address", sa);
+                    assert_ne!(sa, c.j1939.address, "pin equal to the own address loaded");
+                }
+                // The NAME is written as the "0x…" text the loader accepts (TOML integers are i64).
+                let mut tree = serde_json::to_value(&c).expect("config serializes");
+                tree["j1939"]["name"] = serde_json::Value::String(format!("0x{:X}", c.j1939.name));
+                if let Ok(back) = toml::to_string(&tree) {
+                    match load_str::<GatewayConfig>(&back, &origin, BTreeMap::new()) {
+                        Ok(c2) => assert_eq!(c2, c, "gateway config changed through {back:?}"),
+                        Err(e) => panic!("written gateway config {back:?} does not load: {e}"),
+                    }
+                }
+            }
+        }
+    } else {
+        match load_str::<PlantConfig>(&toml_text, &origin, env) {
+            Err(e) => named(&e),
+            Ok(c) => {
+                let t = &c.timing;
+                assert!((0.0005..=0.1).contains(&t.cycle_s), "cycle_s {}", t.cycle_s);
+                assert!((0.002..=1.0).contains(&t.command_timeout_s));
+                assert!(c.record.rotate_bytes >= 4096);
+                for sa in [
+                    c.j1939.engine_sa,
+                    c.j1939.shift_console_sa,
+                    c.j1939.io_unit_sa,
+                ] {
+                    unicast("plant source address", sa);
+                }
+                if let Ok(back) = toml::to_string(&c) {
+                    match load_str::<PlantConfig>(&back, &origin, BTreeMap::new()) {
+                        Ok(c2) => assert_eq!(c2, c, "plant config changed through {back:?}"),
+                        Err(e) => panic!("written plant config {back:?} does not load: {e}"),
+                    }
+                }
+            }
+        }
+    }
 }

@@ -11,7 +11,7 @@
 //! last valid input; every injected fault is counted by the receiver; load resumes afterwards.
 //! (The daemon's own loop replaces the reference loop here once `dogsync gateway` lands.)
 
-use dogsync::can::codec::{Codec, MsgId};
+use dogsync::can::codec::{Codec, CounterWindow, MsgId};
 use dogsync::can::frame::Frame;
 use dogsync::can::gate::{Gate, GateConfig};
 use dogsync::fault::{FaultConfig, FaultInjector, FaultKind, KINDS};
@@ -83,7 +83,7 @@ impl Gateway {
 
     /// Returns whether the frame was accepted as a valid, plausible input.
     fn on_frame(&mut self, now: Duration, f: &Frame) -> bool {
-        let Ok(d) = self.codec.receive(f) else {
+        let Ok(d) = self.codec.receive_at(now, f) else {
             return false;
         };
         if d.id != self.sensors {
@@ -152,6 +152,8 @@ struct Outcome {
     safe_cycles: u64,
     /// Longest time from the last valid input to the first safe command.
     worst_safe_latency: Duration,
+    /// Accepted frames whose content was sent before the cycle they arrived in (delayed/replayed).
+    accepted_old: u64,
 }
 
 /// Run `n` cycles; `fault(k)` picks the fault of the plant frame of cycle k (scripted) or `None`
@@ -165,15 +167,25 @@ struct Scenario<'a> {
     restart_plant: &'a [u64],
 }
 
+/// The independent checker of what leaves the gate: only a repeated counter is rejected (a
+/// restarted gateway starts its counter again).
+fn checker() -> Codec {
+    let mut c = Codec::contract();
+    c.set_counter_window(CounterWindow::REPEAT_ONLY);
+    c
+}
+
 fn run(sc: Scenario, inj: &mut FaultInjector) -> (Outcome, Gateway) {
     let mut plant = Plant::new();
     let mut gw = Gateway::new();
-    let mut check = Codec::contract();
+    let mut check = checker();
     let mut out = Outcome::default();
     let mut delivered = Vec::new();
     // Ground truth: content time of the freshest accepted plausible input, and whether the latest
     // accepted input was implausible.
     let mut fresh: Option<Duration> = None;
+    // Arrival time of the newest accepted plausible input.
+    let mut fresh_arrival: Option<Duration> = None;
     let mut latest_bad = false;
     let mut content_t = std::collections::HashMap::new();
     let mut went_stale_at: Option<Duration> = None;
@@ -182,6 +194,7 @@ fn run(sc: Scenario, inj: &mut FaultInjector) -> (Outcome, Gateway) {
         if sc.restart_gw.contains(&k) {
             gw = Gateway::new();
             fresh = None;
+            fresh_arrival = None;
             latest_bad = false;
         }
         if sc.restart_plant.contains(&k) {
@@ -206,11 +219,20 @@ fn run(sc: Scenario, inj: &mut FaultInjector) -> (Outcome, Gateway) {
                 latest_bad = false;
                 // A frame the plant never sent (undetected bit flip, crafted) counts as fresh now.
                 let t = content_t.get(f).copied().unwrap_or(now);
+                if t < now {
+                    out.accepted_old += 1;
+                }
                 fresh = Some(fresh.map_or(t, |x: Duration| x.max(t)));
+                fresh_arrival = Some(now);
             } else if gw.implausible > bad_before {
                 latest_bad = true;
             }
         }
+        let delay = if inj.counts().get(FaultKind::Delay) > 0 {
+            ms(30)
+        } else {
+            Duration::ZERO
+        };
         let cmd = gw.cycle(now);
         let (duty, enable) = command(&mut check, &cmd);
         out.cycles += 1;
@@ -220,10 +242,18 @@ fn run(sc: Scenario, inj: &mut FaultInjector) -> (Outcome, Gateway) {
         );
         if duty > 0.0 || enable > 0.0 {
             out.load_cycles += 1;
+            // The gate's staleness is by arrival; the content of a delayed frame is older by its
+            // delay (25 ms, released at the next cycle: 30 ms), which no receiver can see in a
+            // frame without a timestamp. Without delays the content bound is the arrival bound.
+            let arrival_age = fresh_arrival.map(|t| now.saturating_sub(t));
+            assert!(
+                arrival_age.is_some_and(|a| a <= STALE + CYCLE),
+                "cycle {k}: load/enable commanded {arrival_age:?} after the last accepted input"
+            );
             let age = fresh.map(|t| now.saturating_sub(t));
             assert!(
-                age.is_some_and(|a| a <= STALE + CYCLE),
-                "cycle {k}: load/enable commanded with input age {age:?}"
+                age.is_some_and(|a| a <= STALE + CYCLE + delay),
+                "cycle {k}: load/enable commanded with input content age {age:?}"
             );
             assert!(
                 !latest_bad,
@@ -242,8 +272,9 @@ fn run(sc: Scenario, inj: &mut FaultInjector) -> (Outcome, Gateway) {
                 }
             }
         }
-        // Safe within 40 ms of the last valid input.
-        if let Some(t) = fresh {
+        // Safe within 40 ms of the last valid input (its arrival; its content + the delay).
+        let last_valid = fresh_arrival.min(fresh.map(|t| t + delay));
+        if let Some(t) = last_valid {
             if now.saturating_sub(t) > ms(40) {
                 assert_eq!(
                     duty,
@@ -299,11 +330,17 @@ fn drop_bursts_give_safe_state_within_40ms_and_recover() {
         &mut inj,
     );
     assert_eq!(inj.counts().get(FaultKind::Drop), 120);
-    // Each burst: last valid at cycle 19, stale after > 30 ms → safe at cycles 23..=25 (3 per burst).
-    assert_eq!(o.safe_cycles, 20 * 3, "{o:?}");
+    // Each burst: last valid at cycle 19, stale after > 30 ms → safe from cycle 23; after the
+    // 60 ms silence the replay window needs two consecutive frames (26 rejected, 27 accepted):
+    // safe at cycles 23..=26 (4 per burst).
+    assert_eq!(o.safe_cycles, 20 * 4, "{o:?}");
     assert!(o.worst_safe_latency <= ms(40), "{o:?}");
     assert!(o.load_cycles > 900);
-    assert_eq!(gw.codec.rx_stats(gw.sensors).accepted, 1000 - 120);
+    let rx = gw.codec.rx_stats(gw.sensors);
+    assert_eq!(
+        (rx.accepted, rx.out_of_window, rx.resyncs),
+        (1000 - 140, 20, 20)
+    );
 }
 
 #[test]
@@ -353,17 +390,29 @@ fn thirty_percent_random_faults_are_all_counted_and_never_load_from_bad_input() 
         flips - undetected,
         "every detectable flip is a bad checksum"
     );
+    // Every delivered frame is counted once: accepted, rejected (checksum, length, counter) or
+    // unknown (spoofed SA); a duplicate is a repeated counter, or out of window after a silence.
+    let delivered =
+        4000 - c.get(FaultKind::Drop) + c.get(FaultKind::Duplicate) - inj.pending() as u64;
+    assert_eq!(
+        rx.accepted + rx.rejected() + gw.codec.unknown_frames(),
+        delivered,
+        "{rx:?} {c:?}"
+    );
     assert!(
-        rx.repeated_counter >= c.get(FaultKind::Duplicate),
+        rx.repeated_counter + rx.out_of_window >= c.get(FaultKind::Duplicate),
         "{rx:?} {c:?}"
     );
     assert!(
         undetected * 4 < flips,
         "3-bit checksum should catch most single flips: {undetected}/{flips}"
     );
+    // An implausible frame is counted as such, unless its counter was rejected first (after a
+    // silence the window waits for two consecutive frames).
     assert!(
-        gw.implausible >= c.get(FaultKind::Implausible),
-        "{} < {c:?}",
+        gw.implausible <= c.get(FaultKind::Implausible)
+            && gw.implausible + rx.out_of_window >= c.get(FaultKind::Implausible),
+        "{} vs {c:?}",
         gw.implausible
     );
     assert!(o.load_cycles > 2000, "{o:?}");
@@ -427,9 +476,11 @@ fn plant_restart_mid_shift_goes_safe_and_resumes() {
         },
         &mut inj,
     );
-    // Last valid at 299; safe from cycle 303 (40 ms > 30 ms) to 314 inclusive → 12 cycles + start.
-    assert_eq!(o.safe_cycles, 12, "{o:?}");
-    assert!(gw.codec.rx_stats(gw.sensors).accepted >= 584);
+    // Last valid at 299; safe from cycle 303 (40 ms > 30 ms) to 315 inclusive: the restarted
+    // plant's first frame (counter 0, cycle 315) starts the resynchronisation, 316 completes it.
+    assert_eq!(o.safe_cycles, 13, "{o:?}");
+    let rx = gw.codec.rx_stats(gw.sensors);
+    assert_eq!((rx.accepted, rx.out_of_window, rx.resyncs), (584, 1, 1));
 }
 
 #[test]
@@ -453,10 +504,10 @@ fn gateway_restart_mid_shift_starts_safe_and_resumes() {
 }
 
 #[test]
-fn replayed_old_frames_are_counted() {
-    // Replays of frames 2..15 back carry a counter different from the last one, so the contract's
-    // "repeated counter" check cannot reject them all; they are injected and counted here, and the
-    // receiver rejects those whose counter equals the previous one (documented in the README).
+fn replayed_old_frames_are_all_rejected_by_the_replay_window() {
+    // Replays of frames 2..15 back in place of the real frame: the contract's "repeated counter"
+    // check alone let most of them through; the replay window (counter step + its timing) rejects
+    // every one, and the real sequence continues (a lost real frame is a step of 2 or 3).
     let cfg = FaultConfig::none().with(FaultKind::Replay, 0.2).unwrap();
     let mut inj = FaultInjector::new(7, cfg);
     let (o, gw) = run(
@@ -472,11 +523,15 @@ fn replayed_old_frames_are_counted() {
     let replays = inj.counts().get(FaultKind::Replay);
     assert!((150..250).contains(&replays), "{replays}");
     let rx = gw.codec.rx_stats(gw.sensors);
-    assert_eq!(rx.accepted + rx.repeated_counter, 1000);
-    eprintln!(
-        "replay: {replays} injected, {} rejected as repeated, {o:?}",
-        rx.repeated_counter
+    assert_eq!(rx.accepted + rx.rejected(), 1000);
+    assert_eq!(o.accepted_old, 0, "a replayed frame was accepted: {o:?}");
+    assert!(rx.rejected() >= replays, "{rx:?}");
+    // Real frames are lost only around runs of ≥ 3 replays (a 40 ms silence: resynchronise).
+    assert!(
+        rx.resyncs > 0 && rx.accepted + replays + 4 * rx.resyncs >= 1000,
+        "{rx:?}"
     );
+    eprintln!("replay: {replays} injected; receiver {rx:?}; {o:?}");
 }
 
 #[test]
@@ -504,7 +559,7 @@ fn at_least_1000_faults_across_scenarios_and_every_kind_is_exercised() {
 #[test]
 fn restarted_gateway_is_safe_until_its_first_valid_input() {
     let mut gw = Gateway::new();
-    let mut check = Codec::contract();
+    let mut check = checker();
     let mut plant = Plant::new();
     // No input yet: the first cycles are safe however long the gateway runs.
     for k in 0..5u32 {

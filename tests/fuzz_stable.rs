@@ -49,6 +49,12 @@ const TOKENS: &[&[u8]] = &[
     b"[",
     b"]",
     b"[[gears]]",
+    b"[timing]",
+    b"[j1939]",
+    b"DOGSYNC__",
+    b"TIMING__CYCLE_S=",
+    b"J1939__ADDRESS=",
+    b"INTERFACES__VEHICLE=",
     b"1e308",
     b"-1e308",
     b"nan",
@@ -180,6 +186,7 @@ fn budget(target: &str) -> usize {
     match target {
         "dbc_parse" => 20_000,
         "params_toml" => 20_000,
+        "daemon_config" => 3_000,
         _ => 150_000,
     }
 }
@@ -228,6 +235,7 @@ target_test!(dbc_parse);
 target_test!(frame_decode);
 target_test!(j1939_id);
 target_test!(params_toml);
+target_test!(daemon_config);
 
 /// Every registered target has a test above, a cargo-fuzz binary and a corpus.
 #[test]
@@ -239,6 +247,7 @@ fn every_target_is_wired() {
         "frame_decode",
         "j1939_id",
         "params_toml",
+        "daemon_config",
     ];
     for (name, _) in TARGETS {
         assert!(

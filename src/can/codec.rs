@@ -1,9 +1,29 @@
 //! DBC-driven codec: matches frames to messages (J1939 messages on PGN regardless of source address
 //! unless pinned), decodes/encodes signals by the precomputed layouts of [`super::dbc`], fills the
-//! TSC1-style counter and checksum on encode and checks them on receive (wrong checksum or repeated
-//! counter → dropped and counted, per message).
+//! TSC1-style counter and checksum on encode and checks them on receive (wrong checksum, repeated
+//! counter or a counter outside the replay window → dropped and counted, per message).
 //!
-//! Plain struct, no I/O: `decode(&self, &Frame)` is pure; `encode` and `receive` update counters.
+//! Replay window (J1939-71 TSC1 style 4-bit counter, [`CounterWindow`]): a counter equal to the last
+//! accepted one is "repeated"; otherwise a frame is accepted only as forward progress: its counter
+//! 1…`max_step` ahead (mod 16) of the last accepted one and — with time ([`Codec::receive_at`]) —
+//! a step of s > 1 (s − 1 frames lost) only when at least (s − 1)·`period_ms` + `period_ms`/2 have
+//! passed since the last accepted frame. So a frame replayed 1…15 transmissions after its original,
+//! in place of or next to the real one, is rejected ("out of window").
+//!
+//! Resynchronisation (a restarted sender, more than `max_step − 1` frames lost): with time, only
+//! after a silence — no accepted frame for more than `resync_after_ms` — and then only by
+//! `resync_frames` consecutive frames (+1 each) that arrived after the silence, so a replay cannot
+//! resynchronise the receiver while the real sender is alive, and a lone replayed frame cannot be
+//! the first one accepted after an outage. Without time (offline tools), `resync_frames`
+//! consecutive out-of-window frames resynchronise. Every rejection is counted (`out_of_window`,
+//! `repeated_counter`), every resynchronisation too (`resyncs`).
+//!
+//! What a 4-bit counter cannot see: the frame sent exactly 16 transmissions before the expected
+//! one carries the expected counter (the real frame is then rejected as repeated); without time,
+//! `resync_frames` consecutive old frames look like a restarted sender.
+//!
+//! Plain struct, no I/O: `decode(&self, &Frame)` is pure; `encode` and `receive` update counters;
+//! time is an argument (`receive_at`), never read.
 
 use super::dbc::{self, MessageDef, Role, SignalDef};
 use super::frame::Frame;
@@ -37,6 +57,15 @@ pub enum CodecError {
         id: u32,
         counter: u8,
     },
+    #[error("{message}: counter {counter} after the last accepted {last} (step {step}) {why}, frame 0x{id:X}")]
+    CounterOutOfWindow {
+        message: String,
+        id: u32,
+        counter: u8,
+        last: u8,
+        step: u8,
+        why: WindowViolation,
+    },
     #[error("no message named {0} in the loaded DBC files")]
     UnknownMessage(String),
     #[error("message {message} has no signal named {signal}")]
@@ -64,18 +93,113 @@ pub struct SigRef {
     pub sig: u16,
 }
 
-/// Per-message receive statistics.
+/// Per-message receive statistics. Every received frame of the message is counted exactly once in
+/// `accepted`, `bad_checksum`, `repeated_counter`, `out_of_window` or `wrong_length`; `resyncs`
+/// counts the accepted frames that restarted the counter sequence.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, serde::Serialize)]
 pub struct RxStats {
     pub accepted: u64,
     pub bad_checksum: u64,
     pub repeated_counter: u64,
     pub wrong_length: u64,
+    /// Counter neither repeated nor 1…`max_step` ahead: replayed, or out of order.
+    pub out_of_window: u64,
+    /// Accepted frames that resynchronised the sequence (a jump confirmed or after a silence).
+    pub resyncs: u64,
+}
+
+impl RxStats {
+    /// Frames rejected for any reason.
+    pub fn rejected(&self) -> u64 {
+        self.bad_checksum + self.repeated_counter + self.wrong_length + self.out_of_window
+    }
+}
+
+/// Why a counter is outside the replay window.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum WindowViolation {
+    /// More than `max_step` ahead.
+    Ahead { max_step: u8 },
+    /// A step of s > 1 sooner than (s − 1) periods + half a period after the last accepted frame.
+    Early { elapsed_ms: f64, needed_ms: f64 },
+    /// After a silence: waiting for `resync_frames` consecutive frames.
+    Resynchronising { silent_ms: f64, have: u8, need: u8 },
+}
+
+impl std::fmt::Display for WindowViolation {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Self::Ahead { max_step } => {
+                write!(f, "is outside the window +1…+{max_step}: replayed or out of order")
+            }
+            Self::Early {
+                elapsed_ms,
+                needed_ms,
+            } => write!(
+                f,
+                "came {elapsed_ms:.1} ms after it, lost frames need ≥ {needed_ms:.1} ms: replayed"
+            ),
+            Self::Resynchronising {
+                silent_ms,
+                have,
+                need,
+            } => write!(
+                f,
+                "follows {silent_ms:.1} ms without an accepted frame: {have} of {need} consecutive frames to resynchronise"
+            ),
+        }
+    }
+}
+
+/// The receive-side replay window of messages with a TSC1-style 4-bit counter (module docs).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct CounterWindow {
+    /// Largest accepted forward step from the last accepted counter (1 = no frame may be lost),
+    /// 1…15.
+    pub max_step: u8,
+    /// Consecutive frames outside the window, each +1 after the previous, that resynchronise
+    /// (the last of them is accepted), ≥ 1.
+    pub resync_frames: u8,
+    /// With `receive_at`: after this long without an accepted frame the receiver resynchronises
+    /// (by `resync_frames` consecutive frames); before it, never.
+    pub resync_after_ms: u32,
+    /// Transmission period of the counter messages, for the lost-frame timing rule (0 = off).
+    pub period_ms: u32,
+}
+
+impl CounterWindow {
+    /// The project's default for the contract's 10 ms messages: up to 2 lost frames (+1…+3),
+    /// resynchronise by 2 consecutive frames after 30 ms (the contract's stale-input time) without
+    /// an accepted one.
+    pub const DEFAULT: CounterWindow = CounterWindow {
+        max_step: 3,
+        resync_frames: 2,
+        resync_after_ms: 30,
+        period_ms: 10,
+    };
+    /// The contract's minimum: only a repeated counter is rejected (any other step is accepted).
+    pub const REPEAT_ONLY: CounterWindow = CounterWindow {
+        max_step: 15,
+        resync_frames: 1,
+        resync_after_ms: 0,
+        period_ms: 0,
+    };
+}
+
+impl Default for CounterWindow {
+    fn default() -> Self {
+        Self::DEFAULT
+    }
 }
 
 #[derive(Debug, Clone, Copy, Default)]
 struct RxState {
     last_counter: Option<u8>,
+    /// Time of the last accepted frame (only known through `receive_at`).
+    last_time: Option<std::time::Duration>,
+    /// Frames outside the window that follow each other: (last counter, how many).
+    chain: Option<(u8, u8)>,
     stats: RxStats,
 }
 
@@ -145,6 +269,7 @@ pub struct Codec {
     tx_counter: Vec<u8>,
     rx: Vec<RxState>,
     unknown: u64,
+    window: CounterWindow,
 }
 
 /// The contract DBC files, compiled in (same bytes as `dbc/*.dbc`).
@@ -163,6 +288,7 @@ impl Codec {
             j1939: Vec::new(),
             standard: Vec::new(),
             unknown: 0,
+            window: CounterWindow::DEFAULT,
         };
         for (i, m) in c.messages.iter().enumerate() {
             if m.extended {
@@ -395,9 +521,44 @@ impl Codec {
         }
     }
 
+    /// The receive replay window (default [`CounterWindow::DEFAULT`]).
+    pub fn counter_window(&self) -> CounterWindow {
+        self.window
+    }
+
+    /// Set the receive replay window; out-of-range fields are clamped (`max_step` 1…15,
+    /// `resync_frames` ≥ 1).
+    pub fn set_counter_window(&mut self, w: CounterWindow) {
+        self.window = CounterWindow {
+            max_step: w.max_step.clamp(1, 15),
+            resync_frames: w.resync_frames.max(1),
+            ..w
+        };
+    }
+
     /// Decode with protection: frames of messages with a TSC1 counter/checksum are dropped (error)
-    /// when the checksum is wrong or the counter repeats the previous accepted one. Counted per message.
+    /// when the checksum is wrong, the counter repeats the last accepted one, or it is outside the
+    /// replay window ([`CounterWindow`]). Counted per message. No time: only the sequence rule
+    /// resynchronises (offline tools); the daemons use [`Codec::receive_at`].
     pub fn receive<'a>(&'a mut self, frame: &'a Frame) -> Result<Decoded<'a>, CodecError> {
+        self.receive_inner(None, frame)
+    }
+
+    /// [`Codec::receive`] at time `now` (any monotonic origin): with the lost-frame timing rule, and
+    /// resynchronisation only after `resync_after_ms` without an accepted frame (module docs).
+    pub fn receive_at<'a>(
+        &'a mut self,
+        now: std::time::Duration,
+        frame: &'a Frame,
+    ) -> Result<Decoded<'a>, CodecError> {
+        self.receive_inner(Some(now), frame)
+    }
+
+    fn receive_inner<'a>(
+        &'a mut self,
+        now: Option<std::time::Duration>,
+        frame: &'a Frame,
+    ) -> Result<Decoded<'a>, CodecError> {
         let id = match self.lookup(frame.id(), frame.is_extended()) {
             Some(id) if frame.is_data() => id,
             Some(_) => return Err(CodecError::NotData { id: frame.id() }),
@@ -435,15 +596,75 @@ impl Codec {
                     expected,
                 });
             }
-            if st.last_counter == Some(counter) {
-                st.stats.repeated_counter += 1;
-                return Err(CodecError::RepeatedCounter {
-                    message: m.name.clone(),
-                    id: frame.id(),
-                    counter,
-                });
+            let w = self.window;
+            if let Some(last) = st.last_counter {
+                let step = counter.wrapping_sub(last) & 0xF;
+                if step == 0 {
+                    // Also after a silence: it may be the last frame replayed.
+                    st.stats.repeated_counter += 1;
+                    return Err(CodecError::RepeatedCounter {
+                        message: m.name.clone(),
+                        id: frame.id(),
+                        counter,
+                    });
+                }
+                let elapsed = match (now, st.last_time) {
+                    (Some(t), Some(t0)) => Some(t.saturating_sub(t0).as_secs_f64() * 1e3),
+                    _ => None,
+                };
+                let silent = elapsed.filter(|&e| e > f64::from(w.resync_after_ms));
+                let period = f64::from(w.period_ms);
+                let needed = (f64::from(step) - 0.5) * period;
+                let violation = if let Some(silent_ms) = silent {
+                    Some(WindowViolation::Resynchronising {
+                        silent_ms,
+                        have: 0,
+                        need: w.resync_frames,
+                    })
+                } else if step > w.max_step {
+                    Some(WindowViolation::Ahead {
+                        max_step: w.max_step,
+                    })
+                } else {
+                    match elapsed {
+                        Some(e) if step > 1 && e < needed => Some(WindowViolation::Early {
+                            elapsed_ms: e,
+                            needed_ms: needed,
+                        }),
+                        _ => None,
+                    }
+                };
+                if let Some(mut why) = violation {
+                    // With time, only frames after a silence may resynchronise.
+                    let counts = now.is_none() || silent.is_some();
+                    let n = match st.chain {
+                        Some((c, n)) if counts && (c + 1) & 0xF == counter => n + 1,
+                        _ if counts => 1,
+                        _ => 0,
+                    };
+                    if n < w.resync_frames {
+                        st.chain = (n > 0).then_some((counter, n));
+                        st.stats.out_of_window += 1;
+                        if let WindowViolation::Resynchronising { have, .. } = &mut why {
+                            *have = n;
+                        }
+                        return Err(CodecError::CounterOutOfWindow {
+                            message: m.name.clone(),
+                            id: frame.id(),
+                            counter,
+                            last,
+                            step,
+                            why,
+                        });
+                    }
+                    st.stats.resyncs += 1;
+                }
             }
+            st.chain = None;
             st.last_counter = Some(counter);
+            if now.is_some() {
+                st.last_time = now;
+            }
         }
         st.stats.accepted += 1;
         self.decode(frame)
@@ -461,6 +682,8 @@ impl Codec {
     pub fn reset_rx(&mut self) {
         for s in self.rx.iter_mut() {
             s.last_counter = None;
+            s.last_time = None;
+            s.chain = None;
         }
     }
 
@@ -629,6 +852,7 @@ pub fn stamp_tsc1(frame: &Frame, counter: u8) -> Frame {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use std::time::Duration;
 
     fn c() -> Codec {
         Codec::contract()
@@ -705,7 +929,7 @@ mod tests {
     fn address_claim_frames_decode_as_name_fields() {
         use crate::can::j1939::{AddressClaimer, Name};
         let name = Name::from_fields(true, 0, 0, 0, 0xFF, 0, 0, 0x7FF, 0x12345);
-        let mut c = AddressClaimer::new(name, 0x03, (128, 247));
+        let mut c = AddressClaimer::new(name, 0x03, (128, 247)).unwrap();
         let f = c.start(std::time::Duration::ZERO);
         let codec = Codec::contract();
         let d = codec.decode(&f).unwrap();
@@ -787,12 +1011,231 @@ mod tests {
                 accepted: 2,
                 bad_checksum: 1,
                 repeated_counter: 1,
-                wrong_length: 1
+                wrong_length: 1,
+                ..RxStats::default()
             }
         );
         // Messages without counter are never dropped for repeats.
         let e = tx.encode("EEC1", &[("EngSpeed", 800.0)]).unwrap();
         assert!(rx.receive(&e).is_ok() && rx.receive(&e).is_ok());
+    }
+
+    /// `n` consecutive GBX_SENSORS frames (counters 0, 1, …, wrapping) with distinct speeds.
+    fn sensor_frames(n: usize) -> Vec<Frame> {
+        let mut tx = c();
+        (0..n)
+            .map(|k| {
+                tx.encode("GBX_SENSORS", &[("InputShaftSpeed", 1000.0 + k as f64)])
+                    .unwrap()
+            })
+            .collect()
+    }
+
+    #[test]
+    fn replay_window_rejects_frames_replayed_1_to_12_back_and_counts_them() {
+        let f = sensor_frames(40);
+        let mut rejected = Vec::new();
+        for k in 0..=16usize {
+            let mut rx = c();
+            let m = rx.message_id("GBX_SENSORS").unwrap();
+            for fr in &f[..=20] {
+                rx.receive(fr).unwrap();
+            }
+            // f[20 - k] again: its counter is 16 - k steps ahead of the last accepted (mod 16).
+            match rx.receive(&f[20 - k]) {
+                Ok(_) => {}
+                Err(CodecError::RepeatedCounter { .. }) => {
+                    assert!(k == 0 || k == 16, "k {k}");
+                    rejected.push(k)
+                }
+                Err(CodecError::CounterOutOfWindow {
+                    step, last, why, ..
+                }) => {
+                    assert_eq!(usize::from(step), 16 - k, "k {k}");
+                    assert_eq!(last, 20 % 16);
+                    assert_eq!(why, WindowViolation::Ahead { max_step: 3 });
+                    rejected.push(k)
+                }
+                Err(e) => panic!("{e}"),
+            }
+            let st = rx.rx_stats(m);
+            assert_eq!(st.accepted + st.rejected(), 22, "every frame counted once");
+        }
+        // Without time, window +1…+3: 13, 14, 15 back look like 3, 2, 1 frames lost.
+        let expect: Vec<usize> = (0..=12).chain([16]).collect();
+        assert_eq!(rejected, expect);
+    }
+
+    #[test]
+    fn with_time_replays_next_to_or_instead_of_the_real_frame_are_rejected() {
+        let f = sensor_frames(40);
+        let ms = |x: u64| Duration::from_millis(x);
+        let fresh = || {
+            let mut rx = c();
+            for (i, fr) in f[..=20].iter().enumerate() {
+                rx.receive_at(ms(10 * i as u64), fr).unwrap();
+            }
+            rx
+        };
+        let (mut next_to, mut instead) = (Vec::new(), Vec::new());
+        for k in 1..=15usize {
+            // 4 ms after the last real frame, between two real ones.
+            let mut rx = fresh();
+            if rx.receive_at(ms(204), &f[20 - k]).is_ok() {
+                next_to.push(k);
+            }
+            // In place of f[21] (lost), when it was due: f[21 - k] for k = 2…15.
+            if k >= 2 {
+                let mut rx = fresh();
+                match rx.receive_at(ms(210), &f[21 - k]) {
+                    Ok(_) => instead.push(k),
+                    Err(e) if 17 - k <= 3 => {
+                        assert!(e.to_string().contains("came 10.0 ms after it"), "{e}")
+                    }
+                    Err(_) => {}
+                }
+                // The real sequence goes on: f[22] is accepted (two lost frames, 20 ms later).
+                assert!(rx.receive_at(ms(220), &f[22]).is_ok());
+            }
+        }
+        // Only the frame sent 16 transmissions before the expected one passes (4-bit counter).
+        assert_eq!(next_to, [15]);
+        assert!(instead.is_empty(), "{instead:?}");
+    }
+
+    #[test]
+    fn up_to_two_lost_frames_are_accepted_more_resynchronise_after_two_frames() {
+        let f = sensor_frames(30);
+        let mut rx = c();
+        let m = rx.message_id("GBX_SENSORS").unwrap();
+        for i in [0, 1, 3, 6] {
+            rx.receive(&f[i]).unwrap(); // steps 1, 2, 3
+        }
+        // Three lost (f7, f8, f9): step 4 is outside the window; without time, f11 (second of
+        // f10, f11 in a row) resynchronises.
+        let e = rx.receive(&f[10]).unwrap_err();
+        assert!(
+            e.to_string().contains(
+                "counter 10 after the last accepted 6 (step 4) is outside the window +1…+3"
+            ),
+            "{e}"
+        );
+        let d = rx.receive(&f[11]).unwrap();
+        assert_eq!(d.get("InputShaftSpeed"), Some(Some(1011.0)));
+        rx.receive(&f[12]).unwrap();
+        let st = rx.rx_stats(m);
+        assert_eq!((st.accepted, st.out_of_window, st.resyncs), (6, 1, 1));
+    }
+
+    #[test]
+    fn receive_at_resynchronises_only_after_a_silence_by_two_frames() {
+        let f = sensor_frames(40);
+        let g = sensor_frames(5); // a restarted sender: counters 0, 1, 2, …
+        let ms = |x: u64| Duration::from_millis(x);
+        let mut rx = c();
+        let m = rx.message_id("GBX_SENSORS").unwrap();
+        for i in 0..=5 {
+            rx.receive_at(ms(10 * i as u64), &f[i]).unwrap();
+        }
+        // Two lost: f8 30 ms after f5 (step 3, ≥ 25 ms) is accepted, not a silence.
+        rx.receive_at(ms(80), &f[8]).unwrap();
+        rx.receive_at(ms(90), &f[9]).unwrap();
+        // Three lost: 40 ms without an accepted frame; f13 waits, f14 resynchronises.
+        let e = rx.receive_at(ms(130), &f[13]).unwrap_err();
+        assert!(e.to_string().contains("1 of 2 consecutive frames"), "{e}");
+        rx.receive_at(ms(140), &f[14]).unwrap();
+        // The sender restarts (counter 0) after 100 ms: g0 waits, g1 is accepted.
+        assert!(rx.receive_at(ms(240), &g[0]).is_err());
+        rx.receive_at(ms(250), &g[1]).unwrap();
+        // The last frame replayed after a silence is still a repeated counter.
+        assert!(matches!(
+            rx.receive_at(ms(400), &g[1]),
+            Err(CodecError::RepeatedCounter { .. })
+        ));
+        // An old frame first after a silence is never accepted alone; the real g2 after it does not
+        // continue its counter (2 after 2), so g3 completes the resynchronisation.
+        assert!(rx.receive_at(ms(500), &f[2]).is_err());
+        assert!(rx.receive_at(ms(510), &g[2]).is_err());
+        let d = rx.receive_at(ms(520), &g[3]).unwrap();
+        assert_eq!(d.get("InputShaftSpeed"), Some(Some(1003.0)));
+        let st = rx.rx_stats(m);
+        assert_eq!(
+            (
+                st.accepted,
+                st.out_of_window,
+                st.repeated_counter,
+                st.resyncs
+            ),
+            (11, 4, 1, 3)
+        );
+    }
+
+    #[test]
+    fn interleaved_replays_never_resynchronise_and_bursts_only_without_time() {
+        let f = sensor_frames(300);
+        let mut rx = c();
+        let m = rx.message_id("GBX_SENSORS").unwrap();
+        // Every real frame is followed by a replay of the one 5 transmissions older.
+        let mut values = Vec::new();
+        for i in 0..300 {
+            values.push(rx.receive(&f[i]).unwrap().get("InputShaftSpeed"));
+            if i >= 5 {
+                assert!(rx.receive(&f[i - 5]).is_err(), "replay at {i}");
+            }
+        }
+        assert_eq!(values[299], Some(Some(1299.0)));
+        let st = rx.rx_stats(m);
+        assert_eq!((st.accepted, st.out_of_window, st.resyncs), (300, 295, 0));
+        // With time: a burst of 3 consecutive old frames 2–4 ms after every real frame never
+        // resynchronises (the real sender is alive); every real frame is accepted.
+        let mut rx = c();
+        for i in 0..300usize {
+            let t = Duration::from_millis(10 * i as u64);
+            rx.receive_at(t, &f[i]).unwrap();
+            if i >= 8 {
+                for (j, old) in f[i - 8..i - 5].iter().enumerate() {
+                    let tj = t + Duration::from_millis(2 + j as u64);
+                    assert!(rx.receive_at(tj, old).is_err(), "burst at {i}");
+                }
+            }
+        }
+        let st = rx.rx_stats(m);
+        assert_eq!(
+            (st.accepted, st.out_of_window, st.resyncs),
+            (300, 3 * 292, 0)
+        );
+        // Known limit without time: two consecutive old frames look like a restarted sender.
+        let mut rx = c();
+        for fr in &f[..20] {
+            rx.receive(fr).unwrap();
+        }
+        let r: Vec<bool> = f[10..12].iter().map(|fr| rx.receive(fr).is_ok()).collect();
+        assert_eq!(r, [false, true]);
+        assert_eq!(rx.rx_stats(m).resyncs, 1);
+    }
+
+    #[test]
+    fn repeat_only_window_is_the_contract_minimum() {
+        let f = sensor_frames(20);
+        let mut rx = c();
+        rx.set_counter_window(CounterWindow::REPEAT_ONLY);
+        for fr in &f[..=10] {
+            rx.receive(fr).unwrap();
+        }
+        assert!(
+            rx.receive(&f[4]).is_ok(),
+            "a replay 6 back passes the contract's check"
+        );
+        assert!(rx.receive(&f[4]).is_err(), "but not the same counter twice");
+        // Out-of-range settings are clamped.
+        rx.set_counter_window(CounterWindow {
+            max_step: 0,
+            resync_frames: 0,
+            resync_after_ms: 5,
+            period_ms: 10,
+        });
+        assert_eq!(rx.counter_window().max_step, 1);
+        assert_eq!(rx.counter_window().resync_frames, 1);
     }
 
     #[test]

@@ -18,6 +18,8 @@ pub enum J1939Error {
     Pdu1LowByte { pgn: u32, low: u8 },
     #[error("PGN 0x{pgn:X} is PDU2 (broadcast), it cannot take destination address 0x{da:02X}")]
     Pdu2Destination { pgn: u32, da: u8 },
+    #[error("preferred address 0x{0:02X} cannot be claimed: 0xFE is the null and 0xFF the global address (a claimable address is 0x00–0xFD)")]
+    NotClaimable(u8),
 }
 
 /// PGN of the address claimed / cannot claim message.
@@ -236,18 +238,22 @@ fn claim_frame(name: Name, sa: u8) -> Frame {
 
 impl AddressClaimer {
     /// Claim `preferred` for `name`. If the NAME is arbitrary-address capable, addresses
-    /// `range.0..=range.1` are tried next on contention (J1939 suggests 128..=247).
-    pub fn new(name: Name, preferred: u8, range: (u8, u8)) -> AddressClaimer {
+    /// `range.0..=range.1` are tried next on contention (J1939 suggests 128..=247; 0xFE/0xFF in the
+    /// range are skipped). A preferred address of 0xFE (null) or 0xFF (global) is an error.
+    pub fn new(name: Name, preferred: u8, range: (u8, u8)) -> Result<AddressClaimer, J1939Error> {
+        if preferred == ADDR_NULL || preferred == ADDR_GLOBAL {
+            return Err(J1939Error::NotClaimable(preferred));
+        }
         let mut taken = [false; 256];
         taken[ADDR_NULL as usize] = true;
         taken[ADDR_GLOBAL as usize] = true;
-        AddressClaimer {
+        Ok(AddressClaimer {
             name,
             preferred,
             range,
             state: ClaimState::Idle,
             taken,
-        }
+        })
     }
 
     /// Current state.
@@ -468,7 +474,7 @@ mod tests {
 
     #[test]
     fn claim_without_contention_completes_after_250ms() {
-        let mut c = AddressClaimer::new(name(1000, false), 0x03, (128, 247));
+        let mut c = AddressClaimer::new(name(1000, false), 0x03, (128, 247)).unwrap();
         let f = c.start(Duration::ZERO);
         assert_eq!(f.id(), 0x18EEFF03);
         assert_eq!(f.data(), &1000u64.to_le_bytes());
@@ -482,14 +488,14 @@ mod tests {
     #[test]
     fn contention_lower_name_wins() {
         // We have the higher-priority (lower) NAME: defend.
-        let mut c = AddressClaimer::new(name(10, false), 0x03, (128, 247));
+        let mut c = AddressClaimer::new(name(10, false), 0x03, (128, 247)).unwrap();
         c.start(Duration::ZERO);
         let resp = c.handle(Duration::from_millis(5), &claim_from(name(20, false), 0x03));
         assert_eq!(resp.map(|f| f.id()), Some(0x18EEFF03));
         assert!(matches!(c.state(), ClaimState::Claiming { addr: 3, .. }));
 
         // We have the lower priority, not arbitrary capable: cannot claim from 0xFE.
-        let mut c = AddressClaimer::new(name(30, false), 0x03, (128, 247));
+        let mut c = AddressClaimer::new(name(30, false), 0x03, (128, 247)).unwrap();
         c.start(Duration::ZERO);
         let resp = c
             .handle(Duration::from_millis(5), &claim_from(name(20, false), 0x03))
@@ -501,7 +507,7 @@ mod tests {
 
     #[test]
     fn arbitrary_capable_moves_to_a_free_address() {
-        let mut c = AddressClaimer::new(name(30, true), 0x03, (128, 130));
+        let mut c = AddressClaimer::new(name(30, true), 0x03, (128, 130)).unwrap();
         c.start(Duration::ZERO);
         // Someone stronger already holds 128.
         assert_eq!(
@@ -526,7 +532,7 @@ mod tests {
 
     #[test]
     fn answers_request_for_address_claim_and_ignores_own_echo() {
-        let mut c = AddressClaimer::new(name(10, false), 0x03, (128, 247));
+        let mut c = AddressClaimer::new(name(10, false), 0x03, (128, 247)).unwrap();
         let own = c.start(Duration::ZERO);
         assert_eq!(c.handle(Duration::from_millis(1), &own), None);
         c.poll(Duration::from_secs(1));
@@ -545,9 +551,29 @@ mod tests {
     }
 
     #[test]
+    fn null_and_global_preferred_addresses_are_refused() {
+        for a in [ADDR_NULL, ADDR_GLOBAL] {
+            let e = AddressClaimer::new(name(10, true), a, (128, 247)).unwrap_err();
+            assert_eq!(e, J1939Error::NotClaimable(a));
+            assert!(e.to_string().contains(&format!("0x{a:02X}")), "{e}");
+        }
+        let mut c = AddressClaimer::new(name(10, true), 0xFD, (250, 255)).unwrap();
+        assert_eq!(c.start(Duration::ZERO).id(), 0x18EEFFFD);
+        // Losing 0xFD (253): 0xFE/0xFF in the range are skipped, 250…252 tried, then none is left.
+        let mut got = Vec::new();
+        for (k, lost) in [0xFDu8, 250, 251, 252].into_iter().enumerate() {
+            let t = Duration::from_millis(k as u64 + 1);
+            let r = c.handle(t, &claim_from(name(1, false), lost)).unwrap();
+            got.push(Id::from_raw(r.id()).sa());
+        }
+        assert_eq!(got, [250, 251, 252, ADDR_NULL]);
+        assert_eq!(c.state(), ClaimState::CannotClaim);
+    }
+
+    #[test]
     fn handle_never_panics_on_random_frames() {
         let mut rng = crate::rng::Rng::new(11);
-        let mut c = AddressClaimer::new(name(500, true), 0x03, (0, 255));
+        let mut c = AddressClaimer::new(name(500, true), 0x03, (0, 255)).unwrap();
         c.start(Duration::ZERO);
         for i in 0..50_000u64 {
             let raw = (rng.uniform() * 536_870_912.0) as u32;

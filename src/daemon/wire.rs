@@ -266,6 +266,19 @@ impl Wire {
         Ok(Self::typed(&ids, &s, d))
     }
 
+    /// [`Wire::receive`] at time `now`: the codec's replay window also resynchronises on the first
+    /// valid frame after a silence ([`crate::can::codec::CounterWindow`]). The daemons' path.
+    pub fn receive_at(
+        &mut self,
+        now: std::time::Duration,
+        f: &Frame,
+    ) -> Result<Option<Msg>, CodecError> {
+        let ids = self.ids;
+        let s = self.sig;
+        let d = self.codec.receive_at(now, f)?;
+        Ok(Self::typed(&ids, &s, d))
+    }
+
     /// Decode without protection checks (offline tools that look at frames more than once).
     pub fn decode(&self, f: &Frame) -> Result<Option<Msg>, CodecError> {
         let d = self.codec.decode(f)?;
