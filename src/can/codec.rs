@@ -199,7 +199,7 @@ struct RxState {
     /// Time of the last accepted frame (only known through `receive_at`).
     last_time: Option<std::time::Duration>,
     /// Frames outside the window that follow each other: (last counter, how many).
-    chain: Option<(u8, u8)>,
+    chain: Option<(u8, u8, Option<std::time::Duration>)>,
     stats: RxStats,
 }
 
@@ -599,8 +599,14 @@ impl Codec {
             let w = self.window;
             if let Some(last) = st.last_counter {
                 let step = counter.wrapping_sub(last) & 0xF;
-                if step == 0 {
-                    // Also after a silence: it may be the last frame replayed.
+                let elapsed = match (now, st.last_time) {
+                    (Some(t), Some(t0)) => Some(t.saturating_sub(t0).as_secs_f64() * 1e3),
+                    _ => None,
+                };
+                let silent = elapsed.filter(|&e| e > f64::from(w.resync_after_ms));
+                // After a silence any counter (also the last one: a sender that went on for a
+                // multiple of 16 frames, or the last frame replayed) only starts a resynchronisation.
+                if step == 0 && silent.is_none() {
                     st.stats.repeated_counter += 1;
                     return Err(CodecError::RepeatedCounter {
                         message: m.name.clone(),
@@ -608,11 +614,6 @@ impl Codec {
                         counter,
                     });
                 }
-                let elapsed = match (now, st.last_time) {
-                    (Some(t), Some(t0)) => Some(t.saturating_sub(t0).as_secs_f64() * 1e3),
-                    _ => None,
-                };
-                let silent = elapsed.filter(|&e| e > f64::from(w.resync_after_ms));
                 let period = f64::from(w.period_ms);
                 let needed = (f64::from(step) - 0.5) * period;
                 let violation = if let Some(silent_ms) = silent {
@@ -635,15 +636,24 @@ impl Codec {
                     }
                 };
                 if let Some(mut why) = violation {
-                    // With time, only frames after a silence may resynchronise.
+                    // With time, only frames after a silence may resynchronise, and consecutive
+                    // ones must follow each other within `resync_after_ms`.
                     let counts = now.is_none() || silent.is_some();
+                    let close = |tc: Option<std::time::Duration>| match (now, tc) {
+                        (Some(t), Some(tc)) => {
+                            t.saturating_sub(tc).as_secs_f64() * 1e3 <= f64::from(w.resync_after_ms)
+                        }
+                        _ => true,
+                    };
                     let n = match st.chain {
-                        Some((c, n)) if counts && (c + 1) & 0xF == counter => n + 1,
+                        Some((c, n, tc)) if counts && (c + 1) & 0xF == counter && close(tc) => {
+                            n + 1
+                        }
                         _ if counts => 1,
                         _ => 0,
                     };
                     if n < w.resync_frames {
-                        st.chain = (n > 0).then_some((counter, n));
+                        st.chain = (n > 0).then_some((counter, n, now));
                         st.stats.out_of_window += 1;
                         if let WindowViolation::Resynchronising { have, .. } = &mut why {
                             *have = n;
@@ -1147,13 +1157,17 @@ mod tests {
         // The sender restarts (counter 0) after 100 ms: g0 waits, g1 is accepted.
         assert!(rx.receive_at(ms(240), &g[0]).is_err());
         rx.receive_at(ms(250), &g[1]).unwrap();
-        // The last frame replayed after a silence is still a repeated counter.
+        // The last frame replayed after a silence is not accepted alone (no repeat: it only starts
+        // a resynchronisation) …
         assert!(matches!(
             rx.receive_at(ms(400), &g[1]),
-            Err(CodecError::RepeatedCounter { .. })
+            Err(CodecError::CounterOutOfWindow {
+                why: WindowViolation::Resynchronising { have: 1, .. },
+                ..
+            })
         ));
-        // An old frame first after a silence is never accepted alone; the real g2 after it does not
-        // continue its counter (2 after 2), so g3 completes the resynchronisation.
+        // … nor is an old frame 100 ms later (it follows g1's counter, but not within 30 ms); the
+        // real g2 after it does not continue its counter (2 after 2), so g3 completes it.
         assert!(rx.receive_at(ms(500), &f[2]).is_err());
         assert!(rx.receive_at(ms(510), &g[2]).is_err());
         let d = rx.receive_at(ms(520), &g[3]).unwrap();
@@ -1166,7 +1180,7 @@ mod tests {
                 st.repeated_counter,
                 st.resyncs
             ),
-            (11, 4, 1, 3)
+            (11, 5, 0, 3)
         );
     }
 

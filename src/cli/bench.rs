@@ -1,7 +1,7 @@
 //! `dogsync bench --json`: the project's performance figures in one run, side by side with their
-//! peers where one exists (cantools decode). Each figure calls the owning module's public API.
-//! A figure whose code is not on this build (or whose peer is not installed) is `null`, with the
-//! reason under `"notes"`.
+//! peers where one exists (SciPy LSODA engagement simulation, cantools decode). Each figure calls
+//! the owning module's public API. A figure whose peer is not installed (or cannot be installed
+//! with pip) is `null`, with the reason under `"notes"`.
 
 use crate::can::candump::Writer;
 use crate::can::Codec;
@@ -39,6 +39,148 @@ fn engagement_us(p: &Params) -> anyhow::Result<f64> {
         v.push(t.elapsed().as_secs_f64() * 1e6);
     }
     Ok(median(v))
+}
+
+/// The SciPy LSODA peer (benches/peer_scipy.py) on the same case as `engagement_us`, rtol 1e-3
+/// (already within 4e-4 of the reference probability, README physics section); median of 11 [ms].
+fn lsoda_ms(p: &Params) -> Result<f64, String> {
+    use std::io::Write;
+    use std::process::{Command, Stdio};
+    let have = || {
+        Command::new("python3")
+            .args(["-c", "import scipy, numpy"])
+            .stdout(Stdio::null())
+            .stderr(Stdio::null())
+            .status()
+            .is_ok_and(|s| s.success())
+    };
+    if !have() {
+        tracing::info!("SciPy is missing; installing it with pip for the LSODA peer");
+        let _ = Command::new("python3")
+            .args(["-m", "pip", "install", "--quiet", "scipy"])
+            .stdout(Stdio::null())
+            .stderr(Stdio::null())
+            .status();
+        if !have() {
+            return Err(
+                "python3 with scipy and numpy is not available (pip install scipy failed)".into(),
+            );
+        }
+    }
+    let g = p.gear(4).map_err(|e| e.to_string())?;
+    let o = Options::default();
+    let case = Case::at_t1(g, Rig::Bench, 0.0, 20.0, 3.0e5);
+    let pp = json!({
+        "sigma": p.numerics.sigma, "k_f": p.dog.k_f_n_m, "d_f": p.dog.d_f_ns_m, "m2": p.dog.m2_kg,
+        "f_act": p.dog.f_act_n, "arm": p.face_friction_arm(), "p_amb": p.pneumatics.p_amb_pa,
+        "p_sup": p.pneumatics.p_sup_pa, "kappa": p.pneumatics.kappa, "r_gas": p.pneumatics.r_gas_j_kgk,
+        "t_sup": p.pneumatics.t_sup_k, "v_csb": p.pneumatics.v_csb_m3, "a_load": p.pneumatics.a_load_m2,
+        "a_exh": p.pneumatics.a_exh_m2, "v1": p.dog.v1_m_s,
+        "p_min": crate::physics::analytical::p_min(p), "z": p.dog.z_teeth as f64,
+    });
+    // Started at t1: the peer's clock starts there too.
+    let c = json!({
+        "t1": 0.0, "t_end": o.t_end_s - p.dog.t_fly_s, "dw0": case.dw0_rad_s, "w2": case.w2_rad_s,
+        "p0": case.p0_pa, "u": 0.0, "j1": p.j1(&case.gear), "j2": p.j2(&case.gear, case.rig),
+        "i_ma": case.gear.i_ma, "a": p.losses.a_nm, "b": p.losses.b_nms_rad, "cb": p.losses.c_csb_nm_pa,
+    });
+    let req = json!({"params": pp, "cases": [c], "repeat": 11, "rtol": 1e-3, "atol": 1e-6});
+    let script = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("benches/peer_scipy.py");
+    let mut child = Command::new("python3")
+        .arg(&script)
+        .stdin(Stdio::piped())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .map_err(|e| format!("python3 {}: {e}", script.display()))?;
+    child
+        .stdin
+        .take()
+        .ok_or("no stdin")?
+        .write_all(req.to_string().as_bytes())
+        .map_err(|e| e.to_string())?;
+    let out = child.wait_with_output().map_err(|e| e.to_string())?;
+    if !out.status.success() {
+        return Err(format!(
+            "{} failed: {}",
+            script.display(),
+            String::from_utf8_lossy(&out.stderr)
+                .lines()
+                .last()
+                .unwrap_or("")
+        ));
+    }
+    let v: Value = serde_json::from_slice(&out.stdout).map_err(|e| e.to_string())?;
+    v["results"][0]["median_s"]
+        .as_f64()
+        .map(|s| s * 1e3)
+        .ok_or_else(|| format!("{} printed no results[0].median_s", script.display()))
+}
+
+/// The thesis synchronizer's `step` (observer + look-up algorithm) over the cycles of 20 mixed
+/// closed-loop shifts (vehicle), replayed 3 times: (p50, p99) [ns] per step.
+fn controller_step_ns(p: &Params) -> anyhow::Result<(f64, f64)> {
+    use crate::plant::{to_sync_inputs, Initial, Plant, PlantConfig, PlantInputs};
+    use crate::sim::{self, Kind, Scenario};
+    use crate::sync::{baselines, curves, SyncOutputs};
+    let lut = curves::generate(
+        p,
+        &[Rig::Vehicle],
+        &curves::CurveSettings::thesis(p),
+        &|_, _| {},
+    )?;
+    let mut ctl = baselines::by_name("thesis", p, &lut, Rig::Vehicle)?
+        .context("the thesis algorithm is registered")?;
+    let mut rec = Vec::new();
+    let mut t0 = 0.0;
+    for s in sim::scenario(p, Scenario::Mixed, 20, 7) {
+        let init = match s.kind {
+            Kind::Launch => Initial::Neutral {
+                gear_positions: s.to,
+                w_os_rad_s: 0.0,
+            },
+            Kind::Upshift => Initial::InGear {
+                gear: s.from,
+                w_os_rad_s: s.w_os_rad_s,
+            },
+        };
+        let cfg = PlantConfig {
+            seed: s.seed,
+            ..Default::default()
+        };
+        let mut pl = Plant::new(p, cfg, init)?;
+        let mut out = SyncOutputs::default();
+        for k in 0..300 {
+            let now = t0 + k as f64 * sim::CYCLE_S;
+            let req = if k >= 50 { s.to } else { s.from };
+            let po = pl.step(
+                now,
+                &PlantInputs {
+                    duty: out.duty,
+                    dog_enable: out.dog_enable,
+                    requested_gear: req,
+                },
+            );
+            let si = to_sync_inputs(&po);
+            out = ctl.step(now, &si);
+            rec.push((now, si));
+        }
+        t0 += 300.0 * sim::CYCLE_S;
+    }
+    let mut c = baselines::by_name("thesis", p, &lut, Rig::Vehicle)?
+        .context("the thesis algorithm is registered")?;
+    let mut ns = Vec::with_capacity(rec.len() * 3);
+    for rep in 0..3 {
+        let off = rep as f64 * 1000.0;
+        for (t, i) in &rec {
+            let s = Instant::now();
+            black_box(c.step(t + off, black_box(i)));
+            ns.push(s.elapsed().as_nanos() as f64);
+        }
+    }
+    ns.sort_by(f64::total_cmp);
+    let q = |f: f64| ns[((f * ns.len() as f64) as usize).min(ns.len() - 1)];
+    Ok((q(0.5), q(0.99)))
 }
 
 fn map_s(p: &Params) -> anyhow::Result<f64> {
@@ -173,18 +315,22 @@ pub fn run(a: Args) -> anyhow::Result<()> {
         "engagement_sim_us_median",
         engagement_us(&p).map_err(|e| e.to_string()),
     );
-    put(
-        "peer_lsoda_ms_median",
-        Err("benches/peer_scipy.py is not on this build".into()),
-    );
+    put("peer_lsoda_ms_median", lsoda_ms(&p));
     if a.quick {
         put("map_400x198_s", Err("skipped (--quick)".into()));
     } else {
         put("map_400x198_s", map_s(&p).map_err(|e| e.to_string()));
     }
-    let why = "the synchronizer controller is not on this build".to_string();
-    put("controller_step_ns_p50", Err(why.clone()));
-    put("controller_step_ns_p99", Err(why));
+    match controller_step_ns(&p) {
+        Ok((p50, p99)) => {
+            put("controller_step_ns_p50", Ok(p50));
+            put("controller_step_ns_p99", Ok(p99));
+        }
+        Err(e) => {
+            put("controller_step_ns_p50", Err(e.to_string()));
+            put("controller_step_ns_p99", Err(e.to_string()));
+        }
+    }
     let frames = contract_frames(300_000).context("encoding the decode benchmark's frames")?;
     put("decode_frames_per_s", Ok(decode_fps(&frames)));
     put(

@@ -105,6 +105,9 @@ pub struct Rejected {
     pub wrong_length: u64,
     pub bad_checksum: u64,
     pub repeated_counter: u64,
+    /// Counter outside the codec's replay window (a replayed or out-of-order frame, or a
+    /// restarted sender before the window resynchronised; `can::codec::CounterWindow`).
+    pub out_of_window: u64,
     /// GW_CSB_CMD from another source address than the pinned `gateway_sa`.
     pub wrong_source: u64,
     /// TC1 requesting a gear the plant does not have (reverse, > 12).
@@ -118,6 +121,7 @@ impl Rejected {
             + self.wrong_length
             + self.bad_checksum
             + self.repeated_counter
+            + self.out_of_window
             + self.wrong_source
             + self.unsupported_gear
     }
@@ -129,6 +133,7 @@ impl Rejected {
             CodecError::WrongLength { .. } => self.wrong_length += 1,
             CodecError::BadChecksum { .. } => self.bad_checksum += 1,
             CodecError::RepeatedCounter { .. } => self.repeated_counter += 1,
+            CodecError::CounterOutOfWindow { .. } => self.out_of_window += 1,
             // `receive` returns only the errors above; anything else is a malformed frame too.
             _ => self.unknown += 1,
         }
@@ -383,7 +388,7 @@ impl PlantCore {
             Side::Vehicle => &mut self.rx_vehicle,
             Side::Gearbox => &mut self.rx_gearbox,
         };
-        let msg = match wire.receive(frame) {
+        let msg = match wire.receive_at(now, frame) {
             Ok(Some(m)) => m,
             Ok(None) => return,
             Err(e) => {
@@ -983,6 +988,12 @@ mod tests {
                 // exhaust until 0.45 s, then load
                 let duty = if t < 0.445 { 0.0 } else { 100.0 };
                 c.on_frame(now + 3 * MS, Side::Gearbox, &cmd(&mut gw, 0x03, duty, 1));
+                if k == 80 {
+                    // the first command after the silence waits for a second one (replay window)
+                    assert!(c.command_stale());
+                    assert_eq!(c.rejected().out_of_window, 1);
+                    continue;
+                }
                 assert!(!c.command_stale());
                 assert_eq!(
                     (c.applied().duty, c.applied().dog_enable),
@@ -1001,7 +1012,7 @@ mod tests {
         };
         assert!((last_cmd_s - 0.493).abs() < 1e-9 && (t_s - 0.543).abs() < 1e-9);
         assert!(ev.iter().any(
-            |e| matches!(e, PlantEvent::CommandsResumed { t_s } if (t_s - 0.803).abs() < 1e-9)
+            |e| matches!(e, PlantEvent::CommandsResumed { t_s } if (t_s - 0.813).abs() < 1e-9)
         ));
         assert_eq!(c.counters().command_timeouts, 1);
         // no shift was asked for: both load edges (start, resume) are outside shifts
@@ -1073,21 +1084,28 @@ mod tests {
                 wrong_length: 1,
                 bad_checksum: 1,
                 repeated_counter: 0,
+                out_of_window: 1,
                 wrong_source: 1,
                 unsupported_gear: 1,
             },
-            "a fresh encoder starts at counter 0 again: {r:?}"
+            "a fresh encoder 1 ms later is outside the replay window: {r:?}"
         );
-        // the fresh encoder's frame had counter 0 after the accepted counter 1 → accepted
-        assert_eq!(c.applied().duty, 1.0);
-        c.on_frame(
-            now + 2 * MS,
-            Side::Gearbox,
-            &cmd(&mut Wire::contract(), 0x03, 0.0, 0),
-        );
+        // the fresh encoder's frame had counter 0 after the accepted counter 2, 1 ms later: a
+        // restarted gateway is not trusted before a silence (replay window) → not applied
+        assert_eq!(c.applied().duty, 0.4);
+        c.on_frame(now + 2 * MS, Side::Gearbox, &f);
         assert_eq!(c.rejected().repeated_counter, 1);
-        assert_eq!(c.applied().duty, 1.0, "the repeated frame was not applied");
+        assert_eq!(c.applied().duty, 0.4, "the repeated frame was not applied");
+        assert_eq!(c.counters().commands_accepted, 1);
+        // after 30 ms without an accepted command, two consecutive frames of the restarted
+        // gateway resynchronise the window: the second is applied
+        let mut g2 = Wire::contract();
+        c.on_frame(now + 40 * MS, Side::Gearbox, &cmd(&mut g2, 0x03, 100.0, 1));
+        assert_eq!(c.applied().duty, 0.4);
+        c.on_frame(now + 50 * MS, Side::Gearbox, &cmd(&mut g2, 0x03, 100.0, 1));
+        assert_eq!(c.applied().duty, 1.0);
         assert_eq!(c.counters().commands_accepted, 2);
+        assert_eq!(c.rejected().out_of_window, 2);
     }
 
     #[test]
@@ -1166,8 +1184,16 @@ mod tests {
         // the gateway falls silent for 0.3 s during the launch's synchronization
         let s = closed_loop(scenario("launch_two_upshifts.toml"), Some((0.45, 0.75)));
         assert_eq!(s.command_timeouts, 1, "{s:#?}");
-        // last command at 0.443 s → safe from 0.493 s: the cycles 0.50 … 0.75 s (the answer to the
-        // 0.75 s cycle comes 3 ms later), and the first cycle before any command
-        assert_eq!(s.counters.timeout_cycles, 26 + 1, "{:?}", s.counters);
+        // last command at 0.443 s → safe from 0.493 s: the cycles 0.50 … 0.76 s (after the silence
+        // the replay window rejects the 0.753 s command and resynchronises on the 0.763 s one),
+        // and the first cycle before any command
+        assert_eq!(s.rejected.out_of_window, 1);
+        assert_eq!(
+            s.counters.timeout_cycles,
+            27 + 1,
+            "{:?} {:?}",
+            s.counters,
+            s.rejected
+        );
     }
 }

@@ -5,6 +5,7 @@ pub mod baselines;
 pub mod curves;
 pub mod lut;
 pub mod observer;
+pub mod stuck;
 pub mod synchronizer;
 
 pub use synchronizer::{Controller, SyncInputs, SyncMode, SyncOutputs, SyncPhase, Synchronizer};
