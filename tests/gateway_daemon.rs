@@ -58,6 +58,7 @@ fn prepared_with(ctrl: Box<dyn Controller>, cfg: GatewayConfig) -> Prepared {
         wire: Wire::contract(),
         controller: ctrl,
         lut_origin: "test".into(),
+        stuck_detector: None,
     }
 }
 

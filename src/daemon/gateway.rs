@@ -17,6 +17,7 @@ use crate::can::frame::Frame;
 use crate::can::gate::{AllowRule, Gate, GateConfig, GateStats, Rejection};
 use crate::can::j1939::{AddressClaimer, ClaimState, Id, Name, PGN_ADDRESS_CLAIMED, PGN_REQUEST};
 use crate::params::rpm_to_rad_s;
+use crate::sync::stuck::{StuckInputs, StuckSensorDetector};
 use crate::sync::{Controller, ShiftPhase, SyncInputs, SyncOutputs, SyncPhase};
 
 use super::config::GatewayConfig;
@@ -50,6 +51,8 @@ pub enum SafeReason {
     StaleInput,
     /// The latest GBX_SENSORS failed a plausibility check.
     Implausible,
+    /// The input shaft speed is frozen where the physics requires it to change (`sync::stuck`).
+    SensorStuck,
     /// A bus (socket) failed.
     BusFailed,
     /// Shutting down.
@@ -64,6 +67,9 @@ impl SafeReason {
                 "inputs are stale (no valid GBX_SENSORS within stale_input_s)"
             }
             SafeReason::Implausible => "the gearbox sensors are implausible",
+            SafeReason::SensorStuck => {
+                "the input shaft speed is stuck (constant while the free shaft must decelerate)"
+            }
             SafeReason::BusFailed => "a CAN socket failed",
             SafeReason::Shutdown => "the gateway is shutting down",
         }
@@ -146,6 +152,9 @@ pub struct Drops {
     pub rx_wrong_length: u64,
     pub rx_bad_checksum: u64,
     pub rx_repeated_counter: u64,
+    /// Received: counter outside the replay window (replayed, out of order, or a restarted
+    /// sender before resynchronisation; `can::codec::CounterWindow`).
+    pub rx_counter_window: u64,
     /// Received on the other bus than the contract puts that message on.
     pub rx_wrong_bus: u64,
     /// GBX_SENSORS with a "not available" shaft speed.
@@ -181,6 +190,7 @@ impl Drops {
             + self.rx_wrong_length
             + self.rx_bad_checksum
             + self.rx_repeated_counter
+            + self.rx_counter_window
             + self.rx_wrong_bus
             + self.rx_speed_not_available
             + self.rx_speed_too_high
@@ -209,6 +219,8 @@ pub struct Counters {
     pub tx_frames: u64,
     pub safe_entries: u64,
     pub safe_cycles: u64,
+    /// Times the stuck-sensor detector found the input shaft speed frozen (rising edges).
+    pub stuck_detections: u64,
     pub drops: Drops,
 }
 
@@ -257,6 +269,11 @@ pub struct GatewayCore {
     last_cmd: CsbCmd,
     counters: Counters,
     events: Vec<Event>,
+    /// Stuck input-shaft sensor detector (`with_stuck_detector`), the arrival time of the
+    /// GBX_SENSORS it judged last, and its verdict.
+    stuck: Option<StuckSensorDetector>,
+    stuck_fed: Option<Duration>,
+    sensor_stuck: bool,
 }
 
 impl GatewayCore {
@@ -268,7 +285,8 @@ impl GatewayCore {
     ) -> Result<Self, DaemonError> {
         let gate = Gate::new(&s.gate_config(), &wire.codec)
             .map_err(|e| DaemonError::Contract(format!("TX gate: {e}")))?;
-        let claimer = AddressClaimer::new(Name(s.name), s.address, (128, 247));
+        let claimer = AddressClaimer::new(Name(s.name), s.address, (128, 247))
+            .map_err(|e| DaemonError::Contract(format!("j1939.address: {e}")))?;
         Ok(Self {
             s,
             wire,
@@ -288,7 +306,43 @@ impl GatewayCore {
             last_cmd: SAFE_CMD,
             counters: Counters::default(),
             events: Vec::with_capacity(8),
+            stuck: None,
+            stuck_fed: None,
+            sensor_stuck: false,
         })
+    }
+
+    /// Also judge the input shaft speed with a stuck-sensor detector (`sync::stuck`): a frozen
+    /// value while the free shaft must decelerate is a safe-state reason like an implausible one.
+    pub fn with_stuck_detector(mut self, d: StuckSensorDetector) -> Self {
+        self.stuck = Some(d);
+        self
+    }
+
+    /// Feed the stuck-sensor detector the latest accepted GBX_SENSORS (once per frame, at its
+    /// arrival time) with the latest GBX_STATUS and the observer's estimate.
+    fn judge_stuck(&mut self) {
+        let (Some(d), Some((t, m))) = (self.stuck.as_mut(), self.sensors) else {
+            return;
+        };
+        if self.stuck_fed == Some(t) {
+            return;
+        }
+        self.stuck_fed = Some(t);
+        let st = self.status.unwrap_or_default();
+        let before = d.detections();
+        let v = d.step(
+            t,
+            &StuckInputs {
+                input_rpm: m.input_rpm,
+                clutch_pct: m.clutch_pct,
+                shift_phase: st.shift_phase,
+                split_shifting: st.split_shifting,
+                p_est_pa: self.last_out.p_est_pa,
+            },
+        );
+        self.counters.stuck_detections += d.detections() - before;
+        self.sensor_stuck = v.is_stuck();
     }
 
     pub fn settings(&self) -> &CoreSettings {
@@ -424,7 +478,7 @@ impl GatewayCore {
                 return;
             }
         }
-        let msg = match self.wire.receive(frame) {
+        let msg = match self.wire.receive_at(now, frame) {
             Ok(Some(m)) => m,
             Ok(None) => return,
             Err(e) => {
@@ -458,6 +512,7 @@ impl GatewayCore {
             CodecError::WrongLength { .. } => d.rx_wrong_length += 1,
             CodecError::BadChecksum { .. } => d.rx_bad_checksum += 1,
             CodecError::RepeatedCounter { .. } => d.rx_repeated_counter += 1,
+            CodecError::CounterOutOfWindow { .. } => d.rx_counter_window += 1,
             _ => d.rx_unknown += 1,
         }
     }
@@ -545,6 +600,9 @@ impl GatewayCore {
         if self.fault.is_some() {
             return Some(SafeReason::Implausible);
         }
+        if self.sensor_stuck {
+            return Some(SafeReason::SensorStuck);
+        }
         if now.saturating_sub(t) > self.s.stale_input {
             return Some(SafeReason::StaleInput);
         }
@@ -618,6 +676,7 @@ impl GatewayCore {
         } else {
             self.claim_changes(before);
         }
+        self.judge_stuck();
         let reason = self.unsafe_reason(now);
         match (self.safe, reason) {
             (None, Some(r)) => {
@@ -982,8 +1041,16 @@ mod tests {
         // 305: 15 ms, 315: 25 ms, 325: 35 ms > 30 ms → safe.
         assert_eq!(first_safe.unwrap() - last_sensor, ms(35));
         assert_eq!(g.safe_reason(), Some(SafeReason::StaleInput));
-        // Sensors return: loading again in the next cycle.
+        // Sensors return: after the silence the replay window takes the first frame as the start
+        // of a resynchronisation and the second as input: loading again one cycle later.
         let c = step(&mut g, &mut io, 400, 600.0);
+        assert!(c.is_safe());
+        assert_eq!(
+            g.counters().drops.rx_counter_window,
+            2,
+            "GBX_SENSORS and GBX_STATUS"
+        );
+        let c = step(&mut g, &mut io, 410, 600.0);
         assert_eq!(c.duty_pct, 100.0);
         assert_eq!(g.counters().safe_entries, 1);
         let ev: Vec<Event> = g.drain_events().collect();
@@ -1043,8 +1110,9 @@ mod tests {
         g.on_frame(ms(11), Side::Gearbox, &short, &mut out);
         let unknown = Frame::new_extended(0x0CFF3080, &[0; 8]).unwrap();
         g.on_frame(ms(12), Side::Gearbox, &unknown, &mut out);
-        // GBX_SENSORS on the vehicle bus is not an input.
-        g.on_frame(ms(13), Side::Vehicle, &sensors(&mut io, 600.0), &mut out);
+        // GBX_SENSORS on the vehicle bus is not an input (20 ms after the accepted frame, so its
+        // counter step of 2 passes the replay window's timing).
+        g.on_frame(ms(20), Side::Vehicle, &sensors(&mut io, 600.0), &mut out);
         let d = g.counters().drops;
         assert_eq!(d.rx_repeated_counter, 1);
         assert_eq!(d.rx_bad_checksum, 1);
@@ -1224,5 +1292,113 @@ mod tests {
         out.clear();
         g.cycle(ms(26), &mut out);
         assert!(cmd_of(&out).is_safe(), "26 ms > 25 ms");
+    }
+
+    // --- Reliability (issue 7): replay window and stuck-sensor detector in the core. ---
+
+    fn status_free(w: &mut Wire) -> Frame {
+        w.encode_status(
+            0x80,
+            &GbxStatus {
+                requested_gear: Some(1),
+                current_gear: Some(0),
+                shift_phase: Some(3),
+                split_shifting: Some(false),
+                range_shifting: Some(false),
+                ..Default::default()
+            },
+        )
+        .unwrap()
+    }
+
+    fn step_free(g: &mut GatewayCore, io: &mut Wire, t: u64, rpm: f64) -> CsbCmd {
+        let mut out = Outbox::new();
+        g.on_frame(ms(t), Side::Gearbox, &sensors(io, rpm), &mut out);
+        g.on_frame(ms(t), Side::Gearbox, &status_free(io), &mut out);
+        out.clear();
+        g.cycle(ms(t + 5), &mut out);
+        cmd_of(&out)
+    }
+
+    fn with_detector() -> GatewayCore {
+        let p = crate::params::Params::thesis();
+        let d = StuckSensorDetector::new(&p, crate::sync::stuck::StuckConfig::default()).unwrap();
+        core().with_stuck_detector(d)
+    }
+
+    #[test]
+    fn a_stuck_input_speed_on_the_free_shaft_is_the_safe_state_and_counted() {
+        let p = crate::params::Params::thesis();
+        let d = StuckSensorDetector::new(&p, crate::sync::stuck::StuckConfig::default()).unwrap();
+        // The loss torque alone (AlwaysLoad reports ambient pressure) must change the speed by
+        // 4 rpm; 10 ms cycles.
+        let need_s = (4.0 / d.min_decel_rpm_s(p.pneumatics.p_amb_pa)).max(0.05);
+        let mut g = with_detector();
+        let mut io = Wire::contract();
+        // A decelerating shaft: never judged stuck.
+        for k in 0..50u64 {
+            let c = step_free(&mut g, &mut io, 10 * k, 1500.0 - 2.0 * k as f64);
+            assert!(!c.is_safe(), "cycle {k}");
+        }
+        // Frozen at 1400 rpm from t = 0.5 s.
+        let mut first_safe = None;
+        for k in 50..200u64 {
+            let c = step_free(&mut g, &mut io, 10 * k, 1400.0);
+            if c.is_safe() && first_safe.is_none() {
+                first_safe = Some(k);
+                assert_eq!(g.safe_reason(), Some(SafeReason::SensorStuck));
+            }
+        }
+        let k = first_safe.expect("the stuck sensor gives the safe state") as f64;
+        let t = (k - 50.0) * 0.01;
+        assert!(
+            t >= need_s - 1e-9 && t <= need_s + 0.02,
+            "after {t} s, bound {need_s} s"
+        );
+        assert_eq!(g.counters().stuck_detections, 1);
+        // The value moves again: the load resumes.
+        assert!(!step_free(&mut g, &mut io, 2000, 1300.0).is_safe());
+        assert_eq!(g.safe_reason(), None);
+    }
+
+    #[test]
+    fn replayed_sensor_frames_are_rejected_and_counted_by_the_replay_window() {
+        let mut g = core();
+        let mut io = Wire::contract();
+        let mut out = Outbox::new();
+        let mut sent = Vec::new();
+        for k in 0..20u64 {
+            let f = sensors(&mut io, 1000.0 + k as f64);
+            g.on_frame(ms(10 * k), Side::Gearbox, &f, &mut out);
+            g.on_frame(ms(10 * k), Side::Gearbox, &status(&mut io), &mut out);
+            sent.push(f);
+            // The frame of 5 cycles ago again, 3 ms later: rejected, counted.
+            if k >= 5 {
+                g.on_frame(
+                    ms(10 * k + 3),
+                    Side::Gearbox,
+                    &sent[k as usize - 5],
+                    &mut out,
+                );
+            }
+            out.clear();
+            g.cycle(ms(10 * k + 5), &mut out);
+            assert!(!cmd_of(&out).is_safe(), "cycle {k}");
+        }
+        let c = g.counters();
+        assert_eq!(c.drops.rx_counter_window, 15);
+        assert_eq!(c.sensors_accepted, 20);
+        // The input is the newest real frame, not a replay.
+        let mut out = Outbox::new();
+        g.cycle(ms(196), &mut out);
+        let e = out
+            .iter()
+            .find_map(|(_, f)| match Wire::contract().decode(f) {
+                Ok(Some(Msg::Etc1(e))) => Some(e),
+                _ => None,
+            });
+        if let Some(e) = e {
+            assert_eq!(e.input_rpm, Some(1019.0));
+        }
     }
 }

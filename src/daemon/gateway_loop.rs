@@ -50,6 +50,8 @@ pub struct Prepared {
     pub controller: Box<dyn Controller>,
     /// Where the look-up table came from (file path or "generated in memory").
     pub lut_origin: String,
+    /// Stuck input-shaft sensor detector from the gearbox parameters (`None`: not judged).
+    pub stuck_detector: Option<crate::sync::stuck::StuckSensorDetector>,
 }
 
 /// Load the DBC files (with the configured source-address pins), the gearbox parameters and the
@@ -91,11 +93,17 @@ pub fn prepare(config: GatewayConfig) -> Result<Prepared, DaemonError> {
         crate::sync::synchronizer::Thesis::thesis(&params, &lut, Rig::Vehicle)
             .map_err(|e| setup("building the synchronizer", &e))?,
     );
+    let stuck_detector = crate::sync::stuck::StuckSensorDetector::new(
+        &params,
+        crate::sync::stuck::StuckConfig::default(),
+    )
+    .map_err(|e| setup("building the stuck-sensor detector", &e))?;
     Ok(Prepared {
         config,
         wire,
         controller,
         lut_origin,
+        stuck_detector: Some(stuck_detector),
     })
 }
 
@@ -297,7 +305,10 @@ where
     let cfg = prepared.config.clone();
     let settings = CoreSettings::from_config(&cfg);
     let controller_name = prepared.controller.name();
-    let core = GatewayCore::new(settings.clone(), prepared.wire, prepared.controller)?;
+    let mut core = GatewayCore::new(settings.clone(), prepared.wire, prepared.controller)?;
+    if let Some(d) = prepared.stuck_detector {
+        core = core.with_stuck_detector(d);
+    }
     let clock = Clock::start();
     let names: Vec<(String, &'static [Side])> = if settings.same_bus {
         vec![(
