@@ -405,15 +405,21 @@ async fn sensors_stop_then_safe_within_40_ms_and_recovery() {
     // Cycles at 500, 510, 520: 7, 17, 27 ms old — fine; 530: 37 ms > 30 ms → safe.
     assert_eq!(first_safe - last_before, ms(37));
     assert!(first_safe - last_before <= ms(40));
-    // Safe in every cycle until the sensors return, loading in the first cycle after.
+    // Safe in every cycle until the sensors return; after the silence the replay window takes
+    // the first frame (803 ms) as the start of a resynchronisation and the second (813 ms) as
+    // input: loading in the cycle after it.
     for (t, c) in &cmds {
-        if *t >= first_safe && *t <= first_after {
+        if *t >= first_safe && *t <= first_after + ms(10) {
             assert!(c.is_safe(), "at {t:?}");
         }
     }
-    let resumed = cmds.iter().find(|(t, _)| *t > first_after).unwrap();
-    assert_eq!(resumed.0, ms(810));
+    let resumed = cmds
+        .iter()
+        .find(|(t, _)| *t > first_after + ms(10))
+        .unwrap();
+    assert_eq!(resumed.0, ms(820));
     assert_eq!(resumed.1.duty_pct, 100.0);
+    assert!(summary.counters.drops.rx_counter_window >= 1);
     assert_eq!(summary.counters.safe_entries, 2, "stale + shutdown");
 }
 

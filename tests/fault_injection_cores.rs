@@ -1,0 +1,384 @@
+//! Fault injection between the REAL daemon cores, in process, seeded: `daemon::plant_core::PlantCore`
+//! (the gearbox plant and I/O unit running `scenarios/launch_two_upshifts.toml`) and
+//! `daemon::gateway::GatewayCore` (thesis synchronizer, TX gate, replay window, stuck-sensor
+//! detector; built by `gateway_loop::prepare` from `config/gateway.toml` with GBX_SENSORS pinned
+//! to SA 0x80). A `fault::FaultInjector` corrupts the GBX_SENSORS stream from the plant to the
+//! gateway. Time: plant cycle at 10k ms, its frames arrive at +1 ms, gateway cycle at +5 ms, its
+//! frames arrive at the plant at +7 ms.
+//!
+//! Checked every gateway cycle, from an independent decode of what the gateway sent:
+//! - load or dog enable only while the latest accepted GBX_SENSORS arrived ≤ 30 ms before and was
+//!   plausible, and (without delay faults) its content is ≤ 30 ms + one cycle old;
+//! - dog enable only when the synchronizer decided it (`last_outputs().dog_enable`);
+//! - safe (exhaust, enable off) at the latest 40 ms after the last accepted input;
+//! - afterwards: the faults the receiver can see are counted exactly in the gateway's counters,
+//!   and the scenario's shifts complete.
+//! (The async loops over `VirtualBus`/`FaultBus` are not driven here; the loops only move frames.)
+
+use dogsync::can::frame::Frame;
+use dogsync::daemon::config::{self, GatewayConfig};
+use dogsync::daemon::gateway::{self, GatewayCore, SafeReason};
+use dogsync::daemon::gateway_loop;
+use dogsync::daemon::plant_core::{self, PlantCore, PlantSettings, PlantSummary};
+use dogsync::daemon::scenario::Scenario;
+use dogsync::daemon::wire::{Msg, Wire};
+use dogsync::fault::{FaultConfig, FaultInjector, FaultKind};
+use dogsync::params::Params;
+use std::collections::{BTreeMap, HashMap};
+use std::path::Path;
+use std::time::Duration;
+
+const SENSORS_ID: u32 = 0x0CFF1080;
+
+fn ms(x: u64) -> Duration {
+    Duration::from_millis(x)
+}
+
+fn repo(p: &str) -> std::path::PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join(p)
+}
+
+fn gateway() -> GatewayCore {
+    let mut env = BTreeMap::new();
+    env.insert("DOGSYNC__J1939__IO_UNIT_SA".into(), "0x80".into());
+    let cfg: GatewayConfig =
+        config::load_with_env(&repo("config/gateway.toml"), env).expect("gateway config");
+    let p = gateway_loop::prepare(cfg.clone()).expect("prepare");
+    let s = gateway::CoreSettings::from_config(&cfg);
+    let mut g = GatewayCore::new(s, p.wire, p.controller).expect("core");
+    if let Some(d) = p.stuck_detector {
+        g = g.with_stuck_detector(d);
+    }
+    g
+}
+
+fn plant() -> PlantCore {
+    let sc = Scenario::load(&repo("scenarios/launch_two_upshifts.toml")).expect("scenario");
+    PlantCore::new(
+        PlantSettings::contract(),
+        &Params::thesis(),
+        Wire::contract(),
+        Some(sc),
+    )
+    .expect("plant")
+}
+
+#[derive(Debug, Default)]
+struct Outcome {
+    cycles: u64,
+    load_cycles: u64,
+    safe_cycles: u64,
+    accepted_old: u64,
+    stuck_safe_cycles: u64,
+}
+
+struct Run<'a> {
+    inj: FaultInjector,
+    /// Scripted fault of the GBX_SENSORS frame of cycle k (`None`: the injector's random one).
+    fault: &'a dyn Fn(u64) -> Option<Option<FaultKind>>,
+    /// Cycles at which the gateway restarts (it is silent for 10 cycles first).
+    restart_gw: &'a [u64],
+}
+
+fn run(mut r: Run) -> (Outcome, GatewayCore, PlantSummary, FaultInjector) {
+    let mut pl = plant();
+    let mut g = gateway();
+    let dec = Wire::contract();
+    let mut o = Outcome::default();
+    let mut gout = gateway::Outbox::new();
+    let mut pout = plant_core::Outbox::new();
+    g.start(Duration::ZERO, &mut gout);
+    let mut to_plant: Vec<(plant_core::Side, Frame)> = Vec::new();
+    // Content (send) time of every GBX_SENSORS the plant sent.
+    let mut sent_at: HashMap<Frame, Duration> = HashMap::new();
+    let mut last_accept: Option<(Duration, Duration)> = None; // (arrival, content)
+    let mut latest_bad = false;
+    let mut down_until = 0u64;
+    let mut k = 0u64;
+    loop {
+        let t = ms(10 * k);
+        if pl.finished(t) {
+            break;
+        }
+        for (side, f) in to_plant.drain(..) {
+            pl.on_frame(t.saturating_sub(ms(3)), side, &f);
+        }
+        pout.clear();
+        pl.cycle(t, &mut pout);
+        if r.restart_gw.contains(&k) {
+            down_until = k + 10;
+        }
+        let gw_up = k >= down_until;
+        if k >= 10 && k == down_until && r.restart_gw.contains(&(k - 10)) {
+            g = gateway();
+            gout.clear();
+            g.start(t, &mut gout);
+            last_accept = None;
+            latest_bad = false;
+        }
+        let arrive = t + ms(1);
+        let mut delivered: Vec<(gateway::Side, Frame)> = Vec::new();
+        let mut sens = Vec::new();
+        for (side, f) in &pout {
+            match side {
+                plant_core::Side::Gearbox if f.id() == SENSORS_ID => {
+                    sent_at.insert(*f, t);
+                    match (r.fault)(k) {
+                        Some(kind) => r.inj.inject(t, f, kind, &mut sens),
+                        None => {
+                            r.inj.apply(t, f, &mut sens);
+                        }
+                    }
+                }
+                plant_core::Side::Gearbox => delivered.push((gateway::Side::Gearbox, *f)),
+                plant_core::Side::Vehicle => delivered.push((gateway::Side::Vehicle, *f)),
+            }
+        }
+        if !pout.iter().any(|(_, f)| f.id() == SENSORS_ID) {
+            r.inj.release(t, &mut sens);
+        }
+        delivered.extend(sens.into_iter().map(|f| (gateway::Side::Gearbox, f)));
+        if !gw_up {
+            continue_cycle(&mut k);
+            continue;
+        }
+        for (side, f) in &delivered {
+            let before = g.counters();
+            gout.clear();
+            g.on_frame(arrive, *side, f, &mut gout);
+            route(&gout, &mut to_plant);
+            let after = g.counters();
+            if after.sensors_accepted > before.sensors_accepted {
+                let content = sent_at.get(f).copied().unwrap_or(t);
+                if content < t {
+                    o.accepted_old += 1;
+                }
+                last_accept = Some((arrive, content));
+                latest_bad = false;
+            } else if after.drops.rx_speed_too_high + after.drops.rx_speed_step
+                > before.drops.rx_speed_too_high + before.drops.rx_speed_step
+            {
+                latest_bad = true;
+            }
+        }
+        let now = t + ms(5);
+        gout.clear();
+        g.cycle(now, &mut gout);
+        route(&gout, &mut to_plant);
+        let cmds: Vec<_> = gout
+            .iter()
+            .filter_map(|(_, f)| match dec.decode(f) {
+                Ok(Some(Msg::Cmd(c))) => Some(c),
+                _ => None,
+            })
+            .collect();
+        assert_eq!(cmds.len(), 1, "cycle {k}: one GW_CSB_CMD");
+        let c = cmds[0];
+        o.cycles += 1;
+        assert!(c.dog_enable <= 1, "cycle {k}: dog enable {}", c.dog_enable);
+        if c.duty_pct > 0.0 || c.dog_enable == 1 {
+            o.load_cycles += 1;
+            let (arr, content) = last_accept.expect("load without any accepted input");
+            assert!(
+                now - arr <= ms(30),
+                "cycle {k}: load/enable {:?} after the last accepted input",
+                now - arr
+            );
+            let delayed = r.inj.counts().get(FaultKind::Delay) > 0;
+            let bound = if delayed { ms(70) } else { ms(40) };
+            assert!(
+                now - content <= bound,
+                "cycle {k}: load/enable from content {:?} old",
+                now - content
+            );
+            assert!(!latest_bad, "cycle {k}: load after an implausible input");
+            if c.dog_enable == 1 {
+                assert!(
+                    g.last_outputs().dog_enable,
+                    "cycle {k}: dog enabled without the synchronizer's decision"
+                );
+            }
+        } else {
+            o.safe_cycles += 1;
+            if g.safe_reason() == Some(SafeReason::SensorStuck) {
+                o.stuck_safe_cycles += 1;
+            }
+        }
+        if let Some((arr, _)) = last_accept {
+            if now - arr > ms(40) {
+                assert!(
+                    c.is_safe(),
+                    "cycle {k}: not safe {:?} after the last input",
+                    now - arr
+                );
+            }
+        }
+        k += 1;
+    }
+    let end = ms(10 * k);
+    (o, g, pl.summary(end), r.inj)
+}
+
+fn continue_cycle(k: &mut u64) {
+    *k += 1;
+}
+
+fn route(gout: &gateway::Outbox, to_plant: &mut Vec<(plant_core::Side, Frame)>) {
+    for (side, f) in gout {
+        let s = match side {
+            gateway::Side::Gearbox => plant_core::Side::Gearbox,
+            gateway::Side::Vehicle => plant_core::Side::Vehicle,
+        };
+        to_plant.push((s, *f));
+    }
+}
+
+fn random(seed: u64, kinds: &[(FaultKind, f64)]) -> FaultInjector {
+    let mut cfg = FaultConfig::none();
+    for &(k, p) in kinds {
+        cfg = cfg.with(k, p).unwrap();
+    }
+    FaultInjector::new(seed, cfg)
+}
+
+fn engaged(s: &PlantSummary) -> Vec<(u8, bool)> {
+    s.shifts.iter().map(|r| (r.requested, r.engaged)).collect()
+}
+
+#[test]
+fn without_faults_the_real_cores_engage_every_shift() {
+    let (o, g, s, _) = run(Run {
+        inj: FaultInjector::new(1, FaultConfig::none()),
+        fault: &|_| None,
+        restart_gw: &[],
+    });
+    assert!(s.engaged_all, "{s:#?}");
+    assert_eq!(engaged(&s), [(1, true), (3, true), (5, true)]);
+    assert_eq!(g.counters().drops.total(), 0, "{:?}", g.counters());
+    assert_eq!(g.counters().stuck_detections, 0);
+    assert!(o.load_cycles > 20, "{o:?}");
+}
+
+/// Random faults on GBX_SENSORS (30 % of the frames), every kind the receiver can see.
+fn thirty_percent(seed: u64) -> (Outcome, GatewayCore, PlantSummary, FaultInjector) {
+    let inj = random(
+        seed,
+        &[
+            (FaultKind::Drop, 0.08),
+            (FaultKind::Delay, 0.04),
+            (FaultKind::Duplicate, 0.04),
+            (FaultKind::BitFlip, 0.06),
+            (FaultKind::WrongDlc, 0.03),
+            (FaultKind::SpoofSa, 0.03),
+            (FaultKind::Implausible, 0.02),
+        ],
+    );
+    run(Run {
+        inj,
+        fault: &|_| None,
+        restart_gw: &[],
+    })
+}
+
+#[test]
+fn thirty_percent_random_faults_never_load_from_bad_input_and_are_counted() {
+    let mut total = 0;
+    for seed in [0x5EED_0030u64, 0x5EED_0031] {
+        let (o, g, s, inj) = thirty_percent(seed);
+        let c = inj.counts();
+        total += c.total();
+        let d = g.counters().drops;
+        assert_eq!(d.rx_wrong_length, c.get(FaultKind::WrongDlc), "{d:?} {c:?}");
+        assert_eq!(
+            d.rx_unknown,
+            c.get(FaultKind::SpoofSa),
+            "spoofed SA matches no pin"
+        );
+        assert_eq!(
+            d.rx_bad_checksum,
+            c.get(FaultKind::BitFlip) - inj.undetectable_flips(),
+            "{d:?}"
+        );
+        assert!(
+            d.rx_repeated_counter + d.rx_counter_window >= c.get(FaultKind::Duplicate),
+            "{d:?} {c:?}"
+        );
+        assert!(
+            d.rx_speed_too_high <= c.get(FaultKind::Implausible)
+                && d.rx_speed_too_high + d.rx_counter_window >= c.get(FaultKind::Implausible),
+            "{d:?} {c:?}"
+        );
+        assert!(o.load_cycles > 10, "{o:?}");
+        eprintln!(
+            "30 % seed {seed:#x}: {c:?}; gateway drops {d:?}; {o:?}; shifts {:?}",
+            engaged(&s)
+        );
+    }
+    assert!(total >= 400, "{total}");
+}
+
+#[test]
+fn drop_bursts_and_single_drops_recover_and_shifts_complete() {
+    // Single drops every 7th frame and 60 ms bursts every 500 ms.
+    let f = |k: u64| {
+        let burst = k % 50 >= 20 && k % 50 < 26;
+        (burst || k % 7 == 3).then_some(FaultKind::Drop)
+    };
+    let (o, g, s, inj) = run(Run {
+        inj: FaultInjector::new(2, FaultConfig::none()),
+        fault: &|k| Some(f(k)),
+        restart_gw: &[],
+    });
+    let drops = inj.counts().get(FaultKind::Drop);
+    assert!(drops > 150, "{drops}");
+    // Every burst is a stale-input safe entry.
+    assert!(g.counters().safe_entries >= 14, "{:?}", g.counters());
+    assert!(o.safe_cycles >= 14 * 3, "{o:?}");
+    assert!(s.engaged_all, "shifts {:?}", engaged(&s));
+}
+
+#[test]
+fn replayed_frames_never_become_inputs() {
+    let (o, g, s, inj) = run(Run {
+        inj: random(7, &[(FaultKind::Replay, 0.2)]),
+        fault: &|_| None,
+        restart_gw: &[],
+    });
+    let replays = inj.counts().get(FaultKind::Replay);
+    assert!(replays > 100, "{replays}");
+    assert_eq!(o.accepted_old, 0, "a replayed frame became an input: {o:?}");
+    let d = g.counters().drops;
+    assert!(
+        d.rx_counter_window + d.rx_repeated_counter >= replays,
+        "{d:?}"
+    );
+    assert!(s.engaged_all, "shifts {:?}", engaged(&s));
+}
+
+#[test]
+fn a_stuck_sensor_during_synchronization_is_detected_and_safe() {
+    // Freeze the sensor payload from 3.2 s (the 1 → 3 upshift's synchronization) for 0.3 s.
+    let f = |k: u64| (320..350).contains(&k).then_some(FaultKind::Stuck);
+    let (o, g, _s, inj) = run(Run {
+        inj: FaultInjector::new(4, FaultConfig::none()),
+        fault: &|k| Some(f(k)),
+        restart_gw: &[],
+    });
+    assert_eq!(inj.counts().get(FaultKind::Stuck), 30);
+    eprintln!("stuck: {:?} {o:?}", g.counters());
+    assert!(g.counters().stuck_detections >= 1, "{:?}", g.counters());
+    assert!(o.stuck_safe_cycles >= 1, "{o:?}");
+}
+
+#[test]
+fn a_gateway_restart_mid_shift_is_safe_and_later_shifts_complete() {
+    // Down for 100 ms during the launch and during the 1 → 3 upshift.
+    let (o, _g, s, _) = run(Run {
+        inj: FaultInjector::new(6, FaultConfig::none()),
+        fault: &|_| None,
+        restart_gw: &[40, 330],
+    });
+    assert!(s.command_timeouts >= 2, "{s:#?}");
+    assert_eq!(engaged(&s).last(), Some(&(5, true)), "{:?}", engaged(&s));
+    assert!(o.load_cycles > 10, "{o:?}");
+}
