@@ -259,8 +259,9 @@ async fn a_socket_failure_is_survived_and_the_socket_reopened() {
         .iter()
         .filter(|f| f.id() == 0x0CFF1080)
         .count() as u64;
-    // reopened 100 ms after the failure: the cycles 0.51 … 0.60 s could not send GBX_SENSORS/STATUS
-    assert_eq!(r.send_errors, 2 * 10);
+    // the failure at 0.5 s is taken before that instant's cycle; reopened 100 ms later, after the
+    // 0.60 s cycle: the cycles 0.50 … 0.60 s could not send GBX_SENSORS/STATUS
+    assert_eq!(r.send_errors, 2 * 11);
     assert_eq!(
         sensors,
         600 - 10 - r.send_errors / 2,

@@ -223,9 +223,11 @@ where
             tokio::select! {
                 biased;
                 c = control.recv() => Ev::Control(c),
-                _ = tick.tick() => Ev::Tick,
+                // frames already queued are taken before a due cycle: after a stall of this
+                // process, commands that arrived in time are applied before the plant steps
                 r = recv_opt(a.first_mut()) => Ev::Rx(0, r),
                 r = recv_opt(b.first_mut()) => Ev::Rx(1, r),
+                _ = tick.tick() => Ev::Tick,
                 _ = reopen.tick(), if any_failed => Ev::Reopen,
             }
         };
