@@ -111,3 +111,56 @@ fn strict_stops_and_bad_filters_are_errors() {
     let (code, _, _) = run(&[]);
     assert_ne!(code, 0, "one of --csv/--json is required");
 }
+
+/// A counter jump outside the replay window (frames 1…8 of a sender missing from the log) is counted
+/// as `counter_window` and decoded (dropped with `--check`), never a fatal error.
+#[test]
+fn counter_outside_the_replay_window_is_counted_not_fatal() {
+    use dogsync::daemon::wire::{GbxSensors, Wire};
+    let mut wire = Wire::contract();
+    let m = GbxSensors {
+        input_rpm: Some(500.0),
+        output_rpm: Some(0.0),
+        chamber_kpa: Some(100.0),
+        clutch_pct: Some(100.0),
+    };
+    let frames: Vec<_> = (0..12)
+        .map(|_| wire.encode_sensors(0x80, &m).unwrap())
+        .collect();
+    let mut log = Vec::new();
+    // counters 0, then 9, 10, 11: the jump 0 → 9 is outside +1…+3
+    for (k, i) in [0usize, 9, 10, 11].into_iter().enumerate() {
+        let t = std::time::Duration::from_millis(1_702_468_800_000 + 10 * k as u64);
+        dogsync::can::candump::format_line(t, "vcan1", &frames[i], &mut log);
+    }
+    let dir = std::env::temp_dir().join(format!("dogsync-decode-window-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let path = dir.join("w.log");
+    std::fs::write(&path, &log).unwrap();
+    let go = |extra: &[&str]| {
+        let out = Command::new(env!("CARGO_BIN_EXE_dogsync"))
+            .arg("decode")
+            .arg(&path)
+            .args(["--csv", "--signal", "InputShaftSpeed"])
+            .args(extra)
+            .env("RUST_LOG", "info")
+            .env("NO_COLOR", "1")
+            .output()
+            .unwrap();
+        (
+            out.status.code().unwrap_or(-1),
+            String::from_utf8(out.stdout).unwrap(),
+            String::from_utf8(out.stderr).unwrap(),
+        )
+    };
+    let (code, out, err) = go(&[]);
+    assert_eq!(code, 0, "{err}");
+    assert_eq!(out.lines().count(), 1 + 4, "{out}");
+    assert!(err.contains("counter_window=1"), "{err}");
+    let (code, out, err) = go(&["--check"]);
+    assert_eq!(code, 0, "{err}");
+    assert!(err.contains("dropped="), "{err}");
+    let rows = out.lines().count() - 1;
+    assert!(rows < 4, "--check must drop the out-of-window frame: {out}");
+    std::fs::remove_dir_all(&dir).ok();
+}

@@ -44,7 +44,8 @@ pub struct Args {
     /// Stop at the first malformed line (default: skip it, count it, report it).
     #[arg(long)]
     pub strict: bool,
-    /// Drop frames with a wrong checksum or a repeated counter, as a receiver does (default:
+    /// Drop frames with a wrong checksum, a repeated counter or a counter outside the replay window,
+    /// as a receiver does (default:
     /// decode them and only count them).
     #[arg(long)]
     pub check: bool,
@@ -107,6 +108,7 @@ struct Summary {
     wrong_length: u64,
     bad_checksum: u64,
     repeated_counter: u64,
+    counter_window: u64,
     dropped: u64,
     outside_window: u64,
     malformed_lines: u64,
@@ -219,6 +221,13 @@ pub fn run(args: Args) -> anyhow::Result<()> {
                     continue;
                 }
             }
+            Err(CodecError::CounterOutOfWindow { .. }) => {
+                s.counter_window += 1;
+                if args.check {
+                    s.dropped += 1;
+                    continue;
+                }
+            }
             Err(e) => return Err(e.into()),
         }
         let d = codec.decode(&rec.frame)?;
@@ -283,6 +292,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         wrong_length = s.wrong_length,
         bad_checksum = s.bad_checksum,
         repeated_counter = s.repeated_counter,
+        counter_window = s.counter_window,
         dropped = s.dropped,
         malformed_lines = s.malformed_lines,
         "Decoded the log."
