@@ -164,7 +164,11 @@ elif out["gateway_frames_in"] != heard + loadgen:
     errs.append(f"the gateway says it received {out['gateway_frames_in']} frames, the buses carried {heard + loadgen} to it")
 neutrals = int(os.environ["SOAK_NEUTRALS"])
 out["neutral_requests"] = neutrals
-if any(v for k, v in d.items() if k not in ("rx_unknown", "rx_speed_step")):
+# The replay window refuses the first frame after a silence > 30 ms (a stall of the emulated plant),
+# by design; each such silence also makes the gateway stale, so it is bounded by the safe entries.
+if d.get("rx_counter_window", 0) > (field("safe_entries") or 0):
+    errs.append(f"rx_counter_window {d['rx_counter_window']} > {field('safe_entries')} safe entries (one refused frame per silence)")
+if any(v for k, v in d.items() if k not in ("rx_unknown", "rx_speed_step", "rx_counter_window")):
     errs.append(f"the gateway dropped frames in a fault-free soak: {out['gateway_drops_nonzero']}")
 if d.get("rx_speed_step", 0) > neutrals:
     errs.append(f"rx_speed_step {d['rx_speed_step']} > {neutrals} neutral requests (the plant artefact allows one each)")
