@@ -402,24 +402,22 @@ async fn sensors_stop_then_safe_within_40_ms_and_recovery() {
         .find(|(t, c)| *t > last_before && c.is_safe())
         .unwrap()
         .0;
-    // Cycles at 500, 510, 520: 7, 17, 27 ms old — fine; 530: 37 ms > 30 ms → safe.
-    assert_eq!(first_safe - last_before, ms(37));
-    assert!(first_safe - last_before <= ms(40));
-    // Safe in every cycle until the sensors return; after the silence the replay window takes
-    // the first frame (803 ms) as the start of a resynchronisation and the second (813 ms) as
-    // input: loading in the cycle after it.
+    // Stale 30 ms after the last frame (523 ms): the deadline timer (1 ms timer resolution)
+    // commands exhaust at once, between the cycles of 520 and 530.
+    assert!(first_safe - last_before > ms(30), "{first_safe:?}");
+    assert!(first_safe - last_before <= ms(31), "{first_safe:?}");
+    assert_ne!(first_safe.as_millis() % 10, 0, "not a cycle: {first_safe:?}");
+    // Safe in every cycle until the sensors return; the first frame after the silence (803 ms)
+    // is the sender's next counter: taken at once, loading in the next cycle (810 ms).
     for (t, c) in &cmds {
-        if *t >= first_safe && *t <= first_after + ms(10) {
+        if *t >= first_safe && *t < first_after {
             assert!(c.is_safe(), "at {t:?}");
         }
     }
-    let resumed = cmds
-        .iter()
-        .find(|(t, _)| *t > first_after + ms(10))
-        .unwrap();
-    assert_eq!(resumed.0, ms(820));
+    let resumed = cmds.iter().find(|(t, _)| *t > first_after).unwrap();
+    assert_eq!(resumed.0, ms(810));
     assert_eq!(resumed.1.duty_pct, 100.0);
-    assert!(summary.counters.drops.rx_counter_window >= 1);
+    assert_eq!(summary.counters.drops.rx_counter_window, 0);
     assert_eq!(summary.counters.safe_entries, 2, "stale + shutdown");
 }
 

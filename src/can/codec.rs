@@ -10,11 +10,14 @@
 //! passed since the last accepted frame. So a frame replayed 1…15 transmissions after its original,
 //! in place of or next to the real one, is rejected ("out of window").
 //!
+//! After a silence — no accepted frame for more than `resync_after_ms` — a counter 1…`max_step`
+//! ahead is accepted as it is (the sender paused, or this receiver did: a frame read late after a
+//! stall of the receiving process must not be refused).
+//!
 //! Resynchronisation (a restarted sender, more than `max_step − 1` frames lost): with time, only
-//! after a silence — no accepted frame for more than `resync_after_ms` — and then only by
-//! `resync_frames` consecutive frames (+1 each) that arrived after the silence, so a replay cannot
-//! resynchronise the receiver while the real sender is alive, and a lone replayed frame cannot be
-//! the first one accepted after an outage. Without time (offline tools), `resync_frames`
+//! after a silence and then only by `resync_frames` consecutive frames (+1 each) that arrived after
+//! the silence, so a replay cannot resynchronise the receiver while the real sender is alive, and a
+//! lone replayed frame outside the window cannot be the first one accepted after an outage. Without time (offline tools), `resync_frames`
 //! consecutive out-of-window frames resynchronise. Every rejection is counted (`out_of_window`,
 //! `repeated_counter`), every resynchronisation too (`resyncs`).
 //!
@@ -616,7 +619,11 @@ impl Codec {
                 }
                 let period = f64::from(w.period_ms);
                 let needed = (f64::from(step) - 0.5) * period;
-                let violation = if let Some(silent_ms) = silent {
+                let violation = if silent.is_some() && (1..=w.max_step).contains(&step) {
+                    // Forward progress within the window after a pause of the sender (or of this
+                    // receiver: frames stamped when they are read): accepted as it is.
+                    None
+                } else if let Some(silent_ms) = silent {
                     Some(WindowViolation::Resynchronising {
                         silent_ms,
                         have: 0,
@@ -1154,8 +1161,9 @@ mod tests {
         let e = rx.receive_at(ms(130), &f[13]).unwrap_err();
         assert!(e.to_string().contains("1 of 2 consecutive frames"), "{e}");
         rx.receive_at(ms(140), &f[14]).unwrap();
-        // The sender restarts (counter 0) after 100 ms: g0 waits, g1 is accepted.
-        assert!(rx.receive_at(ms(240), &g[0]).is_err());
+        // The sender restarts (counter 0) after 100 ms: 0 after 14 is 2 ahead, inside the window
+        // after a silence — accepted at once, and g1 after it.
+        rx.receive_at(ms(240), &g[0]).unwrap();
         rx.receive_at(ms(250), &g[1]).unwrap();
         // The last frame replayed after a silence is not accepted alone (no repeat: it only starts
         // a resynchronisation) …
@@ -1166,10 +1174,14 @@ mod tests {
                 ..
             })
         ));
-        // … nor is an old frame 100 ms later (it follows g1's counter, but not within 30 ms); the
-        // real g2 after it does not continue its counter (2 after 2), so g3 completes it.
-        assert!(rx.receive_at(ms(500), &f[2]).is_err());
-        assert!(rx.receive_at(ms(510), &g[2]).is_err());
+        // … but an old frame 1 ahead after the silence is (what a 4-bit counter cannot tell from
+        // the resumed sender), and the real g2 after it is then a repeated counter; g3 goes on.
+        let d = rx.receive_at(ms(500), &f[2]).unwrap();
+        assert_eq!(d.get("InputShaftSpeed"), Some(Some(1002.0)));
+        assert!(matches!(
+            rx.receive_at(ms(510), &g[2]),
+            Err(CodecError::RepeatedCounter { .. })
+        ));
         let d = rx.receive_at(ms(520), &g[3]).unwrap();
         assert_eq!(d.get("InputShaftSpeed"), Some(Some(1003.0)));
         let st = rx.rx_stats(m);
@@ -1180,8 +1192,26 @@ mod tests {
                 st.repeated_counter,
                 st.resyncs
             ),
-            (11, 5, 0, 3)
+            (13, 2, 1, 1)
         );
+    }
+
+    #[test]
+    fn a_receiver_stalled_past_the_silence_accepts_the_queued_frames() {
+        // The receiving process stalls 45 ms; the sender's frames, queued meanwhile, are read
+        // together (stamped when read): all are in order and accepted, none refused.
+        let f = sensor_frames(10);
+        let ms = |x: u64| Duration::from_millis(x);
+        let mut rx = c();
+        let m = rx.message_id("GBX_SENSORS").unwrap();
+        rx.receive_at(ms(0), &f[0]).unwrap();
+        rx.receive_at(ms(10), &f[1]).unwrap();
+        for (k, fr) in f[2..6].iter().enumerate() {
+            rx.receive_at(ms(55) + Duration::from_micros(k as u64 * 20), fr)
+                .unwrap();
+        }
+        let st = rx.rx_stats(m);
+        assert_eq!((st.accepted, st.out_of_window, st.resyncs), (6, 0, 0));
     }
 
     #[test]

@@ -779,6 +779,30 @@ impl GatewayCore {
         self.send_cmd(now, SAFE_CMD, out);
     }
 
+    /// When the latest valid GBX_SENSORS becomes stale (its time + `stale_input_s` + 1 µs) while the
+    /// core is not yet in its safe state: the loop wakes then and calls [`GatewayCore::check_stale`],
+    /// so the safe state does not wait for the next cycle.
+    pub fn stale_deadline(&self) -> Option<Duration> {
+        if self.safe.is_some() {
+            return None;
+        }
+        self.sensors
+            .map(|(t, _)| t + self.s.stale_input + Duration::from_micros(1))
+    }
+
+    /// Between cycles (and before each one): if the inputs have gone stale at `now`, command exhaust
+    /// + enable off at once (one GW_CSB_CMD, the contract's "at once"); the cycles keep the safe
+    /// state until valid inputs return. Returns whether it entered the safe state. The loop calls
+    /// it at [`GatewayCore::stale_deadline`] and before every [`GatewayCore::cycle`]; the offline
+    /// replay calls it before every recorded cycle, so live and replay emit the same frames.
+    pub fn check_stale(&mut self, now: Duration, out: &mut Outbox) -> bool {
+        if self.safe.is_none() && self.unsafe_reason(now) == Some(SafeReason::StaleInput) {
+            self.safe_now(now, SafeReason::StaleInput, out);
+            return true;
+        }
+        false
+    }
+
     /// Shutting down: command exhaust + enable off now, and from now on.
     pub fn safe_frames(&mut self, now: Duration, out: &mut Outbox) {
         self.shutdown = true;
@@ -1081,17 +1105,11 @@ mod tests {
         // 305: 15 ms, 315: 25 ms, 325: 35 ms > 30 ms → safe.
         assert_eq!(first_safe.unwrap() - last_sensor, ms(35));
         assert_eq!(g.safe_reason(), Some(SafeReason::StaleInput));
-        // Sensors return: after the silence the replay window takes the first frame as the start
-        // of a resynchronisation and the second as input: loading again one cycle later.
+        // Sensors return (the sender paused: its next counter): accepted at once, loading again
+        // in the same cycle, nothing refused.
         let c = step(&mut g, &mut io, 400, 600.0);
-        assert!(c.is_safe());
-        assert_eq!(
-            g.counters().drops.rx_counter_window,
-            2,
-            "GBX_SENSORS and GBX_STATUS"
-        );
-        let c = step(&mut g, &mut io, 410, 600.0);
         assert_eq!(c.duty_pct, 100.0);
+        assert_eq!(g.counters().drops.rx_counter_window, 0);
         assert_eq!(g.counters().safe_entries, 1);
         let ev: Vec<Event> = g.drain_events().collect();
         assert!(
@@ -1099,6 +1117,37 @@ mod tests {
             "{ev:?}"
         );
         assert_eq!(ev.last(), Some(&Event::SafeLeft));
+    }
+
+    #[test]
+    fn the_stale_deadline_commands_exhaust_between_cycles_exactly_once() {
+        let mut g = core();
+        let mut io = Wire::contract();
+        let mut out = Outbox::new();
+        g.start(Duration::ZERO, &mut out);
+        assert_eq!(step(&mut g, &mut io, 0, 600.0).duty_pct, 100.0);
+        assert_eq!(step(&mut g, &mut io, 10, 600.0).duty_pct, 100.0);
+        // The last valid sensors at 10 ms: stale from 40.001 ms on.
+        let dl = g.stale_deadline().unwrap();
+        assert_eq!(dl, ms(40) + Duration::from_micros(1));
+        out.clear();
+        assert!(!g.check_stale(ms(40), &mut out), "30 ms old is not stale");
+        assert!(out.is_empty());
+        assert!(g.check_stale(dl, &mut out));
+        let c = cmd_of(&out);
+        assert!(c.is_safe(), "{c:?}");
+        assert_eq!(g.safe_reason(), Some(SafeReason::StaleInput));
+        assert_eq!(g.stale_deadline(), None, "no deadline while safe");
+        out.clear();
+        assert!(!g.check_stale(dl + ms(1), &mut out), "entered once");
+        assert!(out.is_empty());
+        // The next cycle keeps the safe state without a second entry.
+        g.cycle(ms(45), &mut out);
+        assert!(cmd_of(&out).is_safe());
+        assert_eq!(g.counters().safe_entries, 1);
+        // Valid sensors return: the deadline runs again from them.
+        assert_eq!(step(&mut g, &mut io, 50, 600.0).duty_pct, 100.0);
+        assert_eq!(g.stale_deadline(), Some(ms(80) + Duration::from_micros(1)));
     }
 
     #[test]

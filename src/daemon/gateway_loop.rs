@@ -39,6 +39,8 @@ use super::DaemonError;
 
 /// How often a failed socket is reopened.
 pub const REOPEN_INTERVAL: Duration = Duration::from_millis(100);
+/// Most frames taken from one bus before a cycle (frames queued during a stall of this process).
+pub const DRAIN_MAX: usize = 256;
 /// Longest time the shutdown waits for one safe frame to be queued.
 pub const SHUTDOWN_SEND_TIMEOUT: Duration = Duration::from_millis(20);
 
@@ -255,6 +257,8 @@ struct Slot<B> {
 enum Ev {
     Control(Option<Control>),
     Tick,
+    /// The latest valid GBX_SENSORS just became stale (`GatewayCore::stale_deadline`).
+    StaleDeadline,
     Rx(usize, Result<Received, BusError>),
     Reopen,
     Reloaded(Result<Result<Prepared, DaemonError>, tokio::task::JoinError>),
@@ -381,8 +385,10 @@ where
         Option<Reply>,
     )> = None;
 
+    let far = l.clock.start + Duration::from_secs(86_400 * 365);
     loop {
         let any_failed = l.slots.iter().any(|s| s.bus.is_none());
+        let stale_at = l.core.stale_deadline().map(|d| l.clock.start + d);
         let ev = {
             let (a, b) = l.slots.split_at_mut(1);
             let b0 = &mut a[0].bus;
@@ -396,6 +402,7 @@ where
                 c = control.recv() => Ev::Control(c),
                 r = async { (&mut reload_task.as_mut().expect("guarded").0).await }, if reload_task.is_some() => Ev::Reloaded(r),
                 _ = tick.tick() => Ev::Tick,
+                _ = tokio::time::sleep_until(stale_at.unwrap_or(far)), if stale_at.is_some() => Ev::StaleDeadline,
                 r = recv_slot(b0) => Ev::Rx(0, r),
                 r = recv_slot(b1) => Ev::Rx(1, r),
                 _ = reopen.tick(), if any_failed => Ev::Reopen,
@@ -439,20 +446,20 @@ where
                     Err(e) => l.refuse(reply, format!("loading the configuration failed: {e}")),
                 }
             }
-            Ev::Tick => l.on_tick().await,
-            Ev::Rx(i, Ok(r)) => {
+            Ev::Tick => {
+                // Frames already queued are taken before the due cycle: after a stall of this
+                // process, sensors that arrived in time are not judged stale.
+                l.drain_rx().await;
+                l.on_tick().await
+            }
+            Ev::StaleDeadline => {
+                l.drain_rx().await;
                 let now = l.clock.now();
-                let side = l.slots[i].sides[0];
-                l.core.on_frame(now, side, &r.frame, &mut l.out);
-                if !l.out.is_empty() {
+                if l.core.check_stale(now, &mut l.out) {
                     l.flush_out().await;
                 }
             }
-            Ev::Rx(_, Err(BusError::Overrun { lost, .. })) => l.core.note_overrun(lost),
-            Ev::Rx(i, Err(e)) => {
-                l.fail(i, &e);
-                l.flush_out().await;
-            }
+            Ev::Rx(i, r) => l.on_rx(i, r).await,
             Ev::Reopen => l.reopen().await,
         }
     }
@@ -553,6 +560,44 @@ where
         self.flush_out().await;
     }
 
+    /// Hand every frame already queued on the buses (at most [`DRAIN_MAX`] per bus) to the core,
+    /// without waiting for more.
+    async fn drain_rx(&mut self) {
+        for i in 0..self.slots.len() {
+            for _ in 0..DRAIN_MAX {
+                let r = {
+                    let Some(b) = self.slots[i].bus.as_mut() else {
+                        break;
+                    };
+                    tokio::select! {
+                        biased;
+                        r = b.recv() => r,
+                        _ = std::future::ready(()) => break,
+                    }
+                };
+                self.on_rx(i, r).await;
+            }
+        }
+    }
+
+    async fn on_rx(&mut self, i: usize, r: Result<Received, BusError>) {
+        match r {
+            Ok(r) => {
+                let now = self.clock.now();
+                let side = self.slots[i].sides[0];
+                self.core.on_frame(now, side, &r.frame, &mut self.out);
+                if !self.out.is_empty() {
+                    self.flush_out().await;
+                }
+            }
+            Err(BusError::Overrun { lost, .. }) => self.core.note_overrun(lost),
+            Err(e) => {
+                self.fail(i, &e);
+                self.flush_out().await;
+            }
+        }
+    }
+
     async fn on_tick(&mut self) {
         let wake = Instant::now();
         let period = self
@@ -561,6 +606,9 @@ where
         self.last_tick = Some(wake);
         let now = self.clock.now();
         let t_step = std::time::Instant::now();
+        // Stale inputs the deadline timer has not caught yet (it fires at the same instant): the
+        // safe frame first, then the cycle — the order the offline replay reproduces.
+        self.core.check_stale(now, &mut self.out);
         self.core.cycle(now, &mut self.out);
         let step_s = t_step.elapsed().as_secs_f64();
         self.stats.record(period, step_s);

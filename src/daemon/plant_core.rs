@@ -1003,12 +1003,8 @@ mod tests {
                 // exhaust until 0.45 s, then load
                 let duty = if t < 0.445 { 0.0 } else { 100.0 };
                 c.on_frame(now + 3 * MS, Side::Gearbox, &cmd(&mut gw, 0x03, duty, 1));
-                if k == 80 {
-                    // the first command after the silence waits for a second one (replay window)
-                    assert!(c.command_stale());
-                    assert_eq!(c.rejected().out_of_window, 1);
-                    continue;
-                }
+                // the first command after the silence is the sender's next counter: taken at once
+                assert_eq!(c.rejected().out_of_window, 0);
                 assert!(!c.command_stale());
                 assert_eq!(
                     (c.applied().duty, c.applied().dog_enable),
@@ -1027,13 +1023,13 @@ mod tests {
         };
         assert!((last_cmd_s - 0.493).abs() < 1e-9 && (t_s - 0.543).abs() < 1e-9);
         assert!(ev.iter().any(
-            |e| matches!(e, PlantEvent::CommandsResumed { t_s } if (t_s - 0.813).abs() < 1e-9)
+            |e| matches!(e, PlantEvent::CommandsResumed { t_s } if (t_s - 0.803).abs() < 1e-9)
         ));
         assert_eq!(c.counters().command_timeouts, 1);
         let to = c.summary(Duration::from_secs(1)).timeouts;
         assert_eq!(to.len(), 1);
         assert!((to[0].safe_at_s - to[0].last_cmd_s - 0.050).abs() < 1e-9);
-        assert!((to[0].resumed_s.unwrap() - 0.813).abs() < 1e-9);
+        assert!((to[0].resumed_s.unwrap() - 0.803).abs() < 1e-9);
         // no shift was asked for: both load edges (start, resume) are outside shifts
         let s = c.summary(Duration::from_secs(1));
         assert_eq!(

@@ -466,6 +466,14 @@ impl<'a> Offline<'a> {
         let id = self.codec.lookup(frame.id(), frame.is_extended());
         if id == Some(s.cmd) {
             self.saw_cmd = true;
+            // The live loop checks for stale inputs before every cycle and at the stale deadline
+            // between cycles; a safe frame from that check is this record, not a cycle.
+            self.out.clear();
+            if self.core.check_stale(now, &mut self.out) {
+                self.out.clear();
+                self.compare_cmd(now, now_s, &Command::SAFE, frame);
+                return;
+            }
             let cmd = self.cycle(now);
             self.compare_cmd(now, now_s, &cmd, frame);
             return;
