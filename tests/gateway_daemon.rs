@@ -406,7 +406,11 @@ async fn sensors_stop_then_safe_within_40_ms_and_recovery() {
     // commands exhaust at once, between the cycles of 520 and 530.
     assert!(first_safe - last_before > ms(30), "{first_safe:?}");
     assert!(first_safe - last_before <= ms(31), "{first_safe:?}");
-    assert_ne!(first_safe.as_millis() % 10, 0, "not a cycle: {first_safe:?}");
+    assert_ne!(
+        first_safe.as_millis() % 10,
+        0,
+        "not a cycle: {first_safe:?}"
+    );
     // Safe in every cycle until the sensors return; the first frame after the silence (803 ms)
     // is the sender's next counter: taken at once, loading in the next cycle (810 ms).
     for (t, c) in &cmds {

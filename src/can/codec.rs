@@ -199,6 +199,9 @@ impl Default for CounterWindow {
 #[derive(Debug, Clone, Copy, Default)]
 struct RxState {
     last_counter: Option<u8>,
+    /// Counter of the last frame with a valid checksum, accepted or not: a refused copy of it is
+    /// counted as "repeated", not as out of window.
+    last_seen: Option<u8>,
     /// Time of the last accepted frame (only known through `receive_at`).
     last_time: Option<std::time::Duration>,
     /// Frames outside the window that follow each other: (last counter, how many).
@@ -600,6 +603,7 @@ impl Codec {
                 });
             }
             let w = self.window;
+            let seen = st.last_seen.replace(counter);
             if let Some(last) = st.last_counter {
                 let step = counter.wrapping_sub(last) & 0xF;
                 let elapsed = match (now, st.last_time) {
@@ -642,6 +646,16 @@ impl Codec {
                         _ => None,
                     }
                 };
+                if violation.is_some() && seen == Some(counter) {
+                    // A copy of the frame just refused: a repeated counter (not a second
+                    // resynchronisation step).
+                    st.stats.repeated_counter += 1;
+                    return Err(CodecError::RepeatedCounter {
+                        message: m.name.clone(),
+                        id: frame.id(),
+                        counter,
+                    });
+                }
                 if let Some(mut why) = violation {
                     // With time, only frames after a silence may resynchronise, and consecutive
                     // ones must follow each other within `resync_after_ms`.
@@ -1165,14 +1179,10 @@ mod tests {
         // after a silence — accepted at once, and g1 after it.
         rx.receive_at(ms(240), &g[0]).unwrap();
         rx.receive_at(ms(250), &g[1]).unwrap();
-        // The last frame replayed after a silence is not accepted alone (no repeat: it only starts
-        // a resynchronisation) …
+        // The last frame replayed after a silence is a repeated counter …
         assert!(matches!(
             rx.receive_at(ms(400), &g[1]),
-            Err(CodecError::CounterOutOfWindow {
-                why: WindowViolation::Resynchronising { have: 1, .. },
-                ..
-            })
+            Err(CodecError::RepeatedCounter { counter: 1, .. })
         ));
         // … but an old frame 1 ahead after the silence is (what a 4-bit counter cannot tell from
         // the resumed sender), and the real g2 after it is then a repeated counter; g3 goes on.
@@ -1192,7 +1202,39 @@ mod tests {
                 st.repeated_counter,
                 st.resyncs
             ),
-            (13, 2, 1, 1)
+            (13, 1, 2, 1)
+        );
+    }
+
+    #[test]
+    fn a_copy_of_a_refused_frame_is_a_repeated_counter() {
+        // Five frames lost (step 6, outside the window), then a duplicate of that frame: the
+        // original is out of window, its copy is a repeated counter (a receiver comparing with
+        // the previous frame on the bus counts it the same way); the next +1 resynchronises.
+        let f = sensor_frames(12);
+        let ms = |x: u64| Duration::from_millis(x);
+        let mut rx = c();
+        let m = rx.message_id("GBX_SENSORS").unwrap();
+        rx.receive_at(ms(0), &f[0]).unwrap();
+        rx.receive_at(ms(10), &f[1]).unwrap();
+        assert!(matches!(
+            rx.receive_at(ms(70), &f[7]),
+            Err(CodecError::CounterOutOfWindow { .. })
+        ));
+        assert!(matches!(
+            rx.receive_at(ms(71), &f[7]),
+            Err(CodecError::RepeatedCounter { counter: 7, .. })
+        ));
+        rx.receive_at(ms(80), &f[8]).unwrap();
+        let st = rx.rx_stats(m);
+        assert_eq!(
+            (
+                st.accepted,
+                st.out_of_window,
+                st.repeated_counter,
+                st.resyncs
+            ),
+            (3, 1, 1, 1)
         );
     }
 
