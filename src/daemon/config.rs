@@ -163,6 +163,9 @@ pub struct PlantModel {
     pub drive_accel_m_s2: f64,
     /// The vehicle stops accelerating when the engine reaches this speed in the engaged gear.
     pub drive_max_engine_rpm: f64,
+    /// Torque capacity of the closed clutch: closing in neutral, it drags the input shaft to
+    /// low idle over the closing stroke (no speed jump).
+    pub clutch_torque_nm: f64,
 }
 
 /// `config/plant.toml`.
@@ -802,6 +805,12 @@ impl DaemonConfig for PlantConfig {
             self.plant.drive_max_engine_rpm,
             700.0,
             4000.0,
+        );
+        c.range(
+            "plant.clutch_torque_nm",
+            self.plant.clutch_torque_nm,
+            50.0,
+            20000.0,
         );
         c.record(&self.record);
         c.out

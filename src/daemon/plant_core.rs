@@ -58,6 +58,7 @@ pub struct PlantSettings {
     pub seed: u64,
     pub drive_accel_m_s2: f64,
     pub drive_max_engine_rpm: f64,
+    pub clutch_torque_nm: f64,
     /// Vehicle and gearbox are one interface: the I/O unit hears the shift console's TC1 directly.
     pub same_bus: bool,
 }
@@ -77,6 +78,7 @@ impl PlantSettings {
             seed: c.plant.seed,
             drive_accel_m_s2: c.plant.drive_accel_m_s2,
             drive_max_engine_rpm: c.plant.drive_max_engine_rpm,
+            clutch_torque_nm: c.plant.clutch_torque_nm,
             same_bus: c.interfaces.vehicle == c.interfaces.gearbox,
         }
     }
@@ -300,6 +302,7 @@ impl PlantCore {
             pressure_sensor: s.rig == Rig::Bench,
             drive_accel_m_s2: s.drive_accel_m_s2,
             drive_max_engine_rpm: s.drive_max_engine_rpm,
+            clutch_torque_nm: s.clutch_torque_nm,
             ..PlantModelConfig::default()
         };
         let mut plant = Plant::new(p, cfg, init).map_err(|e: PlantError| {

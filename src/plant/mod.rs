@@ -85,6 +85,10 @@ pub struct PlantConfig {
     pub drive_accel_m_s2: f64,
     /// Driving stops accelerating when the engine reaches this speed in the engaged gear [rpm].
     pub drive_max_engine_rpm: f64,
+    /// Torque capacity of the fully closed clutch [N m]. While it closes in neutral, the slipping
+    /// clutch drags the input side towards the engine's low idle with a torque growing linearly
+    /// over the closing stroke (plant model, not in the thesis), instead of a jump to idle.
+    pub clutch_torque_nm: f64,
     /// Seed of the random ξ draws.
     pub seed: u64,
     /// Hidden physical effects (all off by default): the same `[effects]` the bench scenarios have.
@@ -111,6 +115,7 @@ impl Default for PlantConfig {
             pressure_sensor: false,
             road_decel_m_s2: 0.0,
             drive_accel_m_s2: 0.0,
+            clutch_torque_nm: 2000.0,
             drive_max_engine_rpm: 1900.0,
             seed: 1,
             effects: bench::HiddenEffects::default(),
@@ -159,6 +164,7 @@ impl PlantConfig {
             });
         }
         pos("drive_max_engine_rpm", self.drive_max_engine_rpm)?;
+        pos("clutch_torque_nm", self.clutch_torque_nm)?;
         self.effects
             .validate("effects")
             .map_err(PlantError::Effects)?;
@@ -431,6 +437,17 @@ impl Plant {
         }
     }
 
+    /// Input shaft speed after `dt` of a slipping clutch in neutral: from `w_is` towards the
+    /// engine's `w_engine`, the clutch torque `clutch_torque_nm·(1 − pos)` accelerating the input
+    /// side's inertia referred to the input shaft, J_cl + J_is + J_cs/i_sp² (plant model).
+    fn clutch_drag(&self, w_is: f64, w_engine: f64, dt: f64, i_sp: f64) -> f64 {
+        let i = &self.p.inertia;
+        let j = i.j_cl_kgm2 + i.j_is_kgm2 + i.j_cs_kgm2 / (i_sp * i_sp);
+        let t_cl = self.cfg.clutch_torque_nm * (1.0 - self.clutch.pos).clamp(0.0, 1.0);
+        let max_dw = t_cl / j * dt;
+        w_is + (w_engine - w_is).clamp(-max_dw, max_dw)
+    }
+
     /// Free input side (clutch open, main in neutral, no face contact) over dt at duty u, from t_from.
     fn free_input(&mut self, t_from: f64, dt: f64, u: f64) {
         if dt <= 0.0 {
@@ -655,10 +672,12 @@ impl Plant {
             }
             (DogState::Contact { .. }, false) => {}
             _ if !declutched => {
-                // clutch (partly) engaged in neutral: input shaft at the engine's low idle
+                // clutch (partly) engaged in neutral: the engine at low idle drags the input side
+                // through the slipping clutch (capacity ∝ engagement) until it turns at idle
                 self.w_engine = idle;
-                self.w_is = idle;
-                self.w_cs = idle / self.split_ratio(self.split.pos);
+                let i_sp = self.split_ratio(self.split.pos);
+                self.w_is = self.clutch_drag(self.w_cs * i_sp, idle, dt, i_sp);
+                self.w_cs = self.w_is / i_sp;
                 self.chamber_only(t0, dt, u);
             }
             _ => {
@@ -1050,6 +1069,70 @@ mod tests {
         }
         .validate()
         .is_err());
+    }
+
+    #[test]
+    fn clutch_closing_in_neutral_drags_the_stopped_input_shaft_up_to_idle_without_a_jump() {
+        // Standing in gear 1, input shaft stopped; neutral requested: the clutch opens, the main
+        // shaft goes to neutral, the clutch closes and drags the input shaft to low idle.
+        let p = Params::thesis();
+        let idle = p.idle_rad_s();
+        let run = |torque: f64| {
+            let cfg = PlantConfig {
+                clutch_torque_nm: torque,
+                ..Default::default()
+            };
+            let mut pl = Plant::new(
+                &p,
+                cfg,
+                Initial::InGear {
+                    gear: 1,
+                    w_os_rad_s: 0.0,
+                },
+            )
+            .unwrap();
+            let req = PlantInputs::default(); // requested gear 0
+            let mut t = 0.0;
+            let mut trace = Vec::new();
+            for _ in 0..150 {
+                t += 0.01;
+                let o = pl.step(t, &req);
+                trace.push((t, o.w_is_rad_s, o.clutch_pos_pct, o.current_gear));
+            }
+            trace
+        };
+        let tr = run(2000.0);
+        assert_eq!(tr[0].1, 0.0);
+        let max_step = tr
+            .windows(2)
+            .map(|w| (w[1].1 - w[0].1).abs())
+            .fold(0.0, f64::max);
+        // J = 0.1 + 0.0182 + 0.1936 / i_sp² ≈ 0.33 kg m²: at most 2000/0.33·0.01 ≈ 60 rad/s per
+        // 10 ms at full closure, far less while the capacity grows; the gateway's plausibility
+        // limit is 500 rpm = 52 rad/s per frame.
+        assert!(max_step < 0.6 * idle, "step {max_step} rad/s");
+        assert!(max_step > 0.05 * idle, "the clutch does drag: {max_step}");
+        let (t_idle, ..) = *tr
+            .iter()
+            .find(|x| (x.1 - idle).abs() < 1e-9)
+            .expect("reaches idle");
+        let t_closing = tr.iter().find(|x| x.3 == 0 && x.2 < 100.0).unwrap().0;
+        assert!(
+            t_idle > t_closing + 0.02 && t_idle < t_closing + 0.3,
+            "{t_idle} {t_closing}"
+        );
+        // monotone, never above idle
+        assert!(tr
+            .windows(2)
+            .all(|w| w[1].1 >= w[0].1 - 1e-12 && w[1].1 <= idle + 1e-9));
+        // a weaker clutch takes longer
+        let weak = run(500.0);
+        let t_weak = weak
+            .iter()
+            .find(|x| (x.1 - idle).abs() < 1e-9)
+            .expect("weak reaches idle")
+            .0;
+        assert!(t_weak > t_idle + 0.02, "{t_weak} vs {t_idle}");
     }
 
     #[test]

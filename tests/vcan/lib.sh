@@ -62,25 +62,27 @@ wait_frame() { [ -n "$(candump -L -n 1 -T $(( ${3:-30} * 1000 )) "$1,$2:1FFFFFFF
 # wall-clock milliseconds, without forking `date` (a fork + exec costs tens of ms in the emulated guest)
 now_ms() { local t=${EPOCHREALTIME/[.,]/}; echo $(( t / 1000 )); }
 # ---- daemons (the closed-loop, fault and soak cases) ----
-# `rt CMD...`: run CMD with the real-time priority the gateway's systemd unit gives it
+# RT: run a daemon with the real-time priority the gateway's systemd unit gives it
 # (CPUSchedulingPolicy=fifo, CPUSchedulingPriority=40): on the emulated guest CPU the daemons would
 # otherwise wait behind the capture and the case scripts. VCAN_RT_PRIO= (empty) runs them unchanged.
+# Use as a command prefix, "${RT[@]}" CMD (chrt execs CMD: $! is the daemon's own pid).
 VCAN_RT_PRIO=${VCAN_RT_PRIO-40}
-rt() { if [ -n "$VCAN_RT_PRIO" ]; then chrt -f "$VCAN_RT_PRIO" "$@"; else "$@"; fi; }
+RT=()
+if [ -n "$VCAN_RT_PRIO" ]; then RT=(chrt -f "$VCAN_RT_PRIO"); fi
 GW_CONFIG=${GW_CONFIG:-$REPO/config/gateway.toml}
 PLANT_CONFIG=${PLANT_CONFIG:-$REPO/config/plant.toml}
 # `start_gateway LOG [ARGS...]`: dogsync gateway in the background ($GW_PID); returns once it sends
 # GW_CSB_CMD on ${GW_GEARBOX:-vcan1} (the look-up table may take a while under the emulated CPU).
 start_gateway() {
   local log=$1; shift
-  RUST_LOG=${RUST_LOG:-info} rt "$DOGSYNC" gateway --config "$GW_CONFIG" "$@" >"$log" 2>&1 &
+  RUST_LOG=${RUST_LOG:-info} "${RT[@]}" "$DOGSYNC" gateway --config "$GW_CONFIG" "$@" >"$log" 2>&1 &
   GW_PID=$!
   wait_frame "${GW_GEARBOX:-vcan1}" 0CFF2003 120 || { tail -20 "$log"; fail "the gateway sent no GW_CSB_CMD within 120 s"; }
 }
 # `start_plant LOG SCENARIO [ARGS...]`: dogsync plant in the background ($PLANT_PID).
 start_plant() {
   local log=$1 sc=$2; shift 2
-  RUST_LOG=${RUST_LOG:-info} rt "$DOGSYNC" plant --config "$PLANT_CONFIG" --scenario "$sc" "$@" >"$log" 2>&1 &
+  RUST_LOG=${RUST_LOG:-info} "${RT[@]}" "$DOGSYNC" plant --config "$PLANT_CONFIG" --scenario "$sc" "$@" >"$log" 2>&1 &
   PLANT_PID=$!
 }
 # `stop_gateway`: SIGTERM, wait; fails the case on a non-zero exit status.

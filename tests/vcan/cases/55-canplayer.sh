@@ -32,11 +32,11 @@ if ! "$DOGSYNC" gateway --help 2>/dev/null | grep -q -- '--record'; then
   exit 0
 fi
 need_dogsync plant
-DOGSYNC__RECORD__ROTATE_BYTES=65536 RUST_LOG=info rt "$DOGSYNC" gateway --config "$REPO/config/gateway.toml" \
+DOGSYNC__RECORD__ROTATE_BYTES=65536 RUST_LOG=info "${RT[@]}" "$DOGSYNC" gateway --config "$REPO/config/gateway.toml" \
   --record gw.log >gateway.log 2>&1 &
 gw=$!
 wait_frame vcan1 0CFF2003 120 || { cat gateway.log; fail "the gateway sent no GW_CSB_CMD within 120 s"; }
-RUST_LOG=info rt "$DOGSYNC" plant --config "$REPO/config/plant.toml" \
+RUST_LOG=info "${RT[@]}" "$DOGSYNC" plant --config "$REPO/config/plant.toml" \
   --scenario "$REPO/scenarios/launch_two_upshifts.toml" >plant.log 2>&1 || { tail -20 plant.log; fail "plant failed"; }
 kill -TERM $gw; wait $gw || fail "gateway exit status $? after SIGTERM"
 files=(gw.log)

@@ -7,11 +7,11 @@
 . "$REPO/tests/vcan/lib.sh"
 need_dogsync gateway plant
 capture_start cap.log vcan0 vcan1
-RUST_LOG=info rt "$DOGSYNC" gateway --config "$REPO/config/gateway.toml" >gateway.log 2>&1 &
+RUST_LOG=info "${RT[@]}" "$DOGSYNC" gateway --config "$REPO/config/gateway.toml" >gateway.log 2>&1 &
 gw=$!
 wait_frame vcan1 0CFF2003 120 || { cat gateway.log; fail "the gateway sent no GW_CSB_CMD within 120 s"; }
 t0=$(now_ms)
-RUST_LOG=info rt "$DOGSYNC" plant --config "$REPO/config/plant.toml" \
+RUST_LOG=info "${RT[@]}" "$DOGSYNC" plant --config "$REPO/config/plant.toml" \
   --scenario "$REPO/scenarios/launch_two_upshifts.toml" >plant.log 2>&1 || { rc=$?; tail -20 plant.log; fail "plant exited $rc"; }
 echo "plant ran $(( $(now_ms) - t0 )) ms"
 kill -0 $gw 2>/dev/null || { tail -20 gateway.log; fail "the gateway died during the scenario"; }

@@ -27,7 +27,7 @@ capture_start cap.log vcan0 vcan1
 supervise() { # Restart=on-failure, RestartSec=500ms
   local rc
   while :; do
-    RUST_LOG=info rt "$DOGSYNC" gateway --config "$GW_CONFIG" >>gateway.log 2>&1 &
+    RUST_LOG=info "${RT[@]}" "$DOGSYNC" gateway --config "$GW_CONFIG" >>gateway.log 2>&1 &
     echo $! >gw.pid
     rc=0; wait $! || rc=$?
     echo "supervisor: gateway exited with status $rc" >>supervisor.log

@@ -14,10 +14,8 @@
 # can repeat; every synchronization must end engaged in its gear with one dog enable and no
 # tooth-on-tooth (extra load phases only after a stale-input safe entry, counted). (Upshifts at standstill
 # meet tooth-on-tooth: both shafts stop, there is no relative speed for the dog to find a gap.)
-# Known plant artefact, tolerated and counted: when the clutch closes in neutral with the input
-# shaft stopped, the plant's InputShaftSpeed jumps 0 -> 600 rpm (idle) in one 10 ms step, above the
-# gateway's max_speed_step_rpm (500), so the gateway drops that frame (rx_speed_step) and enters its
-# safe state for a cycle: at most one per neutral request is accepted.
+# The plant's clutch closing in neutral drags the stopped input shaft to idle through its slip torque
+# ([plant] clutch_torque_nm, no speed jump), so no GBX_SENSORS may fail the gateway's speed-step check.
 # Checked: RSS of gateway and plant sampled from /proc every 5 s: after a warm-up (the first 20 %
 # of the run), growth <= VCAN_SOAK_RSS_KB (default 1024 kB); no missed cycle beyond the stated
 # jitter: GW_CSB_CMD inter-arrival in the capture <= VCAN_SOAK_MAX_GAP_MS (default 50 ms: below the
@@ -164,14 +162,10 @@ elif out["gateway_frames_in"] != heard + loadgen:
     errs.append(f"the gateway says it received {out['gateway_frames_in']} frames, the buses carried {heard + loadgen} to it")
 neutrals = int(os.environ["SOAK_NEUTRALS"])
 out["neutral_requests"] = neutrals
-# The replay window refuses the first frame after a silence > 30 ms (a stall of the emulated plant),
-# by design; each such silence also makes the gateway stale, so it is bounded by the safe entries.
-if d.get("rx_counter_window", 0) > (field("safe_entries") or 0):
-    errs.append(f"rx_counter_window {d['rx_counter_window']} > {field('safe_entries')} safe entries (one refused frame per silence)")
-if any(v for k, v in d.items() if k not in ("rx_unknown", "rx_speed_step", "rx_counter_window")):
+# Fault-free: every contract frame the gateway receives is accepted (the replay window takes the
+# sender's next counter after a pause too), only the load generator's frames are unknown.
+if any(v for k, v in d.items() if k != "rx_unknown"):
     errs.append(f"the gateway dropped frames in a fault-free soak: {out['gateway_drops_nonzero']}")
-if d.get("rx_speed_step", 0) > neutrals:
-    errs.append(f"rx_speed_step {d['rx_speed_step']} > {neutrals} neutral requests (the plant artefact allows one each)")
 if d.get("rx_unknown", 0) != (loadgen or 0):
     errs.append(f"rx_unknown {d.get('rx_unknown')} differs from the load generator's {loadgen} frames")
 print(json.dumps(out))
