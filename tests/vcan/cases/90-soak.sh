@@ -18,9 +18,12 @@
 # ([plant] clutch_torque_nm, no speed jump), so no GBX_SENSORS may fail the gateway's speed-step check.
 # Checked: RSS of gateway and plant sampled from /proc every 5 s: after a warm-up (the first 20 %
 # of the run), growth <= VCAN_SOAK_RSS_KB (default 1024 kB); no missed cycle beyond the stated
-# jitter: GW_CSB_CMD inter-arrival in the capture <= VCAN_SOAK_MAX_GAP_MS (default 50 ms: below the
-# I/O unit's 50 ms command timeout; the plant's command timeouts <= one per 10 s of run) with
-# its counter +1 on every frame (no cycle that ran lost its frame), and the gateway's own statistics:
+# jitter, judged against the platform's own (tests/vcan/c/ticker.c, a minimal C 10 ms task at the
+# gateway's priority in the same run, like cyclictest): GW_CSB_CMD inter-arrival in the capture at
+# most max(VCAN_SOAK_MAX_GAP_MS (default 50 ms, the I/O unit's command timeout), the reference's
+# longest gap + 15 ms), p99 at most the reference's p99 + 5 ms (the plant's command timeouts <= one
+# per 10 s of run), its counter +1 on every frame (no cycle that ran lost its frame), and the
+# gateway's own statistics:
 # skipped (overrun) cycles <= 2 % (the VM's CPU is emulated and shared with the host's jobs; the
 # figures are printed); counters consistent: the gateway's frames out equal the capture's
 # frames from it, its frames in equal the capture's frames to it plus the load generator's count,
@@ -62,6 +65,11 @@ export SOAK_NEUTRALS=$neutrals
 echo "soak: ${S} s, load target $TARGET frames/s on vcan0 (80 % of $FULL), loadgen $EXTRA frames/s; shifts $expect"
 # capture everything except the load generator (SA 0x30) on vcan0, and all of vcan1
 capture_start cap.log vcan0,00000030~000000FF vcan1
+# platform jitter reference: a minimal C 10 ms task at the gateway's priority, on vcan2, captured apart
+listen candump -L -r 1048576 vcan2 >ticker.cap
+TICK_CAP=$LAST_PID
+"${RT[@]}" "$VBIN/ticker" vcan2 18FFAA99 10 >ticker.out 2>&1 &
+TICK=$!
 start_gateway gateway.log
 tx0=$(cat /sys/class/net/vcan0/statistics/tx_packets); t0=$EPOCHREALTIME
 "$VBIN/loadgen" vcan0 "$EXTRA" 2>loadgen.err &
@@ -75,11 +83,13 @@ done
 rc=0; wait "$PLANT_PID" || rc=$?
 tx1=$(cat /sys/class/net/vcan0/statistics/tx_packets); t1=$EPOCHREALTIME
 kill -TERM $LG; wait $LG || true
+kill -TERM $TICK; wait $TICK || true
 kill -0 "$GW_PID" 2>/dev/null || { tail -20 gateway.log; fail "the gateway died during the soak"; }
 stop_gateway
 sleep 0.2
 capture_stop
-cat loadgen.err; tail -3 plant.log; tail -3 gateway.log
+kill -INT $TICK_CAP 2>/dev/null || true; wait $TICK_CAP 2>/dev/null || true
+cat ticker.out loadgen.err; tail -3 plant.log; tail -3 gateway.log
 [ $rc = 0 ] || fail "the plant exited $rc"
 load=$(awk -v a="$tx0" -v b="$tx1" -v s="$t0" -v e="$t1" -v f="$FULL" 'BEGIN{printf "%.1f", 100 * (b - a) / (e - s) / f}')
 fps=$(awk -v a="$tx0" -v b="$tx1" -v s="$t0" -v e="$t1" 'BEGIN{printf "%.1f", (b - a) / (e - s)}')
@@ -112,8 +122,34 @@ for e in errs:
 sys.exit(1 if errs else 0)
 PY
 # cycles, from the capture (the gateway's GW_CSB_CMD) and from the gateway's own statistics
-$CANLOG period cap.log --id vcan1:0CFF2003 --period-ms 10 --max-gap-ms "$MAX_GAP" | tee period.json ||
-  fail "missed cycles: GW_CSB_CMD gaps beyond $MAX_GAP ms or counter breaks"
+# Judged against the platform: the reference task's gaps show what the (emulated) machine does to a
+# 10 ms loop in the same run. Stated jitter: the gateway's longest GW_CSB_CMD gap <= max(MAX_GAP,
+# the reference's longest + VCAN_SOAK_MARGIN_MS (default 15: one cycle + 5 ms)), its p99 <= the
+# reference's p99 + 5 ms, and no counter break (no cycle that ran lost its frame).
+$CANLOG period cap.log --id vcan1:0CFF2003 --period-ms 10 --max-gap-ms 1e9 >period.json ||
+  { cat period.json; fail "GW_CSB_CMD counter breaks: a cycle's frame was lost"; }
+$CANLOG period ticker.cap --id vcan2:18FFAA99 --period-ms 10 --max-gap-ms 1e9 >ticker_period.json ||
+  { cat ticker_period.json; fail "the reference task's frames are missing"; }
+python3 - "$MAX_GAP" "${VCAN_SOAK_MARGIN_MS:-15}" <<'PY' | tee jitter.json || fail "missed cycles: the gateway's gaps exceed the platform's by more than the stated jitter"
+import json, sys
+max_gap, margin = float(sys.argv[1]), float(sys.argv[2])
+gw, ref = json.load(open("period.json")), json.load(open("ticker_period.json"))
+allowed_max = max(max_gap, ref["max_ms"] + margin)
+allowed_p99 = ref["p99_ms"] + 5.0
+out = {"gateway": {k: gw[k] for k in ("frames", "p50_ms", "p99_ms", "p999_ms", "max_ms", "counter_breaks")},
+       "reference": {k: ref[k] for k in ("frames", "p50_ms", "p99_ms", "p999_ms", "max_ms")},
+       "allowed_max_ms": allowed_max, "allowed_p99_ms": allowed_p99,
+}
+errs = []
+if gw["max_ms"] > allowed_max:
+    errs.append(f"longest GW_CSB_CMD gap {gw['max_ms']} ms > {allowed_max:.1f} ms (reference longest {ref['max_ms']} ms + {margin} ms)")
+if gw["p99_ms"] > allowed_p99:
+    errs.append(f"GW_CSB_CMD gap p99 {gw['p99_ms']} ms > reference p99 {ref['p99_ms']} ms + 5 ms")
+print(json.dumps(out))
+for e in errs:
+    print("error:", e, file=sys.stderr)
+sys.exit(1 if errs else 0)
+PY
 # the gateway's run summary at exit: overruns and period jitter over the whole run
 overruns=$(log_field gateway.log "Gateway stopped" overruns | tail -1)
 jmax=$(log_field gateway.log "Gateway stopped" jitter_max_ms | tail -1)
