@@ -627,6 +627,40 @@ impl<'a> Checker<'a> {
         }
     }
 
+    /// Both interface names (shared by both daemons).
+    fn interfaces(&mut self, i: &Interfaces) {
+        self.iface("interfaces.vehicle", &i.vehicle);
+        self.iface("interfaces.gearbox", &i.gearbox);
+    }
+
+    /// `timing.cycle_s` within `[lo, 0.1]` s.
+    fn cycle(&mut self, cycle_s: f64, lo: f64) {
+        self.range("timing.cycle_s", cycle_s, lo, 0.1);
+    }
+
+    /// A timeout `key` of at least two cycles, so one late frame does not trip it.
+    fn two_cycles(&mut self, key: &str, timeout_s: f64, cycle_s: f64, why: &str) {
+        // A non-finite timeout is already reported by its range check.
+        if cycle_s.is_finite() && timeout_s.is_finite() && timeout_s < 2.0 * cycle_s {
+            self.push(
+                key,
+                format!(
+                    "= {timeout_s} must be at least 2 × timing.cycle_s = {}{why}",
+                    2.0 * cycle_s
+                ),
+            );
+        }
+    }
+
+    /// The files both daemons read: the two DBC files (each valid, together the contract) and the
+    /// gearbox parameters.
+    fn common_files(&mut self, vehicle_dbc: &Path, gearbox_dbc: &Path, gearbox_params: &Path) {
+        if self.dbc("files.vehicle_dbc", vehicle_dbc) & self.dbc("files.gearbox_dbc", gearbox_dbc) {
+            self.contract(vehicle_dbc, gearbox_dbc);
+        }
+        self.params("files.gearbox_params", gearbox_params);
+    }
+
     fn record(&mut self, r: &Record) {
         if r.rotate_bytes < 4096 {
             self.push(
@@ -659,6 +693,24 @@ fn resolve(dir: &Path, p: &mut PathBuf) {
     }
 }
 
+/// Resolve the paths both daemons have (DBC files, gearbox parameters, record file) plus `extra`.
+fn resolve_common(
+    dir: &Path,
+    [vehicle_dbc, gearbox_dbc, gearbox_params]: [&mut PathBuf; 3],
+    extra: Option<&mut PathBuf>,
+    record: &mut Record,
+) {
+    resolve(dir, vehicle_dbc);
+    resolve(dir, gearbox_dbc);
+    resolve(dir, gearbox_params);
+    if let Some(x) = extra {
+        resolve(dir, x);
+    }
+    if let Some(r) = &mut record.file {
+        resolve(dir, r);
+    }
+}
+
 impl DaemonConfig for GatewayConfig {
     fn reference() -> Self {
         toml::from_str(GATEWAY_TOML).expect("embedded config/gateway.toml parses")
@@ -666,41 +718,33 @@ impl DaemonConfig for GatewayConfig {
 
     fn resolve_paths(&mut self, dir: &Path) {
         let f = &mut self.files;
-        resolve(dir, &mut f.vehicle_dbc);
-        resolve(dir, &mut f.gearbox_dbc);
-        resolve(dir, &mut f.gearbox_params);
-        if let Some(l) = &mut f.lookup_table {
-            resolve(dir, l);
-        }
-        if let Some(r) = &mut self.record.file {
-            resolve(dir, r);
-        }
+        resolve_common(
+            dir,
+            [
+                &mut f.vehicle_dbc,
+                &mut f.gearbox_dbc,
+                &mut f.gearbox_params,
+            ],
+            f.lookup_table.as_mut(),
+            &mut self.record,
+        );
     }
 
     fn problems(&self, origin: &Origin) -> Vec<String> {
         let mut c = Checker::new(origin);
-        c.iface("interfaces.vehicle", &self.interfaces.vehicle);
-        c.iface("interfaces.gearbox", &self.interfaces.gearbox);
+        c.interfaces(&self.interfaces);
         let t = &self.timing;
-        c.range("timing.cycle_s", t.cycle_s, 0.001, 0.1);
+        c.cycle(t.cycle_s, 0.001);
         c.range("timing.stale_input_s", t.stale_input_s, 0.002, 1.0);
-        if t.cycle_s.is_finite() && t.stale_input_s.is_finite() && t.stale_input_s < 2.0 * t.cycle_s
-        {
-            c.push(
-                "timing.stale_input_s",
-                format!(
-                    "= {} must be at least 2 × timing.cycle_s = {} (one late frame must not trip it)",
-                    t.stale_input_s,
-                    2.0 * t.cycle_s
-                ),
-            );
-        }
+        c.two_cycles(
+            "timing.stale_input_s",
+            t.stale_input_s,
+            t.cycle_s,
+            " (one late frame must not trip it)",
+        );
         c.range("timing.stats_interval_s", t.stats_interval_s, 0.1, 3600.0);
         let f = &self.files;
-        if c.dbc("files.vehicle_dbc", &f.vehicle_dbc) & c.dbc("files.gearbox_dbc", &f.gearbox_dbc) {
-            c.contract(&f.vehicle_dbc, &f.gearbox_dbc);
-        }
-        c.params("files.gearbox_params", &f.gearbox_params);
+        c.common_files(&f.vehicle_dbc, &f.gearbox_dbc, &f.gearbox_params);
         if let Some(l) = &f.lookup_table {
             c.readable("files.lookup_table", l);
         }
@@ -744,41 +788,34 @@ impl DaemonConfig for PlantConfig {
 
     fn resolve_paths(&mut self, dir: &Path) {
         let f = &mut self.files;
-        resolve(dir, &mut f.vehicle_dbc);
-        resolve(dir, &mut f.gearbox_dbc);
-        resolve(dir, &mut f.gearbox_params);
-        if let Some(s) = &mut f.scenario {
-            resolve(dir, s);
-        }
-        if let Some(r) = &mut self.record.file {
-            resolve(dir, r);
-        }
+        resolve_common(
+            dir,
+            [
+                &mut f.vehicle_dbc,
+                &mut f.gearbox_dbc,
+                &mut f.gearbox_params,
+            ],
+            f.scenario.as_mut(),
+            &mut self.record,
+        );
     }
 
     fn problems(&self, origin: &Origin) -> Vec<String> {
         let mut c = Checker::new(origin);
-        c.iface("interfaces.vehicle", &self.interfaces.vehicle);
-        c.iface("interfaces.gearbox", &self.interfaces.gearbox);
+        c.interfaces(&self.interfaces);
         let t = &self.timing;
-        c.range("timing.cycle_s", t.cycle_s, 0.0005, 0.1);
+        c.cycle(t.cycle_s, 0.0005);
         c.range("timing.command_timeout_s", t.command_timeout_s, 0.002, 1.0);
-        if t.cycle_s.is_finite() && t.command_timeout_s < 2.0 * t.cycle_s {
-            c.push(
-                "timing.command_timeout_s",
-                format!(
-                    "= {} must be at least 2 × timing.cycle_s = {}",
-                    t.command_timeout_s,
-                    2.0 * t.cycle_s
-                ),
-            );
-        }
+        c.two_cycles(
+            "timing.command_timeout_s",
+            t.command_timeout_s,
+            t.cycle_s,
+            "",
+        );
         c.range("timing.ccvs1_period_s", t.ccvs1_period_s, 0.001, 10.0);
         c.range("timing.tc1_period_s", t.tc1_period_s, 0.001, 10.0);
         let f = &self.files;
-        if c.dbc("files.vehicle_dbc", &f.vehicle_dbc) & c.dbc("files.gearbox_dbc", &f.gearbox_dbc) {
-            c.contract(&f.vehicle_dbc, &f.gearbox_dbc);
-        }
-        c.params("files.gearbox_params", &f.gearbox_params);
+        c.common_files(&f.vehicle_dbc, &f.gearbox_dbc, &f.gearbox_params);
         if let Some(s) = &f.scenario {
             if let Err(e) = super::scenario::Scenario::load(s) {
                 c.push("files.scenario", format!("= {}: {e}", s.display()));
@@ -912,6 +949,25 @@ mod tests {
             assert!(err.contains(k), "{k} missing from: {err}");
         }
         assert_eq!(err.matches("\n  - ").count(), 4, "{err}");
+    }
+
+    #[test]
+    fn plant_shares_the_common_checks() {
+        let text = PLANT_TOML
+            .replace("gearbox = \"vcan1\"", "gearbox = \"a/b\"")
+            .replace("command_timeout_s = 0.050", "command_timeout_s = 0.003")
+            .replace("../dbc/gearbox.dbc", "../dbc/nonexistent.dbc");
+        let err = load_str::<PlantConfig>(&text, &repo("config/x.toml"), BTreeMap::new())
+            .unwrap_err()
+            .to_string();
+        for k in [
+            "interfaces.gearbox",
+            "timing.command_timeout_s` = 0.003 must be at least 2 × timing.cycle_s",
+            "files.gearbox_dbc",
+        ] {
+            assert!(err.contains(k), "{k} missing from: {err}");
+        }
+        assert_eq!(err.matches("\n  - ").count(), 3, "{err}");
     }
 
     #[test]
