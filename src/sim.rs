@@ -6,7 +6,7 @@
 use crate::params::{Params, Rig};
 use crate::plant::{to_sync_inputs, Contact, Initial, Plant, PlantConfig, PlantInputs};
 use crate::rng::Rng;
-use crate::sync::{Controller, ShiftPhase, SyncOutputs};
+use crate::sync::{Controller, ShiftPhase, SyncInputs, SyncOutputs};
 use serde::Serialize;
 
 /// Control cycle [s].
@@ -40,6 +40,22 @@ pub struct Shift {
     pub w_os_rad_s: f64,
     /// Seed of this shift's ξ draws.
     pub seed: u64,
+}
+
+impl Shift {
+    /// The plant's state before this shift: neutral at standstill (launch) or in `from` (upshift).
+    pub fn initial(&self) -> Initial {
+        match self.kind {
+            Kind::Launch => Initial::Neutral {
+                gear_positions: self.to,
+                w_os_rad_s: 0.0,
+            },
+            Kind::Upshift => Initial::InGear {
+                gear: self.from,
+                w_os_rad_s: self.w_os_rad_s,
+            },
+        }
+    }
 }
 
 /// Scenario families of the `sim` command.
@@ -161,16 +177,7 @@ pub fn run_shift(
         seed: shift.seed,
         ..PlantConfig::default()
     };
-    let init = match shift.kind {
-        Kind::Launch => Initial::Neutral {
-            gear_positions: shift.to,
-            w_os_rad_s: 0.0,
-        },
-        Kind::Upshift => Initial::InGear {
-            gear: shift.from,
-            w_os_rad_s: shift.w_os_rad_s,
-        },
-    };
+    let init = shift.initial();
     p.gear(shift.to)
         .map_err(|_| SimError::UnknownGear(shift.to))?;
     let mut plant = Plant::new(p, cfg, init)?;
@@ -251,6 +258,47 @@ pub fn run_shift(
         }
     }
     Ok((res, t0 + k as f64 * CYCLE_S))
+}
+
+/// Cycles per shift of [`record_inputs`] and the cycle at which the new gear is requested.
+pub const RECORD_CYCLES: usize = 300;
+pub const RECORD_REQUEST_AT: usize = 50;
+
+/// The controller inputs of `shifts` run in closed loop with `ctl` on the default (vehicle) plant,
+/// [`RECORD_CYCLES`] cycles each with the new gear requested from cycle [`RECORD_REQUEST_AT`], as
+/// `(now, inputs)` on one running clock: the input trace the controller step benchmarks replay.
+pub fn record_inputs(
+    p: &Params,
+    ctl: &mut dyn Controller,
+    shifts: &[Shift],
+) -> Result<Vec<(f64, SyncInputs)>, SimError> {
+    let mut rec = Vec::with_capacity(shifts.len() * RECORD_CYCLES);
+    let mut t0 = 0.0;
+    for s in shifts {
+        let cfg = PlantConfig {
+            seed: s.seed,
+            ..Default::default()
+        };
+        let mut pl = Plant::new(p, cfg, s.initial())?;
+        let mut out = SyncOutputs::default();
+        for k in 0..RECORD_CYCLES {
+            let now = t0 + k as f64 * CYCLE_S;
+            let req = if k >= RECORD_REQUEST_AT { s.to } else { s.from };
+            let po = pl.step(
+                now,
+                &PlantInputs {
+                    duty: out.duty,
+                    dog_enable: out.dog_enable,
+                    requested_gear: req,
+                },
+            );
+            let si = to_sync_inputs(&po);
+            out = ctl.step(now, &si);
+            rec.push((now, si));
+        }
+        t0 += RECORD_CYCLES as f64 * CYCLE_S;
+    }
+    Ok(rec)
 }
 
 /// Summary of many shifts (the `sim --json` contract keys first).
@@ -361,4 +409,45 @@ pub fn run_all(
         out.push(r);
     }
     Ok(out)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::sync::{baselines, curves};
+
+    #[test]
+    fn recorded_inputs_follow_the_closed_loop_on_one_running_clock() {
+        let p = Params::thesis();
+        let lut = curves::generate(
+            &p,
+            &[Rig::Vehicle],
+            &curves::CurveSettings::thesis(&p),
+            &|_, _| {},
+        )
+        .unwrap();
+        let mut ctl = baselines::by_name("thesis", &p, &lut, Rig::Vehicle)
+            .unwrap()
+            .unwrap();
+        let shifts = [launch(1, 3), scenario(&p, Scenario::Upshift, 1, 5)[0]];
+        let rec = record_inputs(&p, &mut *ctl, &shifts).unwrap();
+        assert_eq!(rec.len(), 2 * RECORD_CYCLES);
+        for (k, (t, _)) in rec.iter().enumerate() {
+            assert!((t - k as f64 * CYCLE_S).abs() < 1e-9, "cycle {k} at {t}");
+        }
+        for (s, chunk) in shifts.iter().zip(rec.chunks(RECORD_CYCLES)) {
+            let (before, after) = chunk.split_at(RECORD_REQUEST_AT);
+            assert!(before.iter().all(|(_, i)| i.requested_gear == s.from));
+            assert!(after.iter().all(|(_, i)| i.requested_gear == s.to));
+            // the controller acted on the plant: the shift left its starting gear
+            assert!(
+                after.iter().any(|(_, i)| i.phase != ShiftPhase::InGear),
+                "{s:?} never left the gear"
+            );
+        }
+        // the upshift starts at its output shaft speed, the launch at standstill
+        assert_eq!(rec[0].1.w_os_rad_s, 0.0);
+        let w_os = rec[RECORD_CYCLES].1.w_os_rad_s;
+        assert!((w_os - shifts[1].w_os_rad_s).abs() < 0.05 * shifts[1].w_os_rad_s);
+    }
 }

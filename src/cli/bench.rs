@@ -120,9 +120,8 @@ fn lsoda_ms(p: &Params) -> Result<f64, String> {
 /// The thesis synchronizer's `step` (observer + look-up algorithm) over the cycles of 20 mixed
 /// closed-loop shifts (vehicle), replayed 3 times: (p50, p99) [ns] per step.
 fn controller_step_ns(p: &Params) -> anyhow::Result<(f64, f64)> {
-    use crate::plant::{to_sync_inputs, Initial, Plant, PlantConfig, PlantInputs};
-    use crate::sim::{self, Kind, Scenario};
-    use crate::sync::{baselines, curves, SyncOutputs};
+    use crate::sim::{self, Scenario};
+    use crate::sync::{baselines, bench, curves};
     let lut = curves::generate(
         p,
         &[Rig::Vehicle],
@@ -131,56 +130,13 @@ fn controller_step_ns(p: &Params) -> anyhow::Result<(f64, f64)> {
     )?;
     let mut ctl = baselines::by_name("thesis", p, &lut, Rig::Vehicle)?
         .context("the thesis algorithm is registered")?;
-    let mut rec = Vec::new();
-    let mut t0 = 0.0;
-    for s in sim::scenario(p, Scenario::Mixed, 20, 7) {
-        let init = match s.kind {
-            Kind::Launch => Initial::Neutral {
-                gear_positions: s.to,
-                w_os_rad_s: 0.0,
-            },
-            Kind::Upshift => Initial::InGear {
-                gear: s.from,
-                w_os_rad_s: s.w_os_rad_s,
-            },
-        };
-        let cfg = PlantConfig {
-            seed: s.seed,
-            ..Default::default()
-        };
-        let mut pl = Plant::new(p, cfg, init)?;
-        let mut out = SyncOutputs::default();
-        for k in 0..300 {
-            let now = t0 + k as f64 * sim::CYCLE_S;
-            let req = if k >= 50 { s.to } else { s.from };
-            let po = pl.step(
-                now,
-                &PlantInputs {
-                    duty: out.duty,
-                    dog_enable: out.dog_enable,
-                    requested_gear: req,
-                },
-            );
-            let si = to_sync_inputs(&po);
-            out = ctl.step(now, &si);
-            rec.push((now, si));
-        }
-        t0 += 300.0 * sim::CYCLE_S;
-    }
+    let rec = sim::record_inputs(p, &mut *ctl, &sim::scenario(p, Scenario::Mixed, 20, 7))?;
     let mut c = baselines::by_name("thesis", p, &lut, Rig::Vehicle)?
         .context("the thesis algorithm is registered")?;
-    let mut ns = Vec::with_capacity(rec.len() * 3);
-    for rep in 0..3 {
-        let off = rep as f64 * 1000.0;
-        for (t, i) in &rec {
-            let s = Instant::now();
-            black_box(c.step(t + off, black_box(i)));
-            ns.push(s.elapsed().as_nanos() as f64);
-        }
-    }
-    ns.sort_by(f64::total_cmp);
-    let q = |f: f64| ns[((f * ns.len() as f64) as usize).min(ns.len() - 1)];
-    Ok((q(0.5), q(0.99)))
+    let mut ns = Vec::new();
+    black_box(bench::time_steps(&mut *c, &rec, 3, &mut ns));
+    let q = bench::quantiles(&mut ns).context("no controller cycles were recorded")?;
+    Ok((q.p50, q.p99))
 }
 
 fn map_s(p: &Params) -> anyhow::Result<f64> {

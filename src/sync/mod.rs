@@ -2,6 +2,7 @@
 //! thesis' look-up algorithm with its two sub-algorithms, and three prior-art baselines behind the
 //! same [`Controller`] interface. Pure: `step(now, inputs) -> outputs`, no I/O, no allocation per cycle.
 pub mod baselines;
+pub mod bench;
 pub mod curves;
 pub mod lut;
 pub mod observer;
