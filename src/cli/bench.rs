@@ -157,20 +157,22 @@ fn map_s(p: &Params) -> anyhow::Result<f64> {
 
 /// Contract traffic for the decode figures: GBX_SENSORS, GBX_STATUS, EEC1, GW_CSB_CMD frames.
 fn contract_frames(n: usize) -> anyhow::Result<Vec<crate::can::Frame>> {
-    let mut c = Codec::contract();
+    use crate::daemon::wire::{GbxSensors, Wire, IO_UNIT_SA};
+    let mut w = Wire::contract();
     let mut v = Vec::with_capacity(n);
     let mut k = 0u64;
     while v.len() < n {
         let rpm = 1200.0 + 400.0 * (k as f64 * 0.01).sin();
-        v.push(c.encode(
-            "GBX_SENSORS",
-            &[
-                ("InputShaftSpeed", rpm),
-                ("OutputShaftSpeed", rpm / 3.0),
-                ("CsbChamberPressure", 250.0),
-                ("ClutchPosition", 0.0),
-            ],
+        v.push(w.encode_sensors(
+            IO_UNIT_SA,
+            &GbxSensors {
+                input_rpm: Some(rpm),
+                output_rpm: Some(rpm / 3.0),
+                chamber_kpa: Some(250.0),
+                clutch_pct: Some(0.0),
+            },
         )?);
+        let c = &mut w.codec;
         v.push(c.encode("EEC1", &[("EngSpeed", rpm)])?);
         v.push(c.encode(
             "GW_CSB_CMD",

@@ -609,22 +609,8 @@ impl PlantCore {
         let t = secs(now);
         let o = &self.out;
         let sc = self.scenario.as_ref();
-        let sensors = GbxSensors {
-            input_rpm: Some(rad_s_to_rpm(o.w_is_rad_s)),
-            output_rpm: Some(rad_s_to_rpm(o.w_os_rad_s)),
-            chamber_kpa: o.p_sensor_pa.map(|p| p * 1e-3),
-            clutch_pct: Some(o.clutch_pos_pct),
-        };
-        let status = GbxStatus {
-            requested_gear: Some(o.requested_gear as i16),
-            current_gear: Some(o.current_gear as i16),
-            shift_phase: Some(o.phase.code()),
-            split_shifting: Some(o.split_shifting),
-            range_shifting: Some(o.range_shifting),
-            main_position: Some(o.main_pos),
-            split_position: Some(o.split_pos),
-            range_position: Some(o.range_pos),
-        };
+        let sensors = GbxSensors::from_plant(o);
+        let status = GbxStatus::from_plant(o);
         let eec1 = Eec1 {
             engine_rpm: Some(rad_s_to_rpm(o.w_engine_rad_s).clamp(0.0, 8031.875)),
         };

@@ -6,8 +6,13 @@
 
 use crate::can::codec::{Codec, CodecError, MsgId};
 use crate::can::frame::Frame;
+use crate::params::rad_s_to_rpm;
+use crate::plant::PlantOutputs;
 
 use super::DaemonError;
+
+/// Source address of the gearbox I/O unit in the contract DBC (GBX_SENSORS, GBX_STATUS ids).
+pub const IO_UNIT_SA: u8 = 0x80;
 
 /// EEC1: engine speed.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
@@ -52,6 +57,19 @@ pub struct GbxSensors {
     pub clutch_pct: Option<f64>,
 }
 
+impl GbxSensors {
+    /// What the gearbox I/O unit reports of the plant's outputs (speeds in rpm, pressure in kPa,
+    /// none without a fitted sensor). The one mapping of every simulated I/O unit.
+    pub fn from_plant(o: &PlantOutputs) -> Self {
+        GbxSensors {
+            input_rpm: Some(rad_s_to_rpm(o.w_is_rad_s)),
+            output_rpm: Some(rad_s_to_rpm(o.w_os_rad_s)),
+            chamber_kpa: o.p_sensor_pa.map(|p| p * 1e-3),
+            clutch_pct: Some(o.clutch_pos_pct),
+        }
+    }
+}
+
 /// GBX_STATUS: the I/O unit's shift sequencer.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct GbxStatus {
@@ -64,6 +82,22 @@ pub struct GbxStatus {
     pub main_position: Option<f64>,
     pub split_position: Option<f64>,
     pub range_position: Option<f64>,
+}
+
+impl GbxStatus {
+    /// What the gearbox I/O unit reports of the plant's shift sequencer.
+    pub fn from_plant(o: &PlantOutputs) -> Self {
+        GbxStatus {
+            requested_gear: Some(o.requested_gear as i16),
+            current_gear: Some(o.current_gear as i16),
+            shift_phase: Some(o.phase.code()),
+            split_shifting: Some(o.split_shifting),
+            range_shifting: Some(o.range_shifting),
+            main_position: Some(o.main_pos),
+            split_position: Some(o.split_pos),
+            range_position: Some(o.range_pos),
+        }
+    }
 }
 
 /// GW_CSB_CMD: solenoid duty and sliding-dog enable.
@@ -512,6 +546,45 @@ mod tests {
         assert_eq!(rx.receive(&f).unwrap(), Some(Msg::Sensors(m)));
         // The same frame again repeats its counter: dropped.
         assert!(rx.receive(&f).is_err());
+    }
+
+    #[test]
+    fn plant_outputs_map_onto_the_io_units_frames() {
+        let p = crate::params::Params::thesis();
+        let cfg = crate::plant::PlantConfig {
+            pressure_sensor: true,
+            ..Default::default()
+        };
+        let init = crate::plant::Initial::InGear {
+            gear: 3,
+            w_os_rad_s: 40.0,
+        };
+        let mut plant = crate::plant::Plant::new(&p, cfg, init).unwrap();
+        let o = plant.step(0.01, &Default::default());
+        let s = GbxSensors::from_plant(&o);
+        // 1 rad/s = 60 / 2π rpm
+        assert!((s.output_rpm.unwrap() - 40.0 * 60.0 / std::f64::consts::TAU).abs() < 1e-9);
+        assert_eq!(s.chamber_kpa, o.p_sensor_pa.map(|p| p / 1000.0));
+        assert!(s.chamber_kpa.is_some());
+        let st = GbxStatus::from_plant(&o);
+        assert_eq!(st.current_gear, Some(3));
+        assert_eq!(st.shift_phase, Some(o.phase.code()));
+        // The I/O unit's SA is the one in the DBC ids, and the frame decodes back to the mapping
+        // within the contract's resolution (0.125 rpm, 0.05 kPa, 0.4 %).
+        let mut w = Wire::contract();
+        let f = w.encode_sensors(IO_UNIT_SA, &s).unwrap();
+        let dbc_id = w.codec.encode("GBX_SENSORS", &[]).unwrap().id();
+        assert_eq!(f.id(), dbc_id);
+        match w.decode(&f).unwrap() {
+            Some(Msg::Sensors(d)) => {
+                assert!((d.input_rpm.unwrap() - s.input_rpm.unwrap()).abs() <= 0.0625);
+                assert!((d.output_rpm.unwrap() - s.output_rpm.unwrap()).abs() <= 0.0625);
+                assert!((d.chamber_kpa.unwrap() - s.chamber_kpa.unwrap()).abs() <= 0.025);
+            }
+            other => panic!("{other:?}"),
+        }
+        let f = w.encode_status(IO_UNIT_SA, &st).unwrap();
+        assert_eq!(f.id(), w.codec.encode("GBX_STATUS", &[]).unwrap().id());
     }
 
     #[test]

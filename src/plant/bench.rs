@@ -725,7 +725,8 @@ pub const LOG_EPOCH_S: u64 = 1_702_468_800;
 /// interface `iface`.
 pub fn to_candump(frames: &[BenchFrame], iface: &str) -> Result<Vec<u8>, BenchError> {
     use crate::can::candump::format_line;
-    let mut codec = crate::can::Codec::contract();
+    use crate::daemon::wire::{GbxSensors, Wire, IO_UNIT_SA};
+    let mut wire = Wire::contract();
     let mut out = Vec::with_capacity(frames.len() * 40);
     for f in frames {
         let t_s = f.t_s();
@@ -740,18 +741,19 @@ pub fn to_candump(frames: &[BenchFrame], iface: &str) -> Result<Vec<u8>, BenchEr
                 pressure_kpa,
                 clutch_pct,
                 ..
-            } => codec
-                .encode_opt(
-                    "GBX_SENSORS",
-                    &[
-                        ("InputShaftSpeed", Some(*input_rpm)),
-                        ("OutputShaftSpeed", Some(*output_rpm)),
-                        ("CsbChamberPressure", *pressure_kpa),
-                        ("ClutchPosition", Some(*clutch_pct)),
-                    ],
+            } => wire
+                .encode_sensors(
+                    IO_UNIT_SA,
+                    &GbxSensors {
+                        input_rpm: Some(*input_rpm),
+                        output_rpm: Some(*output_rpm),
+                        chamber_kpa: *pressure_kpa,
+                        clutch_pct: Some(*clutch_pct),
+                    },
                 )
                 .map_err(enc)?,
-            BenchFrame::Status { split_high, .. } => codec
+            BenchFrame::Status { split_high, .. } => wire
+                .codec
                 .encode_opt(
                     "GBX_STATUS",
                     &[
@@ -766,7 +768,8 @@ pub fn to_candump(frames: &[BenchFrame], iface: &str) -> Result<Vec<u8>, BenchEr
                     ],
                 )
                 .map_err(enc)?,
-            BenchFrame::Cmd { duty_pct, .. } => codec
+            BenchFrame::Cmd { duty_pct, .. } => wire
+                .codec
                 .encode_opt(
                     "GW_CSB_CMD",
                     &[

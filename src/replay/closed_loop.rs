@@ -13,8 +13,8 @@ use crate::can::codec::Codec;
 use crate::can::frame::Frame;
 use crate::daemon::config::{DaemonConfig, GatewayConfig};
 use crate::daemon::gateway::{CoreSettings, GatewayCore, Outbox, Side};
-use crate::daemon::wire::Wire;
-use crate::params::{rad_s_to_rpm, Params, Rig};
+use crate::daemon::wire::{GbxSensors, GbxStatus, Wire, IO_UNIT_SA};
+use crate::params::{Params, Rig};
 use crate::plant::{Initial, Plant, PlantConfig, PlantInputs};
 use crate::sync::Controller;
 use std::time::Duration;
@@ -33,8 +33,11 @@ pub struct Episode {
 pub type Logged = (Duration, &'static str, Frame);
 
 fn enc(c: &mut Codec, m: &str, v: &[(&str, f64)]) -> Result<Frame, ReplayError> {
-    c.encode(m, v)
-        .map_err(|e| ReplayError::Invalid(format!("encoding {m}: {e}")))
+    c.encode(m, v).map_err(|e| enc_err(m, e))
+}
+
+fn enc_err(m: &str, e: crate::can::codec::CodecError) -> ReplayError {
+    ReplayError::Invalid(format!("encoding {m}: {e}"))
 }
 
 /// Run the episodes back to back (the controller's clock keeps running) from absolute time `t0`.
@@ -48,7 +51,7 @@ pub fn run(
     episodes: &[Episode],
     t0: Duration,
 ) -> Result<Vec<Logged>, ReplayError> {
-    let mut io = Codec::contract();
+    let mut io = Wire::contract();
     let mut console = Codec::contract();
     let settings = CoreSettings::from_config(&GatewayConfig::reference());
     let mut gw = GatewayCore::new(settings, Wire::contract(), ctl)
@@ -111,37 +114,13 @@ pub fn run(
                 let f = enc(&mut console, "TC1", &[("TransRqedGear", req as f64)])?;
                 rx(&mut out, &mut gw, 200, Side::Vehicle, f);
             }
-            let mut sv = vec![
-                (
-                    "InputShaftSpeed",
-                    rad_s_to_rpm(po.w_is_rad_s).clamp(0.0, 8000.0),
-                ),
-                (
-                    "OutputShaftSpeed",
-                    rad_s_to_rpm(po.w_os_rad_s).clamp(0.0, 8000.0),
-                ),
-                ("ClutchPosition", po.clutch_pos_pct.clamp(0.0, 100.0)),
-            ];
-            if let Some(pa) = po.p_sensor_pa {
-                sv.push(("CsbChamberPressure", (pa * 1e-3).clamp(0.0, 3000.0)));
-            }
-            let f = enc(&mut io, "GBX_SENSORS", &sv)?;
+            let f = io
+                .encode_sensors(IO_UNIT_SA, &GbxSensors::from_plant(&po))
+                .map_err(|e| enc_err("GBX_SENSORS", e))?;
             rx(&mut out, &mut gw, 1000, Side::Gearbox, f);
-            let b = |x: bool| if x { 1.0 } else { 0.0 };
-            let f = enc(
-                &mut io,
-                "GBX_STATUS",
-                &[
-                    ("RequestedGear", po.requested_gear as f64),
-                    ("CurrentGear", po.current_gear as f64),
-                    ("ShiftPhase", po.phase.code() as f64),
-                    ("SplitShifting", b(po.split_shifting)),
-                    ("RangeShifting", b(po.range_shifting)),
-                    ("MainShiftPosition", po.main_pos.clamp(-1.0, 1.0)),
-                    ("SplitPosition", po.split_pos.clamp(-1.0, 1.0)),
-                    ("RangePosition", po.range_pos.clamp(-1.0, 1.0)),
-                ],
-            )?;
+            let f = io
+                .encode_status(IO_UNIT_SA, &GbxStatus::from_plant(&po))
+                .map_err(|e| enc_err("GBX_STATUS", e))?;
             rx(&mut out, &mut gw, 1500, Side::Gearbox, f);
             // The gateway's cycle.
             let t_cmd = base + Duration::from_micros(3000);
@@ -150,7 +129,7 @@ pub fn run(
                 out.push((t_cmd, iface(side), f));
                 // The I/O unit acts on the command as decoded from the wire.
                 if side == Side::Gearbox {
-                    if let Ok(d) = io.decode(&f) {
+                    if let Ok(d) = io.codec.decode(&f) {
                         if d.message.name == "GW_CSB_CMD" {
                             duty = d.get("CsbSolenoidDuty").flatten().unwrap_or(0.0) / 100.0;
                             enable = d.get("DogEnable").flatten() == Some(1.0);

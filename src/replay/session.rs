@@ -14,7 +14,8 @@ use super::offline::{gateway_step, log_seconds, InputState};
 use super::ReplayError;
 use crate::can::codec::Codec;
 use crate::can::frame::Frame;
-use crate::params::{rad_s_to_rpm, rpm_to_rad_s, Params, Rig};
+use crate::daemon::wire::{GbxSensors, GbxStatus, Wire, IO_UNIT_SA};
+use crate::params::{rpm_to_rad_s, Params, Rig};
 use crate::plant::bench::{HiddenEffects, Sensors};
 use crate::plant::{Initial, Plant, PlantConfig, PlantInputs, SensorNoise};
 use crate::rng::Rng;
@@ -194,8 +195,11 @@ pub fn plan(p: &Params, s: &SyncSession) -> Vec<Episode> {
 }
 
 fn enc(c: &mut Codec, m: &str, v: &[(&str, f64)]) -> Result<Frame, ReplayError> {
-    c.encode(m, v)
-        .map_err(|e| ReplayError::Invalid(format!("encoding {m}: {e}")))
+    c.encode(m, v).map_err(|e| enc_err(m, e))
+}
+
+fn enc_err(m: &str, e: crate::can::codec::CodecError) -> ReplayError {
+    ReplayError::Invalid(format!("encoding {m}: {e}"))
 }
 
 /// Record a session: the planned episodes back to back (the controller's clock keeps running) from
@@ -209,7 +213,7 @@ pub fn record(
     let episodes = plan(p, &cfg.session);
     let mut rng = Rng::new(cfg.session.seed ^ 0x7177_e500_0000_0003);
     let (jit_sample, jit_stamp) = (cfg.sensors.sample_jitter_s, cfg.sensors.stamp_jitter_s);
-    let mut io = Codec::contract();
+    let mut io = Wire::contract();
     let mut console = Codec::contract();
     let mut gw = Codec::contract();
     let mut st = InputState::new(&gw)?;
@@ -249,39 +253,15 @@ pub fn record(
             // the I/O unit samples its sensors
             let t_sample = base + us(0.001 + rng.range(-1.0, 1.0) * jit_sample);
             let po = plant.step(log_seconds(t_sample, t0), &inputs);
-            let mut sv = vec![
-                (
-                    "InputShaftSpeed",
-                    rad_s_to_rpm(po.w_is_rad_s).clamp(0.0, 8000.0),
-                ),
-                (
-                    "OutputShaftSpeed",
-                    rad_s_to_rpm(po.w_os_rad_s).clamp(0.0, 8000.0),
-                ),
-                ("ClutchPosition", po.clutch_pos_pct.clamp(0.0, 100.0)),
-            ];
-            if let Some(pa) = po.p_sensor_pa {
-                sv.push(("CsbChamberPressure", (pa * 1e-3).clamp(0.0, 3000.0)));
-            }
-            let f = enc(&mut io, "GBX_SENSORS", &sv)?;
+            let f = io
+                .encode_sensors(IO_UNIT_SA, &GbxSensors::from_plant(&po))
+                .map_err(|e| enc_err("GBX_SENSORS", e))?;
             let t = base + us(0.001 + rng.range(-1.0, 1.0) * jit_stamp);
             st.receive(&mut gw, log_seconds(t, t0), &f);
             out.push((t, "vcan1", f));
-            let b = |x: bool| if x { 1.0 } else { 0.0 };
-            let f = enc(
-                &mut io,
-                "GBX_STATUS",
-                &[
-                    ("RequestedGear", po.requested_gear as f64),
-                    ("CurrentGear", po.current_gear as f64),
-                    ("ShiftPhase", po.phase.code() as f64),
-                    ("SplitShifting", b(po.split_shifting)),
-                    ("RangeShifting", b(po.range_shifting)),
-                    ("MainShiftPosition", po.main_pos.clamp(-1.0, 1.0)),
-                    ("SplitPosition", po.split_pos.clamp(-1.0, 1.0)),
-                    ("RangePosition", po.range_pos.clamp(-1.0, 1.0)),
-                ],
-            )?;
+            let f = io
+                .encode_status(IO_UNIT_SA, &GbxStatus::from_plant(&po))
+                .map_err(|e| enc_err("GBX_STATUS", e))?;
             let t = base + us(0.0015 + rng.range(-1.0, 1.0) * jit_stamp);
             st.receive(&mut gw, log_seconds(t, t0), &f);
             out.push((t, "vcan1", f));
@@ -302,6 +282,7 @@ pub fn record(
             // the plant runs on the old command until the new one arrives
             plant.step(log_seconds(t_cmd, t0), &inputs);
             let d = io
+                .codec
                 .decode(&f)
                 .map_err(|e| ReplayError::Invalid(format!("decoding GW_CSB_CMD: {e}")))?;
             inputs.duty = d.get("CsbSolenoidDuty").flatten().unwrap_or(0.0) / 100.0;
