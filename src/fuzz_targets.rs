@@ -279,20 +279,26 @@ pub fn params_toml(data: &[u8]) {
     let _ = p.hash_hex();
 }
 
-/// Gateway / plant daemon configuration through `daemon::config::load_str` with environment-override
-/// layering. Input: byte 0 selects the daemon (bit 0: gateway / plant) and the directory the file is
-/// "in" (bit 1: the repository's `config/`, so the referenced DBC and parameter files exist and a
-/// file can load; else a directory that does not exist, so every file check fails fast); then TOML
-/// text up to the first NUL byte; after it, one override per line `KEY=VALUE` (the `DOGSYNC__`
-/// prefix is added when missing, the key upper-cased, as `process_env` does).
+/// Gateway / plant daemon configuration through the pure loader `daemon::config::from_sources`
+/// (TOML text + environment-override layering → typed config → validation). Input: byte 0 selects
+/// the daemon (bit 0: gateway / plant) and how referenced files are checked (bit 1 set: on disk,
+/// [`Disk`](crate::daemon::config::Disk); clear: an in-memory snapshot of the repository's DBC,
+/// parameter and scenario files taken once per process, [`MemoryFiles`](crate::daemon::config::MemoryFiles),
+/// so an input costs no file I/O). Either way the file is "in" the repository's `config/`, so the
+/// repository's relative paths resolve to real files and a config can load. Then TOML text up to
+/// the first NUL byte; after it, one override per line `KEY=VALUE` (the `DOGSYNC__` prefix is
+/// added when missing, the key upper-cased, as `process_env` does).
 ///
 /// Properties: loading never panics; an error names the file; a configuration that loads satisfies
-/// the validated ranges independently restated here, and survives `toml::to_string` → `load_str`
-/// (no overrides) unchanged.
+/// the validated ranges independently restated here, and survives `toml::to_string` → load (no
+/// overrides) unchanged.
 pub fn daemon_config(data: &[u8]) {
-    use crate::daemon::config::{load_str, GatewayConfig, PlantConfig, ENV_PREFIX, ENV_SEPARATOR};
+    use crate::daemon::config::{
+        from_sources, Disk, Files, GatewayConfig, PlantConfig, ENV_PREFIX, ENV_SEPARATOR,
+    };
     use std::collections::BTreeMap;
     use std::path::PathBuf;
+    use std::sync::Arc;
     let Some((&sel, rest)) = data.split_first() else {
         return;
     };
@@ -313,10 +319,11 @@ pub fn daemon_config(data: &[u8]) {
         }
         env.insert(k, v.to_string());
     }
-    let dir = if sel & 2 != 0 {
-        PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("config")
+    let dir = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("config");
+    let files: Arc<dyn Files> = if sel & 2 != 0 {
+        Arc::new(Disk)
     } else {
-        PathBuf::from("/nonexistent-dogsync-fuzz/config")
+        repository_files(&dir)
     };
     let origin = dir.join(if sel & 1 == 0 {
         "gateway.toml"
@@ -332,7 +339,7 @@ pub fn daemon_config(data: &[u8]) {
     };
     let unicast = |what: &str, sa: u8| assert!(sa <= 253, "{what} = {sa:#x} loaded");
     if sel & 1 == 0 {
-        match load_str::<GatewayConfig>(&toml_text, &origin, env) {
+        match from_sources::<GatewayConfig>(&toml_text, &origin, env, files.clone()) {
             Err(e) => named(&e),
             Ok(c) => {
                 let t = &c.timing;
@@ -357,7 +364,12 @@ pub fn daemon_config(data: &[u8]) {
                 let mut tree = serde_json::to_value(&c).expect("config serializes");
                 tree["j1939"]["name"] = serde_json::Value::String(format!("0x{:X}", c.j1939.name));
                 if let Ok(back) = toml::to_string(&tree) {
-                    match load_str::<GatewayConfig>(&back, &origin, BTreeMap::new()) {
+                    match from_sources::<GatewayConfig>(
+                        &back,
+                        &origin,
+                        BTreeMap::new(),
+                        files.clone(),
+                    ) {
                         Ok(c2) => assert_eq!(c2, c, "gateway config changed through {back:?}"),
                         Err(e) => panic!("written gateway config {back:?} does not load: {e}"),
                     }
@@ -365,7 +377,7 @@ pub fn daemon_config(data: &[u8]) {
             }
         }
     } else {
-        match load_str::<PlantConfig>(&toml_text, &origin, env) {
+        match from_sources::<PlantConfig>(&toml_text, &origin, env, files.clone()) {
             Err(e) => named(&e),
             Ok(c) => {
                 let t = &c.timing;
@@ -380,7 +392,12 @@ pub fn daemon_config(data: &[u8]) {
                     unicast("plant source address", sa);
                 }
                 if let Ok(back) = toml::to_string(&c) {
-                    match load_str::<PlantConfig>(&back, &origin, BTreeMap::new()) {
+                    match from_sources::<PlantConfig>(
+                        &back,
+                        &origin,
+                        BTreeMap::new(),
+                        files.clone(),
+                    ) {
                         Ok(c2) => assert_eq!(c2, c, "plant config changed through {back:?}"),
                         Err(e) => panic!("written plant config {back:?} does not load: {e}"),
                     }
@@ -388,4 +405,40 @@ pub fn daemon_config(data: &[u8]) {
             }
         }
     }
+}
+
+/// The files the repository's two daemon configurations reference, resolved from `config_dir` the
+/// way the loader resolves them, snapshotted once per process (the DBC and parameter parsers have
+/// their own targets; loading them for every input cost ~1 ms).
+fn repository_files(
+    config_dir: &std::path::Path,
+) -> std::sync::Arc<dyn crate::daemon::config::Files> {
+    use crate::daemon::config::{DaemonConfig, GatewayConfig, MemoryFiles, PlantConfig};
+    use std::sync::{Arc, OnceLock};
+    static FILES: OnceLock<Arc<MemoryFiles>> = OnceLock::new();
+    FILES
+        .get_or_init(|| {
+            let mut g = GatewayConfig::reference();
+            g.resolve_paths(config_dir);
+            let mut p = PlantConfig::reference();
+            p.resolve_paths(config_dir);
+            let mut files = vec![
+                g.files.vehicle_dbc,
+                g.files.gearbox_dbc,
+                g.files.gearbox_params,
+                p.files.vehicle_dbc,
+                p.files.gearbox_dbc,
+                p.files.gearbox_params,
+            ];
+            files.extend(g.files.lookup_table);
+            files.extend(p.files.scenario);
+            files.sort();
+            files.dedup();
+            let root = config_dir.parent().unwrap_or(config_dir).to_path_buf();
+            Arc::new(MemoryFiles::snapshot(
+                &files,
+                &[config_dir.to_path_buf(), root],
+            ))
+        })
+        .clone()
 }

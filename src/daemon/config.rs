@@ -8,8 +8,9 @@
 
 use serde::de::DeserializeOwned;
 use serde::{Deserialize, Deserializer, Serialize};
-use std::collections::BTreeMap;
+use std::collections::{BTreeMap, HashMap, HashSet};
 use std::path::{Path, PathBuf};
+use std::sync::{Arc, OnceLock};
 
 use super::DaemonError;
 
@@ -192,6 +193,8 @@ pub struct Origin {
     pub env: BTreeMap<String, String>,
     /// Keys already reported as missing or mistyped: their semantic checks are skipped.
     pub bad_keys: std::collections::BTreeSet<String>,
+    /// How the referenced files are checked ([`Disk`], or [`MemoryFiles`] without file I/O).
+    pub files: Arc<dyn Files>,
 }
 
 impl Origin {
@@ -234,7 +237,7 @@ pub fn process_env() -> BTreeMap<String, String> {
 }
 
 /// A configuration together with its problems-free semantic check.
-pub trait DaemonConfig: Serialize + DeserializeOwned + Sized {
+pub trait DaemonConfig: Serialize + DeserializeOwned + Sized + 'static {
     /// The embedded reference file (field layout, defaults of the repository).
     fn reference() -> Self;
     /// Resolve relative paths against the config file's directory.
@@ -257,21 +260,37 @@ pub fn load_with_env<T: DaemonConfig>(
         file: path.to_path_buf(),
         env,
         bad_keys: Default::default(),
+        files: Arc::new(Disk),
     };
     let tree = merged_tree(&origin)?;
     from_tree(tree, &origin)
 }
 
-/// Load from TOML text (tests), reporting problems as if it came from `origin_file`.
+/// Load from TOML text (tests), reporting problems as if it came from `origin_file`; the
+/// referenced files are checked on disk.
 pub fn load_str<T: DaemonConfig>(
     text: &str,
     origin_file: &Path,
     env: BTreeMap<String, String>,
 ) -> Result<T, DaemonError> {
+    from_sources(text, origin_file, env, Arc::new(Disk))
+}
+
+/// The pure loader: TOML text + `DOGSYNC__…` override variables → typed configuration →
+/// validation, every problem naming its field and source (`origin_file` or the variable). The
+/// referenced files are checked through `files`: with a [`MemoryFiles`] there is no file I/O at
+/// all (the fuzz target's entry point); relative paths resolve against `origin_file`'s directory.
+pub fn from_sources<T: DaemonConfig>(
+    text: &str,
+    origin_file: &Path,
+    env: BTreeMap<String, String>,
+    files: Arc<dyn Files>,
+) -> Result<T, DaemonError> {
     let origin = Origin {
         file: origin_file.to_path_buf(),
         env,
         bad_keys: Default::default(),
+        files,
     };
     let cfg = config::Config::builder()
         .add_source(config::File::from_str(text, config::FileFormat::Toml))
@@ -291,6 +310,7 @@ pub fn detect_kind(path: &Path) -> Result<ConfigKind, DaemonError> {
         file: path.to_path_buf(),
         env: BTreeMap::new(),
         bad_keys: Default::default(),
+        files: Arc::new(Disk),
     };
     let tree = merged_tree(&origin)?;
     Ok(match tree.get("plant") {
@@ -338,16 +358,17 @@ fn from_tree<T: DaemonConfig>(
     mut tree: serde_json::Value,
     origin: &Origin,
 ) -> Result<T, DaemonError> {
-    let reference = serde_json::to_value(T::reference()).expect("reference config serializes");
-    coerce_env_strings(&reference, &mut tree, "", origin);
+    let reference = reference_tree::<T>();
+    let reference = &*reference;
+    coerce_env_strings(reference, &mut tree, "", origin);
     let mut problems = Vec::new();
     // The repaired tree has every unknown field dropped and every missing or mistyped field replaced
     // by the reference value, so the semantic checks still run on all the other fields.
     let mut repaired = tree.clone();
     let mut bad = std::collections::BTreeSet::new();
     structural_problems::<T>(
-        &reference,
-        &reference,
+        reference,
+        reference,
         &tree,
         &mut repaired,
         "",
@@ -373,6 +394,141 @@ fn from_tree<T: DaemonConfig>(
         path: origin.file.display().to_string(),
         problems,
     })
+}
+
+/// The reference configuration as a JSON tree, built once per configuration type (parsing the
+/// embedded TOML for every load cost more than the rest of a small load).
+fn reference_tree<T: DaemonConfig>() -> Arc<serde_json::Value> {
+    type Trees = std::sync::Mutex<HashMap<std::any::TypeId, Arc<serde_json::Value>>>;
+    static TREES: OnceLock<Trees> = OnceLock::new();
+    let trees = TREES.get_or_init(Default::default);
+    let mut trees = trees.lock().unwrap_or_else(|e| e.into_inner());
+    trees
+        .entry(std::any::TypeId::of::<T>())
+        .or_insert_with(|| {
+            Arc::new(serde_json::to_value(T::reference()).expect("reference config serializes"))
+        })
+        .clone()
+}
+
+// ---------------------------------------------------------------------------------------------
+// Referenced files: on disk, or an in-memory snapshot (no file I/O per load).
+
+/// How the validator reaches the files a configuration references. Each check returns why the
+/// file cannot be used.
+pub trait Files: Send + Sync + std::fmt::Debug {
+    /// A valid DBC file.
+    fn dbc(&self, path: &Path) -> Result<(), String>;
+    /// Two DBC files that together define every contract message and signal.
+    fn contract(&self, vehicle_dbc: &Path, gearbox_dbc: &Path) -> Result<(), String>;
+    /// A valid gearbox parameter file (`Params::load`).
+    fn params(&self, path: &Path) -> Result<(), String>;
+    /// A valid plant scenario.
+    fn scenario(&self, path: &Path) -> Result<(), String>;
+    /// A file that exists and can be read.
+    fn readable(&self, path: &Path) -> Result<(), String>;
+    /// An existing directory.
+    fn is_dir(&self, path: &Path) -> bool;
+}
+
+/// The real file system: every check loads the file.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct Disk;
+
+impl Files for Disk {
+    fn dbc(&self, path: &Path) -> Result<(), String> {
+        crate::can::dbc::load_file(path)
+            .map(|_| ())
+            .map_err(|e| e.to_string())
+    }
+    fn contract(&self, vehicle_dbc: &Path, gearbox_dbc: &Path) -> Result<(), String> {
+        crate::can::Codec::from_files(&[vehicle_dbc, gearbox_dbc])
+            .map_err(|e| e.to_string())
+            .and_then(|c| super::wire::Wire::new(c).map_err(|e| e.to_string()))
+            .map(|_| ())
+    }
+    fn params(&self, path: &Path) -> Result<(), String> {
+        crate::params::Params::load(path)
+            .map(|_| ())
+            .map_err(|e| e.to_string())
+    }
+    fn scenario(&self, path: &Path) -> Result<(), String> {
+        super::scenario::Scenario::load(path)
+            .map(|_| ())
+            .map_err(|e| e.to_string())
+    }
+    fn readable(&self, path: &Path) -> Result<(), String> {
+        std::fs::metadata(path)
+            .map(|_| ())
+            .map_err(|e| format!("cannot read: {e}"))
+    }
+    fn is_dir(&self, path: &Path) -> bool {
+        path.is_dir()
+    }
+}
+
+/// An in-memory snapshot of some files and directories: each file was checked on disk once, as
+/// every kind (DBC, parameters, scenario, readable; every ordered pair as the contract), when the
+/// snapshot was taken. Any other path does not exist. Paths compare exactly as written (after
+/// the config's own resolution against its directory), without normalisation.
+#[derive(Debug, Default, Clone)]
+pub struct MemoryFiles {
+    dbc: HashMap<PathBuf, Result<(), String>>,
+    params: HashMap<PathBuf, Result<(), String>>,
+    scenario: HashMap<PathBuf, Result<(), String>>,
+    readable: HashMap<PathBuf, Result<(), String>>,
+    contract: HashMap<(PathBuf, PathBuf), Result<(), String>>,
+    dirs: HashSet<PathBuf>,
+}
+
+impl MemoryFiles {
+    /// Check `files` and `dirs` on disk now; later checks answer from memory.
+    pub fn snapshot(files: &[PathBuf], dirs: &[PathBuf]) -> MemoryFiles {
+        let mut m = MemoryFiles::default();
+        for f in files {
+            m.dbc.insert(f.clone(), Disk.dbc(f));
+            m.params.insert(f.clone(), Disk.params(f));
+            m.scenario.insert(f.clone(), Disk.scenario(f));
+            m.readable.insert(f.clone(), Disk.readable(f));
+            for g in files {
+                m.contract
+                    .insert((f.clone(), g.clone()), Disk.contract(f, g));
+            }
+        }
+        m.dirs = dirs.iter().filter(|d| d.is_dir()).cloned().collect();
+        m
+    }
+
+    fn answer(map: &HashMap<PathBuf, Result<(), String>>, path: &Path) -> Result<(), String> {
+        map.get(path)
+            .cloned()
+            .unwrap_or_else(|| Err("not in the in-memory file set (no such file)".into()))
+    }
+}
+
+impl Files for MemoryFiles {
+    fn dbc(&self, path: &Path) -> Result<(), String> {
+        Self::answer(&self.dbc, path)
+    }
+    fn contract(&self, vehicle_dbc: &Path, gearbox_dbc: &Path) -> Result<(), String> {
+        let key = (vehicle_dbc.to_path_buf(), gearbox_dbc.to_path_buf());
+        self.contract
+            .get(&key)
+            .cloned()
+            .unwrap_or_else(|| Err("not in the in-memory file set (no such file)".into()))
+    }
+    fn params(&self, path: &Path) -> Result<(), String> {
+        Self::answer(&self.params, path)
+    }
+    fn scenario(&self, path: &Path) -> Result<(), String> {
+        Self::answer(&self.scenario, path)
+    }
+    fn readable(&self, path: &Path) -> Result<(), String> {
+        Self::answer(&self.readable, path)
+    }
+    fn is_dir(&self, path: &Path) -> bool {
+        self.dirs.contains(path)
+    }
 }
 
 /// Override variables are parsed as numbers when they look like one; a string field set from the
@@ -596,7 +752,7 @@ impl<'a> Checker<'a> {
     }
 
     fn dbc(&mut self, key: &str, path: &Path) -> bool {
-        match crate::can::dbc::load_file(path) {
+        match self.origin.files.dbc(path) {
             Ok(_) => true,
             Err(e) => {
                 self.push(key, format!("= {}: {e}", path.display()));
@@ -607,23 +763,20 @@ impl<'a> Checker<'a> {
 
     /// Both DBC files together must define every contract message and signal.
     fn contract(&mut self, vehicle: &Path, gearbox: &Path) {
-        let r = crate::can::Codec::from_files(&[vehicle, gearbox])
-            .map_err(|e| e.to_string())
-            .and_then(|c| super::wire::Wire::new(c).map_err(|e| e.to_string()));
-        if let Err(e) = r {
+        if let Err(e) = self.origin.files.contract(vehicle, gearbox) {
             self.push("files.vehicle_dbc", format!("+ files.gearbox_dbc: {e}"));
         }
     }
 
     fn params(&mut self, key: &str, path: &Path) {
-        if let Err(e) = crate::params::Params::load(path) {
+        if let Err(e) = self.origin.files.params(path) {
             self.push(key, format!("= {}: {e}", path.display()));
         }
     }
 
     fn readable(&mut self, key: &str, path: &Path) {
-        if let Err(e) = std::fs::metadata(path) {
-            self.push(key, format!("= {}: cannot read: {e}", path.display()));
+        if let Err(e) = self.origin.files.readable(path) {
+            self.push(key, format!("= {}: {e}", path.display()));
         }
     }
 
@@ -639,7 +792,7 @@ impl<'a> Checker<'a> {
                 .parent()
                 .filter(|p| !p.as_os_str().is_empty())
                 .unwrap_or(Path::new("."));
-            if !dir.is_dir() {
+            if !self.origin.files.is_dir(dir) {
                 self.push(
                     "record.file",
                     format!(
@@ -780,7 +933,7 @@ impl DaemonConfig for PlantConfig {
         }
         c.params("files.gearbox_params", &f.gearbox_params);
         if let Some(s) = &f.scenario {
-            if let Err(e) = super::scenario::Scenario::load(s) {
+            if let Err(e) = origin.files.scenario(s) {
                 c.push("files.scenario", format!("= {}: {e}", s.display()));
             }
         }
@@ -928,6 +1081,44 @@ mod tests {
         assert!(err.contains("files.vehicle_dbc"), "{err}");
         assert!(err.contains("nonexistent.dbc"), "{err}");
         assert!(err.contains("files.gearbox_params"), "{err}");
+    }
+
+    /// The in-memory file set answers for the files it holds and refuses every other path even
+    /// when it exists on disk: `from_sources` with a `MemoryFiles` does no file I/O of its own
+    /// (a loader that bypassed `Files` would load the second text).
+    #[test]
+    fn from_sources_checks_referenced_files_only_through_the_given_file_set() {
+        let origin = repo("config/gateway.toml");
+        let disk: GatewayConfig = load_str(GATEWAY_TOML, &origin, BTreeMap::new()).unwrap();
+        let f = &disk.files;
+        let snap = MemoryFiles::snapshot(
+            &[
+                f.vehicle_dbc.clone(),
+                f.gearbox_dbc.clone(),
+                f.gearbox_params.clone(),
+            ],
+            &[repo("config")],
+        );
+        let mem: GatewayConfig =
+            from_sources(GATEWAY_TOML, &origin, BTreeMap::new(), Arc::new(snap.clone())).unwrap();
+        assert_eq!(mem, disk);
+        // the plant's parameters, a real file, are not in the set
+        let text = GATEWAY_TOML.replace(
+            "gearbox_params = \"gearbox.toml\"",
+            "gearbox_params = \"plant.toml\"",
+        );
+        assert!(repo("config/plant.toml").is_file());
+        let err = from_sources::<GatewayConfig>(&text, &origin, BTreeMap::new(), Arc::new(snap))
+            .unwrap_err()
+            .to_string();
+        assert!(err.contains("files.gearbox_params"), "{err}");
+        assert!(err.contains("not in the in-memory file set"), "{err}");
+        assert_eq!(err.matches("\n  - ").count(), 1, "{err}");
+        // a snapshot of an invalid file keeps its error: the gateway config is no DBC file
+        let bad = MemoryFiles::snapshot(&[repo("config/gateway.toml")], &[]);
+        assert!(bad.dbc(&repo("config/gateway.toml")).is_err());
+        assert!(bad.readable(&repo("config/gateway.toml")).is_ok());
+        assert!(!bad.is_dir(&repo("config")));
     }
 
     #[test]
