@@ -163,6 +163,11 @@ impl FaultInjector {
         self.pending.len()
     }
 
+    /// When the earliest delayed frame is due.
+    pub fn next_due(&self) -> Option<Duration> {
+        self.pending.iter().map(|(t, _)| *t).min()
+    }
+
     /// Pick a fault for the next frame from the configured probabilities.
     pub fn pick(&mut self) -> Option<FaultKind> {
         let u = self.rng.uniform();
@@ -296,49 +301,187 @@ impl FaultInjector {
     }
 }
 
-/// A [`Bus`] whose received frames pass through a [`FaultInjector`] (sent frames are untouched).
-/// Delayed frames are delivered with the next frame received after they are due.
+/// One frame as a [`FaultBus`] delivered it to its reader.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Delivered {
+    /// When the reader got it: time since the bus's start instant (tokio clock).
+    pub t: Duration,
+    pub frame: Frame,
+    /// The fault that produced this frame (`None`: the original, unchanged; the first copy of a
+    /// [`FaultKind::Duplicate`] is the original, the second is tagged `Duplicate`; a frame
+    /// released after [`FaultKind::Delay`] is tagged `Delay`).
+    pub fault: Option<FaultKind>,
+}
+
+/// Scripted fault of one frame by its time (since the start) and content: `Some(kind)` overrides
+/// the injector's random pick (`Some(None)`: deliver unchanged), `None` leaves the pick to it.
+pub type Script = Box<dyn FnMut(Duration, &Frame) -> Option<Option<FaultKind>> + Send>;
+
+/// The state a test shares with the [`FaultBus`]es it created (behind [`FaultHandle`]): the
+/// injector, which frames it may touch, a script, the interface state, and the delivery log.
+pub struct FaultControl {
+    pub injector: FaultInjector,
+    /// Identifiers whose frames get faults; the others pass unchanged (empty: every frame).
+    pub ids: Vec<u32>,
+    pub script: Option<Script>,
+    /// The interface is down: received frames are lost (counted in `lost_down`) and sends fail
+    /// with `ENETDOWN`, as on a SocketCAN interface that was set down.
+    pub down: bool,
+    pub lost_down: u64,
+    /// Every frame delivered to the reader, in order.
+    pub log: Vec<Delivered>,
+}
+
+/// Shared handle of a [`FaultControl`].
+pub type FaultHandle = std::sync::Arc<std::sync::Mutex<FaultControl>>;
+
+impl FaultControl {
+    /// Control with `injector`, faults on every identifier, no script, interface up.
+    pub fn new(injector: FaultInjector) -> FaultControl {
+        FaultControl {
+            injector,
+            ids: Vec::new(),
+            script: None,
+            down: false,
+            lost_down: 0,
+            log: Vec::new(),
+        }
+    }
+    /// Faults only on frames with these identifiers.
+    pub fn only(mut self, ids: &[u32]) -> FaultControl {
+        self.ids = ids.to_vec();
+        self
+    }
+    /// With a script.
+    pub fn scripted(mut self, script: Script) -> FaultControl {
+        self.script = Some(script);
+        self
+    }
+    /// The shared handle.
+    pub fn handle(self) -> FaultHandle {
+        std::sync::Arc::new(std::sync::Mutex::new(self))
+    }
+}
+
+/// A [`Bus`] whose received frames pass through the [`FaultInjector`] of a shared
+/// [`FaultControl`] (sent frames are untouched, but fail while the interface is down). Time is
+/// the tokio clock since `t0` (exact under paused time); a delayed frame is delivered when it is
+/// due. Several buses may share one control (a reopened interface, a restarted daemon).
 pub struct FaultBus<B> {
     inner: B,
-    inj: FaultInjector,
-    ready: VecDeque<Received>,
+    ctl: FaultHandle,
+    t0: tokio::time::Instant,
+    /// Delivered frames not yet taken by the reader, with their fault.
+    ready: VecDeque<(Received, Option<FaultKind>)>,
     scratch: Vec<Frame>,
 }
 
 impl<B: Bus> FaultBus<B> {
-    /// Wrap `inner`.
-    pub fn new(inner: B, inj: FaultInjector) -> FaultBus<B> {
+    /// Wrap `inner`; `t0` is the instant the delivery times count from.
+    pub fn new(inner: B, ctl: FaultHandle, t0: tokio::time::Instant) -> FaultBus<B> {
         FaultBus {
             inner,
-            inj,
+            ctl,
+            t0,
             ready: VecDeque::new(),
             scratch: Vec::new(),
         }
     }
-    /// The injector (counters, reconfiguration).
-    pub fn injector(&mut self) -> &mut FaultInjector {
-        &mut self.inj
+
+    fn lock(&self) -> std::sync::MutexGuard<'_, FaultControl> {
+        self.ctl.lock().unwrap_or_else(|e| e.into_inner())
+    }
+
+    /// Move what the injector produced at `now` (tagged per output) to the ready queue and log.
+    fn deliver(&mut self, now: Duration, t: Duration, received: Option<Frame>) {
+        let mut out = std::mem::take(&mut self.scratch);
+        out.clear();
+        let mut tags: Vec<Option<FaultKind>> = Vec::new();
+        {
+            let mut c = self.lock();
+            c.injector.release(now, &mut out);
+            tags.resize(out.len(), Some(FaultKind::Delay));
+            if let Some(f) = received {
+                let eligible = c.ids.is_empty() || c.ids.contains(&f.id());
+                let kind = if !eligible {
+                    None
+                } else {
+                    let scripted = c.script.as_mut().and_then(|s| s(now, &f));
+                    match scripted {
+                        Some(k) => k,
+                        None => c.injector.pick(),
+                    }
+                };
+                let first = out.len();
+                if eligible {
+                    c.injector.inject(now, &f, kind, &mut out);
+                } else {
+                    out.push(f);
+                }
+                for j in first..out.len() {
+                    let tag = match kind {
+                        Some(FaultKind::Duplicate) if j == first => None,
+                        k => k,
+                    };
+                    tags.push(tag);
+                }
+            }
+        }
+        for (f, tag) in out.drain(..).zip(tags) {
+            self.ready.push_back((Received { frame: f, t }, tag));
+        }
+        self.scratch = out;
     }
 }
 
 impl<B: Bus> Bus for FaultBus<B> {
     async fn send(&mut self, frame: &Frame) -> Result<(), BusError> {
+        if self.lock().down {
+            return Err(BusError::Io {
+                iface: self.inner.name().to_string(),
+                source: std::io::Error::from_raw_os_error(libc::ENETDOWN),
+            });
+        }
         self.inner.send(frame).await
     }
 
     async fn recv(&mut self) -> Result<Received, BusError> {
         loop {
-            if let Some(r) = self.ready.pop_front() {
+            if let Some((r, fault)) = self.ready.pop_front() {
+                // Logged when the reader takes it: the log is exactly what the reader got.
+                let t = self.t0.elapsed();
+                self.lock().log.push(Delivered {
+                    t,
+                    frame: r.frame,
+                    fault,
+                });
                 return Ok(r);
             }
-            let r = self.inner.recv().await?;
-            self.scratch.clear();
-            let mut out = std::mem::take(&mut self.scratch);
-            self.inj.apply(r.t, &r.frame, &mut out);
-            for f in out.drain(..) {
-                self.ready.push_back(Received { frame: f, t: r.t });
+            let due = self.lock().injector.next_due();
+            // Cancel-safe: the inner recv is, and nothing changes before it returns.
+            let got = match due {
+                Some(d) => tokio::select! {
+                    r = self.inner.recv() => Some(r?),
+                    _ = tokio::time::sleep_until(self.t0 + d) => None,
+                },
+                None => Some(self.inner.recv().await?),
+            };
+            let now = self.t0.elapsed();
+            match got {
+                Some(r) => {
+                    let lost = {
+                        let mut c = self.lock();
+                        if c.down {
+                            c.lost_down += 1;
+                        }
+                        c.down
+                    };
+                    if !lost {
+                        self.deliver(now, r.t, Some(r.frame));
+                    }
+                }
+                None => self.deliver(now, crate::can::bus::now_since_epoch(), None),
             }
-            self.scratch = out;
         }
     }
 
