@@ -180,10 +180,7 @@ fn start_gateway(
     (h, tx)
 }
 
-fn start_plant(
-    v: &VirtualBus,
-    g: &VirtualBus,
-) -> tokio::task::JoinHandle<plant_loop::Report> {
+fn start_plant(v: &VirtualBus, g: &VirtualBus) -> tokio::task::JoinHandle<plant_loop::Report> {
     let cfg: PlantConfig = load_with_env(&repo("config/plant.toml"), Default::default()).unwrap();
     let scenario = repo("scenarios/launch_two_upshifts.toml");
     let prepared = plant_loop::prepare(cfg, Some(&scenario)).expect("prepare plant");
@@ -338,7 +335,10 @@ fn judge_with(o: &Outcome, also_valid: &[FaultKind]) -> Verdict {
         }
         if c.dog_enable == 1 {
             out.enable_cmds += 1;
-            assert_eq!(c.sync_phase, 4, "{t:?}: dog enable outside its phase: {c:?}");
+            assert_eq!(
+                c.sync_phase, 4,
+                "{t:?}: dog enable outside its phase: {c:?}"
+            );
         }
         assert!(c.dog_enable <= 1, "{t:?}: dog enable {c:?}");
         let last_good = latest(&good, t);
@@ -438,7 +438,8 @@ fn assert_counted(o: &Outcome) {
         + d.rx_speed_not_available;
     let other_gbx = (o.delivered.len() as u64) - sensors;
     assert!(
-        c.sensors_accepted + rejected >= sensors && c.sensors_accepted + rejected <= sensors + other_gbx,
+        c.sensors_accepted + rejected >= sensors
+            && c.sensors_accepted + rejected <= sensors + other_gbx,
         "{sensors} GBX_SENSORS: {} accepted + {rejected} rejected ({d:?})",
         c.sensors_accepted
     );
@@ -447,8 +448,16 @@ fn assert_counted(o: &Outcome) {
 /// The shifts requested from `from_s` on (plant time) engaged without tooth-on-tooth.
 fn assert_later_shifts_complete(o: &Outcome, from_s: f64) {
     let s = &o.plant.summary;
-    let later: Vec<_> = s.shifts.iter().filter(|r| r.t_request_s >= from_s).collect();
-    assert!(!later.is_empty(), "no shift after {from_s} s: {:?}", s.shifts);
+    let later: Vec<_> = s
+        .shifts
+        .iter()
+        .filter(|r| r.t_request_s >= from_s)
+        .collect();
+    assert!(
+        !later.is_empty(),
+        "no shift after {from_s} s: {:?}",
+        s.shifts
+    );
     for r in later {
         assert!(r.engaged && !r.tooth_on_tooth, "{r:?}");
     }
@@ -493,7 +502,12 @@ async fn without_faults_the_real_loops_engage_every_shift_and_drop_nothing() {
     report("no faults", &o, &v);
     assert_eq!(o.faults.total(), 0);
     assert_counted(&o);
-    assert_eq!(o.gateways[0].counters.drops.total(), 0, "{:?}", o.gateways[0]);
+    assert_eq!(
+        o.gateways[0].counters.drops.total(),
+        0,
+        "{:?}",
+        o.gateways[0]
+    );
     assert!(v.load_cmds > 20 && v.enable_cmds > 3, "{v:?}");
     assert_later_shifts_complete(&o, 0.0);
     assert_eq!(o.plant.summary.command_timeouts, 0);
@@ -612,7 +626,9 @@ async fn implausible_speeds_force_the_safe_state_and_are_counted() {
     // 5 % random, plus 50 ms of implausible frames while synchronizing 1 -> 3 (3.2 s).
     let script = Box::new(|now: Duration, _: &Frame| {
         let k = frame_index(now);
-        (320..325).contains(&k).then_some(Some(FaultKind::Implausible))
+        (320..325)
+            .contains(&k)
+            .then_some(Some(FaultKind::Implausible))
     });
     let plan = Plan {
         gbx: FaultControl::new(random(13, &[(FaultKind::Implausible, 0.05)]))
@@ -656,7 +672,11 @@ async fn a_stuck_sensor_during_synchronization_is_detected_and_safe() {
         .into_iter()
         .find(|(t, c)| *t > freeze && c.is_safe())
         .expect("a safe command after the freeze");
-    assert!(safe.0 - freeze <= ms(50) + 2 * CYCLE, "{:?}", safe.0 - freeze);
+    assert!(
+        safe.0 - freeze <= ms(50) + 2 * CYCLE,
+        "{:?}",
+        safe.0 - freeze
+    );
     assert_eq!(o.plant.summary.final_gear, 5, "{:?}", o.plant.summary);
 }
 
@@ -698,7 +718,10 @@ async fn gateway_restarts_mid_shift_trip_the_plant_timeout_and_later_shifts_comp
     let p = &o.plant.summary;
     assert_eq!(p.command_timeouts, 2, "{p:?}");
     for to in &p.timeouts {
-        assert!((to.safe_at_s - to.last_cmd_s - 0.050).abs() < 1e-6, "{to:?}");
+        assert!(
+            (to.safe_at_s - to.last_cmd_s - 0.050).abs() < 1e-6,
+            "{to:?}"
+        );
     }
     // the restarted gateway's shutdown sent the safe command
     let stopped = o.gateways[0].counters;
@@ -727,7 +750,10 @@ async fn the_gearbox_interface_down_and_up_is_safe_counted_and_recovers() {
     // nothing reached the gateway while its interface was down, though the plant kept sending
     let down = [(ms(3305), ms(3605)), (ms(5705), ms(5855))];
     let inside = |t: Duration| down.iter().any(|(a, b)| t > *a && t < *b);
-    assert!(!o.delivered.iter().any(|d| inside(d.t)), "delivered while down");
+    assert!(
+        !o.delivered.iter().any(|d| inside(d.t)),
+        "delivered while down"
+    );
     let sent_down = o
         .gbx
         .iter()
@@ -735,8 +761,14 @@ async fn the_gearbox_interface_down_and_up_is_safe_counted_and_recovers() {
         .count();
     assert!(sent_down >= 40, "{sent_down}");
     // and it sent nothing: every failed send counted
-    assert!(!cmds(&o).iter().any(|(t, _)| inside(*t) && *t > ms(3306) && *t < ms(3600)));
-    assert!(s.counters.drops.tx_send_failed >= 1, "{:?}", s.counters.drops);
+    assert!(!cmds(&o)
+        .iter()
+        .any(|(t, _)| inside(*t) && *t > ms(3306) && *t < ms(3600)));
+    assert!(
+        s.counters.drops.tx_send_failed >= 1,
+        "{:?}",
+        s.counters.drops
+    );
     // the gateway cannot reach the plant while down: the plant's command timeout makes it safe
     let p = &o.plant.summary;
     assert_eq!(p.command_timeouts, 2, "{p:?}");

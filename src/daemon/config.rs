@@ -1155,8 +1155,13 @@ mod tests {
             ],
             &[repo("config")],
         );
-        let mem: GatewayConfig =
-            from_sources(GATEWAY_TOML, &origin, BTreeMap::new(), Arc::new(snap.clone())).unwrap();
+        let mem: GatewayConfig = from_sources(
+            GATEWAY_TOML,
+            &origin,
+            BTreeMap::new(),
+            Arc::new(snap.clone()),
+        )
+        .unwrap();
         assert_eq!(mem, disk);
         // the plant's parameters, a real file, are not in the set
         let text = GATEWAY_TOML.replace(
