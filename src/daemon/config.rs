@@ -8,8 +8,9 @@
 
 use serde::de::DeserializeOwned;
 use serde::{Deserialize, Deserializer, Serialize};
-use std::collections::BTreeMap;
+use std::collections::{BTreeMap, HashMap, HashSet};
 use std::path::{Path, PathBuf};
+use std::sync::{Arc, OnceLock};
 
 use super::DaemonError;
 
@@ -195,6 +196,8 @@ pub struct Origin {
     pub env: BTreeMap<String, String>,
     /// Keys already reported as missing or mistyped: their semantic checks are skipped.
     pub bad_keys: std::collections::BTreeSet<String>,
+    /// How the referenced files are checked ([`Disk`], or [`MemoryFiles`] without file I/O).
+    pub files: Arc<dyn Files>,
 }
 
 impl Origin {
@@ -237,7 +240,7 @@ pub fn process_env() -> BTreeMap<String, String> {
 }
 
 /// A configuration together with its problems-free semantic check.
-pub trait DaemonConfig: Serialize + DeserializeOwned + Sized {
+pub trait DaemonConfig: Serialize + DeserializeOwned + Sized + 'static {
     /// The embedded reference file (field layout, defaults of the repository).
     fn reference() -> Self;
     /// Resolve relative paths against the config file's directory.
@@ -260,21 +263,37 @@ pub fn load_with_env<T: DaemonConfig>(
         file: path.to_path_buf(),
         env,
         bad_keys: Default::default(),
+        files: Arc::new(Disk),
     };
     let tree = merged_tree(&origin)?;
     from_tree(tree, &origin)
 }
 
-/// Load from TOML text (tests), reporting problems as if it came from `origin_file`.
+/// Load from TOML text (tests), reporting problems as if it came from `origin_file`; the
+/// referenced files are checked on disk.
 pub fn load_str<T: DaemonConfig>(
     text: &str,
     origin_file: &Path,
     env: BTreeMap<String, String>,
 ) -> Result<T, DaemonError> {
+    from_sources(text, origin_file, env, Arc::new(Disk))
+}
+
+/// The pure loader: TOML text + `DOGSYNC__…` override variables → typed configuration →
+/// validation, every problem naming its field and source (`origin_file` or the variable). The
+/// referenced files are checked through `files`: with a [`MemoryFiles`] there is no file I/O at
+/// all (the fuzz target's entry point); relative paths resolve against `origin_file`'s directory.
+pub fn from_sources<T: DaemonConfig>(
+    text: &str,
+    origin_file: &Path,
+    env: BTreeMap<String, String>,
+    files: Arc<dyn Files>,
+) -> Result<T, DaemonError> {
     let origin = Origin {
         file: origin_file.to_path_buf(),
         env,
         bad_keys: Default::default(),
+        files,
     };
     let cfg = config::Config::builder()
         .add_source(config::File::from_str(text, config::FileFormat::Toml))
@@ -294,6 +313,7 @@ pub fn detect_kind(path: &Path) -> Result<ConfigKind, DaemonError> {
         file: path.to_path_buf(),
         env: BTreeMap::new(),
         bad_keys: Default::default(),
+        files: Arc::new(Disk),
     };
     let tree = merged_tree(&origin)?;
     Ok(match tree.get("plant") {
@@ -341,16 +361,17 @@ fn from_tree<T: DaemonConfig>(
     mut tree: serde_json::Value,
     origin: &Origin,
 ) -> Result<T, DaemonError> {
-    let reference = serde_json::to_value(T::reference()).expect("reference config serializes");
-    coerce_env_strings(&reference, &mut tree, "", origin);
+    let reference = reference_tree::<T>();
+    let reference = &*reference;
+    coerce_env_strings(reference, &mut tree, "", origin);
     let mut problems = Vec::new();
     // The repaired tree has every unknown field dropped and every missing or mistyped field replaced
     // by the reference value, so the semantic checks still run on all the other fields.
     let mut repaired = tree.clone();
     let mut bad = std::collections::BTreeSet::new();
     structural_problems::<T>(
-        &reference,
-        &reference,
+        reference,
+        reference,
         &tree,
         &mut repaired,
         "",
@@ -376,6 +397,141 @@ fn from_tree<T: DaemonConfig>(
         path: origin.file.display().to_string(),
         problems,
     })
+}
+
+/// The reference configuration as a JSON tree, built once per configuration type (parsing the
+/// embedded TOML for every load cost more than the rest of a small load).
+fn reference_tree<T: DaemonConfig>() -> Arc<serde_json::Value> {
+    type Trees = std::sync::Mutex<HashMap<std::any::TypeId, Arc<serde_json::Value>>>;
+    static TREES: OnceLock<Trees> = OnceLock::new();
+    let trees = TREES.get_or_init(Default::default);
+    let mut trees = trees.lock().unwrap_or_else(|e| e.into_inner());
+    trees
+        .entry(std::any::TypeId::of::<T>())
+        .or_insert_with(|| {
+            Arc::new(serde_json::to_value(T::reference()).expect("reference config serializes"))
+        })
+        .clone()
+}
+
+// ---------------------------------------------------------------------------------------------
+// Referenced files: on disk, or an in-memory snapshot (no file I/O per load).
+
+/// How the validator reaches the files a configuration references. Each check returns why the
+/// file cannot be used.
+pub trait Files: Send + Sync + std::fmt::Debug {
+    /// A valid DBC file.
+    fn dbc(&self, path: &Path) -> Result<(), String>;
+    /// Two DBC files that together define every contract message and signal.
+    fn contract(&self, vehicle_dbc: &Path, gearbox_dbc: &Path) -> Result<(), String>;
+    /// A valid gearbox parameter file (`Params::load`).
+    fn params(&self, path: &Path) -> Result<(), String>;
+    /// A valid plant scenario.
+    fn scenario(&self, path: &Path) -> Result<(), String>;
+    /// A file that exists and can be read.
+    fn readable(&self, path: &Path) -> Result<(), String>;
+    /// An existing directory.
+    fn is_dir(&self, path: &Path) -> bool;
+}
+
+/// The real file system: every check loads the file.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct Disk;
+
+impl Files for Disk {
+    fn dbc(&self, path: &Path) -> Result<(), String> {
+        crate::can::dbc::load_file(path)
+            .map(|_| ())
+            .map_err(|e| e.to_string())
+    }
+    fn contract(&self, vehicle_dbc: &Path, gearbox_dbc: &Path) -> Result<(), String> {
+        crate::can::Codec::from_files(&[vehicle_dbc, gearbox_dbc])
+            .map_err(|e| e.to_string())
+            .and_then(|c| super::wire::Wire::new(c).map_err(|e| e.to_string()))
+            .map(|_| ())
+    }
+    fn params(&self, path: &Path) -> Result<(), String> {
+        crate::params::Params::load(path)
+            .map(|_| ())
+            .map_err(|e| e.to_string())
+    }
+    fn scenario(&self, path: &Path) -> Result<(), String> {
+        super::scenario::Scenario::load(path)
+            .map(|_| ())
+            .map_err(|e| e.to_string())
+    }
+    fn readable(&self, path: &Path) -> Result<(), String> {
+        std::fs::metadata(path)
+            .map(|_| ())
+            .map_err(|e| format!("cannot read: {e}"))
+    }
+    fn is_dir(&self, path: &Path) -> bool {
+        path.is_dir()
+    }
+}
+
+/// An in-memory snapshot of some files and directories: each file was checked on disk once, as
+/// every kind (DBC, parameters, scenario, readable; every ordered pair as the contract), when the
+/// snapshot was taken. Any other path does not exist. Paths compare exactly as written (after
+/// the config's own resolution against its directory), without normalisation.
+#[derive(Debug, Default, Clone)]
+pub struct MemoryFiles {
+    dbc: HashMap<PathBuf, Result<(), String>>,
+    params: HashMap<PathBuf, Result<(), String>>,
+    scenario: HashMap<PathBuf, Result<(), String>>,
+    readable: HashMap<PathBuf, Result<(), String>>,
+    contract: HashMap<(PathBuf, PathBuf), Result<(), String>>,
+    dirs: HashSet<PathBuf>,
+}
+
+impl MemoryFiles {
+    /// Check `files` and `dirs` on disk now; later checks answer from memory.
+    pub fn snapshot(files: &[PathBuf], dirs: &[PathBuf]) -> MemoryFiles {
+        let mut m = MemoryFiles::default();
+        for f in files {
+            m.dbc.insert(f.clone(), Disk.dbc(f));
+            m.params.insert(f.clone(), Disk.params(f));
+            m.scenario.insert(f.clone(), Disk.scenario(f));
+            m.readable.insert(f.clone(), Disk.readable(f));
+            for g in files {
+                m.contract
+                    .insert((f.clone(), g.clone()), Disk.contract(f, g));
+            }
+        }
+        m.dirs = dirs.iter().filter(|d| d.is_dir()).cloned().collect();
+        m
+    }
+
+    fn answer(map: &HashMap<PathBuf, Result<(), String>>, path: &Path) -> Result<(), String> {
+        map.get(path)
+            .cloned()
+            .unwrap_or_else(|| Err("not in the in-memory file set (no such file)".into()))
+    }
+}
+
+impl Files for MemoryFiles {
+    fn dbc(&self, path: &Path) -> Result<(), String> {
+        Self::answer(&self.dbc, path)
+    }
+    fn contract(&self, vehicle_dbc: &Path, gearbox_dbc: &Path) -> Result<(), String> {
+        let key = (vehicle_dbc.to_path_buf(), gearbox_dbc.to_path_buf());
+        self.contract
+            .get(&key)
+            .cloned()
+            .unwrap_or_else(|| Err("not in the in-memory file set (no such file)".into()))
+    }
+    fn params(&self, path: &Path) -> Result<(), String> {
+        Self::answer(&self.params, path)
+    }
+    fn scenario(&self, path: &Path) -> Result<(), String> {
+        Self::answer(&self.scenario, path)
+    }
+    fn readable(&self, path: &Path) -> Result<(), String> {
+        Self::answer(&self.readable, path)
+    }
+    fn is_dir(&self, path: &Path) -> bool {
+        self.dirs.contains(path)
+    }
 }
 
 /// Override variables are parsed as numbers when they look like one; a string field set from the
@@ -599,7 +755,7 @@ impl<'a> Checker<'a> {
     }
 
     fn dbc(&mut self, key: &str, path: &Path) -> bool {
-        match crate::can::dbc::load_file(path) {
+        match self.origin.files.dbc(path) {
             Ok(_) => true,
             Err(e) => {
                 self.push(key, format!("= {}: {e}", path.display()));
@@ -610,24 +766,55 @@ impl<'a> Checker<'a> {
 
     /// Both DBC files together must define every contract message and signal.
     fn contract(&mut self, vehicle: &Path, gearbox: &Path) {
-        let r = crate::can::Codec::from_files(&[vehicle, gearbox])
-            .map_err(|e| e.to_string())
-            .and_then(|c| super::wire::Wire::new(c).map_err(|e| e.to_string()));
-        if let Err(e) = r {
+        if let Err(e) = self.origin.files.contract(vehicle, gearbox) {
             self.push("files.vehicle_dbc", format!("+ files.gearbox_dbc: {e}"));
         }
     }
 
     fn params(&mut self, key: &str, path: &Path) {
-        if let Err(e) = crate::params::Params::load(path) {
+        if let Err(e) = self.origin.files.params(path) {
             self.push(key, format!("= {}: {e}", path.display()));
         }
     }
 
     fn readable(&mut self, key: &str, path: &Path) {
-        if let Err(e) = std::fs::metadata(path) {
-            self.push(key, format!("= {}: cannot read: {e}", path.display()));
+        if let Err(e) = self.origin.files.readable(path) {
+            self.push(key, format!("= {}: {e}", path.display()));
         }
+    }
+
+    /// Both interface names (shared by both daemons).
+    fn interfaces(&mut self, i: &Interfaces) {
+        self.iface("interfaces.vehicle", &i.vehicle);
+        self.iface("interfaces.gearbox", &i.gearbox);
+    }
+
+    /// `timing.cycle_s` within `[lo, 0.1]` s.
+    fn cycle(&mut self, cycle_s: f64, lo: f64) {
+        self.range("timing.cycle_s", cycle_s, lo, 0.1);
+    }
+
+    /// A timeout `key` of at least two cycles, so one late frame does not trip it.
+    fn two_cycles(&mut self, key: &str, timeout_s: f64, cycle_s: f64, why: &str) {
+        // A non-finite timeout is already reported by its range check.
+        if cycle_s.is_finite() && timeout_s.is_finite() && timeout_s < 2.0 * cycle_s {
+            self.push(
+                key,
+                format!(
+                    "= {timeout_s} must be at least 2 × timing.cycle_s = {}{why}",
+                    2.0 * cycle_s
+                ),
+            );
+        }
+    }
+
+    /// The files both daemons read: the two DBC files (each valid, together the contract) and the
+    /// gearbox parameters.
+    fn common_files(&mut self, vehicle_dbc: &Path, gearbox_dbc: &Path, gearbox_params: &Path) {
+        if self.dbc("files.vehicle_dbc", vehicle_dbc) & self.dbc("files.gearbox_dbc", gearbox_dbc) {
+            self.contract(vehicle_dbc, gearbox_dbc);
+        }
+        self.params("files.gearbox_params", gearbox_params);
     }
 
     fn record(&mut self, r: &Record) {
@@ -642,7 +829,7 @@ impl<'a> Checker<'a> {
                 .parent()
                 .filter(|p| !p.as_os_str().is_empty())
                 .unwrap_or(Path::new("."));
-            if !dir.is_dir() {
+            if !self.origin.files.is_dir(dir) {
                 self.push(
                     "record.file",
                     format!(
@@ -662,6 +849,24 @@ fn resolve(dir: &Path, p: &mut PathBuf) {
     }
 }
 
+/// Resolve the paths both daemons have (DBC files, gearbox parameters, record file) plus `extra`.
+fn resolve_common(
+    dir: &Path,
+    [vehicle_dbc, gearbox_dbc, gearbox_params]: [&mut PathBuf; 3],
+    extra: Option<&mut PathBuf>,
+    record: &mut Record,
+) {
+    resolve(dir, vehicle_dbc);
+    resolve(dir, gearbox_dbc);
+    resolve(dir, gearbox_params);
+    if let Some(x) = extra {
+        resolve(dir, x);
+    }
+    if let Some(r) = &mut record.file {
+        resolve(dir, r);
+    }
+}
+
 impl DaemonConfig for GatewayConfig {
     fn reference() -> Self {
         toml::from_str(GATEWAY_TOML).expect("embedded config/gateway.toml parses")
@@ -669,41 +874,33 @@ impl DaemonConfig for GatewayConfig {
 
     fn resolve_paths(&mut self, dir: &Path) {
         let f = &mut self.files;
-        resolve(dir, &mut f.vehicle_dbc);
-        resolve(dir, &mut f.gearbox_dbc);
-        resolve(dir, &mut f.gearbox_params);
-        if let Some(l) = &mut f.lookup_table {
-            resolve(dir, l);
-        }
-        if let Some(r) = &mut self.record.file {
-            resolve(dir, r);
-        }
+        resolve_common(
+            dir,
+            [
+                &mut f.vehicle_dbc,
+                &mut f.gearbox_dbc,
+                &mut f.gearbox_params,
+            ],
+            f.lookup_table.as_mut(),
+            &mut self.record,
+        );
     }
 
     fn problems(&self, origin: &Origin) -> Vec<String> {
         let mut c = Checker::new(origin);
-        c.iface("interfaces.vehicle", &self.interfaces.vehicle);
-        c.iface("interfaces.gearbox", &self.interfaces.gearbox);
+        c.interfaces(&self.interfaces);
         let t = &self.timing;
-        c.range("timing.cycle_s", t.cycle_s, 0.001, 0.1);
+        c.cycle(t.cycle_s, 0.001);
         c.range("timing.stale_input_s", t.stale_input_s, 0.002, 1.0);
-        if t.cycle_s.is_finite() && t.stale_input_s.is_finite() && t.stale_input_s < 2.0 * t.cycle_s
-        {
-            c.push(
-                "timing.stale_input_s",
-                format!(
-                    "= {} must be at least 2 × timing.cycle_s = {} (one late frame must not trip it)",
-                    t.stale_input_s,
-                    2.0 * t.cycle_s
-                ),
-            );
-        }
+        c.two_cycles(
+            "timing.stale_input_s",
+            t.stale_input_s,
+            t.cycle_s,
+            " (one late frame must not trip it)",
+        );
         c.range("timing.stats_interval_s", t.stats_interval_s, 0.1, 3600.0);
         let f = &self.files;
-        if c.dbc("files.vehicle_dbc", &f.vehicle_dbc) & c.dbc("files.gearbox_dbc", &f.gearbox_dbc) {
-            c.contract(&f.vehicle_dbc, &f.gearbox_dbc);
-        }
-        c.params("files.gearbox_params", &f.gearbox_params);
+        c.common_files(&f.vehicle_dbc, &f.gearbox_dbc, &f.gearbox_params);
         if let Some(l) = &f.lookup_table {
             c.readable("files.lookup_table", l);
         }
@@ -747,43 +944,36 @@ impl DaemonConfig for PlantConfig {
 
     fn resolve_paths(&mut self, dir: &Path) {
         let f = &mut self.files;
-        resolve(dir, &mut f.vehicle_dbc);
-        resolve(dir, &mut f.gearbox_dbc);
-        resolve(dir, &mut f.gearbox_params);
-        if let Some(s) = &mut f.scenario {
-            resolve(dir, s);
-        }
-        if let Some(r) = &mut self.record.file {
-            resolve(dir, r);
-        }
+        resolve_common(
+            dir,
+            [
+                &mut f.vehicle_dbc,
+                &mut f.gearbox_dbc,
+                &mut f.gearbox_params,
+            ],
+            f.scenario.as_mut(),
+            &mut self.record,
+        );
     }
 
     fn problems(&self, origin: &Origin) -> Vec<String> {
         let mut c = Checker::new(origin);
-        c.iface("interfaces.vehicle", &self.interfaces.vehicle);
-        c.iface("interfaces.gearbox", &self.interfaces.gearbox);
+        c.interfaces(&self.interfaces);
         let t = &self.timing;
-        c.range("timing.cycle_s", t.cycle_s, 0.0005, 0.1);
+        c.cycle(t.cycle_s, 0.0005);
         c.range("timing.command_timeout_s", t.command_timeout_s, 0.002, 1.0);
-        if t.cycle_s.is_finite() && t.command_timeout_s < 2.0 * t.cycle_s {
-            c.push(
-                "timing.command_timeout_s",
-                format!(
-                    "= {} must be at least 2 × timing.cycle_s = {}",
-                    t.command_timeout_s,
-                    2.0 * t.cycle_s
-                ),
-            );
-        }
+        c.two_cycles(
+            "timing.command_timeout_s",
+            t.command_timeout_s,
+            t.cycle_s,
+            "",
+        );
         c.range("timing.ccvs1_period_s", t.ccvs1_period_s, 0.001, 10.0);
         c.range("timing.tc1_period_s", t.tc1_period_s, 0.001, 10.0);
         let f = &self.files;
-        if c.dbc("files.vehicle_dbc", &f.vehicle_dbc) & c.dbc("files.gearbox_dbc", &f.gearbox_dbc) {
-            c.contract(&f.vehicle_dbc, &f.gearbox_dbc);
-        }
-        c.params("files.gearbox_params", &f.gearbox_params);
+        c.common_files(&f.vehicle_dbc, &f.gearbox_dbc, &f.gearbox_params);
         if let Some(s) = &f.scenario {
-            if let Err(e) = super::scenario::Scenario::load(s) {
+            if let Err(e) = origin.files.scenario(s) {
                 c.push("files.scenario", format!("= {}: {e}", s.display()));
             }
         }
@@ -924,6 +1114,25 @@ mod tests {
     }
 
     #[test]
+    fn plant_shares_the_common_checks() {
+        let text = PLANT_TOML
+            .replace("gearbox = \"vcan1\"", "gearbox = \"a/b\"")
+            .replace("command_timeout_s = 0.050", "command_timeout_s = 0.003")
+            .replace("../dbc/gearbox.dbc", "../dbc/nonexistent.dbc");
+        let err = load_str::<PlantConfig>(&text, &repo("config/x.toml"), BTreeMap::new())
+            .unwrap_err()
+            .to_string();
+        for k in [
+            "interfaces.gearbox",
+            "timing.command_timeout_s` = 0.003 must be at least 2 × timing.cycle_s",
+            "files.gearbox_dbc",
+        ] {
+            assert!(err.contains(k), "{k} missing from: {err}");
+        }
+        assert_eq!(err.matches("\n  - ").count(), 3, "{err}");
+    }
+
+    #[test]
     fn referenced_files_are_checked() {
         let text = GATEWAY_TOML
             .replace("../dbc/vehicle.dbc", "../dbc/nonexistent.dbc")
@@ -937,6 +1146,49 @@ mod tests {
         assert!(err.contains("files.vehicle_dbc"), "{err}");
         assert!(err.contains("nonexistent.dbc"), "{err}");
         assert!(err.contains("files.gearbox_params"), "{err}");
+    }
+
+    /// The in-memory file set answers for the files it holds and refuses every other path even
+    /// when it exists on disk: `from_sources` with a `MemoryFiles` does no file I/O of its own
+    /// (a loader that bypassed `Files` would load the second text).
+    #[test]
+    fn from_sources_checks_referenced_files_only_through_the_given_file_set() {
+        let origin = repo("config/gateway.toml");
+        let disk: GatewayConfig = load_str(GATEWAY_TOML, &origin, BTreeMap::new()).unwrap();
+        let f = &disk.files;
+        let snap = MemoryFiles::snapshot(
+            &[
+                f.vehicle_dbc.clone(),
+                f.gearbox_dbc.clone(),
+                f.gearbox_params.clone(),
+            ],
+            &[repo("config")],
+        );
+        let mem: GatewayConfig = from_sources(
+            GATEWAY_TOML,
+            &origin,
+            BTreeMap::new(),
+            Arc::new(snap.clone()),
+        )
+        .unwrap();
+        assert_eq!(mem, disk);
+        // the plant's parameters, a real file, are not in the set
+        let text = GATEWAY_TOML.replace(
+            "gearbox_params = \"gearbox.toml\"",
+            "gearbox_params = \"plant.toml\"",
+        );
+        assert!(repo("config/plant.toml").is_file());
+        let err = from_sources::<GatewayConfig>(&text, &origin, BTreeMap::new(), Arc::new(snap))
+            .unwrap_err()
+            .to_string();
+        assert!(err.contains("files.gearbox_params"), "{err}");
+        assert!(err.contains("not in the in-memory file set"), "{err}");
+        assert_eq!(err.matches("\n  - ").count(), 1, "{err}");
+        // a snapshot of an invalid file keeps its error: the gateway config is no DBC file
+        let bad = MemoryFiles::snapshot(&[repo("config/gateway.toml")], &[]);
+        assert!(bad.dbc(&repo("config/gateway.toml")).is_err());
+        assert!(bad.readable(&repo("config/gateway.toml")).is_ok());
+        assert!(!bad.is_dir(&repo("config")));
     }
 
     #[test]
