@@ -796,11 +796,16 @@ impl GatewayCore {
     /// it at [`GatewayCore::stale_deadline`] and before every [`GatewayCore::cycle`]; the offline
     /// replay calls it before every recorded cycle, so live and replay emit the same frames.
     pub fn check_stale(&mut self, now: Duration, out: &mut Outbox) -> bool {
-        if self.safe.is_none() && self.unsafe_reason(now) == Some(SafeReason::StaleInput) {
-            self.safe_now(now, SafeReason::StaleInput, out);
-            return true;
+        match self.stale_deadline() {
+            Some(dl) if now >= dl => {
+                // Stale at least; an earlier reason (e.g. implausible sensors since the last
+                // cycle) is named instead. Either way the deadline is gone once safe.
+                let reason = self.unsafe_reason(now).unwrap_or(SafeReason::StaleInput);
+                self.safe_now(now, reason, out);
+                true
+            }
+            _ => false,
         }
-        false
     }
 
     /// Shutting down: command exhaust + enable off now, and from now on.
@@ -1148,6 +1153,27 @@ mod tests {
         // Valid sensors return: the deadline runs again from them.
         assert_eq!(step(&mut g, &mut io, 50, 600.0).duty_pct, 100.0);
         assert_eq!(g.stale_deadline(), Some(ms(80) + Duration::from_micros(1)));
+    }
+
+    #[test]
+    fn the_stale_deadline_is_consumed_when_another_fault_came_first() {
+        // Implausible sensors after the last valid ones, no cycle before the deadline: the check
+        // at the deadline enters the safe state (naming the fault) and no deadline is left, so a
+        // loop waking at the deadline cannot spin.
+        let mut g = core();
+        let mut io = Wire::contract();
+        let mut out = Outbox::new();
+        g.start(Duration::ZERO, &mut out);
+        assert_eq!(step(&mut g, &mut io, 0, 600.0).duty_pct, 100.0);
+        out.clear();
+        g.on_frame(ms(8), Side::Gearbox, &sensors(&mut io, 4500.0), &mut out);
+        let dl = g.stale_deadline().unwrap();
+        assert_eq!(dl, ms(30) + Duration::from_micros(1));
+        out.clear();
+        assert!(g.check_stale(dl, &mut out));
+        assert!(cmd_of(&out).is_safe());
+        assert_eq!(g.safe_reason(), Some(SafeReason::Implausible));
+        assert_eq!(g.stale_deadline(), None);
     }
 
     #[test]
