@@ -75,3 +75,42 @@ fn dbc_with_a_duplicate_signal_name_is_rejected() {
         }
     }
 }
+
+/// Found by `daemon_config` (10 M run, after 6.35 M executions): an override variable named
+/// `DOGSYNC__VE3166[183183632]` made the `config` crate read the name as a path with an array
+/// subscript and allocate 183 M elements (libFuzzer: out of memory at 2 GB; a second input took
+/// 19 s). Both saved inputs now load in well under a second, and the refusal names the variable.
+#[test]
+fn daemon_config_override_with_a_subscript_is_refused_without_allocating() {
+    use dogsync::daemon::config::{from_sources, GatewayConfig, MemoryFiles};
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fuzz_regressions");
+    for name in [
+        "daemon_config-env-subscript-oom",
+        "daemon_config-env-subscript-slow",
+    ] {
+        let data = std::fs::read(dir.join(name)).unwrap();
+        let t0 = std::time::Instant::now();
+        (TARGETS
+            .iter()
+            .find(|(t, _)| *t == "daemon_config")
+            .unwrap()
+            .1)(&data);
+        assert!(
+            t0.elapsed().as_secs_f64() < 1.0,
+            "{name}: {:?}",
+            t0.elapsed()
+        );
+    }
+    let mut env = std::collections::BTreeMap::new();
+    env.insert("DOGSYNC__VE3166[183183632]".to_string(), "1".to_string());
+    let origin = Path::new(env!("CARGO_MANIFEST_DIR")).join("config/gateway.toml");
+    let text = std::fs::read_to_string(&origin).unwrap();
+    let files = std::sync::Arc::new(MemoryFiles::default());
+    let err = from_sources::<GatewayConfig>(&text, &origin, env, files)
+        .unwrap_err()
+        .to_string();
+    assert!(
+        err.contains("environment \"DOGSYNC__VE3166[183183632]\": not a configuration override"),
+        "{err}"
+    );
+}

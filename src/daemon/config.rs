@@ -262,8 +262,8 @@ pub fn load_with_env<T: DaemonConfig>(
         bad_keys: Default::default(),
         files: Arc::new(Disk),
     };
-    let tree = merged_tree(&origin)?;
-    from_tree(tree, &origin)
+    let (tree, bad_env) = merged_tree(&origin)?;
+    from_tree(tree, bad_env, &origin)
 }
 
 /// Load from TOML text (tests), reporting problems as if it came from `origin_file`; the
@@ -292,16 +292,8 @@ pub fn from_sources<T: DaemonConfig>(
         bad_keys: Default::default(),
         files,
     };
-    let cfg = config::Config::builder()
-        .add_source(config::File::from_str(text, config::FileFormat::Toml))
-        .add_source(env_source(&origin.env))
-        .build()
-        .map_err(|e| DaemonError::ConfigRead {
-            path: origin.file.display().to_string(),
-            reason: e.to_string(),
-        })?;
-    let tree = to_json(cfg, &origin)?;
-    from_tree(tree, &origin)
+    let (tree, bad_env) = layered_tree(text, &origin)?;
+    from_tree(tree, bad_env, &origin)
 }
 
 /// Guess the daemon of a config file from its sections (`[plant]` only exists in plant configs).
@@ -312,56 +304,124 @@ pub fn detect_kind(path: &Path) -> Result<ConfigKind, DaemonError> {
         bad_keys: Default::default(),
         files: Arc::new(Disk),
     };
-    let tree = merged_tree(&origin)?;
+    let (tree, _) = merged_tree(&origin)?;
     Ok(match tree.get("plant") {
         Some(_) => ConfigKind::Plant,
         None => ConfigKind::Gateway,
     })
 }
 
-fn env_source(env: &BTreeMap<String, String>) -> config::Environment {
-    config::Environment::with_prefix(ENV_PREFIX)
-        .separator(ENV_SEPARATOR)
-        .try_parsing(true)
-        .source(Some(
-            env.iter().map(|(k, v)| (k.clone(), v.clone())).collect(),
-        ))
-}
-
-fn merged_tree(origin: &Origin) -> Result<serde_json::Value, DaemonError> {
-    let path = &origin.file;
-    let name = path.display().to_string();
-    let text = std::fs::read_to_string(path).map_err(|e| DaemonError::ConfigRead {
-        path: name.clone(),
+fn merged_tree(origin: &Origin) -> Result<(serde_json::Value, Vec<String>), DaemonError> {
+    let text = std::fs::read_to_string(&origin.file).map_err(|e| DaemonError::ConfigRead {
+        path: origin.file.display().to_string(),
         reason: e.to_string(),
     })?;
-    let cfg = config::Config::builder()
-        .add_source(config::File::from_str(&text, config::FileFormat::Toml))
-        .add_source(env_source(&origin.env))
-        .build()
-        .map_err(|e| DaemonError::ConfigRead {
-            path: name,
-            reason: e.to_string(),
-        })?;
-    to_json(cfg, origin)
+    layered_tree(&text, origin)
 }
 
-fn to_json(cfg: config::Config, origin: &Origin) -> Result<serde_json::Value, DaemonError> {
-    cfg.try_deserialize::<serde_json::Value>()
-        .map_err(|e| DaemonError::ConfigRead {
-            path: origin.file.display().to_string(),
-            reason: e.to_string(),
-        })
+/// The TOML text as a JSON tree with the override variables layered over it, and a problem for
+/// every variable whose name is not an override. Done here rather than with the `config` crate:
+/// it reads every key as a path expression, so a key such as `x[183183632]` (a quoted top-level
+/// TOML key, or an override variable's name) made it allocate an array of that length (found by
+/// the `daemon_config` fuzz target: 2 GB, 19 s for one input).
+fn layered_tree(
+    text: &str,
+    origin: &Origin,
+) -> Result<(serde_json::Value, Vec<String>), DaemonError> {
+    let table: toml::Table = toml::from_str(text).map_err(|e| DaemonError::ConfigRead {
+        path: origin.file.display().to_string(),
+        reason: e.to_string(),
+    })?;
+    let mut tree = toml_to_json(toml::Value::Table(table));
+    let mut bad = Vec::new();
+    for (name, value) in &origin.env {
+        match override_path(name) {
+            Some(path) => set_path(&mut tree, &path, env_value(value)),
+            None => bad.push(format!(
+                "environment {name:?}: not a configuration override (`{ENV_PREFIX}{ENV_SEPARATOR}SECTION{ENV_SEPARATOR}KEY`, letters, digits and '_' only)"
+            )),
+        }
+    }
+    Ok((tree, bad))
+}
+
+fn toml_to_json(v: toml::Value) -> serde_json::Value {
+    use serde_json::Value as J;
+    match v {
+        toml::Value::String(s) => J::String(s),
+        toml::Value::Integer(i) => J::from(i),
+        toml::Value::Float(f) => serde_json::Number::from_f64(f)
+            .map(J::Number)
+            .unwrap_or_else(|| J::String(f.to_string())),
+        toml::Value::Boolean(b) => J::Bool(b),
+        toml::Value::Datetime(d) => J::String(d.to_string()),
+        toml::Value::Array(a) => J::Array(a.into_iter().map(toml_to_json).collect()),
+        toml::Value::Table(t) => {
+            J::Object(t.into_iter().map(|(k, v)| (k, toml_to_json(v))).collect())
+        }
+    }
+}
+
+/// `DOGSYNC__TIMING__CYCLE_S` → `["timing", "cycle_s"]`; `None` unless every section is a
+/// non-empty run of ASCII letters, digits and '_'.
+fn override_path(name: &str) -> Option<Vec<String>> {
+    let pre = format!("{ENV_PREFIX}{ENV_SEPARATOR}");
+    let rest = name
+        .get(..pre.len())
+        .filter(|p| p.eq_ignore_ascii_case(&pre))
+        .map(|_| &name[pre.len()..])?;
+    let parts: Vec<String> = rest
+        .split(ENV_SEPARATOR)
+        .map(|p| p.to_ascii_lowercase())
+        .collect();
+    let ok = parts
+        .iter()
+        .all(|p| !p.is_empty() && p.bytes().all(|b| b.is_ascii_alphanumeric() || b == b'_'));
+    ok.then_some(parts)
+}
+
+/// An override's value: a boolean, an integer, a finite float, else the text (as the `config`
+/// crate's `try_parsing` read it; `coerce_env_strings` gives string fields their text back).
+fn env_value(v: &str) -> serde_json::Value {
+    use serde_json::Value as J;
+    if let Ok(b) = v.to_lowercase().parse::<bool>() {
+        J::Bool(b)
+    } else if let Ok(i) = v.parse::<i64>() {
+        J::from(i)
+    } else if let Some(n) = v.parse::<f64>().ok().and_then(serde_json::Number::from_f64) {
+        J::Number(n)
+    } else {
+        J::String(v.to_string())
+    }
+}
+
+/// Set `tree[path…] = value`, creating (or replacing non-table values by) tables on the way.
+fn set_path(tree: &mut serde_json::Value, path: &[String], value: serde_json::Value) {
+    let mut cur = tree;
+    for (i, part) in path.iter().enumerate() {
+        if !cur.is_object() {
+            *cur = serde_json::Value::Object(Default::default());
+        }
+        let obj = cur.as_object_mut().expect("made an object");
+        if i + 1 == path.len() {
+            obj.insert(part.clone(), value);
+            return;
+        }
+        cur = obj
+            .entry(part.clone())
+            .or_insert_with(|| serde_json::Value::Object(Default::default()));
+    }
 }
 
 fn from_tree<T: DaemonConfig>(
     mut tree: serde_json::Value,
+    bad_env: Vec<String>,
     origin: &Origin,
 ) -> Result<T, DaemonError> {
     let reference = reference_tree::<T>();
     let reference = &*reference;
     coerce_env_strings(reference, &mut tree, "", origin);
-    let mut problems = Vec::new();
+    let mut problems = bad_env;
     // The repaired tree has every unknown field dropped and every missing or mistyped field replaced
     // by the reference value, so the semantic checks still run on all the other fields.
     let mut repaired = tree.clone();
@@ -1180,6 +1240,59 @@ mod tests {
         assert!(bad.dbc(&repo("config/gateway.toml")).is_err());
         assert!(bad.readable(&repo("config/gateway.toml")).is_ok());
         assert!(!bad.is_dir(&repo("config")));
+    }
+
+    /// Found by the `daemon_config` fuzz target: a key with a subscript, `x[183183632]`, as an
+    /// override variable's name (or a quoted top-level TOML key) made the `config` crate allocate
+    /// an array of that length (2 GB, 19 s). Now the name is a problem naming the variable, the
+    /// key an unknown field, and both load at once.
+    #[test]
+    fn keys_with_subscripts_are_refused_without_allocating() {
+        let origin = repo("config/gateway.toml");
+        let text = format!("\"x[183183632]\" = 1\n{GATEWAY_TOML}");
+        let t0 = std::time::Instant::now();
+        let err = load_str::<GatewayConfig>(
+            &text,
+            &origin,
+            env(&[
+                ("DOGSYNC__VE3166[183183632]", "1"),
+                ("DOGSYNC__TIMING__CYCLE_S", "0.02"),
+                ("DOGSYNC__TIMING__STALE_INPUT_S", "0.05"),
+            ]),
+        )
+        .unwrap_err()
+        .to_string();
+        assert!(
+            t0.elapsed() < std::time::Duration::from_secs(1),
+            "{:?}",
+            t0.elapsed()
+        );
+        assert!(err.contains("DOGSYNC__VE3166[183183632]"), "{err}");
+        assert!(err.contains("unknown field `x[183183632]`"), "{err}");
+        assert_eq!(err.matches("\n  - ").count(), 2, "{err}");
+        // valid overrides still apply (and are checked) next to the refused one
+        let g: GatewayConfig = load_str(
+            GATEWAY_TOML,
+            &origin,
+            env(&[
+                ("DOGSYNC__TIMING__CYCLE_S", "0.02"),
+                ("DOGSYNC__TIMING__STALE_INPUT_S", "0.05"),
+            ]),
+        )
+        .unwrap();
+        assert_eq!((g.timing.cycle_s, g.timing.stale_input_s), (0.02, 0.05));
+        for bad in [
+            "DOGSYNC__",
+            "DOGSYNC__TIMING____CYCLE_S",
+            "DOGSYNC__A.B",
+            "DOGSYNC__É",
+        ] {
+            assert_eq!(override_path(bad), None, "{bad}");
+        }
+        assert_eq!(
+            override_path("dogsync__timing__cycle_s"),
+            Some(vec!["timing".to_string(), "cycle_s".to_string()])
+        );
     }
 
     #[test]
