@@ -138,10 +138,35 @@ pub struct Params {
 /// The repository's default parameter file, embedded so tests and tools work from any directory.
 pub const DEFAULT_TOML: &str = include_str!("../config/gearbox.toml");
 
+/// The `config` crate reads every top-level key as a path expression: a quoted key such as
+/// `"x[183183632]"` made it allocate an array of that length (17.5 GB, abort; found next to the
+/// same finding of the `daemon_config` fuzz target). Such a key is refused before, naming it;
+/// text that does not parse is left to the `config` crate's own error.
+fn plain_top_level_keys(text: &str, origin: &str) -> Result<(), ParamsError> {
+    let Ok(table) = toml::from_str::<toml::Table>(text) else {
+        return Ok(());
+    };
+    match table
+        .keys()
+        .find(|k| k.is_empty() || !k.bytes().all(|b| b.is_ascii_alphanumeric() || b == b'_'))
+    {
+        Some(k) => Err(ParamsError::Load {
+            path: origin.to_string(),
+            source: config::ConfigError::Message(format!(
+                "unknown field `{k}`: not a parameter section (letters, digits and '_' only)"
+            )),
+        }),
+        None => Ok(()),
+    }
+}
+
 impl Params {
     /// Load from a TOML file with the `config` crate and validate.
     pub fn load(path: &Path) -> Result<Self, ParamsError> {
         let name = path.display().to_string();
+        if let Ok(text) = std::fs::read_to_string(path) {
+            plain_top_level_keys(&text, &name)?;
+        }
         let cfg = config::Config::builder()
             .add_source(config::File::from(path).format(config::FileFormat::Toml))
             .build()
@@ -154,6 +179,7 @@ impl Params {
 
     /// Parse from TOML text (used for the embedded defaults and tests) and validate.
     pub fn from_toml_str(text: &str, origin: &str) -> Result<Self, ParamsError> {
+        plain_top_level_keys(text, origin)?;
         let cfg = config::Config::builder()
             .add_source(config::File::from_str(text, config::FileFormat::Toml))
             .build()

@@ -114,3 +114,23 @@ fn daemon_config_override_with_a_subscript_is_refused_without_allocating() {
         "{err}"
     );
 }
+
+/// The same `config` crate path-expression allocation through the gearbox parameter loader: a
+/// quoted top-level key `"x[183183632]"` tried to allocate 17.5 GB and aborted. Now an error
+/// naming the key, at once.
+#[test]
+fn params_top_level_key_with_a_subscript_is_refused_without_allocating() {
+    let text = format!("\"x[183183632]\" = 1\n{}", dogsync::params::DEFAULT_TOML);
+    let t0 = std::time::Instant::now();
+    let err = dogsync::params::Params::from_toml_str(&text, "found.toml")
+        .unwrap_err()
+        .to_string();
+    assert!(t0.elapsed().as_secs_f64() < 1.0, "{:?}", t0.elapsed());
+    assert!(
+        err.contains("found.toml") && err.contains("x[183183632]"),
+        "{err}"
+    );
+    // a key with a '.' or '-' is refused too; the repository's file still loads
+    assert!(dogsync::params::Params::from_toml_str("\"a.b\" = 1", "f").is_err());
+    dogsync::params::Params::from_toml_str(dogsync::params::DEFAULT_TOML, "ok").unwrap();
+}
