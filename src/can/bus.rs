@@ -119,14 +119,21 @@ impl MemoryBus {
     }
 }
 
-impl Bus for MemoryBus {
-    async fn send(&mut self, frame: &Frame) -> Result<(), BusError> {
+impl MemoryBus {
+    /// Send without a runtime (the in-memory bus never waits): for blocking callers.
+    pub fn send_now(&mut self, frame: &Frame) {
         let r = Received {
             frame: *frame,
             t: now_since_epoch(),
         };
         // Our own receiver keeps the channel open, so this cannot fail.
         let _ = self.tx.send((self.id, r));
+    }
+}
+
+impl Bus for MemoryBus {
+    async fn send(&mut self, frame: &Frame) -> Result<(), BusError> {
+        self.send_now(frame);
         Ok(())
     }
 
@@ -559,6 +566,19 @@ impl SocketCanBus {
                 iface: self.name.clone(),
                 source,
             })
+    }
+
+    /// Receive everything except the classic 29-bit data frames whose identifier matches `id`
+    /// under `mask` (an inverted kernel filter; e.g. the frames another socket handles).
+    pub fn exclude_extended(&self, id: u32, mask: u32) -> Result<(), BusError> {
+        use socketcan::SocketOptions;
+        const EFF: u32 = 0x8000_0000;
+        const RTR: u32 = 0x4000_0000;
+        let f = socketcan::CanFilter::new_inverted((id & 0x1FFF_FFFF) | EFF, mask | EFF | RTR);
+        self.sock.set_filters(&[f]).map_err(|source| BusError::Io {
+            iface: self.name.clone(),
+            source,
+        })
     }
 
     /// Stamp received frames with the time they are read (`now_since_epoch`) instead of the

@@ -5,8 +5,11 @@
 use crate::can::bus::{BusError, SocketCanBus};
 use crate::can::candump::Writer;
 use crate::daemon::config::{self, GatewayConfig};
+use crate::daemon::gateway::Side;
 use crate::daemon::gateway_loop::{self, Control, Options};
 use crate::daemon::notify::Notifier;
+use crate::daemon::tc1_forward::Tc1Filter;
+use crate::daemon::tc1_path::{PortOpener, SocketCanPort, Tc1Port};
 use anyhow::Context;
 use std::path::PathBuf;
 use std::sync::{Arc, Mutex};
@@ -20,13 +23,48 @@ pub struct Args {
     /// `record.rotate_bytes` (overrides `record.file`).
     #[arg(long)]
     pub record: Option<PathBuf>,
+    /// Forward TC1 in the cycle loop instead of the TC1 fast path (a dedicated thread with
+    /// blocking sockets, the default when vehicle and gearbox are different interfaces).
+    #[arg(long)]
+    pub tc1_in_loop: bool,
 }
 
 pub fn run(a: Args) -> anyhow::Result<()> {
     let cfg: GatewayConfig = config::load(&a.config)?;
     let record_path = a.record.clone().or_else(|| cfg.record.file.clone());
     let rotate = cfg.record.rotate_bytes;
+    let fast = !a.tc1_in_loop && cfg.interfaces.vehicle != cfg.interfaces.gearbox;
+    let (vehicle, gearbox) = (
+        cfg.interfaces.vehicle.clone(),
+        cfg.interfaces.gearbox.clone(),
+    );
     let prepared = gateway_loop::prepare(cfg)?;
+    let filter = Tc1Filter::from_codec(&prepared.wire.codec).context("TC1 in the DBC")?;
+    // With the fast path, the main sockets leave TC1's frames to it (inverted kernel filter): the
+    // originals on the vehicle bus and the fast path's own forwarded copies on the gearbox bus.
+    let exclude = fast.then_some(filter);
+    let open = move |iface: &str| {
+        let b = open(iface)?;
+        if let Some(f) = &exclude {
+            b.exclude_extended(f.id, f.mask)?;
+        }
+        Ok::<_, BusError>(b)
+    };
+    let tc1_ports: Option<PortOpener> = fast.then(|| {
+        Box::new(move |side: Side, f: Tc1Filter| {
+            let p = match side {
+                Side::Vehicle => {
+                    iface_up(&vehicle)?;
+                    SocketCanPort::open_receiver(&vehicle, f)?
+                }
+                Side::Gearbox => {
+                    iface_up(&gearbox)?;
+                    SocketCanPort::open_sender(&gearbox)?
+                }
+            };
+            Ok(Box::new(p) as Box<dyn Tc1Port>)
+        }) as PortOpener
+    });
     let record = match &record_path {
         Some(p) => Some(Arc::new(Mutex::new(
             Writer::create(p, Some(rotate))
@@ -46,7 +84,7 @@ pub fn run(a: Args) -> anyhow::Result<()> {
             record,
             notifier: Notifier::from_env(),
         };
-        let summary = gateway_loop::run(prepared, open, opts, rx).await?;
+        let summary = gateway_loop::run_with_tc1_path(prepared, open, opts, rx, tc1_ports).await?;
         if summary.record_write_errors > 0 {
             tracing::warn!(
                 errors = summary.record_write_errors,
@@ -60,6 +98,14 @@ pub fn run(a: Args) -> anyhow::Result<()> {
 /// Open one SocketCAN interface for the loop: refused while the interface is down (so a reopen
 /// attempt succeeds only once it is up again), with plain reads (the loop stamps frames itself).
 fn open(iface: &str) -> Result<SocketCanBus, BusError> {
+    iface_up(iface)?;
+    let mut b = SocketCanBus::open(iface)?;
+    b.disable_kernel_timestamps()?;
+    Ok(b)
+}
+
+/// Refuse an interface that is down (so a reopen attempt succeeds only once it is up again).
+fn iface_up(iface: &str) -> Result<(), BusError> {
     if let Ok(text) = std::fs::read_to_string(format!("/sys/class/net/{iface}/flags")) {
         let t = text.trim();
         let flags = u32::from_str_radix(t.trim_start_matches("0x"), 16).unwrap_or(1);
@@ -70,9 +116,7 @@ fn open(iface: &str) -> Result<SocketCanBus, BusError> {
             });
         }
     }
-    let mut b = SocketCanBus::open(iface)?;
-    b.disable_kernel_timestamps()?;
-    Ok(b)
+    Ok(())
 }
 
 /// SIGTERM/SIGINT → shutdown, SIGHUP → reload.

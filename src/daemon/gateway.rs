@@ -21,6 +21,7 @@ use crate::sync::stuck::{StuckInputs, StuckSensorDetector};
 use crate::sync::{Controller, ShiftPhase, SyncInputs, SyncOutputs, SyncPhase};
 
 use super::config::GatewayConfig;
+use super::tc1_forward::Tc1Filter;
 use super::wire::{CsbCmd, Eec1, Etc1, Etc2, GbxSensors, GbxStatus, Msg, SyncStatus, Wire};
 use super::DaemonError;
 
@@ -102,6 +103,11 @@ pub struct CoreSettings {
     pub shift_console_sa: u8,
     /// Vehicle and gearbox are one interface: TC1 is not forwarded (it is already there).
     pub same_bus: bool,
+    /// The core forwards TC1 (default). `false`: the TC1 fast path (`daemon::tc1_path`) forwards
+    /// it, and the core ignores TC1-PGN frames ([`super::tc1_forward::Tc1Filter`]) on both buses
+    /// (the originals are the fast path's, the gearbox bus's copies its own).
+    /// Not part of the configuration; kept across reloads.
+    pub forward_tc1: bool,
 }
 
 /// Default source address of the shift console (contract).
@@ -118,6 +124,7 @@ impl CoreSettings {
             name: c.j1939.name,
             shift_console_sa: c.j1939.shift_console_sa.unwrap_or(SHIFT_CONSOLE_SA),
             same_bus: c.interfaces.vehicle == c.interfaces.gearbox,
+            forward_tc1: true,
         }
     }
 
@@ -251,6 +258,8 @@ pub struct GatewayCore {
     s: CoreSettings,
     wire: Wire,
     gate: Gate,
+    /// The TC1 fast path's frames (ignored unless `s.forward_tc1`).
+    tc1_filter: Tc1Filter,
     ctrl: Box<dyn Controller>,
     claimer: AddressClaimer,
     claimed: Option<u8>,
@@ -287,10 +296,13 @@ impl GatewayCore {
             .map_err(|e| DaemonError::Contract(format!("TX gate: {e}")))?;
         let claimer = AddressClaimer::new(Name(s.name), s.address, (128, 247))
             .map_err(|e| DaemonError::Contract(format!("j1939.address: {e}")))?;
+        let tc1_filter = Tc1Filter::from_codec(&wire.codec)
+            .map_err(|e| DaemonError::Contract(format!("TC1: {e}")))?;
         Ok(Self {
             s,
             wire,
             gate,
+            tc1_filter,
             ctrl,
             claimer,
             claimed: None,
@@ -430,7 +442,8 @@ impl GatewayCore {
         }
         // The gate keeps its counters (one GW_CSB_CMD counter sequence); only its timeout changes.
         self.gate.set_stale_after(s.stale_input);
-        self.s = s;
+        let forward_tc1 = self.s.forward_tc1;
+        self.s = CoreSettings { forward_tc1, ..s };
         if let Some(c) = ctrl {
             self.ctrl = c;
         }
@@ -466,6 +479,11 @@ impl GatewayCore {
 
     /// One received frame.
     pub fn on_frame(&mut self, now: Duration, side: Side, frame: &Frame, out: &mut Outbox) {
+        // With the TC1 fast path, TC1 is its: the originals on the vehicle bus (forwarded and
+        // counted there) and its forwarded copies on the gearbox bus (our own frames).
+        if !self.s.forward_tc1 && !self.s.same_bus && self.tc1_filter.matches(frame) {
+            return;
+        }
         self.counters.rx_frames += 1;
         let on_vehicle = side == Side::Vehicle || self.s.same_bus;
         let on_gearbox = side == Side::Gearbox || self.s.same_bus;

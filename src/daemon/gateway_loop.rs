@@ -34,6 +34,8 @@ use super::config::GatewayConfig;
 use super::gateway::{reload_plan, CoreSettings, Counters, Event, GatewayCore, Outbox, Side};
 use super::notify::Notifier;
 use super::stats::{CycleReport, CycleStats};
+use super::tc1_forward::Tc1Forwarder;
+use super::tc1_path::{PortOpener, Tc1Event, Tc1Path, Tc1Record};
 use super::wire::Wire;
 use super::DaemonError;
 
@@ -258,6 +260,14 @@ enum Ev {
     Rx(usize, Result<Received, BusError>),
     Reopen,
     Reloaded(Result<Result<Prepared, DaemonError>, tokio::task::JoinError>),
+    Tc1(Tc1Event),
+}
+
+async fn next_tc1(p: &mut Option<Tc1Path>) -> Tc1Event {
+    match p {
+        Some(p) => p.next_event().await,
+        None => std::future::pending().await,
+    }
 }
 
 async fn recv_slot<B: Bus>(b: &mut Option<Endpoint<B>>) -> Result<Received, BusError> {
@@ -287,6 +297,9 @@ struct Loop<B, F> {
     bus_failures: u64,
     bus_reopens: u64,
     record_write_errors: u64,
+    /// The TC1 fast path, if it runs, and which of its ports are failed.
+    tc1: Option<Tc1Path>,
+    tc1_down: [bool; 2],
 }
 
 /// Run the gateway until [`Control::Shutdown`] (or the control channel closes). `open(iface)`
@@ -294,16 +307,37 @@ struct Loop<B, F> {
 /// a failed one. Returns the run's summary after the safe frames were sent.
 pub async fn run<B, F>(
     prepared: Prepared,
+    open: F,
+    opts: Options,
+    control: mpsc::Receiver<Control>,
+) -> Result<Summary, DaemonError>
+where
+    B: Bus,
+    F: FnMut(&str) -> Result<B, BusError>,
+{
+    run_with_tc1_path(prepared, open, opts, control, None).await
+}
+
+/// [`run`] with the TC1 fast path (`daemon::tc1_path`) when `tc1` opens its ports and vehicle and
+/// gearbox are different interfaces: TC1 is then forwarded on its own thread (the core ignores the
+/// vehicle bus's TC1-PGN frames; `open` should leave them out of the main vehicle socket with the
+/// inverted kernel filter), its counts are added to the core's, its port failures are bus failures.
+pub async fn run_with_tc1_path<B, F>(
+    prepared: Prepared,
     mut open: F,
     opts: Options,
     mut control: mpsc::Receiver<Control>,
+    tc1: Option<PortOpener>,
 ) -> Result<Summary, DaemonError>
 where
     B: Bus,
     F: FnMut(&str) -> Result<B, BusError>,
 {
     let cfg = prepared.config.clone();
-    let settings = CoreSettings::from_config(&cfg);
+    let mut settings = CoreSettings::from_config(&cfg);
+    let tc1 = tc1.filter(|_| !settings.same_bus);
+    settings.forward_tc1 = tc1.is_none();
+    let tc1_wire = prepared.wire.clone();
     let controller_name = prepared.controller.name();
     let mut core = GatewayCore::new(settings.clone(), prepared.wire, prepared.controller)?;
     if let Some(d) = prepared.stuck_detector {
@@ -335,9 +369,23 @@ where
             attempts: 0,
         });
     }
+    let tc1 = match tc1 {
+        Some(open_port) => {
+            let fw = Tc1Forwarder::new(&settings, tc1_wire)
+                .map_err(|e| DaemonError::Contract(format!("TC1 fast path: {e}")))?;
+            let record = opts.record.as_ref().map(|w| Tc1Record {
+                writer: w.clone(),
+                vehicle: cfg.interfaces.vehicle.clone(),
+                gearbox: cfg.interfaces.gearbox.clone(),
+            });
+            Some(Tc1Path::spawn(fw, open_port, clock, record)?)
+        }
+        None => None,
+    };
     tracing::info!(
         vehicle = %cfg.interfaces.vehicle,
         gearbox = %cfg.interfaces.gearbox,
+        tc1_fast_path = tc1.is_some(),
         controller = controller_name,
         lut = %prepared.lut_origin,
         cycle_s = cfg.timing.cycle_s,
@@ -365,6 +413,8 @@ where
         bus_failures: 0,
         bus_reopens: 0,
         record_write_errors: 0,
+        tc1,
+        tc1_down: [false; 2],
     };
     let now = l.clock.now();
     l.core.start(now, &mut l.out);
@@ -399,6 +449,7 @@ where
                 r = recv_slot(b0) => Ev::Rx(0, r),
                 r = recv_slot(b1) => Ev::Rx(1, r),
                 _ = reopen.tick(), if any_failed => Ev::Reopen,
+                e = next_tc1(&mut l.tc1) => Ev::Tc1(e),
             }
         };
         match ev {
@@ -454,6 +505,7 @@ where
                 l.flush_out().await;
             }
             Ev::Reopen => l.reopen().await,
+            Ev::Tc1(e) => l.on_tc1_event(e).await,
         }
     }
     Ok(l.shutdown().await)
@@ -539,7 +591,9 @@ where
                     self.bus_reopens += 1;
                     let now = self.clock.now();
                     for &side in self.slots[i].sides {
-                        self.core.set_bus_failed(now, side, false, &mut self.out);
+                        if !self.tc1_down[side as usize] {
+                            self.core.set_bus_failed(now, side, false, &mut self.out);
+                        }
                     }
                     tracing::info!(iface = %iface, attempts, "Reopened the CAN socket; leaving the safe state when valid inputs arrive.");
                 }
@@ -573,9 +627,44 @@ where
         }
     }
 
+    /// The core's counters with the TC1 fast path's added.
+    fn counters(&self) -> Counters {
+        let mut c = self.core.counters();
+        if let Some(t) = &self.tc1 {
+            t.counters().add_to(&mut c);
+        }
+        c
+    }
+
+    /// A TC1 fast path port failed or works again: a bus failure like the main sockets'.
+    async fn on_tc1_event(&mut self, e: Tc1Event) {
+        let now = self.clock.now();
+        match e {
+            Tc1Event::Failed { side, error } => {
+                self.tc1_down[side as usize] = true;
+                self.bus_failures += 1;
+                tracing::error!(side = side.name(), error = %error, "CAN socket failed (TC1 fast path); commanding exhaust and dog enable off and reopening it.");
+                self.core.set_bus_failed(now, side, true, &mut self.out);
+            }
+            Tc1Event::Reopened { side, attempts } => {
+                self.tc1_down[side as usize] = false;
+                self.bus_reopens += 1;
+                tracing::info!(
+                    side = side.name(),
+                    attempts,
+                    "Reopened the CAN socket (TC1 fast path)."
+                );
+                if self.slots[self.slot_of(side)].bus.is_some() {
+                    self.core.set_bus_failed(now, side, false, &mut self.out);
+                }
+            }
+        }
+        self.flush_out().await;
+    }
+
     fn log_stats(&mut self) {
         let r = self.stats.take_report();
-        let c = self.core.counters();
+        let c = self.counters();
         let p = self.last_counters;
         self.last_counters = c;
         let d = c.drops;
@@ -665,6 +754,10 @@ where
             }
         }
         self.log_events();
+        if let Some(t) = self.tc1.as_mut() {
+            t.stop();
+            self.record_write_errors += t.counters().record_write_errors();
+        }
         for s in &self.slots {
             if let Some(b) = &s.bus {
                 self.record_write_errors += b.write_errors();
@@ -680,7 +773,7 @@ where
         }
         let s = Summary {
             run_s: self.clock.now().as_secs_f64(),
-            counters: self.core.counters(),
+            counters: self.counters(),
             cycle: self.total.take_report(),
             reloads_applied: self.reloads_applied,
             reloads_refused: self.reloads_refused,

@@ -10,6 +10,8 @@ pub mod plant_loop;
 pub mod scenario;
 pub mod schedule;
 pub mod stats;
+pub mod tc1_forward;
+pub mod tc1_path;
 pub mod wire;
 
 /// Errors of the daemon configuration, scenarios and cores.
