@@ -1,7 +1,9 @@
 # Frame-in -> frame-out latency, side by side in the same VM: TC1 frames (gear 1) sent on vcan0 at
 # 200 Hz are forwarded to vcan1 by (a) a minimal C SocketCAN read->write loop (tests/vcan/c/echo.c),
 # (b) the project's SocketCAN Bus in a tokio loop (`dogsync cansock-echo forward`), (c) `dogsync gateway`,
-# which forwards TC1 from the vehicle bus to the gearbox bus as it arrives. Timed from an independent
+# which forwards TC1 from the vehicle bus to the gearbox bus as it arrives, on its TC1 fast path (a
+# dedicated thread with blocking sockets; VCAN_LAT_IN_LOOP=1 also measures `gateway --tc1-in-loop`, the
+# forwarding in the tokio cycle loop, as `gateway_in_loop`). Timed from an independent
 # candump capture of both interfaces (kernel timestamps). Under the VM's software CPU emulation the
 # absolute figures are far above native ones; the ratio is what compares.
 # The forwarders are measured in VCAN_LAT_ROUNDS rounds (default 2), interleaved (C, Bus, gateway,
@@ -18,7 +20,7 @@ measure() { # NAME CMD...: start CMD, send N TC1 frames, stop it, write NAME.jso
   local name=$1; shift
   listen "$@" >"$name.out" 2>&1
   local pid=$LAST_PID
-  if [[ $name == gateway* ]]; then
+  if [[ $name == gateway* ]]; then   # gateway, gateway_in_loop
     wait_frame vcan1 0CFF2003 120 || { cat "$name.out"; fail "the gateway sent nothing within 120 s"; }
     sleep 0.5   # past the address claim
   fi
@@ -46,6 +48,10 @@ for r in $(seq "$ROUNDS"); do
   if [ $have_gw = 1 ]; then
     [ $r = 1 ] && names="$names gateway"
     measure "gateway.$r" "$DOGSYNC" gateway --config "$REPO/config/gateway.toml"
+    if [ "${VCAN_LAT_IN_LOOP:-0}" = 1 ]; then
+      [ $r = 1 ] && names="$names gateway_in_loop"
+      measure "gateway_in_loop.$r" "$DOGSYNC" gateway --config "$REPO/config/gateway.toml" --tc1-in-loop
+    fi
   fi
 done
 [ $have_gw = 1 ] || echo "RESULT gateway_latency not measured: dogsync gateway does not exist yet"
