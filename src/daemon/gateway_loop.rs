@@ -207,6 +207,10 @@ impl Clock {
     pub fn stamp(&self) -> Duration {
         self.anchor + self.now()
     }
+    /// The recording time of an earlier `now()` reading.
+    pub fn stamp_at(&self, now: Duration) -> Duration {
+        self.anchor + now
+    }
 }
 
 /// A bus, recorded or not.

@@ -200,7 +200,7 @@ impl Thread {
 
     fn on_frame(&mut self, f: &Frame) {
         let now = self.clock.now();
-        let t_rx = self.clock.stamp();
+        let t_rx = self.clock.stamp_at(now);
         let out = match self.fw.forward(now, f) {
             Ok(g) => g,
             Err(Tc1Drop::NotTc1 { .. }) => return, // not ours: the main loop's socket has it
@@ -208,10 +208,11 @@ impl Thread {
         };
         let c = self.fw.counters().clone();
         match self.ports[1].as_mut().map(|tx| tx.send(&out)) {
-            Some(Ok(())) => {
+            Some(Ok(())) if self.record.is_some() => {
                 let t_tx = self.clock.stamp();
                 self.record(&[(t_rx, Side::Vehicle, f), (t_tx, Side::Gearbox, &out)]);
             }
+            Some(Ok(())) => {}
             Some(Err(e)) => {
                 bump(&c.tx_send_failed);
                 self.record(&[(t_rx, Side::Vehicle, f)]);
