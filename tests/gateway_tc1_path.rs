@@ -323,7 +323,7 @@ async fn tc1_is_forwarded_once_by_the_fast_path_counted_and_recorded() {
     // The loop ran and commanded (no double counting of the TC1 frames as core input).
     assert!(c.cycles > 20 && c.sensors_accepted > 20, "{c:?}");
     assert!(c.rx_frames >= 68 + c.sensors_accepted, "{c:?}");
-    // Shutdown stopped the thread promptly (its reads time out every 25 ms).
+    // Shutdown stopped the thread promptly (its reads time out every 10 ms).
     assert!(took < Duration::from_millis(500), "shutdown took {took:?}");
 
     // The recording: every TC1 received on vcan0 once, every forwarded copy on vcan1 once,

@@ -36,7 +36,7 @@ use super::tc1_forward::{bump, Tc1Counters, Tc1Drop, Tc1Filter, Tc1Forwarder};
 use super::DaemonError;
 
 /// Longest wait of one read: how often the thread checks its stop flag.
-pub const POLL: Duration = Duration::from_millis(25);
+pub const POLL: Duration = Duration::from_millis(10);
 
 /// One blocking endpoint of the fast path.
 pub trait Tc1Port: Send {
