@@ -50,10 +50,10 @@ fn closed_loop(p: &Params) {
     for name in ["null", "dead_time", "leak", "output_load"] {
         let cfg = SyncSessionConfig::load(&dir.join(format!("config/sync/{name}.toml")))
             .expect("session");
-        let mut ctl = Thesis::thesis(p, &lut, cfg.session.rig).expect("controller");
+        let ctl = Thesis::thesis(p, &lut, cfg.session.rig).expect("controller");
         let frames = record(
             p,
-            &mut ctl,
+            Box::new(ctl),
             &cfg,
             std::time::Duration::from_secs(1_702_468_800),
         )

@@ -49,8 +49,8 @@ fn session(name: &str) -> SyncSessionConfig {
 fn run(name: &str) -> (SyncSessionConfig, Diagnosis) {
     let p = Params::thesis();
     let cfg = session(name);
-    let mut ctl = Thesis::thesis(&p, lut(), cfg.session.rig).unwrap();
-    let frames = record(&p, &mut ctl, &cfg, Duration::from_secs(1_702_468_800)).unwrap();
+    let ctl = Thesis::thesis(&p, lut(), cfg.session.rig).unwrap();
+    let frames = record(&p, Box::new(ctl), &cfg, Duration::from_secs(1_702_468_800)).unwrap();
     let log = to_candump(&frames);
     let (rec, stats) = Recording::from_candump(&log[..], name).unwrap();
     assert_eq!((stats.dropped_frames, stats.skipped_lines), (0, 0));

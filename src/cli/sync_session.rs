@@ -37,9 +37,9 @@ pub fn run(a: Args) -> anyhow::Result<()> {
         a.lut.as_deref(),
         std::path::Path::new("config/lut"),
     )?;
-    let mut ctl = Thesis::thesis(&p, &lut, cfg.session.rig)?;
+    let ctl = Thesis::thesis(&p, &lut, cfg.session.rig)?;
     let t0 = Duration::from_secs(crate::plant::bench::LOG_EPOCH_S);
-    let frames = record(&p, &mut ctl, &cfg, t0)?;
+    let frames = record(&p, Box::new(ctl), &cfg, t0)?;
     std::fs::write(&a.out, to_candump(&frames))
         .with_context(|| format!("cannot write {}", a.out.display()))?;
     tracing::info!(

@@ -739,8 +739,8 @@ fn next_due(prev: Duration, now: Duration, period_s: f64) -> Duration {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::can::codec::Codec;
-    use crate::replay::offline::{gateway_step, InputState};
+    use crate::daemon::config::{DaemonConfig, GatewayConfig};
+    use crate::daemon::gateway::{CoreSettings, GatewayCore};
     use crate::sync::lut::Lut;
     use crate::sync::Controller;
 
@@ -769,52 +769,44 @@ mod tests {
         Lut::load(&path, p).unwrap()
     }
 
-    /// The gateway's side for the tests: forwards TC1 to the gearbox bus and answers every cycle
-    /// with the thesis synchronizer's GW_CSB_CMD (the offline replay's input mapping), 3 ms after
-    /// the plant's frames.
+    /// The gateway's side for the tests: the gateway daemon's own core (settings of the
+    /// repository's `config/gateway.toml`, thesis synchronizer) receives the plant's frames and
+    /// cycles 3 ms after them; what it sends to the gearbox bus (forwarded TC1, GW_CSB_CMD,
+    /// GW_SYNC_STATUS) is returned.
     struct StandIn {
-        codec: Codec,
-        tx: Wire,
-        st: InputState,
-        ctl: Box<dyn Controller>,
+        gw: GatewayCore,
+        ob: Outbox,
+        started: bool,
     }
 
     impl StandIn {
         fn new(p: &Params) -> Self {
-            let codec = Codec::contract();
-            let st = InputState::new(&codec).unwrap();
             let lut = lut(p);
+            let ctl: Box<dyn Controller> =
+                Box::new(crate::sync::synchronizer::Thesis::thesis(p, &lut, Rig::Vehicle).unwrap());
+            let settings = CoreSettings::from_config(&GatewayConfig::reference());
             Self {
-                codec,
-                tx: Wire::contract(),
-                st,
-                ctl: Box::new(
-                    crate::sync::synchronizer::Thesis::thesis(p, &lut, Rig::Vehicle).unwrap(),
-                ),
+                gw: GatewayCore::new(settings, Wire::contract(), ctl).unwrap(),
+                ob: Outbox::new(),
+                started: false,
             }
         }
         /// Take the plant's frames of a cycle; return what the gateway sends to the gearbox bus.
         fn answer(&mut self, now: Duration, frames: &Outbox) -> Vec<Frame> {
-            let t = now.as_secs_f64();
-            let mut to_gbx = Vec::new();
-            for (side, f) in frames {
-                match side {
-                    Side::Vehicle if self.tx.is_tc1(f) => to_gbx.push(*f),
-                    Side::Vehicle => {}
-                    Side::Gearbox => {
-                        self.st.receive(&mut self.codec, t, f);
-                    }
-                }
+            self.ob.clear();
+            if !self.started {
+                self.gw.start(now, &mut self.ob);
+                self.started = true;
             }
-            let (_, cmd) = gateway_step(self.ctl.as_mut(), &self.st, t + 0.003);
-            let c = CsbCmd {
-                duty_pct: cmd.duty_pct(),
-                dog_enable: cmd.dog_enable,
-                sync_mode: cmd.sync_mode,
-                sync_phase: cmd.sync_phase,
-            };
-            to_gbx.push(self.tx.encode_cmd(0x03, &c).unwrap());
-            to_gbx
+            for (side, f) in frames {
+                self.gw.on_frame(now, *side, f, &mut self.ob);
+            }
+            self.gw.cycle(now + 3 * MS, &mut self.ob);
+            self.ob
+                .drain(..)
+                .filter(|(side, _)| *side == Side::Gearbox)
+                .map(|(_, f)| f)
+                .collect()
         }
     }
 

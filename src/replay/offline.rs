@@ -11,9 +11,6 @@
 //! first frame, so a recording of `dogsync gateway --record` (whose first frame is its address
 //! claim at its time zero) replays with the live run's exact times.
 //! Pure: frames and their log times in, a [`Report`] out.
-//!
-//! [`InputState`] and [`gateway_step`] are the older stand-alone input mapping, kept for tests of
-//! other modules; the replay no longer uses them.
 
 use super::ReplayError;
 use crate::can::codec::{Codec, MsgId, SigRef};
@@ -21,14 +18,12 @@ use crate::can::frame::Frame;
 use crate::daemon::config::{DaemonConfig, GatewayConfig};
 use crate::daemon::gateway::{CoreSettings, Drops, GatewayCore, Outbox, Side};
 use crate::daemon::wire::Wire;
-use crate::params::{rpm_to_rad_s, Pneumatics};
+use crate::params::Pneumatics;
 use crate::sync::observer::PressureObserver;
-use crate::sync::{Controller, ShiftPhase, SyncInputs, SyncOutputs};
+use crate::sync::{Controller, SyncOutputs};
 use serde::Serialize;
 use std::time::Duration;
 
-/// Inputs older than this put the gateway in the safe state (can-interface.md).
-pub const STALE_S: f64 = 0.030;
 /// Cycle period for logs without recorded commands.
 pub const CYCLE_S: f64 = 0.010;
 
@@ -36,17 +31,7 @@ pub const CYCLE_S: f64 = 0.010;
 #[derive(Debug, Clone, Copy)]
 struct Sigs {
     sensors: MsgId,
-    w_is: SigRef,
-    w_os: SigRef,
-    p_ch: SigRef,
     status: MsgId,
-    req: SigRef,
-    cur: SigRef,
-    phase: SigRef,
-    split_sh: SigRef,
-    range_sh: SigRef,
-    split_pos: SigRef,
-    range_pos: SigRef,
     tc1: MsgId,
     cmd: MsgId,
     duty: SigRef,
@@ -69,17 +54,7 @@ impl Sigs {
         };
         Ok(Sigs {
             sensors: m("GBX_SENSORS")?,
-            w_is: s("GBX_SENSORS", "InputShaftSpeed")?,
-            w_os: s("GBX_SENSORS", "OutputShaftSpeed")?,
-            p_ch: s("GBX_SENSORS", "CsbChamberPressure")?,
             status: m("GBX_STATUS")?,
-            req: s("GBX_STATUS", "RequestedGear")?,
-            cur: s("GBX_STATUS", "CurrentGear")?,
-            phase: s("GBX_STATUS", "ShiftPhase")?,
-            split_sh: s("GBX_STATUS", "SplitShifting")?,
-            range_sh: s("GBX_STATUS", "RangeShifting")?,
-            split_pos: s("GBX_STATUS", "SplitPosition")?,
-            range_pos: s("GBX_STATUS", "RangePosition")?,
             tc1: m("TC1")?,
             cmd: m("GW_CSB_CMD")?,
             duty: s("GW_CSB_CMD", "CsbSolenoidDuty")?,
@@ -89,83 +64,6 @@ impl Sigs {
             sstat: m("GW_SYNC_STATUS")?,
             est: s("GW_SYNC_STATUS", "EstChamberPressure")?,
         })
-    }
-}
-
-/// The gateway's view of the gearbox inputs, built from received frames (the same mapping a live
-/// gateway applies, so a live run and its offline replay see identical inputs).
-#[derive(Debug, Clone)]
-pub struct InputState {
-    sigs: Sigs,
-    pub inputs: SyncInputs,
-    /// Log time of the last valid GBX_SENSORS [s].
-    pub last_sensors_s: Option<f64>,
-    pub tc1_frames: u64,
-    pub dropped: u64,
-}
-
-fn gear(v: Option<f64>) -> u8 {
-    v.map_or(0, |g| g.round().clamp(0.0, 255.0) as u8)
-}
-
-impl InputState {
-    pub fn new(codec: &Codec) -> Result<InputState, ReplayError> {
-        Ok(InputState {
-            sigs: Sigs::new(codec)?,
-            inputs: SyncInputs::default(),
-            last_sensors_s: None,
-            tc1_frames: 0,
-            dropped: 0,
-        })
-    }
-
-    /// Take a received frame at log time `t_s` (checksum and counter checked by `codec.receive`).
-    /// Returns true if it was a gearbox input.
-    pub fn receive(&mut self, codec: &mut Codec, t_s: f64, frame: &Frame) -> bool {
-        let s = self.sigs;
-        let id = match codec.lookup(frame.id(), frame.is_extended()) {
-            Some(id) if id == s.sensors || id == s.status || id == s.tc1 => id,
-            _ => return false,
-        };
-        let Ok(d) = codec.receive(frame) else {
-            self.dropped += 1;
-            return true;
-        };
-        let v = |r: SigRef| d.value(r.sig as usize);
-        let i = &mut self.inputs;
-        if id == s.sensors {
-            match (v(s.w_is), v(s.w_os)) {
-                (Some(a), Some(b)) => {
-                    i.w_is_rad_s = rpm_to_rad_s(a);
-                    i.w_os_rad_s = rpm_to_rad_s(b);
-                    i.p_sensor_pa = v(s.p_ch).map(|kpa| kpa * 1e3);
-                    self.last_sensors_s = Some(t_s);
-                }
-                _ => self.dropped += 1,
-            }
-        } else if id == s.status {
-            i.requested_gear = gear(v(s.req));
-            i.current_gear = gear(v(s.cur));
-            i.phase =
-                v(s.phase).map_or(ShiftPhase::NotAvailable, |x| ShiftPhase::from_code(x as u8));
-            i.split_shifting = v(s.split_sh) == Some(1.0);
-            i.range_shifting = v(s.range_sh) == Some(1.0);
-            if let Some(x) = v(s.split_pos) {
-                i.split_pos = x;
-            }
-            if let Some(x) = v(s.range_pos) {
-                i.range_pos = x;
-            }
-        } else {
-            self.tc1_frames += 1;
-        }
-        true
-    }
-
-    /// Inputs fresh at `now_s` (a valid GBX_SENSORS within [`STALE_S`])?
-    pub fn fresh(&self, now_s: f64) -> bool {
-        self.last_sensors_s
-            .is_some_and(|t| now_s - t <= STALE_S + 1e-9)
     }
 }
 
@@ -186,35 +84,10 @@ impl Command {
         sync_mode: 0,
         sync_phase: 0,
     };
-    /// What the gateway sends for these outputs (duty quantized as the codec does).
-    pub fn from_outputs(o: &SyncOutputs) -> Command {
-        Command {
-            duty_raw: (o.duty.clamp(0.0, 1.0) * 100.0 / 0.4).round() as u8,
-            dog_enable: u8::from(o.dog_enable),
-            sync_mode: o.mode as u8,
-            sync_phase: o.phase as u8,
-        }
-    }
     /// Duty in percent.
     pub fn duty_pct(&self) -> f64 {
         self.duty_raw as f64 * 0.4
     }
-}
-
-/// The gateway step shared by the live loop and the offline replay: safe state while inputs are
-/// stale, else the controller's decision. The controller steps every cycle either way.
-pub fn gateway_step(
-    ctl: &mut dyn Controller,
-    st: &InputState,
-    now_s: f64,
-) -> (SyncOutputs, Command) {
-    let out = ctl.step(now_s, &st.inputs);
-    let cmd = if st.fresh(now_s) {
-        Command::from_outputs(&out)
-    } else {
-        Command::SAFE
-    };
-    (out, cmd)
 }
 
 /// Seconds from `t0` to `t` as the gateway's clock: exact microseconds, then f64.

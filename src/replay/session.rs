@@ -10,10 +10,12 @@
 //! advanced to +3 ms with the old one first). Pure: simulated time, nothing read from a clock.
 
 use super::closed_loop::{Episode, Logged};
-use super::offline::{gateway_step, log_seconds, InputState};
+use super::offline::log_seconds;
 use super::ReplayError;
 use crate::can::codec::Codec;
 use crate::can::frame::Frame;
+use crate::daemon::config::{DaemonConfig, GatewayConfig};
+use crate::daemon::gateway::{CoreSettings, GatewayCore, Outbox, Side};
 use crate::daemon::wire::{GbxSensors, GbxStatus, Wire, IO_UNIT_SA};
 use crate::params::{rpm_to_rad_s, Params, Rig};
 use crate::plant::bench::{HiddenEffects, Sensors};
@@ -203,10 +205,12 @@ fn enc_err(m: &str, e: crate::can::codec::CodecError) -> ReplayError {
 }
 
 /// Record a session: the planned episodes back to back (the controller's clock keeps running) from
-/// absolute time `t0`. Gearbox frames on `vcan1`, TC1 on `vcan0`.
+/// absolute time `t0`. Gearbox frames on `vcan1`, TC1 / ETC / the address claim on `vcan0`. The
+/// gateway is the daemon's own [`GatewayCore`] (settings of the repository's `config/gateway.toml`)
+/// driving `ctl`, as in [`super::closed_loop::run`]: one gateway path for live, replay and sessions.
 pub fn record(
     p: &Params,
-    ctl: &mut dyn Controller,
+    ctl: Box<dyn Controller>,
     cfg: &SyncSessionConfig,
     t0: Duration,
 ) -> Result<Vec<Logged>, ReplayError> {
@@ -215,9 +219,28 @@ pub fn record(
     let (jit_sample, jit_stamp) = (cfg.sensors.sample_jitter_s, cfg.sensors.stamp_jitter_s);
     let mut io = Wire::contract();
     let mut console = Codec::contract();
-    let mut gw = Codec::contract();
-    let mut st = InputState::new(&gw)?;
+    let settings = CoreSettings::from_config(&GatewayConfig::reference());
+    let mut gw = GatewayCore::new(settings, Wire::contract(), ctl)
+        .map_err(|e| ReplayError::Invalid(format!("gateway core: {e}")))?;
+    let mut ob = Outbox::with_capacity(16);
+    let iface = |side: Side| match side {
+        Side::Vehicle => "vcan0",
+        Side::Gearbox => "vcan1",
+    };
     let mut out: Vec<Logged> = Vec::new();
+    gw.start(Duration::ZERO, &mut ob);
+    for (side, f) in ob.drain(..) {
+        out.push((t0, iface(side), f));
+    }
+    // A frame on the bus at `t`: logged, received by the gateway, its answers (the forwarded TC1)
+    // logged at the same time.
+    let rx = |out: &mut Vec<Logged>, gw: &mut GatewayCore, ob: &mut Outbox, t, side, f: Frame| {
+        out.push((t, iface(side), f));
+        gw.on_frame(t - t0, side, &f, ob);
+        for (s, f) in ob.drain(..) {
+            out.push((t, iface(s), f));
+        }
+    };
     let mut k: u64 = 0;
     let mut inputs = PlantInputs::default();
     let us = |x: f64| Duration::from_nanos((x * 1e9).round().max(0.0) as u64);
@@ -247,8 +270,7 @@ pub fn record(
                     &[("TransRqedGear", inputs.requested_gear as f64)],
                 )?;
                 let t = base + Duration::from_micros(200);
-                st.receive(&mut gw, log_seconds(t, t0), &f);
-                out.push((t, "vcan0", f));
+                rx(&mut out, &mut gw, &mut ob, t, Side::Vehicle, f);
             }
             // the I/O unit samples its sensors
             let t_sample = base + us(0.001 + rng.range(-1.0, 1.0) * jit_sample);
@@ -257,45 +279,38 @@ pub fn record(
                 .encode_sensors(IO_UNIT_SA, &GbxSensors::from_plant(&po))
                 .map_err(|e| enc_err("GBX_SENSORS", e))?;
             let t = base + us(0.001 + rng.range(-1.0, 1.0) * jit_stamp);
-            st.receive(&mut gw, log_seconds(t, t0), &f);
-            out.push((t, "vcan1", f));
+            rx(&mut out, &mut gw, &mut ob, t, Side::Gearbox, f);
             let f = io
                 .encode_status(IO_UNIT_SA, &GbxStatus::from_plant(&po))
                 .map_err(|e| enc_err("GBX_STATUS", e))?;
             let t = base + us(0.0015 + rng.range(-1.0, 1.0) * jit_stamp);
-            st.receive(&mut gw, log_seconds(t, t0), &f);
-            out.push((t, "vcan1", f));
-            // the gateway's cycle
+            rx(&mut out, &mut gw, &mut ob, t, Side::Gearbox, f);
+            // the gateway's cycle: GW_CSB_CMD stamped with jitter, GW_SYNC_STATUS 0.2 ms later
             let t_cmd = base + Duration::from_micros(3000);
-            let (o, cmd) = gateway_step(ctl, &st, log_seconds(t_cmd, t0));
-            let f = enc(
-                &mut gw,
-                "GW_CSB_CMD",
-                &[
-                    ("CsbSolenoidDuty", cmd.duty_pct()),
-                    ("DogEnable", cmd.dog_enable as f64),
-                    ("SyncMode", cmd.sync_mode as f64),
-                    ("SyncPhase", cmd.sync_phase as f64),
-                ],
-            )?;
-            out.push((t_cmd + us(rng.range(-1.0, 1.0) * jit_stamp), "vcan1", f));
+            let t_cmd_stamp = t_cmd + us(rng.range(-1.0, 1.0) * jit_stamp);
+            gw.cycle(t_cmd - t0, &mut ob);
             // the plant runs on the old command until the new one arrives
             plant.step(log_seconds(t_cmd, t0), &inputs);
-            let d = io
-                .codec
-                .decode(&f)
-                .map_err(|e| ReplayError::Invalid(format!("decoding GW_CSB_CMD: {e}")))?;
-            inputs.duty = d.get("CsbSolenoidDuty").flatten().unwrap_or(0.0) / 100.0;
-            inputs.dog_enable = d.get("DogEnable").flatten() == Some(1.0);
-            let mut ss = vec![
-                ("EstChamberPressure", (o.p_est_pa * 1e-3).clamp(0.0, 3000.0)),
-                ("MismatchSpeed", o.dw_rad_s.clamp(-255.0, 255.0)),
-            ];
-            if let Some(ts) = o.t_sync_s {
-                ss.push(("SyncTimeCurve", (ts * 1e3).clamp(0.0, 65000.0)));
+            for (side, f) in ob.drain(..) {
+                let name = match io.codec.decode(&f) {
+                    Ok(d) => d.message.name.as_str(),
+                    Err(_) => "",
+                };
+                let t = match (side, name) {
+                    (Side::Gearbox, "GW_CSB_CMD") => {
+                        // the I/O unit acts on the command as decoded from the wire
+                        let d = io.codec.decode(&f).map_err(|e| {
+                            ReplayError::Invalid(format!("decoding GW_CSB_CMD: {e}"))
+                        })?;
+                        inputs.duty = d.get("CsbSolenoidDuty").flatten().unwrap_or(0.0) / 100.0;
+                        inputs.dog_enable = d.get("DogEnable").flatten() == Some(1.0);
+                        t_cmd_stamp
+                    }
+                    (Side::Gearbox, "GW_SYNC_STATUS") => t_cmd + Duration::from_micros(200),
+                    _ => t_cmd,
+                };
+                out.push((t, iface(side), f));
             }
-            let f = enc(&mut gw, "GW_SYNC_STATUS", &ss)?;
-            out.push((t_cmd + Duration::from_micros(200), "vcan1", f));
             k += 1;
         }
     }
