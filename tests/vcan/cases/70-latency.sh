@@ -11,8 +11,9 @@
 # of the rounds' p50 ratios. Target: gateway p50 <= 1.5x the C loop's (issue #4).
 # VCAN_LAT_VARIANTS="tokio tokio-nots tokio-io tokio-multi blocking" also measures the other
 # `cansock-echo forward --variant` loops (where a tokio forwarder's latency goes); default: tokio.
-# VCAN_LAT_STRICT=1 fails the case when the gateway misses the target (default: report only; the
-# emulated CPU shared with the host's other jobs makes single runs noisy).
+# The case fails when the gateway misses the target (VCAN_LAT_STRICT, default 1, strict since the TC1
+# fast path: three runs in a row at 1.26, 1.01, 1.00 with host load 5-8; VCAN_LAT_STRICT=0 only reports,
+# e.g. on a host too busy for the emulated CPU).
 . "$REPO/tests/vcan/lib.sh"
 N=${VCAN_LAT_FRAMES:-400}
 ROUNDS=${VCAN_LAT_ROUNDS:-2}
@@ -64,7 +65,7 @@ for n in names:
     p99 = [x["p99_us"] for x in res[n]]
     print(f"RESULT {n}_latency p50_us {statistics.median(p50):.1f} (rounds {p50}), p99_us {statistics.median(p99):.1f}, "
           f"pairs {sum(x['pairs'] for x in res[n])}")
-strict = os.environ.get("VCAN_LAT_STRICT") == "1"
+strict = os.environ.get("VCAN_LAT_STRICT", "1") == "1"
 bad = False
 for n in names[1:]:
     ratios = [b["p50_us"] / c["p50_us"] for b, c in zip(res[n], res["c_echo"])]
@@ -72,7 +73,7 @@ for n in names[1:]:
     tgt = " (target <= 1.5)" if n == "gateway" else ""
     print(f"RESULT latency_ratio_p50 {n}/c_echo = {r:.2f}{tgt}; per round {[round(x, 2) for x in ratios]}")
     if n == "gateway" and r > 1.5:
-        print(f"gateway p50 latency {r:.2f}x the C loop's: misses the 1.5x target" + ("" if strict else " (reported, VCAN_LAT_STRICT=1 fails)"))
+        print(f"gateway p50 latency {r:.2f}x the C loop's: misses the 1.5x target" + ("" if strict else " (reported only: VCAN_LAT_STRICT=0)"))
         bad = strict
 sys.exit(1 if bad else 0)
 PY
