@@ -84,15 +84,39 @@ fn replay_to_files_maps_interfaces_loops_and_keeps_scaled_timing() {
         .collect();
     let got_a: Vec<String> = la.iter().map(|l| l.2.clone()).collect();
     assert_eq!(got_a, [want_a.clone(), want_a].concat());
-    // Timing: pass 1 spans 0.4 s / 4 = 0.1 s; pass 2 starts one mean gap (2.5 ms) later.
-    let t0 = la[0].0;
-    let pass2 = la[21].0 - t0;
-    let end = la[41].0 - t0;
+    // The schedule (pure): pass 1 spans 0.4 s / 4 = 0.1 s, pass 2 starts one mean gap (2.5 ms)
+    // later, so the last frame is due at 0.2025 s; the replay never finishes before it.
+    let due = |pass: u64, k: u64| pass as f64 * 0.1025 + k as f64 * 0.0025;
+    let expected = j["expected_s"].as_f64().unwrap();
     assert!(
-        (0.1025..0.13).contains(&pass2),
-        "pass 2 started at {pass2} s"
+        (expected - due(1, 40)).abs() < 1e-6,
+        "expected_s {expected}"
     );
-    assert!((0.2025..0.24).contains(&end), "last frame at {end} s");
+    assert!(j["took_s"].as_f64().unwrap() >= expected, "{j}");
+    // The recorder's stamps follow the schedule. Every frame is sent at its due time plus its own
+    // lateness (measured by the replay when the send returned, after the recorder stamped it), so a
+    // stamp's offset from the first one is off its due offset by at most the largest lateness the
+    // replay reports — whatever the load on the machine — but would be off by whole gaps if the
+    // replay drifted, skipped the loop gap or ignored the speed. 0.2 ms covers the stamps' 1 µs
+    // resolution and the wall clock's rate against the monotonic one.
+    let late_s = j["lateness_us"]["max"].as_f64().unwrap() * 1e-6;
+    let tol = late_s + 0.0002;
+    let t0 = la[0].0;
+    let stamped = |l: &[(f64, String, String)], odd: u64| -> Vec<(f64, f64)> {
+        l.iter()
+            .enumerate()
+            .map(|(i, x)| {
+                let (pass, n) = ((i / (l.len() / 2)) as u64, (i % (l.len() / 2)) as u64);
+                (x.0 - t0, due(pass, 2 * n + odd))
+            })
+            .collect()
+    };
+    for (got, want) in stamped(&la, 0).into_iter().chain(stamped(&lb, 1)) {
+        assert!(
+            (got - want).abs() <= tol,
+            "frame due at {want:.4} s stamped at {got:.6} s (largest lateness {late_s:.6} s): {j}"
+        );
+    }
     std::fs::remove_dir_all(&d).ok();
 }
 

@@ -104,7 +104,7 @@ impl Clock for TokioClock {
     }
 }
 
-/// Lateness statistics (actual send time − due time), 1 µs histogram up to 100 ms.
+/// Lateness statistics (time the send returned − due time), 1 µs histogram up to 100 ms.
 #[derive(Debug, Clone)]
 pub struct Lateness {
     hist: Vec<u32>,
@@ -238,7 +238,6 @@ where
             }
         };
         clock.sleep_until(due).await;
-        stats.lateness.add(clock.now().saturating_sub(due));
         let target = &mut targets[ti];
         target
             .send(&rec.frame)
@@ -248,6 +247,9 @@ where
                 frame: stats.frames() + 1,
                 source,
             })?;
+        // Measured when the send returned: the frame left (and a recorder stamped it) between the
+        // due time and now, so the lateness bounds how late it really went out.
+        stats.lateness.add(clock.now().saturating_sub(due));
         stats.sent[ti] += 1;
     }
     stats.passes += 1;
