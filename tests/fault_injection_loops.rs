@@ -15,7 +15,7 @@
 //! - load or dog enable only while an unfaulted GBX_SENSORS reached the gateway within
 //!   `stale_input_s` before t, and no implausible one after it (never from invalid/stale input);
 //! - safe (duty 0, enable off) whenever the latest unfaulted GBX_SENSORS is older than
-//!   `SAFE_BOUND` = stale_input_s + one cycle + 1 ms (the staleness is judged at the cycle grid);
+//!   `SAFE_BOUND` = stale_input_s + 2 ms (the stale deadline timer: 1 ms timer resolution + 1 ms);
 //! - afterwards every fault the receiver can see is counted in the gateway's summary (exact
 //!   where the fault decides it), every received frame is counted once, and the plant's later
 //!   shifts engage without tooth-on-tooth.
@@ -52,7 +52,7 @@ const CYCLE: Duration = Duration::from_millis(10);
 /// The stated time to the safe state after the last valid input: stale_input_s + one cycle (the
 /// staleness is judged on the cycle grid) + 1 ms. (Tighten to stale_input_s + margin once the
 /// gateway has a deadline timer.)
-const SAFE_BOUND: Duration = Duration::from_millis(30 + 10 + 1);
+const SAFE_BOUND: Duration = Duration::from_millis(30 + 2);
 /// The plant's scenario length and its start offset from the gateway.
 const SCENARIO: Duration = Duration::from_millis(8000);
 const PLANT_OFFSET: Duration = Duration::from_millis(3);
