@@ -157,6 +157,7 @@ async fn closed_loop(scenario: &Path, gateway_gap: Option<(Duration, Duration)>,
             config_path: None,
             record: None,
             notifier: Notifier::from_env(),
+            rx_arrival: false,
         };
         let open = opener(&v, &g);
         let h =

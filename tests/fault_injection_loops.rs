@@ -159,6 +159,7 @@ fn start_gateway(
         config_path: None,
         record: None,
         notifier: Notifier::from_env(),
+        rx_arrival: false,
     };
     let (v, g, veh, gbx) = (v.clone(), g.clone(), veh.clone(), gbx.clone());
     let open = move |iface: &str| -> Result<FaultBus<MemoryBus>, BusError> {

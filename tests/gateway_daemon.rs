@@ -289,6 +289,7 @@ fn start(
         config_path,
         record,
         notifier: Notifier::from_env(),
+        rx_arrival: false,
     };
     let gw =
         tokio::spawn(async move { gateway_loop::run(prepared, open, opts, rx).await.unwrap() });

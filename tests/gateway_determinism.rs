@@ -59,6 +59,7 @@ async fn live_recording(path: &Path) -> (gateway_loop::Summary, plant_loop::Repo
         config_path: None,
         record: Some(w),
         notifier: Notifier::from_env(),
+        rx_arrival: false,
     };
     let gw = tokio::spawn(gateway_loop::run(prepared, opener(&v, &g), opts, grx));
     let (_ptx, prx) = tokio::sync::mpsc::channel(1);

@@ -224,6 +224,7 @@ fn start(record: Option<Arc<Mutex<Writer>>>, fail_at: u32) -> Rig {
         config_path: None,
         record,
         notifier: Notifier::from_env(),
+        rx_arrival: false,
     };
     let gw = tokio::spawn(async move {
         gateway_loop::run_with_tc1_path(prepared(), open, opts, rx, Some(ports))

@@ -83,6 +83,8 @@ pub fn run(a: Args) -> anyhow::Result<()> {
             config_path: Some(a.config.clone()),
             record,
             notifier: Notifier::from_env(),
+            // SocketCAN: the kernel's receive timestamps
+            rx_arrival: true,
         };
         let summary = gateway_loop::run_with_tc1_path(prepared, open, opts, rx, tc1_ports).await?;
         if summary.record_write_errors > 0 {
@@ -96,12 +98,11 @@ pub fn run(a: Args) -> anyhow::Result<()> {
 }
 
 /// Open one SocketCAN interface for the loop: refused while the interface is down (so a reopen
-/// attempt succeeds only once it is up again), with plain reads (the loop stamps frames itself).
+/// attempt succeeds only once it is up again), with the kernel's receive timestamps (the loop
+/// dates each frame by its arrival: `Options::rx_arrival`; TC1's latency path has its own sockets).
 fn open(iface: &str) -> Result<SocketCanBus, BusError> {
     iface_up(iface)?;
-    let mut b = SocketCanBus::open(iface)?;
-    b.disable_kernel_timestamps()?;
-    Ok(b)
+    SocketCanBus::open(iface)
 }
 
 /// Refuse an interface that is down (so a reopen attempt succeeds only once it is up again).

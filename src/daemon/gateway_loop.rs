@@ -170,7 +170,15 @@ pub struct Options {
     /// Record both buses' received and sent frames (candump `-l` form).
     pub record: Option<Arc<Mutex<Writer>>>,
     pub notifier: Notifier,
+    /// Date each received frame by its arrival (the bus timestamp: the kernel's receive time on
+    /// SocketCAN) instead of the moment the loop reads it: a frame that waited in the socket queue
+    /// while this process stalled keeps its age, so old sensors are never taken as fresh. Off for
+    /// buses whose timestamps are not arrival times (in-memory test buses under paused time).
+    pub rx_arrival: bool,
 }
+
+/// Longest queueing age taken from a bus timestamp; beyond it (a clock step) the read time is used.
+pub const MAX_RX_AGE: Duration = Duration::from_secs(1);
 
 /// What a run did, logged at exit and returned.
 #[derive(Debug, Clone, serde::Serialize)]
@@ -293,6 +301,7 @@ struct Loop<B, F> {
     clock: Clock,
     record: Option<Arc<Mutex<Writer>>>,
     notifier: Notifier,
+    rx_arrival: bool,
     out: Outbox,
     stats: CycleStats,
     total: CycleStats,
@@ -409,6 +418,7 @@ where
         clock,
         record: opts.record,
         notifier: opts.notifier,
+        rx_arrival: opts.rx_arrival,
         out: Outbox::with_capacity(32),
         stats: CycleStats::new(cfg.timing.cycle_s),
         total: CycleStats::new(cfg.timing.cycle_s),
@@ -642,8 +652,20 @@ where
         match r {
             Ok(r) => {
                 let now = self.clock.now();
+                // Both wall-clock readings (the bus's arrival stamp and now): their difference is
+                // the time the frame waited, whatever the wall clock's offset or slew.
+                let at = if self.rx_arrival {
+                    let age = now_since_epoch().saturating_sub(r.t);
+                    if age <= MAX_RX_AGE {
+                        now.saturating_sub(Duration::from_micros(age.as_micros() as u64))
+                    } else {
+                        now
+                    }
+                } else {
+                    now
+                };
                 let side = self.slots[i].sides[0];
-                self.core.on_frame(now, side, &r.frame, &mut self.out);
+                self.core.on_frame(at, side, &r.frame, &mut self.out);
                 if !self.out.is_empty() {
                     self.flush_out().await;
                 }
