@@ -180,6 +180,18 @@ pub struct Options {
 /// Longest queueing age taken from a bus timestamp; beyond it (a clock step) the read time is used.
 pub const MAX_RX_AGE: Duration = Duration::from_secs(1);
 
+/// Core time of a frame's arrival: the loop's `now` less the time the frame waited (wall clock
+/// now − the bus's wall-clock stamp, whole µs); a stamp in the future or more than [`MAX_RX_AGE`]
+/// old (a clock step) gives `now`.
+pub fn arrival(now: Duration, wall_now: Duration, stamp: Duration) -> Duration {
+    match wall_now.checked_sub(stamp) {
+        Some(age) if age <= MAX_RX_AGE => {
+            now.saturating_sub(Duration::from_micros(age.as_micros() as u64))
+        }
+        _ => now,
+    }
+}
+
 /// What a run did, logged at exit and returned.
 #[derive(Debug, Clone, serde::Serialize)]
 pub struct Summary {
@@ -655,12 +667,7 @@ where
                 // Both wall-clock readings (the bus's arrival stamp and now): their difference is
                 // the time the frame waited, whatever the wall clock's offset or slew.
                 let at = if self.rx_arrival {
-                    let age = now_since_epoch().saturating_sub(r.t);
-                    if age <= MAX_RX_AGE {
-                        now.saturating_sub(Duration::from_micros(age.as_micros() as u64))
-                    } else {
-                        now
-                    }
+                    arrival(now, now_since_epoch(), r.t)
                 } else {
                     now
                 };
@@ -876,5 +883,28 @@ where
             "Gateway stopped after sending the safe frames; run summary."
         );
         s
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_frame_keeps_the_age_it_waited_in_the_socket_queue() {
+        let ms = Duration::from_millis;
+        let wall = Duration::from_secs(1_765_000_000);
+        // read 63 ms after it arrived: dated 63 ms back, so 63 ms old sensors are stale
+        assert_eq!(arrival(ms(500), wall, wall - ms(63)), ms(437));
+        // sub-µs waits round to whole µs
+        assert_eq!(
+            arrival(ms(500), wall, wall - Duration::from_nanos(999)),
+            ms(500)
+        );
+        // a stamp in the future or older than MAX_RX_AGE (clock step): the read time
+        assert_eq!(arrival(ms(500), wall, wall + ms(5)), ms(500));
+        assert_eq!(arrival(ms(500), wall, wall - ms(1001)), ms(500));
+        // never before the loop's start
+        assert_eq!(arrival(ms(20), wall, wall - ms(63)), Duration::ZERO);
     }
 }
