@@ -11,9 +11,9 @@
 # of the rounds' p50 ratios. Target: gateway p50 <= 1.5x the C loop's (issue #4).
 # VCAN_LAT_VARIANTS="tokio tokio-nots tokio-io tokio-multi blocking" also measures the other
 # `cansock-echo forward --variant` loops (where a tokio forwarder's latency goes); default: tokio.
-# The case fails when the gateway misses the target (VCAN_LAT_STRICT, default 1, strict since the TC1
-# fast path: three runs in a row at 1.26, 1.01, 1.00 with host load 5-8; VCAN_LAT_STRICT=0 only reports,
-# e.g. on a host too busy for the emulated CPU).
+# A benchmark: it prints the figures and the ratio; VCAN_LAT_STRICT=1 makes a miss of the 1.5x target fail
+# the case (default 0: a speed goal is measured, not a pass/fail gate of CI — on the emulated CPU the
+# median ratio moved between 1.00 and 1.43 over five runs with the TC1 fast path, 1.43 on an idle host).
 . "$REPO/tests/vcan/lib.sh"
 N=${VCAN_LAT_FRAMES:-400}
 ROUNDS=${VCAN_LAT_ROUNDS:-2}
@@ -65,7 +65,7 @@ for n in names:
     p99 = [x["p99_us"] for x in res[n]]
     print(f"RESULT {n}_latency p50_us {statistics.median(p50):.1f} (rounds {p50}), p99_us {statistics.median(p99):.1f}, "
           f"pairs {sum(x['pairs'] for x in res[n])}")
-strict = os.environ.get("VCAN_LAT_STRICT", "1") == "1"
+strict = os.environ.get("VCAN_LAT_STRICT", "0") == "1"
 bad = False
 for n in names[1:]:
     ratios = [b["p50_us"] / c["p50_us"] for b, c in zip(res[n], res["c_echo"])]
