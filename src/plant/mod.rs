@@ -439,10 +439,14 @@ impl Plant {
 
     /// Input shaft speed after `dt` of a slipping clutch in neutral: from `w_is` towards the
     /// engine's `w_engine`, the clutch torque `clutch_torque_nm·(1 − pos)` accelerating the input
-    /// side's inertia referred to the input shaft, J_cl + J_is + J_cs/i_sp² (plant model).
+    /// side's inertia referred to the input shaft, `Params::j_cs_red`/i_sp² = J_cl + J_is + J_cs/i_sp²
+    /// (plant model).
     fn clutch_drag(&self, w_is: f64, w_engine: f64, dt: f64, i_sp: f64) -> f64 {
-        let i = &self.p.inertia;
-        let j = i.j_cl_kgm2 + i.j_is_kgm2 + i.j_cs_kgm2 / (i_sp * i_sp);
+        let tg = self
+            .gear(self.target)
+            .or_else(|| self.gear(1))
+            .expect("gear table not empty");
+        let j = self.p.j_cs_red(&Gear { i_sp, ..tg }) / (i_sp * i_sp);
         let t_cl = self.cfg.clutch_torque_nm * (1.0 - self.clutch.pos).clamp(0.0, 1.0);
         let max_dw = t_cl / j * dt;
         w_is + (w_engine - w_is).clamp(-max_dw, max_dw)
