@@ -611,16 +611,6 @@ impl Codec {
                     _ => None,
                 };
                 let silent = elapsed.filter(|&e| e > f64::from(w.resync_after_ms));
-                // After a silence any counter (also the last one: a sender that went on for a
-                // multiple of 16 frames, or the last frame replayed) only starts a resynchronisation.
-                if step == 0 && silent.is_none() {
-                    st.stats.repeated_counter += 1;
-                    return Err(CodecError::RepeatedCounter {
-                        message: m.name.clone(),
-                        id: frame.id(),
-                        counter,
-                    });
-                }
                 let period = f64::from(w.period_ms);
                 let needed = (f64::from(step) - 0.5) * period;
                 let violation = if silent.is_some() && (1..=w.max_step).contains(&step) {
@@ -646,9 +636,12 @@ impl Codec {
                         _ => None,
                     }
                 };
-                if violation.is_some() && seen == Some(counter) {
-                    // A copy of the frame just refused: a repeated counter (not a second
-                    // resynchronisation step).
+                // Repeated: the last accepted counter again without a silence (after one, that
+                // counter only starts a resynchronisation: a sender that went on for a multiple of
+                // 16 frames, or the last frame replayed), or a refused copy of the frame just seen
+                // (not a second resynchronisation step).
+                if (step == 0 && silent.is_none()) || (violation.is_some() && seen == Some(counter))
+                {
                     st.stats.repeated_counter += 1;
                     return Err(CodecError::RepeatedCounter {
                         message: m.name.clone(),
