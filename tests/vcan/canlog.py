@@ -25,6 +25,7 @@ CAPTURE is `candump -l`/`-L` form: `(secs.usecs) iface ID#DATA`. Prints JSON; ex
 """
 import argparse
 import json
+import math
 import sys
 
 # PGN -> (name, dlc, has counter/checksum)
@@ -376,10 +377,12 @@ def cmd_period(a):
         counter_steps = sum(1 for p, b in zip(sel, sel[1:])
                             if len(p.data) == 8 and len(b.data) == 8 and (b.data[7] & 15) != ((p.data[7] & 15) + 1) % 16)
     over = [g for g in gaps if g > a.max_gap_ms]
+    # a gap of k periods (to the nearest, halves up) means k - 1 cycles that sent nothing
+    missed = sum(max(0, math.floor(g / a.period_ms + 0.5) - 1) for g in gaps)
     out = {"frames": len(sel), "span_s": round(span, 3),
            "frames_per_cycle": round((len(sel) - 1) / (span * 1e3 / a.period_ms), 5) if span > 0 else None,
            "p50_ms": q(0.5), "p99_ms": q(0.99), "p999_ms": q(0.999), "max_ms": round(gaps[-1], 3),
-           "min_ms": round(gaps[0], 3), "gaps_over_limit": len(over), "limit_ms": a.max_gap_ms,
+           "min_ms": round(gaps[0], 3), "missed_cycles": missed, "gaps_over_limit": len(over), "limit_ms": a.max_gap_ms,
            "counter_breaks": counter_steps}
     if over:
         errors.append(f"{len(over)} gaps longer than {a.max_gap_ms} ms (longest {gaps[-1]:.3f} ms)")

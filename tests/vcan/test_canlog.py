@@ -147,6 +147,8 @@ class Period(unittest.TestCase):
         rc, out, err = run("period", "--id", "vcan1:0CFF2003", "--period-ms", "10", "--max-gap-ms", "30", lines=lines)
         self.assertEqual(rc, 1)
         self.assertEqual((out["frames"], out["gaps_over_limit"], out["counter_breaks"]), (19, 1, 1))
+        # the 20 ms gap misses one cycle, the 35 ms gap three (at +10, +20, +30 ms)
+        self.assertEqual(out["missed_cycles"], 4)
         self.assertAlmostEqual(out["max_ms"], 35.0, delta=0.002)
         self.assertAlmostEqual(out["min_ms"], 10.0, delta=0.002)
         self.assertAlmostEqual(out["p50_ms"], 10.0, delta=0.002)
@@ -156,7 +158,7 @@ class Period(unittest.TestCase):
     def test_regular_stream_passes_and_counts_cycles(self):
         lines = [cmd(0.01 * i, i % 16, 0, 0) for i in range(101)]
         rc, out, err = run("period", "--id", "vcan1:0CFF2003", "--period-ms", "10", "--max-gap-ms", "15", lines=lines)
-        self.assertEqual((rc, out["gaps_over_limit"], out["counter_breaks"]), (0, 0, 0), err)
+        self.assertEqual((rc, out["gaps_over_limit"], out["counter_breaks"], out["missed_cycles"]), (0, 0, 0, 0), err)
         self.assertAlmostEqual(out["frames_per_cycle"], 1.0, delta=1e-4)
         self.assertAlmostEqual(out["span_s"], 1.0, delta=1e-6)
 
