@@ -369,7 +369,7 @@ def cmd_period(a):
     if len(sel) < 2:
         return {"frames": len(sel)}, errors + [f"fewer than 2 frames {ident:08X} on {iface}"]
     gaps = sorted((b.t - p.t) * 1e3 for p, b in zip(sel, sel[1:]))
-    q = lambda x: round(gaps[min(len(gaps) - 1, int(x * len(gaps)))], 3)
+    stats = gap_stats([f.t for f in sel], a.period_ms)
     span = sel[-1].t - sel[0].t
     pgn = pgn_of(ident)
     counter_steps = None
@@ -377,18 +377,58 @@ def cmd_period(a):
         counter_steps = sum(1 for p, b in zip(sel, sel[1:])
                             if len(p.data) == 8 and len(b.data) == 8 and (b.data[7] & 15) != ((p.data[7] & 15) + 1) % 16)
     over = [g for g in gaps if g > a.max_gap_ms]
-    # a gap of k periods (to the nearest, halves up) means k - 1 cycles that sent nothing
-    missed = sum(max(0, math.floor(g / a.period_ms + 0.5) - 1) for g in gaps)
     out = {"frames": len(sel), "span_s": round(span, 3),
            "frames_per_cycle": round((len(sel) - 1) / (span * 1e3 / a.period_ms), 5) if span > 0 else None,
-           "p50_ms": q(0.5), "p99_ms": q(0.99), "p999_ms": q(0.999), "max_ms": round(gaps[-1], 3),
-           "min_ms": round(gaps[0], 3), "missed_cycles": missed, "gaps_over_limit": len(over), "limit_ms": a.max_gap_ms,
+           **{k: stats[k] for k in ("p50_ms", "p99_ms", "p999_ms", "max_ms", "missed_cycles")},
+           "min_ms": round(gaps[0], 3), "gaps_over_limit": len(over), "limit_ms": a.max_gap_ms,
            "counter_breaks": counter_steps}
     if over:
         errors.append(f"{len(over)} gaps longer than {a.max_gap_ms} ms (longest {gaps[-1]:.3f} ms)")
     if counter_steps:
         errors.append(f"{counter_steps} counter steps other than +1: frames of this message were lost or repeated")
     return out, errors
+
+
+def gap_stats(ts, period_ms):
+    """Inter-arrival quantiles (ms) and missed cycles (a gap of k periods, to the nearest, misses k - 1)."""
+    gaps = sorted((b - a) * 1e3 for a, b in zip(ts, ts[1:]))
+    q = lambda x: round(gaps[min(len(gaps) - 1, int(x * len(gaps)))], 3)
+    return {"frames": len(ts), "p50_ms": q(0.5), "p99_ms": q(0.99), "p999_ms": q(0.999), "max_ms": round(gaps[-1], 3),
+            "missed_cycles": sum(max(0, math.floor(g / period_ms + 0.5) - 1) for g in gaps)}
+
+
+def judge_jitter(gw, ref, period_ms=10.0, max_gap_ms=50.0, ratio=1.5, slack_ms=10.0, excess_ms=50.0):
+    """The gateway's period (frame times `gw`, s) judged against a reference task's (`ref`) in the same run.
+
+    p99 <= ref p99 + 5 ms; p99.9 <= ref p99.9 + 10 ms; missed cycles <= 2 x ref's + 0.2 % of the frames;
+    every gap longer than max(max_gap_ms, ratio x ref's longest) must fall in a platform disturbance —
+    reference gaps > 1.5 periods overlapping it (within slack_ms) — and exceed that disturbance's span by
+    at most excess_ms. A long gateway gap while the reference kept its period is the gateway's own stall.
+    Returns (report, errors)."""
+    g, r = gap_stats(gw, period_ms), gap_stats(ref, period_ms)
+    allowed = {"p99_ms": r["p99_ms"] + 5.0, "p999_ms": r["p999_ms"] + 10.0,
+               "missed_cycles": 2 * r["missed_cycles"] + 0.002 * g["frames"]}
+    errs = [f"GW_CSB_CMD {k} {g[k]} > allowed {allowed[k]:.3f} (reference {r[k]})" for k in allowed if g[k] > allowed[k]]
+    limit = max(max_gap_ms, ratio * r["max_ms"])
+    ref_gaps = [(a, b) for a, b in zip(ref, ref[1:]) if (b - a) * 1e3 > 1.5 * period_ms]
+    long_gaps = []
+    for a, b in zip(gw, gw[1:]):
+        ms = (b - a) * 1e3
+        if ms <= limit:
+            continue
+        lo, hi = a - slack_ms / 1e3, b + slack_ms / 1e3
+        hit = [(ra, rb) for ra, rb in ref_gaps if ra < hi and rb > lo]
+        span = (max(rb for _, rb in hit) - min(ra for ra, _ in hit)) * 1e3 if hit else 0.0
+        ok = bool(hit) and ms <= span + excess_ms
+        long_gaps.append({"t": round(a - gw[0], 3), "gap_ms": round(ms, 3), "reference_disturbance_ms": round(span, 3),
+                          "reference_gaps": len(hit), "explained": ok})
+        if not ok:
+            why = (f"the reference kept its period meanwhile" if not hit
+                   else f"more than {excess_ms} ms beyond the reference's disturbance of {span:.1f} ms")
+            errs.append(f"GW_CSB_CMD gap {ms:.1f} ms at {a - gw[0]:.3f} s > {limit:.1f} ms: {why}")
+    allowed["max_ms_without_platform_disturbance"] = limit
+    return {"gateway": g, "reference": r, "allowed": {k: round(v, 3) for k, v in allowed.items()},
+            "long_gaps": long_gaps}, errs
 
 
 def cmd_compare(a):

@@ -163,6 +163,62 @@ class Period(unittest.TestCase):
         self.assertAlmostEqual(out["span_s"], 1.0, delta=1e-6)
 
 
+class Jitter(unittest.TestCase):
+    """canlog.judge_jitter: the soak's rule for the gateway's period against the C reference task."""
+
+    @staticmethod
+    def ticks(n=3000, period=0.01, offset=0.0):
+        return [offset + period * i for i in range(n)]
+
+    @staticmethod
+    def stall(ts, start, length):
+        """The task sends nothing after `start` until `start + length` (a late frame then, unless one is due)."""
+        end = start + length
+        out = [t for t in ts if not start + 1e-9 < t < end - 1e-9]
+        if not any(abs(t - end) < 1e-9 for t in out):
+            out = sorted(out + [end])
+        return out
+
+    def test_a_long_gap_inside_a_platform_disturbance_passes(self):
+        # the CI run's shape: gateway 82 ms silent while the reference lost 36 + 19 + 19 ms at the same time
+        ref = self.ticks(offset=0.003)
+        for s0, ln in ((10.003, 0.036), (10.049, 0.019), (10.078, 0.019)):
+            ref = self.stall(ref, s0, ln)
+        gw = self.stall(self.ticks(), 10.0, 0.082)
+        out, errs = canlog.judge_jitter(gw, ref)
+        self.assertEqual(errs, [])
+        self.assertEqual([(g["gap_ms"] > 80, g["explained"]) for g in out["long_gaps"]], [(True, True)])
+        self.assertGreater(out["long_gaps"][0]["reference_disturbance_ms"], 60)
+
+    def test_a_long_gap_while_the_reference_kept_its_period_fails(self):
+        ref = self.stall(self.ticks(offset=0.003), 20.003, 0.036)   # the reference's own stall elsewhere
+        gw = self.stall(self.ticks(), 10.0, 0.082)
+        out, errs = canlog.judge_jitter(gw, ref)
+        self.assertEqual(len(errs), 1, errs)
+        self.assertIn("the reference kept its period meanwhile", errs[0])
+        self.assertFalse(out["long_gaps"][0]["explained"])
+
+    def test_a_gap_far_beyond_the_disturbance_fails_and_a_short_one_is_not_judged(self):
+        ref = self.stall(self.ticks(offset=0.003), 10.003, 0.036)
+        errs = canlog.judge_jitter(self.stall(self.ticks(), 10.0, 0.200), ref)[1]
+        self.assertTrue(any("200.0 ms at 10.000 s" in e and "beyond the reference's disturbance of 36.0 ms" in e
+                            for e in errs), errs)
+        # 50 ms is within max(50 ms, 1.5 x 36 ms): not a long gap at all
+        out, errs = canlog.judge_jitter(self.stall(self.ticks(), 25.0, 0.050), ref)
+        self.assertEqual((errs, out["long_gaps"]), ([], []))
+
+    def test_quantiles_and_missed_cycles_are_judged_against_the_reference(self):
+        ref = self.ticks()
+        gw = self.ticks()
+        for k in range(1, 12):                 # eleven 30 ms gaps: 22 missed cycles > 0.2 % of 3000 frames
+            gw = self.stall(gw, 2.0 * k, 0.03)
+        out, errs = canlog.judge_jitter(gw, ref)
+        self.assertEqual(out["gateway"]["missed_cycles"], 22)
+        self.assertEqual(out["reference"]["missed_cycles"], 0)
+        self.assertTrue(any("missed_cycles 22 > allowed 5.956" in e for e in errs), errs)
+        self.assertFalse(any("p99_ms" in e for e in errs), errs)
+
+
 def cmd_phase(t, counter, duty_pct, enable, phase):
     return cmd(t, counter, duty_pct, enable, phase)
 

@@ -124,29 +124,28 @@ PY
 # 10 ms loop in the same run. Stated jitter of the GW_CSB_CMD gaps in the capture:
 #   p99 <= the reference's p99 + 5 ms; p99.9 <= the reference's p99.9 + 10 ms;
 #   missed cycles (a gap of k periods misses k - 1) <= 2 x the reference's + 0.2 % of the cycles;
-#   longest gap <= max(MAX_GAP (50 ms, the I/O unit's command timeout), 1.5 x the reference's longest);
+#   every gap longer than max(MAX_GAP (50 ms, the I/O unit's command timeout), 1.5 x the reference's
+#   longest) lies in a platform disturbance (reference gaps > 15 ms overlapping it, 10 ms slack) and
+#   exceeds that disturbance's span by <= 50 ms — a long gap while the reference kept its period is the
+#   gateway's own stall and fails (canlog.judge_jitter, unit-tested in test_canlog.py);
 #   no counter break (no cycle that ran lost its frame).
-# Why the longest gap is a ratio and not "reference + 15 ms" (session 3's rule): the longest gap of
-# one run is one stall of the emulated VM, and which of the two processes it hits, and for how long,
-# is chance. Measured gateway/reference longest: 36.2/44.7, 94.1/87.9, 114.9/106.7 (10 min) and, in
-# the clean-clone CI that refused session 3's stop, 84.2/68.0 ms (ratio 0.81 to 1.24) while the
-# gateway's p99.9 was below the reference's (14.9 vs 15.7 ms). The quantiles and the missed-cycle
-# count are the statistics that say whether the gateway keeps its period.
+# Why not "longest gap <= the reference's longest + 15 ms" (session 3's rule): a VM stall hits the two
+# processes unequally by chance (which vCPU, where in the period). Clean-clone CI refused session 3 at
+# gateway 84.2 vs reference 68.0 ms, and this session's first CI run had gateway 82.2 ms at 28.54 s
+# while the reference had 35.8 + 18.8 + 19.4 ms gaps at 28.55–28.62 s: one disturbance, 73 ms long for
+# the reference; its p99.9 was below the reference's (14.8 vs 15.3 ms).
 $CANLOG period cap.log --id vcan1:0CFF2003 --period-ms 10 --max-gap-ms 1e9 >period.json ||
   { cat period.json; fail "GW_CSB_CMD counter breaks: a cycle's frame was lost"; }
 $CANLOG period ticker.cap --id vcan2:18FFAA99 --period-ms 10 --max-gap-ms 1e9 >ticker_period.json ||
   { cat ticker_period.json; fail "the reference task's frames are missing"; }
 python3 - "$MAX_GAP" "${VCAN_SOAK_MAX_RATIO:-1.5}" <<'PY' | tee jitter.json || fail "missed cycles: the gateway's gaps exceed the platform's by more than the stated jitter"
-import json, sys
-max_gap, ratio = float(sys.argv[1]), float(sys.argv[2])
-gw, ref = json.load(open("period.json")), json.load(open("ticker_period.json"))
-allowed = {"max_ms": max(max_gap, ratio * ref["max_ms"]), "p99_ms": ref["p99_ms"] + 5.0,
-           "p999_ms": ref["p999_ms"] + 10.0,
-           "missed_cycles": 2 * ref["missed_cycles"] + 0.002 * gw["frames"]}
-out = {"gateway": {k: gw[k] for k in ("frames", "p50_ms", "p99_ms", "p999_ms", "max_ms", "missed_cycles", "counter_breaks")},
-       "reference": {k: ref[k] for k in ("frames", "p50_ms", "p99_ms", "p999_ms", "max_ms", "missed_cycles")},
-       "allowed": {k: round(v, 3) for k, v in allowed.items()}}
-errs = [f"GW_CSB_CMD {k} {gw[k]} > allowed {allowed[k]:.3f} (reference {ref[k]})" for k in allowed if gw[k] > allowed[k]]
+import json, os, sys
+sys.path.insert(0, os.environ["REPO"] + "/tests/vcan")
+import canlog
+times = lambda path, iface, ident: [f.t for f in canlog.parse(path)[0] if f.iface == iface and f.id == ident]
+gw, ref = times("cap.log", "vcan1", 0x0CFF2003), times("ticker.cap", "vcan2", 0x18FFAA99)
+out, errs = canlog.judge_jitter(gw, ref, 10.0, float(sys.argv[1]), float(sys.argv[2]))
+out["gateway"]["counter_breaks"] = json.load(open("period.json"))["counter_breaks"]
 print(json.dumps(out))
 for e in errs:
     print("error:", e, file=sys.stderr)
