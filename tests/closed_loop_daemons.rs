@@ -140,11 +140,24 @@ struct Run {
 /// aborted (silent at once, no safe frames: a crash) at the first time and a new gateway started
 /// at the second.
 async fn closed_loop(scenario: &Path, gateway_gap: Option<(Duration, Duration)>, tag: &str) -> Run {
+    closed_loop_with(scenario, gateway_gap, tag, &[]).await
+}
+
+/// [`closed_loop`] with `DOGSYNC__…` overrides of the gateway's configuration.
+async fn closed_loop_with(
+    scenario: &Path,
+    gateway_gap: Option<(Duration, Duration)>,
+    tag: &str,
+    gateway_env: &[(&str, &str)],
+) -> Run {
     let t0 = Instant::now();
     let v = VirtualBus::new("vcan0", 1 << 15);
     let g = VirtualBus::new("vcan1", 1 << 15);
-    let gcfg: GatewayConfig =
-        load_with_env(&repo("config/gateway.toml"), Default::default()).unwrap();
+    let genv = gateway_env
+        .iter()
+        .map(|(k, v)| (k.to_string(), v.to_string()))
+        .collect();
+    let gcfg: GatewayConfig = load_with_env(&repo("config/gateway.toml"), genv).unwrap();
     let pcfg: PlantConfig = load_with_env(&repo("config/plant.toml"), Default::default()).unwrap();
     let prepared = plant_loop::prepare(pcfg, Some(scenario)).unwrap();
     let end = Duration::from_secs_f64(prepared.scenario.as_ref().unwrap().end_s);
@@ -292,6 +305,67 @@ async fn launch_and_two_upshifts_engage_with_one_actuation_each() {
         within(&r.gearbox.0)
     );
     std::fs::remove_dir_all(r.recording.parent().unwrap()).ok();
+}
+
+/// `[controller] algorithm` selects the synchronizer the gateway runs: the window baseline (load
+/// until Δω enters a fixed window, no pressure observer or look-up curves) drives the same three
+/// synchronizations with a different command stream than the thesis synchronizer.
+#[tokio::test(start_paused = true)]
+async fn the_configured_baseline_is_the_synchronizer_the_gateway_runs() {
+    let scenario = repo("scenarios/launch_two_upshifts.toml");
+    let thesis = closed_loop(&scenario, None, "ctl-thesis").await;
+    let window = closed_loop_with(
+        &scenario,
+        None,
+        "ctl-window",
+        &[("DOGSYNC__CONTROLLER__ALGORITHM", "window")],
+    )
+    .await;
+    assert_eq!(
+        (thesis.gateway.controller, window.gateway.controller),
+        ("thesis", "window")
+    );
+    let gears = |r: &Run| {
+        syncs(&r.gearbox.0)
+            .iter()
+            .map(|s| s.gear)
+            .collect::<Vec<_>>()
+    };
+    assert_eq!(gears(&window), [1, 3, 5]);
+    for w in syncs(&window.gearbox.0) {
+        assert!(w.load_phases >= 1 && w.dog_enables >= 1, "{w:?}");
+    }
+    // the duty commanded over the run (GW_CSB_CMD byte 0, 0.4 %/bit), cycle by cycle: the load
+    // phases end at other cycles
+    let duty = |r: &Run| {
+        r.gearbox
+            .0
+            .iter()
+            .filter(|s| s.frame.id() == 0x0CFF_2003)
+            .map(|s| s.frame.data()[0])
+            .collect::<Vec<u8>>()
+    };
+    let (a, b) = (duty(&thesis), duty(&window));
+    let differ = (0..a.len().min(b.len())).filter(|&i| a[i] != b[i]).count();
+    assert!(
+        differ > 0,
+        "the same duty in every cycle: the algorithm did not change"
+    );
+    // and the launch meets the dog at another mismatch: the window baseline ends the load at a
+    // fixed Δω window, the thesis synchronizer at its optimal mismatch (smaller torsional peak)
+    let (t, w) = (
+        &thesis.plant.summary.shifts[0],
+        &window.plant.summary.shifts[0],
+    );
+    eprintln!(
+        "launch contact: thesis {:?} rad/s, {:?} N m; window {:?} rad/s, {:?} N m; {differ} cycles differ",
+        t.dw_contact_rad_s, t.torsional_peak_nm, w.dw_contact_rad_s, w.torsional_peak_nm
+    );
+    assert!((t.dw_contact_rad_s.unwrap() - w.dw_contact_rad_s.unwrap()).abs() > 1.0);
+    assert!(t.torsional_peak_nm.unwrap() < w.torsional_peak_nm.unwrap());
+    for r in [thesis, window] {
+        std::fs::remove_dir_all(r.recording.parent().unwrap()).ok();
+    }
 }
 
 #[tokio::test(start_paused = true)]

@@ -90,6 +90,17 @@ pub struct Plausibility {
     pub max_speed_step_rpm: f64,
 }
 
+/// The synchronizer the gateway runs every cycle.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct GatewayController {
+    /// "thesis" (the thesis' synchronizer) or a baseline: "window", "gradient", "leadtime".
+    pub algorithm: String,
+    /// "vehicle" or "bench": which output-side inertia the look-up curves assume (must match the
+    /// gearbox the gateway is connected to).
+    pub rig: crate::params::Rig,
+}
+
 /// Optional candump recording (`-l` form) with rotation by size.
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields)]
@@ -110,6 +121,7 @@ pub struct GatewayConfig {
     pub files: GatewayFiles,
     pub j1939: GatewayJ1939,
     pub plausibility: Plausibility,
+    pub controller: GatewayController,
     pub record: Record,
 }
 
@@ -994,6 +1006,16 @@ impl DaemonConfig for GatewayConfig {
             1.0,
             8031.875,
         );
+        let a = &self.controller.algorithm;
+        if !crate::sync::baselines::ALGORITHMS.contains(&a.as_str()) {
+            c.push(
+                "controller.algorithm",
+                format!(
+                    "= {a:?} is not an algorithm; one of {}",
+                    crate::sync::baselines::ALGORITHMS.join(", ")
+                ),
+            );
+        }
         c.record(&self.record);
         c.out
     }
@@ -1091,6 +1113,10 @@ mod tests {
         assert_eq!(g.timing.cycle_s, 0.010);
         assert_eq!(g.timing.stale_input_s, 0.030);
         assert_eq!(g.j1939.address, 0x03);
+        assert_eq!(
+            (g.controller.algorithm.as_str(), g.controller.rig),
+            ("thesis", crate::params::Rig::Vehicle)
+        );
         assert!(g.files.gearbox_params.is_absolute());
         let p: PlantConfig = load_with_env(&repo("config/plant.toml"), BTreeMap::new()).unwrap();
         assert_eq!(p.timing.command_timeout_s, 0.050);
@@ -1160,7 +1186,8 @@ mod tests {
             .replace("stale_input_s = 0.030", "stale_input_s = 0.012")
             .replace("vehicle = \"vcan0\"", "vehicle = \"has space\"")
             .replace("max_shaft_speed_rpm = 4000.0", "max_shaft_speed_rpm = -1.0")
-            .replace("rotate_bytes = 67108864", "rotate_bytes = 10");
+            .replace("rotate_bytes = 67108864", "rotate_bytes = 10")
+            .replace("algorithm = \"thesis\"", "algorithm = \"magic\"");
         let err = load_str::<GatewayConfig>(&text, &repo("config/x.toml"), BTreeMap::new())
             .unwrap_err()
             .to_string();
@@ -1169,10 +1196,11 @@ mod tests {
             "interfaces.vehicle",
             "plausibility.max_shaft_speed_rpm",
             "record.rotate_bytes",
+            "`controller.algorithm` = \"magic\" is not an algorithm; one of thesis, window, gradient, leadtime",
         ] {
             assert!(err.contains(k), "{k} missing from: {err}");
         }
-        assert_eq!(err.matches("\n  - ").count(), 4, "{err}");
+        assert_eq!(err.matches("\n  - ").count(), 5, "{err}");
     }
 
     #[test]

@@ -911,6 +911,15 @@ pub fn reload_plan(old: &GatewayConfig, new: &GatewayConfig) -> Result<ReloadPla
     if old.plausibility != new.plausibility {
         changes.push("plausibility".to_string());
     }
+    if old.controller != new.controller {
+        changes.push(format!(
+            "controller {} ({:?} rig) -> {} ({:?} rig)",
+            old.controller.algorithm,
+            old.controller.rig,
+            new.controller.algorithm,
+            new.controller.rig
+        ));
+    }
     if old.files.gearbox_params != new.files.gearbox_params
         || old.files.lookup_table != new.files.lookup_table
     {
@@ -1405,6 +1414,16 @@ mod tests {
         let mut b = a.clone();
         b.timing.cycle_s = 0.005;
         assert!(reload_plan(&a, &b).unwrap_err().contains("timing.cycle_s"));
+        // the synchronizer may change on a reload (it is rebuilt anyway), and the change is named
+        let mut d = a.clone();
+        d.controller.algorithm = "window".into();
+        let changes = reload_plan(&a, &d).unwrap().changes;
+        assert!(
+            changes
+                .iter()
+                .any(|c| c == "controller thesis (Vehicle rig) -> window (Vehicle rig)"),
+            "{changes:?}"
+        );
         let mut c = a.clone();
         c.timing.stale_input_s = 0.025;
         let plan = reload_plan(&a, &c).unwrap();

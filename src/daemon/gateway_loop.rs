@@ -60,7 +60,7 @@ pub struct Prepared {
 
 /// Load the DBC files (with the configured source-address pins), the gearbox parameters and the
 /// look-up table (the configured file, else `<parameters dir>/lut/gearbox-<hash>.json`, else
-/// generated in memory), and build the thesis synchronizer for the vehicle rig.
+/// generated in memory), and build the configured synchronizer (`[controller]`).
 pub fn prepare(config: GatewayConfig) -> Result<Prepared, DaemonError> {
     let f = &config.files;
     let setup = |what: &str, e: &dyn std::fmt::Display| DaemonError::Setup(format!("{what}: {e}"));
@@ -92,11 +92,22 @@ pub fn prepare(config: GatewayConfig) -> Result<Prepared, DaemonError> {
             &e,
         )
     })?;
-    let (lut, lut_origin) = load_lut(&params, f.lookup_table.as_deref(), &f.gearbox_params)?;
-    let controller: Box<dyn Controller> = Box::new(
-        crate::sync::synchronizer::Thesis::thesis(&params, &lut, Rig::Vehicle)
-            .map_err(|e| setup("building the synchronizer", &e))?,
-    );
+    let (lut, lut_origin) = load_lut(
+        &params,
+        f.lookup_table.as_deref(),
+        &f.gearbox_params,
+        config.controller.rig,
+    )?;
+    let ctl = &config.controller;
+    let controller: Box<dyn Controller> =
+        crate::sync::baselines::by_name(&ctl.algorithm, &params, &lut, ctl.rig)
+            .map_err(|e| setup("building the synchronizer", &e))?
+            .ok_or_else(|| {
+                setup(
+                    "controller.algorithm",
+                    &format!("{:?} is not an algorithm", ctl.algorithm),
+                )
+            })?;
     let stuck_detector = crate::sync::stuck::StuckSensorDetector::new(
         &params,
         crate::sync::stuck::StuckConfig::default(),
@@ -115,6 +126,7 @@ fn load_lut(
     params: &Params,
     file: Option<&Path>,
     params_file: &Path,
+    rig: Rig,
 ) -> Result<(Lut, String), DaemonError> {
     let setup = |p: &Path, e: &dyn std::fmt::Display| {
         DaemonError::Setup(format!("look-up table {}: {e}", p.display()))
@@ -137,7 +149,7 @@ fn load_lut(
     }
     tracing::info!(path = %path.display(), "No look-up table for these parameters; generating it in memory.");
     let s = crate::sync::curves::CurveSettings::thesis(params);
-    let lut = crate::sync::curves::generate(params, &[Rig::Vehicle], &s, &|_, _| {})
+    let lut = crate::sync::curves::generate(params, &[rig], &s, &|_, _| {})
         .map_err(|e| DaemonError::Setup(format!("generating the look-up table: {e}")))?;
     Ok((lut, "generated in memory".into()))
 }
@@ -196,6 +208,8 @@ pub fn arrival(now: Duration, wall_now: Duration, stamp: Duration) -> Duration {
 #[derive(Debug, Clone, serde::Serialize)]
 pub struct Summary {
     pub run_s: f64,
+    /// The synchronizer that ran at the end (`controller.algorithm`; a reload may change it).
+    pub controller: &'static str,
     pub counters: Counters,
     /// Cycle statistics over the whole run.
     pub cycle: CycleReport,
@@ -854,6 +868,7 @@ where
         }
         let s = Summary {
             run_s: self.clock.now().as_secs_f64(),
+            controller: self.core.controller_name(),
             counters: self.counters(),
             cycle: self.total.take_report(),
             reloads_applied: self.reloads_applied,
@@ -865,6 +880,7 @@ where
         let c = &s.counters;
         tracing::info!(
             run_s = s.run_s,
+            controller = s.controller,
             cycles = c.cycles,
             overruns = s.cycle.overruns,
             jitter_p99_ms = s.cycle.jitter_p99_s * 1e3,
@@ -906,5 +922,30 @@ mod tests {
         assert_eq!(arrival(ms(500), wall, wall - ms(1001)), ms(500));
         // never before the loop's start
         assert_eq!(arrival(ms(20), wall, wall - ms(63)), Duration::ZERO);
+    }
+
+    #[test]
+    fn prepare_builds_the_configured_algorithm_for_the_configured_rig() {
+        use crate::daemon::config::{DaemonConfig, GatewayConfig};
+        let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("config");
+        let mut c = GatewayConfig::reference();
+        c.resolve_paths(&dir);
+        for (alg, rig) in [
+            ("thesis", Rig::Vehicle),
+            ("leadtime", Rig::Bench),
+            ("gradient", Rig::Vehicle),
+        ] {
+            c.controller.algorithm = alg.into();
+            c.controller.rig = rig;
+            let p = prepare(c.clone()).unwrap_or_else(|e| panic!("{alg} {rig:?}: {e}"));
+            assert_eq!(p.controller.name(), alg);
+        }
+        // an unknown name that bypassed `validate` is a setup error naming the key, not a panic
+        c.controller.algorithm = "magic".into();
+        let err = prepare(c).err().expect("refused").to_string();
+        assert!(
+            err.contains("controller.algorithm") && err.contains("magic"),
+            "{err}"
+        );
     }
 }
