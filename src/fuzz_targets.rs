@@ -348,6 +348,11 @@ pub fn daemon_config(data: &[u8]) {
                 assert!((1.0..=8031.875).contains(&c.plausibility.max_shaft_speed_rpm));
                 assert!((1.0..=8031.875).contains(&c.plausibility.max_speed_step_rpm));
                 assert!(c.record.rotate_bytes >= 4096);
+                assert!(
+                    crate::sync::baselines::ALGORITHMS.contains(&c.controller.algorithm.as_str()),
+                    "controller.algorithm {:?} loaded",
+                    c.controller.algorithm
+                );
                 unicast("j1939.address", c.j1939.address);
                 for sa in [
                     c.j1939.engine_sa,

@@ -237,6 +237,26 @@ target_test!(j1939_id);
 target_test!(params_toml);
 target_test!(daemon_config);
 
+/// The daemon_config seeds `gateway-repo` / `plant-repo` are the repository's configurations byte
+/// for byte (selector 2: gateway on disk, 3: plant on disk), so the corpus always holds inputs that
+/// load and mutations reach the validated-config assertions; update them with the config files.
+#[test]
+fn the_repository_config_seeds_are_the_repository_configs() {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    for (seed, sel, file) in [
+        ("gateway-repo", 2u8, "config/gateway.toml"),
+        ("plant-repo", 3u8, "config/plant.toml"),
+    ] {
+        let mut want = vec![sel];
+        want.extend(std::fs::read(root.join(file)).unwrap());
+        let got = std::fs::read(root.join("fuzz/corpus/daemon_config").join(seed)).unwrap();
+        assert!(
+            got == want,
+            "fuzz/corpus/daemon_config/{seed} is not {file}: copy it again"
+        );
+    }
+}
+
 /// Every registered target has a test above, a cargo-fuzz binary and a corpus.
 #[test]
 fn every_target_is_wired() {
