@@ -573,6 +573,49 @@ async fn drop_bursts_and_single_drops_are_safe_in_time_and_shifts_complete() {
     assert_counted(&o);
     let drops = o.faults.get(FaultKind::Drop);
     assert!(drops > 150, "{drops}");
+    // Every lost frame the replay window can infer is counted: a run of 1–2 lost GBX_SENSORS
+    // after an accepted one is `rx_missed_frames`. After a longer run (a burst) the next frame is
+    // refused and two consecutive frames resynchronise; nothing is inferred across that.
+    let on_bus: Vec<&Frame> = o
+        .gbx
+        .iter()
+        .filter(|s| Id(s.frame.id()).is_sensors())
+        .map(|s| &s.frame)
+        .collect();
+    let got: Vec<&Frame> = o
+        .delivered
+        .iter()
+        .filter(|x| Id(x.frame.id()).is_sensors())
+        .map(|x| &x.frame)
+        .collect();
+    let (mut next, mut run, mut expected) = (0, 0u64, 0u64);
+    let (mut started, mut pending) = (false, false);
+    for f in &on_bus {
+        if next < got.len() && *f == got[next] {
+            next += 1;
+            if !started {
+                started = true;
+            } else if pending {
+                pending = run > 0; // resynchronised by two consecutive frames
+            } else if run <= 2 {
+                expected += run;
+            } else {
+                pending = true; // out of the window: refused, waits for the next one
+            }
+            run = 0;
+        } else {
+            run += 1;
+        }
+    }
+    assert_eq!(
+        next,
+        got.len(),
+        "every delivered GBX_SENSORS was on the bus, in order"
+    );
+    let missed = o.gateways[0].counters.rx_missed_frames;
+    eprintln!("lost frames inferred: {missed} (model of the replay window: {expected})");
+    assert!(expected > 50, "{expected}");
+    assert_eq!(missed, expected);
     // Every 60 ms burst is longer than SAFE_BOUND: safe each time, entered once per burst.
     let bursts = 8000 / 500;
     assert!(v.required_safe >= bursts, "{v:?}");

@@ -109,6 +109,11 @@ pub struct RxStats {
     pub out_of_window: u64,
     /// Accepted frames that resynchronised the sequence (a jump confirmed or after a silence).
     pub resyncs: u64,
+    /// Frames that never arrived, inferred from accepted counters 2…`max_step` ahead of the last:
+    /// step − 1 skipped counter values less the damaged frames (bad checksum, wrong length)
+    /// received in between (lost on the bus or in a queue). Not a rejection: nothing was received.
+    /// A resynchronising jump says nothing about how many were lost and is not counted.
+    pub missed: u64,
 }
 
 impl RxStats {
@@ -206,6 +211,9 @@ struct RxState {
     last_time: Option<std::time::Duration>,
     /// Frames outside the window that follow each other: (last counter, how many).
     chain: Option<(u8, u8, Option<std::time::Duration>)>,
+    /// Frames of this message that arrived damaged (bad checksum, wrong length) since the last
+    /// accepted one: each took a counter value, so they are not "missed".
+    damaged_since: u64,
     stats: RxStats,
 }
 
@@ -581,6 +589,7 @@ impl Codec {
         let st = &mut self.rx[i];
         if frame.len() != m.size as usize {
             st.stats.wrong_length += 1;
+            st.damaged_since += 1;
             return Err(CodecError::WrongLength {
                 message: m.name.clone(),
                 id: frame.id(),
@@ -595,6 +604,7 @@ impl Codec {
             let expected = tsc1_checksum(frame.id(), &d[..7], counter);
             if got != expected {
                 st.stats.bad_checksum += 1;
+                st.damaged_since += 1;
                 return Err(CodecError::BadChecksum {
                     message: m.name.clone(),
                     id: frame.id(),
@@ -682,8 +692,11 @@ impl Codec {
                         });
                     }
                     st.stats.resyncs += 1;
+                } else if step >= 2 {
+                    st.stats.missed += u64::from(step - 1).saturating_sub(st.damaged_since);
                 }
             }
+            st.damaged_since = 0;
             st.chain = None;
             st.last_counter = Some(counter);
             if now.is_some() {
@@ -698,6 +711,10 @@ impl Codec {
     pub fn rx_stats(&self, id: MsgId) -> RxStats {
         self.rx[id.0 as usize].stats
     }
+    /// Frames inferred missing over all messages ([`RxStats::missed`]).
+    pub fn missed_frames(&self) -> u64 {
+        self.rx.iter().map(|s| s.stats.missed).sum()
+    }
     /// Frames that matched no message in [`Codec::receive`].
     pub fn unknown_frames(&self) -> u64 {
         self.unknown
@@ -708,6 +725,7 @@ impl Codec {
             s.last_counter = None;
             s.last_time = None;
             s.chain = None;
+            s.damaged_since = 0;
         }
     }
 
@@ -1197,6 +1215,10 @@ mod tests {
             ),
             (13, 1, 2, 1)
         );
+        // Missing frames inferred: f6, f7 (f8 came 3 ahead) and one before g0 (0 after 14 is 2
+        // ahead — the restarted sender looks like one lost frame); the resynchronising jump f9 → f14
+        // is not counted (a jump says nothing about how many were lost).
+        assert_eq!((st.missed, rx.missed_frames()), (3, 3));
     }
 
     #[test]

@@ -228,6 +228,9 @@ pub struct Counters {
     pub safe_cycles: u64,
     /// Times the stuck-sensor detector found the input shaft speed frozen (rising edges).
     pub stuck_detections: u64,
+    /// Frames of counter-carrying messages that never arrived, inferred from counter steps
+    /// (`can::codec::RxStats::missed`): a single lost frame is counted here, not only as a gap.
+    pub rx_missed_frames: u64,
     pub drops: Drops,
 }
 
@@ -361,7 +364,10 @@ impl GatewayCore {
         &self.s
     }
     pub fn counters(&self) -> Counters {
-        self.counters
+        Counters {
+            rx_missed_frames: self.wire.codec.missed_frames(),
+            ..self.counters
+        }
     }
     /// Why the last cycle commanded the safe state, if it did.
     pub fn safe_reason(&self) -> Option<SafeReason> {
@@ -1263,6 +1269,9 @@ mod tests {
         assert_eq!(d.rx_wrong_bus, 1);
         assert_eq!(g.counters().sensors_accepted, 1);
         assert_eq!(g.counters().rx_frames, 6);
+        // the wrong-bus frame came 2 counters on, but the bit-flipped one in between took that
+        // counter value: nothing is missing
+        assert_eq!(g.counters().rx_missed_frames, 0);
         assert!(out.is_empty());
         // Only the first frame counts as input: stale 31 ms after it.
         g.cycle(ms(30), &mut out);
@@ -1270,6 +1279,39 @@ mod tests {
         out.clear();
         g.cycle(ms(31), &mut out);
         assert_eq!(g.safe_reason(), Some(SafeReason::StaleInput));
+    }
+
+    #[test]
+    fn frames_lost_before_the_gateway_are_counted_as_missed() {
+        let mut g = core();
+        let mut io = Wire::contract();
+        let mut out = Outbox::new();
+        let mut t = 0;
+        // counters 0, 1, (2 lost), 3, 4, (5, 6 lost), 7: three frames never arrived
+        for k in 0..8u64 {
+            let f = sensors(&mut io, 600.0);
+            if ![2, 5, 6].contains(&k) {
+                g.on_frame(ms(t), Side::Gearbox, &f, &mut out);
+            }
+            t += 10;
+        }
+        let c = g.counters();
+        assert_eq!((c.sensors_accepted, c.rx_missed_frames), (5, 3));
+        assert_eq!(
+            c.drops.total(),
+            0,
+            "a lost frame is not a drop: {:?}",
+            c.drops
+        );
+        // four lost (step 5, outside the replay window): resynchronised, not counted as 4
+        for k in 8..14u64 {
+            let f = sensors(&mut io, 600.0);
+            if !(8..12).contains(&k) {
+                g.on_frame(ms(t), Side::Gearbox, &f, &mut out);
+            }
+            t += 10;
+        }
+        assert_eq!(g.counters().rx_missed_frames, 3);
     }
 
     #[test]

@@ -190,7 +190,12 @@ heard = sum(1 for f in frames if not ((f.id & 0xFF) == 0x03 or (f.iface == "vcan
 out = {"gateway_frames_out": field("frames_out"), "capture_frames_from_gateway": sent,
        "gateway_frames_in": field("frames_in"), "capture_frames_to_gateway_plus_loadgen": heard + (loadgen or 0),
        "loadgen_sent": loadgen, "gateway_cycles": field("cycles"), "gateway_overruns": field("overruns"),
-       "gateway_drops_nonzero": {k: v for k, v in d.items() if v}}
+       "gateway_drops_nonzero": {k: v for k, v in d.items() if v},
+       "gateway_missed_frames": field("missed_frames")}
+# frames lost before the gateway (counter steps of 2-3: a kernel queue overflow, say) in a
+# fault-free soak would also break frames_in == capture + loadgen; said on their own here
+if out["gateway_missed_frames"]:
+    errs.append(f"the gateway inferred {out['gateway_missed_frames']} lost frames from counter steps")
 if out["gateway_frames_out"] != sent:
     errs.append(f"the gateway says it sent {out['gateway_frames_out']} frames, the capture has {sent} from it")
 if loadgen is None:
