@@ -463,6 +463,28 @@ impl Gate {
         out
     }
 
+    /// Move the allowlisted source address of `messages` to `sa` (safe templates included): the
+    /// gateway's own J1939 messages follow its claimed address after an address-claim contention.
+    /// Returns how many rules moved; no allocation.
+    pub fn set_source(&mut self, messages: &[&str], sa: u8) -> usize {
+        let mut n = 0;
+        for r in self.rules.iter_mut() {
+            if r.sa == sa || !messages.contains(&r.name.as_str()) {
+                continue;
+            }
+            r.sa = sa;
+            if let Some((_, f)) = &mut r.safe {
+                if let Ok(moved) =
+                    Frame::new_extended(Id::from_raw(f.id()).with_sa(sa).raw(), f.data())
+                {
+                    *f = moved;
+                }
+            }
+            n += 1;
+        }
+        n
+    }
+
     /// Per-rule counts.
     pub fn stats(&self) -> Vec<GateStats> {
         self.rules
@@ -538,6 +560,37 @@ mod tests {
         let ac4 = Frame::new_extended(0x18EEFF04, &[0; 8]).unwrap();
         assert!(g.check(MS, &ac4).is_err());
         assert_eq!(g.not_allowed(), 4);
+    }
+
+    #[test]
+    fn set_source_moves_only_the_named_messages_and_their_safe_frames() {
+        let (mut g, mut codec) = setup();
+        g.note_input(Duration::ZERO);
+        let ac = |sa: u8| Frame::new_extended(0x18EE_FF00 | u32::from(sa), &[0; 8]).unwrap();
+        let safe_ids =
+            |g: &mut Gate| -> Vec<u32> { g.safe_frames(MS).iter().map(|f| f.id()).collect() };
+        let before = safe_ids(&mut g);
+        assert_eq!(g.set_source(&["AddressClaim"], 0x80), 1);
+        assert_eq!(g.set_source(&["AddressClaim"], 0x80), 0, "already there");
+        assert!(g.check(MS, &ac(0x80)).is_ok());
+        assert!(
+            g.check(MS, &ac(0x03)).is_err(),
+            "the old address is no longer ours"
+        );
+        // other rules untouched: GW_SYNC_STATUS from 0x03 still passes, its safe frame unchanged
+        let ss = codec
+            .encode("GW_SYNC_STATUS", &[("EstChamberPressure", 300.0)])
+            .unwrap();
+        assert!(g.check(MS, &ss).is_ok());
+        assert_eq!(safe_ids(&mut g), before);
+        // a rule with a safe frame moves its safe frame too
+        assert_eq!(g.set_source(&["GW_CSB_CMD"], 0x81), 1);
+        let moved = safe_ids(&mut g);
+        assert!(moved.iter().any(|id| id & 0xFF == 0x81), "{moved:X?}");
+        assert!(
+            g.check(MS, &cmd(&mut codec, 0.0, 0.0)).is_err(),
+            "0x03 no longer allowed"
+        );
     }
 
     #[test]

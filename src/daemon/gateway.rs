@@ -244,6 +244,9 @@ pub enum Event {
     AddressLost(Option<u8>),
 }
 
+/// The gateway's own messages on the vehicle bus, sent from its claimed J1939 address.
+const OWN_VEHICLE_MESSAGES: [&str; 3] = ["AddressClaim", "ETC1", "ETC2"];
+
 /// Frames to send: (bus, frame). The shell reuses one buffer; pushing within capacity never allocates.
 pub type Outbox = Vec<(Side, Frame)>;
 
@@ -499,7 +502,9 @@ impl GatewayCore {
                 self.counters.j1939_management += 1;
                 if on_vehicle {
                     let before = self.claimer.state();
-                    if let Some(resp) = self.claimer.handle(now, frame) {
+                    let resp = self.claimer.handle(now, frame);
+                    self.follow_claim();
+                    if let Some(resp) = resp {
                         self.emit(now, Side::Vehicle, resp, out);
                     }
                     self.claim_changes(before);
@@ -661,6 +666,14 @@ impl GatewayCore {
         }
     }
 
+    /// The TX gate allows the gateway's own vehicle-bus messages from the address it claims now
+    /// (after losing 0x03 in a contention the claim and ETC1/ETC2 go on from the new address).
+    fn follow_claim(&mut self) {
+        if let Some(a) = self.claimer.address() {
+            self.gate.set_source(&OWN_VEHICLE_MESSAGES, a);
+        }
+    }
+
     fn claim_changes(&mut self, before: ClaimState) {
         let after = self.claimer.state();
         if before == after {
@@ -697,6 +710,7 @@ impl GatewayCore {
         self.counters.cycles += 1;
         let before = self.claimer.state();
         self.claimer.poll(now);
+        self.follow_claim();
         if self.claimed.is_none() {
             if let (true, Some(a)) = (self.claimer.may_transmit(), self.claimer.address()) {
                 self.claimed = Some(a);
@@ -1103,18 +1117,33 @@ mod tests {
         g.on_frame(ms(10), Side::Vehicle, &stronger, &mut out);
         assert_eq!(g.address(), Some(128));
         assert_eq!(g.drain_events().next(), Some(Event::AddressLost(Some(128))));
-        // The new claim from SA 128 is not on the gate's allowlist (configured address only).
-        assert!(out.is_empty());
-        assert_eq!(g.counters().drops.tx_not_allowed, 1);
+        // The gate follows the claim: the new claim goes out from SA 128.
+        assert_eq!(out.len(), 1, "{out:?}");
+        assert_eq!((out[0].0, out[0].1.id()), (Side::Vehicle, 0x18EEFF80));
+        assert_eq!(out[0].1.data(), &g.s.name.to_le_bytes());
+        assert_eq!(g.counters().drops.tx_not_allowed, 0);
         assert_eq!(g.counters().j1939_management, 2);
-        // After the 250 ms contention window the new address is held; ETC1 from it is refused by
-        // the gate (counted), GW_CSB_CMD on the private gearbox bus continues.
+        // After the 250 ms contention window the new address is held: ETC1 (and ETC2) come from
+        // 128, GW_CSB_CMD on the private gearbox bus keeps the configured 0x03.
         out.clear();
         g.cycle(ms(300), &mut out);
         assert_eq!(g.drain_events().next(), Some(Event::AddressClaimed(128)));
-        assert!(out.iter().all(|(s, _)| *s == Side::Gearbox), "{out:?}");
-        cmd_of(&out);
-        assert_eq!(g.counters().drops.tx_not_allowed, 2);
+        let etc1: Vec<u32> = out
+            .iter()
+            .filter(|(s, _)| *s == Side::Vehicle)
+            .map(|(_, f)| f.id())
+            .collect();
+        assert!(etc1.contains(&0x0CF00280), "{etc1:X?}");
+        assert!(etc1.iter().all(|id| id & 0xFF == 0x80), "{etc1:X?}");
+        assert_eq!(cmd_of(&out), SAFE_CMD, "no sensors yet: safe");
+        let cmd_id = out
+            .iter()
+            .find(|(s, _)| *s == Side::Gearbox)
+            .unwrap()
+            .1
+            .id();
+        assert_eq!(cmd_id & 0xFF, 0x03);
+        assert_eq!(g.counters().drops.tx_not_allowed, 0);
     }
 
     #[test]
