@@ -15,7 +15,9 @@ use std::time::Duration;
 use crate::can::codec::CodecError;
 use crate::can::frame::Frame;
 use crate::can::gate::{AllowRule, Gate, GateConfig, GateStats, Rejection};
-use crate::can::j1939::{AddressClaimer, ClaimState, Id, Name, PGN_ADDRESS_CLAIMED, PGN_REQUEST};
+use crate::can::j1939::{
+    AddressClaimer, ClaimState, Id, Name, ADDR_NULL, PGN_ADDRESS_CLAIMED, PGN_REQUEST,
+};
 use crate::params::rpm_to_rad_s;
 use crate::sync::stuck::{StuckInputs, StuckSensorDetector};
 use crate::sync::{Controller, ShiftPhase, SyncInputs, SyncOutputs, SyncPhase};
@@ -667,11 +669,14 @@ impl GatewayCore {
     }
 
     /// The TX gate allows the gateway's own vehicle-bus messages from the address it claims now
-    /// (after losing 0x03 in a contention the claim and ETC1/ETC2 go on from the new address).
+    /// (after losing 0x03 in a contention the claim and ETC1/ETC2 go on from the new address); with
+    /// no address left, only the "cannot claim" address claim from the null address (J1939-81).
     fn follow_claim(&mut self) {
-        if let Some(a) = self.claimer.address() {
-            self.gate.set_source(&OWN_VEHICLE_MESSAGES, a);
-        }
+        match (self.claimer.address(), self.claimer.state()) {
+            (Some(a), _) => self.gate.set_source(&OWN_VEHICLE_MESSAGES, a),
+            (None, ClaimState::CannotClaim) => self.gate.set_source(&["AddressClaim"], ADDR_NULL),
+            _ => 0,
+        };
     }
 
     fn claim_changes(&mut self, before: ClaimState) {
@@ -829,7 +834,7 @@ impl GatewayCore {
     }
 
     /// Between cycles (and before each one): if the inputs have gone stale at `now`, command exhaust
-    /// + enable off at once (one GW_CSB_CMD, the contract's "at once"); the cycles keep the safe
+    /// and enable off at once (one GW_CSB_CMD, the contract's "at once"); the cycles keep the safe
     /// state until valid inputs return. Returns whether it entered the safe state. The loop calls
     /// it at [`GatewayCore::stale_deadline`] and before every [`GatewayCore::cycle`]; the offline
     /// replay calls it before every recorded cycle, so live and replay emit the same frames.
@@ -1144,6 +1149,43 @@ mod tests {
             .id();
         assert_eq!(cmd_id & 0xFF, 0x03);
         assert_eq!(g.counters().drops.tx_not_allowed, 0);
+    }
+
+    #[test]
+    fn with_no_address_left_the_gateway_says_cannot_claim_and_goes_quiet_on_the_vehicle_bus() {
+        let mut g = core();
+        let mut out = Outbox::new();
+        g.start(Duration::ZERO, &mut out);
+        g.cycle(ms(1), &mut out);
+        // A stronger ECU takes every address the gateway moves to: 0x03, then 128, 129, … 247.
+        let mut t = 10;
+        let mut moves = 0;
+        while let Some(a) = g.address() {
+            let stronger = Frame::new_extended(0x18EE_FF00 | u32::from(a), &1u64.to_le_bytes());
+            out.clear();
+            g.on_frame(ms(t), Side::Vehicle, &stronger.unwrap(), &mut out);
+            t += 1;
+            moves += 1;
+            assert!(moves <= 200, "the claimer never gave up");
+        }
+        assert_eq!(moves, 1 + (247 - 128 + 1));
+        // the last answer is the cannot-claim frame from the null address, let through
+        assert_eq!(out.len(), 1, "{out:?}");
+        assert_eq!((out[0].0, out[0].1.id()), (Side::Vehicle, 0x18EE_FFFE));
+        assert_eq!(g.counters().drops.tx_not_allowed, 0);
+        // a request for the address claim is answered the same way
+        out.clear();
+        let req = Frame::new_extended(0x18EA_FF10, &[0x00, 0xEE, 0x00]).unwrap();
+        g.on_frame(ms(t), Side::Vehicle, &req, &mut out);
+        assert_eq!(
+            out.iter().map(|(_, f)| f.id()).collect::<Vec<_>>(),
+            [0x18EE_FFFE]
+        );
+        // no ETC1/ETC2 any more; the gearbox bus goes on
+        out.clear();
+        g.cycle(ms(t + 300), &mut out);
+        assert!(out.iter().all(|(s, _)| *s == Side::Gearbox), "{out:?}");
+        cmd_of(&out);
     }
 
     #[test]
