@@ -2,37 +2,15 @@
  * compared with (tests/vcan/cases). Usage: echo IN OUT [ID_HEX]
  * Reads every frame on IN (only ID_HEX, 29-bit, when given) and writes it unchanged to OUT.
  * Blocking read/write on raw sockets, no batching: the lower bound for a user-space forwarder. */
-#include <linux/can.h>
-#include <linux/can/raw.h>
-#include <net/if.h>
-#include <stdio.h>
-#include <stdlib.h>
-#include <string.h>
-#include <sys/ioctl.h>
-#include <sys/socket.h>
+#include "cansock.h"
 #include <unistd.h>
-
-static int open_can(const char *ifname) {
-  int s = socket(PF_CAN, SOCK_RAW, CAN_RAW);
-  if (s < 0) { perror("socket"); exit(1); }
-  struct ifreq ifr;
-  memset(&ifr, 0, sizeof ifr);
-  strncpy(ifr.ifr_name, ifname, IFNAMSIZ - 1);
-  if (ioctl(s, SIOCGIFINDEX, &ifr) < 0) { perror(ifname); exit(1); }
-  struct sockaddr_can addr;
-  memset(&addr, 0, sizeof addr);
-  addr.can_family = AF_CAN;
-  addr.can_ifindex = ifr.ifr_ifindex;
-  if (bind(s, (struct sockaddr *)&addr, sizeof addr) < 0) { perror("bind"); exit(1); }
-  return s;
-}
 
 int main(int argc, char **argv) {
   if (argc < 3) { fprintf(stderr, "usage: %s IN OUT [ID_HEX]\n", argv[0]); return 2; }
-  int in = open_can(argv[1]);
-  int out = open_can(argv[2]);
+  int in = cansock_open(argv[1]);
+  int out = cansock_open(argv[2]);
   /* the output socket receives nothing; the input socket only what we forward */
-  setsockopt(out, SOL_CAN_RAW, CAN_RAW_FILTER, NULL, 0);
+  cansock_tx_only(out);
   if (argc > 3) {
     struct can_filter f = { .can_id = (canid_t)strtoul(argv[3], NULL, 16) | CAN_EFF_FLAG,
                             .can_mask = CAN_EFF_MASK | CAN_EFF_FLAG | CAN_RTR_FLAG };

@@ -14,23 +14,12 @@
  *   --only ID    inject faults only into frames with this 29-bit id (others pass unchanged)
  *   --after S / --for S   inject only from S seconds after start, for S seconds
  * SIGTERM/SIGINT: print counts to stderr and exit 0. */
+#include "cansock.h"
 #include <errno.h>
-#include <linux/can.h>
-#include <linux/can/raw.h>
-#include <net/if.h>
 #include <poll.h>
-#include <signal.h>
 #include <stdint.h>
-#include <stdio.h>
-#include <stdlib.h>
-#include <string.h>
-#include <sys/ioctl.h>
-#include <sys/socket.h>
 #include <time.h>
 #include <unistd.h>
-
-static volatile sig_atomic_t running = 1;
-static void on_signal(int s) { (void)s; running = 0; }
 
 static uint64_t rng_state;
 static double uniform(void) { /* xorshift64* */
@@ -45,18 +34,6 @@ static double now_s(void) {
 static double mono_s(void) {
   struct timespec ts; clock_gettime(CLOCK_MONOTONIC, &ts);
   return ts.tv_sec + ts.tv_nsec * 1e-9;
-}
-
-static int open_can(const char *ifname) {
-  int s = socket(PF_CAN, SOCK_RAW, CAN_RAW);
-  if (s < 0) { perror("socket"); exit(1); }
-  struct ifreq ifr; memset(&ifr, 0, sizeof ifr);
-  strncpy(ifr.ifr_name, ifname, IFNAMSIZ - 1);
-  if (ioctl(s, SIOCGIFINDEX, &ifr) < 0) { perror(ifname); exit(1); }
-  struct sockaddr_can addr; memset(&addr, 0, sizeof addr);
-  addr.can_family = AF_CAN; addr.can_ifindex = ifr.ifr_ifindex;
-  if (bind(s, (struct sockaddr *)&addr, sizeof addr) < 0) { perror("bind"); exit(1); }
-  return s;
 }
 
 static FILE *flog;
@@ -95,12 +72,11 @@ int main(int argc, char **argv) {
   rng_state = seed * 0x9E3779B97F4A7C15ULL + 1;
   if (logpath && !(flog = fopen(logpath, "w"))) { perror(logpath); return 1; }
   unsigned sa = strtoul(argv[3], NULL, 16) & 0xFF;
-  int in = open_can(argv[1]), out = open_can(argv[2]);
+  int in = cansock_open(argv[1]), out = cansock_open(argv[2]);
   setsockopt(out, SOL_CAN_RAW, CAN_RAW_FILTER, NULL, 0);
   struct can_filter flt = { .can_id = CAN_EFF_FLAG | sa, .can_mask = CAN_EFF_FLAG | CAN_RTR_FLAG | 0xFF };
   setsockopt(in, SOL_CAN_RAW, CAN_RAW_FILTER, &flt, sizeof flt);
-  struct sigaction sact; memset(&sact, 0, sizeof sact); sact.sa_handler = on_signal;
-  sigaction(SIGTERM, &sact, NULL); sigaction(SIGINT, &sact, NULL);
+  cansock_stop_on_signals();
 
   struct held held[MAXHELD]; int nheld = 0, to_drop = 0;
   long forwarded = 0, dropped = 0, dups = 0, flips = 0, dlcs = 0, delays = 0;

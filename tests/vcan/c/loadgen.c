@@ -6,23 +6,12 @@
  *
  * usage: loadgen IFACE FRAMES_PER_S [SECONDS]     (runs until SIGTERM/SIGINT without SECONDS)
  * On exit prints `loadgen: sent N frames in S s (R frames/s, target T), K write retries`. */
+#include "cansock.h"
 #include <errno.h>
-#include <linux/can.h>
-#include <linux/can/raw.h>
-#include <net/if.h>
 #include <poll.h>
-#include <signal.h>
 #include <stdint.h>
-#include <stdio.h>
-#include <stdlib.h>
-#include <string.h>
-#include <sys/ioctl.h>
-#include <sys/socket.h>
 #include <time.h>
 #include <unistd.h>
-
-static volatile sig_atomic_t running = 1;
-static void on_signal(int s) { (void)s; running = 0; }
 
 static double mono_s(void) {
   struct timespec ts; clock_gettime(CLOCK_MONOTONIC, &ts);
@@ -33,17 +22,9 @@ int main(int argc, char **argv) {
   if (argc < 3) { fprintf(stderr, "usage: %s IFACE FRAMES_PER_S [SECONDS]\n", argv[0]); return 2; }
   double rate = atof(argv[2]), secs = argc > 3 ? atof(argv[3]) : 1e18;
   if (!(rate > 0)) { fprintf(stderr, "loadgen: FRAMES_PER_S must be > 0\n"); return 2; }
-  int s = socket(PF_CAN, SOCK_RAW, CAN_RAW);
-  if (s < 0) { perror("socket"); return 1; }
-  struct ifreq ifr; memset(&ifr, 0, sizeof ifr);
-  strncpy(ifr.ifr_name, argv[1], IFNAMSIZ - 1);
-  if (ioctl(s, SIOCGIFINDEX, &ifr) < 0) { perror(argv[1]); return 1; }
-  struct sockaddr_can addr; memset(&addr, 0, sizeof addr);
-  addr.can_family = AF_CAN; addr.can_ifindex = ifr.ifr_ifindex;
-  if (bind(s, (struct sockaddr *)&addr, sizeof addr) < 0) { perror("bind"); return 1; }
-  setsockopt(s, SOL_CAN_RAW, CAN_RAW_FILTER, NULL, 0); /* transmit only */
-  struct sigaction sact; memset(&sact, 0, sizeof sact); sact.sa_handler = on_signal;
-  sigaction(SIGTERM, &sact, NULL); sigaction(SIGINT, &sact, NULL);
+  int s = cansock_open(argv[1]);
+  cansock_tx_only(s);
+  cansock_stop_on_signals();
 
   /* PGNs outside the contract (dbc/vehicle.dbc, dbc/gearbox.dbc): ET1 FEEE, EFL/P1 FEEF, LFE FEF2,
    * AMB FEF5, IC1 FEF6, VEP1 FEF7, LFC FEE9, VW FEEA */

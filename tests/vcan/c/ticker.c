@@ -7,21 +7,10 @@
  *
  * usage: ticker IFACE ID_HEX PERIOD_MS      (runs until SIGTERM/SIGINT)
  * On exit prints `ticker: sent N frames, skipped K periods, worst wake-up lateness L ms`. */
-#include <linux/can.h>
-#include <linux/can/raw.h>
-#include <net/if.h>
-#include <signal.h>
+#include "cansock.h"
 #include <stdint.h>
-#include <stdio.h>
-#include <stdlib.h>
-#include <string.h>
-#include <sys/ioctl.h>
-#include <sys/socket.h>
 #include <time.h>
 #include <unistd.h>
-
-static volatile sig_atomic_t running = 1;
-static void on_signal(int s) { (void)s; running = 0; }
 
 static int64_t ns_of(const struct timespec *t) { return (int64_t)t->tv_sec * 1000000000LL + t->tv_nsec; }
 
@@ -30,17 +19,9 @@ int main(int argc, char **argv) {
   uint32_t id = (uint32_t)strtoul(argv[2], NULL, 16);
   double period_ms = atof(argv[3]);
   if (!(period_ms > 0)) { fprintf(stderr, "ticker: PERIOD_MS must be > 0\n"); return 2; }
-  int s = socket(PF_CAN, SOCK_RAW, CAN_RAW);
-  if (s < 0) { perror("socket"); return 1; }
-  struct ifreq ifr; memset(&ifr, 0, sizeof ifr);
-  strncpy(ifr.ifr_name, argv[1], IFNAMSIZ - 1);
-  if (ioctl(s, SIOCGIFINDEX, &ifr) < 0) { perror(argv[1]); return 1; }
-  struct sockaddr_can addr; memset(&addr, 0, sizeof addr);
-  addr.can_family = AF_CAN; addr.can_ifindex = ifr.ifr_ifindex;
-  if (bind(s, (struct sockaddr *)&addr, sizeof addr) < 0) { perror("bind"); return 1; }
-  setsockopt(s, SOL_CAN_RAW, CAN_RAW_FILTER, NULL, 0); /* transmit only */
-  struct sigaction sact; memset(&sact, 0, sizeof sact); sact.sa_handler = on_signal;
-  sigaction(SIGTERM, &sact, NULL); sigaction(SIGINT, &sact, NULL);
+  int s = cansock_open(argv[1]);
+  cansock_tx_only(s);
+  cansock_stop_on_signals();
 
   const int64_t period = (int64_t)(period_ms * 1e6);
   struct timespec t0; clock_gettime(CLOCK_MONOTONIC, &t0);
