@@ -671,6 +671,8 @@ impl GatewayCore {
     /// The TX gate allows the gateway's own vehicle-bus messages from the address it claims now
     /// (after losing 0x03 in a contention the claim and ETC1/ETC2 go on from the new address); with
     /// no address left, only the "cannot claim" address claim from the null address (J1939-81).
+    /// Called after `AddressClaimer::handle`, the only place the address changes (`poll` only
+    /// confirms the address being claimed), so not in the cycle.
     fn follow_claim(&mut self) {
         match (self.claimer.address(), self.claimer.state()) {
             (Some(a), _) => self.gate.set_source(&OWN_VEHICLE_MESSAGES, a),
@@ -715,7 +717,6 @@ impl GatewayCore {
         self.counters.cycles += 1;
         let before = self.claimer.state();
         self.claimer.poll(now);
-        self.follow_claim();
         if self.claimed.is_none() {
             if let (true, Some(a)) = (self.claimer.may_transmit(), self.claimer.address()) {
                 self.claimed = Some(a);
