@@ -3,13 +3,15 @@
 //! unit sends GBX_SENSORS + GBX_STATUS every 10 ms (3 ms after each gateway cycle), a console sends
 //! TC1 every 50 ms, and listeners on both buses record what the gateway sends with its virtual time.
 
+mod common;
+use common::AlwaysLoad;
 use dogsync::can::bus::{Bus, BusError, MemoryBus, Received, VirtualBus};
 use dogsync::can::frame::Frame;
 use dogsync::daemon::config::{load_with_env, GatewayConfig};
 use dogsync::daemon::gateway_loop::{self, Control, Options, Prepared, Summary};
 use dogsync::daemon::notify::Notifier;
 use dogsync::daemon::wire::{CsbCmd, GbxSensors, GbxStatus, Msg, Tc1, Wire};
-use dogsync::sync::{Controller, SyncInputs, SyncOutputs, SyncPhase};
+use dogsync::sync::Controller;
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicU32, Ordering};
@@ -28,28 +30,6 @@ fn ms(x: u64) -> Duration {
 
 fn config() -> GatewayConfig {
     load_with_env(&repo("config/gateway.toml"), BTreeMap::new()).unwrap()
-}
-
-/// Loads with dog enable on whenever a gear is requested: makes the gateway's safety visible.
-struct AlwaysLoad;
-impl Controller for AlwaysLoad {
-    fn name(&self) -> &'static str {
-        "always-load"
-    }
-    fn step(&mut self, _now_s: f64, inp: &SyncInputs) -> SyncOutputs {
-        let on = inp.requested_gear != 0;
-        SyncOutputs {
-            duty: if on { 1.0 } else { 0.0 },
-            dog_enable: on,
-            phase: if on {
-                SyncPhase::Loading
-            } else {
-                SyncPhase::Idle
-            },
-            p_est_pa: 2.0e5,
-            ..Default::default()
-        }
-    }
 }
 
 fn prepared_with(ctrl: Box<dyn Controller>, cfg: GatewayConfig) -> Prepared {

@@ -5,6 +5,8 @@
 //! is a bus failure (safe command at once, recovery after the reopen), and shutdown stops the
 //! thread.
 
+mod common;
+use common::AlwaysLoad;
 use dogsync::can::bus::{Bus, BusError, MemoryBus, Received, VirtualBus};
 use dogsync::can::candump::{self, ReadOptions, Writer};
 use dogsync::can::frame::Frame;
@@ -15,7 +17,6 @@ use dogsync::daemon::notify::Notifier;
 use dogsync::daemon::tc1_forward::Tc1Filter;
 use dogsync::daemon::tc1_path::{MemoryPort, PortOpener, Tc1Port};
 use dogsync::daemon::wire::{CsbCmd, GbxSensors, GbxStatus, Msg, Tc1, Wire};
-use dogsync::sync::{Controller, SyncInputs, SyncOutputs, SyncPhase};
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicBool, AtomicU32, Ordering};
 use std::sync::{Arc, Mutex};
@@ -28,28 +29,6 @@ fn repo(p: &str) -> PathBuf {
 
 fn ms(x: u64) -> Duration {
     Duration::from_millis(x)
-}
-
-/// Loads with dog enable on whenever a gear is requested: the safe state is visible.
-struct AlwaysLoad;
-impl Controller for AlwaysLoad {
-    fn name(&self) -> &'static str {
-        "always-load"
-    }
-    fn step(&mut self, _now_s: f64, inp: &SyncInputs) -> SyncOutputs {
-        let on = inp.requested_gear != 0;
-        SyncOutputs {
-            duty: if on { 1.0 } else { 0.0 },
-            dog_enable: on,
-            phase: if on {
-                SyncPhase::Loading
-            } else {
-                SyncPhase::Idle
-            },
-            p_est_pa: 2.0e5,
-            ..Default::default()
-        }
-    }
 }
 
 fn prepared() -> Prepared {
