@@ -393,6 +393,11 @@ fn count(o: &Outcome, k: FaultKind) -> u64 {
 
 /// Every received frame counted once, every fault the receiver can see counted where the fault
 /// decides it (one gateway for the whole run).
+/// The GBX_SENSORS frames among `frames`, in order.
+fn sensors_of<'a>(frames: impl Iterator<Item = &'a Frame>) -> Vec<&'a Frame> {
+    frames.filter(|f| Id(f.id()).is_sensors()).collect()
+}
+
 fn assert_counted(o: &Outcome) {
     assert_eq!(o.gateways.len(), 1, "one gateway summary");
     let s = &o.gateways[0];
@@ -424,11 +429,7 @@ fn assert_counted(o: &Outcome) {
         "{d:?} vs {imp} implausible"
     );
     // every GBX_SENSORS is accepted or rejected with a reason
-    let sensors = o
-        .delivered
-        .iter()
-        .filter(|x| Id(x.frame.id()).is_sensors())
-        .count() as u64;
+    let sensors = sensors_of(o.delivered.iter().map(|x| &x.frame)).len() as u64;
     let rejected = d.rx_unknown
         + d.rx_wrong_length
         + d.rx_bad_checksum
@@ -576,18 +577,8 @@ async fn drop_bursts_and_single_drops_are_safe_in_time_and_shifts_complete() {
     // Every lost frame the replay window can infer is counted: a run of 1–2 lost GBX_SENSORS
     // after an accepted one is `rx_missed_frames`. After a longer run (a burst) the next frame is
     // refused and two consecutive frames resynchronise; nothing is inferred across that.
-    let on_bus: Vec<&Frame> = o
-        .gbx
-        .iter()
-        .filter(|s| Id(s.frame.id()).is_sensors())
-        .map(|s| &s.frame)
-        .collect();
-    let got: Vec<&Frame> = o
-        .delivered
-        .iter()
-        .filter(|x| Id(x.frame.id()).is_sensors())
-        .map(|x| &x.frame)
-        .collect();
+    let on_bus = sensors_of(o.gbx.iter().map(|s| &s.frame));
+    let got = sensors_of(o.delivered.iter().map(|x| &x.frame));
     let (mut next, mut run, mut expected) = (0, 0u64, 0u64);
     let (mut started, mut pending) = (false, false);
     for f in &on_bus {
