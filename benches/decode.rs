@@ -5,8 +5,8 @@
 //! written with dogsync's candump writer. Measured: (1) decode only — frames already in memory,
 //! every signal of every frame computed; (2) parse + decode — candump text lines to values.
 //! cantools runs the same two loops on the same file (benches/cantools_decode.py).
-use dogsync::can::candump::{self, ReadOptions, Writer};
-use dogsync::can::{Codec, Frame};
+use dogsync_can::candump::{self, ReadOptions, Writer};
+use dogsync_can::{Codec, Frame};
 use std::hint::black_box;
 use std::time::{Duration, Instant};
 
@@ -14,7 +14,7 @@ fn make_log(path: &std::path::Path, frames: usize) -> Vec<Frame> {
     let mut codec = Codec::contract();
     let mut w = Writer::create(path, None).expect("create log");
     let mut out = Vec::with_capacity(frames);
-    let mut rng = dogsync::rng::Rng::new(1);
+    let mut rng = dogsync_base::rng::Rng::new(1);
     let mut tick = 0u64;
     'outer: loop {
         let t = Duration::new(1_702_468_800, 0) + Duration::from_millis(10 * tick);

@@ -2,10 +2,10 @@
 //! pairs, held-out judging) of a 60 s bench recording with a pressure sensor, and of 60 s of closed-loop
 //! synchronizations recorded by dogsync (config/sync/), from the candump bytes. Target ≤ 20 s.
 
-use dogsync::diagnose::judge::{diagnose, diagnose_rig};
-use dogsync::diagnose::Recording;
-use dogsync::params::Params;
-use dogsync::plant::bench::{generate, to_candump, BenchConfig};
+use dogsync_diagnose::judge::{diagnose, diagnose_rig};
+use dogsync_diagnose::Recording;
+use dogsync_physics::params::Params;
+use dogsync_plant::bench::{generate, to_candump, BenchConfig};
 use std::time::Instant;
 
 fn main() {
@@ -43,8 +43,8 @@ fn main() {
 fn closed_loop(p: &Params) {
     use dogsync::replay::closed_loop::to_candump;
     use dogsync::replay::session::{record, SyncSessionConfig};
-    use dogsync::sync::lut::{default_path, Lut};
-    use dogsync::sync::synchronizer::Thesis;
+    use dogsync_sync::lut::{default_path, Lut};
+    use dogsync_sync::synchronizer::Thesis;
     let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
     let lut = Lut::load(&default_path(&dir.join("config/lut"), p), p).expect("committed LUT");
     for name in ["null", "dead_time", "leak", "output_load"] {

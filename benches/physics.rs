@@ -4,10 +4,10 @@
 //!
 //! `cargo bench --bench physics` (installs scipy with pip if it is missing).
 
-use dogsync::params::{rpm_to_rad_s, Params, Rig};
-use dogsync::physics::map::{self, Grid, MapSpec};
-use dogsync::physics::numerical::{self, Case, Duty, Options, Start};
-use dogsync::physics::{analytical, reference};
+use dogsync_physics::map::{self, Grid, MapSpec};
+use dogsync_physics::numerical::{self, Case, Duty, Options, Start};
+use dogsync_physics::params::{rpm_to_rad_s, Params, Rig};
+use dogsync_physics::{analytical, reference};
 use serde_json::json;
 use std::io::Write;
 use std::process::{Command, Stdio};

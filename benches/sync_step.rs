@@ -4,10 +4,10 @@
 //!
 //! Run: `cargo bench --bench sync_step`
 
-use dogsync::params::{Params, Rig};
 use dogsync::sim::{self, Scenario};
-use dogsync::sync::curves::{self, CurveSettings};
-use dogsync::sync::{baselines, bench};
+use dogsync_physics::params::{Params, Rig};
+use dogsync_sync::curves::{self, CurveSettings};
+use dogsync_sync::{baselines, bench};
 use std::alloc::{GlobalAlloc, Layout, System};
 use std::sync::atomic::{AtomicU64, Ordering};
 

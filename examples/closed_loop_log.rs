@@ -2,11 +2,11 @@
 //! chamber pressure sensor, thesis synchronizer): a launch in gear 2 and an upshift 4 → 6, recorded
 //! through the contract codec by `dogsync::replay::closed_loop`.
 //! `cargo run --release --example closed_loop_log [OUT]`
-use dogsync::params::{rpm_to_rad_s, Params, Rig};
-use dogsync::plant::Initial;
 use dogsync::replay::closed_loop::{self, Episode};
-use dogsync::sync::curves::{generate, CurveSettings};
-use dogsync::sync::synchronizer::Thesis;
+use dogsync_physics::params::{rpm_to_rad_s, Params, Rig};
+use dogsync_plant::Initial;
+use dogsync_sync::curves::{generate, CurveSettings};
+use dogsync_sync::synchronizer::Thesis;
 use std::time::Duration;
 
 pub fn episodes(p: &Params) -> Vec<Episode> {

@@ -2,10 +2,10 @@
 //! `{"line": "<candump -l line>", "message": "...", "values": {signal: value}}`. Used by
 //! tests/cantools_check.py to check that cantools decodes our encoder's frames to the same values
 //! and that the counter/checksum match the contract formula.
-use dogsync::can::candump::format_line;
-use dogsync::can::dbc::Role;
-use dogsync::can::Codec;
-use dogsync::rng::Rng;
+use dogsync_base::rng::Rng;
+use dogsync_can::candump::format_line;
+use dogsync_can::dbc::Role;
+use dogsync_can::Codec;
 use std::time::Duration;
 
 fn main() {

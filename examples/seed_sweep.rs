@@ -1,7 +1,7 @@
-use dogsync::diagnose::judge::diagnose;
-use dogsync::diagnose::Recording;
-use dogsync::params::Params;
-use dogsync::plant::bench::{generate, BenchConfig};
+use dogsync_diagnose::judge::diagnose;
+use dogsync_diagnose::Recording;
+use dogsync_physics::params::Params;
+use dogsync_plant::bench::{generate, BenchConfig};
 fn main() {
     let p = Params::thesis();
     let seeds: Vec<u64> = vec![101, 202, 303];

@@ -1,8 +1,8 @@
 //! Writes a rotated `candump -l` recording with dogsync's writer: `write_candump DIR MAX_BYTES`
 //! creates DIR/rec.log, DIR/rec.1.log, … and prints one JSON object per frame written (time, iface,
 //! id, kind, data) so tests/candump_compat.py can check the files in python-can and canplayer syntax.
-use dogsync::can::candump::Writer;
-use dogsync::can::Frame;
+use dogsync_can::candump::Writer;
+use dogsync_can::Frame;
 use std::time::Duration;
 
 fn main() {

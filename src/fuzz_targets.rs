@@ -5,10 +5,10 @@
 //! checks properties of what it parsed (round trips, ranges), and panics with a message if one fails:
 //! a panic here is a found bug, never product behaviour.
 
-use crate::can::candump::{self, ReadOptions, Reader};
-use crate::can::codec::Codec;
-use crate::can::frame::Frame;
-use crate::can::j1939::{AddressClaimer, Id, Name};
+use dogsync_can::candump::{self, ReadOptions, Reader};
+use dogsync_can::codec::Codec;
+use dogsync_can::frame::Frame;
+use dogsync_can::j1939::{AddressClaimer, Id, Name};
 use std::cell::RefCell;
 use std::time::Duration;
 
@@ -81,7 +81,7 @@ pub fn candump_line(data: &[u8]) {
 /// a frame carrying the fuzz bytes decodes without panicking.
 pub fn dbc_parse(data: &[u8]) {
     let t = text(data);
-    let Ok(msgs) = crate::can::dbc::parse_str(&t, "fuzz") else {
+    let Ok(msgs) = dogsync_can::dbc::parse_str(&t, "fuzz") else {
         return;
     };
     let Ok(mut codec) = Codec::new(msgs) else {
@@ -164,7 +164,7 @@ pub fn frame_decode(data: &[u8]) {
             Ok(d) => {
                 for (s, v) in d.iter() {
                     if let Some(v) = v {
-                        assert!(v.is_finite() || s.kind != crate::can::dbc::Kind::Unsigned);
+                        assert!(v.is_finite() || s.kind != dogsync_can::dbc::Kind::Unsigned);
                     }
                 }
                 true
@@ -182,7 +182,7 @@ pub fn frame_decode(data: &[u8]) {
         match (c.lookup(frame.id(), frame.is_extended()), stats_before) {
             (Some(m), Some(b)) if frame.is_data() => {
                 let a = c.rx_stats(m);
-                let total = |s: crate::can::codec::RxStats| s.accepted + s.rejected();
+                let total = |s: dogsync_can::codec::RxStats| s.accepted + s.rejected();
                 assert_eq!(
                     total(a),
                     total(b) + 1,
@@ -266,7 +266,7 @@ pub fn j1939_id(data: &[u8]) {
 /// gear of its table gives finite, positive inertias.
 pub fn params_toml(data: &[u8]) {
     let t = text(data);
-    let Ok(p) = crate::params::Params::from_toml_str(&t, "fuzz") else {
+    let Ok(p) = dogsync_physics::params::Params::from_toml_str(&t, "fuzz") else {
         return;
     };
     assert!(p.problems().is_empty(), "loaded with problems");
@@ -349,7 +349,7 @@ pub fn daemon_config(data: &[u8]) {
                 assert!((1.0..=8031.875).contains(&c.plausibility.max_speed_step_rpm));
                 assert!(c.record.rotate_bytes >= 4096);
                 assert!(
-                    crate::sync::baselines::ALGORITHMS.contains(&c.controller.algorithm.as_str()),
+                    dogsync_sync::baselines::ALGORITHMS.contains(&c.controller.algorithm.as_str()),
                     "controller.algorithm {:?} loaded",
                     c.controller.algorithm
                 );

@@ -1,17 +1,12 @@
-//! dogsync: dog-clutch synchronization with a countershaft brake — physics, controller, CAN gateway.
+//! dogsync: the shells around the pure layers — the gateway and plant daemons (sans-IO cores and
+//! their tokio loops over any [`dogsync_can::bus::Bus`]), replay of recordings (live and offline, through
+//! the gateway's own core), and the in-process closed loop of plant and synchronizer (`sim`).
 //!
-//! Pure core (no tokio, no sockets): [`params`], [`physics`]. Thin shells live in `cli` and the daemons.
-pub mod can;
-pub mod cli;
+//! The layers below, each its own crate: `dogsync-base` (PRNG, SVG), `dogsync-physics` (parameters and
+//! engagement models), `dogsync-can` (frames, DBC codec, J1939, candump, buses, TX gate, contract
+//! messages), `dogsync-sync` (observer, synchronizer, curves), `dogsync-plant` (gearbox plant),
+//! `dogsync-diagnose` (model-mismatch diagnosis). The command-line interface is the binary's own.
 pub mod daemon;
-pub mod diagnose;
-pub mod fault;
 pub mod fuzz_targets;
-pub mod params;
-pub mod physics;
-pub mod plant;
 pub mod replay;
-pub mod rng;
 pub mod sim;
-pub mod svg;
-pub mod sync;

@@ -3,10 +3,10 @@
 //!
 //! Pure: time is simulated, nothing is read from the clock; the same seed gives the same result.
 
-use crate::params::{Params, Rig};
-use crate::plant::{to_sync_inputs, Contact, Initial, Plant, PlantConfig, PlantInputs};
-use crate::rng::Rng;
-use crate::sync::{Controller, ShiftPhase, SyncInputs, SyncOutputs};
+use dogsync_base::rng::Rng;
+use dogsync_physics::params::{Params, Rig};
+use dogsync_plant::{to_sync_inputs, Contact, Initial, Plant, PlantConfig, PlantInputs};
+use dogsync_sync::{Controller, ShiftPhase, SyncInputs, SyncOutputs};
 use serde::Serialize;
 
 /// Control cycle [s].
@@ -16,7 +16,7 @@ pub const CYCLE_S: f64 = 0.010;
 #[derive(Debug, thiserror::Error)]
 pub enum SimError {
     #[error(transparent)]
-    Plant(#[from] crate::plant::PlantError),
+    Plant(#[from] dogsync_plant::PlantError),
     #[error("gear {0} is not in the gear table")]
     UnknownGear(u8),
 }
@@ -106,7 +106,7 @@ pub fn scenario(p: &Params, sc: Scenario, n: usize, seed: u64) -> Vec<Shift> {
                     to - 2
                 };
                 let g = p.gear(from).expect("gear in table");
-                let w_e = crate::params::rpm_to_rad_s(rng.range(1300.0, 2000.0));
+                let w_e = dogsync_physics::params::rpm_to_rad_s(rng.range(1300.0, 2000.0));
                 Shift {
                     kind: Kind::Upshift,
                     from,
@@ -414,7 +414,7 @@ pub fn run_all(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::sync::{baselines, curves};
+    use dogsync_sync::{baselines, curves};
 
     #[test]
     fn recorded_inputs_follow_the_closed_loop_on_one_running_clock() {
@@ -449,5 +449,96 @@ mod tests {
         assert_eq!(rec[0].1.w_os_rad_s, 0.0);
         let w_os = rec[RECORD_CYCLES].1.w_os_rad_s;
         assert!((w_os - shifts[1].w_os_rad_s).abs() < 0.05 * shifts[1].w_os_rad_s);
+    }
+
+    /// The stuck-sensor detector on the closed loop's traces.
+    mod stuck_sensor {
+        use super::super::*;
+        use dogsync_sync::baselines;
+        use dogsync_sync::lut::Lut;
+        use dogsync_sync::stuck::{StuckConfig, StuckInputs, StuckSensorDetector};
+        use std::time::Duration;
+
+        const RAD_S_TO_RPM: f64 = 60.0 / (2.0 * std::f64::consts::PI);
+
+        fn ms(x: u64) -> Duration {
+            Duration::from_millis(x)
+        }
+
+        fn det() -> StuckSensorDetector {
+            StuckSensorDetector::new(&Params::thesis(), StuckConfig::default()).unwrap()
+        }
+
+        /// The closed loop (plant + thesis synchronizer), 40 mixed shifts, sensor quantised as on the
+        /// wire: no false detection; the same traces with the speed frozen during a free, spinning
+        /// stretch are detected.
+        #[test]
+        fn closed_loop_shifts_give_no_false_detection_and_a_freeze_is_found() {
+            let p = Params::thesis();
+            let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+                .join("config/lut")
+                .join(format!("gearbox-{}.json", p.hash_hex()));
+            let lut = Lut::load(&path, &p).unwrap();
+            let rig = dogsync_physics::params::Rig::Vehicle;
+            let mut ctl = baselines::by_name("thesis", &p, &lut, rig)
+                .unwrap()
+                .unwrap();
+            let shifts = scenario(&p, Scenario::Mixed, 40, 7);
+            let mut t0 = 0.0;
+            let mut judged = 0u64;
+            let mut found = 0u64;
+            let mut frozen_runs = 0u64;
+            for s in &shifts {
+                let (r, t1) = run_shift(&p, ctl.as_mut(), rig, s, t0, true).unwrap();
+                t0 = t1;
+                let mut d = det();
+                let q = |w: f64| (w * RAD_S_TO_RPM / 0.125).round() * 0.125;
+                let inp = |x: &Sample, rpm: f64| StuckInputs {
+                    input_rpm: Some(rpm),
+                    // Phases 3–5 have the clutch open in the plant's sequencer.
+                    clutch_pct: Some(if (3..=5).contains(&x.phase) {
+                        100.0
+                    } else {
+                        0.0
+                    }),
+                    shift_phase: Some(x.phase),
+                    // The split is shifting while it is between its end positions.
+                    split_shifting: Some(x.split_pos.abs() < 1.0 - 1e-9),
+                    p_est_pa: x.p_est_pa,
+                };
+                for (k, x) in r.trace.iter().enumerate() {
+                    let v = d.step(ms(10 * k as u64), &inp(x, q(x.w_is_rad_s)));
+                    assert!(
+                        !v.is_stuck(),
+                        "false detection at {:.2} s of {s:?}: {v:?} {x:?}",
+                        x.t_s
+                    );
+                    judged += u64::from(d.is_judging());
+                }
+                // Freeze the speed from the first cycle that starts a free, spinning stretch of at
+                // least 80 ms (the window is 50 ms), for 150 ms.
+                let free =
+                    |x: &Sample| (3..=5).contains(&x.phase) && x.split_pos.abs() >= 1.0 - 1e-9;
+                let tr = &r.trace;
+                let start = (0..tr.len().saturating_sub(8))
+                    .find(|&i| q(tr[i].w_is_rad_s) > 100.0 && tr[i..i + 8].iter().all(free));
+                if let Some(i) = start {
+                    let held = q(r.trace[i].w_is_rad_s);
+                    let mut d = det();
+                    let end = (i + 15).min(r.trace.len());
+                    let mut hit = false;
+                    for (k, x) in r.trace[..end].iter().enumerate() {
+                        let rpm = if k >= i { held } else { q(x.w_is_rad_s) };
+                        let still_free = free(x);
+                        hit |= d.step(ms(10 * k as u64), &inp(x, rpm)).is_stuck() && still_free;
+                    }
+                    frozen_runs += 1;
+                    found += u64::from(hit);
+                }
+            }
+            assert!(judged > 1000, "the detector judged only {judged} cycles");
+            assert!(frozen_runs >= 30, "{frozen_runs}");
+            assert_eq!(found, frozen_runs, "freezes found {found} of {frozen_runs}");
+        }
     }
 }

@@ -5,14 +5,14 @@
 //! independent listener on each bus checks every frame (contract id, counter +1, checksum) and
 //! segments the synchronizations from GBX_STATUS and GW_CSB_CMD the way `tests/vcan/canlog.py`
 //! does; the plant's own summary and its recording (`--record`) must agree with it.
-use dogsync::can::bus::{Bus, BusError, MemoryBus, VirtualBus};
-use dogsync::can::candump::{self, ReadOptions, Writer};
-use dogsync::can::frame::Frame;
 use dogsync::daemon::config::{load_with_env, GatewayConfig, PlantConfig};
 use dogsync::daemon::gateway_loop;
 use dogsync::daemon::notify::Notifier;
 use dogsync::daemon::plant_loop::{self, End};
-use dogsync::daemon::wire::{Msg, Wire};
+use dogsync_can::bus::{Bus, BusError, MemoryBus, VirtualBus};
+use dogsync_can::candump::{self, ReadOptions, Writer};
+use dogsync_can::frame::Frame;
+use dogsync_can::wire::{Msg, Wire};
 use std::path::{Path, PathBuf};
 use std::sync::{Arc, Mutex};
 use std::time::Duration;

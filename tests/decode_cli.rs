@@ -116,7 +116,7 @@ fn strict_stops_and_bad_filters_are_errors() {
 /// as `counter_window` and decoded (dropped with `--check`), never a fatal error.
 #[test]
 fn counter_outside_the_replay_window_is_counted_not_fatal() {
-    use dogsync::daemon::wire::{GbxSensors, Wire};
+    use dogsync_can::wire::{GbxSensors, Wire};
     let mut wire = Wire::contract();
     let m = GbxSensors {
         input_rpm: Some(500.0),
@@ -131,7 +131,7 @@ fn counter_outside_the_replay_window_is_counted_not_fatal() {
     // counters 0, then 9, 10, 11: the jump 0 → 9 is outside +1…+3
     for (k, i) in [0usize, 9, 10, 11].into_iter().enumerate() {
         let t = std::time::Duration::from_millis(1_702_468_800_000 + 10 * k as u64);
-        dogsync::can::candump::format_line(t, "vcan1", &frames[i], &mut log);
+        dogsync_can::candump::format_line(t, "vcan1", &frames[i], &mut log);
     }
     let dir = std::env::temp_dir().join(format!("dogsync-decode-window-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();

@@ -5,11 +5,11 @@
 //!
 //! The test knows what was hidden (it reads the scenario); the diagnosis only gets the log.
 
-use dogsync::diagnose::identify::identify;
-use dogsync::diagnose::judge::{diagnose, Diagnosis};
-use dogsync::diagnose::Recording;
-use dogsync::params::Params;
-use dogsync::plant::bench::{generate, to_candump, BenchConfig};
+use dogsync_diagnose::identify::identify;
+use dogsync_diagnose::judge::{diagnose, Diagnosis};
+use dogsync_diagnose::Recording;
+use dogsync_physics::params::Params;
+use dogsync_plant::bench::{generate, to_candump, BenchConfig};
 use std::path::Path;
 
 fn scenario(name: &str) -> BenchConfig {
@@ -271,7 +271,7 @@ fn corrupted_frames_are_dropped_and_counted_not_misread() {
     assert_eq!(stats.skipped_lines, 1);
     let n_sensor = frames
         .iter()
-        .filter(|f| matches!(f, dogsync::plant::bench::BenchFrame::Sensors { .. }))
+        .filter(|f| matches!(f, dogsync_plant::bench::BenchFrame::Sensors { .. }))
         .count();
     assert!(rec.len() <= n_sensor - n_bad && rec.len() + 2 * n_bad >= n_sensor);
 }
@@ -279,7 +279,7 @@ fn corrupted_frames_are_dropped_and_counted_not_misread() {
 #[test]
 fn statistics_mode_names_friction_loss_on_the_thesis_data() {
     let file = Path::new(env!("CARGO_MANIFEST_DIR")).join("data/engagement_statistics.csv");
-    let v = dogsync::diagnose::stats::diagnose_stats(&file, &Params::thesis()).unwrap();
+    let v = dogsync_diagnose::stats::diagnose_stats(&file, &Params::thesis()).unwrap();
     assert_eq!(v["verdict"], "effect", "{}", v["explanation"]);
     assert_eq!(v["effects"][0]["id"], "friction_loss");
     let gain = v["loglik_gain"].as_f64().unwrap();
@@ -318,13 +318,13 @@ fn recording_without_modelled_stretches_is_a_clear_error() {
     let closed: Vec<_> = frames
         .into_iter()
         .map(|f| match f {
-            dogsync::plant::bench::BenchFrame::Sensors {
+            dogsync_plant::bench::BenchFrame::Sensors {
                 t_s,
                 input_rpm,
                 output_rpm,
                 pressure_kpa,
                 ..
-            } => dogsync::plant::bench::BenchFrame::Sensors {
+            } => dogsync_plant::bench::BenchFrame::Sensors {
                 t_s,
                 input_rpm,
                 output_rpm,

@@ -6,14 +6,14 @@
 //! log, read back and diagnosed. The test knows what was hidden (it reads the session file); the
 //! diagnosis only gets the log bytes.
 
-use dogsync::diagnose::judge::{diagnose_rig, Diagnosis};
-use dogsync::diagnose::Recording;
-use dogsync::params::{Params, Rig};
 use dogsync::replay::closed_loop::to_candump;
 use dogsync::replay::session::{record, SyncSessionConfig};
-use dogsync::sync::curves::{generate, CurveSettings};
-use dogsync::sync::lut::{default_path, Lut};
-use dogsync::sync::synchronizer::Thesis;
+use dogsync_diagnose::judge::{diagnose_rig, Diagnosis};
+use dogsync_diagnose::Recording;
+use dogsync_physics::params::{Params, Rig};
+use dogsync_sync::curves::{generate, CurveSettings};
+use dogsync_sync::lut::{default_path, Lut};
+use dogsync_sync::synchronizer::Thesis;
 use std::path::Path;
 use std::sync::OnceLock;
 use std::time::Duration;

@@ -11,10 +11,10 @@
 //! last valid input; every injected fault is counted by the receiver; load resumes afterwards.
 //! (The daemon's own loop replaces the reference loop here once `dogsync gateway` lands.)
 
-use dogsync::can::codec::{Codec, CounterWindow, MsgId};
-use dogsync::can::frame::Frame;
-use dogsync::can::gate::{Gate, GateConfig};
-use dogsync::fault::{FaultConfig, FaultInjector, FaultKind, KINDS};
+use dogsync_can::codec::{Codec, CounterWindow, MsgId};
+use dogsync_can::fault::{FaultConfig, FaultInjector, FaultKind, KINDS};
+use dogsync_can::frame::Frame;
+use dogsync_can::gate::{Gate, GateConfig};
 use std::time::Duration;
 
 const CYCLE: Duration = Duration::from_millis(10);

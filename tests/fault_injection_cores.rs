@@ -15,15 +15,15 @@
 //!   and the scenario's shifts complete.
 //! (The async loops over `VirtualBus`/`FaultBus` are not driven here; the loops only move frames.)
 
-use dogsync::can::frame::Frame;
 use dogsync::daemon::config::{self, GatewayConfig};
 use dogsync::daemon::gateway::{self, GatewayCore, SafeReason};
 use dogsync::daemon::gateway_loop;
 use dogsync::daemon::plant_core::{self, PlantCore, PlantSettings, PlantSummary};
 use dogsync::daemon::scenario::Scenario;
-use dogsync::daemon::wire::{Msg, Wire};
-use dogsync::fault::{FaultConfig, FaultInjector, FaultKind};
-use dogsync::params::Params;
+use dogsync_can::fault::{FaultConfig, FaultInjector, FaultKind};
+use dogsync_can::frame::Frame;
+use dogsync_can::wire::{Msg, Wire};
+use dogsync_physics::params::Params;
 use std::collections::{BTreeMap, HashMap};
 use std::path::Path;
 use std::time::Duration;

@@ -28,17 +28,17 @@
 //! - implausible inputs not forcing the safe state (core and gate trip off): `implausible…` and
 //!   `thirty_percent…` fail in `judge` ("… after an implausible input").
 
-use dogsync::can::bus::{Bus, BusError, MemoryBus, VirtualBus};
-use dogsync::can::frame::Frame;
 use dogsync::daemon::config::{load_with_env, GatewayConfig, PlantConfig};
 use dogsync::daemon::gateway_loop;
 use dogsync::daemon::notify::Notifier;
 use dogsync::daemon::plant_loop;
-use dogsync::daemon::wire::{CsbCmd, Msg, Wire};
-use dogsync::fault::{
+use dogsync_can::bus::{Bus, BusError, MemoryBus, VirtualBus};
+use dogsync_can::fault::{
     Delivered, FaultBus, FaultConfig, FaultControl, FaultCounts, FaultHandle, FaultInjector,
     FaultKind,
 };
+use dogsync_can::frame::Frame;
+use dogsync_can::wire::{CsbCmd, Msg, Wire};
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::time::Duration;

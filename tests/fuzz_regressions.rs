@@ -2,9 +2,9 @@
 //! is named `<target>-<what>` and must pass its fuzz target; the specific findings are also
 //! asserted directly below.
 
-use dogsync::can::codec::{Codec, CodecError};
-use dogsync::can::CanError;
 use dogsync::fuzz_targets::TARGETS;
+use dogsync_can::codec::{Codec, CodecError};
+use dogsync_can::CanError;
 use std::path::Path;
 
 #[test]
@@ -120,9 +120,12 @@ fn daemon_config_override_with_a_subscript_is_refused_without_allocating() {
 /// naming the key, at once.
 #[test]
 fn params_top_level_key_with_a_subscript_is_refused_without_allocating() {
-    let text = format!("\"x[183183632]\" = 1\n{}", dogsync::params::DEFAULT_TOML);
+    let text = format!(
+        "\"x[183183632]\" = 1\n{}",
+        dogsync_physics::params::DEFAULT_TOML
+    );
     let t0 = std::time::Instant::now();
-    let err = dogsync::params::Params::from_toml_str(&text, "found.toml")
+    let err = dogsync_physics::params::Params::from_toml_str(&text, "found.toml")
         .unwrap_err()
         .to_string();
     assert!(t0.elapsed().as_secs_f64() < 1.0, "{:?}", t0.elapsed());
@@ -131,6 +134,7 @@ fn params_top_level_key_with_a_subscript_is_refused_without_allocating() {
         "{err}"
     );
     // a key with a '.' or '-' is refused too; the repository's file still loads
-    assert!(dogsync::params::Params::from_toml_str("\"a.b\" = 1", "f").is_err());
-    dogsync::params::Params::from_toml_str(dogsync::params::DEFAULT_TOML, "ok").unwrap();
+    assert!(dogsync_physics::params::Params::from_toml_str("\"a.b\" = 1", "f").is_err());
+    dogsync_physics::params::Params::from_toml_str(dogsync_physics::params::DEFAULT_TOML, "ok")
+        .unwrap();
 }

@@ -5,7 +5,7 @@
 //! A failure prints the target, the seed and the input (hex) so it can be turned into a regression.
 
 use dogsync::fuzz_targets::TARGETS;
-use dogsync::rng::Rng;
+use dogsync_base::rng::Rng;
 use std::path::Path;
 
 /// Tokens that matter to the parsers (candump, DBC, TOML, numbers) spliced into mutations.

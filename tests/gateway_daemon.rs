@@ -5,13 +5,13 @@
 
 mod common;
 use common::AlwaysLoad;
-use dogsync::can::bus::{Bus, BusError, MemoryBus, Received, VirtualBus};
-use dogsync::can::frame::Frame;
 use dogsync::daemon::config::{load_with_env, GatewayConfig};
 use dogsync::daemon::gateway_loop::{self, Control, Options, Prepared, Summary};
 use dogsync::daemon::notify::Notifier;
-use dogsync::daemon::wire::{CsbCmd, GbxSensors, GbxStatus, Msg, Tc1, Wire};
-use dogsync::sync::Controller;
+use dogsync_can::bus::{Bus, BusError, MemoryBus, Received, VirtualBus};
+use dogsync_can::frame::Frame;
+use dogsync_can::wire::{CsbCmd, GbxSensors, GbxStatus, Msg, Tc1, Wire};
+use dogsync_sync::Controller;
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicU32, Ordering};
@@ -232,7 +232,7 @@ struct Rig {
 fn start(
     prepared: Prepared,
     config_path: Option<PathBuf>,
-    record: Option<Arc<Mutex<dogsync::can::candump::Writer>>>,
+    record: Option<Arc<Mutex<dogsync_can::candump::Writer>>>,
 ) -> Rig {
     let t0 = Instant::now();
     let vcan0 = VirtualBus::new("vcan0", 4096);

@@ -3,20 +3,20 @@
 //! 1. the recording replayed through a fresh `GatewayCore` reproduces every frame the gateway sent,
 //!    byte for byte (counters and checksums included), in order: same input frames → same output;
 //! 2. `replay --offline` (`replay::offline::Offline`) over the recording agrees in every cycle.
-use dogsync::can::bus::{BusError, MemoryBus, VirtualBus};
-use dogsync::can::candump::{self, ReadOptions, Writer};
-use dogsync::can::frame::Frame;
-use dogsync::can::Codec;
 use dogsync::daemon::config::{self, GatewayConfig, PlantConfig};
 use dogsync::daemon::gateway::{CoreSettings, GatewayCore, Outbox, Side};
 use dogsync::daemon::gateway_loop::{self, Control, Options};
 use dogsync::daemon::notify::Notifier;
 use dogsync::daemon::plant_loop;
-use dogsync::daemon::wire::{Msg, Wire};
-use dogsync::params::{Params, Rig};
 use dogsync::replay::offline::Offline;
-use dogsync::sync::lut::Lut;
-use dogsync::sync::synchronizer::Thesis;
+use dogsync_can::bus::{BusError, MemoryBus, VirtualBus};
+use dogsync_can::candump::{self, ReadOptions, Writer};
+use dogsync_can::frame::Frame;
+use dogsync_can::wire::{Msg, Wire};
+use dogsync_can::Codec;
+use dogsync_physics::params::{Params, Rig};
+use dogsync_sync::lut::Lut;
+use dogsync_sync::synchronizer::Thesis;
 use std::collections::VecDeque;
 use std::path::{Path, PathBuf};
 use std::sync::{Arc, Mutex};

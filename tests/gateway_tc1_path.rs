@@ -7,16 +7,16 @@
 
 mod common;
 use common::AlwaysLoad;
-use dogsync::can::bus::{Bus, BusError, MemoryBus, Received, VirtualBus};
-use dogsync::can::candump::{self, ReadOptions, Writer};
-use dogsync::can::frame::Frame;
 use dogsync::daemon::config::{load_with_env, GatewayConfig};
 use dogsync::daemon::gateway::Side;
 use dogsync::daemon::gateway_loop::{self, Control, Options, Prepared, Summary};
 use dogsync::daemon::notify::Notifier;
 use dogsync::daemon::tc1_forward::Tc1Filter;
 use dogsync::daemon::tc1_path::{MemoryPort, PortOpener, Tc1Port};
-use dogsync::daemon::wire::{CsbCmd, GbxSensors, GbxStatus, Msg, Tc1, Wire};
+use dogsync_can::bus::{Bus, BusError, MemoryBus, Received, VirtualBus};
+use dogsync_can::candump::{self, ReadOptions, Writer};
+use dogsync_can::frame::Frame;
+use dogsync_can::wire::{CsbCmd, GbxSensors, GbxStatus, Msg, Tc1, Wire};
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicBool, AtomicU32, Ordering};
 use std::sync::{Arc, Mutex};

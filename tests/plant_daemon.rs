@@ -1,12 +1,12 @@
 //! The plant daemon's loop (`daemon::plant_loop::run`) over in-memory buses under paused tokio
 //! time: frame periods on both buses, the scenario's end, shutdown, the recording, and a socket
 //! failure survived with a reopen.
-use dogsync::can::bus::{Bus, BusError, MemoryBus, Received, VirtualBus};
-use dogsync::can::candump::{self, ReadOptions, Writer};
-use dogsync::can::frame::Frame;
 use dogsync::daemon::config::{self, PlantConfig};
 use dogsync::daemon::plant_loop::{self, Control, End, Options};
-use dogsync::daemon::wire::{CsbCmd, Msg, Wire};
+use dogsync_can::bus::{Bus, BusError, MemoryBus, Received, VirtualBus};
+use dogsync_can::candump::{self, ReadOptions, Writer};
+use dogsync_can::frame::Frame;
+use dogsync_can::wire::{CsbCmd, Msg, Wire};
 use std::collections::HashMap;
 use std::path::{Path, PathBuf};
 use std::sync::{Arc, Mutex};

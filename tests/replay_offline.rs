@@ -1,14 +1,14 @@
 //! Offline replay: live run == replay (the recorded GW_CSB_CMD decisions are reproduced exactly),
 //! the golden closed-loop fixture, and a tampered command located as the first divergence.
-use dogsync::can::candump::{self, ReadOptions};
-use dogsync::can::Codec;
-use dogsync::params::{rpm_to_rad_s, Params, Rig};
-use dogsync::plant::Initial;
 use dogsync::replay::closed_loop::{self, Episode};
 use dogsync::replay::offline::{Offline, Report};
-use dogsync::sync::curves::{generate, CurveSettings};
-use dogsync::sync::lut::Lut;
-use dogsync::sync::synchronizer::Thesis;
+use dogsync_can::candump::{self, ReadOptions};
+use dogsync_can::Codec;
+use dogsync_physics::params::{rpm_to_rad_s, Params, Rig};
+use dogsync_plant::Initial;
+use dogsync_sync::curves::{generate, CurveSettings};
+use dogsync_sync::lut::Lut;
+use dogsync_sync::synchronizer::Thesis;
 use std::time::Duration;
 
 const GOLDEN: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/data/closed-loop.log");
@@ -127,7 +127,7 @@ fn a_tampered_command_is_the_first_divergence() {
                         &[("CsbSolenoidDuty", 60.0), ("DogEnable", 0.0)],
                     )
                     .unwrap();
-                let f = dogsync::can::codec::stamp_tsc1(&f, counter);
+                let f = dogsync_can::codec::stamp_tsc1(&f, counter);
                 let mut v = Vec::new();
                 candump::format_line(rec.t.unwrap(), "vcan1", &f, &mut v);
                 l = String::from_utf8(v).unwrap().trim_end().to_string();

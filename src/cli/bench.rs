@@ -3,12 +3,12 @@
 //! the owning module's public API. A figure whose peer is not installed (or cannot be installed
 //! with pip) is `null`, with the reason under `"notes"`.
 
-use crate::can::candump::Writer;
-use crate::can::Codec;
-use crate::params::{Params, Rig};
-use crate::physics::map::{self, Grid, MapSpec};
-use crate::physics::numerical::{engage, Case, Options, Start};
 use anyhow::Context;
+use dogsync_can::candump::Writer;
+use dogsync_can::Codec;
+use dogsync_physics::map::{self, Grid, MapSpec};
+use dogsync_physics::numerical::{engage, Case, Options, Start};
+use dogsync_physics::params::{Params, Rig};
 use serde_json::{json, Map, Value};
 use std::hint::black_box;
 use std::time::{Duration, Instant};
@@ -76,7 +76,7 @@ fn lsoda_ms(p: &Params) -> Result<f64, String> {
         "p_sup": p.pneumatics.p_sup_pa, "kappa": p.pneumatics.kappa, "r_gas": p.pneumatics.r_gas_j_kgk,
         "t_sup": p.pneumatics.t_sup_k, "v_csb": p.pneumatics.v_csb_m3, "a_load": p.pneumatics.a_load_m2,
         "a_exh": p.pneumatics.a_exh_m2, "v1": p.dog.v1_m_s,
-        "p_min": crate::physics::analytical::p_min(p), "z": p.dog.z_teeth as f64,
+        "p_min": dogsync_physics::analytical::p_min(p), "z": p.dog.z_teeth as f64,
     });
     // Started at t1: the peer's clock starts there too.
     let c = json!({
@@ -120,8 +120,8 @@ fn lsoda_ms(p: &Params) -> Result<f64, String> {
 /// The thesis synchronizer's `step` (observer + look-up algorithm) over the cycles of 20 mixed
 /// closed-loop shifts (vehicle), replayed 3 times: (p50, p99) [ns] per step.
 fn controller_step_ns(p: &Params) -> anyhow::Result<(f64, f64)> {
-    use crate::sim::{self, Scenario};
-    use crate::sync::{baselines, bench, curves};
+    use dogsync::sim::{self, Scenario};
+    use dogsync_sync::{baselines, bench, curves};
     let lut = curves::generate(
         p,
         &[Rig::Vehicle],
@@ -156,8 +156,8 @@ fn map_s(p: &Params) -> anyhow::Result<f64> {
 }
 
 /// Contract traffic for the decode figures: GBX_SENSORS, GBX_STATUS, EEC1, GW_CSB_CMD frames.
-fn contract_frames(n: usize) -> anyhow::Result<Vec<crate::can::Frame>> {
-    use crate::daemon::wire::{GbxSensors, Wire, IO_UNIT_SA};
+fn contract_frames(n: usize) -> anyhow::Result<Vec<dogsync_can::Frame>> {
+    use dogsync_can::wire::{GbxSensors, Wire, IO_UNIT_SA};
     let mut w = Wire::contract();
     let mut v = Vec::with_capacity(n);
     let mut k = 0u64;
@@ -189,7 +189,7 @@ fn contract_frames(n: usize) -> anyhow::Result<Vec<crate::can::Frame>> {
     Ok(v)
 }
 
-fn decode_fps(frames: &[crate::can::Frame]) -> f64 {
+fn decode_fps(frames: &[dogsync_can::Frame]) -> f64 {
     let c = Codec::contract();
     let t = Instant::now();
     let mut n = 0usize;
@@ -202,7 +202,7 @@ fn decode_fps(frames: &[crate::can::Frame]) -> f64 {
     frames.len() as f64 / t.elapsed().as_secs_f64()
 }
 
-fn cantools_fps(frames: &[crate::can::Frame]) -> Result<f64, String> {
+fn cantools_fps(frames: &[dogsync_can::Frame]) -> Result<f64, String> {
     let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
     let script = root.join("benches/cantools_decode.py");
     let dir = std::env::temp_dir().join(format!("dogsync-bench-{}", std::process::id()));
@@ -245,13 +245,13 @@ fn cantools_fps(frames: &[crate::can::Frame]) -> Result<f64, String> {
 }
 
 fn diagnose_s(p: &Params) -> anyhow::Result<f64> {
-    use crate::plant::bench::{generate, to_candump, BenchConfig};
+    use dogsync_plant::bench::{generate, to_candump, BenchConfig};
     let cfg = BenchConfig::from_toml_str("[session]\nseed = 11\nduration_s = 60.0\n", "bench")?;
     let (frames, _) = generate(p, &cfg);
     let log = to_candump(&frames, "vcan1")?;
     let t = Instant::now();
-    let (rec, _) = crate::diagnose::Recording::from_candump(&log[..], "bench")?;
-    black_box(crate::diagnose::judge::diagnose(&rec, p)?);
+    let (rec, _) = dogsync_diagnose::Recording::from_candump(&log[..], "bench")?;
+    black_box(dogsync_diagnose::judge::diagnose(&rec, p)?);
     Ok(t.elapsed().as_secs_f64())
 }
 

@@ -1,9 +1,9 @@
 //! `dogsync bench-session --config FILE --out LOG`: generate a bench session (neutral, output shaft held,
 //! spin-ups, coast-downs, brake pulses) with the effects hidden in the scenario, as a candump log.
 
-use crate::params::Params;
-use crate::plant::bench::{generate, to_candump, BenchConfig};
 use anyhow::Context;
+use dogsync_physics::params::Params;
+use dogsync_plant::bench::{generate, to_candump, BenchConfig};
 use std::path::PathBuf;
 
 #[derive(clap::Args, Debug)]

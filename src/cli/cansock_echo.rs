@@ -14,9 +14,9 @@
 //!   only, no timer), `tokio-multi` (multi-thread runtime, 1 worker), `blocking` (socketcan's
 //!   blocking socket, no runtime: Rust with the C loop's syscalls).
 
-use crate::can::bus::{Bus, SocketCanBus};
-use crate::can::frame::Frame;
 use anyhow::{bail, Context};
+use dogsync_can::bus::{Bus, SocketCanBus};
+use dogsync_can::frame::Frame;
 use std::time::{Duration, Instant};
 
 #[derive(clap::Args, Debug)]

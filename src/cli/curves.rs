@@ -1,10 +1,10 @@
 //! `dogsync curves`: generate the synchronizer's look-up tables for every gear (bench and vehicle)
 //! from the physics parameters, in parallel with a progress bar, plus SVG plots of the zones.
 
-use crate::params::{Params, Rig};
-use crate::sync::curves::{self, CurveSettings};
-use crate::sync::lut::{self, Lut};
 use anyhow::Context;
+use dogsync_physics::params::{Params, Rig};
+use dogsync_sync::curves::{self, CurveSettings};
+use dogsync_sync::lut::{self, Lut};
 use std::path::{Path, PathBuf};
 
 #[derive(clap::Args, Debug)]

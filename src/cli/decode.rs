@@ -2,9 +2,9 @@
 //! DBC, one row per signal: `t,interface,message,signal,value` ("not available" left empty / null).
 //! Filters by message, signal, interface and time window. Streams: constant memory on any log size.
 
-use crate::can::candump::{self, ReadOptions, Record};
-use crate::can::codec::{Codec, CodecError};
 use anyhow::{bail, Context};
+use dogsync_can::candump::{self, ReadOptions, Record};
+use dogsync_can::codec::{Codec, CodecError};
 use std::io::Write;
 use std::path::PathBuf;
 use std::time::Duration;

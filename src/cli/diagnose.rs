@@ -2,11 +2,11 @@
 //! statistics): locate where the model and the recording differ, name the missing physics, show the fit
 //! improve on held-out data.
 
-use crate::diagnose::judge::diagnose_rig;
-use crate::diagnose::report::diagnosis_svg;
-use crate::diagnose::Recording;
-use crate::params::Params;
 use anyhow::bail;
+use dogsync_diagnose::judge::diagnose_rig;
+use dogsync_diagnose::report::diagnosis_svg;
+use dogsync_diagnose::Recording;
+use dogsync_physics::params::Params;
 use std::path::PathBuf;
 
 #[derive(clap::Args, Debug)]
@@ -30,7 +30,7 @@ pub struct Args {
     pub params: Option<PathBuf>,
     /// Where the recording was made: the output-side inertia `output_shaft_load` acts on.
     #[arg(long, value_enum, default_value = "bench")]
-    pub rig: crate::params::Rig,
+    pub rig: dogsync_physics::params::Rig,
 }
 
 pub fn run(a: Args) -> anyhow::Result<()> {
@@ -42,7 +42,7 @@ pub fn run(a: Args) -> anyhow::Result<()> {
         if a.log.is_some() {
             bail!("give either a LOG or --stats FILE, not both");
         }
-        let v = crate::diagnose::stats::diagnose_stats(file, &p)?;
+        let v = dogsync_diagnose::stats::diagnose_stats(file, &p)?;
         if a.json {
             println!("{}", serde_json::to_string_pretty(&v)?);
         } else {

@@ -2,15 +2,15 @@
 //! configuration, maps SIGTERM/SIGINT/SIGHUP onto the loop's control channel and runs
 //! [`dogsync::daemon::gateway_loop::run`] (the same loop the integration tests run over in-memory buses).
 
-use crate::can::bus::{BusError, SocketCanBus};
-use crate::can::candump::Writer;
-use crate::daemon::config::{self, GatewayConfig};
-use crate::daemon::gateway::Side;
-use crate::daemon::gateway_loop::{self, Control, Options};
-use crate::daemon::notify::Notifier;
-use crate::daemon::tc1_forward::Tc1Filter;
-use crate::daemon::tc1_path::{PortOpener, SocketCanPort, Tc1Port};
 use anyhow::Context;
+use dogsync::daemon::config::{self, GatewayConfig};
+use dogsync::daemon::gateway::Side;
+use dogsync::daemon::gateway_loop::{self, Control, Options};
+use dogsync::daemon::notify::Notifier;
+use dogsync::daemon::tc1_forward::Tc1Filter;
+use dogsync::daemon::tc1_path::{PortOpener, SocketCanPort, Tc1Port};
+use dogsync_can::bus::{BusError, SocketCanBus};
+use dogsync_can::candump::Writer;
 use std::path::PathBuf;
 use std::sync::{Arc, Mutex};
 

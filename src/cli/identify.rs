@@ -1,10 +1,10 @@
 //! `dogsync identify LOG --json`: the thesis' identification (eq 49–56) on a bench recording, refined by
 //! fitting the full model to the time series, with uncertainties.
 
-use crate::diagnose::identify::identify;
-use crate::diagnose::report::identify_json;
-use crate::diagnose::Recording;
-use crate::params::Params;
+use dogsync_diagnose::identify::identify;
+use dogsync_diagnose::report::identify_json;
+use dogsync_diagnose::Recording;
+use dogsync_physics::params::Params;
 use std::path::PathBuf;
 
 #[derive(clap::Args, Debug)]

@@ -2,12 +2,12 @@
 //! `map.csv`, `map.json` and `map.svg` in `--out DIR`; `--json` prints `{"points": …, "seconds": …}`.
 //! A progress bar is drawn only when stderr is a terminal.
 
-use crate::params::Rig;
-use crate::physics::analytical;
-use crate::physics::map::{self, Grid, MapSpec};
-use crate::physics::numerical::{Options, Start};
-use crate::svg::{Figure, Heat, Panel};
 use anyhow::Context;
+use dogsync_base::svg::{Figure, Heat, Panel};
+use dogsync_physics::analytical;
+use dogsync_physics::map::{self, Grid, MapSpec};
+use dogsync_physics::numerical::{Options, Start};
+use dogsync_physics::params::Rig;
 use serde_json::json;
 use std::io::IsTerminal;
 use std::path::PathBuf;

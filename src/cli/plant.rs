@@ -1,14 +1,14 @@
 //! `dogsync plant --config FILE [--scenario FILE] [--json] [--record FILE]`: the gearbox plant
 //! daemon on SocketCAN (engine, shift console and gearbox I/O unit). Thin: loads the configuration,
-//! maps SIGTERM/SIGINT onto the loop's control channel and runs [`crate::daemon::plant_loop::run`]
+//! maps SIGTERM/SIGINT onto the loop's control channel and runs [`dogsync::daemon::plant_loop::run`]
 //! (the loop the integration tests run over in-memory buses). With a scenario it exits at the
 //! scenario's end with a summary, non-zero when a requested gear was not engaged.
 
-use crate::can::bus::SocketCanBus;
-use crate::can::candump::Writer;
-use crate::daemon::config::{self, PlantConfig};
-use crate::daemon::plant_loop::{self, Control, End, Options};
 use anyhow::{bail, Context};
+use dogsync::daemon::config::{self, PlantConfig};
+use dogsync::daemon::plant_loop::{self, Control, End, Options};
+use dogsync_can::bus::SocketCanBus;
+use dogsync_can::candump::Writer;
 use std::path::PathBuf;
 use std::sync::{Arc, Mutex};
 

@@ -2,11 +2,11 @@
 //! time, one panel per signal (like `cantools plot`). Names are `Message.Signal` or a bare
 //! `Signal`; an unknown or ambiguous name is refused with the close matches.
 
-use crate::can::candump::{self, ReadOptions};
-use crate::replay::series;
-use crate::replay::ReplayError;
-use crate::svg::{Figure, Panel};
 use anyhow::{bail, Context};
+use dogsync::replay::series;
+use dogsync::replay::ReplayError;
+use dogsync_base::svg::{Figure, Panel};
+use dogsync_can::candump::{self, ReadOptions};
 use std::path::PathBuf;
 
 #[derive(clap::Args, Debug)]

@@ -1,10 +1,10 @@
 //! `dogsync prob`: engagement probability of one case with the analytical (eq 24) or numerical
 //! (eq 30–45) model; `--json` prints `{"P": …, …}`.
 
-use crate::params::{rpm_to_rad_s, Params, Rig};
-use crate::physics::numerical::{self, Case, Duty, Options, Start};
-use crate::physics::{analytical, reference};
 use anyhow::{bail, Context};
+use dogsync_physics::numerical::{self, Case, Duty, Options, Start};
+use dogsync_physics::params::{rpm_to_rad_s, Params, Rig};
+use dogsync_physics::{analytical, reference};
 use serde_json::json;
 use std::path::{Path, PathBuf};
 

@@ -5,12 +5,12 @@
 //! `dogsync replay LOG --offline --json`: re-run the pressure observer and synchronizer on the
 //! recorded inputs as fast as possible and compare with what was recorded.
 
-use crate::can::bus::{AnyBus, CandumpBus, SocketCanBus, VirtualBus};
-use crate::can::candump::{self, ReadOptions};
-use crate::can::schedule::Schedule;
-use crate::replay::play::{play_pass, PlayStats, Routing, TokioClock};
-use crate::replay::ReplayError;
 use anyhow::{bail, Context};
+use dogsync::replay::play::{play_pass, PlayStats, Routing, TokioClock};
+use dogsync::replay::ReplayError;
+use dogsync_can::bus::{AnyBus, CandumpBus, SocketCanBus, VirtualBus};
+use dogsync_can::candump::{self, ReadOptions};
+use dogsync_can::schedule::Schedule;
 use std::path::PathBuf;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
@@ -54,8 +54,8 @@ pub struct Args {
     #[arg(long, default_value = "thesis")]
     pub algorithm: String,
     /// Offline: rig the look-up curves are for.
-    #[arg(long, value_enum, default_value_t = crate::params::Rig::Vehicle)]
-    pub rig: crate::params::Rig,
+    #[arg(long, value_enum, default_value_t = dogsync_physics::params::Rig::Vehicle)]
+    pub rig: dogsync_physics::params::Rig,
     /// Offline: look-up table file; default `<lut-dir>/gearbox-<hash>.json`, generated if absent.
     #[arg(long)]
     pub lut: Option<PathBuf>,

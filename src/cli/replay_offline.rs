@@ -2,10 +2,10 @@
 //! synchronizer on the recorded inputs, as fast as possible, time from the log; compare.
 
 use super::curves::{load_or_generate, load_params};
-use crate::can::candump::{self, ReadOptions};
-use crate::replay::offline::Offline;
-use crate::sync::baselines;
 use anyhow::{bail, Context};
+use dogsync::replay::offline::Offline;
+use dogsync_can::candump::{self, ReadOptions};
+use dogsync_sync::baselines;
 
 pub fn run(a: &super::replay::Args) -> anyhow::Result<()> {
     let p = load_params(a.params.as_deref())?;

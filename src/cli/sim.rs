@@ -3,11 +3,11 @@
 //! the trajectories on the (Δω, p̂) plane over the zones.
 
 use super::curves::{load_or_generate, load_params};
-use crate::params::{rpm_to_rad_s, Params, Rig};
-use crate::sim::{self, Kind, Scenario, Shift, ShiftResult};
-use crate::sync::baselines;
-use crate::sync::lut::Lut;
 use anyhow::{bail, Context};
+use dogsync::sim::{self, Kind, Scenario, Shift, ShiftResult};
+use dogsync_physics::params::{rpm_to_rad_s, Params, Rig};
+use dogsync_sync::baselines;
+use dogsync_sync::lut::Lut;
 use std::path::PathBuf;
 
 #[derive(clap::Args, Debug)]
@@ -44,7 +44,11 @@ pub struct Args {
     pub svg: PathBuf,
 }
 
-fn controller(a: &Args, p: &Params, lut: &Lut) -> anyhow::Result<Box<dyn crate::sync::Controller>> {
+fn controller(
+    a: &Args,
+    p: &Params,
+    lut: &Lut,
+) -> anyhow::Result<Box<dyn dogsync_sync::Controller>> {
     match baselines::by_name(&a.algorithm, p, lut, a.rig)? {
         Some(c) => Ok(c),
         None => bail!(
@@ -183,7 +187,7 @@ fn demo(
     a: &Args,
     p: &Params,
     lut: &Lut,
-    ctl: &mut dyn crate::sync::Controller,
+    ctl: &mut dyn dogsync_sync::Controller,
     origin: &str,
 ) -> anyhow::Result<()> {
     println!(
@@ -221,8 +225,8 @@ fn demo(
 }
 
 fn plot(a: &Args, p: &Params, lut: &Lut, r1: &ShiftResult, r2: &ShiftResult) -> anyhow::Result<()> {
-    use crate::svg::{Figure, Panel};
-    let b = |l: &crate::sync::lut::Polyline| {
+    use dogsync_base::svg::{Figure, Panel};
+    let b = |l: &dogsync_sync::lut::Polyline| {
         l.points()
             .into_iter()
             .map(|(d, q)| (d, bar(q)))

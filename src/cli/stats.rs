@@ -1,9 +1,9 @@
 //! `dogsync stats --data FILE`: both models against the thesis' bench statistics (Tables 9–11):
 //! per class mean model P, frequency, interval half-width, inside/outside, binomial log-likelihood.
 
-use crate::physics::stats::{self, ClassMean, ClassResult, Clip, StatsOptions};
-use crate::svg::{Figure, Panel};
 use anyhow::Context;
+use dogsync_base::svg::{Figure, Panel};
+use dogsync_physics::stats::{self, ClassMean, ClassResult, Clip, StatsOptions};
 use serde_json::json;
 use std::path::PathBuf;
 
@@ -120,7 +120,7 @@ pub fn run(a: Args) -> anyhow::Result<()> {
                 .map(|c| c.hi_rad_s)
                 .fold(0.0, f64::max);
             let xs: Vec<f64> = (0..=200).map(|k| hi * k as f64 / 200.0).collect();
-            let o = crate::physics::numerical::Options {
+            let o = dogsync_physics::numerical::Options {
                 brake: false,
                 ..Default::default()
             };
@@ -129,21 +129,26 @@ pub fn run(a: Args) -> anyhow::Result<()> {
                 .map(|&x| {
                     (
                         x,
-                        crate::physics::analytical::prob(&p, &gr, crate::params::Rig::Bench, x),
+                        dogsync_physics::analytical::prob(
+                            &p,
+                            &gr,
+                            dogsync_physics::params::Rig::Bench,
+                            x,
+                        ),
                     )
                 })
                 .collect();
             let num: Vec<(f64, f64)> = xs
                 .iter()
                 .map(|&x| {
-                    let c = crate::physics::numerical::Case::at_t1(
+                    let c = dogsync_physics::numerical::Case::at_t1(
                         gr,
-                        crate::params::Rig::Bench,
+                        dogsync_physics::params::Rig::Bench,
                         0.0,
                         x,
                         p.pneumatics.p_amb_pa,
                     );
-                    (x, crate::physics::numerical::engage(&p, &c, &o).p_engage)
+                    (x, dogsync_physics::numerical::engage(&p, &c, &o).p_engage)
                 })
                 .collect();
             let sel: Vec<&ClassResult> = r.analytical.iter().filter(|c| c.gear == g).collect();

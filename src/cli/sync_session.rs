@@ -2,11 +2,11 @@
 //! upshifts: the thesis synchronizer against the plant with the effects hidden in the file's `[effects]`,
 //! through the contract codec, with sensor noise and jitter) as a candump log.
 
-use crate::params::Params;
-use crate::replay::closed_loop::to_candump;
-use crate::replay::session::{record, SyncSessionConfig};
-use crate::sync::synchronizer::Thesis;
 use anyhow::Context;
+use dogsync::replay::closed_loop::to_candump;
+use dogsync::replay::session::{record, SyncSessionConfig};
+use dogsync_physics::params::Params;
+use dogsync_sync::synchronizer::Thesis;
 use std::path::PathBuf;
 use std::time::Duration;
 
@@ -38,7 +38,7 @@ pub fn run(a: Args) -> anyhow::Result<()> {
         std::path::Path::new("config/lut"),
     )?;
     let ctl = Thesis::thesis(&p, &lut, cfg.session.rig)?;
-    let t0 = Duration::from_secs(crate::plant::bench::LOG_EPOCH_S);
+    let t0 = Duration::from_secs(dogsync_plant::bench::LOG_EPOCH_S);
     let frames = record(&p, Box::new(ctl), &cfg, t0)?;
     std::fs::write(&a.out, to_candump(&frames))
         .with_context(|| format!("cannot write {}", a.out.display()))?;

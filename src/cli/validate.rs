@@ -1,7 +1,7 @@
 //! `dogsync validate --config FILE`: check a gateway or plant configuration and report every problem.
 
-use crate::daemon::config::{self, ConfigKind, GatewayConfig, PlantConfig};
-use crate::daemon::scenario::Scenario;
+use dogsync::daemon::config::{self, ConfigKind, GatewayConfig, PlantConfig};
+use dogsync::daemon::scenario::Scenario;
 use std::path::PathBuf;
 
 /// Check a daemon configuration file (with DOGSYNC__… overrides) and every file it references.

@@ -98,7 +98,7 @@ pub struct GatewayController {
     pub algorithm: String,
     /// "vehicle" or "bench": which output-side inertia the look-up curves assume (must match the
     /// gearbox the gateway is connected to).
-    pub rig: crate::params::Rig,
+    pub rig: dogsync_physics::params::Rig,
 }
 
 /// Optional candump recording (`-l` form) with rotation by size.
@@ -171,7 +171,7 @@ pub struct PlantJ1939 {
 #[serde(deny_unknown_fields)]
 pub struct PlantModel {
     /// "vehicle" or "bench".
-    pub rig: crate::params::Rig,
+    pub rig: dogsync_physics::params::Rig,
     /// Seed of the plant's random tooth position at each engagement.
     pub seed: u64,
     /// Vehicle rig: acceleration while driving in gear with the clutch closed (launch, between shifts).
@@ -514,18 +514,18 @@ pub struct Disk;
 
 impl Files for Disk {
     fn dbc(&self, path: &Path) -> Result<(), String> {
-        crate::can::dbc::load_file(path)
+        dogsync_can::dbc::load_file(path)
             .map(|_| ())
             .map_err(|e| e.to_string())
     }
     fn contract(&self, vehicle_dbc: &Path, gearbox_dbc: &Path) -> Result<(), String> {
-        crate::can::Codec::from_files(&[vehicle_dbc, gearbox_dbc])
+        dogsync_can::Codec::from_files(&[vehicle_dbc, gearbox_dbc])
             .map_err(|e| e.to_string())
-            .and_then(|c| super::wire::Wire::new(c).map_err(|e| e.to_string()))
+            .and_then(|c| dogsync_can::wire::Wire::new(c).map_err(|e| e.to_string()))
             .map(|_| ())
     }
     fn params(&self, path: &Path) -> Result<(), String> {
-        crate::params::Params::load(path)
+        dogsync_physics::params::Params::load(path)
             .map(|_| ())
             .map_err(|e| e.to_string())
     }
@@ -1007,12 +1007,12 @@ impl DaemonConfig for GatewayConfig {
             8031.875,
         );
         let a = &self.controller.algorithm;
-        if !crate::sync::baselines::ALGORITHMS.contains(&a.as_str()) {
+        if !dogsync_sync::baselines::ALGORITHMS.contains(&a.as_str()) {
             c.push(
                 "controller.algorithm",
                 format!(
                     "= {a:?} is not an algorithm; one of {}",
-                    crate::sync::baselines::ALGORITHMS.join(", ")
+                    dogsync_sync::baselines::ALGORITHMS.join(", ")
                 ),
             );
         }
@@ -1115,7 +1115,7 @@ mod tests {
         assert_eq!(g.j1939.address, 0x03);
         assert_eq!(
             (g.controller.algorithm.as_str(), g.controller.rig),
-            ("thesis", crate::params::Rig::Vehicle)
+            ("thesis", dogsync_physics::params::Rig::Vehicle)
         );
         assert!(g.files.gearbox_params.is_absolute());
         let p: PlantConfig = load_with_env(&repo("config/plant.toml"), BTreeMap::new()).unwrap();

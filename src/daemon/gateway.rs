@@ -6,26 +6,26 @@
 //! gearbox bus as it arrives. The safe state — exhaust, dog enable off — is commanded at once when
 //! the inputs are stale (no valid GBX_SENSORS for `stale_input_s`), implausible, or a bus failed,
 //! and left when valid inputs return. The J1939 address claim (PGN 60928) runs on the vehicle bus.
-//! Every frame leaves through the TX safety gate ([`crate::can::gate::Gate`]); every dropped or
+//! Every frame leaves through the TX safety gate ([`dogsync_can::gate::Gate`]); every dropped or
 //! rejected frame is counted by reason ([`Drops`]). Time is an argument (`Duration` since the
 //! start), never read here.
 
 use std::time::Duration;
 
-use crate::can::codec::CodecError;
-use crate::can::frame::Frame;
-use crate::can::gate::{AllowRule, Gate, GateConfig, GateStats, Rejection};
-use crate::can::j1939::{
+use dogsync_can::codec::CodecError;
+use dogsync_can::frame::Frame;
+use dogsync_can::gate::{AllowRule, Gate, GateConfig, GateStats, Rejection};
+use dogsync_can::j1939::{
     AddressClaimer, ClaimState, Id, Name, ADDR_NULL, PGN_ADDRESS_CLAIMED, PGN_REQUEST,
 };
-use crate::params::rpm_to_rad_s;
-use crate::sync::stuck::{StuckInputs, StuckSensorDetector};
-use crate::sync::{Controller, ShiftPhase, SyncInputs, SyncOutputs, SyncPhase};
+use dogsync_physics::params::rpm_to_rad_s;
+use dogsync_sync::stuck::{StuckInputs, StuckSensorDetector};
+use dogsync_sync::{Controller, ShiftPhase, SyncInputs, SyncOutputs, SyncPhase};
 
 use super::config::GatewayConfig;
 use super::tc1_forward::Tc1Filter;
-use super::wire::{CsbCmd, Eec1, Etc1, Etc2, GbxSensors, GbxStatus, Msg, SyncStatus, Wire};
 use super::DaemonError;
+use dogsync_can::wire::{CsbCmd, Eec1, Etc1, Etc2, GbxSensors, GbxStatus, Msg, SyncStatus, Wire};
 
 /// Which bus a frame came from or goes to.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, serde::Serialize)]
@@ -144,7 +144,7 @@ impl CoreSettings {
         }
         g.allow.push(AllowRule {
             message: "AddressClaim".into(),
-            sa: Some(crate::can::j1939::ADDR_NULL),
+            sa: Some(dogsync_can::j1939::ADDR_NULL),
             da: None,
         });
         g
@@ -963,7 +963,7 @@ pub fn reload_plan(old: &GatewayConfig, new: &GatewayConfig) -> Result<ReloadPla
 mod tests {
     use super::*;
     use crate::daemon::config::{DaemonConfig, GatewayConfig};
-    use crate::daemon::wire::Tc1;
+    use dogsync_can::wire::Tc1;
 
     /// Loads whenever a gear is requested: makes the gateway's own safety logic visible.
     struct AlwaysLoad;
@@ -1587,15 +1587,15 @@ mod tests {
     }
 
     fn with_detector() -> GatewayCore {
-        let p = crate::params::Params::thesis();
-        let d = StuckSensorDetector::new(&p, crate::sync::stuck::StuckConfig::default()).unwrap();
+        let p = dogsync_physics::params::Params::thesis();
+        let d = StuckSensorDetector::new(&p, dogsync_sync::stuck::StuckConfig::default()).unwrap();
         core().with_stuck_detector(d)
     }
 
     #[test]
     fn a_stuck_input_speed_on_the_free_shaft_is_the_safe_state_and_counted() {
-        let p = crate::params::Params::thesis();
-        let d = StuckSensorDetector::new(&p, crate::sync::stuck::StuckConfig::default()).unwrap();
+        let p = dogsync_physics::params::Params::thesis();
+        let d = StuckSensorDetector::new(&p, dogsync_sync::stuck::StuckConfig::default()).unwrap();
         // The loss torque alone (AlwaysLoad reports ambient pressure) must change the speed by
         // 4 rpm; 10 ms cycles.
         let need_s = (4.0 / d.min_decel_rpm_s(p.pneumatics.p_amb_pa)).max(0.05);

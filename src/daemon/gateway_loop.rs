@@ -22,13 +22,13 @@ use std::time::Duration;
 use tokio::sync::{mpsc, oneshot};
 use tokio::time::{Instant, MissedTickBehavior};
 
-use crate::can::bus::{now_since_epoch, Bus, BusError, Received, Recorder};
-use crate::can::candump::Writer;
-use crate::can::frame::Frame;
-use crate::can::Codec;
-use crate::params::{Params, Rig};
-use crate::sync::lut::Lut;
-use crate::sync::Controller;
+use dogsync_can::bus::{now_since_epoch, Bus, BusError, Received, Recorder};
+use dogsync_can::candump::Writer;
+use dogsync_can::frame::Frame;
+use dogsync_can::Codec;
+use dogsync_physics::params::{Params, Rig};
+use dogsync_sync::lut::Lut;
+use dogsync_sync::Controller;
 
 use super::config::GatewayConfig;
 use super::gateway::{reload_plan, CoreSettings, Counters, Event, GatewayCore, Outbox, Side};
@@ -36,8 +36,8 @@ use super::notify::Notifier;
 use super::stats::{CycleReport, CycleStats};
 use super::tc1_forward::Tc1Forwarder;
 use super::tc1_path::{PortOpener, Tc1Event, Tc1Path, Tc1Record};
-use super::wire::Wire;
 use super::DaemonError;
+use dogsync_can::wire::Wire;
 
 /// How often a failed socket is reopened.
 pub const REOPEN_INTERVAL: Duration = Duration::from_millis(100);
@@ -55,7 +55,7 @@ pub struct Prepared {
     /// Where the look-up table came from (file path or "generated in memory").
     pub lut_origin: String,
     /// Stuck input-shaft sensor detector from the gearbox parameters (`None`: not judged).
-    pub stuck_detector: Option<crate::sync::stuck::StuckSensorDetector>,
+    pub stuck_detector: Option<dogsync_sync::stuck::StuckSensorDetector>,
 }
 
 /// Load the DBC files (with the configured source-address pins), the gearbox parameters and the
@@ -100,7 +100,7 @@ pub fn prepare(config: GatewayConfig) -> Result<Prepared, DaemonError> {
     )?;
     let ctl = &config.controller;
     let controller: Box<dyn Controller> =
-        crate::sync::baselines::by_name(&ctl.algorithm, &params, &lut, ctl.rig)
+        dogsync_sync::baselines::by_name(&ctl.algorithm, &params, &lut, ctl.rig)
             .map_err(|e| setup("building the synchronizer", &e))?
             .ok_or_else(|| {
                 setup(
@@ -108,9 +108,9 @@ pub fn prepare(config: GatewayConfig) -> Result<Prepared, DaemonError> {
                     &format!("{:?} is not an algorithm", ctl.algorithm),
                 )
             })?;
-    let stuck_detector = crate::sync::stuck::StuckSensorDetector::new(
+    let stuck_detector = dogsync_sync::stuck::StuckSensorDetector::new(
         &params,
-        crate::sync::stuck::StuckConfig::default(),
+        dogsync_sync::stuck::StuckConfig::default(),
     )
     .map_err(|e| setup("building the stuck-sensor detector", &e))?;
     Ok(Prepared {
@@ -141,15 +141,15 @@ fn load_lut(
         .filter(|d| !d.as_os_str().is_empty())
         .unwrap_or(Path::new("."))
         .join("lut");
-    let path = crate::sync::lut::default_path(&dir, params);
+    let path = dogsync_sync::lut::default_path(&dir, params);
     if path.exists() {
         return Lut::load(&path, params)
             .map(|l| (l, path.display().to_string()))
             .map_err(|e| setup(&path, &e));
     }
     tracing::info!(path = %path.display(), "No look-up table for these parameters; generating it in memory.");
-    let s = crate::sync::curves::CurveSettings::thesis(params);
-    let lut = crate::sync::curves::generate(params, &[rig], &s, &|_, _| {})
+    let s = dogsync_sync::curves::CurveSettings::thesis(params);
+    let lut = dogsync_sync::curves::generate(params, &[rig], &s, &|_, _| {})
         .map_err(|e| DaemonError::Setup(format!("generating the look-up table: {e}")))?;
     Ok((lut, "generated in memory".into()))
 }

@@ -12,7 +12,6 @@ pub mod schedule;
 pub mod stats;
 pub mod tc1_forward;
 pub mod tc1_path;
-pub mod wire;
 
 /// Errors of the daemon configuration, scenarios and cores.
 #[derive(Debug, thiserror::Error)]
@@ -25,6 +24,8 @@ pub enum DaemonError {
     ScenarioRead { path: String, reason: String },
     #[error("CAN contract: {0}")]
     Contract(String),
+    #[error("CAN contract: {0}")]
+    Wire(#[from] dogsync_can::wire::WireError),
     #[error("gateway set-up: {0}")]
     Setup(String),
     #[error("CAN bus {iface}: {reason}")]

@@ -1,6 +1,6 @@
 //! The plant daemon's core, sans IO: the whole truck side the gateway talks to — engine (EEC1,
 //! CCVS1), shift console (TC1) on the vehicle bus and the gearbox I/O unit (GBX_SENSORS, GBX_STATUS,
-//! consuming GW_CSB_CMD) on the gearbox bus — around the gearbox plant [`crate::plant::Plant`].
+//! consuming GW_CSB_CMD) on the gearbox bus — around the gearbox plant [`dogsync_plant::Plant`].
 //!
 //! Feed it received frames (`on_frame(now, side, frame)`) and call `cycle(now, out)` every
 //! `cycle_s`; send what it puts in the outbox. Time is an argument (`Duration` since the start,
@@ -23,18 +23,43 @@ use std::time::Duration;
 
 use serde::Serialize;
 
-use crate::can::codec::CodecError;
-use crate::can::frame::Frame;
-use crate::can::j1939::Id;
-use crate::params::{rad_s_to_rpm, Params, Rig};
-use crate::plant::{Contact, Initial, Plant, PlantConfig as PlantModelConfig, PlantInputs};
-use crate::plant::{PlantError, PlantOutputs};
-use crate::sync::ShiftPhase;
+use dogsync_can::codec::CodecError;
+use dogsync_can::frame::Frame;
+use dogsync_can::j1939::Id;
+use dogsync_physics::params::{rad_s_to_rpm, Params, Rig};
+use dogsync_plant::{Contact, Initial, Plant, PlantConfig as PlantModelConfig, PlantInputs};
+use dogsync_plant::{PlantError, PlantOutputs};
+use dogsync_sync::ShiftPhase;
 
 use super::config::PlantConfig;
 use super::scenario::Scenario;
-use super::wire::{Ccvs1, CsbCmd, Eec1, GbxSensors, GbxStatus, Msg, Tc1, Wire};
 use super::DaemonError;
+use dogsync_can::wire::{Ccvs1, CsbCmd, Eec1, GbxSensors, GbxStatus, Msg, Tc1, Wire};
+
+/// What the gearbox I/O unit reports of the plant's outputs (speeds in rpm, pressure in kPa,
+/// none without a fitted sensor). The one mapping of every simulated I/O unit.
+pub fn io_unit_sensors(o: &PlantOutputs) -> GbxSensors {
+    GbxSensors {
+        input_rpm: Some(rad_s_to_rpm(o.w_is_rad_s)),
+        output_rpm: Some(rad_s_to_rpm(o.w_os_rad_s)),
+        chamber_kpa: o.p_sensor_pa.map(|p| p * 1e-3),
+        clutch_pct: Some(o.clutch_pos_pct),
+    }
+}
+
+/// What the gearbox I/O unit reports of the plant's shift sequencer.
+pub fn io_unit_status(o: &PlantOutputs) -> GbxStatus {
+    GbxStatus {
+        requested_gear: Some(o.requested_gear as i16),
+        current_gear: Some(o.current_gear as i16),
+        shift_phase: Some(o.phase.code()),
+        split_shifting: Some(o.split_shifting),
+        range_shifting: Some(o.range_shifting),
+        main_position: Some(o.main_pos),
+        split_position: Some(o.split_pos),
+        range_position: Some(o.range_pos),
+    }
+}
 
 /// Which bus a frame came from or goes to, and the outbox of frames to send (shared with the gateway).
 pub use super::gateway::{Outbox, Side};
@@ -612,8 +637,8 @@ impl PlantCore {
         let t = secs(now);
         let o = &self.out;
         let sc = self.scenario.as_ref();
-        let sensors = GbxSensors::from_plant(o);
-        let status = GbxStatus::from_plant(o);
+        let sensors = io_unit_sensors(o);
+        let status = io_unit_status(o);
         let eec1 = Eec1 {
             engine_rpm: Some(rad_s_to_rpm(o.w_engine_rad_s).clamp(0.0, 8031.875)),
         };
@@ -742,10 +767,49 @@ fn next_due(prev: Duration, now: Duration, period_s: f64) -> Duration {
 #[cfg(test)]
 mod tests {
     use super::*;
+    #[test]
+    fn plant_outputs_map_onto_the_io_units_frames() {
+        let p = Params::thesis();
+        let cfg = PlantModelConfig {
+            pressure_sensor: true,
+            ..Default::default()
+        };
+        let init = Initial::InGear {
+            gear: 3,
+            w_os_rad_s: 40.0,
+        };
+        let mut plant = Plant::new(&p, cfg, init).unwrap();
+        let o = plant.step(0.01, &Default::default());
+        let s = io_unit_sensors(&o);
+        // 1 rad/s = 60 / 2π rpm
+        assert!((s.output_rpm.unwrap() - 40.0 * 60.0 / std::f64::consts::TAU).abs() < 1e-9);
+        assert_eq!(s.chamber_kpa, o.p_sensor_pa.map(|p| p / 1000.0));
+        assert!(s.chamber_kpa.is_some());
+        let st = io_unit_status(&o);
+        assert_eq!(st.current_gear, Some(3));
+        assert_eq!(st.shift_phase, Some(o.phase.code()));
+        // The I/O unit's SA is the one in the DBC ids, and the frame decodes back to the mapping
+        // within the contract's resolution (0.125 rpm, 0.05 kPa, 0.4 %).
+        let mut w = Wire::contract();
+        let f = w.encode_sensors(dogsync_can::wire::IO_UNIT_SA, &s).unwrap();
+        let dbc_id = w.codec.encode("GBX_SENSORS", &[]).unwrap().id();
+        assert_eq!(f.id(), dbc_id);
+        match w.decode(&f).unwrap() {
+            Some(Msg::Sensors(d)) => {
+                assert!((d.input_rpm.unwrap() - s.input_rpm.unwrap()).abs() <= 0.0625);
+                assert!((d.output_rpm.unwrap() - s.output_rpm.unwrap()).abs() <= 0.0625);
+                assert!((d.chamber_kpa.unwrap() - s.chamber_kpa.unwrap()).abs() <= 0.025);
+            }
+            other => panic!("{other:?}"),
+        }
+        let f = w.encode_status(dogsync_can::wire::IO_UNIT_SA, &st).unwrap();
+        assert_eq!(f.id(), w.codec.encode("GBX_STATUS", &[]).unwrap().id());
+    }
+
     use crate::daemon::config::{DaemonConfig, GatewayConfig};
     use crate::daemon::gateway::{CoreSettings, GatewayCore};
-    use crate::sync::lut::Lut;
-    use crate::sync::Controller;
+    use dogsync_sync::lut::Lut;
+    use dogsync_sync::Controller;
 
     const MS: Duration = Duration::from_millis(1);
 
@@ -785,8 +849,9 @@ mod tests {
     impl StandIn {
         fn new(p: &Params) -> Self {
             let lut = lut(p);
-            let ctl: Box<dyn Controller> =
-                Box::new(crate::sync::synchronizer::Thesis::thesis(p, &lut, Rig::Vehicle).unwrap());
+            let ctl: Box<dyn Controller> = Box::new(
+                dogsync_sync::synchronizer::Thesis::thesis(p, &lut, Rig::Vehicle).unwrap(),
+            );
             let settings = CoreSettings::from_config(&GatewayConfig::reference());
             Self {
                 gw: GatewayCore::new(settings, Wire::contract(), ctl).unwrap(),

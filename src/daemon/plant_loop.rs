@@ -18,17 +18,17 @@ use std::time::Duration;
 use tokio::sync::mpsc;
 use tokio::time::{Instant, MissedTickBehavior};
 
-use crate::can::bus::{Bus, BusError, MaybeRecorded, Received, RecordClock};
-use crate::can::candump::Writer;
-use crate::can::Codec;
-use crate::params::Params;
+use dogsync_can::bus::{Bus, BusError, MaybeRecorded, Received, RecordClock};
+use dogsync_can::candump::Writer;
+use dogsync_can::Codec;
+use dogsync_physics::params::Params;
 
 use super::config::PlantConfig;
 use super::gateway_loop::Clock;
 use super::plant_core::{Outbox, PlantCore, PlantEvent, PlantSettings, PlantSummary, Side};
 use super::scenario::Scenario;
-use super::wire::Wire;
 use super::DaemonError;
+use dogsync_can::wire::Wire;
 
 /// Everything the loop needs, loaded from a configuration.
 pub struct Prepared {

@@ -1,3 +1,3 @@
-//! Drift-free playback timing: moved to [`crate::can::schedule`] (the project's one scheduler, used by
+//! Drift-free playback timing: moved to [`dogsync_can::schedule`] (the project's one scheduler, used by
 //! `dogsync replay --to` and `can::bus::CandumpBus`); re-exported here for the daemons.
-pub use crate::can::schedule::Schedule;
+pub use dogsync_can::schedule::Schedule;

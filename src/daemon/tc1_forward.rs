@@ -6,7 +6,7 @@
 //! (`daemon::tc1_path`) forwards on a dedicated thread with blocking sockets instead, and this is
 //! its decision. It gives every frame the same verdict as the core: the receive checks of the
 //! codec (unknown/pinned source, not data, wrong length), the shift-console source address check
-//! (`tc1_foreign_source`), and the TX gate's allowlist and length check ([`crate::can::gate::Gate`],
+//! (`tc1_foreign_source`), and the TX gate's allowlist and length check ([`dogsync_can::gate::Gate`],
 //! built from the same [`CoreSettings::gate_config`]). Counting goes to shared atomic
 //! [`Tc1Counters`], which the main loop adds to the core's counters for its statistics and summary.
 //!
@@ -22,14 +22,14 @@ use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::Arc;
 use std::time::Duration;
 
-use crate::can::codec::CodecError;
-use crate::can::frame::Frame;
-use crate::can::gate::{Gate, Rejection};
-use crate::can::j1939::Id;
-use crate::can::Codec;
+use dogsync_can::codec::CodecError;
+use dogsync_can::frame::Frame;
+use dogsync_can::gate::{Gate, Rejection};
+use dogsync_can::j1939::Id;
+use dogsync_can::Codec;
 
 use super::gateway::{CoreSettings, Counters};
-use super::wire::{Msg, Wire};
+use dogsync_can::wire::{Msg, Wire};
 
 /// Why a frame is not forwarded.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -224,9 +224,9 @@ mod tests {
     use super::*;
     use crate::daemon::config::{load_with_env, GatewayConfig};
     use crate::daemon::gateway::{GatewayCore, Outbox, Side};
-    use crate::daemon::wire::Tc1;
-    use crate::rng::Rng;
-    use crate::sync::{Controller, SyncInputs, SyncOutputs};
+    use dogsync_base::rng::Rng;
+    use dogsync_can::wire::Tc1;
+    use dogsync_sync::{Controller, SyncInputs, SyncOutputs};
 
     struct Idle;
     impl Controller for Idle {

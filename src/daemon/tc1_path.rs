@@ -26,9 +26,9 @@ use std::time::Duration;
 
 use tokio::sync::mpsc;
 
-use crate::can::bus::{from_socketcan, to_socketcan, BusError, MemoryBus};
-use crate::can::candump::Writer;
-use crate::can::frame::Frame;
+use dogsync_can::bus::{from_socketcan, to_socketcan, BusError, MemoryBus};
+use dogsync_can::candump::Writer;
+use dogsync_can::frame::Frame;
 
 use super::gateway::Side;
 use super::gateway_loop::{Clock, REOPEN_INTERVAL};

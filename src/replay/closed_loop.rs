@@ -9,14 +9,15 @@
 
 use super::offline::log_seconds;
 use super::ReplayError;
-use crate::can::codec::Codec;
-use crate::can::frame::Frame;
 use crate::daemon::config::{DaemonConfig, GatewayConfig};
 use crate::daemon::gateway::{CoreSettings, GatewayCore, Outbox, Side};
-use crate::daemon::wire::{GbxSensors, GbxStatus, Wire, IO_UNIT_SA};
-use crate::params::{Params, Rig};
-use crate::plant::{Initial, Plant, PlantConfig, PlantInputs};
-use crate::sync::Controller;
+use crate::daemon::plant_core::{io_unit_sensors, io_unit_status};
+use dogsync_can::codec::Codec;
+use dogsync_can::frame::Frame;
+use dogsync_can::wire::{Wire, IO_UNIT_SA};
+use dogsync_physics::params::{Params, Rig};
+use dogsync_plant::{Initial, Plant, PlantConfig, PlantInputs};
+use dogsync_sync::Controller;
 use std::time::Duration;
 
 /// One episode of the loop: an initial state and a gear request from `t_request_s` on.
@@ -36,7 +37,7 @@ fn enc(c: &mut Codec, m: &str, v: &[(&str, f64)]) -> Result<Frame, ReplayError> 
     c.encode(m, v).map_err(|e| enc_err(m, e))
 }
 
-fn enc_err(m: &str, e: crate::can::codec::CodecError) -> ReplayError {
+fn enc_err(m: &str, e: dogsync_can::codec::CodecError) -> ReplayError {
     ReplayError::Invalid(format!("encoding {m}: {e}"))
 }
 
@@ -115,11 +116,11 @@ pub fn run(
                 rx(&mut out, &mut gw, 200, Side::Vehicle, f);
             }
             let f = io
-                .encode_sensors(IO_UNIT_SA, &GbxSensors::from_plant(&po))
+                .encode_sensors(IO_UNIT_SA, &io_unit_sensors(&po))
                 .map_err(|e| enc_err("GBX_SENSORS", e))?;
             rx(&mut out, &mut gw, 1000, Side::Gearbox, f);
             let f = io
-                .encode_status(IO_UNIT_SA, &GbxStatus::from_plant(&po))
+                .encode_status(IO_UNIT_SA, &io_unit_status(&po))
                 .map_err(|e| enc_err("GBX_STATUS", e))?;
             rx(&mut out, &mut gw, 1500, Side::Gearbox, f);
             // The gateway's cycle.
@@ -147,7 +148,7 @@ pub fn run(
 pub fn to_candump(frames: &[Logged]) -> Vec<u8> {
     let mut v = Vec::with_capacity(frames.len() * 50);
     for (t, iface, f) in frames {
-        crate::can::candump::format_line(*t, iface, f, &mut v);
+        dogsync_can::candump::format_line(*t, iface, f, &mut v);
     }
     v
 }

@@ -7,8 +7,8 @@ pub mod play;
 pub mod series;
 pub mod session;
 
-use crate::can::bus::BusError;
-use crate::can::candump::CandumpError;
+use dogsync_can::bus::BusError;
+use dogsync_can::candump::CandumpError;
 
 /// Errors of replay, offline comparison and plotting.
 #[derive(Debug, thiserror::Error)]

@@ -13,14 +13,14 @@
 //! Pure: frames and their log times in, a [`Report`] out.
 
 use super::ReplayError;
-use crate::can::codec::{Codec, MsgId, SigRef};
-use crate::can::frame::Frame;
 use crate::daemon::config::{DaemonConfig, GatewayConfig};
 use crate::daemon::gateway::{CoreSettings, Drops, GatewayCore, Outbox, Side};
-use crate::daemon::wire::Wire;
-use crate::params::Pneumatics;
-use crate::sync::observer::PressureObserver;
-use crate::sync::{Controller, SyncOutputs};
+use dogsync_can::codec::{Codec, MsgId, SigRef};
+use dogsync_can::frame::Frame;
+use dogsync_can::wire::Wire;
+use dogsync_physics::params::Pneumatics;
+use dogsync_sync::observer::PressureObserver;
+use dogsync_sync::{Controller, SyncOutputs};
 use serde::Serialize;
 use std::time::Duration;
 
@@ -355,7 +355,7 @@ impl<'a> Offline<'a> {
             self.compare_status(now, now_s, frame);
             return;
         }
-        let j = crate::can::j1939::Id::from_raw(frame.id());
+        let j = dogsync_can::j1939::Id::from_raw(frame.id());
         let own = frame.is_extended() && j.sa() == self.gw_sa;
         let is_gbx = id == Some(s.sensors) || id == Some(s.status);
         if is_gbx && self.gearbox_iface.is_none() {

@@ -1,13 +1,13 @@
 //! Re-injecting a candump log onto buses with the recorded timing scaled by a speed factor
-//! (`dogsync replay LOG --to IFACE`). Timing comes from [`crate::can::schedule::Schedule`]: every
+//! (`dogsync replay LOG --to IFACE`). Timing comes from [`dogsync_can::schedule::Schedule`]: every
 //! frame is due at an offset from one start instant, so per-frame sleep overshoot never adds up.
 //! The clock is a trait ([`Clock`]): tokio in the CLI, a virtual clock with injected oversleep in
 //! tests. Buses are any [`Bus`] (SocketCAN, in-memory, candump file).
 
 use super::ReplayError;
-use crate::can::bus::Bus;
-use crate::can::candump::Record;
-use crate::can::schedule::Schedule;
+use dogsync_can::bus::Bus;
+use dogsync_can::candump::Record;
+use dogsync_can::schedule::Schedule;
 use std::future::Future;
 use std::time::Duration;
 
@@ -214,7 +214,7 @@ where
     let mut last_t = 0.0f64;
     let mut due = stats.last_due;
     // Route cache: the last recorded interface name and its target.
-    let mut cache: Option<(crate::can::candump::IfName, usize)> = None;
+    let mut cache: Option<(dogsync_can::candump::IfName, usize)> = None;
     for rec in records {
         if stop() {
             break;
@@ -264,10 +264,10 @@ where
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::can::bus::{BusError, Received, VirtualBus};
-    use crate::can::candump::{Form, IfName};
-    use crate::can::frame::Frame;
-    use crate::rng::Rng;
+    use dogsync_base::rng::Rng;
+    use dogsync_can::bus::{BusError, Received, VirtualBus};
+    use dogsync_can::candump::{Form, IfName};
+    use dogsync_can::frame::Frame;
 
     /// A virtual clock: sleeping to an offset wakes up late by a random 0…`jitter` (an OS that
     /// oversleeps).

@@ -2,8 +2,8 @@
 //! `Message.Signal` or a bare `Signal` (unknown or ambiguous names are refused with close matches).
 
 use super::ReplayError;
-use crate::can::candump::Record;
-use crate::can::codec::{Codec, SigRef};
+use dogsync_can::candump::Record;
+use dogsync_can::codec::{Codec, SigRef};
 
 /// Edit distance (Levenshtein, case-insensitive) for "did you mean" suggestions.
 fn distance(a: &str, b: &str) -> usize {
@@ -80,7 +80,7 @@ pub fn resolve(codec: &Codec, names: &[String]) -> Result<Vec<(SigRef, String)>,
                     m.signal_index(name).map(|si| {
                         (
                             SigRef {
-                                msg: crate::can::codec::MsgId(mi as u16),
+                                msg: dogsync_can::codec::MsgId(mi as u16),
                                 sig: si as u16,
                             },
                             format!("{}.{}", m.name, name),
@@ -167,7 +167,7 @@ where
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::can::candump::{Form, IfName};
+    use dogsync_can::candump::{Form, IfName};
     use std::time::Duration;
 
     #[test]

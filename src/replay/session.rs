@@ -12,16 +12,17 @@
 use super::closed_loop::{Episode, Logged};
 use super::offline::log_seconds;
 use super::ReplayError;
-use crate::can::codec::Codec;
-use crate::can::frame::Frame;
 use crate::daemon::config::{DaemonConfig, GatewayConfig};
 use crate::daemon::gateway::{CoreSettings, GatewayCore, Outbox, Side};
-use crate::daemon::wire::{GbxSensors, GbxStatus, Wire, IO_UNIT_SA};
-use crate::params::{rpm_to_rad_s, Params, Rig};
-use crate::plant::bench::{HiddenEffects, Sensors};
-use crate::plant::{Initial, Plant, PlantConfig, PlantInputs, SensorNoise};
-use crate::rng::Rng;
-use crate::sync::Controller;
+use crate::daemon::plant_core::{io_unit_sensors, io_unit_status};
+use dogsync_base::rng::Rng;
+use dogsync_can::codec::Codec;
+use dogsync_can::frame::Frame;
+use dogsync_can::wire::{Wire, IO_UNIT_SA};
+use dogsync_physics::params::{rpm_to_rad_s, Params, Rig};
+use dogsync_plant::bench::{HiddenEffects, Sensors};
+use dogsync_plant::{Initial, Plant, PlantConfig, PlantInputs, SensorNoise};
+use dogsync_sync::Controller;
 use serde::{Deserialize, Serialize};
 use std::path::Path;
 use std::time::Duration;
@@ -200,7 +201,7 @@ fn enc(c: &mut Codec, m: &str, v: &[(&str, f64)]) -> Result<Frame, ReplayError> 
     c.encode(m, v).map_err(|e| enc_err(m, e))
 }
 
-fn enc_err(m: &str, e: crate::can::codec::CodecError) -> ReplayError {
+fn enc_err(m: &str, e: dogsync_can::codec::CodecError) -> ReplayError {
     ReplayError::Invalid(format!("encoding {m}: {e}"))
 }
 
@@ -276,12 +277,12 @@ pub fn record(
             let t_sample = base + us(0.001 + rng.range(-1.0, 1.0) * jit_sample);
             let po = plant.step(log_seconds(t_sample, t0), &inputs);
             let f = io
-                .encode_sensors(IO_UNIT_SA, &GbxSensors::from_plant(&po))
+                .encode_sensors(IO_UNIT_SA, &io_unit_sensors(&po))
                 .map_err(|e| enc_err("GBX_SENSORS", e))?;
             let t = base + us(0.001 + rng.range(-1.0, 1.0) * jit_stamp);
             rx(&mut out, &mut gw, &mut ob, t, Side::Gearbox, f);
             let f = io
-                .encode_status(IO_UNIT_SA, &GbxStatus::from_plant(&po))
+                .encode_status(IO_UNIT_SA, &io_unit_status(&po))
                 .map_err(|e| enc_err("GBX_STATUS", e))?;
             let t = base + us(0.0015 + rng.range(-1.0, 1.0) * jit_stamp);
             rx(&mut out, &mut gw, &mut ob, t, Side::Gearbox, f);

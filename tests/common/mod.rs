@@ -1,6 +1,6 @@
 //! Helpers shared by the gateway integration tests (`mod common;` in each).
 
-use dogsync::sync::{Controller, SyncInputs, SyncOutputs, SyncPhase};
+use dogsync_sync::{Controller, SyncInputs, SyncOutputs, SyncPhase};
 
 /// Loads with dog enable on whenever a gear is requested: makes the gateway's own safety logic
 /// (stale inputs, gate, safe state) visible in the commands.

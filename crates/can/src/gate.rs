@@ -1,0 +1,743 @@
+//! The TX safety gate: the last check before a frame leaves the gateway, separate from the
+//! controller. Only allowlisted frames (PGN, source address, length) pass; signal values must be
+//! inside configured limits; while the inputs are stale (no valid input for `stale_ms`) or the gate
+//! is tripped (implausible inputs, failed socket), actuating messages must carry their safe values
+//! (exhaust, dog enable off) and [`Gate::safe_frames`] supplies them.
+//!
+//! Sans-IO: `check(now, frame)`; time is an argument. The gate owns the TSC1 counter of the messages
+//! it passes (re-stamping counter and checksum), so safe frames and normal frames form one unbroken
+//! counter sequence at the receiver.
+
+use super::codec::{stamp_tsc1, Codec};
+use super::dbc::SignalDef;
+use super::frame::Frame;
+use super::j1939::{Id, PGN_ADDRESS_CLAIMED};
+use std::collections::BTreeMap;
+use std::time::Duration;
+
+/// Why a frame did not pass (or why a gate configuration is invalid).
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum Rejection {
+    #[error("frame 0x{id:X} is not on the TX allowlist ({reason})")]
+    NotAllowed { id: u32, reason: &'static str },
+    #[error("{message}: {got} data bytes, the allowlist requires {want}")]
+    WrongLength {
+        message: String,
+        got: usize,
+        want: u8,
+    },
+    #[error("{message}: {signal} = {value:?} is outside the limit [{min}, {max}]")]
+    OutOfLimits {
+        message: String,
+        signal: String,
+        value: Option<f64>,
+        min: f64,
+        max: f64,
+    },
+    #[error("{message}: {signal} must be at its safe value {safe} while {why}")]
+    Unsafe {
+        message: String,
+        signal: String,
+        safe: f64,
+        why: String,
+    },
+    #[error("gate configuration: {0}")]
+    Config(String),
+}
+
+fn default_stale_ms() -> u64 {
+    30
+}
+
+/// One allowlisted message.
+#[derive(Debug, Clone, serde::Deserialize, serde::Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct AllowRule {
+    /// DBC message name, or `"AddressClaim"` for PGN 60928.
+    pub message: String,
+    /// Source address; default: the DBC id's (0x03 for the gateway's messages).
+    #[serde(default)]
+    pub sa: Option<u8>,
+    /// Destination address for PDU1 messages; default: any.
+    #[serde(default)]
+    pub da: Option<u8>,
+}
+
+/// A value limit on one signal.
+#[derive(Debug, Clone, serde::Deserialize, serde::Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct LimitRule {
+    pub message: String,
+    pub signal: String,
+    pub min: f64,
+    pub max: f64,
+    /// Let the "not available" pattern through (default: rejected).
+    #[serde(default)]
+    pub allow_na: bool,
+}
+
+/// The safe content of an actuating message.
+#[derive(Debug, Clone, serde::Deserialize, serde::Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct SafeRule {
+    pub message: String,
+    /// Signal → safe physical value (e.g. CsbSolenoidDuty = 0, DogEnable = 0), enforced while safe.
+    pub values: BTreeMap<String, f64>,
+    /// Other signals of the safe frame (not enforced), e.g. SyncMode = 0; the rest are "not available".
+    #[serde(default)]
+    pub fill: BTreeMap<String, f64>,
+}
+
+/// Gate configuration (embeddable in the gateway's TOML as `[gate]`).
+#[derive(Debug, Clone, serde::Deserialize, serde::Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct GateConfig {
+    /// Inputs older than this are stale.
+    #[serde(default = "default_stale_ms")]
+    pub stale_ms: u64,
+    pub allow: Vec<AllowRule>,
+    #[serde(default)]
+    pub limits: Vec<LimitRule>,
+    #[serde(default)]
+    pub safe: Vec<SafeRule>,
+}
+
+impl GateConfig {
+    /// The contract's gateway output: GW_CSB_CMD, GW_SYNC_STATUS (gearbox bus), ETC1, ETC2 and the
+    /// address claim (vehicle bus), TC1 forwarded from the shift console (SA 0x05 → DA 0x03).
+    pub fn contract() -> GateConfig {
+        let allow = |m: &str, sa: Option<u8>| AllowRule {
+            message: m.into(),
+            sa,
+            da: None,
+        };
+        let limit = |s: &str, min: f64, max: f64| LimitRule {
+            message: "GW_CSB_CMD".into(),
+            signal: s.into(),
+            min,
+            max,
+            allow_na: false,
+        };
+        GateConfig {
+            stale_ms: 30,
+            allow: vec![
+                allow("GW_CSB_CMD", None),
+                allow("GW_SYNC_STATUS", None),
+                allow("ETC1", None),
+                allow("ETC2", None),
+                allow("TC1", Some(0x05)),
+                allow("AddressClaim", Some(0x03)),
+            ],
+            limits: vec![
+                limit("CsbSolenoidDuty", 0.0, 100.0),
+                limit("DogEnable", 0.0, 1.0),
+                limit("SyncMode", 0.0, 2.0),
+                limit("SyncPhase", 0.0, 6.0),
+            ],
+            safe: vec![SafeRule {
+                message: "GW_CSB_CMD".into(),
+                values: [
+                    ("CsbSolenoidDuty".to_string(), 0.0),
+                    ("DogEnable".to_string(), 0.0),
+                ]
+                .into_iter()
+                .collect(),
+                fill: [
+                    ("SyncMode".to_string(), 0.0),
+                    ("SyncPhase".to_string(), 0.0),
+                ]
+                .into_iter()
+                .collect(),
+            }],
+        }
+    }
+}
+
+/// Safe signals (layout, raw value, physical value) and the complete safe frame.
+type SafeTemplate = (Vec<(SignalDef, u64, f64)>, Frame);
+
+#[derive(Debug, Clone)]
+struct Rule {
+    name: String,
+    pgn: u32,
+    sa: u8,
+    da: Option<u8>,
+    len: u8,
+    tsc1: bool,
+    limits: Vec<(SignalDef, f64, f64, bool)>,
+    /// Safe signals (layout, raw value, physical value) and the full safe frame.
+    safe: Option<SafeTemplate>,
+    next_counter: u8,
+    passed: u64,
+    rejected: u64,
+}
+
+/// Per-rule counts.
+#[derive(Debug, Clone, PartialEq, Eq, serde::Serialize)]
+pub struct GateStats {
+    pub message: String,
+    pub passed: u64,
+    pub rejected: u64,
+}
+
+/// The TX safety gate.
+#[derive(Debug, Clone)]
+pub struct Gate {
+    rules: Vec<Rule>,
+    stale_after: Duration,
+    last_input: Option<Duration>,
+    trip: Option<String>,
+    not_allowed: u64,
+}
+
+impl Gate {
+    /// Resolve `cfg` against the codec's DBC messages.
+    pub fn new(cfg: &GateConfig, codec: &Codec) -> Result<Gate, Rejection> {
+        let cerr = |s: String| Rejection::Config(s);
+        if cfg.stale_ms == 0 {
+            return Err(cerr("stale_ms must be > 0".into()));
+        }
+        let mut codec = codec.clone();
+        let mut rules: Vec<Rule> = Vec::new();
+        for a in &cfg.allow {
+            let rule = if a.message == "AddressClaim" {
+                Rule {
+                    name: a.message.clone(),
+                    pgn: PGN_ADDRESS_CLAIMED,
+                    sa: a
+                        .sa
+                        .ok_or_else(|| cerr("AddressClaim needs an sa".into()))?,
+                    da: a.da,
+                    len: 8,
+                    tsc1: false,
+                    limits: vec![],
+                    safe: None,
+                    next_counter: 0,
+                    passed: 0,
+                    rejected: 0,
+                }
+            } else {
+                let id = codec
+                    .message_id(&a.message)
+                    .map_err(|e| cerr(format!("allow: {e}")))?;
+                let m = codec.message(id);
+                if !m.extended {
+                    return Err(cerr(format!(
+                        "allow: {} is not a 29-bit J1939 message",
+                        m.name
+                    )));
+                }
+                let j = Id::from_raw(m.id);
+                Rule {
+                    name: m.name.clone(),
+                    pgn: j.pgn(),
+                    sa: a.sa.unwrap_or(j.sa()),
+                    da: a.da,
+                    len: m.size,
+                    tsc1: m.tsc1.is_some(),
+                    limits: vec![],
+                    safe: None,
+                    next_counter: 0,
+                    passed: 0,
+                    rejected: 0,
+                }
+            };
+            if rules.iter().any(|r| r.pgn == rule.pgn && r.sa == rule.sa) {
+                return Err(cerr(format!("allow: {} listed twice", a.message)));
+            }
+            rules.push(rule);
+        }
+        for l in &cfg.limits {
+            let r = codec
+                .signal_ref(&l.message, &l.signal)
+                .map_err(|e| cerr(format!("limits: {e}")))?;
+            if l.min.is_nan() || l.max.is_nan() || l.min > l.max {
+                return Err(cerr(format!(
+                    "limits: {}.{} min {} > max {}",
+                    l.message, l.signal, l.min, l.max
+                )));
+            }
+            let s = codec.message(r.msg).signals[r.sig as usize].clone();
+            let mut any = false;
+            for rule in rules.iter_mut().filter(|x| x.name == l.message) {
+                rule.limits.push((s.clone(), l.min, l.max, l.allow_na));
+                any = true;
+            }
+            if !any {
+                return Err(cerr(format!("limits: {} is not allowlisted", l.message)));
+            }
+        }
+        for sr in &cfg.safe {
+            let mut sigs = Vec::new();
+            let mut values: Vec<(&str, f64)> = Vec::new();
+            for (sig, v) in &sr.values {
+                let r = codec
+                    .signal_ref(&sr.message, sig)
+                    .map_err(|e| cerr(format!("safe: {e}")))?;
+                let s = codec.message(r.msg).signals[r.sig as usize].clone();
+                let raw = s
+                    .to_raw(*v)
+                    .map_err(|e| cerr(format!("safe: {}.{sig}: {e}", sr.message)))?;
+                sigs.push((s, raw, *v));
+                values.push((sig.as_str(), *v));
+            }
+            for (sig, v) in &sr.fill {
+                if sr.values.contains_key(sig) {
+                    return Err(cerr(format!(
+                        "safe: {}.{sig} is in both values and fill",
+                        sr.message
+                    )));
+                }
+                values.push((sig.as_str(), *v));
+            }
+            let frame = codec
+                .encode(&sr.message, &values)
+                .map_err(|e| cerr(format!("safe: {e}")))?;
+            let mut any = false;
+            for rule in rules.iter_mut().filter(|x| x.name == sr.message) {
+                let f = Frame::new_extended(
+                    Id::from_raw(frame.id()).with_sa(rule.sa).raw(),
+                    frame.data(),
+                )
+                .map_err(|e| cerr(format!("safe: {e}")))?;
+                rule.safe = Some((sigs.clone(), f));
+                any = true;
+            }
+            if !any {
+                return Err(cerr(format!("safe: {} is not allowlisted", sr.message)));
+            }
+        }
+        Ok(Gate {
+            rules,
+            stale_after: Duration::from_millis(cfg.stale_ms),
+            last_input: None,
+            trip: None,
+            not_allowed: 0,
+        })
+    }
+
+    /// Change the stale timeout (configuration reload); counters and state are kept.
+    pub fn set_stale_after(&mut self, stale: Duration) {
+        self.stale_after = stale;
+    }
+
+    /// A valid input (e.g. GBX_SENSORS that passed its checks) arrived at `now`.
+    pub fn note_input(&mut self, now: Duration) {
+        self.last_input = Some(now);
+    }
+
+    /// Force the safe state (implausible inputs, failed socket, shutdown) until [`Gate::clear_trip`].
+    pub fn trip(&mut self, reason: &str) {
+        if self.trip.is_none() {
+            tracing::warn!(reason, "TX gate tripped: only safe values pass.");
+        }
+        self.trip = Some(reason.to_string());
+    }
+
+    /// Leave the tripped state (inputs are stale-checked as usual).
+    pub fn clear_trip(&mut self) {
+        if let Some(r) = self.trip.take() {
+            tracing::info!(reason = %r, "TX gate trip cleared.");
+        }
+    }
+
+    /// Why the gate is in the safe state at `now`, if it is.
+    pub fn safe_reason(&self, now: Duration) -> Option<String> {
+        if let Some(r) = &self.trip {
+            return Some(format!("tripped: {r}"));
+        }
+        match self.last_input {
+            None => Some("no valid input received yet".into()),
+            Some(t) if now.saturating_sub(t) > self.stale_after => Some(format!(
+                "inputs are stale ({} ms without a valid one)",
+                now.saturating_sub(t).as_millis()
+            )),
+            Some(_) => None,
+        }
+    }
+
+    /// In the safe state (stale or tripped) at `now`?
+    pub fn is_safe_state(&self, now: Duration) -> bool {
+        self.safe_reason(now).is_some()
+    }
+
+    /// Check one outgoing frame. On success, returns the frame to send (counter/checksum re-stamped
+    /// for TSC1 messages).
+    pub fn check(&mut self, now: Duration, frame: &Frame) -> Result<Frame, Rejection> {
+        let reason = self.safe_reason(now);
+        if !frame.is_extended() || !frame.is_data() || frame.is_fd() {
+            self.not_allowed += 1;
+            return Err(Rejection::NotAllowed {
+                id: frame.id(),
+                reason: "only classic 29-bit data frames are sent",
+            });
+        }
+        let j = Id::from_raw(frame.id());
+        let Some(rule) = self
+            .rules
+            .iter_mut()
+            .find(|r| r.pgn == j.pgn() && r.sa == j.sa() && r.da.is_none_or(|d| d == j.da()))
+        else {
+            self.not_allowed += 1;
+            return Err(Rejection::NotAllowed {
+                id: frame.id(),
+                reason: "PGN/source address not listed",
+            });
+        };
+        let res = Self::check_rule(rule, reason, frame);
+        match &res {
+            Ok(_) => rule.passed += 1,
+            Err(_) => rule.rejected += 1,
+        }
+        res
+    }
+
+    fn check_rule(
+        rule: &mut Rule,
+        reason: Option<String>,
+        frame: &Frame,
+    ) -> Result<Frame, Rejection> {
+        if frame.len() != rule.len as usize {
+            return Err(Rejection::WrongLength {
+                message: rule.name.clone(),
+                got: frame.len(),
+                want: rule.len,
+            });
+        }
+        let data = frame.padded();
+        if let (Some(why), Some((sigs, _))) = (&reason, &rule.safe) {
+            for (s, raw, phys) in sigs {
+                if s.extract(data) != *raw {
+                    return Err(Rejection::Unsafe {
+                        message: rule.name.clone(),
+                        signal: s.name.clone(),
+                        safe: *phys,
+                        why: why.clone(),
+                    });
+                }
+            }
+        }
+        for (s, min, max, allow_na) in &rule.limits {
+            let v = s.to_phys(s.extract(data));
+            let ok = match v {
+                None => *allow_na,
+                Some(v) => v >= *min && v <= *max,
+            };
+            if !ok {
+                return Err(Rejection::OutOfLimits {
+                    message: rule.name.clone(),
+                    signal: s.name.clone(),
+                    value: v,
+                    min: *min,
+                    max: *max,
+                });
+            }
+        }
+        if rule.tsc1 {
+            let f = stamp_tsc1(frame, rule.next_counter);
+            rule.next_counter = (rule.next_counter + 1) & 0xF;
+            return Ok(f);
+        }
+        Ok(*frame)
+    }
+
+    /// The safe frames (e.g. GW_CSB_CMD with exhaust and dog enable off), counter-stamped in
+    /// sequence with the frames passed so far. Send them whenever [`Gate::is_safe_state`] and at
+    /// shutdown. `now` is accepted for symmetry with `check` and future time-based templates.
+    pub fn safe_frames(&mut self, now: Duration) -> Vec<Frame> {
+        let _ = now;
+        let mut out = Vec::new();
+        for rule in self.rules.iter_mut() {
+            if let Some((_, f)) = &rule.safe {
+                let f = if rule.tsc1 {
+                    let s = stamp_tsc1(f, rule.next_counter);
+                    rule.next_counter = (rule.next_counter + 1) & 0xF;
+                    s
+                } else {
+                    *f
+                };
+                rule.passed += 1;
+                out.push(f);
+            }
+        }
+        out
+    }
+
+    /// Move the allowlisted source address of `messages` to `sa` (safe templates included): the
+    /// gateway's own J1939 messages follow its claimed address after an address-claim contention.
+    /// Returns how many rules moved; no allocation.
+    pub fn set_source(&mut self, messages: &[&str], sa: u8) -> usize {
+        let mut n = 0;
+        for r in self.rules.iter_mut() {
+            if r.sa == sa || !messages.contains(&r.name.as_str()) {
+                continue;
+            }
+            r.sa = sa;
+            if let Some((_, f)) = &mut r.safe {
+                if let Ok(moved) =
+                    Frame::new_extended(Id::from_raw(f.id()).with_sa(sa).raw(), f.data())
+                {
+                    *f = moved;
+                }
+            }
+            n += 1;
+        }
+        n
+    }
+
+    /// Per-rule counts.
+    pub fn stats(&self) -> Vec<GateStats> {
+        self.rules
+            .iter()
+            .map(|r| GateStats {
+                message: r.name.clone(),
+                passed: r.passed,
+                rejected: r.rejected,
+            })
+            .collect()
+    }
+    /// Frames matching no allowlist entry.
+    pub fn not_allowed(&self) -> u64 {
+        self.not_allowed
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const MS: Duration = Duration::from_millis(1);
+
+    fn setup() -> (Gate, Codec) {
+        let codec = Codec::contract();
+        (Gate::new(&GateConfig::contract(), &codec).unwrap(), codec)
+    }
+
+    fn cmd(codec: &mut Codec, duty: f64, enable: f64) -> Frame {
+        codec
+            .encode(
+                "GW_CSB_CMD",
+                &[
+                    ("CsbSolenoidDuty", duty),
+                    ("DogEnable", enable),
+                    ("SyncMode", 2.0),
+                    ("SyncPhase", 2.0),
+                ],
+            )
+            .unwrap()
+    }
+
+    #[test]
+    fn allowlist_by_pgn_sa_and_length() {
+        let (mut g, mut codec) = setup();
+        g.note_input(Duration::ZERO);
+        let ok = codec
+            .encode("GW_SYNC_STATUS", &[("EstChamberPressure", 300.0)])
+            .unwrap();
+        assert!(g.check(MS, &ok).is_ok());
+        // Same PGN from another source address: not ours to send.
+        let other = Frame::new_extended(0x18FF2104, ok.data()).unwrap();
+        assert!(matches!(
+            g.check(MS, &other),
+            Err(Rejection::NotAllowed { .. })
+        ));
+        // Not listed at all: EEC1 (the engine's message).
+        let eec1 = codec.encode("EEC1", &[("EngSpeed", 800.0)]).unwrap();
+        assert!(matches!(
+            g.check(MS, &eec1),
+            Err(Rejection::NotAllowed { .. })
+        ));
+        let short = Frame::new_extended(ok.id(), &ok.data()[..7]).unwrap();
+        assert!(matches!(
+            g.check(MS, &short),
+            Err(Rejection::WrongLength { got: 7, .. })
+        ));
+        let std = Frame::new_standard(0x100, &[0; 8]).unwrap();
+        assert!(g.check(MS, &std).is_err());
+        // Address claim from 0x03 passes, from 0x04 does not.
+        let ac = Frame::new_extended(0x18EEFF03, &[0; 8]).unwrap();
+        assert!(g.check(MS, &ac).is_ok());
+        let ac4 = Frame::new_extended(0x18EEFF04, &[0; 8]).unwrap();
+        assert!(g.check(MS, &ac4).is_err());
+        assert_eq!(g.not_allowed(), 4);
+    }
+
+    #[test]
+    fn set_source_moves_only_the_named_messages_and_their_safe_frames() {
+        let (mut g, mut codec) = setup();
+        g.note_input(Duration::ZERO);
+        let ac = |sa: u8| Frame::new_extended(0x18EE_FF00 | u32::from(sa), &[0; 8]).unwrap();
+        let safe_ids =
+            |g: &mut Gate| -> Vec<u32> { g.safe_frames(MS).iter().map(|f| f.id()).collect() };
+        let before = safe_ids(&mut g);
+        assert_eq!(g.set_source(&["AddressClaim"], 0x80), 1);
+        assert_eq!(g.set_source(&["AddressClaim"], 0x80), 0, "already there");
+        assert!(g.check(MS, &ac(0x80)).is_ok());
+        assert!(
+            g.check(MS, &ac(0x03)).is_err(),
+            "the old address is no longer ours"
+        );
+        // other rules untouched: GW_SYNC_STATUS from 0x03 still passes, its safe frame unchanged
+        let ss = codec
+            .encode("GW_SYNC_STATUS", &[("EstChamberPressure", 300.0)])
+            .unwrap();
+        assert!(g.check(MS, &ss).is_ok());
+        assert_eq!(safe_ids(&mut g), before);
+        // a rule with a safe frame moves its safe frame too
+        assert_eq!(g.set_source(&["GW_CSB_CMD"], 0x81), 1);
+        let moved = safe_ids(&mut g);
+        assert!(moved.iter().any(|id| id & 0xFF == 0x81), "{moved:X?}");
+        assert!(
+            g.check(MS, &cmd(&mut codec, 0.0, 0.0)).is_err(),
+            "0x03 no longer allowed"
+        );
+    }
+
+    #[test]
+    fn value_limits() {
+        let (mut g, mut codec) = setup();
+        g.note_input(Duration::ZERO);
+        assert!(g.check(MS, &cmd(&mut codec, 60.0, 1.0)).is_ok());
+        // DogEnable 2 (error) is a valid encoding but not something the gateway may command.
+        let e = g.check(MS, &cmd(&mut codec, 60.0, 2.0)).unwrap_err();
+        assert!(
+            matches!(e, Rejection::OutOfLimits { ref signal, .. } if signal == "DogEnable"),
+            "{e}"
+        );
+        // Raw duty 0xFF (n/a, would be 102 %) is rejected.
+        let mut f = cmd(&mut codec, 60.0, 1.0);
+        f.data_mut()[0] = 0xFF;
+        let e = g.check(MS, &f).unwrap_err();
+        assert!(
+            matches!(e, Rejection::OutOfLimits { value: None, .. }),
+            "{e}"
+        );
+        f.data_mut()[0] = 0xFB; // 100.4 %
+        assert!(g.check(MS, &f).is_err());
+    }
+
+    #[test]
+    fn stale_inputs_force_exhaust_and_enable_off_then_recover() {
+        let (mut g, mut codec) = setup();
+        // No input yet: safe state.
+        assert!(g.is_safe_state(Duration::ZERO));
+        assert!(matches!(
+            g.check(Duration::ZERO, &cmd(&mut codec, 60.0, 1.0)),
+            Err(Rejection::Unsafe { .. })
+        ));
+        g.note_input(100 * MS);
+        assert!(
+            g.check(130 * MS, &cmd(&mut codec, 60.0, 1.0)).is_ok(),
+            "30 ms old is not stale yet"
+        );
+        let e = g.check(131 * MS, &cmd(&mut codec, 60.0, 1.0)).unwrap_err();
+        assert!(e.to_string().contains("stale"), "{e}");
+        // Safe values pass while stale; other messages are unaffected.
+        assert!(g.check(131 * MS, &cmd(&mut codec, 0.0, 0.0)).is_ok());
+        let st = codec.encode("GW_SYNC_STATUS", &[]).unwrap();
+        assert!(g.check(131 * MS, &st).is_ok());
+        // The safe frame decodes to exhaust + enable off.
+        let safe = g.safe_frames(131 * MS);
+        assert_eq!(safe.len(), 1);
+        let mut rx = Codec::contract();
+        let d = rx.receive(&safe[0]).unwrap();
+        assert_eq!(d.get("CsbSolenoidDuty"), Some(Some(0.0)));
+        assert_eq!(d.get("DogEnable"), Some(Some(0.0)));
+        assert_eq!(d.get("SyncMode"), Some(Some(0.0)));
+        assert_eq!(d.get("SyncPhase"), Some(Some(0.0)));
+        // The safe frame itself passes the gate's own checks (limits included).
+        let mut g2 = g.clone();
+        assert!(g2.check(131 * MS, &safe[0]).is_ok());
+        // Recovery when inputs return.
+        g.note_input(200 * MS);
+        assert!(!g.is_safe_state(200 * MS));
+        assert!(g.check(201 * MS, &cmd(&mut codec, 60.0, 1.0)).is_ok());
+    }
+
+    #[test]
+    fn trip_forces_safe_state_until_cleared() {
+        let (mut g, mut codec) = setup();
+        g.note_input(Duration::ZERO);
+        g.trip("socket vcan1 failed");
+        let e = g.check(MS, &cmd(&mut codec, 60.0, 1.0)).unwrap_err();
+        assert!(e.to_string().contains("socket vcan1 failed"), "{e}");
+        g.clear_trip();
+        assert!(g.check(2 * MS, &cmd(&mut codec, 60.0, 1.0)).is_ok());
+    }
+
+    #[test]
+    fn counters_stay_in_sequence_across_normal_and_safe_frames() {
+        let (mut g, mut codec) = setup();
+        let mut rx = Codec::contract();
+        g.note_input(Duration::ZERO);
+        let mut t = Duration::ZERO;
+        for i in 0..50 {
+            t += 10 * MS;
+            if i % 7 == 0 {
+                // The codec's own counter repeats relative to what the gate sent; the gate re-stamps.
+                for f in g.safe_frames(t) {
+                    rx.receive(&f).unwrap();
+                }
+            } else {
+                g.note_input(t);
+                let f = g.check(t, &cmd(&mut codec, 40.0, 0.0)).unwrap();
+                rx.receive(&f).unwrap();
+            }
+        }
+        let id = rx.message_id("GW_CSB_CMD").unwrap();
+        assert_eq!(rx.rx_stats(id).accepted, 50);
+        assert_eq!(rx.rx_stats(id).repeated_counter, 0);
+    }
+
+    #[test]
+    fn config_errors_name_the_problem_and_toml_loads() {
+        let codec = Codec::contract();
+        let mut cfg = GateConfig::contract();
+        cfg.limits[0].signal = "Duty".into();
+        let e = Gate::new(&cfg, &codec).unwrap_err().to_string();
+        assert!(e.contains("Duty") && e.contains("limits"), "{e}");
+        let mut cfg = GateConfig::contract();
+        cfg.safe[0].values.insert("CsbSolenoidDuty".into(), 150.0);
+        assert!(Gate::new(&cfg, &codec)
+            .unwrap_err()
+            .to_string()
+            .contains("safe"));
+        let toml_text = r#"
+            stale_ms = 30
+            allow = [{ message = "GW_CSB_CMD" }, { message = "AddressClaim", sa = 3 }]
+            limits = [{ message = "GW_CSB_CMD", signal = "CsbSolenoidDuty", min = 0, max = 80 }]
+            safe = [{ message = "GW_CSB_CMD", values = { CsbSolenoidDuty = 0, DogEnable = 0 } }]
+        "#;
+        let cfg: GateConfig = toml::from_str(toml_text).unwrap();
+        let mut g = Gate::new(&cfg, &codec).unwrap();
+        g.note_input(Duration::ZERO);
+        let mut c = codec.clone();
+        assert!(
+            g.check(MS, &cmd(&mut c, 90.0, 1.0)).is_err(),
+            "80 % limit from TOML"
+        );
+        assert!(toml::from_str::<GateConfig>("allow = []\nbogus = 1").is_err());
+    }
+
+    #[test]
+    fn random_frames_never_panic_and_never_pass_unlisted() {
+        let (mut g, _) = setup();
+        let mut rng = dogsync_base::rng::Rng::new(17);
+        for i in 0..100_000u64 {
+            let raw = (rng.uniform() * 536_870_912.0) as u32 & 0x1FFF_FFFF;
+            let len = (rng.uniform() * 9.0) as usize;
+            let d: Vec<u8> = (0..len).map(|_| (rng.uniform() * 256.0) as u8).collect();
+            let f = Frame::new_extended(raw, &d).unwrap();
+            if i % 10 == 0 {
+                g.note_input(Duration::from_millis(i));
+            }
+            if let Ok(out) = g.check(Duration::from_millis(i), &f) {
+                let j = Id::from_raw(out.id());
+                assert!(
+                    [0xFF20, 0xFF21, 61442, 61445, 256, 60928].contains(&j.pgn()),
+                    "{out:?} passed"
+                );
+            }
+        }
+    }
+}

@@ -1,0 +1,71 @@
+//! CAN layer: frames, J1939 identifiers and address claim, DBC-driven codec, candump logs,
+//! the async bus trait with SocketCAN / in-memory / candump implementations, and the TX safety gate.
+//!
+//! May use `dogsync-base` only (no physics): the layer every daemon, recording tool and diagnosis
+//! sits on. `wire` is the typed view of the contract messages; `fault` injects bus faults for tests.
+//!
+//! Pure core: `frame`, `j1939`, `dbc`, `codec`, `candump` (parsing/formatting), `gate` — no tokio, no
+//! sockets, time is an argument. `bus` is the I/O shell.
+//!
+//! A gateway cycle in miniature (in-memory buses; the same code runs on `SocketCanBus`):
+//! ```
+//! use dogsync_can::{bus::{Bus, VirtualBus}, gate::{Gate, GateConfig}, Codec};
+//! use std::time::Duration;
+//! # tokio::runtime::Builder::new_current_thread().enable_all().build().unwrap().block_on(async {
+//! let gearbox = VirtualBus::new("vcan1", 256);
+//! let (mut io_unit, mut gw) = (gearbox.endpoint(), gearbox.endpoint());
+//! let mut io_codec = Codec::contract();
+//! let mut gw_codec = Codec::contract();
+//! let mut gate = Gate::new(&GateConfig::contract(), &gw_codec).unwrap();
+//!
+//! // The I/O unit sends sensors; counter and checksum are filled in by the codec.
+//! let f = io_codec.encode("GBX_SENSORS", &[("InputShaftSpeed", 1200.0), ("OutputShaftSpeed", 400.0)]).unwrap();
+//! io_unit.send(&f).await.unwrap();
+//!
+//! // The gateway receives (checksum/counter checked), notes a valid input, commands, gates.
+//! let now = Duration::from_millis(10);
+//! let rx = gw.recv().await.unwrap();
+//! let d = gw_codec.receive(&rx.frame).unwrap();
+//! assert_eq!(d.get("InputShaftSpeed"), Some(Some(1200.0)));
+//! assert_eq!(d.get("CsbChamberPressure"), Some(None)); // not sent: "not available"
+//! gate.note_input(now);
+//! let cmd = gw_codec
+//!     .encode("GW_CSB_CMD", &[("CsbSolenoidDuty", 60.0), ("DogEnable", 0.0), ("SyncMode", 2.0), ("SyncPhase", 2.0)])
+//!     .unwrap();
+//! let out = gate.check(now, &cmd).unwrap();
+//! gw.send(&out).await.unwrap();
+//!
+//! // 31 ms without a valid input: the gate refuses loading and supplies exhaust + enable off.
+//! let later = now + Duration::from_millis(31);
+//! assert!(gate.check(later, &cmd).is_err());
+//! for f in gate.safe_frames(later) {
+//!     gw.send(&f).await.unwrap();
+//! }
+//! let first = io_unit.recv().await.unwrap();
+//! assert_eq!(io_codec.receive(&first.frame).unwrap().get("CsbSolenoidDuty"), Some(Some(60.0)));
+//! let safe = io_unit.recv().await.unwrap();
+//! assert_eq!(io_codec.receive(&safe.frame).unwrap().get("CsbSolenoidDuty"), Some(Some(0.0)));
+//! # });
+//! ```
+pub mod bus;
+pub mod candump;
+pub mod codec;
+pub mod dbc;
+pub mod fault;
+pub mod frame;
+pub mod gate;
+pub mod j1939;
+pub mod schedule;
+pub mod wire;
+
+pub use codec::Codec;
+pub use frame::Frame;
+
+/// Errors that combine the layers (loading a codec from files).
+#[derive(Debug, thiserror::Error)]
+pub enum CanError {
+    #[error(transparent)]
+    Dbc(#[from] dbc::DbcError),
+    #[error(transparent)]
+    Codec(#[from] codec::CodecError),
+}

@@ -1,0 +1,260 @@
+//! The candidate library: each effect is a physical extension of the thesis model with named parameters,
+//! mapped onto fields of [`ModelParams`]. The nominal parameters it trades off against are refitted with it.
+
+use super::simulate::ModelParams;
+use serde::Serialize;
+
+/// A fitted quantity of the model.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize)]
+pub enum Field {
+    A,
+    B,
+    CCsb,
+    ALoad,
+    AExh,
+    DeadLoad,
+    DeadExh,
+    PreloadDp,
+    QuadC,
+    TauP,
+    TauW,
+    LeakArea,
+    SupDp,
+    ThermalTau,
+    OutTorque,
+}
+
+impl Field {
+    pub fn get(&self, m: &ModelParams) -> f64 {
+        match self {
+            Field::A => m.a,
+            Field::B => m.b,
+            Field::CCsb => m.c_csb,
+            Field::ALoad => m.a_load,
+            Field::AExh => m.a_exh,
+            Field::DeadLoad => m.dead_load_s,
+            Field::DeadExh => m.dead_exh_s,
+            Field::PreloadDp => m.preload_dp_pa,
+            Field::QuadC => m.quad_c_nms2,
+            Field::TauP => m.tau_p_s,
+            Field::TauW => m.tau_w_s,
+            Field::LeakArea => m.leak_area_m2,
+            Field::SupDp => m.sup_dp_pa,
+            Field::ThermalTau => m.thermal_tau_s,
+            Field::OutTorque => m.out_torque_nm,
+        }
+    }
+    pub fn set(&self, m: &mut ModelParams, v: f64) {
+        let r = match self {
+            Field::A => &mut m.a,
+            Field::B => &mut m.b,
+            Field::CCsb => &mut m.c_csb,
+            Field::ALoad => &mut m.a_load,
+            Field::AExh => &mut m.a_exh,
+            Field::DeadLoad => &mut m.dead_load_s,
+            Field::DeadExh => &mut m.dead_exh_s,
+            Field::PreloadDp => &mut m.preload_dp_pa,
+            Field::QuadC => &mut m.quad_c_nms2,
+            Field::TauP => &mut m.tau_p_s,
+            Field::TauW => &mut m.tau_w_s,
+            Field::LeakArea => &mut m.leak_area_m2,
+            Field::SupDp => &mut m.sup_dp_pa,
+            Field::ThermalTau => &mut m.thermal_tau_s,
+            Field::OutTorque => &mut m.out_torque_nm,
+        };
+        *r = v;
+    }
+    /// Typical magnitude (optimiser scaling), and bounds.
+    pub fn scale_bounds(&self) -> (f64, f64, f64) {
+        match self {
+            Field::A => (1.0, 0.0, 100.0),
+            Field::B => (0.01, 0.0, 5.0),
+            Field::CCsb => (1e-5, 1e-7, 1e-2),
+            Field::ALoad => (1e-5, 1e-7, 1e-2),
+            Field::AExh => (1e-5, 1e-7, 1e-2),
+            Field::DeadLoad | Field::DeadExh => (0.01, 0.0, 0.3),
+            Field::PreloadDp => (1e4, 0.0, 4e5),
+            Field::QuadC => (1e-4, 0.0, 0.1),
+            Field::TauP | Field::TauW => (0.01, 0.0, 1.0),
+            Field::LeakArea => (1e-5, 0.0, 3e-4),
+            Field::SupDp => (1e4, -4e5, 4e5),
+            Field::ThermalTau => (0.1, 1e-5, 30.0),
+            Field::OutTorque => (1.0, 0.0, 1000.0),
+        }
+    }
+    /// Name in the JSON output.
+    pub fn json_name(&self) -> &'static str {
+        match self {
+            Field::A => "a",
+            Field::B => "b",
+            Field::CCsb => "c_csb",
+            Field::ALoad => "A_load",
+            Field::AExh => "A_exh",
+            Field::DeadLoad => "load_s",
+            Field::DeadExh => "exhaust_s",
+            Field::PreloadDp => "dp_pa",
+            Field::QuadC => "c_nms2",
+            Field::TauP => "tau_s",
+            Field::TauW => "tau_s",
+            Field::LeakArea => "area_m2",
+            Field::SupDp => "dp_pa",
+            Field::ThermalTau => "tau_s",
+            Field::OutTorque => "torque_nm",
+        }
+    }
+}
+
+/// What a recording must contain for an effect to be identifiable.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Needs {
+    Nothing,
+    PressureSensor,
+    TurningOutputShaft,
+    /// Applies to engagement statistics (`--stats`), not to time series.
+    Statistics,
+}
+
+/// One candidate effect.
+#[derive(Debug, Clone)]
+pub struct Effect {
+    pub id: &'static str,
+    /// (JSON parameter name, model field, start value of the fit).
+    pub params: &'static [(&'static str, Field, f64)],
+    pub needs: Needs,
+    /// What the effect is, in a sentence.
+    pub physics: &'static str,
+    /// What an engineer does about it.
+    pub action: &'static str,
+}
+
+/// The library, in the order tried.
+pub const LIBRARY: &[Effect] = &[
+    Effect {
+        id: "valve_dead_time",
+        params: &[
+            ("load_s", Field::DeadLoad, 0.005),
+            ("exhaust_s", Field::DeadExh, 0.005),
+        ],
+        needs: Needs::Nothing,
+        physics: "the solenoid valve follows the command only after a dead time (load and exhaust separately)",
+        action: "compensate the dead time in the synchronizer's timing or check the valve driver and the valve",
+    },
+    Effect {
+        id: "spring_preload",
+        params: &[("dp_pa", Field::PreloadDp, 1e4)],
+        needs: Needs::Nothing,
+        physics: "a return spring holds the brake off until the chamber exceeds ambient by dp: T_csb = c_csb·max(p − p_amb − dp, 0)",
+        action: "add the preload to the brake model (the exhaust curve ends earlier than the nominal model says)",
+    },
+    Effect {
+        id: "quadratic_drag",
+        params: &[("c_nms2", Field::QuadC, 1e-4)],
+        needs: Needs::Nothing,
+        physics: "a speed-squared loss (oil churning, windage): T_loss = a + b·ω_cs + c·ω_cs²",
+        action: "extend the loss law; check oil level and temperature",
+    },
+    Effect {
+        id: "pressure_sensor_lag",
+        params: &[("tau_s", Field::TauP, 0.005)],
+        needs: Needs::PressureSensor,
+        physics: "the measured chamber pressure follows the true one with a first-order lag (sensor, hose or filtering)",
+        action: "account for the lag when comparing with the sensor; it does not affect the brake itself",
+    },
+    Effect {
+        id: "speed_sensor_lag",
+        params: &[("tau_s", Field::TauW, 0.005)],
+        needs: Needs::Nothing,
+        physics: "the measured shaft speeds follow the true ones with a first-order lag (filtering in the I/O unit)",
+        action: "compensate the speed filter lag in the synchronizer's mismatch-speed estimate",
+    },
+    Effect {
+        id: "chamber_leak",
+        params: &[("area_m2", Field::LeakArea, 5e-6)],
+        needs: Needs::Nothing,
+        physics: "an orifice from the chamber to ambient with the exhaust flow law (leaking seal or fitting)",
+        action: "look for a leak at the brake chamber, its seal or its fittings",
+    },
+    Effect {
+        id: "supply_pressure_offset",
+        params: &[("dp_pa", Field::SupDp, 0.0)],
+        needs: Needs::Nothing,
+        physics: "the supply pressure differs from the configured p_sup",
+        action: "measure the supply pressure and correct pneumatics.p_sup_pa",
+    },
+    Effect {
+        id: "thermal_chamber",
+        params: &[("tau_s", Field::ThermalTau, 0.002)],
+        needs: Needs::PressureSensor,
+        physics: "the chamber gas heats on loading and cools on exhaust (energy balance with wall heat exchange time constant tau) instead of staying isothermal",
+        action: "use the thermal chamber model, or accept effective cross-sections that absorb it",
+    },
+    Effect {
+        id: "output_shaft_load",
+        params: &[("torque_nm", Field::OutTorque, 0.5)],
+        needs: Needs::TurningOutputShaft,
+        physics: "a torque decelerates the turning output shaft (drag on the output side)",
+        action: "include the output-side load in the moving synchronization",
+    },
+    Effect {
+        id: "friction_loss",
+        params: &[],
+        needs: Needs::Statistics,
+        physics: "the analytical engagement model lacks the gearbox friction losses T_loss = a + b·ω_cs",
+        action: "use the numerical model with the identified losses",
+    },
+];
+
+/// Nominal parameters refitted together with every effect (the pressure-side ones only with a sensor).
+pub fn nominal_fields(pressure_sensor: bool) -> Vec<Field> {
+    let mut v = vec![Field::A, Field::B, Field::CCsb];
+    if pressure_sensor {
+        v.push(Field::ALoad);
+        v.push(Field::AExh);
+    }
+    v
+}
+
+/// Look up an effect by id.
+pub fn by_id(id: &str) -> Option<&'static Effect> {
+    LIBRARY.iter().find(|e| e.id == id)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use dogsync_physics::params::Params;
+
+    #[test]
+    fn library_has_the_issue_ids_and_parameter_names() {
+        let want: &[(&str, &[&str])] = &[
+            ("valve_dead_time", &["load_s", "exhaust_s"]),
+            ("spring_preload", &["dp_pa"]),
+            ("quadratic_drag", &["c_nms2"]),
+            ("pressure_sensor_lag", &["tau_s"]),
+            ("speed_sensor_lag", &["tau_s"]),
+            ("chamber_leak", &["area_m2"]),
+            ("supply_pressure_offset", &["dp_pa"]),
+            ("thermal_chamber", &["tau_s"]),
+            ("output_shaft_load", &["torque_nm"]),
+        ];
+        for (id, names) in want {
+            let e = by_id(id).unwrap_or_else(|| panic!("{id} missing"));
+            let got: Vec<&str> = e.params.iter().map(|p| p.0).collect();
+            assert_eq!(&got, names, "{id}");
+        }
+        assert!(by_id("friction_loss").is_some());
+    }
+
+    #[test]
+    fn fields_round_trip_and_start_inside_bounds() {
+        let mut m = ModelParams::nominal(&Params::thesis());
+        for e in LIBRARY {
+            for (_, f, start) in e.params {
+                let (_, lo, hi) = f.scale_bounds();
+                assert!(*start >= lo && *start <= hi, "{}", e.id);
+                f.set(&mut m, 0.125);
+                assert_eq!(f.get(&m), 0.125);
+            }
+        }
+    }
+}

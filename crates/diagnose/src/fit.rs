@@ -1,0 +1,630 @@
+//! Fitting the model to the recorded time series (Levenberg–Marquardt on noise-normalised residuals of
+//! every measured signal), and the statistics that judge a fit: fit %, AIC/BIC, whiteness, duty
+//! cross-correlation.
+
+use super::effects::Field;
+use super::segment::Segment;
+use super::simulate::{simulate, ModelConsts, ModelParams, SimOut};
+use super::Recording;
+use rayon::prelude::*;
+use serde::Serialize;
+
+/// Sensor noise (standard deviations) estimated from the recording itself.
+#[derive(Debug, Clone, Copy, Serialize)]
+pub struct Noise {
+    /// Input shaft speed [rad/s].
+    pub w_is: f64,
+    /// Chamber pressure [Pa], when a sensor is fitted.
+    pub p: Option<f64>,
+    /// Output shaft speed [rad/s], when the output shaft turns.
+    pub w_os: Option<f64>,
+    /// Standard deviation of the sampling instant around the frame's time stamp [s] (estimated from the
+    /// nominal model's residuals, see [`estimate_jitter`]; 0 before). A sample taken δ late reads
+    /// y + ẏ·δ: on a fast transient that is far above the sensor noise, so every residual is weighted
+    /// with its own standard deviation √(σ² + σ_j² ẏ²).
+    pub jitter_s: f64,
+}
+
+/// Robust noise level of a sampled signal: MAD of the time-weighted second difference.
+fn mad_sigma(t: &[f64], x: &[f64], idx: &[usize]) -> f64 {
+    let mut e: Vec<f64> = Vec::new();
+    for &i in idx {
+        if i == 0 || i + 1 >= x.len() {
+            continue;
+        }
+        let (h1, h2) = (t[i] - t[i - 1], t[i + 1] - t[i]);
+        if h1 <= 0.0 || h2 <= 0.0 {
+            continue;
+        }
+        let r = h2 / h1;
+        let d = x[i + 1] - x[i] - (x[i] - x[i - 1]) * r;
+        e.push(d / (1.0 + (1.0 + r).powi(2) + r * r).sqrt());
+    }
+    if e.is_empty() {
+        return 0.0;
+    }
+    e.sort_by(|a, b| a.total_cmp(b));
+    let med = e[e.len() / 2];
+    let mut dev: Vec<f64> = e.iter().map(|v| (v - med).abs()).collect();
+    dev.sort_by(|a, b| a.total_cmp(b));
+    1.4826 * dev[dev.len() / 2]
+}
+
+/// Estimate the sensor noise from the modelled stretches (samples at standstill excluded for speeds).
+pub fn estimate_noise(rec: &Recording, segs: &[Segment]) -> Noise {
+    // quiet samples: exhaust commanded for a while (chamber at rest, smooth coast-down)
+    let ctx = super::segment::duty_context(rec);
+    let idx: Vec<usize> = segs
+        .iter()
+        .flat_map(|s| s.i0 + 1..s.i1 - 1)
+        .filter(|&i| (i - 1..=i + 1).all(|k| ctx[k].0 == 0.0 && ctx[k].1 > 0.8))
+        .collect();
+    let moving: Vec<usize> = idx
+        .iter()
+        .copied()
+        .filter(|&i| rec.w_is[i - 1] > 2.0 && rec.w_is[i + 1] > 2.0)
+        .collect();
+    // quantisation alone (0.125 rpm, 0.05 kPa) gives a floor of lsb/sqrt(12)
+    let q_w = 0.125 * std::f64::consts::PI / 30.0 / 12f64.sqrt();
+    let w_is = mad_sigma(&rec.t, &rec.w_is, &moving).max(q_w);
+    let p = rec
+        .p
+        .as_ref()
+        .map(|p| mad_sigma(&rec.t, p, &idx).max(50.0 / 12f64.sqrt()));
+    let all: Vec<usize> = segs.iter().flat_map(|s| s.i0 + 1..s.i1 - 1).collect();
+    let os_moving: Vec<usize> = all
+        .iter()
+        .copied()
+        .filter(|&i| rec.w_os[i - 1] > 2.0 && rec.w_os[i + 1] > 2.0)
+        .collect();
+    let w_os = if os_moving.len() > all.len() / 2 && !os_moving.is_empty() {
+        Some(mad_sigma(&rec.t, &rec.w_os, &os_moving).max(q_w))
+    } else {
+        None
+    };
+    Noise {
+        w_is,
+        p,
+        w_os,
+        jitter_s: 0.0,
+    }
+}
+
+/// Largest one-sided slope of a sampled signal at every sample (|dy/dt|, the local rate a sampling
+/// instant error multiplies).
+pub fn slopes(t: &[f64], x: &[f64]) -> Vec<f64> {
+    let n = x.len();
+    (0..n)
+        .map(|i| {
+            let mut m: f64 = 0.0;
+            if i > 0 && t[i] > t[i - 1] {
+                m = m.max(((x[i] - x[i - 1]) / (t[i] - t[i - 1])).abs());
+            }
+            if i + 1 < n && t[i + 1] > t[i] {
+                m = m.max(((x[i + 1] - x[i]) / (t[i + 1] - t[i])).abs());
+            }
+            m
+        })
+        .collect()
+}
+
+/// The sampling-instant scatter σ_j from the first differences of the residuals of a fitted model (in
+/// physical units): d_k = r_k − r_(k−1) has variance 2σ² + σ_j² (ẏ_k² + ẏ_(k−1)²) when the model is
+/// right, while a smooth model error hardly enters a first difference. Maximum likelihood over σ_j
+/// (golden section on log σ_j in [1 µs, 3 ms]) with every sample's contribution d²/v capped at 9 (3 sd),
+/// so that a few sharp misfits (an unmodelled dead time at the onsets) do not inflate it.
+pub fn estimate_jitter(ctx: &Ctx, m: &ModelParams, segs: &[Segment]) -> f64 {
+    let rec = ctx.rec;
+    let res = ctx.resid_all(m, segs);
+    // (d², 2σ², g) per difference
+    let mut q: Vec<(f64, f64, f64)> = Vec::new();
+    let mut push = |r: &[f64], sd: f64, slope: &[f64], i0: usize| {
+        for k in 1..r.len() {
+            let g = slope[i0 + k].powi(2) + slope[i0 + k - 1].powi(2);
+            let d = r[k] - r[k - 1];
+            q.push((d * d, 2.0 * sd * sd, g));
+        }
+    };
+    for (seg, s) in segs.iter().zip(&res) {
+        let rw: Vec<f64> = (0..seg.len())
+            .map(|k| rec.w_is[seg.i0 + k] - s.sim.w_is[k])
+            .collect();
+        push(&rw, ctx.noise.w_is, &ctx.slope_w, seg.i0);
+        if let (Some(p), Some(sp), Some(sl)) = (&rec.p, ctx.noise.p, &ctx.slope_p) {
+            let rp: Vec<f64> = (0..seg.len()).map(|k| p[seg.i0 + k] - s.sim.p[k]).collect();
+            push(&rp, sp, sl, seg.i0);
+        }
+    }
+    if q.len() < 30 {
+        return 0.0;
+    }
+    let nll = |lj: f64| -> f64 {
+        let j2 = (lj.exp()).powi(2);
+        q.iter()
+            .map(|&(d2, s2, g)| {
+                let v = s2 + j2 * g;
+                v.ln() + (d2 / v).min(9.0)
+            })
+            .sum()
+    };
+    let (mut lo, mut hi) = ((1e-6f64).ln(), (3e-3f64).ln());
+    let phi = 0.5 * (5f64.sqrt() - 1.0);
+    let (mut x1, mut x2) = (hi - phi * (hi - lo), lo + phi * (hi - lo));
+    let (mut f1, mut f2) = (nll(x1), nll(x2));
+    for _ in 0..60 {
+        if f1 < f2 {
+            hi = x2;
+            x2 = x1;
+            f2 = f1;
+            x1 = hi - phi * (hi - lo);
+            f1 = nll(x1);
+        } else {
+            lo = x1;
+            x1 = x2;
+            f1 = f2;
+            x2 = lo + phi * (hi - lo);
+            f2 = nll(x2);
+        }
+    }
+    let best = 0.5 * (lo + hi);
+    // at the lower end of the range: no jitter to speak of
+    if best < (2e-6f64).ln() {
+        0.0
+    } else {
+        best.exp()
+    }
+}
+
+/// Everything a fit needs.
+pub struct Ctx<'a> {
+    pub rec: &'a Recording,
+    pub consts: &'a ModelConsts,
+    pub noise: Noise,
+    /// Measured slopes |dy/dt| per sample (see [`slopes`]).
+    pub slope_w: Vec<f64>,
+    pub slope_p: Option<Vec<f64>>,
+}
+
+/// Residuals of one segment, per signal, normalised by the noise (initial speeds profiled out).
+#[derive(Debug, Clone, Default)]
+pub struct SegResid {
+    pub w: Vec<f64>,
+    pub p: Vec<f64>,
+    pub os: Vec<f64>,
+    pub sim: SimOut,
+}
+
+impl SegResid {
+    pub fn sse(&self) -> f64 {
+        self.w
+            .iter()
+            .chain(&self.p)
+            .chain(&self.os)
+            .map(|r| r * r)
+            .sum()
+    }
+    pub fn n(&self) -> usize {
+        self.w.len() + self.p.len() + self.os.len()
+    }
+}
+
+impl<'a> Ctx<'a> {
+    pub fn new(rec: &'a Recording, consts: &'a ModelConsts, noise: Noise) -> Self {
+        Ctx {
+            rec,
+            consts,
+            noise,
+            slope_w: slopes(&rec.t, &rec.w_is),
+            slope_p: rec.p.as_ref().map(|p| slopes(&rec.t, p)),
+        }
+    }
+
+    /// The same context with another noise model (e.g. with the jitter estimated).
+    pub fn with_noise(&self, noise: Noise) -> Ctx<'a> {
+        Ctx {
+            rec: self.rec,
+            consts: self.consts,
+            noise,
+            slope_w: self.slope_w.clone(),
+            slope_p: self.slope_p.clone(),
+        }
+    }
+
+    /// Standard deviation of the input shaft speed sample i (sensor noise and sampling jitter).
+    #[inline]
+    pub fn sd_w(&self, i: usize) -> f64 {
+        let j = self.noise.jitter_s * self.slope_w[i];
+        (self.noise.w_is * self.noise.w_is + j * j).sqrt()
+    }
+
+    /// Standard deviation of the chamber pressure sample i, with a sensor.
+    #[inline]
+    pub fn sd_p(&self, i: usize) -> Option<f64> {
+        let sp = self.noise.p?;
+        let sl = self.slope_p.as_ref()?;
+        let j = self.noise.jitter_s * sl[i];
+        Some((sp * sp + j * j).sqrt())
+    }
+
+    /// Simulate a segment and form its residuals. The initial countershaft speed and output speed are
+    /// nuisance parameters: their least-squares correction is applied through the simulated sensitivity.
+    pub fn resid(&self, m: &ModelParams, seg: &Segment) -> SegResid {
+        let mut sim = simulate(self.consts, m, self.rec, seg);
+        let rec = self.rec;
+        let mut w: Vec<f64> = (0..seg.len())
+            .map(|k| rec.w_is[seg.i0 + k] - sim.w_is[k])
+            .collect();
+        let (num, den) = w
+            .iter()
+            .zip(&sim.g_w0)
+            .fold((0.0, 0.0), |(n, d), (r, g)| (n + r * g, d + g * g));
+        if den > 0.0 {
+            let delta = num / den;
+            for (k, r) in w.iter_mut().enumerate() {
+                *r -= delta * sim.g_w0[k];
+                sim.w_is[k] += delta * sim.g_w0[k];
+            }
+        }
+        for (k, r) in w.iter_mut().enumerate() {
+            *r /= self.sd_w(seg.i0 + k);
+        }
+        let p = match (&rec.p, self.noise.p) {
+            (Some(p), Some(_)) => (0..seg.len())
+                .map(|k| {
+                    let i = seg.i0 + k;
+                    (p[i] - sim.p[k]) / self.sd_p(i).unwrap_or(1.0)
+                })
+                .collect(),
+            _ => Vec::new(),
+        };
+        let os = match self.noise.w_os {
+            Some(so) => {
+                let mut r: Vec<f64> = (0..seg.len())
+                    .map(|k| rec.w_os[seg.i0 + k] - sim.w_os[k])
+                    .collect();
+                let off = r.iter().sum::<f64>() / r.len() as f64;
+                for (k, v) in r.iter_mut().enumerate() {
+                    *v -= off;
+                    sim.w_os[k] += off;
+                    *v /= so;
+                }
+                r
+            }
+            None => Vec::new(),
+        };
+        SegResid { w, p, os, sim }
+    }
+
+    /// Residuals of many segments (parallel over segments).
+    pub fn resid_all(&self, m: &ModelParams, segs: &[Segment]) -> Vec<SegResid> {
+        segs.par_iter().map(|s| self.resid(m, s)).collect()
+    }
+
+    /// Sum of squared normalised residuals and their count.
+    pub fn sse(&self, m: &ModelParams, segs: &[Segment]) -> (f64, usize) {
+        let r = self.resid_all(m, segs);
+        (
+            r.iter().map(|s| s.sse()).sum(),
+            r.iter().map(|s| s.n()).sum(),
+        )
+    }
+
+    fn resid_vec(&self, m: &ModelParams, segs: &[Segment]) -> Vec<f64> {
+        self.resid_all(m, segs)
+            .into_iter()
+            .flat_map(|s| s.w.into_iter().chain(s.p).chain(s.os))
+            .collect()
+    }
+}
+
+/// Result of a fit.
+#[derive(Debug, Clone)]
+pub struct FitResult {
+    pub params: ModelParams,
+    pub free: Vec<Field>,
+    /// Standard errors of the free parameters (same order), physical units.
+    pub se: Vec<f64>,
+    /// Normalised SSE on the fitted segments.
+    pub sse: f64,
+    pub n: usize,
+    pub iterations: usize,
+}
+
+fn solve(mut a: Vec<Vec<f64>>, mut b: Vec<f64>) -> Option<Vec<f64>> {
+    let n = b.len();
+    for c in 0..n {
+        let piv = (c..n).max_by(|&i, &j| a[i][c].abs().total_cmp(&a[j][c].abs()))?;
+        if a[piv][c].abs() < 1e-300 {
+            return None;
+        }
+        a.swap(c, piv);
+        b.swap(c, piv);
+        for r in c + 1..n {
+            let f = a[r][c] / a[c][c];
+            for k in c..n {
+                a[r][k] -= f * a[c][k];
+            }
+            b[r] -= f * b[c];
+        }
+    }
+    let mut x = vec![0.0; n];
+    for r in (0..n).rev() {
+        let s: f64 = (r + 1..n).map(|k| a[r][k] * x[k]).sum();
+        x[r] = (b[r] - s) / a[r][r];
+    }
+    if x.iter().all(|v| v.is_finite()) {
+        Some(x)
+    } else {
+        None
+    }
+}
+
+fn invert(a: &[Vec<f64>]) -> Option<Vec<Vec<f64>>> {
+    let n = a.len();
+    let mut cols = Vec::with_capacity(n);
+    for c in 0..n {
+        let e: Vec<f64> = (0..n).map(|i| if i == c { 1.0 } else { 0.0 }).collect();
+        cols.push(solve(a.to_vec(), e)?);
+    }
+    Some(
+        (0..n)
+            .map(|i| (0..n).map(|j| cols[j][i]).collect())
+            .collect(),
+    )
+}
+
+/// Levenberg–Marquardt fit of the `free` fields on `segs`, starting from `start`.
+pub fn fit(
+    ctx: &Ctx,
+    segs: &[Segment],
+    start: &ModelParams,
+    free: &[Field],
+    max_iter: usize,
+) -> FitResult {
+    let k = free.len();
+    let scales: Vec<(f64, f64, f64)> = free.iter().map(|f| f.scale_bounds()).collect();
+    let to_model = |x: &[f64]| {
+        let mut m = start.clone();
+        for (i, f) in free.iter().enumerate() {
+            let (s, lo, hi) = scales[i];
+            f.set(&mut m, (x[i] * s).clamp(lo, hi));
+        }
+        m
+    };
+    let mut x: Vec<f64> = free
+        .iter()
+        .enumerate()
+        .map(|(i, f)| {
+            let (s, lo, hi) = scales[i];
+            f.get(start).clamp(lo, hi) / s
+        })
+        .collect();
+    let mut r = ctx.resid_vec(&to_model(&x), segs);
+    let mut sse: f64 = r.iter().map(|v| v * v).sum();
+    let n = r.len();
+    let mut lambda = 1e-3;
+    let mut iterations = 0;
+    let mut jac: Vec<Vec<f64>> = Vec::new();
+    let mut jtj = vec![vec![0.0; k]; k];
+    for it in 0..max_iter {
+        iterations = it + 1;
+        // forward-difference Jacobian, stepping inward at an upper bound
+        jac = (0..k)
+            .into_par_iter()
+            .map(|i| {
+                let (s, _, hi) = scales[i];
+                let mut h = 1e-4 * x[i].abs().max(1.0);
+                if (x[i] + h) * s > hi {
+                    h = -h;
+                }
+                let mut xp = x.clone();
+                xp[i] += h;
+                let rp = ctx.resid_vec(&to_model(&xp), segs);
+                rp.iter().zip(&r).map(|(a, b)| (a - b) / h).collect()
+            })
+            .collect();
+        for a in 0..k {
+            for b in a..k {
+                let v: f64 = jac[a].iter().zip(&jac[b]).map(|(p, q)| p * q).sum();
+                jtj[a][b] = v;
+                jtj[b][a] = v;
+            }
+        }
+        let g: Vec<f64> = (0..k)
+            .map(|a| jac[a].iter().zip(&r).map(|(p, q)| p * q).sum())
+            .collect();
+        // parameters held at a bound by a gradient pointing outwards stay there (active set)
+        let active: Vec<bool> = (0..k)
+            .map(|i| {
+                let (s, lo, hi) = scales[i];
+                (x[i] * s <= lo && g[i] > 0.0) || (x[i] * s >= hi && g[i] < 0.0)
+            })
+            .collect();
+        let mut improved = false;
+        for _ in 0..8 {
+            let mut a = jtj.clone();
+            let mut rhs: Vec<f64> = g.iter().map(|v| -v).collect();
+            for d in 0..k {
+                a[d][d] += lambda * jtj[d][d].max(1e-12);
+                if active[d] {
+                    for e in 0..k {
+                        a[d][e] = 0.0;
+                        a[e][d] = 0.0;
+                    }
+                    a[d][d] = 1.0;
+                    rhs[d] = 0.0;
+                }
+            }
+            let Some(dx) = solve(a, rhs) else {
+                lambda *= 10.0;
+                continue;
+            };
+            let xn: Vec<f64> = x
+                .iter()
+                .zip(&dx)
+                .enumerate()
+                .map(|(i, (a, b))| {
+                    let (s, lo, hi) = scales[i];
+                    (a + b).clamp(lo / s, hi / s)
+                })
+                .collect();
+            let rn = ctx.resid_vec(&to_model(&xn), segs);
+            let ssen: f64 = rn.iter().map(|v| v * v).sum();
+            if ssen < sse {
+                let rel = (sse - ssen) / sse.max(1e-300);
+                let moved = x
+                    .iter()
+                    .zip(&xn)
+                    .map(|(a, b)| (a - b).abs())
+                    .fold(0.0, f64::max);
+                x = xn;
+                r = rn;
+                sse = ssen;
+                lambda = (lambda / 3.0).max(1e-9);
+                improved = true;
+                if rel < 1e-6 || moved < 1e-6 {
+                    improved = false; // converged
+                }
+                break;
+            }
+            lambda *= 4.0;
+        }
+        if !improved {
+            break;
+        }
+    }
+    // covariance from the last Jacobian, scaled by the residual variance
+    let dof = (n as f64 - k as f64).max(1.0);
+    let s2 = (sse / dof).max(1e-12);
+    let se = if jac.is_empty() {
+        vec![f64::NAN; k]
+    } else {
+        match invert(&jtj) {
+            Some(inv) => (0..k)
+                .map(|i| (inv[i][i].max(0.0) * s2).sqrt() * scales[i].0)
+                .collect(),
+            None => vec![f64::INFINITY; k],
+        }
+    };
+    FitResult {
+        params: to_model(&x),
+        free: free.to_vec(),
+        se,
+        sse,
+        n,
+        iterations,
+    }
+}
+
+/// Autocorrelation of a series at lags 1..=max_lag.
+pub fn autocorr(x: &[f64], max_lag: usize) -> Vec<f64> {
+    let n = x.len();
+    if n < 3 {
+        return vec![];
+    }
+    let mean = x.iter().sum::<f64>() / n as f64;
+    let c0: f64 = x.iter().map(|v| (v - mean).powi(2)).sum();
+    (1..=max_lag.min(n - 1))
+        .map(|l| {
+            let c: f64 = (l..n).map(|i| (x[i] - mean) * (x[i - l] - mean)).sum();
+            if c0 > 0.0 {
+                c / c0
+            } else {
+                0.0
+            }
+        })
+        .collect()
+}
+
+/// Ljung–Box statistic over segments (autocorrelations pooled), with its lag count.
+pub fn ljung_box(series: &[Vec<f64>], max_lag: usize) -> (f64, usize) {
+    // pooled autocorrelation: sum over segments of lagged products / total variance
+    let mut c = vec![0.0; max_lag + 1];
+    let mut n = 0usize;
+    for x in series {
+        if x.len() <= max_lag {
+            continue;
+        }
+        let mean = x.iter().sum::<f64>() / x.len() as f64;
+        for l in 0..=max_lag {
+            c[l] += (l..x.len())
+                .map(|i| (x[i] - mean) * (x[i - l] - mean))
+                .sum::<f64>();
+        }
+        n += x.len();
+    }
+    if n == 0 || c[0] <= 0.0 {
+        return (0.0, max_lag);
+    }
+    let nf = n as f64;
+    let q = (1..=max_lag)
+        .map(|l| (c[l] / c[0]).powi(2) / (nf - l as f64))
+        .sum::<f64>()
+        * nf
+        * (nf + 2.0);
+    (q, max_lag)
+}
+
+/// Upper 1 % quantile of χ²(k) (Wilson–Hilferty).
+pub fn chi2_q99(k: usize) -> f64 {
+    let k = k as f64;
+    let z = 2.326;
+    k * (1.0 - 2.0 / (9.0 * k) + z * (2.0 / (9.0 * k)).sqrt()).powi(3)
+}
+
+/// Fit % (as MATLAB's compare): 100 (1 − ‖y − ŷ‖ / ‖y − ȳ‖).
+pub fn fit_percent(y: &[f64], yhat: &[f64]) -> f64 {
+    let n = y.len() as f64;
+    if n == 0.0 {
+        return f64::NAN;
+    }
+    let mean = y.iter().sum::<f64>() / n;
+    let num: f64 = y.iter().zip(yhat).map(|(a, b)| (a - b).powi(2)).sum();
+    let den: f64 = y.iter().map(|a| (a - mean).powi(2)).sum();
+    if den <= 0.0 {
+        return f64::NAN;
+    }
+    100.0 * (1.0 - (num / den).sqrt())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn solve_and_invert_small_systems() {
+        let a = vec![vec![4.0, 1.0], vec![1.0, 3.0]];
+        let x = solve(a.clone(), vec![1.0, 2.0]).unwrap();
+        assert!((x[0] - 1.0 / 11.0).abs() < 1e-12 && (x[1] - 7.0 / 11.0).abs() < 1e-12);
+        let inv = invert(&a).unwrap();
+        assert!((inv[0][0] - 3.0 / 11.0).abs() < 1e-12 && (inv[0][1] + 1.0 / 11.0).abs() < 1e-12);
+    }
+
+    #[test]
+    fn white_noise_passes_ljung_box_and_a_sine_fails() {
+        let mut rng = dogsync_base::rng::Rng::new(3);
+        let w: Vec<f64> = (0..2000).map(|_| rng.normal()).collect();
+        let (q, k) = ljung_box(&[w], 20);
+        assert!(q < chi2_q99(k), "{q}");
+        let s: Vec<f64> = (0..2000).map(|i| (i as f64 * 0.05).sin()).collect();
+        let (q, k) = ljung_box(&[s], 20);
+        assert!(q > 10.0 * chi2_q99(k), "{q}");
+        // chi² 99 % quantile for 20 dof is 37.57
+        assert!((chi2_q99(20) - 37.57).abs() < 0.3);
+    }
+
+    #[test]
+    fn mad_sigma_recovers_white_noise_on_a_smooth_curve() {
+        let mut rng = dogsync_base::rng::Rng::new(5);
+        let t: Vec<f64> = (0..3000)
+            .map(|i| i as f64 * 0.01 + rng.range(-2e-4, 2e-4))
+            .collect();
+        let x: Vec<f64> = t
+            .iter()
+            .map(|t| 100.0 - 5.0 * t + 0.2 * rng.normal())
+            .collect();
+        let idx: Vec<usize> = (1..2999).collect();
+        let s = mad_sigma(&t, &x, &idx);
+        assert!((s - 0.2).abs() < 0.015, "{s}");
+    }
+}

@@ -1,0 +1,286 @@
+//! The measured time series a diagnosis works on, in SI units, built from decoded frames.
+
+use super::DiagnoseError;
+use dogsync_physics::params::rpm_to_rad_s;
+use dogsync_plant::bench::BenchFrame;
+
+/// A recording: 10 ms sensor samples and the commanded duty, times relative to the first frame.
+#[derive(Debug, Clone, Default)]
+pub struct Recording {
+    /// Sensor frame times [s].
+    pub t: Vec<f64>,
+    /// Input shaft speed [rad/s].
+    pub w_is: Vec<f64>,
+    /// Output shaft speed [rad/s].
+    pub w_os: Vec<f64>,
+    /// Chamber pressure [Pa, absolute]; None when no sensor was fitted (0xFFFF throughout).
+    pub p: Option<Vec<f64>>,
+    /// Clutch position [%] (100 = fully open).
+    pub clutch_pct: Vec<f64>,
+    /// Commanded solenoid duty changes (time, duty 0…1), first entry at or before the first sample.
+    pub cmd: Vec<(f64, f64)>,
+    /// Split position from GBX_STATUS (true = high split); None when no status frames were seen.
+    pub split_high: Option<bool>,
+    /// Sequencer state per sample from GBX_STATUS (current gear, shift phase), when present.
+    pub status: Option<Vec<(i16, u8)>>,
+    /// Absolute time of the first frame [s] (log time base).
+    pub t0_abs: f64,
+}
+
+/// Builder that accepts decoded messages in time order.
+#[derive(Debug, Default)]
+pub struct RecordingBuilder {
+    t: Vec<f64>,
+    w_is: Vec<f64>,
+    w_os: Vec<f64>,
+    p: Vec<Option<f64>>,
+    clutch: Vec<f64>,
+    cmd: Vec<(f64, f64)>,
+    split_high: Option<bool>,
+    last_status: Option<(i16, u8)>,
+    status: Vec<Option<(i16, u8)>>,
+    t0: Option<f64>,
+}
+
+impl RecordingBuilder {
+    fn rel(&mut self, t: f64) -> f64 {
+        let t0 = *self.t0.get_or_insert(t);
+        t - t0
+    }
+    /// GBX_SENSORS: speeds in rpm, pressure in kPa (None = 0xFFFF), clutch in %.
+    pub fn sensors(
+        &mut self,
+        t_abs: f64,
+        input_rpm: f64,
+        output_rpm: f64,
+        pressure_kpa: Option<f64>,
+        clutch_pct: f64,
+    ) {
+        let t = self.rel(t_abs);
+        self.t.push(t);
+        self.w_is.push(rpm_to_rad_s(input_rpm));
+        self.w_os.push(rpm_to_rad_s(output_rpm));
+        self.p.push(pressure_kpa.map(|k| k * 1000.0));
+        self.clutch.push(clutch_pct);
+        self.status.push(self.last_status);
+    }
+    /// GW_CSB_CMD duty in %.
+    pub fn command(&mut self, t_abs: f64, duty_pct: f64) {
+        let t = self.rel(t_abs);
+        let d = (duty_pct / 100.0).clamp(0.0, 1.0);
+        match self.cmd.last() {
+            Some(&(_, last)) if (last - d).abs() < 1e-9 => {}
+            _ => self.cmd.push((t, d)),
+        }
+    }
+    /// GBX_STATUS: split position (−1 low … +1 high), current gear, shift phase.
+    pub fn status(&mut self, t_abs: f64, split_pos: f64, current_gear: i16, shift_phase: u8) {
+        let _ = self.rel(t_abs);
+        self.split_high = Some(split_pos > 0.0);
+        self.last_status = Some((current_gear, shift_phase));
+    }
+
+    pub fn finish(self, origin: &str) -> Result<Recording, DiagnoseError> {
+        if self.t.len() < 50 {
+            return Err(DiagnoseError::Empty(format!(
+                "{origin}: {} GBX_SENSORS frames (need at least 50)",
+                self.t.len()
+            )));
+        }
+        let n_p = self.p.iter().filter(|x| x.is_some()).count();
+        // a sensor counts as fitted when most frames carry a value; missing frames are filled by the
+        // neighbouring value (a dropped sample is not a pressure of zero)
+        let p = if n_p * 2 > self.p.len() {
+            let mut last = self.p.iter().flatten().next().copied().unwrap_or(0.0);
+            Some(
+                self.p
+                    .iter()
+                    .map(|x| {
+                        if let Some(v) = x {
+                            last = *v;
+                        }
+                        last
+                    })
+                    .collect(),
+            )
+        } else {
+            None
+        };
+        let mut cmd = self.cmd;
+        if cmd.is_empty() || cmd[0].0 > self.t[0] {
+            // before the first command the valve is taken to be exhausting (its safe state)
+            cmd.insert(0, (f64::NEG_INFINITY, 0.0));
+        }
+        let status = if self.status.iter().any(|s| s.is_some()) {
+            Some(self.status.iter().map(|s| s.unwrap_or((0, 15))).collect())
+        } else {
+            None
+        };
+        Ok(Recording {
+            t: self.t,
+            w_is: self.w_is,
+            w_os: self.w_os,
+            p,
+            clutch_pct: self.clutch,
+            cmd,
+            split_high: self.split_high,
+            status,
+            t0_abs: self.t0.unwrap_or(0.0),
+        })
+    }
+}
+
+/// What reading a log found besides the samples.
+#[derive(Debug, Clone, Default, serde::Serialize)]
+pub struct LogStats {
+    pub lines: u64,
+    pub frames: u64,
+    /// Malformed lines skipped by the candump reader.
+    pub skipped_lines: u64,
+    /// Frames dropped by the codec (wrong checksum, repeated counter, wrong length).
+    pub dropped_frames: u64,
+    /// Frames of messages the diagnosis does not use.
+    pub other_frames: u64,
+}
+
+impl Recording {
+    /// Build from bench frames in memory (same values the log carries).
+    pub fn from_bench_frames(frames: &[BenchFrame]) -> Result<Recording, DiagnoseError> {
+        let mut b = RecordingBuilder::default();
+        for f in frames {
+            match f {
+                BenchFrame::Sensors {
+                    t_s,
+                    input_rpm,
+                    output_rpm,
+                    pressure_kpa,
+                    clutch_pct,
+                } => b.sensors(*t_s, *input_rpm, *output_rpm, *pressure_kpa, *clutch_pct),
+                BenchFrame::Cmd { t_s, duty_pct } => b.command(*t_s, *duty_pct),
+                BenchFrame::Status { t_s, split_high } => {
+                    b.status(*t_s, if *split_high { 1.0 } else { -1.0 }, 0, 3)
+                }
+            }
+        }
+        b.finish("bench frames")
+    }
+
+    /// Read a `candump -l` log (or the screen form with time stamps) through the contract codec.
+    pub fn from_candump<R: std::io::BufRead>(
+        reader: R,
+        origin: &str,
+    ) -> Result<(Recording, LogStats), DiagnoseError> {
+        use dogsync_can::candump::{ReadOptions, Reader};
+        let mut codec = dogsync_can::Codec::contract();
+        let ids = |c: &dogsync_can::Codec, n: &str| {
+            c.message_id(n).map_err(|e| DiagnoseError::Read {
+                path: origin.into(),
+                reason: e.to_string(),
+            })
+        };
+        let (m_sens, m_stat, m_cmd) = (
+            ids(&codec, "GBX_SENSORS")?,
+            ids(&codec, "GBX_STATUS")?,
+            ids(&codec, "GW_CSB_CMD")?,
+        );
+        let mut b = RecordingBuilder::default();
+        let mut st = LogStats::default();
+        let mut rd = Reader::new(reader, ReadOptions::default());
+        for r in rd.by_ref() {
+            let rec = r.map_err(|e| DiagnoseError::Read {
+                path: origin.into(),
+                reason: e.to_string(),
+            })?;
+            st.frames += 1;
+            let Some(t) = rec.t else {
+                return Err(DiagnoseError::Read {
+                    path: origin.into(),
+                    reason: format!(
+                        "frame {} has no time stamp (record with candump -l or -t a)",
+                        st.frames
+                    ),
+                });
+            };
+            let t = t.as_secs_f64();
+            let d = match codec.receive(&rec.frame) {
+                Ok(d) => d,
+                Err(dogsync_can::codec::CodecError::UnknownFrame { .. }) => {
+                    st.other_frames += 1;
+                    continue;
+                }
+                Err(e) => {
+                    st.dropped_frames += 1;
+                    tracing::debug!(error = %e, "Dropped a frame.");
+                    continue;
+                }
+            };
+            let v = |name: &str| d.get(name).flatten();
+            if d.id == m_sens {
+                let (Some(wi), Some(wo), Some(cl)) = (
+                    v("InputShaftSpeed"),
+                    v("OutputShaftSpeed"),
+                    v("ClutchPosition"),
+                ) else {
+                    st.dropped_frames += 1;
+                    continue;
+                };
+                let p = v("CsbChamberPressure").filter(|p| *p <= 3212.75);
+                b.sensors(t, wi, wo, p, cl);
+            } else if d.id == m_stat {
+                if let (Some(sp), Some(g), Some(ph)) =
+                    (v("SplitPosition"), v("CurrentGear"), v("ShiftPhase"))
+                {
+                    b.status(t, sp, g.round() as i16, ph.round() as u8);
+                }
+            } else if d.id == m_cmd {
+                if let Some(duty) = v("CsbSolenoidDuty") {
+                    b.command(t, duty);
+                }
+            } else {
+                st.other_frames += 1;
+            }
+        }
+        let rs = rd.stats();
+        st.lines = rs.lines;
+        st.skipped_lines = rs.skipped;
+        if st.dropped_frames > 0 || st.skipped_lines > 0 {
+            tracing::warn!(
+                origin,
+                dropped = st.dropped_frames,
+                skipped = st.skipped_lines,
+                "Some frames of the recording were unusable and are left out."
+            );
+        }
+        Ok((b.finish(origin)?, st))
+    }
+
+    /// Read a log file.
+    pub fn load(path: &std::path::Path) -> Result<(Recording, LogStats), DiagnoseError> {
+        let name = path.display().to_string();
+        let f = std::fs::File::open(path).map_err(|e| DiagnoseError::Read {
+            path: name.clone(),
+            reason: e.to_string(),
+        })?;
+        Self::from_candump(std::io::BufReader::with_capacity(1 << 16, f), &name)
+    }
+
+    pub fn len(&self) -> usize {
+        self.t.len()
+    }
+    pub fn is_empty(&self) -> bool {
+        self.t.is_empty()
+    }
+    /// Commanded duty in force at time t.
+    pub fn duty_at(&self, t: f64) -> f64 {
+        let k = self.cmd.partition_point(|c| c.0 <= t);
+        if k == 0 {
+            self.cmd.first().map(|c| c.1).unwrap_or(0.0)
+        } else {
+            self.cmd[k - 1].1
+        }
+    }
+    /// Duration covered by the sensor samples.
+    pub fn duration_s(&self) -> f64 {
+        self.t.last().copied().unwrap_or(0.0) - self.t.first().copied().unwrap_or(0.0)
+    }
+}
