@@ -2,7 +2,7 @@
 # Long fuzz runs (nightly + cargo-fuzz): every target for RUNS executions (default 10 million), no
 # sanitizer (safe Rust; libFuzzer coverage only), inputs capped at 512 bytes. Prints one line per
 # target: executions, exec/s, wall time, peak RSS. Exits non-zero on the first crash; the input
-# is then in fuzz/artifacts/<target>/ — add it to tests/fuzz_regressions/ (see README).
+# is then in fuzz/artifacts/<target>/ — add it to tests/fuzz_regressions/ (see docs/reliability.md).
 #   fuzz/run.sh                         # all targets, 10 M each
 #   RUNS=1000000 fuzz/run.sh frame_decode
 set -euo pipefail

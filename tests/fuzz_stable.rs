@@ -1,6 +1,6 @@
 //! Stable-Rust fuzz tier: every target of `dogsync::fuzz_targets` over the committed corpus
 //! (`fuzz/corpus/<target>/`, which cargo-fuzz grows) plus seeded random and mutated inputs.
-//! The long runs (≥ 10 million executions per target) are the cargo-fuzz ones in README "Reliability".
+//! The long runs (≥ 10 million executions per target) are the cargo-fuzz ones in docs/reliability.md.
 //!
 //! A failure prints the target, the seed and the input (hex) so it can be turned into a regression.
 

@@ -1,4 +1,4 @@
-//! Issue 2's command contract end to end: `dogsync prob|map|stats --json` names and numbers, and bad
+//! The physics commands' contract end to end: `dogsync prob|map|stats --json` names and numbers, and bad
 //! input rejected with an error naming it.
 use serde_json::Value;
 use std::process::Command;

@@ -1,7 +1,7 @@
 #!/usr/bin/env python3
-"""Independent re-computation of `dogsync stats` (Tables 9-11 against eq 24 and eq 30-45) under every
-reading of the thesis/issue that was tried to reproduce the issue's figures (analytical 4 of 27 classes
-outside, numerical 1, log-likelihood gain about 72 = 22 / 40 / 10 for gears 1 / 3 / 5).
+"""Independent re-computation of `dogsync stats` (Tables 9-11 against eq 24 and eq 30-45) under the
+readings of the thesis' method listed in docs/physics-validation.md (class mean, quadrature, clip,
+confidence level, where the loss torque acts).
 
 Written separately from the Rust code: closed-form analytical P; the numerical model as an explicit
 time-stepping of the face-friction slip phase after the impact (impulse m2 v1 through the face friction

@@ -42,7 +42,7 @@ fn engagement_us(p: &Params) -> anyhow::Result<f64> {
 }
 
 /// The SciPy LSODA peer (benches/peer_scipy.py) on the same case as `engagement_us`, rtol 1e-3
-/// (already within 4e-4 of the reference probability, README physics section); median of 11 [ms].
+/// (already within 4e-4 of the reference probability, docs/physics-validation.md); median of 11 [ms].
 fn lsoda_ms(p: &Params) -> Result<f64, String> {
     use std::io::Write;
     use std::process::{Command, Stdio};

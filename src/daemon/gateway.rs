@@ -1560,7 +1560,7 @@ mod tests {
         assert!(cmd_of(&out).is_safe(), "26 ms > 25 ms");
     }
 
-    // --- Reliability (issue 7): replay window and stuck-sensor detector in the core. ---
+    // --- Reliability: replay window and stuck-sensor detector in the core. ---
 
     fn status_free(w: &mut Wire) -> Frame {
         w.encode_status(

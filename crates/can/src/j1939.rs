@@ -1,7 +1,7 @@
 //! SAE J1939 identifiers (priority, PGN, PDU1/PDU2, DA, SA), the TSC1-style counter/checksum, and the
 //! address claim (J1939-81, PGN 60928) as a sans-IO state machine.
 //!
-//! Implemented here rather than with the `j1939` crate, which is GPL-3.0-only (see README).
+//! Implemented here rather than with the `j1939` crate, which is GPL-3.0-only (docs/can.md, "Licence choice for J1939").
 //! Every function is total: no input makes it panic.
 
 use super::frame::Frame;

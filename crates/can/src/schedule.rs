@@ -2,7 +2,7 @@
 //! is due at an offset from one absolute start instant, `(t_log − t_first) / speed`, never at
 //! "previous send + gap", so sleeping late once does not delay the rest of the log (the python-can
 //! player's accumulated-sleep drift). Pure: the caller owns the clock.
-//! (Written by the daemon engineer in `daemon::schedule`; the one scheduler of the project.)
+//! The one scheduler of the project.
 
 use std::time::Duration;
 

@@ -138,9 +138,8 @@ pub fn ci_half_width(trials: u32, delta_conf: f64) -> f64 {
 ///
 /// Convention for a model P = 1 (or 0) contradicted by the data (a failure in a class where the model
 /// says "always engages"): P is clipped to [1/(2N), 1 − 1/(2N)] with N the class' trials — half a trial,
-/// i.e. the model is credited with the resolution of the experiment. The issue states the comparison
-/// with this convention; the thesis itself reports no log-likelihood (see the README, "Physics:
-/// validation against the bench data", for what the other conventions give).
+/// i.e. the model is credited with the resolution of the experiment. The thesis itself reports no
+/// log-likelihood (docs/physics-validation.md gives what the other conventions give).
 pub fn binomial_loglik(p_model: f64, trials: u32, successes: u32) -> f64 {
     binomial_loglik_clipped(p_model, trials, successes, Clip::HalfTrial)
 }
@@ -186,7 +185,7 @@ pub enum ClassMean {
 }
 
 /// Readings of the statistics that the thesis leaves open (the defaults are dogsync's choice; the
-/// others are kept to reproduce the README's hypothesis table).
+/// others are kept to reproduce the hypothesis table of docs/physics-validation.md).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct StatsOptions {
     pub mean: ClassMean,
@@ -376,10 +375,10 @@ mod tests {
     }
 
     /// What eq 24 and eq 30–45 give on Tables 9–11 with the default readings. The per-class means and
-    /// the gains were cross-checked by an independent implementation (`tools/stats_hypotheses.py`:
+    /// the gains were cross-checked by an independent implementation (`tests/stats_hypotheses.py`:
     /// closed-form analytical P, explicit time-stepping of the slip phase), which agrees to 4 decimals.
-    /// The issue expects 4 (not 5) analytical classes outside and gains ≈ 22 / 40 / 10; no defensible
-    /// reading reproduces that (README, "Physics: validation against the bench data").
+    /// Eq 30 as `shared/spec/model.md` states it: 5 / 1 classes outside, gain 73.0
+    /// (docs/physics-validation.md).
     #[test]
     fn thesis_tables_against_both_models() {
         let p = Params::thesis();
@@ -388,7 +387,7 @@ mod tests {
         // the data: 5072 shifts
         let n: u32 = r.analytical.iter().map(|c| c.trials).sum();
         assert_eq!(n, 5072);
-        // numerical model with friction losses: exactly gear 5 [4, 5] outside (issue 2: 1 of 27)
+        // numerical model with friction losses: exactly gear 5 [4, 5] outside (1 of 27)
         assert_eq!(outside(&r.numerical), vec![(5, 4.0)]);
         // analytical: these five; gear 3 [3.5, 4.5] misses its interval by 0.0057 only
         assert_eq!(
@@ -486,7 +485,7 @@ mod tests {
         }
     }
 
-    /// The other readings of the README's hypothesis table, as the code computes them.
+    /// The other readings of the hypothesis table (docs/physics-validation.md), as the code computes them.
     #[test]
     fn alternative_readings() {
         let p = Params::thesis();
@@ -518,7 +517,7 @@ mod tests {
         let g = gains(&e6);
         assert!((g[2] - 10.6).abs() < 0.1, "{g:?}");
         assert!((g[1] - 46.43).abs() < 0.02, "{g:?}");
-        // no midpoint-rule resolution gives the issue's 4: it stays 5 from 1 to 12 points per class
+        // no midpoint-rule resolution gives 4: it stays 5 from 1 to 12 points per class
         for n in 1..=12 {
             let r = report_with(
                 &p,
@@ -536,7 +535,7 @@ mod tests {
         p95.stats.delta_conf = 0.95;
         let r95 = report(&p95, &cls).unwrap();
         assert_eq!(outside(&r95.analytical).len(), 3);
-        // δ in [0.912, 0.938] would give the issue's 4 (Table 6 says 0.9)
+        // δ in [0.912, 0.938] would give 4 (Table 6 says 0.9)
         let mut p92 = p.clone();
         p92.stats.delta_conf = 0.92;
         let r92 = report(&p92, &cls).unwrap();

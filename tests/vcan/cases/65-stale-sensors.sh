@@ -1,4 +1,4 @@
-# Stale inputs (issue #4 item 9): the plant's I/O unit stops sending GBX_SENSORS for 200 ms in
+# Stale inputs: the plant's I/O unit stops sending GBX_SENSORS for 200 ms in
 # the middle of the 1 -> 3 upshift (a scenario like scenarios/stale_sensors.toml, with a shift
 # around the silence) and comes back. Pass: the capture shows exhaust + dog enable off within
 # 40 ms of the last GBX_SENSORS and only safe commands until the sensors return (canlog.py safe),

@@ -8,7 +8,7 @@
 # absolute figures are far above native ones; the ratio is what compares.
 # The forwarders are measured in VCAN_LAT_ROUNDS rounds (default 2), interleaved (C, Bus, gateway,
 # C, ...), so that host load drifting during the run hits all of them alike; the ratio is the median
-# of the rounds' p50 ratios. Target: gateway p50 <= 1.5x the C loop's (issue #4).
+# of the rounds' p50 ratios. Target: gateway p50 <= 1.5x the C loop's.
 # VCAN_LAT_VARIANTS="tokio tokio-nots tokio-io tokio-multi blocking" also measures the other
 # `cansock-echo forward --variant` loops (where a tokio forwarder's latency goes); default: tokio.
 # A benchmark: it prints the figures and the ratio; VCAN_LAT_STRICT=1 makes a miss of the 1.5x target fail

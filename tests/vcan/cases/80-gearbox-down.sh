@@ -1,4 +1,4 @@
-# Bus-level fault (issue #7 item 2): the gearbox interface goes down in the middle of the 1 -> 3
+# Bus-level fault: the gearbox interface goes down in the middle of the 1 -> 3
 # upshift of scenarios/launch_two_upshifts.toml (`ip link set vcan1 down`, 300 ms, `up`).
 # Pass: the gateway logs the socket failure and the reopen, never actuates from stale or invalid
 # inputs (canlog.py unsafe, 40 ms), is safe (exhaust + enable off) in its first frames after the

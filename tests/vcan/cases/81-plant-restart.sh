@@ -1,4 +1,4 @@
-# Bus-level fault (issue #7 item 2): the plant (the gearbox I/O unit) is killed (SIGKILL) in the
+# Bus-level fault: the plant (the gearbox I/O unit) is killed (SIGKILL) in the
 # middle of the 1 -> 3 upshift and restarted 0.5 s later; the new plant starts its scenario again
 # (launch and two upshifts).
 # Pass: the gateway sends exhaust + enable off within 40 ms of the last GBX_SENSORS (canlog.py safe),

@@ -1,4 +1,4 @@
-# Bus-level fault (issue #7 item 2): the gateway is killed (SIGKILL) in the middle of the 1 -> 3
+# Bus-level fault: the gateway is killed (SIGKILL) in the middle of the 1 -> 3
 # upshift and restarted. There is no systemd in the VM: a supervisor loop emulates the unit's
 # Restart=on-failure with RestartSec=500ms (systemd/dogsync-gateway.service): it restarts the
 # gateway 0.5 s after any non-zero exit. The plant keeps running.

@@ -1,4 +1,4 @@
-# Bus-level faults (issue #7 item 2) between plant and gateway: the plant's gearbox bus is vcan2,
+# Bus-level faults between plant and gateway: the plant's gearbox bus is vcan2,
 # the gateway's vcan1, joined by tests/vcan/c/faultproxy instances (vcan2 -> vcan1 frames from
 # the I/O unit SA 0x80; vcan1 -> vcan2 frames from the gateway SA 0x03). The plant -> gateway
 # direction drops (single and bursts), duplicates (repeated counters), flips bits (bad checksums)

@@ -1,4 +1,4 @@
-# Soak (issue #7 item 3): gateway + plant over vcan for VCAN_SOAK_S seconds (default 75: the CI
+# Soak: gateway + plant over vcan for VCAN_SOAK_S seconds (default 75: the CI
 # version; `tests/soak.sh --minutes N` runs the long one) with the vehicle bus at 80 % load.
 #
 # Load: vcan has no bit rate, so load is frames/s relative to what a 250 kbit/s J1939 bus carries:
@@ -129,11 +129,10 @@ PY
 #   exceeds that disturbance's span by <= 50 ms — a long gap while the reference kept its period is the
 #   gateway's own stall and fails (canlog.judge_jitter, unit-tested in test_canlog.py);
 #   no counter break (no cycle that ran lost its frame).
-# Why not "longest gap <= the reference's longest + 15 ms" (session 3's rule): a VM stall hits the two
-# processes unequally by chance (which vCPU, where in the period). Clean-clone CI refused session 3 at
-# gateway 84.2 vs reference 68.0 ms, and this session's first CI run had gateway 82.2 ms at 28.54 s
-# while the reference had 35.8 + 18.8 + 19.4 ms gaps at 28.55–28.62 s: one disturbance, 73 ms long for
-# the reference; its p99.9 was below the reference's (14.8 vs 15.3 ms).
+# Why not "longest gap <= the reference's longest + 15 ms": a VM stall hits the two processes unequally
+# by chance (which vCPU, where in the period). A capture had gateway 82.2 ms at 28.54 s while the
+# reference had 35.8 + 18.8 + 19.4 ms gaps at 28.55–28.62 s: one disturbance, 73 ms long for the
+# reference; the gateway's p99.9 was below the reference's (14.8 vs 15.3 ms).
 $CANLOG period cap.log --id vcan1:0CFF2003 --period-ms 10 --max-gap-ms 1e9 >period.json ||
   { cat period.json; fail "GW_CSB_CMD counter breaks: a cycle's frame was lost"; }
 $CANLOG period ticker.cap --id vcan2:18FFAA99 --period-ms 10 --max-gap-ms 1e9 >ticker_period.json ||
