@@ -12,8 +12,8 @@ start_gateway gateway.log
 t0=$EPOCHREALTIME
 start_plant plant1.log "$SC"
 sleep 3.15                              # the 1 -> 3 request is at 3.0 s of the scenario
+t_kill=$EPOCHREALTIME                   # before the kill: on a loaded host `wait` may return late
 kill -KILL "$PLANT_PID"; wait "$PLANT_PID" 2>/dev/null || true
-t_kill=$EPOCHREALTIME
 sleep 0.5
 t_restart=$EPOCHREALTIME
 start_plant plant2.log "$SC"
