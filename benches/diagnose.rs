@@ -1,6 +1,6 @@
 //! Benchmark: full diagnosis (identification, every candidate of the library with multi-start refits,
 //! pairs, held-out judging) of a 60 s bench recording with a pressure sensor, and of 60 s of closed-loop
-//! synchronizations recorded by dogsync (config/sync/), from the candump bytes. Target ≤ 20 s.
+//! synchronizations recorded by dogsync (config/sync/), from the candump bytes. Target ≤ 5 s.
 
 use dogsync_diagnose::judge::{diagnose, diagnose_rig};
 use dogsync_diagnose::Recording;
@@ -29,7 +29,7 @@ fn main() {
         let d = diagnose(&rec, &p).expect("diagnose");
         let secs = t0.elapsed().as_secs_f64();
         println!(
-            "diagnose 60 s recording, {name}: {secs:.2} s (target <= 20 s), {} candidates + {} pairs, verdict {} {:?}",
+            "diagnose 60 s recording, {name}: {secs:.2} s (target <= 5 s), {} candidates + {} pairs, verdict {} {:?}",
             d.candidates.len(),
             d.pairs.len(),
             d.verdict,
@@ -64,7 +64,7 @@ fn closed_loop(p: &Params) {
         let d = diagnose_rig(&rec, p, cfg.session.rig).expect("diagnose");
         let secs = t0.elapsed().as_secs_f64();
         println!(
-            "diagnose 60 s of closed-loop synchronizations, {name} ({} segments): {secs:.2} s (target <= 20 s), {} candidates + {} pairs, verdict {} {:?}",
+            "diagnose 60 s of closed-loop synchronizations, {name} ({} segments): {secs:.2} s (target <= 5 s), {} candidates + {} pairs, verdict {} {:?}",
             d.segments,
             d.candidates.len(),
             d.pairs.len(),

@@ -145,6 +145,20 @@ fn chamber_leak_is_named_not_supply_offset() {
     let (a, se) = param(&d, "area_m2");
     close(a, 1.0e-5, 0.15);
     assert!(se > 0.0 && se < 0.1 * a);
+    // the 95 % interval holds the hidden value
+    let iv = d.effects[0].interval["area_m2"];
+    assert!(
+        iv[0] < 1.0e-5 * 1.15 && iv[1] > 1.0e-5 * 0.85 && iv[0] < a && a < iv[1],
+        "{iv:?}"
+    );
+    // a parameter file cannot hold a leak yet: said so, and the file is the identified nominal one
+    let text = dogsync_diagnose::report::params_toml(&d, &Params::thesis(), "leak.log").unwrap();
+    assert!(
+        text.contains("not held by this file") && text.contains("chamber_leak"),
+        "{text}"
+    );
+    let q = Params::from_toml_str(&text, "written").unwrap();
+    assert_eq!(q.pneumatics.p_sup_pa, Params::thesis().pneumatics.p_sup_pa);
 }
 
 #[test]
@@ -154,6 +168,19 @@ fn supply_offset_is_named_not_chamber_leak() {
     assert_effect(&d, "supply_pressure_offset");
     assert!(d.effects.iter().all(|e| e.id != "chamber_leak"));
     close(param(&d, "dp_pa").0, -1500.0, 0.15);
+    // written as a parameter file: it loads, holds the identified values and the offset in p_sup
+    let p = Params::thesis();
+    let text = dogsync_diagnose::report::params_toml(&d, &p, "supply.log").unwrap();
+    let q = Params::from_toml_str(&text, "written").unwrap();
+    assert_eq!(q.losses.c_csb_nm_pa, d.model.c_csb);
+    assert_eq!(q.pneumatics.a_load_m2, d.model.a_load);
+    assert_eq!(q.pneumatics.a_exh_m2, d.model.a_exh);
+    assert_eq!(q.losses.a_nm, d.model.a);
+    close(q.pneumatics.p_sup_pa - p.pneumatics.p_sup_pa, -1500.0, 0.15);
+    assert!(
+        text.contains("Effect taken in: supply_pressure_offset"),
+        "{text}"
+    );
 }
 
 #[test]
@@ -168,7 +195,7 @@ fn spring_preload_is_named() {
 fn smaller_brake_constant_is_absorbed_by_identification_not_called_preload() {
     let d = run("smaller_c");
     assert_eq!(d.verdict, "none", "{}", d.explanation);
-    close(d.nominal["c_csb"], 1.75e-4, 0.01);
+    close(d.nominal["c_csb"].value, 1.75e-4, 0.01);
 }
 
 #[test]
@@ -363,4 +390,35 @@ fn two_hidden_effects_are_both_named() {
     assert!(d.effects[1].heldout_rmse_after < d.effects[1].heldout_rmse_before);
     let leak = d.effects.iter().find(|e| e.id == "chamber_leak").unwrap();
     close(leak.params["area_m2"], 1.0e-5, 0.2);
+}
+
+#[test]
+fn cross_sections_are_identified_without_a_pressure_sensor() {
+    // a valve 10 % off nominal on both orifices and a 9 % stronger brake, no chamber pressure sensor: the
+    // five parameters come from the speed response to the brake pulses (not kept at the configured
+    // values), each inside its reported 95 % interval, and nothing is named
+    let cfg = BenchConfig::from_toml_str(
+        "[session]\nseed = 43\npressure_sensor = false\n[truth]\na_load_m2 = 4.2e-4\na_exh_m2 = 3.85e-4\nc_csb_nm_pa = 2.0e-4\n",
+        "test",
+    )
+    .unwrap();
+    let rec = recording(&cfg);
+    assert!(rec.p.is_none());
+    let d = diagnose(&rec, &Params::thesis()).unwrap();
+    assert_eq!(d.verdict, "none", "{}", d.explanation);
+    for (name, truth) in [("A_load", 4.2e-4), ("A_exh", 3.85e-4), ("c_csb", 2.0e-4)] {
+        let iv = &d.nominal[name];
+        eprintln!("{name}: {iv:?}");
+        close(iv.value, truth, 0.05);
+        let (lo, hi) = (iv.lo.unwrap(), iv.hi.unwrap());
+        assert!(
+            lo <= truth && truth <= hi,
+            "{name}: {truth} outside {lo} … {hi}"
+        );
+        assert!(iv.determined, "{iv:?}");
+        assert!(
+            (iv.value - iv.configured).abs() > 0.05 * iv.configured,
+            "{iv:?}"
+        );
+    }
 }

@@ -28,6 +28,10 @@ pub struct Args {
     /// Gearbox parameter file (default: the embedded config/gearbox.toml).
     #[arg(long)]
     pub params: Option<PathBuf>,
+    /// Write a gearbox parameter file (format of config/gearbox.toml) with the identified nominal values
+    /// (and a named supply pressure offset in p_sup_pa), for `dogsync curves --params FILE`.
+    #[arg(long)]
+    pub write_params: Option<PathBuf>,
     /// Where the recording was made: the output-side inertia `output_shaft_load` acts on.
     #[arg(long, value_enum, default_value = "bench")]
     pub rig: dogsync_physics::params::Rig,
@@ -62,6 +66,12 @@ pub fn run(a: Args) -> anyhow::Result<()> {
     if !a.no_svg {
         diagnosis_svg(&d, &rec, &svg)?;
         tracing::info!(svg = %svg.display(), "Wrote the diagnosis figure.");
+    }
+    if let Some(f) = &a.write_params {
+        let text = dogsync_diagnose::report::params_toml(&d, &p, &log.display().to_string())?;
+        std::fs::write(f, text)
+            .map_err(|e| anyhow::anyhow!("cannot write the parameter file {}: {e}", f.display()))?;
+        tracing::info!(file = %f.display(), "Wrote the identified gearbox parameters.");
     }
     let mut v = serde_json::to_value(&d)?;
     v["log"] = serde_json::to_value(&stats)?;

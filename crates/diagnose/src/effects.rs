@@ -204,14 +204,15 @@ pub const LIBRARY: &[Effect] = &[
     },
 ];
 
-/// Nominal parameters refitted together with every effect (the pressure-side ones only with a sensor).
-pub fn nominal_fields(pressure_sensor: bool) -> Vec<Field> {
-    let mut v = vec![Field::A, Field::B, Field::CCsb];
-    if pressure_sensor {
-        v.push(Field::ALoad);
-        v.push(Field::AExh);
-    }
-    v
+/// The five nominal parameters, identified from every recording and refitted together with every effect.
+/// Without a pressure sensor the cross-sections are identified from the speed response to the brake
+/// pulses (the chamber's rise and fall shape the brake torque); when the recording cannot determine one, its
+/// interval says so (see `identify::nominal_intervals`).
+pub const NOMINAL: [Field; 5] = [Field::A, Field::B, Field::CCsb, Field::ALoad, Field::AExh];
+
+/// The nominal parameters as a list (see [`NOMINAL`]).
+pub fn nominal_fields() -> Vec<Field> {
+    NOMINAL.to_vec()
 }
 
 /// Look up an effect by id.

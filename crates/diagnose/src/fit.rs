@@ -4,7 +4,7 @@
 
 use super::effects::Field;
 use super::segment::Segment;
-use super::simulate::{simulate, ModelConsts, ModelParams, SimOut};
+use super::simulate::{simulate_sd, ModelConsts, ModelParams, SimOut};
 use super::Recording;
 use rayon::prelude::*;
 use serde::Serialize;
@@ -249,7 +249,7 @@ impl<'a> Ctx<'a> {
     /// Simulate a segment and form its residuals. The initial countershaft speed and output speed are
     /// nuisance parameters: their least-squares correction is applied through the simulated sensitivity.
     pub fn resid(&self, m: &ModelParams, seg: &Segment) -> SegResid {
-        let mut sim = simulate(self.consts, m, self.rec, seg);
+        let mut sim = simulate_sd(self.consts, m, self.rec, seg, self.noise.p);
         let rec = self.rec;
         let mut w: Vec<f64> = (0..seg.len())
             .map(|k| rec.w_is[seg.i0 + k] - sim.w_is[k])
@@ -471,6 +471,7 @@ pub fn fit(
             let rn = ctx.resid_vec(&to_model(&xn), segs);
             let ssen: f64 = rn.iter().map(|v| v * v).sum();
             if ssen < sse {
+                let sse_prev = sse;
                 let rel = (sse - ssen) / sse.max(1e-300);
                 let moved = x
                     .iter()
@@ -482,7 +483,9 @@ pub fn fit(
                 sse = ssen;
                 lambda = (lambda / 3.0).max(1e-9);
                 improved = true;
-                if rel < 1e-6 || moved < 1e-6 {
+                // converged: a relative change below 1e-6, a step below 1e-6 of the scale, or a gain of
+                // log-likelihood below 0.01 (statistically nothing)
+                if rel < 1e-6 || moved < 1e-6 || sse_prev - ssen < 0.02 {
                     improved = false; // converged
                 }
                 break;

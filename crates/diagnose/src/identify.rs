@@ -7,6 +7,7 @@ use super::segment::{segments, Segment};
 use super::simulate::{simulate, ModelConsts, ModelParams};
 use super::{DiagnoseError, Recording};
 use dogsync_physics::params::Params;
+use rayon::prelude::*;
 use serde::Serialize;
 
 /// An estimate with its standard error.
@@ -40,6 +41,136 @@ pub struct Identified {
     pub noise: Noise,
     pub direct: Direct,
     pub refined: FitResult,
+    /// 95 % intervals of the five nominal parameters (profile likelihood where the standard error is large).
+    pub intervals: Vec<ParamInterval>,
+}
+
+/// A nominal parameter with its 95 % interval, and whether the recording determines it.
+#[derive(Debug, Clone, Serialize)]
+pub struct ParamInterval {
+    pub name: &'static str,
+    pub value: f64,
+    /// Standard error from the curvature at the optimum.
+    pub se: f64,
+    /// 95 % interval; an end is None when the likelihood does not rise enough before the search limit
+    /// (the recording does not bound the parameter on that side).
+    pub lo: Option<f64>,
+    pub hi: Option<f64>,
+    /// True when both ends exist and the half-width is at most half the value.
+    pub determined: bool,
+    /// "curvature" (Wald, ±1.96 standard errors) or "profile likelihood".
+    pub method: &'static str,
+    /// The value in the parameter file the diagnosis started from.
+    pub configured: f64,
+}
+
+/// Relative standard error below which the curvature interval is used (the likelihood is quadratic there).
+const WALD_REL: f64 = 0.03;
+/// χ²(1) 95 % quantile.
+const CHI2_1_95: f64 = 3.841;
+
+/// 95 % intervals of the nominal parameters of a fit: ±1.96 standard errors where they are small, else the
+/// profile likelihood (the parameter stepped away from its estimate with the other free parameters refitted,
+/// until the normalised SSE rose by 3.84 times the residual variance), searched out to a factor of 4 from
+/// the estimate and the parameter's bounds.
+pub fn nominal_intervals(
+    ctx: &Ctx,
+    segs: &[Segment],
+    fr: &FitResult,
+    configured: &ModelParams,
+) -> Vec<ParamInterval> {
+    let dof = (fr.n as f64 - fr.free.len() as f64).max(1.0);
+    let s2 = (fr.sse / dof).max(1.0);
+    let target = CHI2_1_95 * s2;
+    let fields = nominal_fields();
+    let out: Vec<ParamInterval> = fields
+        .par_iter()
+        .map(|&f| {
+            let v = f.get(&fr.params);
+            let se = fr
+                .free
+                .iter()
+                .position(|x| *x == f)
+                .map(|k| fr.se[k])
+                .unwrap_or(f64::NAN);
+            let (_, lo_b, hi_b) = f.scale_bounds();
+            let rel = se / v.abs().max(1e-300);
+            let (lo, hi, method) = if se.is_finite() && rel < WALD_REL {
+                (
+                    Some((v - 1.96 * se).max(lo_b)),
+                    Some((v + 1.96 * se).min(hi_b)),
+                    "curvature",
+                )
+            } else {
+                let others: Vec<_> = fr.free.iter().copied().filter(|x| *x != f).collect();
+                let delta = |x: f64| -> f64 {
+                    let mut m = fr.params.clone();
+                    f.set(&mut m, x);
+                    let r = fit(ctx, segs, &m, &others, 8);
+                    r.sse - fr.sse
+                };
+                let side = |dir: f64| -> Option<f64> {
+                    let limit = if dir > 0.0 {
+                        (4.0 * v).min(hi_b)
+                    } else {
+                        (v / 4.0).max(lo_b)
+                    };
+                    let mut d = if se.is_finite() {
+                        (1.96 * se).max(0.05 * v.abs())
+                    } else {
+                        0.25 * v.abs()
+                    };
+                    let (mut d_in, mut f_in) = (0.0f64, 0.0f64);
+                    for _ in 0..6 {
+                        let x = v + dir * d;
+                        let x_c = if dir > 0.0 {
+                            x.min(limit)
+                        } else {
+                            x.max(limit)
+                        };
+                        let dd = (x_c - v).abs();
+                        let fx = delta(x_c);
+                        if fx >= target {
+                            // between d_in (below target) and dd: interpolate on √Δ (linear for a
+                            // quadratic likelihood)
+                            let (a, b) = (f_in.max(0.0).sqrt(), fx.sqrt());
+                            let t = ((target.sqrt() - a) / (b - a).max(1e-12)).clamp(0.0, 1.0);
+                            return Some(v + dir * (d_in + t * (dd - d_in)));
+                        }
+                        if dd >= (limit - v).abs() * (1.0 - 1e-9) {
+                            return None;
+                        }
+                        d_in = dd;
+                        f_in = fx;
+                        // step to where a quadratic through the origin would reach the target
+                        let grow = if fx > 0.0 {
+                            (target / fx).sqrt().clamp(1.3, 3.0)
+                        } else {
+                            3.0
+                        };
+                        d = dd * grow;
+                    }
+                    None
+                };
+                (side(-1.0), side(1.0), "profile likelihood")
+            };
+            let determined = match (lo, hi) {
+                (Some(l), Some(h)) => (h - l) / 2.0 <= 0.5 * v.abs(),
+                _ => false,
+            };
+            ParamInterval {
+                name: f.json_name(),
+                value: v,
+                se,
+                lo,
+                hi,
+                determined,
+                method,
+                configured: f.get(configured),
+            }
+        })
+        .collect();
+    out
 }
 
 /// Slope of a local least-squares line through samples i−w..=i+w.
@@ -270,7 +401,7 @@ pub fn identify_rig(
         }
     }
     let ctx = Ctx::new(rec, &consts, noise);
-    let free = nominal_fields(rec.p.is_some());
+    let free = nominal_fields();
     let first = fit(&ctx, &segs, &start, &free, 30);
     // the sampling jitter from the first fit's residuals, then the fit again with every residual
     // weighted by its own standard deviation
@@ -280,11 +411,16 @@ pub fn identify_rig(
     };
     let ctx = ctx.with_noise(noise);
     let refined = fit(&ctx, &segs, &first.params, &free, 30);
+    let intervals = nominal_intervals(&ctx, &segs, &refined, &nominal);
+    for iv in intervals.iter().filter(|iv| !iv.determined) {
+        tracing::info!(parameter = iv.name, value = iv.value, lo = ?iv.lo, hi = ?iv.hi, "The recording does not determine this nominal parameter; its interval is reported.");
+    }
     Ok(Identified {
         consts,
         segments: segs,
         noise,
         direct: d,
         refined,
+        intervals,
     })
 }

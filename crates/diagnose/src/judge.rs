@@ -1,10 +1,21 @@
-//! The diagnosis: nominal model against the recording, every candidate effect refitted with the nominal
-//! parameters it trades off against on the training segments and judged on the held-out ones, pairs when
-//! one effect does not suffice, and a verdict that never names an effect to fill a silence.
+//! The diagnosis: the nominal model (all five parameters identified) against the recording, every
+//! candidate effect refitted jointly with the nominal parameters on the training segments and judged on the
+//! held-out ones, forward selection of pairs and triples with a full refit, and a verdict calibrated against
+//! the null distribution that never names an effect to fill a silence.
+//!
+//! Calibration: an effect must raise the held-out log-likelihood by more than half the χ²(k) quantile at
+//! the family-wise level [`ALPHA`] over the candidates tried, after dividing by the dispersion of the
+//! extended model's held-out residuals (a quasi-likelihood: residuals correlated by sampling, quantisation
+//! or an imperfect integrator count for less). Residual structure (`unexplained`) is judged against a
+//! parametric bootstrap of the fitted nominal model with the recording's own noise, sampling scatter and
+//! quantisation ([`super::calibrate`]), not against fixed thresholds.
 
+use super::calibrate::{
+    chi2_upper, dispersion, excess, null_whiteness, structured, NullWhiteness, REPLICATES,
+};
 use super::effects::{nominal_fields, Effect, Field, Needs, LIBRARY};
 use super::fit::{fit, fit_percent, Ctx, FitResult, SegResid};
-use super::identify::Identified;
+use super::identify::{Identified, ParamInterval};
 use super::locate::{duty_xcorr, locate, whiteness, DutyXcorr, Located, Whiteness};
 use super::segment::{split_train_heldout, Segment};
 use super::simulate::ModelParams;
@@ -14,12 +25,20 @@ use rayon::prelude::*;
 use serde::Serialize;
 use std::collections::BTreeMap;
 
-/// Held-out log-likelihood gain an effect must reach (in units of ½ Σ r²/σ²).
-pub const GAIN_MIN: f64 = 12.0;
-/// Relative held-out RMSE reduction an effect must bring (practical significance).
-pub const REL_MIN: f64 = 0.02;
+/// Family-wise probability of accepting an effect on a null recording at one selection step (shared out
+/// over the candidates tried, Bonferroni).
+pub const ALPHA: f64 = 0.01;
 /// Parameter significance (|value| / standard error) an effect must reach.
 pub const Z_MIN: f64 = 3.0;
+/// Relative held-out RMSE reduction an effect must bring (practical significance).
+pub const REL_MIN: f64 = 0.01;
+/// Candidates within this many log-likelihood units (score) of the winner are reported as alternatives
+/// (evidence ratio below e³ ≈ 20).
+pub const ALT_MARGIN: f64 = 3.0;
+/// Most effects named together (forward selection stops earlier when no addition passes).
+pub const MAX_EFFECTS: usize = 3;
+/// Candidates tried as an addition at each forward step after the first (the best singles).
+const FORWARD_POOL: usize = 5;
 
 /// Held-out figures of a model.
 #[derive(Debug, Clone, Serialize)]
@@ -40,11 +59,20 @@ pub struct Candidate {
     pub id: String,
     pub params: BTreeMap<&'static str, f64>,
     pub uncertainty: BTreeMap<&'static str, f64>,
-    /// Largest |value| / standard error of the effect's parameters.
+    /// 95 % intervals (±1.96 standard errors, clipped to the physical range).
+    pub interval: BTreeMap<&'static str, [f64; 2]>,
+    /// Smallest |value| / standard error of the added effects' parameters (the largest within one effect).
     pub z: f64,
     /// Held-out log-likelihood gain over the model it extends.
     pub heldout_loglik_gain: f64,
-    /// AIC and BIC differences on the training segments (negative = better).
+    /// Dispersion of the extended model's held-out residuals (1 = white at the sensor noise).
+    pub dispersion: f64,
+    /// The held-out gain divided by the dispersion, and the threshold it must pass.
+    pub heldout_quasi_gain: f64,
+    pub threshold: f64,
+    /// Quasi-log-likelihood gain on all segments minus one per parameter (ranking of candidates).
+    pub score: f64,
+    /// AIC and BIC differences on the training segments (negative = better, quasi-likelihood).
     pub delta_aic: f64,
     pub delta_bic: f64,
     pub heldout_rmse_before: f64,
@@ -60,6 +88,8 @@ pub struct NamedEffect {
     pub id: String,
     pub params: BTreeMap<&'static str, f64>,
     pub uncertainty: BTreeMap<&'static str, f64>,
+    /// 95 % intervals of the parameters.
+    pub interval: BTreeMap<&'static str, [f64; 2]>,
     pub heldout_rmse_before: f64,
     pub heldout_rmse_after: f64,
     pub heldout_rmse_speed_rpm_before: f64,
@@ -69,6 +99,8 @@ pub struct NamedEffect {
     pub fit_percent_before: f64,
     pub fit_percent_after: f64,
     pub heldout_loglik_gain: f64,
+    pub heldout_quasi_gain: f64,
+    pub threshold: f64,
     pub delta_aic: f64,
     pub delta_bic: f64,
     pub whiteness_after: Vec<Whiteness>,
@@ -76,6 +108,24 @@ pub struct NamedEffect {
     pub nominal_refit: BTreeMap<&'static str, f64>,
     pub physics: &'static str,
     pub action: &'static str,
+}
+
+/// A candidate the recording does not tell apart from a named effect (or, with `unexplained`, one that
+/// explains part of the structure), with the evidence for it.
+#[derive(Debug, Clone, Serialize)]
+pub struct Alternative {
+    pub id: String,
+    /// The named effect it competes with ("" when none was named).
+    pub instead_of: String,
+    pub params: BTreeMap<&'static str, f64>,
+    pub interval: BTreeMap<&'static str, [f64; 2]>,
+    pub heldout_loglik_gain: f64,
+    pub score: f64,
+    /// Score of the named effect minus this one's (log-likelihood units).
+    pub score_gap: f64,
+    /// exp(score gap): how much more likely the named effect is.
+    pub evidence_ratio: f64,
+    pub z: f64,
 }
 
 #[derive(Debug, Clone, Serialize)]
@@ -91,12 +141,19 @@ pub struct Diagnosis {
     pub effects: Vec<NamedEffect>,
     pub located: Vec<Located>,
     pub explanation: String,
+    /// Look-alikes of the named effects within [`ALT_MARGIN`], with their evidence.
+    pub alternatives: Vec<Alternative>,
     pub whiteness: Vec<Whiteness>,
+    /// Null distribution of the whiteness statistics (parametric bootstrap of the fitted nominal model).
+    pub null_whiteness: Vec<NullWhiteness>,
     pub duty_xcorr: Vec<DutyXcorr>,
     pub candidates: Vec<Candidate>,
+    /// Multi-effect models tried by the forward selection.
     pub pairs: Vec<Candidate>,
     pub skipped: Vec<Skipped>,
-    pub nominal: BTreeMap<&'static str, f64>,
+    /// The five nominal parameters identified from all segments, with 95 % intervals and whether the
+    /// recording determines them.
+    pub nominal: BTreeMap<&'static str, ParamInterval>,
     pub nominal_heldout: Heldout,
     pub final_heldout: Heldout,
     pub final_whiteness: Vec<Whiteness>,
@@ -106,6 +163,9 @@ pub struct Diagnosis {
     pub train_segments: usize,
     pub heldout_segments: usize,
     pub seconds: f64,
+    /// The final model's parameters (nominal and effects), for `--write-params`.
+    #[serde(skip)]
+    pub model: ModelParams,
     /// Models for the plot: (nominal on all segments, final on all segments).
     #[serde(skip)]
     pub plot: Option<PlotData>,
@@ -120,24 +180,31 @@ pub struct PlotData {
     pub focus: Vec<usize>,
 }
 
-fn param_map(
-    free: &[Field],
-    fr: &FitResult,
-    effect: &Effect,
-) -> (BTreeMap<&'static str, f64>, BTreeMap<&'static str, f64>) {
+type ParamMaps = (
+    BTreeMap<&'static str, f64>,
+    BTreeMap<&'static str, f64>,
+    BTreeMap<&'static str, [f64; 2]>,
+);
+
+fn param_map(fr: &FitResult, effect: &Effect) -> ParamMaps {
     let mut v = BTreeMap::new();
     let mut u = BTreeMap::new();
+    let mut iv = BTreeMap::new();
     for (name, f, _) in effect.params {
-        if let Some(k) = free.iter().position(|x| x == f) {
-            v.insert(*name, f.get(&fr.params));
-            u.insert(*name, fr.se[k]);
+        if let Some(k) = fr.free.iter().position(|x| x == f) {
+            let x = f.get(&fr.params);
+            let se = fr.se[k];
+            let (_, lo, hi) = f.scale_bounds();
+            v.insert(*name, x);
+            u.insert(*name, se);
+            iv.insert(*name, [(x - 1.96 * se).max(lo), (x + 1.96 * se).min(hi)]);
         }
     }
-    (v, u)
+    (v, u, iv)
 }
 
-fn nominal_map(m: &ModelParams, pressure: bool) -> BTreeMap<&'static str, f64> {
-    nominal_fields(pressure)
+fn nominal_map(m: &ModelParams) -> BTreeMap<&'static str, f64> {
+    nominal_fields()
         .iter()
         .map(|f| (f.json_name(), f.get(m)))
         .collect()
@@ -182,14 +249,21 @@ fn heldout(ctx: &Ctx, m: &ModelParams, segs: &[Segment]) -> (Heldout, Vec<SegRes
     )
 }
 
+/// A fitted model: its effects, training fit and held-out figures.
+#[derive(Clone)]
 struct Tried {
     effects: Vec<&'static Effect>,
     fr: FitResult,
     held: Heldout,
     held_res: Vec<SegResid>,
-    z: f64,
-    train_sse: f64,
-    k_extra: usize,
+    /// Significance of each effect (largest |value|/se among its parameters), in `effects` order.
+    z_each: Vec<f64>,
+}
+
+impl Tried {
+    fn train_sse(&self) -> f64 {
+        self.fr.sse
+    }
 }
 
 fn try_model(
@@ -198,10 +272,8 @@ fn try_model(
     held: &[Segment],
     start: &ModelParams,
     effects: &[&'static Effect],
-    pressure: bool,
 ) -> Tried {
-    let mut free = nominal_fields(pressure);
-    let mut k_extra = 0;
+    let mut free = nominal_fields();
     let mut new_fields: Vec<(Field, f64)> = Vec::new();
     for e in effects {
         for (_, f, s0) in e.params {
@@ -209,7 +281,6 @@ fn try_model(
                 new_fields.push((*f, *s0));
             }
             free.push(*f);
-            k_extra += 1;
         }
     }
     // multi-start over the new effect parameters: start value ×{1/100, 1/10, 1, 10} (±scale for 0)
@@ -234,67 +305,115 @@ fn try_model(
     } else {
         starts.len()
     };
+    // a few iterations from every start, then the best one to convergence
     let fr = starts[..n_starts]
         .par_iter()
-        .map(|m| fit(ctx, train, m, &free, 40))
+        .map(|m| fit(ctx, train, m, &free, if n_starts > 1 { 6 } else { 40 }))
         .min_by(|a, b| a.sse.total_cmp(&b.sse))
         .expect("one start");
+    let fr = if n_starts > 1 && fr.iterations >= 6 {
+        fit(ctx, train, &fr.params, &free, 34)
+    } else {
+        fr
+    };
     let (h, r) = heldout(ctx, &fr.params, held);
-    // significance of the last effect's parameters
-    let last = effects.last().expect("at least one effect");
-    let z = last
-        .params
+    let z_each = effects
         .iter()
-        .filter_map(|(_, f, _)| {
-            let k = free.iter().position(|x| x == f)?;
-            let se = fr.se[k];
-            Some(if se > 0.0 {
-                f.get(&fr.params).abs() / se
-            } else {
-                0.0
-            })
+        .map(|e| {
+            e.params
+                .iter()
+                .filter_map(|(_, f, _)| {
+                    let k = free.iter().position(|x| x == f)?;
+                    let se = fr.se[k];
+                    Some(if se > 0.0 && se.is_finite() {
+                        f.get(&fr.params).abs() / se
+                    } else {
+                        0.0
+                    })
+                })
+                .fold(0.0, f64::max)
         })
-        .fold(0.0, f64::max);
+        .collect();
     Tried {
         effects: effects.to_vec(),
-        train_sse: fr.sse,
         fr,
         held: h,
         held_res: r,
-        z,
-        k_extra,
+        z_each,
     }
 }
 
-fn candidate(t: &Tried, base_held: &Heldout, base_train_sse: f64, n_train: usize) -> Candidate {
-    let e = t.effects.last().expect("effect");
-    let (params, uncertainty) = param_map(&t.fr.free, &t.fr, e);
-    let k = e.params.len() as f64;
-    let gain = (base_held.sse - t.held.sse) / 2.0;
-    let d_aic = (t.train_sse - base_train_sse) + 2.0 * k;
-    let d_bic = (t.train_sse - base_train_sse) + k * (n_train as f64).ln();
+/// The model a candidate extends.
+struct Base<'a> {
+    held: &'a Heldout,
+    train_sse: f64,
+    n_train: usize,
+}
+
+/// Judge `t` against `base`: the effects added are `t.effects[n_old..]`, `tests` candidates were tried at
+/// this step (for the family-wise level), log-likelihoods divided by the dispersion `phi`.
+fn judge_model(t: &Tried, base: &Base, n_old: usize, tests: usize, phi: f64) -> Candidate {
+    let added = &t.effects[n_old..];
+    let k: usize = added.iter().map(|e| e.params.len()).sum();
+    let kf = k as f64;
+    let gain = (base.held.sse - t.held.sse) / 2.0;
+    let gain_q = gain / phi;
+    let train_gain_q = (base.train_sse - t.train_sse()) / (2.0 * phi);
+    let d_aic = -2.0 * train_gain_q + 2.0 * kf;
+    let d_bic = -2.0 * train_gain_q + kf * (base.n_train.max(2) as f64).ln();
+    let threshold = chi2_upper(k, ALPHA / tests.max(1) as f64) / 2.0;
+    let z = t.z_each[n_old..]
+        .iter()
+        .copied()
+        .fold(f64::INFINITY, f64::min);
+    let z = if z.is_finite() { z } else { 0.0 };
+    let last = t.effects.last().expect("effect");
+    let (params, uncertainty, interval) = param_map(&t.fr, last);
     Candidate {
-        id: t.effects.iter().map(|e| e.id).collect::<Vec<_>>().join("+"),
+        id: added.iter().map(|e| e.id).collect::<Vec<_>>().join("+"),
         params,
         uncertainty,
-        z: t.z,
+        interval,
+        z,
         heldout_loglik_gain: gain,
+        dispersion: phi,
+        heldout_quasi_gain: gain_q,
+        threshold,
+        // ranked on the model's own dispersion: of two models with the same likelihood, the one that leaves
+        // whiter residuals (the right signature) ranks higher
+        score: (gain_q + train_gain_q - kf) / dispersion(&t.held_res),
         delta_aic: d_aic,
         delta_bic: d_bic,
-        heldout_rmse_before: base_held.rmse,
+        heldout_rmse_before: base.held.rmse,
         heldout_rmse_after: t.held.rmse,
         iterations: t.fr.iterations,
-        accepted: gain > GAIN_MIN
-            && t.z > Z_MIN
+        accepted: gain_q > threshold
+            && z > Z_MIN
             && d_bic < 0.0
-            && t.held.rmse < (1.0 - REL_MIN) * base_held.rmse,
+            && t.held.rmse < (1.0 - REL_MIN) * base.held.rmse,
     }
 }
 
-/// Residual structure left: not white, or clearly above the noise, in some signal.
-fn structured(w: &[Whiteness]) -> bool {
-    w.iter()
-        .any(|x| x.rms_ratio > 1.2 || x.ljung_box_q > 8.0 * x.q99)
+/// One step of the chosen chain.
+struct Step {
+    tried: Tried,
+    cand: Candidate,
+    before: Heldout,
+}
+
+fn alternative(c: &Candidate, best: &Candidate) -> Alternative {
+    let gap = best.score - c.score;
+    Alternative {
+        id: c.id.clone(),
+        instead_of: best.id.clone(),
+        params: c.params.clone(),
+        interval: c.interval.clone(),
+        heldout_loglik_gain: c.heldout_loglik_gain,
+        score: c.score,
+        score_gap: gap,
+        evidence_ratio: gap.exp(),
+        z: c.z,
+    }
 }
 
 /// Run the diagnosis on a bench recording.
@@ -310,6 +429,7 @@ pub fn diagnose_rig(
 ) -> Result<Diagnosis, DiagnoseError> {
     let t_start = std::time::Instant::now();
     let id: Identified = super::identify::identify_rig(rec, p, rig)?;
+    let id_secs = t_start.elapsed().as_secs_f64();
     let pressure = rec.p.is_some();
     let segs = id.segments.clone();
     if segs.len() < 2 {
@@ -333,15 +453,28 @@ pub fn diagnose_rig(
     let phases = super::segment::phases(rec, w_split);
     let located = locate(rec, &segs, &nominal_all, &phases);
     let white_nominal = whiteness(&nominal_all);
+    let null_white = null_whiteness(
+        &ctx,
+        &segs,
+        &nominal_all,
+        REPLICATES,
+        0x5eed ^ rec.len() as u64,
+    );
+    let nominal_structured = structured(&white_nominal, &null_white);
     let xcorr = duty_xcorr(rec, &segs, &nominal_all);
 
     let (tr, ho) = split_train_heldout(segs.len());
     let train: Vec<Segment> = tr.iter().map(|&k| segs[k]).collect();
     let held: Vec<Segment> = ho.iter().map(|&k| segs[k]).collect();
-    let nom_fields = nominal_fields(pressure);
+    let nom_fields = nominal_fields();
     let nominal_train = fit(&ctx, &train, &id.refined.params, &nom_fields, 30);
     let (nom_held, nom_held_res) = heldout(&ctx, &nominal_train.params, &held);
     let n_train = nominal_train.n;
+    let nom_base = Base {
+        held: &nom_held,
+        train_sse: nominal_train.sse,
+        n_train,
+    };
 
     // applicable candidates
     let turning = id.noise.w_os.is_some();
@@ -378,184 +511,272 @@ pub fn diagnose_rig(
 
     let singles: Vec<Tried> = applicable
         .par_iter()
-        .map(|e| try_model(&ctx, &train, &held, &nominal_train.params, &[*e], pressure))
+        .map(|e| try_model(&ctx, &train, &held, &nominal_train.params, &[*e]))
         .collect();
+    let n_app = singles.len();
     let cands: Vec<Candidate> = singles
         .iter()
-        .map(|t| candidate(t, &nom_held, nominal_train.sse, n_train))
+        .map(|t| judge_model(t, &nom_base, 0, n_app, 1.0))
         .collect();
-    let mut order: Vec<usize> = (0..singles.len()).collect();
-    order.sort_by(|&a, &b| {
-        cands[b]
-            .heldout_loglik_gain
-            .total_cmp(&cands[a].heldout_loglik_gain)
-    });
+    let mut order: Vec<usize> = (0..n_app).collect();
+    order.sort_by(|&a, &b| cands[b].score.total_cmp(&cands[a].score));
+    let debug = tracing::enabled!(tracing::Level::DEBUG);
+    if debug {
+        tracing::debug!("identified in {:.2} s; singles at {:.2} s; nominal structured {nominal_structured} white {:?} null {:?}", id_secs, t_start.elapsed().as_secs_f64(), white_nominal.iter().map(|w| (w.ljung_box_q, w.low_freq_ratio, w.rms_ratio)).collect::<Vec<_>>(), null_white.iter().map(|n| (n.ljung_box_crit, n.low_freq_crit)).collect::<Vec<_>>());
+        for &k in &order {
+            let c = &cands[k];
+            tracing::debug!("  {:24} acc {} gq {:8.1} thr {:5.1} phi {:5.2} score {:8.1} z {:6.1} dbic {:8.1} rmse {:.3}->{:.3} {:?}", c.id, c.accepted, c.heldout_quasi_gain, c.threshold, c.dispersion, c.score, c.z, c.delta_bic, c.heldout_rmse_before, c.heldout_rmse_after, c.params);
+        }
+    }
 
-    // the chosen chain of effects: (tried, candidate, base held-out, base train sse)
-    let mut chain: Vec<(usize, Candidate, Heldout)> = Vec::new();
-    let mut pairs_out = Vec::new();
-    let mut final_tried: Option<Tried> = None;
-    if let Some(&best) = order.first() {
-        if cands[best].accepted {
-            chain.push((best, cands[best].clone(), nom_held.clone()));
-            // a second effect on top of the first, among the next promising ones
-            let base = &singles[best];
-            let others: Vec<usize> = order
-                .iter()
-                .skip(1)
-                .copied()
-                .filter(|&k| cands[k].heldout_loglik_gain > GAIN_MIN)
-                .take(3)
-                .collect();
-            let pairs: Vec<Tried> = others
-                .par_iter()
-                .map(|&k| {
-                    try_model(
-                        &ctx,
-                        &train,
-                        &held,
-                        &base.fr.params,
-                        &[base.effects[0], singles[k].effects[0]],
-                        pressure,
-                    )
-                })
-                .collect();
-            let mut best_pair: Option<(usize, Candidate)> = None;
-            for (j, t) in pairs.iter().enumerate() {
-                let c = candidate(t, &base.held, base.train_sse, n_train);
-                if c.accepted
-                    && best_pair
-                        .as_ref()
-                        .map(|b| c.heldout_loglik_gain > b.1.heldout_loglik_gain)
-                        .unwrap_or(true)
-                {
-                    best_pair = Some((j, c.clone()));
-                }
-                pairs_out.push(c);
+    let mut chain: Vec<Step> = Vec::new();
+    let mut pairs_out: Vec<Candidate> = Vec::new();
+    let mut alternatives: Vec<Alternative> = Vec::new();
+    // first effect: the best accepted single by score; accepted look-alikes close to it are alternatives
+    if let Some(&best) = order.iter().find(|&&k| cands[k].accepted) {
+        for &k in &order {
+            if k != best && cands[k].accepted {
+                alternatives.push(alternative(&cands[k], &cands[best]));
             }
-            match best_pair {
-                Some((j, c)) => {
-                    let t = pairs.into_iter().nth(j).expect("pair");
-                    chain.push((usize::MAX, c, base.held.clone()));
-                    final_tried = Some(t);
-                }
-                None => {}
-            }
-        } else if order.len() >= 2 && structured(&white_nominal) {
-            // no single effect suffices: try the two most promising together
-            let (a, b) = (order[0], order[1]);
+        }
+        chain.push(Step {
+            tried: singles[best].clone(),
+            cand: cands[best].clone(),
+            before: nom_held.clone(),
+        });
+    } else if order.len() >= 2 {
+        // no single effect suffices: the two most promising together (each may be too small alone)
+        let (a, b) = (order[0], order[1]);
+        if cands[a].heldout_loglik_gain > 0.0 && cands[b].heldout_loglik_gain > 0.0 {
             let t = try_model(
                 &ctx,
                 &train,
                 &held,
                 &nominal_train.params,
                 &[singles[a].effects[0], singles[b].effects[0]],
-                pressure,
             );
-            let gain = (nom_held.sse - t.held.sse) / 2.0;
-            let k = (singles[a].k_extra + singles[b].k_extra) as f64;
-            let d_bic = (t.train_sse - nominal_train.sse) + k * (n_train as f64).ln();
-            let za = singles[a].z;
-            let mut c = candidate(&t, &nom_held, nominal_train.sse, n_train);
-            c.heldout_loglik_gain = gain;
-            c.delta_bic = d_bic;
-            c.accepted = gain > 2.0 * GAIN_MIN
-                && t.z > Z_MIN
-                && za > Z_MIN
-                && d_bic < 0.0
-                && t.held.rmse < (1.0 - REL_MIN) * nom_held.rmse;
+            let c = judge_model(&t, &nom_base, 0, n_app * (n_app - 1) / 2, 1.0);
             pairs_out.push(c.clone());
+            if tracing::enabled!(tracing::Level::DEBUG) {
+                tracing::debug!(
+                    "  fallback pair {} acc {} gq {:.1} thr {:.1} z {:.1}",
+                    c.id,
+                    c.accepted,
+                    c.heldout_quasi_gain,
+                    c.threshold,
+                    c.z
+                );
+            }
             if c.accepted {
-                let ca = candidate(&singles[a], &nom_held, nominal_train.sse, n_train);
-                chain.push((a, ca, nom_held.clone()));
-                chain.push((usize::MAX, c, nom_held.clone()));
-                final_tried = Some(t);
+                let mut ca = cands[a].clone();
+                ca.id = singles[a].effects[0].id.to_string();
+                // judged jointly with the second (the pair's gain is confirmed below)
+                ca.threshold = 0.0;
+                chain.push(Step {
+                    tried: singles[a].clone(),
+                    cand: ca,
+                    before: nom_held.clone(),
+                });
+                let before = singles[a].held.clone();
+                chain.push(Step {
+                    tried: t,
+                    cand: c,
+                    before,
+                });
             }
         }
     }
-    let final_model: &Tried = match (&final_tried, chain.first()) {
-        (Some(t), _) => t,
-        (None, Some((k, _, _))) => &singles[*k],
-        (None, None) => &singles[0], // unused below when the chain is empty
-    };
-
-    let (final_held, final_res) = if chain.is_empty() {
-        (nom_held.clone(), nom_held_res.clone())
-    } else {
-        (final_model.held.clone(), final_model.held_res.clone())
-    };
-    let final_white = whiteness(&final_res);
-
-    // named effects with before/after figures
-    let mut effects = Vec::new();
-    for (pos, (k, c, before)) in chain.iter().enumerate() {
-        let t: &Tried = if *k == usize::MAX {
-            final_model
-        } else {
-            &singles[*k]
+    // forward selection: add the best accepted effect among the most promising remaining singles, with
+    // all parameters refitted, while one passes on the held-out segments
+    while !chain.is_empty() && chain.len() < MAX_EFFECTS {
+        let cur = &chain.last().expect("chain").tried;
+        let pool: Vec<usize> = order
+            .iter()
+            .copied()
+            .filter(|&k| !cur.effects.iter().any(|e| e.id == singles[k].effects[0].id))
+            .take(FORWARD_POOL)
+            .collect();
+        if pool.is_empty() {
+            break;
+        }
+        let tries: Vec<Tried> = pool
+            .par_iter()
+            .map(|&k| {
+                let mut eff = cur.effects.clone();
+                eff.push(singles[k].effects[0]);
+                try_model(&ctx, &train, &held, &cur.fr.params, &eff)
+            })
+            .collect();
+        let base = Base {
+            held: &cur.held,
+            train_sse: cur.train_sse(),
+            n_train,
         };
-        let e = t.effects[pos.min(t.effects.len() - 1)];
-        let after = if pos + 1 == chain.len() {
-            final_held.clone()
-        } else {
-            t.held.clone()
-        };
-        let (params, uncertainty) = param_map(&final_model.fr.free, &final_model.fr, e);
-        effects.push(NamedEffect {
-            id: e.id.to_string(),
-            params,
-            uncertainty,
-            heldout_rmse_before: before.rmse,
-            heldout_rmse_after: after.rmse,
-            heldout_rmse_speed_rpm_before: before.rmse_speed_rpm,
-            heldout_rmse_speed_rpm_after: after.rmse_speed_rpm,
-            heldout_rmse_pressure_kpa_before: before.rmse_pressure_kpa,
-            heldout_rmse_pressure_kpa_after: after.rmse_pressure_kpa,
-            fit_percent_before: before
-                .fit_percent_pressure
-                .unwrap_or(before.fit_percent_speed),
-            fit_percent_after: after
-                .fit_percent_pressure
-                .unwrap_or(after.fit_percent_speed),
-            heldout_loglik_gain: c.heldout_loglik_gain,
-            delta_aic: c.delta_aic,
-            delta_bic: c.delta_bic,
-            whiteness_after: if pos + 1 == chain.len() {
-                final_white.clone()
-            } else {
-                whiteness(&t.held_res)
-            },
-            nominal_refit: nominal_map(&final_model.fr.params, pressure),
-            physics: e.physics,
-            action: e.action,
+        let n_old = cur.effects.len();
+        let judged: Vec<Candidate> = tries
+            .iter()
+            .map(|t| {
+                let mut c = judge_model(t, &base, n_old, pool.len(), 1.0);
+                // the effects already named must stay significant in the larger model
+                if t.z_each[..n_old].iter().any(|z| *z < Z_MIN) {
+                    c.accepted = false;
+                }
+                c
+            })
+            .collect();
+        let best = (0..tries.len())
+            .filter(|&j| judged[j].accepted)
+            .max_by(|&a, &b| judged[a].score.total_cmp(&judged[b].score));
+        for (t, c) in tries.iter().zip(&judged) {
+            let mut c = c.clone();
+            c.id = t.effects.iter().map(|e| e.id).collect::<Vec<_>>().join("+");
+            pairs_out.push(c);
+        }
+        if debug {
+            for (t, c) in tries.iter().zip(&judged) {
+                tracing::debug!("  step {} {:40} acc {} gq {:8.1} thr {:5.1} phi {:5.2} score {:8.1} z {:6.1} zold {:?}", chain.len(), t.effects.iter().map(|e| e.id).collect::<Vec<_>>().join("+"), c.accepted, c.heldout_quasi_gain, c.threshold, c.dispersion, c.score, c.z, &t.z_each);
+            }
+        }
+        let Some(j) = best else { break };
+        for (i, c) in judged.iter().enumerate() {
+            if i != j && c.accepted {
+                alternatives.push(alternative(c, &judged[j]));
+            }
+        }
+        let before = cur.held.clone();
+        let t = tries.into_iter().nth(j).expect("best");
+        chain.push(Step {
+            tried: t,
+            cand: judged[j].clone(),
+            before,
         });
     }
 
-    let residual_left = structured(&final_white);
-    let verdict = if !effects.is_empty() {
+    // confirmation: the chain was selected on the plain likelihood; every step's held-out gain must still
+    // pass its threshold after dividing by the dispersion of the final model's held-out residuals (what is
+    // left correlated or over-dispersed after all named effects counts for less); the chain ends before
+    // the first step that does not
+    loop {
+        let Some(last) = chain.last() else { break };
+        let phi = dispersion(&last.tried.held_res);
+        let keep = chain
+            .iter()
+            .position(|st| st.cand.heldout_loglik_gain / phi <= st.cand.threshold)
+            .unwrap_or(chain.len());
+        for st in chain.iter_mut() {
+            st.cand.dispersion = phi;
+            st.cand.heldout_quasi_gain = st.cand.heldout_loglik_gain / phi;
+        }
+        if keep == chain.len() {
+            break;
+        }
+        if debug {
+            tracing::debug!("  confirmation: dispersion {phi:.2}, chain cut to {keep}");
+        }
+        chain.truncate(keep);
+    }
+    let named: Vec<String> = chain
+        .iter()
+        .map(|st| st.tried.effects.last().expect("effect").id.to_string())
+        .collect();
+    alternatives.retain_mut(|a| {
+        a.evidence_ratio = a.score_gap.exp();
+        named.contains(&a.instead_of) && !named.contains(&a.id) && a.score_gap < ALT_MARGIN
+    });
+    let final_tried: Option<&Tried> = chain.last().map(|s| &s.tried);
+    let final_params = final_tried
+        .map(|t| t.fr.params.clone())
+        .unwrap_or_else(|| id.refined.params.clone());
+    let (final_held, final_res) = match final_tried {
+        Some(t) => (t.held.clone(), t.held_res.clone()),
+        None => (nom_held.clone(), nom_held_res.clone()),
+    };
+    let final_white = whiteness(&final_res);
+    let extended_all = ctx.resid_all(&final_params, &segs);
+    let final_white_all = whiteness(&extended_all);
+
+    // named effects with before/after figures; parameters and intervals from the final (full) model
+    let mut effects = Vec::new();
+    if let Some(ft) = final_tried {
+        for (pos, st) in chain.iter().enumerate() {
+            let e = ft.effects[pos];
+            let after = &st.tried.held;
+            let (params, uncertainty, interval) = param_map(&ft.fr, e);
+            effects.push(NamedEffect {
+                id: e.id.to_string(),
+                params,
+                uncertainty,
+                interval,
+                heldout_rmse_before: st.before.rmse,
+                heldout_rmse_after: after.rmse,
+                heldout_rmse_speed_rpm_before: st.before.rmse_speed_rpm,
+                heldout_rmse_speed_rpm_after: after.rmse_speed_rpm,
+                heldout_rmse_pressure_kpa_before: st.before.rmse_pressure_kpa,
+                heldout_rmse_pressure_kpa_after: after.rmse_pressure_kpa,
+                fit_percent_before: st
+                    .before
+                    .fit_percent_pressure
+                    .unwrap_or(st.before.fit_percent_speed),
+                fit_percent_after: after
+                    .fit_percent_pressure
+                    .unwrap_or(after.fit_percent_speed),
+                heldout_loglik_gain: st.cand.heldout_loglik_gain,
+                heldout_quasi_gain: st.cand.heldout_quasi_gain,
+                threshold: st.cand.threshold,
+                delta_aic: st.cand.delta_aic,
+                delta_bic: st.cand.delta_bic,
+                whiteness_after: whiteness(&st.tried.held_res),
+                nominal_refit: nominal_map(&ft.fr.params),
+                physics: e.physics,
+                action: e.action,
+            });
+        }
+    }
+
+    // structure left beyond the null distribution after the named effects, and not mostly removed by them:
+    // the effects found are part of the story at best
+    let residual_left = structured(&final_white_all, &null_white);
+    if debug {
+        tracing::debug!("final white {:?} residual_left {residual_left} excess final {:.3} nominal {:.3}; {:.2} s", final_white_all.iter().map(|w| (w.ljung_box_q, w.low_freq_ratio, w.rms_ratio)).collect::<Vec<_>>(), excess(&final_white_all), excess(&white_nominal), t_start.elapsed().as_secs_f64());
+    }
+    let mostly_unexplained =
+        residual_left && excess(&final_white_all) > 0.5 * excess(&white_nominal);
+    let verdict = if !effects.is_empty() && !mostly_unexplained {
         "effect"
-    } else if residual_left || !located.is_empty() && structured(&white_nominal) {
+    } else if !effects.is_empty() || nominal_structured {
         "unexplained"
     } else {
         "none"
     };
+    if verdict == "unexplained" && !effects.is_empty() {
+        // what was fitted stays visible as partial explanations
+        for st in &chain {
+            alternatives.push(Alternative {
+                id: st.cand.id.clone(),
+                instead_of: String::new(),
+                params: st.cand.params.clone(),
+                interval: st.cand.interval.clone(),
+                heldout_loglik_gain: st.cand.heldout_loglik_gain,
+                score: st.cand.score,
+                score_gap: 0.0,
+                evidence_ratio: 1.0,
+                z: st.cand.z,
+            });
+        }
+        effects.clear();
+    }
     let explanation = explain(
         verdict,
         &effects,
+        &alternatives,
         &located,
         &xcorr,
         &cands,
         &nom_held,
         residual_left,
+        &id.intervals,
     );
 
-    // plot data: nominal and final model on all segments, focus on the worst located segments
-    let final_params = if chain.is_empty() {
-        id.refined.params.clone()
-    } else {
-        final_model.fr.params.clone()
-    };
-    let extended_all = ctx.resid_all(&final_params, &segs);
     let mut focus: Vec<usize> = located
         .iter()
         .flat_map(|l| l.segments.iter().copied())
@@ -571,12 +792,18 @@ pub fn diagnose_rig(
         effects,
         located,
         explanation,
+        alternatives,
         whiteness: white_nominal,
+        null_whiteness: null_white,
         duty_xcorr: xcorr,
         candidates: cands,
         pairs: pairs_out,
         skipped,
-        nominal: nominal_map(&id.refined.params, pressure),
+        nominal: id
+            .intervals
+            .iter()
+            .map(|iv| (iv.name, iv.clone()))
+            .collect(),
         nominal_heldout: nom_held,
         final_heldout: final_held,
         final_whiteness: final_white,
@@ -586,6 +813,11 @@ pub fn diagnose_rig(
         train_segments: train.len(),
         heldout_segments: held.len(),
         seconds: t_start.elapsed().as_secs_f64(),
+        model: if verdict == "effect" {
+            final_params
+        } else {
+            id.refined.params.clone()
+        },
         plot: Some(PlotData {
             segments: segs,
             nominal: nominal_all,
@@ -607,16 +839,39 @@ fn fmt_params(p: &BTreeMap<&'static str, f64>, u: &BTreeMap<&'static str, f64>) 
         .join(", ")
 }
 
+#[allow(clippy::too_many_arguments)]
 fn explain(
     verdict: &str,
     effects: &[NamedEffect],
+    alternatives: &[Alternative],
     located: &[Located],
     xcorr: &[DutyXcorr],
     cands: &[Candidate],
     nom: &Heldout,
     residual_left: bool,
+    intervals: &[ParamInterval],
 ) -> String {
     let mut s = String::new();
+    let undetermined: Vec<String> = intervals
+        .iter()
+        .filter(|i| !i.determined)
+        .map(|i| {
+            let end = |x: Option<f64>| x.map_or("unbounded".to_string(), |v| format!("{v:.3e}"));
+            format!(
+                "{} ({:.3e}, 95 % interval {} … {})",
+                i.name,
+                i.value,
+                end(i.lo),
+                end(i.hi)
+            )
+        })
+        .collect();
+    if !undetermined.is_empty() {
+        s += &format!(
+            "The recording does not determine {}. ",
+            undetermined.join(", ")
+        );
+    }
     if let Some(l) = located.first() {
         s += &format!(
             "{} the {} during {} (residual {:.2}× the sensor noise over {} samples",
@@ -665,6 +920,20 @@ fn explain(
                     capitalise(e.action)
                 );
             }
+            for a in alternatives.iter().filter(|a| !a.instead_of.is_empty()) {
+                s += &format!(
+                    "{} fits almost as well as {} ({}; held-out log-likelihood gain {:.1}, {:.1}× less likely): the recording does not tell them apart with certainty. ",
+                    a.id,
+                    a.instead_of,
+                    a.params
+                        .iter()
+                        .map(|(k, v)| format!("{k} = {v:.4e}"))
+                        .collect::<Vec<_>>()
+                        .join(", "),
+                    a.heldout_loglik_gain,
+                    a.evidence_ratio
+                );
+            }
             if residual_left {
                 s += "Some residual structure remains after these effects. ";
             }
@@ -676,14 +945,25 @@ fn explain(
             s += "No candidate effect beats the nominal model on the held-out segments";
             if let Some(b) = best {
                 s += &format!(
-                    " (best: {}, log-likelihood gain {:.1}, needs {:.0})",
-                    b.id, b.heldout_loglik_gain, GAIN_MIN
+                    " (best: {}, quasi-log-likelihood gain {:.1}, needs {:.1})",
+                    b.id, b.heldout_quasi_gain, b.threshold
                 );
             }
             s += "; the nominal model is adequate for this recording.";
         }
         _ => {
-            s += "Residual structure remains that no candidate in the library explains on held-out data; look at the located stretches above.";
+            s += "Residual structure remains beyond what the sensor noise, sampling scatter and quantisation give (parametric bootstrap of the fitted model) that no candidate in the library explains on held-out data; look at the located stretches above.";
+            let partial: Vec<&str> = alternatives
+                .iter()
+                .filter(|a| a.instead_of.is_empty())
+                .map(|a| a.id.as_str())
+                .collect();
+            if !partial.is_empty() {
+                s += &format!(
+                    " {} explain part of it at most (see alternatives).",
+                    partial.join(" and ")
+                );
+            }
         }
     }
     s.trim().to_string()

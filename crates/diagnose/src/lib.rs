@@ -8,6 +8,7 @@
 //! Input is only what a recording holds ([`Recording`]): sensor frames and the commanded duty. Nothing
 //! here can read what a bench scenario hid.
 
+pub mod calibrate;
 pub mod effects;
 pub mod fit;
 pub mod identify;

@@ -36,6 +36,29 @@ pub struct Whiteness {
     /// Lag-1 autocorrelation.
     pub lag1: f64,
     pub rms_ratio: f64,
+    /// Power of the residual's 100 ms block means (times the block length) over the residual's power: 1 for
+    /// white residuals, larger when slow structure is left (a drift, a periodic or stick-slip disturbance).
+    pub low_freq_ratio: f64,
+}
+
+/// Samples per block of [`Whiteness::low_freq_ratio`].
+const BLOCK: usize = 10;
+
+fn low_freq_ratio(series: &[Vec<f64>]) -> f64 {
+    let (mut pb, mut nb, mut p, mut n) = (0.0, 0usize, 0.0, 0usize);
+    for x in series {
+        for b in x.chunks_exact(BLOCK) {
+            let m = b.iter().sum::<f64>() / BLOCK as f64;
+            pb += BLOCK as f64 * m * m;
+            nb += 1;
+            p += b.iter().map(|v| v * v).sum::<f64>();
+            n += BLOCK;
+        }
+    }
+    if nb == 0 || p <= 0.0 {
+        return 1.0;
+    }
+    (pb / nb as f64) / (p / n as f64)
 }
 
 /// Cross-correlation of a residual with the duty changes.
@@ -168,6 +191,7 @@ pub fn whiteness(res: &[SegResid]) -> Vec<Whiteness> {
             white: q < q99,
             lag1,
             rms_ratio: (s2 / n as f64).sqrt(),
+            low_freq_ratio: low_freq_ratio(&series),
         });
     }
     out

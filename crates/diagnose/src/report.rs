@@ -36,7 +36,9 @@ pub fn identify_json(id: &Identified, rec: &Recording, p: &Params) -> Value {
             "A_exh": se(Field::AExh),
         },
         "units": {"a": "N m", "b": "N m s/rad", "c_csb": "N m/Pa", "A_load": "m^2", "A_exh": "m^2"},
-        "A_source": if pressure { "identified from the chamber pressure" } else { "configured (no pressure sensor: 0xFFFF)" },
+        "A_source": if pressure { "identified from the chamber pressure and the speed" } else { "identified from the speed response to the brake pulses (no pressure sensor: 0xFFFF)" },
+        "intervals": id.intervals,
+        "undetermined": id.intervals.iter().filter(|i| !i.determined).map(|i| i.name).collect::<Vec<_>>(),
         "direct": {
             "a": est(&d.a),
             "b": est(&d.b),
@@ -130,4 +132,67 @@ pub fn diagnosis_svg(d: &Diagnosis, rec: &Recording, path: &Path) -> Result<(), 
         path: path.display().to_string(),
         reason: e.to_string(),
     })
+}
+
+/// A gearbox parameter file (the format of config/gearbox.toml) with the identified nominal values of a
+/// diagnosis: a, b, c_csb, A_load, A_exh from the final model (refitted with the named effects), a named
+/// `supply_pressure_offset` folded into `pneumatics.p_sup_pa`; every other quantity as in `p`. Named effects
+/// the parameter file cannot hold yet (the curve generation does not take them in) are listed in the
+/// header comment with their values.
+pub fn params_toml(d: &Diagnosis, p: &Params, origin: &str) -> Result<String, DiagnoseError> {
+    let m = &d.model;
+    let mut q = p.clone();
+    q.losses.a_nm = m.a;
+    q.losses.b_nms_rad = m.b;
+    q.losses.c_csb_nm_pa = m.c_csb;
+    q.pneumatics.a_load_m2 = m.a_load;
+    q.pneumatics.a_exh_m2 = m.a_exh;
+    let mut taken = Vec::new();
+    let mut not_taken = Vec::new();
+    for e in &d.effects {
+        let vals = e
+            .params
+            .iter()
+            .map(|(k, v)| format!("{k} = {v:.6e}"))
+            .collect::<Vec<_>>()
+            .join(", ");
+        if e.id == "supply_pressure_offset" {
+            q.pneumatics.p_sup_pa += m.sup_dp_pa;
+            taken.push(format!("{} ({vals}) as pneumatics.p_sup_pa", e.id));
+        } else {
+            not_taken.push(format!("{} ({vals})", e.id));
+        }
+    }
+    let problems = q.problems();
+    if !problems.is_empty() {
+        return Err(DiagnoseError::Identify(format!(
+            "the identified parameters are not physical: {}",
+            problems.join("; ")
+        )));
+    }
+    let body = toml::to_string(&q).map_err(|e| DiagnoseError::Write {
+        path: origin.into(),
+        reason: e.to_string(),
+    })?;
+    let mut head = format!(
+        "# Gearbox parameters identified by dogsync diagnose from {origin} (verdict {}).\n\
+         # a, b, c_csb, A_load, A_exh are the identified values; everything else is the parameter file the\n\
+         # diagnosis started from.\n",
+        d.verdict
+    );
+    for iv in d.nominal.values().filter(|iv| !iv.determined) {
+        head += &format!(
+            "# {} is not determined by the recording (95 % interval {:?} … {:?}).\n",
+            iv.name, iv.lo, iv.hi
+        );
+    }
+    for t in &taken {
+        head += &format!("# Effect taken in: {t}.\n");
+    }
+    for t in &not_taken {
+        head += &format!(
+            "# Effect named but not held by this file (curve generation cannot take it in yet): {t}.\n"
+        );
+    }
+    Ok(head + "\n" + &body)
 }

@@ -221,22 +221,95 @@ fn foh(y0: f64, x0: f64, x1: f64, e: f64, c1: f64) -> f64 {
     x1 + (y0 - x0) * e - (x1 - x0) * c1
 }
 
-/// Simulate one segment (eq 30 without face friction, 37–44, plus the extensions) with initial speeds from
-/// the measurement and the chamber at rest.
-pub fn simulate(c: &ModelConsts, m: &ModelParams, rec: &Recording, seg: &Segment) -> SimOut {
-    let w0 = initial_w_cs(rec, seg, c.i_sp);
-    let p0 = match &rec.p {
+/// How long before a segment the command history is replayed through the chamber (eq 39–44) to find the
+/// chamber pressure at its start: ten exhaust time constants of the thesis chamber.
+const CHAMBER_HISTORY_S: f64 = 1.5;
+
+/// Chamber pressure at time `t` from the recorded command alone (eq 39–44, isothermal, with the model's dead
+/// times, leak and supply offset): the chamber is at ambient when no load was commanded for
+/// [`CHAMBER_HISTORY_S`], and is integrated from there. Nothing flows below ambient, so the result is never
+/// below p_amb.
+pub fn chamber_from_commands(c: &ModelConsts, m: &ModelParams, rec: &Recording, t: f64) -> f64 {
+    let pn = &c.pn;
+    let p_amb = pn.p_amb_pa;
+    let t_from = t - CHAMBER_HISTORY_S;
+    let sw = valve_switches(rec, m);
+    // no load in force anywhere in [t_from, t]: at ambient
+    let k0 = sw.partition_point(|s| s.0 <= t_from).saturating_sub(1);
+    let loaded = sw[k0..].iter().take_while(|s| s.0 <= t).any(|s| s.1 > 0.0);
+    if !loaded {
+        return p_amb;
+    }
+    let p_sup = pn.p_sup_pa + m.sup_dp_pa;
+    let k_iso = pn.r_gas_j_kgk * pn.t_sup_k / pn.v_csb_m3;
+    let dp = |p: f64, u: f64| -> f64 {
+        let m_load = u * m.a_load * p_sup * c.psi(p / p_sup);
+        let m_out = if p > p_amb {
+            ((1.0 - u) * m.a_exh + m.leak_area_m2) * p * c.psi(p_amb / p)
+        } else {
+            0.0
+        };
+        k_iso * (m_load - m_out)
+    };
+    let h = 0.0005;
+    let ns = (CHAMBER_HISTORY_S / h).ceil() as usize;
+    let h = CHAMBER_HISTORY_S / ns as f64;
+    let mut cur = k0;
+    let mut p = p_amb;
+    let mut tt = t_from;
+    for _ in 0..ns {
+        let u = u_mean(&sw, &mut cur, tt, tt + h);
+        let d1 = dp(p, u);
+        let d2 = dp(p + h * d1, u);
+        p = (p + 0.5 * h * (d1 + d2)).max(p_amb);
+        tt += h;
+    }
+    p
+}
+
+/// Initial chamber pressure of a segment. From the command history ([`chamber_from_commands`]); with a
+/// sensor its first sample instead when it clearly says otherwise (more than 5 kPa or 5 sensor standard
+/// deviations away), but never below ambient: a noisy first sample below p_amb is a chamber at ambient,
+/// since nothing flows below it.
+pub fn initial_p(
+    c: &ModelConsts,
+    m: &ModelParams,
+    rec: &Recording,
+    seg: &Segment,
+    sd_p: Option<f64>,
+) -> f64 {
+    let p_amb = c.pn.p_amb_pa;
+    let model = chamber_from_commands(c, m, rec, rec.t[seg.i0]);
+    match &rec.p {
         Some(p) => {
-            // the first sample (a mean over the first few would lag a chamber that is loading)
             let first = p[seg.i0];
-            if (first - c.pn.p_amb_pa).abs() > 5e3 {
-                first
+            let tol = (5.0 * sd_p.unwrap_or(0.0)).max(5e3);
+            if (first - model).abs() > tol {
+                first.max(p_amb)
             } else {
-                c.pn.p_amb_pa
+                model
             }
         }
-        None => c.pn.p_amb_pa,
-    };
+        None => model,
+    }
+}
+
+/// Simulate one segment (eq 30 without face friction, 37–44, plus the extensions) with initial speeds from
+/// the measurement and the chamber from [`initial_p`].
+pub fn simulate(c: &ModelConsts, m: &ModelParams, rec: &Recording, seg: &Segment) -> SimOut {
+    simulate_sd(c, m, rec, seg, None)
+}
+
+/// [`simulate`] with the pressure sensor's standard deviation (for the initial chamber pressure).
+pub fn simulate_sd(
+    c: &ModelConsts,
+    m: &ModelParams,
+    rec: &Recording,
+    seg: &Segment,
+    sd_p: Option<f64>,
+) -> SimOut {
+    let w0 = initial_w_cs(rec, seg, c.i_sp);
+    let p0 = initial_p(c, m, rec, seg, sd_p);
     let wos0 = {
         let n = seg.len().min(5);
         rec.w_os[seg.i0..seg.i0 + n].iter().sum::<f64>() / n as f64
@@ -517,6 +590,66 @@ mod tests {
             "{} vs {}",
             adi.p[12],
             iso.p[12]
+        );
+    }
+
+    #[test]
+    fn a_noisy_first_sample_below_ambient_starts_the_chamber_at_ambient() {
+        let p = Params::thesis();
+        let c = ModelConsts::new(&p, false);
+        let m = ModelParams::nominal(&p);
+        let mut rec = flat_rec(60, 100.0, vec![(f64::NEG_INFINITY, 0.0)]);
+        let seg = Segment { i0: 0, i1: 60 };
+        let p_amb = p.pneumatics.p_amb_pa;
+        // 7 kPa below ambient (a noisy first sample): ambient, not the sample
+        let mut ps = vec![p_amb; 60];
+        ps[0] = p_amb - 7.2e3;
+        rec.p = Some(ps.clone());
+        assert_eq!(initial_p(&c, &m, &rec, &seg, Some(300.0)), p_amb);
+        // a chamber clearly above ambient at the first sample starts there
+        ps[0] = p_amb + 2.0e5;
+        rec.p = Some(ps);
+        assert_eq!(initial_p(&c, &m, &rec, &seg, Some(300.0)), p_amb + 2.0e5);
+    }
+
+    #[test]
+    fn chamber_at_a_segment_start_follows_the_command_history() {
+        // load commanded 0.2 s before the segment starts: without a sensor the chamber is not at ambient
+        let p = Params::thesis();
+        let c = ModelConsts::new(&p, false);
+        let m = ModelParams::nominal(&p);
+        let rec = flat_rec(
+            100,
+            100.0,
+            vec![(f64::NEG_INFINITY, 0.0), (0.3, 1.0), (0.55, 0.0)],
+        );
+        let seg = Segment { i0: 50, i1: 100 };
+        let p0 = initial_p(&c, &m, &rec, &seg, None);
+        // the full simulation from the recording's start gives the same pressure at 0.5 s
+        let whole = simulate_from(
+            &c,
+            &m,
+            &rec,
+            &Segment { i0: 0, i1: 100 },
+            0.0,
+            p.pneumatics.p_amb_pa,
+            0.0,
+        );
+        assert!(
+            (p0 - whole.p_true[50]).abs() < 2e3,
+            "{p0} vs {}",
+            whole.p_true[50]
+        );
+        assert!(p0 > p.pneumatics.p_amb_pa + 2e5, "{p0}");
+        // and at ambient long after the last pulse
+        let rec2 = flat_rec(
+            400,
+            100.0,
+            vec![(f64::NEG_INFINITY, 0.0), (0.3, 1.0), (0.55, 0.0)],
+        );
+        assert_eq!(
+            initial_p(&c, &m, &rec2, &Segment { i0: 300, i1: 400 }, None),
+            p.pneumatics.p_amb_pa
         );
     }
 }
