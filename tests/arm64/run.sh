@@ -7,8 +7,14 @@
 #
 # Installs what it needs on a fresh Debian machine (root): gcc-aarch64-linux-gnu,
 # libc6-dev-arm64-cross, qemu-user-static, binfmt-support, and the rustup target. Where one of them
-# cannot be had, it says so in one line and skips (exit 0). ARM64_TESTS: extra `cargo test`
-# arguments (default: all tests; e.g. ARM64_TESTS="--lib" for the unit tests only).
+# cannot be had, it says so in one line and skips (exit 0).
+# Which tests: the unit tests of dogsync, dogsync-base, -can, -sync and -plant, and the integration
+# tests of the daemons and the CLI (closed_loop_daemons, gateway_daemon, decode_cli). Left to the
+# native `cargo test`: dogsync-physics and dogsync-diagnose unit tests and the other integration
+# tests (numeric fits and grids, fault-injection and fuzz corpora: 10-50x slower emulated, the
+# physics unit tests still ran after 400 s here), and bus::tests::candump_replay_keeps_recorded_timing_scaled_
+# without_drift (a wall-clock pacing bound that emulation cannot meet). ARM64_TESTS="..." replaces
+# the dogsync selection (ARM64_TESTS="" runs every dogsync test).
 # Ends with `arm64: N passed, M failed`.
 set -euo pipefail
 cd "$(dirname "$0")/../.."
@@ -58,15 +64,24 @@ fi
 # ---- tests under qemu-user ------------------------------------------------------------------------
 tt=$(date +%s)
 # shellcheck disable=SC2086
-if cargo test --release --target $T ${ARM64_TESTS:-} >"$WORK/test.out" 2>&1; then
-  ok "cargo test --release --target $T ${ARM64_TESTS:-} under qemu-user ($(( $(date +%s) - tt )) s): $(awk '/^test result:/{p+=$4; f+=$6; i+=$8} END{print p" passed, "f" failed, "i" ignored"}' "$WORK/test.out") in $(grep -c '^test result:' "$WORK/test.out") test binaries"
-else
-  grep -E '^(test .* FAILED|failures:|---- |thread .* panicked|error)' "$WORK/test.out" | head -40
-  tail -20 "$WORK/test.out"; bad "cargo test --release --target $T under qemu-user ($(( $(date +%s) - tt )) s)"
-fi
+ARM64_TESTS=${ARM64_TESTS-"--lib --bins --test closed_loop_daemons --test gateway_daemon --test decode_cli"}
+runs=(
+  "-p dogsync $ARM64_TESTS"
+  "-p dogsync-base -p dogsync-can -p dogsync-sync -p dogsync-plant --lib -- --skip candump_replay_keeps_recorded_timing_scaled_without_drift"
+)
+for r in "${runs[@]}"; do
+  tt=$(date +%s)
+  # shellcheck disable=SC2086
+  if cargo test --release --target $T $r >"$WORK/test.out" 2>&1; then
+    ok "cargo test --release --target $T $r under qemu-user ($(( $(date +%s) - tt )) s): $(awk '/^test result:/{p+=$4; f+=$6; i+=$8} END{print p" passed, "f" failed, "i" ignored"}' "$WORK/test.out") in $(grep -c '^test result:' "$WORK/test.out") test binaries"
+  else
+    grep -E '^(test .* FAILED|failures:|---- |thread .* panicked|error)' "$WORK/test.out" | head -40
+    tail -20 "$WORK/test.out"; bad "cargo test --release --target $T $r under qemu-user ($(( $(date +%s) - tt )) s)"
+  fi
+done
 
 # ---- sim: the same output on both architectures ---------------------------------------------------
-host=${TARGET}/release/dogsync
+host=${ARM64_HOST_DOGSYNC:-$TARGET/release/dogsync}   # the host build to compare with
 [ -x "$host" ] || cargo build --release --quiet --bin dogsync
 args=(sim --scenario mixed --shifts 200 --seed 3 --json)
 ts=$(date +%s)
