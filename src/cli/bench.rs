@@ -1,7 +1,8 @@
 //! `dogsync bench --json`: the project's performance figures in one run, side by side with their
 //! peers where one exists (SciPy LSODA engagement simulation, cantools decode). Each figure calls
 //! the owning module's public API. A figure whose peer is not installed (or cannot be installed
-//! with pip) is `null`, with the reason under `"notes"`.
+//! with pip) is `null`, with the reason under `"notes"`. `dogsync bench --diagnose-blind N --seed S
+//! --json` runs the blind diagnosis benchmark instead ([`crate::cli::blind`]).
 
 use anyhow::Context;
 use dogsync_can::candump::Writer;
@@ -21,6 +22,19 @@ pub struct Args {
     /// Skip the slow figures (map, diagnosis) for a quick check.
     #[arg(long)]
     pub quick: bool,
+    /// Instead of the performance figures: the blind diagnosis benchmark on N recordings made by the
+    /// independent generator (docs/diagnosis-blind-benchmark.md).
+    #[arg(long, value_name = "N")]
+    pub diagnose_blind: Option<u64>,
+    /// Seed of the blind benchmark (development seeds 1000–1999, judging seeds ≥ 100000).
+    #[arg(long, default_value_t = 100_000)]
+    pub seed: u64,
+    /// Length of each blind recording [s].
+    #[arg(long, default_value_t = 60.0)]
+    pub blind_length_s: f64,
+    /// Write each blind case's candump log to this directory (case-<index>.log).
+    #[arg(long, value_name = "DIR")]
+    pub blind_logs: Option<std::path::PathBuf>,
 }
 
 fn median(mut v: Vec<f64>) -> f64 {
@@ -257,6 +271,17 @@ fn diagnose_s(p: &Params) -> anyhow::Result<f64> {
 
 pub fn run(a: Args) -> anyhow::Result<()> {
     let _ = a.json;
+    if let Some(n) = a.diagnose_blind {
+        if !(a.blind_length_s.is_finite() && (5.0..=600.0).contains(&a.blind_length_s)) {
+            anyhow::bail!(
+                "--blind-length-s = {} must be within [5, 600] s",
+                a.blind_length_s
+            );
+        }
+        let v = crate::cli::blind::run(n, a.seed, a.blind_length_s, a.blind_logs.as_deref())?;
+        println!("{}", serde_json::to_string_pretty(&v)?);
+        return Ok(());
+    }
     let p = Params::thesis();
     let mut out = Map::new();
     let mut notes = Map::new();
