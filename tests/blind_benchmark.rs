@@ -159,3 +159,39 @@ fn a_null_bench_case_is_plausible_physics() {
     let m = amb.iter().sum::<f64>() / amb.len() as f64;
     assert!((m - 1.04e5).abs() < 300.0, "{m}");
 }
+
+#[test]
+fn the_generator_draws_around_the_configured_values() {
+    // the generator carries its own copy of config/gearbox.toml's values; they must not drift apart
+    use dogsync_blindgen::plant::{k, Nominal};
+    let p = dogsync_physics::params::Params::thesis();
+    let n = Nominal::CONFIG;
+    for (mine, cfg) in [
+        (n.a_nm, p.losses.a_nm),
+        (n.b_nms, p.losses.b_nms_rad),
+        (n.c_csb, p.losses.c_csb_nm_pa),
+        (n.a_load_m2, p.pneumatics.a_load_m2),
+        (n.a_exh_m2, p.pneumatics.a_exh_m2),
+        (k::V_CSB, p.pneumatics.v_csb_m3),
+        (k::P_AMB, p.pneumatics.p_amb_pa),
+        (k::P_SUP, p.pneumatics.p_sup_pa),
+        (k::T_SUP, p.pneumatics.t_sup_k),
+        (k::KAPPA, p.pneumatics.kappa),
+        (k::R_GAS, p.pneumatics.r_gas_j_kgk),
+        (k::J_CS, p.inertia.j_cs_kgm2),
+        (k::J_CL, p.inertia.j_cl_kgm2),
+        (k::J_IS, p.inertia.j_is_kgm2),
+        (k::J2_BENCH, p.inertia.j2_bench_kgm2),
+        (k::M_VEH, p.inertia.m_veh_kg),
+        (k::F_ACT, p.dog.f_act_n),
+        (k::T_FLY, p.dog.t_fly_s),
+        (k::SIGMA, p.numerics.sigma),
+        (k::IDLE_RPM, p.engine.idle_rpm),
+    ] {
+        assert!((mine - cfg).abs() <= 1e-12 * cfg.abs(), "{mine} vs {cfg}");
+    }
+    for g in &p.gears {
+        let mine = dogsync_blindgen::session::gear(g.gear as i32);
+        assert!((mine.i_sp - g.i_sp).abs() < 1e-12 && (mine.i_ma - g.i_ma).abs() < 1e-12 && (mine.i_ra - g.i_ra).abs() < 1e-12, "gear {}", g.gear);
+    }
+}
