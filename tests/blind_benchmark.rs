@@ -3,9 +3,9 @@
 //! counts add up; the independent generator is reproducible by seed; its recordings decode through the
 //! project's reader with no codec error; and a null case's physics is plausible.
 
-use dogsync_diagnose::Recording;
 use dogsync_blindgen::case::{generate, Class};
 use dogsync_blindgen::session::Kind;
+use dogsync_diagnose::Recording;
 use serde_json::Value;
 use std::process::Command;
 
@@ -21,14 +21,38 @@ fn text(seed: u64, index: u64, length_s: f64) -> (dogsync_blindgen::case::Case, 
 #[test]
 fn the_report_has_every_key_and_its_counts_add_up() {
     let out = Command::new(env!("CARGO_BIN_EXE_dogsync"))
-        .args(["bench", "--diagnose-blind", "4", "--seed", &CI_SEED.to_string(), "--blind-length-s", "30", "--json"])
+        .args([
+            "bench",
+            "--diagnose-blind",
+            "4",
+            "--seed",
+            &CI_SEED.to_string(),
+            "--blind-length-s",
+            "30",
+            "--json",
+        ])
         .output()
         .unwrap();
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     let v: Value = serde_json::from_slice(&out.stdout).unwrap();
     for k in [
-        "confusion_matrix", "confusion_by_class", "right_rate", "right", "null_false_positive_rate", "nulls",
-        "magnitude_errors", "seconds_per_case", "codec", "targets", "met", "case_list", "right_rate_by",
+        "confusion_matrix",
+        "confusion_by_class",
+        "right_rate",
+        "right",
+        "null_false_positive_rate",
+        "nulls",
+        "magnitude_errors",
+        "seconds_per_case",
+        "codec",
+        "targets",
+        "met",
+        "case_list",
+        "right_rate_by",
     ] {
         assert!(v.get(k).is_some(), "missing key {k}");
     }
@@ -39,7 +63,12 @@ fn the_report_has_every_key_and_its_counts_add_up() {
     let list = v["case_list"].as_array().unwrap();
     assert_eq!(list.len() as u64, n);
     let sum = |m: &Value| -> u64 {
-        m.as_object().unwrap().values().flat_map(|r| r.as_object().unwrap().values()).map(|x| x.as_u64().unwrap()).sum()
+        m.as_object()
+            .unwrap()
+            .values()
+            .flat_map(|r| r.as_object().unwrap().values())
+            .map(|x| x.as_u64().unwrap())
+            .sum()
     };
     assert_eq!(sum(&v["confusion_matrix"]), n);
     assert_eq!(sum(&v["confusion_by_class"]), n);
@@ -49,10 +78,19 @@ fn the_report_has_every_key_and_its_counts_add_up() {
     let nulls: Vec<&Value> = list.iter().filter(|c| c["class"] == "none").collect();
     assert_eq!(v["nulls"].as_u64().unwrap(), nulls.len() as u64);
     let fp = nulls.iter().filter(|c| c["verdict"] == "effect").count();
-    let want = if nulls.is_empty() { 0.0 } else { fp as f64 / nulls.len() as f64 };
+    let want = if nulls.is_empty() {
+        0.0
+    } else {
+        fp as f64 / nulls.len() as f64
+    };
     assert!((v["null_false_positive_rate"].as_f64().unwrap() - want).abs() < 1e-12);
     for g in ["class", "recording", "pressure_sensor", "magnitude"] {
-        let t: u64 = v["right_rate_by"][g].as_object().unwrap().values().map(|x| x["cases"].as_u64().unwrap()).sum();
+        let t: u64 = v["right_rate_by"][g]
+            .as_object()
+            .unwrap()
+            .values()
+            .map(|x| x["cases"].as_u64().unwrap())
+            .sum();
         assert_eq!(t, n, "group {g}");
     }
     for c in list {
@@ -70,7 +108,12 @@ fn the_report_has_every_key_and_its_counts_add_up() {
     }
     assert_eq!(v["codec"]["dropped_frames"], 0);
     let s = &v["seconds_per_case"];
-    for k in ["diagnose_mean", "diagnose_max", "diagnose_per_60s_recording_mean", "generate_mean"] {
+    for k in [
+        "diagnose_mean",
+        "diagnose_max",
+        "diagnose_per_60s_recording_mean",
+        "generate_mean",
+    ] {
         assert!(s[k].as_f64().unwrap() > 0.0, "{k}");
     }
 }
@@ -114,14 +157,26 @@ fn a_null_bench_case_is_plausible_physics() {
     // the first null bench session with a pressure sensor among the judging seed's cases
     let (c, t) = (0..200)
         .map(|i| (i, dogsync_blindgen::case::draw(CI_SEED, i, 30.0)))
-        .find(|(_, c)| c.class == Class::Null && c.setup.kind == Kind::Bench && c.setup.pressure_sensor)
+        .find(|(_, c)| {
+            c.class == Class::Null && c.setup.kind == Kind::Bench && c.setup.pressure_sensor
+        })
         .map(|(i, _)| text(CI_SEED, i, 30.0))
         .unwrap();
     let (rec, _) = Recording::from_candump(t.as_bytes(), "generated").unwrap();
     let p = rec.p.as_ref().unwrap();
     let duty = |t: f64| rec.cmd.iter().rev().find(|x| x.0 <= t).map_or(0.0, |x| x.1);
-    let j_red = 0.1936 + (0.1 + 0.0182) * if rec.split_high == Some(true) { 0.741f64.powi(2) } else { 0.95f64.powi(2) };
-    let i_sp = if rec.split_high == Some(true) { 0.741 } else { 0.95 };
+    let j_red = 0.1936
+        + (0.1 + 0.0182)
+            * if rec.split_high == Some(true) {
+                0.741f64.powi(2)
+            } else {
+                0.95f64.powi(2)
+            };
+    let i_sp = if rec.split_high == Some(true) {
+        0.741
+    } else {
+        0.95
+    };
     let (mut pulses, mut faster) = (0, 0);
     let (mut coast_ratio, mut coasts) = (0.0, 0);
     let mut p_max: f64 = 0.0;
@@ -148,14 +203,23 @@ fn a_null_bench_case_is_plausible_physics() {
             coast_ratio += dec / ((c.truth.a_nm + c.truth.b_nms * w) / j_red);
         }
     }
-    assert!(pulses >= 5 && faster == pulses, "{faster} of {pulses} loaded samples decelerate fast");
+    assert!(
+        pulses >= 5 && faster == pulses,
+        "{faster} of {pulses} loaded samples decelerate fast"
+    );
     assert!(p_max > 5.0e5 && p_max < 9.2e5, "{p_max}");
     assert!(coasts >= 50, "{coasts}");
     // on a coast-down the deceleration is the loss law with the true a, b (eq 37) on J_cs,red
     let mean = coast_ratio / coasts as f64;
-    assert!((mean - 1.0).abs() < 0.05, "coast deceleration / loss law = {mean}");
+    assert!(
+        (mean - 1.0).abs() < 0.05,
+        "coast deceleration / loss law = {mean}"
+    );
     // at rest with the valve exhausting the chamber reads ambient
-    let amb: Vec<f64> = (0..rec.t.len()).filter(|&k| k > 100 && (k - 100..=k).all(|j| duty(rec.t[j]) < 0.5)).map(|k| p[k]).collect();
+    let amb: Vec<f64> = (0..rec.t.len())
+        .filter(|&k| k > 100 && (k - 100..=k).all(|j| duty(rec.t[j]) < 0.5))
+        .map(|k| p[k])
+        .collect();
     let m = amb.iter().sum::<f64>() / amb.len() as f64;
     assert!((m - 1.04e5).abs() < 300.0, "{m}");
 }
@@ -192,6 +256,12 @@ fn the_generator_draws_around_the_configured_values() {
     }
     for g in &p.gears {
         let mine = dogsync_blindgen::session::gear(g.gear as i32);
-        assert!((mine.i_sp - g.i_sp).abs() < 1e-12 && (mine.i_ma - g.i_ma).abs() < 1e-12 && (mine.i_ra - g.i_ra).abs() < 1e-12, "gear {}", g.gear);
+        assert!(
+            (mine.i_sp - g.i_sp).abs() < 1e-12
+                && (mine.i_ma - g.i_ma).abs() < 1e-12
+                && (mine.i_ra - g.i_ra).abs() < 1e-12,
+            "gear {}",
+            g.gear
+        );
     }
 }

@@ -4,11 +4,11 @@
 //! `diagnose` call as `dogsync diagnose LOG --json [--rig vehicle]`, and the verdict is compared with
 //! what was hidden. Seeds 1000–1999 are for developing the method; judging seeds are ≥ 100000.
 
+use dogsync_blindgen::case::{generate, Case, Class};
+use dogsync_blindgen::session::Kind;
 use dogsync_diagnose::judge::diagnose_rig;
 use dogsync_diagnose::Recording;
 use dogsync_physics::params::{Params, Rig};
-use dogsync_blindgen::case::{generate, Case, Class};
-use dogsync_blindgen::session::Kind;
 use serde_json::{json, Map, Value};
 use std::collections::BTreeMap;
 use std::path::Path;
@@ -56,7 +56,11 @@ pub fn verdict_label(o: &Outcome) -> String {
             let mut ids: Vec<&str> = o.named.iter().map(|x| x.0.as_str()).collect();
             ids.sort();
             ids.dedup();
-            if ids.is_empty() { "effect:(none listed)".into() } else { ids.join("+") }
+            if ids.is_empty() {
+                "effect:(none listed)".into()
+            } else {
+                ids.join("+")
+            }
         }
         v => v.into(),
     }
@@ -64,7 +68,15 @@ pub fn verdict_label(o: &Outcome) -> String {
 
 /// Compare a diagnosis (its JSON) with the case: right = `none` for a null, `unexplained` for an effect
 /// outside the library, else exactly the hidden effects named with every parameter within ±25 %.
-pub fn judge(c: &Case, d: &Value) -> (String, Vec<(String, BTreeMap<String, f64>)>, bool, Vec<(String, String, f64)>) {
+pub fn judge(
+    c: &Case,
+    d: &Value,
+) -> (
+    String,
+    Vec<(String, BTreeMap<String, f64>)>,
+    bool,
+    Vec<(String, String, f64)>,
+) {
     let verdict = d["verdict"].as_str().unwrap_or("missing").to_string();
     let mut named = Vec::new();
     if verdict == "effect" {
@@ -102,7 +114,9 @@ pub fn judge(c: &Case, d: &Value) -> (String, Vec<(String, BTreeMap<String, f64>
             let mut got: Vec<&str> = named.iter().map(|n| n.0.as_str()).collect();
             got.sort();
             got.dedup();
-            verdict == "effect" && want == got && errors.iter().all(|x| x.2.abs() <= MAGNITUDE_TOLERANCE)
+            verdict == "effect"
+                && want == got
+                && errors.iter().all(|x| x.2.abs() <= MAGNITUDE_TOLERANCE)
         }
     };
     (verdict, named, right, errors)
@@ -121,17 +135,36 @@ pub fn diagnose_case(c: &Case, p: &Params, generate_s: f64) -> Outcome {
         Kind::Bench => Rig::Bench,
         Kind::Vehicle => Rig::Vehicle,
     };
-    let res = Recording::from_candump(text.as_bytes(), "generated case").and_then(|(rec, st)| {
-        diagnose_rig(&rec, p, rig).map(|d| (d, st))
-    });
+    let res = Recording::from_candump(text.as_bytes(), "generated case")
+        .and_then(|(rec, st)| diagnose_rig(&rec, p, rig).map(|d| (d, st)));
     let diagnose_s = t.elapsed().as_secs_f64();
     match res {
         Ok((d, st)) => {
             let v = serde_json::to_value(&d).unwrap_or(Value::Null);
             let (verdict, named, right, errors) = judge(c, &v);
-            Outcome { verdict, named, right, errors, diagnose_s, generate_s, dropped_frames: st.dropped_frames, skipped_lines: st.skipped_lines, error: None }
+            Outcome {
+                verdict,
+                named,
+                right,
+                errors,
+                diagnose_s,
+                generate_s,
+                dropped_frames: st.dropped_frames,
+                skipped_lines: st.skipped_lines,
+                error: None,
+            }
         }
-        Err(e) => Outcome { verdict: "error".into(), named: vec![], right: false, errors: vec![], diagnose_s, generate_s, dropped_frames: 0, skipped_lines: 0, error: Some(e.to_string()) },
+        Err(e) => Outcome {
+            verdict: "error".into(),
+            named: vec![],
+            right: false,
+            errors: vec![],
+            diagnose_s,
+            generate_s,
+            dropped_frames: 0,
+            skipped_lines: 0,
+            error: Some(e.to_string()),
+        },
     }
 }
 
@@ -145,7 +178,11 @@ fn quantile(v: &mut [f64], q: f64) -> Value {
 }
 
 fn rate(k: usize, n: usize) -> Value {
-    if n == 0 { Value::Null } else { json!(k as f64 / n as f64) }
+    if n == 0 {
+        Value::Null
+    } else {
+        json!(k as f64 / n as f64)
+    }
 }
 
 /// Where a seed belongs: development (1000–1999), judging (≥ 100000) or neither.
@@ -189,16 +226,34 @@ pub fn summary(seed: u64, length_s: f64, rows: &[(Case, Outcome)]) -> Value {
     let mut mag: BTreeMap<String, Vec<f64>> = BTreeMap::new();
     let mut list = Vec::new();
     for (c, o) in rows {
-        *confusion.entry(truth_label(c)).or_default().entry(verdict_label(o)).or_default() += 1;
+        *confusion
+            .entry(truth_label(c))
+            .or_default()
+            .entry(verdict_label(o))
+            .or_default() += 1;
         let col = match o.verdict.as_str() {
             "effect" if o.right => "right_effects",
             "effect" if c.class == Class::Single || c.class == Class::Pair => "wrong_effects",
             "effect" => "named_an_effect",
             v => v,
         };
-        *by_class.entry(c.class.name().into()).or_default().entry(col.into()).or_default() += 1;
-        let ratio = c.effects.iter().map(|e| e.magnitude / e.smallest).fold(f64::NAN, f64::min);
-        let ratio_bin = if ratio.is_nan() { "no_effect" } else if ratio < 2.0 { "1_to_2x_smallest" } else { "2_to_4x_smallest" };
+        *by_class
+            .entry(c.class.name().into())
+            .or_default()
+            .entry(col.into())
+            .or_default() += 1;
+        let ratio = c
+            .effects
+            .iter()
+            .map(|e| e.magnitude / e.smallest)
+            .fold(f64::NAN, f64::min);
+        let ratio_bin = if ratio.is_nan() {
+            "no_effect"
+        } else if ratio < 2.0 {
+            "1_to_2x_smallest"
+        } else {
+            "2_to_4x_smallest"
+        };
         for (g, key) in [
             ("class", c.class.name().to_string()),
             ("recording", c.setup.kind.name().to_string()),
@@ -234,7 +289,10 @@ pub fn summary(seed: u64, length_s: f64, rows: &[(Case, Outcome)]) -> Value {
     }
     let nulls: Vec<&(Case, Outcome)> = rows.iter().filter(|r| r.0.class == Class::Null).collect();
     let null_fp = nulls.iter().filter(|r| r.1.verdict == "effect").count();
-    let null_unexpl = nulls.iter().filter(|r| r.1.verdict == "unexplained").count();
+    let null_unexpl = nulls
+        .iter()
+        .filter(|r| r.1.verdict == "unexplained")
+        .count();
     let mut magnitude_errors = Map::new();
     for (k, mut v) in mag {
         let mut absv: Vec<f64> = v.iter().map(|x| x.abs()).collect();
@@ -247,14 +305,40 @@ pub fn summary(seed: u64, length_s: f64, rows: &[(Case, Outcome)]) -> Value {
     }
     let mut d: Vec<f64> = rows.iter().map(|r| r.1.diagnose_s).collect();
     let mut g: Vec<f64> = rows.iter().map(|r| r.1.generate_s).collect();
-    let mean = |v: &[f64]| if v.is_empty() { Value::Null } else { json!(v.iter().sum::<f64>() / v.len() as f64) };
-    let d_mean = if d.is_empty() { 0.0 } else { d.iter().sum::<f64>() / d.len() as f64 };
+    let mean = |v: &[f64]| {
+        if v.is_empty() {
+            Value::Null
+        } else {
+            json!(v.iter().sum::<f64>() / v.len() as f64)
+        }
+    };
+    let d_mean = if d.is_empty() {
+        0.0
+    } else {
+        d.iter().sum::<f64>() / d.len() as f64
+    };
     let per60 = d_mean * 60.0 / length_s;
-    let groups_json: Map<String, Value> = groups.into_iter().map(|(g, m)| {
-        (g, Value::Object(m.into_iter().map(|(k, (r, t))| (k, json!({"right": r, "cases": t, "right_rate": rate(r, t)}))).collect()))
-    }).collect();
+    let groups_json: Map<String, Value> = groups
+        .into_iter()
+        .map(|(g, m)| {
+            (
+                g,
+                Value::Object(
+                    m.into_iter()
+                        .map(|(k, (r, t))| {
+                            (k, json!({"right": r, "cases": t, "right_rate": rate(r, t)}))
+                        })
+                        .collect(),
+                ),
+            )
+        })
+        .collect();
     let right_rate = if n == 0 { 0.0 } else { right as f64 / n as f64 };
-    let fp_rate = if nulls.is_empty() { 0.0 } else { null_fp as f64 / nulls.len() as f64 };
+    let fp_rate = if nulls.is_empty() {
+        0.0
+    } else {
+        null_fp as f64 / nulls.len() as f64
+    };
     json!({
         "benchmark": "diagnose_blind",
         "seed": seed,

@@ -1,8 +1,8 @@
 //! Command-line subcommands. Each subcommand lives in its own module with its `Args` and `run`.
 //! `anyhow` is used only here, at the binary edge.
 pub mod bench;
-pub mod blind;
 pub mod bench_session;
+pub mod blind;
 pub mod cansock_echo;
 pub mod curves;
 pub mod decode;

@@ -19,7 +19,12 @@ pub const LIBRARY: [(&str, &[&str]); 9] = [
 ];
 
 /// Effects outside the library (a diagnosis must call them `unexplained`).
-pub const OUTSIDE: [&str; 4] = ["drift_loss_constant", "drift_brake_constant", "countershaft_ripple", "stick_slip"];
+pub const OUTSIDE: [&str; 4] = [
+    "drift_loss_constant",
+    "drift_brake_constant",
+    "countershaft_ripple",
+    "stick_slip",
+];
 
 /// What a case hides.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
@@ -93,7 +98,13 @@ fn guess(id: &str, kind: Kind) -> f64 {
         "chamber_leak" => 1e-5,
         "supply_pressure_offset" => 5e3,
         "thermal_chamber" => 5e-4,
-        "output_shaft_load" => if kind == Kind::Bench { 0.05 } else { 100.0 },
+        "output_shaft_load" => {
+            if kind == Kind::Bench {
+                0.05
+            } else {
+                100.0
+            }
+        }
         "drift_loss_constant" | "drift_brake_constant" => 0.05,
         "countershaft_ripple" => 1.0,
         "stick_slip" => 1.0,
@@ -111,7 +122,13 @@ fn cap(id: &str, kind: Kind) -> f64 {
         "chamber_leak" => 1e-4,
         "supply_pressure_offset" => 1e5,
         "thermal_chamber" => 0.02,
-        "output_shaft_load" => if kind == Kind::Bench { 5.0 } else { 2000.0 },
+        "output_shaft_load" => {
+            if kind == Kind::Bench {
+                5.0
+            } else {
+                2000.0
+            }
+        }
         "drift_loss_constant" | "drift_brake_constant" => 0.5,
         "countershaft_ripple" => 20.0,
         "stick_slip" => 30.0,
@@ -258,7 +275,8 @@ fn energy_outside(d: &[f64], cols: &[Vec<f64>]) -> f64 {
 
 /// Mix a benchmark seed and a case index into the case's seed.
 pub fn case_seed(seed: u64, index: u64) -> u64 {
-    let mut x = seed.wrapping_mul(0x9E37_79B9_7F4A_7C15) ^ index.wrapping_mul(0xD1B5_4A32_D192_ED03);
+    let mut x =
+        seed.wrapping_mul(0x9E37_79B9_7F4A_7C15) ^ index.wrapping_mul(0xD1B5_4A32_D192_ED03);
     x ^= x >> 31;
     x = x.wrapping_mul(0xBF58_476D_1CE4_E5B9);
     x ^ (x >> 29)
@@ -279,7 +297,11 @@ pub struct Draft {
 pub fn draw(seed: u64, index: u64, length_s: f64) -> Draft {
     let cs = case_seed(seed, index);
     let mut r = Rand::new(cs);
-    let kind = if r.chance(0.5) { Kind::Bench } else { Kind::Vehicle };
+    let kind = if r.chance(0.5) {
+        Kind::Bench
+    } else {
+        Kind::Vehicle
+    };
     let setup = Setup {
         kind,
         pressure_sensor: r.chance(0.5),
@@ -290,7 +312,11 @@ pub fn draw(seed: u64, index: u64, length_s: f64) -> Draft {
         stamp_jitter_s: r.between(0.0, 8e-5),
         loss: r.between(0.0, 0.01),
         length_s,
-        output_rpm: if kind == Kind::Bench && r.chance(0.3) { r.between(150.0, 400.0) } else { 0.0 },
+        output_rpm: if kind == Kind::Bench && r.chance(0.3) {
+            r.between(150.0, 400.0)
+        } else {
+            0.0
+        },
         clutch_travel_s: r.between(0.10, 0.18),
         clutch_kiss_pct: r.between(70.0, 90.0),
         engine_tau_s: r.between(0.25, 0.45),
@@ -300,7 +326,15 @@ pub fn draw(seed: u64, index: u64, length_s: f64) -> Draft {
     let c = Nominal::CONFIG.to_array();
     let truth = Nominal::from_array(std::array::from_fn(|i| c[i] * r.between(0.85, 1.15)));
     let u = r.unit();
-    let class = if u < 0.2 { Class::Null } else if u < 0.6 { Class::Single } else if u < 0.8 { Class::Pair } else { Class::Outside };
+    let class = if u < 0.2 {
+        Class::Null
+    } else if u < 0.6 {
+        Class::Single
+    } else if u < 0.8 {
+        Class::Pair
+    } else {
+        Class::Outside
+    };
     let shape = Shape {
         ratio: r.between(0.5, 1.0),
         sign: if r.chance(0.7) { -1.0 } else { 1.0 },
@@ -308,12 +342,26 @@ pub fn draw(seed: u64, index: u64, length_s: f64) -> Draft {
         phase: r.between(0.0, std::f64::consts::TAU),
         speed: r.between(1.5, 4.0),
     };
-    Draft { setup, truth, class, shape, rand: r, seed: cs }
+    Draft {
+        setup,
+        truth,
+        class,
+        shape,
+        rand: r,
+        seed: cs,
+    }
 }
 
 /// Draw and generate case `index` of benchmark seed `seed` with recordings of `length_s` seconds.
 pub fn generate(seed: u64, index: u64, length_s: f64) -> Case {
-    let Draft { mut setup, truth, class, shape, rand: mut r, seed: cs } = draw(seed, index, length_s);
+    let Draft {
+        mut setup,
+        truth,
+        class,
+        shape,
+        rand: mut r,
+        seed: cs,
+    } = draw(seed, index, length_s);
     let lib: Vec<&'static str> = LIBRARY.iter().map(|x| x.0).collect();
     let mut pool: Vec<&'static str> = match class {
         Class::Null => vec![],
@@ -327,7 +375,14 @@ pub fn generate(seed: u64, index: u64, length_s: f64) -> Case {
     };
     // a bench output load needs a turning output shaft
     let mut chosen: Vec<&'static str> = Vec::new();
-    let base_phys = Physics { nom: truth, fx: Hidden { wall_tau_s: WALL_TAU_NUISANCE_S, ..Default::default() }, length_s };
+    let base_phys = Physics {
+        nom: truth,
+        fx: Hidden {
+            wall_tau_s: WALL_TAU_NUISANCE_S,
+            ..Default::default()
+        },
+        length_s,
+    };
     let mut replays = 0u32;
     let mut effects = Vec::new();
     let mut ctx: Option<(Recorded, Vec<f64>, Vec<f64>, Vec<Vec<f64>>)> = None;
@@ -347,9 +402,18 @@ pub fn generate(seed: u64, index: u64, length_s: f64) -> Case {
             for j in 0..5 {
                 let mut x = truth.to_array();
                 x[j] *= 1.02;
-                let ph = Physics { nom: Nominal::from_array(x), ..base_phys };
+                let ph = Physics {
+                    nom: Nominal::from_array(x),
+                    ..base_phys
+                };
                 let yj = observe(&setup, &base.samples, &run(&setup, &ph, Some(&base.script)));
-                cols.push(yj.iter().zip(&y0).zip(&sig).map(|((a, b), s)| (a - b) / s).collect::<Vec<f64>>());
+                cols.push(
+                    yj.iter()
+                        .zip(&y0)
+                        .zip(&sig)
+                        .map(|((a, b), s)| (a - b) / s)
+                        .collect::<Vec<f64>>(),
+                );
             }
             replays += 7;
             ctx = Some((base, y0, sig, cols));
@@ -359,7 +423,12 @@ pub fn generate(seed: u64, index: u64, length_s: f64) -> Case {
             let mut ph = base_phys;
             apply(&mut ph.fx, id, m, &shape);
             let y = observe(&setup, &base.samples, &run(&setup, &ph, Some(&base.script)));
-            let d: Vec<f64> = y.iter().zip(y0).zip(sig).map(|((a, b), s)| (a - b) / s).collect();
+            let d: Vec<f64> = y
+                .iter()
+                .zip(y0)
+                .zip(sig)
+                .map(|((a, b), s)| (a - b) / s)
+                .collect();
             energy_outside(&d, cols)
         };
         let mut m = guess(id, setup.kind);
@@ -385,7 +454,13 @@ pub fn generate(seed: u64, index: u64, length_s: f64) -> Case {
         let smallest = m;
         let magnitude = r.log_between(smallest, 4.0 * smallest);
         chosen.push(id);
-        effects.push(Effect { id, in_library: lib.contains(&id), params: params_of(id, magnitude, &shape), magnitude, smallest });
+        effects.push(Effect {
+            id,
+            in_library: lib.contains(&id),
+            params: params_of(id, magnitude, &shape),
+            magnitude,
+            smallest,
+        });
     }
     let class = if effects.len() < want {
         // nothing drawable was revealed by this recording: a null case
@@ -399,7 +474,17 @@ pub fn generate(seed: u64, index: u64, length_s: f64) -> Case {
         apply(&mut physics.fx, e.id, e.magnitude, &shape);
     }
     let recorded = run(&setup, &physics, None);
-    Case { index, seed: cs, setup, truth, class, effects, physics, recorded, replays }
+    Case {
+        index,
+        seed: cs,
+        setup,
+        truth,
+        class,
+        effects,
+        physics,
+        recorded,
+        replays,
+    }
 }
 
 #[cfg(test)]

@@ -57,7 +57,10 @@ mod tests {
             kinds.insert(c.setup.kind);
             sensors.insert(c.setup.pressure_sensor);
             for e in &c.effects {
-                assert!(e.magnitude >= e.smallest && e.magnitude <= 4.0 * e.smallest, "{e:?}");
+                assert!(
+                    e.magnitude >= e.smallest && e.magnitude <= 4.0 * e.smallest,
+                    "{e:?}"
+                );
             }
             let t = c.truth.to_array();
             let n = crate::plant::Nominal::CONFIG.to_array();

@@ -57,10 +57,22 @@ impl Nominal {
     };
     /// The parameters as an array (a, b, c_csb, A_load, A_exh).
     pub fn to_array(&self) -> [f64; 5] {
-        [self.a_nm, self.b_nms, self.c_csb, self.a_load_m2, self.a_exh_m2]
+        [
+            self.a_nm,
+            self.b_nms,
+            self.c_csb,
+            self.a_load_m2,
+            self.a_exh_m2,
+        ]
     }
     pub fn from_array(x: [f64; 5]) -> Nominal {
-        Nominal { a_nm: x[0], b_nms: x[1], c_csb: x[2], a_load_m2: x[3], a_exh_m2: x[4] }
+        Nominal {
+            a_nm: x[0],
+            b_nms: x[1],
+            c_csb: x[2],
+            a_load_m2: x[3],
+            a_exh_m2: x[4],
+        }
     }
 }
 
@@ -244,7 +256,12 @@ impl Physics {
         // chamber
         let p_sup = k::P_SUP + fx.supply_dp_pa;
         let (m_l, t_l) = orifice(v * self.nom.a_load_m2, p, temp, p_sup);
-        let (m_e, t_e) = orifice((1.0 - v) * self.nom.a_exh_m2 + fx.leak_m2, p, temp, k::P_AMB);
+        let (m_e, t_e) = orifice(
+            (1.0 - v) * self.nom.a_exh_m2 + fx.leak_m2,
+            p,
+            temp,
+            k::P_AMB,
+        );
         let mass = p * k::V_CSB / (k::R_GAS * temp);
         let (mut h_in, mut m_in, mut m_out) = (0.0, 0.0, 0.0);
         for (m, ts) in [(m_l, t_l), (m_e, t_e)] {
@@ -256,7 +273,8 @@ impl Physics {
             }
         }
         let tau = fx.wall_tau_s.max(1e-7);
-        let dp = k::KAPPA * k::R_GAS / k::V_CSB * (h_in - temp * m_out) + p * (k::T_SUP - temp) / (temp * tau);
+        let dp = k::KAPPA * k::R_GAS / k::V_CSB * (h_in - temp * m_out)
+            + p * (k::T_SUP - temp) / (temp * tau);
         let dtemp = (k::KAPPA * h_in - temp * m_in - (k::KAPPA - 1.0) * temp * m_out) / mass
             + (k::T_SUP - temp) / tau;
         // input side
@@ -364,7 +382,19 @@ fn lag(y0: f64, x0: f64, x1: f64, h: f64, tau: f64) -> f64 {
 
 impl Plant {
     pub fn new(phys: Physics, x: State, drive: Drive) -> Plant {
-        Plant { phys, t: 0.0, x, valve: 0.0, pending: Vec::new(), last_cmd: 0.0, drive, refinements: 0, jac: None, h_quiet: H_QUIET_S, h_active: H_ACTIVE_S }
+        Plant {
+            phys,
+            t: 0.0,
+            x,
+            valve: 0.0,
+            pending: Vec::new(),
+            last_cmd: 0.0,
+            drive,
+            refinements: 0,
+            jac: None,
+            h_quiet: H_QUIET_S,
+            h_active: H_ACTIVE_S,
+        }
     }
 
     /// The valve is commanded to `u` (0 exhaust, 1 load) at time `t` (≥ now); it follows after the dead
@@ -373,7 +403,11 @@ impl Plant {
         if (u - self.last_cmd).abs() < 1e-12 {
             return;
         }
-        let dead = if u > self.last_cmd { self.phys.fx.dead_load_s } else { self.phys.fx.dead_exhaust_s };
+        let dead = if u > self.last_cmd {
+            self.phys.fx.dead_load_s
+        } else {
+            self.phys.fx.dead_exhaust_s
+        };
         let mut te = t + dead;
         if let Some(&(tl, _)) = self.pending.last() {
             te = te.max(tl);
@@ -413,7 +447,11 @@ impl Plant {
                     break;
                 }
             }
-            let hmax = if self.quiet() { self.h_quiet } else { self.h_active };
+            let hmax = if self.quiet() {
+                self.h_quiet
+            } else {
+                self.h_active
+            };
             let mut t1 = (self.t + hmax).min(t_end);
             if let Some(&(te, _)) = self.pending.first() {
                 t1 = t1.min(te);
@@ -452,7 +490,9 @@ impl Plant {
         // iteration matrix I − h/2 J (finite-difference Jacobian at the predicted midpoint), reused while
         // the step, the valve and the drive stay and Newton converges fast
         let a = match self.jac {
-            Some((a, hh, vv, age)) if (hh - h).abs() < 1e-15 && vv == v && age < 20 && depth == 0 => {
+            Some((a, hh, vv, age))
+                if (hh - h).abs() < 1e-15 && vv == v && age < 20 && depth == 0 =>
+            {
                 self.jac = Some((a, hh, vv, age + 1));
                 a
             }
@@ -544,15 +584,37 @@ mod tests {
     fn phys() -> Physics {
         Physics {
             nom: Nominal::CONFIG,
-            fx: Hidden { wall_tau_s: WALL_TAU_NUISANCE_S, ..Default::default() },
+            fx: Hidden {
+                wall_tau_s: WALL_TAU_NUISANCE_S,
+                ..Default::default()
+            },
             length_s: 10.0,
         }
     }
     fn neutral() -> Drive {
-        Drive { i_sp: 0.95, i_ma: 2.842, i_ra: 4.65, input: Input::Free { cap_nm: 0.0, w_engine: 0.0 }, output: Output::Held, faces: false }
+        Drive {
+            i_sp: 0.95,
+            i_ma: 2.842,
+            i_ra: 4.65,
+            input: Input::Free {
+                cap_nm: 0.0,
+                w_engine: 0.0,
+            },
+            output: Output::Held,
+            faces: false,
+        }
     }
     fn at(w: f64) -> State {
-        State { w_cs: w, p: k::P_AMB, temp: k::T_SUP, w_os: 0.0, th: 0.0, lag_p: k::P_AMB, lag_wis: w * 0.95, lag_wos: 0.0 }
+        State {
+            w_cs: w,
+            p: k::P_AMB,
+            temp: k::T_SUP,
+            w_os: 0.0,
+            th: 0.0,
+            lag_p: k::P_AMB,
+            lag_wis: w * 0.95,
+            lag_wos: 0.0,
+        }
     }
 
     #[test]
@@ -563,7 +625,11 @@ mod tests {
         let j = neutral().j_red();
         let (a, b) = (5.4668, 0.0835);
         let expect = (100.0 + a / b) * (-b * 0.1 / j).exp() - a / b;
-        assert!((pl.x.w_cs - expect).abs() < 1e-3, "{} vs {expect}", pl.x.w_cs);
+        assert!(
+            (pl.x.w_cs - expect).abs() < 1e-3,
+            "{} vs {expect}",
+            pl.x.w_cs
+        );
     }
 
     #[test]
@@ -576,9 +642,18 @@ mod tests {
         braked.advance(0.1);
         // load from ambient reaches ≈ 5 bar in ≈ 50 ms (choked), model.md magnitudes
         assert!(braked.x.p > 5.0e5 && braked.x.p < 9.0e5, "{}", braked.x.p);
-        assert!(braked.x.w_cs < free.x.w_cs - 10.0, "{} {}", braked.x.w_cs, free.x.w_cs);
+        assert!(
+            braked.x.w_cs < free.x.w_cs - 10.0,
+            "{} {}",
+            braked.x.w_cs,
+            free.x.w_cs
+        );
         braked.advance(0.6);
-        assert!((braked.x.p - k::P_AMB).abs() < 2000.0, "exhausted: {}", braked.x.p);
+        assert!(
+            (braked.x.p - k::P_AMB).abs() < 2000.0,
+            "exhausted: {}",
+            braked.x.p
+        );
         assert!((braked.x.temp - k::T_SUP).abs() < 1.0);
     }
 
@@ -610,9 +685,15 @@ mod tests {
             }
             out
         };
-        let (a, b) = (run(H_QUIET_S, H_ACTIVE_S), run(H_QUIET_S / 10.0, H_ACTIVE_S / 10.0));
+        let (a, b) = (
+            run(H_QUIET_S, H_ACTIVE_S),
+            run(H_QUIET_S / 10.0, H_ACTIVE_S / 10.0),
+        );
         for (x, y) in a.iter().zip(&b) {
-            assert!((x.0 - y.0).abs() < 2e-3 && (x.1 - y.1).abs() < 20.0, "{x:?} {y:?}");
+            assert!(
+                (x.0 - y.0).abs() < 2e-3 && (x.1 - y.1).abs() < 20.0,
+                "{x:?} {y:?}"
+            );
         }
     }
 

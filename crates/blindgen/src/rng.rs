@@ -19,7 +19,12 @@ fn splitmix(x: &mut u64) -> u64 {
 impl Rand {
     pub fn new(seed: u64) -> Rand {
         let mut x = seed ^ 0x6a09_e667_f3bc_c908;
-        let s = [splitmix(&mut x), splitmix(&mut x), splitmix(&mut x), splitmix(&mut x)];
+        let s = [
+            splitmix(&mut x),
+            splitmix(&mut x),
+            splitmix(&mut x),
+            splitmix(&mut x),
+        ];
         Rand { s, spare: None }
     }
     pub fn next_u64(&mut self) -> u64 {

@@ -98,7 +98,12 @@ pub fn gear(n: i32) -> Gear {
     let m = ((n - 1) % 6) / 2;
     let i_ma = [2.842, 1.7144, 1.0526][m as usize];
     let i_ra = if n <= 6 { 4.65 } else { 1.0 };
-    Gear { n, i_sp, i_ma, i_ra }
+    Gear {
+        n,
+        i_sp,
+        i_ma,
+        i_ra,
+    }
 }
 
 fn total(g: &Gear) -> f64 {
@@ -181,8 +186,17 @@ struct BenchPlan {
 
 fn plan_bench(s: &Setup, rng: &mut Rand) -> BenchPlan {
     let idle = s.idle_rpm * RPM;
-    let mut clutch = Clutch { moves: vec![], travel: s.clutch_travel_s, start_open: true };
-    let mut engine = Engine { w: idle, t: 0.0, tau: s.engine_tau_s, targets: vec![(0.0, idle)] };
+    let mut clutch = Clutch {
+        moves: vec![],
+        travel: s.clutch_travel_s,
+        start_open: true,
+    };
+    let mut engine = Engine {
+        w: idle,
+        t: 0.0,
+        tau: s.engine_tau_s,
+        targets: vec![(0.0, idle)],
+    };
     let mut pulses = Vec::new();
     let mut t = rng.between(0.2, 0.5);
     // a pulse at rest first: the chamber seen without the shaft
@@ -217,7 +231,11 @@ fn plan_bench(s: &Setup, rng: &mut Rand) -> BenchPlan {
             t += len + rng.between(0.5, 1.0);
         }
     }
-    BenchPlan { clutch, engine, pulses }
+    BenchPlan {
+        clutch,
+        engine,
+        pulses,
+    }
 }
 
 /// One synchronization of a vehicle session.
@@ -242,12 +260,21 @@ struct Episode {
 
 fn plan_vehicle(s: &Setup, rng: &mut Rand) -> Vec<Episode> {
     let base = if s.split_high { 2 } else { 1 };
-    let ups = [(base, base + 2), (base + 2, base + 4), (base + 6, base + 8), (base + 8, base + 10)];
+    let ups = [
+        (base, base + 2),
+        (base + 2, base + 4),
+        (base + 6, base + 8),
+        (base + 8, base + 10),
+    ];
     let mut out = Vec::new();
     let mut t = 0.0;
     while t + 1.9 < s.length_s {
         let launch = rng.chance(0.45);
-        let (from, to) = if launch { (0, if rng.chance(0.5) { base } else { base + 2 }) } else { ups[rng.index(4)] };
+        let (from, to) = if launch {
+            (0, if rng.chance(0.5) { base } else { base + 2 })
+        } else {
+            ups[rng.index(4)]
+        };
         let length = if launch { 1.8 } else { 1.6 };
         let ep = Episode {
             start: t,
@@ -256,9 +283,17 @@ fn plan_vehicle(s: &Setup, rng: &mut Rand) -> Vec<Episode> {
             from,
             to,
             t_req: t + rng.between(0.15, 0.35),
-            w_engine: if launch { s.idle_rpm * RPM } else { rng.between(1300.0, 1900.0) * RPM },
+            w_engine: if launch {
+                s.idle_rpm * RPM
+            } else {
+                rng.between(1300.0, 1900.0) * RPM
+            },
             dw_exh: rng.between(0.5, 3.0),
-            dw_target: if launch { rng.between(2.0, 5.0) } else { rng.between(-3.0, 0.0) },
+            dw_target: if launch {
+                rng.between(2.0, 5.0)
+            } else {
+                rng.between(-3.0, 0.0)
+            },
             lead_s: rng.between(0.03, 0.07),
             wait_s: rng.between(0.0, 0.04),
             neutral_s: rng.between(0.08, 0.12),
@@ -325,7 +360,8 @@ impl Sync {
                     }
                 } else {
                     // moving: exhaust and enable the dog together, aiming at contact after the lead time
-                    let at_contact = predict_mismatch(&g, w_is, w_os, p_est, k::T_FLY + ep.lead_s - 0.05);
+                    let at_contact =
+                        predict_mismatch(&g, w_is, w_os, p_est, k::T_FLY + ep.lead_s - 0.05);
                     if at_contact <= ep.dw_target || dw <= ep.dw_target {
                         self.phase = 4;
                         self.duty = 0.0;
@@ -387,26 +423,57 @@ pub fn run(s: &Setup, phys: &Physics, replay: Option<&Script>) -> Recorded {
     let mut counters = [0u8; 3];
     let n_cycles = (s.length_s / 0.01).round() as usize;
     let quant = |x: f64, q: f64| if noisy { (x / q).round() * q } else { x };
-    let mut emit = |frames: &mut Vec<Frame>, t: f64, bus: u8, id: u32, data: [u8; 8], u: f64| -> bool {
-        sent += 1;
-        if u < s.loss {
-            lost += 1;
-            false
-        } else {
-            frames.push(Frame { t, bus, id, data });
-            true
-        }
-    };
+    let mut emit =
+        |frames: &mut Vec<Frame>, t: f64, bus: u8, id: u32, data: [u8; 8], u: f64| -> bool {
+            sent += 1;
+            if u < s.loss {
+                lost += 1;
+                false
+            } else {
+                frames.push(Frame { t, bus, id, data });
+                true
+            }
+        };
     let idle = s.idle_rpm * RPM;
-    let neutral = |g: &Gear, out: Output| Drive { i_sp: g.i_sp, i_ma: g.i_ma, i_ra: g.i_ra, input: Input::Free { cap_nm: 0.0, w_engine: idle }, output: out, faces: false };
+    let neutral = |g: &Gear, out: Output| Drive {
+        i_sp: g.i_sp,
+        i_ma: g.i_ma,
+        i_ra: g.i_ra,
+        input: Input::Free {
+            cap_nm: 0.0,
+            w_engine: idle,
+        },
+        output: out,
+        faces: false,
+    };
     let mut refinements = 0;
 
     match s.kind {
         Kind::Bench => {
             let mut plan = plan_bench(s, &mut plan_rng);
-            let g = Gear { n: 0, i_sp: split, i_ma: 1.0, i_ra: 4.65 };
-            let out = if s.output_rpm > 0.0 { Output::Free { j_out: output_inertia(false, 4.65) } } else { Output::Held };
-            let x0 = State { w_cs: 0.0, p: k::P_AMB, temp: k::T_SUP, w_os: s.output_rpm * RPM, th: 0.0, lag_p: k::P_AMB, lag_wis: 0.0, lag_wos: s.output_rpm * RPM };
+            let g = Gear {
+                n: 0,
+                i_sp: split,
+                i_ma: 1.0,
+                i_ra: 4.65,
+            };
+            let out = if s.output_rpm > 0.0 {
+                Output::Free {
+                    j_out: output_inertia(false, 4.65),
+                }
+            } else {
+                Output::Held
+            };
+            let x0 = State {
+                w_cs: 0.0,
+                p: k::P_AMB,
+                temp: k::T_SUP,
+                w_os: s.output_rpm * RPM,
+                th: 0.0,
+                lag_p: k::P_AMB,
+                lag_wis: 0.0,
+                lag_wos: s.output_rpm * RPM,
+            };
             let mut pl = Plant::new(*phys, x0, neutral(&g, out));
             pl.reset(0.0, x0, neutral(&g, out));
             let kiss = s.clutch_kiss_pct;
@@ -416,11 +483,21 @@ pub fn run(s: &Setup, phys: &Physics, replay: Option<&Script>) -> Recorded {
                     let tm = 0.5 * (pl.t + t1);
                     plan.engine.advance(tm);
                     let cap = capacity(plan.clutch.pos(tm), kiss);
-                    pl.drive.input = Input::Free { cap_nm: cap, w_engine: plan.engine.w };
+                    pl.drive.input = Input::Free {
+                        cap_nm: cap,
+                        w_engine: plan.engine.w,
+                    };
                     pl.advance(t1);
                 }
             };
-            let status = Status { requested_gear: 0, current_gear: 0, phase: 3, main_pos: 0.0, split_pos: if s.split_high { 1.0 } else { -1.0 }, range_pos: -1.0 };
+            let status = Status {
+                requested_gear: 0,
+                current_gear: 0,
+                phase: 3,
+                main_pos: 0.0,
+                split_pos: if s.split_high { 1.0 } else { -1.0 },
+                range_pos: -1.0,
+            };
             for c in 0..n_cycles {
                 let base = c as f64 * 0.01;
                 let u: [f64; 8] = std::array::from_fn(|_| rng.unit() * 2.0 - 1.0);
@@ -430,23 +507,49 @@ pub fn run(s: &Setup, phys: &Physics, replay: Option<&Script>) -> Recorded {
                 adv(&mut pl, &mut plan, ts);
                 let (wis, wos, p) = pl.sensed();
                 let pos = plan.clutch.pos(ts);
-                samples.push(Sample { t: ts, w_is: wis, w_os: wos, p, modelled: pos >= 100.0 - 1e-9 });
+                samples.push(Sample {
+                    t: ts,
+                    w_is: wis,
+                    w_os: wos,
+                    p,
+                    modelled: pos >= 100.0 - 1e-9,
+                });
                 let nz = if noisy { 1.0 } else { 0.0 };
                 let in_rpm = quant((wis / RPM + nz * z[0] * s.speed_noise_rpm).max(0.0), 0.125);
                 let out_rpm = quant((wos / RPM + nz * z[1] * s.speed_noise_rpm).max(0.0), 0.125);
-                let p_kpa = s.pressure_sensor.then(|| quant(p / 1000.0 + nz * z[2] * s.pressure_noise_kpa, 0.05));
+                let p_kpa = s
+                    .pressure_sensor
+                    .then(|| quant(p / 1000.0 + nz * z[2] * s.pressure_noise_kpa, 0.05));
                 let d = wire::sensors(in_rpm, out_rpm, p_kpa, quant(pos, 0.4), counters[0]);
                 counters[0] = (counters[0] + 1) & 15;
-                emit(&mut frames, base + 0.001 + u[1] * s.stamp_jitter_s, 1, wire::ID_SENSORS, d, l[0]);
+                emit(
+                    &mut frames,
+                    base + 0.001 + u[1] * s.stamp_jitter_s,
+                    1,
+                    wire::ID_SENSORS,
+                    d,
+                    l[0],
+                );
                 let d = wire::status(&status, counters[1]);
                 counters[1] = (counters[1] + 1) & 15;
-                emit(&mut frames, base + 0.0015 + u[2] * s.stamp_jitter_s, 1, wire::ID_STATUS, d, l[1]);
+                emit(
+                    &mut frames,
+                    base + 0.0015 + u[2] * s.stamp_jitter_s,
+                    1,
+                    wire::ID_STATUS,
+                    d,
+                    l[1],
+                );
                 // the bench command, sent at +3 ms
                 let tc = base + 0.003 + u[3] * s.stamp_jitter_s;
                 let duty = match replay {
                     Some(sc) => sc.duty[c],
                     None => {
-                        if plan.pulses.iter().any(|&(a, b)| tc >= a && tc < b) { 1.0 } else { 0.0 }
+                        if plan.pulses.iter().any(|&(a, b)| tc >= a && tc < b) {
+                            1.0
+                        } else {
+                            0.0
+                        }
                     }
                 };
                 script.duty.push(duty);
@@ -462,7 +565,16 @@ pub fn run(s: &Setup, phys: &Physics, replay: Option<&Script>) -> Recorded {
         }
         Kind::Vehicle => {
             let eps = plan_vehicle(s, &mut plan_rng);
-            let x0 = State { w_cs: 0.0, p: k::P_AMB, temp: k::T_SUP, w_os: 0.0, th: 0.0, lag_p: k::P_AMB, lag_wis: 0.0, lag_wos: 0.0 };
+            let x0 = State {
+                w_cs: 0.0,
+                p: k::P_AMB,
+                temp: k::T_SUP,
+                w_os: 0.0,
+                th: 0.0,
+                lag_p: k::P_AMB,
+                lag_wis: 0.0,
+                lag_wos: 0.0,
+            };
             let g0 = gear(if s.split_high { 2 } else { 1 });
             let mut pl = Plant::new(*phys, x0, neutral(&g0, Output::Held));
             let mut c = 0usize;
@@ -472,19 +584,73 @@ pub fn run(s: &Setup, phys: &Physics, replay: Option<&Script>) -> Recorded {
             let mut p_est = k::P_AMB;
             let mut cmd_in_force = (0.0, false);
             for (ie, ep) in eps.iter().enumerate() {
-                let gf = if ep.launch { gear(ep.to) } else { gear(ep.from) };
-                let gt = gear(ep.to);
-                let w_os0 = if ep.launch { 0.0 } else { ep.w_engine / total(&gf) };
-                let x = State { w_cs: if ep.launch { ep.w_engine / gf.i_sp } else { w_os0 * gf.i_ra * gf.i_ma }, p: k::P_AMB, temp: k::T_SUP, w_os: w_os0, th: pl.x.th, lag_p: 0.0, lag_wis: 0.0, lag_wos: 0.0 };
-                let drive0 = if ep.launch {
-                    Drive { input: Input::Free { cap_nm: capacity(0.0, s.clutch_kiss_pct), w_engine: ep.w_engine }, ..neutral(&gt, Output::Held) }
+                let gf = if ep.launch {
+                    gear(ep.to)
                 } else {
-                    Drive { i_sp: gf.i_sp, i_ma: gf.i_ma, i_ra: gf.i_ra, input: Input::Tied, output: Output::Held, faces: false }
+                    gear(ep.from)
+                };
+                let gt = gear(ep.to);
+                let w_os0 = if ep.launch {
+                    0.0
+                } else {
+                    ep.w_engine / total(&gf)
+                };
+                let x = State {
+                    w_cs: if ep.launch {
+                        ep.w_engine / gf.i_sp
+                    } else {
+                        w_os0 * gf.i_ra * gf.i_ma
+                    },
+                    p: k::P_AMB,
+                    temp: k::T_SUP,
+                    w_os: w_os0,
+                    th: pl.x.th,
+                    lag_p: 0.0,
+                    lag_wis: 0.0,
+                    lag_wos: 0.0,
+                };
+                let drive0 = if ep.launch {
+                    Drive {
+                        input: Input::Free {
+                            cap_nm: capacity(0.0, s.clutch_kiss_pct),
+                            w_engine: ep.w_engine,
+                        },
+                        ..neutral(&gt, Output::Held)
+                    }
+                } else {
+                    Drive {
+                        i_sp: gf.i_sp,
+                        i_ma: gf.i_ma,
+                        i_ra: gf.i_ra,
+                        input: Input::Tied,
+                        output: Output::Held,
+                        faces: false,
+                    }
                 };
                 pl.reset(pl.t, x, drive0);
-                let mut seq = Seq { phase: 0, current: ep.from, main_pos: if ep.launch { 0.0 } else { 1.0 }, t_phase: ep.start, dog_at: None, contact_at: None, contact_sign: 1.0, engaged_at: None, clutch: Clutch { moves: vec![], travel: s.clutch_travel_s, start_open: false }, done_at: None };
+                let mut seq = Seq {
+                    phase: 0,
+                    current: ep.from,
+                    main_pos: if ep.launch { 0.0 } else { 1.0 },
+                    t_phase: ep.start,
+                    dog_at: None,
+                    contact_at: None,
+                    contact_sign: 1.0,
+                    engaged_at: None,
+                    clutch: Clutch {
+                        moves: vec![],
+                        travel: s.clutch_travel_s,
+                        start_open: false,
+                    },
+                    done_at: None,
+                };
                 let mut sync = Sync::default();
-                let mut engine = Engine { w: ep.w_engine, t: ep.start, tau: s.engine_tau_s, targets: vec![(0.0, ep.w_engine)] };
+                let mut engine = Engine {
+                    w: ep.w_engine,
+                    t: ep.start,
+                    tau: s.engine_tau_s,
+                    targets: vec![(0.0, ep.w_engine)],
+                };
                 let launch_w_after = idle / total(&gt);
                 let mut t8: Option<f64> = None;
                 let hard_end = ep.start + ep.length + 1.5;
@@ -519,7 +685,19 @@ pub fn run(s: &Setup, phys: &Physics, replay: Option<&Script>) -> Recorded {
                                 seq.phase = 3;
                                 seq.current = 0;
                                 seq.t_phase = tb;
-                                pl.drive = Drive { i_sp: gt.i_sp, i_ma: gt.i_ma, i_ra: gt.i_ra, input: Input::Free { cap_nm: 0.0, w_engine: engine.w }, output: Output::Free { j_out: output_inertia(true, gt.i_ra) }, faces: false };
+                                pl.drive = Drive {
+                                    i_sp: gt.i_sp,
+                                    i_ma: gt.i_ma,
+                                    i_ra: gt.i_ra,
+                                    input: Input::Free {
+                                        cap_nm: 0.0,
+                                        w_engine: engine.w,
+                                    },
+                                    output: Output::Free {
+                                        j_out: output_inertia(true, gt.i_ra),
+                                    },
+                                    faces: false,
+                                };
                             }
                         }
                         3 => {
@@ -569,7 +747,9 @@ pub fn run(s: &Setup, phys: &Physics, replay: Option<&Script>) -> Recorded {
                             if seq.engaged_at.is_some() {
                                 // in gear: the output (vehicle or bench) carries the input
                                 let w = match t8 {
-                                    Some(t8) if ep.launch => launch_w_after * (1.0 - (-(tm - t8) / 0.4).exp()),
+                                    Some(t8) if ep.launch => {
+                                        launch_w_after * (1.0 - (-(tm - t8) / 0.4).exp())
+                                    }
                                     _ => pl.x.w_os,
                                 };
                                 pl.x.w_os = w;
@@ -578,7 +758,10 @@ pub fn run(s: &Setup, phys: &Physics, replay: Option<&Script>) -> Recorded {
                                 pl.drive.faces = false;
                             } else if let Input::Free { .. } = pl.drive.input {
                                 let cap = capacity(seq.clutch.pos(tm), s.clutch_kiss_pct);
-                                pl.drive.input = Input::Free { cap_nm: cap, w_engine: engine.w };
+                                pl.drive.input = Input::Free {
+                                    cap_nm: cap,
+                                    w_engine: engine.w,
+                                };
                             } else {
                                 engine.w = pl.x.w_cs * pl.drive.i_sp;
                             }
@@ -591,7 +774,8 @@ pub fn run(s: &Setup, phys: &Physics, replay: Option<&Script>) -> Recorded {
                             if pl.drive.faces && seq.engaged_at.is_none() {
                                 let w1 = pl.drive.mismatch(pl.x.w_cs, pl.x.w_os);
                                 let tc = seq.contact_at.unwrap_or(t1);
-                                if w1 * seq.contact_sign <= 0.0 || w1.abs() < 0.02 || t1 - tc > 0.5 {
+                                if w1 * seq.contact_sign <= 0.0 || w1.abs() < 0.02 || t1 - tc > 0.5
+                                {
                                     seq.engaged_at = Some(t1);
                                 }
                             }
@@ -599,13 +783,27 @@ pub fn run(s: &Setup, phys: &Physics, replay: Option<&Script>) -> Recorded {
                     };
                     // TC1 every 50 ms, EEC1 every 10 ms on the vehicle bus
                     if c % 5 == 0 {
-                        emit(&mut frames, base + 0.0002, 0, wire::ID_TC1, wire::tc1(requested), l[0]);
+                        emit(
+                            &mut frames,
+                            base + 0.0002,
+                            0,
+                            wire::ID_TC1,
+                            wire::tc1(requested),
+                            l[0],
+                        );
                     } else {
                         let _ = l[0];
                     }
                     adv(&mut pl, &mut seq, &mut engine, base + 0.0004);
                     let eng_rpm = engine.w / RPM;
-                    emit(&mut frames, base + 0.0004 + u[4] * s.stamp_jitter_s, 0, wire::ID_EEC1, wire::eec1(quant(eng_rpm, 0.125)), l[1]);
+                    emit(
+                        &mut frames,
+                        base + 0.0004 + u[4] * s.stamp_jitter_s,
+                        0,
+                        wire::ID_EEC1,
+                        wire::eec1(quant(eng_rpm, 0.125)),
+                        l[1],
+                    );
                     // the I/O unit samples
                     let ts = base + 0.001 + u[0] * s.sample_jitter_s;
                     adv(&mut pl, &mut seq, &mut engine, ts);
@@ -615,15 +813,35 @@ pub fn run(s: &Setup, phys: &Physics, replay: Option<&Script>) -> Recorded {
                         None => true,
                         Some(td) => ts <= td + k::T_FLY - 0.02,
                     };
-                    let modelled = pos >= 100.0 - 1e-9 && matches!(seq.phase, 3 | 4 | 5) && fly_ok && !engaged && matches!(pl.drive.input, Input::Free { .. });
-                    samples.push(Sample { t: ts, w_is: wis, w_os: wos, p, modelled });
+                    let modelled = pos >= 100.0 - 1e-9
+                        && matches!(seq.phase, 3 | 4 | 5)
+                        && fly_ok
+                        && !engaged
+                        && matches!(pl.drive.input, Input::Free { .. });
+                    samples.push(Sample {
+                        t: ts,
+                        w_is: wis,
+                        w_os: wos,
+                        p,
+                        modelled,
+                    });
                     let nz = if noisy { 1.0 } else { 0.0 };
                     let in_rpm = quant((wis / RPM + nz * z[0] * s.speed_noise_rpm).max(0.0), 0.125);
-                    let out_rpm = quant((wos / RPM + nz * z[1] * s.speed_noise_rpm).max(0.0), 0.125);
-                    let p_kpa = s.pressure_sensor.then(|| quant(p / 1000.0 + nz * z[2] * s.pressure_noise_kpa, 0.05));
+                    let out_rpm =
+                        quant((wos / RPM + nz * z[1] * s.speed_noise_rpm).max(0.0), 0.125);
+                    let p_kpa = s
+                        .pressure_sensor
+                        .then(|| quant(p / 1000.0 + nz * z[2] * s.pressure_noise_kpa, 0.05));
                     let d = wire::sensors(in_rpm, out_rpm, p_kpa, quant(pos, 0.4), counters[0]);
                     counters[0] = (counters[0] + 1) & 15;
-                    if emit(&mut frames, base + 0.001 + u[1] * s.stamp_jitter_s, 1, wire::ID_SENSORS, d, l[2]) {
+                    if emit(
+                        &mut frames,
+                        base + 0.001 + u[1] * s.stamp_jitter_s,
+                        1,
+                        wire::ID_SENSORS,
+                        d,
+                        l[2],
+                    ) {
                         last_rx = (in_rpm * RPM, out_rpm * RPM);
                     }
                     let st = Status {
@@ -636,13 +854,23 @@ pub fn run(s: &Setup, phys: &Physics, replay: Option<&Script>) -> Recorded {
                     };
                     let d = wire::status(&st, counters[1]);
                     counters[1] = (counters[1] + 1) & 15;
-                    if emit(&mut frames, base + 0.0015 + u[2] * s.stamp_jitter_s, 1, wire::ID_STATUS, d, l[3]) {
+                    if emit(
+                        &mut frames,
+                        base + 0.0015 + u[2] * s.stamp_jitter_s,
+                        1,
+                        wire::ID_STATUS,
+                        d,
+                        l[3],
+                    ) {
                         last_phase = seq.phase;
                     }
                     // the gateway decides at +3 ms
                     let tc = base + 0.003 + u[3] * s.stamp_jitter_s;
                     let (duty, dog) = match replay {
-                        Some(sc) => (sc.duty.get(c).copied().unwrap_or(0.0), sc.dog.get(c).copied().unwrap_or(false)),
+                        Some(sc) => (
+                            sc.duty.get(c).copied().unwrap_or(0.0),
+                            sc.dog.get(c).copied().unwrap_or(false),
+                        ),
                         None => {
                             sync.decide(tc, ep, last_rx.0, last_rx.1, p_est, last_phase);
                             (sync.duty, sync.dog)
@@ -667,12 +895,21 @@ pub fn run(s: &Setup, phys: &Physics, replay: Option<&Script>) -> Recorded {
                     // the gateway's own pressure estimate (isothermal, configured values), 1 ms steps
                     for _ in 0..10 {
                         let v = cmd_in_force.0;
-                        let (m_l, _) = crate::plant::orifice(v * 4.6814e-4, p_est, k::T_SUP, k::P_SUP);
-                        let (m_e, _) = crate::plant::orifice((1.0 - v) * 3.5053e-4, p_est, k::T_SUP, k::P_AMB);
+                        let (m_l, _) =
+                            crate::plant::orifice(v * 4.6814e-4, p_est, k::T_SUP, k::P_SUP);
+                        let (m_e, _) =
+                            crate::plant::orifice((1.0 - v) * 3.5053e-4, p_est, k::T_SUP, k::P_AMB);
                         p_est += 1e-3 * k::R_GAS * k::T_SUP / k::V_CSB * (m_l + m_e);
                     }
                     let dw_meas = last_rx.0 / (gt.i_sp * gt.i_ma) - gt.i_ra * last_rx.1;
-                    emit(&mut frames, tc + 0.0002, 1, wire::ID_SYNC, wire::sync_status(p_est / 1000.0, dw_meas), l[5]);
+                    emit(
+                        &mut frames,
+                        tc + 0.0002,
+                        1,
+                        wire::ID_SYNC,
+                        wire::sync_status(p_est / 1000.0, dw_meas),
+                        l[5],
+                    );
                     c += 1;
                 }
                 refinements += 0;
@@ -684,5 +921,12 @@ pub fn run(s: &Setup, phys: &Physics, replay: Option<&Script>) -> Recorded {
         }
     }
     frames.sort_by(|a, b| a.t.partial_cmp(&b.t).unwrap());
-    Recorded { frames, samples, script, sent, lost, refinements }
+    Recorded {
+        frames,
+        samples,
+        script,
+        sent,
+        lost,
+        refinements,
+    }
 }

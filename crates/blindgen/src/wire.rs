@@ -59,11 +59,21 @@ fn seal(id: u32, mut d: [u8; 8], counter: u8) -> [u8; 8] {
 }
 
 /// GBX_SENSORS: speeds [rpm], pressure [kPa abs] or None (0xFFFF), clutch [%].
-pub fn sensors(in_rpm: f64, out_rpm: f64, p_kpa: Option<f64>, clutch_pct: f64, counter: u8) -> [u8; 8] {
+pub fn sensors(
+    in_rpm: f64,
+    out_rpm: f64,
+    p_kpa: Option<f64>,
+    clutch_pct: f64,
+    counter: u8,
+) -> [u8; 8] {
     let mut d = [0u8; 8];
     put16(&mut d, 0, raw(in_rpm, 0.125, 0.0, 0xFAFF));
     put16(&mut d, 2, raw(out_rpm, 0.125, 0.0, 0xFAFF));
-    put16(&mut d, 4, p_kpa.map_or(0xFFFF, |p| raw(p, 0.05, 0.0, 0xFAFF)));
+    put16(
+        &mut d,
+        4,
+        p_kpa.map_or(0xFFFF, |p| raw(p, 0.05, 0.0, 0xFAFF)),
+    );
     d[6] = raw(clutch_pct, 0.4, 0.0, 250) as u8;
     seal(ID_SENSORS, d, counter)
 }
@@ -145,16 +155,37 @@ mod tests {
     #[test]
     fn matches_contract_examples() {
         // frames of the contract's own recordings: GW_CSB_CMD idle, GBX_SENSORS at rest
-        assert_eq!(command(0.0, false, 0, 0, 0), [0, 0, 0xFF, 0xFF, 0xFF, 0xFF, 0xFF, 0x60]);
+        assert_eq!(
+            command(0.0, false, 0, 0, 0),
+            [0, 0, 0xFF, 0xFF, 0xFF, 0xFF, 0xFF, 0x60]
+        );
         let d = sensors(0.0, 0.0, Some(103.85), 100.0, 0);
         assert_eq!(d, [0, 0, 0, 0, 0x1D, 0x08, 0xFA, 0x30]);
-        let st = Status { requested_gear: 0, current_gear: 0, phase: 3, main_pos: 0.0, split_pos: -1.0, range_pos: -1.0 };
-        assert_eq!(status(&st, 0), [0x7D, 0x7D, 0x03, 0x7D, 0x19, 0x19, 0xFF, 0x00]);
+        let st = Status {
+            requested_gear: 0,
+            current_gear: 0,
+            phase: 3,
+            main_pos: 0.0,
+            split_pos: -1.0,
+            range_pos: -1.0,
+        };
+        assert_eq!(
+            status(&st, 0),
+            [0x7D, 0x7D, 0x03, 0x7D, 0x19, 0x19, 0xFF, 0x00]
+        );
         assert_eq!(sensors(0.0, 0.0, None, 0.0, 1)[4..6], [0xFF, 0xFF]);
     }
     #[test]
     fn candump_line_form() {
-        let f = Frame { t: 0.01, bus: 1, id: ID_SENSORS, data: [0xA0, 0x0F, 0, 0, 0xE0, 0x1F, 0, 0xA5] };
-        assert_eq!(candump(&[f], 1702468800), "(1702468800.010000) vcan1 0CFF1080#A00F0000E01F00A5\n");
+        let f = Frame {
+            t: 0.01,
+            bus: 1,
+            id: ID_SENSORS,
+            data: [0xA0, 0x0F, 0, 0, 0xE0, 0x1F, 0, 0xA5],
+        };
+        assert_eq!(
+            candump(&[f], 1702468800),
+            "(1702468800.010000) vcan1 0CFF1080#A00F0000E01F00A5\n"
+        );
     }
 }
