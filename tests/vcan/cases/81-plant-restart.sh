@@ -11,7 +11,10 @@ capture_start cap.log vcan0 vcan1
 start_gateway gateway.log
 t0=$EPOCHREALTIME
 start_plant plant1.log "$SC"
-sleep 3.15                              # the 1 -> 3 request is at 3.0 s of the scenario
+# the scenario's clock starts when the plant does, and loading the binary in the emulated guest may
+# take seconds: count from the plant's first GBX_SENSORS
+wait_frame vcan1 0CFF1080 60 || { tail -20 plant1.log; fail "the plant sent no GBX_SENSORS within 60 s"; }
+sleep 3.1                               # the 1 -> 3 request is at 3.0 s of the scenario
 t_kill=$EPOCHREALTIME                   # before the kill: on a loaded host `wait` may return late
 kill -KILL "$PLANT_PID"; wait "$PLANT_PID" 2>/dev/null || true
 sleep 0.5
