@@ -262,10 +262,19 @@ pub fn j1939_id(data: &[u8]) {
 }
 
 /// Gearbox parameter TOML through `Params::from_toml_str` (the `config` crate with
-/// `deny_unknown_fields`, then validation). A file that loads has no validation problems and every
-/// gear of its table gives finite, positive inertias.
+/// `deny_unknown_fields`, then validation) and through the `[effects]`-splitting loader. A file that
+/// loads has no validation problems and every gear of its table gives finite, positive inertias; a file
+/// with effects that loads has valid effects.
 pub fn params_toml(data: &[u8]) {
     let t = text(data);
+    if let Ok(f) = crate::gearbox_file::GearboxFile::from_toml_str(&t, "fuzz") {
+        assert!(f.params.problems().is_empty(), "loaded with problems");
+        assert!(
+            f.effects.validate("effects").is_ok(),
+            "loaded with invalid effects"
+        );
+        assert!(f.curve_params().pneumatics.p_sup_pa.is_finite());
+    }
     let Ok(p) = dogsync_physics::params::Params::from_toml_str(&t, "fuzz") else {
         return;
     };

@@ -8,5 +8,6 @@
 //! `dogsync-diagnose` (model-mismatch diagnosis). The command-line interface is the binary's own.
 pub mod daemon;
 pub mod fuzz_targets;
+pub mod gearbox_file;
 pub mod replay;
 pub mod sim;

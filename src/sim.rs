@@ -5,6 +5,7 @@
 
 use dogsync_base::rng::Rng;
 use dogsync_physics::params::{Params, Rig};
+use dogsync_plant::bench::HiddenEffects;
 use dogsync_plant::{to_sync_inputs, Contact, Initial, Plant, PlantConfig, PlantInputs};
 use dogsync_sync::{Controller, ShiftPhase, SyncInputs, SyncOutputs};
 use serde::Serialize;
@@ -163,9 +164,23 @@ impl ShiftResult {
 }
 
 /// Run one shift with `ctl`, starting at global time `t0` (the controller's clock keeps running
-/// across shifts). Returns the result and the time at the end.
+/// across shifts), on the plant of `p` without hidden effects. Returns the result and the time at the end.
 pub fn run_shift(
     p: &Params,
+    ctl: &mut dyn Controller,
+    rig: Rig,
+    shift: &Shift,
+    t0: f64,
+    record: bool,
+) -> Result<(ShiftResult, f64), SimError> {
+    run_shift_on(p, &HiddenEffects::default(), ctl, rig, shift, t0, record)
+}
+
+/// [`run_shift`] on the plant of `p` with the hidden `effects` switched on (`PlantConfig::effects`);
+/// the controller brings its own parameters and tables.
+pub fn run_shift_on(
+    p: &Params,
+    effects: &HiddenEffects,
     ctl: &mut dyn Controller,
     rig: Rig,
     shift: &Shift,
@@ -175,6 +190,7 @@ pub fn run_shift(
     let cfg = PlantConfig {
         rig,
         seed: shift.seed,
+        effects: effects.clone(),
         ..PlantConfig::default()
     };
     let init = shift.initial();
@@ -401,14 +417,63 @@ pub fn run_all(
     rig: Rig,
     shifts: &[Shift],
 ) -> Result<Vec<ShiftResult>, SimError> {
+    run_all_on(p, &HiddenEffects::default(), ctl, rig, shifts)
+}
+
+/// [`run_all`] on the plant of `p` with the hidden `effects` switched on.
+pub fn run_all_on(
+    p: &Params,
+    effects: &HiddenEffects,
+    ctl: &mut dyn Controller,
+    rig: Rig,
+    shifts: &[Shift],
+) -> Result<Vec<ShiftResult>, SimError> {
     let mut t = 0.0;
     let mut out = Vec::with_capacity(shifts.len());
     for s in shifts {
-        let (r, t2) = run_shift(p, ctl, rig, s, t, false)?;
+        let (r, t2) = run_shift_on(p, effects, ctl, rig, s, t, false)?;
         t = t2;
         out.push(r);
     }
     Ok(out)
+}
+
+/// One scenario of a plant comparison: the same shifts on the same plant, once with the synchronizer
+/// on its nominal parameters and tables, once on those regenerated from the plant's parameter file.
+#[derive(Debug, Clone, Serialize)]
+pub struct Comparison {
+    pub scenario: String,
+    pub shifts: usize,
+    pub seed: u64,
+    pub nominal: Summary,
+    pub fitted: Summary,
+}
+
+/// Run `shifts` of `scenario` on the plant (`plant`, `effects`) with each controller in turn (each one
+/// a TCU of its own, its clock running across the shifts) and summarise both.
+#[allow(clippy::too_many_arguments)]
+pub fn compare(
+    plant: &Params,
+    effects: &HiddenEffects,
+    nominal: &mut dyn Controller,
+    fitted: &mut dyn Controller,
+    algorithm: &str,
+    rig: Rig,
+    scenario_family: Scenario,
+    shifts: usize,
+    seed: u64,
+) -> Result<Comparison, SimError> {
+    let name = format!("{scenario_family:?}").to_lowercase();
+    let list = scenario(plant, scenario_family, shifts, seed);
+    let a = run_all_on(plant, effects, nominal, rig, &list)?;
+    let b = run_all_on(plant, effects, fitted, rig, &list)?;
+    Ok(Comparison {
+        scenario: name.clone(),
+        shifts,
+        seed,
+        nominal: summarize(&a, algorithm, &name, rig, seed),
+        fitted: summarize(&b, algorithm, &name, rig, seed),
+    })
 }
 
 #[cfg(test)]

@@ -151,14 +151,23 @@ fn chamber_leak_is_named_not_supply_offset() {
         iv[0] < 1.0e-5 * 1.15 && iv[1] > 1.0e-5 * 0.85 && iv[0] < a && a < iv[1],
         "{iv:?}"
     );
-    // a parameter file cannot hold a leak yet: said so, and the file is the identified nominal one
+    // the parameter file holds the leak in its [effects] table (the curves cannot take it in: said so)
     let text = dogsync_diagnose::report::params_toml(&d, &Params::thesis(), "leak.log").unwrap();
     assert!(
-        text.contains("not held by this file") && text.contains("chamber_leak"),
+        text.contains("curve generation cannot take it in yet") && text.contains("chamber_leak"),
         "{text}"
     );
-    let q = Params::from_toml_str(&text, "written").unwrap();
-    assert_eq!(q.pneumatics.p_sup_pa, Params::thesis().pneumatics.p_sup_pa);
+    let q = dogsync::gearbox_file::GearboxFile::from_toml_str(&text, "written").unwrap();
+    assert_eq!(
+        q.params.pneumatics.p_sup_pa,
+        Params::thesis().pneumatics.p_sup_pa
+    );
+    assert_eq!(q.params.pneumatics.a_exh_m2, d.model.a_exh);
+    assert_eq!(
+        dogsync::gearbox_file::effect_ids(&q.effects),
+        ["chamber_leak"]
+    );
+    assert_eq!(q.effects.chamber_leak.as_ref().unwrap().area_m2, a);
 }
 
 #[test]
@@ -171,7 +180,10 @@ fn supply_offset_is_named_not_chamber_leak() {
     // written as a parameter file: it loads, holds the identified values and the offset in p_sup
     let p = Params::thesis();
     let text = dogsync_diagnose::report::params_toml(&d, &p, "supply.log").unwrap();
-    let q = Params::from_toml_str(&text, "written").unwrap();
+    let f = dogsync::gearbox_file::GearboxFile::from_toml_str(&text, "written").unwrap();
+    // folded into p_sup, so not again in [effects] (the plant would add it twice)
+    assert!(f.effects.supply_pressure_offset.is_none(), "{text}");
+    let q = f.params;
     assert_eq!(q.losses.c_csb_nm_pa, d.model.c_csb);
     assert_eq!(q.pneumatics.a_load_m2, d.model.a_load);
     assert_eq!(q.pneumatics.a_exh_m2, d.model.a_exh);

@@ -2,6 +2,7 @@
 //! from the physics parameters, in parallel with a progress bar, plus SVG plots of the zones.
 
 use anyhow::Context;
+use dogsync::gearbox_file::GearboxFile;
 use dogsync_physics::params::{Params, Rig};
 use dogsync_sync::curves::{self, CurveSettings};
 use dogsync_sync::lut::{self, Lut};
@@ -9,7 +10,9 @@ use std::path::{Path, PathBuf};
 
 #[derive(clap::Args, Debug)]
 pub struct Args {
-    /// Physics parameter file (TOML); the embedded thesis parameters if omitted.
+    /// Physics parameter file (TOML); the embedded thesis parameters if omitted. A file written by
+    /// `diagnose --write-params` is taken as it is; of its `[effects]` only a supply pressure offset
+    /// enters the tables (a log line names the others).
     #[arg(long)]
     pub params: Option<PathBuf>,
     /// Directory of the table file `gearbox-<params hash>.json`.
@@ -26,12 +29,40 @@ pub struct Args {
     pub coarse: bool,
 }
 
-/// Load parameters from a file or the embedded defaults.
-pub fn load_params(path: Option<&Path>) -> anyhow::Result<Params> {
+/// Read a parameter file (its `[effects]` table split off) or the embedded defaults.
+pub fn load_file(path: Option<&Path>) -> anyhow::Result<GearboxFile> {
     Ok(match path {
-        Some(p) => Params::load(p)?,
-        None => Params::thesis(),
+        Some(p) => GearboxFile::load(p)?,
+        None => GearboxFile::thesis(),
     })
+}
+
+/// Say in one log line which effects of the file the look-up curves cannot take in (all but a supply
+/// pressure offset, which is folded into p_sup).
+pub fn tell_not_taken_in(f: &GearboxFile) {
+    let not = f.not_taken_in();
+    let sup = f.effects.supply_pressure_offset.is_some();
+    if !not.is_empty() {
+        tracing::info!(
+            file = %f.origin,
+            effects = %not.join(", "),
+            supply_offset_in_p_sup = sup,
+            "the look-up curves cannot take in these effects of the parameter file (physics the numerical model lacks); they are generated from its parameters alone"
+        );
+    } else if sup {
+        tracing::info!(
+            file = %f.origin,
+            "the supply pressure offset of the parameter file's [effects] is taken in as p_sup_pa"
+        );
+    }
+}
+
+/// The parameters of a file (or the embedded defaults) for the look-up curves and the synchronizer:
+/// an `[effects]` supply offset folded into p_sup, the other effects named in a log line and left out.
+pub fn load_params(path: Option<&Path>) -> anyhow::Result<Params> {
+    let f = load_file(path)?;
+    tell_not_taken_in(&f);
+    Ok(f.curve_params())
 }
 
 /// Generate a table with a progress bar on a terminal (hidden otherwise).
@@ -71,6 +102,16 @@ pub fn load_or_generate(
     file: Option<&Path>,
     dir: &Path,
 ) -> anyhow::Result<(Lut, String)> {
+    load_or_generate_at(p, file, dir, false)
+}
+
+/// [`load_or_generate`], generating at coarse resolution (fast; for tests) when `coarse`.
+pub fn load_or_generate_at(
+    p: &Params,
+    file: Option<&Path>,
+    dir: &Path,
+    coarse: bool,
+) -> anyhow::Result<(Lut, String)> {
     if let Some(f) = file {
         let l = Lut::load(f, p)?;
         return Ok((l, f.display().to_string()));
@@ -81,8 +122,15 @@ pub fn load_or_generate(
         Ok((l, path.display().to_string()))
     } else {
         tracing::info!(path = %path.display(), "no look-up table for these parameters; generating it in memory");
-        let l = generate(p, &[Rig::Bench, Rig::Vehicle], false)?;
-        Ok((l, "generated in memory".into()))
+        let l = generate(p, &[Rig::Bench, Rig::Vehicle], coarse)?;
+        Ok((
+            l,
+            if coarse {
+                "generated in memory (coarse)".into()
+            } else {
+                "generated in memory".into()
+            },
+        ))
     }
 }
 

@@ -6,7 +6,6 @@ use anyhow::bail;
 use dogsync_diagnose::judge::diagnose_rig;
 use dogsync_diagnose::report::diagnosis_svg;
 use dogsync_diagnose::Recording;
-use dogsync_physics::params::Params;
 use std::path::PathBuf;
 
 #[derive(clap::Args, Debug)]
@@ -29,7 +28,8 @@ pub struct Args {
     #[arg(long)]
     pub params: Option<PathBuf>,
     /// Write a gearbox parameter file (format of config/gearbox.toml) with the identified nominal values
-    /// (and a named supply pressure offset in p_sup_pa), for `dogsync curves --params FILE`.
+    /// (a named supply pressure offset in p_sup_pa) and the other named effects in `[effects]`, for
+    /// `dogsync curves --params FILE` and `dogsync sim --plant-params FILE`.
     #[arg(long)]
     pub write_params: Option<PathBuf>,
     /// Where the recording was made: the output-side inertia `output_shaft_load` acts on.
@@ -38,10 +38,15 @@ pub struct Args {
 }
 
 pub fn run(a: Args) -> anyhow::Result<()> {
-    let p = match &a.params {
-        Some(f) => Params::load(f)?,
-        None => Params::thesis(),
-    };
+    let f = super::curves::load_file(a.params.as_deref())?;
+    if f.effects.any() {
+        tracing::info!(
+            file = %f.origin,
+            effects = %dogsync::gearbox_file::effect_ids(&f.effects).join(", "),
+            "the diagnosis starts from the nominal model: the parameter file's [effects] are not used (a supply offset is folded into p_sup)"
+        );
+    }
+    let p = f.curve_params();
     if let Some(file) = &a.stats {
         if a.log.is_some() {
             bail!("give either a LOG or --stats FILE, not both");

@@ -2,8 +2,9 @@
 //! Without a scenario: one launch from neutral and one upshift, told in sentences, with an SVG of
 //! the trajectories on the (Δω, p̂) plane over the zones.
 
-use super::curves::{load_or_generate, load_params};
+use super::curves::{load_or_generate, load_or_generate_at, load_params, tell_not_taken_in};
 use anyhow::{bail, Context};
+use dogsync::gearbox_file::{effect_ids, GearboxFile};
 use dogsync::sim::{self, Kind, Scenario, Shift, ShiftResult};
 use dogsync_physics::params::{rpm_to_rad_s, Params, Rig};
 use dogsync_sync::baselines;
@@ -42,6 +43,16 @@ pub struct Args {
     /// SVG of the demonstration's trajectories.
     #[arg(long, default_value = "out/sim.svg")]
     pub svg: PathBuf,
+    /// Parameter file of the plant (e.g. written by `diagnose --write-params`): run the closed loop on a
+    /// plant with its parameters and `[effects]`, once with the synchronizer on the nominal parameters
+    /// and tables (`--params`, `--lut`) and once on tables regenerated from FILE, and print both side by
+    /// side per scenario (default: the launch and the upshift family, `--shifts` each).
+    #[arg(long, value_name = "FILE")]
+    pub plant_params: Option<PathBuf>,
+    /// Generate the tables of `--plant-params` at coarse resolution when none is in `--lut-dir` (fast;
+    /// for tests).
+    #[arg(long, requires = "plant_params")]
+    pub coarse: bool,
 }
 
 fn controller(
@@ -63,6 +74,9 @@ pub fn run(a: Args) -> anyhow::Result<()> {
     let p = load_params(a.params.as_deref())?;
     let (lut, origin) = load_or_generate(&p, a.lut.as_deref(), &a.lut_dir)?;
     tracing::debug!(origin = %origin, "look-up table");
+    if let Some(file) = &a.plant_params {
+        return compare_plants(&a, file, &p, &lut, &origin);
+    }
     let mut ctl = controller(&a, &p, &lut)?;
     let Some(sc) = a.scenario else {
         return demo(&a, &p, &lut, ctl.as_mut(), &origin);
@@ -103,6 +117,108 @@ pub fn run(a: Args) -> anyhow::Result<()> {
         println!(
             "  Synchronization time: mean {:.3} s (launches {:.3} s, upshifts {:.3} s).",
             s.mean_sync_time_s, s.launch_mean_sync_time_s, s.upshift_mean_sync_time_s
+        );
+    }
+    Ok(())
+}
+
+/// `sim --plant-params FILE`: the same shifts on the plant of FILE (parameters and effects) with the
+/// nominal synchronizer and with the one on FILE's regenerated tables, side by side.
+fn compare_plants(
+    a: &Args,
+    file: &std::path::Path,
+    p: &Params,
+    lut: &Lut,
+    origin: &str,
+) -> anyhow::Result<()> {
+    if a.shifts == 0 {
+        bail!("--shifts must be at least 1");
+    }
+    let f = GearboxFile::load(file)?;
+    tell_not_taken_in(&f);
+    let fp = f.curve_params();
+    let (flut, forigin) = load_or_generate_at(&fp, None, &a.lut_dir, a.coarse)?;
+    let mut nominal = controller(a, p, lut)?;
+    let mut fitted = controller(a, &fp, &flut)?;
+    let families = match a.scenario {
+        Some(sc) => vec![sc],
+        None => vec![Scenario::Launch, Scenario::Upshift],
+    };
+    let t = std::time::Instant::now();
+    let mut rows = Vec::new();
+    for sc in families {
+        rows.push(sim::compare(
+            &f.params,
+            &f.effects,
+            nominal.as_mut(),
+            fitted.as_mut(),
+            &a.algorithm,
+            a.rig,
+            sc,
+            a.shifts,
+            a.seed,
+        )?);
+    }
+    tracing::info!(
+        shifts = rows.iter().map(|r| 2 * r.shifts).sum::<usize>(),
+        seconds = t.elapsed().as_secs_f64(),
+        "closed-loop comparison finished"
+    );
+    let effects = effect_ids(&f.effects);
+    let nominal_params = a
+        .params
+        .as_ref()
+        .map_or("config/gearbox.toml (embedded)".to_string(), |x| {
+            x.display().to_string()
+        });
+    if a.json {
+        let v = serde_json::json!({
+            "plant_params": f.origin,
+            "plant_effects": f.effects,
+            "effects": effects,
+            "not_taken_in_by_tables": f.not_taken_in(),
+            "algorithm": a.algorithm,
+            "rig": a.rig,
+            "nominal": {"params": nominal_params, "tables": origin, "params_hash": p.hash_hex()},
+            "fitted": {"params": f.origin, "tables": forigin, "params_hash": fp.hash_hex()},
+            "scenarios": rows,
+        });
+        println!("{}", serde_json::to_string_pretty(&v)?);
+        return Ok(());
+    }
+    println!(
+        "Closed loop on the plant of {} ({}), {} algorithm on the {:?} rig, seed {}:",
+        f.origin,
+        if effects.is_empty() {
+            "no effects".to_string()
+        } else {
+            format!("effects {}", effects.join(", "))
+        },
+        a.algorithm,
+        a.rig,
+        a.seed
+    );
+    println!("  nominal: synchronizer on {nominal_params}, tables {origin}");
+    println!("  fitted:  synchronizer on {}, tables {forigin}", f.origin);
+    println!(
+        "  {:<9} {:>6}  {:>17}  {:>25}  {:>21}",
+        "scenario", "shifts", "tooth-on-tooth", "mean |Δω| contact [rad/s]", "mean sync time [s]"
+    );
+    println!(
+        "  {:<9} {:>6}  {:>8} {:>8}  {:>12} {:>12}  {:>10} {:>10}",
+        "", "", "nominal", "fitted", "nominal", "fitted", "nominal", "fitted"
+    );
+    for r in &rows {
+        println!(
+            "  {:<9} {:>6}  {:>8} {:>8}  {:>12.3} {:>12.3}  {:>10.3} {:>10.3}",
+            r.scenario,
+            r.shifts,
+            r.nominal.tooth_on_tooth,
+            r.fitted.tooth_on_tooth,
+            r.nominal.mean_abs_dw_contact_rad_s,
+            r.fitted.mean_abs_dw_contact_rad_s,
+            r.nominal.mean_sync_time_s,
+            r.fitted.mean_sync_time_s
         );
     }
     Ok(())

@@ -2,6 +2,7 @@
 //! mapped onto fields of [`ModelParams`]. The nominal parameters it trades off against are refitted with it.
 
 use super::simulate::ModelParams;
+use dogsync_plant::bench::{DpPa, HiddenEffects, Leak, QuadraticDrag, Tau, Torque, ValveDeadTime};
 use serde::Serialize;
 
 /// A fitted quantity of the model.
@@ -220,6 +221,51 @@ pub fn by_id(id: &str) -> Option<&'static Effect> {
     LIBRARY.iter().find(|e| e.id == id)
 }
 
+/// Put the effect `id` with its values in `m` into the plant's schema (`[effects]` of a parameter file,
+/// `PlantConfig::effects`): the same physics under the same parameter names and units. Returns false for
+/// an id the plant has no switch for (`friction_loss`, a statistics-mode effect). `supply_pressure_offset`
+/// is set like every other; a caller that folds it into `pneumatics.p_sup_pa` must leave it out.
+pub fn to_plant(id: &str, m: &ModelParams, e: &mut HiddenEffects) -> bool {
+    match id {
+        "valve_dead_time" => {
+            e.valve_dead_time = Some(ValveDeadTime {
+                load_s: m.dead_load_s,
+                exhaust_s: m.dead_exh_s,
+            })
+        }
+        "spring_preload" => {
+            e.spring_preload = Some(DpPa {
+                dp_pa: m.preload_dp_pa,
+            })
+        }
+        "quadratic_drag" => {
+            e.quadratic_drag = Some(QuadraticDrag {
+                c_nms2: m.quad_c_nms2,
+            })
+        }
+        "pressure_sensor_lag" => e.pressure_sensor_lag = Some(Tau { tau_s: m.tau_p_s }),
+        "speed_sensor_lag" => e.speed_sensor_lag = Some(Tau { tau_s: m.tau_w_s }),
+        "chamber_leak" => {
+            e.chamber_leak = Some(Leak {
+                area_m2: m.leak_area_m2,
+            })
+        }
+        "supply_pressure_offset" => e.supply_pressure_offset = Some(DpPa { dp_pa: m.sup_dp_pa }),
+        "thermal_chamber" => {
+            e.thermal_chamber = Some(Tau {
+                tau_s: m.thermal_tau_s,
+            })
+        }
+        "output_shaft_load" => {
+            e.output_shaft_load = Some(Torque {
+                torque_nm: m.out_torque_nm,
+            })
+        }
+        _ => return false,
+    }
+    true
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -255,6 +301,34 @@ mod tests {
                 assert!(*start >= lo && *start <= hi, "{}", e.id);
                 f.set(&mut m, 0.125);
                 assert_eq!(f.get(&m), 0.125);
+            }
+        }
+    }
+
+    #[test]
+    fn every_library_effect_maps_onto_the_plant_switch_of_the_same_name_and_parameters() {
+        // distinct values per field, so that a parameter mapped to the wrong field shows
+        let mut m = ModelParams::nominal(&Params::thesis());
+        for (k, e) in LIBRARY.iter().enumerate() {
+            for (j, (_, f, _)) in e.params.iter().enumerate() {
+                f.set(&mut m, 1e-4 * (1 + k * 3 + j) as f64);
+            }
+        }
+        for e in LIBRARY {
+            let mut fx = HiddenEffects::default();
+            if !to_plant(e.id, &m, &mut fx) {
+                assert_eq!(e.needs, Needs::Statistics, "{} has no plant switch", e.id);
+                assert_eq!(fx, HiddenEffects::default());
+                continue;
+            }
+            // the plant's own serialisation: one table named like the effect, keys like its parameters
+            let v = toml::Value::try_from(&fx).unwrap();
+            let t = v.as_table().unwrap();
+            assert_eq!(t.keys().collect::<Vec<_>>(), vec![e.id], "{}", e.id);
+            let inner = t[e.id].as_table().unwrap();
+            assert_eq!(inner.len(), e.params.len(), "{}", e.id);
+            for (name, f, _) in e.params {
+                assert_eq!(inner[*name].as_float(), Some(f.get(&m)), "{}.{name}", e.id);
             }
         }
     }

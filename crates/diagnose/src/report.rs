@@ -6,6 +6,7 @@ use super::judge::Diagnosis;
 use super::{DiagnoseError, Recording};
 use dogsync_base::svg::{Figure, Panel};
 use dogsync_physics::params::{rad_s_to_rpm, Params};
+use dogsync_plant::bench::HiddenEffects;
 use serde_json::{json, Value};
 use std::path::Path;
 
@@ -134,11 +135,27 @@ pub fn diagnosis_svg(d: &Diagnosis, rec: &Recording, path: &Path) -> Result<(), 
     })
 }
 
-/// A gearbox parameter file (the format of config/gearbox.toml) with the identified nominal values of a
-/// diagnosis: a, b, c_csb, A_load, A_exh from the final model (refitted with the named effects), a named
-/// `supply_pressure_offset` folded into `pneumatics.p_sup_pa`; every other quantity as in `p`. Named effects
-/// the parameter file cannot hold yet (the curve generation does not take them in) are listed in the
-/// header comment with their values.
+/// The named effects of a diagnosis in the plant's schema (`dogsync_plant::bench::HiddenEffects`), with
+/// the values of the final model. A named `supply_pressure_offset` is not among them: [`params_toml`]
+/// folds it into `pneumatics.p_sup_pa`, and the plant adds an `[effects]` offset to that.
+pub fn plant_effects(d: &Diagnosis) -> HiddenEffects {
+    let mut fx = HiddenEffects::default();
+    for e in d
+        .effects
+        .iter()
+        .filter(|e| e.id != "supply_pressure_offset")
+    {
+        super::effects::to_plant(&e.id, &d.model, &mut fx);
+    }
+    fx
+}
+
+/// A gearbox parameter file (the format of config/gearbox.toml plus an `[effects]` table) with the
+/// fitted model of a diagnosis: a, b, c_csb, A_load, A_exh from the final model (refitted with the named
+/// effects), a named `supply_pressure_offset` folded into `pneumatics.p_sup_pa`, every other quantity as
+/// in `p`, and the other named effects in `[effects]` in the plant's schema ([`plant_effects`]), which
+/// `dogsync sim --plant-params` builds its plant with. The header comment names the undetermined
+/// parameters with their intervals, and each effect with its 95 % interval.
 pub fn params_toml(d: &Diagnosis, p: &Params, origin: &str) -> Result<String, DiagnoseError> {
     let m = &d.model;
     let mut q = p.clone();
@@ -148,19 +165,22 @@ pub fn params_toml(d: &Diagnosis, p: &Params, origin: &str) -> Result<String, Di
     q.pneumatics.a_load_m2 = m.a_load;
     q.pneumatics.a_exh_m2 = m.a_exh;
     let mut taken = Vec::new();
-    let mut not_taken = Vec::new();
+    let mut held = Vec::new();
     for e in &d.effects {
         let vals = e
             .params
             .iter()
-            .map(|(k, v)| format!("{k} = {v:.6e}"))
+            .map(|(k, v)| match e.interval.get(k) {
+                Some([lo, hi]) => format!("{k} = {v:.6e}, 95 % interval {lo:.3e} … {hi:.3e}"),
+                None => format!("{k} = {v:.6e}"),
+            })
             .collect::<Vec<_>>()
-            .join(", ");
+            .join("; ");
         if e.id == "supply_pressure_offset" {
             q.pneumatics.p_sup_pa += m.sup_dp_pa;
             taken.push(format!("{} ({vals}) as pneumatics.p_sup_pa", e.id));
         } else {
-            not_taken.push(format!("{} ({vals})", e.id));
+            held.push(format!("{} ({vals})", e.id));
         }
     }
     let problems = q.problems();
@@ -170,14 +190,29 @@ pub fn params_toml(d: &Diagnosis, p: &Params, origin: &str) -> Result<String, Di
             problems.join("; ")
         )));
     }
-    let body = toml::to_string(&q).map_err(|e| DiagnoseError::Write {
+    let fx = plant_effects(d);
+    fx.validate("effects").map_err(|why| {
+        DiagnoseError::Identify(format!("the identified effects are not physical: {why}"))
+    })?;
+    let write_err = |e: toml::ser::Error| DiagnoseError::Write {
         path: origin.into(),
         reason: e.to_string(),
-    })?;
+    };
+    let body = toml::to_string(&q).map_err(write_err)?;
+    #[derive(serde::Serialize)]
+    struct EffectsTable<'a> {
+        effects: &'a HiddenEffects,
+    }
+    let effects = if fx.any() {
+        toml::to_string(&EffectsTable { effects: &fx }).map_err(write_err)?
+    } else {
+        "[effects]\n".to_string()
+    };
     let mut head = format!(
         "# Gearbox parameters identified by dogsync diagnose from {origin} (verdict {}).\n\
          # a, b, c_csb, A_load, A_exh are the identified values; everything else is the parameter file the\n\
-         # diagnosis started from.\n",
+         # diagnosis started from. [effects] holds the named effects in the plant's schema: `dogsync sim\n\
+         # --plant-params` builds its plant with them; `dogsync curves --params` cannot take them in yet.\n",
         d.verdict
     );
     for iv in d.nominal.values().filter(|iv| !iv.determined) {
@@ -189,10 +224,13 @@ pub fn params_toml(d: &Diagnosis, p: &Params, origin: &str) -> Result<String, Di
     for t in &taken {
         head += &format!("# Effect taken in: {t}.\n");
     }
-    for t in &not_taken {
-        head += &format!(
-            "# Effect named but not held by this file (curve generation cannot take it in yet): {t}.\n"
-        );
+    for t in &held {
+        head += &format!("# Effect in [effects] (curve generation cannot take it in yet): {t}.\n");
     }
-    Ok(head + "\n" + &body)
+    let effects_head = if fx.any() {
+        "\n# Effects named by the diagnosis (plant schema; values of the final model).\n"
+    } else {
+        "\n# [effects] is empty: the diagnosis named no effect besides a supply pressure offset (in\n# pneumatics.p_sup_pa), if any.\n"
+    };
+    Ok(head + "\n" + &body + effects_head + &effects)
 }
