@@ -353,7 +353,7 @@ pub fn daemon_config(data: &[u8]) {
             Ok(c) => {
                 let t = &c.timing;
                 assert!((0.001..=0.1).contains(&t.cycle_s), "cycle_s {}", t.cycle_s);
-                assert!(t.stale_input_s >= 2.0 * t.cycle_s && t.stale_input_s <= 1.0);
+                assert!(t.stale_input_s >= 2.0 * t.cycle_s && t.stale_input_s <= 0.030);
                 assert!((1.0..=8031.875).contains(&c.plausibility.max_shaft_speed_rpm));
                 assert!((1.0..=8031.875).contains(&c.plausibility.max_speed_step_rpm));
                 assert!(c.record.rotate_bytes >= 4096);

@@ -2,8 +2,9 @@
 //!
 //! The plant side encodes GBX_SENSORS every 10 ms (real contract codec); a [`FaultInjector`] corrupts
 //! the stream; the gateway side is the real codec (`receive`: checksum/counter/length, GBX_SENSORS
-//! pinned to SA 0x80) and the real TX gate (30 ms staleness, trip on implausible speeds, safe
-//! frames), driven by a worst-case controller that asks for LOAD + dog enable on every cycle.
+//! pinned to SA 0x80) and the real TX gate (safe frames), with a minimal receive-side decision
+//! (30 ms staleness, implausible speeds) handed to the gate as its permit, driven by a worst-case
+//! controller that asks for LOAD + dog enable on every cycle.
 //! An independent codec decodes what leaves the gate.
 //!
 //! Pass: no frame commanding load/enable leaves while the freshest accepted input is older than
@@ -14,7 +15,7 @@
 use dogsync_can::codec::{Codec, CounterWindow, MsgId};
 use dogsync_can::fault::{FaultConfig, FaultInjector, FaultKind, KINDS};
 use dogsync_can::frame::Frame;
-use dogsync_can::gate::{Gate, GateConfig};
+use dogsync_can::gate::{Gate, GateConfig, Permit};
 use std::time::Duration;
 
 const CYCLE: Duration = Duration::from_millis(10);
@@ -59,6 +60,9 @@ impl Plant {
 struct Gateway {
     codec: Codec,
     gate: Gate,
+    /// The last valid, plausible input, and whether the latest input was implausible.
+    last_input: Option<Duration>,
+    tripped: bool,
     sensors: MsgId,
     last_speeds: Option<(f64, f64)>,
     implausible: u64,
@@ -74,6 +78,8 @@ impl Gateway {
         Gateway {
             codec,
             gate,
+            last_input: None,
+            tripped: false,
             sensors,
             last_speeds: None,
             implausible: 0,
@@ -104,11 +110,11 @@ impl Gateway {
         };
         if ok {
             self.last_speeds = Some((n_in.unwrap(), n_out.unwrap()));
-            self.gate.clear_trip();
-            self.gate.note_input(now);
+            self.tripped = false;
+            self.last_input = Some(now);
         } else {
             self.implausible += 1;
-            self.gate.trip("implausible shaft speed");
+            self.tripped = true;
         }
         ok
     }
@@ -127,9 +133,17 @@ impl Gateway {
                 ],
             )
             .expect("command encodes");
-        match self.gate.check(now, &want) {
+        let stale = self.last_input.is_none_or(|t| now.saturating_sub(t) > STALE);
+        let permit = if self.tripped {
+            Permit::deny("implausible shaft speed")
+        } else if stale {
+            Permit::deny("inputs are stale")
+        } else {
+            Permit::ALL
+        };
+        match self.gate.check(&want, permit) {
             Ok(f) => f,
-            Err(_) => self.gate.safe_frames(now)[0],
+            Err(_) => self.gate.safe_frames()[0],
         }
     }
 }

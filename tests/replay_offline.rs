@@ -151,3 +151,99 @@ fn a_tampered_command_is_the_first_divergence() {
         r.decisions
     );
 }
+
+/// The golden log with `edit` applied to each line (seconds since the first frame, the first
+/// frame's time, the line) → the lines to write instead.
+fn edited(edit: &mut dyn FnMut(f64, Duration, &str) -> Vec<String>) -> String {
+    let text = std::fs::read_to_string(GOLDEN).unwrap();
+    let mut t0 = None;
+    let mut out = String::new();
+    for line in text.lines() {
+        let rec = candump::parse_line(line).unwrap().unwrap();
+        let t = rec.t.unwrap();
+        let t0 = *t0.get_or_insert(t);
+        for l in edit((t - t0).as_secs_f64(), t0, line) {
+            out.push_str(&l);
+            out.push('\n');
+        }
+    }
+    out
+}
+
+fn overlaps(spans: &[[f64; 2]], a: f64, b: f64) -> Vec<[f64; 2]> {
+    spans.iter().copied().filter(|s| s[1] >= a && s[0] < b).collect()
+}
+
+#[test]
+fn without_gbx_status_for_3_4_s_the_replay_commands_no_load_and_no_dog_enable() {
+    // GBX_STATUS removed from 1.10 s to 4.5 s (the first shift's dog is enabled at 1.093 s, the
+    // second shift loads at 3.753 s in the recording). Before GBX_STATUS had a timeout, DogEnable
+    // stayed 1 from 1.213 s for 318 cycles into the next shift, with 2 safe cycles.
+    let p = Params::thesis();
+    let lut = lut(&p);
+    let reference = offline(&p, &lut, &std::fs::read(GOLDEN).unwrap());
+    assert_eq!(reference.enable_spans.len(), 2, "{:?}", reference.enable_spans);
+    assert_eq!(reference.load_spans.len(), 2, "{:?}", reference.load_spans);
+    let log = edited(&mut |t, _, l| {
+        if l.contains(" 0CFF1180#") && (1.10..4.5).contains(&t) {
+            vec![]
+        } else {
+            vec![l.to_string()]
+        }
+    });
+    let r = offline(&p, &lut, log.as_bytes());
+    // the status is stale 30 ms after its last frame (1.0915 s): safe from the next cycle on
+    let stale_from = 1.0915 + 0.030 + 0.010;
+    assert!(
+        overlaps(&r.enable_spans, stale_from, 4.5).is_empty(),
+        "DogEnable while GBX_STATUS is missing: {:?}",
+        r.enable_spans
+    );
+    assert!(
+        overlaps(&r.load_spans, stale_from, 4.5).is_empty(),
+        "load while GBX_STATUS is missing: {:?}",
+        r.load_spans
+    );
+    // safe from the stale status until it is back (and 3 frames long) at 4.5 s
+    assert!(r.safe_cycles >= 330, "{} safe cycles", r.safe_cycles);
+}
+
+#[test]
+fn spoofed_gearbox_frames_on_the_vehicle_bus_change_nothing_in_the_replay() {
+    // GBX_STATUS (all n/a, counter +1, valid checksum) on the vehicle interface every 2 ms from
+    // 1.10 to 4.5 s, and GBX_SENSORS the same way every 5 ms. Before the bus was checked first,
+    // the 2 ms GBX_STATUS made the core refuse 354 genuine gearbox frames (DogEnable diverged at
+    // 1.213 s, no brake at 3.753 s); at 5 ms only 17 of 250 genuine GBX_SENSORS got through.
+    let p = Params::thesis();
+    let lut = lut(&p);
+    let reference = offline(&p, &lut, &std::fs::read(GOLDEN).unwrap());
+    for (id, every_s) in [(0x0CFF_1180u32, 0.002), (0x0CFF_1080, 0.005)] {
+        let mut codec = Codec::contract();
+        let name = if id == 0x0CFF_1180 { "GBX_STATUS" } else { "GBX_SENSORS" };
+        let mut next = 1.10;
+        let mut inserted = 0u64;
+        let log = edited(&mut |t, t0, l| {
+            let mut v = Vec::new();
+            while next < 4.5 && next <= t {
+                let f = codec.encode(name, &[]).unwrap(); // every signal n/a
+                assert_eq!(f.id(), id);
+                let mut b = Vec::new();
+                let at = t0 + Duration::from_micros((next * 1e6).round() as u64);
+                candump::format_line(at, "vcan0", &f, &mut b);
+                v.push(String::from_utf8(b).unwrap().trim_end().to_string());
+                inserted += 1;
+                next += every_s;
+            }
+            v.push(l.to_string());
+            v
+        });
+        assert!(inserted > 600, "{inserted}");
+        let r = offline(&p, &lut, log.as_bytes());
+        assert_eq!(r.gateway_drops.rx_wrong_bus, inserted, "{name}");
+        assert_eq!(r.gateway_drops.rx_counter_window, 0, "{name}: genuine frames refused");
+        assert_eq!(r.decisions.all, r.decisions.compared, "{name}: {:?}", r.first_divergence);
+        assert_eq!(r.first_divergence, None, "{name}");
+        assert_eq!(r.enable_spans, reference.enable_spans, "{name}");
+        assert_eq!(r.load_spans, reference.load_spans, "{name}");
+    }
+}

@@ -965,7 +965,9 @@ impl DaemonConfig for GatewayConfig {
         c.interfaces(&self.interfaces);
         let t = &self.timing;
         c.cycle(t.cycle_s, 0.001);
-        c.range("timing.stale_input_s", t.stale_input_s, 0.002, 1.0);
+        // the contract: the gateway sends the safe state when no valid GBX_SENSORS came for 30 ms;
+        // a longer timeout (at start or by a reload) would break it
+        c.range("timing.stale_input_s", t.stale_input_s, 0.002, 0.030);
         c.two_cycles(
             "timing.stale_input_s",
             t.stale_input_s,
@@ -1295,8 +1297,8 @@ mod tests {
             &origin,
             env(&[
                 ("DOGSYNC__VE3166[183183632]", "1"),
-                ("DOGSYNC__TIMING__CYCLE_S", "0.02"),
-                ("DOGSYNC__TIMING__STALE_INPUT_S", "0.05"),
+                ("DOGSYNC__TIMING__CYCLE_S", "0.015"),
+                ("DOGSYNC__TIMING__STALE_INPUT_S", "0.03"),
             ]),
         )
         .unwrap_err()
@@ -1314,12 +1316,12 @@ mod tests {
             GATEWAY_TOML,
             &origin,
             env(&[
-                ("DOGSYNC__TIMING__CYCLE_S", "0.02"),
-                ("DOGSYNC__TIMING__STALE_INPUT_S", "0.05"),
+                ("DOGSYNC__TIMING__CYCLE_S", "0.015"),
+                ("DOGSYNC__TIMING__STALE_INPUT_S", "0.03"),
             ]),
         )
         .unwrap();
-        assert_eq!((g.timing.cycle_s, g.timing.stale_input_s), (0.02, 0.05));
+        assert_eq!((g.timing.cycle_s, g.timing.stale_input_s), (0.015, 0.03));
         for bad in [
             "DOGSYNC__",
             "DOGSYNC__TIMING____CYCLE_S",

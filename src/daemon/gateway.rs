@@ -3,18 +3,23 @@
 //! Every cycle (`cycle(now)`): the latest valid GBX_SENSORS / GBX_STATUS become the synchronizer's
 //! inputs (pressure observer + synchronizer step), and GW_CSB_CMD, GW_SYNC_STATUS (gearbox bus) and
 //! ETC1 (vehicle bus; ETC2 every 100 ms) are produced. TC1 from the vehicle bus is forwarded to the
-//! gearbox bus as it arrives. The safe state — exhaust, dog enable off — is commanded at once when
-//! the inputs are stale (no valid GBX_SENSORS for `stale_input_s`), implausible, or a bus failed,
-//! and left when valid inputs return. The J1939 address claim (PGN 60928) runs on the vehicle bus.
-//! Every frame leaves through the TX safety gate ([`dogsync_can::gate::Gate`]); every dropped or
-//! rejected frame is counted by reason ([`Drops`]). Time is an argument (`Duration` since the
-//! start), never read here.
+//! gearbox bus as it arrives (only when addressed to the gateway's claimed address, rate-limited).
+//! Whether actuation is allowed is decided in one place, the receive side's safe-state authority
+//! ([`super::safety::Authority`]): the safe state — exhaust, dog enable off — is commanded at once
+//! when a required input (GBX_SENSORS, GBX_STATUS) is not live (lost, stale, n/a, implausible, fewer
+//! than 3 good frames since), another node sends our GW_CSB_CMD, a bus failed, or at shutdown; with
+//! live inputs the shift phase limits load and dog enable. The TX safety gate
+//! ([`dogsync_can::gate::Gate`]) every frame leaves through only reads that decision (a
+//! [`dogsync_can::gate::Permit`]). Frames are checked against the bus the contract puts their
+//! message on before their counter enters the replay window. The J1939 address claim (PGN 60928)
+//! runs on the vehicle bus. Every dropped or rejected frame is counted by reason ([`Drops`]). Time
+//! is an argument (`Duration` since the start), never read here.
 
 use std::time::Duration;
 
 use dogsync_can::codec::CodecError;
 use dogsync_can::frame::Frame;
-use dogsync_can::gate::{AllowRule, Gate, GateConfig, GateStats, Rejection};
+use dogsync_can::gate::{AllowRule, Gate, GateConfig, GateStats, Permit, Rejection};
 use dogsync_can::j1939::{
     AddressClaimer, ClaimState, Id, Name, ADDR_NULL, PGN_ADDRESS_CLAIMED, PGN_REQUEST,
 };
@@ -23,9 +28,13 @@ use dogsync_sync::stuck::{StuckInputs, StuckSensorDetector};
 use dogsync_sync::{Controller, ShiftPhase, SyncInputs, SyncOutputs, SyncPhase};
 
 use super::config::GatewayConfig;
-use super::tc1_forward::Tc1Filter;
+use super::safety::{Authority, Input, Interlocks, Verdict};
+pub use super::safety::{InputFault, SafeReason};
+use super::tc1_forward::{ClaimedAddress, Tc1Filter, Tc1Policy, Tc1Refusal};
 use super::DaemonError;
-use dogsync_can::wire::{CsbCmd, Eec1, Etc1, Etc2, GbxSensors, GbxStatus, Msg, SyncStatus, Wire};
+use dogsync_can::wire::{
+    CsbCmd, Eec1, Etc1, Etc2, GbxSensors, GbxStatus, Kind, Msg, SyncStatus, Wire, IO_UNIT_SA,
+};
 
 /// Which bus a frame came from or goes to.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, serde::Serialize)]
@@ -44,54 +53,6 @@ impl Side {
     }
 }
 
-/// Why the gateway commands the safe state.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
-#[serde(rename_all = "snake_case")]
-pub enum SafeReason {
-    /// No valid GBX_SENSORS received yet.
-    NoInput,
-    /// No valid GBX_SENSORS for `stale_input_s`.
-    StaleInput,
-    /// The latest GBX_SENSORS failed a plausibility check.
-    Implausible,
-    /// The input shaft speed is frozen where the physics requires it to change (`sync::stuck`).
-    SensorStuck,
-    /// A bus (socket) failed.
-    BusFailed,
-    /// Shutting down.
-    Shutdown,
-}
-
-impl SafeReason {
-    pub fn describe(self) -> &'static str {
-        match self {
-            SafeReason::NoInput => "no valid GBX_SENSORS received yet",
-            SafeReason::StaleInput => {
-                "inputs are stale (no valid GBX_SENSORS within stale_input_s)"
-            }
-            SafeReason::Implausible => "the gearbox sensors are implausible",
-            SafeReason::SensorStuck => {
-                "the input shaft speed is stuck (constant while the free shaft must decelerate)"
-            }
-            SafeReason::BusFailed => "a CAN socket failed",
-            SafeReason::Shutdown => "the gateway is shutting down",
-        }
-    }
-}
-
-/// Why one GBX_SENSORS frame is not a usable input. Each check is its own function
-/// ([`GatewayCore::check_sensors`]) so that further checks can be added next to them.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
-#[serde(rename_all = "snake_case")]
-pub enum InputFault {
-    /// A shaft speed is "not available".
-    SpeedNotAvailable,
-    /// A shaft speed is above `plausibility.max_shaft_speed_rpm`.
-    SpeedTooHigh,
-    /// A shaft speed jumped by more than `plausibility.max_speed_step_rpm` since the previous frame.
-    SpeedStep,
-}
-
 /// The settings of the core (the part of the configuration a reload may change, plus identity).
 #[derive(Debug, Clone, PartialEq)]
 pub struct CoreSettings {
@@ -103,6 +64,13 @@ pub struct CoreSettings {
     pub name: u64,
     /// TC1 is accepted (and forwarded) only from this SA; default 0x05 (the contract's console).
     pub shift_console_sa: u8,
+    /// The gearbox I/O unit's SA (`j1939.io_unit_sa`, default 0x80) and the engine's (default
+    /// 0x00): never taken as alternative J1939 addresses.
+    pub io_unit_sa: u8,
+    pub engine_sa: u8,
+    /// GBX_STATUS is stale after this long without a valid one (contract: 10 ms period, the same
+    /// three periods as GBX_SENSORS' 30 ms).
+    pub stale_status: Duration,
     /// Vehicle and gearbox are one interface: TC1 is not forwarded (it is already there).
     pub same_bus: bool,
     /// The core forwards TC1 (default). `false`: the TC1 fast path (`daemon::tc1_path`) forwards
@@ -110,6 +78,9 @@ pub struct CoreSettings {
     /// (the originals are the fast path's, the gearbox bus's copies its own).
     /// Not part of the configuration; kept across reloads.
     pub forward_tc1: bool,
+    /// The safety interlocks, all on ([`Interlocks::ALL`]). Only the mutation test switches one
+    /// off; not part of the configuration, kept across reloads.
+    pub interlocks: Interlocks,
 }
 
 /// Default source address of the shift console (contract).
@@ -117,16 +88,21 @@ pub const SHIFT_CONSOLE_SA: u8 = 0x05;
 
 impl CoreSettings {
     pub fn from_config(c: &GatewayConfig) -> Self {
+        let stale = Duration::from_millis((c.timing.stale_input_s * 1000.0).round() as u64);
         Self {
             cycle_s: c.timing.cycle_s,
-            stale_input: Duration::from_millis((c.timing.stale_input_s * 1000.0).round() as u64),
+            stale_input: stale,
+            stale_status: stale,
             max_shaft_speed_rpm: c.plausibility.max_shaft_speed_rpm,
             max_speed_step_rpm: c.plausibility.max_speed_step_rpm,
             address: c.j1939.address,
             name: c.j1939.name,
             shift_console_sa: c.j1939.shift_console_sa.unwrap_or(SHIFT_CONSOLE_SA),
+            io_unit_sa: c.j1939.io_unit_sa.unwrap_or(IO_UNIT_SA),
+            engine_sa: c.j1939.engine_sa.unwrap_or(0x00),
             same_bus: c.interfaces.vehicle == c.interfaces.gearbox,
             forward_tc1: true,
+            interlocks: Interlocks::ALL,
         }
     }
 
@@ -134,7 +110,6 @@ impl CoreSettings {
     /// console's SA for forwarded TC1, and Cannot Claim from the null address.
     pub fn gate_config(&self) -> GateConfig {
         let mut g = GateConfig::contract();
-        g.stale_ms = self.stale_input.as_millis() as u64;
         for a in g.allow.iter_mut() {
             match a.message.as_str() {
                 "TC1" => a.sa = Some(self.shift_console_sa),
@@ -174,8 +149,18 @@ pub struct Drops {
     pub rx_speed_step: u64,
     /// Frames lost by a receiver that fell behind (reported by the bus).
     pub rx_overrun: u64,
+    /// Received frames stamped before the gateway started (not frames of this run).
+    pub rx_before_start: u64,
     /// TC1 from another source address than the shift console's (not forwarded).
     pub tc1_foreign_source: u64,
+    /// TC1 not addressed to the gateway's claimed address (not forwarded).
+    pub tc1_wrong_destination: u64,
+    /// TC1 beyond the forwarding rate limit (not forwarded).
+    pub tc1_rate_limited: u64,
+    /// GBX_STATUS with ShiftPhase, RequestedGear or CurrentGear n/a, or an undefined ShiftPhase.
+    pub rx_status_invalid: u64,
+    /// GW_CSB_CMD sent by another node on the gearbox bus (the safe state until restart).
+    pub rx_foreign_command: u64,
     /// Refused by the TX gate: not on the allowlist.
     pub tx_not_allowed: u64,
     /// Refused by the TX gate: wrong length.
@@ -205,7 +190,12 @@ impl Drops {
             + self.rx_speed_too_high
             + self.rx_speed_step
             + self.rx_overrun
+            + self.rx_before_start
             + self.tc1_foreign_source
+            + self.tc1_wrong_destination
+            + self.tc1_rate_limited
+            + self.rx_status_invalid
+            + self.rx_foreign_command
             + self.tx_not_allowed
             + self.tx_wrong_length
             + self.tx_out_of_limits
@@ -222,6 +212,12 @@ pub struct Counters {
     pub rx_frames: u64,
     /// GBX_SENSORS accepted as inputs.
     pub sensors_accepted: u64,
+    /// GBX_STATUS accepted as inputs.
+    pub status_accepted: u64,
+    /// Cycles whose load the shift phase did not permit (the command exhausted instead).
+    pub load_interlocked: u64,
+    /// Cycles whose dog enable the shift phase did not permit (the command had it off).
+    pub enable_interlocked: u64,
     pub tc1_forwarded: u64,
     /// Address claims and requests (J1939 network management), not decoded further.
     pub j1939_management: u64,
@@ -271,16 +267,28 @@ pub struct GatewayCore {
     ctrl: Box<dyn Controller>,
     claimer: AddressClaimer,
     claimed: Option<u8>,
+    /// The address TC1 must be sent to (shared with the TC1 fast path).
+    tc1_to: ClaimedAddress,
+    tc1: Tc1Policy,
+    /// The one safe-state authority.
+    auth: Authority,
+    /// Permit bits of CsbSolenoidDuty and DogEnable in the TX gate.
+    duty_bit: u8,
+    enable_bit: u8,
     /// Latest valid GBX_SENSORS and when it arrived.
     sensors: Option<(Duration, GbxSensors)>,
-    /// The previous GBX_SENSORS frame received (valid or not), for the speed-step check.
-    prev_rx: Option<(Duration, GbxSensors)>,
-    /// The latest GBX_SENSORS failed a check.
-    fault: Option<InputFault>,
+    /// The reference of the speed-step check: the last accepted GBX_SENSORS (a rejected frame never
+    /// becomes it), dropped when the input fell silent.
+    step_ref: Option<GbxSensors>,
+    /// Arrival of the last GBX_SENSORS frame received (any content) and that frame, for the silence
+    /// that drops the reference (and, with the `step_reference` interlock off, the old reference).
+    last_rx: Option<(Duration, GbxSensors)>,
+    /// Latest valid GBX_STATUS.
     status: Option<GbxStatus>,
     eec1: Option<Eec1>,
     bus_failed: [bool; 2],
     shutdown: bool,
+    /// The state last commanded (for the entry/exit events).
     safe: Option<SafeReason>,
     last_out: SyncOutputs,
     last_cmd: CsbCmd,
@@ -302,10 +310,24 @@ impl GatewayCore {
     ) -> Result<Self, DaemonError> {
         let gate = Gate::new(&s.gate_config(), &wire.codec)
             .map_err(|e| DaemonError::Contract(format!("TX gate: {e}")))?;
-        let claimer = AddressClaimer::new(Name(s.name), s.address, (128, 247))
+        let bit = |sig: &str| {
+            gate.permit_bits("GW_CSB_CMD", &[sig])
+                .map_err(|e| DaemonError::Contract(format!("TX gate: {e}")))
+        };
+        let (duty_bit, enable_bit) = (bit("CsbSolenoidDuty")?, bit("DogEnable")?);
+        let mut claimer = AddressClaimer::new(Name(s.name), s.address, (128, 247))
             .map_err(|e| DaemonError::Contract(format!("j1939.address: {e}")))?;
+        // the gearbox I/O unit's address is not an alternative (nor the console's or the engine's)
+        claimer.reserve(&[s.io_unit_sa, s.shift_console_sa, s.engine_sa]);
         let tc1_filter = Tc1Filter::from_codec(&wire.codec)
             .map_err(|e| DaemonError::Contract(format!("TC1: {e}")))?;
+        let tc1_id = wire
+            .codec
+            .message_id("TC1")
+            .map(|id| wire.codec.message(id).id)
+            .map_err(|e| DaemonError::Contract(format!("TC1: {e}")))?;
+        let tc1 = Tc1Policy::new(tc1_id, s.address, s.shift_console_sa);
+        let auth = Authority::new(s.stale_input, s.stale_status, s.interlocks);
         Ok(Self {
             s,
             wire,
@@ -314,9 +336,14 @@ impl GatewayCore {
             ctrl,
             claimer,
             claimed: None,
+            tc1_to: ClaimedAddress::new(),
+            tc1,
+            auth,
+            duty_bit,
+            enable_bit,
             sensors: None,
-            prev_rx: None,
-            fault: None,
+            step_ref: None,
+            last_rx: None,
             status: None,
             eec1: None,
             bus_failed: [false; 2],
@@ -363,6 +390,7 @@ impl GatewayCore {
         );
         self.counters.stuck_detections += d.detections() - before;
         self.sensor_stuck = v.is_stuck();
+        self.auth.set_stuck(self.sensor_stuck);
     }
 
     pub fn settings(&self) -> &CoreSettings {
@@ -391,10 +419,19 @@ impl GatewayCore {
     pub fn address(&self) -> Option<u8> {
         self.claimer.address()
     }
-    /// The latest valid GBX_SENSORS, if it is still fresh at `now` (no fault, not stale).
+    /// The latest valid GBX_SENSORS, if the input is live at `now` (fresh, no fault since).
     pub fn fresh_sensors(&self, now: Duration) -> Option<GbxSensors> {
-        let (t, s) = self.sensors?;
-        (self.fault.is_none() && now.saturating_sub(t) <= self.s.stale_input).then_some(s)
+        let (_, s) = self.sensors?;
+        self.auth.reason_of(Input::Sensors, now).is_none().then_some(s)
+    }
+    /// What the safe-state authority allows at `now`.
+    pub fn verdict(&self, now: Duration) -> Verdict {
+        self.auth.verdict(now)
+    }
+    /// The address TC1 must be addressed to, shared with the TC1 fast path (updated by the core
+    /// whenever its claim changes).
+    pub fn tc1_destination(&self) -> ClaimedAddress {
+        self.tc1_to.clone()
     }
     /// Engine speed from the latest EEC1 (for logs).
     pub fn engine_rpm(&self) -> Option<f64> {
@@ -411,6 +448,11 @@ impl GatewayCore {
     /// The bus reported lost frames (receiver overrun).
     pub fn note_overrun(&mut self, lost: u64) {
         self.counters.drops.rx_overrun += lost;
+    }
+    /// A received frame was stamped before the gateway started (`gateway_loop::arrival`).
+    pub fn note_too_old(&mut self) {
+        self.counters.rx_frames += 1;
+        self.counters.drops.rx_before_start += 1;
     }
     /// A send failed on the bus.
     pub fn note_send_failed(&mut self) {
@@ -451,10 +493,15 @@ impl GatewayCore {
         if s.shift_console_sa != self.s.shift_console_sa {
             return Err("changing j1939.shift_console_sa needs a restart".into());
         }
-        // The gate keeps its counters (one GW_CSB_CMD counter sequence); only its timeout changes.
-        self.gate.set_stale_after(s.stale_input);
-        let forward_tc1 = self.s.forward_tc1;
-        self.s = CoreSettings { forward_tc1, ..s };
+        // The gate keeps its counters (one GW_CSB_CMD counter sequence); the authority its state,
+        // with the new timeouts.
+        self.auth.set_timeouts(s.stale_input, s.stale_status);
+        let (forward_tc1, interlocks) = (self.s.forward_tc1, self.s.interlocks);
+        self.s = CoreSettings {
+            forward_tc1,
+            interlocks,
+            ..s
+        };
         if let Some(c) = ctrl {
             self.ctrl = c;
         }
@@ -464,6 +511,7 @@ impl GatewayCore {
     /// Start-up: the address claim on the vehicle bus.
     pub fn start(&mut self, now: Duration, out: &mut Outbox) {
         let f = self.claimer.start(now);
+        self.tc1_to.set(self.claimer.address());
         self.emit(now, Side::Vehicle, f, out);
     }
 
@@ -472,14 +520,13 @@ impl GatewayCore {
     pub fn set_bus_failed(&mut self, now: Duration, side: Side, failed: bool, out: &mut Outbox) {
         let was = self.bus_failed[side as usize];
         self.bus_failed[side as usize] = failed;
+        self.auth.set_bus_failed(side as usize, failed);
         if failed && !was {
-            self.gate.trip("a CAN socket failed");
             self.safe_now(now, SafeReason::BusFailed, out);
         } else if !failed && was {
+            // like a start: the counters restart, and the inputs must be live again (3 frames)
             self.wire.codec.reset_rx();
-            if !self.bus_failed.iter().any(|&b| b) && !self.shutdown && self.fault.is_none() {
-                self.gate.clear_trip();
-            }
+            self.auth.reset_inputs();
         }
     }
 
@@ -514,6 +561,21 @@ impl GatewayCore {
                 return;
             }
         }
+        // The bus first: a frame on the other bus than the contract puts its message on never
+        // reaches that message's replay window (so a vehicle-bus node cannot move the gearbox
+        // bus's counters), and our own command from another node is a foreign sender.
+        let kind = self.wire.kind(frame);
+        if let Some(k) = kind {
+            let home = if k.on_gearbox_bus() { on_gearbox } else { on_vehicle };
+            if k == Kind::Cmd && on_gearbox {
+                self.foreign_command(now, out);
+                return;
+            }
+            if (!home || k.is_gateways()) && self.s.interlocks.bus_before_window {
+                self.counters.drops.rx_wrong_bus += 1;
+                return;
+            }
+        }
         let msg = match self.wire.receive_at(now, frame) {
             Ok(Some(m)) => m,
             Ok(None) => return,
@@ -524,19 +586,43 @@ impl GatewayCore {
         };
         match msg {
             Msg::Sensors(m) if on_gearbox => self.take_sensors(now, m),
-            Msg::Status(m) if on_gearbox => self.status = Some(m),
+            Msg::Status(m) if on_gearbox => self.take_status(now, m),
             Msg::Eec1(m) if on_vehicle => self.eec1 = Some(m),
             Msg::Ccvs1(_) if on_vehicle => {}
-            Msg::Tc1(_) if on_vehicle => {
-                if Id::from_raw(frame.id()).sa() != self.s.shift_console_sa {
-                    self.counters.drops.tc1_foreign_source += 1;
-                } else if !self.s.same_bus {
-                    self.counters.tc1_forwarded += 1;
-                    self.emit(now, Side::Gearbox, *frame, out);
-                }
-            }
-            // Our own messages sent by someone else, or a message on the wrong bus.
+            Msg::Tc1(_) if on_vehicle => self.forward_tc1(now, frame, out),
+            // A message on the wrong bus (with the bus check after the window: the mutation test).
             _ => self.counters.drops.rx_wrong_bus += 1,
+        }
+    }
+
+    /// A console's TC1: forwarded to the gearbox bus only from the console, addressed to our
+    /// claimed address, normalised and rate-limited ([`Tc1Policy`]).
+    fn forward_tc1(&mut self, now: Duration, frame: &Frame, out: &mut Outbox) {
+        if Id::from_raw(frame.id()).sa() != self.s.shift_console_sa {
+            self.counters.drops.tc1_foreign_source += 1;
+            return;
+        }
+        if self.s.same_bus {
+            return;
+        }
+        match self.tc1.decide(now, frame, self.claimer.address()) {
+            Ok(f) => {
+                self.counters.tc1_forwarded += 1;
+                self.emit(now, Side::Gearbox, f, out);
+            }
+            Err(Tc1Refusal::WrongDestination { .. }) => {
+                self.counters.drops.tc1_wrong_destination += 1
+            }
+            Err(Tc1Refusal::RateLimited) => self.counters.drops.tc1_rate_limited += 1,
+        }
+    }
+
+    /// Another node sends GW_CSB_CMD on the gearbox bus: all actuation off until restart, at once.
+    fn foreign_command(&mut self, now: Duration, out: &mut Outbox) {
+        self.counters.drops.rx_foreign_command += 1;
+        self.auth.foreign_command();
+        if self.auth.verdict(now).reason == Some(SafeReason::ForeignCommand) {
+            self.safe_now(now, SafeReason::ForeignCommand, out);
         }
     }
 
@@ -555,17 +641,25 @@ impl GatewayCore {
 
     /// A decoded GBX_SENSORS: checked, then the input of the next cycles (or a fault).
     fn take_sensors(&mut self, now: Duration, m: GbxSensors) {
-        let verdict = self.check_sensors(now, &m);
-        self.prev_rx = Some((now, m));
+        // a silence (no frame at all for the timeout) drops the step reference: start afresh
+        if self
+            .last_rx
+            .is_some_and(|(t, _)| now.saturating_sub(t) > self.s.stale_input)
+        {
+            self.step_ref = None;
+        }
+        let verdict = if self.s.interlocks.input_faults {
+            self.check_sensors(now, &m)
+        } else {
+            Ok(())
+        };
+        self.last_rx = Some((now, m));
         match verdict {
             Ok(()) => {
                 self.sensors = Some((now, m));
-                self.fault = None;
+                self.step_ref = Some(m);
                 self.counters.sensors_accepted += 1;
-                self.gate.note_input(now);
-                if !self.shutdown && !self.bus_failed.iter().any(|&b| b) {
-                    self.gate.clear_trip();
-                }
+                self.auth.good(Input::Sensors, now, None);
             }
             Err(f) => {
                 let d = &mut self.counters.drops;
@@ -573,10 +667,40 @@ impl GatewayCore {
                     InputFault::SpeedNotAvailable => d.rx_speed_not_available += 1,
                     InputFault::SpeedTooHigh => d.rx_speed_too_high += 1,
                     InputFault::SpeedStep => d.rx_speed_step += 1,
+                    _ => {}
                 }
-                self.fault = Some(f);
-                self.gate.trip("implausible gearbox sensors");
+                self.auth.bad(Input::Sensors, f);
             }
+        }
+    }
+
+    /// A decoded GBX_STATUS: valid (ShiftPhase from the contract's table, both gears available),
+    /// then the input of the next cycles; otherwise a fault of the input.
+    fn take_status(&mut self, now: Duration, m: GbxStatus) {
+        let verdict = if self.s.interlocks.input_faults {
+            Self::check_status(&m)
+        } else {
+            Ok(())
+        };
+        match verdict {
+            Ok(()) => {
+                self.status = Some(m);
+                self.counters.status_accepted += 1;
+                self.auth.good(Input::Status, now, m.shift_phase);
+            }
+            Err(f) => {
+                self.counters.drops.rx_status_invalid += 1;
+                self.auth.bad(Input::Status, f);
+            }
+        }
+    }
+
+    /// ShiftPhase 0–8 (not n/a, not 9–14) and RequestedGear, CurrentGear available.
+    pub fn check_status(m: &GbxStatus) -> Result<(), InputFault> {
+        match (m.shift_phase, m.requested_gear, m.current_gear) {
+            (Some(p), Some(_), Some(_)) if p <= 8 => Ok(()),
+            (Some(p), Some(_), Some(_)) if p < 15 => Err(InputFault::PhaseUndefined),
+            _ => Err(InputFault::StatusNotAvailable),
         }
     }
 
@@ -606,43 +730,27 @@ impl GatewayCore {
         }
     }
 
-    /// No jump above `plausibility.max_speed_step_rpm` against the previous frame, if that frame
-    /// is recent (within `stale_input_s`; after a gap any speed is accepted).
+    /// No jump above `plausibility.max_speed_step_rpm` from the last *accepted* frame: a rejected
+    /// frame never becomes the reference, so a held implausible value stays rejected until the
+    /// speeds are back near the last plausible ones, or the input fell silent for `stale_input_s`
+    /// (then it starts afresh; [`GatewayCore::take_sensors`] drops the reference).
     fn check_speed_step(&self, now: Duration, wi: f64, wo: f64) -> Result<(), InputFault> {
-        if let Some((t, p)) = &self.prev_rx {
-            if now.saturating_sub(*t) <= self.s.stale_input {
-                let step = self.s.max_speed_step_rpm;
-                let jump = |a: Option<f64>, b: f64| a.is_some_and(|a| (a - b).abs() > step);
-                if jump(p.input_rpm, wi) || jump(p.output_rpm, wo) {
-                    return Err(InputFault::SpeedStep);
-                }
+        let reference = if self.s.interlocks.step_reference {
+            self.step_ref
+        } else {
+            // the one-frame debounce: against the previous frame received, whatever it was
+            self.last_rx
+                .filter(|(t, _)| now.saturating_sub(*t) <= self.s.stale_input)
+                .map(|(_, m)| m)
+        };
+        if let Some(p) = reference {
+            let step = self.s.max_speed_step_rpm;
+            let jump = |a: Option<f64>, b: f64| a.is_some_and(|a| (a - b).abs() > step);
+            if jump(p.input_rpm, wi) || jump(p.output_rpm, wo) {
+                return Err(InputFault::SpeedStep);
             }
         }
         Ok(())
-    }
-
-    /// Why the inputs are not usable at `now`, if they are not (same stale rule as the TX gate:
-    /// older than `stale_input` is stale).
-    fn unsafe_reason(&self, now: Duration) -> Option<SafeReason> {
-        if self.shutdown {
-            return Some(SafeReason::Shutdown);
-        }
-        if self.bus_failed.iter().any(|&b| b) {
-            return Some(SafeReason::BusFailed);
-        }
-        let Some((t, _)) = self.sensors else {
-            return Some(SafeReason::NoInput);
-        };
-        if self.fault.is_some() {
-            return Some(SafeReason::Implausible);
-        }
-        if self.sensor_stuck {
-            return Some(SafeReason::SensorStuck);
-        }
-        if now.saturating_sub(t) > self.s.stale_input {
-            return Some(SafeReason::StaleInput);
-        }
-        None
     }
 
     fn inputs(&self, usable: bool) -> SyncInputs {
@@ -674,6 +782,7 @@ impl GatewayCore {
     /// Called after `AddressClaimer::handle`, the only place the address changes (`poll` only
     /// confirms the address being claimed), so not in the cycle.
     fn follow_claim(&mut self) {
+        self.tc1_to.set(self.claimer.address());
         match (self.claimer.address(), self.claimer.state()) {
             (Some(a), _) => self.gate.set_source(&OWN_VEHICLE_MESSAGES, a),
             (None, ClaimState::CannotClaim) => self.gate.set_source(&["AddressClaim"], ADDR_NULL),
@@ -716,7 +825,9 @@ impl GatewayCore {
     pub fn cycle(&mut self, now: Duration, out: &mut Outbox) {
         self.counters.cycles += 1;
         let before = self.claimer.state();
-        self.claimer.poll(now);
+        if let Some(f) = self.claimer.poll(now) {
+            self.emit(now, Side::Vehicle, f, out);
+        }
         if self.claimed.is_none() {
             if let (true, Some(a)) = (self.claimer.may_transmit(), self.claimer.address()) {
                 self.claimed = Some(a);
@@ -726,7 +837,8 @@ impl GatewayCore {
             self.claim_changes(before);
         }
         self.judge_stuck();
-        let reason = self.unsafe_reason(now);
+        let v = self.auth.verdict(now);
+        let reason = v.reason;
         match (self.safe, reason) {
             (None, Some(r)) => {
                 self.counters.safe_entries += 1;
@@ -743,9 +855,15 @@ impl GatewayCore {
             self.counters.safe_cycles += 1;
             SAFE_CMD
         } else {
+            // the shift phase's interlocks: no load outside 3–5, no dog enable outside 4–5
+            let duty = (o.duty * 100.0).clamp(0.0, 100.0);
+            let load = duty > 0.0 && !v.load;
+            let enable = o.dog_enable && !v.enable;
+            self.counters.load_interlocked += u64::from(load);
+            self.counters.enable_interlocked += u64::from(enable);
             CsbCmd {
-                duty_pct: (o.duty * 100.0).clamp(0.0, 100.0),
-                dog_enable: o.dog_enable as u8,
+                duty_pct: if v.load { duty } else { 0.0 },
+                dog_enable: u8::from(o.dog_enable && v.enable),
                 sync_mode: o.mode as u8,
                 sync_phase: o.phase as u8,
             }
@@ -823,28 +941,28 @@ impl GatewayCore {
         self.send_cmd(now, SAFE_CMD, out);
     }
 
-    /// When the latest valid GBX_SENSORS becomes stale (its time + `stale_input_s` + 1 µs) while the
-    /// core is not yet in its safe state: the loop wakes then and calls [`GatewayCore::check_stale`],
-    /// so the safe state does not wait for the next cycle.
+    /// When a live input becomes stale (its last good frame + its timeout + 1 µs) while the core is
+    /// not in its safe state: the loop wakes then and calls [`GatewayCore::check_stale`], so the
+    /// safe state does not wait for the next cycle.
     pub fn stale_deadline(&self) -> Option<Duration> {
         if self.safe.is_some() {
             return None;
         }
-        self.sensors
-            .map(|(t, _)| t + self.s.stale_input + Duration::from_micros(1))
+        self.auth.deadline()
     }
 
-    /// Between cycles (and before each one): if the inputs have gone stale at `now`, command exhaust
+    /// Between cycles (and before each one): if an input has gone stale at `now`, command exhaust
     /// and enable off at once (one GW_CSB_CMD, the contract's "at once"); the cycles keep the safe
-    /// state until valid inputs return. Returns whether it entered the safe state. The loop calls
-    /// it at [`GatewayCore::stale_deadline`] and before every [`GatewayCore::cycle`]; the offline
-    /// replay calls it before every recorded cycle, so live and replay emit the same frames.
+    /// state until the inputs are live again.
+    /// Returns whether it entered the safe state. The loop calls it at
+    /// [`GatewayCore::stale_deadline`] and before every [`GatewayCore::cycle`]; the offline replay
+    /// calls it before every recorded cycle, so live and replay emit the same frames.
     pub fn check_stale(&mut self, now: Duration, out: &mut Outbox) -> bool {
         match self.stale_deadline() {
             Some(dl) if now >= dl => {
                 // Stale at least; an earlier reason (e.g. implausible sensors since the last
                 // cycle) is named instead. Either way the deadline is gone once safe.
-                let reason = self.unsafe_reason(now).unwrap_or(SafeReason::StaleInput);
+                let reason = self.auth.verdict(now).reason.unwrap_or(SafeReason::StaleInput);
                 self.safe_now(now, reason, out);
                 true
             }
@@ -852,17 +970,36 @@ impl GatewayCore {
         }
     }
 
+    /// When the address claim has a delayed frame to send (the Cannot Claim answer to a request,
+    /// J1939-81's pseudo-random 0–153 ms): the loop wakes then and calls
+    /// [`GatewayCore::poll_claim`].
+    pub fn claim_due(&self) -> Option<Duration> {
+        self.claimer.due()
+    }
+
+    /// Send the address claim's delayed frame if it is due.
+    pub fn poll_claim(&mut self, now: Duration, out: &mut Outbox) {
+        if let Some(f) = self.claimer.poll(now) {
+            self.emit(now, Side::Vehicle, f, out);
+        }
+    }
+
     /// Shutting down: command exhaust + enable off now, and from now on.
     pub fn safe_frames(&mut self, now: Duration, out: &mut Outbox) {
         self.shutdown = true;
-        self.gate.trip("the gateway is shutting down");
+        self.auth.shut_down();
         self.safe_now(now, SafeReason::Shutdown, out);
     }
 
-    /// Every frame leaves through the TX gate. An actuating frame the gate refuses because it is in
-    /// its safe state is replaced by the gate's safe frame.
+    /// Every frame leaves through the TX gate, under the authority's permit at `now`. An actuating
+    /// frame the gate refuses is replaced by the gate's safe frame.
     fn emit(&mut self, now: Duration, side: Side, f: Frame, out: &mut Outbox) {
-        match self.gate.check(now, &f) {
+        let v = self.auth.verdict(now);
+        let permit = Permit {
+            allow: if v.load { self.duty_bit } else { 0 } | if v.enable { self.enable_bit } else { 0 },
+            why: v.why(),
+        };
+        match self.gate.check(&f, permit) {
             Ok(f) => {
                 self.counters.tx_frames += 1;
                 out.push((side, f));
@@ -875,7 +1012,7 @@ impl GatewayCore {
                     Rejection::OutOfLimits { .. } => d.tx_out_of_limits += 1,
                     Rejection::Unsafe { .. } => {
                         d.tx_unsafe += 1;
-                        for sf in self.gate.safe_frames(now) {
+                        for sf in self.gate.safe_frames() {
                             self.counters.tx_frames += 1;
                             out.push((side, sf));
                         }
@@ -886,6 +1023,10 @@ impl GatewayCore {
         }
     }
 }
+
+/// The contract's input timeout: the gateway commands the safe state when no valid GBX_SENSORS
+/// arrived for 30 ms. No configuration (at start or by a reload) may exceed it.
+pub const CONTRACT_STALE_INPUT_S: f64 = 0.030;
 
 /// What a configuration reload (SIGHUP) changes.
 #[derive(Debug, Clone, PartialEq)]
@@ -900,6 +1041,13 @@ pub struct ReloadPlan {
 /// stale timeout, statistics interval, plausibility limits, parameters and look-up tables
 /// (re-read on every reload) are applied live.
 pub fn reload_plan(old: &GatewayConfig, new: &GatewayConfig) -> Result<ReloadPlan, String> {
+    // (a loaded file is validated; this also holds for a configuration applied directly)
+    if new.timing.stale_input_s > CONTRACT_STALE_INPUT_S {
+        return Err(format!(
+            "timing.stale_input_s = {} s is above the contract's {CONTRACT_STALE_INPUT_S} s (no valid GBX_SENSORS for 30 ms -> exhaust, dog enable off)",
+            new.timing.stale_input_s
+        ));
+    }
     let mut refuse = Vec::new();
     if old.interfaces != new.interfaces {
         refuse.push("interfaces");
@@ -963,6 +1111,7 @@ pub fn reload_plan(old: &GatewayConfig, new: &GatewayConfig) -> Result<ReloadPla
 mod tests {
     use super::*;
     use crate::daemon::config::{DaemonConfig, GatewayConfig};
+    use crate::daemon::safety::RECOVER_FRAMES;
     use dogsync_can::wire::Tc1;
 
     /// Loads whenever a gear is requested: makes the gateway's own safety logic visible.
@@ -1008,17 +1157,30 @@ mod tests {
         .unwrap()
     }
 
+    /// Waiting for dog enable (phase 4): the phase that permits load and dog enable.
     fn status(w: &mut Wire) -> Frame {
         w.encode_status(
             0x80,
             &GbxStatus {
                 requested_gear: Some(1),
                 current_gear: Some(0),
-                shift_phase: Some(3),
+                shift_phase: Some(4),
                 ..Default::default()
             },
         )
         .unwrap()
+    }
+
+    /// Feed RECOVER_FRAMES good cycles from `t0` (ms): the inputs are live afterwards. Returns the
+    /// time of the last one.
+    fn warm(g: &mut GatewayCore, io: &mut Wire, t0: u64, rpm: f64) -> u64 {
+        let mut t = t0;
+        for k in 0..RECOVER_FRAMES as u64 {
+            t = t0 + 10 * k;
+            let c = step(g, io, t, rpm);
+            assert_eq!(c.is_safe(), k + 1 < RECOVER_FRAMES as u64, "warm-up cycle {k}: {c:?}");
+        }
+        t
     }
 
     fn cmd_of(out: &Outbox) -> CsbCmd {
@@ -1077,10 +1239,11 @@ mod tests {
                         assert_eq!(*side, Side::Vehicle);
                         assert_eq!(f.id(), 0x0CF00203);
                         etc1 += 1;
-                        if k > 0 {
+                        // speeds once the inputs are live (3 good frames)
+                        if k + 1 >= RECOVER_FRAMES as u64 {
                             assert_eq!(e.input_rpm, Some(1200.0));
                             assert_eq!(e.output_rpm, Some(100.0));
-                            assert_eq!(e.shift_in_process, Some(1), "phase 3 is shifting");
+                            assert_eq!(e.shift_in_process, Some(1), "phase 4 is shifting");
                         }
                     }
                     Some(Msg::Etc2(e)) => {
@@ -1117,30 +1280,31 @@ mod tests {
         assert_eq!(out.len(), 1);
         assert_eq!(out[0].1.id(), 0x18EEFF03);
         assert_eq!(g.address(), Some(0x03));
-        // A lower (higher-priority) NAME claims 0x03: we move to 128 (arbitrary address capable).
+        // A lower (higher-priority) NAME claims 0x03: we move (arbitrary address capable) to 0x81,
+        // the first alternative that is not the gearbox I/O unit's 0x80.
         let stronger = Frame::new_extended(0x18EEFF03, &1u64.to_le_bytes()).unwrap();
         out.clear();
         g.on_frame(ms(10), Side::Vehicle, &stronger, &mut out);
-        assert_eq!(g.address(), Some(128));
-        assert_eq!(g.drain_events().next(), Some(Event::AddressLost(Some(128))));
-        // The gate follows the claim: the new claim goes out from SA 128.
+        assert_eq!(g.address(), Some(0x81));
+        assert_eq!(g.drain_events().next(), Some(Event::AddressLost(Some(0x81))));
+        // The gate follows the claim: the new claim goes out from SA 0x81.
         assert_eq!(out.len(), 1, "{out:?}");
-        assert_eq!((out[0].0, out[0].1.id()), (Side::Vehicle, 0x18EEFF80));
+        assert_eq!((out[0].0, out[0].1.id()), (Side::Vehicle, 0x18EEFF81));
         assert_eq!(out[0].1.data(), &g.s.name.to_le_bytes());
         assert_eq!(g.counters().drops.tx_not_allowed, 0);
         assert_eq!(g.counters().j1939_management, 2);
         // After the 250 ms contention window the new address is held: ETC1 (and ETC2) come from
-        // 128, GW_CSB_CMD on the private gearbox bus keeps the configured 0x03.
+        // 0x81, GW_CSB_CMD on the private gearbox bus keeps the configured 0x03.
         out.clear();
         g.cycle(ms(300), &mut out);
-        assert_eq!(g.drain_events().next(), Some(Event::AddressClaimed(128)));
+        assert_eq!(g.drain_events().next(), Some(Event::AddressClaimed(0x81)));
         let etc1: Vec<u32> = out
             .iter()
             .filter(|(s, _)| *s == Side::Vehicle)
             .map(|(_, f)| f.id())
             .collect();
-        assert!(etc1.contains(&0x0CF00280), "{etc1:X?}");
-        assert!(etc1.iter().all(|id| id & 0xFF == 0x80), "{etc1:X?}");
+        assert!(etc1.contains(&0x0CF00281), "{etc1:X?}");
+        assert!(etc1.iter().all(|id| id & 0xFF == 0x81), "{etc1:X?}");
         assert_eq!(cmd_of(&out), SAFE_CMD, "no sensors yet: safe");
         let cmd_id = out
             .iter()
@@ -1158,30 +1322,38 @@ mod tests {
         let mut out = Outbox::new();
         g.start(Duration::ZERO, &mut out);
         g.cycle(ms(1), &mut out);
-        // A stronger ECU takes every address the gateway moves to: 0x03, then 128, 129, … 247.
+        // Stronger ECUs (one NAME each) take every address the gateway moves to: 0x03, then 0x81,
+        // 0x82, … 247 (0x80 is the I/O unit's, never tried).
         let mut t = 10;
-        let mut moves = 0;
+        let mut moves = 0u64;
         while let Some(a) = g.address() {
-            let stronger = Frame::new_extended(0x18EE_FF00 | u32::from(a), &1u64.to_le_bytes());
+            let name = (1 + moves).to_le_bytes();
+            let stronger = Frame::new_extended(0x18EE_FF00 | u32::from(a), &name);
             out.clear();
             g.on_frame(ms(t), Side::Vehicle, &stronger.unwrap(), &mut out);
             t += 1;
             moves += 1;
             assert!(moves <= 200, "the claimer never gave up");
         }
-        assert_eq!(moves, 1 + (247 - 128 + 1));
+        assert_eq!(moves, 1 + (247 - 129 + 1));
         // the last answer is the cannot-claim frame from the null address, let through
         assert_eq!(out.len(), 1, "{out:?}");
         assert_eq!((out[0].0, out[0].1.id()), (Side::Vehicle, 0x18EE_FFFE));
         assert_eq!(g.counters().drops.tx_not_allowed, 0);
-        // a request for the address claim is answered the same way
+        // a request for the address claim is answered the same way, after J1939-81's
+        // pseudo-random 0–153 ms
         out.clear();
         let req = Frame::new_extended(0x18EA_FF10, &[0x00, 0xEE, 0x00]).unwrap();
         g.on_frame(ms(t), Side::Vehicle, &req, &mut out);
+        assert!(out.is_empty(), "not at once: {out:?}");
+        let due = g.claim_due().expect("answer scheduled");
+        assert!(due >= ms(t) && due <= ms(t + 153), "{due:?}");
+        g.poll_claim(due, &mut out);
         assert_eq!(
             out.iter().map(|(_, f)| f.id()).collect::<Vec<_>>(),
             [0x18EE_FFFE]
         );
+        assert_eq!(g.claim_due(), None);
         // no ETC1/ETC2 any more; the gearbox bus goes on
         out.clear();
         g.cycle(ms(t + 300), &mut out);
@@ -1195,7 +1367,8 @@ mod tests {
         let mut io = Wire::contract();
         let mut out = Outbox::new();
         g.start(Duration::ZERO, &mut out);
-        for k in 0..30u64 {
+        warm(&mut g, &mut io, 0, 600.0);
+        for k in RECOVER_FRAMES as u64..30 {
             let c = step(&mut g, &mut io, 10 * k, 600.0);
             assert_eq!(c.duty_pct, 100.0, "cycle {k}");
             assert_eq!(c.dog_enable, 1);
@@ -1215,11 +1388,16 @@ mod tests {
         // 305: 15 ms, 315: 25 ms, 325: 35 ms > 30 ms → safe.
         assert_eq!(first_safe.unwrap() - last_sensor, ms(35));
         assert_eq!(g.safe_reason(), Some(SafeReason::StaleInput));
-        // Sensors return (the sender paused: its next counter): accepted at once, loading again
-        // in the same cycle, nothing refused.
-        let c = step(&mut g, &mut io, 400, 600.0);
+        // Sensors return (the sender paused: its next counters). After the silence the first
+        // frame of each message only starts the replay window's resynchronisation, the second is
+        // accepted, and three good frames in a row make the inputs live: loading again 30 ms later.
+        for t in [400, 410, 420] {
+            assert!(step(&mut g, &mut io, t, 600.0).is_safe(), "{t} ms");
+        }
+        assert_eq!(g.safe_reason(), Some(SafeReason::Recovering));
+        let c = step(&mut g, &mut io, 430, 600.0);
         assert_eq!(c.duty_pct, 100.0);
-        assert_eq!(g.counters().drops.rx_counter_window, 0);
+        assert_eq!(g.counters().drops.rx_counter_window, 2, "GBX_SENSORS and GBX_STATUS");
         assert_eq!(g.counters().safe_entries, 1);
         let ev: Vec<Event> = g.drain_events().collect();
         assert!(
@@ -1235,13 +1413,13 @@ mod tests {
         let mut io = Wire::contract();
         let mut out = Outbox::new();
         g.start(Duration::ZERO, &mut out);
-        assert_eq!(step(&mut g, &mut io, 0, 600.0).duty_pct, 100.0);
-        assert_eq!(step(&mut g, &mut io, 10, 600.0).duty_pct, 100.0);
-        // The last valid sensors at 10 ms: stale from 40.001 ms on.
+        let last = warm(&mut g, &mut io, 0, 600.0);
+        assert_eq!(step(&mut g, &mut io, last + 10, 600.0).duty_pct, 100.0);
+        // The last valid sensors at 30 ms: stale from 60.001 ms on.
         let dl = g.stale_deadline().unwrap();
-        assert_eq!(dl, ms(40) + Duration::from_micros(1));
+        assert_eq!(dl, ms(60) + Duration::from_micros(1));
         out.clear();
-        assert!(!g.check_stale(ms(40), &mut out), "30 ms old is not stale");
+        assert!(!g.check_stale(ms(60), &mut out), "30 ms old is not stale");
         assert!(out.is_empty());
         assert!(g.check_stale(dl, &mut out));
         let c = cmd_of(&out);
@@ -1252,12 +1430,18 @@ mod tests {
         assert!(!g.check_stale(dl + ms(1), &mut out), "entered once");
         assert!(out.is_empty());
         // The next cycle keeps the safe state without a second entry.
-        g.cycle(ms(45), &mut out);
+        g.cycle(ms(65), &mut out);
         assert!(cmd_of(&out).is_safe());
         assert_eq!(g.counters().safe_entries, 1);
-        // Valid sensors return: the deadline runs again from them.
-        assert_eq!(step(&mut g, &mut io, 50, 600.0).duty_pct, 100.0);
-        assert_eq!(g.stale_deadline(), Some(ms(80) + Duration::from_micros(1)));
+        // Valid sensors return (after the silence: one frame to resynchronise, three good ones):
+        // the deadline runs again from them.
+        assert!(step(&mut g, &mut io, 70, 600.0).is_safe());
+        assert_eq!(g.stale_deadline(), None, "still safe");
+        let last = warm(&mut g, &mut io, 80, 600.0);
+        assert_eq!(
+            g.stale_deadline(),
+            Some(ms(last + 30) + Duration::from_micros(1))
+        );
     }
 
     #[test]
@@ -1269,11 +1453,11 @@ mod tests {
         let mut io = Wire::contract();
         let mut out = Outbox::new();
         g.start(Duration::ZERO, &mut out);
-        assert_eq!(step(&mut g, &mut io, 0, 600.0).duty_pct, 100.0);
+        let last = warm(&mut g, &mut io, 0, 600.0);
         out.clear();
-        g.on_frame(ms(8), Side::Gearbox, &sensors(&mut io, 4500.0), &mut out);
+        g.on_frame(ms(last + 8), Side::Gearbox, &sensors(&mut io, 4500.0), &mut out);
         let dl = g.stale_deadline().unwrap();
-        assert_eq!(dl, ms(30) + Duration::from_micros(1));
+        assert_eq!(dl, ms(last + 30) + Duration::from_micros(1));
         out.clear();
         assert!(g.check_stale(dl, &mut out));
         assert!(cmd_of(&out).is_safe());
@@ -1285,18 +1469,24 @@ mod tests {
     fn implausible_speeds_are_safe_at_once_counted_and_recover() {
         let mut g = core();
         let mut io = Wire::contract();
-        assert_eq!(step(&mut g, &mut io, 0, 600.0).duty_pct, 100.0);
+        warm(&mut g, &mut io, 0, 600.0);
         // Above the 4000 rpm limit (and a jump).
-        assert!(step(&mut g, &mut io, 10, 4500.0).is_safe());
+        assert!(step(&mut g, &mut io, 30, 4500.0).is_safe());
         assert_eq!(g.safe_reason(), Some(SafeReason::Implausible));
-        // 4500 → 1200: a jump of 3300 rpm > 500.
-        assert!(step(&mut g, &mut io, 20, 1200.0).is_safe());
-        // 1200 → 1300 is plausible again: recovery.
-        assert_eq!(step(&mut g, &mut io, 30, 1300.0).duty_pct, 100.0);
+        // 1200: 600 rpm from the last accepted 600 rpm (the rejected 4500 is no reference): a jump.
+        assert!(step(&mut g, &mut io, 40, 1200.0).is_safe());
+        // Held at 1200: still a jump from 600, however long (no one-frame debounce).
+        for t in [50, 60, 70, 80] {
+            assert!(step(&mut g, &mut io, t, 1200.0).is_safe(), "{t} ms");
+        }
+        // Back near 600: plausible again; live after three good frames in a row.
+        assert!(step(&mut g, &mut io, 90, 700.0).is_safe());
+        assert!(step(&mut g, &mut io, 100, 750.0).is_safe());
+        assert_eq!(step(&mut g, &mut io, 110, 800.0).duty_pct, 100.0);
         let d = g.counters().drops;
         assert_eq!(d.rx_speed_too_high, 1);
-        assert_eq!(d.rx_speed_step, 1);
-        assert_eq!(g.counters().sensors_accepted, 2);
+        assert_eq!(d.rx_speed_step, 5);
+        assert_eq!(g.counters().sensors_accepted, 6);
         // A not-available input speed.
         let mut out = Outbox::new();
         let f = io
@@ -1309,8 +1499,8 @@ mod tests {
                 },
             )
             .unwrap();
-        g.on_frame(ms(40), Side::Gearbox, &f, &mut out);
-        g.cycle(ms(45), &mut out);
+        g.on_frame(ms(120), Side::Gearbox, &f, &mut out);
+        g.cycle(ms(125), &mut out);
         assert!(cmd_of(&out).is_safe());
         assert_eq!(g.counters().drops.rx_speed_not_available, 1);
     }
@@ -1330,8 +1520,7 @@ mod tests {
         g.on_frame(ms(11), Side::Gearbox, &short, &mut out);
         let unknown = Frame::new_extended(0x0CFF3080, &[0; 8]).unwrap();
         g.on_frame(ms(12), Side::Gearbox, &unknown, &mut out);
-        // GBX_SENSORS on the vehicle bus is not an input (20 ms after the accepted frame, so its
-        // counter step of 2 passes the replay window's timing).
+        // GBX_SENSORS on the vehicle bus is not an input (and never reaches the replay window).
         g.on_frame(ms(20), Side::Vehicle, &sensors(&mut io, 600.0), &mut out);
         let d = g.counters().drops;
         assert_eq!(d.rx_repeated_counter, 1);
@@ -1341,13 +1530,12 @@ mod tests {
         assert_eq!(d.rx_wrong_bus, 1);
         assert_eq!(g.counters().sensors_accepted, 1);
         assert_eq!(g.counters().rx_frames, 6);
-        // the wrong-bus frame came 2 counters on, but the bit-flipped one in between took that
-        // counter value: nothing is missing
+        // nothing accepted after the first frame: nothing inferred missing
         assert_eq!(g.counters().rx_missed_frames, 0);
         assert!(out.is_empty());
-        // Only the first frame counts as input: stale 31 ms after it.
+        // Only the first frame counts as input (one good frame: recovering), stale 31 ms after it.
         g.cycle(ms(30), &mut out);
-        assert_eq!(g.safe_reason(), None, "30 ms old is not stale yet");
+        assert_eq!(g.safe_reason(), Some(SafeReason::Recovering), "30 ms old is not stale yet");
         out.clear();
         g.cycle(ms(31), &mut out);
         assert_eq!(g.safe_reason(), Some(SafeReason::StaleInput));
@@ -1391,6 +1579,8 @@ mod tests {
         let mut g = core();
         let mut console = Wire::contract();
         let mut out = Outbox::new();
+        g.start(Duration::ZERO, &mut out);
+        out.clear();
         let tc1 = console
             .encode_tc1(
                 0x05,
@@ -1421,17 +1611,19 @@ mod tests {
     fn failed_socket_is_safe_at_once_and_recovers() {
         let mut g = core();
         let mut io = Wire::contract();
-        assert_eq!(step(&mut g, &mut io, 0, 600.0).duty_pct, 100.0);
+        let last = warm(&mut g, &mut io, 0, 600.0);
         let mut out = Outbox::new();
-        g.set_bus_failed(ms(7), Side::Vehicle, true, &mut out);
+        g.set_bus_failed(ms(last + 7), Side::Vehicle, true, &mut out);
         assert!(cmd_of(&out).is_safe(), "safe frame at once");
-        assert!(step(&mut g, &mut io, 10, 600.0).is_safe());
+        assert!(step(&mut g, &mut io, last + 10, 600.0).is_safe());
         assert_eq!(g.safe_reason(), Some(SafeReason::BusFailed));
         out.clear();
-        g.set_bus_failed(ms(18), Side::Vehicle, false, &mut out);
+        g.set_bus_failed(ms(last + 18), Side::Vehicle, false, &mut out);
         assert!(out.is_empty());
-        // After recovery the receive counters restart (the I/O unit's counter continues anyway).
-        assert_eq!(step(&mut g, &mut io, 20, 600.0).duty_pct, 100.0);
+        // After recovery the receive counters restart (the I/O unit's counter continues anyway)
+        // and the inputs must be live again, as at a start.
+        assert_eq!(g.safe_reason(), Some(SafeReason::BusFailed), "until the next cycle");
+        warm(&mut g, &mut io, last + 20, 600.0);
     }
 
     #[test]
@@ -1485,12 +1677,12 @@ mod tests {
     fn shutdown_sends_the_safe_command_and_stays_safe() {
         let mut g = core();
         let mut io = Wire::contract();
-        assert_eq!(step(&mut g, &mut io, 0, 600.0).duty_pct, 100.0);
+        let last = warm(&mut g, &mut io, 0, 600.0);
         let mut out = Outbox::new();
-        g.safe_frames(ms(8), &mut out);
+        g.safe_frames(ms(last + 8), &mut out);
         let c = cmd_of(&out);
         assert_eq!(c, SAFE_CMD);
-        assert!(step(&mut g, &mut io, 10, 600.0).is_safe());
+        assert!(step(&mut g, &mut io, last + 10, 600.0).is_safe());
         assert_eq!(g.safe_reason(), Some(SafeReason::Shutdown));
     }
 
@@ -1551,13 +1743,20 @@ mod tests {
         let mut g = core();
         g.reconfigure(plan.settings, None).unwrap();
         let mut io = Wire::contract();
-        step(&mut g, &mut io, 0, 600.0);
+        let last = warm(&mut g, &mut io, 0, 600.0);
         let mut out = Outbox::new();
-        g.cycle(ms(25), &mut out);
+        g.cycle(ms(last + 25), &mut out);
         assert!(!cmd_of(&out).is_safe());
         out.clear();
-        g.cycle(ms(26), &mut out);
+        g.cycle(ms(last + 26), &mut out);
         assert!(cmd_of(&out).is_safe(), "26 ms > 25 ms");
+        // Above the contract's 30 ms: refused, whatever else changes.
+        let mut e = a.clone();
+        e.timing.stale_input_s = 1.0;
+        let why = reload_plan(&a, &e).unwrap_err();
+        assert!(why.contains("timing.stale_input_s") && why.contains("0.03"), "{why}");
+        e.timing.stale_input_s = 0.031;
+        assert!(reload_plan(&a, &e).is_err());
     }
 
     // --- Reliability: replay window and stuck-sensor detector in the core. ---
@@ -1601,10 +1800,10 @@ mod tests {
         let need_s = (4.0 / d.min_decel_rpm_s(p.pneumatics.p_amb_pa)).max(0.05);
         let mut g = with_detector();
         let mut io = Wire::contract();
-        // A decelerating shaft: never judged stuck.
+        // A decelerating shaft: never judged stuck (loading once the inputs are live).
         for k in 0..50u64 {
             let c = step_free(&mut g, &mut io, 10 * k, 1500.0 - 2.0 * k as f64);
-            assert!(!c.is_safe(), "cycle {k}");
+            assert_eq!(c.is_safe(), k + 1 < RECOVER_FRAMES as u64, "cycle {k}");
         }
         // Frozen at 1400 rpm from t = 0.5 s.
         let mut first_safe = None;
@@ -1649,7 +1848,7 @@ mod tests {
             }
             out.clear();
             g.cycle(ms(10 * k + 5), &mut out);
-            assert!(!cmd_of(&out).is_safe(), "cycle {k}");
+            assert_eq!(cmd_of(&out).is_safe(), k + 1 < RECOVER_FRAMES as u64, "cycle {k}");
         }
         let c = g.counters();
         assert_eq!(c.drops.rx_counter_window, 15);
@@ -1666,5 +1865,247 @@ mod tests {
         if let Some(e) = e {
             assert_eq!(e.input_rpm, Some(1019.0));
         }
+    }
+
+    // --- The safe-state authority in the core: every required input, interlocks, foreign sender. ---
+
+    fn status_with(w: &mut Wire, phase: Option<u8>) -> Frame {
+        match phase {
+            Some(p) => w
+                .encode_status(
+                    0x80,
+                    &GbxStatus {
+                        requested_gear: Some(1),
+                        current_gear: Some(0),
+                        shift_phase: Some(p),
+                        ..Default::default()
+                    },
+                )
+                .unwrap(),
+            // ShiftPhase n/a (15) is outside the DBC's value range: the codec fills a signal
+            // not given with its "not available" pattern
+            None => w
+                .codec
+                .encode("GBX_STATUS", &[("RequestedGear", 1.0), ("CurrentGear", 0.0)])
+                .unwrap(),
+        }
+    }
+
+    /// Sensors and a status with `phase` at `t`, a cycle at `t + 5`.
+    fn step_phase(g: &mut GatewayCore, io: &mut Wire, t: u64, phase: Option<u8>) -> CsbCmd {
+        let mut out = Outbox::new();
+        g.on_frame(ms(t), Side::Gearbox, &sensors(io, 600.0), &mut out);
+        g.on_frame(ms(t), Side::Gearbox, &status_with(io, phase), &mut out);
+        out.clear();
+        g.cycle(ms(t + 5), &mut out);
+        cmd_of(&out)
+    }
+
+    #[test]
+    fn a_lost_gbx_status_is_the_safe_state_after_its_own_timeout() {
+        let mut g = core();
+        let mut io = Wire::contract();
+        let last = warm(&mut g, &mut io, 0, 600.0);
+        // sensors go on, GBX_STATUS stops: 30 ms after the last one the safe state
+        let mut out = Outbox::new();
+        for t in (last + 10..last + 100).step_by(10) {
+            out.clear();
+            g.on_frame(ms(t), Side::Gearbox, &sensors(&mut io, 600.0), &mut out);
+            g.cycle(ms(t + 5), &mut out);
+            let stale = t + 5 > last + 30;
+            assert_eq!(cmd_of(&out).is_safe(), stale, "{t} ms");
+        }
+        assert_eq!(g.safe_reason(), Some(SafeReason::StaleStatus));
+        assert_eq!(
+            g.stale_deadline(),
+            None,
+            "safe: no deadline until the inputs are live"
+        );
+    }
+
+    #[test]
+    fn an_invalid_gbx_status_is_safe_at_the_next_cycle_and_three_valid_ones_recover() {
+        for bad in [None, Some(9), Some(14)] {
+            let mut g = core();
+            let mut io = Wire::contract();
+            let last = warm(&mut g, &mut io, 0, 600.0);
+            let c = step_phase(&mut g, &mut io, last + 10, bad);
+            assert!(c.is_safe(), "{bad:?}");
+            assert_eq!(g.safe_reason(), Some(SafeReason::InvalidStatus));
+            assert_eq!(g.counters().drops.rx_status_invalid, 1);
+            assert!(step_phase(&mut g, &mut io, last + 20, Some(4)).is_safe());
+            assert!(step_phase(&mut g, &mut io, last + 30, Some(4)).is_safe());
+            let c = step_phase(&mut g, &mut io, last + 40, Some(4));
+            assert_eq!((c.duty_pct, c.dog_enable), (100.0, 1), "{bad:?}");
+        }
+        // n/a gears are invalid too
+        let mut g = core();
+        let mut io = Wire::contract();
+        let last = warm(&mut g, &mut io, 0, 600.0);
+        let mut out = Outbox::new();
+        let f = io
+            .encode_status(
+                0x80,
+                &GbxStatus {
+                    requested_gear: None,
+                    current_gear: Some(0),
+                    shift_phase: Some(4),
+                    ..Default::default()
+                },
+            )
+            .unwrap();
+        g.on_frame(ms(last + 10), Side::Gearbox, &f, &mut out);
+        g.cycle(ms(last + 15), &mut out);
+        assert_eq!(g.safe_reason(), Some(SafeReason::InvalidStatus));
+    }
+
+    #[test]
+    fn dog_enable_only_in_phases_4_and_5_and_load_only_in_3_to_5() {
+        let mut g = core();
+        let mut io = Wire::contract();
+        let mut t = warm(&mut g, &mut io, 0, 600.0);
+        // AlwaysLoad asks for load and enable in every cycle with a requested gear
+        let mut seen = Vec::new();
+        for phase in 0..=8u8 {
+            t += 10;
+            let c = step_phase(&mut g, &mut io, t, Some(phase));
+            seen.push((phase, c.duty_pct > 0.0, c.dog_enable == 1));
+        }
+        let want: Vec<(u8, bool, bool)> = (0..=8)
+            .map(|p| (p, (3..=5).contains(&p), (4..=5).contains(&p)))
+            .collect();
+        assert_eq!(seen, want);
+        let c = g.counters();
+        assert_eq!(g.safe_reason(), None, "interlocked, not the safe state");
+        assert_eq!((c.load_interlocked, c.enable_interlocked), (6, 7));
+        // the gate refuses an enable the phase does not permit, whatever the controller says
+        let mut w = Wire::contract();
+        let enable = w
+            .encode_cmd(
+                0x03,
+                &CsbCmd {
+                    duty_pct: 0.0,
+                    dog_enable: 1,
+                    sync_mode: 1,
+                    sync_phase: 4,
+                },
+            )
+            .unwrap();
+        let mut out = Outbox::new();
+        t += 10;
+        g.on_frame(ms(t), Side::Gearbox, &sensors(&mut io, 600.0), &mut out);
+        g.on_frame(ms(t), Side::Gearbox, &status_with(&mut io, Some(3)), &mut out);
+        out.clear();
+        g.emit(ms(t + 1), Side::Gearbox, enable, &mut out);
+        assert!(cmd_of(&out).is_safe());
+        assert_eq!(g.counters().drops.tx_unsafe, 1);
+    }
+
+    #[test]
+    fn gearbox_frames_on_the_vehicle_bus_never_touch_the_gearbox_replay_window() {
+        // Every 2 ms a node on the vehicle bus sends GBX_STATUS and GBX_SENSORS with a counter of
+        // its own (all n/a, valid checksum): the genuine gearbox frames are all accepted.
+        let mut g = core();
+        let mut io = Wire::contract();
+        let mut spoof = Wire::contract();
+        let mut out = Outbox::new();
+        let mut spoofed = 0;
+        for k in 0..100u64 {
+            let t = 10 * k;
+            for j in 0..5 {
+                let f = if j % 2 == 0 {
+                    spoof.codec.encode("GBX_STATUS", &[]).unwrap() // all n/a
+                } else {
+                    spoof.encode_sensors(0x80, &GbxSensors::default()).unwrap()
+                };
+                g.on_frame(ms(t) + Duration::from_micros(2000 * j + 1), Side::Vehicle, &f, &mut out);
+                spoofed += 1;
+            }
+            let c = step(&mut g, &mut io, t, 600.0);
+            if k >= 2 {
+                assert_eq!((c.duty_pct, c.dog_enable), (100.0, 1), "cycle {k}");
+            }
+        }
+        let c = g.counters();
+        assert_eq!(c.drops.rx_wrong_bus, spoofed);
+        assert_eq!(c.drops.rx_counter_window + c.drops.rx_repeated_counter, 0);
+        assert_eq!((c.sensors_accepted, c.status_accepted), (100, 100));
+    }
+
+    #[test]
+    fn another_sender_of_our_command_turns_actuation_off_until_restart() {
+        let mut g = core();
+        let mut io = Wire::contract();
+        let last = warm(&mut g, &mut io, 0, 600.0);
+        let mut other = Wire::contract();
+        let foreign = other
+            .encode_cmd(
+                0x27,
+                &CsbCmd {
+                    duty_pct: 100.0,
+                    dog_enable: 1,
+                    sync_mode: 1,
+                    sync_phase: 4,
+                },
+            )
+            .unwrap();
+        let mut out = Outbox::new();
+        g.on_frame(ms(last + 3), Side::Gearbox, &foreign, &mut out);
+        assert!(cmd_of(&out).is_safe(), "the safe frame at once");
+        assert_eq!(g.safe_reason(), Some(SafeReason::ForeignCommand));
+        for k in 1..50 {
+            assert!(step(&mut g, &mut io, last + 10 * k, 600.0).is_safe());
+        }
+        assert_eq!(g.safe_reason(), Some(SafeReason::ForeignCommand));
+        assert_eq!(g.counters().drops.rx_foreign_command, 1);
+        // our own SA too: we never receive our own frames, so it is someone else's
+        let own_sa = other.encode_cmd(0x03, &SAFE_CMD).unwrap();
+        out.clear();
+        g.on_frame(ms(last + 600), Side::Gearbox, &own_sa, &mut out);
+        assert_eq!(g.counters().drops.rx_foreign_command, 2);
+        // on the vehicle bus it cannot reach the I/O unit: a wrong-bus frame
+        g.on_frame(ms(last + 601), Side::Vehicle, &own_sa, &mut out);
+        assert_eq!(g.counters().drops.rx_foreign_command, 2);
+        assert_eq!(g.counters().drops.rx_wrong_bus, 1);
+    }
+
+    #[test]
+    fn tc1_only_to_our_claimed_address_at_normalised_priority_and_rate_limited() {
+        let mut g = core();
+        let mut out = Outbox::new();
+        g.start(Duration::ZERO, &mut out);
+        let data = [0xFF, 0xFF, 128, 0xFF, 0xFF, 0xFF, 0xFF, 0xFF];
+        let tc1 = |id: u32| Frame::new_extended(id, &data).unwrap();
+        let fwd = |g: &mut GatewayCore, t: u64, id: u32| {
+            let mut out = Outbox::new();
+            g.on_frame(ms(t), Side::Vehicle, &tc1(id), &mut out);
+            out.iter().map(|(_, f)| f.id()).collect::<Vec<u32>>()
+        };
+        assert_eq!(fwd(&mut g, 100, 0x0C01_0305), [0x0C01_0305]);
+        // to 0x04 and to the global address: not ours
+        assert!(fwd(&mut g, 200, 0x0C01_0405).is_empty());
+        assert!(fwd(&mut g, 300, 0x0C01_FF05).is_empty());
+        // priority 0 (or 7) to us: forwarded at the contract's priority 3
+        assert_eq!(fwd(&mut g, 400, 0x0001_0305), [0x0C01_0305]);
+        assert_eq!(fwd(&mut g, 500, 0x1C01_0305), [0x0C01_0305]);
+        assert_eq!(g.counters().drops.tc1_wrong_destination, 2);
+        // a flood, one every ms: 2 in a row, then one per 25 ms
+        let mut n = 0;
+        for k in 0..100u64 {
+            let mut out = Outbox::new();
+            let t = ms(10_000) + Duration::from_micros(1000 * k);
+            g.on_frame(t, Side::Vehicle, &tc1(0x0C01_0305), &mut out);
+            n += out.len();
+        }
+        assert_eq!(n, 2 + 99 / 25, "{n}");
+        assert_eq!(g.counters().drops.tc1_rate_limited, 100 - n as u64);
+        // after losing 0x03 to a stronger NAME, TC1 to 0x03 is the new owner's
+        let stronger = Frame::new_extended(0x18EEFF03, &1u64.to_le_bytes()).unwrap();
+        let mut out = Outbox::new();
+        g.on_frame(ms(20_000), Side::Vehicle, &stronger, &mut out);
+        assert_eq!(g.address(), Some(0x81));
+        assert!(fwd(&mut g, 20_100, 0x0C01_0305).is_empty());
+        // to our new address: forwarded as the contract's TC1 to 0x03 on the private bus
+        assert_eq!(fwd(&mut g, 20_200, 0x0C01_8105), [0x0C01_0305]);
     }
 }

@@ -189,18 +189,16 @@ pub struct Options {
     pub rx_arrival: bool,
 }
 
-/// Longest queueing age taken from a bus timestamp; beyond it (a clock step) the read time is used.
-pub const MAX_RX_AGE: Duration = Duration::from_secs(1);
-
 /// Core time of a frame's arrival: the loop's `now` less the time the frame waited (wall clock
-/// now − the bus's wall-clock stamp, whole µs); a stamp in the future or more than [`MAX_RX_AGE`]
-/// old (a clock step) gives `now`.
-pub fn arrival(now: Duration, wall_now: Duration, stamp: Duration) -> Duration {
+/// now − the bus's wall-clock stamp, whole µs), however long that was — a frame that waited long
+/// is old, never dated "now". Both readings are taken after the wait, so a step of the wall clock
+/// before the frame arrived does not change the age. `None`: it arrived before the loop started
+/// (not a frame of this run; dropped and counted). A stamp in the future (the wall clock stepped
+/// back while the frame waited; its age is unknown) gives `now`.
+pub fn arrival(now: Duration, wall_now: Duration, stamp: Duration) -> Option<Duration> {
     match wall_now.checked_sub(stamp) {
-        Some(age) if age <= MAX_RX_AGE => {
-            now.saturating_sub(Duration::from_micros(age.as_micros() as u64))
-        }
-        _ => now,
+        Some(age) => now.checked_sub(Duration::from_micros(age.as_micros() as u64)),
+        None => Some(now),
     }
 }
 
@@ -414,7 +412,7 @@ where
     }
     let tc1 = match tc1 {
         Some(open_port) => {
-            let fw = Tc1Forwarder::new(&settings, tc1_wire)
+            let fw = Tc1Forwarder::new(&settings, tc1_wire, core.tc1_destination())
                 .map_err(|e| DaemonError::Contract(format!("TC1 fast path: {e}")))?;
             let record = opts.record.as_ref().map(|w| Tc1Record {
                 writer: w.clone(),
@@ -478,7 +476,12 @@ where
     let far = l.clock.start + Duration::from_secs(86_400 * 365);
     loop {
         let any_failed = l.slots.iter().any(|s| s.bus.is_none());
-        let stale_at = l.core.stale_deadline().map(|d| l.clock.start + d);
+        // the stale deadline, and the address claim's delayed answer (J1939-81)
+        let stale_at = [l.core.stale_deadline(), l.core.claim_due()]
+            .into_iter()
+            .flatten()
+            .min()
+            .map(|d| l.clock.start + d);
         let ev = {
             let (a, b) = l.slots.split_at_mut(1);
             let b0 = &mut a[0].bus;
@@ -546,7 +549,9 @@ where
             Ev::StaleDeadline => {
                 l.drain_rx().await;
                 let now = l.clock.now();
-                if l.core.check_stale(now, &mut l.out) {
+                l.core.check_stale(now, &mut l.out);
+                l.core.poll_claim(now, &mut l.out);
+                if !l.out.is_empty() {
                     l.flush_out().await;
                 }
             }
@@ -681,7 +686,13 @@ where
                 // Both wall-clock readings (the bus's arrival stamp and now): their difference is
                 // the time the frame waited, whatever the wall clock's offset or slew.
                 let at = if self.rx_arrival {
-                    arrival(now, now_since_epoch(), r.t)
+                    match arrival(now, now_since_epoch(), r.t) {
+                        Some(at) => at,
+                        None => {
+                            self.core.note_too_old();
+                            return;
+                        }
+                    }
                 } else {
                     now
                 };
@@ -913,17 +924,18 @@ mod tests {
         let ms = Duration::from_millis;
         let wall = Duration::from_secs(1_765_000_000);
         // read 63 ms after it arrived: dated 63 ms back, so 63 ms old sensors are stale
-        assert_eq!(arrival(ms(500), wall, wall - ms(63)), ms(437));
+        assert_eq!(arrival(ms(500), wall, wall - ms(63)), Some(ms(437)));
         // sub-µs waits round to whole µs
         assert_eq!(
             arrival(ms(500), wall, wall - Duration::from_nanos(999)),
-            ms(500)
+            Some(ms(500))
         );
-        // a stamp in the future or older than MAX_RX_AGE (clock step): the read time
-        assert_eq!(arrival(ms(500), wall, wall + ms(5)), ms(500));
-        assert_eq!(arrival(ms(500), wall, wall - ms(1001)), ms(500));
-        // never before the loop's start
-        assert_eq!(arrival(ms(20), wall, wall - ms(63)), Duration::ZERO);
+        // a long wait keeps its age too (it was dated "now" beyond 1 s: old sensors taken as fresh)
+        assert_eq!(arrival(ms(5000), wall, wall - ms(1500)), Some(ms(3500)));
+        // a stamp in the future (the wall clock stepped back): the read time
+        assert_eq!(arrival(ms(500), wall, wall + ms(5)), Some(ms(500)));
+        // arrived before the loop's start: not a frame of this run
+        assert_eq!(arrival(ms(20), wall, wall - ms(63)), None);
     }
 
     #[test]

@@ -7,6 +7,7 @@ pub mod gateway_loop;
 pub mod notify;
 pub mod plant_core;
 pub mod plant_loop;
+pub mod safety;
 pub mod scenario;
 pub mod schedule;
 pub mod stats;

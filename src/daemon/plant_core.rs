@@ -1049,8 +1049,15 @@ mod tests {
                 // exhaust until 0.45 s, then load
                 let duty = if t < 0.445 { 0.0 } else { 100.0 };
                 c.on_frame(now + 3 * MS, Side::Gearbox, &cmd(&mut gw, 0x03, duty, 1));
-                // the first command after the silence is the sender's next counter: taken at once
-                assert_eq!(c.rejected().out_of_window, 0);
+                // after the silence the first command only starts the replay window's two-frame
+                // resynchronisation (a lone old frame is never the first one taken); the second is
+                // taken
+                if (t - 0.8).abs() < 1e-9 {
+                    assert_eq!(c.rejected().out_of_window, 1);
+                    assert!(c.command_stale());
+                    continue;
+                }
+                assert_eq!(c.rejected().out_of_window, if t < 0.8 { 0 } else { 1 });
                 assert!(!c.command_stale());
                 assert_eq!(
                     (c.applied().duty, c.applied().dog_enable),
@@ -1069,7 +1076,8 @@ mod tests {
         };
         assert!((last_cmd_s - 0.493).abs() < 1e-9 && (t_s - 0.543).abs() < 1e-9);
         assert!(ev.iter().any(
-            |e| matches!(e, PlantEvent::CommandsResumed { t_s } if (t_s - 0.803).abs() < 1e-9)
+            // the second command after the silence (the first resynchronises the counter)
+            |e| matches!(e, PlantEvent::CommandsResumed { t_s } if (t_s - 0.813).abs() < 1e-9)
         ));
         assert_eq!(c.counters().command_timeouts, 1);
         let to = c.summary(Duration::from_secs(1)).timeouts;

@@ -6,8 +6,10 @@
 //! (`daemon::tc1_path`) forwards on a dedicated thread with blocking sockets instead, and this is
 //! its decision. It gives every frame the same verdict as the core: the receive checks of the
 //! codec (unknown/pinned source, not data, wrong length), the shift-console source address check
-//! (`tc1_foreign_source`), and the TX gate's allowlist and length check ([`dogsync_can::gate::Gate`],
-//! built from the same [`CoreSettings::gate_config`]). Counting goes to shared atomic
+//! (`tc1_foreign_source`), the destination and rate checks of [`Tc1Policy`] (only a TC1 addressed
+//! to the gateway's claimed address, read from the core's [`ClaimedAddress`]; the copy with the
+//! contract's priority; `tc1_wrong_destination`, `tc1_rate_limited`), and the TX gate's allowlist and
+//! length check ([`dogsync_can::gate::Gate`], built from the same [`CoreSettings::gate_config`]). Counting goes to shared atomic
 //! [`Tc1Counters`], which the main loop adds to the core's counters for its statistics and summary.
 //!
 //! Which frames belong to the fast path is [`Tc1Filter`]: every classic 29-bit data frame with
@@ -18,13 +20,13 @@
 //! them, so each frame is handled (and counted) once. A consequence: a TC1 that someone else puts
 //! on the gearbox bus is not counted as `rx_wrong_bus` while the fast path runs.
 
-use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::atomic::{AtomicU16, AtomicU64, Ordering};
 use std::sync::Arc;
 use std::time::Duration;
 
 use dogsync_can::codec::CodecError;
 use dogsync_can::frame::Frame;
-use dogsync_can::gate::{Gate, Rejection};
+use dogsync_can::gate::{Gate, Permit, Rejection};
 use dogsync_can::j1939::Id;
 use dogsync_can::Codec;
 
@@ -43,6 +45,12 @@ pub enum Tc1Drop {
     /// From another source address than the shift console's.
     #[error("TC1 from source address 0x{sa:02X}, not the shift console's 0x{console:02X}")]
     ForeignSource { sa: u8, console: u8 },
+    /// Not addressed to the gateway's claimed address.
+    #[error("TC1 to 0x{da:02X}, the gateway holds {}", ours.map_or("no address".to_string(), |a| format!("0x{a:02X}")))]
+    WrongDestination { da: u8, ours: Option<u8> },
+    /// Beyond the forwarding rate limit.
+    #[error("TC1 beyond the forwarding rate limit (2 in a row, then one per 25 ms)")]
+    RateLimited,
     /// The TX gate refused the forwarded copy.
     #[error("TC1 refused by the TX gate: {0}")]
     Gate(Rejection),
@@ -88,6 +96,101 @@ impl Tc1Filter {
     }
 }
 
+/// The address the gateway holds (or is claiming) on the vehicle bus, shared with the fast path's
+/// thread: written by the core whenever its claim changes, read per TC1 frame. `None` while no
+/// address is held (before the claim, after "cannot claim").
+#[derive(Debug, Clone, Default)]
+pub struct ClaimedAddress(Arc<AtomicU16>);
+
+const NO_ADDRESS: u16 = 0x100;
+
+impl ClaimedAddress {
+    pub fn new() -> Self {
+        ClaimedAddress(Arc::new(AtomicU16::new(NO_ADDRESS)))
+    }
+    pub fn set(&self, a: Option<u8>) {
+        self.0
+            .store(a.map_or(NO_ADDRESS, u16::from), Ordering::Relaxed);
+    }
+    pub fn get(&self) -> Option<u8> {
+        u8::try_from(self.0.load(Ordering::Relaxed)).ok()
+    }
+}
+
+/// Forwarded TC1 frames: at most [`TC1_BURST`] in a row, then one per [`TC1_MIN_INTERVAL`]
+/// (twice the contract's 50 ms rate: a console sending on change as well as periodically fits).
+pub const TC1_MIN_INTERVAL: Duration = Duration::from_millis(25);
+/// See [`TC1_MIN_INTERVAL`].
+pub const TC1_BURST: u32 = 2;
+
+/// Why a TC1 from the console is not forwarded (beyond the receive and source checks).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Tc1Refusal {
+    /// Not addressed to the address the gateway holds now (another DA, global, or no address held).
+    WrongDestination { da: u8, ours: Option<u8> },
+    /// More than the rate limit allows.
+    RateLimited,
+}
+
+/// What the gateway does with a console's TC1, the same in the core and in the fast path: only
+/// one addressed to the gateway's claimed address is forwarded, as the contract's identifier
+/// (its priority and the gateway's configured address as DA on the private bus, the console's
+/// SA, the data unchanged), rate-limited by a token bucket.
+#[derive(Debug, Clone)]
+pub struct Tc1Policy {
+    /// The forwarded copy's identifier.
+    id: u32,
+    /// Accumulated allowance (µs of TC1_MIN_INTERVAL each frame costs), at most TC1_BURST frames.
+    credit_us: u64,
+    last: Option<Duration>,
+}
+
+impl Tc1Policy {
+    /// `dbc_id`: TC1's identifier in the DBC (its priority is the normalised one); `gateway`: the
+    /// configured address (the DA on the gearbox bus); `console`: the console's SA.
+    pub fn new(dbc_id: u32, gateway: u8, console: u8) -> Tc1Policy {
+        let j = Id::from_raw(dbc_id);
+        let id = Id::new(j.priority(), j.pgn(), gateway, console)
+            .map(Id::raw)
+            .unwrap_or(dbc_id);
+        Tc1Policy {
+            id,
+            credit_us: Self::full(),
+            last: None,
+        }
+    }
+
+    fn cost() -> u64 {
+        TC1_MIN_INTERVAL.as_micros() as u64
+    }
+    fn full() -> u64 {
+        Self::cost() * u64::from(TC1_BURST)
+    }
+
+    /// The frame to forward, or why not. `ours`: the address held now.
+    pub fn decide(
+        &mut self,
+        now: Duration,
+        frame: &Frame,
+        ours: Option<u8>,
+    ) -> Result<Frame, Tc1Refusal> {
+        let da = Id::from_raw(frame.id()).da();
+        if ours != Some(da) {
+            return Err(Tc1Refusal::WrongDestination { da, ours });
+        }
+        if let Some(t) = self.last {
+            let dt = now.saturating_sub(t).as_micros() as u64;
+            self.credit_us = (self.credit_us + dt).min(Self::full());
+        }
+        self.last = Some(now.max(self.last.unwrap_or_default()));
+        if self.credit_us < Self::cost() {
+            return Err(Tc1Refusal::RateLimited);
+        }
+        self.credit_us -= Self::cost();
+        Frame::new_extended(self.id, frame.data()).map_err(|_| Tc1Refusal::RateLimited)
+    }
+}
+
 /// Counts of the fast path, shared between its thread and the main loop (relaxed atomics: each is
 /// an independent tally).
 #[derive(Debug, Default)]
@@ -95,6 +198,8 @@ pub struct Tc1Counters {
     pub rx_frames: AtomicU64,
     pub forwarded: AtomicU64,
     pub foreign_source: AtomicU64,
+    pub wrong_destination: AtomicU64,
+    pub rate_limited: AtomicU64,
     pub rx_unknown: AtomicU64,
     pub rx_not_data: AtomicU64,
     pub rx_wrong_length: AtomicU64,
@@ -124,6 +229,8 @@ impl Tc1Counters {
         c.tx_frames += get(&self.forwarded);
         let d = &mut c.drops;
         d.tc1_foreign_source += get(&self.foreign_source);
+        d.tc1_wrong_destination += get(&self.wrong_destination);
+        d.tc1_rate_limited += get(&self.rate_limited);
         d.rx_unknown += get(&self.rx_unknown);
         d.rx_not_data += get(&self.rx_not_data);
         d.rx_wrong_length += get(&self.rx_wrong_length);
@@ -146,20 +253,30 @@ pub struct Tc1Forwarder {
     gate: Gate,
     filter: Tc1Filter,
     console: u8,
+    policy: Tc1Policy,
+    to: ClaimedAddress,
     counters: Arc<Tc1Counters>,
 }
 
 impl Tc1Forwarder {
     /// The forwarder of a core with settings `s` over the wire layer `wire` (a clone of the core's:
-    /// the same DBC messages and source-address pins).
-    pub fn new(s: &CoreSettings, wire: Wire) -> Result<Tc1Forwarder, Tc1Drop> {
+    /// the same DBC messages and source-address pins); `to`: the core's claimed address
+    /// ([`super::gateway::GatewayCore::tc1_destination`]).
+    pub fn new(s: &CoreSettings, wire: Wire, to: ClaimedAddress) -> Result<Tc1Forwarder, Tc1Drop> {
         let gate = Gate::new(&s.gate_config(), &wire.codec).map_err(Tc1Drop::Gate)?;
         let filter = Tc1Filter::from_codec(&wire.codec).map_err(Tc1Drop::Receive)?;
+        let id = wire
+            .codec
+            .message_id("TC1")
+            .map(|i| wire.codec.message(i).id)
+            .map_err(Tc1Drop::Receive)?;
         Ok(Tc1Forwarder {
             wire,
             gate,
             filter,
             console: s.shift_console_sa,
+            policy: Tc1Policy::new(id, s.address, s.shift_console_sa),
+            to,
             counters: Arc::new(Tc1Counters::default()),
         })
     }
@@ -202,7 +319,19 @@ impl Tc1Forwarder {
                 console: self.console,
             });
         }
-        match self.gate.check(now, frame) {
+        let frame = match self.policy.decide(now, frame, self.to.get()) {
+            Ok(f) => f,
+            Err(Tc1Refusal::WrongDestination { da, ours }) => {
+                bump(&c.wrong_destination);
+                return Err(Tc1Drop::WrongDestination { da, ours });
+            }
+            Err(Tc1Refusal::RateLimited) => {
+                bump(&c.rate_limited);
+                return Err(Tc1Drop::RateLimited);
+            }
+        };
+        // TC1 has no actuating signal: no permit needed
+        match self.gate.check(&frame, Permit::deny("TC1 is not actuating")) {
             Ok(f) => {
                 bump(&c.forwarded);
                 Ok(f)
@@ -243,6 +372,13 @@ mod tests {
         load_with_env(&p, Default::default()).unwrap()
     }
 
+    /// The gateway holds 0x03.
+    fn at_03() -> ClaimedAddress {
+        let a = ClaimedAddress::new();
+        a.set(Some(0x03));
+        a
+    }
+
     fn tc1(sa: u8, gear: i16) -> Frame {
         Wire::contract()
             .encode_tc1(
@@ -272,7 +408,7 @@ mod tests {
     #[test]
     fn forwards_the_consoles_tc1_unchanged_and_counts() {
         let s = CoreSettings::from_config(&config());
-        let mut fw = Tc1Forwarder::new(&s, Wire::contract()).unwrap();
+        let mut fw = Tc1Forwarder::new(&s, Wire::contract(), at_03()).unwrap();
         let f = tc1(0x05, 3);
         assert_eq!(f.id(), 0x0C01_0305);
         assert_eq!(fw.forward(Duration::ZERO, &f), Ok(f));
@@ -289,7 +425,7 @@ mod tests {
     #[test]
     fn foreign_source_wrong_length_and_other_frames_are_not_forwarded() {
         let s = CoreSettings::from_config(&config());
-        let mut fw = Tc1Forwarder::new(&s, Wire::contract()).unwrap();
+        let mut fw = Tc1Forwarder::new(&s, Wire::contract(), at_03()).unwrap();
         let t = Duration::ZERO;
         assert_eq!(
             fw.forward(t, &tc1(0x21, 3)),
@@ -328,7 +464,7 @@ mod tests {
         let s = CoreSettings::from_config(&cfg);
         let mut codec = Codec::contract();
         codec.pin_source("TC1", 0x07).unwrap();
-        let mut fw = Tc1Forwarder::new(&s, Wire::new(codec).unwrap()).unwrap();
+        let mut fw = Tc1Forwarder::new(&s, Wire::new(codec).unwrap(), at_03()).unwrap();
         let f = tc1(0x07, 2);
         assert_eq!(
             fw.forward(Duration::ZERO, &f),
@@ -348,15 +484,19 @@ mod tests {
     fn same_verdicts_and_counts_as_the_core_on_random_frames() {
         let cfg = config();
         let s = CoreSettings::from_config(&cfg);
-        let mut fw = Tc1Forwarder::new(&s, Wire::contract()).unwrap();
         let mut core = GatewayCore::new(s.clone(), Wire::contract(), Box::new(Idle)).unwrap();
+        let mut out = Outbox::new();
+        core.start(Duration::ZERO, &mut out);
+        out.clear();
+        // the forwarder reads the core's claimed address
+        let mut fw = Tc1Forwarder::new(&s, Wire::contract(), core.tc1_destination()).unwrap();
         let mut rng = Rng::new(7);
         let mut pick = |n: u32| (rng.uniform() * n as f64) as u32 % n;
-        let mut out = Outbox::new();
         let mut forwarded = Vec::new();
         let mut core_fwd = Vec::new();
         for k in 0..4000u64 {
-            let now = Duration::from_millis(k);
+            // 0–20 ms apart: some faster than the rate limit
+            let now = Duration::from_millis(10 * k + u64::from(pick(11)));
             let prio = pick(8);
             let da = [0x03, 0xFF, pick(256)][pick(3) as usize];
             let sa = [0x05, 0x05, pick(256)][pick(3) as usize];
@@ -382,9 +522,15 @@ mod tests {
         fw.counters().add_to(&mut sum);
         let c = core.counters();
         assert!(
-            c.tc1_forwarded > 500 && c.drops.tc1_foreign_source > 500,
+            c.tc1_forwarded > 200 && c.drops.tc1_foreign_source > 500,
             "{c:?}"
         );
+        assert!(
+            c.drops.tc1_wrong_destination > 500 && c.drops.tc1_rate_limited > 10,
+            "{c:?}"
+        );
+        assert_eq!(sum.drops.tc1_wrong_destination, c.drops.tc1_wrong_destination);
+        assert_eq!(sum.drops.tc1_rate_limited, c.drops.tc1_rate_limited);
         assert!(
             c.drops.rx_wrong_length > 100 && c.drops.rx_not_data > 50,
             "{c:?}"
@@ -394,10 +540,38 @@ mod tests {
         assert_eq!(sum.drops.rx_not_data, 0);
         assert_eq!(sum.rx_frames, c.rx_frames - not_data);
         assert_eq!(sum.tc1_forwarded, c.tc1_forwarded);
-        assert_eq!(sum.tx_frames, c.tx_frames);
+        // (the core also sent its address claim at the start)
+        assert_eq!(sum.tx_frames, c.tx_frames - 1);
         assert_eq!(sum.drops.tc1_foreign_source, c.drops.tc1_foreign_source);
         assert_eq!(sum.drops.rx_wrong_length, c.drops.rx_wrong_length);
         assert_eq!(sum.drops.total(), c.drops.total() - not_data);
+    }
+
+    #[test]
+    fn only_tc1_to_the_claimed_address_is_forwarded_as_the_contracts_id() {
+        let s = CoreSettings::from_config(&config());
+        let to = ClaimedAddress::new();
+        let mut fw = Tc1Forwarder::new(&s, Wire::contract(), to.clone()).unwrap();
+        let f = tc1(0x05, 3);
+        // no address held (before the claim, or after "cannot claim"): nothing forwarded
+        assert_eq!(
+            fw.forward(Duration::ZERO, &f),
+            Err(Tc1Drop::WrongDestination { da: 0x03, ours: None })
+        );
+        to.set(Some(0x81));
+        assert!(matches!(
+            fw.forward(Duration::from_millis(50), &f),
+            Err(Tc1Drop::WrongDestination { da: 0x03, ours: Some(0x81) })
+        ));
+        // to 0x81 at priority 0: the contract's id on the gearbox bus
+        let p0 = Frame::new_extended(0x0001_8105, f.data()).unwrap();
+        let out = fw.forward(Duration::from_millis(100), &p0).unwrap();
+        assert_eq!((out.id(), out.data()), (0x0C01_0305, f.data()));
+        let e = fw.forward(Duration::from_millis(150), &f).unwrap_err().to_string();
+        assert!(e.contains("0x03") && e.contains("0x81"), "{e}");
+        let mut sum = Counters::default();
+        fw.counters().add_to(&mut sum);
+        assert_eq!((sum.tc1_forwarded, sum.drops.tc1_wrong_destination), (1, 3));
     }
 
     #[test]

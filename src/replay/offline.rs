@@ -134,8 +134,8 @@ pub struct Report {
     pub cycle_source: String,
     pub log_span_s: f64,
     pub tc1_frames: u64,
-    /// Input frames dropped by the gateway core (unknown, wrong length, bad checksum, repeated
-    /// counter, wrong bus, n/a or implausible speeds).
+    /// Input frames dropped by the gateway core (wrong length, bad checksum, repeated counter,
+    /// wrong bus, n/a or implausible speeds, invalid status, foreign command, refused TC1).
     pub dropped_inputs: u64,
     /// The core's drops by reason (its TX side included).
     pub gateway_drops: Drops,
@@ -155,6 +155,11 @@ pub struct Report {
     pub first_divergence: Option<Divergence>,
     /// Per-signal: first divergence of each signal.
     pub divergences: Vec<Divergence>,
+    /// The recomputed commands' load phases: [first, last] command time (s after the log's first
+    /// frame) of each run of commands with CsbSolenoidDuty > 0.
+    pub load_spans: Vec<[f64; 2]>,
+    /// The same for DogEnable = 1.
+    pub enable_spans: Vec<[f64; 2]>,
 }
 
 #[derive(Default)]
@@ -203,6 +208,25 @@ pub struct Offline<'a> {
     obs_u: f64,
     obs_t: Option<f64>,
     obs_acc: Acc,
+    /// Open load / enable spans (start, last) of the recomputed commands.
+    load_open: Option<[f64; 2]>,
+    enable_open: Option<[f64; 2]>,
+}
+
+/// Extend or close a span of commands where `on`.
+fn span(open: &mut Option<[f64; 2]>, done: &mut Vec<[f64; 2]>, t: f64, on: bool) {
+    match (open.as_mut(), on) {
+        (Some(s), true) => s[1] = t,
+        (None, true) => *open = Some([t, t]),
+        (Some(_), false) => done.extend(open.take()),
+        (None, false) => {}
+    }
+}
+
+/// The J1939 source address of an extended frame.
+fn source_address(f: &Frame) -> Option<u8> {
+    f.is_extended()
+        .then(|| dogsync_can::j1939::Id::from_raw(f.id()).sa())
 }
 
 impl<'a> Offline<'a> {
@@ -254,6 +278,8 @@ impl<'a> Offline<'a> {
             obs_u: 0.0,
             obs_t: None,
             obs_acc: Acc::default(),
+            load_open: None,
+            enable_open: None,
         })
     }
 
@@ -337,6 +363,13 @@ impl<'a> Offline<'a> {
         }
         let s = self.sigs;
         let id = self.codec.lookup(frame.id(), frame.is_extended());
+        if id == Some(s.cmd) && source_address(frame) != Some(self.gw_sa) {
+            // another node's GW_CSB_CMD: an input of the core (a foreign sender), not a cycle
+            self.out.clear();
+            self.core.on_frame(now, Side::Gearbox, frame, &mut self.out);
+            self.out.clear();
+            return;
+        }
         if id == Some(s.cmd) {
             self.saw_cmd = true;
             // The live loop checks for stale inputs before every cycle and at the stale deadline
@@ -408,6 +441,8 @@ impl<'a> Offline<'a> {
             sync_phase: v(s.sphase) as u8,
         };
         let cmd = *cmd;
+        span(&mut self.load_open, &mut self.r.load_spans, now_s, cmd.duty_raw > 0);
+        span(&mut self.enable_open, &mut self.r.enable_spans, now_s, cmd.dog_enable == 1);
         // Stand-alone observer: integrate the duty in force since the last command, compare,
         // then apply this command's duty.
         if let Some(tp) = self.obs_t {
@@ -466,6 +501,8 @@ impl<'a> Offline<'a> {
     }
 
     pub fn finish(mut self) -> Report {
+        self.r.load_spans.extend(self.load_open.take());
+        self.r.enable_spans.extend(self.enable_open.take());
         self.r.cycle_source = if self.saw_cmd {
             "GW_CSB_CMD".into()
         } else {
@@ -482,7 +519,11 @@ impl<'a> Offline<'a> {
             + d.rx_speed_not_available
             + d.rx_speed_too_high
             + d.rx_speed_step
-            + d.tc1_foreign_source;
+            + d.tc1_foreign_source
+            + d.tc1_wrong_destination
+            + d.tc1_rate_limited
+            + d.rx_status_invalid
+            + d.rx_foreign_command;
         self.r.gateway_drops = d;
         self.r.estimate_vs_sensor = self.est_sensor.get();
         self.r.recorded_estimate_vs_sensor = self.rec_sensor.get();

@@ -10,9 +10,11 @@
 //! passed since the last accepted frame. So a frame replayed 1…15 transmissions after its original,
 //! in place of or next to the real one, is rejected ("out of window").
 //!
-//! After a silence — no accepted frame for more than `resync_after_ms` — a counter 1…`max_step`
-//! ahead is accepted as it is (the sender paused, or this receiver did: a frame read late after a
-//! stall of the receiving process must not be refused).
+//! After a silence — no accepted frame for more than `resync_after_ms` — even a counter 1…`max_step`
+//! ahead is not accepted by itself: the receiver resynchronises by `resync_frames` consecutive
+//! frames first (below), so a lone old frame 1–3 counts ahead cannot be the first input accepted
+//! after an outage. (The daemons date frames by their arrival, so frames that waited in a socket
+//! queue while the receiving process stalled are no silence.)
 //!
 //! Resynchronisation (a restarted sender, more than `max_step − 1` frames lost): with time, only
 //! after a silence and then only by `resync_frames` consecutive frames (+1 each) that arrived after
@@ -623,11 +625,15 @@ impl Codec {
                 let silent = elapsed.filter(|&e| e > f64::from(w.resync_after_ms));
                 let period = f64::from(w.period_ms);
                 let needed = (f64::from(step) - 0.5) * period;
-                let violation = if silent.is_some() && (1..=w.max_step).contains(&step) {
-                    // Forward progress within the window after a pause of the sender (or of this
-                    // receiver: frames stamped when they are read): accepted as it is.
+                let violation = if silent.is_some()
+                    && w.resync_after_ms == 0
+                    && (1..=w.max_step).contains(&step)
+                {
+                    // no silence rule (`resync_after_ms` 0): forward progress is accepted as it is
                     None
                 } else if let Some(silent_ms) = silent {
+                    // after a silence, only `resync_frames` consecutive frames resynchronise
+                    // (also for a step inside the window)
                     Some(WindowViolation::Resynchronising {
                         silent_ms,
                         have: 0,
@@ -1186,19 +1192,23 @@ mod tests {
         let e = rx.receive_at(ms(130), &f[13]).unwrap_err();
         assert!(e.to_string().contains("1 of 2 consecutive frames"), "{e}");
         rx.receive_at(ms(140), &f[14]).unwrap();
-        // The sender restarts (counter 0) after 100 ms: 0 after 14 is 2 ahead, inside the window
-        // after a silence — accepted at once, and g1 after it.
-        rx.receive_at(ms(240), &g[0]).unwrap();
+        // The sender restarts (counter 0) after 100 ms: 0 after 14 is 2 ahead, inside the window,
+        // but after a silence only two consecutive frames resynchronise: g0 waits, g1 is accepted.
+        let e = rx.receive_at(ms(240), &g[0]).unwrap_err();
+        assert!(e.to_string().contains("1 of 2 consecutive frames"), "{e}");
         rx.receive_at(ms(250), &g[1]).unwrap();
         // The last frame replayed after a silence is a repeated counter …
         assert!(matches!(
             rx.receive_at(ms(400), &g[1]),
             Err(CodecError::RepeatedCounter { counter: 1, .. })
         ));
-        // … but an old frame 1 ahead after the silence is (what a 4-bit counter cannot tell from
-        // the resumed sender), and the real g2 after it is then a repeated counter; g3 goes on.
-        let d = rx.receive_at(ms(500), &f[2]).unwrap();
-        assert_eq!(d.get("InputShaftSpeed"), Some(Some(1002.0)));
+        // … and an old frame 1 ahead after the silence is not accepted by itself either (it was,
+        // before the two-frame rule: a 4-bit counter cannot tell it from the resumed sender); the
+        // real g2 after it is a repeated counter, g3 completes the resynchronisation.
+        assert!(matches!(
+            rx.receive_at(ms(500), &f[2]),
+            Err(CodecError::CounterOutOfWindow { .. })
+        ));
         assert!(matches!(
             rx.receive_at(ms(510), &g[2]),
             Err(CodecError::RepeatedCounter { .. })
@@ -1213,12 +1223,12 @@ mod tests {
                 st.repeated_counter,
                 st.resyncs
             ),
-            (13, 1, 2, 1)
+            (11, 3, 2, 3)
         );
-        // Missing frames inferred: f6, f7 (f8 came 3 ahead) and one before g0 (0 after 14 is 2
-        // ahead — the restarted sender looks like one lost frame); the resynchronising jump f9 → f14
-        // is not counted (a jump says nothing about how many were lost).
-        assert_eq!((st.missed, rx.missed_frames()), (3, 3));
+        // Missing frames inferred: f6, f7 (f8 came 3 ahead); the resynchronising steps (f9 → f14,
+        // f14 → g1, g1 → g3) are not counted (a resynchronisation says nothing about how many were
+        // lost).
+        assert_eq!((st.missed, rx.missed_frames()), (2, 2));
     }
 
     #[test]
@@ -1254,21 +1264,28 @@ mod tests {
     }
 
     #[test]
-    fn a_receiver_stalled_past_the_silence_accepts_the_queued_frames() {
+    fn a_receiver_stalled_past_the_silence_resynchronises_on_the_queued_frames() {
         // The receiving process stalls 45 ms; the sender's frames, queued meanwhile, are read
-        // together (stamped when read): all are in order and accepted, none refused.
+        // together, stamped when read (the daemons date them by their arrival instead, so they
+        // see no silence): a silence to the receiver, so the first one only starts the two-frame
+        // resynchronisation and the rest are accepted.
         let f = sensor_frames(10);
         let ms = |x: u64| Duration::from_millis(x);
         let mut rx = c();
         let m = rx.message_id("GBX_SENSORS").unwrap();
         rx.receive_at(ms(0), &f[0]).unwrap();
         rx.receive_at(ms(10), &f[1]).unwrap();
-        for (k, fr) in f[2..6].iter().enumerate() {
-            rx.receive_at(ms(55) + Duration::from_micros(k as u64 * 20), fr)
-                .unwrap();
-        }
+        let got: Vec<bool> = f[2..6]
+            .iter()
+            .enumerate()
+            .map(|(k, fr)| {
+                rx.receive_at(ms(55) + Duration::from_micros(k as u64 * 20), fr)
+                    .is_ok()
+            })
+            .collect();
+        assert_eq!(got, [false, true, true, true]);
         let st = rx.rx_stats(m);
-        assert_eq!((st.accepted, st.out_of_window, st.resyncs), (6, 0, 0));
+        assert_eq!((st.accepted, st.out_of_window, st.resyncs), (5, 1, 1));
     }
 
     #[test]

@@ -1,19 +1,22 @@
 //! The TX safety gate: the last check before a frame leaves the gateway, separate from the
 //! controller. Only allowlisted frames (PGN, source address, length) pass; signal values must be
-//! inside configured limits; while the inputs are stale (no valid input for `stale_ms`) or the gate
-//! is tripped (implausible inputs, failed socket), actuating messages must carry their safe values
-//! (exhaust, dog enable off) and [`Gate::safe_frames`] supplies them.
+//! inside configured limits; an actuating signal (one with a safe value, e.g. CsbSolenoidDuty,
+//! DogEnable) must carry its safe value unless the [`Permit`] handed in with the frame allows it,
+//! and [`Gate::safe_frames`] supplies the safe frames (exhaust, dog enable off).
 //!
-//! Sans-IO: `check(now, frame)`; time is an argument. The gate owns the TSC1 counter of the messages
-//! it passes (re-stamping counter and checksum), so safe frames and normal frames form one unbroken
-//! counter sequence at the receiver.
+//! The gate decides nothing about the state of the inputs: whether actuation is allowed is the
+//! receive side's decision (the gateway's safe-state authority, as opendbc's `controls_allowed`),
+//! which the caller passes as the [`Permit`] of each check. So the stale-input rule exists once.
+//!
+//! Sans-IO: `check(frame, permit)`. The gate owns the TSC1 counter of the messages it passes
+//! (re-stamping counter and checksum), so safe frames and normal frames form one unbroken counter
+//! sequence at the receiver.
 
 use super::codec::{stamp_tsc1, Codec};
 use super::dbc::SignalDef;
 use super::frame::Frame;
 use super::j1939::{Id, PGN_ADDRESS_CLAIMED};
 use std::collections::BTreeMap;
-use std::time::Duration;
 
 /// Why a frame did not pass (or why a gate configuration is invalid).
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -34,7 +37,7 @@ pub enum Rejection {
         min: f64,
         max: f64,
     },
-    #[error("{message}: {signal} must be at its safe value {safe} while {why}")]
+    #[error("{message}: {signal} must be at its safe value {safe}: {why}")]
     Unsafe {
         message: String,
         signal: String,
@@ -43,10 +46,6 @@ pub enum Rejection {
     },
     #[error("gate configuration: {0}")]
     Config(String),
-}
-
-fn default_stale_ms() -> u64 {
-    30
 }
 
 /// One allowlisted message.
@@ -88,13 +87,10 @@ pub struct SafeRule {
     pub fill: BTreeMap<String, f64>,
 }
 
-/// Gate configuration (embeddable in the gateway's TOML as `[gate]`).
+/// Gate configuration (embeddable in a TOML file as `[gate]`).
 #[derive(Debug, Clone, serde::Deserialize, serde::Serialize)]
 #[serde(deny_unknown_fields)]
 pub struct GateConfig {
-    /// Inputs older than this are stale.
-    #[serde(default = "default_stale_ms")]
-    pub stale_ms: u64,
     pub allow: Vec<AllowRule>,
     #[serde(default)]
     pub limits: Vec<LimitRule>,
@@ -119,7 +115,6 @@ impl GateConfig {
             allow_na: false,
         };
         GateConfig {
-            stale_ms: 30,
             allow: vec![
                 allow("GW_CSB_CMD", None),
                 allow("GW_SYNC_STATUS", None),
@@ -153,8 +148,29 @@ impl GateConfig {
     }
 }
 
-/// Safe signals (layout, raw value, physical value) and the complete safe frame.
-type SafeTemplate = (Vec<(SignalDef, u64, f64)>, Frame);
+/// Safe signals (layout, raw value, physical value, permit bit) and the complete safe frame.
+type SafeTemplate = (Vec<(SignalDef, u64, f64, u8)>, Frame);
+
+/// What the receive side allows the actuating signals to carry, handed to every [`Gate::check`]:
+/// `allow` has the bit ([`Gate::permit_bits`]) of each safe signal that may leave its safe value;
+/// `why` says why the others may not (the refusal's text).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Permit {
+    pub allow: u8,
+    pub why: &'static str,
+}
+
+impl Permit {
+    /// Every actuating signal at its safe value.
+    pub const fn deny(why: &'static str) -> Permit {
+        Permit { allow: 0, why }
+    }
+    /// Every actuating signal free (inside its limits).
+    pub const ALL: Permit = Permit {
+        allow: u8::MAX,
+        why: "",
+    };
+}
 
 #[derive(Debug, Clone)]
 struct Rule {
@@ -184,9 +200,8 @@ pub struct GateStats {
 #[derive(Debug, Clone)]
 pub struct Gate {
     rules: Vec<Rule>,
-    stale_after: Duration,
-    last_input: Option<Duration>,
-    trip: Option<String>,
+    /// Names of the safe signals in permit-bit order.
+    permit_names: Vec<(String, String)>,
     not_allowed: u64,
 }
 
@@ -194,9 +209,7 @@ impl Gate {
     /// Resolve `cfg` against the codec's DBC messages.
     pub fn new(cfg: &GateConfig, codec: &Codec) -> Result<Gate, Rejection> {
         let cerr = |s: String| Rejection::Config(s);
-        if cfg.stale_ms == 0 {
-            return Err(cerr("stale_ms must be > 0".into()));
-        }
+        let mut permit_names: Vec<(String, String)> = Vec::new();
         let mut codec = codec.clone();
         let mut rules: Vec<Rule> = Vec::new();
         for a in &cfg.allow {
@@ -278,7 +291,18 @@ impl Gate {
                 let raw = s
                     .to_raw(*v)
                     .map_err(|e| cerr(format!("safe: {}.{sig}: {e}", sr.message)))?;
-                sigs.push((s, raw, *v));
+                let key = (sr.message.clone(), sig.clone());
+                let bit = match permit_names.iter().position(|k| *k == key) {
+                    Some(i) => i,
+                    None => {
+                        permit_names.push(key);
+                        permit_names.len() - 1
+                    }
+                };
+                if bit >= 8 {
+                    return Err(cerr("safe: more than 8 actuating signals".into()));
+                }
+                sigs.push((s, raw, *v, 1u8 << bit));
                 values.push((sig.as_str(), *v));
             }
             for (sig, v) in &sr.fill {
@@ -309,62 +333,30 @@ impl Gate {
         }
         Ok(Gate {
             rules,
-            stale_after: Duration::from_millis(cfg.stale_ms),
-            last_input: None,
-            trip: None,
+            permit_names,
             not_allowed: 0,
         })
     }
 
-    /// Change the stale timeout (configuration reload); counters and state are kept.
-    pub fn set_stale_after(&mut self, stale: Duration) {
-        self.stale_after = stale;
-    }
-
-    /// A valid input (e.g. GBX_SENSORS that passed its checks) arrived at `now`.
-    pub fn note_input(&mut self, now: Duration) {
-        self.last_input = Some(now);
-    }
-
-    /// Force the safe state (implausible inputs, failed socket, shutdown) until [`Gate::clear_trip`].
-    pub fn trip(&mut self, reason: &str) {
-        if self.trip.is_none() {
-            tracing::warn!(reason, "TX gate tripped: only safe values pass.");
+    /// The permit bits of these actuating signals of `message` (for [`Permit::allow`]).
+    pub fn permit_bits(&self, message: &str, signals: &[&str]) -> Result<u8, Rejection> {
+        let mut bits = 0;
+        for s in signals {
+            let i = self
+                .permit_names
+                .iter()
+                .position(|(m, n)| m == message && n == s)
+                .ok_or_else(|| {
+                    Rejection::Config(format!("{message}.{s} has no safe value in the gate"))
+                })?;
+            bits |= 1 << i;
         }
-        self.trip = Some(reason.to_string());
+        Ok(bits)
     }
 
-    /// Leave the tripped state (inputs are stale-checked as usual).
-    pub fn clear_trip(&mut self) {
-        if let Some(r) = self.trip.take() {
-            tracing::info!(reason = %r, "TX gate trip cleared.");
-        }
-    }
-
-    /// Why the gate is in the safe state at `now`, if it is.
-    pub fn safe_reason(&self, now: Duration) -> Option<String> {
-        if let Some(r) = &self.trip {
-            return Some(format!("tripped: {r}"));
-        }
-        match self.last_input {
-            None => Some("no valid input received yet".into()),
-            Some(t) if now.saturating_sub(t) > self.stale_after => Some(format!(
-                "inputs are stale ({} ms without a valid one)",
-                now.saturating_sub(t).as_millis()
-            )),
-            Some(_) => None,
-        }
-    }
-
-    /// In the safe state (stale or tripped) at `now`?
-    pub fn is_safe_state(&self, now: Duration) -> bool {
-        self.safe_reason(now).is_some()
-    }
-
-    /// Check one outgoing frame. On success, returns the frame to send (counter/checksum re-stamped
-    /// for TSC1 messages).
-    pub fn check(&mut self, now: Duration, frame: &Frame) -> Result<Frame, Rejection> {
-        let reason = self.safe_reason(now);
+    /// Check one outgoing frame under `permit`. On success, returns the frame to send
+    /// (counter/checksum re-stamped for TSC1 messages).
+    pub fn check(&mut self, frame: &Frame, permit: Permit) -> Result<Frame, Rejection> {
         if !frame.is_extended() || !frame.is_data() || frame.is_fd() {
             self.not_allowed += 1;
             return Err(Rejection::NotAllowed {
@@ -384,7 +376,7 @@ impl Gate {
                 reason: "PGN/source address not listed",
             });
         };
-        let res = Self::check_rule(rule, reason, frame);
+        let res = Self::check_rule(rule, permit, frame);
         match &res {
             Ok(_) => rule.passed += 1,
             Err(_) => rule.rejected += 1,
@@ -392,11 +384,7 @@ impl Gate {
         res
     }
 
-    fn check_rule(
-        rule: &mut Rule,
-        reason: Option<String>,
-        frame: &Frame,
-    ) -> Result<Frame, Rejection> {
+    fn check_rule(rule: &mut Rule, permit: Permit, frame: &Frame) -> Result<Frame, Rejection> {
         if frame.len() != rule.len as usize {
             return Err(Rejection::WrongLength {
                 message: rule.name.clone(),
@@ -405,14 +393,14 @@ impl Gate {
             });
         }
         let data = frame.padded();
-        if let (Some(why), Some((sigs, _))) = (&reason, &rule.safe) {
-            for (s, raw, phys) in sigs {
-                if s.extract(data) != *raw {
+        if let Some((sigs, _)) = &rule.safe {
+            for (s, raw, phys, bit) in sigs {
+                if permit.allow & bit == 0 && s.extract(data) != *raw {
                     return Err(Rejection::Unsafe {
                         message: rule.name.clone(),
                         signal: s.name.clone(),
                         safe: *phys,
-                        why: why.clone(),
+                        why: permit.why.to_string(),
                     });
                 }
             }
@@ -442,10 +430,9 @@ impl Gate {
     }
 
     /// The safe frames (e.g. GW_CSB_CMD with exhaust and dog enable off), counter-stamped in
-    /// sequence with the frames passed so far. Send them whenever [`Gate::is_safe_state`] and at
-    /// shutdown. `now` is accepted for symmetry with `check` and future time-based templates.
-    pub fn safe_frames(&mut self, now: Duration) -> Vec<Frame> {
-        let _ = now;
+    /// sequence with the frames passed so far: what to send instead of a refused actuating frame,
+    /// and at shutdown.
+    pub fn safe_frames(&mut self) -> Vec<Frame> {
         let mut out = Vec::new();
         for rule in self.rules.iter_mut() {
             if let Some((_, f)) = &rule.safe {
@@ -506,7 +493,8 @@ impl Gate {
 mod tests {
     use super::*;
 
-    const MS: Duration = Duration::from_millis(1);
+    const OK: Permit = Permit::ALL;
+    const STALE: Permit = Permit::deny("inputs are stale");
 
     fn setup() -> (Gate, Codec) {
         let codec = Codec::contract();
@@ -530,65 +518,59 @@ mod tests {
     #[test]
     fn allowlist_by_pgn_sa_and_length() {
         let (mut g, mut codec) = setup();
-        g.note_input(Duration::ZERO);
         let ok = codec
             .encode("GW_SYNC_STATUS", &[("EstChamberPressure", 300.0)])
             .unwrap();
-        assert!(g.check(MS, &ok).is_ok());
+        assert!(g.check(&ok, OK).is_ok());
         // Same PGN from another source address: not ours to send.
         let other = Frame::new_extended(0x18FF2104, ok.data()).unwrap();
         assert!(matches!(
-            g.check(MS, &other),
+            g.check(&other, OK),
             Err(Rejection::NotAllowed { .. })
         ));
         // Not listed at all: EEC1 (the engine's message).
         let eec1 = codec.encode("EEC1", &[("EngSpeed", 800.0)]).unwrap();
-        assert!(matches!(
-            g.check(MS, &eec1),
-            Err(Rejection::NotAllowed { .. })
-        ));
+        assert!(matches!(g.check(&eec1, OK), Err(Rejection::NotAllowed { .. })));
         let short = Frame::new_extended(ok.id(), &ok.data()[..7]).unwrap();
         assert!(matches!(
-            g.check(MS, &short),
+            g.check(&short, OK),
             Err(Rejection::WrongLength { got: 7, .. })
         ));
         let std = Frame::new_standard(0x100, &[0; 8]).unwrap();
-        assert!(g.check(MS, &std).is_err());
+        assert!(g.check(&std, OK).is_err());
         // Address claim from 0x03 passes, from 0x04 does not.
         let ac = Frame::new_extended(0x18EEFF03, &[0; 8]).unwrap();
-        assert!(g.check(MS, &ac).is_ok());
+        assert!(g.check(&ac, OK).is_ok());
         let ac4 = Frame::new_extended(0x18EEFF04, &[0; 8]).unwrap();
-        assert!(g.check(MS, &ac4).is_err());
+        assert!(g.check(&ac4, OK).is_err());
         assert_eq!(g.not_allowed(), 4);
     }
 
     #[test]
     fn set_source_moves_only_the_named_messages_and_their_safe_frames() {
         let (mut g, mut codec) = setup();
-        g.note_input(Duration::ZERO);
         let ac = |sa: u8| Frame::new_extended(0x18EE_FF00 | u32::from(sa), &[0; 8]).unwrap();
-        let safe_ids =
-            |g: &mut Gate| -> Vec<u32> { g.safe_frames(MS).iter().map(|f| f.id()).collect() };
+        let safe_ids = |g: &mut Gate| -> Vec<u32> { g.safe_frames().iter().map(|f| f.id()).collect() };
         let before = safe_ids(&mut g);
         assert_eq!(g.set_source(&["AddressClaim"], 0x80), 1);
         assert_eq!(g.set_source(&["AddressClaim"], 0x80), 0, "already there");
-        assert!(g.check(MS, &ac(0x80)).is_ok());
+        assert!(g.check(&ac(0x80), OK).is_ok());
         assert!(
-            g.check(MS, &ac(0x03)).is_err(),
+            g.check(&ac(0x03), OK).is_err(),
             "the old address is no longer ours"
         );
         // other rules untouched: GW_SYNC_STATUS from 0x03 still passes, its safe frame unchanged
         let ss = codec
             .encode("GW_SYNC_STATUS", &[("EstChamberPressure", 300.0)])
             .unwrap();
-        assert!(g.check(MS, &ss).is_ok());
+        assert!(g.check(&ss, OK).is_ok());
         assert_eq!(safe_ids(&mut g), before);
         // a rule with a safe frame moves its safe frame too
         assert_eq!(g.set_source(&["GW_CSB_CMD"], 0x81), 1);
         let moved = safe_ids(&mut g);
         assert!(moved.iter().any(|id| id & 0xFF == 0x81), "{moved:X?}");
         assert!(
-            g.check(MS, &cmd(&mut codec, 0.0, 0.0)).is_err(),
+            g.check(&cmd(&mut codec, 0.0, 0.0), OK).is_err(),
             "0x03 no longer allowed"
         );
     }
@@ -596,10 +578,9 @@ mod tests {
     #[test]
     fn value_limits() {
         let (mut g, mut codec) = setup();
-        g.note_input(Duration::ZERO);
-        assert!(g.check(MS, &cmd(&mut codec, 60.0, 1.0)).is_ok());
+        assert!(g.check(&cmd(&mut codec, 60.0, 1.0), OK).is_ok());
         // DogEnable 2 (error) is a valid encoding but not something the gateway may command.
-        let e = g.check(MS, &cmd(&mut codec, 60.0, 2.0)).unwrap_err();
+        let e = g.check(&cmd(&mut codec, 60.0, 2.0), OK).unwrap_err();
         assert!(
             matches!(e, Rejection::OutOfLimits { ref signal, .. } if signal == "DogEnable"),
             "{e}"
@@ -607,37 +588,26 @@ mod tests {
         // Raw duty 0xFF (n/a, would be 102 %) is rejected.
         let mut f = cmd(&mut codec, 60.0, 1.0);
         f.data_mut()[0] = 0xFF;
-        let e = g.check(MS, &f).unwrap_err();
+        let e = g.check(&f, OK).unwrap_err();
         assert!(
             matches!(e, Rejection::OutOfLimits { value: None, .. }),
             "{e}"
         );
         f.data_mut()[0] = 0xFB; // 100.4 %
-        assert!(g.check(MS, &f).is_err());
+        assert!(g.check(&f, OK).is_err());
     }
 
     #[test]
-    fn stale_inputs_force_exhaust_and_enable_off_then_recover() {
+    fn a_denied_permit_lets_only_safe_values_out_and_the_safe_frame_is_exhaust_and_enable_off() {
         let (mut g, mut codec) = setup();
-        // No input yet: safe state.
-        assert!(g.is_safe_state(Duration::ZERO));
-        assert!(matches!(
-            g.check(Duration::ZERO, &cmd(&mut codec, 60.0, 1.0)),
-            Err(Rejection::Unsafe { .. })
-        ));
-        g.note_input(100 * MS);
-        assert!(
-            g.check(130 * MS, &cmd(&mut codec, 60.0, 1.0)).is_ok(),
-            "30 ms old is not stale yet"
-        );
-        let e = g.check(131 * MS, &cmd(&mut codec, 60.0, 1.0)).unwrap_err();
-        assert!(e.to_string().contains("stale"), "{e}");
-        // Safe values pass while stale; other messages are unaffected.
-        assert!(g.check(131 * MS, &cmd(&mut codec, 0.0, 0.0)).is_ok());
+        let e = g.check(&cmd(&mut codec, 60.0, 1.0), STALE).unwrap_err();
+        assert!(matches!(e, Rejection::Unsafe { .. }), "{e}");
+        assert!(e.to_string().contains("inputs are stale"), "{e}");
+        // Safe values pass; other messages are unaffected.
+        assert!(g.check(&cmd(&mut codec, 0.0, 0.0), STALE).is_ok());
         let st = codec.encode("GW_SYNC_STATUS", &[]).unwrap();
-        assert!(g.check(131 * MS, &st).is_ok());
-        // The safe frame decodes to exhaust + enable off.
-        let safe = g.safe_frames(131 * MS);
+        assert!(g.check(&st, STALE).is_ok());
+        let safe = g.safe_frames();
         assert_eq!(safe.len(), 1);
         let mut rx = Codec::contract();
         let d = rx.receive(&safe[0]).unwrap();
@@ -647,40 +617,54 @@ mod tests {
         assert_eq!(d.get("SyncPhase"), Some(Some(0.0)));
         // The safe frame itself passes the gate's own checks (limits included).
         let mut g2 = g.clone();
-        assert!(g2.check(131 * MS, &safe[0]).is_ok());
-        // Recovery when inputs return.
-        g.note_input(200 * MS);
-        assert!(!g.is_safe_state(200 * MS));
-        assert!(g.check(201 * MS, &cmd(&mut codec, 60.0, 1.0)).is_ok());
+        assert!(g2.check(&safe[0], STALE).is_ok());
+        // The gate keeps no state of its own: the next allowed permit lets actuation through.
+        assert!(g.check(&cmd(&mut codec, 60.0, 1.0), OK).is_ok());
     }
 
     #[test]
-    fn trip_forces_safe_state_until_cleared() {
+    fn a_permit_frees_each_actuating_signal_on_its_own() {
         let (mut g, mut codec) = setup();
-        g.note_input(Duration::ZERO);
-        g.trip("socket vcan1 failed");
-        let e = g.check(MS, &cmd(&mut codec, 60.0, 1.0)).unwrap_err();
-        assert!(e.to_string().contains("socket vcan1 failed"), "{e}");
-        g.clear_trip();
-        assert!(g.check(2 * MS, &cmd(&mut codec, 60.0, 1.0)).is_ok());
+        let duty = g.permit_bits("GW_CSB_CMD", &["CsbSolenoidDuty"]).unwrap();
+        let enable = g.permit_bits("GW_CSB_CMD", &["DogEnable"]).unwrap();
+        assert_ne!(duty, enable);
+        assert_eq!(
+            g.permit_bits("GW_CSB_CMD", &["CsbSolenoidDuty", "DogEnable"]).unwrap(),
+            duty | enable
+        );
+        let load_only = Permit {
+            allow: duty,
+            why: "the shift phase does not permit dog enable",
+        };
+        assert!(g.check(&cmd(&mut codec, 100.0, 0.0), load_only).is_ok());
+        let e = g.check(&cmd(&mut codec, 100.0, 1.0), load_only).unwrap_err();
+        assert!(
+            matches!(e, Rejection::Unsafe { ref signal, .. } if signal == "DogEnable"),
+            "{e}"
+        );
+        assert!(e.to_string().contains("does not permit dog enable"), "{e}");
+        let enable_only = Permit {
+            allow: enable,
+            why: "no load",
+        };
+        assert!(g.check(&cmd(&mut codec, 0.0, 1.0), enable_only).is_ok());
+        assert!(g.check(&cmd(&mut codec, 0.4, 1.0), enable_only).is_err());
+        assert!(g.permit_bits("GW_CSB_CMD", &["SyncMode"]).is_err(), "not actuating");
+        assert!(g.permit_bits("ETC1", &["DogEnable"]).is_err());
     }
 
     #[test]
     fn counters_stay_in_sequence_across_normal_and_safe_frames() {
         let (mut g, mut codec) = setup();
         let mut rx = Codec::contract();
-        g.note_input(Duration::ZERO);
-        let mut t = Duration::ZERO;
         for i in 0..50 {
-            t += 10 * MS;
             if i % 7 == 0 {
                 // The codec's own counter repeats relative to what the gate sent; the gate re-stamps.
-                for f in g.safe_frames(t) {
+                for f in g.safe_frames() {
                     rx.receive(&f).unwrap();
                 }
             } else {
-                g.note_input(t);
-                let f = g.check(t, &cmd(&mut codec, 40.0, 0.0)).unwrap();
+                let f = g.check(&cmd(&mut codec, 40.0, 0.0), OK).unwrap();
                 rx.receive(&f).unwrap();
             }
         }
@@ -703,20 +687,20 @@ mod tests {
             .to_string()
             .contains("safe"));
         let toml_text = r#"
-            stale_ms = 30
             allow = [{ message = "GW_CSB_CMD" }, { message = "AddressClaim", sa = 3 }]
             limits = [{ message = "GW_CSB_CMD", signal = "CsbSolenoidDuty", min = 0, max = 80 }]
             safe = [{ message = "GW_CSB_CMD", values = { CsbSolenoidDuty = 0, DogEnable = 0 } }]
         "#;
         let cfg: GateConfig = toml::from_str(toml_text).unwrap();
         let mut g = Gate::new(&cfg, &codec).unwrap();
-        g.note_input(Duration::ZERO);
         let mut c = codec.clone();
         assert!(
-            g.check(MS, &cmd(&mut c, 90.0, 1.0)).is_err(),
+            g.check(&cmd(&mut c, 90.0, 1.0), OK).is_err(),
             "80 % limit from TOML"
         );
         assert!(toml::from_str::<GateConfig>("allow = []\nbogus = 1").is_err());
+        // the gate has no timeout of its own any more: the old key is refused, not ignored
+        assert!(toml::from_str::<GateConfig>("stale_ms = 30\nallow = []").is_err());
     }
 
     #[test]
@@ -728,10 +712,8 @@ mod tests {
             let len = (rng.uniform() * 9.0) as usize;
             let d: Vec<u8> = (0..len).map(|_| (rng.uniform() * 256.0) as u8).collect();
             let f = Frame::new_extended(raw, &d).unwrap();
-            if i % 10 == 0 {
-                g.note_input(Duration::from_millis(i));
-            }
-            if let Ok(out) = g.check(Duration::from_millis(i), &f) {
+            let permit = if i % 10 == 0 { OK } else { STALE };
+            if let Ok(out) = g.check(&f, permit) {
                 let j = Id::from_raw(out.id());
                 assert!(
                     [0xFF20, 0xFF21, 61442, 61445, 256, 60928].contains(&j.pgn()),

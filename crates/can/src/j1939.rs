@@ -211,7 +211,15 @@ pub enum ClaimState {
 }
 
 /// Address claim procedure of one NAME (J1939-81) as a sans-IO state machine: feed it received frames
-/// and the time, send what it returns.
+/// and the time, send what it returns (from [`AddressClaimer::handle`] at once, from
+/// [`AddressClaimer::poll`] when due).
+///
+/// It keeps the claimants of the other addresses (the NAME last heard claiming each), so that an
+/// alternative address is one nobody holds (else one a lower-priority NAME holds, never a
+/// higher-priority one's): cleared at [`AddressClaimer::start`] and by a global request for the
+/// address claim (every node answers it again), an entry freed when its NAME claims another address
+/// or cannot claim. Reserved addresses ([`AddressClaimer::reserve`], e.g. the gearbox I/O unit's) are
+/// never taken as alternatives.
 #[derive(Debug, Clone)]
 pub struct AddressClaimer {
     name: Name,
@@ -219,12 +227,22 @@ pub struct AddressClaimer {
     /// Candidate addresses tried in order when arbitrary-address capable.
     range: (u8, u8),
     state: ClaimState,
-    /// Addresses seen claimed by other NAMEs with higher priority (lower value) than ours.
-    taken: [bool; 256],
+    /// The NAME last heard claiming each address (other NAMEs than ours).
+    claimants: [Option<Name>; 256],
+    /// Addresses never taken as alternatives.
+    reserved: [bool; 256],
+    /// A frame to send at a later time (the delayed Cannot Claim answer to a request).
+    pending: Option<(Duration, Frame)>,
+    /// Pseudo-random state for the Cannot Claim delay (seeded by the NAME).
+    rand: u64,
 }
 
 /// Contention window after sending a claim.
 pub const CLAIM_TIMEOUT: Duration = Duration::from_millis(250);
+
+/// Longest delay of a Cannot Claim sent in answer to a request (J1939-81: a pseudo-random delay of
+/// 0 to 153 ms, i.e. 0…255 × 0.6 ms, so that several nodes without an address do not collide).
+pub const CANNOT_CLAIM_MAX_DELAY: Duration = Duration::from_micros(255 * 600);
 
 fn claim_frame(name: Name, sa: u8) -> Frame {
     let id = Id::new(6, PGN_ADDRESS_CLAIMED, ADDR_GLOBAL, sa)
@@ -244,16 +262,43 @@ impl AddressClaimer {
         if preferred == ADDR_NULL || preferred == ADDR_GLOBAL {
             return Err(J1939Error::NotClaimable(preferred));
         }
-        let mut taken = [false; 256];
-        taken[ADDR_NULL as usize] = true;
-        taken[ADDR_GLOBAL as usize] = true;
+        let mut reserved = [false; 256];
+        reserved[ADDR_NULL as usize] = true;
+        reserved[ADDR_GLOBAL as usize] = true;
         Ok(AddressClaimer {
             name,
             preferred,
             range,
             state: ClaimState::Idle,
-            taken,
+            claimants: [None; 256],
+            reserved,
+            pending: None,
+            // seeded by the NAME (splitmix64, non-zero): different NAMEs, different delays
+            rand: {
+                let mut z = name.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
+                z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+                z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+                (z ^ (z >> 31)) | 1
+            },
         })
+    }
+
+    /// Never take these addresses as alternatives after losing the preferred one (e.g. the
+    /// addresses of the gearbox I/O unit, the shift console and the engine).
+    pub fn reserve(&mut self, addrs: &[u8]) {
+        for &a in addrs {
+            self.reserved[a as usize] = true;
+        }
+    }
+
+    /// The next pseudo-random delay of a Cannot Claim answer: 0…255 × 0.6 ms (xorshift64).
+    fn cannot_claim_delay(&mut self) -> Duration {
+        let mut x = self.rand;
+        x ^= x << 13;
+        x ^= x >> 7;
+        x ^= x << 17;
+        self.rand = x;
+        Duration::from_micros((x >> 56) * 600)
     }
 
     /// Current state.
@@ -281,6 +326,8 @@ impl AddressClaimer {
 
     /// Begin: returns the Address Claimed frame to send.
     pub fn start(&mut self, now: Duration) -> Frame {
+        self.claimants = [None; 256];
+        self.pending = None;
         self.state = ClaimState::Claiming {
             addr: self.preferred,
             since: now,
@@ -288,12 +335,42 @@ impl AddressClaimer {
         claim_frame(self.name, self.preferred)
     }
 
-    /// Advance time: finishes the contention window.
-    pub fn poll(&mut self, now: Duration) {
+    /// Advance time: finishes the contention window; returns a delayed frame that is due (the
+    /// Cannot Claim answer to a request), to send now.
+    pub fn poll(&mut self, now: Duration) -> Option<Frame> {
         if let ClaimState::Claiming { addr, since } = self.state {
             if now.saturating_sub(since) >= CLAIM_TIMEOUT {
                 self.state = ClaimState::Claimed(addr);
             }
+        }
+        match self.pending {
+            Some((due, f)) if now >= due => {
+                self.pending = None;
+                Some(f)
+            }
+            _ => None,
+        }
+    }
+
+    /// When [`AddressClaimer::poll`] has a delayed frame to send, if it has one.
+    pub fn due(&self) -> Option<Duration> {
+        self.pending.map(|(t, _)| t)
+    }
+
+    /// Who claimed `addr` last (another NAME than ours), as far as this claimer heard.
+    pub fn claimant(&self, addr: u8) -> Option<Name> {
+        self.claimants[addr as usize]
+    }
+
+    /// Is `a` a usable alternative: in range terms free of reservations and of higher-priority
+    /// claimants; `free_only`: nobody claims it.
+    fn usable(&self, a: u8, free_only: bool) -> bool {
+        if self.reserved[a as usize] {
+            return false;
+        }
+        match self.claimants[a as usize] {
+            None => true,
+            Some(n) => !free_only && self.name < n,
         }
     }
 
@@ -307,10 +384,16 @@ impl AddressClaimer {
         } else {
             lo as u32
         };
-        (start..=hi as u32)
-            .chain(lo as u32..start.min(hi as u32 + 1))
-            .map(|a| a as u8)
-            .find(|&a| !self.taken[a as usize] && a != after)
+        let order = || {
+            (start..=hi as u32)
+                .chain(lo as u32..start.min(hi as u32 + 1))
+                .map(|a| a as u8)
+                .filter(move |&a| a != after)
+        };
+        // a free address first; else one a lower-priority NAME holds (it has to move)
+        order()
+            .find(|&a| self.usable(a, true))
+            .or_else(|| order().find(|&a| self.usable(a, false)))
     }
 
     fn cannot_claim(&mut self) -> Frame {
@@ -336,9 +419,20 @@ impl AddressClaimer {
                 if requested != PGN_ADDRESS_CLAIMED || !for_us {
                     return None;
                 }
+                if id.da() == ADDR_GLOBAL {
+                    // every node answers a global request again: the table is rebuilt from that
+                    self.claimants = [None; 256];
+                }
                 match self.state {
                     ClaimState::Idle => None,
-                    ClaimState::CannotClaim => Some(claim_frame(self.name, ADDR_NULL)),
+                    ClaimState::CannotClaim => {
+                        // J1939-81: after a pseudo-random delay of 0–153 ms (sent by `poll`)
+                        if self.pending.is_none() {
+                            let due = now + self.cannot_claim_delay();
+                            self.pending = Some((due, claim_frame(self.name, ADDR_NULL)));
+                        }
+                        None
+                    }
                     ClaimState::Claiming { addr, .. } | ClaimState::Claimed(addr) => {
                         Some(claim_frame(self.name, addr))
                     }
@@ -356,13 +450,20 @@ impl AddressClaimer {
                 if other == self.name {
                     return None; // our own claim looped back
                 }
+                // a NAME that claims an address (or cannot claim one) no longer holds its old one
+                for c in self.claimants.iter_mut() {
+                    if *c == Some(other) {
+                        *c = None;
+                    }
+                }
                 if sa == ADDR_NULL {
                     return None;
                 }
-                if other < self.name {
-                    self.taken[sa as usize] = true;
+                let ours = self.address();
+                if ours != Some(sa) || other < self.name {
+                    self.claimants[sa as usize] = Some(other);
                 }
-                let ours = self.address()?;
+                let ours = ours?;
                 if sa != ours {
                     return None;
                 }
@@ -479,9 +580,9 @@ mod tests {
         assert_eq!(f.id(), 0x18EEFF03);
         assert_eq!(f.data(), &1000u64.to_le_bytes());
         assert!(c.may_transmit()); // address 3 < 128 may send at once
-        c.poll(Duration::from_millis(249));
+        assert_eq!(c.poll(Duration::from_millis(249)), None);
         assert!(matches!(c.state(), ClaimState::Claiming { addr: 3, .. }));
-        c.poll(Duration::from_millis(250));
+        assert_eq!(c.poll(Duration::from_millis(250)), None);
         assert_eq!(c.state(), ClaimState::Claimed(3));
     }
 
@@ -535,7 +636,7 @@ mod tests {
         let mut c = AddressClaimer::new(name(10, false), 0x03, (128, 247)).unwrap();
         let own = c.start(Duration::ZERO);
         assert_eq!(c.handle(Duration::from_millis(1), &own), None);
-        c.poll(Duration::from_secs(1));
+        assert_eq!(c.poll(Duration::from_secs(1)), None);
         let req = Frame::new_extended(0x18EAFF00, &[0x00, 0xEE, 0x00]).unwrap();
         assert_eq!(
             c.handle(Duration::from_secs(1), &req).map(|f| f.id()),
@@ -561,13 +662,103 @@ mod tests {
         assert_eq!(c.start(Duration::ZERO).id(), 0x18EEFFFD);
         // Losing 0xFD (253): 0xFE/0xFF in the range are skipped, 250…252 tried, then none is left.
         let mut got = Vec::new();
+        // (each address taken by another higher-priority ECU)
         for (k, lost) in [0xFDu8, 250, 251, 252].into_iter().enumerate() {
             let t = Duration::from_millis(k as u64 + 1);
-            let r = c.handle(t, &claim_from(name(1, false), lost)).unwrap();
+            let r = c.handle(t, &claim_from(name(1 + k as u64, false), lost)).unwrap();
             got.push(Id::from_raw(r.id()).sa());
         }
         assert_eq!(got, [250, 251, 252, ADDR_NULL]);
         assert_eq!(c.state(), ClaimState::CannotClaim);
+    }
+
+    #[test]
+    fn cannot_claim_answers_a_request_after_a_pseudo_random_delay_up_to_153_ms() {
+        let mut c = AddressClaimer::new(name(30, false), 0x03, (128, 247)).unwrap();
+        c.start(Duration::ZERO);
+        // lost at once (not arbitrary capable): the Cannot Claim after contention goes out at once
+        let r = c.handle(Duration::from_millis(5), &claim_from(name(20, false), 0x03));
+        assert_eq!(r.map(|f| f.id()), Some(0x18EEFFFE));
+        let req = Frame::new_extended(0x18EAFF10, &[0x00, 0xEE, 0x00]).unwrap();
+        let mut delays = Vec::new();
+        let mut t = Duration::from_secs(1);
+        for _ in 0..200 {
+            assert_eq!(c.handle(t, &req), None, "not at once");
+            // a second request before the answer does not add a second answer
+            assert_eq!(c.handle(t, &req), None);
+            let due = c.due().expect("scheduled");
+            let d = due - t;
+            assert!(d <= CANNOT_CLAIM_MAX_DELAY, "{d:?}");
+            if d > Duration::ZERO {
+                assert_eq!(c.poll(due - Duration::from_micros(1)), None);
+            }
+            let f = c.poll(due).expect("due");
+            assert_eq!((f.id(), f.data()), (0x18EEFFFE, &30u64.to_le_bytes()[..]));
+            assert_eq!(c.poll(due + Duration::from_millis(200)), None, "once");
+            delays.push(d.as_micros() as u64);
+            t = due + Duration::from_millis(500);
+        }
+        assert_eq!(CANNOT_CLAIM_MAX_DELAY, Duration::from_micros(153_000));
+        let (lo, hi) = (delays.iter().min().unwrap(), delays.iter().max().unwrap());
+        assert!(*lo < 20_000 && *hi > 130_000, "spread over 0–153 ms: {lo} … {hi} µs");
+        assert!(delays.iter().all(|d| d % 600 == 0), "multiples of 0.6 ms");
+        // another NAME draws another sequence
+        let first = |n: u64| {
+            let mut c = AddressClaimer::new(name(n, false), 0x03, (128, 247)).unwrap();
+            c.start(Duration::ZERO);
+            c.handle(Duration::from_millis(5), &claim_from(name(20, false), 0x03));
+            c.handle(Duration::from_secs(1), &req);
+            c.due().unwrap() - Duration::from_secs(1)
+        };
+        assert_eq!(first(30).as_micros() as u64, delays[0]);
+        let mut other: Vec<Duration> = (40..60).map(first).collect();
+        other.sort();
+        other.dedup();
+        assert!(other.len() >= 10, "20 NAMEs, {} distinct first delays", other.len());
+    }
+
+    #[test]
+    fn alternatives_skip_reserved_and_claimed_addresses_and_the_table_follows_moves() {
+        let mut c = AddressClaimer::new(name(30, true), 0x03, (128, 247)).unwrap();
+        c.reserve(&[0x80]);
+        c.start(Duration::ZERO);
+        // a stronger NAME sits on 0x81, a weaker one on 0x82
+        c.handle(Duration::from_millis(1), &claim_from(name(5, false), 0x81));
+        c.handle(Duration::from_millis(1), &claim_from(name(99, true), 0x82));
+        assert_eq!(c.claimant(0x81), Some(name(5, false)));
+        // the strong one moves to 0x90: 0x81 is free again
+        c.handle(Duration::from_millis(2), &claim_from(name(5, false), 0x90));
+        assert_eq!((c.claimant(0x81), c.claimant(0x90)), (None, Some(name(5, false))));
+        let r = c
+            .handle(Duration::from_millis(3), &claim_from(name(20, false), 0x03))
+            .unwrap();
+        assert_eq!(Id::from_raw(r.id()).sa(), 0x81, "not the reserved 0x80, 0x81 free again");
+        // a global request clears the table (everyone answers again)
+        let req = Frame::new_extended(0x18EAFF10, &[0x00, 0xEE, 0x00]).unwrap();
+        assert!(c.handle(Duration::from_millis(4), &req).is_some());
+        assert_eq!((c.claimant(0x82), c.claimant(0x90)), (None, None));
+        // a NAME that cannot claim holds nothing
+        c.handle(Duration::from_millis(5), &claim_from(name(77, false), 0x84));
+        c.handle(Duration::from_millis(6), &claim_from(name(77, false), ADDR_NULL));
+        assert_eq!(c.claimant(0x84), None);
+        // a start forgets everything
+        c.handle(Duration::from_millis(7), &claim_from(name(78, false), 0x85));
+        c.start(Duration::from_millis(8));
+        assert_eq!(c.claimant(0x85), None);
+    }
+
+    #[test]
+    fn a_weaker_contender_on_our_address_is_not_its_claimant_and_an_address_held_by_one_is_the_last_resort() {
+        let mut c = AddressClaimer::new(name(30, true), 0x03, (128, 129)).unwrap();
+        c.start(Duration::ZERO);
+        assert!(c.handle(Duration::from_millis(1), &claim_from(name(99, true), 0x03)).is_some());
+        assert_eq!(c.claimant(0x03), None, "we defended it");
+        // 128 weaker-held, 129 free: 129 first; losing 129, 128 (the weaker must move)
+        c.handle(Duration::from_millis(2), &claim_from(name(98, true), 128));
+        let r = c.handle(Duration::from_millis(3), &claim_from(name(1, false), 0x03)).unwrap();
+        assert_eq!(Id::from_raw(r.id()).sa(), 129);
+        let r = c.handle(Duration::from_millis(4), &claim_from(name(2, false), 129)).unwrap();
+        assert_eq!(Id::from_raw(r.id()).sa(), 128);
     }
 
     #[test]
@@ -590,7 +781,7 @@ mod tests {
             };
             if let Ok(f) = Frame::new_extended(raw & 0x1FFF_FFFF, &d[..len]) {
                 let _ = c.handle(Duration::from_millis(i), &f);
-                c.poll(Duration::from_millis(i));
+                let _ = c.poll(Duration::from_millis(i));
             }
         }
     }

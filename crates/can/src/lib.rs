@@ -9,8 +9,7 @@
 //!
 //! A gateway cycle in miniature (in-memory buses; the same code runs on `SocketCanBus`):
 //! ```
-//! use dogsync_can::{bus::{Bus, VirtualBus}, gate::{Gate, GateConfig}, Codec};
-//! use std::time::Duration;
+//! use dogsync_can::{bus::{Bus, VirtualBus}, gate::{Gate, GateConfig, Permit}, Codec};
 //! # tokio::runtime::Builder::new_current_thread().enable_all().build().unwrap().block_on(async {
 //! let gearbox = VirtualBus::new("vcan1", 256);
 //! let (mut io_unit, mut gw) = (gearbox.endpoint(), gearbox.endpoint());
@@ -22,23 +21,22 @@
 //! let f = io_codec.encode("GBX_SENSORS", &[("InputShaftSpeed", 1200.0), ("OutputShaftSpeed", 400.0)]).unwrap();
 //! io_unit.send(&f).await.unwrap();
 //!
-//! // The gateway receives (checksum/counter checked), notes a valid input, commands, gates.
-//! let now = Duration::from_millis(10);
+//! // The gateway receives (checksum/counter checked), decides, commands, gates.
 //! let rx = gw.recv().await.unwrap();
 //! let d = gw_codec.receive(&rx.frame).unwrap();
 //! assert_eq!(d.get("InputShaftSpeed"), Some(Some(1200.0)));
 //! assert_eq!(d.get("CsbChamberPressure"), Some(None)); // not sent: "not available"
-//! gate.note_input(now);
 //! let cmd = gw_codec
 //!     .encode("GW_CSB_CMD", &[("CsbSolenoidDuty", 60.0), ("DogEnable", 0.0), ("SyncMode", 2.0), ("SyncPhase", 2.0)])
 //!     .unwrap();
-//! let out = gate.check(now, &cmd).unwrap();
+//! // Valid inputs: the receive side permits actuation, the command passes.
+//! let out = gate.check(&cmd, Permit::ALL).unwrap();
 //! gw.send(&out).await.unwrap();
 //!
-//! // 31 ms without a valid input: the gate refuses loading and supplies exhaust + enable off.
-//! let later = now + Duration::from_millis(31);
-//! assert!(gate.check(later, &cmd).is_err());
-//! for f in gate.safe_frames(later) {
+//! // The receive side no longer permits it (e.g. 31 ms without a valid input): the gate refuses
+//! // loading and supplies exhaust + enable off.
+//! assert!(gate.check(&cmd, Permit::deny("inputs are stale")).is_err());
+//! for f in gate.safe_frames() {
 //!     gw.send(&f).await.unwrap();
 //! }
 //! let first = io_unit.recv().await.unwrap();

@@ -128,6 +128,35 @@ pub enum Msg {
     SyncStatus(SyncStatus),
 }
 
+/// Which contract message a frame is (without decoding or protection checks), and the bus the
+/// contract puts it on.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Kind {
+    Eec1,
+    Ccvs1,
+    Tc1,
+    Etc1,
+    Etc2,
+    Sensors,
+    Status,
+    Cmd,
+    SyncStatus,
+}
+
+impl Kind {
+    /// On the gearbox bus (GBX_*, GW_*), else the vehicle bus (contract tables).
+    pub fn on_gearbox_bus(self) -> bool {
+        matches!(
+            self,
+            Kind::Sensors | Kind::Status | Kind::Cmd | Kind::SyncStatus
+        )
+    }
+    /// Sent by the gateway (GW_CSB_CMD, GW_SYNC_STATUS, ETC1, ETC2).
+    pub fn is_gateways(self) -> bool {
+        matches!(self, Kind::Cmd | Kind::SyncStatus | Kind::Etc1 | Kind::Etc2)
+    }
+}
+
 #[derive(Debug, Clone, Copy)]
 struct Ids {
     eec1: MsgId,
@@ -283,6 +312,34 @@ impl Wire {
         let s = self.sig;
         let d = self.codec.receive_at(now, f)?;
         Ok(Self::typed(&ids, &s, d))
+    }
+
+    /// The contract message of `f` by its identifier (pinned source addresses included), `None` for
+    /// other frames. Pure: no counter state is touched.
+    pub fn kind(&self, f: &Frame) -> Option<Kind> {
+        let id = self.codec.lookup(f.id(), f.is_extended())?;
+        let i = &self.ids;
+        Some(if id == i.eec1 {
+            Kind::Eec1
+        } else if id == i.ccvs1 {
+            Kind::Ccvs1
+        } else if id == i.tc1 {
+            Kind::Tc1
+        } else if id == i.etc1 {
+            Kind::Etc1
+        } else if id == i.etc2 {
+            Kind::Etc2
+        } else if id == i.sensors {
+            Kind::Sensors
+        } else if id == i.status {
+            Kind::Status
+        } else if id == i.cmd {
+            Kind::Cmd
+        } else if id == i.sync_status {
+            Kind::SyncStatus
+        } else {
+            return None;
+        })
     }
 
     /// Decode without protection checks (offline tools that look at frames more than once).
