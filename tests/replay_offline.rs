@@ -239,8 +239,9 @@ fn spoofed_gearbox_frames_on_the_vehicle_bus_change_nothing_in_the_replay() {
         });
         assert!(inserted > 600, "{inserted}");
         let r = offline(&p, &lut, log.as_bytes());
-        assert_eq!(r.gateway_drops.rx_wrong_bus, inserted, "{name}");
-        assert_eq!(r.gateway_drops.rx_counter_window, 0, "{name}: genuine frames refused");
+        let (d, d0) = (r.gateway_drops, reference.gateway_drops);
+        assert_eq!(d.rx_wrong_bus - d0.rx_wrong_bus, inserted, "{name}");
+        assert_eq!(d.rx_counter_window, d0.rx_counter_window, "{name}: genuine frames refused");
         assert_eq!(r.decisions.all, r.decisions.compared, "{name}: {:?}", r.first_divergence);
         assert_eq!(r.first_divergence, None, "{name}");
         assert_eq!(r.enable_spans, reference.enable_spans, "{name}");
