@@ -114,7 +114,8 @@ fn spawn_io(
                     &GbxStatus {
                         requested_gear: Some(s.requested_gear),
                         current_gear: Some(0),
-                        shift_phase: Some(if s.requested_gear != 0 { 3 } else { 0 }),
+                        // waiting for dog enable: the phase that permits load and dog enable
+                        shift_phase: Some(if s.requested_gear != 0 { 4 } else { 0 }),
                         split_position: Some(-1.0),
                         range_position: Some(-1.0),
                         ..Default::default()
@@ -310,9 +311,11 @@ async fn cycle_every_10_ms_etc1_values_and_tc1_forwarding() {
     for w in cmds[..101].windows(2) {
         assert_eq!(w[1].0 - w[0].0, ms(10), "period");
     }
-    // Loading from the cycle after the first sensors (3 ms) until the end.
+    // Loading from the cycle after the third sensors (3, 13, 23 ms: three good frames make the
+    // inputs live) until the end.
     assert!(cmds[0].1.is_safe(), "no input at t = 0");
-    for (t, c) in &cmds[1..101] {
+    assert!(cmds[1].1.is_safe() && cmds[2].1.is_safe(), "recovering");
+    for (t, c) in &cmds[3..101] {
         assert_eq!((c.duty_pct, c.dog_enable), (100.0, 1), "at {t:?}");
     }
     assert!(cmds[101].1.is_safe(), "shutdown");
@@ -327,7 +330,7 @@ async fn cycle_every_10_ms_etc1_values_and_tc1_forwarding() {
         })
         .collect();
     assert_eq!(etc1.len(), 101);
-    for (t, e) in &etc1[1..] {
+    for (t, e) in &etc1[3..] {
         assert_eq!(e.input_rpm, Some(1200.0), "at {t:?}");
         assert_eq!(e.output_rpm, Some(900.0));
         assert_eq!(e.shift_in_process, Some(1));
@@ -392,17 +395,21 @@ async fn sensors_stop_then_safe_within_40_ms_and_recovery() {
         0,
         "not a cycle: {first_safe:?}"
     );
-    // Safe in every cycle until the sensors return; the first frame after the silence (803 ms)
-    // is the sender's next counter: taken at once, loading in the next cycle (810 ms).
+    // Safe in every cycle until the sensors are back and live: the first frame after the silence
+    // (803 ms) only resynchronises the replay window (GBX_STATUS's too), the next three (813,
+    // 823, 833 ms) make the inputs live: loading again at 840 ms.
+    let resumed = cmds
+        .iter()
+        .find(|(t, c)| *t > first_after && !c.is_safe())
+        .unwrap();
     for (t, c) in &cmds {
-        if *t >= first_safe && *t < first_after {
+        if *t >= first_safe && *t < resumed.0 {
             assert!(c.is_safe(), "at {t:?}");
         }
     }
-    let resumed = cmds.iter().find(|(t, _)| *t > first_after).unwrap();
-    assert_eq!(resumed.0, ms(810));
+    assert_eq!(resumed.0, ms(840));
     assert_eq!(resumed.1.duty_pct, 100.0);
-    assert_eq!(summary.counters.drops.rx_counter_window, 0);
+    assert_eq!(summary.counters.drops.rx_counter_window, 2, "one GBX_SENSORS, one GBX_STATUS");
     assert_eq!(summary.counters.safe_entries, 2, "stale + shutdown");
 }
 
