@@ -220,7 +220,8 @@ fn start(record: Option<Arc<Mutex<Writer>>>, fail_at: u32) -> Rig {
     }
 }
 
-/// Send `n` console TC1 frames and `foreign` from SA 0x21, every 5 ms, from a console endpoint.
+/// Send `n` console TC1 frames and `foreign` from SA 0x21, every 30 ms (faster than the
+/// contract's 50 ms, inside the forwarding rate limit of one per 25 ms), from a console endpoint.
 async fn console(bus: &VirtualBus, n: usize, foreign: usize) -> Vec<Frame> {
     let mut ep = bus.endpoint();
     let mut sent = Vec::new();
@@ -234,7 +235,7 @@ async fn console(bus: &VirtualBus, n: usize, foreign: usize) -> Vec<Frame> {
         };
         ep.send(&f).await.unwrap();
         sent.push(f);
-        tokio::time::sleep(ms(5)).await;
+        tokio::time::sleep(ms(30)).await;
     }
     sent
 }
@@ -368,7 +369,7 @@ async fn a_failed_fast_path_port_is_a_bus_failure_safe_at_once_then_recovers() {
     let c = &s.counters;
     assert_eq!(c.tc1_forwarded, 80, "every frame passed the forwarder");
     // Every frame is either on the gearbox bus or counted as a failed send (the failing one and
-    // those decided while the port was down, ~200 ms at 5 ms); none is lost silently.
+    // those decided while the port was down, ~100 ms at 30 ms); none is lost silently.
     let fwd: Vec<Frame> = gbx
         .lock()
         .unwrap()
