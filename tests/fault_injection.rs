@@ -133,7 +133,9 @@ impl Gateway {
                 ],
             )
             .expect("command encodes");
-        let stale = self.last_input.is_none_or(|t| now.saturating_sub(t) > STALE);
+        let stale = self
+            .last_input
+            .is_none_or(|t| now.saturating_sub(t) > STALE);
         let permit = if self.tripped {
             Permit::deny("implausible shaft speed")
         } else if stale {

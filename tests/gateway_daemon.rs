@@ -409,7 +409,10 @@ async fn sensors_stop_then_safe_within_40_ms_and_recovery() {
     }
     assert_eq!(resumed.0, ms(840));
     assert_eq!(resumed.1.duty_pct, 100.0);
-    assert_eq!(summary.counters.drops.rx_counter_window, 2, "one GBX_SENSORS, one GBX_STATUS");
+    assert_eq!(
+        summary.counters.drops.rx_counter_window, 2,
+        "one GBX_SENSORS, one GBX_STATUS"
+    );
     assert_eq!(summary.counters.safe_entries, 2, "stale + shutdown");
 }
 

@@ -95,8 +95,13 @@ fn golden_fixture_replays_without_divergence() {
     let log = std::fs::read(GOLDEN).unwrap();
     let r = offline(&p, &lut, &log);
     assert_eq!(r.cycle_source, "GW_CSB_CMD");
-    assert_eq!(r.decisions.compared, 602);
-    assert_eq!(r.decisions.all, 602);
+    // every recorded GW_CSB_CMD is a cycle, and every one agrees
+    let cmds = String::from_utf8_lossy(&log)
+        .matches(" vcan1 0CFF2003#")
+        .count() as u64;
+    assert!(cmds > 600, "{cmds} commands in the fixture");
+    assert_eq!(r.decisions.compared, cmds);
+    assert_eq!(r.decisions.all, cmds);
     assert_eq!(r.first_divergence, None);
     let o = r.observer_on_recorded_duty_vs_sensor.unwrap();
     assert!(o.samples > 500 && o.rms_kpa < 5.0, "{o:?}");
@@ -171,7 +176,11 @@ fn edited(edit: &mut dyn FnMut(f64, Duration, &str) -> Vec<String>) -> String {
 }
 
 fn overlaps(spans: &[[f64; 2]], a: f64, b: f64) -> Vec<[f64; 2]> {
-    spans.iter().copied().filter(|s| s[1] >= a && s[0] < b).collect()
+    spans
+        .iter()
+        .copied()
+        .filter(|s| s[1] >= a && s[0] < b)
+        .collect()
 }
 
 #[test]
@@ -182,7 +191,12 @@ fn without_gbx_status_for_3_4_s_the_replay_commands_no_load_and_no_dog_enable() 
     let p = Params::thesis();
     let lut = lut(&p);
     let reference = offline(&p, &lut, &std::fs::read(GOLDEN).unwrap());
-    assert_eq!(reference.enable_spans.len(), 2, "{:?}", reference.enable_spans);
+    assert_eq!(
+        reference.enable_spans.len(),
+        2,
+        "{:?}",
+        reference.enable_spans
+    );
     assert_eq!(reference.load_spans.len(), 2, "{:?}", reference.load_spans);
     let log = edited(&mut |t, _, l| {
         if l.contains(" 0CFF1180#") && (1.10..4.5).contains(&t) {
@@ -219,7 +233,11 @@ fn spoofed_gearbox_frames_on_the_vehicle_bus_change_nothing_in_the_replay() {
     let reference = offline(&p, &lut, &std::fs::read(GOLDEN).unwrap());
     for (id, every_s) in [(0x0CFF_1180u32, 0.002), (0x0CFF_1080, 0.005)] {
         let mut codec = Codec::contract();
-        let name = if id == 0x0CFF_1180 { "GBX_STATUS" } else { "GBX_SENSORS" };
+        let name = if id == 0x0CFF_1180 {
+            "GBX_STATUS"
+        } else {
+            "GBX_SENSORS"
+        };
         let mut next = 1.10;
         let mut inserted = 0u64;
         let log = edited(&mut |t, t0, l| {
@@ -241,8 +259,15 @@ fn spoofed_gearbox_frames_on_the_vehicle_bus_change_nothing_in_the_replay() {
         let r = offline(&p, &lut, log.as_bytes());
         let (d, d0) = (r.gateway_drops, reference.gateway_drops);
         assert_eq!(d.rx_wrong_bus - d0.rx_wrong_bus, inserted, "{name}");
-        assert_eq!(d.rx_counter_window, d0.rx_counter_window, "{name}: genuine frames refused");
-        assert_eq!(r.decisions.all, r.decisions.compared, "{name}: {:?}", r.first_divergence);
+        assert_eq!(
+            d.rx_counter_window, d0.rx_counter_window,
+            "{name}: genuine frames refused"
+        );
+        assert_eq!(
+            r.decisions.all, r.decisions.compared,
+            "{name}: {:?}",
+            r.first_divergence
+        );
         assert_eq!(r.first_divergence, None, "{name}");
         assert_eq!(r.enable_spans, reference.enable_spans, "{name}");
         assert_eq!(r.load_spans, reference.load_spans, "{name}");

@@ -364,7 +364,10 @@ fn run_core(case: Option<Case>, locks: Interlocks) -> (Vec<Sent>, Counters) {
     while c < END {
         let cycle_us = c * 1000;
         loop {
-            let next_ev = evs.get(i).filter(|e| e.read_us < cycle_us).map(|e| e.read_us);
+            let next_ev = evs
+                .get(i)
+                .filter(|e| e.read_us < cycle_us)
+                .map(|e| e.read_us);
             let dl = g
                 .stale_deadline()
                 .map(|d| d.as_micros() as u64)
@@ -430,9 +433,7 @@ fn recovered_us(case: Case) -> u64 {
     match case.fault {
         Fault::ForeignCommand => END * 1000,
         // after a silence the first frame resynchronises the replay window only
-        Fault::Lost | Fault::WrongBus | Fault::SpoofedSa | Fault::Replayed => {
-            first + n * 10_000
-        }
+        Fault::Lost | Fault::WrongBus | Fault::SpoofedSa | Fault::Replayed => first + n * 10_000,
         // the queue of late frames is read at once when the first after the window is 40 ms old
         Fault::Stale => (F1 - 10 + OFFSET + READ_LATE) * 1000,
         // a permitting phase is enough at once (the input never stopped being valid)
@@ -447,12 +448,23 @@ fn actuating(c: &CsbCmd) -> bool {
 }
 
 /// Judge one case's commands against the fault-free run's. `Err` names the first violation.
-fn judge(case: Case, sent: &[Sent], counters: &Counters, reference: &(Vec<Sent>, Counters)) -> Result<(), String> {
+fn judge(
+    case: Case,
+    sent: &[Sent],
+    counters: &Counters,
+    reference: &(Vec<Sent>, Counters),
+) -> Result<(), String> {
     let cycles: Vec<&Sent> = sent.iter().filter(|s| s.cycle).collect();
     // Before the fault every cycle from 100 ms on actuates (the harness can fail both ways).
-    for s in cycles.iter().filter(|s| s.t_us >= 100_000 && s.t_us < F0 * 1000) {
+    for s in cycles
+        .iter()
+        .filter(|s| s.t_us >= 100_000 && s.t_us < F0 * 1000)
+    {
         if !actuating(&s.cmd) {
-            return Err(format!("not actuating before the fault at {} µs: {:?}", s.t_us, s.cmd));
+            return Err(format!(
+                "not actuating before the fault at {} µs: {:?}",
+                s.t_us, s.cmd
+            ));
         }
     }
     let alongside = matches!(
@@ -510,7 +522,10 @@ fn judge(case: Case, sent: &[Sent], counters: &Counters, reference: &(Vec<Sent>,
         .iter()
         .find(|s| s.t_us > detect + 10_000 && s.t_us <= until && !s.cmd.is_safe())
     {
-        return Err(format!("unsafe command between cycles at {} µs: {:?}", s.t_us, s.cmd));
+        return Err(format!(
+            "unsafe command between cycles at {} µs: {:?}",
+            s.t_us, s.cmd
+        ));
     }
     // And it recovers (except after a foreign command: until restart).
     if case.fault != Fault::ForeignCommand {
@@ -542,7 +557,12 @@ fn every_case_is_safe_within_one_cycle_and_until_recovery_over_the_core() {
         .filter_map(|(c, r)| r.as_ref().err().map(|e| format!("{c:?}: {e}")))
         .collect();
     assert_eq!(results.len(), 24);
-    assert!(failed.is_empty(), "{} failed:\n{}", failed.len(), failed.join("\n"));
+    assert!(
+        failed.is_empty(),
+        "{} failed:\n{}",
+        failed.len(),
+        failed.join("\n")
+    );
 }
 
 #[test]
@@ -558,11 +578,17 @@ fn the_matrix_counts_what_it_refused() {
         )
         .1
     };
-    assert_eq!(c(Fault::WrongBusAlongside).drops.rx_wrong_bus, (F1 - F0) / 2);
+    assert_eq!(
+        c(Fault::WrongBusAlongside).drops.rx_wrong_bus,
+        (F1 - F0) / 2
+    );
     assert_eq!(c(Fault::WrongBusAlongside).drops.rx_counter_window, 0);
     assert_eq!(c(Fault::SpoofedSaAlongside).drops.rx_unknown, (F1 - F0) / 2);
     let r = c(Fault::ReplayedAlongside);
-    assert_eq!(r.drops.rx_counter_window + r.drops.rx_repeated_counter, (F1 - F0) / 10);
+    assert_eq!(
+        r.drops.rx_counter_window + r.drops.rx_repeated_counter,
+        (F1 - F0) / 10
+    );
     assert_eq!(c(Fault::ForeignCommand).drops.rx_foreign_command, 1);
     assert_eq!(c(Fault::Implausible).drops.rx_speed_step, (F1 - F0) / 10);
 }
@@ -581,7 +607,11 @@ fn every_interlock_is_needed_by_the_matrix() {
             !failed.is_empty(),
             "with `{name}` off every matrix case still passes: the matrix does not test it"
         );
-        report.push(format!("{name} off: {} fail ({})", failed.len(), failed.join(", ")));
+        report.push(format!(
+            "{name} off: {} fail ({})",
+            failed.len(),
+            failed.join(", ")
+        ));
     }
     println!("{}", report.join("\n"));
 }
@@ -741,5 +771,10 @@ async fn every_case_is_safe_within_one_cycle_and_until_recovery_over_the_async_l
         }
     }
     assert_eq!(n, 24);
-    assert!(failed.is_empty(), "{} failed:\n{}", failed.len(), failed.join("\n"));
+    assert!(
+        failed.is_empty(),
+        "{} failed:\n{}",
+        failed.len(),
+        failed.join("\n")
+    );
 }

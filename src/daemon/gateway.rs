@@ -17,6 +17,7 @@
 
 use std::time::Duration;
 
+use dogsync_can::bus::RxFilter;
 use dogsync_can::codec::CodecError;
 use dogsync_can::frame::Frame;
 use dogsync_can::gate::{AllowRule, Gate, GateConfig, GateStats, Permit, Rejection};
@@ -422,12 +423,48 @@ impl GatewayCore {
     /// The latest valid GBX_SENSORS, if the input is live at `now` (fresh, no fault since).
     pub fn fresh_sensors(&self, now: Duration) -> Option<GbxSensors> {
         let (_, s) = self.sensors?;
-        self.auth.reason_of(Input::Sensors, now).is_none().then_some(s)
+        self.auth
+            .reason_of(Input::Sensors, now)
+            .is_none()
+            .then_some(s)
     }
     /// What the safe-state authority allows at `now`.
     pub fn verdict(&self, now: Duration) -> Verdict {
         self.auth.verdict(now)
     }
+    /// What the core reads on the vehicle bus, as receive filters for that bus's socket: J1939
+    /// address management (address claims, requests) and the contract's EEC1 and CCVS1 (and TC1
+    /// when the core forwards it itself). Everything else there — other nodes' traffic, gearbox
+    /// messages on the wrong bus — the core would only count; a socket with these filters never
+    /// wakes it for them (a flood of foreign frames costs the gateway nothing). Empty (receive
+    /// everything) when one bus carries both sides.
+    pub fn vehicle_rx_filters(&self) -> Vec<RxFilter> {
+        if self.s.same_bus {
+            return Vec::new();
+        }
+        let mut v = vec![
+            RxFilter {
+                id: PGN_ADDRESS_CLAIMED << 8,
+                mask: 0x03FF_0000,
+            },
+            RxFilter {
+                id: PGN_REQUEST << 8,
+                mask: 0x03FF_0000,
+            },
+        ];
+        let mut kinds = vec![Kind::Eec1, Kind::Ccvs1];
+        if self.s.forward_tc1 {
+            kinds.push(Kind::Tc1);
+        }
+        for k in kinds {
+            match self.wire.rx_filter(k) {
+                Some(f) => v.push(f),
+                None => return Vec::new(),
+            }
+        }
+        v
+    }
+
     /// The address TC1 must be addressed to, shared with the TC1 fast path (updated by the core
     /// whenever its claim changes).
     pub fn tc1_destination(&self) -> ClaimedAddress {
@@ -566,7 +603,11 @@ impl GatewayCore {
         // bus's counters), and our own command from another node is a foreign sender.
         let kind = self.wire.kind(frame);
         if let Some(k) = kind {
-            let home = if k.on_gearbox_bus() { on_gearbox } else { on_vehicle };
+            let home = if k.on_gearbox_bus() {
+                on_gearbox
+            } else {
+                on_vehicle
+            };
             if k == Kind::Cmd && on_gearbox {
                 self.foreign_command(now, out);
                 return;
@@ -664,7 +705,12 @@ impl GatewayCore {
             Err(f) => {
                 let d = &mut self.counters.drops;
                 match f {
-                    InputFault::SpeedNotAvailable => d.rx_speed_not_available += 1,
+                    // the sensor says it has no value: no continuity to judge a step against, the
+                    // next available value starts afresh (still three good frames to recover)
+                    InputFault::SpeedNotAvailable => {
+                        d.rx_speed_not_available += 1;
+                        self.step_ref = None;
+                    }
                     InputFault::SpeedTooHigh => d.rx_speed_too_high += 1,
                     InputFault::SpeedStep => d.rx_speed_step += 1,
                     _ => {}
@@ -962,7 +1008,11 @@ impl GatewayCore {
             Some(dl) if now >= dl => {
                 // Stale at least; an earlier reason (e.g. implausible sensors since the last
                 // cycle) is named instead. Either way the deadline is gone once safe.
-                let reason = self.auth.verdict(now).reason.unwrap_or(SafeReason::StaleInput);
+                let reason = self
+                    .auth
+                    .verdict(now)
+                    .reason
+                    .unwrap_or(SafeReason::StaleInput);
                 self.safe_now(now, reason, out);
                 true
             }
@@ -996,7 +1046,8 @@ impl GatewayCore {
     fn emit(&mut self, now: Duration, side: Side, f: Frame, out: &mut Outbox) {
         let v = self.auth.verdict(now);
         let permit = Permit {
-            allow: if v.load { self.duty_bit } else { 0 } | if v.enable { self.enable_bit } else { 0 },
+            allow: if v.load { self.duty_bit } else { 0 }
+                | if v.enable { self.enable_bit } else { 0 },
             why: v.why(),
         };
         match self.gate.check(&f, permit) {
@@ -1144,6 +1195,63 @@ mod tests {
         Duration::from_millis(x)
     }
 
+    #[test]
+    fn the_vehicle_filters_pass_exactly_what_the_core_reads_there() {
+        for forward_tc1 in [true, false] {
+            let mut s = CoreSettings::from_config(&GatewayConfig::reference());
+            s.forward_tc1 = forward_tc1;
+            let g = GatewayCore::new(s, Wire::contract(), Box::new(AlwaysLoad)).unwrap();
+            let filters = g.vehicle_rx_filters();
+            assert!(!filters.is_empty());
+            let wire = Wire::contract();
+            // PGNs of the contract, J1939 management, and others (ET1, AMB, EBC1, DM1), each
+            // with random priority, data page bit, PS (destination or group extension) and SA
+            let pf_ps: [(u32, Option<u32>); 12] = [
+                (0xF0, Some(0x04)),
+                (0xFE, Some(0xF1)),
+                (0x01, None),
+                (0xEE, None),
+                (0xEA, None),
+                (0xF0, Some(0x02)),
+                (0xF0, Some(0x05)),
+                (0xFF, Some(0x10)),
+                (0xFF, Some(0x11)),
+                (0xFE, Some(0xEE)),
+                (0xFE, Some(0xF5)),
+                (0xFE, Some(0xCA)),
+            ];
+            let mut x: u64 = 0x9E37_79B9_7F4A_7C15;
+            let mut next = || {
+                x ^= x << 13;
+                x ^= x >> 7;
+                x ^= x << 17;
+                x
+            };
+            for _ in 0..20_000 {
+                let r = next();
+                let (pf, ps) = pf_ps[(r % 12) as usize];
+                let ps = ps.unwrap_or(((r >> 8) & 0xFF) as u32);
+                let dp = ((r >> 16) & 1) as u32;
+                let prio = ((r >> 20) & 7) as u32;
+                let id =
+                    (prio << 26) | (dp << 24) | (pf << 16) | (ps << 8) | ((r >> 32) & 0xFF) as u32;
+                let f = Frame::new_extended(id, &[0; 8]).unwrap();
+                let pgn = Id::from_raw(id).pgn();
+                let read = pgn == PGN_ADDRESS_CLAIMED
+                    || pgn == PGN_REQUEST
+                    || matches!(wire.kind(&f), Some(Kind::Eec1 | Kind::Ccvs1))
+                    || (forward_tc1 && wire.kind(&f) == Some(Kind::Tc1));
+                let passes = filters.iter().any(|x| x.passes(id));
+                assert_eq!(passes, read, "{id:08X} (forward_tc1 {forward_tc1})");
+            }
+        }
+        // one bus for both sides: no filter
+        let mut s = CoreSettings::from_config(&GatewayConfig::reference());
+        s.same_bus = true;
+        let g = GatewayCore::new(s, Wire::contract(), Box::new(AlwaysLoad)).unwrap();
+        assert!(g.vehicle_rx_filters().is_empty());
+    }
+
     fn sensors(w: &mut Wire, rpm: f64) -> Frame {
         w.encode_sensors(
             0x80,
@@ -1178,7 +1286,11 @@ mod tests {
         for k in 0..RECOVER_FRAMES as u64 {
             t = t0 + 10 * k;
             let c = step(g, io, t, rpm);
-            assert_eq!(c.is_safe(), k + 1 < RECOVER_FRAMES as u64, "warm-up cycle {k}: {c:?}");
+            assert_eq!(
+                c.is_safe(),
+                k + 1 < RECOVER_FRAMES as u64,
+                "warm-up cycle {k}: {c:?}"
+            );
         }
         t
     }
@@ -1286,7 +1398,10 @@ mod tests {
         out.clear();
         g.on_frame(ms(10), Side::Vehicle, &stronger, &mut out);
         assert_eq!(g.address(), Some(0x81));
-        assert_eq!(g.drain_events().next(), Some(Event::AddressLost(Some(0x81))));
+        assert_eq!(
+            g.drain_events().next(),
+            Some(Event::AddressLost(Some(0x81)))
+        );
         // The gate follows the claim: the new claim goes out from SA 0x81.
         assert_eq!(out.len(), 1, "{out:?}");
         assert_eq!((out[0].0, out[0].1.id()), (Side::Vehicle, 0x18EEFF81));
@@ -1397,7 +1512,11 @@ mod tests {
         assert_eq!(g.safe_reason(), Some(SafeReason::Recovering));
         let c = step(&mut g, &mut io, 430, 600.0);
         assert_eq!(c.duty_pct, 100.0);
-        assert_eq!(g.counters().drops.rx_counter_window, 2, "GBX_SENSORS and GBX_STATUS");
+        assert_eq!(
+            g.counters().drops.rx_counter_window,
+            2,
+            "GBX_SENSORS and GBX_STATUS"
+        );
         assert_eq!(g.counters().safe_entries, 1);
         let ev: Vec<Event> = g.drain_events().collect();
         assert!(
@@ -1455,7 +1574,12 @@ mod tests {
         g.start(Duration::ZERO, &mut out);
         let last = warm(&mut g, &mut io, 0, 600.0);
         out.clear();
-        g.on_frame(ms(last + 8), Side::Gearbox, &sensors(&mut io, 4500.0), &mut out);
+        g.on_frame(
+            ms(last + 8),
+            Side::Gearbox,
+            &sensors(&mut io, 4500.0),
+            &mut out,
+        );
         let dl = g.stale_deadline().unwrap();
         assert_eq!(dl, ms(last + 30) + Duration::from_micros(1));
         out.clear();
@@ -1535,7 +1659,11 @@ mod tests {
         assert!(out.is_empty());
         // Only the first frame counts as input (one good frame: recovering), stale 31 ms after it.
         g.cycle(ms(30), &mut out);
-        assert_eq!(g.safe_reason(), Some(SafeReason::Recovering), "30 ms old is not stale yet");
+        assert_eq!(
+            g.safe_reason(),
+            Some(SafeReason::Recovering),
+            "30 ms old is not stale yet"
+        );
         out.clear();
         g.cycle(ms(31), &mut out);
         assert_eq!(g.safe_reason(), Some(SafeReason::StaleInput));
@@ -1622,7 +1750,11 @@ mod tests {
         assert!(out.is_empty());
         // After recovery the receive counters restart (the I/O unit's counter continues anyway)
         // and the inputs must be live again, as at a start.
-        assert_eq!(g.safe_reason(), Some(SafeReason::BusFailed), "until the next cycle");
+        assert_eq!(
+            g.safe_reason(),
+            Some(SafeReason::BusFailed),
+            "until the next cycle"
+        );
         warm(&mut g, &mut io, last + 20, 600.0);
     }
 
@@ -1754,7 +1886,10 @@ mod tests {
         let mut e = a.clone();
         e.timing.stale_input_s = 1.0;
         let why = reload_plan(&a, &e).unwrap_err();
-        assert!(why.contains("timing.stale_input_s") && why.contains("0.03"), "{why}");
+        assert!(
+            why.contains("timing.stale_input_s") && why.contains("0.03"),
+            "{why}"
+        );
         e.timing.stale_input_s = 0.031;
         assert!(reload_plan(&a, &e).is_err());
     }
@@ -1848,7 +1983,11 @@ mod tests {
             }
             out.clear();
             g.cycle(ms(10 * k + 5), &mut out);
-            assert_eq!(cmd_of(&out).is_safe(), k + 1 < RECOVER_FRAMES as u64, "cycle {k}");
+            assert_eq!(
+                cmd_of(&out).is_safe(),
+                k + 1 < RECOVER_FRAMES as u64,
+                "cycle {k}"
+            );
         }
         let c = g.counters();
         assert_eq!(c.drops.rx_counter_window, 15);
@@ -1886,7 +2025,10 @@ mod tests {
             // not given with its "not available" pattern
             None => w
                 .codec
-                .encode("GBX_STATUS", &[("RequestedGear", 1.0), ("CurrentGear", 0.0)])
+                .encode(
+                    "GBX_STATUS",
+                    &[("RequestedGear", 1.0), ("CurrentGear", 0.0)],
+                )
                 .unwrap(),
         }
     }
@@ -1994,7 +2136,12 @@ mod tests {
         let mut out = Outbox::new();
         t += 10;
         g.on_frame(ms(t), Side::Gearbox, &sensors(&mut io, 600.0), &mut out);
-        g.on_frame(ms(t), Side::Gearbox, &status_with(&mut io, Some(3)), &mut out);
+        g.on_frame(
+            ms(t),
+            Side::Gearbox,
+            &status_with(&mut io, Some(3)),
+            &mut out,
+        );
         out.clear();
         g.emit(ms(t + 1), Side::Gearbox, enable, &mut out);
         assert!(cmd_of(&out).is_safe());
@@ -2018,7 +2165,12 @@ mod tests {
                 } else {
                     spoof.encode_sensors(0x80, &GbxSensors::default()).unwrap()
                 };
-                g.on_frame(ms(t) + Duration::from_micros(2000 * j + 1), Side::Vehicle, &f, &mut out);
+                g.on_frame(
+                    ms(t) + Duration::from_micros(2000 * j + 1),
+                    Side::Vehicle,
+                    &f,
+                    &mut out,
+                );
                 spoofed += 1;
             }
             let c = step(&mut g, &mut io, t, 600.0);

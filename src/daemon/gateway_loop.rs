@@ -22,7 +22,7 @@ use std::time::Duration;
 use tokio::sync::{mpsc, oneshot};
 use tokio::time::{Instant, MissedTickBehavior};
 
-use dogsync_can::bus::{now_since_epoch, Bus, BusError, Received, Recorder};
+use dogsync_can::bus::{now_since_epoch, Bus, BusError, Received, Recorder, RxFilter};
 use dogsync_can::candump::Writer;
 use dogsync_can::frame::Frame;
 use dogsync_can::Codec;
@@ -341,6 +341,9 @@ struct Loop<B, F> {
     /// The TC1 fast path, if it runs, and which of its ports are failed.
     tc1: Option<Tc1Path>,
     tc1_down: [bool; 2],
+    /// Receive filters of the vehicle-bus socket ([`GatewayCore::vehicle_rx_filters`]; empty
+    /// when recording).
+    vehicle_filters: Vec<RxFilter>,
 }
 
 /// Run the gateway until [`Control::Shutdown`] (or the control channel closes). `open(iface)`
@@ -396,12 +399,19 @@ where
             (cfg.interfaces.gearbox.clone(), &[Side::Gearbox]),
         ]
     };
+    // the vehicle bus filtered to what the core reads there, unless the recording should hold
+    // all of its traffic
+    let vehicle_filters = match opts.record {
+        None => core.vehicle_rx_filters(),
+        Some(_) => Vec::new(),
+    };
     let mut slots = Vec::new();
     for (iface, sides) in names {
-        let b = open(&iface).map_err(|e| DaemonError::Bus {
+        let mut b = open(&iface).map_err(|e| DaemonError::Bus {
             iface: iface.clone(),
             reason: e.to_string(),
         })?;
+        filter_vehicle(&mut b, sides, &vehicle_filters);
         let bus = Some(wrap(b, &iface, &opts.record, clock));
         slots.push(Slot {
             iface,
@@ -432,6 +442,7 @@ where
         cycle_s = cfg.timing.cycle_s,
         stale_input_s = cfg.timing.stale_input_s,
         recording = opts.record.is_some(),
+        vehicle_rx_filters = vehicle_filters.len(),
         "Gateway started; claiming the J1939 address."
     );
     let mut l = Loop {
@@ -457,6 +468,7 @@ where
         record_write_errors: 0,
         tc1,
         tc1_down: [false; 2],
+        vehicle_filters,
     };
     let now = l.clock.now();
     l.core.start(now, &mut l.out);
@@ -563,6 +575,17 @@ where
     Ok(l.shutdown().await)
 }
 
+/// Set the vehicle bus's receive filters on a socket that carries only the vehicle side. A bus
+/// that refuses them delivers everything (the core judges every frame anyway).
+fn filter_vehicle<B: Bus>(b: &mut B, sides: &[Side], filters: &[RxFilter]) {
+    if filters.is_empty() || sides != [Side::Vehicle] {
+        return;
+    }
+    if let Err(e) = b.set_rx_filters(filters) {
+        tracing::warn!(iface = %b.name(), error = %e, "Could not filter the vehicle bus; receiving all of its traffic.");
+    }
+}
+
 fn wrap<B: Bus>(
     b: B,
     iface: &str,
@@ -637,7 +660,8 @@ where
             let iface = self.slots[i].iface.clone();
             self.slots[i].attempts += 1;
             match (self.open)(&iface) {
-                Ok(b) => {
+                Ok(mut b) => {
+                    filter_vehicle(&mut b, self.slots[i].sides, &self.vehicle_filters);
                     let attempts = self.slots[i].attempts;
                     self.slots[i].bus = Some(wrap(b, &iface, &self.record, self.clock));
                     self.bus_reopens += 1;

@@ -1083,7 +1083,7 @@ mod tests {
         let to = c.summary(Duration::from_secs(1)).timeouts;
         assert_eq!(to.len(), 1);
         assert!((to[0].safe_at_s - to[0].last_cmd_s - 0.050).abs() < 1e-9);
-        assert!((to[0].resumed_s.unwrap() - 0.803).abs() < 1e-9);
+        assert!((to[0].resumed_s.unwrap() - 0.813).abs() < 1e-9);
         // no shift was asked for: both load edges (start, resume) are outside shifts
         let s = c.summary(Duration::from_secs(1));
         assert_eq!(

@@ -113,11 +113,11 @@ impl SafeReason {
                 "the input shaft speed is stuck (constant while the free shaft must decelerate)"
             }
             SafeReason::NoStatus => "no valid GBX_STATUS received yet",
-            SafeReason::StaleStatus => "the shift status is stale (no valid GBX_STATUS within its timeout)",
-            SafeReason::InvalidStatus => "the shift status is not valid (n/a or undefined values)",
-            SafeReason::Recovering => {
-                "an input is back but not yet 3 consecutive good frames long"
+            SafeReason::StaleStatus => {
+                "the shift status is stale (no valid GBX_STATUS within its timeout)"
             }
+            SafeReason::InvalidStatus => "the shift status is not valid (n/a or undefined values)",
+            SafeReason::Recovering => "an input is back but not yet 3 consecutive good frames long",
             SafeReason::ForeignCommand => {
                 "another node sends GW_CSB_CMD on the gearbox bus (until restart)"
             }
@@ -468,7 +468,10 @@ mod tests {
         a.good(Input::Status, ms(t + 20), Some(0));
         let v = a.verdict(ms(t + 20));
         assert_eq!((v.reason, v.load, v.enable), (None, false, false));
-        assert_eq!(v.why(), "the shift phase permits neither load nor dog enable");
+        assert_eq!(
+            v.why(),
+            "the shift phase permits neither load nor dog enable"
+        );
     }
 
     #[test]
@@ -481,7 +484,11 @@ mod tests {
         for k in 0..5 {
             a.good(Input::Sensors, ms(30 + 10 * k), None);
         }
-        assert_eq!(a.verdict(ms(70)).reason, None, "status 50 ms old: not stale");
+        assert_eq!(
+            a.verdict(ms(70)).reason,
+            None,
+            "status 50 ms old: not stale"
+        );
         assert_eq!(a.verdict(ms(71)).reason, Some(SafeReason::StaleStatus));
     }
 
@@ -514,7 +521,9 @@ mod tests {
         let mut off = Authority::new(ms(30), ms(30), Interlocks::all_but("enable_phase").unwrap());
         let t = live_both(&mut off, 0, 3, 0);
         assert!(off.verdict(ms(t)).enable && !off.verdict(ms(t)).load);
-        assert!(Interlocks::NAMES.iter().all(|n| Interlocks::all_but(n).is_some()));
+        assert!(Interlocks::NAMES
+            .iter()
+            .all(|n| Interlocks::all_but(n).is_some()));
         assert_eq!(Interlocks::all_but("nope"), None);
     }
 }

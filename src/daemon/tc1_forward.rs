@@ -331,7 +331,10 @@ impl Tc1Forwarder {
             }
         };
         // TC1 has no actuating signal: no permit needed
-        match self.gate.check(&frame, Permit::deny("TC1 is not actuating")) {
+        match self
+            .gate
+            .check(&frame, Permit::deny("TC1 is not actuating"))
+        {
             Ok(f) => {
                 bump(&c.forwarded);
                 Ok(f)
@@ -529,7 +532,10 @@ mod tests {
             c.drops.tc1_wrong_destination > 500 && c.drops.tc1_rate_limited > 10,
             "{c:?}"
         );
-        assert_eq!(sum.drops.tc1_wrong_destination, c.drops.tc1_wrong_destination);
+        assert_eq!(
+            sum.drops.tc1_wrong_destination,
+            c.drops.tc1_wrong_destination
+        );
         assert_eq!(sum.drops.tc1_rate_limited, c.drops.tc1_rate_limited);
         assert!(
             c.drops.rx_wrong_length > 100 && c.drops.rx_not_data > 50,
@@ -556,18 +562,27 @@ mod tests {
         // no address held (before the claim, or after "cannot claim"): nothing forwarded
         assert_eq!(
             fw.forward(Duration::ZERO, &f),
-            Err(Tc1Drop::WrongDestination { da: 0x03, ours: None })
+            Err(Tc1Drop::WrongDestination {
+                da: 0x03,
+                ours: None
+            })
         );
         to.set(Some(0x81));
         assert!(matches!(
             fw.forward(Duration::from_millis(50), &f),
-            Err(Tc1Drop::WrongDestination { da: 0x03, ours: Some(0x81) })
+            Err(Tc1Drop::WrongDestination {
+                da: 0x03,
+                ours: Some(0x81)
+            })
         ));
         // to 0x81 at priority 0: the contract's id on the gearbox bus
         let p0 = Frame::new_extended(0x0001_8105, f.data()).unwrap();
         let out = fw.forward(Duration::from_millis(100), &p0).unwrap();
         assert_eq!((out.id(), out.data()), (0x0C01_0305, f.data()));
-        let e = fw.forward(Duration::from_millis(150), &f).unwrap_err().to_string();
+        let e = fw
+            .forward(Duration::from_millis(150), &f)
+            .unwrap_err()
+            .to_string();
         assert!(e.contains("0x03") && e.contains("0x81"), "{e}");
         let mut sum = Counters::default();
         fw.counters().add_to(&mut sum);

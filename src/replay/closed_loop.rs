@@ -30,6 +30,9 @@ pub struct Episode {
     pub seed: u64,
 }
 
+/// Cycles (10 ms each) between two episodes in which the I/O unit sends nothing.
+pub const EPISODE_GAP_CYCLES: u64 = 10;
+
 /// A recorded frame: (absolute time, interface, frame).
 pub type Logged = (Duration, &'static str, Frame);
 
@@ -41,7 +44,8 @@ fn enc_err(m: &str, e: dogsync_can::codec::CodecError) -> ReplayError {
     ReplayError::Invalid(format!("encoding {m}: {e}"))
 }
 
-/// Run the episodes back to back (the controller's clock keeps running) from absolute time `t0`.
+/// Run the episodes one after the other, [`EPISODE_GAP_CYCLES`] of I/O-unit silence between them
+/// (the controller's clock keeps running), from absolute time `t0`.
 /// Gearbox frames are on `vcan1`, TC1 / ETC on `vcan0`. `pressure_sensor`: fit the bench sensor.
 /// The gateway core runs with the settings of the repository's `config/gateway.toml`.
 pub fn run(
@@ -69,7 +73,22 @@ pub fn run(
     }
     let mut k: u64 = 0;
     let (mut duty, mut enable) = (0.0, false);
-    for ep in episodes {
+    for (n, ep) in episodes.iter().enumerate() {
+        if n > 0 {
+            // Between episodes the rig restarts: the I/O unit is silent for EPISODE_GAP_CYCLES
+            // while the gateway keeps cycling (safe: stale inputs), so the next episode starts
+            // afresh (a jump of the speeds from one episode's end to the next one's start is then
+            // no implausible step).
+            for _ in 0..EPISODE_GAP_CYCLES {
+                let t_cmd = t0 + Duration::from_millis(10 * k) + Duration::from_micros(3000);
+                gw.cycle(t_cmd - t0, &mut ob);
+                for (side, f) in ob.drain(..) {
+                    out.push((t_cmd, iface(side), f));
+                }
+                k += 1;
+            }
+            (duty, enable) = (0.0, false);
+        }
         let cfg = PlantConfig {
             rig,
             seed: ep.seed,

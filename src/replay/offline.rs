@@ -441,8 +441,18 @@ impl<'a> Offline<'a> {
             sync_phase: v(s.sphase) as u8,
         };
         let cmd = *cmd;
-        span(&mut self.load_open, &mut self.r.load_spans, now_s, cmd.duty_raw > 0);
-        span(&mut self.enable_open, &mut self.r.enable_spans, now_s, cmd.dog_enable == 1);
+        span(
+            &mut self.load_open,
+            &mut self.r.load_spans,
+            now_s,
+            cmd.duty_raw > 0,
+        );
+        span(
+            &mut self.enable_open,
+            &mut self.r.enable_spans,
+            now_s,
+            cmd.dog_enable == 1,
+        );
         // Stand-alone observer: integrate the duty in force since the last command, compare,
         // then apply this command's duty.
         if let Some(tp) = self.obs_t {

@@ -205,7 +205,8 @@ fn enc_err(m: &str, e: dogsync_can::codec::CodecError) -> ReplayError {
     ReplayError::Invalid(format!("encoding {m}: {e}"))
 }
 
-/// Record a session: the planned episodes back to back (the controller's clock keeps running) from
+/// Record a session: the planned episodes one after the other, 100 ms of I/O-unit silence between
+/// them ([`super::closed_loop::EPISODE_GAP_CYCLES`]; the controller's clock keeps running), from
 /// absolute time `t0`. Gearbox frames on `vcan1`, TC1 / ETC / the address claim on `vcan0`. The
 /// gateway is the daemon's own [`GatewayCore`] (settings of the repository's `config/gateway.toml`)
 /// driving `ctl`, as in [`super::closed_loop::run`]: one gateway path for live, replay and sessions.
@@ -245,7 +246,21 @@ pub fn record(
     let mut k: u64 = 0;
     let mut inputs = PlantInputs::default();
     let us = |x: f64| Duration::from_nanos((x * 1e9).round().max(0.0) as u64);
-    for ep in &episodes {
+    for (n, ep) in episodes.iter().enumerate() {
+        if n > 0 {
+            // between episodes the rig restarts: the I/O unit is silent while the gateway keeps
+            // cycling (safe: stale inputs), so the next episode starts afresh
+            for _ in 0..super::closed_loop::EPISODE_GAP_CYCLES {
+                let t_cmd = t0 + Duration::from_millis(10 * k) + Duration::from_micros(3000);
+                gw.cycle(t_cmd - t0, &mut ob);
+                for (side, f) in ob.drain(..) {
+                    out.push((t_cmd, iface(side), f));
+                }
+                k += 1;
+            }
+            inputs.duty = 0.0;
+            inputs.dog_enable = false;
+        }
         let mut plant = Plant::new(p, cfg.plant_config(ep.seed), ep.init)
             .map_err(|e| ReplayError::Invalid(format!("plant: {e}")))?;
         let start_gear = match ep.init {

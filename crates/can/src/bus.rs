@@ -49,6 +49,30 @@ pub trait Bus: Send {
     fn recv(&mut self) -> impl Future<Output = Result<Received, BusError>> + Send;
     /// The interface name (for logs and recordings).
     fn name(&self) -> &str;
+    /// Ask the bus to deliver only the 29-bit data frames that pass one of `filters` (error
+    /// frames are not affected). A hint that saves work: SocketCAN drops the others in the
+    /// kernel; buses that cannot filter deliver everything (the default), and the reader must
+    /// still judge every frame it gets. An empty list delivers everything.
+    fn set_rx_filters(&mut self, filters: &[RxFilter]) -> Result<(), BusError> {
+        let _ = filters;
+        Ok(())
+    }
+}
+
+/// A receive filter over 29-bit identifiers: a data frame passes when `id & mask == self.id & mask`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct RxFilter {
+    /// The identifier bits to match.
+    pub id: u32,
+    /// Which bits of the identifier must match.
+    pub mask: u32,
+}
+
+impl RxFilter {
+    /// Whether an extended data frame with identifier `id` passes.
+    pub fn passes(&self, id: u32) -> bool {
+        (id ^ self.id) & self.mask & 0x1FFF_FFFF == 0
+    }
 }
 
 /// Wall-clock time since the UNIX epoch.
@@ -340,6 +364,13 @@ impl Bus for AnyBus {
             AnyBus::Candump(b) => b.recv().await,
         }
     }
+    fn set_rx_filters(&mut self, filters: &[RxFilter]) -> Result<(), BusError> {
+        match self {
+            AnyBus::SocketCan(b) => b.set_rx_filters(filters),
+            AnyBus::Memory(b) => b.set_rx_filters(filters),
+            AnyBus::Candump(b) => b.set_rx_filters(filters),
+        }
+    }
     fn name(&self) -> &str {
         match self {
             AnyBus::SocketCan(b) => b.name(),
@@ -610,6 +641,29 @@ impl SocketCanBus {
 }
 
 impl Bus for SocketCanBus {
+    /// Kernel filters (`CAN_RAW_FILTER`); error frames stay subscribed as set at open.
+    fn set_rx_filters(&mut self, filters: &[RxFilter]) -> Result<(), BusError> {
+        use socketcan::SocketOptions;
+        if filters.is_empty() {
+            return Ok(());
+        }
+        const EFF: u32 = 0x8000_0000;
+        const RTR: u32 = 0x4000_0000;
+        let f: Vec<socketcan::CanFilter> = filters
+            .iter()
+            .map(|x| {
+                socketcan::CanFilter::new(
+                    (x.id & 0x1FFF_FFFF) | EFF,
+                    (x.mask & 0x1FFF_FFFF) | EFF | RTR,
+                )
+            })
+            .collect();
+        self.sock.set_filters(&f).map_err(|source| BusError::Io {
+            iface: self.name.clone(),
+            source,
+        })
+    }
+
     async fn send(&mut self, frame: &Frame) -> Result<(), BusError> {
         let f = to_socketcan(frame).map_err(|what| BusError::Unsupported {
             bus: self.name.clone(),

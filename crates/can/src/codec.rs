@@ -453,6 +453,25 @@ impl Codec {
         })
     }
 
+    /// The receive filter that passes every 29-bit frame [`Codec::lookup`] can match to `msg`
+    /// (its PGN — PF and, for PDU2, PS — and data page; its SA too where pinned); `None` for an
+    /// 11-bit or unknown message.
+    pub fn rx_filter(&self, msg: MsgId) -> Option<crate::bus::RxFilter> {
+        let e = self.j1939.iter().find(|e| e.msg == msg.0)?;
+        let id = Id::from_raw(self.messages[e.msg as usize].id);
+        let mut mask = if id.is_pdu1() {
+            0x03FF_0000
+        } else {
+            0x03FF_FF00
+        };
+        let mut want = e.key << 8;
+        if let Some(sa) = e.pinned_sa {
+            mask |= 0xFF;
+            want |= u32::from(sa);
+        }
+        Some(crate::bus::RxFilter { id: want, mask })
+    }
+
     /// Which message a frame id matches, if any.
     #[inline]
     pub fn lookup(&self, id: u32, extended: bool) -> Option<MsgId> {

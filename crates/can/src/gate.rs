@@ -530,7 +530,10 @@ mod tests {
         ));
         // Not listed at all: EEC1 (the engine's message).
         let eec1 = codec.encode("EEC1", &[("EngSpeed", 800.0)]).unwrap();
-        assert!(matches!(g.check(&eec1, OK), Err(Rejection::NotAllowed { .. })));
+        assert!(matches!(
+            g.check(&eec1, OK),
+            Err(Rejection::NotAllowed { .. })
+        ));
         let short = Frame::new_extended(ok.id(), &ok.data()[..7]).unwrap();
         assert!(matches!(
             g.check(&short, OK),
@@ -550,7 +553,8 @@ mod tests {
     fn set_source_moves_only_the_named_messages_and_their_safe_frames() {
         let (mut g, mut codec) = setup();
         let ac = |sa: u8| Frame::new_extended(0x18EE_FF00 | u32::from(sa), &[0; 8]).unwrap();
-        let safe_ids = |g: &mut Gate| -> Vec<u32> { g.safe_frames().iter().map(|f| f.id()).collect() };
+        let safe_ids =
+            |g: &mut Gate| -> Vec<u32> { g.safe_frames().iter().map(|f| f.id()).collect() };
         let before = safe_ids(&mut g);
         assert_eq!(g.set_source(&["AddressClaim"], 0x80), 1);
         assert_eq!(g.set_source(&["AddressClaim"], 0x80), 0, "already there");
@@ -629,7 +633,8 @@ mod tests {
         let enable = g.permit_bits("GW_CSB_CMD", &["DogEnable"]).unwrap();
         assert_ne!(duty, enable);
         assert_eq!(
-            g.permit_bits("GW_CSB_CMD", &["CsbSolenoidDuty", "DogEnable"]).unwrap(),
+            g.permit_bits("GW_CSB_CMD", &["CsbSolenoidDuty", "DogEnable"])
+                .unwrap(),
             duty | enable
         );
         let load_only = Permit {
@@ -637,7 +642,9 @@ mod tests {
             why: "the shift phase does not permit dog enable",
         };
         assert!(g.check(&cmd(&mut codec, 100.0, 0.0), load_only).is_ok());
-        let e = g.check(&cmd(&mut codec, 100.0, 1.0), load_only).unwrap_err();
+        let e = g
+            .check(&cmd(&mut codec, 100.0, 1.0), load_only)
+            .unwrap_err();
         assert!(
             matches!(e, Rejection::Unsafe { ref signal, .. } if signal == "DogEnable"),
             "{e}"
@@ -649,7 +656,10 @@ mod tests {
         };
         assert!(g.check(&cmd(&mut codec, 0.0, 1.0), enable_only).is_ok());
         assert!(g.check(&cmd(&mut codec, 0.4, 1.0), enable_only).is_err());
-        assert!(g.permit_bits("GW_CSB_CMD", &["SyncMode"]).is_err(), "not actuating");
+        assert!(
+            g.permit_bits("GW_CSB_CMD", &["SyncMode"]).is_err(),
+            "not actuating"
+        );
         assert!(g.permit_bits("ETC1", &["DogEnable"]).is_err());
     }
 

@@ -665,7 +665,9 @@ mod tests {
         // (each address taken by another higher-priority ECU)
         for (k, lost) in [0xFDu8, 250, 251, 252].into_iter().enumerate() {
             let t = Duration::from_millis(k as u64 + 1);
-            let r = c.handle(t, &claim_from(name(1 + k as u64, false), lost)).unwrap();
+            let r = c
+                .handle(t, &claim_from(name(1 + k as u64, false), lost))
+                .unwrap();
             got.push(Id::from_raw(r.id()).sa());
         }
         assert_eq!(got, [250, 251, 252, ADDR_NULL]);
@@ -700,7 +702,10 @@ mod tests {
         }
         assert_eq!(CANNOT_CLAIM_MAX_DELAY, Duration::from_micros(153_000));
         let (lo, hi) = (delays.iter().min().unwrap(), delays.iter().max().unwrap());
-        assert!(*lo < 20_000 && *hi > 130_000, "spread over 0–153 ms: {lo} … {hi} µs");
+        assert!(
+            *lo < 20_000 && *hi > 130_000,
+            "spread over 0–153 ms: {lo} … {hi} µs"
+        );
         assert!(delays.iter().all(|d| d % 600 == 0), "multiples of 0.6 ms");
         // another NAME draws another sequence
         let first = |n: u64| {
@@ -714,7 +719,11 @@ mod tests {
         let mut other: Vec<Duration> = (40..60).map(first).collect();
         other.sort();
         other.dedup();
-        assert!(other.len() >= 10, "20 NAMEs, {} distinct first delays", other.len());
+        assert!(
+            other.len() >= 10,
+            "20 NAMEs, {} distinct first delays",
+            other.len()
+        );
     }
 
     #[test]
@@ -728,18 +737,28 @@ mod tests {
         assert_eq!(c.claimant(0x81), Some(name(5, false)));
         // the strong one moves to 0x90: 0x81 is free again
         c.handle(Duration::from_millis(2), &claim_from(name(5, false), 0x90));
-        assert_eq!((c.claimant(0x81), c.claimant(0x90)), (None, Some(name(5, false))));
+        assert_eq!(
+            (c.claimant(0x81), c.claimant(0x90)),
+            (None, Some(name(5, false)))
+        );
         let r = c
             .handle(Duration::from_millis(3), &claim_from(name(20, false), 0x03))
             .unwrap();
-        assert_eq!(Id::from_raw(r.id()).sa(), 0x81, "not the reserved 0x80, 0x81 free again");
+        assert_eq!(
+            Id::from_raw(r.id()).sa(),
+            0x81,
+            "not the reserved 0x80, 0x81 free again"
+        );
         // a global request clears the table (everyone answers again)
         let req = Frame::new_extended(0x18EAFF10, &[0x00, 0xEE, 0x00]).unwrap();
         assert!(c.handle(Duration::from_millis(4), &req).is_some());
         assert_eq!((c.claimant(0x82), c.claimant(0x90)), (None, None));
         // a NAME that cannot claim holds nothing
         c.handle(Duration::from_millis(5), &claim_from(name(77, false), 0x84));
-        c.handle(Duration::from_millis(6), &claim_from(name(77, false), ADDR_NULL));
+        c.handle(
+            Duration::from_millis(6),
+            &claim_from(name(77, false), ADDR_NULL),
+        );
         assert_eq!(c.claimant(0x84), None);
         // a start forgets everything
         c.handle(Duration::from_millis(7), &claim_from(name(78, false), 0x85));
@@ -748,16 +767,23 @@ mod tests {
     }
 
     #[test]
-    fn a_weaker_contender_on_our_address_is_not_its_claimant_and_an_address_held_by_one_is_the_last_resort() {
+    fn a_weaker_contender_on_our_address_is_not_its_claimant_and_an_address_held_by_one_is_the_last_resort(
+    ) {
         let mut c = AddressClaimer::new(name(30, true), 0x03, (128, 129)).unwrap();
         c.start(Duration::ZERO);
-        assert!(c.handle(Duration::from_millis(1), &claim_from(name(99, true), 0x03)).is_some());
+        assert!(c
+            .handle(Duration::from_millis(1), &claim_from(name(99, true), 0x03))
+            .is_some());
         assert_eq!(c.claimant(0x03), None, "we defended it");
         // 128 weaker-held, 129 free: 129 first; losing 129, 128 (the weaker must move)
         c.handle(Duration::from_millis(2), &claim_from(name(98, true), 128));
-        let r = c.handle(Duration::from_millis(3), &claim_from(name(1, false), 0x03)).unwrap();
+        let r = c
+            .handle(Duration::from_millis(3), &claim_from(name(1, false), 0x03))
+            .unwrap();
         assert_eq!(Id::from_raw(r.id()).sa(), 129);
-        let r = c.handle(Duration::from_millis(4), &claim_from(name(2, false), 129)).unwrap();
+        let r = c
+            .handle(Duration::from_millis(4), &claim_from(name(2, false), 129))
+            .unwrap();
         assert_eq!(Id::from_raw(r.id()).sa(), 128);
     }
 

@@ -314,6 +314,23 @@ impl Wire {
         Ok(Self::typed(&ids, &s, d))
     }
 
+    /// The receive filter of one contract message (see [`Codec::rx_filter`]).
+    pub fn rx_filter(&self, k: Kind) -> Option<crate::bus::RxFilter> {
+        let i = &self.ids;
+        let id = match k {
+            Kind::Eec1 => i.eec1,
+            Kind::Ccvs1 => i.ccvs1,
+            Kind::Tc1 => i.tc1,
+            Kind::Etc1 => i.etc1,
+            Kind::Etc2 => i.etc2,
+            Kind::Sensors => i.sensors,
+            Kind::Status => i.status,
+            Kind::Cmd => i.cmd,
+            Kind::SyncStatus => i.sync_status,
+        };
+        self.codec.rx_filter(id)
+    }
+
     /// The contract message of `f` by its identifier (pinned source addresses included), `None` for
     /// other frames. Pure: no counter state is touched.
     pub fn kind(&self, f: &Frame) -> Option<Kind> {

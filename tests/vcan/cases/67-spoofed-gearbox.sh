@@ -2,10 +2,12 @@
 # bus sends GBX_STATUS and GBX_SENSORS every 2 ms (all signals n/a, counter +1, valid checksum) and a
 # node on the gearbox bus sends them from SA 0x42 every 10 ms (the gateway pins the I/O unit's SA
 # 0x80, `j1939.io_unit_sa`). Pass: every shift engages with one load phase and one dog enable (the
-# spoofed frames change nothing), the gateway counts the vehicle-bus frames as wrong-bus and the SA
-# 0x42 ones as unknown, refuses no genuine gearbox frame for its counter (before the bus check
-# came first it refused hundreds: the vehicle-bus frames moved the gearbox bus's replay window),
-# and never actuates from stale or invalid inputs.
+# spoofed frames change nothing), the vehicle-bus frames never reach the gateway (its vehicle
+# socket's kernel filter passes only what it reads there: rx_wrong_bus 0; over an unfiltered bus the
+# core counts them as wrong-bus, tests/safety_matrix.rs), the SA 0x42 ones are counted as unknown,
+# no genuine gearbox frame is refused for its counter (before the bus check came first hundreds
+# were: the vehicle-bus frames moved the gearbox bus's replay window), and the gateway never
+# actuates from stale or invalid inputs.
 . "$REPO/tests/vcan/lib.sh"
 need_dogsync gateway plant replay
 python3 - <<'PY' >spoof.log
@@ -57,8 +59,8 @@ out = {"rx_wrong_bus": d["rx_wrong_bus"], "sent_vehicle": s0, "rx_unknown": d["r
        "rx_repeated_counter": d["rx_repeated_counter"]}
 print(json.dumps(out))
 bad = []
-# every spoofed frame the gateway's socket received is counted (a receiver overrun may lose some)
-if not (0.95 * s0 <= d["rx_wrong_bus"] <= s0): bad.append("rx_wrong_bus is not the vehicle-bus spoofed frames")
+# the vehicle socket's kernel filter keeps the gearbox messages sent there away from the gateway
+if d["rx_wrong_bus"] != 0: bad.append("gearbox messages on the vehicle bus reached the gateway through its filter")
 if not (0.95 * s1 <= d["rx_unknown"]): bad.append("rx_unknown does not count the SA 0x42 frames")
 if d["rx_counter_window"] > 2: bad.append("genuine gearbox frames refused by the replay window")
 for b in bad: print("FAIL:", b, file=sys.stderr)

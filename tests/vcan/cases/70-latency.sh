@@ -1,5 +1,5 @@
-# Frame-in -> frame-out latency, side by side in the same VM: TC1 frames (gear 1) sent on vcan0 at
-# 200 Hz are forwarded to vcan1 by (a) a minimal C SocketCAN read->write loop (tests/vcan/c/echo.c),
+# Frame-in -> frame-out latency, side by side in the same VM: TC1 frames (gear 1) sent on vcan0 every
+# 30 ms (the gateway forwards at most one TC1 per 25 ms after two in a row) are forwarded to vcan1 by (a) a minimal C SocketCAN read->write loop (tests/vcan/c/echo.c),
 # (b) the project's SocketCAN Bus in a tokio loop (`dogsync cansock-echo forward`), (c) `dogsync gateway`,
 # which forwards TC1 from the vehicle bus to the gearbox bus as it arrives, on its TC1 fast path (a
 # dedicated thread with blocking sockets; VCAN_LAT_IN_LOOP=1 also measures `gateway --tc1-in-loop`, the
@@ -15,7 +15,7 @@
 # the case (default 0: a speed goal is measured, not a pass/fail gate of CI — on the emulated CPU the
 # median ratio moved between 1.00 and 1.43 over five runs with the TC1 fast path, 1.43 on an idle host).
 . "$REPO/tests/vcan/lib.sh"
-N=${VCAN_LAT_FRAMES:-400}
+N=${VCAN_LAT_FRAMES:-250}
 ROUNDS=${VCAN_LAT_ROUNDS:-2}
 measure() { # NAME CMD...: start CMD, send N TC1 frames, stop it, write NAME.json
   local name=$1; shift
@@ -26,7 +26,7 @@ measure() { # NAME CMD...: start CMD, send N TC1 frames, stop it, write NAME.jso
     sleep 0.5   # past the address claim
   fi
   capture_start "$name.cap" vcan0 vcan1
-  cangen vcan0 -e -I 0C010305 -L 8 -D FFFF7EFFFFFFFFFF -g 5 -n "$N"
+  cangen vcan0 -e -I 0C010305 -L 8 -D FFFF7EFFFFFFFFFF -g 30 -n "$N"
   sleep 0.3
   capture_stop
   kill -TERM $pid; wait $pid || true

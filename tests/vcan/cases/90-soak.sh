@@ -25,8 +25,8 @@
 # skipped (overrun) cycles <= 2 % (the VM's CPU is emulated and shared with the host's jobs; the
 # figures are printed); counters consistent: the gateway's frames out equal the capture's
 # frames from it, its frames in equal the capture's frames to it plus the load generator's count,
-# every contract frame valid (canlog.py check), its drop counters 0 except rx_unknown = the load
-# generator's frames.
+# every contract frame valid (canlog.py check), its drop counters 0 (its vehicle socket's kernel
+# filter passes only what the gateway reads, so the load generator's frames never reach it).
 . "$REPO/tests/vcan/lib.sh"
 need_dogsync gateway plant
 S=${VCAN_SOAK_S:-75}
@@ -165,8 +165,7 @@ maxpt=${VCAN_SOAK_MAX_PLANT_TIMEOUTS:-$((S / 10))}
 echo "plant command timeouts: $ptimeouts (allowed $maxpt)"
 [ -n "$ptimeouts" ] && [ "$ptimeouts" -le "$maxpt" ] || fail "the plant hit its 50 ms command timeout $ptimeouts times (allowed $maxpt)"
 # counters: every contract frame valid; the gateway's frames out = the capture's frames from it;
-# its frames in = the capture's frames to it + the load generator's; its only drops are the load
-# generator's unknown PGNs
+# its frames in = the capture's frames to it (the load generator's never reach it); no drops
 $CANLOG check cap.log | tee check.json || fail "capture check failed"
 python3 - <<'PY' | tee counters.json || fail "counters inconsistent"
 import json, os, re, sys
@@ -187,28 +186,28 @@ loadgen = int(lg.group(1)) if lg else None
 sent = sum(1 for f in frames if (f.id & 0xFF) == 0x03 or (f.iface == "vcan1" and canlog.pgn_of(f.id) == 256))
 heard = sum(1 for f in frames if not ((f.id & 0xFF) == 0x03 or (f.iface == "vcan1" and canlog.pgn_of(f.id) == 256)))
 out = {"gateway_frames_out": field("frames_out"), "capture_frames_from_gateway": sent,
-       "gateway_frames_in": field("frames_in"), "capture_frames_to_gateway_plus_loadgen": heard + (loadgen or 0),
+       "gateway_frames_in": field("frames_in"), "capture_frames_to_gateway": heard,
        "loadgen_sent": loadgen, "gateway_cycles": field("cycles"), "gateway_overruns": field("overruns"),
        "gateway_drops_nonzero": {k: v for k, v in d.items() if v},
        "gateway_missed_frames": field("missed_frames")}
 # frames lost before the gateway (counter steps of 2-3: a kernel queue overflow, say) in a
-# fault-free soak would also break frames_in == capture + loadgen; said on their own here
+# fault-free soak would also break frames_in == capture; said on their own here
 if out["gateway_missed_frames"]:
     errs.append(f"the gateway inferred {out['gateway_missed_frames']} lost frames from counter steps")
 if out["gateway_frames_out"] != sent:
     errs.append(f"the gateway says it sent {out['gateway_frames_out']} frames, the capture has {sent} from it")
 if loadgen is None:
     errs.append("loadgen reported no count")
-elif out["gateway_frames_in"] != heard + loadgen:
-    errs.append(f"the gateway says it received {out['gateway_frames_in']} frames, the buses carried {heard + loadgen} to it")
+elif out["gateway_frames_in"] != heard:
+    errs.append(f"the gateway says it received {out['gateway_frames_in']} frames, the buses carried {heard} to it (the load generator's filtered out)")
 neutrals = int(os.environ["SOAK_NEUTRALS"])
 out["neutral_requests"] = neutrals
 # Fault-free: every contract frame the gateway receives is accepted (the replay window takes the
-# sender's next counter after a pause too), only the load generator's frames are unknown.
+# sender's next counter after a pause too), and nothing is unknown.
 if any(v for k, v in d.items() if k != "rx_unknown"):
     errs.append(f"the gateway dropped frames in a fault-free soak: {out['gateway_drops_nonzero']}")
-if d.get("rx_unknown", 0) != (loadgen or 0):
-    errs.append(f"rx_unknown {d.get('rx_unknown')} differs from the load generator's {loadgen} frames")
+if d.get("rx_unknown", 0) != 0:
+    errs.append(f"rx_unknown {d.get('rx_unknown')}: the load generator's frames passed the gateway's kernel filter")
 print(json.dumps(out))
 for e in errs:
     print("error:", e, file=sys.stderr)
