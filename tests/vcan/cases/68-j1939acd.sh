@@ -1,5 +1,5 @@
 # J1939-81 address claim against the kernel's can-j1939 stack (can-utils' j1939acd, an address
-# claiming daemon on a J1939 socket) on vcan0:
+# claiming daemon on a J1939 socket) on its own vehicle bus vcanj:
 # 1. a lower-priority NAME asking for 0x03 only leaves the gateway's address alone (it learns from
 #    the gateway's answer to its request that 0x03 is held by a higher-priority NAME and gives up);
 # 2. a higher-priority NAME claiming 0x03 makes the gateway move to 0x81 (its first alternative;
@@ -8,35 +8,43 @@
 #    the null address at once, and answers each later request for the address claim with it after a
 #    pseudo-random delay of 0–153 ms (J1939-81), not at once.
 . "$REPO/tests/vcan/lib.sh"
+# The kernel's can-j1939 stack (Debian 6.1) can keep references to an interface after its sockets
+# are closed, and deleting that interface then blocks for ever ("waiting for vcan0 to become
+# free"): the case uses an interface of its own, which the harness never deletes.
+J=vcanj
+ip link show dev $J >/dev/null 2>&1 || { ip link add dev $J type vcan && ip link set up $J; } || fail "cannot create $J"
+export DOGSYNC__INTERFACES__VEHICLE=$J
 need_dogsync gateway
 command -v j1939acd >/dev/null || skip "can-utils has no j1939acd"
 command -v cansend >/dev/null || skip "no cansend"
 GW_NAME=8000030000500003      # config/gateway.toml
 WEAK=A000000000000001         # higher value = lower priority than the gateway's
 STRONG=1000000000000001
-capture_start cap.log vcan0
+capture_start cap.log $J
 start_gateway gw1.log
-wait_frame vcan0 0CF00203 30 || fail "no ETC1 from 0x03"
+wait_frame $J 0CF00203 30 || fail "no ETC1 from 0x03"
 # 1. lower priority: no free address in its range, exits without claiming
-rc=0; timeout 10 j1939acd -v -r 3 -a 3 "$WEAK" vcan0 >weak.out 2>&1 || rc=$?
+rc=0; timeout 10 j1939acd -v -r 3 -a 3 "$WEAK" $J >weak.out 2>&1 || rc=$?
 cat weak.out | tail -3
-grep -q "no free address" weak.out || fail "the lower-priority j1939acd did not give up on 0x03 (exit $rc)"
-wait_frame vcan0 0CF00203 2 || fail "ETC1 no longer from 0x03 after the lower-priority NAME"
+# j1939acd gives up with "no free address to use" or "no address left", depending on its state when
+# the gateway's claim reaches it
+grep -Eq "no free address|no address left" weak.out || fail "the lower-priority j1939acd did not give up on 0x03 (exit $rc)"
+wait_frame $J 0CF00203 2 || fail "ETC1 no longer from 0x03 after the lower-priority NAME"
 # 2. higher priority: takes 0x03 (1.25 s after its request), the gateway moves
-j1939acd -v -r 3 -a 3 "$STRONG" vcan0 >strong.out 2>&1 &
+j1939acd -v -r 3 -a 3 "$STRONG" $J >strong.out 2>&1 &
 acd=$!
-wait_frame vcan0 18EEFF81 10 || { cat strong.out; fail "the gateway did not announce 0x81"; }
-wait_frame vcan0 0CF00281 2 || fail "no ETC1 from 0x81"
+wait_frame $J 18EEFF81 10 || { cat strong.out; fail "the gateway did not announce 0x81"; }
+wait_frame $J 0CF00281 2 || fail "no ETC1 from 0x81"
 kill -TERM $acd; wait $acd 2>/dev/null || true
 stop_gateway
 grep -q "Lost the J1939 address" gw1.log || fail "the gateway did not log losing 0x03"
 # 3. not arbitrary-address capable: cannot claim, delayed answers to requests
 DOGSYNC__J1939__NAME=0x0000030000500003 start_gateway gw2.log
-j1939acd -v -r 3 -a 3 0000000000000001 vcan0 >strong2.out 2>&1 &
+j1939acd -v -r 3 -a 3 0000000000000001 $J >strong2.out 2>&1 &
 acd=$!
-wait_frame vcan0 18EEFFFE 10 || { tail gw2.log; fail "no cannot-claim from the gateway"; }
+wait_frame $J 18EEFFFE 10 || { tail gw2.log; fail "no cannot-claim from the gateway"; }
 sleep 0.5
-for i in 1 2 3 4 5 6; do cansend vcan0 18EAFF21#00EE00; sleep 0.4; done
+for i in 1 2 3 4 5 6; do cansend $J 18EAFF21#00EE00; sleep 0.4; done
 sleep 0.3
 kill -TERM $acd; wait $acd 2>/dev/null || true
 stop_gateway

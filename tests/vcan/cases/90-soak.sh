@@ -5,9 +5,10 @@
 # a 29-bit data frame with 8 bytes is 131 bits (SOF 1, arbitration 32, control 6, data 64, CRC 16,
 # ACK 2, EOF 7, intermission 3; stuff bits not counted, i.e. the most frames a bus can carry), so
 # 100 % = 250000 / 131 = 1908.4 frames/s and 80 % = 1526.7 frames/s. tests/vcan/c/loadgen.c adds
-# 1526.7 - 200 frames/s of non-contract PGNs from SA 0x30 (the contract traffic on vcan0 is 230-240
-# frames/s: EEC1 and ETC1 100, TC1 20, CCVS1 and ETC2 10, less while a daemon starts); the load is
-# measured from the kernel's vcan0 tx_packets counter over the run and must be >= 80 %.
+# 1526.7 - 150 frames/s of non-contract PGNs from SA 0x30 (the contract traffic on vcan0 is 230-240
+# frames/s: EEC1 and ETC1 100, TC1 20, CCVS1 and ETC2 10, less while a daemon starts; the 80-90
+# frames/s over the target leave room for that start and for the load generator falling behind);
+# the load is measured from the kernel's vcan0 tx_packets counter over the run and must be >= 80 %.
 # Scenario: generated, the shift pattern VCAN_SOAK_PATTERN (default "1 0": a launch from standstill
 # into gear 1, back to neutral) repeated every VCAN_SOAK_STEP_S (default 2.5 s) per step for the
 # whole run, the vehicle held at standstill (DOGSYNC__PLANT__DRIVE_ACCEL_M_S2=0) so that the pattern
@@ -26,7 +27,9 @@
 # figures are printed); counters consistent: the gateway's frames out equal the capture's
 # frames from it, its frames in equal the capture's frames to it plus the load generator's count,
 # every contract frame valid (canlog.py check), its drop counters 0 (its vehicle socket's kernel
-# filter passes only what the gateway reads, so the load generator's frames never reach it).
+# filter passes only what the gateway reads, so the load generator's frames never reach it) but for
+# one refused frame after each silence over 30 ms of GBX_SENSORS or GBX_STATUS (counted in the
+# capture: the replay window resynchronises by two consecutive frames).
 . "$REPO/tests/vcan/lib.sh"
 need_dogsync gateway plant
 S=${VCAN_SOAK_S:-75}
@@ -36,7 +39,7 @@ MAX_GAP=${VCAN_SOAK_MAX_GAP_MS:-50}
 RSS_BOUND=${VCAN_SOAK_RSS_KB:-1024}
 FULL=$(awk 'BEGIN{printf "%.1f", 250000 / 131}')
 TARGET=$(awk -v f="$FULL" 'BEGIN{printf "%.1f", 0.8 * f}')
-EXTRA=$(awk -v t="$TARGET" 'BEGIN{printf "%.1f", t - 200}')
+EXTRA=$(awk -v t="$TARGET" 'BEGIN{printf "%.1f", t - 150}')
 # the scenario: the pattern repeated until S seconds
 python3 - "$S" "$STEP" "$PATTERN" >soak.toml <<'PY'
 import sys
@@ -202,9 +205,23 @@ elif out["gateway_frames_in"] != heard:
     errs.append(f"the gateway says it received {out['gateway_frames_in']} frames, the buses carried {heard} to it (the load generator's filtered out)")
 neutrals = int(os.environ["SOAK_NEUTRALS"])
 out["neutral_requests"] = neutrals
-# Fault-free: every contract frame the gateway receives is accepted (the replay window takes the
-# sender's next counter after a pause too), and nothing is unknown.
-if any(v for k, v in d.items() if k != "rx_unknown"):
+# Fault-free: every contract frame the gateway receives is accepted, but for one: after a silence
+# of a counter message (no frame for more than the replay window's 30 ms, which the emulated CPU
+# causes now and then) the window resynchronises by two consecutive frames, so the first frame
+# after each silence is refused (rx_counter_window). The silences are counted in the capture (its
+# kernel timestamps are the gateway's; gaps within 1 ms of 30 ms may go either way). Nothing is
+# unknown.
+silences = {}
+for name, cid in (("GBX_SENSORS", 0x0CFF1080), ("GBX_STATUS", 0x0CFF1180)):
+    ts = [f.t for f in frames if f.iface == "vcan1" and f.id == cid]
+    gaps = [b - a for a, b in zip(ts, ts[1:])]
+    silences[name] = (sum(1 for g in gaps if g > 0.031), sum(1 for g in gaps if g > 0.029))
+lo, hi = sum(v[0] for v in silences.values()), sum(v[1] for v in silences.values())
+out["counter_message_silences"] = {k: v[0] for k, v in silences.items()}
+cw = d.get("rx_counter_window", 0)
+if not lo <= cw <= hi:
+    errs.append(f"rx_counter_window {cw}: the capture has {lo}-{hi} silences over 30 ms of GBX_SENSORS/GBX_STATUS (one refused frame each)")
+if any(v for k, v in d.items() if k not in ("rx_unknown", "rx_counter_window")):
     errs.append(f"the gateway dropped frames in a fault-free soak: {out['gateway_drops_nonzero']}")
 if d.get("rx_unknown", 0) != 0:
     errs.append(f"rx_unknown {d.get('rx_unknown')}: the load generator's frames passed the gateway's kernel filter")
