@@ -12,6 +12,10 @@ cargo test --release 2>&1
 tests/can/tools.sh
 # systemd units in systemd/ pass `systemd-analyze verify` (host; installs systemd if missing).
 tests/systemd/verify.sh
+# The Debian package: cargo deb, lintian, installed into a clean bookworm root (installs what it needs).
+tests/deb/run.sh
+# arm64: cross-built with Debian's cross linker, tests and sim under qemu-user (installs what it needs).
+tests/arm64/run.sh
 # Closed loop over real SocketCAN (vcan) inside a qemu VM; installs its own packages. Keep last.
 tests/vcan/run.sh
 echo "all tiers passed"
