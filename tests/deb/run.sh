@@ -75,10 +75,12 @@ if [ -z "$notconf" ] && [ -s "$WORK/conffiles" ]; then ok "every file in /etc is
 # ---- clean root -----------------------------------------------------------------------------------
 mkdir -p "$CACHE"
 base=$CACHE/bookworm-minbase-systemd.tar
-if [ ! -s "$base" ] || [ "${DEB_REFRESH:-0}" = 1 ]; then
+if [ ! -f "$base" ] || [ ! -s "$base" ] || [ "${DEB_REFRESH:-0}" = 1 ]; then
   tm=$(date +%s)
   log "making the clean root (mmdebstrap --variant=minbase --include=systemd bookworm)"
-  mmdebstrap --quiet --variant=minbase --include=systemd bookworm "$base.tmp" >"$WORK/mmdebstrap.log" 2>&1 \
+  # --format=tar: mmdebstrap otherwise guesses the format from the output name (a directory here)
+  rm -rf "$base" "$base.tmp"
+  mmdebstrap --quiet --format=tar --variant=minbase --include=systemd bookworm "$base.tmp" >"$WORK/mmdebstrap.log" 2>&1 \
     || { tail -20 "$WORK/mmdebstrap.log"; bad "mmdebstrap"; echo "deb: $pass passed, $fail failed"; exit 1; }
   mv "$base.tmp" "$base"
   log "clean root made in $(( $(date +%s) - tm )) s"
