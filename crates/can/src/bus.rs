@@ -1,5 +1,5 @@
 //! The async `Bus` trait (send a frame / receive a frame with its timestamp) and its three
-//! implementations: SocketCAN (`socketcan::tokio::CanSocket`), in-memory (tokio broadcast channel,
+//! implementations: SocketCAN (a raw socket read with `recvmsg`, in tokio's reactor), in-memory (tokio broadcast channel,
 //! many endpoints on one virtual bus), and candump files (replay with recorded timing / record).
 //! [`Recorder`] wraps any bus and writes everything it sends and receives to a candump file.
 //!
@@ -7,6 +7,7 @@
 
 use super::candump::{self, CandumpError, ReadOptions, Reader, Writer};
 use super::frame::Frame;
+use super::health::QueueDrops;
 use super::schedule::Schedule;
 use std::future::Future;
 use std::path::Path;
@@ -26,6 +27,10 @@ pub enum BusError {
     Closed(String),
     #[error("bus {bus}: receiver fell behind and lost {lost} frames")]
     Overrun { bus: String, lost: u64 },
+    /// The kernel dropped frames at the socket's full receive queue (SO_RXQ_OVFL); the next
+    /// `recv` returns the frame read with this report.
+    #[error("CAN interface {iface}: the kernel dropped {lost} received frames (socket receive queue full)")]
+    QueueOverflow { iface: String, lost: u64 },
     #[error("bus {bus}: {what} is not supported")]
     Unsupported { bus: String, what: String },
     #[error("bus {bus}: {source}")]
@@ -516,11 +521,19 @@ impl<B: Bus> Bus for MaybeRecorded<B> {
 
 // ---------------------------------------------------------------- SocketCAN
 
-/// A classic-CAN SocketCAN raw socket through `socketcan::tokio::CanSocket`.
+/// A classic-CAN SocketCAN raw socket (`socketcan::CanSocket`, non-blocking, in tokio's reactor).
+/// Frames are read with `recvmsg`, which also brings the kernel's receive timestamp and the
+/// socket's receive-queue drop count (SO_RXQ_OVFL): frames the kernel dropped because this socket
+/// did not read fast enough are reported as [`BusError::QueueOverflow`] before the next frame.
+/// Error frames (bus-off, error-passive, restarts, ...) are subscribed to and received like frames
+/// ([`crate::health`] decodes them).
 pub struct SocketCanBus {
-    sock: socketcan::tokio::CanSocket,
+    sock: tokio::io::unix::AsyncFd<socketcan::CanSocket>,
     name: String,
     kernel_timestamps: bool,
+    drops: QueueDrops,
+    /// The frame read with a drop report, returned by the next `recv`.
+    pending: Option<Received>,
 }
 
 /// Convert our frame to a socketcan frame.
@@ -561,28 +574,158 @@ pub fn from_socketcan(frame: &socketcan::CanFrame) -> Result<Frame, String> {
     r.map_err(|e| e.to_string())
 }
 
-impl SocketCanBus {
-    /// Open interface `iface` (e.g. `vcan0`). Kernel receive timestamps are used when available.
-    pub fn open(iface: &str) -> Result<SocketCanBus, BusError> {
-        use socketcan::SocketOptions;
-        let io = |source| BusError::Io {
-            iface: iface.to_string(),
-            source,
+/// Size of a classic `struct can_frame` (CAN_MTU).
+pub const CAN_MTU: usize = 16;
+
+/// Our frame from the bytes of a classic `struct can_frame` (native byte order identifier with
+/// the EFF/RTR/ERR flags, length, padding, 8 data bytes).
+pub fn from_can_frame_bytes(b: &[u8]) -> Result<Frame, String> {
+    const EFF: u32 = 0x8000_0000;
+    const RTR: u32 = 0x4000_0000;
+    const ERR: u32 = 0x2000_0000;
+    if b.len() != CAN_MTU {
+        return Err(format!(
+            "a {}-byte read is not a classic CAN frame ({CAN_MTU} bytes)",
+            b.len()
+        ));
+    }
+    let raw = u32::from_ne_bytes([b[0], b[1], b[2], b[3]]);
+    let len = b[4] as usize;
+    let r = if raw & ERR != 0 {
+        Frame::new_error(raw & 0x1FFF_FFFF, &b[8..8 + len.min(8)])
+    } else if raw & RTR != 0 {
+        let id = if raw & EFF != 0 {
+            raw & 0x1FFF_FFFF
+        } else {
+            raw & 0x7FF
         };
-        let sock = socketcan::tokio::CanSocket::open(iface).map_err(io)?;
-        let kernel_timestamps = sock.set_recv_timestamp(true).is_ok();
-        // Error frames are useful in recordings; ignore failure on drivers that refuse.
-        let _ = sock.set_error_filter_accept_all();
-        Ok(SocketCanBus {
-            sock,
-            name: iface.to_string(),
-            kernel_timestamps,
-        })
+        Frame::new_remote(id, raw & EFF != 0, len.min(8) as u8)
+    } else if len > 8 {
+        return Err(format!("classic CAN frame with length {len}"));
+    } else {
+        let id = if raw & EFF != 0 {
+            raw & 0x1FFF_FFFF
+        } else {
+            raw & 0x7FF
+        };
+        Frame::new(id, raw & EFF != 0, &b[8..8 + len])
+    };
+    r.map_err(|e| e.to_string())
+}
+
+/// One `recvmsg` on a CAN raw socket (blocking or not, as the socket is): the frame bytes
+/// (length; decode them with [`from_can_frame_bytes`]), the kernel's receive timestamp
+/// (SCM_TIMESTAMPNS, when enabled) and the socket's cumulative drop count (SO_RXQ_OVFL, when
+/// enabled with [`enable_queue_drop_reports`]; the kernel leaves it out while it is 0).
+pub fn recvmsg_can(
+    fd: std::os::fd::RawFd,
+    buf: &mut [u8; CAN_MTU],
+) -> std::io::Result<(usize, Option<Duration>, Option<u32>)> {
+    // cmsg space for a timespec and a u32, generously (u64-aligned)
+    let mut ctrl = [0u64; 16];
+    let mut iov = libc::iovec {
+        iov_base: buf.as_mut_ptr().cast(),
+        iov_len: buf.len(),
+    };
+    // SAFETY: msghdr is plain data; every pointer set below outlives the recvmsg call.
+    let mut msg: libc::msghdr = unsafe { std::mem::zeroed() };
+    msg.msg_iov = &mut iov;
+    msg.msg_iovlen = 1;
+    msg.msg_control = ctrl.as_mut_ptr().cast();
+    msg.msg_controllen = std::mem::size_of_val(&ctrl) as _;
+    // SAFETY: fd is an open socket; msg points at valid buffers of the given lengths.
+    let n = unsafe { libc::recvmsg(fd, &mut msg, 0) };
+    if n < 0 {
+        return Err(std::io::Error::last_os_error());
+    }
+    let (mut ts, mut drops) = (None, None);
+    // SAFETY: the CMSG_* macros walk the control buffer the kernel filled in (bounded by
+    // msg_controllen); each payload is read unaligned with its documented type.
+    unsafe {
+        let mut c = libc::CMSG_FIRSTHDR(&msg);
+        while !c.is_null() {
+            let (level, ty) = ((*c).cmsg_level, (*c).cmsg_type);
+            let data = libc::CMSG_DATA(c);
+            if level == libc::SOL_SOCKET && ty == libc::SCM_TIMESTAMPNS {
+                let t: libc::timespec = std::ptr::read_unaligned(data.cast());
+                if t.tv_sec >= 0 {
+                    ts = Some(Duration::new(t.tv_sec as u64, t.tv_nsec as u32));
+                }
+            } else if level == libc::SOL_SOCKET && ty == libc::SO_RXQ_OVFL {
+                drops = Some(std::ptr::read_unaligned(data.cast::<u32>()));
+            }
+            c = libc::CMSG_NXTHDR(&msg, c);
+        }
+    }
+    Ok((n as usize, ts, drops))
+}
+
+/// Ask the kernel to report the socket's cumulative receive-queue drop count with every frame
+/// (SO_RXQ_OVFL, Linux 2.6.33).
+pub fn enable_queue_drop_reports(fd: std::os::fd::RawFd) -> std::io::Result<()> {
+    set_int_opt(fd, libc::SO_RXQ_OVFL, 1)
+}
+
+fn set_int_opt(fd: std::os::fd::RawFd, name: libc::c_int, v: libc::c_int) -> std::io::Result<()> {
+    // SAFETY: setsockopt with a pointer to a c_int of the size given.
+    let r = unsafe {
+        libc::setsockopt(
+            fd,
+            libc::SOL_SOCKET,
+            name,
+            (&v as *const libc::c_int).cast(),
+            std::mem::size_of::<libc::c_int>() as libc::socklen_t,
+        )
+    };
+    if r < 0 {
+        Err(std::io::Error::last_os_error())
+    } else {
+        Ok(())
     }
 }
 
 impl SocketCanBus {
-    /// Receive only 29-bit data frames with exactly these identifiers (kernel filter).
+    /// Open interface `iface` (e.g. `vcan0`): kernel receive timestamps, the receive-queue drop
+    /// count (SO_RXQ_OVFL) and every error frame class, where the kernel allows them.
+    pub fn open(iface: &str) -> Result<SocketCanBus, BusError> {
+        use socketcan::{Socket, SocketOptions};
+        use std::os::fd::AsRawFd;
+        let io = |source| BusError::Io {
+            iface: iface.to_string(),
+            source,
+        };
+        let sock = socketcan::CanSocket::open(iface).map_err(io)?;
+        sock.set_nonblocking(true).map_err(io)?;
+        let kernel_timestamps = set_int_opt(sock.as_raw_fd(), libc::SO_TIMESTAMPNS, 1).is_ok();
+        // Both are reported by the kernel since 2.6.33 / 2.6.25; a socket without them still works.
+        let _ = enable_queue_drop_reports(sock.as_raw_fd());
+        let _ = sock.set_error_filter_accept_all();
+        // SAFETY: `sock` owns its descriptor, an open CAN socket, for as long as the AsyncFd owns it.
+        let sock = unsafe { tokio::io::unix::AsyncFd::register(sock) }
+            .map_err(|e| io(std::io::Error::from(e)))?;
+        Ok(SocketCanBus {
+            sock,
+            name: iface.to_string(),
+            kernel_timestamps,
+            drops: QueueDrops::new(),
+            pending: None,
+        })
+    }
+
+    /// Frames the kernel dropped at this socket's receive queue since it was opened.
+    pub fn queue_drops(&self) -> u64 {
+        self.drops.total()
+    }
+
+    fn io(&self, source: std::io::Error) -> BusError {
+        BusError::Io {
+            iface: self.name.clone(),
+            source,
+        }
+    }
+
+    /// Receive only 29-bit data frames with exactly these identifiers (kernel filter; error
+    /// frames still arrive).
     pub fn filter_extended_ids(&self, ids: &[u32]) -> Result<(), BusError> {
         use socketcan::SocketOptions;
         const EFF: u32 = 0x8000_0000;
@@ -592,11 +735,9 @@ impl SocketCanBus {
             .map(|&id| socketcan::CanFilter::new(id | EFF, 0x1FFF_FFFF | EFF | RTR))
             .collect();
         self.sock
+            .get_ref()
             .set_filters(&filters)
-            .map_err(|source| BusError::Io {
-                iface: self.name.clone(),
-                source,
-            })
+            .map_err(|e| self.io(e))
     }
 
     /// Receive everything except the classic 29-bit data frames whose identifier matches `id`
@@ -606,22 +747,18 @@ impl SocketCanBus {
         const EFF: u32 = 0x8000_0000;
         const RTR: u32 = 0x4000_0000;
         let f = socketcan::CanFilter::new_inverted((id & 0x1FFF_FFFF) | EFF, mask | EFF | RTR);
-        self.sock.set_filters(&[f]).map_err(|source| BusError::Io {
-            iface: self.name.clone(),
-            source,
-        })
+        self.sock
+            .get_ref()
+            .set_filters(&[f])
+            .map_err(|e| self.io(e))
     }
 
     /// Stamp received frames with the time they are read (`now_since_epoch`) instead of the
-    /// kernel's receive timestamp: a plain read instead of recvmsg with a control message.
+    /// kernel's receive timestamp.
     pub fn disable_kernel_timestamps(&mut self) -> Result<(), BusError> {
-        use socketcan::SocketOptions;
-        self.sock
-            .set_recv_timestamp(false)
-            .map_err(|source| BusError::Io {
-                iface: self.name.clone(),
-                source,
-            })?;
+        use std::os::fd::AsRawFd;
+        set_int_opt(self.sock.get_ref().as_raw_fd(), libc::SO_TIMESTAMPNS, 0)
+            .map_err(|e| self.io(e))?;
         self.kernel_timestamps = false;
         Ok(())
     }
@@ -629,13 +766,9 @@ impl SocketCanBus {
     /// Receive nothing (a transmit-only socket).
     pub fn drop_all_rx(&self) -> Result<(), BusError> {
         use socketcan::SocketOptions;
-        self.sock
-            .set_filter_drop_all()
-            .map_err(|source| BusError::Io {
-                iface: self.name.clone(),
-                source,
-            })?;
-        let _ = self.sock.set_error_filter_drop_all();
+        let s = self.sock.get_ref();
+        s.set_filter_drop_all().map_err(|e| self.io(e))?;
+        let _ = s.set_error_filter_drop_all();
         Ok(())
     }
 }
@@ -658,42 +791,52 @@ impl Bus for SocketCanBus {
                 )
             })
             .collect();
-        self.sock.set_filters(&f).map_err(|source| BusError::Io {
-            iface: self.name.clone(),
-            source,
-        })
+        self.sock.get_ref().set_filters(&f).map_err(|e| self.io(e))
     }
 
     async fn send(&mut self, frame: &Frame) -> Result<(), BusError> {
+        use socketcan::Socket;
         let f = to_socketcan(frame).map_err(|what| BusError::Unsupported {
             bus: self.name.clone(),
             what,
         })?;
         self.sock
-            .write_frame(f)
+            .async_io(tokio::io::Interest::WRITABLE, |s| s.write_frame(&f))
             .await
-            .map_err(|source| BusError::Io {
-                iface: self.name.clone(),
-                source,
-            })
+            .map_err(|e| self.io(e))
     }
 
     async fn recv(&mut self) -> Result<Received, BusError> {
-        let io = |source| BusError::Io {
-            iface: self.name.clone(),
-            source,
-        };
-        let (f, t) = if self.kernel_timestamps {
-            let (f, st) = self.sock.read_frame_with_timestamp().await.map_err(io)?;
-            (f, st.duration_since(UNIX_EPOCH).unwrap_or(Duration::ZERO))
-        } else {
-            (self.sock.read_frame().await.map_err(io)?, now_since_epoch())
-        };
-        let frame = from_socketcan(&f).map_err(|what| BusError::Unsupported {
+        use std::os::fd::AsRawFd;
+        if let Some(r) = self.pending.take() {
+            return Ok(r);
+        }
+        let mut buf = [0u8; CAN_MTU];
+        let (n, ts, drops) = self
+            .sock
+            .async_io(tokio::io::Interest::READABLE, |s| {
+                recvmsg_can(s.as_raw_fd(), &mut buf)
+            })
+            .await
+            .map_err(|e| self.io(e))?;
+        let frame = from_can_frame_bytes(&buf[..n]).map_err(|what| BusError::Unsupported {
             bus: self.name.clone(),
             what,
         })?;
-        Ok(Received { frame, t })
+        let t = match ts {
+            Some(t) if self.kernel_timestamps => t,
+            _ => now_since_epoch(),
+        };
+        let r = Received { frame, t };
+        let lost = drops.map_or(0, |d| self.drops.update(d));
+        if lost > 0 {
+            self.pending = Some(r);
+            return Err(BusError::QueueOverflow {
+                iface: self.name.clone(),
+                lost,
+            });
+        }
+        Ok(r)
     }
 
     fn name(&self) -> &str {
@@ -889,6 +1032,41 @@ mod tests {
             assert_eq!(from_socketcan(&s).unwrap(), f, "{f:?}");
         }
         assert!(to_socketcan(&Frame::new_fd(1, false, &[0; 12], false, false).unwrap()).is_err());
+    }
+
+    #[test]
+    fn raw_can_frame_bytes_decode_every_kind_and_refuse_the_rest() {
+        fn raw(id: u32, len: u8, data: &[u8]) -> Vec<u8> {
+            let mut b = vec![0u8; CAN_MTU];
+            b[..4].copy_from_slice(&id.to_ne_bytes());
+            b[4] = len;
+            b[8..8 + data.len()].copy_from_slice(data);
+            b
+        }
+        let d = [1, 2, 3, 4, 5, 6, 7, 8];
+        assert_eq!(
+            from_can_frame_bytes(&raw(0x8CFF_1080, 8, &d)).unwrap(),
+            Frame::new_extended(0x0CFF1080, &d).unwrap()
+        );
+        assert_eq!(
+            from_can_frame_bytes(&raw(0x123, 2, &d[..2])).unwrap(),
+            Frame::new_standard(0x123, &[1, 2]).unwrap()
+        );
+        assert_eq!(
+            from_can_frame_bytes(&raw(0x4000_0321, 4, &[])).unwrap(),
+            Frame::new_remote(0x321, false, 4).unwrap()
+        );
+        assert_eq!(
+            from_can_frame_bytes(&raw(0xC000_0321, 0, &[])).unwrap(),
+            Frame::new_remote(0x321, true, 0).unwrap()
+        );
+        // an error frame: CAN_ERR_FLAG | CAN_ERR_BUSOFF
+        let e = from_can_frame_bytes(&raw(0x2000_0040, 8, &[0; 8])).unwrap();
+        assert!(e.is_error());
+        assert_eq!(e.id(), crate::health::class::BUS_OFF);
+        assert!(from_can_frame_bytes(&raw(0x123, 9, &d)).is_err());
+        assert!(from_can_frame_bytes(&[0u8; 72]).is_err(), "a CAN FD frame");
+        assert!(from_can_frame_bytes(&[0u8; 8]).is_err());
     }
 
     #[test]

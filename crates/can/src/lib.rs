@@ -4,7 +4,8 @@
 //! May use `dogsync-base` only (no physics): the layer every daemon, recording tool and diagnosis
 //! sits on. `wire` is the typed view of the contract messages; `fault` injects bus faults for tests.
 //!
-//! Pure core: `frame`, `j1939`, `dbc`, `codec`, `candump` (parsing/formatting), `gate` — no tokio, no
+//! Pure core: `frame`, `j1939`, `dbc`, `codec`, `candump` (parsing/formatting), `gate`, `health`
+//! (controller state from error frames, kernel queue drops) — no tokio, no
 //! sockets, time is an argument. `bus` is the I/O shell.
 //!
 //! A gateway cycle in miniature (in-memory buses; the same code runs on `SocketCanBus`):
@@ -52,6 +53,7 @@ pub mod dbc;
 pub mod fault;
 pub mod frame;
 pub mod gate;
+pub mod health;
 pub mod j1939;
 pub mod schedule;
 pub mod wire;
