@@ -1,9 +1,9 @@
 //! The REAL gateway loop with the TC1 fast path (`daemon::tc1_path`: its own thread, blocking
 //! ports) over in-memory buses, in real time (the thread cannot follow a paused tokio clock):
 //! TC1 is forwarded once (by the thread, not a second time by the core), its counts are in the
-//! run summary, `--record` holds the received TC1 and its forwarded copy, a failed fast-path port
-//! is a bus failure (safe command at once, recovery after the reopen), and shutdown stops the
-//! thread.
+//! run summary, `--record` holds the received TC1 and its forwarded copy, the kernel's receive-queue
+//! drops its port reports are counted (not a failure), a failed fast-path port is a bus failure
+//! (safe command at once, recovery after the reopen), and shutdown stops the thread.
 
 mod common;
 use common::AlwaysLoad;
@@ -145,6 +145,39 @@ impl Tc1Port for FailingSender {
     }
 }
 
+/// A vehicle port whose kernel reports `lost` dropped frames with the `at`-th frame received (as
+/// `SocketCanPort` does from SO_RXQ_OVFL): the report first, the frame on the next read.
+struct DropReporting {
+    inner: MemoryPort,
+    seen: u32,
+    at: u32,
+    lost: u64,
+    pending: Option<Frame>,
+}
+
+impl Tc1Port for DropReporting {
+    fn recv(&mut self, timeout: Duration) -> Result<Option<Frame>, BusError> {
+        if let Some(f) = self.pending.take() {
+            return Ok(Some(f));
+        }
+        let r = self.inner.recv(timeout)?;
+        if let Some(f) = r {
+            self.seen += 1;
+            if self.seen == self.at {
+                self.pending = Some(f);
+                return Err(BusError::QueueOverflow {
+                    iface: "vcan0".into(),
+                    lost: self.lost,
+                });
+            }
+        }
+        Ok(r)
+    }
+    fn send(&mut self, f: &Frame) -> Result<(), BusError> {
+        self.inner.send(f)
+    }
+}
+
 struct Rig {
     vcan0: VirtualBus,
     gbx: Heard,
@@ -154,8 +187,9 @@ struct Rig {
     gearbox_opens: Arc<AtomicU32>,
 }
 
-/// Gateway with the fast path; the gearbox port fails its `fail_at`-th send (0: never).
-fn start(record: Option<Arc<Mutex<Writer>>>, fail_at: u32) -> Rig {
+/// Gateway with the fast path; the gearbox port fails its `fail_at`-th send (0: never); with
+/// `drops` = (at, lost) the vehicle port reports `lost` kernel queue drops with its `at`-th frame.
+fn start(record: Option<Arc<Mutex<Writer>>>, fail_at: u32, drops: Option<(u32, u64)>) -> Rig {
     let vcan0 = VirtualBus::new("vcan0", 4096);
     let vcan1 = VirtualBus::new("vcan1", 4096);
     let gbx = spawn_listener(vcan1.endpoint());
@@ -180,7 +214,17 @@ fn start(record: Option<Arc<Mutex<Writer>>>, fail_at: u32) -> Rig {
         let p: Box<dyn Tc1Port> = match side {
             Side::Vehicle => {
                 vo.fetch_add(1, Ordering::SeqCst);
-                Box::new(MemoryPort::receiver(v.endpoint(), f))
+                let inner = MemoryPort::receiver(v.endpoint(), f);
+                match drops {
+                    Some((at, lost)) => Box::new(DropReporting {
+                        inner,
+                        seen: 0,
+                        at,
+                        lost,
+                        pending: None,
+                    }),
+                    None => Box::new(inner),
+                }
             }
             Side::Gearbox => {
                 let n = go.fetch_add(1, Ordering::SeqCst);
@@ -268,7 +312,7 @@ async fn tc1_is_forwarded_once_by_the_fast_path_counted_and_recorded() {
     std::fs::create_dir_all(&dir).unwrap();
     let path = dir.join("gw.log");
     let w = Arc::new(Mutex::new(Writer::create(&path, None).unwrap()));
-    let r = start(Some(w), 0);
+    let r = start(Some(w), 0, None);
     tokio::time::sleep(ms(100)).await;
     let sent = console(&r.vcan0, 60, 8).await;
     tokio::time::sleep(ms(100)).await;
@@ -353,8 +397,36 @@ async fn tc1_is_forwarded_once_by_the_fast_path_counted_and_recorded() {
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn kernel_queue_drops_of_the_fast_path_are_counted_and_the_frame_they_came_with_forwarded() {
+    let r = start(None, 0, Some((10, 7)));
+    tokio::time::sleep(ms(100)).await;
+    let sent = console(&r.vcan0, 30, 0).await;
+    tokio::time::sleep(ms(100)).await;
+    let gbx = r.gbx.clone();
+    let opens = (
+        r.vehicle_opens.load(Ordering::SeqCst),
+        r.gearbox_opens.load(Ordering::SeqCst),
+    );
+    let (s, _) = stop(r).await;
+    let c = &s.counters;
+    assert_eq!(c.drops.rx_queue_overflow, 7, "{:?}", c.drops);
+    assert_eq!(c.drops.total(), 7, "{:?}", c.drops);
+    // not a failure: no reopen, no safe state for it, and the 10th frame was forwarded too
+    assert_eq!((opens, s.bus_failures), ((1, 1), 0));
+    assert_eq!(c.tc1_forwarded, 30, "{c:?}");
+    let fwd: Vec<Frame> = gbx
+        .lock()
+        .unwrap()
+        .iter()
+        .map(|x| x.1)
+        .filter(is_tc1)
+        .collect();
+    assert_eq!(fwd, sent);
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn a_failed_fast_path_port_is_a_bus_failure_safe_at_once_then_recovers() {
-    let r = start(None, 10);
+    let r = start(None, 10, None);
     tokio::time::sleep(ms(150)).await;
     let sent = console(&r.vcan0, 80, 0).await;
     tokio::time::sleep(ms(100)).await;

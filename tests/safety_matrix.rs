@@ -1,10 +1,11 @@
 //! The gateway's safety matrix, in the style of opendbc's safety tests: for every required input
 //! (GBX_SENSORS, GBX_STATUS) and every fault — lost, stale (read late, dated by its arrival), on
 //! the wrong bus, from a spoofed source address, replayed, n/a values, implausible values,
-//! intermittent (bad every other frame), a valid status whose phase forbids actuation — and a
-//! foreign sender of our GW_CSB_CMD: the command is safe (duty 0, DogEnable 0) from the first cycle
+//! intermittent (bad every other frame), a valid status whose phase forbids actuation — a
+//! foreign sender of our GW_CSB_CMD, and the CAN controller of the gearbox or the vehicle bus
+//! reporting bus-off (a SocketCAN error frame) while valid frames keep arriving: the command is safe (duty 0, DogEnable 0) from the first cycle
 //! after the fault is detectable and stays safe until the input has recovered (3 good frames in a
-//! row); faults that must not matter (wrong-bus, spoofed-SA and replayed frames *next to* the
+//! row; after a bus-off, 3 good frames after the controller's restart report); faults that must not matter (wrong-bus, spoofed-SA and replayed frames *next to* the
 //! genuine stream) leave the command stream exactly as in the fault-free run.
 //!
 //! The same table runs over the real [`GatewayCore`] (frames and cycles interleaved by a scripted
@@ -84,9 +85,15 @@ enum Fault {
     PhaseForbids,
     /// A GW_CSB_CMD (duty 100 %, DogEnable 1) from another node on the gearbox bus, once.
     ForeignCommand,
+    /// The gearbox bus's controller reports bus-off (error frame) 5 ms into the window and its
+    /// restart at the window's end; the genuine frames go on throughout (queued before, or
+    /// received by a controller that only cannot send). Once.
+    GearboxBusOff,
+    /// The same on the vehicle bus. Once.
+    VehicleBusOff,
 }
 
-const FAULTS: [Fault; 13] = [
+const FAULTS: [Fault; 15] = [
     Fault::Lost,
     Fault::Stale,
     Fault::WrongBus,
@@ -100,6 +107,8 @@ const FAULTS: [Fault; 13] = [
     Fault::Intermittent,
     Fault::PhaseForbids,
     Fault::ForeignCommand,
+    Fault::GearboxBusOff,
+    Fault::VehicleBusOff,
 ];
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -108,12 +117,15 @@ struct Case {
     fault: Fault,
 }
 
-/// Every case of the matrix (the foreign command and the forbidding phase once each).
+/// Every case of the matrix (the foreign command, the bus-offs and the forbidding phase once each).
 fn cases() -> Vec<Case> {
     let mut v = Vec::new();
     for input in [Input::Sensors, Input::Status] {
         for fault in FAULTS {
-            let once = matches!(fault, Fault::ForeignCommand) && input == Input::Status;
+            let once = matches!(
+                fault,
+                Fault::ForeignCommand | Fault::GearboxBusOff | Fault::VehicleBusOff
+            ) && input == Input::Status;
             let status_only = fault == Fault::PhaseForbids && input == Input::Sensors;
             if !once && !status_only {
                 v.push(Case { input, fault });
@@ -305,6 +317,17 @@ fn traffic(case: Option<Case>) -> Vec<Ev> {
                     .unwrap();
                 push(&mut evs, (F0 + 5) * 1000, Side::Gearbox, f);
             }
+            Fault::GearboxBusOff | Fault::VehicleBusOff => {
+                use dogsync_can::health::class;
+                let side = if c.fault == Fault::GearboxBusOff {
+                    Side::Gearbox
+                } else {
+                    Side::Vehicle
+                };
+                let err = |cls: u32| Frame::new_error(cls, &[0; 8]).unwrap();
+                push(&mut evs, (F0 + 5) * 1000, side, err(class::BUS_OFF));
+                push(&mut evs, F1 * 1000, side, err(class::RESTARTED));
+            }
             _ => {}
         }
     }
@@ -418,7 +441,7 @@ fn detectable_us(case: Case) -> u64 {
             let first_bad = if k0 % 2 == 1 { k0 } else { k0 + 1 };
             (10 * first_bad + OFFSET) * 1000
         }
-        Fault::ForeignCommand => (F0 + 5) * 1000,
+        Fault::ForeignCommand | Fault::GearboxBusOff | Fault::VehicleBusOff => (F0 + 5) * 1000,
         Fault::WrongBusAlongside | Fault::SpoofedSaAlongside | Fault::ReplayedAlongside => {
             unreachable!("no effect expected")
         }
@@ -438,7 +461,8 @@ fn recovered_us(case: Case) -> u64 {
         Fault::Stale => (F1 - 10 + OFFSET + READ_LATE) * 1000,
         // a permitting phase is enough at once (the input never stopped being valid)
         Fault::PhaseForbids => first,
-        // no silence at the receiver: the next good frames count at once
+        // no silence at the receiver: the next good frames count at once (after a restart the
+        // receive counters restart, and the first frame is accepted)
         _ => first + (n - 1) * 10_000,
     }
 }
@@ -556,7 +580,7 @@ fn every_case_is_safe_within_one_cycle_and_until_recovery_over_the_core() {
         .iter()
         .filter_map(|(c, r)| r.as_ref().err().map(|e| format!("{c:?}: {e}")))
         .collect();
-    assert_eq!(results.len(), 24);
+    assert_eq!(results.len(), 26);
     assert!(
         failed.is_empty(),
         "{} failed:\n{}",
@@ -591,6 +615,15 @@ fn the_matrix_counts_what_it_refused() {
     );
     assert_eq!(c(Fault::ForeignCommand).drops.rx_foreign_command, 1);
     assert_eq!(c(Fault::Implausible).drops.rx_speed_step, (F1 - F0) / 10);
+    // error frames are counted by class, never as drops
+    let free = run_core(None, Interlocks::ALL).1;
+    for f in [Fault::GearboxBusOff, Fault::VehicleBusOff] {
+        let b = c(f);
+        let e = b.can_errors;
+        assert_eq!((e.error_frames, e.bus_off, e.restarts), (2, 1, 1), "{f:?}");
+        assert_eq!(b.drops, free.drops, "{f:?}");
+        assert_eq!(b.safe_entries, free.safe_entries + 1, "{f:?}: the bus-off");
+    }
 }
 
 #[test]
@@ -628,6 +661,13 @@ struct LateBus {
     late: Option<(u32, Instant, Instant)>,
     /// (due, frame, arrival)
     held: VecDeque<(Instant, Frame, Instant)>,
+    /// Frames arriving in this window are dropped at a full receive queue, as the kernel does
+    /// when the gateway does not read in time: reported with the next frame
+    /// (`BusError::QueueOverflow`, what `SocketCanBus` makes of SO_RXQ_OVFL), which the next
+    /// read returns.
+    overflow: Option<(Instant, Instant)>,
+    lost: u64,
+    pending: Option<Received>,
 }
 
 /// The wall-clock stamp of an instant of the (paused) tokio clock: now's wall clock less the
@@ -641,6 +681,9 @@ impl Bus for LateBus {
         self.inner.send(frame).await
     }
     async fn recv(&mut self) -> Result<Received, BusError> {
+        if let Some(r) = self.pending.take() {
+            return Ok(r);
+        }
         loop {
             if let Some(&(due, frame, at)) = self.held.front() {
                 if Instant::now() >= due {
@@ -656,6 +699,17 @@ impl Bus for LateBus {
                 r = self.inner.recv() => {
                     let r = r?;
                     let now = Instant::now();
+                    if let Some((a, b)) = self.overflow {
+                        if now >= a && now < b {
+                            self.lost += 1;
+                            continue;
+                        }
+                        if self.lost > 0 {
+                            self.pending = Some(Received { frame: r.frame, t: now_since_epoch() });
+                            let lost = std::mem::take(&mut self.lost);
+                            return Err(BusError::QueueOverflow { iface: self.inner.name().into(), lost });
+                        }
+                    }
                     if let Some((id, a, b)) = self.late {
                         let in_window = now >= a && now < b;
                         if r.frame.id() == id && (in_window || !self.held.is_empty()) {
@@ -677,6 +731,14 @@ impl Bus for LateBus {
 
 /// Run one case over the real loop; the commands with their times since the start.
 async fn run_loop(case: Option<Case>) -> (Vec<Sent>, Counters) {
+    let (sent, counters, _) = run_loop_with(case, false).await;
+    (sent, counters)
+}
+
+/// [`run_loop`]; with `overflow` the gearbox socket's receive queue overflows in the fault window
+/// (every frame arriving then dropped by the kernel, reported with the next). Also returns the
+/// summary's bus failures.
+async fn run_loop_with(case: Option<Case>, overflow: bool) -> (Vec<Sent>, Counters, u64) {
     let vehicle = VirtualBus::new("vcan0", 4096);
     let gearbox = VirtualBus::new("vcan1", 4096);
     let evs = traffic(case);
@@ -707,10 +769,14 @@ async fn run_loop(case: Option<Case>) -> (Vec<Sent>, Counters) {
         } else {
             (gb.endpoint(), late)
         };
+        let overflow = (overflow && iface != "vcan0").then(|| (t0 + ms(F0), t0 + ms(F1)));
         Ok(LateBus {
             inner,
             late,
             held: VecDeque::new(),
+            overflow,
+            lost: 0,
+            pending: None,
         })
     };
     let (ctl, rx) = mpsc::channel(4);
@@ -755,7 +821,40 @@ async fn run_loop(case: Option<Case>) -> (Vec<Sent>, Counters) {
     let mut v = sent.lock().unwrap().clone();
     // the shutdown's safe frame is not part of the run
     v.retain(|s| s.t_us < END * 1000);
-    (v, summary.counters)
+    (v, summary.counters, summary.bus_failures)
+}
+
+#[tokio::test(start_paused = true)]
+async fn a_kernel_receive_queue_overflow_is_counted_and_its_lost_frames_are_lost_inputs() {
+    // Every gearbox frame of the fault window dropped at the socket's full queue: for the
+    // authority both inputs are lost (judged as the lost case: both have the same timeout), the
+    // loop counts the kernel's report, does not take it for a failed socket, and goes on reading.
+    let reference = run_loop(None).await;
+    let (sent, counters, bus_failures) = run_loop_with(None, true).await;
+    let lost_case = Case {
+        input: Input::Sensors,
+        fault: Fault::Lost,
+    };
+    judge(lost_case, &sent, &counters, &reference).unwrap();
+    let in_window = traffic(None)
+        .iter()
+        .filter(|e| e.side == Side::Gearbox && (F0 * 1000..F1 * 1000).contains(&e.arrive_us))
+        .count() as u64;
+    assert_eq!(
+        in_window,
+        2 * (F1 - F0) / 10,
+        "GBX_SENSORS and GBX_STATUS every 10 ms"
+    );
+    assert_eq!(
+        counters.drops.rx_queue_overflow, in_window,
+        "{:?}",
+        counters.drops
+    );
+    assert_eq!(bus_failures, 0, "a queue overflow is no socket failure");
+    // every frame not dropped was received: the one the report came with included
+    let (_, rc) = &reference;
+    assert_eq!(counters.rx_frames + in_window, rc.rx_frames);
+    assert_eq!(counters.safe_entries, rc.safe_entries + 1);
 }
 
 #[tokio::test(start_paused = true)]
@@ -770,7 +869,7 @@ async fn every_case_is_safe_within_one_cycle_and_until_recovery_over_the_async_l
             failed.push(format!("{c:?}: {e}"));
         }
     }
-    assert_eq!(n, 24);
+    assert_eq!(n, 26);
     assert!(
         failed.is_empty(),
         "{} failed:\n{}",

@@ -136,7 +136,13 @@ async fn forward(
     }
     eprintln!("cansock-echo: forwarding {input} -> {output}");
     loop {
-        let r = rx.recv().await?;
+        let r = match rx.recv().await {
+            Err(dogsync_can::bus::BusError::QueueOverflow { lost, .. }) => {
+                eprintln!("cansock-echo: the kernel dropped {lost} frames on {input} (receive queue full)");
+                continue;
+            }
+            r => r?,
+        };
         tx.send(&r.frame).await?;
     }
 }

@@ -7,8 +7,9 @@
 //! Whether actuation is allowed is decided in one place, the receive side's safe-state authority
 //! ([`super::safety::Authority`]): the safe state — exhaust, dog enable off — is commanded at once
 //! when a required input (GBX_SENSORS, GBX_STATUS) is not live (lost, stale, n/a, implausible, fewer
-//! than 3 good frames since), another node sends our GW_CSB_CMD, a bus failed, or at shutdown; with
-//! live inputs the shift phase limits load and dog enable. The TX safety gate
+//! than 3 good frames since), another node sends our GW_CSB_CMD, a bus failed, a CAN controller is
+//! bus-off (its SocketCAN error frames, `dogsync_can::health`), or at shutdown; with live inputs the
+//! shift phase limits load and dog enable. The TX safety gate
 //! ([`dogsync_can::gate::Gate`]) every frame leaves through only reads that decision (a
 //! [`dogsync_can::gate::Permit`]). Frames are checked against the bus the contract puts their
 //! message on before their counter enters the replay window. The J1939 address claim (PGN 60928)
@@ -21,6 +22,7 @@ use dogsync_can::bus::RxFilter;
 use dogsync_can::codec::CodecError;
 use dogsync_can::frame::Frame;
 use dogsync_can::gate::{AllowRule, Gate, GateConfig, GateStats, Permit, Rejection};
+use dogsync_can::health::{BusHealth, ControllerState, ErrorCounts, ErrorFrame, Transition};
 use dogsync_can::j1939::{
     AddressClaimer, ClaimState, Id, Name, ADDR_NULL, PGN_ADDRESS_CLAIMED, PGN_REQUEST,
 };
@@ -152,6 +154,8 @@ pub struct Drops {
     pub rx_overrun: u64,
     /// Received frames stamped before the gateway started (not frames of this run).
     pub rx_before_start: u64,
+    /// Frames the kernel dropped at a full socket receive queue (SO_RXQ_OVFL).
+    pub rx_queue_overflow: u64,
     /// TC1 from another source address than the shift console's (not forwarded).
     pub tc1_foreign_source: u64,
     /// TC1 not addressed to the gateway's claimed address (not forwarded).
@@ -182,6 +186,7 @@ impl Drops {
     pub fn total(&self) -> u64 {
         self.rx_unknown
             + self.rx_not_data
+            + self.rx_queue_overflow
             + self.rx_wrong_length
             + self.rx_bad_checksum
             + self.rx_repeated_counter
@@ -230,6 +235,8 @@ pub struct Counters {
     /// Frames of counter-carrying messages that never arrived, inferred from counter steps
     /// (`can::codec::RxStats::missed`): a single lost frame is counted here, not only as a gap.
     pub rx_missed_frames: u64,
+    /// What the SocketCAN error frames of both buses reported (`can::health`).
+    pub can_errors: ErrorCounts,
     pub drops: Drops,
 }
 
@@ -241,6 +248,8 @@ pub enum Event {
     AddressClaimed(u8),
     /// Another ECU with a higher-priority NAME took our address; `None`: no address left.
     AddressLost(Option<u8>),
+    /// The CAN controller of a bus changed state (error frames, restart, reopened socket).
+    BusState(Side, Transition),
 }
 
 /// The gateway's own messages on the vehicle bus, sent from its claimed J1939 address.
@@ -288,6 +297,9 @@ pub struct GatewayCore {
     status: Option<GbxStatus>,
     eec1: Option<Eec1>,
     bus_failed: [bool; 2],
+    /// The controller of each bus, from its error frames; `bus_off` holds the safe state.
+    health: [BusHealth; 2],
+    bus_off: [bool; 2],
     shutdown: bool,
     /// The state last commanded (for the entry/exit events).
     safe: Option<SafeReason>,
@@ -348,6 +360,8 @@ impl GatewayCore {
             status: None,
             eec1: None,
             bus_failed: [false; 2],
+            health: [BusHealth::default(), BusHealth::default()],
+            bus_off: [false; 2],
             shutdown: false,
             safe: Some(SafeReason::NoInput),
             last_out: SyncOutputs::default(),
@@ -400,6 +414,11 @@ impl GatewayCore {
     pub fn counters(&self) -> Counters {
         Counters {
             rx_missed_frames: self.wire.codec.missed_frames(),
+            can_errors: {
+                let mut c = *self.health[0].counts();
+                c.add(self.health[1].counts());
+                c
+            },
             ..self.counters
         }
     }
@@ -564,6 +583,52 @@ impl GatewayCore {
             // like a start: the counters restart, and the inputs must be live again (3 frames)
             self.wire.codec.reset_rx();
             self.auth.reset_inputs();
+            // The interface was down and is up again: its controller restarted.
+            if let Some(t) = self.health[side as usize].reopened() {
+                self.on_bus_state(now, side, t, out);
+            }
+        }
+    }
+
+    /// The controller of `side`'s bus, as its error frames tell.
+    pub fn bus_health(&self, side: Side) -> &BusHealth {
+        &self.health[side as usize]
+    }
+
+    /// Frames the kernel dropped at a full socket receive queue (reported by the bus).
+    pub fn note_queue_overflow(&mut self, lost: u64) {
+        self.counters.drops.rx_queue_overflow += lost;
+    }
+
+    /// A controller state change: logged (an event) and, for bus-off, an input of the safe-state
+    /// authority: the safe state at once, held until the controller works again (restarted,
+    /// frames resumed, socket reopened); then, as after a reopened socket, the receive counters
+    /// restart and the inputs must be live again (3 good frames).
+    fn on_bus_state(&mut self, now: Duration, side: Side, t: Transition, out: &mut Outbox) {
+        self.events.push(Event::BusState(side, t));
+        let off = t.to == ControllerState::BusOff;
+        let sides: &[Side] = if self.s.same_bus {
+            &[Side::Vehicle, Side::Gearbox]
+        } else {
+            std::slice::from_ref(&side)
+        };
+        let was = self.bus_off[side as usize];
+        for &s in sides {
+            self.bus_off[s as usize] = off;
+            self.auth.set_bus_off(s as usize, off);
+        }
+        if off && !was {
+            self.safe_now(now, SafeReason::BusOff, out);
+        } else if !off && was {
+            self.wire.codec.reset_rx();
+            self.auth.reset_inputs();
+        }
+    }
+
+    /// A SocketCAN error frame on `side`'s bus: counted, and the state change it reports.
+    fn on_error_frame(&mut self, now: Duration, side: Side, e: &ErrorFrame, out: &mut Outbox) {
+        if let Some(t) = self.health[side as usize].on_error_frame(now, e) {
+            self.on_bus_state(now, side, t, out);
         }
     }
 
@@ -580,6 +645,13 @@ impl GatewayCore {
             return;
         }
         self.counters.rx_frames += 1;
+        if let Some(e) = ErrorFrame::of(frame) {
+            self.on_error_frame(now, side, &e, out);
+            return;
+        }
+        if let Some(t) = self.health[side as usize].on_frame(now) {
+            self.on_bus_state(now, side, t, out);
+        }
         let on_vehicle = side == Side::Vehicle || self.s.same_bus;
         let on_gearbox = side == Side::Gearbox || self.s.same_bus;
         if frame.is_extended() && frame.is_data() {
@@ -1163,6 +1235,7 @@ mod tests {
     use super::*;
     use crate::daemon::config::{DaemonConfig, GatewayConfig};
     use crate::daemon::safety::RECOVER_FRAMES;
+    use dogsync_can::health::Cause;
     use dogsync_can::wire::Tc1;
 
     /// Loads whenever a gear is requested: makes the gateway's own safety logic visible.
@@ -1756,6 +1829,189 @@ mod tests {
             "until the next cycle"
         );
         warm(&mut g, &mut io, last + 20, 600.0);
+    }
+
+    fn err_frame(class: u32, ctrl: u8) -> Frame {
+        Frame::new_error(class, &[0, ctrl, 0, 0, 0, 0, 0, 0]).unwrap()
+    }
+
+    fn bus_states(g: &mut GatewayCore) -> Vec<(Side, ControllerState, ControllerState, Cause)> {
+        g.drain_events()
+            .filter_map(|e| match e {
+                Event::BusState(s, t) => Some((s, t.from, t.to, t.cause)),
+                _ => None,
+            })
+            .collect()
+    }
+
+    #[test]
+    fn bus_off_holds_the_safe_state_until_the_restart_although_sensors_arrive() {
+        use dogsync_can::health::class;
+        let mut g = core();
+        let mut io = Wire::contract();
+        let last = warm(&mut g, &mut io, 0, 600.0);
+        let drops = g.counters().drops.total();
+        let mut out = Outbox::new();
+        g.on_frame(
+            ms(last + 7),
+            Side::Gearbox,
+            &err_frame(class::BUS_OFF, 0),
+            &mut out,
+        );
+        assert!(cmd_of(&out).is_safe(), "safe frame at once");
+        assert_eq!(g.safe_reason(), Some(SafeReason::BusOff));
+        assert_eq!(g.verdict(ms(last + 7)).reason, Some(SafeReason::BusOff));
+        assert_eq!(g.bus_health(Side::Gearbox).state(), ControllerState::BusOff);
+        // valid sensors keep arriving (e.g. queued before the bus-off): the safe state holds
+        for t in (last + 10..500).step_by(10) {
+            assert!(step(&mut g, &mut io, t, 600.0).is_safe(), "{t} ms");
+            assert_eq!(g.safe_reason(), Some(SafeReason::BusOff), "{t} ms");
+        }
+        out.clear();
+        g.on_frame(
+            ms(503),
+            Side::Gearbox,
+            &err_frame(class::RESTARTED, 0),
+            &mut out,
+        );
+        assert!(out.is_empty(), "nothing sent for the restart");
+        // as after a reopened socket: the inputs must be live again (3 good frames)
+        warm(&mut g, &mut io, 510, 600.0);
+        assert_eq!(
+            bus_states(&mut g),
+            vec![
+                (
+                    Side::Gearbox,
+                    ControllerState::ErrorActive,
+                    ControllerState::BusOff,
+                    Cause::ErrorFrame { counters: None }
+                ),
+                (
+                    Side::Gearbox,
+                    ControllerState::BusOff,
+                    ControllerState::ErrorActive,
+                    Cause::Restarted
+                ),
+            ]
+        );
+        let c = g.counters();
+        assert_eq!(
+            (
+                c.can_errors.error_frames,
+                c.can_errors.bus_off,
+                c.can_errors.restarts
+            ),
+            (2, 1, 1)
+        );
+        assert_eq!(
+            c.drops.total(),
+            drops,
+            "error frames are counted, not dropped"
+        );
+        assert_eq!(c.safe_entries, 1);
+    }
+
+    #[test]
+    fn frames_that_keep_arriving_a_second_after_a_bus_off_end_it_without_a_restart_report() {
+        use dogsync_can::health::{class, BUS_OFF_HOLD};
+        let mut g = core();
+        let mut io = Wire::contract();
+        let last = warm(&mut g, &mut io, 0, 600.0);
+        let mut out = Outbox::new();
+        let off = last + 7;
+        g.on_frame(
+            ms(off),
+            Side::Vehicle,
+            &err_frame(class::BUS_OFF, 0),
+            &mut out,
+        );
+        assert!(cmd_of(&out).is_safe(), "safe frame at once");
+        assert_eq!(BUS_OFF_HOLD, ms(1000));
+        let mut t = last + 10;
+        while t < off + 1000 {
+            assert!(step(&mut g, &mut io, t, 600.0).is_safe(), "{t} ms");
+            t += 10;
+        }
+        // the first frame at or after the bus-off + 1 s on that bus ends it
+        g.on_frame(ms(off + 1000), Side::Vehicle, &status(&mut io), &mut out);
+        warm(&mut g, &mut io, t, 600.0);
+        let s = bus_states(&mut g);
+        assert_eq!(s.len(), 2, "{s:?}");
+        assert_eq!((s[1].0, s[1].3), (Side::Vehicle, Cause::FramesResumed));
+    }
+
+    #[test]
+    fn error_passive_is_reported_and_counted_but_not_a_safe_state() {
+        use dogsync_can::health::{class, ctrl};
+        let mut g = core();
+        let mut io = Wire::contract();
+        let last = warm(&mut g, &mut io, 0, 600.0);
+        let mut out = Outbox::new();
+        let passive = Frame::new_error(
+            class::CONTROLLER | class::COUNTERS,
+            &[0, ctrl::TX_PASSIVE, 0, 0, 0, 0, 130, 2],
+        )
+        .unwrap();
+        for k in 0..5 {
+            g.on_frame(ms(last + 3 + k), Side::Gearbox, &passive, &mut out);
+        }
+        g.on_frame(
+            ms(last + 8),
+            Side::Gearbox,
+            &err_frame(class::BUS_ERROR | class::PROTOCOL, 0),
+            &mut out,
+        );
+        assert!(out.is_empty(), "nothing sent for error-passive");
+        assert_eq!(step(&mut g, &mut io, last + 10, 600.0).duty_pct, 100.0);
+        assert_eq!(g.verdict(ms(last + 15)).reason, None);
+        assert_eq!(
+            bus_states(&mut g),
+            vec![(
+                Side::Gearbox,
+                ControllerState::ErrorActive,
+                ControllerState::ErrorPassive,
+                Cause::ErrorFrame {
+                    counters: Some((130, 2))
+                }
+            )]
+        );
+        let e = g.counters().can_errors;
+        assert_eq!(
+            (
+                e.error_frames,
+                e.error_passive,
+                e.bus_errors,
+                e.protocol_violations
+            ),
+            (6, 1, 1, 1)
+        );
+    }
+
+    #[test]
+    fn a_reopened_socket_ends_a_bus_off_and_queue_drops_are_counted() {
+        use dogsync_can::health::class;
+        let mut g = core();
+        let mut io = Wire::contract();
+        let last = warm(&mut g, &mut io, 0, 600.0);
+        let mut out = Outbox::new();
+        g.on_frame(
+            ms(last + 3),
+            Side::Gearbox,
+            &err_frame(class::BUS_OFF, 0),
+            &mut out,
+        );
+        g.set_bus_failed(ms(last + 5), Side::Gearbox, true, &mut out);
+        assert_eq!(g.verdict(ms(last + 5)).reason, Some(SafeReason::BusFailed));
+        g.set_bus_failed(ms(last + 105), Side::Gearbox, false, &mut out);
+        warm(&mut g, &mut io, last + 110, 600.0);
+        assert_eq!(
+            bus_states(&mut g).last().map(|s| s.3),
+            Some(Cause::Reopened)
+        );
+        g.note_queue_overflow(17);
+        g.note_queue_overflow(3);
+        assert_eq!(g.counters().drops.rx_queue_overflow, 20);
+        assert!(g.counters().drops.total() >= 20);
     }
 
     #[test]

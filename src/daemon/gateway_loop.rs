@@ -37,6 +37,7 @@ use super::stats::{CycleReport, CycleStats};
 use super::tc1_forward::Tc1Forwarder;
 use super::tc1_path::{PortOpener, Tc1Event, Tc1Path, Tc1Record};
 use super::DaemonError;
+use dogsync_can::health::Transition;
 use dogsync_can::wire::Wire;
 
 /// How often a failed socket is reopened.
@@ -727,6 +728,12 @@ where
                 }
             }
             Err(BusError::Overrun { lost, .. }) => self.core.note_overrun(lost),
+            Err(BusError::QueueOverflow { iface, lost }) => {
+                if self.core.counters().drops.rx_queue_overflow == 0 {
+                    tracing::warn!(iface = %iface, lost, "The kernel dropped received frames: the gateway's socket receive queue was full (the process stalled); further drops are counted in the statistics (rx_queue_overflow).");
+                }
+                self.core.note_queue_overflow(lost);
+            }
             Err(e) => {
                 self.fail(i, &e);
                 self.flush_out().await;
@@ -811,6 +818,7 @@ where
             frames_out = c.tx_frames - p.tx_frames,
             dropped = d.total() - p.drops.total(),
             missed_frames = c.rx_missed_frames - p.rx_missed_frames,
+            error_frames = c.can_errors.error_frames - p.can_errors.error_frames,
             safe_entries = c.safe_entries - p.safe_entries,
             safe_cycles = c.safe_cycles - p.safe_cycles,
             drops_total = %serde_json::to_string(&d).unwrap_or_default(),
@@ -836,11 +844,50 @@ where
                         self.notifier.ready("running");
                     }
                 }
+                Event::BusState(side, t) => self.log_bus_state(side, t),
                 Event::AddressLost(n) => tracing::warn!(
                     new_address = ?n,
                     "Lost the J1939 address to a higher-priority NAME; vehicle-bus messages stop unless the TX gate allows the new address."
                 ),
             }
+        }
+    }
+
+    /// One sentence per controller state change (error frames are only counted).
+    fn log_bus_state(&self, side: Side, t: Transition) {
+        use dogsync_can::health::{Cause, ControllerState as S};
+        let iface = &self.slots[self.slot_of(side)].iface;
+        let bus = side.name();
+        let c = self.core.bus_health(side).counts();
+        let (tec, rec) = match t.cause {
+            Cause::ErrorFrame {
+                counters: Some((tx, rx)),
+            } => (Some(tx), Some(rx)),
+            _ => (None, None),
+        };
+        match (t.from, t.to, t.cause) {
+            (_, S::BusOff, _) => {
+                tracing::error!(bus, iface = %iface, error_frames = c.error_frames, bus_off = c.bus_off,
+                "CAN controller of the {bus} bus ({iface}) is bus-off; commanding exhaust and dog enable off until it restarts.")
+            }
+            (S::BusOff, _, Cause::Restarted) => {
+                tracing::info!(bus, iface = %iface, restarts = c.restarts,
+                "CAN controller of the {bus} bus ({iface}) restarted after the bus-off; leaving the safe state when valid inputs arrive.")
+            }
+            (S::BusOff, _, Cause::FramesResumed) => tracing::warn!(bus, iface = %iface,
+                "Frames arrive again on the {bus} bus ({iface}) after its bus-off without a restart report; treating the controller as restarted."),
+            (S::BusOff, _, _) => tracing::info!(bus, iface = %iface,
+                "CAN controller of the {bus} bus ({iface}) works again after the bus-off (socket reopened or error-active reported)."),
+            (_, S::ErrorPassive, _) => {
+                tracing::warn!(bus, iface = %iface, tx_errors = ?tec, rx_errors = ?rec, error_passive = c.error_passive,
+                "CAN controller of the {bus} bus ({iface}) is error-passive: it still works, but many of its frames fail.")
+            }
+            (_, S::ErrorWarning, _) => {
+                tracing::warn!(bus, iface = %iface, tx_errors = ?tec, rx_errors = ?rec,
+                "CAN controller of the {bus} bus ({iface}) reached the error-warning level.")
+            }
+            (_, S::ErrorActive, _) => tracing::info!(bus, iface = %iface,
+                "CAN controller of the {bus} bus ({iface}) is error-active again."),
         }
     }
 
@@ -928,6 +975,11 @@ where
             frames_out = c.tx_frames,
             dropped = c.drops.total(),
             missed_frames = c.rx_missed_frames,
+            rx_queue_overflow = c.drops.rx_queue_overflow,
+            error_frames = c.can_errors.error_frames,
+            bus_off = c.can_errors.bus_off,
+            restarts = c.can_errors.restarts,
+            error_passive = c.can_errors.error_passive,
             safe_entries = c.safe_entries,
             reloads_applied = s.reloads_applied,
             reloads_refused = s.reloads_refused,

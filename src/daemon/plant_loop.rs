@@ -261,7 +261,10 @@ where
             Ev::Rx(i, Ok(r)) => {
                 core.on_frame(clock.now(), slots[i].rx_side, &r.frame);
             }
-            Ev::Rx(_, Err(BusError::Overrun { bus, lost })) => {
+            Ev::Rx(
+                _,
+                Err(BusError::Overrun { bus, lost } | BusError::QueueOverflow { iface: bus, lost }),
+            ) => {
                 if n.overrun_frames == 0 {
                     tracing::warn!(bus = %bus, lost, "The plant fell behind a bus and lost frames; further losses are only counted.");
                 }

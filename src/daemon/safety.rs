@@ -4,7 +4,7 @@
 //! It keeps, per required input message ([`Input`]), its liveness — the arrival time of the last
 //! frame that passed every check and how many good frames followed each other since the last bad
 //! one — with that input's own timeout, and the latched faults (a foreign sender of our command, a
-//! failed socket, shutting down). Its [`Verdict`] at an instant is either a reason for the safe
+//! failed socket, a CAN controller that is bus-off, shutting down). Its [`Verdict`] at an instant is either a reason for the safe
 //! state (exhaust, dog enable off) or the actuation the shift phase permits:
 //!
 //! - an input is live when its last good frame is at most its timeout old and at least
@@ -97,6 +97,9 @@ pub enum SafeReason {
     ForeignCommand,
     /// A bus (socket) failed.
     BusFailed,
+    /// A CAN controller is bus-off (its SocketCAN error frame), until it restarts or its frames
+    /// resume (`dogsync_can::health`).
+    BusOff,
     /// Shutting down.
     Shutdown,
 }
@@ -122,6 +125,7 @@ impl SafeReason {
                 "another node sends GW_CSB_CMD on the gearbox bus (until restart)"
             }
             SafeReason::BusFailed => "a CAN socket failed",
+            SafeReason::BusOff => "a CAN controller is bus-off",
             SafeReason::Shutdown => "the gateway is shutting down",
         }
     }
@@ -249,6 +253,7 @@ pub struct Authority {
     phase: Option<u8>,
     foreign_command: bool,
     bus_failed: [bool; 2],
+    bus_off: [bool; 2],
     shutdown: bool,
     stuck: bool,
     locks: Interlocks,
@@ -263,6 +268,7 @@ impl Authority {
             phase: None,
             foreign_command: false,
             bus_failed: [false; 2],
+            bus_off: [false; 2],
             shutdown: false,
             stuck: false,
             locks,
@@ -332,6 +338,13 @@ impl Authority {
     pub fn any_bus_failed(&self) -> bool {
         self.bus_failed.iter().any(|&b| b)
     }
+    /// The CAN controller of bus `side` is bus-off (or works again).
+    pub fn set_bus_off(&mut self, side: usize, off: bool) {
+        self.bus_off[side.min(1)] = off;
+    }
+    pub fn any_bus_off(&self) -> bool {
+        self.bus_off.iter().any(|&b| b)
+    }
     pub fn shut_down(&mut self) {
         self.shutdown = true;
     }
@@ -389,6 +402,8 @@ impl Authority {
             Some(SafeReason::Shutdown)
         } else if self.any_bus_failed() {
             Some(SafeReason::BusFailed)
+        } else if self.any_bus_off() {
+            Some(SafeReason::BusOff)
         } else if self.foreign_command {
             Some(SafeReason::ForeignCommand)
         } else if let Some(r) = self.input_reason(Input::Sensors, now) {
@@ -509,6 +524,28 @@ mod tests {
         a.good(Input::Sensors, ms(t + 70), None);
         a.good(Input::Status, ms(t + 70), Some(4));
         assert_eq!(a.verdict(ms(t + 70)).reason, Some(SafeReason::Recovering));
+    }
+
+    #[test]
+    fn a_bus_off_controller_is_the_safe_state_whatever_the_inputs_until_it_works_again() {
+        let mut a = Authority::new(ms(30), ms(30), Interlocks::ALL);
+        let t = live_both(&mut a, 0, 3, 4);
+        assert_eq!(a.verdict(ms(t)).reason, None);
+        a.set_bus_off(1, true);
+        let t = live_both(&mut a, t + 10, 10, 4);
+        let v = a.verdict(ms(t));
+        assert_eq!(
+            (v.reason, v.load, v.enable),
+            (Some(SafeReason::BusOff), false, false)
+        );
+        // a failed socket is named first; bus-off again once it is reopened
+        a.set_bus_failed(0, true);
+        assert_eq!(a.verdict(ms(t)).reason, Some(SafeReason::BusFailed));
+        a.set_bus_failed(0, false);
+        assert_eq!(a.verdict(ms(t)).reason, Some(SafeReason::BusOff));
+        a.set_bus_off(1, false);
+        assert_eq!(a.verdict(ms(t)).reason, None);
+        assert!(!a.any_bus_off());
     }
 
     #[test]

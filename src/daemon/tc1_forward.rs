@@ -209,6 +209,8 @@ pub struct Tc1Counters {
     pub tx_send_failed: AtomicU64,
     /// Frames lost by the fast path's receiver (reported by the bus).
     pub rx_overrun: AtomicU64,
+    /// Frames the kernel dropped at the fast path's full socket receive queue (SO_RXQ_OVFL).
+    pub rx_queue_overflow: AtomicU64,
     /// Forwarded frames that could not be written to the recording.
     pub record_write_errors: AtomicU64,
 }
@@ -239,6 +241,7 @@ impl Tc1Counters {
         d.tx_out_of_limits += get(&self.tx_out_of_limits);
         d.tx_send_failed += get(&self.tx_send_failed);
         d.rx_overrun += get(&self.rx_overrun);
+        d.rx_queue_overflow += get(&self.rx_queue_overflow);
     }
     /// Forwarded frames not written to the recording.
     pub fn record_write_errors(&self) -> u64 {

@@ -26,9 +26,10 @@ use std::time::Duration;
 
 use tokio::sync::mpsc;
 
-use dogsync_can::bus::{from_socketcan, to_socketcan, BusError, MemoryBus};
+use dogsync_can::bus::{from_can_frame_bytes, recvmsg_can, to_socketcan, BusError, MemoryBus};
 use dogsync_can::candump::Writer;
 use dogsync_can::frame::Frame;
+use dogsync_can::health::QueueDrops;
 
 use super::gateway::Side;
 use super::gateway_loop::{Clock, REOPEN_INTERVAL};
@@ -193,6 +194,12 @@ impl Thread {
                     let c = self.fw.counters();
                     c.rx_overrun.fetch_add(lost, Ordering::Relaxed);
                 }
+                Err(BusError::QueueOverflow { iface, lost }) => {
+                    let c = self.fw.counters();
+                    if c.rx_queue_overflow.fetch_add(lost, Ordering::Relaxed) == 0 {
+                        tracing::warn!(iface = %iface, lost, "The kernel dropped received TC1 frames: the fast path's socket receive queue was full (the thread stalled); further drops are counted in the statistics (rx_queue_overflow).");
+                    }
+                }
                 Err(e) => self.fail(Side::Vehicle, e),
             }
         }
@@ -268,10 +275,15 @@ impl Thread {
 
 // ---------------------------------------------------------------- ports
 
-/// A blocking SocketCAN raw socket (`socketcan::CanSocket`): the C loop's syscalls.
+/// A blocking SocketCAN raw socket (`socketcan::CanSocket`): the C loop's syscalls. The receiver
+/// reads with `recvmsg` to learn the kernel's receive-queue drop count (SO_RXQ_OVFL), reported as
+/// [`BusError::QueueOverflow`] before the frame it came with (which the next `recv` returns).
 pub struct SocketCanPort {
     sock: socketcan::CanSocket,
     name: String,
+    drops: QueueDrops,
+    /// The frame read with a drop report, returned by the next `recv`.
+    pending: Option<Frame>,
 }
 
 impl SocketCanPort {
@@ -282,19 +294,25 @@ impl SocketCanPort {
         }
     }
 
-    /// The vehicle side: only `filter`'s frames (kernel filter), no error frames, reads time out
-    /// after [`POLL`].
+    /// The vehicle side: only `filter`'s frames (kernel filter), no error frames (the main loop's
+    /// vehicle socket receives them), reads time out after [`POLL`], kernel receive-queue drops
+    /// reported.
     pub fn open_receiver(iface: &str, filter: Tc1Filter) -> Result<SocketCanPort, BusError> {
         use socketcan::{CanFilter, Socket, SocketOptions};
+        use std::os::fd::AsRawFd;
         let sock = socketcan::CanSocket::open(iface).map_err(Self::io(iface))?;
         let (id, mask) = filter.socketcan();
         sock.set_filters(&[CanFilter::new(id, mask)])
             .map_err(Self::io(iface))?;
         sock.set_error_filter_drop_all().map_err(Self::io(iface))?;
         sock.set_read_timeout(POLL).map_err(Self::io(iface))?;
+        // a kernel without it (before 2.6.33) still forwards; its drops go uncounted
+        let _ = dogsync_can::bus::enable_queue_drop_reports(sock.as_raw_fd());
         Ok(SocketCanPort {
             sock,
             name: iface.to_string(),
+            drops: QueueDrops::new(),
+            pending: None,
         })
     }
 
@@ -307,21 +325,36 @@ impl SocketCanPort {
         Ok(SocketCanPort {
             sock,
             name: iface.to_string(),
+            drops: QueueDrops::new(),
+            pending: None,
         })
     }
 }
 
 impl Tc1Port for SocketCanPort {
     fn recv(&mut self, _timeout: Duration) -> Result<Option<Frame>, BusError> {
-        use socketcan::Socket;
         use std::io::ErrorKind;
-        match self.sock.read_frame() {
-            Ok(f) => from_socketcan(&f)
-                .map(Some)
-                .map_err(|what| BusError::Unsupported {
+        use std::os::fd::AsRawFd;
+        if let Some(f) = self.pending.take() {
+            return Ok(Some(f));
+        }
+        let mut buf = [0u8; dogsync_can::bus::CAN_MTU];
+        match recvmsg_can(self.sock.as_raw_fd(), &mut buf) {
+            Ok((n, _, drops)) => {
+                let f = from_can_frame_bytes(&buf[..n]).map_err(|what| BusError::Unsupported {
                     bus: self.name.clone(),
                     what,
-                }),
+                })?;
+                let lost = drops.map_or(0, |d| self.drops.update(d));
+                if lost > 0 {
+                    self.pending = Some(f);
+                    return Err(BusError::QueueOverflow {
+                        iface: self.name.clone(),
+                        lost,
+                    });
+                }
+                Ok(Some(f))
+            }
             Err(e)
                 if matches!(
                     e.kind(),
