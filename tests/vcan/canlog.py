@@ -8,7 +8,10 @@ tests over vcan judge the gateway and plant by what actually went over the bus.
   canlog.py shifts CAPTURE [--strict-after T]    per synchronization: load pulses, dog enables, result
                                                  (with --strict-after, synchronizations starting before
                                                  the epoch time T, e.g. interrupted by a fault, need only
-                                                 end engaged in their gear)
+                                                 end engaged in their gear; with --safe-entries LOG, a
+                                                 stale-input safe entry the gateway logged inside a
+                                                 synchronization allows it one more load phase: the
+                                                 emulated CPU delays GBX_SENSORS past 30 ms now and then)
   canlog.py unsafe CAPTURE [--stale-ms S]        every actuating GW_CSB_CMD (duty > 0 or dog enable on)
                                                  follows a valid GBX_SENSORS (checksum, new counter,
                                                  speeds present) by at most S ms; enable only in phase 4
@@ -227,6 +230,9 @@ def cmd_shifts(a):
             "load_pulses": load, "dog_enables": enables,
             "final_gear": st[-1]["CurrentGear"] if st else None,
         })
+    stale = stale_entries(a.safe_entries) if getattr(a, "safe_entries", None) else []
+    for (t0, _), t1, s in zip(starts, ends, syncs):
+        s["stale_safe_entries"] = sum(1 for t in stale if t0 <= t < t1)
     for (t0, _), s in zip(starts, syncs):
         bad = []
         if not s["engaged"]:
@@ -240,8 +246,9 @@ def cmd_shifts(a):
             continue
         if s["tooth_on_tooth"]:
             bad.append("tooth-on-tooth")
-        if s["load_pulses"] != 1:
-            bad.append(f"{s['load_pulses']} load phases (expected exactly 1)")
+        if not 1 <= s["load_pulses"] <= 1 + s["stale_safe_entries"]:
+            bad.append(f"{s['load_pulses']} load phases (expected exactly 1, or one more per stale-input safe entry: "
+                       f"{s['stale_safe_entries']})")
         if s["dog_enables"] != 1:
             bad.append(f"{s['dog_enables']} dog enables (expected exactly 1)")
         if s["final_gear"] != s["gear"]:
@@ -251,6 +258,19 @@ def cmd_shifts(a):
     if a.expect is not None and [s["gear"] for s in syncs] != a.expect:
         errors.append(f"gears shifted {[s['gear'] for s in syncs]}, expected {a.expect}")
     return {"syncs": syncs}, errors
+
+
+def stale_entries(path):
+    """Epoch times of the gateway's stale-input safe entries in its log (ISO 8601 UTC time stamps)."""
+    import datetime
+    import re
+    out = []
+    for line in open(path, errors="replace"):
+        line = re.sub(r"\x1b\[[0-9;]*m", "", line)
+        if "Entered the safe state" in line and "inputs are stale" in line:
+            stamp = line.split()[0].replace("Z", "+00:00")
+            out.append(datetime.datetime.fromisoformat(stamp).timestamp())
+    return out
 
 
 def cmd_unsafe(a):
@@ -474,6 +494,7 @@ def main():
     s.add_argument("capture")
     s.add_argument("--expect", type=lambda v: [int(x) for x in v.split(",")])
     s.add_argument("--strict-after", type=float)
+    s.add_argument("--safe-entries")
     u = sub.add_parser("unsafe")
     u.add_argument("capture")
     u.add_argument("--gearbox", default="vcan1")

@@ -3,12 +3,16 @@
 # Pass: the gateway logs the socket failure and the reopen, never actuates from stale or invalid
 # inputs (canlog.py unsafe, 40 ms), is safe (exhaust + enable off) in its first frames after the
 # link is back and until GBX_SENSORS flows again, and the interrupted shift and the later one end
-# engaged (the later one with exactly one load phase and one dog enable).
+# engaged (the later one with exactly one load phase and one dog enable; one more load phase for each
+# stale-input safe entry inside it: the emulated plant's GBX_SENSORS come late now and then).
 . "$REPO/tests/vcan/lib.sh"
 need_dogsync gateway plant
 capture_start cap.log -D vcan0 vcan1    # -D: candump survives vcan1 going down
 start_gateway gateway.log
 start_plant plant.log "$REPO/scenarios/launch_two_upshifts.toml"
+# the scenario's clock starts with the plant's first GBX_SENSORS (loading the binary may take
+# seconds in the emulated guest)
+wait_frame vcan1 0CFF1080 60 || fail "no GBX_SENSORS from the plant"
 t_plant=$(now_ms)
 sleep 3.15                              # the 1 -> 3 request is at 3.0 s of the scenario
 t_down=$EPOCHREALTIME
@@ -48,7 +52,7 @@ out = {"cmds_before_first_sensors": len(before_sens), "unsafe_among_them": len(u
 print(json.dumps(out))
 sys.exit(1 if unsafe or not cmds or sens is None else 0)
 PY
-$CANLOG shifts cap.log --expect 1,3,5 --strict-after "$t_up" | tee shifts.json || fail "shifts after the link fault"
+$CANLOG shifts cap.log --expect 1,3,5 --strict-after "$t_up" --safe-entries gateway.log | tee shifts.json || fail "shifts after the link fault"
 result gearbox_down "socket failures $fails, reopens $reopens; $(cat after_up.json)"
 result gearbox_down_unsafe "$(cat unsafe.json)"
 result gearbox_down_shifts "$(cat shifts.json)"
