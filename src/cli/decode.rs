@@ -52,6 +52,10 @@ pub struct Args {
     /// Only accept MESSAGE from source address SA (hex or decimal), e.g. `--pin EEC1=0x00`.
     #[arg(long = "pin")]
     pub pins: Vec<String>,
+    /// J1939 semantics for every DBC (PGN matching of 29-bit ids, all-ones raw value = not
+    /// available), also for files that do not say `BA_ "ProtocolType" "J1939";`.
+    #[arg(long)]
+    pub j1939: bool,
     /// Longest accepted line in bytes.
     #[arg(long, default_value_t = 512)]
     pub max_line: usize,
@@ -70,10 +74,15 @@ fn parse_u8(s: &str) -> Option<u8> {
 
 /// Load the codec for `--dbc` (or the contract) and apply `--pin`.
 pub fn load_codec(dbc: &[PathBuf], pins: &[String]) -> anyhow::Result<Codec> {
+    load_codec_as(dbc, pins, false)
+}
+
+/// [`load_codec`]; `j1939` applies J1939 semantics to DBC files that do not declare them.
+pub fn load_codec_as(dbc: &[PathBuf], pins: &[String], j1939: bool) -> anyhow::Result<Codec> {
     let mut codec = if dbc.is_empty() {
         Codec::contract()
     } else {
-        Codec::from_files(dbc)?
+        Codec::from_files_as(dbc, j1939)?
     };
     for p in pins {
         let (m, sa) = p
@@ -106,6 +115,8 @@ struct Summary {
     unknown: u64,
     not_data: u64,
     wrong_length: u64,
+    /// Multiplexor values that select no signal (not decodable, as in cantools).
+    unknown_mux: u64,
     bad_checksum: u64,
     repeated_counter: u64,
     counter_window: u64,
@@ -115,7 +126,7 @@ struct Summary {
 }
 
 pub fn run(args: Args) -> anyhow::Result<()> {
-    let mut codec = load_codec(&args.dbc, &args.pins)?;
+    let mut codec = load_codec_as(&args.dbc, &args.pins, args.j1939)?;
     // Validate filters against the DBC: a typo must not silently produce an empty output.
     for m in &args.messages {
         codec.message_id(m)?;
@@ -207,6 +218,10 @@ pub fn run(args: Args) -> anyhow::Result<()> {
                 s.wrong_length += 1;
                 continue;
             }
+            Err(CodecError::UnknownMux { .. }) => {
+                s.unknown_mux += 1;
+                continue;
+            }
             Err(CodecError::BadChecksum { .. }) => {
                 s.bad_checksum += 1;
                 if args.check {
@@ -237,10 +252,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         }
         s.decoded_frames += 1;
         for (i, sig) in d.message.signals.iter().enumerate() {
-            if !sig_ok[mi][i]
-                || (sig.mux_value.is_some()
-                    && d.raw(d.message.multiplexor.unwrap_or(0)) != sig.mux_value)
-            {
+            if !sig_ok[mi][i] || !d.present(i) {
                 continue;
             }
             let v = d.value(i);
@@ -290,6 +302,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         unknown = s.unknown,
         not_data = s.not_data,
         wrong_length = s.wrong_length,
+        unknown_mux = s.unknown_mux,
         bad_checksum = s.bad_checksum,
         repeated_counter = s.repeated_counter,
         counter_window = s.counter_window,

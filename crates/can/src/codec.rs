@@ -71,6 +71,13 @@ pub enum CodecError {
         step: u8,
         why: WindowViolation,
     },
+    #[error("{message}: multiplexor {signal} = {value} selects no signal (frame 0x{id:X})")]
+    UnknownMux {
+        message: String,
+        id: u32,
+        signal: String,
+        value: u64,
+    },
     #[error("no message named {0} in the loaded DBC files")]
     UnknownMessage(String),
     #[error("message {message} has no signal named {signal}")]
@@ -225,7 +232,6 @@ pub struct Decoded<'a> {
     pub id: MsgId,
     pub message: &'a MessageDef,
     data: &'a [u8; 64],
-    mux: Option<u64>,
 }
 
 impl<'a> Decoded<'a> {
@@ -233,7 +239,7 @@ impl<'a> Decoded<'a> {
     #[inline]
     pub fn value(&self, i: usize) -> Option<f64> {
         let s = self.message.signals.get(i)?;
-        if s.mux_value.is_some() && s.mux_value != self.mux {
+        if s.mux.is_some() && !self.message.present(i, self.data) {
             return None;
         }
         s.to_phys(s.extract(self.data))
@@ -249,13 +255,18 @@ impl<'a> Decoded<'a> {
     }
     /// All present signals (multiplexed-out ones skipped) with their values.
     pub fn iter(&self) -> impl Iterator<Item = (&'a SignalDef, Option<f64>)> + '_ {
-        let mux = self.mux;
         let data = self.data;
-        self.message
-            .signals
+        let m = self.message;
+        m.signals
             .iter()
-            .filter(move |s| s.mux_value.is_none() || s.mux_value == mux)
-            .map(move |s| (s, s.to_phys(s.extract(data))))
+            .enumerate()
+            .filter(move |(i, s)| s.mux.is_none() || m.present(*i, data))
+            .map(move |(_, s)| (s, s.to_phys(s.extract(data))))
+    }
+    /// Is signal `i` present in this frame (not multiplexed out)?
+    #[inline]
+    pub fn present(&self, i: usize) -> bool {
+        self.message.signals.get(i).is_some_and(|s| s.mux.is_none() || self.message.present(i, self.data))
     }
 }
 
@@ -280,6 +291,8 @@ pub struct Codec {
     messages: Vec<MessageDef>,
     /// J1939 (29-bit) messages keyed by PGN, sorted.
     j1939: Vec<Entry>,
+    /// 29-bit messages of databases without J1939 semantics, keyed by id, sorted.
+    extended: Vec<Entry>,
     /// 11-bit messages keyed by id, sorted.
     standard: Vec<Entry>,
     tx_counter: Vec<u8>,
@@ -302,12 +315,19 @@ impl Codec {
             rx: vec![RxState::default(); messages.len()],
             messages,
             j1939: Vec::new(),
+            extended: Vec::new(),
             standard: Vec::new(),
             unknown: 0,
             window: CounterWindow::DEFAULT,
         };
         for (i, m) in c.messages.iter().enumerate() {
-            if m.extended {
+            if m.extended && !m.j1939 {
+                c.extended.push(Entry {
+                    key: m.id,
+                    pinned_sa: None,
+                    msg: i as u16,
+                });
+            } else if m.extended {
                 c.j1939.push(Entry {
                     key: Id::from_raw(m.id).pgn(),
                     pinned_sa: None,
@@ -342,13 +362,16 @@ impl Codec {
         }
         c.j1939.sort_by_key(|e| e.key);
         c.standard.sort_by_key(|e| e.key);
-        for w in c.standard.windows(2) {
-            if w[0].key == w[1].key {
-                return Err(CodecError::Duplicate {
-                    a: c.messages[w[0].msg as usize].name.clone(),
-                    b: c.messages[w[1].msg as usize].name.clone(),
-                    what: format!("11-bit id 0x{:X}", w[0].key),
-                });
+        c.extended.sort_by_key(|e| e.key);
+        for (table, bits) in [(&c.standard, 11), (&c.extended, 29)] {
+            for w in table.windows(2) {
+                if w[0].key == w[1].key {
+                    return Err(CodecError::Duplicate {
+                        a: c.messages[w[0].msg as usize].name.clone(),
+                        b: c.messages[w[1].msg as usize].name.clone(),
+                        what: format!("{bits}-bit id 0x{:X}", w[0].key),
+                    });
+                }
             }
         }
         // Same PGN twice: pin each to its DBC source address.
@@ -386,9 +409,15 @@ impl Codec {
 
     /// Codec over DBC files (messages of all files together).
     pub fn from_files<P: AsRef<Path>>(paths: &[P]) -> Result<Codec, super::CanError> {
+        Self::from_files_as(paths, false)
+    }
+
+    /// Codec over DBC files; `force_j1939` applies J1939 semantics (PGN matching, all-ones = not
+    /// available) to every message, also where a file does not say `ProtocolType` J1939.
+    pub fn from_files_as<P: AsRef<Path>>(paths: &[P], force_j1939: bool) -> Result<Codec, super::CanError> {
         let mut all = Vec::new();
         for p in paths {
-            all.extend(dbc::load_file(p.as_ref())?);
+            all.extend(dbc::load_file_as(p.as_ref(), force_j1939)?);
         }
         Ok(Codec::new(all)?)
     }
@@ -476,6 +505,9 @@ impl Codec {
     #[inline]
     pub fn lookup(&self, id: u32, extended: bool) -> Option<MsgId> {
         if extended {
+            if let Ok(i) = self.extended.binary_search_by_key(&id, |e| e.key) {
+                return Some(MsgId(self.extended[i].msg));
+            }
             let j = Id::from_raw(id);
             let pgn = j.pgn();
             let start = self.j1939.partition_point(|e| e.key < pgn);
@@ -510,7 +542,7 @@ impl Codec {
                 extended: frame.is_extended(),
             })?;
         let m = &self.messages[id.0 as usize];
-        if frame.len() != m.size as usize {
+        if frame.len() != dbc::frame_len(m.size) {
             return Err(CodecError::WrongLength {
                 message: m.name.clone(),
                 id: frame.id(),
@@ -519,13 +551,15 @@ impl Codec {
             });
         }
         let data = frame.padded();
-        let mux = m.multiplexor.map(|i| m.signals[i].extract(data));
-        Ok(Decoded {
-            id,
-            message: m,
-            data,
-            mux,
-        })
+        if let Some((i, value)) = m.unknown_mux(data) {
+            return Err(CodecError::UnknownMux {
+                message: m.name.clone(),
+                id: frame.id(),
+                signal: m.signals[i].name.clone(),
+                value,
+            });
+        }
+        Ok(Decoded { id, message: m, data })
     }
 
     /// Fuzz entry: bytes 0..4 are a little-endian id word (bit 31 = 29-bit), the rest the payload
@@ -608,7 +642,7 @@ impl Codec {
         let i = id.0 as usize;
         let m = &self.messages[i];
         let st = &mut self.rx[i];
-        if frame.len() != m.size as usize {
+        if frame.len() != dbc::frame_len(m.size) {
             st.stats.wrong_length += 1;
             st.damaged_since += 1;
             return Err(CodecError::WrongLength {
@@ -882,7 +916,7 @@ impl Codec {
             let ck = tsc1_checksum(fid, &data[..7], counter);
             m.signals[ki].insert(&mut data, ck as u64);
         }
-        let payload = &data[..m.size as usize];
+        let payload = &data[..dbc::frame_len(m.size)];
         let r = if m.size <= 8 {
             Frame::new(fid, m.extended, payload)
         } else {
@@ -1615,4 +1649,33 @@ mod contract_tests {
             std::fs::read_to_string(format!("{root}/dbc/gearbox.dbc")).unwrap()
         );
     }
+
+    #[test]
+    fn without_j1939_29_bit_ids_match_exactly_and_never_collide() {
+        // two ids of one PGN and source address (priority differs): distinct messages, not a collision
+        let text = "VERSION \"\"\n\nBS_:\n\nBU_: A\n\nBO_ 2147483649 One: 8 A\n SG_ S : 0|8@1+ (1,0) [0|0] \"\" A\n\n\
+BO_ 2214592513 Two: 8 A\n SG_ S : 0|8@1+ (1,0) [0|0] \"\" A\n";
+        let c = Codec::from_strs(&[("t", text)]).unwrap();
+        let one = Frame::new_extended(0x1, &[7; 8]).unwrap();
+        let two = Frame::new_extended(0x0400_0001, &[7; 8]).unwrap();
+        assert_eq!(c.decode(&one).unwrap().message.name, "One");
+        assert_eq!(c.decode(&two).unwrap().message.name, "Two");
+        // another source address is another id
+        assert!(matches!(c.decode(&Frame::new_extended(0x2, &[0; 8]).unwrap()), Err(CodecError::UnknownFrame { .. })));
+        // with J1939 asked for, they share PGN 0 and SA 1: refused as a collision
+        let forced = Codec::new(dbc::parse_str_as(text, "t", true).unwrap());
+        assert!(matches!(forced, Err(CodecError::Duplicate { .. })));
+    }
+
+    #[test]
+    fn unknown_multiplexor_value_is_refused() {
+        let text = "VERSION \"\"\n\nBS_:\n\nBU_: A\n\nBO_ 100 M: 2 A\n SG_ Sel M : 0|8@1+ (1,0) [0|0] \"\" A\n SG_ V m1 : 8|8@1+ (1,0) [0|0] \"\" A\n";
+        let c = Codec::from_strs(&[("t", text)]).unwrap();
+        let f = Frame::new_standard(100, &[1, 42]).unwrap();
+        let d = c.decode(&f).unwrap();
+        assert_eq!(d.get("V"), Some(Some(42.0)));
+        let e = c.decode(&Frame::new_standard(100, &[2, 42]).unwrap()).unwrap_err();
+        assert!(matches!(e, CodecError::UnknownMux { value: 2, .. }), "{e}");
+    }
+
 }

@@ -155,14 +155,38 @@ pub struct SignalDef {
     pub role: Role,
     /// All-ones raw value means "not available" (J1939 convention; see [`na_capable`]).
     pub na_capable: bool,
-    /// Present only when the message's multiplexor has this raw value.
+    /// Present only when the message's multiplexor has this raw value (the first value of
+    /// [`SignalDef::mux`] for extended multiplexing).
     pub mux_value: Option<u64>,
+    /// Present only when signal `selector` (a multiplexor, itself perhaps multiplexed) has a raw
+    /// value in one of `ranges` (`SG_MUL_VAL_`, or the single value of `mN`).
+    pub mux: Option<MuxCond>,
     pub is_multiplexor: bool,
     /// Mask of `size` low bits.
     pub mask: u64,
     /// Intel: LSB bit index. Motorola: index of the LSB in MSB-first linear numbering.
     lsb: u16,
 }
+
+/// When a multiplexed signal is present.
+#[derive(Debug, Clone, PartialEq)]
+pub struct MuxCond {
+    /// Index of the multiplexor signal in the message.
+    pub selector: usize,
+    /// Inclusive raw-value ranges.
+    pub ranges: Vec<(u64, u64)>,
+}
+
+impl MuxCond {
+    /// Does raw value `v` select the signal?
+    #[inline]
+    pub fn selects(&self, v: u64) -> bool {
+        self.ranges.iter().any(|&(a, b)| a <= v && v <= b)
+    }
+}
+
+/// Longest chain of multiplexors (extended multiplexing) accepted.
+pub const MAX_MUX_DEPTH: usize = 8;
 
 /// Signals whose J1939 convention gives an "all ones = not available" meaning: unsigned integer
 /// signals of 2, 4, 8, 16, 24 or 32 bits that are not a counter or checksum, unless the DBC range
@@ -332,6 +356,9 @@ pub struct MessageDef {
     pub tsc1: Option<(usize, usize)>,
     /// Which DBC this came from.
     pub origin: String,
+    /// J1939 semantics: matched on PGN (29-bit), all-ones raw values "not available", unused
+    /// bits 1 — where the DBC says `BA_ "ProtocolType" "J1939";` or the user asks.
+    pub j1939: bool,
     /// Encode starting point: n/a-capable signals all ones, other signals 0, unused bits 1.
     pub template: [u8; 64],
 }
@@ -341,6 +368,56 @@ impl MessageDef {
     pub fn signal_index(&self, name: &str) -> Option<usize> {
         self.signals.iter().position(|s| s.name == name)
     }
+
+    /// Is signal `i` present in this payload (every multiplexor on its chain selects it)?
+    #[inline]
+    pub fn present(&self, i: usize, data: &[u8; 64]) -> bool {
+        let mut s = &self.signals[i];
+        for _ in 0..=MAX_MUX_DEPTH {
+            match &s.mux {
+                None => return true,
+                Some(c) => {
+                    let sel = &self.signals[c.selector];
+                    if !c.selects(sel.extract(data)) {
+                        return false;
+                    }
+                    s = sel;
+                }
+            }
+        }
+        false
+    }
+
+    /// The first present multiplexor whose value selects no signal, as (signal index, value):
+    /// such a payload is not decodable (cantools refuses it too).
+    pub fn unknown_mux(&self, data: &[u8; 64]) -> Option<(usize, u64)> {
+        if self.multiplexor.is_none() {
+            return None;
+        }
+        for (i, s) in self.signals.iter().enumerate() {
+            if !s.is_multiplexor || !self.present(i, data) {
+                continue;
+            }
+            let v = s.extract(data);
+            let known = self
+                .signals
+                .iter()
+                .any(|o| o.mux.as_ref().is_some_and(|c| c.selector == i && c.selects(v)));
+            if !known {
+                return Some((i, v));
+            }
+        }
+        None
+    }
+}
+
+/// The payload length a frame of a message of `size` bytes has: `size` itself when it is a CAN
+/// (FD) length, else the next CAN FD length (a 10-byte message travels in a 12-byte frame).
+pub fn frame_len(size: u8) -> usize {
+    [0usize, 1, 2, 3, 4, 5, 6, 7, 8, 12, 16, 20, 24, 32, 48, 64]
+        .into_iter()
+        .find(|&l| l >= size as usize)
+        .unwrap_or(64)
 }
 
 fn num(v: &can_dbc::NumericValue) -> f64 {
@@ -351,8 +428,13 @@ fn num(v: &can_dbc::NumericValue) -> f64 {
     }
 }
 
-/// Load and lay out a DBC file.
+/// Load and lay out a DBC file (J1939 semantics where it says so).
 pub fn load_file(path: &Path) -> Result<Vec<MessageDef>, DbcError> {
+    load_file_as(path, false)
+}
+
+/// Load and lay out a DBC file; `force_j1939` applies J1939 semantics whatever it says.
+pub fn load_file_as(path: &Path, force_j1939: bool) -> Result<Vec<MessageDef>, DbcError> {
     let bytes = std::fs::read(path).map_err(|source| DbcError::Io {
         path: path.display().to_string(),
         source,
@@ -360,23 +442,45 @@ pub fn load_file(path: &Path) -> Result<Vec<MessageDef>, DbcError> {
     // DBC files are often cp1252; fall back to lossy decoding rather than refusing the file.
     let text = String::from_utf8(bytes)
         .unwrap_or_else(|e| e.into_bytes().iter().map(|&b| b as char).collect());
-    parse_str(&text, &path.display().to_string())
+    parse_str_as(&text, &path.display().to_string(), force_j1939)
+}
+
+fn attr_str(v: Option<&can_dbc::AttributeValue>) -> Option<&str> {
+    match v {
+        Some(can_dbc::AttributeValue::String(s)) if !s.is_empty() => Some(s.as_str()),
+        _ => None,
+    }
 }
 
 /// Parse DBC text; `origin` names it in errors.
 pub fn parse_str(text: &str, origin: &str) -> Result<Vec<MessageDef>, DbcError> {
+    parse_str_as(text, origin, false)
+}
+
+/// Parse DBC text; `force_j1939` applies J1939 semantics whatever the text says.
+pub fn parse_str_as(text: &str, origin: &str, force_j1939: bool) -> Result<Vec<MessageDef>, DbcError> {
     let dbc = can_dbc::Dbc::try_from(text).map_err(|e| DbcError::Parse {
         origin: origin.to_string(),
         reason: e.to_string(),
     })?;
+    let protocol = dbc
+        .attribute_values_database
+        .iter()
+        .find(|a| a.name == "ProtocolType")
+        .map(|a| &a.value);
+    let j1939 = force_j1939 || attr_str(protocol).is_some_and(|p| p.trim().eq_ignore_ascii_case("J1939"));
     let mut out = Vec::new();
     for m in &dbc.messages {
         if m.name == "VECTOR__INDEPENDENT_SIG_MSG" {
             continue;
         }
+        // names over 32 characters live in the long-name attributes (as Vector tools write them)
+        let msg_name = attr_str(dbc.message_attribute(m.id, "SystemMessageLongSymbol"))
+            .unwrap_or(&m.name)
+            .to_string();
         let merr = |reason: String| DbcError::Message {
             origin: origin.to_string(),
-            message: m.name.clone(),
+            message: msg_name.clone(),
             reason,
         };
         let (id, extended) = match m.id {
@@ -386,15 +490,18 @@ pub fn parse_str(text: &str, origin: &str) -> Result<Vec<MessageDef>, DbcError> 
         if !extended && id > 0x7FF {
             return Err(merr(format!("standard id 0x{id:X} exceeds 11 bits")));
         }
-        if m.size > 64 || !super::frame::is_fd_len(m.size as usize) {
-            return Err(merr(format!("size {} is not a CAN/CAN FD length", m.size)));
+        if m.size > 64 {
+            return Err(merr(format!("size {} is longer than a CAN FD frame (64 bytes)", m.size)));
         }
         let mut signals = Vec::new();
         let mut multiplexor = None;
+        // (signal index, DBC multiplexed value) to resolve once all signals are known
+        let mut muxed: Vec<(usize, u64)> = Vec::new();
+        let mut short_names: Vec<&str> = Vec::new();
         for s in &m.signals {
             let serr = |reason: String| DbcError::Signal {
                 origin: origin.to_string(),
-                message: m.name.clone(),
+                message: msg_name.clone(),
                 signal: s.name.clone(),
                 reason,
             };
@@ -464,18 +571,24 @@ pub fn parse_str(text: &str, origin: &str) -> Result<Vec<MessageDef>, DbcError> 
                 can_dbc::MultiplexIndicator::Plain => (None, false),
                 can_dbc::MultiplexIndicator::Multiplexor => (None, true),
                 can_dbc::MultiplexIndicator::MultiplexedSignal(v) => (Some(v), false),
-                can_dbc::MultiplexIndicator::MultiplexorAndMultiplexedSignal(_) => {
-                    return Err(serr(
-                        "extended (nested) multiplexing is not supported".into(),
-                    ))
-                }
+                can_dbc::MultiplexIndicator::MultiplexorAndMultiplexedSignal(v) => (Some(v), true),
             };
-            if is_multiplexor {
-                if multiplexor.is_some() {
-                    return Err(serr("a second multiplexor in one message".into()));
-                }
+            let has_ext = dbc
+                .extended_multiplex
+                .iter()
+                .any(|e| e.message_id == m.id && e.signal_name == s.name);
+            if mux_value.is_some() || has_ext {
+                muxed.push((signals.len(), mux_value.unwrap_or(0)));
+            }
+            // the top multiplexor: the first that is not itself multiplexed (a multiplexor that
+            // SG_MUL_VAL_ multiplexes may be written `M` alone, as cantools writes it)
+            if is_multiplexor && mux_value.is_none() && !has_ext && multiplexor.is_none() {
                 multiplexor = Some(signals.len());
             }
+            short_names.push(s.name.as_str());
+            let sig_name = attr_str(dbc.signal_attribute(m.id, &s.name, "SystemSignalLongSymbol"))
+                .unwrap_or(&s.name)
+                .to_string();
             let role = match (s.name.as_str(), order, s.start_bit, size, m.size) {
                 ("Counter", Order::Little, 56, 4, 8) => Role::Counter,
                 ("Checksum", Order::Little, 60, 4, 8) => Role::Checksum,
@@ -484,7 +597,7 @@ pub fn parse_str(text: &str, origin: &str) -> Result<Vec<MessageDef>, DbcError> 
             let scale = Scale::new(s.factor, s.offset);
             let (min, max) = (num(&s.min), num(&s.max));
             signals.push(SignalDef {
-                name: s.name.clone(),
+                name: sig_name,
                 unit: s.unit.clone(),
                 start_bit: s.start_bit as u16,
                 size,
@@ -494,8 +607,9 @@ pub fn parse_str(text: &str, origin: &str) -> Result<Vec<MessageDef>, DbcError> 
                 min,
                 max,
                 role,
-                na_capable: na_capable(size, kind, role, scale, min, max),
+                na_capable: j1939 && na_capable(size, kind, role, scale, min, max),
                 mux_value,
+                mux: None,
                 is_multiplexor,
                 mask: if size == 64 {
                     u64::MAX
@@ -505,8 +619,54 @@ pub fn parse_str(text: &str, origin: &str) -> Result<Vec<MessageDef>, DbcError> 
                 lsb,
             });
         }
-        if multiplexor.is_none() && signals.iter().any(|s| s.mux_value.is_some()) {
+        if multiplexor.is_none() && !muxed.is_empty() {
             return Err(merr("multiplexed signals without a multiplexor".into()));
+        }
+        // extended multiplexing: SG_MUL_VAL_ names each signal's multiplexor and its value ranges
+        for &(i, v) in &muxed {
+            let ext: Vec<&can_dbc::ExtendedMultiplex> = dbc
+                .extended_multiplex
+                .iter()
+                .filter(|e| e.message_id == m.id && e.signal_name == short_names[i])
+                .collect();
+            let cond = if ext.is_empty() {
+                let sel = multiplexor.unwrap_or(0);
+                MuxCond { selector: sel, ranges: vec![(v, v)] }
+            } else {
+                let sel_name = &ext[0].multiplexor_signal_name;
+                let sel = short_names.iter().position(|n| n == sel_name).ok_or_else(|| {
+                    merr(format!("SG_MUL_VAL_ of {} names multiplexor {sel_name}, which the message does not have", short_names[i]))
+                })?;
+                let mut ranges = Vec::new();
+                for e in &ext {
+                    if &e.multiplexor_signal_name != sel_name {
+                        return Err(merr(format!("signal {} is multiplexed by two signals", short_names[i])));
+                    }
+                    ranges.extend(e.mappings.iter().map(|r| (r.min_value, r.max_value)));
+                }
+                MuxCond { selector: sel, ranges }
+            };
+            if !signals[cond.selector].is_multiplexor || cond.selector == i {
+                return Err(merr(format!(
+                    "signal {} is multiplexed by {}, which is not a multiplexor",
+                    short_names[i], short_names[cond.selector]
+                )));
+            }
+            signals[i].mux = Some(cond);
+        }
+        // no circular or overlong multiplexor chains
+        for i in 0..signals.len() {
+            let (mut k, mut depth) = (i, 0);
+            while let Some(c) = &signals[k].mux {
+                depth += 1;
+                if depth > MAX_MUX_DEPTH {
+                    return Err(merr(format!(
+                        "the multiplexor chain of signal {} is circular or longer than {MAX_MUX_DEPTH}",
+                        short_names[i]
+                    )));
+                }
+                k = c.selector;
+            }
         }
         let counter = signals.iter().position(|s| s.role == Role::Counter);
         let checksum = signals.iter().position(|s| s.role == Role::Checksum);
@@ -515,7 +675,7 @@ pub fn parse_str(text: &str, origin: &str) -> Result<Vec<MessageDef>, DbcError> 
             _ => {
                 for s in signals.iter_mut() {
                     s.role = Role::Plain;
-                    s.na_capable = na_capable(s.size, s.kind, s.role, s.scale, s.min, s.max);
+                    s.na_capable = j1939 && na_capable(s.size, s.kind, s.role, s.scale, s.min, s.max);
                 }
                 None
             }
@@ -527,15 +687,17 @@ pub fn parse_str(text: &str, origin: &str) -> Result<Vec<MessageDef>, DbcError> 
             s.insert(&mut covered, u64::MAX);
         }
         // Unused bits are 1 (J1939 convention).
-        for (d, c) in template
-            .iter_mut()
-            .zip(covered.iter())
-            .take(m.size as usize)
-        {
-            *d |= !c;
+        if j1939 {
+            for (d, c) in template
+                .iter_mut()
+                .zip(covered.iter())
+                .take(m.size as usize)
+            {
+                *d |= !c;
+            }
         }
         out.push(MessageDef {
-            name: m.name.clone(),
+            name: msg_name.clone(),
             id,
             extended,
             size: m.size as u8,
@@ -544,6 +706,7 @@ pub fn parse_str(text: &str, origin: &str) -> Result<Vec<MessageDef>, DbcError> 
             multiplexor,
             tsc1,
             origin: origin.to_string(),
+            j1939,
             template,
         });
     }
@@ -556,7 +719,7 @@ mod tests {
 
     fn one(sig: &str, size: u8) -> MessageDef {
         let text = format!("VERSION \"\"\n\nBS_:\n\nBU_: A\n\nBO_ 2566844672 M: {size} A\n{sig}\n");
-        let mut v = parse_str(&text, "test").unwrap();
+        let mut v = parse_str_as(&text, "test", true).unwrap();
         v.remove(0)
     }
 
@@ -695,4 +858,70 @@ mod tests {
         assert_eq!(m.signals[0].to_raw(-2.0), Ok(0xFE));
         assert!(m.signals[0].to_raw(-129.0).is_err());
     }
+
+    const PLAIN: &str = "VERSION \"\"\n\nBS_:\n\nBU_: A\n\n";
+
+    #[test]
+    fn j1939_semantics_only_where_the_dbc_says_so() {
+        let body = "BO_ 2566844672 M: 8 A\n SG_ Mode : 0|2@1+ (1,0) [0|0] \"\" A\n";
+        let plain = parse_str(&format!("{PLAIN}{body}"), "t").unwrap();
+        assert!(!plain[0].j1939 && !plain[0].signals[0].na_capable);
+        assert_eq!(plain[0].signals[0].to_phys(3), Some(3.0), "all ones is a value without J1939");
+        assert_eq!(plain[0].template[1], 0, "unused bits 0 without J1939");
+        let j = format!("{PLAIN}{body}BA_DEF_ \"ProtocolType\" STRING ;\nBA_DEF_DEF_ \"ProtocolType\" \"\";\nBA_ \"ProtocolType\" \"J1939\";\n");
+        let j = parse_str(&j, "t").unwrap();
+        assert!(j[0].j1939 && j[0].signals[0].na_capable);
+        assert_eq!(j[0].signals[0].to_phys(3), None);
+        let forced = parse_str_as(&format!("{PLAIN}{body}"), "t", true).unwrap();
+        assert!(forced[0].j1939 && forced[0].signals[0].na_capable);
+    }
+
+    #[test]
+    fn long_names_from_attributes() {
+        let text = format!(
+            "{PLAIN}BO_ 100 Short_Msg: 8 A\n SG_ Short_Sig : 0|8@1+ (1,0) [0|0] \"\" A\n\n\
+BA_DEF_ BO_ \"SystemMessageLongSymbol\" STRING ;\nBA_DEF_ SG_ \"SystemSignalLongSymbol\" STRING ;\n\
+BA_ \"SystemMessageLongSymbol\" BO_ 100 \"A_message_name_longer_than_32_characters\";\n\
+BA_ \"SystemSignalLongSymbol\" SG_ 100 Short_Sig \"A_signal_name_longer_than_32_characters\";\n"
+        );
+        let m = parse_str(&text, "t").unwrap();
+        assert_eq!(m[0].name, "A_message_name_longer_than_32_characters");
+        assert_eq!(m[0].signals[0].name, "A_signal_name_longer_than_32_characters");
+    }
+
+    #[test]
+    fn extended_multiplexing_follows_sg_mul_val() {
+        let text = format!(
+            "{PLAIN}BO_ 2147483649 X: 8 A\n SG_ MUX_A M : 0|8@1+ (1,0) [0|0] \"\" A\n\
+ SG_ MUX_B m2M : 8|8@1+ (1,0) [0|0] \"\" A\n SG_ b0 m0 : 16|8@1+ (1,0) [0|0] \"\" A\n\
+ SG_ a1 m1 : 24|8@1+ (1,0) [0|0] \"\" A\n\n\
+SG_MUL_VAL_ 2147483649 MUX_B MUX_A 2-2;\nSG_MUL_VAL_ 2147483649 b0 MUX_B 0-0, 5-7;\nSG_MUL_VAL_ 2147483649 a1 MUX_A 1-1;\n"
+        );
+        let m = &parse_str(&text, "t").unwrap()[0];
+        let names = |d: [u8; 4]| -> Vec<&str> {
+            let mut p = [0u8; 64];
+            p[..4].copy_from_slice(&d);
+            (0..m.signals.len()).filter(|&i| m.present(i, &p)).map(|i| m.signals[i].name.as_str()).collect()
+        };
+        assert_eq!(names([2, 6, 0, 0]), ["MUX_A", "MUX_B", "b0"]);
+        assert_eq!(names([2, 0, 0, 0]), ["MUX_A", "MUX_B", "b0"]);
+        assert_eq!(names([1, 6, 0, 0]), ["MUX_A", "a1"]);
+        let mut p = [0u8; 64];
+        p[0] = 2;
+        p[1] = 3; // MUX_B = 3 selects nothing
+        assert_eq!(m.unknown_mux(&p).map(|(i, v)| (m.signals[i].name.as_str(), v)), Some(("MUX_B", 3)));
+        p[0] = 9;
+        assert_eq!(m.unknown_mux(&p).map(|(i, v)| (m.signals[i].name.as_str(), v)), Some(("MUX_A", 9)));
+    }
+
+    #[test]
+    fn sizes_that_are_not_can_lengths_travel_in_the_next_fd_length() {
+        let m = parse_str(&format!("{PLAIN}BO_ 100 M10: 10 A\n SG_ S : 72|8@1+ (1,0) [0|0] \"\" A\n"), "t").unwrap();
+        assert_eq!(m[0].size, 10);
+        assert_eq!(frame_len(10), 12);
+        assert_eq!(frame_len(8), 8);
+        assert_eq!(frame_len(64), 64);
+        assert!(parse_str(&format!("{PLAIN}BO_ 100 M: 65 A\n"), "t").is_err());
+    }
+
 }
