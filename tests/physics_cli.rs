@@ -198,3 +198,41 @@ fn bad_input_is_named() {
     assert_ne!(code, 0, "input shaft turning backwards must be refused");
     assert!(!err.is_empty());
 }
+
+#[test]
+fn prob_refuses_speeds_outside_the_physical_range() {
+    let (code, _, err) = dogsync(&["prob", "--model", "analytical", "--gear", "5", "--rig", "bench", "--dw", "1e300"]);
+    assert_ne!(code, 0);
+    assert!(err.contains("1e300") && err.contains("-1000..1000 rad/s"), "{err}");
+    let (code, _, err) = dogsync(&[
+        "prob", "--model", "numerical", "--gear", "5", "--rig", "bench", "--dw", "3", "--w-is4-rpm", "1e9",
+    ]);
+    assert_ne!(code, 0);
+    assert!(err.contains("0..10000 rpm"), "{err}");
+    let (code, _, err) = dogsync(&["prob", "--model", "numerical", "--gear", "5", "--rig", "bench", "--dw", "3", "--p", "1e12"]);
+    assert_ne!(code, 0);
+    assert!(err.contains("--p 1000000000000") && err.contains("physical range"), "{err}");
+    // the edge itself is accepted
+    let v = json(&["prob", "--model", "analytical", "--gear", "5", "--rig", "bench", "--dw", "1000", "--json"]);
+    assert!(v["P"].as_f64().is_some(), "{v}");
+}
+
+#[test]
+fn map_refuses_a_grid_over_the_limits_with_an_estimate() {
+    let out = std::env::temp_dir().join(format!("dogsync-map-limit-{}", std::process::id()));
+    let t = std::time::Instant::now();
+    let (code, _, err) = dogsync(&[
+        "map", "--gear", "1", "--rig", "vehicle", "--dw", "0:12:100000", "--p", "104000:500000:100000",
+        "--out", out.to_str().unwrap(),
+    ]);
+    assert_ne!(code, 0);
+    assert!(err.contains("10000000000 points") && err.contains("--allow-large") && err.contains("GB"), "{err}");
+    assert!(t.elapsed().as_secs() < 60, "the refusal comes from a probe, not the map");
+    assert!(!out.join("map.csv").exists());
+    let (code, _, err) = dogsync(&[
+        "map", "--gear", "1", "--rig", "vehicle", "--dw", "0:2000:3", "--p", "104000:500000:2", "--out", out.to_str().unwrap(),
+    ]);
+    assert_ne!(code, 0);
+    assert!(err.contains("physical range"), "{err}");
+    let _ = std::fs::remove_dir_all(&out);
+}

@@ -44,6 +44,28 @@ pub struct Args {
     pub params: Option<PathBuf>,
     #[arg(long)]
     pub json: bool,
+    /// Compute a map whose estimated time or output size is over the limits (10 minutes, 1 GiB).
+    #[arg(long)]
+    pub allow_large: bool,
+}
+
+/// Largest map run without --allow-large: estimated seconds and output bytes.
+const MAX_SECONDS: f64 = 600.0;
+const MAX_BYTES: f64 = 1024.0 * 1024.0 * 1024.0;
+
+/// Time and size of the whole map, estimated from an 8 x 8 probe over the same ranges.
+fn estimate(p: &dogsync_physics::params::Params, spec: &MapSpec) -> (f64, f64, f64) {
+    let mut probe = spec.clone();
+    probe.dw.n = spec.dw.n.min(8);
+    probe.p.n = spec.p.n.min(8);
+    let n = (probe.dw.n * probe.p.n) as f64;
+    let t0 = Instant::now();
+    let m = map::compute(p, &probe, &|_| {});
+    let per_point = t0.elapsed().as_secs_f64() / n;
+    // map.csv, plus map.json holding the values again
+    let bytes_per_point = 2.0 * m.to_csv().len() as f64 / n;
+    let points = (spec.dw.n * spec.p.n) as f64;
+    (per_point, points * per_point, points * bytes_per_point)
 }
 
 pub fn run(a: Args) -> anyhow::Result<()> {
@@ -62,6 +84,22 @@ pub fn run(a: Args) -> anyhow::Result<()> {
         },
     };
     spec.validate(&p)?;
+    let points_f = (spec.dw.n * spec.p.n) as f64;
+    if points_f > 64.0 {
+        let (per_point, secs, bytes) = estimate(&p, &spec);
+        if (secs > MAX_SECONDS || bytes > MAX_BYTES) && !a.allow_large {
+            anyhow::bail!(
+                "a map of {} points would take about {} and write about {:.1} GB (probe: {:.0} µs per point on {} threads); \
+                 the limits are {} minutes and 1 GiB: use a coarser grid, or --allow-large to run it anyway",
+                spec.dw.n * spec.p.n,
+                human_time(secs),
+                bytes / 1e9,
+                per_point * 1e6,
+                rayon::current_num_threads(),
+                MAX_SECONDS / 60.0
+            );
+        }
+    }
     std::fs::create_dir_all(&a.out)
         .with_context(|| format!("cannot create {}", a.out.display()))?;
     let points = spec.dw.n * spec.p.n;
@@ -152,4 +190,16 @@ pub fn run(a: Args) -> anyhow::Result<()> {
         );
     }
     Ok(())
+}
+
+fn human_time(s: f64) -> String {
+    if s < 120.0 {
+        format!("{s:.0} s")
+    } else if s < 7200.0 {
+        format!("{:.0} minutes", s / 60.0)
+    } else if s < 172_800.0 {
+        format!("{:.1} hours", s / 3600.0)
+    } else {
+        format!("{:.0} days", s / 86_400.0)
+    }
 }

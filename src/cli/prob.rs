@@ -70,6 +70,14 @@ pub fn run(a: Args) -> anyhow::Result<()> {
     if !a.dw.is_finite() {
         bail!("--dw {} is not a finite mismatch speed", a.dw);
     }
+    dogsync_physics::map::check_ranges(&[a.dw], a.w_is4_rpm)
+        .map_err(|e| anyhow::anyhow!("--dw/--w-is4-rpm: {e}"))?;
+    if let Some(pp) = a.p {
+        let (lo, hi) = (0.5 * p.pneumatics.p_amb_pa, 2.0 * p.pneumatics.p_sup_pa);
+        if !(lo..=hi).contains(&pp) {
+            bail!("--p {pp}: outside the physical range {lo}..{hi} Pa (half ambient to twice the supply pressure)");
+        }
+    }
     let w2 = rpm_to_rad_s(a.w_is4_rpm) / (g.i_sp * g.i_ma);
     let p0 = a.p.unwrap_or(p.pneumatics.p_amb_pa);
     let pmin = analytical::p_min(&p);

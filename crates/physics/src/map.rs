@@ -16,6 +16,39 @@ pub enum MapError {
     BackwardsInput { lo: f64, min: f64 },
     #[error("grid p: pressures must lie within [{lo}, {hi}] Pa, found {found} Pa")]
     BadPressure { lo: f64, hi: f64, found: f64 },
+    #[error("{what} = {value:?} is outside the physical range {range}")]
+    OutOfRange {
+        what: &'static str,
+        value: f64,
+        range: String,
+    },
+}
+
+/// Largest mismatch speed |Δω| taken [rad/s] (≈ 9 550 rpm between the dog rings; a truck input
+/// shaft turns below 3 000 rpm).
+pub const DW_LIMIT_RAD_S: f64 = 1000.0;
+/// Largest input shaft speed after the shift ω_is,4 taken [rpm].
+pub const W_IS4_LIMIT_RPM: f64 = 10_000.0;
+
+/// Check a mismatch speed and an input shaft speed against the physical ranges.
+pub fn check_ranges(dw_rad_s: &[f64], w_is4_rpm: f64) -> Result<(), MapError> {
+    for &dw in dw_rad_s {
+        if !(dw.abs() <= DW_LIMIT_RAD_S) {
+            return Err(MapError::OutOfRange {
+                what: "mismatch speed dw [rad/s]",
+                value: dw,
+                range: format!("-{DW_LIMIT_RAD_S}..{DW_LIMIT_RAD_S} rad/s (about ±9550 rpm)"),
+            });
+        }
+    }
+    if !(0.0..=W_IS4_LIMIT_RPM).contains(&w_is4_rpm) {
+        return Err(MapError::OutOfRange {
+            what: "input shaft speed w_is4 [rpm]",
+            value: w_is4_rpm,
+            range: format!("0..{W_IS4_LIMIT_RPM} rpm"),
+        });
+    }
+    Ok(())
 }
 
 /// Inclusive linear grid of `n` points from `lo` to `hi`.
@@ -93,6 +126,7 @@ impl MapSpec {
 
     /// Check the grid against the domain (eq 48; ambient..supply with margins).
     pub fn validate(&self, params: &Params) -> Result<(), MapError> {
+        check_ranges(&[self.dw.lo, self.dw.hi], self.w_is4_rpm)?;
         let w2 = self.w2_rad_s();
         if self.dw.lo < -w2 - 1e-9 {
             return Err(MapError::BackwardsInput {
@@ -338,5 +372,16 @@ mod tests {
             assert!(w[1] < w[0], "{f:?}");
         }
         assert!(f[0] > 0.05 && f[3] < 0.5 * f[0], "{f:?}");
+    }
+
+    #[test]
+    fn physical_ranges_are_checked() {
+        assert!(check_ranges(&[0.0, 12.0], 0.0).is_ok());
+        assert!(check_ranges(&[-DW_LIMIT_RAD_S, DW_LIMIT_RAD_S], W_IS4_LIMIT_RPM).is_ok());
+        let e = check_ranges(&[1e300], 0.0).unwrap_err().to_string();
+        assert!(e.contains("1e300") && e.contains("-1000..1000 rad/s"), "{e}");
+        assert!(check_ranges(&[f64::NAN], 0.0).is_err());
+        assert!(check_ranges(&[0.0], 1e6).unwrap_err().to_string().contains("0..10000 rpm"));
+        assert!(check_ranges(&[0.0], -1.0).is_err());
     }
 }
