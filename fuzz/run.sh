@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # Long fuzz runs (nightly + cargo-fuzz): every target for RUNS executions (default 10 million), no
-# sanitizer (safe Rust; libFuzzer coverage only), inputs capped at 512 bytes. Prints one line per
+# sanitizer (safe Rust; libFuzzer coverage only), inputs capped at 512 bytes (log files: 4 KiB, MF4 16 KiB). Prints one line per
 # target: executions, exec/s, wall time, peak RSS. Exits non-zero on the first crash; the input
 # is then in fuzz/artifacts/<target>/ — add it to tests/fuzz_regressions/ (see docs/reliability.md).
 #   fuzz/run.sh                         # all targets, 10 M each
@@ -15,7 +15,8 @@ cargo +nightly fuzz build -O -s none >/dev/null
 for t in "${TARGETS[@]}"; do
   log=$(mktemp)
   start=$(date +%s)
-  if ! cargo +nightly fuzz run -O -s none "$t" -- -runs="$RUNS" -max_len=512 \
+  case $t in log_mf4) ml=16384 ;; log_*) ml=4096 ;; *) ml=512 ;; esac  # a minimal MF4 file is ~8 KiB
+  if ! cargo +nightly fuzz run -O -s none "$t" -- -runs="$RUNS" -max_len=$ml \
       -print_final_stats=1 >"$log" 2>&1; then
     tail -40 "$log"; echo "fuzz: $t FAILED (input in fuzz/artifacts/$t/)"; exit 1
   fi

@@ -9,6 +9,8 @@ use dogsync_can::candump::{self, ReadOptions, Reader};
 use dogsync_can::codec::Codec;
 use dogsync_can::frame::Frame;
 use dogsync_can::j1939::{AddressClaimer, Id, Name};
+use dogsync_can::candump::Record;
+use dogsync_can::logfmt::{asc, blf, mf4, ChannelMap, LogError};
 use std::cell::RefCell;
 use std::time::Duration;
 
@@ -21,6 +23,9 @@ pub const TARGETS: &[(&str, fn(&[u8]))] = &[
     ("j1939_id", j1939_id),
     ("params_toml", params_toml),
     ("daemon_config", daemon_config),
+    ("log_asc", log_asc),
+    ("log_blf", log_blf),
+    ("log_mf4", log_mf4),
 ];
 
 /// Lossy text the way the DBC loader reads files (UTF-8, else byte-per-char Latin-1).
@@ -455,4 +460,145 @@ fn repository_files(
             ))
         })
         .clone()
+}
+
+// ---- CAN log formats (ASC, BLF, MF4) ----
+
+
+fn check_err(e: &LogError) {
+    let s = e.to_string();
+    assert!(s.contains("byte") || s.contains("line"), "error without a place: {s}");
+}
+
+/// ASC text through the lenient and the strict reader; every frame read survives the writer and
+/// the reader again (frame, interface, time to the microsecond).
+pub fn log_asc(data: &[u8]) {
+    let mut recs = Vec::new();
+    let mut r = asc::Reader::new(data, false, ChannelMap::default());
+    for x in &mut r {
+        match x {
+            Ok(rec) => recs.push(rec),
+            Err(e) => panic!("lenient ASC reader returned an error: {e}"),
+        }
+    }
+    let s = r.stats();
+    assert!(s.records + s.skipped <= s.lines, "{s:?}");
+    let mut strict = asc::Reader::new(data, true, ChannelMap::default());
+    let mut n = 0;
+    while let Some(x) = strict.next() {
+        match x {
+            Ok(_) => n += 1,
+            Err(e) => {
+                check_err(&e);
+                assert!(strict.next().is_none(), "strict reader went on after an error");
+                break;
+            }
+        }
+    }
+    assert!(n <= recs.len());
+    // frames before the log's start (relative timestamps can't go back) are refused by the writer
+    let mut w = asc::Writer::new(Vec::new(), ChannelMap::default());
+    let mut kept = Vec::new();
+    let mut names = ChannelMap::default();
+    for rec in &recs {
+        if w.write(rec.t.unwrap_or_default(), rec.iface, &rec.frame).is_ok() {
+            kept.push(renamed(rec, &mut names));
+        }
+    }
+    w.finish().unwrap();
+    let text = w_into(w);
+    let back: Vec<_> = asc::Reader::new(&text[..], true, ChannelMap::default()).map(|x| x.unwrap()).collect();
+    assert_eq!(back.len(), kept.len());
+    for (a, b) in kept.iter().zip(&back) {
+        let t = a.t.unwrap_or_default();
+        assert_eq!(b.t, Some(Duration::new(t.as_secs(), t.subsec_micros() * 1000)));
+        assert_eq!(a.frame.is_error(), b.frame.is_error());
+        if !a.frame.is_error() {
+            assert_eq!(a.frame, b.frame);
+        }
+        assert_eq!(a.iface, b.iface);
+    }
+}
+
+/// The record as it reads back: the writer numbers its interface as `names` does, the reader
+/// names that number as the default map does.
+fn renamed(rec: &Record, names: &mut ChannelMap) -> Record {
+    let ch = names.channel(rec.iface);
+    let iface = ChannelMap::default().iface(ch).unwrap_or(rec.iface);
+    Record { iface, ..*rec }
+}
+
+fn w_into(w: asc::Writer<Vec<u8>>) -> Vec<u8> {
+    w.into_inner()
+}
+
+/// BLF bytes through the reader; frames read survive the writer and the reader exactly.
+pub fn log_blf(data: &[u8]) {
+    let r = match blf::Reader::new(data, ChannelMap::default()) {
+        Ok(r) => r,
+        Err(e) => return check_err(&e),
+    };
+    let mut recs = Vec::new();
+    for x in r {
+        match x {
+            Ok(rec) => recs.push(rec),
+            Err(e) => {
+                check_err(&e);
+                break;
+            }
+        }
+    }
+    let mut w = blf::Writer::new(std::io::Cursor::new(Vec::new()), ChannelMap::default()).unwrap();
+    let mut kept = Vec::new();
+    let mut names = ChannelMap::default();
+    for rec in &recs {
+        if w.write(rec.t.unwrap_or_default(), rec.iface, &rec.frame).is_ok() {
+            kept.push(renamed(rec, &mut names));
+        }
+    }
+    w.finish().unwrap();
+    let bytes = w.into_inner().into_inner();
+    let back: Vec<_> = blf::Reader::new(&bytes[..], ChannelMap::default()).unwrap().map(|x| x.unwrap()).collect();
+    assert_eq!(back.len(), kept.len());
+    for (a, b) in kept.iter().zip(&back) {
+        assert_eq!((a.t, a.frame, a.iface), (b.t, b.frame, b.iface));
+    }
+}
+
+/// MF4 bytes through the reader; frames read survive the writer and the reader (time to 1 µs:
+/// the writer's float master).
+pub fn log_mf4(data: &[u8]) {
+    let r = match mf4::Reader::new(data, ChannelMap::default()) {
+        Ok(r) => r,
+        Err(e) => return check_err(&e),
+    };
+    let mut recs = Vec::new();
+    for x in r {
+        match x {
+            Ok(rec) => recs.push(rec),
+            Err(e) => {
+                check_err(&e);
+                break;
+            }
+        }
+    }
+    let mut w = mf4::Writer::new(std::io::Cursor::new(Vec::new()), ChannelMap::default()).unwrap();
+    let mut kept = Vec::new();
+    let mut names = ChannelMap::default();
+    for rec in &recs {
+        if w.write(rec.t.unwrap_or_default(), rec.iface, &rec.frame).is_ok() {
+            kept.push(renamed(rec, &mut names));
+        }
+    }
+    w.finish().unwrap();
+    let bytes = w.into_inner().into_inner();
+    let back: Vec<_> = mf4::Reader::new(&bytes, ChannelMap::default()).unwrap().map(|x| x.unwrap()).collect();
+    assert_eq!(back.len(), kept.len());
+    let mut kept = kept;
+    kept.sort_by_key(|r| r.t);
+    for (a, b) in kept.iter().zip(&back) {
+        let (ta, tb) = (a.t.unwrap().as_nanos() as i128, b.t.unwrap().as_nanos() as i128);
+        assert!((ta - tb).abs() <= 1000, "time {ta} -> {tb}");
+        assert_eq!((a.frame, a.iface), (b.frame, b.iface));
+    }
 }

@@ -46,6 +46,8 @@ enum Cmd {
     Gateway(cli::gateway::Args),
     /// Plot signals of a candump log over time, one panel per signal (SVG).
     Plot(cli::plot::Args),
+    /// Convert a CAN log between candump, Vector ASC/BLF and ASAM MF4 (format of OUT by extension).
+    Convert(cli::convert::Args),
     /// The gearbox plant daemon (engine, shift console, I/O unit) on the two buses, driving a scenario.
     Plant(cli::plant::Args),
 }
@@ -75,6 +77,7 @@ fn main() -> anyhow::Result<()> {
         Cmd::Diagnose(a) => cli::diagnose::run(a),
         Cmd::Replay(a) => cli::replay::run(a),
         Cmd::Plot(a) => cli::plot::run(a),
+        Cmd::Convert(a) => cli::convert::run(a),
         Cmd::Gateway(a) => cli::gateway::run(a),
         Cmd::Plant(a) => cli::plant::run(a),
     }

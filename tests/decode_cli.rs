@@ -164,3 +164,55 @@ fn counter_outside_the_replay_window_is_counted_not_fatal() {
     assert!(rows < 4, "--check must drop the out-of-window frame: {out}");
     std::fs::remove_dir_all(&dir).ok();
 }
+
+fn dogsync(args: &[&std::ffi::OsStr]) -> (i32, String, String) {
+    let out = Command::new(env!("CARGO_BIN_EXE_dogsync"))
+        .args(args)
+        .env("NO_COLOR", "1")
+        .output()
+        .unwrap();
+    (
+        out.status.code().unwrap_or(-1),
+        String::from_utf8(out.stdout).unwrap(),
+        String::from_utf8(out.stderr).unwrap(),
+    )
+}
+
+/// The golden closed-loop log converted to ASC, BLF and MF4 decodes to exactly the rows of the
+/// candump original (channels mapped back to its interfaces), through content detection.
+#[test]
+fn asc_blf_mf4_logs_decode_like_the_candump_original() {
+    let golden = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data/closed-loop.log");
+    let dir = std::env::temp_dir().join(format!("dogsync-decode-formats-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let os = |s: &str| std::ffi::OsString::from(s);
+    let (c, want, err) = dogsync(&[&os("decode"), golden.as_os_str(), &os("--csv")]);
+    assert_eq!(c, 0, "{err}");
+    assert!(want.lines().count() > 1000);
+    for ext in ["asc", "blf", "mf4"] {
+        // a misleading name: the format is found from the content
+        let conv = dir.join(format!("closed-loop-{ext}.data"));
+        let named = dir.join(format!("closed-loop.{ext}"));
+        let (c, _, err) = dogsync(&[&os("convert"), golden.as_os_str(), named.as_os_str()]);
+        assert_eq!(c, 0, "{ext}: {err}");
+        std::fs::rename(&named, &conv).unwrap();
+        let (c, got, err) = dogsync(&[&os("decode"), conv.as_os_str(), &os("--csv"), &os("--channel"), &os("1=vcan0,2=vcan1")]);
+        assert_eq!(c, 0, "{ext}: {err}");
+        assert!(got == want, "{ext}: rows differ from the candump original");
+    }
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+/// A file with no frames at all is an error that says what it looks like, not an empty output.
+#[test]
+fn a_file_that_is_no_log_is_an_error_saying_what_it_looks_like() {
+    let dir = std::env::temp_dir().join(format!("dogsync-decode-nolog-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let csv = dir.join("signals.log");
+    std::fs::write(&csv, "t,interface,message,signal,value\n1.0,can0,EEC1,EngineSpeed,800\n2.0,can0,EEC1,EngineSpeed,810\n").unwrap();
+    let (c, out, err) = dogsync(&[std::ffi::OsStr::new("decode"), csv.as_os_str(), std::ffi::OsStr::new("--csv")]);
+    assert_ne!(c, 0);
+    assert!(err.contains("3 of 3 lines are not frames") && err.contains("comma-separated values"), "{err}");
+    assert!(out.lines().count() <= 1, "{out}");
+    std::fs::remove_dir_all(&dir).ok();
+}

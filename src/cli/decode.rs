@@ -3,7 +3,7 @@
 //! Filters by message, signal, interface and time window. Streams: constant memory on any log size.
 
 use anyhow::{bail, Context};
-use dogsync_can::candump::{self, ReadOptions, Record};
+use dogsync_can::candump::{ReadOptions, Record};
 use dogsync_can::codec::{Codec, CodecError};
 use std::io::Write;
 use std::path::PathBuf;
@@ -12,8 +12,13 @@ use std::time::Duration;
 #[derive(clap::Args, Debug)]
 #[command(group(clap::ArgGroup::new("format").required(true).args(["csv", "json"])))]
 pub struct Args {
-    /// candump log (`candump -l`/`-L` or the screen form); `-` reads stdin.
+    /// Log: candump (`candump -l`/`-L` or the screen form; `-` reads stdin), Vector ASC/BLF or
+    /// ASAM MF4 (found from the content).
     pub log: PathBuf,
+    /// Channel number of a Vector/ASAM log and its interface, e.g. `--channel 1=can0` (repeat or
+    /// comma-separate; unmapped channel N is can{N-1}).
+    #[arg(long = "channel")]
+    pub channels: Vec<String>,
     /// DBC file(s); default: the contract's dbc/vehicle.dbc and dbc/gearbox.dbc (compiled in).
     #[arg(long, num_args = 1..)]
     pub dbc: Vec<PathBuf>,
@@ -155,14 +160,12 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         strict: args.strict,
         max_line: args.max_line,
     };
-    let input: Box<dyn std::io::BufRead> = if args.log.as_os_str() == "-" {
-        Box::new(std::io::BufReader::with_capacity(1 << 16, std::io::stdin()))
+    let mut reader = if args.log.as_os_str() == "-" {
+        let input = Box::new(std::io::BufReader::with_capacity(1 << 16, std::io::stdin()));
+        dogsync_can::logfmt::Log::candump(input, opts, "standard input")
     } else {
-        let f = std::fs::File::open(&args.log)
-            .with_context(|| format!("opening {}", args.log.display()))?;
-        Box::new(std::io::BufReader::with_capacity(1 << 16, f))
+        super::logs::open(&args.log, opts.strict, opts.max_line, &args.channels)?
     };
-    let mut reader = candump::Reader::new(input, opts);
     let sink: Box<dyn Write> = match &args.out {
         Some(p) => {
             Box::new(std::fs::File::create(p).with_context(|| format!("creating {}", p.display()))?)

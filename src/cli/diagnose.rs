@@ -10,8 +10,11 @@ use std::path::PathBuf;
 
 #[derive(clap::Args, Debug)]
 pub struct Args {
-    /// candump log (bench session or recorded synchronizations).
+    /// Log (bench session or recorded synchronizations): candump, Vector ASC/BLF or ASAM MF4.
     pub log: Option<PathBuf>,
+    /// Channel number of a Vector/ASAM log and its interface, e.g. `--channel 1=can0`.
+    #[arg(long = "channel")]
+    pub channels: Vec<String>,
     /// Diagnose engagement statistics (CSV as ../shared/data/engagement_statistics.csv) instead of a log.
     #[arg(long)]
     pub stats: Option<PathBuf>,
@@ -62,7 +65,7 @@ pub fn run(a: Args) -> anyhow::Result<()> {
     let Some(log) = &a.log else {
         bail!("give a candump LOG to diagnose, or --stats FILE");
     };
-    let (rec, stats) = Recording::load(log)?;
+    let (rec, stats) = Recording::load_with(log, super::logs::channel_map(&a.channels)?)?;
     let d = diagnose_rig(&rec, &p, a.rig)?;
     let svg = a
         .svg

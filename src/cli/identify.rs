@@ -9,8 +9,11 @@ use std::path::PathBuf;
 
 #[derive(clap::Args, Debug)]
 pub struct Args {
-    /// candump log of a bench session.
+    /// Log of a bench session: candump, Vector ASC/BLF or ASAM MF4 (found from the content).
     pub log: PathBuf,
+    /// Channel number of a Vector/ASAM log and its interface, e.g. `--channel 1=can0`.
+    #[arg(long = "channel")]
+    pub channels: Vec<String>,
     /// JSON on stdout (otherwise a short text summary).
     #[arg(long)]
     pub json: bool,
@@ -24,7 +27,7 @@ pub fn run(a: Args) -> anyhow::Result<()> {
         Some(f) => Params::load(f)?,
         None => Params::thesis(),
     };
-    let (rec, stats) = Recording::load(&a.log)?;
+    let (rec, stats) = Recording::load_with(&a.log, super::logs::channel_map(&a.channels)?)?;
     let id = identify(&rec, &p)?;
     let mut v = identify_json(&id, &rec, &p);
     v["log"] = serde_json::to_value(&stats)?;

@@ -6,7 +6,7 @@ use anyhow::{bail, Context};
 use dogsync::replay::series;
 use dogsync::replay::ReplayError;
 use dogsync_base::svg::{Figure, Panel};
-use dogsync_can::candump::{self, ReadOptions};
+use dogsync_can::candump::ReadOptions;
 use std::path::PathBuf;
 
 #[derive(clap::Args, Debug)]
@@ -25,6 +25,9 @@ pub struct Args {
     /// Stop at the first malformed line (default: skip it, count it, report it).
     #[arg(long)]
     pub strict: bool,
+    /// Channel number of a Vector/ASAM log and its interface, e.g. `--channel 1=can0`.
+    #[arg(long = "channel")]
+    pub channels: Vec<String>,
 }
 
 pub fn run(args: Args) -> anyhow::Result<()> {
@@ -34,8 +37,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         strict: args.strict,
         ..Default::default()
     };
-    let mut reader = candump::open(&args.log, opts)
-        .with_context(|| format!("opening {}", args.log.display()))?;
+    let mut reader = super::logs::open(&args.log, opts.strict, opts.max_line, &args.channels)?;
     let recs = reader.by_ref().map(|r| r.map_err(ReplayError::from));
     let (data, na) = series::collect(&codec, &wanted, recs)?;
     let stats = reader.stats();

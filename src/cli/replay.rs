@@ -9,7 +9,7 @@ use anyhow::{bail, Context};
 use dogsync::replay::play::{play_pass, PlayStats, Routing, TokioClock};
 use dogsync::replay::ReplayError;
 use dogsync_can::bus::{AnyBus, CandumpBus, SocketCanBus, VirtualBus};
-use dogsync_can::candump::{self, ReadOptions};
+use dogsync_can::candump::ReadOptions;
 use dogsync_can::schedule::Schedule;
 use std::path::PathBuf;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -17,8 +17,13 @@ use std::sync::Arc;
 
 #[derive(clap::Args, Debug)]
 pub struct Args {
-    /// candump log (`candump -l`/`-L`, or the screen form with timestamps).
+    /// Log to replay: candump (`candump -l`/`-L`, or the screen form with timestamps), Vector
+    /// ASC/BLF or ASAM MF4 (found from the content).
     pub log: PathBuf,
+    /// Channel number of a Vector/ASAM log and its interface, e.g. `--channel 1=can0` (repeat or
+    /// comma-separate; unmapped channel N is can{N-1}).
+    #[arg(long = "channel")]
+    pub channels: Vec<String>,
     /// Target bus for frames (SocketCAN interface such as `vcan0`; `file:PATH` writes a candump
     /// log with the replay's wall-clock times; `mem` discards, for timing runs).
     #[arg(long, required_unless_present = "offline")]
@@ -92,7 +97,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         max_line: args.max_line,
     };
     // Fail early on a missing log, before opening sockets.
-    candump::open(&args.log, opts).with_context(|| format!("opening {}", args.log.display()))?;
+    super::logs::open(&args.log, opts.strict, opts.max_line, &args.channels)?;
     let rt = tokio::runtime::Builder::new_current_thread()
         .enable_all()
         .build()?;
@@ -117,7 +122,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         let mut skipped = 0u64;
         let passes = args.repeat.map_or(1, |n| if n == 0 { u64::MAX } else { n });
         for pass in 0..passes {
-            let mut reader = candump::open(&args.log, opts)?;
+            let mut reader = super::logs::open(&args.log, opts.strict, opts.max_line, &args.channels)?;
             let recs = reader.by_ref().map(|r| r.map_err(ReplayError::from));
             let is_stopped = || stop.load(Ordering::Relaxed);
             play_pass(

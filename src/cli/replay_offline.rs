@@ -4,7 +4,7 @@
 use super::curves::{load_or_generate, load_params};
 use anyhow::{bail, Context};
 use dogsync::replay::offline::Offline;
-use dogsync_can::candump::{self, ReadOptions};
+use dogsync_can::candump::ReadOptions;
 use dogsync_sync::baselines;
 
 pub fn run(a: &super::replay::Args) -> anyhow::Result<()> {
@@ -23,7 +23,7 @@ pub fn run(a: &super::replay::Args) -> anyhow::Result<()> {
         max_line: a.max_line,
     };
     let mut reader =
-        candump::open(&a.log, opts).with_context(|| format!("opening {}", a.log.display()))?;
+        super::logs::open(&a.log, opts.strict, opts.max_line, &a.channels)?;
     let started = std::time::Instant::now();
     let mut off = Offline::new(&mut codec, ctl, &p.pneumatics)?;
     for (k, rec) in reader.by_ref().enumerate() {

@@ -17,6 +17,8 @@ pub enum ReplayError {
     BadMap { arg: String, why: String },
     #[error("reading the log: {0}")]
     Read(#[from] CandumpError),
+    #[error(transparent)]
+    Log(#[from] dogsync_can::logfmt::LogError),
     #[error("sending frame {frame} to {target}: {source}")]
     Send {
         target: String,

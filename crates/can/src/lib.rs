@@ -55,6 +55,7 @@ pub mod frame;
 pub mod gate;
 pub mod health;
 pub mod j1939;
+pub mod logfmt;
 pub mod schedule;
 pub mod wire;
 

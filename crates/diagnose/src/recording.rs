@@ -171,6 +171,27 @@ impl Recording {
         origin: &str,
     ) -> Result<(Recording, LogStats), DiagnoseError> {
         use dogsync_can::candump::{ReadOptions, Reader};
+        let mut rd = Reader::new(reader, ReadOptions::default());
+        Self::from_records(&mut rd, |r| r.stats(), origin)
+    }
+
+    /// Read a log of any format (candump, ASC, BLF, MF4) through the contract codec.
+    pub fn from_log(
+        mut rd: dogsync_can::logfmt::Log,
+        origin: &str,
+    ) -> Result<(Recording, LogStats), DiagnoseError> {
+        Self::from_records(&mut rd, |r| r.stats(), origin)
+    }
+
+    fn from_records<I, E>(
+        rd: &mut I,
+        read_stats: impl Fn(&I) -> dogsync_can::candump::ReadStats,
+        origin: &str,
+    ) -> Result<(Recording, LogStats), DiagnoseError>
+    where
+        I: Iterator<Item = Result<dogsync_can::candump::Record, E>>,
+        E: std::fmt::Display,
+    {
         let mut codec = dogsync_can::Codec::contract();
         let ids = |c: &dogsync_can::Codec, n: &str| {
             c.message_id(n).map_err(|e| DiagnoseError::Read {
@@ -185,8 +206,7 @@ impl Recording {
         );
         let mut b = RecordingBuilder::default();
         let mut st = LogStats::default();
-        let mut rd = Reader::new(reader, ReadOptions::default());
-        for r in rd.by_ref() {
+        for r in &mut *rd {
             let rec = r.map_err(|e| DiagnoseError::Read {
                 path: origin.into(),
                 reason: e.to_string(),
@@ -240,7 +260,7 @@ impl Recording {
                 st.other_frames += 1;
             }
         }
-        let rs = rd.stats();
+        let rs = read_stats(rd);
         st.lines = rs.lines;
         st.skipped_lines = rs.skipped;
         if st.dropped_frames > 0 || st.skipped_lines > 0 {
@@ -254,14 +274,27 @@ impl Recording {
         Ok((b.finish(origin)?, st))
     }
 
-    /// Read a log file.
+    /// Read a log file of any format (found from its content); Vector/ASAM channel numbers
+    /// named as `channels` says.
     pub fn load(path: &std::path::Path) -> Result<(Recording, LogStats), DiagnoseError> {
+        Self::load_with(path, dogsync_can::logfmt::ChannelMap::default())
+    }
+
+    /// [`Recording::load`] with a channel map.
+    pub fn load_with(
+        path: &std::path::Path,
+        channels: dogsync_can::logfmt::ChannelMap,
+    ) -> Result<(Recording, LogStats), DiagnoseError> {
         let name = path.display().to_string();
-        let f = std::fs::File::open(path).map_err(|e| DiagnoseError::Read {
+        let opts = dogsync_can::logfmt::OpenOptions {
+            channels,
+            ..Default::default()
+        };
+        let log = dogsync_can::logfmt::open(path, &opts).map_err(|e| DiagnoseError::Read {
             path: name.clone(),
             reason: e.to_string(),
         })?;
-        Self::from_candump(std::io::BufReader::with_capacity(1 << 16, f), &name)
+        Self::from_log(log, &name)
     }
 
     pub fn len(&self) -> usize {
