@@ -82,8 +82,9 @@ pub fn candump_line(data: &[u8]) {
 }
 
 /// DBC text through the project's loader (can-dbc, then our layout and codec). For every message of
-/// a DBC that loads: encoding with defaults gives a frame of the DBC length and id that decodes, and
-/// a frame carrying the fuzz bytes decodes without panicking.
+/// a DBC that loads: encoding with defaults gives a frame of the DBC length (a size that is no CAN
+/// FD length in the next FD length) and id that decodes, and a frame carrying the fuzz bytes
+/// decodes without panicking.
 pub fn dbc_parse(data: &[u8]) {
     let t = text(data);
     let Ok(msgs) = dogsync_can::dbc::parse_str(&t, "fuzz") else {
@@ -99,7 +100,7 @@ pub fn dbc_parse(data: &[u8]) {
         .collect();
     for (name, id, ext, size) in names {
         if let Ok(f) = codec.encode_opt(&name, &[]) {
-            assert_eq!(f.len(), size as usize, "{name}: encoded length");
+            assert_eq!(f.len(), dogsync_can::dbc::frame_len(size), "{name}: encoded length");
             assert_eq!(f.id(), id, "{name}: encoded id");
             let d = codec
                 .decode(&f)
@@ -109,7 +110,7 @@ pub fn dbc_parse(data: &[u8]) {
             }
         }
         let mut payload = [0u8; 64];
-        let n = (size as usize).min(64);
+        let n = dogsync_can::dbc::frame_len(size);
         for (i, b) in payload.iter_mut().take(n).enumerate() {
             *b = data.get(i).copied().unwrap_or(0xFF);
         }

@@ -21,7 +21,7 @@ enum Cmd {
     // Each subcommand: `Name(cli::name::Args)`, dispatched below.
     /// Check a gateway/plant configuration file and report every problem.
     Validate(cli::validate::Args),
-    /// Decode a candump log with the DBC files: one CSV/JSON row per signal.
+    /// Decode a CAN log (candump, Vector ASC/BLF, ASAM MF4) with the DBC files: one CSV/JSON row per signal.
     Decode(cli::decode::Args),
     /// Generate the synchronizer's look-up curves for every gear (bench and vehicle) with plots.
     Curves(cli::curves::Args),
@@ -40,11 +40,11 @@ enum Cmd {
     Identify(cli::identify::Args),
     /// Locate model misfits in a recording, name the missing physics, show the fit improve.
     Diagnose(cli::diagnose::Args),
-    /// Re-inject a candump log onto CAN with scaled drift-free timing, or re-run the synchronizer offline.
+    /// Re-inject a CAN log (candump, Vector ASC/BLF, ASAM MF4) onto CAN with scaled drift-free timing, or re-run the synchronizer offline.
     Replay(cli::replay::Args),
     /// The gateway daemon: observer + synchronizer every 10 ms between the vehicle and gearbox buses.
     Gateway(cli::gateway::Args),
-    /// Plot signals of a candump log over time, one panel per signal (SVG).
+    /// Plot signals of a CAN log (candump, Vector ASC/BLF, ASAM MF4) over time, one panel per signal (SVG).
     Plot(cli::plot::Args),
     /// Convert a CAN log between candump, Vector ASC/BLF and ASAM MF4 (format of OUT by extension).
     Convert(cli::convert::Args),

@@ -187,6 +187,10 @@ fn budget(target: &str) -> usize {
         "dbc_parse" => 20_000,
         "params_toml" => 20_000,
         "daemon_config" => 3_000,
+        // whole log files through reader, writer and reader again
+        "log_asc" => 20_000,
+        "log_blf" => 20_000,
+        "log_mf4" => 10_000,
         _ => 150_000,
     }
 }
@@ -236,6 +240,9 @@ target_test!(frame_decode);
 target_test!(j1939_id);
 target_test!(params_toml);
 target_test!(daemon_config);
+target_test!(log_asc);
+target_test!(log_blf);
+target_test!(log_mf4);
 
 /// The daemon_config seeds `gateway-repo` / `plant-repo` are the repository's configurations byte
 /// for byte (selector 2: gateway on disk, 3: plant on disk), so the corpus always holds inputs that
@@ -268,6 +275,9 @@ fn every_target_is_wired() {
         "j1939_id",
         "params_toml",
         "daemon_config",
+        "log_asc",
+        "log_blf",
+        "log_mf4",
     ];
     for (name, _) in TARGETS {
         assert!(

@@ -220,15 +220,15 @@ fn prob_refuses_speeds_outside_the_physical_range() {
 #[test]
 fn map_refuses_a_grid_over_the_limits_with_an_estimate() {
     let out = std::env::temp_dir().join(format!("dogsync-map-limit-{}", std::process::id()));
-    let t = std::time::Instant::now();
+    let _ = std::fs::remove_dir_all(&out);
     let (code, _, err) = dogsync(&[
         "map", "--gear", "1", "--rig", "vehicle", "--dw", "0:12:100000", "--p", "104000:500000:100000",
         "--out", out.to_str().unwrap(),
     ]);
     assert_ne!(code, 0);
     assert!(err.contains("10000000000 points") && err.contains("--allow-large") && err.contains("GB"), "{err}");
-    assert!(t.elapsed().as_secs() < 60, "the refusal comes from a probe, not the map");
-    assert!(!out.join("map.csv").exists());
+    // refused from the probe, before the output directory is made
+    assert!(!out.exists(), "nothing is written for a refused map");
     let (code, _, err) = dogsync(&[
         "map", "--gear", "1", "--rig", "vehicle", "--dw", "0:2000:3", "--p", "104000:500000:2", "--out", out.to_str().unwrap(),
     ]);

@@ -63,7 +63,7 @@ pub fn run(a: Args) -> anyhow::Result<()> {
         return Ok(());
     }
     let Some(log) = &a.log else {
-        bail!("give a candump LOG to diagnose, or --stats FILE");
+        bail!("give a LOG to diagnose, or --stats FILE");
     };
     let (rec, stats) = Recording::load_with(log, super::logs::channel_map(&a.channels)?)?;
     let d = diagnose_rig(&rec, &p, a.rig)?;

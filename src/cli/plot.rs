@@ -1,5 +1,5 @@
-//! `dogsync plot LOG --signals A,B,… --out FILE.svg [--dbc FILE…]`: signals of a candump log over
-//! time, one panel per signal (like `cantools plot`). Names are `Message.Signal` or a bare
+//! `dogsync plot LOG --signals A,B,… --out FILE.svg [--dbc FILE…]`: signals of a CAN log (candump,
+//! Vector ASC/BLF, ASAM MF4) over time, one panel per signal (like `cantools plot`). Names are `Message.Signal` or a bare
 //! `Signal`; an unknown or ambiguous name is refused with the close matches.
 
 use anyhow::{bail, Context};
@@ -11,7 +11,8 @@ use std::path::PathBuf;
 
 #[derive(clap::Args, Debug)]
 pub struct Args {
-    /// candump log (`candump -l`/`-L`, or the screen form with timestamps).
+    /// Log: candump (`candump -l`/`-L`, or the screen form with timestamps), Vector ASC/BLF or
+    /// ASAM MF4 (found from the content).
     pub log: PathBuf,
     /// Signals to plot, `Message.Signal` or `Signal` (comma-separated or repeated).
     #[arg(long, value_delimiter = ',', required = true)]

@@ -175,11 +175,12 @@ impl<R: BufRead> Reader<R> {
         &self.first_errors
     }
 
-    /// One line into buf; Ok(None) at EOF; Ok(Some(too_long)).
-    fn read_line(&mut self) -> std::io::Result<Option<bool>> {
+    /// One line into buf; Ok(None) at EOF; Ok(Some((too_long, bytes consumed with the newline))).
+    fn read_line(&mut self) -> std::io::Result<Option<(bool, u64)>> {
         self.buf.clear();
         let mut too_long = false;
         let mut any = false;
+        let mut consumed = 0u64;
         loop {
             let avail = match self.inner.fill_buf() {
                 Ok(b) => b,
@@ -187,7 +188,7 @@ impl<R: BufRead> Reader<R> {
                 Err(e) => return Err(e),
             };
             if avail.is_empty() {
-                return Ok(any.then_some(too_long));
+                return Ok(any.then_some((too_long, consumed)));
             }
             any = true;
             let (chunk, found) = match avail.iter().position(|&b| b == b'\n') {
@@ -204,8 +205,9 @@ impl<R: BufRead> Reader<R> {
             }
             let used = chunk.len() + found as usize;
             self.inner.consume(used);
+            consumed += used as u64;
             if found {
-                return Ok(Some(too_long));
+                return Ok(Some((too_long, consumed)));
             }
         }
     }
@@ -407,7 +409,7 @@ impl<R: BufRead> Iterator for Reader<R> {
     fn next(&mut self) -> Option<Self::Item> {
         while !self.done {
             let start = self.offset;
-            let too_long = match self.read_line() {
+            let (too_long, consumed) = match self.read_line() {
                 Err(e) => {
                     self.done = true;
                     return Some(Err(LogError::Io(e)));
@@ -418,7 +420,7 @@ impl<R: BufRead> Iterator for Reader<R> {
                 }
                 Ok(Some(t)) => t,
             };
-            self.offset += self.buf.len() as u64 + 1;
+            self.offset += consumed;
             self.stats.lines += 1;
             let line_no = self.stats.lines;
             let res = if too_long {
@@ -620,6 +622,20 @@ Begin Triggerblock Wed Dec 13 12:00:00.000 pm 2023\n   0.000000 Start of measure
         assert!(e.contains("line 2") && e.contains("byte 34") && e.contains("only 2 data bytes"), "{e}");
         let r = read("date Wed Dec 13 12:00:00.000 2023\n   0.01 1  800 Rx d 1 00\n");
         assert!(r[0].as_ref().unwrap_err().to_string().contains("larger than 0x7FF"));
+    }
+
+    #[test]
+    fn offsets_after_an_overlong_line_are_the_file_offsets() {
+        let head = "date Wed Dec 13 12:00:00.000 2023\n";
+        let long = format!("// {}\n", "x".repeat(MAX_LINE + 100));
+        let bad = "   0.010000 1  0CFF1080x       Rx   d 8 C0 12\n";
+        let log = format!("{head}{long}{bad}");
+        let mut r = Reader::new(log.as_bytes(), false, ChannelMap::default());
+        assert!(r.next().is_none());
+        assert_eq!(r.stats().skipped, 2);
+        let want = format!("line 3 (byte {})", head.len() + long.len());
+        assert!(r.first_errors()[1].contains(&want), "{:?} lacks {want}", r.first_errors());
+        assert!(r.first_errors()[0].contains(&format!("line 2 (byte {})", head.len())), "{:?}", r.first_errors());
     }
 
     #[test]
