@@ -183,7 +183,7 @@ SIG_VALTYPE_ 2147484160 F32 : 1;
         with open(path, "w") as f:
             f.write(generic)
         gdb = cantools.database.load_file(path, strict=False)
-        lines, expect = [], []
+        lines, expect, refused = [], [], []
         t = 1702468800_000000
         for k in range(3000):
             m = gdb.messages[k % 3]
@@ -199,17 +199,16 @@ SIG_VALTYPE_ 2147484160 F32 : 1;
             ident = f"{m.frame_id:08X}" if m.is_extended_frame else f"{m.frame_id:03X}"
             lines.append(f"({ts}) can0 {ident}#{data.hex().upper()}")
             try:
-                raw = m.decode(data, decode_choices=False, scaling=False)
                 phys = m.decode(data, decode_choices=False)
             except Exception:
-                continue  # cantools refuses unknown multiplexer values; dogsync decodes the plain signals
+                # cantools refuses a multiplexor value that selects no signal; so does dogsync
+                refused.append((ts, m.name))
+                continue
+            # not a J1939 database: all-ones raw values are numbers, as in cantools
             for sig in m.signals:
                 if sig.name not in phys:
                     continue
-                v = phys[sig.name]
-                if na_capable(sig, m) and raw[sig.name] == (1 << sig.length) - 1:
-                    v = None
-                expect.append((ts, "can0", m.name, sig.name, v))
+                expect.append((ts, "can0", m.name, sig.name, phys[sig.name]))
         log = os.path.join(d, "generic.log")
         with open(log, "w") as f:
             f.write("\n".join(lines) + "\n")
@@ -230,6 +229,9 @@ SIG_VALTYPE_ 2147484160 F32 : 1;
         for name in ("MOTO", "FLT", "MUX"):
             n = sum(1 for e in expect if e[2] == name)
             check(n >= 900, f"generic: only {n} cantools rows for {name}")
+        check(len(refused) >= 50, f"generic: only {len(refused)} frames with an unknown multiplexor value")
+        for ts, mname in refused:
+            check(not any(k[0] == ts and k[2] == mname for k in got), f"generic {ts} {mname}: decoded, cantools refuses it")
         print(f"cantools_check: {len(expect)} rows of a Motorola/signed/float/multiplexed DBC agree with cantools")
 
     if failures:

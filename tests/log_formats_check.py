@@ -45,8 +45,27 @@ def key(m, chan, ext=""):
     )
 
 
+CAN_ERR_FLAG = 0x20000000
+
+
 def golden_frames(path):
-    return list(can.CanutilsLogReader(path))
+    """The frames of a candump log. python-can's reader takes an identifier with the error flag
+    for an error frame only when it also has the bus-error class bit; here every error-flagged
+    identifier is an error frame whose class (identifier) and data are kept, as candump has them."""
+    msgs = list(can.CanutilsLogReader(path))
+    with open(path) as f:
+        lines = [l.split() for l in f if l.strip().startswith("(")]
+    if len(lines) != len(msgs):
+        raise SystemExit(f"{path}: {len(lines)} frame lines, python-can read {len(msgs)}")
+    out = []
+    for m, toks in zip(msgs, lines):
+        ident, _, data = toks[2].partition("#")
+        if len(ident) == 8 and int(ident, 16) & CAN_ERR_FLAG:
+            m = can.Message(timestamp=m.timestamp, channel=m.channel, is_error_frame=True,
+                            arbitration_id=int(ident, 16) & 0x1FFFFFFF, is_extended_id=False,
+                            data=bytes.fromhex(data))
+        out.append(m)
+    return out
 
 
 def ifnum(name):
@@ -137,7 +156,7 @@ def main():
                 if not run(*args):
                     ok = False
                     continue
-                got = list(can.CanutilsLogReader(back))
+                got = golden_frames(back)
                 good = compare(f"{name} -> python-can {ext} -> dogsync", want, got, lambda m: str(m.channel), lambda m: str(m.channel), False, ext)
                 ok &= good
                 total += len(got) if good else 0
