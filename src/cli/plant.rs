@@ -24,7 +24,8 @@ pub struct Args {
     #[arg(long)]
     pub json: bool,
     /// Record both buses (received and sent frames) in candump -l form, rotated at
-    /// `record.rotate_bytes` (overrides `record.file`).
+    /// `record.rotate_bytes` (overrides `record.file`); a FILE ending in .asc, .blf or .mf4 is
+    /// one Vector ASC/BLF or ASAM MF4 file instead (not rotated).
     #[arg(long)]
     pub record: Option<PathBuf>,
 }
