@@ -5,11 +5,11 @@
 //! checks properties of what it parsed (round trips, ranges), and panics with a message if one fails:
 //! a panic here is a found bug, never product behaviour.
 
+use dogsync_can::candump::Record;
 use dogsync_can::candump::{self, ReadOptions, Reader};
 use dogsync_can::codec::Codec;
 use dogsync_can::frame::Frame;
 use dogsync_can::j1939::{AddressClaimer, Id, Name};
-use dogsync_can::candump::Record;
 use dogsync_can::logfmt::{asc, blf, mf4, ChannelMap, LogError};
 use std::cell::RefCell;
 use std::time::Duration;
@@ -100,7 +100,11 @@ pub fn dbc_parse(data: &[u8]) {
         .collect();
     for (name, id, ext, size) in names {
         if let Ok(f) = codec.encode_opt(&name, &[]) {
-            assert_eq!(f.len(), dogsync_can::dbc::frame_len(size), "{name}: encoded length");
+            assert_eq!(
+                f.len(),
+                dogsync_can::dbc::frame_len(size),
+                "{name}: encoded length"
+            );
             assert_eq!(f.id(), id, "{name}: encoded id");
             let d = codec
                 .decode(&f)
@@ -465,10 +469,12 @@ fn repository_files(
 
 // ---- CAN log formats (ASC, BLF, MF4) ----
 
-
 fn check_err(e: &LogError) {
     let s = e.to_string();
-    assert!(s.contains("byte") || s.contains("line"), "error without a place: {s}");
+    assert!(
+        s.contains("byte") || s.contains("line"),
+        "error without a place: {s}"
+    );
 }
 
 /// ASC text through the lenient and the strict reader; every frame read survives the writer and
@@ -491,7 +497,10 @@ pub fn log_asc(data: &[u8]) {
             Ok(_) => n += 1,
             Err(e) => {
                 check_err(&e);
-                assert!(strict.next().is_none(), "strict reader went on after an error");
+                assert!(
+                    strict.next().is_none(),
+                    "strict reader went on after an error"
+                );
                 break;
             }
         }
@@ -502,17 +511,24 @@ pub fn log_asc(data: &[u8]) {
     let mut kept = Vec::new();
     let mut names = ChannelMap::default();
     for rec in &recs {
-        if w.write(rec.t.unwrap_or_default(), rec.iface, &rec.frame).is_ok() {
+        if w.write(rec.t.unwrap_or_default(), rec.iface, &rec.frame)
+            .is_ok()
+        {
             kept.push(renamed(rec, &mut names));
         }
     }
     w.finish().unwrap();
     let text = w_into(w);
-    let back: Vec<_> = asc::Reader::new(&text[..], true, ChannelMap::default()).map(|x| x.unwrap()).collect();
+    let back: Vec<_> = asc::Reader::new(&text[..], true, ChannelMap::default())
+        .map(|x| x.unwrap())
+        .collect();
     assert_eq!(back.len(), kept.len());
     for (a, b) in kept.iter().zip(&back) {
         let t = a.t.unwrap_or_default();
-        assert_eq!(b.t, Some(Duration::new(t.as_secs(), t.subsec_micros() * 1000)));
+        assert_eq!(
+            b.t,
+            Some(Duration::new(t.as_secs(), t.subsec_micros() * 1000))
+        );
         assert_eq!(a.frame.is_error(), b.frame.is_error());
         if !a.frame.is_error() {
             assert_eq!(a.frame, b.frame);
@@ -553,13 +569,18 @@ pub fn log_blf(data: &[u8]) {
     let mut kept = Vec::new();
     let mut names = ChannelMap::default();
     for rec in &recs {
-        if w.write(rec.t.unwrap_or_default(), rec.iface, &rec.frame).is_ok() {
+        if w.write(rec.t.unwrap_or_default(), rec.iface, &rec.frame)
+            .is_ok()
+        {
             kept.push(renamed(rec, &mut names));
         }
     }
     w.finish().unwrap();
     let bytes = w.into_inner().into_inner();
-    let back: Vec<_> = blf::Reader::new(&bytes[..], ChannelMap::default()).unwrap().map(|x| x.unwrap()).collect();
+    let back: Vec<_> = blf::Reader::new(&bytes[..], ChannelMap::default())
+        .unwrap()
+        .map(|x| x.unwrap())
+        .collect();
     assert_eq!(back.len(), kept.len());
     for (a, b) in kept.iter().zip(&back) {
         assert_eq!((a.t, a.frame, a.iface), (b.t, b.frame, b.iface));
@@ -587,18 +608,25 @@ pub fn log_mf4(data: &[u8]) {
     let mut kept = Vec::new();
     let mut names = ChannelMap::default();
     for rec in &recs {
-        if w.write(rec.t.unwrap_or_default(), rec.iface, &rec.frame).is_ok() {
+        if w.write(rec.t.unwrap_or_default(), rec.iface, &rec.frame)
+            .is_ok()
+        {
             kept.push(renamed(rec, &mut names));
         }
     }
     w.finish().unwrap();
     let bytes = w.into_inner().into_inner();
-    let back: Vec<_> = mf4::Reader::new(&bytes, ChannelMap::default()).unwrap().map(|x| x.unwrap()).collect();
+    let back: Vec<_> = mf4::Reader::new(&bytes, ChannelMap::default())
+        .unwrap()
+        .map(|x| x.unwrap())
+        .collect();
     assert_eq!(back.len(), kept.len());
-    let mut kept = kept;
     kept.sort_by_key(|r| r.t);
     for (a, b) in kept.iter().zip(&back) {
-        let (ta, tb) = (a.t.unwrap().as_nanos() as i128, b.t.unwrap().as_nanos() as i128);
+        let (ta, tb) = (
+            a.t.unwrap().as_nanos() as i128,
+            b.t.unwrap().as_nanos() as i128,
+        );
         assert!((ta - tb).abs() <= 1000, "time {ta} -> {tb}");
         assert_eq!((a.frame, a.iface), (b.frame, b.iface));
     }

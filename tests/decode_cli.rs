@@ -182,7 +182,8 @@ fn dogsync(args: &[&std::ffi::OsStr]) -> (i32, String, String) {
 /// candump original (channels mapped back to its interfaces), through content detection.
 #[test]
 fn asc_blf_mf4_logs_decode_like_the_candump_original() {
-    let golden = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data/closed-loop.log");
+    let golden =
+        std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data/closed-loop.log");
     let dir = std::env::temp_dir().join(format!("dogsync-decode-formats-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
     let os = |s: &str| std::ffi::OsString::from(s);
@@ -196,7 +197,13 @@ fn asc_blf_mf4_logs_decode_like_the_candump_original() {
         let (c, _, err) = dogsync(&[&os("convert"), golden.as_os_str(), named.as_os_str()]);
         assert_eq!(c, 0, "{ext}: {err}");
         std::fs::rename(&named, &conv).unwrap();
-        let (c, got, err) = dogsync(&[&os("decode"), conv.as_os_str(), &os("--csv"), &os("--channel"), &os("1=vcan0,2=vcan1")]);
+        let (c, got, err) = dogsync(&[
+            &os("decode"),
+            conv.as_os_str(),
+            &os("--csv"),
+            &os("--channel"),
+            &os("1=vcan0,2=vcan1"),
+        ]);
         assert_eq!(c, 0, "{ext}: {err}");
         assert!(got == want, "{ext}: rows differ from the candump original");
     }
@@ -210,9 +217,16 @@ fn a_file_that_is_no_log_is_an_error_saying_what_it_looks_like() {
     std::fs::create_dir_all(&dir).unwrap();
     let csv = dir.join("signals.log");
     std::fs::write(&csv, "t,interface,message,signal,value\n1.0,can0,EEC1,EngineSpeed,800\n2.0,can0,EEC1,EngineSpeed,810\n").unwrap();
-    let (c, out, err) = dogsync(&[std::ffi::OsStr::new("decode"), csv.as_os_str(), std::ffi::OsStr::new("--csv")]);
+    let (c, out, err) = dogsync(&[
+        std::ffi::OsStr::new("decode"),
+        csv.as_os_str(),
+        std::ffi::OsStr::new("--csv"),
+    ]);
     assert_ne!(c, 0);
-    assert!(err.contains("3 of 3 lines are not frames") && err.contains("comma-separated values"), "{err}");
+    assert!(
+        err.contains("3 of 3 lines are not frames") && err.contains("comma-separated values"),
+        "{err}"
+    );
     assert!(out.lines().count() <= 1, "{out}");
     std::fs::remove_dir_all(&dir).ok();
 }

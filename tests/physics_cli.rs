@@ -201,19 +201,68 @@ fn bad_input_is_named() {
 
 #[test]
 fn prob_refuses_speeds_outside_the_physical_range() {
-    let (code, _, err) = dogsync(&["prob", "--model", "analytical", "--gear", "5", "--rig", "bench", "--dw", "1e300"]);
-    assert_ne!(code, 0);
-    assert!(err.contains("1e300") && err.contains("-1000..1000 rad/s"), "{err}");
     let (code, _, err) = dogsync(&[
-        "prob", "--model", "numerical", "--gear", "5", "--rig", "bench", "--dw", "3", "--w-is4-rpm", "1e9",
+        "prob",
+        "--model",
+        "analytical",
+        "--gear",
+        "5",
+        "--rig",
+        "bench",
+        "--dw",
+        "1e300",
+    ]);
+    assert_ne!(code, 0);
+    assert!(
+        err.contains("1e300") && err.contains("-1000..1000 rad/s"),
+        "{err}"
+    );
+    let (code, _, err) = dogsync(&[
+        "prob",
+        "--model",
+        "numerical",
+        "--gear",
+        "5",
+        "--rig",
+        "bench",
+        "--dw",
+        "3",
+        "--w-is4-rpm",
+        "1e9",
     ]);
     assert_ne!(code, 0);
     assert!(err.contains("0..10000 rpm"), "{err}");
-    let (code, _, err) = dogsync(&["prob", "--model", "numerical", "--gear", "5", "--rig", "bench", "--dw", "3", "--p", "1e12"]);
+    let (code, _, err) = dogsync(&[
+        "prob",
+        "--model",
+        "numerical",
+        "--gear",
+        "5",
+        "--rig",
+        "bench",
+        "--dw",
+        "3",
+        "--p",
+        "1e12",
+    ]);
     assert_ne!(code, 0);
-    assert!(err.contains("--p 1000000000000") && err.contains("physical range"), "{err}");
+    assert!(
+        err.contains("--p 1000000000000") && err.contains("physical range"),
+        "{err}"
+    );
     // the edge itself is accepted
-    let v = json(&["prob", "--model", "analytical", "--gear", "5", "--rig", "bench", "--dw", "1000", "--json"]);
+    let v = json(&[
+        "prob",
+        "--model",
+        "analytical",
+        "--gear",
+        "5",
+        "--rig",
+        "bench",
+        "--dw",
+        "1000",
+        "--json",
+    ]);
     assert!(v["P"].as_f64().is_some(), "{v}");
 }
 
@@ -222,15 +271,37 @@ fn map_refuses_a_grid_over_the_limits_with_an_estimate() {
     let out = std::env::temp_dir().join(format!("dogsync-map-limit-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&out);
     let (code, _, err) = dogsync(&[
-        "map", "--gear", "1", "--rig", "vehicle", "--dw", "0:12:100000", "--p", "104000:500000:100000",
-        "--out", out.to_str().unwrap(),
+        "map",
+        "--gear",
+        "1",
+        "--rig",
+        "vehicle",
+        "--dw",
+        "0:12:100000",
+        "--p",
+        "104000:500000:100000",
+        "--out",
+        out.to_str().unwrap(),
     ]);
     assert_ne!(code, 0);
-    assert!(err.contains("10000000000 points") && err.contains("--allow-large") && err.contains("GB"), "{err}");
+    assert!(
+        err.contains("10000000000 points") && err.contains("--allow-large") && err.contains("GB"),
+        "{err}"
+    );
     // refused from the probe, before the output directory is made
     assert!(!out.exists(), "nothing is written for a refused map");
     let (code, _, err) = dogsync(&[
-        "map", "--gear", "1", "--rig", "vehicle", "--dw", "0:2000:3", "--p", "104000:500000:2", "--out", out.to_str().unwrap(),
+        "map",
+        "--gear",
+        "1",
+        "--rig",
+        "vehicle",
+        "--dw",
+        "0:2000:3",
+        "--p",
+        "104000:500000:2",
+        "--out",
+        out.to_str().unwrap(),
     ]);
     assert_ne!(code, 0);
     assert!(err.contains("physical range"), "{err}");

@@ -17,7 +17,12 @@ pub fn channel_map(specs: &[String]) -> anyhow::Result<ChannelMap> {
 }
 
 /// Open a log of any format for reading.
-pub fn open(path: &Path, strict: bool, max_line: usize, channels: &[String]) -> anyhow::Result<Log> {
+pub fn open(
+    path: &Path,
+    strict: bool,
+    max_line: usize,
+    channels: &[String],
+) -> anyhow::Result<Log> {
     let opts = OpenOptions {
         strict,
         max_line,

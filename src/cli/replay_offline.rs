@@ -22,8 +22,7 @@ pub fn run(a: &super::replay::Args) -> anyhow::Result<()> {
         strict: a.strict,
         max_line: a.max_line,
     };
-    let mut reader =
-        super::logs::open(&a.log, opts.strict, opts.max_line, &a.channels)?;
+    let mut reader = super::logs::open(&a.log, opts.strict, opts.max_line, &a.channels)?;
     let started = std::time::Instant::now();
     let mut off = Offline::new(&mut codec, ctl, &p.pneumatics)?;
     for (k, rec) in reader.by_ref().enumerate() {

@@ -946,7 +946,8 @@ impl Writer {
     /// Append one frame.
     pub fn write(&mut self, t: Duration, iface: &str, frame: &Frame) -> std::io::Result<()> {
         if let Some(o) = &mut self.other {
-            o.write(t, iface, frame).map_err(|e| std::io::Error::other(e.to_string()))?;
+            o.write(t, iface, frame)
+                .map_err(|e| std::io::Error::other(e.to_string()))?;
             match self.last_flush {
                 None => self.last_flush = Some(t),
                 Some(l) if t.saturating_sub(l) >= FLUSH_INTERVAL => {

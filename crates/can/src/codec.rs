@@ -266,7 +266,10 @@ impl<'a> Decoded<'a> {
     /// Is signal `i` present in this frame (not multiplexed out)?
     #[inline]
     pub fn present(&self, i: usize) -> bool {
-        self.message.signals.get(i).is_some_and(|s| s.mux.is_none() || self.message.present(i, self.data))
+        self.message
+            .signals
+            .get(i)
+            .is_some_and(|s| s.mux.is_none() || self.message.present(i, self.data))
     }
 }
 
@@ -414,7 +417,10 @@ impl Codec {
 
     /// Codec over DBC files; `force_j1939` applies J1939 semantics (PGN matching, all-ones = not
     /// available) to every message, also where a file does not say `ProtocolType` J1939.
-    pub fn from_files_as<P: AsRef<Path>>(paths: &[P], force_j1939: bool) -> Result<Codec, super::CanError> {
+    pub fn from_files_as<P: AsRef<Path>>(
+        paths: &[P],
+        force_j1939: bool,
+    ) -> Result<Codec, super::CanError> {
         let mut all = Vec::new();
         for p in paths {
             all.extend(dbc::load_file_as(p.as_ref(), force_j1939)?);
@@ -559,7 +565,11 @@ impl Codec {
                 value,
             });
         }
-        Ok(Decoded { id, message: m, data })
+        Ok(Decoded {
+            id,
+            message: m,
+            data,
+        })
     }
 
     /// Fuzz entry: bytes 0..4 are a little-endian id word (bit 31 = 29-bit), the rest the payload
@@ -1661,7 +1671,10 @@ BO_ 2214592513 Two: 8 A\n SG_ S : 0|8@1+ (1,0) [0|0] \"\" A\n";
         assert_eq!(c.decode(&one).unwrap().message.name, "One");
         assert_eq!(c.decode(&two).unwrap().message.name, "Two");
         // another source address is another id
-        assert!(matches!(c.decode(&Frame::new_extended(0x2, &[0; 8]).unwrap()), Err(CodecError::UnknownFrame { .. })));
+        assert!(matches!(
+            c.decode(&Frame::new_extended(0x2, &[0; 8]).unwrap()),
+            Err(CodecError::UnknownFrame { .. })
+        ));
         // with J1939 asked for, they share PGN 0 and SA 1: refused as a collision
         let forced = Codec::new(dbc::parse_str_as(text, "t", true).unwrap());
         assert!(matches!(forced, Err(CodecError::Duplicate { .. })));
@@ -1674,8 +1687,9 @@ BO_ 2214592513 Two: 8 A\n SG_ S : 0|8@1+ (1,0) [0|0] \"\" A\n";
         let f = Frame::new_standard(100, &[1, 42]).unwrap();
         let d = c.decode(&f).unwrap();
         assert_eq!(d.get("V"), Some(Some(42.0)));
-        let e = c.decode(&Frame::new_standard(100, &[2, 42]).unwrap()).unwrap_err();
+        let e = c
+            .decode(&Frame::new_standard(100, &[2, 42]).unwrap())
+            .unwrap_err();
         assert!(matches!(e, CodecError::UnknownMux { value: 2, .. }), "{e}");
     }
-
 }

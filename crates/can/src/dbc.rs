@@ -391,18 +391,17 @@ impl MessageDef {
     /// The first present multiplexor whose value selects no signal, as (signal index, value):
     /// such a payload is not decodable (cantools refuses it too).
     pub fn unknown_mux(&self, data: &[u8; 64]) -> Option<(usize, u64)> {
-        if self.multiplexor.is_none() {
-            return None;
-        }
+        self.multiplexor.as_ref()?;
         for (i, s) in self.signals.iter().enumerate() {
             if !s.is_multiplexor || !self.present(i, data) {
                 continue;
             }
             let v = s.extract(data);
-            let known = self
-                .signals
-                .iter()
-                .any(|o| o.mux.as_ref().is_some_and(|c| c.selector == i && c.selects(v)));
+            let known = self.signals.iter().any(|o| {
+                o.mux
+                    .as_ref()
+                    .is_some_and(|c| c.selector == i && c.selects(v))
+            });
             if !known {
                 return Some((i, v));
             }
@@ -458,7 +457,11 @@ pub fn parse_str(text: &str, origin: &str) -> Result<Vec<MessageDef>, DbcError> 
 }
 
 /// Parse DBC text; `force_j1939` applies J1939 semantics whatever the text says.
-pub fn parse_str_as(text: &str, origin: &str, force_j1939: bool) -> Result<Vec<MessageDef>, DbcError> {
+pub fn parse_str_as(
+    text: &str,
+    origin: &str,
+    force_j1939: bool,
+) -> Result<Vec<MessageDef>, DbcError> {
     let dbc = can_dbc::Dbc::try_from(text).map_err(|e| DbcError::Parse {
         origin: origin.to_string(),
         reason: e.to_string(),
@@ -468,7 +471,8 @@ pub fn parse_str_as(text: &str, origin: &str, force_j1939: bool) -> Result<Vec<M
         .iter()
         .find(|a| a.name == "ProtocolType")
         .map(|a| &a.value);
-    let j1939 = force_j1939 || attr_str(protocol).is_some_and(|p| p.trim().eq_ignore_ascii_case("J1939"));
+    let j1939 =
+        force_j1939 || attr_str(protocol).is_some_and(|p| p.trim().eq_ignore_ascii_case("J1939"));
     let mut out = Vec::new();
     for m in &dbc.messages {
         if m.name == "VECTOR__INDEPENDENT_SIG_MSG" {
@@ -491,7 +495,10 @@ pub fn parse_str_as(text: &str, origin: &str, force_j1939: bool) -> Result<Vec<M
             return Err(merr(format!("standard id 0x{id:X} exceeds 11 bits")));
         }
         if m.size > 64 {
-            return Err(merr(format!("size {} is longer than a CAN FD frame (64 bytes)", m.size)));
+            return Err(merr(format!(
+                "size {} is longer than a CAN FD frame (64 bytes)",
+                m.size
+            )));
         }
         let mut signals = Vec::new();
         let mut multiplexor = None;
@@ -631,7 +638,10 @@ pub fn parse_str_as(text: &str, origin: &str, force_j1939: bool) -> Result<Vec<M
                 .collect();
             let cond = if ext.is_empty() {
                 let sel = multiplexor.unwrap_or(0);
-                MuxCond { selector: sel, ranges: vec![(v, v)] }
+                MuxCond {
+                    selector: sel,
+                    ranges: vec![(v, v)],
+                }
             } else {
                 let sel_name = &ext[0].multiplexor_signal_name;
                 let sel = short_names.iter().position(|n| n == sel_name).ok_or_else(|| {
@@ -640,11 +650,17 @@ pub fn parse_str_as(text: &str, origin: &str, force_j1939: bool) -> Result<Vec<M
                 let mut ranges = Vec::new();
                 for e in &ext {
                     if &e.multiplexor_signal_name != sel_name {
-                        return Err(merr(format!("signal {} is multiplexed by two signals", short_names[i])));
+                        return Err(merr(format!(
+                            "signal {} is multiplexed by two signals",
+                            short_names[i]
+                        )));
                     }
                     ranges.extend(e.mappings.iter().map(|r| (r.min_value, r.max_value)));
                 }
-                MuxCond { selector: sel, ranges }
+                MuxCond {
+                    selector: sel,
+                    ranges,
+                }
             };
             if !signals[cond.selector].is_multiplexor || cond.selector == i {
                 return Err(merr(format!(
@@ -655,14 +671,13 @@ pub fn parse_str_as(text: &str, origin: &str, force_j1939: bool) -> Result<Vec<M
             signals[i].mux = Some(cond);
         }
         // no circular or overlong multiplexor chains
-        for i in 0..signals.len() {
+        for (i, name) in short_names.iter().enumerate() {
             let (mut k, mut depth) = (i, 0);
             while let Some(c) = &signals[k].mux {
                 depth += 1;
                 if depth > MAX_MUX_DEPTH {
                     return Err(merr(format!(
-                        "the multiplexor chain of signal {} is circular or longer than {MAX_MUX_DEPTH}",
-                        short_names[i]
+                        "the multiplexor chain of signal {name} is circular or longer than {MAX_MUX_DEPTH}"
                     )));
                 }
                 k = c.selector;
@@ -675,7 +690,8 @@ pub fn parse_str_as(text: &str, origin: &str, force_j1939: bool) -> Result<Vec<M
             _ => {
                 for s in signals.iter_mut() {
                     s.role = Role::Plain;
-                    s.na_capable = j1939 && na_capable(s.size, s.kind, s.role, s.scale, s.min, s.max);
+                    s.na_capable =
+                        j1939 && na_capable(s.size, s.kind, s.role, s.scale, s.min, s.max);
                 }
                 None
             }
@@ -866,7 +882,11 @@ mod tests {
         let body = "BO_ 2566844672 M: 8 A\n SG_ Mode : 0|2@1+ (1,0) [0|0] \"\" A\n";
         let plain = parse_str(&format!("{PLAIN}{body}"), "t").unwrap();
         assert!(!plain[0].j1939 && !plain[0].signals[0].na_capable);
-        assert_eq!(plain[0].signals[0].to_phys(3), Some(3.0), "all ones is a value without J1939");
+        assert_eq!(
+            plain[0].signals[0].to_phys(3),
+            Some(3.0),
+            "all ones is a value without J1939"
+        );
         assert_eq!(plain[0].template[1], 0, "unused bits 0 without J1939");
         let j = format!("{PLAIN}{body}BA_DEF_ \"ProtocolType\" STRING ;\nBA_DEF_DEF_ \"ProtocolType\" \"\";\nBA_ \"ProtocolType\" \"J1939\";\n");
         let j = parse_str(&j, "t").unwrap();
@@ -886,7 +906,10 @@ BA_ \"SystemSignalLongSymbol\" SG_ 100 Short_Sig \"A_signal_name_longer_than_32_
         );
         let m = parse_str(&text, "t").unwrap();
         assert_eq!(m[0].name, "A_message_name_longer_than_32_characters");
-        assert_eq!(m[0].signals[0].name, "A_signal_name_longer_than_32_characters");
+        assert_eq!(
+            m[0].signals[0].name,
+            "A_signal_name_longer_than_32_characters"
+        );
     }
 
     #[test]
@@ -901,7 +924,10 @@ SG_MUL_VAL_ 2147483649 MUX_B MUX_A 2-2;\nSG_MUL_VAL_ 2147483649 b0 MUX_B 0-0, 5-
         let names = |d: [u8; 4]| -> Vec<&str> {
             let mut p = [0u8; 64];
             p[..4].copy_from_slice(&d);
-            (0..m.signals.len()).filter(|&i| m.present(i, &p)).map(|i| m.signals[i].name.as_str()).collect()
+            (0..m.signals.len())
+                .filter(|&i| m.present(i, &p))
+                .map(|i| m.signals[i].name.as_str())
+                .collect()
         };
         assert_eq!(names([2, 6, 0, 0]), ["MUX_A", "MUX_B", "b0"]);
         assert_eq!(names([2, 0, 0, 0]), ["MUX_A", "MUX_B", "b0"]);
@@ -909,19 +935,30 @@ SG_MUL_VAL_ 2147483649 MUX_B MUX_A 2-2;\nSG_MUL_VAL_ 2147483649 b0 MUX_B 0-0, 5-
         let mut p = [0u8; 64];
         p[0] = 2;
         p[1] = 3; // MUX_B = 3 selects nothing
-        assert_eq!(m.unknown_mux(&p).map(|(i, v)| (m.signals[i].name.as_str(), v)), Some(("MUX_B", 3)));
+        assert_eq!(
+            m.unknown_mux(&p)
+                .map(|(i, v)| (m.signals[i].name.as_str(), v)),
+            Some(("MUX_B", 3))
+        );
         p[0] = 9;
-        assert_eq!(m.unknown_mux(&p).map(|(i, v)| (m.signals[i].name.as_str(), v)), Some(("MUX_A", 9)));
+        assert_eq!(
+            m.unknown_mux(&p)
+                .map(|(i, v)| (m.signals[i].name.as_str(), v)),
+            Some(("MUX_A", 9))
+        );
     }
 
     #[test]
     fn sizes_that_are_not_can_lengths_travel_in_the_next_fd_length() {
-        let m = parse_str(&format!("{PLAIN}BO_ 100 M10: 10 A\n SG_ S : 72|8@1+ (1,0) [0|0] \"\" A\n"), "t").unwrap();
+        let m = parse_str(
+            &format!("{PLAIN}BO_ 100 M10: 10 A\n SG_ S : 72|8@1+ (1,0) [0|0] \"\" A\n"),
+            "t",
+        )
+        .unwrap();
         assert_eq!(m[0].size, 10);
         assert_eq!(frame_len(10), 12);
         assert_eq!(frame_len(8), 8);
         assert_eq!(frame_len(64), 64);
         assert!(parse_str(&format!("{PLAIN}BO_ 100 M: 65 A\n"), "t").is_err());
     }
-
 }

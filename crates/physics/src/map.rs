@@ -33,7 +33,7 @@ pub const W_IS4_LIMIT_RPM: f64 = 10_000.0;
 /// Check a mismatch speed and an input shaft speed against the physical ranges.
 pub fn check_ranges(dw_rad_s: &[f64], w_is4_rpm: f64) -> Result<(), MapError> {
     for &dw in dw_rad_s {
-        if !(dw.abs() <= DW_LIMIT_RAD_S) {
+        if dw.is_nan() || dw.abs() > DW_LIMIT_RAD_S {
             return Err(MapError::OutOfRange {
                 what: "mismatch speed dw [rad/s]",
                 value: dw,
@@ -379,9 +379,15 @@ mod tests {
         assert!(check_ranges(&[0.0, 12.0], 0.0).is_ok());
         assert!(check_ranges(&[-DW_LIMIT_RAD_S, DW_LIMIT_RAD_S], W_IS4_LIMIT_RPM).is_ok());
         let e = check_ranges(&[1e300], 0.0).unwrap_err().to_string();
-        assert!(e.contains("1e300") && e.contains("-1000..1000 rad/s"), "{e}");
+        assert!(
+            e.contains("1e300") && e.contains("-1000..1000 rad/s"),
+            "{e}"
+        );
         assert!(check_ranges(&[f64::NAN], 0.0).is_err());
-        assert!(check_ranges(&[0.0], 1e6).unwrap_err().to_string().contains("0..10000 rpm"));
+        assert!(check_ranges(&[0.0], 1e6)
+            .unwrap_err()
+            .to_string()
+            .contains("0..10000 rpm"));
         assert!(check_ranges(&[0.0], -1.0).is_err());
     }
 }

@@ -24,7 +24,12 @@ pub fn looks_like_asc(head: &[u8]) -> bool {
     let mut seen = 0;
     for l in s.lines().take(12) {
         let l = l.trim().to_ascii_lowercase();
-        if l.starts_with("date ") || l.starts_with("base hex") || l.starts_with("base dec") || l.starts_with("begin triggerblock") || l.contains("internal events logged") {
+        if l.starts_with("date ")
+            || l.starts_with("base hex")
+            || l.starts_with("base dec")
+            || l.starts_with("begin triggerblock")
+            || l.contains("internal events logged")
+        {
             seen += 1;
         }
     }
@@ -32,10 +37,26 @@ pub fn looks_like_asc(head: &[u8]) -> bool {
 }
 
 const MONTHS: [(&str, u32); 16] = [
-    ("jan", 1), ("feb", 2), ("mar", 3), ("apr", 4), ("may", 5), ("jun", 6), ("jul", 7), ("aug", 8),
-    ("sep", 9), ("oct", 10), ("nov", 11), ("dec", 12), ("mär", 3), ("mai", 5), ("okt", 10), ("dez", 12),
+    ("jan", 1),
+    ("feb", 2),
+    ("mar", 3),
+    ("apr", 4),
+    ("may", 5),
+    ("jun", 6),
+    ("jul", 7),
+    ("aug", 8),
+    ("sep", 9),
+    ("oct", 10),
+    ("nov", 11),
+    ("dec", 12),
+    ("mär", 3),
+    ("mai", 5),
+    ("okt", 10),
+    ("dez", 12),
 ];
-const MONTH_NAMES: [&str; 12] = ["Jan", "Feb", "Mar", "Apr", "May", "Jun", "Jul", "Aug", "Sep", "Oct", "Nov", "Dec"];
+const MONTH_NAMES: [&str; 12] = [
+    "Jan", "Feb", "Mar", "Apr", "May", "Jun", "Jul", "Aug", "Sep", "Oct", "Nov", "Dec",
+];
 const DAY_NAMES: [&str; 7] = ["Sun", "Mon", "Tue", "Wed", "Thu", "Fri", "Sat"];
 
 /// `Wed Dec 13 12:00:00.000 pm 2023` / `Wed Dec 13 12:00:00 2023` / `Mi Dez 13 …` → time since
@@ -44,10 +65,27 @@ pub fn parse_date(s: &str) -> Result<Duration, String> {
     let toks: Vec<&str> = s.split_whitespace().collect();
     let bad = || format!("date {s:?} is not of the form 'Wed Dec 13 12:00:00.000 2023'");
     // weekday is optional
-    let start = if toks.first().is_some_and(|t| t.chars().all(|c| c.is_alphabetic()) && toks.get(1).is_some_and(|t| t.chars().all(|c| c.is_alphabetic()))) { 1 } else { 0 };
+    let start = if toks.first().is_some_and(|t| {
+        t.chars().all(|c| c.is_alphabetic())
+            && toks
+                .get(1)
+                .is_some_and(|t| t.chars().all(|c| c.is_alphabetic()))
+    }) {
+        1
+    } else {
+        0
+    };
     let mon_t = toks.get(start).ok_or_else(bad)?.to_lowercase();
-    let mon = MONTHS.iter().find(|(n, _)| mon_t.starts_with(n)).map(|(_, m)| *m).ok_or_else(bad)?;
-    let day: u32 = toks.get(start + 1).ok_or_else(bad)?.parse().map_err(|_| bad())?;
+    let mon = MONTHS
+        .iter()
+        .find(|(n, _)| mon_t.starts_with(n))
+        .map(|(_, m)| *m)
+        .ok_or_else(bad)?;
+    let day: u32 = toks
+        .get(start + 1)
+        .ok_or_else(bad)?
+        .parse()
+        .map_err(|_| bad())?;
     let hms = toks.get(start + 2).ok_or_else(bad)?;
     let mut rest = start + 3;
     let ampm = match toks.get(rest).map(|t| t.to_ascii_lowercase()) {
@@ -93,7 +131,12 @@ fn parse_frac(frac: &str) -> Option<u32> {
         return None;
     }
     let mut v: u32 = 0;
-    for (i, b) in frac.bytes().chain(std::iter::repeat(b'0')).take(9).enumerate() {
+    for (i, b) in frac
+        .bytes()
+        .chain(std::iter::repeat(b'0'))
+        .take(9)
+        .enumerate()
+    {
         let _ = i;
         v = v * 10 + (b - b'0') as u32;
     }
@@ -301,18 +344,29 @@ impl<R: BufRead> Reader<R> {
                 let n = (dlc as usize).min(8);
                 let mut data = [0u8; 8];
                 for (i, d) in data.iter_mut().enumerate().take(n) {
-                    let tok = toks.next().ok_or_else(|| format!("DLC {dlc} but only {i} data bytes"))?;
+                    let tok = toks
+                        .next()
+                        .ok_or_else(|| format!("DLC {dlc} but only {i} data bytes"))?;
                     *d = self.byte(tok)?;
                 }
                 Frame::new(id, ext, &data[..n]).map_err(|e| e.to_string())?
             }
-            other => return Err(format!("frame type {other:?} is neither d (data) nor r (remote)")),
+            other => {
+                return Err(format!(
+                    "frame type {other:?} is neither d (data) nor r (remote)"
+                ))
+            }
         };
         self.last = rel;
         Ok(Line::Frame(self.record(rel, ch, frame)?))
     }
 
-    fn parse_fd<'a>(&mut self, rel: Duration, toks: &mut impl Iterator<Item = &'a str>, _line: &str) -> Result<Line, String> {
+    fn parse_fd<'a>(
+        &mut self,
+        rel: Duration,
+        toks: &mut impl Iterator<Item = &'a str>,
+        _line: &str,
+    ) -> Result<Line, String> {
         let ch: u16 = toks
             .next()
             .and_then(|c| c.parse().ok())
@@ -330,7 +384,9 @@ impl<R: BufRead> Reader<R> {
         let mut next = toks.next().ok_or("CANFD line ends after its identifier")?;
         if next != "0" && next != "1" {
             // symbolic name
-            next = toks.next().ok_or("CANFD line ends after its message name")?;
+            next = toks
+                .next()
+                .ok_or("CANFD line ends after its message name")?;
         }
         let brs = match next {
             "0" => false,
@@ -340,9 +396,15 @@ impl<R: BufRead> Reader<R> {
         let esi = match toks.next() {
             Some("0") => false,
             Some("1") => true,
-            o => return Err(format!("CANFD ESI {:?} is neither 0 nor 1", o.unwrap_or(""))),
+            o => {
+                return Err(format!(
+                    "CANFD ESI {:?} is neither 0 nor 1",
+                    o.unwrap_or("")
+                ))
+            }
         };
-        let dlc = u8::from_str_radix(toks.next().ok_or("CANFD line has no DLC")?, 16).map_err(|_| "CANFD DLC is not a hex digit".to_string())?;
+        let dlc = u8::from_str_radix(toks.next().ok_or("CANFD line has no DLC")?, 16)
+            .map_err(|_| "CANFD DLC is not a hex digit".to_string())?;
         if dlc > 15 {
             return Err(format!("CANFD DLC {dlc} is larger than 15"));
         }
@@ -355,7 +417,9 @@ impl<R: BufRead> Reader<R> {
         }
         let mut data = [0u8; 64];
         for (i, d) in data.iter_mut().enumerate().take(len) {
-            let tok = toks.next().ok_or_else(|| format!("data length {len} but only {i} data bytes"))?;
+            let tok = toks
+                .next()
+                .ok_or_else(|| format!("data length {len} but only {i} data bytes"))?;
             *d = self.byte(tok)?;
         }
         // message duration, length, flags (hex): EDL is bit 12, remote bit 4
@@ -383,8 +447,17 @@ impl<R: BufRead> Reader<R> {
     }
 
     fn num(&self, s: &str, what: &str) -> Result<u32, String> {
-        let r = if self.hex { u32::from_str_radix(s, 16) } else { s.parse() };
-        r.map_err(|_| format!("{what} {s:?} is not a {} number", if self.hex { "hexadecimal" } else { "decimal" }))
+        let r = if self.hex {
+            u32::from_str_radix(s, 16)
+        } else {
+            s.parse()
+        };
+        r.map_err(|_| {
+            format!(
+                "{what} {s:?} is not a {} number",
+                if self.hex { "hexadecimal" } else { "decimal" }
+            )
+        })
     }
     fn byte(&self, s: &str) -> Result<u8, String> {
         let v = self.num(s, "data byte")?;
@@ -433,7 +506,11 @@ impl<R: BufRead> Iterator for Reader<R> {
                     }
                     Err(_) => {
                         // Windows code page text (comments, names): parse the ASCII view
-                        let s: String = self.buf.iter().map(|&b| if b < 0x80 { b as char } else { '?' }).collect();
+                        let s: String = self
+                            .buf
+                            .iter()
+                            .map(|&b| if b < 0x80 { b as char } else { '?' })
+                            .collect();
                         self.parse(&s)
                     }
                 }
@@ -515,7 +592,11 @@ impl<W: Write> Writer<W> {
         use std::fmt::Write as _;
         let mut s = String::with_capacity(128);
         let ts = format!("{}.{:06}", rel.as_secs(), rel.subsec_micros());
-        let id = if f.is_extended() && !f.is_error() { format!("{:X}x", f.id()) } else { format!("{:X}", f.id()) };
+        let id = if f.is_extended() && !f.is_error() {
+            format!("{:X}x", f.id())
+        } else {
+            format!("{:X}", f.id())
+        };
         if f.is_error() {
             let _ = write!(s, "{ts:>11} {ch}  ErrorFrame");
         } else if f.is_fd() {
@@ -527,11 +608,22 @@ impl<W: Write> Writer<W> {
                 flags |= 0x4000;
             }
             let dlc = crate::logfmt::blf::len_to_dlc(f.len());
-            let _ = write!(s, "{ts:>11} CANFD {ch:>3} Rx   {id:>8} {:>32} {} {} {dlc:x} {:>2}", "", f.brs() as u8, f.esi() as u8, f.len());
+            let _ = write!(
+                s,
+                "{ts:>11} CANFD {ch:>3} Rx   {id:>8} {:>32} {} {} {dlc:x} {:>2}",
+                "",
+                f.brs() as u8,
+                f.esi() as u8,
+                f.len()
+            );
             for b in f.data() {
                 let _ = write!(s, " {b:02X}");
             }
-            let _ = write!(s, " {:>8} {:>4} {flags:>8X} {:>8} {:>8} {:>8} {:>8} {:>8}", 0, 0, 0, 0, 0, 0, 0);
+            let _ = write!(
+                s,
+                " {:>8} {:>4} {flags:>8X} {:>8} {:>8} {:>8} {:>8} {:>8}",
+                0, 0, 0, 0, 0, 0, 0
+            );
         } else if f.is_rtr() {
             let _ = write!(s, "{ts:>11} {ch}  {id:<15} Rx   r {:x}", f.dlc());
         } else {
@@ -583,8 +675,16 @@ mod tests {
     fn dates() {
         let t = parse_date("Wed Dec 13 12:00:00.005 pm 2023").unwrap();
         assert_eq!(t, Duration::new(1_702_468_800, 5_000_000));
-        assert_eq!(parse_date("Wed Dec 13 12:00:00.005 am 2023").unwrap().as_secs(), 1_702_425_600);
-        assert_eq!(parse_date("Mi Dez 13 12:00:00 2023").unwrap().as_secs(), 1_702_468_800);
+        assert_eq!(
+            parse_date("Wed Dec 13 12:00:00.005 am 2023")
+                .unwrap()
+                .as_secs(),
+            1_702_425_600
+        );
+        assert_eq!(
+            parse_date("Mi Dez 13 12:00:00 2023").unwrap().as_secs(),
+            1_702_468_800
+        );
         assert_eq!(format_date(t), "Wed Dec 13 12:00:00.005 2023");
         assert!(parse_date("Wed Foo 13 12:00:00 2023").is_err());
         assert!(parse_date("Wed Dec 13 25:00:00 2023").is_err());
@@ -605,7 +705,10 @@ Begin Triggerblock Wed Dec 13 12:00:00.000 pm 2023\n   0.000000 Start of measure
         let t0 = 1_702_468_800u64;
         assert_eq!(recs[0].t, Some(Duration::new(t0, 10_000_000)));
         assert_eq!(recs[0].iface.as_str(), "can0");
-        assert_eq!(recs[0].frame, Frame::new_extended(0x0CFF1080, &[0xC0, 0x12, 0, 0, 0x20, 8, 0, 0x10]).unwrap());
+        assert_eq!(
+            recs[0].frame,
+            Frame::new_extended(0x0CFF1080, &[0xC0, 0x12, 0, 0, 0x20, 8, 0, 0x10]).unwrap()
+        );
         assert_eq!(recs[1].frame, Frame::new_remote(0x123, false, 4).unwrap());
         assert_eq!(recs[1].iface.as_str(), "can1");
         assert!(recs[2].frame.is_error());
@@ -616,12 +719,20 @@ Begin Triggerblock Wed Dec 13 12:00:00.000 pm 2023\n   0.000000 Start of measure
 
     #[test]
     fn malformed_frame_lines_name_line_and_offset() {
-        let log = "date Wed Dec 13 12:00:00.000 2023\n   0.010000 1  0CFF1080x       Rx   d 8 C0 12\n";
+        let log =
+            "date Wed Dec 13 12:00:00.000 2023\n   0.010000 1  0CFF1080x       Rx   d 8 C0 12\n";
         let r = read(log);
         let e = r[0].as_ref().unwrap_err().to_string();
-        assert!(e.contains("line 2") && e.contains("byte 34") && e.contains("only 2 data bytes"), "{e}");
+        assert!(
+            e.contains("line 2") && e.contains("byte 34") && e.contains("only 2 data bytes"),
+            "{e}"
+        );
         let r = read("date Wed Dec 13 12:00:00.000 2023\n   0.01 1  800 Rx d 1 00\n");
-        assert!(r[0].as_ref().unwrap_err().to_string().contains("larger than 0x7FF"));
+        assert!(r[0]
+            .as_ref()
+            .unwrap_err()
+            .to_string()
+            .contains("larger than 0x7FF"));
     }
 
     #[test]
@@ -634,8 +745,16 @@ Begin Triggerblock Wed Dec 13 12:00:00.000 pm 2023\n   0.000000 Start of measure
         assert!(r.next().is_none());
         assert_eq!(r.stats().skipped, 2);
         let want = format!("line 3 (byte {})", head.len() + long.len());
-        assert!(r.first_errors()[1].contains(&want), "{:?} lacks {want}", r.first_errors());
-        assert!(r.first_errors()[0].contains(&format!("line 2 (byte {})", head.len())), "{:?}", r.first_errors());
+        assert!(
+            r.first_errors()[1].contains(&want),
+            "{:?} lacks {want}",
+            r.first_errors()
+        );
+        assert!(
+            r.first_errors()[0].contains(&format!("line 2 (byte {})", head.len())),
+            "{:?}",
+            r.first_errors()
+        );
     }
 
     #[test]
@@ -644,7 +763,10 @@ Begin Triggerblock Wed Dec 13 12:00:00.000 pm 2023\n   0.000000 Start of measure
         let recs: Vec<Record> = read(log).into_iter().map(|r| r.unwrap()).collect();
         assert_eq!(recs[0].frame.id(), 100);
         assert_eq!(recs[0].frame.data(), &[10, 255]);
-        assert_eq!(recs[1].t.unwrap() - recs[0].t.unwrap(), Duration::from_millis(250));
+        assert_eq!(
+            recs[1].t.unwrap() - recs[0].t.unwrap(),
+            Duration::from_millis(250)
+        );
     }
 
     #[test]
@@ -659,7 +781,8 @@ Begin Triggerblock Wed Dec 13 12:00:00.000 pm 2023\n   0.000000 Start of measure
         let mut w = Writer::new(Vec::new(), ChannelMap::default());
         for (i, f) in frames.iter().enumerate() {
             let iface = IfName::new(if i % 2 == 0 { "vcan0" } else { "vcan1" }).unwrap();
-            w.write(t0 + Duration::from_micros(1_000_001 * i as u64), iface, f).unwrap();
+            w.write(t0 + Duration::from_micros(1_000_001 * i as u64), iface, f)
+                .unwrap();
         }
         w.finish().unwrap();
         let text = String::from_utf8(w.out).unwrap();

@@ -52,18 +52,37 @@ fn systemtime_to_duration(st: [u16; 8]) -> Option<Duration> {
     if y == 0 && mo == 0 {
         return Some(Duration::ZERO);
     }
-    if !(1970..=9999).contains(&y) || !(1..=12).contains(&mo) || !(1..=31).contains(&d) || h > 23 || mi > 59 || s > 60 || ms > 999 {
+    if !(1970..=9999).contains(&y)
+        || !(1..=12).contains(&mo)
+        || !(1..=31).contains(&d)
+        || h > 23
+        || mi > 59
+        || s > 60
+        || ms > 999
+    {
         return None;
     }
     let days = days_from_civil(y as i64, mo as u32, d as u32);
-    Some(Duration::new(days as u64 * 86_400 + h as u64 * 3600 + mi as u64 * 60 + s as u64, ms as u32 * 1_000_000))
+    Some(Duration::new(
+        days as u64 * 86_400 + h as u64 * 3600 + mi as u64 * 60 + s as u64,
+        ms as u32 * 1_000_000,
+    ))
 }
 
 fn duration_to_systemtime(t: Duration) -> [u16; 8] {
     let secs = t.as_secs();
     let (y, mo, d, wd) = civil_from_days((secs / 86_400) as i64);
     let s = secs % 86_400;
-    [y as u16, mo as u16, wd as u16, d as u16, (s / 3600) as u16, (s / 60 % 60) as u16, (s % 60) as u16, t.subsec_millis() as u16]
+    [
+        y as u16,
+        mo as u16,
+        wd as u16,
+        d as u16,
+        (s / 3600) as u16,
+        (s / 60 % 60) as u16,
+        (s % 60) as u16,
+        t.subsec_millis() as u16,
+    ]
 }
 
 /// Streaming BLF reader.
@@ -101,33 +120,57 @@ impl<R: Read> Reader<R> {
         let mut h = [0u8; FILE_HEADER_SIZE];
         let n = read_full(&mut inner, &mut h)?;
         if n < 4 || &h[..4] != b"LOGG" {
-            return Err(LogError::at(Format::Blf, 0, "the file does not start with the BLF signature LOGG"));
+            return Err(LogError::at(
+                Format::Blf,
+                0,
+                "the file does not start with the BLF signature LOGG",
+            ));
         }
         if n < 72 {
-            return Err(LogError::at(Format::Blf, n as u64, format!("the file ends inside its {FILE_HEADER_SIZE}-byte header")));
+            return Err(LogError::at(
+                Format::Blf,
+                n as u64,
+                format!("the file ends inside its {FILE_HEADER_SIZE}-byte header"),
+            ));
         }
         let hs = u32_at(&h, 4) as usize;
         if !(72..=1 << 20).contains(&hs) {
-            return Err(LogError::at(Format::Blf, 4, format!("header size {hs} is not a BLF header size")));
+            return Err(LogError::at(
+                Format::Blf,
+                4,
+                format!("header size {hs} is not a BLF header size"),
+            ));
         }
         let mut st = [0u16; 8];
         for (i, v) in st.iter_mut().enumerate() {
             *v = u16_at(&h, 40 + 2 * i);
         }
-        let start = systemtime_to_duration(st).ok_or_else(|| LogError::at(Format::Blf, 40, format!("start time {st:?} is not a date")))?;
+        let start = systemtime_to_duration(st).ok_or_else(|| {
+            LogError::at(Format::Blf, 40, format!("start time {st:?} is not a date"))
+        })?;
         // rest of a longer header
         let mut skipped = n;
         let mut junk = [0u8; 256];
         while skipped < hs {
             let k = read_full(&mut inner, &mut junk[..(hs - skipped).min(256)])?;
             if k == 0 {
-                return Err(LogError::at(Format::Blf, skipped as u64, format!("the file ends inside its {hs}-byte header")));
+                return Err(LogError::at(
+                    Format::Blf,
+                    skipped as u64,
+                    format!("the file ends inside its {hs}-byte header"),
+                ));
             }
             skipped += k;
         }
         let offset = hs.max(n) as u64;
         if n > hs {
-            return Err(LogError::at(Format::Blf, 4, format!("header size {hs} is shorter than the {FILE_HEADER_SIZE} bytes of a BLF header")));
+            return Err(LogError::at(
+                Format::Blf,
+                4,
+                format!(
+                    "header size {hs} is shorter than the {FILE_HEADER_SIZE} bytes of a BLF header"
+                ),
+            ));
         }
         Ok(Reader {
             inner,
@@ -155,7 +198,10 @@ impl<R: Read> Reader<R> {
         LogError::at(
             Format::Blf,
             self.container_at,
-            format!("in the log container there, at byte {at} of its content: {}", reason.into()),
+            format!(
+                "in the log container there, at byte {at} of its content: {}",
+                reason.into()
+            ),
         )
     }
 
@@ -172,20 +218,36 @@ impl<R: Read> Reader<R> {
             if base[..n].iter().all(|&b| b == 0) {
                 return Ok(false);
             }
-            return Err(LogError::at(Format::Blf, at, format!("the file ends {n} bytes into an object header")));
+            return Err(LogError::at(
+                Format::Blf,
+                at,
+                format!("the file ends {n} bytes into an object header"),
+            ));
         }
         if &base[..4] != b"LOBJ" {
-            return Err(LogError::at(Format::Blf, at, "no object signature LOBJ here"));
+            return Err(LogError::at(
+                Format::Blf,
+                at,
+                "no object signature LOBJ here",
+            ));
         }
         let size = u32_at(&base, 8) as usize;
         let typ = u32_at(&base, 12);
-        if size < 16 || size > MAX_OBJECT {
-            return Err(LogError::at(Format::Blf, at + 8, format!("object size {size} is out of range (16..={MAX_OBJECT})")));
+        if !(16..=MAX_OBJECT).contains(&size) {
+            return Err(LogError::at(
+                Format::Blf,
+                at + 8,
+                format!("object size {size} is out of range (16..={MAX_OBJECT})"),
+            ));
         }
         let mut body = vec![0u8; size - 16];
         let k = read_full(&mut self.inner, &mut body)?;
         if k < body.len() {
-            return Err(LogError::at(Format::Blf, at + 16 + k as u64, format!("the file ends inside an object of {size} bytes that starts at byte {at}")));
+            return Err(LogError::at(
+                Format::Blf,
+                at + 16 + k as u64,
+                format!("the file ends inside an object of {size} bytes that starts at byte {at}"),
+            ));
         }
         let pad = size % 4;
         let mut p = [0u8; 4];
@@ -194,31 +256,59 @@ impl<R: Read> Reader<R> {
         self.stats.lines += 1;
         if typ == LOG_CONTAINER {
             if body.len() < 16 {
-                return Err(LogError::at(Format::Blf, at + 16, "log container shorter than its 16-byte header"));
+                return Err(LogError::at(
+                    Format::Blf,
+                    at + 16,
+                    "log container shorter than its 16-byte header",
+                ));
             }
             let method = u16_at(&body, 0);
             let usize_ = u32_at(&body, 8) as usize;
             if usize_ > MAX_OBJECT {
-                return Err(LogError::at(Format::Blf, at + 24, format!("uncompressed size {usize_} is larger than {MAX_OBJECT}")));
+                return Err(LogError::at(
+                    Format::Blf,
+                    at + 24,
+                    format!("uncompressed size {usize_} is larger than {MAX_OBJECT}"),
+                ));
             }
             let content = &body[16..];
             // keep what is left of the previous container (an object may span two)
             self.stream.drain(..self.pos);
             self.pos = 0;
             if self.stream.len() > MAX_OBJECT {
-                return Err(LogError::at(Format::Blf, at, "an object spans more than 16 MiB of containers"));
+                return Err(LogError::at(
+                    Format::Blf,
+                    at,
+                    "an object spans more than 16 MiB of containers",
+                ));
             }
             match method {
                 0 => self.stream.extend_from_slice(content),
                 2 => {
                     let mut d = flate2::read::ZlibDecoder::new(content).take(MAX_OBJECT as u64 + 1);
                     let before = self.stream.len();
-                    d.read_to_end(&mut self.stream).map_err(|e| LogError::at(Format::Blf, at + 32, format!("zlib data of the log container does not decompress: {e}")))?;
+                    d.read_to_end(&mut self.stream).map_err(|e| {
+                        LogError::at(
+                            Format::Blf,
+                            at + 32,
+                            format!("zlib data of the log container does not decompress: {e}"),
+                        )
+                    })?;
                     if self.stream.len() - before > MAX_OBJECT {
-                        return Err(LogError::at(Format::Blf, at + 32, "log container decompresses to more than 16 MiB"));
+                        return Err(LogError::at(
+                            Format::Blf,
+                            at + 32,
+                            "log container decompresses to more than 16 MiB",
+                        ));
                     }
                 }
-                m => return Err(LogError::at(Format::Blf, at + 16, format!("compression method {m} is not one BLF uses (0 none, 2 zlib)"))),
+                m => {
+                    return Err(LogError::at(
+                        Format::Blf,
+                        at + 16,
+                        format!("compression method {m} is not one BLF uses (0 none, 2 zlib)"),
+                    ))
+                }
             }
             self.container_at = at;
         } else {
@@ -226,7 +316,11 @@ impl<R: Read> Reader<R> {
             self.stream.drain(..self.pos);
             self.pos = 0;
             if !self.stream.is_empty() {
-                return Err(LogError::at(Format::Blf, at, "an object was left unfinished at the end of the previous log container"));
+                return Err(LogError::at(
+                    Format::Blf,
+                    at,
+                    "an object was left unfinished at the end of the previous log container",
+                ));
             }
             self.stream.extend_from_slice(&base);
             self.stream.extend_from_slice(&body);
@@ -262,7 +356,7 @@ impl<R: Read> Reader<R> {
         let ver = u16_at(s, p + 6);
         let size = u32_at(s, p + 8) as usize;
         let typ = u32_at(s, p + 12);
-        if size < 16 || size > MAX_OBJECT {
+        if !(16..=MAX_OBJECT).contains(&size) {
             return Err(self.err_in_container(p + 8, format!("object size {size} is out of range")));
         }
         if p + size > s.len() {
@@ -284,7 +378,8 @@ impl<R: Read> Reader<R> {
             return Err(self.err_in_container(p + 4, format!("header size {hs} does not fit a version {ver} header in an object of {size} bytes")));
         }
         let flags = u32_at(obj, 16);
-        let ts_raw = if ver == 1 { u64_at(obj, 24) } else { u64_at(obj, 24) };
+        // the time stamp is at byte 24 in both header versions (version 2 adds the original time after it)
+        let ts_raw = u64_at(obj, 24);
         let ts = if flags == 1 {
             Duration::from_micros(ts_raw.saturating_mul(10))
         } else {
@@ -293,7 +388,10 @@ impl<R: Read> Reader<R> {
         let d = &obj[hs..];
         let need = |n: usize, what: &str| -> Result<(), LogError> {
             if d.len() < n {
-                Err(self.err_in_container(p, format!("{what} object of {} data bytes, needs {n}", d.len())))
+                Err(self.err_in_container(
+                    p,
+                    format!("{what} object of {} data bytes, needs {n}", d.len()),
+                ))
             } else {
                 Ok(())
             }
@@ -319,7 +417,11 @@ impl<R: Read> Reader<R> {
                 let ch = u16_at(d, 0);
                 let dlc = (d[10] as usize).min(8);
                 let id = u32_at(d, 16) & 0x1FFF_FFFF;
-                (ch, Frame::new_error(id, &d[24..24 + dlc]).map_err(|e| self.err_in_container(p, e.to_string()))?)
+                (
+                    ch,
+                    Frame::new_error(id, &d[24..24 + dlc])
+                        .map_err(|e| self.err_in_container(p, e.to_string()))?,
+                )
             }
             CAN_FD_MESSAGE => {
                 need(84, "CAN FD message")?;
@@ -333,7 +435,10 @@ impl<R: Read> Reader<R> {
                 let id = id & 0x1FFF_FFFF;
                 let f = if fdf & 0x1 != 0 {
                     if !is_fd_len(valid) || valid > 64 {
-                        return Err(self.err_in_container(p, format!("CAN FD data length {valid} is not a CAN FD length")));
+                        return Err(self.err_in_container(
+                            p,
+                            format!("CAN FD data length {valid} is not a CAN FD length"),
+                        ));
                     }
                     Frame::new_fd(id, ext, &d[20..20 + valid], fdf & 0x2 != 0, fdf & 0x4 != 0)
                 } else if fl & 0x80 != 0 {
@@ -353,17 +458,27 @@ impl<R: Read> Reader<R> {
                 let ext_off = d[35] as usize;
                 let ext = id & 0x8000_0000 != 0;
                 let id = id & 0x1FFF_FFFF;
-                let end = if ext_off != 0 { ext_off.saturating_sub(hs).min(d.len()) } else { d.len() };
+                let end = if ext_off != 0 {
+                    ext_off.saturating_sub(hs).min(d.len())
+                } else {
+                    d.len()
+                };
                 let avail = end.saturating_sub(40);
                 let mut data = [0u8; 64];
                 if valid > 64 {
-                    return Err(self.err_in_container(p, format!("CAN FD data length {valid} is larger than 64")));
+                    return Err(self.err_in_container(
+                        p,
+                        format!("CAN FD data length {valid} is larger than 64"),
+                    ));
                 }
                 let n = valid.min(avail);
                 data[..n].copy_from_slice(&d[40..40 + n]);
                 let f = if fl & 0x1000 != 0 {
                     if !is_fd_len(valid) {
-                        return Err(self.err_in_container(p, format!("CAN FD data length {valid} is not a CAN FD length")));
+                        return Err(self.err_in_container(
+                            p,
+                            format!("CAN FD data length {valid} is not a CAN FD length"),
+                        ));
                     }
                     Frame::new_fd(id, ext, &data[..valid], fl & 0x2000 != 0, fl & 0x4000 != 0)
                 } else if fl & 0x10 != 0 {
@@ -375,7 +490,10 @@ impl<R: Read> Reader<R> {
             }
             _ => return Ok(Some(None)),
         };
-        let iface = self.channels.iface(ch).map_err(|e| self.err_in_container(p, e.to_string()))?;
+        let iface = self
+            .channels
+            .iface(ch)
+            .map_err(|e| self.err_in_container(p, e.to_string()))?;
         Ok(Some(Some(Record {
             t: Some(self.start + ts),
             iface,
@@ -395,21 +513,23 @@ impl<R: Read> Iterator for Reader<R> {
                     return Some(Ok(r));
                 }
                 Ok(Some(None)) => continue,
-                Ok(None) => match self.next_outer() {
-                    Ok(true) => continue,
-                    Ok(false) => {
-                        self.done = true;
-                        let left = self.stream.len() - self.pos;
-                        if left > 0 && self.stream[self.pos..].iter().any(|&b| b != 0) {
-                            return Some(Err(self.err_in_container(self.pos, format!("the file ends inside an object ({left} bytes of it present)"))));
+                Ok(None) => {
+                    match self.next_outer() {
+                        Ok(true) => continue,
+                        Ok(false) => {
+                            self.done = true;
+                            let left = self.stream.len() - self.pos;
+                            if left > 0 && self.stream[self.pos..].iter().any(|&b| b != 0) {
+                                return Some(Err(self.err_in_container(self.pos, format!("the file ends inside an object ({left} bytes of it present)"))));
+                            }
+                            return None;
                         }
-                        return None;
+                        Err(e) => {
+                            self.done = true;
+                            return Some(Err(e));
+                        }
                     }
-                    Err(e) => {
-                        self.done = true;
-                        return Some(Err(e));
-                    }
-                },
+                }
                 Err(e) => {
                     self.done = true;
                     return Some(Err(e));
@@ -451,7 +571,9 @@ impl<W: Write + Seek> Writer<W> {
 
     pub fn write(&mut self, t: Duration, iface: IfName, f: &Frame) -> Result<(), LogError> {
         super::check_vector_time(Format::Blf, t)?;
-        let start = *self.start.get_or_insert(Duration::from_millis(t.as_millis() as u64));
+        let start = *self
+            .start
+            .get_or_insert(Duration::from_millis(t.as_millis() as u64));
         let rel = t.checked_sub(start).ok_or_else(|| LogError::Unsupported {
             format: Format::Blf,
             what: format!("a frame at {t:?}, before the log's start at {start:?}"),
@@ -459,12 +581,20 @@ impl<W: Write + Seek> Writer<W> {
         if rel.as_nanos() > u64::MAX as u128 {
             return Err(LogError::Unsupported {
                 format: Format::Blf,
-                what: format!("a frame {} s after the log's start (at most 584 years in nanoseconds)", rel.as_secs()),
+                what: format!(
+                    "a frame {} s after the log's start (at most 584 years in nanoseconds)",
+                    rel.as_secs()
+                ),
             });
         }
         self.stop = self.stop.max(t);
         let ch = self.channels.channel(iface);
-        let id = f.id() | if f.is_extended() && !f.is_error() { 0x8000_0000 } else { 0 };
+        let id = f.id()
+            | if f.is_extended() && !f.is_error() {
+                0x8000_0000
+            } else {
+                0
+            };
         let mut d = [0u8; 84];
         let (typ, n) = if f.is_error() {
             d[0..2].copy_from_slice(&ch.to_le_bytes());
@@ -561,7 +691,10 @@ impl<W: Write + Seek> Writer<W> {
         for (i, v) in duration_to_systemtime(start).iter().enumerate() {
             h[40 + 2 * i..42 + 2 * i].copy_from_slice(&v.to_le_bytes());
         }
-        for (i, v) in duration_to_systemtime(self.stop.max(start)).iter().enumerate() {
+        for (i, v) in duration_to_systemtime(self.stop.max(start))
+            .iter()
+            .enumerate()
+        {
             h[56 + 2 * i..58 + 2 * i].copy_from_slice(&v.to_le_bytes());
         }
         self.out.seek(SeekFrom::Start(0))?;
@@ -588,15 +721,39 @@ mod tests {
         let a = IfName::new("vcan0").unwrap();
         let b = IfName::new("vcan1").unwrap();
         let mut v = vec![
-            (t0, a, Frame::new_extended(0x18FEF100, &[1, 2, 3, 4, 5, 6, 7, 8]).unwrap()),
-            (t0 + Duration::from_nanos(1), b, Frame::new_remote(0x123, false, 3).unwrap()),
-            (t0 + Duration::from_millis(5), a, Frame::new_fd(0x1A0, true, &[7; 64], true, false).unwrap()),
-            (t0 + Duration::from_millis(6), b, Frame::new_error(0x55, &[1, 2]).unwrap()),
-            (t0 + Duration::from_millis(7), b, Frame::new(0x7FF, false, &[]).unwrap()),
+            (
+                t0,
+                a,
+                Frame::new_extended(0x18FEF100, &[1, 2, 3, 4, 5, 6, 7, 8]).unwrap(),
+            ),
+            (
+                t0 + Duration::from_nanos(1),
+                b,
+                Frame::new_remote(0x123, false, 3).unwrap(),
+            ),
+            (
+                t0 + Duration::from_millis(5),
+                a,
+                Frame::new_fd(0x1A0, true, &[7; 64], true, false).unwrap(),
+            ),
+            (
+                t0 + Duration::from_millis(6),
+                b,
+                Frame::new_error(0x55, &[1, 2]).unwrap(),
+            ),
+            (
+                t0 + Duration::from_millis(7),
+                b,
+                Frame::new(0x7FF, false, &[]).unwrap(),
+            ),
         ];
         // enough frames to span several containers
         for i in 0..20_000u32 {
-            v.push((t0 + Duration::from_micros(10_000 + i as u64 * 100), a, Frame::new_extended(0x0CFF1080, &i.to_le_bytes()).unwrap()));
+            v.push((
+                t0 + Duration::from_micros(10_000 + i as u64 * 100),
+                a,
+                Frame::new_extended(0x0CFF1080, &i.to_le_bytes()).unwrap(),
+            ));
         }
         v
     }
@@ -614,12 +771,22 @@ mod tests {
     fn round_trip_exact_to_the_nanosecond() {
         let fr = frames();
         let bytes = write(&fr);
-        let back: Vec<Record> = Reader::new(&bytes[..], ChannelMap::default()).unwrap().map(|r| r.unwrap()).collect();
+        let back: Vec<Record> = Reader::new(&bytes[..], ChannelMap::default())
+            .unwrap()
+            .map(|r| r.unwrap())
+            .collect();
         assert_eq!(back.len(), fr.len());
         for (r, (t, i, f)) in back.iter().zip(&fr) {
             assert_eq!(r.t, Some(*t));
             assert_eq!(r.frame, *f);
-            assert_eq!(r.iface.as_str(), if i.as_str() == "vcan0" { "can0" } else { "can1" });
+            assert_eq!(
+                r.iface.as_str(),
+                if i.as_str() == "vcan0" {
+                    "can0"
+                } else {
+                    "can1"
+                }
+            );
         }
     }
 
@@ -650,7 +817,11 @@ mod tests {
         let mut bytes = write(&frames()[..3]);
         assert!(Reader::new(&b"LOGX"[..], ChannelMap::default()).is_err());
         bytes[144] = b'X';
-        let e = Reader::new(&bytes[..], ChannelMap::default()).unwrap().next().unwrap().unwrap_err();
+        let e = Reader::new(&bytes[..], ChannelMap::default())
+            .unwrap()
+            .next()
+            .unwrap()
+            .unwrap_err();
         assert!(e.to_string().contains("byte 144"), "{e}");
     }
 
@@ -663,13 +834,22 @@ mod tests {
             if k % 7 == 6 {
                 w.sync().unwrap();
                 let bytes = w.out.get_ref().clone();
-                let n = Reader::new(&bytes[..], ChannelMap::default()).unwrap().map(|r| r.unwrap()).count();
+                let n = Reader::new(&bytes[..], ChannelMap::default())
+                    .unwrap()
+                    .collect::<Result<Vec<_>, _>>()
+                    .unwrap()
+                    .len();
                 assert_eq!(n, k + 1);
             }
         }
         w.finish().unwrap();
         let bytes = w.into_inner().into_inner();
-        assert_eq!(Reader::new(&bytes[..], ChannelMap::default()).unwrap().count(), fr.len());
+        assert_eq!(
+            Reader::new(&bytes[..], ChannelMap::default())
+                .unwrap()
+                .count(),
+            fr.len()
+        );
     }
 
     #[test]

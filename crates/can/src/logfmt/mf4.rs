@@ -60,28 +60,62 @@ impl Block<'_> {
         Ok(f64::from_bits(self.d_u64(o)?))
     }
     fn short(&self, need: usize) -> LogError {
-        err(self.at, format!("##{} block has {} data bytes, needs {need}", String::from_utf8_lossy(&self.id), self.data.len()))
+        err(
+            self.at,
+            format!(
+                "##{} block has {} data bytes, needs {need}",
+                String::from_utf8_lossy(&self.id),
+                self.data.len()
+            ),
+        )
     }
 }
 
 fn block<'a>(buf: &'a [u8], at: u64, want: &[&[u8; 2]]) -> Result<Block<'a>, LogError> {
     let a = usize::try_from(at).map_err(|_| err(at, "link beyond the file"))?;
-    let h = buf.get(a..a.saturating_add(24)).ok_or_else(|| err(at, format!("a link points to byte {at}, beyond the file's {} bytes", buf.len())))?;
+    let h = buf.get(a..a.saturating_add(24)).ok_or_else(|| {
+        err(
+            at,
+            format!(
+                "a link points to byte {at}, beyond the file's {} bytes",
+                buf.len()
+            ),
+        )
+    })?;
     if &h[..2] != b"##" {
         return Err(err(at, "no block here (a link points into other data)"));
     }
     let id = [h[2], h[3]];
     if !want.is_empty() && !want.iter().any(|w| **w == id) {
-        let names: Vec<String> = want.iter().map(|w| format!("##{}", String::from_utf8_lossy(&w[..]))).collect();
-        return Err(err(at, format!("found a ##{} block where {} was expected", String::from_utf8_lossy(&id), names.join(" or "))));
+        let names: Vec<String> = want
+            .iter()
+            .map(|w| format!("##{}", String::from_utf8_lossy(&w[..])))
+            .collect();
+        return Err(err(
+            at,
+            format!(
+                "found a ##{} block where {} was expected",
+                String::from_utf8_lossy(&id),
+                names.join(" or ")
+            ),
+        ));
     }
     let len = u64::from_le_bytes(h[8..16].try_into().unwrap_or([0; 8]));
     let nl = u64::from_le_bytes(h[16..24].try_into().unwrap_or([0; 8]));
     if len < 24 || len > (buf.len() - a) as u64 {
-        return Err(err(at + 8, format!("block length {len} does not fit in the file ({} bytes left)", buf.len() - a)));
+        return Err(err(
+            at + 8,
+            format!(
+                "block length {len} does not fit in the file ({} bytes left)",
+                buf.len() - a
+            ),
+        ));
     }
     if nl > (len - 24) / 8 {
-        return Err(err(at + 16, format!("{nl} links do not fit in a block of {len} bytes")));
+        return Err(err(
+            at + 16,
+            format!("{nl} links do not fit in a block of {len} bytes"),
+        ));
     }
     let len = len as usize;
     let nl = nl as usize;
@@ -124,9 +158,20 @@ fn data_of<'a>(buf: &'a [u8], at: u64, depth: u32) -> Result<Cow<'a, [u8]>, LogE
             let zip = b.d_u8(2)?;
             let param = b.d_u32(4)? as usize;
             let zlen = b.d_u64(16)? as usize;
-            let z = b.data.get(24..24usize.saturating_add(zlen)).ok_or_else(|| err(at + 48, format!("compressed length {zlen} exceeds the ##DZ block")))?;
+            let z = b
+                .data
+                .get(24..24usize.saturating_add(zlen))
+                .ok_or_else(|| {
+                    err(
+                        at + 48,
+                        format!("compressed length {zlen} exceeds the ##DZ block"),
+                    )
+                })?;
             if org_len as usize > MAX_DATA {
-                return Err(err(at + 32, format!("uncompressed length {org_len} is larger than {MAX_DATA}")));
+                return Err(err(
+                    at + 32,
+                    format!("uncompressed length {org_len} is larger than {MAX_DATA}"),
+                ));
             }
             let mut out = Vec::with_capacity((org_len as usize).min(1 << 26));
             flate2::read::ZlibDecoder::new(z)
@@ -134,7 +179,13 @@ fn data_of<'a>(buf: &'a [u8], at: u64, depth: u32) -> Result<Cow<'a, [u8]>, LogE
                 .read_to_end(&mut out)
                 .map_err(|e| err(at + 48, format!("deflate data does not decompress: {e}")))?;
             if out.len() as u64 != org_len {
-                return Err(err(at + 32, format!("##DZ block decompresses to {} bytes, not the {org_len} it states", out.len())));
+                return Err(err(
+                    at + 32,
+                    format!(
+                        "##DZ block decompresses to {} bytes, not the {org_len} it states",
+                        out.len()
+                    ),
+                ));
             }
             match zip {
                 0 => {}
@@ -153,7 +204,12 @@ fn data_of<'a>(buf: &'a [u8], at: u64, depth: u32) -> Result<Cow<'a, [u8]>, LogE
                     t[n..].copy_from_slice(&out[n..]);
                     out = t;
                 }
-                z => return Err(err(at + 26, format!("zip type {z} is not deflate (0) or transposed deflate (1)"))),
+                z => {
+                    return Err(err(
+                        at + 26,
+                        format!("zip type {z} is not deflate (0) or transposed deflate (1)"),
+                    ))
+                }
             }
             Ok(Cow::Owned(out))
         }
@@ -164,7 +220,13 @@ fn data_of<'a>(buf: &'a [u8], at: u64, depth: u32) -> Result<Cow<'a, [u8]>, LogE
             while let Some(dl) = cur {
                 let count = dl.d_u32(4)? as usize;
                 if count + 1 > dl.links.len() {
-                    return Err(err(dl.at, format!("##DL block lists {count} blocks but has {} links", dl.links.len())));
+                    return Err(err(
+                        dl.at,
+                        format!(
+                            "##DL block lists {count} blocks but has {} links",
+                            dl.links.len()
+                        ),
+                    ));
                 }
                 for &l in &dl.links[1..1 + count] {
                     out.extend_from_slice(&data_of(buf, l, depth + 1)?);
@@ -177,12 +239,22 @@ fn data_of<'a>(buf: &'a [u8], at: u64, depth: u32) -> Result<Cow<'a, [u8]>, LogE
                 if hops > 1_000_000 {
                     return Err(err(dl.at, "##DL chain does not end"));
                 }
-                cur = if next == 0 { None } else { Some(block(buf, next, &[b"DL"])?) };
+                cur = if next == 0 {
+                    None
+                } else {
+                    Some(block(buf, next, &[b"DL"])?)
+                };
             }
             Ok(Cow::Owned(out))
         }
         b"HL" => data_of(buf, b.link(0), depth + 1),
-        other => Err(err(at, format!("a data link points to a ##{} block", String::from_utf8_lossy(other)))),
+        other => Err(err(
+            at,
+            format!(
+                "a data link points to a ##{} block",
+                String::from_utf8_lossy(other)
+            ),
+        )),
     }
 }
 
@@ -247,7 +319,10 @@ fn field_of(cn: &Block<'_>) -> Result<Field, LogError> {
             return Err(err(cn.at, format!("byte array of {bits} bits")));
         }
     } else if !matches!(dt, 0..=5) {
-        return Err(err(cn.at, format!("data type {dt} is not a number or byte array")));
+        return Err(err(
+            cn.at,
+            format!("data type {dt} is not a number or byte array"),
+        ));
     } else if bits == 0 || bits > 64 {
         return Err(err(cn.at, format!("{bits}-bit number")));
     }
@@ -263,7 +338,7 @@ fn field_of(cn: &Block<'_>) -> Result<Field, LogError> {
 }
 
 fn uint(rec: &[u8], f: &Field) -> Option<u64> {
-    let nbytes = ((f.bit + f.bits + 7) / 8) as usize;
+    let nbytes = (f.bit + f.bits).div_ceil(8) as usize;
     let b = rec.get(f.byte..f.byte + nbytes)?;
     let mut v: u128 = 0;
     if f.big_endian {
@@ -276,7 +351,11 @@ fn uint(rec: &[u8], f: &Field) -> Option<u64> {
         }
     }
     let v = v >> f.bit;
-    let mask = if f.bits >= 64 { u64::MAX as u128 } else { (1u128 << f.bits) - 1 };
+    let mask = if f.bits >= 64 {
+        u64::MAX as u128
+    } else {
+        (1u128 << f.bits) - 1
+    };
     Some((v & mask) as u64)
 }
 
@@ -321,9 +400,15 @@ impl Iterator for Reader {
 
 /// Every CAN frame of the file, sorted by time; an error in the data (after the structure was
 /// read) comes with the frames before it.
-fn read_all(buf: &[u8], channels: &ChannelMap) -> Result<(Vec<Record>, Option<LogError>), LogError> {
+fn read_all(
+    buf: &[u8],
+    channels: &ChannelMap,
+) -> Result<(Vec<Record>, Option<LogError>), LogError> {
     if buf.len() < 64 {
-        return Err(err(buf.len() as u64, "the file ends inside its 64-byte identification block"));
+        return Err(err(
+            buf.len() as u64,
+            "the file ends inside its 64-byte identification block",
+        ));
     }
     if &buf[..8] == b"UnFinMF " {
         return Err(err(0, "the MF4 file is not finalized (its writer stopped before completing it); finalize it with the tool that wrote it"));
@@ -333,7 +418,10 @@ fn read_all(buf: &[u8], channels: &ChannelMap) -> Result<(Vec<Record>, Option<Lo
     }
     let ver = u16::from_le_bytes([buf[28], buf[29]]);
     if !(400..500).contains(&ver) {
-        return Err(err(28, format!("MDF version {ver} is not 4.x (MDF 3 files are not read)")));
+        return Err(err(
+            28,
+            format!("MDF version {ver} is not 4.x (MDF 3 files are not read)"),
+        ));
     }
     let hd = block(buf, 64, &[b"HD"])?;
     let start_ns = hd.d_u64(0)?;
@@ -350,7 +438,10 @@ fn read_all(buf: &[u8], channels: &ChannelMap) -> Result<(Vec<Record>, Option<Lo
         let dg = block(buf, dg_at, &[b"DG"])?;
         let rid = dg.d_u8(0)? as usize;
         if !matches!(rid, 0 | 1 | 2 | 4 | 8) {
-            return Err(err(dg.at + 24 + 8 * dg.links.len() as u64, format!("record id size {rid} is not 0, 1, 2, 4 or 8")));
+            return Err(err(
+                dg.at + 24 + 8 * dg.links.len() as u64,
+                format!("record id size {rid} is not 0, 1, 2, 4 or 8"),
+            ));
         }
         // channel groups of this data group
         let mut groups: Vec<Group> = Vec::new();
@@ -386,12 +477,21 @@ fn read_all(buf: &[u8], channels: &ChannelMap) -> Result<(Vec<Record>, Option<Lo
         let mut data_err = None;
         if rid == 0 {
             if sizes.len() != 1 {
-                return Err(err(dg.at, "several channel groups in a data group without record ids"));
+                return Err(err(
+                    dg.at,
+                    "several channel groups in a data group without record ids",
+                ));
             }
             let g = &groups[0];
-            let n = if g.size == 0 { 0 } else { data.len() / g.size };
+            let n = data.len().checked_div(g.size).unwrap_or(0);
             if (n as u64) < g.cycles {
-                data_err = Some(err(dg.link(2), format!("the data holds {n} records of channel group at byte {}, which states {}", g.at, g.cycles)));
+                data_err = Some(err(
+                    dg.link(2),
+                    format!(
+                        "the data holds {n} records of channel group at byte {}, which states {}",
+                        g.at, g.cycles
+                    ),
+                ));
             }
             for i in 0..(n as u64).min(g.cycles) as usize {
                 per[0].push(&data[i * g.size..(i + 1) * g.size]);
@@ -399,7 +499,10 @@ fn read_all(buf: &[u8], channels: &ChannelMap) -> Result<(Vec<Record>, Option<Lo
         } else {
             while p < data.len() {
                 let Some(idb) = data.get(p..p + rid) else {
-                    data_err = Some(err(dg.link(2), format!("the data ends inside a record id at byte {p} of the data")));
+                    data_err = Some(err(
+                        dg.link(2),
+                        format!("the data ends inside a record id at byte {p} of the data"),
+                    ));
                     break;
                 };
                 let mut id = 0u64;
@@ -407,7 +510,10 @@ fn read_all(buf: &[u8], channels: &ChannelMap) -> Result<(Vec<Record>, Option<Lo
                     id = (id << 8) | x as u64;
                 }
                 let Some(&(_, sz)) = sizes.iter().find(|(r, _)| *r == id) else {
-                    data_err = Some(err(dg.link(2), format!("record id {id} at byte {p} of the data names no channel group")));
+                    data_err = Some(err(
+                        dg.link(2),
+                        format!("record id {id} at byte {p} of the data names no channel group"),
+                    ));
                     break;
                 };
                 let body = p + rid;
@@ -419,7 +525,10 @@ fn read_all(buf: &[u8], channels: &ChannelMap) -> Result<(Vec<Record>, Option<Lo
                     },
                 };
                 let Some(rec) = body.checked_add(len).and_then(|e| data.get(body..e)) else {
-                    data_err = Some(err(dg.link(2), format!("the data ends inside a record at byte {p} of the data")));
+                    data_err = Some(err(
+                        dg.link(2),
+                        format!("the data ends inside a record at byte {p} of the data"),
+                    ));
                     break;
                 };
                 if let Some(gi) = groups.iter().position(|g| g.record_id == id) {
@@ -429,12 +538,18 @@ fn read_all(buf: &[u8], channels: &ChannelMap) -> Result<(Vec<Record>, Option<Lo
             }
         }
         for (g, recs) in groups.iter().zip(&per) {
-            let sd = if g.bytes.vlsd { Some(data_of(buf, g.bytes.sd, 0)?) } else { None };
+            let sd = if g.bytes.vlsd {
+                Some(data_of(buf, g.bytes.sd, 0)?)
+            } else {
+                None
+            };
             for rec in recs {
                 match decode(g, rec, sd.as_deref(), channels, start) {
                     Ok(r) => out.push(r),
                     Err(reason) => {
-                        data_err.get_or_insert_with(|| err(g.at, format!("a record of this CAN group: {reason}")));
+                        data_err.get_or_insert_with(|| {
+                            err(g.at, format!("a record of this CAN group: {reason}"))
+                        });
                         break;
                     }
                 }
@@ -501,7 +616,10 @@ fn can_group(buf: &[u8], cg: &Block<'_>, size: usize) -> Result<Option<Group>, L
                     break;
                 }
                 let mname = text(buf, mb.link(2))?;
-                members.push((mname.rsplit('.').next().unwrap_or("").to_string(), field_of(&mb)?));
+                members.push((
+                    mname.rsplit('.').next().unwrap_or("").to_string(),
+                    field_of(&mb)?,
+                ));
                 m_at = mb.link(0);
             }
         } else if let Some((grp, member)) = name.rsplit_once('.') {
@@ -520,7 +638,13 @@ fn can_group(buf: &[u8], cg: &Block<'_>, size: usize) -> Result<Option<Group>, L
     }
     let Some(kind) = kind else { return Ok(None) };
     let master = master.ok_or_else(|| err(cg.at, "CAN group has no master (time) channel"))?;
-    let get = |n: &str| members.iter().find(|(m, _)| m == n).map(|(_, f)| *f).unwrap_or_default();
+    let get = |n: &str| {
+        members
+            .iter()
+            .find(|(m, _)| m == n)
+            .map(|(_, f)| *f)
+            .unwrap_or_default()
+    };
     let g = Group {
         kind,
         at: cg.at,
@@ -541,9 +665,25 @@ fn can_group(buf: &[u8], cg: &Block<'_>, size: usize) -> Result<Option<Group>, L
     if !g.id.present {
         return Err(err(cg.at, "CAN group has no ID member"));
     }
-    for f in [&g.master.field, &g.ch, &g.id, &g.ide, &g.dlc, &g.len, &g.edl, &g.brs, &g.esi] {
-        if f.present && !f.vlsd && f.byte + ((f.bit + f.bits + 7) / 8) as usize > size {
-            return Err(err(cg.at, format!("a member at byte {} lies outside the {size}-byte record", f.byte)));
+    for f in [
+        &g.master.field,
+        &g.ch,
+        &g.id,
+        &g.ide,
+        &g.dlc,
+        &g.len,
+        &g.edl,
+        &g.brs,
+        &g.esi,
+    ] {
+        if f.present && !f.vlsd && f.byte + (f.bit + f.bits).div_ceil(8) as usize > size {
+            return Err(err(
+                cg.at,
+                format!(
+                    "a member at byte {} lies outside the {size}-byte record",
+                    f.byte
+                ),
+            ));
         }
     }
     if g.bytes.present && !g.bytes.vlsd && g.bytes.byte + (g.bytes.bits / 8) as usize > size {
@@ -564,11 +704,20 @@ fn conversion(buf: &[u8], at: u64) -> Result<(f64, f64), LogError> {
     match cc.d_u8(0)? {
         0 => Ok((0.0, 1.0)),
         1 => Ok((cc.d_f64(24)?, cc.d_f64(32)?)),
-        t => Err(err(at, format!("time conversion of type {t} (only identity and linear are read)"))),
+        t => Err(err(
+            at,
+            format!("time conversion of type {t} (only identity and linear are read)"),
+        )),
     }
 }
 
-fn decode(g: &Group, rec: &[u8], sd: Option<&[u8]>, channels: &ChannelMap, start: Duration) -> Result<Record, String> {
+fn decode(
+    g: &Group,
+    rec: &[u8],
+    sd: Option<&[u8]>,
+    channels: &ChannelMap,
+    start: Duration,
+) -> Result<Record, String> {
     let m = &g.master;
     let raw = uint(rec, &m.field).ok_or("time value outside the record")?;
     let v = if m.float {
@@ -582,9 +731,17 @@ fn decode(g: &Group, rec: &[u8], sd: Option<&[u8]>, channels: &ChannelMap, start
     };
     let secs = m.a + m.b * v;
     // relative to the header's start; may be negative (python-can's writer starts at "now")
-    let ns = start.as_nanos() as i128 + if secs.is_finite() && secs.abs() < 1e12 { (secs * 1e9).round() as i128 } else { i128::MAX / 2 };
+    let ns = start.as_nanos() as i128
+        + if secs.is_finite() && secs.abs() < 1e12 {
+            (secs * 1e9).round() as i128
+        } else {
+            i128::MAX / 2
+        };
     if !(0..=u64::MAX as i128).contains(&ns) {
-        return Err(format!("time {secs} s after the start of {:?} is not a time since 1970", start));
+        return Err(format!(
+            "time {secs} s after the start of {:?} is not a time since 1970",
+            start
+        ));
     }
     let t = Duration::from_nanos(ns as u64);
     let get = |f: &Field, def: u64| -> Result<u64, String> {
@@ -595,17 +752,32 @@ fn decode(g: &Group, rec: &[u8], sd: Option<&[u8]>, channels: &ChannelMap, start
     };
     let ch = get(&g.ch, 1)?;
     let raw_id = get(&g.id, 0)?;
-    let ide = if g.ide.present { get(&g.ide, 0)? != 0 } else { raw_id & 0x8000_0000 != 0 || (raw_id & 0x1FFF_FFFF) > 0x7FF };
+    let ide = if g.ide.present {
+        get(&g.ide, 0)? != 0
+    } else {
+        raw_id & 0x8000_0000 != 0 || (raw_id & 0x1FFF_FFFF) > 0x7FF
+    };
     let id = (raw_id & 0x1FFF_FFFF) as u32;
     let dlc = get(&g.dlc, 0)? as usize;
     let edl = get(&g.edl, 0)? != 0;
     let bytes: &[u8] = if g.bytes.present {
         if g.bytes.vlsd {
-            let off = uint(rec, &Field { bits: 64, bit: 0, ..g.bytes }).ok_or("DataBytes offset outside the record")? as usize;
+            let off = uint(
+                rec,
+                &Field {
+                    bits: 64,
+                    bit: 0,
+                    ..g.bytes
+                },
+            )
+            .ok_or("DataBytes offset outside the record")? as usize;
             let sd = sd.unwrap_or(&[]);
-            let l = sd.get(off..off + 4).ok_or_else(|| format!("DataBytes offset {off} beyond the signal data"))?;
+            let l = sd
+                .get(off..off + 4)
+                .ok_or_else(|| format!("DataBytes offset {off} beyond the signal data"))?;
             let l = u32::from_le_bytes([l[0], l[1], l[2], l[3]]) as usize;
-            sd.get(off + 4..off + 4 + l).ok_or_else(|| format!("DataBytes at {off} run beyond the signal data"))?
+            sd.get(off + 4..off + 4 + l)
+                .ok_or_else(|| format!("DataBytes at {off} run beyond the signal data"))?
         } else {
             &rec[g.bytes.byte..g.bytes.byte + (g.bytes.bits / 8) as usize]
         }
@@ -634,7 +806,13 @@ fn decode(g: &Group, rec: &[u8], sd: Option<&[u8]>, channels: &ChannelMap, start
                 if !is_fd_len(len) {
                     return Err(format!("CAN FD DataLength {len} is not a CAN FD length"));
                 }
-                Frame::new_fd(id, ide, &bytes[..len], get(&g.brs, 0)? != 0, get(&g.esi, 0)? != 0)
+                Frame::new_fd(
+                    id,
+                    ide,
+                    &bytes[..len],
+                    get(&g.brs, 0)? != 0,
+                    get(&g.esi, 0)? != 0,
+                )
             } else {
                 Frame::new(id, ide, &bytes[..len.min(8)])
             }
@@ -673,12 +851,13 @@ impl Out {
         self.buf.extend_from_slice(id);
         self.buf.extend_from_slice(&[0; 4]);
         self.buf.extend_from_slice(&(len as u64).to_le_bytes());
-        self.buf.extend_from_slice(&(links.len() as u64).to_le_bytes());
+        self.buf
+            .extend_from_slice(&(links.len() as u64).to_le_bytes());
         for l in links {
             self.buf.extend_from_slice(&l.to_le_bytes());
         }
         self.buf.extend_from_slice(data);
-        while self.buf.len() % 8 != 0 {
+        while !self.buf.len().is_multiple_of(8) {
             self.buf.push(0);
         }
         at
@@ -769,9 +948,26 @@ impl<W: Write + Seek> Writer<W> {
 
         let mut cgs = [0u64; 3];
         let mut cycles_at = [0u64; 3];
-        for (k, gname) in ["CAN_DataFrame", "CAN_RemoteFrame", "CAN_ErrorFrame"].iter().enumerate() {
+        for (k, gname) in ["CAN_DataFrame", "CAN_RemoteFrame", "CAN_ErrorFrame"]
+            .iter()
+            .enumerate()
+        {
             let n = |m: &str| format!("{gname}.{m}");
-            let names: Vec<String> = ["BusChannel", "ID", "IDE", "DLC", "DataLength", "Dir", "EDL", "BRS", "ESI", "DataBytes"].iter().map(|m| n(m)).collect();
+            let names: Vec<String> = [
+                "BusChannel",
+                "ID",
+                "IDE",
+                "DLC",
+                "DataLength",
+                "Dir",
+                "EDL",
+                "BRS",
+                "ESI",
+                "DataBytes",
+            ]
+            .iter()
+            .map(|m| n(m))
+            .collect();
             let mut members = vec![
                 Ch(&names[0], 0, 0, 0, 0, 8, 8),
                 Ch(&names[1], 0, 0, 0, 0, 9, 29),
@@ -834,7 +1030,13 @@ impl<W: Write + Seek> Writer<W> {
 
     pub fn write(&mut self, t: Duration, iface: IfName, f: &Frame) -> Result<(), LogError> {
         if t.as_nanos() > u64::MAX as u128 {
-            return Err(LogError::Unsupported { format: FMT, what: format!("a frame at {} s since 1970, after 2554 (nanoseconds in 64 bits)", t.as_secs()) });
+            return Err(LogError::Unsupported {
+                format: FMT,
+                what: format!(
+                    "a frame at {} s since 1970, after 2554 (nanoseconds in 64 bits)",
+                    t.as_secs()
+                ),
+            });
         }
         let start = *self.start.get_or_insert(t);
         let rel = t.checked_sub(start).ok_or_else(|| LogError::Unsupported {
@@ -842,17 +1044,39 @@ impl<W: Write + Seek> Writer<W> {
             what: format!("a frame at {t:?}, before the log's start at {start:?}"),
         })?;
         let ch = self.channels.channel(iface);
-        let ch = u8::try_from(ch).map_err(|_| LogError::Unsupported { format: FMT, what: format!("bus channel {ch} (at most 255 in this writer)") })?;
-        let k = if f.is_rtr() { 1 } else if f.is_error() { 2 } else { 0 };
+        let ch = u8::try_from(ch).map_err(|_| LogError::Unsupported {
+            format: FMT,
+            what: format!("bus channel {ch} (at most 255 in this writer)"),
+        })?;
+        let k = if f.is_rtr() {
+            1
+        } else if f.is_error() {
+            2
+        } else {
+            0
+        };
         let mut r = [0u8; 1 + DATA_REC];
         r[0] = k as u8 + 1;
         r[1..9].copy_from_slice(&rel.as_secs_f64().to_le_bytes());
         r[9] = ch;
-        let idv = f.id() | if f.is_extended() && !f.is_error() { 0x8000_0000 } else { 0 };
+        let idv = f.id()
+            | if f.is_extended() && !f.is_error() {
+                0x8000_0000
+            } else {
+                0
+            };
         r[10..14].copy_from_slice(&idv.to_le_bytes());
-        r[14] = if f.is_fd() { super::blf::len_to_dlc(f.len()) } else { f.dlc() };
+        r[14] = if f.is_fd() {
+            super::blf::len_to_dlc(f.len())
+        } else {
+            f.dlc()
+        };
         r[15] = f.len() as u8;
-        r[16] = if f.is_fd() { 0x2 | if f.brs() { 0x4 } else { 0 } | if f.esi() { 0x8 } else { 0 } } else { 0 };
+        r[16] = if f.is_fd() {
+            0x2 | if f.brs() { 0x4 } else { 0 } | if f.esi() { 0x8 } else { 0 }
+        } else {
+            0
+        };
         r[17..17 + f.len()].copy_from_slice(f.data());
         let n = 1 + if k == 1 { RTR_REC } else { DATA_REC };
         self.buf.extend_from_slice(&r[..n]);
@@ -924,11 +1148,31 @@ mod tests {
         let a = IfName::new("vcan0").unwrap();
         let b = IfName::new("vcan1").unwrap();
         vec![
-            (t0, a, Frame::new_extended(0x18FEF100, &[1, 2, 3, 4, 5, 6, 7, 8]).unwrap()),
-            (t0 + Duration::from_nanos(1), b, Frame::new_remote(0x123, false, 3).unwrap()),
-            (t0 + Duration::from_millis(5), a, Frame::new_fd(0x1A0, true, &[7; 64], true, false).unwrap()),
-            (t0 + Duration::from_millis(6), b, Frame::new_error(0x55, &[1, 2]).unwrap()),
-            (t0 + Duration::new(3600, 7), b, Frame::new(0x7FF, false, &[]).unwrap()),
+            (
+                t0,
+                a,
+                Frame::new_extended(0x18FEF100, &[1, 2, 3, 4, 5, 6, 7, 8]).unwrap(),
+            ),
+            (
+                t0 + Duration::from_nanos(1),
+                b,
+                Frame::new_remote(0x123, false, 3).unwrap(),
+            ),
+            (
+                t0 + Duration::from_millis(5),
+                a,
+                Frame::new_fd(0x1A0, true, &[7; 64], true, false).unwrap(),
+            ),
+            (
+                t0 + Duration::from_millis(6),
+                b,
+                Frame::new_error(0x55, &[1, 2]).unwrap(),
+            ),
+            (
+                t0 + Duration::new(3600, 7),
+                b,
+                Frame::new(0x7FF, false, &[]).unwrap(),
+            ),
         ]
     }
 
@@ -945,12 +1189,22 @@ mod tests {
     fn round_trip_exact_to_the_nanosecond() {
         let fr = sample();
         let bytes = write(&fr);
-        let back: Vec<Record> = Reader::new(&bytes, ChannelMap::default()).unwrap().map(|r| r.unwrap()).collect();
+        let back: Vec<Record> = Reader::new(&bytes, ChannelMap::default())
+            .unwrap()
+            .map(|r| r.unwrap())
+            .collect();
         assert_eq!(back.len(), fr.len());
         for (r, (t, i, f)) in back.iter().zip(&fr) {
             assert_eq!(r.t, Some(*t));
             assert_eq!(r.frame, *f, "{r:?}");
-            assert_eq!(r.iface.as_str(), if i.as_str() == "vcan0" { "can0" } else { "can1" });
+            assert_eq!(
+                r.iface.as_str(),
+                if i.as_str() == "vcan0" {
+                    "can0"
+                } else {
+                    "can1"
+                }
+            );
         }
     }
 
@@ -971,7 +1225,10 @@ mod tests {
         }
         let mut b = bytes.clone();
         b[0..8].copy_from_slice(b"UnFinMF ");
-        assert!(Reader::new(&b, ChannelMap::default()).unwrap_err().to_string().contains("not finalized"));
+        assert!(Reader::new(&b, ChannelMap::default())
+            .unwrap_err()
+            .to_string()
+            .contains("not finalized"));
     }
 
     #[test]
@@ -982,12 +1239,19 @@ mod tests {
             w.write(*t, *i, f).unwrap();
             w.sync().unwrap();
             let bytes = w.out.get_ref().clone();
-            let n = Reader::new(&bytes, ChannelMap::default()).unwrap().map(|r| r.unwrap()).count();
+            let n = Reader::new(&bytes, ChannelMap::default())
+                .unwrap()
+                .collect::<Result<Vec<_>, _>>()
+                .unwrap()
+                .len();
             assert_eq!(n, k + 1);
         }
         w.finish().unwrap();
         let bytes = w.into_inner().into_inner();
-        assert_eq!(Reader::new(&bytes, ChannelMap::default()).unwrap().count(), fr.len());
+        assert_eq!(
+            Reader::new(&bytes, ChannelMap::default()).unwrap().count(),
+            fr.len()
+        );
     }
 
     #[test]

@@ -181,7 +181,11 @@ impl ChannelMap {
             .ok()
             .and_then(|k| k.checked_add(1))
             .filter(|&c| !taken(c, self));
-        let ch = want.unwrap_or_else(|| (1..=u16::MAX).find(|&c| !taken(c, self)).unwrap_or(u16::MAX));
+        let ch = want.unwrap_or_else(|| {
+            (1..=u16::MAX)
+                .find(|&c| !taken(c, self))
+                .unwrap_or(u16::MAX)
+        });
         self.assigned.push((iface, ch));
         ch
     }
@@ -210,14 +214,21 @@ pub fn describe(head: &[u8]) -> String {
     if head.starts_with(b"\x1f\x8b") {
         return "it looks like gzip-compressed data (decompress it first)".into();
     }
-    let text = head.iter().take(4096).all(|&b| b == b'\n' || b == b'\r' || b == b'\t' || (0x20..0x7f).contains(&b) || b >= 0x80);
+    let text = head
+        .iter()
+        .take(4096)
+        .all(|&b| b == b'\n' || b == b'\r' || b == b'\t' || (0x20..0x7f).contains(&b) || b >= 0x80);
     if !text {
         let n = head.len().min(8);
         let hex: Vec<String> = head[..n].iter().map(|b| format!("{b:02X}")).collect();
         return format!("it looks like binary data (starts with {}), not a CAN log this tool reads (candump, ASC, BLF, MF4)", hex.join(" "));
     }
     let s = String::from_utf8_lossy(head);
-    let first = s.lines().map(str::trim).find(|l| !l.is_empty()).unwrap_or("");
+    let first = s
+        .lines()
+        .map(str::trim)
+        .find(|l| !l.is_empty())
+        .unwrap_or("");
     let shown: String = first.chars().take(60).collect();
     let commas = first.matches(',').count();
     let kind = if commas >= 2 {
@@ -264,7 +275,10 @@ pub struct Log {
 /// Open a log, its format detected from its content.
 pub fn open(path: &Path, opts: &OpenOptions) -> Result<Log, LogError> {
     let file_err = |e: std::io::Error| {
-        LogError::Io(std::io::Error::new(e.kind(), format!("{}: {e}", path.display())))
+        LogError::Io(std::io::Error::new(
+            e.kind(),
+            format!("{}: {e}", path.display()),
+        ))
     };
     let mut f = std::fs::File::open(path).map_err(file_err)?;
     let mut head = vec![0u8; 4096];
@@ -400,7 +414,11 @@ pub enum LogWriter {
 impl LogWriter {
     /// Create `path` in the format its extension names (candump for any other). `max_bytes`
     /// (rotation) is for candump logs only.
-    pub fn create(path: &Path, max_bytes: Option<u64>, channels: ChannelMap) -> Result<LogWriter, LogError> {
+    pub fn create(
+        path: &Path,
+        max_bytes: Option<u64>,
+        channels: ChannelMap,
+    ) -> Result<LogWriter, LogError> {
         let fmt = Format::from_extension(path).unwrap_or(Format::Candump);
         if fmt != Format::Candump && max_bytes.is_some() {
             return Err(LogError::Unsupported {
@@ -409,10 +427,15 @@ impl LogWriter {
             });
         }
         let file_err = |e: std::io::Error| {
-            LogError::Io(std::io::Error::new(e.kind(), format!("{}: {e}", path.display())))
+            LogError::Io(std::io::Error::new(
+                e.kind(),
+                format!("{}: {e}", path.display()),
+            ))
         };
         Ok(match fmt {
-            Format::Candump => LogWriter::Candump(candump::Writer::create(path, max_bytes).map_err(file_err)?),
+            Format::Candump => {
+                LogWriter::Candump(candump::Writer::create(path, max_bytes).map_err(file_err)?)
+            }
             Format::Asc => LogWriter::Asc(asc::Writer::new(
                 std::io::BufWriter::new(std::fs::File::create(path).map_err(file_err)?),
                 channels,
@@ -421,7 +444,10 @@ impl LogWriter {
                 std::io::BufWriter::new(std::fs::File::create(path).map_err(file_err)?),
                 channels,
             )?),
-            Format::Mf4 => LogWriter::Mf4(mf4::Writer::new(std::fs::File::create(path).map_err(file_err)?, channels)?),
+            Format::Mf4 => LogWriter::Mf4(mf4::Writer::new(
+                std::fs::File::create(path).map_err(file_err)?,
+                channels,
+            )?),
         })
     }
 
@@ -464,7 +490,10 @@ pub(crate) fn check_vector_time(format: Format, t: Duration) -> Result<(), LogEr
     if t >= MAX_VECTOR_TIME {
         return Err(LogError::Unsupported {
             format,
-            what: format!("a frame at {} s since 1970, after the year 9999", t.as_secs()),
+            what: format!(
+                "a frame at {} s since 1970, after the year 9999",
+                t.as_secs()
+            ),
         });
     }
     Ok(())
@@ -497,7 +526,12 @@ pub(crate) fn civil_from_days(z: i64) -> (i64, u32, u32, u32) {
 }
 
 /// Convert one log to another (by extension of `out`); returns the frames written.
-pub fn convert(input: &Path, out: &Path, opts: &OpenOptions, out_channels: ChannelMap) -> Result<u64, LogError> {
+pub fn convert(
+    input: &Path,
+    out: &Path,
+    opts: &OpenOptions,
+    out_channels: ChannelMap,
+) -> Result<u64, LogError> {
     let log = open(input, opts)?;
     let mut w = LogWriter::create(out, None, out_channels)?;
     let mut n = 0;
@@ -560,23 +594,36 @@ mod tests {
 
     #[test]
     fn candump_writer_records_other_formats_by_extension() {
-        let dir = std::env::temp_dir().join(format!("dogsync-logfmt-record-{}", std::process::id()));
+        let dir =
+            std::env::temp_dir().join(format!("dogsync-logfmt-record-{}", std::process::id()));
         std::fs::create_dir_all(&dir).unwrap();
         let f = Frame::new_extended(0x0CFF1080, &[1, 2, 3, 4, 5, 6, 7, 8]).unwrap();
         for ext in ["asc", "blf", "mf4"] {
             let p = dir.join(format!("rec.{ext}"));
             let mut w = candump::Writer::create(&p, Some(1000)).unwrap();
             for k in 0..50u64 {
-                w.write(Duration::new(1_702_468_800, 0) + Duration::from_millis(10 * k), "vcan1", &f).unwrap();
+                w.write(
+                    Duration::new(1_702_468_800, 0) + Duration::from_millis(10 * k),
+                    "vcan1",
+                    &f,
+                )
+                .unwrap();
             }
             w.flush().unwrap();
             // complete after a flush, while the recorder still runs
-            let got: Vec<Record> = open(&p, &OpenOptions::default()).unwrap().map(|r| r.unwrap()).collect();
+            let got: Vec<Record> = open(&p, &OpenOptions::default())
+                .unwrap()
+                .map(|r| r.unwrap())
+                .collect();
             assert_eq!(got.len(), 50, "{ext}");
             assert_eq!(got[49].iface.as_str(), "can1", "{ext}");
             assert_eq!(got[49].frame, f);
             drop(w);
-            assert_eq!(open(&p, &OpenOptions::default()).unwrap().count(), 50, "{ext}");
+            assert_eq!(
+                open(&p, &OpenOptions::default()).unwrap().count(),
+                50,
+                "{ext}"
+            );
         }
         std::fs::remove_dir_all(&dir).ok();
     }
@@ -585,7 +632,10 @@ mod tests {
     fn detect_and_describe() {
         assert_eq!(detect(b"LOGG\x90\0\0\0"), Format::Blf);
         assert_eq!(detect(b"MDF     4.10    "), Format::Mf4);
-        assert_eq!(detect(b"date Wed Dec 13 12:00:00.000 2023\nbase hex  timestamps absolute\n"), Format::Asc);
+        assert_eq!(
+            detect(b"date Wed Dec 13 12:00:00.000 2023\nbase hex  timestamps absolute\n"),
+            Format::Asc
+        );
         assert_eq!(detect(b"(1.000000) can0 123#00\n"), Format::Candump);
         assert!(describe(b"t,a,b\n1,2,3\n").contains("comma-separated"));
         assert!(describe(b"\x00\x01\x02").contains("binary"));
