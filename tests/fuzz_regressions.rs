@@ -7,6 +7,61 @@ use dogsync_can::codec::{Codec, CodecError};
 use dogsync_can::CanError;
 use std::path::Path;
 
+/// Bytes allocated by the calling thread: the subscript findings below are judged by what a load
+/// allocates (they allocated hundreds of MB to GB), not by how long it takes.
+mod allocated {
+    use std::alloc::{GlobalAlloc, Layout, System};
+    use std::cell::Cell;
+
+    pub struct Counting;
+
+    thread_local! {
+        static BYTES: Cell<u64> = const { Cell::new(0) };
+    }
+
+    fn add(n: usize) {
+        let _ = BYTES.try_with(|b| b.set(b.get().saturating_add(n as u64)));
+    }
+
+    unsafe impl GlobalAlloc for Counting {
+        unsafe fn alloc(&self, l: Layout) -> *mut u8 {
+            add(l.size());
+            System.alloc(l)
+        }
+        unsafe fn alloc_zeroed(&self, l: Layout) -> *mut u8 {
+            add(l.size());
+            System.alloc_zeroed(l)
+        }
+        unsafe fn realloc(&self, p: *mut u8, l: Layout, new_size: usize) -> *mut u8 {
+            add(new_size.saturating_sub(l.size()));
+            System.realloc(p, l, new_size)
+        }
+        unsafe fn dealloc(&self, p: *mut u8, l: Layout) {
+            System.dealloc(p, l)
+        }
+    }
+
+    /// Run `f` and return its result with the bytes it allocated on this thread.
+    pub fn by<R>(f: impl FnOnce() -> R) -> (R, u64) {
+        let before = BYTES.with(|b| b.get());
+        let r = f();
+        (r, BYTES.with(|b| b.get()) - before)
+    }
+}
+
+#[global_allocator]
+static ALLOCATOR: allocated::Counting = allocated::Counting;
+
+/// Most a configuration or parameter load may allocate (the repository's files take well under 1 MB).
+const LOAD_BYTES_LIMIT: u64 = 64 << 20;
+
+#[test]
+fn the_allocation_count_sees_an_allocation() {
+    let (v, n) = allocated::by(|| vec![1u8; 1 << 20]);
+    assert_eq!(v.len(), 1 << 20);
+    assert!(n >= 1 << 20, "{n} bytes counted for a 1 MiB vector");
+}
+
 #[test]
 fn every_saved_input_passes_its_target() {
     let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fuzz_regressions");
@@ -78,8 +133,9 @@ fn dbc_with_a_duplicate_signal_name_is_rejected() {
 
 /// Found by `daemon_config` (10 M run, after 6.35 M executions): an override variable named
 /// `DOGSYNC__VE3166[183183632]` made the `config` crate read the name as a path with an array
-/// subscript and allocate 183 M elements (libFuzzer: out of memory at 2 GB; a second input took
-/// 19 s). Both saved inputs now load in well under a second, and the refusal names the variable.
+/// subscript and allocate 183 M elements (libFuzzer: out of memory at 2 GB; a second input, a
+/// subscript of 6.9 M, took 19 s). Both saved inputs now load allocating at most a few MB, and the
+/// refusal names the variable.
 #[test]
 fn daemon_config_override_with_a_subscript_is_refused_without_allocating() {
     use dogsync::daemon::config::{from_sources, GatewayConfig, MemoryFiles};
@@ -89,46 +145,53 @@ fn daemon_config_override_with_a_subscript_is_refused_without_allocating() {
         "daemon_config-env-subscript-slow",
     ] {
         let data = std::fs::read(dir.join(name)).unwrap();
-        let t0 = std::time::Instant::now();
-        (TARGETS
+        let target = TARGETS
             .iter()
             .find(|(t, _)| *t == "daemon_config")
             .unwrap()
-            .1)(&data);
-        assert!(
-            t0.elapsed().as_secs_f64() < 1.0,
-            "{name}: {:?}",
-            t0.elapsed()
-        );
+            .1;
+        let ((), bytes) = allocated::by(|| target(&data));
+        assert!(bytes < LOAD_BYTES_LIMIT, "{name}: {bytes} bytes allocated");
     }
     let mut env = std::collections::BTreeMap::new();
     env.insert("DOGSYNC__VE3166[183183632]".to_string(), "1".to_string());
     let origin = Path::new(env!("CARGO_MANIFEST_DIR")).join("config/gateway.toml");
     let text = std::fs::read_to_string(&origin).unwrap();
     let files = std::sync::Arc::new(MemoryFiles::default());
-    let err = from_sources::<GatewayConfig>(&text, &origin, env, files)
-        .unwrap_err()
-        .to_string();
+    let (r, bytes) =
+        allocated::by(|| from_sources::<GatewayConfig>(&text, &origin, env.clone(), files.clone()));
+    let err = r.unwrap_err().to_string();
+    assert!(bytes < LOAD_BYTES_LIMIT, "{bytes} bytes allocated");
     assert!(
         err.contains("environment \"DOGSYNC__VE3166[183183632]\": not a configuration override"),
         "{err}"
     );
+    // the same subscript as a quoted top-level key of the file: an unknown field
+    let keyed = format!("\"x[183183632]\" = 1\n{text}");
+    let (r, bytes) = allocated::by(|| {
+        from_sources::<GatewayConfig>(&keyed, &origin, Default::default(), files.clone())
+    });
+    let err = r.unwrap_err().to_string();
+    assert!(bytes < LOAD_BYTES_LIMIT, "{bytes} bytes allocated");
+    assert!(err.contains("unknown field `x[183183632]`"), "{err}");
 }
 
 /// The same `config` crate path-expression allocation through the gearbox parameter loader: a
 /// quoted top-level key `"x[183183632]"` tried to allocate 17.5 GB and aborted. Now an error
-/// naming the key, at once.
+/// naming the key, before anything of that size is allocated.
 #[test]
 fn params_top_level_key_with_a_subscript_is_refused_without_allocating() {
     let text = format!(
         "\"x[183183632]\" = 1\n{}",
         dogsync_physics::params::DEFAULT_TOML
     );
-    let t0 = std::time::Instant::now();
-    let err = dogsync_physics::params::Params::from_toml_str(&text, "found.toml")
-        .unwrap_err()
-        .to_string();
-    assert!(t0.elapsed().as_secs_f64() < 1.0, "{:?}", t0.elapsed());
+    let (r, bytes) = allocated::by(|| {
+        dogsync_physics::params::Params::from_toml_str(&text, "found.toml")
+            .map(|_| ())
+            .map_err(|e| e.to_string())
+    });
+    let err = r.unwrap_err();
+    assert!(bytes < LOAD_BYTES_LIMIT, "{bytes} bytes allocated");
     assert!(
         err.contains("found.toml") && err.contains("x[183183632]"),
         "{err}"

@@ -1291,7 +1291,7 @@ mod tests {
     fn keys_with_subscripts_are_refused_without_allocating() {
         let origin = repo("config/gateway.toml");
         let text = format!("\"x[183183632]\" = 1\n{GATEWAY_TOML}");
-        let t0 = std::time::Instant::now();
+        // what the load allocates is bounded in tests/fuzz_regressions.rs (a counting allocator)
         let err = load_str::<GatewayConfig>(
             &text,
             &origin,
@@ -1303,11 +1303,6 @@ mod tests {
         )
         .unwrap_err()
         .to_string();
-        assert!(
-            t0.elapsed() < std::time::Duration::from_secs(1),
-            "{:?}",
-            t0.elapsed()
-        );
         assert!(err.contains("DOGSYNC__VE3166[183183632]"), "{err}");
         assert!(err.contains("unknown field `x[183183632]`"), "{err}");
         assert_eq!(err.matches("\n  - ").count(), 2, "{err}");

@@ -855,6 +855,14 @@ mod tests {
             .unwrap()
     }
 
+    fn paused_rt() -> tokio::runtime::Runtime {
+        tokio::runtime::Builder::new_current_thread()
+            .enable_time()
+            .start_paused(true)
+            .build()
+            .unwrap()
+    }
+
     #[test]
     fn memory_bus_delivers_to_others_not_self() {
         rt().block_on(async {
@@ -955,16 +963,24 @@ mod tests {
         }
         text.push_str("garbage\n");
         std::fs::write(&p, text).unwrap();
-        rt().block_on(async {
+        // The runtime's clock is paused (it advances to the next timer when all tasks wait; timers
+        // have 1 ms steps), so the times below are exact. At half speed the frames of vcan1 are
+        // due every 4 ms; the consumer takes 1 ms per frame and stalls 10 ms once: deadlines from
+        // one anchor absorb both, deadlines from the previous frame would add 199 ms and the stall.
+        paused_rt().block_on(async {
             let mut bus =
-                CandumpBus::replay(&p, Some(4.0), Some("vcan1"), ReadOptions::default()).unwrap();
+                CandumpBus::replay(&p, Some(0.5), Some("vcan1"), ReadOptions::default()).unwrap();
             let start = tokio::time::Instant::now();
             let first = bus.recv().await.unwrap();
             let mut n = 1;
             let mut last = first;
             loop {
+                tokio::time::sleep(Duration::from_millis(if n == 50 { 10 } else { 1 })).await;
                 match bus.recv().await {
                     Ok(r) => {
+                        let due = (r.t - first.t).as_secs_f64() / 0.5;
+                        let at = start.elapsed().as_secs_f64();
+                        assert!(at >= due - 1e-6, "frame {n} at {at} s, due {due} s");
                         last = r;
                         n += 1;
                     }
@@ -976,10 +992,13 @@ mod tests {
             let logged = (last.t - first.t).as_secs_f64();
             let took = start.elapsed().as_secs_f64();
             assert!((logged - 0.398).abs() < 1e-9, "{logged}");
-            // 4x speed: 0.0995 s. Deadlines come from one anchor, so per-frame sleep overshoot does
-            // not add up: never early, and late by at most scheduling noise (not 200 overshoots).
-            assert!(took >= logged / 4.0, "took {took}, log {logged}");
-            assert!(took < logged / 4.0 + 0.08, "took {took}, log {logged}");
+            // half speed: the last frame at 0.796 s, late by a few 1 ms timer steps at most
+            // whatever the consumer did before (from the previous frame: over 0.99 s)
+            let due = logged / 0.5;
+            assert!(
+                took >= due - 1e-6 && took <= due + 0.003,
+                "took {took}, log {logged}"
+            );
             assert_eq!(bus.read_stats().unwrap().skipped, 1);
         });
         std::fs::remove_dir_all(&dir).ok();
