@@ -71,8 +71,20 @@ const DISPERSION_LAGS: usize = 10;
 /// Under a right model with right noise it is 1; a log-likelihood difference divided by it is the
 /// quasi-likelihood difference, whose null distribution is again χ²/2.
 pub fn dispersion(res: &[SegResid]) -> f64 {
-    let mut num = 0.0;
-    let mut den = 0.0;
+    let parts = dispersion_parts(res);
+    let num: f64 = parts.iter().map(|(n, v, l)| *n as f64 * v * l.max(1.0)).sum();
+    let den: f64 = parts.iter().map(|(n, _, _)| *n as f64).sum();
+    if den > 0.0 {
+        (num / den).max(1.0)
+    } else {
+        1.0
+    }
+}
+
+/// Per signal (input speed, pressure, output speed; those present): sample count, variance and long-run
+/// variance factor of the noise-normalised residuals (see [`dispersion`]).
+pub fn dispersion_parts(res: &[SegResid]) -> Vec<(usize, f64, f64)> {
+    let mut out = Vec::new();
     for sig in 0..3 {
         let series: Vec<&[f64]> = res
             .iter()
@@ -102,14 +114,9 @@ pub fn dispersion(res: &[SegResid]) -> f64 {
                 * (1..=DISPERSION_LAGS)
                     .map(|l| (1.0 - l as f64 / (DISPERSION_LAGS as f64 + 1.0)) * c[l] / c[0])
                     .sum::<f64>();
-        num += n as f64 * var * lrf.max(1.0);
-        den += n as f64;
+        out.push((n, var, lrf));
     }
-    if den > 0.0 {
-        (num / den).max(1.0)
-    } else {
-        1.0
-    }
+    out
 }
 
 /// Least significant bits of the contract's signals (0.125 rpm, 0.05 kPa).

@@ -30,8 +30,8 @@ use std::collections::BTreeMap;
 pub const ALPHA: f64 = 0.01;
 /// Parameter significance (|value| / standard error) an effect must reach.
 pub const Z_MIN: f64 = 3.0;
-/// Relative held-out RMSE reduction an effect must bring (practical significance).
-pub const REL_MIN: f64 = 0.01;
+/// Levenberg–Marquardt iterations of a model's refit on all segments, started from its training optimum.
+const ALL_ITERS: usize = 12;
 /// Candidates within this many log-likelihood units (score) of the winner are reported as alternatives
 /// (evidence ratio below e³ ≈ 20).
 pub const ALT_MARGIN: f64 = 3.0;
@@ -63,12 +63,16 @@ pub struct Candidate {
     pub interval: BTreeMap<&'static str, [f64; 2]>,
     /// Smallest |value| / standard error of the added effects' parameters (the largest within one effect).
     pub z: f64,
-    /// Held-out log-likelihood gain over the model it extends.
+    /// Held-out log-likelihood gain over the model it extends (both fitted on the training segments).
     pub heldout_loglik_gain: f64,
+    /// Log-likelihood ratio over the model it extends, both fitted on all segments.
+    pub loglik_gain: f64,
     /// Dispersion of the extended model's held-out residuals (1 = white at the sensor noise).
     pub dispersion: f64,
-    /// The held-out gain divided by the dispersion, and the threshold it must pass.
+    /// The held-out gain divided by the dispersion.
     pub heldout_quasi_gain: f64,
+    /// The likelihood ratio divided by the dispersion, and the threshold it must pass.
+    pub quasi_gain: f64,
     pub threshold: f64,
     /// Quasi-log-likelihood gain on all segments minus one per parameter (ranking of candidates).
     pub score: f64,
@@ -253,10 +257,17 @@ fn heldout(ctx: &Ctx, m: &ModelParams, segs: &[Segment]) -> (Heldout, Vec<SegRes
 #[derive(Clone)]
 struct Tried {
     effects: Vec<&'static Effect>,
+    /// Fit on the training segments (judged on the held-out ones).
     fr: FitResult,
+    /// The same model refitted on all segments from the training optimum (the likelihood-ratio test,
+    /// the parameters and their standard errors).
+    fa: FitResult,
+    /// Residuals of `fa` on all segments (its dispersion scales the likelihood ratio).
+    all_res: Vec<SegResid>,
     held: Heldout,
     held_res: Vec<SegResid>,
-    /// Significance of each effect (largest |value|/se among its parameters), in `effects` order.
+    /// Significance of each effect (largest |value|/se among its parameters, all-segment fit), in
+    /// `effects` order.
     z_each: Vec<f64>,
 }
 
@@ -270,6 +281,7 @@ fn try_model(
     ctx: &Ctx,
     train: &[Segment],
     held: &[Segment],
+    all: &[Segment],
     start: &ModelParams,
     effects: &[&'static Effect],
 ) -> Tried {
@@ -317,6 +329,10 @@ fn try_model(
         fr
     };
     let (h, r) = heldout(ctx, &fr.params, held);
+    // the likelihood-ratio test uses every segment: refit from the training optimum (close to the
+    // all-segment one, so a few iterations converge)
+    let fa = fit(ctx, all, &fr.params, &free, ALL_ITERS);
+    let all_res = ctx.resid_all(&fa.params, all);
     let z_each = effects
         .iter()
         .map(|e| {
@@ -324,9 +340,9 @@ fn try_model(
                 .iter()
                 .filter_map(|(_, f, _)| {
                     let k = free.iter().position(|x| x == f)?;
-                    let se = fr.se[k];
+                    let se = fa.se[k];
                     Some(if se > 0.0 && se.is_finite() {
-                        f.get(&fr.params).abs() / se
+                        f.get(&fa.params).abs() / se
                     } else {
                         0.0
                     })
@@ -337,6 +353,8 @@ fn try_model(
     Tried {
         effects: effects.to_vec(),
         fr,
+        fa,
+        all_res,
         held: h,
         held_res: r,
         z_each,
@@ -348,6 +366,8 @@ struct Base<'a> {
     held: &'a Heldout,
     train_sse: f64,
     n_train: usize,
+    /// Its SSE fitted on all segments.
+    all_sse: f64,
 }
 
 /// Judge `t` against `base`: the effects added are `t.effects[n_old..]`, `tests` candidates were tried at
@@ -359,6 +379,9 @@ fn judge_model(t: &Tried, base: &Base, n_old: usize, tests: usize, phi: f64) -> 
     let gain = (base.held.sse - t.held.sse) / 2.0;
     let gain_q = gain / phi;
     let train_gain_q = (base.train_sse - t.train_sse()) / (2.0 * phi);
+    // nested likelihood ratio on all segments, both models fitted there
+    let lr = (base.all_sse - t.fa.sse) / 2.0;
+    let lr_q = lr / phi;
     let d_aic = -2.0 * train_gain_q + 2.0 * kf;
     let d_bic = -2.0 * train_gain_q + kf * (base.n_train.max(2) as f64).ln();
     let threshold = chi2_upper(k, ALPHA / tests.max(1) as f64) / 2.0;
@@ -368,7 +391,7 @@ fn judge_model(t: &Tried, base: &Base, n_old: usize, tests: usize, phi: f64) -> 
         .fold(f64::INFINITY, f64::min);
     let z = if z.is_finite() { z } else { 0.0 };
     let last = t.effects.last().expect("effect");
-    let (params, uncertainty, interval) = param_map(&t.fr, last);
+    let (params, uncertainty, interval) = param_map(&t.fa, last);
     Candidate {
         id: added.iter().map(|e| e.id).collect::<Vec<_>>().join("+"),
         params,
@@ -376,22 +399,29 @@ fn judge_model(t: &Tried, base: &Base, n_old: usize, tests: usize, phi: f64) -> 
         interval,
         z,
         heldout_loglik_gain: gain,
+        loglik_gain: lr,
         dispersion: phi,
         heldout_quasi_gain: gain_q,
+        quasi_gain: lr_q,
         threshold,
         // ranked on the model's own dispersion: of two models with the same likelihood, the one that leaves
         // whiter residuals (the right signature) ranks higher
-        score: (gain_q + train_gain_q - kf) / dispersion(&t.held_res),
+        score: (lr_q - kf) / dispersion(&t.all_res),
         delta_aic: d_aic,
         delta_bic: d_bic,
         heldout_rmse_before: base.held.rmse,
         heldout_rmse_after: t.held.rmse,
         iterations: t.fr.iterations,
-        accepted: gain_q > threshold
-            && z > Z_MIN
-            && d_bic < 0.0
-            && t.held.rmse < (1.0 - REL_MIN) * base.held.rmse,
+        accepted: accept(lr_q, threshold, z, gain),
     }
+}
+
+/// The acceptance rule of an effect: the quasi-likelihood ratio on all segments (`lr_q`, both models
+/// fitted there) above its threshold, the effect's parameter at least [`Z_MIN`] standard errors from zero
+/// (`z`), and a model fitted on the training segments alone that predicts the held-out ones better than the
+/// model it extends (`heldout_gain` > 0: the improvement generalises).
+pub fn accept(lr_q: f64, threshold: f64, z: f64, heldout_gain: f64) -> bool {
+    lr_q > threshold && z > Z_MIN && heldout_gain > 0.0
 }
 
 /// One step of the chosen chain.
@@ -470,10 +500,14 @@ pub fn diagnose_rig(
     let nominal_train = fit(&ctx, &train, &id.refined.params, &nom_fields, 30);
     let (nom_held, nom_held_res) = heldout(&ctx, &nominal_train.params, &held);
     let n_train = nominal_train.n;
+    // the nominal model on all segments (continued from the identification so that it is converged as
+    // far as the extended models' refits are)
+    let nominal_all_fit = fit(&ctx, &segs, &id.refined.params, &nom_fields, ALL_ITERS);
     let nom_base = Base {
         held: &nom_held,
         train_sse: nominal_train.sse,
         n_train,
+        all_sse: nominal_all_fit.sse,
     };
 
     // applicable candidates
@@ -511,7 +545,7 @@ pub fn diagnose_rig(
 
     let singles: Vec<Tried> = applicable
         .par_iter()
-        .map(|e| try_model(&ctx, &train, &held, &nominal_train.params, &[*e]))
+        .map(|e| try_model(&ctx, &train, &held, &segs, &nominal_train.params, &[*e]))
         .collect();
     let n_app = singles.len();
     let cands: Vec<Candidate> = singles
@@ -525,7 +559,7 @@ pub fn diagnose_rig(
         tracing::debug!("identified in {:.2} s; singles at {:.2} s; nominal structured {nominal_structured} white {:?} null {:?}", id_secs, t_start.elapsed().as_secs_f64(), white_nominal.iter().map(|w| (w.ljung_box_q, w.low_freq_ratio, w.rms_ratio)).collect::<Vec<_>>(), null_white.iter().map(|n| (n.ljung_box_crit, n.low_freq_crit)).collect::<Vec<_>>());
         for &k in &order {
             let c = &cands[k];
-            tracing::debug!("  {:24} acc {} gq {:8.1} thr {:5.1} phi {:5.2} score {:8.1} z {:6.1} dbic {:8.1} rmse {:.3}->{:.3} {:?}", c.id, c.accepted, c.heldout_quasi_gain, c.threshold, c.dispersion, c.score, c.z, c.delta_bic, c.heldout_rmse_before, c.heldout_rmse_after, c.params);
+            tracing::debug!("  {:24} acc {} lr {:8.1} gq {:8.1} thr {:5.1} phi {:5.2} score {:8.1} z {:6.1} dbic {:8.1} rmse {:.3}->{:.3} {:?}", c.id, c.accepted, c.quasi_gain, c.heldout_quasi_gain, c.threshold, c.dispersion, c.score, c.z, c.delta_bic, c.heldout_rmse_before, c.heldout_rmse_after, c.params);
         }
     }
 
@@ -552,6 +586,7 @@ pub fn diagnose_rig(
                 &ctx,
                 &train,
                 &held,
+                &segs,
                 &nominal_train.params,
                 &[singles[a].effects[0], singles[b].effects[0]],
             );
@@ -559,9 +594,10 @@ pub fn diagnose_rig(
             pairs_out.push(c.clone());
             if tracing::enabled!(tracing::Level::DEBUG) {
                 tracing::debug!(
-                    "  fallback pair {} acc {} gq {:.1} thr {:.1} z {:.1}",
+                    "  fallback pair {} acc {} lr {:.1} gq {:.1} thr {:.1} z {:.1}",
                     c.id,
                     c.accepted,
+                    c.quasi_gain,
                     c.heldout_quasi_gain,
                     c.threshold,
                     c.z
@@ -604,13 +640,14 @@ pub fn diagnose_rig(
             .map(|&k| {
                 let mut eff = cur.effects.clone();
                 eff.push(singles[k].effects[0]);
-                try_model(&ctx, &train, &held, &cur.fr.params, &eff)
+                try_model(&ctx, &train, &held, &segs, &cur.fr.params, &eff)
             })
             .collect();
         let base = Base {
             held: &cur.held,
             train_sse: cur.train_sse(),
             n_train,
+            all_sse: cur.fa.sse,
         };
         let n_old = cur.effects.len();
         let judged: Vec<Candidate> = tries
@@ -634,7 +671,7 @@ pub fn diagnose_rig(
         }
         if debug {
             for (t, c) in tries.iter().zip(&judged) {
-                tracing::debug!("  step {} {:40} acc {} gq {:8.1} thr {:5.1} phi {:5.2} score {:8.1} z {:6.1} zold {:?}", chain.len(), t.effects.iter().map(|e| e.id).collect::<Vec<_>>().join("+"), c.accepted, c.heldout_quasi_gain, c.threshold, c.dispersion, c.score, c.z, &t.z_each);
+                tracing::debug!("  step {} {:40} acc {} lr {:8.1} gq {:8.1} thr {:5.1} phi {:5.2} score {:8.1} z {:6.1} zold {:?} {:?}", chain.len(), t.effects.iter().map(|e| e.id).collect::<Vec<_>>().join("+"), c.accepted, c.quasi_gain, c.heldout_quasi_gain, c.threshold, c.dispersion, c.score, c.z, &t.z_each, c.params);
             }
         }
         let Some(j) = best else { break };
@@ -658,20 +695,27 @@ pub fn diagnose_rig(
     // the first step that does not
     loop {
         let Some(last) = chain.last() else { break };
-        let phi = dispersion(&last.tried.held_res);
+        // the dispersion of the final model fitted on all segments, where the likelihood ratios are taken
+        let phi = dispersion(&last.tried.all_res);
+        let parts = debug.then(|| super::calibrate::dispersion_parts(&last.tried.all_res));
         let keep = chain
             .iter()
-            .position(|st| st.cand.heldout_loglik_gain / phi <= st.cand.threshold)
+            .position(|st| st.cand.loglik_gain / phi <= st.cand.threshold)
             .unwrap_or(chain.len());
         for st in chain.iter_mut() {
             st.cand.dispersion = phi;
             st.cand.heldout_quasi_gain = st.cand.heldout_loglik_gain / phi;
+            st.cand.quasi_gain = st.cand.loglik_gain / phi;
         }
         if keep == chain.len() {
             break;
         }
         if debug {
-            tracing::debug!("  confirmation: dispersion {phi:.2}, chain cut to {keep}");
+            tracing::debug!(
+                "  confirmation: dispersion {phi:.2} {:?} (nominal {:?}), chain cut to {keep}",
+                parts,
+                super::calibrate::dispersion_parts(&ctx.resid_all(&nominal_all_fit.params, &segs))
+            );
         }
         chain.truncate(keep);
     }
@@ -685,7 +729,7 @@ pub fn diagnose_rig(
     });
     let final_tried: Option<&Tried> = chain.last().map(|s| &s.tried);
     let final_params = final_tried
-        .map(|t| t.fr.params.clone())
+        .map(|t| t.fa.params.clone())
         .unwrap_or_else(|| id.refined.params.clone());
     let (final_held, final_res) = match final_tried {
         Some(t) => (t.held.clone(), t.held_res.clone()),
@@ -701,7 +745,7 @@ pub fn diagnose_rig(
         for (pos, st) in chain.iter().enumerate() {
             let e = ft.effects[pos];
             let after = &st.tried.held;
-            let (params, uncertainty, interval) = param_map(&ft.fr, e);
+            let (params, uncertainty, interval) = param_map(&ft.fa, e);
             effects.push(NamedEffect {
                 id: e.id.to_string(),
                 params,
@@ -726,7 +770,7 @@ pub fn diagnose_rig(
                 delta_aic: st.cand.delta_aic,
                 delta_bic: st.cand.delta_bic,
                 whiteness_after: whiteness(&st.tried.held_res),
-                nominal_refit: nominal_map(&ft.fr.params),
+                nominal_refit: nominal_map(&ft.fa.params),
                 physics: e.physics,
                 action: e.action,
             });
@@ -941,12 +985,12 @@ fn explain(
         "none" => {
             let best = cands
                 .iter()
-                .max_by(|a, b| a.heldout_loglik_gain.total_cmp(&b.heldout_loglik_gain));
-            s += "No candidate effect beats the nominal model on the held-out segments";
+                .max_by(|a, b| a.loglik_gain.total_cmp(&b.loglik_gain));
+            s += "No candidate effect passes the likelihood-ratio test on all segments with a fit that also improves the held-out segments";
             if let Some(b) = best {
                 s += &format!(
-                    " (best: {}, quasi-log-likelihood gain {:.1}, needs {:.1})",
-                    b.id, b.heldout_quasi_gain, b.threshold
+                    " (best: {}, quasi-log-likelihood ratio {:.1}, needs {:.1}; held-out gain {:.1})",
+                    b.id, b.quasi_gain, b.threshold, b.heldout_quasi_gain
                 );
             }
             s += "; the nominal model is adequate for this recording.";
