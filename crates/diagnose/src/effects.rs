@@ -23,6 +23,8 @@ pub enum Field {
     SupDp,
     ThermalTau,
     OutTorque,
+    DriftA,
+    DriftC,
 }
 
 impl Field {
@@ -43,6 +45,8 @@ impl Field {
             Field::SupDp => m.sup_dp_pa,
             Field::ThermalTau => m.thermal_tau_s,
             Field::OutTorque => m.out_torque_nm,
+            Field::DriftA => m.drift_a,
+            Field::DriftC => m.drift_c,
         }
     }
     pub fn set(&self, m: &mut ModelParams, v: f64) {
@@ -62,6 +66,8 @@ impl Field {
             Field::SupDp => &mut m.sup_dp_pa,
             Field::ThermalTau => &mut m.thermal_tau_s,
             Field::OutTorque => &mut m.out_torque_nm,
+            Field::DriftA => &mut m.drift_a,
+            Field::DriftC => &mut m.drift_c,
         };
         *r = v;
     }
@@ -81,6 +87,7 @@ impl Field {
             Field::SupDp => (1e4, -4e5, 4e5),
             Field::ThermalTau => (0.1, 1e-5, 30.0),
             Field::OutTorque => (1.0, 0.0, 1000.0),
+            Field::DriftA | Field::DriftC => (0.01, -1.0, 1.0),
         }
     }
     /// Name in the JSON output.
@@ -101,6 +108,7 @@ impl Field {
             Field::SupDp => "dp_pa",
             Field::ThermalTau => "tau_s",
             Field::OutTorque => "torque_nm",
+            Field::DriftA | Field::DriftC => "relative_change",
         }
     }
 }
@@ -185,7 +193,9 @@ pub const LIBRARY: &[Effect] = &[
     Effect {
         id: "thermal_chamber",
         params: &[("tau_s", Field::ThermalTau, 0.002)],
-        needs: Needs::PressureSensor,
+        // seen through the speed as well: the gas's heating on loading and cooling on exhaust shape the
+        // brake torque's rise and decay (the cross-sections are identified without a sensor too)
+        needs: Needs::Nothing,
         physics: "the chamber gas heats on loading and cools on exhaust (energy balance with wall heat exchange time constant tau) instead of staying isothermal",
         action: "use the thermal chamber model, or accept effective cross-sections that absorb it",
     },
@@ -202,6 +212,26 @@ pub const LIBRARY: &[Effect] = &[
         needs: Needs::Statistics,
         physics: "the analytical engagement model lacks the gearbox friction losses T_loss = a + b·ω_cs",
         action: "use the numerical model with the identified losses",
+    },
+];
+
+/// Structure probes: physics outside the library, tried on top of the final model. A probe that passes the
+/// same likelihood-ratio test as an effect means the recording holds structure the library does not
+/// explain (verdict `unexplained`); a probe is never named as an effect.
+pub const PROBES: &[Effect] = &[
+    Effect {
+        id: "drift_loss_constant",
+        params: &[("relative_change", Field::DriftA, 0.0)],
+        needs: Needs::Nothing,
+        physics: "the loss constant a changes over the recording (linear in time)",
+        action: "look for warming oil, a bearing or a seal whose drag changes while running",
+    },
+    Effect {
+        id: "drift_brake_constant",
+        params: &[("relative_change", Field::DriftC, 0.0)],
+        needs: Needs::Nothing,
+        physics: "the brake torque constant c_csb changes over the recording (linear in time)",
+        action: "look for a brake lining whose friction changes with temperature or wear",
     },
 ];
 

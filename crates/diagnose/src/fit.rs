@@ -183,6 +183,68 @@ pub struct Ctx<'a> {
     /// Measured slopes |dy/dt| per sample (see [`slopes`]).
     pub slope_w: Vec<f64>,
     pub slope_p: Option<Vec<f64>>,
+    /// The output shaft as one free coast-down over the whole recording (see [`OutputLine`]).
+    pub os_line: Option<OutputLine>,
+}
+
+/// Output shaft speed samples of a whole recording that one straight line explains within the sensor
+/// noise: the shaft coasts on its own inertia throughout (on the bench in neutral), so its speed is
+/// w0 − (T/J_os)(t − t_ref) for a load torque T, with the single initial speed w0 profiled over every
+/// sample of the recording instead of one offset per modelled stretch (which would discard what the
+/// stretches together say about a slow deceleration).
+#[derive(Debug, Clone, Copy)]
+pub struct OutputLine {
+    pub t_ref: f64,
+    /// Number of samples, Σ w_os and Σ (t − t_ref) over them.
+    pub n: usize,
+    pub sum_w: f64,
+    pub sum_dt: f64,
+}
+
+/// Most the RMS of the output speed about its straight line may exceed the sensor noise for the output
+/// to count as coasting freely throughout (a shaft driven back to speed between stretches gives a
+/// sawtooth far above it).
+pub const OUTPUT_LINE_RMS_RATIO: f64 = 1.3;
+
+/// [`OutputLine`] of a recording when its output shaft coasts freely throughout: more than half of all
+/// samples turning (above 2 rad/s), all of them, and their RMS about the least-squares line at most
+/// [`OUTPUT_LINE_RMS_RATIO`] × the noise (robust second-difference estimate).
+pub fn output_line(rec: &Recording) -> Option<OutputLine> {
+    let n_all = rec.len();
+    let idx: Vec<usize> = (0..n_all).filter(|&i| rec.w_os[i] > 2.0).collect();
+    if idx.len() < 100 || idx.len() * 2 <= n_all || idx.len() < n_all.saturating_sub(n_all / 50) {
+        return None;
+    }
+    let t_ref = rec.t[idx[0]];
+    let n = idx.len() as f64;
+    let tm = idx.iter().map(|&i| rec.t[i] - t_ref).sum::<f64>() / n;
+    let wm = idx.iter().map(|&i| rec.w_os[i]).sum::<f64>() / n;
+    let (mut sxy, mut sxx) = (0.0, 0.0);
+    for &i in &idx {
+        let dt = rec.t[i] - t_ref - tm;
+        sxy += dt * (rec.w_os[i] - wm);
+        sxx += dt * dt;
+    }
+    let slope = if sxx > 0.0 { sxy / sxx } else { 0.0 };
+    let rms = (idx
+        .iter()
+        .map(|&i| (rec.w_os[i] - wm - slope * (rec.t[i] - t_ref - tm)).powi(2))
+        .sum::<f64>()
+        / n)
+        .sqrt();
+    let inner: Vec<usize> = idx
+        .iter()
+        .copied()
+        .filter(|&i| i > 0 && i + 1 < n_all)
+        .collect();
+    let q_w = 0.125 * std::f64::consts::PI / 30.0 / 12f64.sqrt();
+    let sigma = mad_sigma(&rec.t, &rec.w_os, &inner).max(q_w);
+    (rms <= OUTPUT_LINE_RMS_RATIO * sigma).then_some(OutputLine {
+        t_ref,
+        n: idx.len(),
+        sum_w: wm * n,
+        sum_dt: tm * n,
+    })
 }
 
 /// Residuals of one segment, per signal, normalised by the noise (initial speeds profiled out).
@@ -216,6 +278,11 @@ impl<'a> Ctx<'a> {
             noise,
             slope_w: slopes(&rec.t, &rec.w_is),
             slope_p: rec.p.as_ref().map(|p| slopes(&rec.t, p)),
+            os_line: if consts.free_output {
+                output_line(rec)
+            } else {
+                None
+            },
         }
     }
 
@@ -227,6 +294,7 @@ impl<'a> Ctx<'a> {
             noise,
             slope_w: self.slope_w.clone(),
             slope_p: self.slope_p.clone(),
+            os_line: self.os_line,
         }
     }
 
@@ -277,8 +345,25 @@ impl<'a> Ctx<'a> {
                 .collect(),
             _ => Vec::new(),
         };
-        let os = match self.noise.w_os {
-            Some(so) => {
+        let os = match (self.noise.w_os, self.os_line) {
+            (Some(so), Some(l)) => {
+                // one coast-down over the whole recording, its initial speed profiled over all samples
+                let rate = if m.out_torque_nm > 0.0 {
+                    m.out_torque_nm / self.consts.j_os
+                } else {
+                    0.0
+                };
+                let w0 = (l.sum_w + rate * l.sum_dt) / l.n as f64;
+                (0..seg.len())
+                    .map(|k| {
+                        let i = seg.i0 + k;
+                        let model = (w0 - rate * (rec.t[i] - l.t_ref)).max(0.0);
+                        sim.w_os[k] = model;
+                        (rec.w_os[i] - model) / so
+                    })
+                    .collect()
+            }
+            (Some(so), None) => {
                 let mut r: Vec<f64> = (0..seg.len())
                     .map(|k| rec.w_os[seg.i0 + k] - sim.w_os[k])
                     .collect();
@@ -290,7 +375,7 @@ impl<'a> Ctx<'a> {
                 }
                 r
             }
-            None => Vec::new(),
+            (None, _) => Vec::new(),
         };
         SegResid { w, p, os, sim }
     }
@@ -614,6 +699,89 @@ mod tests {
         assert!(q > 10.0 * chi2_q99(k), "{q}");
         // chi² 99 % quantile for 20 dof is 37.57
         assert!((chi2_q99(20) - 37.57).abs() < 0.3);
+    }
+
+    /// A 60 s recording whose output shaft coasts from 250 rpm under `torque` on the bench's output
+    /// inertia (re-driven to 250 rpm every 6 s when `redriven`), sampled every 10 ms with 0.5 rpm noise;
+    /// the input shaft at rest, the clutch open throughout.
+    fn output_rec(torque: f64, redriven: bool, seed: u64) -> (Recording, ModelConsts) {
+        let p = dogsync_physics::params::Params::thesis();
+        let c = ModelConsts::for_rig(&p, false, dogsync_physics::params::Rig::Bench);
+        let mut rng = dogsync_base::rng::Rng::new(seed);
+        let n = 6000;
+        let rpm = std::f64::consts::PI / 30.0;
+        let t: Vec<f64> = (0..n).map(|i| i as f64 * 0.01).collect();
+        let w_os = t
+            .iter()
+            .map(|&t| {
+                let since = if redriven { t % 6.0 } else { t };
+                250.0 * rpm - torque / c.j_os * since + 0.5 * rpm * rng.normal()
+            })
+            .collect();
+        let rec = Recording {
+            w_is: vec![0.0; n],
+            w_os,
+            p: None,
+            clutch_pct: vec![100.0; n],
+            cmd: vec![(f64::NEG_INFINITY, 0.0)],
+            split_high: Some(false),
+            status: None,
+            t0_abs: 0.0,
+            t,
+        };
+        (rec, c)
+    }
+
+    #[test]
+    fn a_freely_coasting_output_is_one_line_and_a_redriven_one_is_not() {
+        let (rec, _) = output_rec(0.004, false, 1);
+        let l = output_line(&rec).expect("free coast-down");
+        assert_eq!(l.n, rec.len());
+        let mean_w = rec.w_os.iter().sum::<f64>() / rec.len() as f64;
+        assert!((l.sum_w / l.n as f64 - mean_w).abs() < 1e-9);
+        // a shaft driven back to speed every 6 s under a load that takes 10 rpm off in between
+        let p = dogsync_physics::params::Params::thesis();
+        let c = ModelConsts::for_rig(&p, false, dogsync_physics::params::Rig::Bench);
+        let t_saw = 10.0 * std::f64::consts::PI / 30.0 * c.j_os / 6.0;
+        let (saw, _) = output_rec(t_saw, true, 2);
+        assert!(output_line(&saw).is_none());
+        // a held output shaft
+        let mut held = rec.clone();
+        held.w_os.iter_mut().for_each(|w| *w = 0.0);
+        assert!(output_line(&held).is_none());
+    }
+
+    #[test]
+    fn the_output_load_is_fitted_from_the_whole_coast_down() {
+        // 0.004 N m on J2·i_ra² takes a quarter rpm off over the minute: seen only across the stretches
+        let torque = 0.004;
+        let (rec, c) = output_rec(torque, false, 3);
+        let segs: Vec<Segment> = (0..10)
+            .map(|k| Segment {
+                i0: k * 600 + 100,
+                i1: k * 600 + 400,
+            })
+            .collect();
+        let noise = Noise {
+            w_is: 0.5 * std::f64::consts::PI / 30.0,
+            p: None,
+            w_os: Some(0.5 * std::f64::consts::PI / 30.0),
+            jitter_s: 0.0,
+        };
+        let ctx = Ctx::new(&rec, &c, noise);
+        assert!(ctx.os_line.is_some());
+        let start = ModelParams::nominal(&dogsync_physics::params::Params::thesis());
+        let fr = fit(&ctx, &segs, &start, &[Field::OutTorque], 20);
+        let est = Field::OutTorque.get(&fr.params);
+        assert!((est - torque).abs() < 0.15 * torque, "{est}");
+        assert!(fr.se[0] < 0.1 * torque, "{}", fr.se[0]);
+        // with one offset per stretch the same samples hardly tell the load apart from none
+        let ctx_seg = Ctx {
+            os_line: None,
+            ..ctx.with_noise(noise)
+        };
+        let fr_seg = fit(&ctx_seg, &segs, &start, &[Field::OutTorque], 20);
+        assert!(fr_seg.se[0] > 3.0 * fr.se[0], "{} vs {}", fr_seg.se[0], fr.se[0]);
     }
 
     #[test]

@@ -13,7 +13,7 @@
 use super::calibrate::{
     chi2_upper, dispersion, excess, null_whiteness, structured, NullWhiteness, REPLICATES,
 };
-use super::effects::{nominal_fields, Effect, Field, Needs, LIBRARY};
+use super::effects::{nominal_fields, Effect, Field, Needs, LIBRARY, PROBES};
 use super::fit::{fit, fit_percent, Ctx, FitResult, SegResid};
 use super::identify::{Identified, ParamInterval};
 use super::locate::{duty_xcorr, locate, whiteness, DutyXcorr, Located, Whiteness};
@@ -739,6 +739,68 @@ pub fn diagnose_rig(
     let extended_all = ctx.resid_all(&final_params, &segs);
     let final_white_all = whiteness(&extended_all);
 
+    // structure probes (physics outside the library) on top of the final model, judged like an effect;
+    // and, when effects were named, alone against the nominal model: a probe that explains the recording
+    // better than the first named effect does means that effect only stood in for it
+    let (probe_base, probe_start, probe_effects, probe_phi) = match final_tried {
+        Some(t) => (
+            Base {
+                held: &t.held,
+                train_sse: t.train_sse(),
+                n_train,
+                all_sse: t.fa.sse,
+            },
+            t.fr.params.clone(),
+            t.effects.clone(),
+            dispersion(&t.all_res),
+        ),
+        None => (
+            Base {
+                held: &nom_held,
+                train_sse: nominal_train.sse,
+                n_train,
+                all_sse: nominal_all_fit.sse,
+            },
+            nominal_train.params.clone(),
+            Vec::new(),
+            dispersion(&ctx.resid_all(&nominal_all_fit.params, &segs)),
+        ),
+    };
+    let n_old = probe_effects.len();
+    let on_top: Vec<Candidate> = PROBES
+        .par_iter()
+        .map(|e| {
+            let mut eff = probe_effects.clone();
+            eff.push(e);
+            let t = try_model(&ctx, &train, &held, &segs, &probe_start, &eff);
+            let mut c = judge_model(&t, &probe_base, n_old, PROBES.len(), probe_phi);
+            c.id = e.id.to_string();
+            c
+        })
+        .collect();
+    let alone: Vec<Candidate> = match chain.first() {
+        Some(first) => PROBES
+            .par_iter()
+            .map(|e| {
+                let t = try_model(&ctx, &train, &held, &segs, &nominal_train.params, &[e]);
+                let mut c = judge_model(&t, &nom_base, 0, n_app + PROBES.len(), 1.0);
+                c.accepted = c.accepted && c.score > first.cand.score;
+                c
+            })
+            .collect(),
+        None => Vec::new(),
+    };
+    if debug {
+        for c in on_top.iter().chain(&alone) {
+            tracing::debug!("  probe {:24} acc {} lr {:8.1} gq {:8.1} thr {:5.1} phi {:5.2} score {:8.1} z {:6.1} {:?}", c.id, c.accepted, c.quasi_gain, c.heldout_quasi_gain, c.threshold, c.dispersion, c.score, c.z, c.params);
+        }
+    }
+    let probe_hits: Vec<Candidate> = on_top
+        .into_iter()
+        .chain(alone)
+        .filter(|c| c.accepted)
+        .collect();
+
     // named effects with before/after figures; parameters and intervals from the final (full) model
     let mut effects = Vec::new();
     if let Some(ft) = final_tried {
@@ -785,7 +847,9 @@ pub fn diagnose_rig(
     }
     let mostly_unexplained =
         residual_left && excess(&final_white_all) > 0.5 * excess(&white_nominal);
-    let verdict = if !effects.is_empty() && !mostly_unexplained {
+    let verdict = if !probe_hits.is_empty() {
+        "unexplained"
+    } else if !effects.is_empty() && !mostly_unexplained {
         "effect"
     } else if !effects.is_empty() || nominal_structured {
         "unexplained"
@@ -809,7 +873,20 @@ pub fn diagnose_rig(
         }
         effects.clear();
     }
-    let explanation = explain(
+    for c in &probe_hits {
+        alternatives.push(Alternative {
+            id: c.id.clone(),
+            instead_of: String::new(),
+            params: c.params.clone(),
+            interval: c.interval.clone(),
+            heldout_loglik_gain: c.heldout_loglik_gain,
+            score: c.score,
+            score_gap: 0.0,
+            evidence_ratio: 1.0,
+            z: c.z,
+        });
+    }
+    let mut explanation = explain(
         verdict,
         &effects,
         &alternatives,
@@ -820,6 +897,24 @@ pub fn diagnose_rig(
         residual_left,
         &id.intervals,
     );
+    for c in &probe_hits {
+        let physics = PROBES
+            .iter()
+            .find(|e| e.id == c.id)
+            .map_or("", |e| e.physics);
+        explanation += &format!(
+            " The residual follows {} ({}: {}; quasi-log-likelihood ratio {:.1} against {:.1}): physics outside the library.",
+            physics,
+            c.id,
+            c.params
+                .iter()
+                .map(|(k, v)| format!("{k} = {v:.3e}"))
+                .collect::<Vec<_>>()
+                .join(", "),
+            c.quasi_gain,
+            c.threshold
+        );
+    }
 
     let mut focus: Vec<usize> = located
         .iter()

@@ -43,6 +43,11 @@ pub struct ModelParams {
     pub thermal_tau_s: f64,
     /// output_shaft_load.torque_nm
     pub out_torque_nm: f64,
+    /// Relative change of the loss constant a from the start to the end of the recording (a structure
+    /// probe outside the library: 0 = constant).
+    pub drift_a: f64,
+    /// Relative change of the brake constant c_csb from the start to the end of the recording (probe).
+    pub drift_c: f64,
 }
 
 impl ModelParams {
@@ -64,6 +69,8 @@ impl ModelParams {
             sup_dp_pa: 0.0,
             thermal_tau_s: 0.0,
             out_torque_nm: 0.0,
+            drift_a: 0.0,
+            drift_c: 0.0,
         }
     }
 }
@@ -75,9 +82,13 @@ pub struct ModelConsts {
     pub j: f64,
     /// Split ratio of the selected split position.
     pub i_sp: f64,
-    /// Output-side inertia at the output shaft [kg m²]: the bench's J2, or in the vehicle
-    /// J2(gear 1)·i_ra² (the vehicle term dominates: the range changes it by 0.1 %).
+    /// Output-side inertia at the output shaft [kg m²]: J2(gear 1)·i_ra² on either rig (J2 is referred to
+    /// the sliding dog; in the vehicle the vehicle term dominates: the range changes it by 0.1 %).
     pub j_os: f64,
+    /// The output shaft turns on its own inertia for the whole recording when it is not held (the bench:
+    /// neutral throughout), so that one coast-down may describe it; in the vehicle it is coupled to the
+    /// vehicle between the modelled stretches.
+    pub free_output: bool,
     pub pn: Pneumatics,
     psi2: Vec<f64>,
     pi_lo: f64,
@@ -109,13 +120,12 @@ impl ModelConsts {
             j: p.j_cs_red(&g),
             i_sp: g.i_sp,
             j_os: {
+                // J2 is referred to the sliding dog (model.md "Reduced inertias") on either rig; the
+                // output shaft turns i_ra times slower
                 let g1 = p.gear(1).expect("gear 1 exists");
-                p.j2(&g1, rig)
-                    * match rig {
-                        dogsync_physics::params::Rig::Bench => 1.0,
-                        dogsync_physics::params::Rig::Vehicle => g1.i_ra * g1.i_ra,
-                    }
+                p.j2(&g1, rig) * g1.i_ra * g1.i_ra
             },
+            free_output: matches!(rig, dogsync_physics::params::Rig::Bench),
             pn,
             psi2,
             pi_lo,
@@ -351,11 +361,17 @@ pub fn simulate_from(
     let (mut wm, mut gm, mut pm) = (w, g, p);
     let mut wos = wos0;
     let mut wosm = wos0;
-    let deriv = |w: f64, p: f64, u: f64| -> (f64, f64, f64) {
-        let tcsb = m.c_csb * (p - p_amb - m.preload_dp_pa).max(0.0);
+    // position within the recording, −½ at its start, +½ at its end (the drift probes)
+    let (t_rec_mid, t_rec_len) = {
+        let (a, b) = (rec.t[0], rec.t[rec.len() - 1]);
+        (0.5 * (a + b), (b - a).max(1e-9))
+    };
+    let drifting = m.drift_a != 0.0 || m.drift_c != 0.0;
+    let deriv = |w: f64, p: f64, u: f64, fa: f64, fc: f64| -> (f64, f64, f64) {
+        let tcsb = fc * m.c_csb * (p - p_amb - m.preload_dp_pa).max(0.0);
         let (dw, dg_rate) = if w > 0.0 {
             (
-                -(m.a + m.b * w + m.quad_c_nms2 * w * w + tcsb) / j,
+                -(fa * m.a + m.b * w + m.quad_c_nms2 * w * w + tcsb) / j,
                 -(m.b + 2.0 * m.quad_c_nms2 * w) / j,
             )
         } else {
@@ -374,6 +390,12 @@ pub fn simulate_from(
         let t_next = rec.t[i];
         // integrate from t to the sample time t_next
         let span = t_next - t;
+        let (fa, fc) = if drifting {
+            let s = (0.5 * (t + t_next) - t_rec_mid) / t_rec_len;
+            (1.0 + m.drift_a * s, 1.0 + m.drift_c * s)
+        } else {
+            (1.0, 1.0)
+        };
         if span > 0.0 {
             let h_max = if thermal { 0.0001 } else { 0.0005 };
             let ns = (span / h_max).ceil().max(1.0) as usize;
@@ -382,9 +404,9 @@ pub fn simulate_from(
                 let u = u_mean(&sw, &mut cur, t, t + h);
                 let (w_prev, g_prev, p_prev, wos_prev) = (w, g, p, wos);
                 if !thermal {
-                    let (dw1, dg1, dp1) = deriv(w, p, u);
+                    let (dw1, dg1, dp1) = deriv(w, p, u, fa, fc);
                     let (w_e, p_e) = ((w + h * dw1).max(0.0), p + h * dp1);
-                    let (dw2, dg2, dp2) = deriv(w_e, p_e, u);
+                    let (dw2, dg2, dp2) = deriv(w_e, p_e, u, fa, fc);
                     w = (w + 0.5 * h * (dw1 + dw2)).max(0.0);
                     p = (p + 0.5 * h * (dp1 + dp2)).max(1000.0);
                     g *= (0.5 * h * (dg1 + dg2)).exp();
@@ -392,7 +414,7 @@ pub fn simulate_from(
                         g = 0.0;
                     }
                 } else {
-                    let (dw1, dg1, _) = deriv(w, p, u);
+                    let (dw1, dg1, _) = deriv(w, p, u, fa, fc);
                     w = (w + h * dw1).max(0.0);
                     g *= (h * dg1).exp();
                     if w <= 0.0 {

@@ -461,7 +461,9 @@ pub fn generate(p: &Params, cfg: &BenchConfig) -> (Vec<BenchFrame>, SessionSumma
         .map(|x| (x.amplitude_nm, x.per_rev))
         .unwrap_or((0.0, 0.0));
     let mut theta = 0.0f64;
-    let j_os = p.inertia.j2_bench_kgm2;
+    // J2 is the output side referred to the sliding dog (model.md "Reduced inertias"); the output shaft
+    // turns i_ra times slower, so a torque on it sees J2 · i_ra²
+    let j_os = p.inertia.j2_bench_kgm2 * p.gear(1).map_or(1.0, |g| g.i_ra * g.i_ra);
     let w_os_set = rpm_to_rad_s(s.output_rpm);
 
     // ---- schedule ----
