@@ -28,6 +28,10 @@ use std::collections::BTreeMap;
 /// Family-wise probability of accepting an effect on a null recording at one selection step (shared out
 /// over the candidates tried, Bonferroni).
 pub const ALPHA: f64 = 0.01;
+/// Family-wise level of the structure probes: a verdict `unexplained` overrules a named effect or `none`,
+/// and slow model-form differences (integrator, chamber thermodynamics) leave drift-like residue that a
+/// probe absorbs, so the probes are held to a tenfold stricter level than an effect.
+pub const PROBE_ALPHA: f64 = ALPHA / 10.0;
 /// Parameter significance (|value| / standard error) an effect must reach.
 pub const Z_MIN: f64 = 3.0;
 /// Levenberg–Marquardt iterations of a model's refit on all segments, started from its training optimum.
@@ -773,7 +777,9 @@ pub fn diagnose_rig(
             let mut eff = probe_effects.clone();
             eff.push(e);
             let t = try_model(&ctx, &train, &held, &segs, &probe_start, &eff);
-            let mut c = judge_model(&t, &probe_base, n_old, PROBES.len(), probe_phi);
+            // in the same family as the library's candidates (Bonferroni over both), at PROBE_ALPHA
+            let tests = ((n_app + PROBES.len()) as f64 * ALPHA / PROBE_ALPHA).round() as usize;
+            let mut c = judge_model(&t, &probe_base, n_old, tests, probe_phi);
             c.id = e.id.to_string();
             c
         })
@@ -783,7 +789,8 @@ pub fn diagnose_rig(
             .par_iter()
             .map(|e| {
                 let t = try_model(&ctx, &train, &held, &segs, &nominal_train.params, &[e]);
-                let mut c = judge_model(&t, &nom_base, 0, n_app + PROBES.len(), 1.0);
+                let tests = ((n_app + PROBES.len()) as f64 * ALPHA / PROBE_ALPHA).round() as usize;
+                let mut c = judge_model(&t, &nom_base, 0, tests, 1.0);
                 c.accepted = c.accepted && c.score > first.cand.score;
                 c
             })
@@ -1113,5 +1120,34 @@ fn capitalise(s: &str) -> String {
     match c.next() {
         Some(f) => f.to_uppercase().collect::<String>() + c.as_str(),
         None => String::new(),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn an_effect_needs_the_likelihood_ratio_its_significance_and_a_held_out_improvement() {
+        let thr = chi2_upper(1, ALPHA / 9.0) / 2.0;
+        assert!(accept(thr + 0.1, thr, Z_MIN + 0.1, 0.5));
+        // each condition alone vetoes
+        assert!(!accept(thr - 0.1, thr, 10.0, 5.0));
+        assert!(!accept(3.0 * thr, thr, Z_MIN - 0.1, 5.0));
+        assert!(!accept(3.0 * thr, thr, 10.0, -0.1));
+        // the family-wise threshold rises with the candidates tried
+        assert!(chi2_upper(1, ALPHA / 12.0) > chi2_upper(1, ALPHA / 9.0));
+    }
+
+    #[test]
+    fn probes_are_outside_the_library_and_never_named() {
+        for p in PROBES {
+            assert!(LIBRARY.iter().all(|e| e.id != p.id), "{}", p.id);
+            assert!(super::super::effects::by_id(p.id).is_none(), "{}", p.id);
+            for (_, f, _) in p.params {
+                let (_, lo, hi) = f.scale_bounds();
+                assert!(lo < 0.0 && hi > 0.0, "a drift may go either way");
+            }
+        }
     }
 }

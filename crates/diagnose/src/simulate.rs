@@ -562,6 +562,36 @@ mod tests {
     }
 
     #[test]
+    fn a_drifting_loss_constant_acts_as_its_value_at_that_time() {
+        // 20 s recording: a stretch at its end with a drift of +50 % coasts as the nominal model with
+        // a·(1 + 0.5·s), s = +0.45 its position (the middle of the stretch, relative to the recording)
+        let p = Params::thesis();
+        let c = ModelConsts::new(&p, false);
+        let rec = flat_rec(2000, 150.0, vec![(f64::NEG_INFINITY, 0.0)]);
+        let seg = Segment { i0: 1850, i1: 1950 };
+        let w0 = 150.0 / c.i_sp;
+        let p_amb = p.pneumatics.p_amb_pa;
+        let mut drifting = ModelParams::nominal(&p);
+        drifting.drift_a = 0.5;
+        let d = simulate_from(&c, &drifting, &rec, &seg, w0, p_amb, 0.0);
+        let s_mid = (0.5 * (rec.t[1850] + rec.t[1949]) - 0.5 * rec.t[1999]) / rec.t[1999];
+        let mut equiv = ModelParams::nominal(&p);
+        equiv.a *= 1.0 + 0.5 * s_mid;
+        let e = simulate_from(&c, &equiv, &rec, &seg, w0, p_amb, 0.0);
+        let n = ModelParams::nominal(&p);
+        let nom = simulate_from(&c, &n, &rec, &seg, w0, p_amb, 0.0);
+        let last = seg.len() - 1;
+        let (drop_d, drop_e, drop_n) = (w0 * c.i_sp - d.w_is[last], w0 * c.i_sp - e.w_is[last], w0 * c.i_sp - nom.w_is[last]);
+        assert!(drop_d > 1.03 * drop_n, "{drop_d} vs {drop_n}");
+        assert!((drop_d - drop_e).abs() < 0.01 * drop_e, "{drop_d} vs {drop_e}");
+        // at the start of the recording the same drift lowers the loss
+        let seg0 = Segment { i0: 50, i1: 150 };
+        let d0 = simulate_from(&c, &drifting, &rec, &seg0, w0, p_amb, 0.0);
+        let n0 = simulate_from(&c, &n, &rec, &seg0, w0, p_amb, 0.0);
+        assert!(d0.w_is[last] > n0.w_is[last]);
+    }
+
+    #[test]
     fn dead_time_shifts_the_pressure_rise() {
         let p = Params::thesis();
         let c = ModelConsts::new(&p, false);
