@@ -72,7 +72,10 @@ const DISPERSION_LAGS: usize = 10;
 /// quasi-likelihood difference, whose null distribution is again χ²/2.
 pub fn dispersion(res: &[SegResid]) -> f64 {
     let parts = dispersion_parts(res);
-    let num: f64 = parts.iter().map(|(n, v, l)| *n as f64 * v * l.max(1.0)).sum();
+    let num: f64 = parts
+        .iter()
+        .map(|(n, v, l)| *n as f64 * v * l.max(1.0))
+        .sum();
     let den: f64 = parts.iter().map(|(n, _, _)| *n as f64).sum();
     if den > 0.0 {
         (num / den).max(1.0)

@@ -781,7 +781,12 @@ mod tests {
             ..ctx.with_noise(noise)
         };
         let fr_seg = fit(&ctx_seg, &segs, &start, &[Field::OutTorque], 20);
-        assert!(fr_seg.se[0] > 3.0 * fr.se[0], "{} vs {}", fr_seg.se[0], fr.se[0]);
+        assert!(
+            fr_seg.se[0] > 3.0 * fr.se[0],
+            "{} vs {}",
+            fr_seg.se[0],
+            fr.se[0]
+        );
     }
 
     #[test]

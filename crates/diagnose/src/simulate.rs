@@ -581,9 +581,16 @@ mod tests {
         let n = ModelParams::nominal(&p);
         let nom = simulate_from(&c, &n, &rec, &seg, w0, p_amb, 0.0);
         let last = seg.len() - 1;
-        let (drop_d, drop_e, drop_n) = (w0 * c.i_sp - d.w_is[last], w0 * c.i_sp - e.w_is[last], w0 * c.i_sp - nom.w_is[last]);
+        let (drop_d, drop_e, drop_n) = (
+            w0 * c.i_sp - d.w_is[last],
+            w0 * c.i_sp - e.w_is[last],
+            w0 * c.i_sp - nom.w_is[last],
+        );
         assert!(drop_d > 1.03 * drop_n, "{drop_d} vs {drop_n}");
-        assert!((drop_d - drop_e).abs() < 0.01 * drop_e, "{drop_d} vs {drop_e}");
+        assert!(
+            (drop_d - drop_e).abs() < 0.01 * drop_e,
+            "{drop_d} vs {drop_e}"
+        );
         // at the start of the recording the same drift lowers the loss
         let seg0 = Segment { i0: 50, i1: 150 };
         let d0 = simulate_from(&c, &drifting, &rec, &seg0, w0, p_amb, 0.0);
