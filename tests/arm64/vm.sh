@@ -19,8 +19,8 @@
 # 600) bounds the VM; ARM64VM_GW_WAIT_S (default 240) bounds the wait for the gateway's first GW_CSB_CMD;
 # ARM64VM_MEM_MB (default 1024); ARM64VM_SMP (default 2); ARM64VM_CPU (default
 # cortex-a57); ARM64VM_RT_PRIO (default 40, as the systemd unit; empty: no real-time priority);
-# ARM64VM_NICE (default -10 as root; empty: unchanged); ARM64VM_LOCK (default /work/scratch/vm.lock
-# when /work/scratch exists): the VM runs under `flock` on it, one system VM at a time.
+# ARM64VM_NICE (default -10 as root; empty: unchanged); ARM64VM_LOCK (a file; default none): the VM
+# runs under `flock` on it, so that machines running several VM jobs run one system VM at a time.
 set -euo pipefail
 cd "$(dirname "$0")/../.."
 REPO=$(pwd -P)
@@ -153,8 +153,7 @@ qemu=(qemu-system-aarch64 -nodefaults -no-user-config -M virt -cpu "${ARM64VM_CP
   -append "console=ttyAMA0 quiet loglevel=3 panic=-1"
   -fsdev local,id=results,path="$RUN",security_model=none
   -device virtio-9p-pci,fsdev=results,mount_tag=results)
-lock=${ARM64VM_LOCK-}
-[ -z "$lock" ] && [ -d /work/scratch ] && [ -z "${ARM64VM_LOCK+x}" ] && lock=/work/scratch/vm.lock
+lock=${ARM64VM_LOCK:-}
 wrap=(timeout "${ARM64VM_TIMEOUT:-600}")
 [ -n "$lock" ] && wrap=(flock "$lock" "${wrap[@]}")
 [ "$(id -u)" = 0 ] && ARM64VM_NICE=${ARM64VM_NICE--10}
