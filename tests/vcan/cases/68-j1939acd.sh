@@ -40,9 +40,15 @@ stop_gateway
 grep -q "Lost the J1939 address" gw1.log || fail "the gateway did not log losing 0x03"
 # 3. not arbitrary-address capable: cannot claim, delayed answers to requests
 DOGSYNC__J1939__NAME=0x0000030000500003 start_gateway gw2.log
+# the cannot-claim follows the peer's claim within milliseconds: listen for it before the peer starts
+# (starting a candump takes longer than that in the emulated guest)
+candump -L -n 1 -T 10000 "$J,18EEFFFE:1FFFFFFF" >cannot_claim.out &
+ccw=$!
+sleep 0.5
 j1939acd -v -r 3 -a 3 0000000000000001 $J >strong2.out 2>&1 &
 acd=$!
-wait_frame $J 18EEFFFE 10 || { tail gw2.log; fail "no cannot-claim from the gateway"; }
+wait $ccw
+[ -s cannot_claim.out ] || { tail gw2.log; fail "no cannot-claim from the gateway"; }
 sleep 0.5
 for i in 1 2 3 4 5 6; do cansend $J 18EAFF21#00EE00; sleep 0.4; done
 sleep 0.3
