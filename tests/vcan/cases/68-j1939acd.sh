@@ -31,9 +31,15 @@ cat weak.out | tail -3
 grep -Eq "no free address|no address left" weak.out || fail "the lower-priority j1939acd did not give up on 0x03 (exit $rc)"
 wait_frame $J 0CF00203 2 || fail "ETC1 no longer from 0x03 after the lower-priority NAME"
 # 2. higher priority: takes 0x03 (1.25 s after its request), the gateway moves
+# the gateway's new claim follows the peer's claim within milliseconds: listen for it before the peer
+# starts (starting a candump takes longer than that in the emulated guest)
+candump -L -n 1 -T 10000 "$J,18EEFF81:1FFFFFFF" >claim81.out &
+cw=$!
+sleep 0.5
 j1939acd -v -r 3 -a 3 "$STRONG" $J >strong.out 2>&1 &
 acd=$!
-wait_frame $J 18EEFF81 10 || { cat strong.out; fail "the gateway did not announce 0x81"; }
+wait $cw
+[ -s claim81.out ] || { cat strong.out; fail "the gateway did not announce 0x81"; }
 wait_frame $J 0CF00281 2 || fail "no ETC1 from 0x81"
 kill -TERM $acd; wait $acd 2>/dev/null || true
 stop_gateway
@@ -41,7 +47,6 @@ grep -q "Lost the J1939 address" gw1.log || fail "the gateway did not log losing
 # 3. not arbitrary-address capable: cannot claim, delayed answers to requests
 DOGSYNC__J1939__NAME=0x0000030000500003 start_gateway gw2.log
 # the cannot-claim follows the peer's claim within milliseconds: listen for it before the peer starts
-# (starting a candump takes longer than that in the emulated guest)
 candump -L -n 1 -T 10000 "$J,18EEFFFE:1FFFFFFF" >cannot_claim.out &
 ccw=$!
 sleep 0.5
