@@ -195,6 +195,164 @@ pub struct PlantConfig {
     pub record: Record,
 }
 
+/// Where a configuration value came from.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum Source {
+    /// The configuration file.
+    File(PathBuf),
+    /// An override variable (`DOGSYNC__SECTION__KEY`).
+    Env(String),
+}
+
+impl std::fmt::Display for Source {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Source::File(p) => write!(f, "{}", p.display()),
+            Source::Env(var) => write!(f, "environment {var}"),
+        }
+    }
+}
+
+/// Why a file a configuration references cannot be used.
+#[derive(Debug, Clone, thiserror::Error)]
+pub enum FileProblem {
+    #[error(transparent)]
+    Dbc(Arc<dogsync_can::dbc::DbcError>),
+    /// The two DBC files do not load together.
+    #[error(transparent)]
+    Codec(Arc<dogsync_can::CanError>),
+    /// The two DBC files load but lack a contract message or signal.
+    #[error(transparent)]
+    Contract(Arc<dogsync_can::wire::WireError>),
+    #[error(transparent)]
+    Params(Arc<dogsync_physics::params::ParamsError>),
+    #[error(transparent)]
+    Scenario(Arc<DaemonError>),
+    #[error("cannot read: {0}")]
+    Unreadable(#[source] Arc<std::io::Error>),
+    #[error("not in the in-memory file set (no such file)")]
+    NotInMemory,
+}
+
+/// What is wrong with the value of one field (after it parsed as its type).
+#[derive(Debug, Clone, thiserror::Error)]
+pub enum Fault {
+    #[error("= {value} must be within [{lo}, {hi}]")]
+    OutOfRange { value: f64, lo: f64, hi: f64 },
+    #[error("= {value} must be at least {min}")]
+    BelowMinimum { value: u64, min: u64 },
+    /// A timeout shorter than two cycles (`why` says what that would break, or is empty).
+    #[error("= {value} must be at least 2 × timing.cycle_s = {}{why}", 2.0 * cycle_s)]
+    BelowTwoCycles {
+        value: f64,
+        cycle_s: f64,
+        why: &'static str,
+    },
+    #[error("= {name:?} is not a network interface name (1–15 characters, no spaces, '/' or ':')")]
+    NotAnInterface { name: String },
+    #[error("= 0x{address:02X} is not a unicast J1939 address (0x00–0xFD)")]
+    NotUnicast { address: u8 },
+    #[error("= 0x{address:02X} is the gateway's own address")]
+    OwnAddress { address: u8 },
+    #[error("= {name:?} is not an algorithm; one of {}", known.join(", "))]
+    UnknownAlgorithm {
+        name: String,
+        known: &'static [&'static str],
+    },
+    #[error("= {}: {problem}", path.display())]
+    File {
+        path: PathBuf,
+        #[source]
+        problem: FileProblem,
+    },
+    /// The field's file together with the file of field `with` (the two DBC files).
+    #[error("+ {with}: {problem}")]
+    Contract {
+        with: &'static str,
+        #[source]
+        problem: FileProblem,
+    },
+    #[error("= {}: directory {} does not exist", file.display(), dir.display())]
+    NoDirectory { file: PathBuf, dir: PathBuf },
+}
+
+/// One problem of a configuration: the field's dotted key path (its unit is the key's suffix,
+/// [`ConfigProblem::unit`]) and where its value came from. `validate` and a failed load report
+/// every one of them.
+#[derive(Debug, Clone, thiserror::Error)]
+pub enum ConfigProblem {
+    /// An environment variable with the prefix that does not name a key.
+    #[error("environment {name:?}: not a configuration override (`{ENV_PREFIX}{ENV_SEPARATOR}SECTION{ENV_SEPARATOR}KEY`, letters, digits and '_' only)")]
+    NotAnOverride { name: String },
+    #[error("{from}: unknown field `{key}` (known in this table: {})", known.join(", "))]
+    UnknownField {
+        from: Source,
+        key: String,
+        known: Vec<String>,
+    },
+    #[error("{from}: `{key}` must be a table [{key}], found {found}")]
+    NotATable {
+        from: Source,
+        key: String,
+        found: String,
+    },
+    /// The value does not deserialize as the field's type (`reason` is serde's message).
+    #[error("{from}: field `{key}` = {value}: {reason}")]
+    Mistyped {
+        from: Source,
+        key: String,
+        value: String,
+        reason: String,
+    },
+    #[error("{}: missing field `{key}`", file.display())]
+    Missing { file: PathBuf, key: String },
+    /// The repaired tree still does not deserialize (serde's message).
+    #[error("{}: {reason}", file.display())]
+    Unparsable { file: PathBuf, reason: String },
+    /// The value parsed but breaks a range, cross-field or referenced-file rule.
+    #[error("{from}: `{key}` {fault}")]
+    Invalid {
+        from: Source,
+        key: String,
+        #[source]
+        fault: Fault,
+    },
+}
+
+impl ConfigProblem {
+    /// The dotted key path of the field (`timing.cycle_s`), if the problem is about one field.
+    pub fn key(&self) -> Option<&str> {
+        match self {
+            ConfigProblem::NotAnOverride { .. } | ConfigProblem::Unparsable { .. } => None,
+            ConfigProblem::UnknownField { key, .. }
+            | ConfigProblem::NotATable { key, .. }
+            | ConfigProblem::Mistyped { key, .. }
+            | ConfigProblem::Missing { key, .. }
+            | ConfigProblem::Invalid { key, .. } => Some(key),
+        }
+    }
+
+    /// The unit of the field, from its key's suffix (`_s` → "s", `_rpm` → "rpm", …).
+    pub fn unit(&self) -> Option<&'static str> {
+        self.key().and_then(unit_of)
+    }
+}
+
+/// The unit a key names by its suffix; `None` for unitless fields.
+pub fn unit_of(key: &str) -> Option<&'static str> {
+    const UNITS: [(&str, &str); 5] = [
+        ("_m_s2", "m/s²"),
+        ("_rpm", "rpm"),
+        ("_nm", "N·m"),
+        ("_bytes", "bytes"),
+        ("_s", "s"),
+    ];
+    UNITS
+        .iter()
+        .find(|(suffix, _)| key.ends_with(suffix))
+        .map(|&(_, unit)| unit)
+}
+
 /// Which daemon a config file belongs to.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
 pub enum ConfigKind {
@@ -216,12 +374,12 @@ pub struct Origin {
 
 impl Origin {
     /// The source of a dotted key: the override variable if one set it, else the file.
-    pub fn source_of(&self, key: &str) -> String {
+    pub fn source_of(&self, key: &str) -> Source {
         let var = env_var_name(key);
         if self.env.contains_key(&var) {
-            format!("environment {var}")
+            Source::Env(var)
         } else {
-            self.file.display().to_string()
+            Source::File(self.file.clone())
         }
     }
 
@@ -260,7 +418,7 @@ pub trait DaemonConfig: Serialize + DeserializeOwned + Sized + 'static {
     /// Resolve relative paths against the config file's directory.
     fn resolve_paths(&mut self, dir: &Path);
     /// Every semantic problem (ranges, cross-field rules, referenced files), each naming its field.
-    fn problems(&self, origin: &Origin) -> Vec<String>;
+    fn problems(&self, origin: &Origin) -> Vec<ConfigProblem>;
 }
 
 /// Load a configuration file with the process's `DOGSYNC__…` overrides.
@@ -328,7 +486,7 @@ pub fn detect_kind(path: &Path) -> Result<ConfigKind, DaemonError> {
     })
 }
 
-fn merged_tree(origin: &Origin) -> Result<(serde_json::Value, Vec<String>), DaemonError> {
+fn merged_tree(origin: &Origin) -> Result<(serde_json::Value, Vec<ConfigProblem>), DaemonError> {
     let text = std::fs::read_to_string(&origin.file).map_err(|e| DaemonError::ConfigRead {
         path: origin.file.display().to_string(),
         reason: e.to_string(),
@@ -344,7 +502,7 @@ fn merged_tree(origin: &Origin) -> Result<(serde_json::Value, Vec<String>), Daem
 fn layered_tree(
     text: &str,
     origin: &Origin,
-) -> Result<(serde_json::Value, Vec<String>), DaemonError> {
+) -> Result<(serde_json::Value, Vec<ConfigProblem>), DaemonError> {
     let table: toml::Table = toml::from_str(text).map_err(|e| DaemonError::ConfigRead {
         path: origin.file.display().to_string(),
         reason: e.to_string(),
@@ -354,9 +512,7 @@ fn layered_tree(
     for (name, value) in &origin.env {
         match override_path(name) {
             Some(path) => set_path(&mut tree, &path, env_value(value)),
-            None => bad.push(format!(
-                "environment {name:?}: not a configuration override (`{ENV_PREFIX}{ENV_SEPARATOR}SECTION{ENV_SEPARATOR}KEY`, letters, digits and '_' only)"
-            )),
+            None => bad.push(ConfigProblem::NotAnOverride { name: name.clone() }),
         }
     }
     Ok((tree, bad))
@@ -432,7 +588,7 @@ fn set_path(tree: &mut serde_json::Value, path: &[String], value: serde_json::Va
 
 fn from_tree<T: DaemonConfig>(
     mut tree: serde_json::Value,
-    bad_env: Vec<String>,
+    bad_env: Vec<ConfigProblem>,
     origin: &Origin,
 ) -> Result<T, DaemonError> {
     let reference = reference_tree::<T>();
@@ -465,7 +621,10 @@ fn from_tree<T: DaemonConfig>(
                 return Ok(cfg);
             }
         }
-        Err(e) => problems.push(format!("{}: {e}", origin.file.display())),
+        Err(e) => problems.push(ConfigProblem::Unparsable {
+            file: origin.file.clone(),
+            reason: e.to_string(),
+        }),
     }
     Err(DaemonError::ConfigInvalid {
         path: origin.file.display().to_string(),
@@ -495,15 +654,15 @@ fn reference_tree<T: DaemonConfig>() -> Arc<serde_json::Value> {
 /// file cannot be used.
 pub trait Files: Send + Sync + std::fmt::Debug {
     /// A valid DBC file.
-    fn dbc(&self, path: &Path) -> Result<(), String>;
+    fn dbc(&self, path: &Path) -> Result<(), FileProblem>;
     /// Two DBC files that together define every contract message and signal.
-    fn contract(&self, vehicle_dbc: &Path, gearbox_dbc: &Path) -> Result<(), String>;
+    fn contract(&self, vehicle_dbc: &Path, gearbox_dbc: &Path) -> Result<(), FileProblem>;
     /// A valid gearbox parameter file (`Params::load`).
-    fn params(&self, path: &Path) -> Result<(), String>;
+    fn params(&self, path: &Path) -> Result<(), FileProblem>;
     /// A valid plant scenario.
-    fn scenario(&self, path: &Path) -> Result<(), String>;
+    fn scenario(&self, path: &Path) -> Result<(), FileProblem>;
     /// A file that exists and can be read.
-    fn readable(&self, path: &Path) -> Result<(), String>;
+    fn readable(&self, path: &Path) -> Result<(), FileProblem>;
     /// An existing directory.
     fn is_dir(&self, path: &Path) -> bool;
 }
@@ -513,31 +672,32 @@ pub trait Files: Send + Sync + std::fmt::Debug {
 pub struct Disk;
 
 impl Files for Disk {
-    fn dbc(&self, path: &Path) -> Result<(), String> {
+    fn dbc(&self, path: &Path) -> Result<(), FileProblem> {
         dogsync_can::dbc::load_file(path)
             .map(|_| ())
-            .map_err(|e| e.to_string())
+            .map_err(|e| FileProblem::Dbc(Arc::new(e)))
     }
-    fn contract(&self, vehicle_dbc: &Path, gearbox_dbc: &Path) -> Result<(), String> {
-        dogsync_can::Codec::from_files(&[vehicle_dbc, gearbox_dbc])
-            .map_err(|e| e.to_string())
-            .and_then(|c| dogsync_can::wire::Wire::new(c).map_err(|e| e.to_string()))
+    fn contract(&self, vehicle_dbc: &Path, gearbox_dbc: &Path) -> Result<(), FileProblem> {
+        let codec = dogsync_can::Codec::from_files(&[vehicle_dbc, gearbox_dbc])
+            .map_err(|e| FileProblem::Codec(Arc::new(e)))?;
+        dogsync_can::wire::Wire::new(codec)
             .map(|_| ())
+            .map_err(|e| FileProblem::Contract(Arc::new(e)))
     }
-    fn params(&self, path: &Path) -> Result<(), String> {
+    fn params(&self, path: &Path) -> Result<(), FileProblem> {
         dogsync_physics::params::Params::load(path)
             .map(|_| ())
-            .map_err(|e| e.to_string())
+            .map_err(|e| FileProblem::Params(Arc::new(e)))
     }
-    fn scenario(&self, path: &Path) -> Result<(), String> {
+    fn scenario(&self, path: &Path) -> Result<(), FileProblem> {
         super::scenario::Scenario::load(path)
             .map(|_| ())
-            .map_err(|e| e.to_string())
+            .map_err(|e| FileProblem::Scenario(Arc::new(e)))
     }
-    fn readable(&self, path: &Path) -> Result<(), String> {
+    fn readable(&self, path: &Path) -> Result<(), FileProblem> {
         std::fs::metadata(path)
             .map(|_| ())
-            .map_err(|e| format!("cannot read: {e}"))
+            .map_err(|e| FileProblem::Unreadable(Arc::new(e)))
     }
     fn is_dir(&self, path: &Path) -> bool {
         path.is_dir()
@@ -550,11 +710,11 @@ impl Files for Disk {
 /// the config's own resolution against its directory), without normalisation.
 #[derive(Debug, Default, Clone)]
 pub struct MemoryFiles {
-    dbc: HashMap<PathBuf, Result<(), String>>,
-    params: HashMap<PathBuf, Result<(), String>>,
-    scenario: HashMap<PathBuf, Result<(), String>>,
-    readable: HashMap<PathBuf, Result<(), String>>,
-    contract: HashMap<(PathBuf, PathBuf), Result<(), String>>,
+    dbc: HashMap<PathBuf, Result<(), FileProblem>>,
+    params: HashMap<PathBuf, Result<(), FileProblem>>,
+    scenario: HashMap<PathBuf, Result<(), FileProblem>>,
+    readable: HashMap<PathBuf, Result<(), FileProblem>>,
+    contract: HashMap<(PathBuf, PathBuf), Result<(), FileProblem>>,
     dirs: HashSet<PathBuf>,
 }
 
@@ -576,31 +736,34 @@ impl MemoryFiles {
         m
     }
 
-    fn answer(map: &HashMap<PathBuf, Result<(), String>>, path: &Path) -> Result<(), String> {
+    fn answer(
+        map: &HashMap<PathBuf, Result<(), FileProblem>>,
+        path: &Path,
+    ) -> Result<(), FileProblem> {
         map.get(path)
             .cloned()
-            .unwrap_or_else(|| Err("not in the in-memory file set (no such file)".into()))
+            .unwrap_or(Err(FileProblem::NotInMemory))
     }
 }
 
 impl Files for MemoryFiles {
-    fn dbc(&self, path: &Path) -> Result<(), String> {
+    fn dbc(&self, path: &Path) -> Result<(), FileProblem> {
         Self::answer(&self.dbc, path)
     }
-    fn contract(&self, vehicle_dbc: &Path, gearbox_dbc: &Path) -> Result<(), String> {
+    fn contract(&self, vehicle_dbc: &Path, gearbox_dbc: &Path) -> Result<(), FileProblem> {
         let key = (vehicle_dbc.to_path_buf(), gearbox_dbc.to_path_buf());
         self.contract
             .get(&key)
             .cloned()
-            .unwrap_or_else(|| Err("not in the in-memory file set (no such file)".into()))
+            .unwrap_or(Err(FileProblem::NotInMemory))
     }
-    fn params(&self, path: &Path) -> Result<(), String> {
+    fn params(&self, path: &Path) -> Result<(), FileProblem> {
         Self::answer(&self.params, path)
     }
-    fn scenario(&self, path: &Path) -> Result<(), String> {
+    fn scenario(&self, path: &Path) -> Result<(), FileProblem> {
         Self::answer(&self.scenario, path)
     }
-    fn readable(&self, path: &Path) -> Result<(), String> {
+    fn readable(&self, path: &Path) -> Result<(), FileProblem> {
         Self::answer(&self.readable, path)
     }
     fn is_dir(&self, path: &Path) -> bool {
@@ -644,7 +807,7 @@ fn structural_problems<T: DaemonConfig>(
     repaired: &mut serde_json::Value,
     prefix: &str,
     origin: &Origin,
-    out: &mut Vec<String>,
+    out: &mut Vec<ConfigProblem>,
     bad: &mut std::collections::BTreeSet<String>,
 ) {
     use serde_json::Value as J;
@@ -658,12 +821,11 @@ fn structural_problems<T: DaemonConfig>(
         let key = join(prefix, k);
         match r.get(k) {
             None => {
-                let known: Vec<&str> = r.keys().map(String::as_str).collect();
-                out.push(format!(
-                    "{}: unknown field `{key}` (known in this table: {})",
-                    origin.source_of(&key),
-                    known.join(", ")
-                ));
+                out.push(ConfigProblem::UnknownField {
+                    from: origin.source_of(&key),
+                    known: r.keys().cloned().collect(),
+                    key,
+                });
                 fix.remove(k);
             }
             Some(rv @ J::Object(_)) => {
@@ -672,10 +834,11 @@ fn structural_problems<T: DaemonConfig>(
                         structural_problems::<T>(root_ref, rv, uv, slot, &key, origin, out, bad);
                     }
                 } else {
-                    out.push(format!(
-                        "{}: `{key}` must be a table [{key}], found {uv}",
-                        origin.source_of(&key)
-                    ));
+                    out.push(ConfigProblem::NotATable {
+                        from: origin.source_of(&key),
+                        key: key.clone(),
+                        found: uv.to_string(),
+                    });
                     fix.insert(k.clone(), rv.clone());
                     bad.insert(key);
                 }
@@ -686,10 +849,12 @@ fn structural_problems<T: DaemonConfig>(
                     *slot = uv.clone();
                 }
                 if let Err(e) = serde_json::from_value::<T>(candidate) {
-                    out.push(format!(
-                        "{}: field `{key}` = {uv}: {e}",
-                        origin.source_of(&key)
-                    ));
+                    out.push(ConfigProblem::Mistyped {
+                        from: origin.source_of(&key),
+                        key: key.clone(),
+                        value: uv.to_string(),
+                        reason: e.to_string(),
+                    });
                     fix.insert(k.clone(), rv.clone());
                     bad.insert(key);
                 }
@@ -699,7 +864,10 @@ fn structural_problems<T: DaemonConfig>(
     for (k, rv) in r {
         if !u.contains_key(k) && !rv.is_null() {
             let key = join(prefix, k);
-            out.push(format!("{}: missing field `{key}`", origin.file.display()));
+            out.push(ConfigProblem::Missing {
+                file: origin.file.clone(),
+                key: key.clone(),
+            });
             fix.insert(k.clone(), rv.clone());
             bad.insert(key);
         }
@@ -732,7 +900,14 @@ enum IntOrText {
     Text(String),
 }
 
-fn parse_int(v: IntOrText) -> Result<u64, String> {
+/// A J1939 number written as text that is neither decimal nor `0x`-hex.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("`{text}` is not an integer (decimal or 0x-hex)")]
+pub struct NotAnInteger {
+    pub text: String,
+}
+
+fn parse_int(v: IntOrText) -> Result<u64, NotAnInteger> {
     match v {
         IntOrText::Int(i) => Ok(i),
         IntOrText::Text(s) => {
@@ -742,7 +917,7 @@ fn parse_int(v: IntOrText) -> Result<u64, String> {
             } else {
                 t.replace('_', "").parse::<u64>()
             };
-            r.map_err(|_| format!("`{s}` is not an integer (decimal or 0x-hex)"))
+            r.map_err(|_| NotAnInteger { text: s })
         }
     }
 }
@@ -773,7 +948,7 @@ fn de_opt_u8<'de, D: Deserializer<'de>>(d: D) -> Result<Option<u8>, D::Error> {
 
 struct Checker<'a> {
     origin: &'a Origin,
-    out: Vec<String>,
+    out: Vec<ConfigProblem>,
 }
 
 impl<'a> Checker<'a> {
@@ -784,7 +959,7 @@ impl<'a> Checker<'a> {
         }
     }
 
-    fn push(&mut self, key: &str, msg: String) {
+    fn push(&mut self, key: &str, fault: Fault) {
         let reported = self.origin.bad_keys.iter().any(|b| {
             key == b
                 || key
@@ -794,13 +969,16 @@ impl<'a> Checker<'a> {
         if reported {
             return;
         }
-        self.out
-            .push(format!("{}: `{key}` {msg}", self.origin.source_of(key)));
+        self.out.push(ConfigProblem::Invalid {
+            from: self.origin.source_of(key),
+            key: key.to_string(),
+            fault,
+        });
     }
 
     fn range(&mut self, key: &str, x: f64, lo: f64, hi: f64) {
         if !(x.is_finite() && x >= lo && x <= hi) {
-            self.push(key, format!("= {x} must be within [{lo}, {hi}]"));
+            self.push(key, Fault::OutOfRange { value: x, lo, hi });
         }
     }
 
@@ -814,25 +992,30 @@ impl<'a> Checker<'a> {
         if !ok {
             self.push(
                 key,
-                format!("= {name:?} is not a network interface name (1–15 characters, no spaces, '/' or ':')"),
+                Fault::NotAnInterface {
+                    name: name.to_string(),
+                },
             );
         }
     }
 
     fn address(&mut self, key: &str, sa: u8) {
         if sa > 253 {
-            self.push(
-                key,
-                format!("= 0x{sa:02X} is not a unicast J1939 address (0x00–0xFD)"),
-            );
+            self.push(key, Fault::NotUnicast { address: sa });
         }
     }
 
     fn dbc(&mut self, key: &str, path: &Path) -> bool {
         match self.origin.files.dbc(path) {
             Ok(_) => true,
-            Err(e) => {
-                self.push(key, format!("= {}: {e}", path.display()));
+            Err(problem) => {
+                self.push(
+                    key,
+                    Fault::File {
+                        path: path.to_path_buf(),
+                        problem,
+                    },
+                );
                 false
             }
         }
@@ -840,21 +1023,37 @@ impl<'a> Checker<'a> {
 
     /// Both DBC files together must define every contract message and signal.
     fn contract(&mut self, vehicle: &Path, gearbox: &Path) {
-        if let Err(e) = self.origin.files.contract(vehicle, gearbox) {
-            self.push("files.vehicle_dbc", format!("+ files.gearbox_dbc: {e}"));
+        if let Err(problem) = self.origin.files.contract(vehicle, gearbox) {
+            self.push(
+                "files.vehicle_dbc",
+                Fault::Contract {
+                    with: "files.gearbox_dbc",
+                    problem,
+                },
+            );
         }
     }
 
     fn params(&mut self, key: &str, path: &Path) {
-        if let Err(e) = self.origin.files.params(path) {
-            self.push(key, format!("= {}: {e}", path.display()));
+        if let Err(problem) = self.origin.files.params(path) {
+            self.file_fault(key, path, problem);
         }
     }
 
     fn readable(&mut self, key: &str, path: &Path) {
-        if let Err(e) = self.origin.files.readable(path) {
-            self.push(key, format!("= {}: {e}", path.display()));
+        if let Err(problem) = self.origin.files.readable(path) {
+            self.file_fault(key, path, problem);
         }
+    }
+
+    fn file_fault(&mut self, key: &str, path: &Path, problem: FileProblem) {
+        self.push(
+            key,
+            Fault::File {
+                path: path.to_path_buf(),
+                problem,
+            },
+        );
     }
 
     /// Both interface names (shared by both daemons).
@@ -869,15 +1068,16 @@ impl<'a> Checker<'a> {
     }
 
     /// A timeout `key` of at least two cycles, so one late frame does not trip it.
-    fn two_cycles(&mut self, key: &str, timeout_s: f64, cycle_s: f64, why: &str) {
+    fn two_cycles(&mut self, key: &str, timeout_s: f64, cycle_s: f64, why: &'static str) {
         // A non-finite timeout is already reported by its range check.
         if cycle_s.is_finite() && timeout_s.is_finite() && timeout_s < 2.0 * cycle_s {
             self.push(
                 key,
-                format!(
-                    "= {timeout_s} must be at least 2 × timing.cycle_s = {}{why}",
-                    2.0 * cycle_s
-                ),
+                Fault::BelowTwoCycles {
+                    value: timeout_s,
+                    cycle_s,
+                    why,
+                },
             );
         }
     }
@@ -892,10 +1092,14 @@ impl<'a> Checker<'a> {
     }
 
     fn record(&mut self, r: &Record) {
-        if r.rotate_bytes < 4096 {
+        const MIN_ROTATE_BYTES: u64 = 4096;
+        if r.rotate_bytes < MIN_ROTATE_BYTES {
             self.push(
                 "record.rotate_bytes",
-                format!("= {} must be at least 4096", r.rotate_bytes),
+                Fault::BelowMinimum {
+                    value: r.rotate_bytes,
+                    min: MIN_ROTATE_BYTES,
+                },
             );
         }
         if let Some(f) = &r.file {
@@ -906,11 +1110,10 @@ impl<'a> Checker<'a> {
             if !self.origin.files.is_dir(dir) {
                 self.push(
                     "record.file",
-                    format!(
-                        "= {}: directory {} does not exist",
-                        f.display(),
-                        dir.display()
-                    ),
+                    Fault::NoDirectory {
+                        file: f.clone(),
+                        dir: dir.to_path_buf(),
+                    },
                 );
             }
         }
@@ -960,7 +1163,7 @@ impl DaemonConfig for GatewayConfig {
         );
     }
 
-    fn problems(&self, origin: &Origin) -> Vec<String> {
+    fn problems(&self, origin: &Origin) -> Vec<ConfigProblem> {
         let mut c = Checker::new(origin);
         c.interfaces(&self.interfaces);
         let t = &self.timing;
@@ -990,7 +1193,7 @@ impl DaemonConfig for GatewayConfig {
             if let Some(sa) = v {
                 c.address(k, sa);
                 if sa == j.address {
-                    c.push(k, format!("= 0x{sa:02X} is the gateway's own address"));
+                    c.push(k, Fault::OwnAddress { address: sa });
                 }
             }
         }
@@ -1012,10 +1215,10 @@ impl DaemonConfig for GatewayConfig {
         if !dogsync_sync::baselines::ALGORITHMS.contains(&a.as_str()) {
             c.push(
                 "controller.algorithm",
-                format!(
-                    "= {a:?} is not an algorithm; one of {}",
-                    dogsync_sync::baselines::ALGORITHMS.join(", ")
-                ),
+                Fault::UnknownAlgorithm {
+                    name: a.clone(),
+                    known: &dogsync_sync::baselines::ALGORITHMS,
+                },
             );
         }
         c.record(&self.record);
@@ -1042,7 +1245,7 @@ impl DaemonConfig for PlantConfig {
         );
     }
 
-    fn problems(&self, origin: &Origin) -> Vec<String> {
+    fn problems(&self, origin: &Origin) -> Vec<ConfigProblem> {
         let mut c = Checker::new(origin);
         c.interfaces(&self.interfaces);
         let t = &self.timing;
@@ -1059,8 +1262,8 @@ impl DaemonConfig for PlantConfig {
         let f = &self.files;
         c.common_files(&f.vehicle_dbc, &f.gearbox_dbc, &f.gearbox_params);
         if let Some(s) = &f.scenario {
-            if let Err(e) = origin.files.scenario(s) {
-                c.push("files.scenario", format!("= {}: {e}", s.display()));
+            if let Err(problem) = origin.files.scenario(s) {
+                c.file_fault("files.scenario", s, problem);
             }
         }
         let j = &self.j1939;
@@ -1336,7 +1539,122 @@ mod tests {
         assert_eq!(parse_int(IntOrText::Text("0x1F".into())), Ok(31));
         assert_eq!(parse_int(IntOrText::Text("31".into())), Ok(31));
         assert_eq!(parse_int(IntOrText::Int(31)), Ok(31));
-        assert!(parse_int(IntOrText::Text("0xZZ".into())).is_err());
+        assert_eq!(
+            parse_int(IntOrText::Text("0xZZ".into())),
+            Err(NotAnInteger {
+                text: "0xZZ".into()
+            })
+        );
+    }
+
+    fn problems_of(err: DaemonError) -> Vec<ConfigProblem> {
+        match err {
+            DaemonError::ConfigInvalid { problems, .. } => problems,
+            e => panic!("not an invalid configuration: {e}"),
+        }
+    }
+
+    /// Each problem names its key, the unit of the key and the offending value, as the caller
+    /// (a reloading daemon, `validate`) sees them, not only in the printed text.
+    #[test]
+    fn problems_carry_key_unit_source_and_value() {
+        let text = GATEWAY_TOML
+            .replace("stale_input_s = 0.030", "stale_input_s = 0.045")
+            .replace("rotate_bytes = 67108864", "rotate_bytes = 10")
+            .replace("algorithm = \"thesis\"", "algorithm = \"magic\"");
+        let file = repo("config/x.toml");
+        let problems = problems_of(
+            load_str::<GatewayConfig>(&text, &file, env(&[("DOGSYNC__J1939__ENGINE_SA", "0x03")]))
+                .unwrap_err(),
+        );
+        assert_eq!(problems.len(), 4, "{problems:?}");
+        let by_key = |k: &str| {
+            problems
+                .iter()
+                .find(|p| p.key() == Some(k))
+                .unwrap_or_else(|| panic!("no problem for {k}: {problems:?}"))
+        };
+        match by_key("timing.stale_input_s") {
+            p @ ConfigProblem::Invalid {
+                from: Source::File(f),
+                fault: Fault::OutOfRange { value, lo, hi },
+                ..
+            } => {
+                assert_eq!((*value, *lo, *hi), (0.045, 0.002, 0.030));
+                assert_eq!(f, &file);
+                assert_eq!(p.unit(), Some("s"));
+                assert!(p
+                    .to_string()
+                    .ends_with("`timing.stale_input_s` = 0.045 must be within [0.002, 0.03]"));
+            }
+            p => panic!("{p:?}"),
+        }
+        match by_key("record.rotate_bytes") {
+            p @ ConfigProblem::Invalid {
+                fault:
+                    Fault::BelowMinimum {
+                        value: 10,
+                        min: 4096,
+                    },
+                ..
+            } => assert_eq!(p.unit(), Some("bytes")),
+            p => panic!("{p:?}"),
+        }
+        match by_key("controller.algorithm") {
+            p @ ConfigProblem::Invalid {
+                fault: Fault::UnknownAlgorithm { name, .. },
+                ..
+            } => {
+                assert_eq!(name, "magic");
+                assert_eq!(p.unit(), None);
+            }
+            p => panic!("{p:?}"),
+        }
+        match by_key("j1939.engine_sa") {
+            ConfigProblem::Invalid {
+                from: Source::Env(var),
+                fault: Fault::OwnAddress { address: 0x03 },
+                ..
+            } => assert_eq!(var, "DOGSYNC__J1939__ENGINE_SA"),
+            p => panic!("{p:?}"),
+        }
+    }
+
+    #[test]
+    fn structural_problems_carry_key_and_value() {
+        let text = GATEWAY_TOML
+            .replace("cycle_s = 0.010", "cycle_s = \"fast\"")
+            .replace("max_speed_step_rpm", "#max_speed_step_rpm");
+        let problems = problems_of(
+            load_str::<GatewayConfig>(
+                &text,
+                &repo("config/x.toml"),
+                env(&[("DOGSYNC__NOPE[1]", "1")]),
+            )
+            .unwrap_err(),
+        );
+        assert_eq!(problems.len(), 3, "{problems:?}");
+        assert!(problems.iter().any(|p| matches!(p,
+            ConfigProblem::Mistyped { key, value, .. } if key == "timing.cycle_s" && value == "\"fast\"")));
+        assert!(problems.iter().any(|p| matches!(p,
+            ConfigProblem::Missing { key, .. } if key == "plausibility.max_speed_step_rpm")));
+        assert!(problems.iter().any(|p| matches!(p,
+            ConfigProblem::NotAnOverride { name } if name == "DOGSYNC__NOPE[1]")));
+    }
+
+    #[test]
+    fn units_come_from_the_key_suffix() {
+        for (key, unit) in [
+            ("timing.cycle_s", Some("s")),
+            ("plant.drive_accel_m_s2", Some("m/s²")),
+            ("plausibility.max_shaft_speed_rpm", Some("rpm")),
+            ("plant.clutch_torque_nm", Some("N·m")),
+            ("record.rotate_bytes", Some("bytes")),
+            ("j1939.engine_sa", None),
+            ("interfaces.vehicle", None),
+        ] {
+            assert_eq!(unit_of(key), unit, "{key}");
+        }
     }
 
     #[test]

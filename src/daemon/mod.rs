@@ -19,8 +19,11 @@ pub mod tc1_path;
 pub enum DaemonError {
     #[error("cannot read configuration {path}: {reason}")]
     ConfigRead { path: String, reason: String },
-    #[error("invalid configuration {path} ({} problem{}):\n  - {}", problems.len(), if problems.len() == 1 { "" } else { "s" }, problems.join("\n  - "))]
-    ConfigInvalid { path: String, problems: Vec<String> },
+    #[error("invalid configuration {path} ({} problem{}):\n  - {}", problems.len(), if problems.len() == 1 { "" } else { "s" }, problems.iter().map(ToString::to_string).collect::<Vec<_>>().join("\n  - "))]
+    ConfigInvalid {
+        path: String,
+        problems: Vec<config::ConfigProblem>,
+    },
     #[error("cannot read scenario {path}: {reason}")]
     ScenarioRead { path: String, reason: String },
     #[error("CAN contract: {0}")]
