@@ -15,13 +15,104 @@ use std::time::Duration;
 #[derive(Debug, thiserror::Error)]
 pub enum CandumpError {
     #[error("line {line}: {reason}")]
-    Line { line: u64, reason: String },
+    Line {
+        line: u64,
+        #[source]
+        reason: LineError,
+    },
     #[error("line {line}: longer than the {cap}-byte line cap")]
     TooLong { line: u64, cap: usize },
     #[error("reading candump log: {0}")]
     Io(#[from] std::io::Error),
-    #[error("interface name {0:?} is empty or longer than 15 bytes")]
-    IfName(String),
+    #[error("interface name {name:?} is empty or longer than 15 bytes")]
+    IfName { name: String },
+}
+
+/// Why one candump line (or one `ID#DATA` frame text) does not parse; the texts quoted are the
+/// offending tokens of the line.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+pub enum LineError {
+    #[error("identifier {text:?} is not hexadecimal")]
+    IdNotHex { text: String },
+    #[error("11-bit identifier 0x{id:X} is larger than 0x7FF")]
+    StandardIdTooLarge { id: u32 },
+    #[error("29-bit identifier 0x{id:X} has bits above 28 set")]
+    ExtendedIdTooLarge { id: u32 },
+    #[error("identifier has {digits} hex digits; candump uses 3 (11-bit) or 8 (29-bit)")]
+    IdDigits { digits: usize },
+    #[error("odd number of hex digits in the data")]
+    OddHexDigits,
+    #[error("data {text:?} is not hexadecimal")]
+    DataNotHex { text: String },
+    #[error("more than 64 data bytes")]
+    TooManyBytes,
+    #[error("frame has no '#' between identifier and data")]
+    NoHash,
+    #[error("CAN FD frame lacks the flags nibble after '##'")]
+    NoFdFlags,
+    #[error("CAN FD flags after '##' must be one hex digit")]
+    BadFdFlags,
+    #[error("an error frame cannot be CAN FD")]
+    ErrorFrameFd,
+    #[error("an error frame cannot be a remote request")]
+    ErrorFrameRemote,
+    #[error("remote request length must be one digit 0-8")]
+    RemoteLenDigit,
+    #[error("'_' must be followed by one raw DLC digit 9-F")]
+    RawDlcSuffix,
+    #[error("{bytes} data bytes in a classic frame (max 8; CAN FD uses '##')")]
+    ClassicTooLong { bytes: usize },
+    #[error(transparent)]
+    Frame(#[from] FrameError),
+    #[error("timestamp has no '.'")]
+    TimeNoDot,
+    #[error("timestamp seconds {text:?} are not a number")]
+    TimeSeconds { text: String },
+    #[error("timestamp fraction {text:?} must be 1-9 digits")]
+    TimeFraction { text: String },
+    #[error("timestamp seconds overflow")]
+    TimeOverflow,
+    #[error("timestamp '(' is not closed")]
+    TimeNotClosed,
+    #[error("date timestamps (candump -tA) are not supported; use -l, -L or -ta")]
+    DateTimestamp,
+    #[error("interface name is not UTF-8")]
+    IfaceNotUtf8,
+    #[error("interface name {name:?} is empty or longer than 15 bytes")]
+    IfName { name: String },
+    #[error("no interface name after the timestamp")]
+    NoIface,
+    #[error("no frame after the interface name")]
+    NoFrame,
+    #[error("unexpected text {text:?} after the frame")]
+    AfterFrame { text: String },
+    #[error("log form line without a '(sec.usec)' timestamp")]
+    NoTimestamp,
+    /// A screen-form token that is not there (`what` names it).
+    #[error("missing {what}")]
+    Missing { what: &'static str },
+    #[error("expected '[len]' after the identifier, found {text:?}")]
+    NoLength { text: String },
+    #[error("length {text:?} is not a number")]
+    LengthNotNumber { text: String },
+    #[error("remote request on a CAN FD or error frame")]
+    RemoteNotClassic,
+    #[error("malformed 'remote request'")]
+    MalformedRemote,
+    #[error("remote request length {len} is larger than 8")]
+    RemoteTooLong { len: usize },
+    #[error("data byte {text:?} is not two hex digits")]
+    ByteNotTwoDigits { text: String },
+    #[error("data byte {text:?} is not hexadecimal")]
+    ByteNotHex { text: String },
+    #[error("[{len}] announces {len} bytes but the line has {found}")]
+    LengthMismatch { len: usize, found: usize },
+    #[error("unexpected text {text:?} after the data bytes")]
+    AfterData { text: String },
+}
+
+fn text(b: &[u8]) -> String {
+    String::from_utf8_lossy(b).into_owned()
 }
 
 /// An interface name stored inline (Linux IFNAMSIZ: at most 15 bytes), so records are `Copy`.
@@ -36,7 +127,9 @@ impl IfName {
     pub fn new(s: &str) -> Result<IfName, CandumpError> {
         let b = s.as_bytes();
         if b.is_empty() || b.len() > 15 || b.iter().any(|c| c.is_ascii_whitespace()) {
-            return Err(CandumpError::IfName(s.to_string()));
+            return Err(CandumpError::IfName {
+                name: s.to_string(),
+            });
         }
         let mut buf = [0u8; 15];
         buf[..b.len()].copy_from_slice(b);
@@ -130,7 +223,7 @@ fn hex_u32(s: &[u8]) -> Option<u32> {
     Some(v)
 }
 
-type Res<T> = Result<T, String>;
+type Res<T> = Result<T, LineError>;
 
 /// `s` without its first byte when that is `c` (a byte compare, not a `memcmp` call).
 #[inline]
@@ -174,22 +267,13 @@ fn find_byte(s: &[u8], x: u8) -> Option<usize> {
         .map(|p| base + p)
 }
 
-fn frame_err(e: FrameError) -> String {
-    e.to_string()
-}
-
 /// Identifier text: 3 hex digits = 11-bit, 8 = 29-bit (or an error frame with CAN_ERR_FLAG set).
 fn parse_id(s: &[u8]) -> Res<(u32, IdKind)> {
-    let v = hex_u32(s).ok_or_else(|| {
-        format!(
-            "identifier {:?} is not hexadecimal",
-            String::from_utf8_lossy(s)
-        )
-    })?;
+    let v = hex_u32(s).ok_or_else(|| LineError::IdNotHex { text: text(s) })?;
     match s.len() {
         3 => {
             if v > 0x7FF {
-                return Err(format!("11-bit identifier 0x{v:X} is larger than 0x7FF"));
+                return Err(LineError::StandardIdTooLarge { id: v });
             }
             Ok((v, IdKind::Standard))
         }
@@ -197,14 +281,12 @@ fn parse_id(s: &[u8]) -> Res<(u32, IdKind)> {
             if v & CAN_ERR_FLAG != 0 {
                 Ok((v & 0x1FFF_FFFF, IdKind::Error))
             } else if v > 0x1FFF_FFFF {
-                Err(format!("29-bit identifier 0x{v:X} has bits above 28 set"))
+                Err(LineError::ExtendedIdTooLarge { id: v })
             } else {
                 Ok((v, IdKind::Extended))
             }
         }
-        n => Err(format!(
-            "identifier has {n} hex digits; candump uses 3 (11-bit) or 8 (29-bit)"
-        )),
+        n => Err(LineError::IdDigits { digits: n }),
     }
 }
 
@@ -237,16 +319,13 @@ fn parse_hex_bytes(s: &[u8], out: &mut [u8; 64]) -> Res<usize> {
             continue;
         }
         if i + 1 >= s.len() {
-            return Err("odd number of hex digits in the data".into());
+            return Err(LineError::OddHexDigits);
         }
         let (Some(h), Some(l)) = (hex(s[i]), hex(s[i + 1])) else {
-            return Err(format!(
-                "data {:?} is not hexadecimal",
-                String::from_utf8_lossy(s)
-            ));
+            return Err(LineError::DataNotHex { text: text(s) });
         };
         if n == 64 {
-            return Err("more than 64 data bytes".into());
+            return Err(LineError::TooManyBytes);
         }
         out[n] = (h << 4) | l;
         n += 1;
@@ -256,34 +335,29 @@ fn parse_hex_bytes(s: &[u8], out: &mut [u8; 64]) -> Res<usize> {
 }
 
 /// `ID#DATA`, `ID#R[len]`, `ID##<flags>DATA` as in can-utils' `parse_canframe`.
-pub fn parse_frame(s: &str) -> Result<Frame, String> {
+pub fn parse_frame(s: &str) -> Result<Frame, LineError> {
     parse_frame_bytes(s.as_bytes())
 }
 
 fn parse_frame_bytes(s: &[u8]) -> Res<Frame> {
-    let hash = s
-        .iter()
-        .position(|&c| c == b'#')
-        .ok_or("frame has no '#' between identifier and data")?;
+    let hash = s.iter().position(|&c| c == b'#').ok_or(LineError::NoHash)?;
     let (id, kind) = parse_id(&s[..hash])?;
     let rest = &s[hash + 1..];
     let ext = kind != IdKind::Standard;
     let mut data = [0u8; 64];
     if let Some(fd) = strip_first(rest, b'#') {
-        let (&f, body) = fd
-            .split_first()
-            .ok_or("CAN FD frame lacks the flags nibble after '##'")?;
-        let flags = hex(f).ok_or("CAN FD flags after '##' must be one hex digit")?;
+        let (&f, body) = fd.split_first().ok_or(LineError::NoFdFlags)?;
+        let flags = hex(f).ok_or(LineError::BadFdFlags)?;
         if kind == IdKind::Error {
-            return Err("an error frame cannot be CAN FD".into());
+            return Err(LineError::ErrorFrameFd);
         }
         let n = parse_hex_bytes(body, &mut data)?;
         return Frame::new_fd(id, ext, &data[..n], flags & 1 != 0, flags & 2 != 0)
-            .map_err(frame_err);
+            .map_err(LineError::Frame);
     }
     if let Some(r) = strip_first(rest, b'R').or_else(|| strip_first(rest, b'r')) {
         if kind == IdKind::Error {
-            return Err("an error frame cannot be a remote request".into());
+            return Err(LineError::ErrorFrameRemote);
         }
         let r = match r.iter().position(|&c| c == b'_') {
             Some(p) => &r[..p],
@@ -292,16 +366,16 @@ fn parse_frame_bytes(s: &[u8]) -> Res<Frame> {
         let dlc = match r {
             [] => 0,
             [d] if d.is_ascii_digit() && *d <= b'8' => d - b'0',
-            _ => return Err("remote request length must be one digit 0-8".into()),
+            _ => return Err(LineError::RemoteLenDigit),
         };
-        return Frame::new_remote(id, ext, dlc).map_err(frame_err);
+        return Frame::new_remote(id, ext, dlc).map_err(LineError::Frame);
     }
     // Classic data, optionally with the `_X` raw-DLC suffix for 8-byte frames.
     let body = match rest.iter().position(|&c| c == b'_') {
         Some(p) => {
             let sfx = &rest[p + 1..];
             if sfx.len() != 1 || hex(sfx[0]).is_none_or(|d| d < 9) {
-                return Err("'_' must be followed by one raw DLC digit 9-F".into());
+                return Err(LineError::RawDlcSuffix);
             }
             &rest[..p]
         }
@@ -309,15 +383,13 @@ fn parse_frame_bytes(s: &[u8]) -> Res<Frame> {
     };
     let n = parse_hex_bytes(body, &mut data)?;
     if n > 8 {
-        return Err(format!(
-            "{n} data bytes in a classic frame (max 8; CAN FD uses '##')"
-        ));
+        return Err(LineError::ClassicTooLong { bytes: n });
     }
     match kind {
         IdKind::Error => Frame::new_error(id, &data[..n]),
         _ => Frame::new(id, ext, &data[..n]),
     }
-    .map_err(frame_err)
+    .map_err(LineError::Frame)
 }
 
 /// `(sec.frac)`; the fraction may have 1..=9 digits (candump writes 6).
@@ -325,26 +397,20 @@ fn parse_time(s: &[u8]) -> Res<Duration> {
     let dot = s
         .iter()
         .position(|&c| c == b'.')
-        .ok_or("timestamp has no '.'")?;
+        .ok_or(LineError::TimeNoDot)?;
     let (sec, frac) = (&s[..dot], &s[dot + 1..]);
     if sec.is_empty() || sec.len() > 19 || !sec.iter().all(u8::is_ascii_digit) {
-        return Err(format!(
-            "timestamp seconds {:?} are not a number",
-            String::from_utf8_lossy(sec)
-        ));
+        return Err(LineError::TimeSeconds { text: text(sec) });
     }
     if frac.is_empty() || frac.len() > 9 || !frac.iter().all(u8::is_ascii_digit) {
-        return Err(format!(
-            "timestamp fraction {:?} must be 1-9 digits",
-            String::from_utf8_lossy(frac)
-        ));
+        return Err(LineError::TimeFraction { text: text(frac) });
     }
     let secs = sec
         .iter()
         .try_fold(0u64, |a, &c| {
             a.checked_mul(10)?.checked_add((c - b'0') as u64)
         })
-        .ok_or("timestamp seconds overflow")?;
+        .ok_or(LineError::TimeOverflow)?;
     let mut nanos = frac.iter().fold(0u32, |a, &c| a * 10 + (c - b'0') as u32);
     for _ in frac.len()..9 {
         nanos *= 10;
@@ -358,12 +424,14 @@ fn tokens(s: &[u8]) -> impl Iterator<Item = &[u8]> {
 }
 
 fn ifname(tok: &[u8]) -> Res<IfName> {
-    let s = std::str::from_utf8(tok).map_err(|_| "interface name is not UTF-8".to_string())?;
-    IfName::new(s).map_err(|e| e.to_string())
+    let s = std::str::from_utf8(tok).map_err(|_| LineError::IfaceNotUtf8)?;
+    IfName::new(s).map_err(|_| LineError::IfName {
+        name: s.to_string(),
+    })
 }
 
 /// Parse one line in either form. `Ok(None)` for blank lines and `#` comments.
-pub fn parse_line(line: &str) -> Result<Option<Record>, String> {
+pub fn parse_line(line: &str) -> Result<Option<Record>, LineError> {
     parse_line_bytes(line.as_bytes())
 }
 
@@ -479,19 +547,17 @@ fn parse_line_bytes(line: &[u8]) -> Res<Option<Record>> {
         let close = trimmed
             .iter()
             .position(|&c| c == b')')
-            .ok_or("timestamp '(' is not closed")?;
+            .ok_or(LineError::TimeNotClosed)?;
         let inner = &trimmed[1..close];
         if inner.contains(&b' ') || inner.contains(&b'-') {
-            return Err(
-                "date timestamps (candump -tA) are not supported; use -l, -L or -ta".into(),
-            );
+            return Err(LineError::DateTimestamp);
         }
         t = Some(parse_time(inner)?);
         body = &trimmed[close + 1..];
     }
     let mut it = tokens(body);
-    let iface_tok = it.next().ok_or("no interface name after the timestamp")?;
-    let second = it.next().ok_or("no frame after the interface name")?;
+    let iface_tok = it.next().ok_or(LineError::NoIface)?;
+    let second = it.next().ok_or(LineError::NoFrame)?;
     if second.contains(&b'#') {
         // Log form; candump may add a direction flag R/T.
         let iface = ifname(iface_tok)?;
@@ -499,15 +565,10 @@ fn parse_line_bytes(line: &[u8]) -> Res<Option<Record>> {
         match it.next() {
             None => {}
             Some(b"R" | b"T") if it.next().is_none() => {}
-            Some(x) => {
-                return Err(format!(
-                    "unexpected text {:?} after the frame",
-                    String::from_utf8_lossy(x)
-                ))
-            }
+            Some(x) => return Err(LineError::AfterFrame { text: text(x) }),
         }
         if t.is_none() {
-            return Err("log form line without a '(sec.usec)' timestamp".into());
+            return Err(LineError::NoTimestamp);
         }
         return Ok(Some(Record {
             t,
@@ -529,28 +590,30 @@ fn parse_screen<'a>(
     let (mut brs, mut esi) = (false, false);
     if id_tok == b"TX" || id_tok == b"RX" {
         // candump -x: direction, then BRS and ESI markers ('B'/'E' or '-').
-        let b = it.next().ok_or("missing BRS flag after TX/RX")?;
-        let e = it.next().ok_or("missing ESI flag after TX/RX")?;
+        let b = it.next().ok_or(LineError::Missing {
+            what: "BRS flag after TX/RX",
+        })?;
+        let e = it.next().ok_or(LineError::Missing {
+            what: "ESI flag after TX/RX",
+        })?;
         brs = b == b"B";
         esi = e == b"E";
-        id_tok = it.next().ok_or("missing identifier after the -x flags")?;
+        id_tok = it.next().ok_or(LineError::Missing {
+            what: "identifier after the -x flags",
+        })?;
     }
     let (id, kind) = parse_id(id_tok)?;
-    let len_tok = it.next().ok_or("missing '[len]' after the identifier")?;
+    let len_tok = it.next().ok_or(LineError::Missing {
+        what: "'[len]' after the identifier",
+    })?;
     let inner = len_tok
         .strip_prefix(b"[")
         .and_then(|s| s.strip_suffix(b"]"))
-        .ok_or_else(|| {
-            format!(
-                "expected '[len]' after the identifier, found {:?}",
-                String::from_utf8_lossy(len_tok)
-            )
+        .ok_or_else(|| LineError::NoLength {
+            text: text(len_tok),
         })?;
     if inner.is_empty() || inner.len() > 2 || !inner.iter().all(u8::is_ascii_digit) {
-        return Err(format!(
-            "length {:?} is not a number",
-            String::from_utf8_lossy(inner)
-        ));
+        return Err(LineError::LengthNotNumber { text: text(inner) });
     }
     let fd = inner.len() == 2;
     let len = inner
@@ -567,51 +630,40 @@ fn parse_screen<'a>(
         }
         if tok == b"remote" {
             if fd || kind == IdKind::Error {
-                return Err("remote request on a CAN FD or error frame".into());
+                return Err(LineError::RemoteNotClassic);
             }
             if n != 0 || it.next() != Some(b"request".as_slice()) {
-                return Err("malformed 'remote request'".into());
+                return Err(LineError::MalformedRemote);
             }
             if len > 8 {
-                return Err(format!("remote request length {len} is larger than 8"));
+                return Err(LineError::RemoteTooLong { len });
             }
             return Ok(Record {
                 t,
                 iface,
-                frame: Frame::new_remote(id, ext, len as u8).map_err(frame_err)?,
+                frame: Frame::new_remote(id, ext, len as u8).map_err(LineError::Frame)?,
                 form: Form::Screen,
             });
         }
         let [h, l] = tok else {
-            return Err(format!(
-                "data byte {:?} is not two hex digits",
-                String::from_utf8_lossy(tok)
-            ));
+            return Err(LineError::ByteNotTwoDigits { text: text(tok) });
         };
         let (Some(h), Some(l)) = (hex(*h), hex(*l)) else {
-            return Err(format!(
-                "data byte {:?} is not hexadecimal",
-                String::from_utf8_lossy(tok)
-            ));
+            return Err(LineError::ByteNotHex { text: text(tok) });
         };
         if n == 64 {
-            return Err("more than 64 data bytes".into());
+            return Err(LineError::TooManyBytes);
         }
         data[n] = (h << 4) | l;
         n += 1;
     }
     if n != len {
-        return Err(format!(
-            "[{len}] announces {len} bytes but the line has {n}"
-        ));
+        return Err(LineError::LengthMismatch { len, found: n });
     }
     if let Some(tr) = trailing {
         // candump -a adds the ASCII view in quotes; -e adds an ERRORFRAME explanation.
         if !(tr.starts_with(b"'") || tr.starts_with(b"ERRORFRAME")) {
-            return Err(format!(
-                "unexpected text {:?} after the data bytes",
-                String::from_utf8_lossy(tr)
-            ));
+            return Err(LineError::AfterData { text: text(tr) });
         }
     }
     let frame = match (kind, fd) {
@@ -619,7 +671,7 @@ fn parse_screen<'a>(
         (_, true) => Frame::new_fd(id, ext, &data[..n], brs, esi),
         (_, false) => Frame::new(id, ext, &data[..n]),
     }
-    .map_err(frame_err)?;
+    .map_err(LineError::Frame)?;
     Ok(Record {
         t,
         iface,
@@ -1112,8 +1164,52 @@ mod tests {
             ("(1.0) can0 5FFFFFFF#00", "bits above 28"),
         ];
         for (line, want) in cases {
-            let e = parse_line(line).unwrap_err();
+            let e = parse_line(line).unwrap_err().to_string();
             assert!(e.contains(want), "{line:?}: {e:?} should mention {want:?}");
+        }
+    }
+
+    /// The reason of a malformed line carries the offending values, and the reader's error the
+    /// line number, for callers that act on them rather than print them.
+    #[test]
+    fn malformed_line_errors_carry_values_and_line_numbers() {
+        assert_eq!(
+            parse_line("(1.0) can0 800#00"),
+            Err(LineError::StandardIdTooLarge { id: 0x800 })
+        );
+        assert_eq!(
+            parse_line("(1.0) can0 12#00"),
+            Err(LineError::IdDigits { digits: 2 })
+        );
+        assert_eq!(
+            parse_line("  vcan0  123   [3]  01 02"),
+            Err(LineError::LengthMismatch { len: 3, found: 2 })
+        );
+        assert_eq!(
+            parse_line("(1.0) can0 123#00 junk"),
+            Err(LineError::AfterFrame {
+                text: "junk".into()
+            })
+        );
+        assert_eq!(
+            parse_line("(1.0) can0 123#001122334455667788"),
+            Err(LineError::ClassicTooLong { bytes: 9 })
+        );
+        let text = "(1.0) can0 123#00\n\n(2.0) can0 123#0G\n";
+        let mut r = Reader::new(
+            text.as_bytes(),
+            ReadOptions {
+                strict: true,
+                ..ReadOptions::default()
+            },
+        );
+        assert!(r.next().unwrap().is_ok());
+        match r.next() {
+            Some(Err(CandumpError::Line {
+                line: 3,
+                reason: LineError::DataNotHex { text },
+            })) => assert_eq!(text, "0G"),
+            other => panic!("{other:?}"),
         }
     }
 
