@@ -59,11 +59,80 @@ const MONTH_NAMES: [&str; 12] = [
 ];
 const DAY_NAMES: [&str; 7] = ["Sun", "Mon", "Tue", "Wed", "Thu", "Fri", "Sat"];
 
+/// A header date that is not of the ASC form.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("date {text:?} is not of the form 'Wed Dec 13 12:00:00.000 2023'")]
+pub struct BadDate {
+    pub text: String,
+}
+
+/// Why one ASC line that starts like a frame (or a header line) does not parse.
+#[derive(Debug, thiserror::Error)]
+pub enum AscLineError {
+    #[error("longer than {max} bytes")]
+    TooLong { max: usize },
+    #[error(transparent)]
+    Date(#[from] BadDate),
+    #[error("base line {text:?} names neither hex nor dec")]
+    Base { text: String },
+    #[error(transparent)]
+    Frame(#[from] crate::frame::FrameError),
+    /// The channel number has no interface name.
+    #[error(transparent)]
+    Channel(Box<LogError>),
+    #[error("frame line ends after its direction")]
+    EndsAfterDirection,
+    #[error("frame line has no DLC")]
+    NoDlc,
+    #[error("remote frame DLC {dlc} is larger than 8")]
+    RemoteDlc { dlc: u32 },
+    #[error("DLC {dlc} is larger than 15")]
+    DlcTooLarge { dlc: u32 },
+    #[error("DLC {dlc} but only {found} data bytes")]
+    MissingBytes { dlc: u32, found: usize },
+    #[error("frame type {text:?} is neither d (data) nor r (remote)")]
+    FrameType { text: String },
+    #[error("CANFD line has no channel number")]
+    FdNoChannel,
+    /// A CAN FD line that stops after `what` (direction, identifier, message name).
+    #[error("CANFD line ends after its {what}")]
+    FdEndsAfter { what: &'static str },
+    #[error("CANFD BRS {text:?} is neither 0 nor 1")]
+    FdBrs { text: String },
+    #[error("CANFD ESI {text:?} is neither 0 nor 1")]
+    FdEsi { text: String },
+    #[error("CANFD line has no DLC")]
+    FdNoDlc,
+    #[error("CANFD DLC is not a hex digit")]
+    FdDlcNotHex,
+    #[error("CANFD DLC {dlc} is larger than 15")]
+    FdDlcTooLarge { dlc: u8 },
+    #[error("CANFD line has no data length")]
+    FdNoLength,
+    #[error("CANFD data length {len} is not a CAN FD length")]
+    FdLength { len: usize },
+    #[error("data length {len} but only {found} data bytes")]
+    FdMissingBytes { len: usize, found: usize },
+    /// A number in the file's base (`base hex|dec`); `what` names the field.
+    #[error("{what} {text:?} is not a {} number", if *hex { "hexadecimal" } else { "decimal" })]
+    NotANumber {
+        what: &'static str,
+        text: String,
+        hex: bool,
+    },
+    #[error("data byte {text:?} is larger than 255")]
+    ByteTooLarge { text: String },
+    #[error("identifier {text} is larger than 0x{max:X}")]
+    IdTooLarge { text: String, max: u32 },
+}
+
 /// `Wed Dec 13 12:00:00.000 pm 2023` / `Wed Dec 13 12:00:00 2023` / `Mi Dez 13 …` → time since
 /// the epoch (taken as UTC).
-pub fn parse_date(s: &str) -> Result<Duration, String> {
+pub fn parse_date(s: &str) -> Result<Duration, BadDate> {
     let toks: Vec<&str> = s.split_whitespace().collect();
-    let bad = || format!("date {s:?} is not of the form 'Wed Dec 13 12:00:00.000 2023'");
+    let bad = || BadDate {
+        text: s.to_string(),
+    };
     // weekday is optional
     let start = if toks.first().is_some_and(|t| {
         t.chars().all(|c| c.is_alphabetic())
@@ -255,18 +324,21 @@ impl<R: BufRead> Reader<R> {
         }
     }
 
-    fn iface(&mut self, ch: u16) -> Result<IfName, String> {
+    fn iface(&mut self, ch: u16) -> Result<IfName, AscLineError> {
         if let Some((c, i)) = self.cache {
             if c == ch {
                 return Ok(i);
             }
         }
-        let i = self.channels.iface(ch).map_err(|e| e.to_string())?;
+        let i = self
+            .channels
+            .iface(ch)
+            .map_err(|e| AscLineError::Channel(Box::new(e)))?;
         self.cache = Some((ch, i));
         Ok(i)
     }
 
-    fn parse(&mut self, line: &str) -> Result<Line, String> {
+    fn parse(&mut self, line: &str) -> Result<Line, AscLineError> {
         let t = line.trim();
         if t.is_empty() || t.starts_with("//") {
             return Ok(Line::Other);
@@ -282,7 +354,11 @@ impl<R: BufRead> Reader<R> {
             match toks.get(1) {
                 Some(&"hex") => self.hex = true,
                 Some(&"dec") => self.hex = false,
-                _ => return Err(format!("base line {t:?} names neither hex nor dec")),
+                _ => {
+                    return Err(AscLineError::Base {
+                        text: t.to_string(),
+                    })
+                }
             }
             if let Some(p) = toks.iter().position(|&x| x == "timestamps") {
                 self.relative = toks.get(p + 1) == Some(&"relative");
@@ -315,7 +391,7 @@ impl<R: BufRead> Reader<R> {
         };
         let a = toks.next().unwrap_or("");
         if a.eq_ignore_ascii_case("errorframe") {
-            let frame = Frame::new_error(0, &[]).map_err(|e| e.to_string())?;
+            let frame = Frame::new_error(0, &[])?;
             self.last = rel;
             return Ok(Line::Frame(self.record(rel, ch, frame)?));
         }
@@ -324,7 +400,7 @@ impl<R: BufRead> Reader<R> {
             return Ok(Line::Other); // "1  Statistic: …", "1 Status: …"
         }
         let (id, ext) = self.parse_id(a)?;
-        let kind = toks.next().ok_or("frame line ends after its direction")?;
+        let kind = toks.next().ok_or(AscLineError::EndsAfterDirection)?;
         let frame = match kind {
             "r" | "R" => {
                 let dlc = match toks.next() {
@@ -332,29 +408,29 @@ impl<R: BufRead> Reader<R> {
                     None => 0,
                 };
                 if dlc > 8 {
-                    return Err(format!("remote frame DLC {dlc} is larger than 8"));
+                    return Err(AscLineError::RemoteDlc { dlc });
                 }
-                Frame::new_remote(id, ext, dlc as u8).map_err(|e| e.to_string())?
+                Frame::new_remote(id, ext, dlc as u8)?
             }
             "d" | "D" => {
-                let dlc = self.num(toks.next().ok_or("frame line has no DLC")?, "DLC")?;
+                let dlc = self.num(toks.next().ok_or(AscLineError::NoDlc)?, "DLC")?;
                 if dlc > 15 {
-                    return Err(format!("DLC {dlc} is larger than 15"));
+                    return Err(AscLineError::DlcTooLarge { dlc });
                 }
                 let n = (dlc as usize).min(8);
                 let mut data = [0u8; 8];
                 for (i, d) in data.iter_mut().enumerate().take(n) {
                     let tok = toks
                         .next()
-                        .ok_or_else(|| format!("DLC {dlc} but only {i} data bytes"))?;
+                        .ok_or(AscLineError::MissingBytes { dlc, found: i })?;
                     *d = self.byte(tok)?;
                 }
-                Frame::new(id, ext, &data[..n]).map_err(|e| e.to_string())?
+                Frame::new(id, ext, &data[..n])?
             }
             other => {
-                return Err(format!(
-                    "frame type {other:?} is neither d (data) nor r (remote)"
-                ))
+                return Err(AscLineError::FrameType {
+                    text: other.to_string(),
+                })
             }
         };
         self.last = rel;
@@ -366,60 +442,67 @@ impl<R: BufRead> Reader<R> {
         rel: Duration,
         toks: &mut impl Iterator<Item = &'a str>,
         _line: &str,
-    ) -> Result<Line, String> {
+    ) -> Result<Line, AscLineError> {
         let ch: u16 = toks
             .next()
             .and_then(|c| c.parse().ok())
-            .ok_or("CANFD line has no channel number")?;
+            .ok_or(AscLineError::FdNoChannel)?;
         let dir = toks.next().unwrap_or("");
         if dir != "Rx" && dir != "Tx" {
             return Ok(Line::Other);
         }
-        let id_tok = toks.next().ok_or("CANFD line ends after its direction")?;
+        let id_tok = toks
+            .next()
+            .ok_or(AscLineError::FdEndsAfter { what: "direction" })?;
         if id_tok.eq_ignore_ascii_case("errorframe") {
-            let frame = Frame::new_error(0, &[]).map_err(|e| e.to_string())?;
+            let frame = Frame::new_error(0, &[])?;
             return Ok(Line::Frame(self.record(rel, ch, frame)?));
         }
         let (id, ext) = self.parse_id(id_tok)?;
-        let mut next = toks.next().ok_or("CANFD line ends after its identifier")?;
+        let mut next = toks
+            .next()
+            .ok_or(AscLineError::FdEndsAfter { what: "identifier" })?;
         if next != "0" && next != "1" {
             // symbolic name
-            next = toks
-                .next()
-                .ok_or("CANFD line ends after its message name")?;
+            next = toks.next().ok_or(AscLineError::FdEndsAfter {
+                what: "message name",
+            })?;
         }
         let brs = match next {
             "0" => false,
             "1" => true,
-            o => return Err(format!("CANFD BRS {o:?} is neither 0 nor 1")),
+            o => {
+                return Err(AscLineError::FdBrs {
+                    text: o.to_string(),
+                })
+            }
         };
         let esi = match toks.next() {
             Some("0") => false,
             Some("1") => true,
             o => {
-                return Err(format!(
-                    "CANFD ESI {:?} is neither 0 nor 1",
-                    o.unwrap_or("")
-                ))
+                return Err(AscLineError::FdEsi {
+                    text: o.unwrap_or("").to_string(),
+                })
             }
         };
-        let dlc = u8::from_str_radix(toks.next().ok_or("CANFD line has no DLC")?, 16)
-            .map_err(|_| "CANFD DLC is not a hex digit".to_string())?;
+        let dlc = u8::from_str_radix(toks.next().ok_or(AscLineError::FdNoDlc)?, 16)
+            .map_err(|_| AscLineError::FdDlcNotHex)?;
         if dlc > 15 {
-            return Err(format!("CANFD DLC {dlc} is larger than 15"));
+            return Err(AscLineError::FdDlcTooLarge { dlc });
         }
         let len: usize = toks
             .next()
             .and_then(|l| l.parse().ok())
-            .ok_or("CANFD line has no data length")?;
+            .ok_or(AscLineError::FdNoLength)?;
         if !is_fd_len(len) {
-            return Err(format!("CANFD data length {len} is not a CAN FD length"));
+            return Err(AscLineError::FdLength { len });
         }
         let mut data = [0u8; 64];
         for (i, d) in data.iter_mut().enumerate().take(len) {
             let tok = toks
                 .next()
-                .ok_or_else(|| format!("data length {len} but only {i} data bytes"))?;
+                .ok_or(AscLineError::FdMissingBytes { len, found: i })?;
             *d = self.byte(tok)?;
         }
         // message duration, length, flags (hex): EDL is bit 12, remote bit 4
@@ -428,16 +511,16 @@ impl<R: BufRead> Reader<R> {
         let flags = toks.next().and_then(|f| u32::from_str_radix(f, 16).ok());
         let edl = flags.is_none_or(|f| f & 0x1000 != 0);
         let frame = if edl {
-            Frame::new_fd(id, ext, &data[..len], brs, esi).map_err(|e| e.to_string())?
+            Frame::new_fd(id, ext, &data[..len], brs, esi)?
         } else if flags.is_some_and(|f| f & 0x10 != 0) {
-            Frame::new_remote(id, ext, dlc.min(8)).map_err(|e| e.to_string())?
+            Frame::new_remote(id, ext, dlc.min(8))?
         } else {
-            Frame::new(id, ext, &data[..len]).map_err(|e| e.to_string())?
+            Frame::new(id, ext, &data[..len])?
         };
         Ok(Line::Frame(self.record(rel, ch, frame)?))
     }
 
-    fn record(&mut self, rel: Duration, ch: u16, frame: Frame) -> Result<Record, String> {
+    fn record(&mut self, rel: Duration, ch: u16, frame: Frame) -> Result<Record, AscLineError> {
         Ok(Record {
             t: Some(self.start + rel),
             iface: self.iface(ch)?,
@@ -446,24 +529,25 @@ impl<R: BufRead> Reader<R> {
         })
     }
 
-    fn num(&self, s: &str, what: &str) -> Result<u32, String> {
+    fn num(&self, s: &str, what: &'static str) -> Result<u32, AscLineError> {
         let r = if self.hex {
             u32::from_str_radix(s, 16)
         } else {
             s.parse()
         };
-        r.map_err(|_| {
-            format!(
-                "{what} {s:?} is not a {} number",
-                if self.hex { "hexadecimal" } else { "decimal" }
-            )
+        r.map_err(|_| AscLineError::NotANumber {
+            what,
+            text: s.to_string(),
+            hex: self.hex,
         })
     }
-    fn byte(&self, s: &str) -> Result<u8, String> {
+    fn byte(&self, s: &str) -> Result<u8, AscLineError> {
         let v = self.num(s, "data byte")?;
-        u8::try_from(v).map_err(|_| format!("data byte {s:?} is larger than 255"))
+        u8::try_from(v).map_err(|_| AscLineError::ByteTooLarge {
+            text: s.to_string(),
+        })
     }
-    fn parse_id(&self, s: &str) -> Result<(u32, bool), String> {
+    fn parse_id(&self, s: &str) -> Result<(u32, bool), AscLineError> {
         let (digits, ext) = match s.strip_suffix(['x', 'X']) {
             Some(d) => (d, true),
             None => (s, false),
@@ -471,7 +555,10 @@ impl<R: BufRead> Reader<R> {
         let id = self.num(digits, "identifier")?;
         let max = if ext { 0x1FFF_FFFF } else { 0x7FF };
         if id > max {
-            return Err(format!("identifier {s} is larger than 0x{max:X}"));
+            return Err(AscLineError::IdTooLarge {
+                text: s.to_string(),
+                max,
+            });
         }
         Ok((id, ext))
     }
@@ -497,7 +584,7 @@ impl<R: BufRead> Iterator for Reader<R> {
             self.stats.lines += 1;
             let line_no = self.stats.lines;
             let res = if too_long {
-                Err(format!("longer than {MAX_LINE} bytes"))
+                Err(AscLineError::TooLong { max: MAX_LINE })
             } else {
                 match std::str::from_utf8(&self.buf) {
                     Ok(s) => {
@@ -733,6 +820,43 @@ Begin Triggerblock Wed Dec 13 12:00:00.000 pm 2023\n   0.000000 Start of measure
             .unwrap_err()
             .to_string()
             .contains("larger than 0x7FF"));
+    }
+
+    /// The error of a malformed line carries its line, byte offset and the offending values.
+    #[test]
+    fn malformed_line_errors_carry_position_and_values() {
+        let log =
+            "date Wed Dec 13 12:00:00.000 2023\n   0.010000 1  0CFF1080x       Rx   d 8 C0 12\n";
+        match &read(log)[0] {
+            Err(LogError::Line {
+                format: Format::Asc,
+                line: 2,
+                offset: 34,
+                reason: AscLineError::MissingBytes { dlc: 8, found: 2 },
+            }) => {}
+            other => panic!("{other:?}"),
+        }
+        match &read("date Wed Dec 13 12:00:00.000 2023\n   0.01 1  800 Rx d 1 00\n")[0] {
+            Err(LogError::Line {
+                reason: AscLineError::IdTooLarge { text, max: 0x7FF },
+                ..
+            }) => assert_eq!(text, "800"),
+            other => panic!("{other:?}"),
+        }
+        match &read("base dec timestamps absolute\n   0.01 1  12 Rx d 1 300\n")[0] {
+            Err(LogError::Line {
+                line: 2,
+                reason: AscLineError::ByteTooLarge { text },
+                ..
+            }) => assert_eq!(text, "300"),
+            other => panic!("{other:?}"),
+        }
+        assert_eq!(
+            parse_date("Wed Foo 13 12:00:00 2023"),
+            Err(BadDate {
+                text: "Wed Foo 13 12:00:00 2023".into()
+            })
+        );
     }
 
     #[test]

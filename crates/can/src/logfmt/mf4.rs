@@ -24,6 +24,36 @@ const FMT: Format = Format::Mf4;
 /// Largest decompressed data accepted (a bound on memory for damaged files).
 pub const MAX_DATA: usize = 1 << 31;
 
+/// Why one record of a CAN channel group does not decode to a frame.
+#[derive(Debug, thiserror::Error)]
+pub enum RecordError {
+    #[error("time value outside the record")]
+    TimeOutside,
+    #[error("{bits}-bit float time")]
+    FloatTime { bits: u32 },
+    #[error("time {secs} s after the start of {start:?} is not a time since 1970")]
+    NotSince1970 { secs: f64, start: Duration },
+    #[error("member outside the record")]
+    MemberOutside,
+    #[error("DataBytes offset outside the record")]
+    BytesOffsetOutside,
+    #[error("DataBytes offset {offset} beyond the signal data")]
+    BytesOffsetBeyond { offset: usize },
+    #[error("DataBytes at {offset} run beyond the signal data")]
+    BytesRunBeyond { offset: usize },
+    #[error("DataLength {len} but {bytes} data bytes")]
+    LengthExceedsBytes { len: usize, bytes: usize },
+    #[error("CAN FD DataLength {len} is not a CAN FD length")]
+    FdLength { len: usize },
+    #[error(transparent)]
+    Frame(#[from] crate::frame::FrameError),
+    #[error("bus channel {channel} is larger than 65535")]
+    Channel { channel: u64 },
+    /// The channel number has no interface name.
+    #[error(transparent)]
+    Iface(Box<LogError>),
+}
+
 fn err(at: u64, reason: impl Into<String>) -> LogError {
     LogError::at(FMT, at, reason)
 }
@@ -547,8 +577,10 @@ fn read_all(
                 match decode(g, rec, sd.as_deref(), channels, start) {
                     Ok(r) => out.push(r),
                     Err(reason) => {
-                        data_err.get_or_insert_with(|| {
-                            err(g.at, format!("a record of this CAN group: {reason}"))
+                        data_err.get_or_insert(LogError::Record {
+                            format: FMT,
+                            offset: g.at,
+                            reason,
                         });
                         break;
                     }
@@ -717,14 +749,14 @@ fn decode(
     sd: Option<&[u8]>,
     channels: &ChannelMap,
     start: Duration,
-) -> Result<Record, String> {
+) -> Result<Record, RecordError> {
     let m = &g.master;
-    let raw = uint(rec, &m.field).ok_or("time value outside the record")?;
+    let raw = uint(rec, &m.field).ok_or(RecordError::TimeOutside)?;
     let v = if m.float {
         match m.field.bits {
             64 => f64::from_bits(raw),
             32 => f32::from_bits(raw as u32) as f64,
-            b => return Err(format!("{b}-bit float time")),
+            bits => return Err(RecordError::FloatTime { bits }),
         }
     } else {
         raw as f64
@@ -738,17 +770,14 @@ fn decode(
             i128::MAX / 2
         };
     if !(0..=u64::MAX as i128).contains(&ns) {
-        return Err(format!(
-            "time {secs} s after the start of {:?} is not a time since 1970",
-            start
-        ));
+        return Err(RecordError::NotSince1970 { secs, start });
     }
     let t = Duration::from_nanos(ns as u64);
-    let get = |f: &Field, def: u64| -> Result<u64, String> {
+    let get = |f: &Field, def: u64| -> Result<u64, RecordError> {
         if !f.present {
             return Ok(def);
         }
-        uint(rec, f).ok_or_else(|| "member outside the record".to_string())
+        uint(rec, f).ok_or(RecordError::MemberOutside)
     };
     let ch = get(&g.ch, 1)?;
     let raw_id = get(&g.id, 0)?;
@@ -770,14 +799,14 @@ fn decode(
                     ..g.bytes
                 },
             )
-            .ok_or("DataBytes offset outside the record")? as usize;
+            .ok_or(RecordError::BytesOffsetOutside)? as usize;
             let sd = sd.unwrap_or(&[]);
             let l = sd
                 .get(off..off + 4)
-                .ok_or_else(|| format!("DataBytes offset {off} beyond the signal data"))?;
+                .ok_or(RecordError::BytesOffsetBeyond { offset: off })?;
             let l = u32::from_le_bytes([l[0], l[1], l[2], l[3]]) as usize;
             sd.get(off + 4..off + 4 + l)
-                .ok_or_else(|| format!("DataBytes at {off} run beyond the signal data"))?
+                .ok_or(RecordError::BytesRunBeyond { offset: off })?
         } else {
             &rec[g.bytes.byte..g.bytes.byte + (g.bytes.bits / 8) as usize]
         }
@@ -800,11 +829,14 @@ fn decode(
         }
         Kind::Data => {
             if len > bytes.len() {
-                return Err(format!("DataLength {len} but {} data bytes", bytes.len()));
+                return Err(RecordError::LengthExceedsBytes {
+                    len,
+                    bytes: bytes.len(),
+                });
             }
             if edl {
                 if !is_fd_len(len) {
-                    return Err(format!("CAN FD DataLength {len} is not a CAN FD length"));
+                    return Err(RecordError::FdLength { len });
                 }
                 Frame::new_fd(
                     id,
@@ -817,10 +849,11 @@ fn decode(
                 Frame::new(id, ide, &bytes[..len.min(8)])
             }
         }
-    }
-    .map_err(|e| e.to_string())?;
-    let ch = u16::try_from(ch).map_err(|_| format!("bus channel {ch} is larger than 65535"))?;
-    let iface = channels.iface(ch).map_err(|e| e.to_string())?;
+    }?;
+    let ch = u16::try_from(ch).map_err(|_| RecordError::Channel { channel: ch })?;
+    let iface = channels
+        .iface(ch)
+        .map_err(|e| RecordError::Iface(Box::new(e)))?;
     Ok(Record {
         t: Some(t),
         iface,

@@ -69,7 +69,16 @@ pub enum LogError {
         format: Format,
         line: u64,
         offset: u64,
-        reason: String,
+        #[source]
+        reason: asc::AscLineError,
+    },
+    /// A record of an MF4 CAN channel group (the group's block at `offset`) does not decode.
+    #[error("{format}, byte {offset}: a record of this CAN group: {reason}")]
+    Record {
+        format: Format,
+        offset: u64,
+        #[source]
+        reason: mf4::RecordError,
     },
     #[error(transparent)]
     Candump(#[from] CandumpError),
