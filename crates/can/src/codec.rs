@@ -35,6 +35,18 @@ use super::frame::Frame;
 use super::j1939::{tsc1_checksum, Id};
 use std::path::Path;
 
+/// Why a value cannot be put into a signal of an encoded frame.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum ValueError {
+    /// `None` given for a signal without a not-available pattern.
+    #[error("has no not-available value")]
+    NoNotAvailable,
+    #[error(transparent)]
+    Encode(#[from] dbc::EncodeError),
+    #[error(transparent)]
+    Frame(#[from] super::frame::FrameError),
+}
+
 /// Codec errors: unknown frames, wrong lengths, bad values, failed protection checks.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum CodecError {
@@ -86,7 +98,8 @@ pub enum CodecError {
     BadValue {
         message: String,
         signal: String,
-        reason: String,
+        #[source]
+        reason: ValueError,
     },
     #[error("message {message}: the checksum is computed by the codec and cannot be given")]
     ChecksumGiven { message: String },
@@ -901,13 +914,13 @@ impl Codec {
                     return Err(CodecError::BadValue {
                         message: m.name.clone(),
                         signal: s.name.clone(),
-                        reason: "has no not-available value".into(),
+                        reason: ValueError::NoNotAvailable,
                     })
                 }
-                Some(v) => s.to_raw(v).map_err(|reason| CodecError::BadValue {
+                Some(v) => s.to_raw(v).map_err(|e| CodecError::BadValue {
                     message: m.name.clone(),
                     signal: s.name.clone(),
-                    reason,
+                    reason: e.into(),
                 })?,
             };
             if s.role == Role::Counter {
@@ -935,7 +948,7 @@ impl Codec {
         r.map_err(|e| CodecError::BadValue {
             message: m.name.clone(),
             signal: "(frame)".into(),
-            reason: e.to_string(),
+            reason: e.into(),
         })
     }
 }

@@ -31,6 +31,19 @@ pub enum DbcError {
     },
 }
 
+/// Why a physical value cannot be encoded into a signal.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum EncodeError {
+    #[error("value {value} is not a finite number")]
+    NotFinite { value: f64 },
+    #[error("value {value} is outside the DBC range [{min}, {max}]")]
+    OutOfRange { value: f64, min: f64, max: f64 },
+    #[error("value {value} needs raw {raw}, which does not fit {bits} bits")]
+    DoesNotFit { value: f64, raw: f64, bits: u8 },
+    #[error("value {value} encodes to the not-available pattern 0x{raw:X}; pass None instead")]
+    NotAvailablePattern { value: f64, raw: u64 },
+}
+
 /// Byte order of a signal.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Order {
@@ -297,17 +310,18 @@ impl SignalDef {
     }
 
     /// Physical value to raw bits, checking the DBC range and the bit width.
-    pub fn to_raw(&self, v: f64) -> Result<u64, String> {
+    pub fn to_raw(&self, v: f64) -> Result<u64, EncodeError> {
         if !v.is_finite() {
-            return Err(format!("value {v} is not a finite number"));
+            return Err(EncodeError::NotFinite { value: v });
         }
         if self.min < self.max {
             let tol = self.scale.factor().abs() * 0.5;
             if v < self.min - tol || v > self.max + tol {
-                return Err(format!(
-                    "value {v} is outside the DBC range [{}, {}]",
-                    self.min, self.max
-                ));
+                return Err(EncodeError::OutOfRange {
+                    value: v,
+                    min: self.min,
+                    max: self.max,
+                });
             }
         }
         match self.kind {
@@ -324,16 +338,15 @@ impl SignalDef {
             _ => (0.0, self.mask as f64),
         };
         if x < lo || x > hi {
-            return Err(format!(
-                "value {v} needs raw {x}, which does not fit {} bits",
-                self.size
-            ));
+            return Err(EncodeError::DoesNotFit {
+                value: v,
+                raw: x,
+                bits: self.size,
+            });
         }
         let raw = if x < 0.0 { (x as i64) as u64 } else { x as u64 } & self.mask;
         if self.na_capable && raw == self.mask {
-            return Err(format!(
-                "value {v} encodes to the not-available pattern 0x{raw:X}; pass None instead"
-            ));
+            return Err(EncodeError::NotAvailablePattern { value: v, raw });
         }
         Ok(raw)
     }
@@ -862,14 +875,38 @@ mod tests {
         let s = &m.signals[0];
         assert_eq!(s.to_raw(50.0), Ok(125));
         assert!(s.to_raw(100.1).is_ok()); // within half a step
-        assert!(s.to_raw(101.0).unwrap_err().contains("outside"));
-        assert!(s.to_raw(f64::NAN).is_err());
+        assert_eq!(
+            s.to_raw(101.0),
+            Err(EncodeError::OutOfRange {
+                value: 101.0,
+                min: 0.0,
+                max: 100.0
+            })
+        );
+        assert_eq!(
+            s.to_raw(101.0).unwrap_err().to_string(),
+            "value 101 is outside the DBC range [0, 100]"
+        );
+        assert!(matches!(
+            s.to_raw(f64::NAN),
+            Err(EncodeError::NotFinite { value }) if value.is_nan()
+        ));
         let m = one(" SG_ S : 0|8@1+ (1,0) [0|0] \"\" A", 8);
-        assert!(m.signals[0]
-            .to_raw(255.0)
-            .unwrap_err()
-            .contains("not-available"));
-        assert!(m.signals[0].to_raw(256.0).unwrap_err().contains("fit"));
+        assert_eq!(
+            m.signals[0].to_raw(255.0),
+            Err(EncodeError::NotAvailablePattern {
+                value: 255.0,
+                raw: 0xFF
+            })
+        );
+        assert_eq!(
+            m.signals[0].to_raw(256.0),
+            Err(EncodeError::DoesNotFit {
+                value: 256.0,
+                raw: 256.0,
+                bits: 8
+            })
+        );
         let m = one(" SG_ S : 0|8@1- (1,0) [0|0] \"\" A", 8);
         assert_eq!(m.signals[0].to_raw(-2.0), Ok(0xFE));
         assert!(m.signals[0].to_raw(-129.0).is_err());
