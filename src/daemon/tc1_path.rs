@@ -341,9 +341,9 @@ impl Tc1Port for SocketCanPort {
         let mut buf = [0u8; dogsync_can::bus::CAN_MTU];
         match recvmsg_can(self.sock.as_raw_fd(), &mut buf) {
             Ok((n, _, drops)) => {
-                let f = from_can_frame_bytes(&buf[..n]).map_err(|what| BusError::Unsupported {
+                let f = from_can_frame_bytes(&buf[..n]).map_err(|reason| BusError::Frame {
                     bus: self.name.clone(),
-                    what,
+                    reason,
                 })?;
                 let lost = drops.map_or(0, |d| self.drops.update(d));
                 if lost > 0 {
@@ -369,9 +369,9 @@ impl Tc1Port for SocketCanPort {
 
     fn send(&mut self, frame: &Frame) -> Result<(), BusError> {
         use socketcan::Socket;
-        let f = to_socketcan(frame).map_err(|what| BusError::Unsupported {
+        let f = to_socketcan(frame).map_err(|reason| BusError::Frame {
             bus: self.name.clone(),
-            what,
+            reason,
         })?;
         self.sock.write_frame(&f).map_err(Self::io(&self.name))
     }

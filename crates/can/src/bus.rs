@@ -6,7 +6,7 @@
 //! This is the I/O shell around the pure codec; nothing here decodes.
 
 use super::candump::{self, CandumpError, ReadOptions, Reader, Writer};
-use super::frame::Frame;
+use super::frame::{Frame, FrameError};
 use super::health::QueueDrops;
 use super::schedule::Schedule;
 use std::future::Future;
@@ -33,6 +33,13 @@ pub enum BusError {
     QueueOverflow { iface: String, lost: u64 },
     #[error("bus {bus}: {what} is not supported")]
     Unsupported { bus: String, what: String },
+    /// A frame that the socket cannot carry, or read bytes that are no frame.
+    #[error("bus {bus}: {reason} is not supported")]
+    Frame {
+        bus: String,
+        #[source]
+        reason: ConvertError,
+    },
     #[error("bus {bus}: {source}")]
     Candump { bus: String, source: CandumpError },
 }
@@ -536,33 +543,52 @@ pub struct SocketCanBus {
     pending: Option<Received>,
 }
 
+/// Why a frame does not convert between our form and a classic SocketCAN frame.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum ConvertError {
+    #[error("CAN FD frames need a CAN FD socket")]
+    FdOnClassicSocket,
+    #[error(transparent)]
+    ErrorFrame(socketcan::ConstructionError),
+    #[error("identifier 0x{id:X} out of range")]
+    IdOutOfRange { id: u32 },
+    #[error("frame does not fit a classic CAN frame")]
+    NotClassic,
+    #[error("a {len}-byte read is not a classic CAN frame ({CAN_MTU} bytes)")]
+    ReadLength { len: usize },
+    #[error("classic CAN frame with length {len}")]
+    ClassicLength { len: usize },
+    #[error(transparent)]
+    Frame(#[from] FrameError),
+}
+
 /// Convert our frame to a socketcan frame.
-pub fn to_socketcan(frame: &Frame) -> Result<socketcan::CanFrame, String> {
+pub fn to_socketcan(frame: &Frame) -> Result<socketcan::CanFrame, ConvertError> {
     use socketcan::{EmbeddedFrame, ExtendedId, Id, StandardId};
     if frame.is_fd() {
-        return Err("CAN FD frames need a CAN FD socket".into());
+        return Err(ConvertError::FdOnClassicSocket);
     }
     if frame.is_error() {
         return socketcan::CanErrorFrame::new_error(frame.id(), frame.data())
             .map(socketcan::CanFrame::Error)
-            .map_err(|e| e.to_string());
+            .map_err(ConvertError::ErrorFrame);
     }
     let id: Id = if frame.is_extended() {
         ExtendedId::new(frame.id()).map(Id::Extended)
     } else {
         StandardId::new(frame.id() as u16).map(Id::Standard)
     }
-    .ok_or_else(|| format!("identifier 0x{:X} out of range", frame.id()))?;
+    .ok_or(ConvertError::IdOutOfRange { id: frame.id() })?;
     let f = if frame.is_rtr() {
         socketcan::CanFrame::new_remote(id, frame.dlc() as usize)
     } else {
         socketcan::CanFrame::new(id, frame.data())
     };
-    f.ok_or_else(|| "frame does not fit a classic CAN frame".into())
+    f.ok_or(ConvertError::NotClassic)
 }
 
 /// Convert a socketcan frame to ours.
-pub fn from_socketcan(frame: &socketcan::CanFrame) -> Result<Frame, String> {
+pub fn from_socketcan(frame: &socketcan::CanFrame) -> Result<Frame, ConvertError> {
     use socketcan::{EmbeddedFrame, Frame as _};
     let r = match frame {
         socketcan::CanFrame::Error(e) => Frame::new_error(e.error_bits(), e.data()),
@@ -571,7 +597,7 @@ pub fn from_socketcan(frame: &socketcan::CanFrame) -> Result<Frame, String> {
         }
         socketcan::CanFrame::Data(d) => Frame::new(d.raw_id(), d.is_extended(), d.data()),
     };
-    r.map_err(|e| e.to_string())
+    Ok(r?)
 }
 
 /// Size of a classic `struct can_frame` (CAN_MTU).
@@ -579,15 +605,12 @@ pub const CAN_MTU: usize = 16;
 
 /// Our frame from the bytes of a classic `struct can_frame` (native byte order identifier with
 /// the EFF/RTR/ERR flags, length, padding, 8 data bytes).
-pub fn from_can_frame_bytes(b: &[u8]) -> Result<Frame, String> {
+pub fn from_can_frame_bytes(b: &[u8]) -> Result<Frame, ConvertError> {
     const EFF: u32 = 0x8000_0000;
     const RTR: u32 = 0x4000_0000;
     const ERR: u32 = 0x2000_0000;
     if b.len() != CAN_MTU {
-        return Err(format!(
-            "a {}-byte read is not a classic CAN frame ({CAN_MTU} bytes)",
-            b.len()
-        ));
+        return Err(ConvertError::ReadLength { len: b.len() });
     }
     let raw = u32::from_ne_bytes([b[0], b[1], b[2], b[3]]);
     let len = b[4] as usize;
@@ -601,7 +624,7 @@ pub fn from_can_frame_bytes(b: &[u8]) -> Result<Frame, String> {
         };
         Frame::new_remote(id, raw & EFF != 0, len.min(8) as u8)
     } else if len > 8 {
-        return Err(format!("classic CAN frame with length {len}"));
+        return Err(ConvertError::ClassicLength { len });
     } else {
         let id = if raw & EFF != 0 {
             raw & 0x1FFF_FFFF
@@ -610,7 +633,7 @@ pub fn from_can_frame_bytes(b: &[u8]) -> Result<Frame, String> {
         };
         Frame::new(id, raw & EFF != 0, &b[8..8 + len])
     };
-    r.map_err(|e| e.to_string())
+    Ok(r?)
 }
 
 /// One `recvmsg` on a CAN raw socket (blocking or not, as the socket is): the frame bytes
@@ -796,9 +819,9 @@ impl Bus for SocketCanBus {
 
     async fn send(&mut self, frame: &Frame) -> Result<(), BusError> {
         use socketcan::Socket;
-        let f = to_socketcan(frame).map_err(|what| BusError::Unsupported {
+        let f = to_socketcan(frame).map_err(|reason| BusError::Frame {
             bus: self.name.clone(),
-            what,
+            reason,
         })?;
         self.sock
             .async_io(tokio::io::Interest::WRITABLE, |s| s.write_frame(&f))
@@ -819,9 +842,9 @@ impl Bus for SocketCanBus {
             })
             .await
             .map_err(|e| self.io(e))?;
-        let frame = from_can_frame_bytes(&buf[..n]).map_err(|what| BusError::Unsupported {
+        let frame = from_can_frame_bytes(&buf[..n]).map_err(|reason| BusError::Frame {
             bus: self.name.clone(),
-            what,
+            reason,
         })?;
         let t = match ts {
             Some(t) if self.kernel_timestamps => t,
