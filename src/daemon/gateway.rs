@@ -530,24 +530,24 @@ impl GatewayCore {
         &mut self,
         s: CoreSettings,
         ctrl: Option<Box<dyn Controller>>,
-    ) -> Result<(), String> {
+    ) -> Result<(), ReloadRefused> {
         if self.synchronizing() {
-            return Err(format!(
-                "a synchronization is in progress (phase {:?}); reload again when it is done",
-                self.last_out.phase
-            ));
+            return Err(ReloadRefused::Synchronizing {
+                phase: self.last_out.phase,
+            });
         }
+        let restart = |what: &'static str| ReloadRefused::NeedsRestart { fields: vec![what] };
         if s.address != self.s.address || s.name != self.s.name {
-            return Err("changing the J1939 address or NAME needs a restart".into());
+            return Err(restart("the J1939 address or NAME"));
         }
         if s.same_bus != self.s.same_bus {
-            return Err("changing the interfaces needs a restart".into());
+            return Err(restart("the interfaces"));
         }
         if s.cycle_s != self.s.cycle_s {
-            return Err("changing timing.cycle_s needs a restart".into());
+            return Err(restart("timing.cycle_s"));
         }
         if s.shift_console_sa != self.s.shift_console_sa {
-            return Err("changing j1939.shift_console_sa needs a restart".into());
+            return Err(restart("j1939.shift_console_sa"));
         }
         // The gate keeps its counters (one GW_CSB_CMD counter sequence); the authority its state,
         // with the new timeouts.
@@ -1151,6 +1151,18 @@ impl GatewayCore {
 /// arrived for 30 ms. No configuration (at start or by a reload) may exceed it.
 pub const CONTRACT_STALE_INPUT_S: f64 = 0.030;
 
+/// Why a configuration reload is refused (the running configuration stays).
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum ReloadRefused {
+    #[error("a synchronization is in progress (phase {phase:?}); reload again when it is done")]
+    Synchronizing { phase: SyncPhase },
+    /// `fields` name the settings that differ and only take effect at start-up.
+    #[error("changing {} needs a restart", fields.join(", "))]
+    NeedsRestart { fields: Vec<&'static str> },
+    #[error("timing.stale_input_s = {value} s is above the contract's {CONTRACT_STALE_INPUT_S} s (no valid GBX_SENSORS for 30 ms -> exhaust, dog enable off)")]
+    AboveContract { value: f64 },
+}
+
 /// What a configuration reload (SIGHUP) changes.
 #[derive(Debug, Clone, PartialEq)]
 pub struct ReloadPlan {
@@ -1163,13 +1175,12 @@ pub struct ReloadPlan {
 /// Interfaces, DBC files, J1939 identity and pins, recording and the cycle time need a restart;
 /// stale timeout, statistics interval, plausibility limits, parameters and look-up tables
 /// (re-read on every reload) are applied live.
-pub fn reload_plan(old: &GatewayConfig, new: &GatewayConfig) -> Result<ReloadPlan, String> {
+pub fn reload_plan(old: &GatewayConfig, new: &GatewayConfig) -> Result<ReloadPlan, ReloadRefused> {
     // (a loaded file is validated; this also holds for a configuration applied directly)
     if new.timing.stale_input_s > CONTRACT_STALE_INPUT_S {
-        return Err(format!(
-            "timing.stale_input_s = {} s is above the contract's {CONTRACT_STALE_INPUT_S} s (no valid GBX_SENSORS for 30 ms -> exhaust, dog enable off)",
-            new.timing.stale_input_s
-        ));
+        return Err(ReloadRefused::AboveContract {
+            value: new.timing.stale_input_s,
+        });
     }
     let mut refuse = Vec::new();
     if old.interfaces != new.interfaces {
@@ -1190,7 +1201,7 @@ pub fn reload_plan(old: &GatewayConfig, new: &GatewayConfig) -> Result<ReloadPla
         refuse.push("timing.cycle_s");
     }
     if !refuse.is_empty() {
-        return Err(format!("changing {} needs a restart", refuse.join(", ")));
+        return Err(ReloadRefused::NeedsRestart { fields: refuse });
     }
     let mut changes = Vec::new();
     if old.timing.stale_input_s != new.timing.stale_input_s {
@@ -2104,10 +2115,19 @@ mod tests {
         let a = GatewayConfig::reference();
         let mut b = a.clone();
         b.interfaces.gearbox = "can9".into();
-        assert!(reload_plan(&a, &b).unwrap_err().contains("interfaces"));
+        assert_eq!(
+            reload_plan(&a, &b).unwrap_err().to_string(),
+            "changing interfaces needs a restart"
+        );
         let mut b = a.clone();
         b.timing.cycle_s = 0.005;
-        assert!(reload_plan(&a, &b).unwrap_err().contains("timing.cycle_s"));
+        b.record.rotate_bytes += 1;
+        assert_eq!(
+            reload_plan(&a, &b),
+            Err(ReloadRefused::NeedsRestart {
+                fields: vec!["record", "timing.cycle_s"]
+            })
+        );
         // the synchronizer may change on a reload (it is rebuilt anyway), and the change is named
         let mut d = a.clone();
         d.controller.algorithm = "window".into();
@@ -2142,6 +2162,8 @@ mod tests {
         let mut e = a.clone();
         e.timing.stale_input_s = 1.0;
         let why = reload_plan(&a, &e).unwrap_err();
+        assert_eq!(why, ReloadRefused::AboveContract { value: 1.0 });
+        let why = why.to_string();
         assert!(
             why.contains("timing.stale_input_s") && why.contains("0.03"),
             "{why}"

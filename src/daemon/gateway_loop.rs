@@ -903,10 +903,10 @@ where
     fn apply(&mut self, p: Prepared, reply: Option<Reply>) {
         let plan = match reload_plan(&self.running, &p.config) {
             Ok(plan) => plan,
-            Err(why) => return self.refuse(reply, why),
+            Err(why) => return self.refuse(reply, why.to_string()),
         };
         if let Err(why) = self.core.reconfigure(plan.settings, Some(p.controller)) {
-            return self.refuse(reply, why);
+            return self.refuse(reply, why.to_string());
         }
         self.running = p.config;
         self.reloads_applied += 1;
