@@ -31,7 +31,19 @@ pub enum GearboxFileError {
         source: toml::de::Error,
     },
     #[error("parameter file {path}: {why}")]
-    InvalidEffect { path: String, why: String },
+    InvalidEffect {
+        path: String,
+        #[source]
+        why: dogsync_plant::bench::EffectError,
+    },
+    #[error("parameter file {path}: cannot re-read the parameters: {source}")]
+    Reread {
+        path: String,
+        source: toml::ser::Error,
+    },
+    /// The effects make the parameters leave their valid ranges (`problems` of the curve parameters).
+    #[error("parameter file {path}: with effects.supply_pressure_offset the supply is not physical: {}", problems.join("; "))]
+    Unphysical { path: String, problems: Vec<String> },
     #[error(transparent)]
     Params(#[from] ParamsError),
 }
@@ -97,9 +109,9 @@ impl GearboxFile {
             }
         };
         // the rest is a plain parameter file: parsed (and every key checked) by Params itself
-        let rest = toml::to_string(&table).map_err(|e| GearboxFileError::InvalidEffect {
+        let rest = toml::to_string(&table).map_err(|source| GearboxFileError::Reread {
             path: origin.into(),
-            why: format!("cannot re-read the parameters: {e}"),
+            source,
         })?;
         let params = Params::from_toml_str(&rest, origin)?;
         let f = GearboxFile {
@@ -109,12 +121,9 @@ impl GearboxFile {
         };
         let problems = f.curve_params().problems();
         if !problems.is_empty() {
-            return Err(GearboxFileError::InvalidEffect {
+            return Err(GearboxFileError::Unphysical {
                 path: origin.into(),
-                why: format!(
-                    "with effects.supply_pressure_offset the supply is not physical: {}",
-                    problems.join("; ")
-                ),
+                problems,
             });
         }
         Ok(f)

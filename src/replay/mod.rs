@@ -29,4 +29,10 @@ pub enum ReplayError {
     UnknownSignal(String),
     #[error("{0}")]
     Invalid(String),
+    #[error("invalid session {origin}: {problem}")]
+    Session {
+        origin: String,
+        #[source]
+        problem: session::SessionError,
+    },
 }

@@ -27,6 +27,22 @@ use serde::{Deserialize, Serialize};
 use std::path::Path;
 use std::time::Duration;
 
+/// A session file value out of its range (`key` is the dotted path, its unit the key's suffix).
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum SessionError {
+    #[error("{key} = {value} must be in [{lo}, {hi}]")]
+    OutOfRange {
+        key: &'static str,
+        value: f64,
+        lo: f64,
+        hi: f64,
+    },
+    #[error("session.engine_rpm = {rpm:?} must be increasing within [{lo}, {hi}]")]
+    EngineRpm { rpm: [f64; 2], lo: f64, hi: f64 },
+    #[error(transparent)]
+    Effect(#[from] dogsync_plant::bench::EffectError),
+}
+
 /// The session schedule.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -73,8 +89,10 @@ impl SyncSessionConfig {
     pub fn from_toml_str(text: &str, origin: &str) -> Result<Self, ReplayError> {
         let c: SyncSessionConfig = toml::from_str(text)
             .map_err(|e| ReplayError::Invalid(format!("invalid session {origin}: {e}")))?;
-        c.validate()
-            .map_err(|e| ReplayError::Invalid(format!("invalid session {origin}: {e}")))?;
+        c.validate().map_err(|problem| ReplayError::Session {
+            origin: origin.to_string(),
+            problem,
+        })?;
         Ok(c)
     }
 
@@ -85,28 +103,24 @@ impl SyncSessionConfig {
         Self::from_toml_str(&text, &path.display().to_string())
     }
 
-    pub fn validate(&self) -> Result<(), String> {
+    pub fn validate(&self) -> Result<(), SessionError> {
         let s = &self.session;
-        if !(s.duration_s.is_finite() && s.duration_s >= 2.0 && s.duration_s <= 3600.0) {
-            return Err(format!(
-                "session.duration_s = {} must be in [2, 3600]",
-                s.duration_s
-            ));
-        }
-        if !(0.0..=1.0).contains(&s.moving_fraction) {
-            return Err(format!(
-                "session.moving_fraction = {} must be in [0, 1]",
-                s.moving_fraction
-            ));
-        }
-        if !(s.engine_rpm[0] >= 900.0
-            && s.engine_rpm[1] >= s.engine_rpm[0]
-            && s.engine_rpm[1] <= 2400.0)
-        {
-            return Err(format!(
-                "session.engine_rpm = {:?} must be increasing within [900, 2400]",
-                s.engine_rpm
-            ));
+        let range = |key, value: f64, lo, hi| {
+            if value.is_finite() && (lo..=hi).contains(&value) {
+                Ok(())
+            } else {
+                Err(SessionError::OutOfRange { key, value, lo, hi })
+            }
+        };
+        range("session.duration_s", s.duration_s, 2.0, 3600.0)?;
+        range("session.moving_fraction", s.moving_fraction, 0.0, 1.0)?;
+        let (lo, hi) = (900.0, 2400.0);
+        if !(s.engine_rpm[0] >= lo && s.engine_rpm[1] >= s.engine_rpm[0] && s.engine_rpm[1] <= hi) {
+            return Err(SessionError::EngineRpm {
+                rpm: s.engine_rpm,
+                lo,
+                hi,
+            });
         }
         let n = &self.sensors;
         for (name, v, hi) in [
@@ -115,11 +129,9 @@ impl SyncSessionConfig {
             ("sensors.sample_jitter_s", n.sample_jitter_s, 0.0009),
             ("sensors.stamp_jitter_s", n.stamp_jitter_s, 0.0004),
         ] {
-            if !(v.is_finite() && (0.0..=hi).contains(&v)) {
-                return Err(format!("{name} = {v} must be in [0, {hi}]"));
-            }
+            range(name, v, 0.0, hi)?;
         }
-        self.effects.validate("effects")
+        Ok(self.effects.validate("effects")?)
     }
 
     /// The plant configuration of an episode (effects and noise from this file).
@@ -381,5 +393,46 @@ mod tests {
             .unwrap_err()
             .to_string();
         assert!(e.contains("rigg"), "{e}");
+    }
+
+    #[test]
+    fn session_problems_carry_key_value_and_range() {
+        let e = SyncSessionConfig::from_toml_str("[sensors]\nsample_jitter_s = 0.002\n", "x.toml")
+            .unwrap_err();
+        match e {
+            ReplayError::Session { origin, problem } => {
+                assert_eq!(origin, "x.toml");
+                assert_eq!(
+                    problem,
+                    SessionError::OutOfRange {
+                        key: "sensors.sample_jitter_s",
+                        value: 0.002,
+                        lo: 0.0,
+                        hi: 0.0009
+                    }
+                );
+                assert_eq!(
+                    problem.to_string(),
+                    "sensors.sample_jitter_s = 0.002 must be in [0, 0.0009]"
+                );
+            }
+            e => panic!("{e}"),
+        }
+        let c = SyncSessionConfig {
+            effects: dogsync_plant::bench::HiddenEffects {
+                chamber_leak: Some(dogsync_plant::bench::Leak { area_m2: -1.0 }),
+                ..Default::default()
+            },
+            ..Default::default()
+        };
+        assert_eq!(
+            c.validate(),
+            Err(SessionError::Effect(
+                dogsync_plant::bench::EffectError::Negative {
+                    key: "effects.chamber_leak.area_m2".into(),
+                    value: -1.0
+                }
+            ))
+        );
     }
 }

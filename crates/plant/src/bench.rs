@@ -31,8 +31,24 @@ pub enum BenchError {
     },
     #[error("invalid bench scenario {path}: {problem}")]
     Invalid { path: String, problem: String },
+    #[error("invalid bench scenario {path}: {problem}")]
+    Effect {
+        path: String,
+        #[source]
+        problem: EffectError,
+    },
     #[error("cannot encode bench frame at t = {t_s} s: {reason}")]
     Encode { t_s: f64, reason: String },
+}
+
+/// A switched-on hidden effect with a parameter out of its range; `key` is the parameter's dotted
+/// path (its unit the key's suffix).
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum EffectError {
+    #[error("{key} = {value} must be finite and >= 0")]
+    Negative { key: String, value: f64 },
+    #[error("{key} = {value} must be finite with |dp| < 4e5")]
+    SupplyOffset { key: String, value: f64 },
 }
 
 /// The session schedule.
@@ -179,7 +195,7 @@ pub struct HiddenEffects {
 
 impl HiddenEffects {
     /// Check every switched-on effect; `prefix` names the table in messages (e.g. "effects").
-    pub fn validate(&self, prefix: &str) -> Result<(), String> {
+    pub fn validate(&self, prefix: &str) -> Result<(), EffectError> {
         let e = self;
         let mut nonneg: Vec<(String, f64)> = Vec::new();
         if let Some(x) = &e.valve_dead_time {
@@ -214,17 +230,17 @@ impl HiddenEffects {
             ));
             nonneg.push((format!("{prefix}.countershaft_ripple.per_rev"), x.per_rev));
         }
-        for (name, v) in nonneg {
-            if !(v.is_finite() && v >= 0.0) {
-                return Err(format!("{name} = {v} must be finite and >= 0"));
+        for (key, value) in nonneg {
+            if !(value.is_finite() && value >= 0.0) {
+                return Err(EffectError::Negative { key, value });
             }
         }
         if let Some(x) = &e.supply_pressure_offset {
             if !(x.dp_pa.is_finite() && x.dp_pa.abs() < 4e5) {
-                return Err(format!(
-                    "{prefix}.supply_pressure_offset.dp_pa = {} must be finite with |dp| < 4e5",
-                    x.dp_pa
-                ));
+                return Err(EffectError::SupplyOffset {
+                    key: format!("{prefix}.supply_pressure_offset.dp_pa"),
+                    value: x.dp_pa,
+                });
             }
         }
         Ok(())
@@ -341,7 +357,7 @@ impl BenchConfig {
         }
         self.effects
             .validate("effects")
-            .map_err(|problem| BenchError::Invalid {
+            .map_err(|problem| BenchError::Effect {
                 path: origin.into(),
                 problem,
             })?;

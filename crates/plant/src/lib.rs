@@ -45,7 +45,7 @@ pub enum PlantError {
     #[error("plant: gear {0} is not in the gear table")]
     UnknownGear(u8),
     #[error("plant config: {0}")]
-    Effects(String),
+    Effects(#[from] bench::EffectError),
 }
 
 /// White noise on the plant's sensors (before the wire quantisation of 0.125 rpm / 0.05 kPa).
@@ -168,9 +168,7 @@ impl PlantConfig {
         }
         pos("drive_max_engine_rpm", self.drive_max_engine_rpm)?;
         pos("clutch_torque_nm", self.clutch_torque_nm)?;
-        self.effects
-            .validate("effects")
-            .map_err(PlantError::Effects)?;
+        self.effects.validate("effects")?;
         for (field, value) in [
             (
                 "sensor_noise.speed_noise_rpm",
