@@ -57,7 +57,7 @@ fn engagement_us(p: &Params) -> anyhow::Result<f64> {
 
 /// The SciPy LSODA peer (benches/peer_scipy.py) on the same case as `engagement_us`, rtol 1e-3
 /// (already within 4e-4 of the reference probability, docs/physics-validation.md); median of 11 [ms].
-fn lsoda_ms(p: &Params) -> Result<f64, String> {
+fn lsoda_ms(p: &Params) -> anyhow::Result<f64> {
     use std::io::Write;
     use std::process::{Command, Stdio};
     let have = || {
@@ -76,12 +76,12 @@ fn lsoda_ms(p: &Params) -> Result<f64, String> {
             .stderr(Stdio::null())
             .status();
         if !have() {
-            return Err(
-                "python3 with scipy and numpy is not available (pip install scipy failed)".into(),
+            anyhow::bail!(
+                "python3 with scipy and numpy is not available (pip install scipy failed)"
             );
         }
     }
-    let g = p.gear(4).map_err(|e| e.to_string())?;
+    let g = p.gear(4)?;
     let o = Options::default();
     let case = Case::at_t1(g, Rig::Bench, 0.0, 20.0, 3.0e5);
     let pp = json!({
@@ -106,29 +106,28 @@ fn lsoda_ms(p: &Params) -> Result<f64, String> {
         .stdout(Stdio::piped())
         .stderr(Stdio::piped())
         .spawn()
-        .map_err(|e| format!("python3 {}: {e}", script.display()))?;
+        .map_err(|e| anyhow::anyhow!("python3 {}: {e}", script.display()))?;
     child
         .stdin
         .take()
-        .ok_or("no stdin")?
-        .write_all(req.to_string().as_bytes())
-        .map_err(|e| e.to_string())?;
-    let out = child.wait_with_output().map_err(|e| e.to_string())?;
+        .context("no stdin")?
+        .write_all(req.to_string().as_bytes())?;
+    let out = child.wait_with_output()?;
     if !out.status.success() {
-        return Err(format!(
+        anyhow::bail!(
             "{} failed: {}",
             script.display(),
             String::from_utf8_lossy(&out.stderr)
                 .lines()
                 .last()
                 .unwrap_or("")
-        ));
+        );
     }
-    let v: Value = serde_json::from_slice(&out.stdout).map_err(|e| e.to_string())?;
+    let v: Value = serde_json::from_slice(&out.stdout)?;
     v["results"][0]["median_s"]
         .as_f64()
         .map(|s| s * 1e3)
-        .ok_or_else(|| format!("{} printed no results[0].median_s", script.display()))
+        .with_context(|| format!("{} printed no results[0].median_s", script.display()))
 }
 
 /// The thesis synchronizer's `step` (observer + look-up algorithm) over the cycles of 20 mixed
@@ -216,23 +215,22 @@ fn decode_fps(frames: &[dogsync_can::Frame]) -> f64 {
     frames.len() as f64 / t.elapsed().as_secs_f64()
 }
 
-fn cantools_fps(frames: &[dogsync_can::Frame]) -> Result<f64, String> {
+fn cantools_fps(frames: &[dogsync_can::Frame]) -> anyhow::Result<f64> {
     let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
     let script = root.join("benches/cantools_decode.py");
     let dir = std::env::temp_dir().join(format!("dogsync-bench-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).map_err(|e| e.to_string())?;
+    std::fs::create_dir_all(&dir)?;
     let log = dir.join("bench.log");
     {
-        let mut w = Writer::create(&log, None).map_err(|e| e.to_string())?;
+        let mut w = Writer::create(&log, None)?;
         for (i, f) in frames.iter().enumerate() {
             w.write(
                 Duration::from_micros(1_700_000_000_000_000 + 3333 * i as u64),
                 "vcan0",
                 f,
-            )
-            .map_err(|e| e.to_string())?;
+            )?;
         }
-        w.flush().map_err(|e| e.to_string())?;
+        w.flush()?;
     }
     let out = std::process::Command::new("python3")
         .arg(&script)
@@ -240,22 +238,22 @@ fn cantools_fps(frames: &[dogsync_can::Frame]) -> Result<f64, String> {
         .arg(root.join("dbc/vehicle.dbc"))
         .arg(root.join("dbc/gearbox.dbc"))
         .output()
-        .map_err(|e| format!("python3: {e}"))?;
+        .map_err(|e| anyhow::anyhow!("python3: {e}"))?;
     let _ = std::fs::remove_dir_all(&dir);
     if !out.status.success() {
-        return Err(format!(
+        anyhow::bail!(
             "{} failed: {}",
             script.display(),
             String::from_utf8_lossy(&out.stderr)
                 .lines()
                 .last()
                 .unwrap_or("")
-        ));
+        );
     }
-    let v: Value = serde_json::from_slice(&out.stdout).map_err(|e| e.to_string())?;
+    let v: Value = serde_json::from_slice(&out.stdout)?;
     v["decode_fps"]
         .as_f64()
-        .ok_or_else(|| "cantools_decode.py printed no decode_fps".into())
+        .context("cantools_decode.py printed no decode_fps")
 }
 
 fn diagnose_s(p: &Params) -> anyhow::Result<f64> {
@@ -285,24 +283,21 @@ pub fn run(a: Args) -> anyhow::Result<()> {
     let p = Params::thesis();
     let mut out = Map::new();
     let mut notes = Map::new();
-    let mut put = |k: &str, v: Result<f64, String>| match v {
+    let mut put = |k: &str, v: anyhow::Result<f64>| match v {
         Ok(x) => {
             out.insert(k.into(), json!(x));
         }
         Err(why) => {
             out.insert(k.into(), Value::Null);
-            notes.insert(k.into(), json!(why));
+            notes.insert(k.into(), json!(why.to_string()));
         }
     };
-    put(
-        "engagement_sim_us_median",
-        engagement_us(&p).map_err(|e| e.to_string()),
-    );
+    put("engagement_sim_us_median", engagement_us(&p));
     put("peer_lsoda_ms_median", lsoda_ms(&p));
     if a.quick {
-        put("map_400x198_s", Err("skipped (--quick)".into()));
+        put("map_400x198_s", Err(anyhow::anyhow!("skipped (--quick)")));
     } else {
-        put("map_400x198_s", map_s(&p).map_err(|e| e.to_string()));
+        put("map_400x198_s", map_s(&p));
     }
     match controller_step_ns(&p) {
         Ok((p50, p99)) => {
@@ -310,8 +305,9 @@ pub fn run(a: Args) -> anyhow::Result<()> {
             put("controller_step_ns_p99", Ok(p99));
         }
         Err(e) => {
-            put("controller_step_ns_p50", Err(e.to_string()));
-            put("controller_step_ns_p99", Err(e.to_string()));
+            let why = e.to_string();
+            put("controller_step_ns_p50", Err(anyhow::anyhow!("{why}")));
+            put("controller_step_ns_p99", Err(anyhow::anyhow!("{why}")));
         }
     }
     let frames = contract_frames(300_000).context("encoding the decode benchmark's frames")?;
@@ -321,9 +317,9 @@ pub fn run(a: Args) -> anyhow::Result<()> {
         cantools_fps(&frames[..100_000]),
     );
     if a.quick {
-        put("diagnose_60s_s", Err("skipped (--quick)".into()));
+        put("diagnose_60s_s", Err(anyhow::anyhow!("skipped (--quick)")));
     } else {
-        put("diagnose_60s_s", diagnose_s(&p).map_err(|e| e.to_string()));
+        put("diagnose_60s_s", diagnose_s(&p));
     }
     out.insert("notes".into(), Value::Object(notes));
     println!("{}", serde_json::to_string_pretty(&Value::Object(out))?);
