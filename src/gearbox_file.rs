@@ -33,13 +33,12 @@ pub enum GearboxFileError {
     #[error("parameter file {path}: {why}")]
     InvalidEffect {
         path: String,
-        #[source]
         why: dogsync_plant::bench::EffectError,
     },
-    #[error("parameter file {path}: cannot re-read the parameters: {source}")]
+    #[error("parameter file {path}: cannot re-read the parameters: {reason}")]
     Reread {
         path: String,
-        source: toml::ser::Error,
+        reason: toml::ser::Error,
     },
     /// The effects make the parameters leave their valid ranges (`problems` of the curve parameters).
     #[error("parameter file {path}: with effects.supply_pressure_offset the supply is not physical: {}", problems.join("; "))]
@@ -109,9 +108,9 @@ impl GearboxFile {
             }
         };
         // the rest is a plain parameter file: parsed (and every key checked) by Params itself
-        let rest = toml::to_string(&table).map_err(|source| GearboxFileError::Reread {
+        let rest = toml::to_string(&table).map_err(|reason| GearboxFileError::Reread {
             path: origin.into(),
-            source,
+            reason,
         })?;
         let params = Params::from_toml_str(&rest, origin)?;
         let f = GearboxFile {

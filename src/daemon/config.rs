@@ -229,7 +229,7 @@ pub enum FileProblem {
     #[error(transparent)]
     Scenario(Arc<DaemonError>),
     #[error("cannot read: {0}")]
-    Unreadable(#[source] Arc<std::io::Error>),
+    Unreadable(Arc<std::io::Error>),
     #[error("not in the in-memory file set (no such file)")]
     NotInMemory,
 }
@@ -260,16 +260,11 @@ pub enum Fault {
         known: &'static [&'static str],
     },
     #[error("= {}: {problem}", path.display())]
-    File {
-        path: PathBuf,
-        #[source]
-        problem: FileProblem,
-    },
+    File { path: PathBuf, problem: FileProblem },
     /// The field's file together with the file of field `with` (the two DBC files).
     #[error("+ {with}: {problem}")]
     Contract {
         with: &'static str,
-        #[source]
         problem: FileProblem,
     },
     #[error("= {}: directory {} does not exist", file.display(), dir.display())]
@@ -314,7 +309,6 @@ pub enum ConfigProblem {
     Invalid {
         from: Source,
         key: String,
-        #[source]
         fault: Fault,
     },
 }

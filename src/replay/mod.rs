@@ -32,7 +32,6 @@ pub enum ReplayError {
     #[error("invalid session {origin}: {problem}")]
     Session {
         origin: String,
-        #[source]
         problem: session::SessionError,
     },
 }

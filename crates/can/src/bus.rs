@@ -35,11 +35,7 @@ pub enum BusError {
     Unsupported { bus: String, what: String },
     /// A frame that the socket cannot carry, or read bytes that are no frame.
     #[error("bus {bus}: {reason} is not supported")]
-    Frame {
-        bus: String,
-        #[source]
-        reason: ConvertError,
-    },
+    Frame { bus: String, reason: ConvertError },
     #[error("bus {bus}: {source}")]
     Candump { bus: String, source: CandumpError },
 }

@@ -15,11 +15,7 @@ use std::time::Duration;
 #[derive(Debug, thiserror::Error)]
 pub enum CandumpError {
     #[error("line {line}: {reason}")]
-    Line {
-        line: u64,
-        #[source]
-        reason: LineError,
-    },
+    Line { line: u64, reason: LineError },
     #[error("line {line}: longer than the {cap}-byte line cap")]
     TooLong { line: u64, cap: usize },
     #[error("reading candump log: {0}")]
@@ -29,7 +25,8 @@ pub enum CandumpError {
 }
 
 /// Why one candump line (or one `ID#DATA` frame text) does not parse; the texts quoted are the
-/// offending tokens of the line.
+/// offending tokens of the line. [`CandumpError::Line`] carries it as `reason` and prints it in its
+/// own message (so it is not also the error's `source`: a report would print it twice).
 #[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
 pub enum LineError {
     #[error("identifier {text:?} is not hexadecimal")]

@@ -98,7 +98,6 @@ pub enum CodecError {
     BadValue {
         message: String,
         signal: String,
-        #[source]
         reason: ValueError,
     },
     #[error("message {message}: the checksum is computed by the codec and cannot be given")]

@@ -32,11 +32,7 @@ pub enum BenchError {
     #[error("invalid bench scenario {path}: {problem}")]
     Invalid { path: String, problem: String },
     #[error("invalid bench scenario {path}: {problem}")]
-    Effect {
-        path: String,
-        #[source]
-        problem: EffectError,
-    },
+    Effect { path: String, problem: EffectError },
     #[error("cannot encode bench frame at t = {t_s} s: {reason}")]
     Encode { t_s: f64, reason: String },
 }

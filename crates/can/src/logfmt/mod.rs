@@ -69,7 +69,6 @@ pub enum LogError {
         format: Format,
         line: u64,
         offset: u64,
-        #[source]
         reason: asc::AscLineError,
     },
     /// A record of an MF4 CAN channel group (the group's block at `offset`) does not decode.
@@ -77,7 +76,6 @@ pub enum LogError {
     Record {
         format: Format,
         offset: u64,
-        #[source]
         reason: mf4::RecordError,
     },
     #[error(transparent)]
