@@ -321,24 +321,22 @@ impl GatewayCore {
         wire: Wire,
         ctrl: Box<dyn Controller>,
     ) -> Result<Self, DaemonError> {
-        let gate = Gate::new(&s.gate_config(), &wire.codec)
-            .map_err(|e| DaemonError::Contract(format!("TX gate: {e}")))?;
+        let gate = Gate::new(&s.gate_config(), &wire.codec).map_err(DaemonError::TxGate)?;
         let bit = |sig: &str| {
             gate.permit_bits("GW_CSB_CMD", &[sig])
-                .map_err(|e| DaemonError::Contract(format!("TX gate: {e}")))
+                .map_err(DaemonError::TxGate)
         };
         let (duty_bit, enable_bit) = (bit("CsbSolenoidDuty")?, bit("DogEnable")?);
         let mut claimer = AddressClaimer::new(Name(s.name), s.address, (128, 247))
-            .map_err(|e| DaemonError::Contract(format!("j1939.address: {e}")))?;
+            .map_err(DaemonError::Address)?;
         // the gearbox I/O unit's address is not an alternative (nor the console's or the engine's)
         claimer.reserve(&[s.io_unit_sa, s.shift_console_sa, s.engine_sa]);
-        let tc1_filter = Tc1Filter::from_codec(&wire.codec)
-            .map_err(|e| DaemonError::Contract(format!("TC1: {e}")))?;
+        let tc1_filter = Tc1Filter::from_codec(&wire.codec).map_err(DaemonError::Tc1)?;
         let tc1_id = wire
             .codec
             .message_id("TC1")
             .map(|id| wire.codec.message(id).id)
-            .map_err(|e| DaemonError::Contract(format!("TC1: {e}")))?;
+            .map_err(DaemonError::Tc1)?;
         let tc1 = Tc1Policy::new(tc1_id, s.address, s.shift_console_sa);
         let auth = Authority::new(s.stale_input, s.stale_status, s.interlocks);
         Ok(Self {

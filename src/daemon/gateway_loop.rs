@@ -424,7 +424,7 @@ where
     let tc1 = match tc1 {
         Some(open_port) => {
             let fw = Tc1Forwarder::new(&settings, tc1_wire, core.tc1_destination())
-                .map_err(|e| DaemonError::Contract(format!("TC1 fast path: {e}")))?;
+                .map_err(DaemonError::Tc1FastPath)?;
             let record = opts.record.as_ref().map(|w| Tc1Record {
                 writer: w.clone(),
                 vehicle: cfg.interfaces.vehicle.clone(),

@@ -26,8 +26,15 @@ pub enum DaemonError {
     },
     #[error("cannot read scenario {path}: {reason}")]
     ScenarioRead { path: String, reason: String },
-    #[error("CAN contract: {0}")]
-    Contract(String),
+    /// The contract DBC files do not give the TX gate its allowlist.
+    #[error("CAN contract: TX gate: {0}")]
+    TxGate(dogsync_can::gate::Rejection),
+    #[error("CAN contract: j1939.address: {0}")]
+    Address(dogsync_can::j1939::J1939Error),
+    #[error("CAN contract: TC1: {0}")]
+    Tc1(dogsync_can::codec::CodecError),
+    #[error("CAN contract: TC1 fast path: {0}")]
+    Tc1FastPath(tc1_forward::Tc1Drop),
     #[error("CAN contract: {0}")]
     Wire(#[from] dogsync_can::wire::WireError),
     #[error("gateway set-up: {0}")]

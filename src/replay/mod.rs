@@ -25,8 +25,15 @@ pub enum ReplayError {
         frame: u64,
         source: BusError,
     },
-    #[error("{0}")]
-    UnknownSignal(String),
+    /// A signal name in no message of the DBC files; `close` are the nearest `Message.Signal` names.
+    #[error("unknown signal {name:?} ({})", if close.is_empty() { "no similar names in the DBC".to_string() } else { format!("close matches: {}", close.join(", ")) })]
+    UnknownSignal { name: String, close: Vec<String> },
+    /// A bare signal name that several messages define; `candidates` are the `Message.Signal` forms.
+    #[error("signal {name:?} is in several messages; write one of: {}", candidates.join(", "))]
+    AmbiguousSignal {
+        name: String,
+        candidates: Vec<String>,
+    },
     #[error("{0}")]
     Invalid(String),
     #[error("invalid session {origin}: {problem}")]

@@ -92,22 +92,16 @@ pub fn resolve(codec: &Codec, names: &[String]) -> Result<Vec<(SigRef, String)>,
         match hits.len() {
             1 => out.extend(hits),
             0 => {
-                let close = close_matches(codec, name);
-                let hint = if close.is_empty() {
-                    "no similar names in the DBC".to_string()
-                } else {
-                    format!("close matches: {}", close.join(", "))
-                };
-                return Err(ReplayError::UnknownSignal(format!(
-                    "unknown signal {name:?} ({hint})"
-                )));
+                return Err(ReplayError::UnknownSignal {
+                    name: name.to_string(),
+                    close: close_matches(codec, name),
+                });
             }
             _ => {
-                let all: Vec<String> = hits.into_iter().map(|h| h.1).collect();
-                return Err(ReplayError::UnknownSignal(format!(
-                    "signal {name:?} is in several messages; write one of: {}",
-                    all.join(", ")
-                )));
+                return Err(ReplayError::AmbiguousSignal {
+                    name: name.to_string(),
+                    candidates: hits.into_iter().map(|h| h.1).collect(),
+                });
             }
         }
     }
@@ -212,6 +206,32 @@ mod tests {
         );
         let e = resolve(&c, &["Zzzzqqq".into()]).unwrap_err().to_string();
         assert!(e.contains("no similar names"), "{e}");
+    }
+
+    #[test]
+    fn refused_names_carry_the_name_and_the_candidates() {
+        let c = Codec::contract();
+        match resolve(&c, &["InputShaftSped".into()]) {
+            Err(ReplayError::UnknownSignal { name, close }) => {
+                assert_eq!(name, "InputShaftSped");
+                assert!(
+                    close.iter().any(|n| n == "GBX_SENSORS.InputShaftSpeed"),
+                    "{close:?}"
+                );
+            }
+            other => panic!("{other:?}"),
+        }
+        match resolve(&c, &["Counter".into()]) {
+            Err(ReplayError::AmbiguousSignal { name, candidates }) => {
+                assert_eq!(name, "Counter");
+                assert!(candidates.len() >= 2, "{candidates:?}");
+                assert!(
+                    candidates.iter().all(|n| n.ends_with(".Counter")),
+                    "{candidates:?}"
+                );
+            }
+            other => panic!("{other:?}"),
+        }
     }
 
     #[test]

@@ -82,8 +82,8 @@ pub enum LogError {
     Candump(#[from] CandumpError),
     #[error("{0}")]
     Io(#[from] std::io::Error),
-    #[error("{0}")]
-    Channel(String),
+    #[error(transparent)]
+    Channel(#[from] ChannelError),
     #[error("a {format} cannot hold {what}")]
     Unsupported { format: Format, what: String },
     #[error("{path}: {summary}; {looks}")]
@@ -91,6 +91,27 @@ pub enum LogError {
         path: String,
         summary: String,
         looks: String,
+    },
+}
+
+/// A `--map`/channel mapping that cannot be used.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+pub enum ChannelError {
+    #[error("channel mapping {spec:?} is not CHANNEL=INTERFACE (for example 1=can0)")]
+    NotAPair { spec: String },
+    #[error("channel {text:?} in {spec:?} is not a channel number 0..65535")]
+    NotANumber { text: String, spec: String },
+    #[error("channel {channel} is mapped twice ({first} and {second})")]
+    ChannelTwice {
+        channel: u16,
+        first: IfName,
+        second: IfName,
+    },
+    #[error("interface {iface} is mapped to two channels ({first} and {second})")]
+    IfaceTwice {
+        iface: IfName,
+        first: u16,
+        second: u16,
     },
 }
 
@@ -127,17 +148,17 @@ impl ChannelMap {
 
     /// One `N=NAME` pair.
     pub fn add_spec(&mut self, part: &str) -> Result<(), LogError> {
-        let (n, name) = part.split_once('=').ok_or_else(|| {
-            LogError::Channel(format!(
-                "channel mapping {part:?} is not CHANNEL=INTERFACE (for example 1=can0)"
-            ))
+        let (n, name) = part.split_once('=').ok_or_else(|| ChannelError::NotAPair {
+            spec: part.to_string(),
         })?;
-        let ch: u16 = n.trim().parse().ok().ok_or_else(|| {
-            LogError::Channel(format!(
-                "channel {:?} in {part:?} is not a channel number 0..65535",
-                n.trim()
-            ))
-        })?;
+        let ch: u16 = n
+            .trim()
+            .parse()
+            .ok()
+            .ok_or_else(|| ChannelError::NotANumber {
+                text: n.trim().to_string(),
+                spec: part.to_string(),
+            })?;
         let iface = IfName::new(name.trim())?;
         self.add(ch, iface)
     }
@@ -145,14 +166,20 @@ impl ChannelMap {
     /// Map channel `ch` to `iface`; a channel or interface given twice is an error.
     pub fn add(&mut self, ch: u16, iface: IfName) -> Result<(), LogError> {
         if let Some((_, i)) = self.given.iter().find(|(c, _)| *c == ch) {
-            return Err(LogError::Channel(format!(
-                "channel {ch} is mapped twice ({i} and {iface})"
-            )));
+            return Err(ChannelError::ChannelTwice {
+                channel: ch,
+                first: *i,
+                second: iface,
+            }
+            .into());
         }
         if let Some((c, _)) = self.given.iter().find(|(_, i)| *i == iface) {
-            return Err(LogError::Channel(format!(
-                "interface {iface} is mapped to two channels ({c} and {ch})"
-            )));
+            return Err(ChannelError::IfaceTwice {
+                iface,
+                first: *c,
+                second: ch,
+            }
+            .into());
         }
         self.given.push((ch, iface));
         Ok(())
@@ -572,6 +599,41 @@ fn _assert_traits() {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn channel_mapping_errors_name_the_channel_and_interfaces() {
+        let can = |s: &str| IfName::new(s).unwrap();
+        match ChannelMap::parse("1=can0,1=can1") {
+            Err(LogError::Channel(e)) => {
+                assert_eq!(
+                    e,
+                    ChannelError::ChannelTwice {
+                        channel: 1,
+                        first: can("can0"),
+                        second: can("can1")
+                    }
+                );
+                assert_eq!(e.to_string(), "channel 1 is mapped twice (can0 and can1)");
+            }
+            other => panic!("{other:?}"),
+        }
+        match ChannelMap::parse("1=can0,2=can0") {
+            Err(LogError::Channel(ChannelError::IfaceTwice {
+                iface,
+                first,
+                second,
+            })) => {
+                assert_eq!((iface, first, second), (can("can0"), 1, 2))
+            }
+            other => panic!("{other:?}"),
+        }
+        match ChannelMap::parse("x=can0") {
+            Err(LogError::Channel(ChannelError::NotANumber { text, spec })) => {
+                assert_eq!((text.as_str(), spec.as_str()), ("x", "x=can0"))
+            }
+            other => panic!("{other:?}"),
+        }
+    }
 
     #[test]
     fn civil_round_trip() {
