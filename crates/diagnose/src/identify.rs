@@ -5,7 +5,7 @@ use super::effects::nominal_fields;
 use super::fit::{estimate_jitter, estimate_noise, fit, Ctx, FitResult, Noise};
 use super::segment::{segments, Segment};
 use super::simulate::{simulate, ModelConsts, ModelParams};
-use super::{DiagnoseError, Recording};
+use super::{DiagnoseError, IdentifyError, Recording};
 use dogsync_physics::params::Params;
 use rayon::prelude::*;
 use serde::Serialize;
@@ -240,10 +240,12 @@ pub fn direct(
         }
     }
     if xs.len() < 20 {
-        return Err(DiagnoseError::Identify(format!(
-            "only {} coast-down samples with the chamber at ambient (need 20)",
-            xs.len()
-        )));
+        return Err(IdentifyError::TooFewSamples {
+            what: "coast-down samples with the chamber at ambient",
+            found: xs.len(),
+            need: 20,
+        }
+        .into());
     }
     let n = xs.len() as f64;
     let xm = xs.iter().sum::<f64>() / n;
@@ -291,10 +293,12 @@ pub fn direct(
         }
     }
     if cs.len() < 5 {
-        return Err(DiagnoseError::Identify(format!(
-            "only {} brake-pulse samples above 1 bar gauge (need 5)",
-            cs.len()
-        )));
+        return Err(IdentifyError::TooFewSamples {
+            what: "brake-pulse samples above 1 bar gauge",
+            found: cs.len(),
+            need: 5,
+        }
+        .into());
     }
     let c_csb = mean_se(&cs);
 
@@ -356,9 +360,7 @@ pub fn identify_rig(
     let consts = ModelConsts::for_rig(p, rec.split_high.unwrap_or(false), rig);
     let segs = segments(rec, p.dog.t_fly_s);
     if segs.is_empty() {
-        return Err(DiagnoseError::NoSegments(
-            "no stretch with the clutch fully open in neutral of at least 0.5 s".into(),
-        ));
+        return Err(DiagnoseError::NoSegments);
     }
     let noise = estimate_noise(rec, &segs);
     let nominal = ModelParams::nominal(p);

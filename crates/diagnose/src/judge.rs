@@ -467,10 +467,10 @@ pub fn diagnose_rig(
     let pressure = rec.p.is_some();
     let segs = id.segments.clone();
     if segs.len() < 2 {
-        return Err(DiagnoseError::NoSegments(format!(
-            "{} modelled stretch(es); at least 2 are needed to hold one out",
-            segs.len()
-        )));
+        return Err(DiagnoseError::FewSegments {
+            found: segs.len(),
+            need: 2,
+        });
     }
     let ctx = Ctx::new(rec, &id.consts, id.noise);
     // locate on the nominal model identified from all segments

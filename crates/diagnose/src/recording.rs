@@ -82,10 +82,11 @@ impl RecordingBuilder {
 
     pub fn finish(self, origin: &str) -> Result<Recording, DiagnoseError> {
         if self.t.len() < 50 {
-            return Err(DiagnoseError::Empty(format!(
-                "{origin}: {} GBX_SENSORS frames (need at least 50)",
-                self.t.len()
-            )));
+            return Err(DiagnoseError::Empty {
+                origin: origin.to_string(),
+                frames: self.t.len(),
+                need: 50,
+            });
         }
         let n_p = self.p.iter().filter(|x| x.is_some()).count();
         // a sensor counts as fitted when most frames carry a value; missing frames are filled by the

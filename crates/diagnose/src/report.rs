@@ -3,7 +3,7 @@
 
 use super::identify::Identified;
 use super::judge::Diagnosis;
-use super::{DiagnoseError, Recording};
+use super::{DiagnoseError, IdentifyError, Recording};
 use dogsync_base::svg::{Figure, Panel};
 use dogsync_physics::params::{rad_s_to_rpm, Params};
 use dogsync_plant::bench::HiddenEffects;
@@ -185,15 +185,11 @@ pub fn params_toml(d: &Diagnosis, p: &Params, origin: &str) -> Result<String, Di
     }
     let problems = q.problems();
     if !problems.is_empty() {
-        return Err(DiagnoseError::Identify(format!(
-            "the identified parameters are not physical: {}",
-            problems.join("; ")
-        )));
+        return Err(IdentifyError::Unphysical { problems }.into());
     }
     let fx = plant_effects(d);
-    fx.validate("effects").map_err(|why| {
-        DiagnoseError::Identify(format!("the identified effects are not physical: {why}"))
-    })?;
+    fx.validate("effects")
+        .map_err(IdentifyError::UnphysicalEffects)?;
     let write_err = |e: toml::ser::Error| DiagnoseError::Write {
         path: origin.into(),
         reason: e.to_string(),

@@ -76,10 +76,12 @@ fn golden_max(mut lo: f64, mut hi: f64, iters: usize, f: impl Fn(f64) -> f64) ->
 /// Diagnose engagement statistics.
 pub fn diagnose_stats(file: &Path, p: &Params) -> Result<Value, DiagnoseError> {
     let t0 = std::time::Instant::now();
-    let classes = load_csv(file).map_err(|e| DiagnoseError::Stats(e.to_string()))?;
+    let classes = load_csv(file)?;
     for c in &classes {
-        p.gear(c.gear)
-            .map_err(|e| DiagnoseError::Stats(format!("{}: {e}", file.display())))?;
+        p.gear(c.gear).map_err(|reason| DiagnoseError::StatsGear {
+            file: file.to_path_buf(),
+            reason,
+        })?;
     }
     let delta = p.stats.delta_conf;
     let points = dogsync_physics::stats::POINTS_PER_CLASS;
