@@ -7,7 +7,7 @@
 use dogsync::sim::{self, Scenario};
 use dogsync_physics::params::{Params, Rig};
 use dogsync_sync::curves::{self, CurveSettings};
-use dogsync_sync::{baselines, bench};
+use dogsync_sync::{baselines, timing};
 use std::alloc::{GlobalAlloc, Layout, System};
 use std::sync::atomic::{AtomicU64, Ordering};
 
@@ -45,10 +45,10 @@ fn main() {
             .unwrap();
         let mut ns: Vec<f64> = Vec::with_capacity(rec.len() * 5);
         let a0 = ALLOCS.load(Ordering::Relaxed);
-        let sink = bench::time_steps(&mut *c, &rec, 5, &mut ns);
+        let sink = timing::time_steps(&mut *c, &rec, 5, &mut ns);
         // `ns` was reserved up front, so every allocation counted here happened inside `step`
         let allocs = ALLOCS.load(Ordering::Relaxed) - a0;
-        let q = bench::quantiles(&mut ns).expect("recorded cycles");
+        let q = timing::quantiles(&mut ns).expect("recorded cycles");
         println!(
             "  {name:9} p50 {:6.2} µs  p99 {:6.2} µs  max {:7.2} µs  heap allocations in step: {allocs}  (checksum {sink:.0})",
             q.p50 / 1000.0,

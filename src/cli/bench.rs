@@ -134,7 +134,7 @@ fn lsoda_ms(p: &Params) -> anyhow::Result<f64> {
 /// closed-loop shifts (vehicle), replayed 3 times: (p50, p99) [ns] per step.
 fn controller_step_ns(p: &Params) -> anyhow::Result<(f64, f64)> {
     use dogsync::sim::{self, Scenario};
-    use dogsync_sync::{baselines, bench, curves};
+    use dogsync_sync::{baselines, curves, timing};
     let lut = curves::generate(
         p,
         &[Rig::Vehicle],
@@ -147,8 +147,8 @@ fn controller_step_ns(p: &Params) -> anyhow::Result<(f64, f64)> {
     let mut c = baselines::by_name("thesis", p, &lut, Rig::Vehicle)?
         .context("the thesis algorithm is registered")?;
     let mut ns = Vec::new();
-    black_box(bench::time_steps(&mut *c, &rec, 3, &mut ns));
-    let q = bench::quantiles(&mut ns).context("no controller cycles were recorded")?;
+    black_box(timing::time_steps(&mut *c, &rec, 3, &mut ns));
+    let q = timing::quantiles(&mut ns).context("no controller cycles were recorded")?;
     Ok((q.p50, q.p99))
 }
 

@@ -4,12 +4,12 @@
 //!
 //! May use `dogsync-base` and `dogsync-physics`; no CAN, no tokio, no I/O but loading a look-up table.
 pub mod baselines;
-pub mod bench;
 pub mod curves;
 pub mod lut;
 pub mod observer;
 pub mod stuck;
 pub mod synchronizer;
+pub mod timing;
 
 pub use synchronizer::{Controller, SyncInputs, SyncMode, SyncOutputs, SyncPhase, Synchronizer};
 
