@@ -3,7 +3,9 @@
 
 use anyhow::Context;
 use dogsync_base::svg::{Figure, Panel};
-use dogsync_physics::stats::{self, ClassMean, ClassResult, Clip, StatsOptions};
+use dogsync_physics::engagement_stats::{
+    self as stats, ClassMean, ClassResult, Clip, StatsOptions,
+};
 use serde_json::json;
 use std::path::PathBuf;
 

@@ -43,7 +43,7 @@ pub enum DiagnoseError {
     #[error("cannot write {path}: {reason}")]
     Write { path: String, reason: String },
     #[error("statistics: {0}")]
-    Stats(#[from] dogsync_physics::stats::StatsError),
+    Stats(#[from] dogsync_physics::engagement_stats::EngagementStatsError),
     #[error("statistics: {}: {reason}", file.display())]
     StatsGear {
         file: std::path::PathBuf,

@@ -3,13 +3,13 @@
 //! `friction_loss` effect (the numerical model with the countershaft losses a + b ω_cs), fit a and b from
 //! the statistics alone where the likelihood allows it, and report the log-likelihood gain.
 //!
-//! Reuses `physics::stats` (class means, intervals, binomial log-likelihood) and the numerical model.
+//! Reuses `physics::engagement_stats` (class means, intervals, binomial log-likelihood) and the numerical model.
 
 use super::DiagnoseError;
 use dogsync_physics::analytical;
 use dogsync_physics::numerical::{self, Case, Options};
 use dogsync_physics::params::{Params, Rig};
-use dogsync_physics::stats::{evaluate, load_csv, Class, ClassResult};
+use dogsync_physics::engagement_stats::{evaluate, load_csv, Class, ClassResult};
 use rayon::prelude::*;
 use serde_json::{json, Value};
 use std::path::Path;
@@ -84,7 +84,7 @@ pub fn diagnose_stats(file: &Path, p: &Params) -> Result<Value, DiagnoseError> {
         })?;
     }
     let delta = p.stats.delta_conf;
-    let points = dogsync_physics::stats::POINTS_PER_CLASS;
+    let points = dogsync_physics::engagement_stats::POINTS_PER_CLASS;
     // nominal: the analytical model (no losses)
     let ana: Vec<ClassResult> = classes
         .iter()

@@ -5,10 +5,10 @@
 //! a parameter file, no tokio; may use only `dogsync-base`.
 pub mod analytical;
 pub mod chamber;
+pub mod engagement_stats;
 pub mod map;
 pub mod numerical;
 pub mod params;
 pub mod pneumatics;
 pub mod reference;
 pub mod reverse;
-pub mod stats;

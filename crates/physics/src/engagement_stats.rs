@@ -10,7 +10,7 @@ use std::path::Path;
 
 /// Errors of reading the engagement statistics.
 #[derive(Debug, thiserror::Error)]
-pub enum StatsError {
+pub enum EngagementStatsError {
     #[error("cannot read {path}: {source}")]
     Io {
         path: String,
@@ -41,7 +41,7 @@ pub struct Class {
 }
 
 /// Parse the CSV (`gear,class_low_rad_s,class_high_rad_s,trials,successes`, `#` comments, one header).
-pub fn parse_csv(text: &str, path: &str) -> Result<Vec<Class>, StatsError> {
+pub fn parse_csv(text: &str, path: &str) -> Result<Vec<Class>, EngagementStatsError> {
     let mut out = Vec::new();
     let mut header = false;
     for (k, raw) in text.lines().enumerate() {
@@ -50,7 +50,7 @@ pub fn parse_csv(text: &str, path: &str) -> Result<Vec<Class>, StatsError> {
         if l.is_empty() || l.starts_with('#') {
             continue;
         }
-        let err = |why: String| StatsError::Parse {
+        let err = |why: String| EngagementStatsError::Parse {
             path: path.to_string(),
             line,
             why,
@@ -76,13 +76,13 @@ pub fn parse_csv(text: &str, path: &str) -> Result<Vec<Class>, StatsError> {
         if f.len() != 5 {
             return Err(err(format!("expected 5 fields, found {}", f.len())));
         }
-        let num = |i: usize, name: &str| -> Result<f64, StatsError> {
+        let num = |i: usize, name: &str| -> Result<f64, EngagementStatsError> {
             f[i].parse::<f64>()
                 .ok()
                 .filter(|x| x.is_finite())
                 .ok_or_else(|| err(format!("{name} = {:?} is not a number", f[i])))
         };
-        let int = |i: usize, name: &str| -> Result<u32, StatsError> {
+        let int = |i: usize, name: &str| -> Result<u32, EngagementStatsError> {
             f[i].parse::<u32>()
                 .map_err(|_| err(format!("{name} = {:?} is not a non-negative integer", f[i])))
         };
@@ -111,7 +111,7 @@ pub fn parse_csv(text: &str, path: &str) -> Result<Vec<Class>, StatsError> {
         out.push(c);
     }
     if out.is_empty() {
-        return Err(StatsError::Empty {
+        return Err(EngagementStatsError::Empty {
             path: path.to_string(),
         });
     }
@@ -119,9 +119,9 @@ pub fn parse_csv(text: &str, path: &str) -> Result<Vec<Class>, StatsError> {
 }
 
 /// Read and parse the CSV file.
-pub fn load_csv(path: &Path) -> Result<Vec<Class>, StatsError> {
+pub fn load_csv(path: &Path) -> Result<Vec<Class>, EngagementStatsError> {
     let name = path.display().to_string();
-    let text = std::fs::read_to_string(path).map_err(|e| StatsError::Io {
+    let text = std::fs::read_to_string(path).map_err(|e| EngagementStatsError::Io {
         path: name.clone(),
         source: e,
     })?;
@@ -205,17 +205,17 @@ impl Default for StatsOptions {
 
 impl StatsOptions {
     /// Check the options (bad value → error naming it).
-    pub fn validate(&self) -> Result<(), StatsError> {
+    pub fn validate(&self) -> Result<(), EngagementStatsError> {
         if let ClassMean::Uniform { points } = self.mean {
             if !(1..=100_000).contains(&points) {
-                return Err(StatsError::BadOption(format!(
+                return Err(EngagementStatsError::BadOption(format!(
                     "points per class = {points} must be in 1..=100000"
                 )));
             }
         }
         if let Clip::Eps(e) = self.clip {
             if !(e > 0.0 && e < 0.5) {
-                return Err(StatsError::BadOption(format!(
+                return Err(EngagementStatsError::BadOption(format!(
                     "clip epsilon = {e} must be in (0, 0.5)"
                 )));
             }
@@ -313,7 +313,11 @@ pub fn report(p: &Params, classes: &[Class]) -> Result<Report, crate::params::Pa
 }
 
 /// Compute both models' class results with explicit readings.
-pub fn report_with(p: &Params, classes: &[Class], o: &StatsOptions) -> Result<Report, StatsError> {
+pub fn report_with(
+    p: &Params,
+    classes: &[Class],
+    o: &StatsOptions,
+) -> Result<Report, EngagementStatsError> {
     o.validate()?;
     let mut ana = Vec::new();
     let mut num = Vec::new();
