@@ -318,7 +318,7 @@ fn corrupted_frames_are_dropped_and_counted_not_misread() {
 #[test]
 fn statistics_mode_names_friction_loss_on_the_thesis_data() {
     let file = Path::new(env!("CARGO_MANIFEST_DIR")).join("data/engagement_statistics.csv");
-    let v = dogsync_diagnose::stats::diagnose_stats(&file, &Params::thesis()).unwrap();
+    let v = dogsync_diagnose::engagement_fit::diagnose_stats(&file, &Params::thesis()).unwrap();
     assert_eq!(v["verdict"], "effect", "{}", v["explanation"]);
     assert_eq!(v["effects"][0]["id"], "friction_loss");
     let gain = v["loglik_gain"].as_f64().unwrap();

@@ -54,7 +54,7 @@ pub fn run(a: Args) -> anyhow::Result<()> {
         if a.log.is_some() {
             bail!("give either a LOG or --stats FILE, not both");
         }
-        let v = dogsync_diagnose::stats::diagnose_stats(file, &p)?;
+        let v = dogsync_diagnose::engagement_fit::diagnose_stats(file, &p)?;
         if a.json {
             println!("{}", serde_json::to_string_pretty(&v)?);
         } else {

@@ -10,6 +10,7 @@
 
 pub mod calibrate;
 pub mod effects;
+pub mod engagement_fit;
 pub mod fit;
 pub mod identify;
 pub mod judge;
@@ -18,7 +19,6 @@ pub mod recording;
 pub mod report;
 pub mod segment;
 pub mod simulate;
-pub mod stats;
 
 pub use recording::Recording;
 

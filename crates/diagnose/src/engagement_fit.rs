@@ -7,9 +7,9 @@
 
 use super::DiagnoseError;
 use dogsync_physics::analytical;
+use dogsync_physics::engagement_stats::{evaluate, load_csv, Class, ClassResult};
 use dogsync_physics::numerical::{self, Case, Options};
 use dogsync_physics::params::{Params, Rig};
-use dogsync_physics::engagement_stats::{evaluate, load_csv, Class, ClassResult};
 use rayon::prelude::*;
 use serde_json::{json, Value};
 use std::path::Path;
