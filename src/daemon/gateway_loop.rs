@@ -31,9 +31,9 @@ use dogsync_sync::lut::Lut;
 use dogsync_sync::Controller;
 
 use super::config::GatewayConfig;
+use super::cycle_stats::{CycleReport, CycleStats};
 use super::gateway::{reload_plan, CoreSettings, Counters, Event, GatewayCore, Outbox, Side};
 use super::notify::Notifier;
-use super::stats::{CycleReport, CycleStats};
 use super::tc1_forward::Tc1Forwarder;
 use super::tc1_path::{PortOpener, Tc1Event, Tc1Path, Tc1Record};
 use super::DaemonError;

@@ -2,6 +2,7 @@
 //! the tokio shells in `cli::gateway` / `cli::plant` drive over a `Bus`.
 
 pub mod config;
+pub mod cycle_stats;
 pub mod gateway;
 pub mod gateway_loop;
 pub mod notify;
@@ -10,7 +11,6 @@ pub mod plant_loop;
 pub mod safety;
 pub mod scenario;
 pub mod schedule;
-pub mod stats;
 pub mod tc1_forward;
 pub mod tc1_path;
 
