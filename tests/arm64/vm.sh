@@ -102,20 +102,8 @@ fi
 [ -x "$bin" ] || { echo "arm64vm: no aarch64 dogsync at $bin"; echo "arm64vm: 0 passed, 1 failed"; exit 1; }
 
 # ---- initramfs ------------------------------------------------------------------------------------
-want="virtio_pci 9p 9pnet_virtio can can_raw vcan"
-declare -A modpath=() seen=()
-while IFS= read -r f; do n=$(basename "$f" .ko); modpath[${n//-/_}]=$f; done < <(find "$moddir/kernel" -name '*.ko')
-order=()
-moddeps() { tr '\0' '\n' <"${modpath[$1]}" | sed -n 's/^depends=//p' | head -1 | tr ',' ' '; }
-visit() {
-  local m=${1//-/_} d
-  [ -n "${seen[$m]:-}" ] && return 0
-  seen[$m]=1
-  [ -n "${modpath[$m]:-}" ] || { echo "arm64vm: module $m not in $kver"; exit 1; }
-  for d in $(moddeps "$m"); do visit "$d"; done
-  order+=("$m")
-}
-for m in $want; do visit "$m"; done
+. tests/vcan/kmod.sh
+kmod_resolve "$moddir" virtio_pci 9p 9pnet_virtio can can_raw vcan
 ird=$WORK/initramfs
 rm -rf "$ird"; mkdir -p "$ird"/{bin,proc,sys,dev,tmp,results,lib/modules,lib/aarch64-linux-gnu,repo}
 cp "$bbroot/bin/busybox" "$ird/bin/busybox"
@@ -133,8 +121,7 @@ for b in "$ird/bin/dogsync" "$ird/bin/candump"; do
   done
 done
 cp -r config dbc scenarios "$ird/repo/"
-for m in "${order[@]}"; do cp "${modpath[$m]}" "$ird/lib/modules/$m.ko"; done
-printf '%s\n' "${order[@]}" >"$ird/modules.order"
+kmod_install "$ird"
 cp tests/arm64/vm-init.sh "$ird/init"; chmod +x "$ird/init"
 log "initramfs built $(( $(date +%s) - t0 )) s after the start"
 (cd "$ird" && find . | cpio -o -H newc --quiet) | gzip -1 >"$WORK/initramfs.cpio.gz"
@@ -158,7 +145,7 @@ wrap=(timeout "${ARM64VM_TIMEOUT:-600}")
 [ -n "$lock" ] && wrap=(flock "$lock" "${wrap[@]}")
 [ "$(id -u)" = 0 ] && ARM64VM_NICE=${ARM64VM_NICE--10}
 [ -n "${ARM64VM_NICE:-}" ] && wrap=(nice -n "$ARM64VM_NICE" "${wrap[@]}")
-log "booting $kver ($(basename "$vmlinuz")) on qemu-system-aarch64 -M virt -cpu ${ARM64VM_CPU:-cortex-a57} -smp ${ARM64VM_SMP:-2}, TCG; modules: ${order[*]}${lock:+; waiting for $lock}"
+log "booting $kver ($(basename "$vmlinuz")) on qemu-system-aarch64 -M virt -cpu ${ARM64VM_CPU:-cortex-a57} -smp ${ARM64VM_SMP:-2}, TCG; modules: ${kmod_order[*]}${lock:+; waiting for $lock}"
 log "host: $(nproc) cores, load average $(cut -d' ' -f1-3 /proc/loadavg)"
 set +e
 tl=$(date +%s.%N)

@@ -80,27 +80,12 @@ for c in tests/vcan/c/*.c; do
 done
 
 # ---- initramfs: busybox + the modules, in dependency order ----------------------------------------
-want="virtio_pci 9p 9pnet_virtio can can_raw can_gw can_j1939 can_dev vcan"
-declare -A modpath=() seen=()
-while IFS= read -r f; do
-  n=$(basename "$f" .ko); modpath[${n//-/_}]=$f
-done < <(find "$moddir/kernel" -name '*.ko')
-order=()
-moddeps() { tr '\0' '\n' <"${modpath[$1]}" | sed -n 's/^depends=//p' | head -1 | tr ',' ' '; }
-visit() {
-  local m=${1//-/_} d
-  [ -n "${seen[$m]:-}" ] && return 0
-  seen[$m]=1
-  [ -n "${modpath[$m]:-}" ] || { log "module $m not in $kver"; exit 1; }
-  for d in $(moddeps "$m"); do visit "$d"; done
-  order+=("$m")
-}
-for m in $want; do visit "$m"; done
+. tests/vcan/kmod.sh
+kmod_resolve "$moddir" virtio_pci 9p 9pnet_virtio can can_raw can_gw can_j1939 can_dev vcan
 ird=$WORK/initramfs
 rm -rf "$ird"; mkdir -p "$ird"/{bin,proc,sys,dev,host,results,lib/modules}
 cp /bin/busybox "$ird/bin/busybox"
-for m in "${order[@]}"; do cp "${modpath[$m]}" "$ird/lib/modules/$m.ko"; done
-printf '%s\n' "${order[@]}" >"$ird/modules.order"
+kmod_install "$ird"
 cp tests/vcan/init.sh "$ird/init"; chmod +x "$ird/init"
 (cd "$ird" && find . | cpio -o -H newc --quiet) >"$WORK/initramfs.cpio"
 
@@ -118,7 +103,7 @@ ENV
 while IFS='=' read -r k v; do
   printf 'export %s=%q\n' "$k" "$v" >>"$RUN/env.sh"
 done < <(env | grep '^VCAN_[A-Z0-9_]*=' || true)
-log "booting $kver (modules: ${order[*]})"
+log "booting $kver (modules: ${kmod_order[*]})"
 accel=tcg
 tb=$(date +%s)
 qemu=(qemu-system-x86_64 -nodefaults -no-user-config -accel $accel
