@@ -11,3 +11,6 @@ pub mod fuzz_targets;
 pub mod gearbox_file;
 pub mod replay;
 pub mod sim;
+#[cfg(test)]
+#[path = "../tests/common/kit.rs"]
+pub(crate) mod testkit;

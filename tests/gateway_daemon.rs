@@ -4,13 +4,13 @@
 //! TC1 every 50 ms, and listeners on both buses record what the gateway sends with its virtual time.
 
 mod common;
-use common::AlwaysLoad;
+use common::{tc1, AlwaysLoad};
 use dogsync::daemon::config::{load_with_env, GatewayConfig};
 use dogsync::daemon::gateway_loop::{self, Control, Options, Prepared, Summary};
 use dogsync::daemon::notify::Notifier;
 use dogsync_can::bus::{Bus, BusError, MemoryBus, Received, VirtualBus};
 use dogsync_can::frame::Frame;
-use dogsync_can::wire::{CsbCmd, GbxSensors, GbxStatus, Msg, Tc1, Wire};
+use dogsync_can::wire::{CsbCmd, GbxSensors, GbxStatus, Msg, Wire};
 use dogsync_sync::Controller;
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -130,18 +130,10 @@ fn spawn_io(
 /// The shift console: TC1 every 50 ms (requested gear 3) on the vehicle bus.
 fn spawn_console(mut bus: MemoryBus, t0: Instant, sent: Arc<Mutex<Vec<Frame>>>) {
     tokio::spawn(async move {
-        let mut w = Wire::contract();
         let mut tick = tokio::time::interval_at(t0 + ms(7), ms(50));
         loop {
             tick.tick().await;
-            let f = w
-                .encode_tc1(
-                    0x05,
-                    &Tc1 {
-                        requested_gear: Some(3),
-                    },
-                )
-                .unwrap();
+            let f = tc1(0x05, 3);
             bus.send(&f).await.unwrap();
             sent.lock().unwrap().push(f);
         }
@@ -302,7 +294,11 @@ impl Rig {
 
 #[tokio::test(start_paused = true)]
 async fn cycle_every_10_ms_etc1_values_and_tc1_forwarding() {
-    let mut rig = start(prepared_with(Box::new(AlwaysLoad), config()), None, None);
+    let mut rig = start(
+        prepared_with(Box::new(AlwaysLoad::AT_2_BAR), config()),
+        None,
+        None,
+    );
     rig.until(ms(1000) + ms(1)).await;
     let (summary, _) = rig.stop().await;
     let cmds = commands(&rig.gbx);
@@ -368,7 +364,11 @@ async fn cycle_every_10_ms_etc1_values_and_tc1_forwarding() {
 
 #[tokio::test(start_paused = true)]
 async fn sensors_stop_then_safe_within_40_ms_and_recovery() {
-    let mut rig = start(prepared_with(Box::new(AlwaysLoad), config()), None, None);
+    let mut rig = start(
+        prepared_with(Box::new(AlwaysLoad::AT_2_BAR), config()),
+        None,
+        None,
+    );
     rig.until(ms(500)).await;
     rig.io.send_modify(|s| s.on = false);
     rig.until(ms(800)).await;
@@ -418,7 +418,11 @@ async fn sensors_stop_then_safe_within_40_ms_and_recovery() {
 
 #[tokio::test(start_paused = true)]
 async fn bad_checksum_and_repeated_counter_are_dropped_and_counted() {
-    let mut rig = start(prepared_with(Box::new(AlwaysLoad), config()), None, None);
+    let mut rig = start(
+        prepared_with(Box::new(AlwaysLoad::AT_2_BAR), config()),
+        None,
+        None,
+    );
     rig.until(ms(200)).await;
     // From 203 ms: each GBX_SENSORS is sent twice (the copy repeats its counter) and every 4th
     // has a flipped bit (bad checksum).
@@ -445,7 +449,11 @@ async fn bad_checksum_and_repeated_counter_are_dropped_and_counted() {
 
 #[tokio::test(start_paused = true)]
 async fn shutdown_sends_the_safe_command_at_once() {
-    let mut rig = start(prepared_with(Box::new(AlwaysLoad), config()), None, None);
+    let mut rig = start(
+        prepared_with(Box::new(AlwaysLoad::AT_2_BAR), config()),
+        None,
+        None,
+    );
     rig.until(ms(305)).await;
     let (summary, took) = rig.stop().await;
     assert!(took <= ms(1), "{took:?}");
@@ -459,7 +467,11 @@ async fn shutdown_sends_the_safe_command_at_once() {
 
 #[tokio::test(start_paused = true)]
 async fn failed_socket_commands_safe_at_once_and_is_reopened() {
-    let mut rig = start(prepared_with(Box::new(AlwaysLoad), config()), None, None);
+    let mut rig = start(
+        prepared_with(Box::new(AlwaysLoad::AT_2_BAR), config()),
+        None,
+        None,
+    );
     rig.until(ms(305)).await;
     rig.down.send(true).unwrap();
     rig.until(ms(600)).await;
@@ -534,7 +546,7 @@ async fn reload_is_applied_or_refused_with_a_reason() {
     let (reply, rx) = reload_reply();
     rig.ctl
         .send(Control::Apply {
-            prepared: Box::new(prepared_with(Box::new(AlwaysLoad), c2)),
+            prepared: Box::new(prepared_with(Box::new(AlwaysLoad::AT_2_BAR), c2)),
             reply,
         })
         .await
@@ -551,7 +563,7 @@ async fn reload_is_applied_or_refused_with_a_reason() {
     let (reply, rx) = reload_reply();
     rig.ctl
         .send(Control::Apply {
-            prepared: Box::new(prepared_with(Box::new(AlwaysLoad), c3)),
+            prepared: Box::new(prepared_with(Box::new(AlwaysLoad::AT_2_BAR), c3)),
             reply,
         })
         .await

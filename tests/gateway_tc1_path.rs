@@ -6,7 +6,7 @@
 //! (safe command at once, recovery after the reopen), and shutdown stops the thread.
 
 mod common;
-use common::AlwaysLoad;
+use common::{tc1, AlwaysLoad};
 use dogsync::daemon::config::{load_with_env, GatewayConfig};
 use dogsync::daemon::gateway::Side;
 use dogsync::daemon::gateway_loop::{self, Control, Options, Prepared, Summary};
@@ -16,7 +16,7 @@ use dogsync::daemon::tc1_path::{MemoryPort, PortOpener, Tc1Port};
 use dogsync_can::bus::{Bus, BusError, MemoryBus, Received, VirtualBus};
 use dogsync_can::candump::{self, ReadOptions, Writer};
 use dogsync_can::frame::Frame;
-use dogsync_can::wire::{CsbCmd, GbxSensors, GbxStatus, Msg, Tc1, Wire};
+use dogsync_can::wire::{CsbCmd, GbxSensors, GbxStatus, Msg, Wire};
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicBool, AtomicU32, Ordering};
 use std::sync::{Arc, Mutex};
@@ -38,7 +38,7 @@ fn prepared() -> Prepared {
     Prepared {
         config: cfg,
         wire: Wire::contract(),
-        controller: Box::new(AlwaysLoad),
+        controller: Box::new(AlwaysLoad::AT_2_BAR),
         lut_origin: "test".into(),
         stuck_detector: None,
     }
@@ -110,17 +110,6 @@ fn spawn_listener(mut bus: MemoryBus) -> Heard {
         }
     });
     heard
-}
-
-fn tc1(sa: u8, gear: i16) -> Frame {
-    Wire::contract()
-        .encode_tc1(
-            sa,
-            &Tc1 {
-                requested_gear: Some(gear),
-            },
-        )
-        .unwrap()
 }
 
 /// A gearbox port that fails its `fail_at`-th send (and refuses one reopen attempt).

@@ -18,7 +18,7 @@
 //! [`Interlocks`] switched off in turn, the core matrix must have at least one failing case.
 
 mod common;
-use common::AlwaysLoad;
+use common::{actuating_cmd, AlwaysLoad};
 use dogsync::daemon::config::{DaemonConfig, GatewayConfig};
 use dogsync::daemon::gateway::{CoreSettings, Counters, GatewayCore, Outbox, Side};
 use dogsync::daemon::gateway_loop::{self, Control, Options, Prepared};
@@ -304,17 +304,7 @@ fn traffic(case: Option<Case>) -> Vec<Ev> {
                 }
             }
             Fault::ForeignCommand => {
-                let f = attacker
-                    .encode_cmd(
-                        0x27,
-                        &CsbCmd {
-                            duty_pct: 100.0,
-                            dog_enable: 1,
-                            sync_mode: 1,
-                            sync_phase: 4,
-                        },
-                    )
-                    .unwrap();
+                let f = actuating_cmd(&mut attacker, 0x27, 4);
                 push(&mut evs, (F0 + 5) * 1000, Side::Gearbox, f);
             }
             Fault::GearboxBusOff | Fault::VehicleBusOff => {
@@ -375,7 +365,12 @@ fn commands(out: &Outbox, t_us: u64, cycle: bool, dec: &Wire, into: &mut Vec<Sen
 /// Run one case over the real core: frames are read at their read time, the stale deadline is
 /// checked when it comes (as the loop's timer does), a cycle every 10 ms.
 fn run_core(case: Option<Case>, locks: Interlocks) -> (Vec<Sent>, Counters) {
-    let mut g = GatewayCore::new(settings(locks), pinned_wire(), Box::new(AlwaysLoad)).unwrap();
+    let mut g = GatewayCore::new(
+        settings(locks),
+        pinned_wire(),
+        Box::new(AlwaysLoad::AT_2_BAR),
+    )
+    .unwrap();
     let dec = Wire::contract();
     let mut out = Outbox::new();
     let mut sent = Vec::new();
@@ -756,7 +751,7 @@ async fn run_loop_with(case: Option<Case>, overflow: bool) -> (Vec<Sent>, Counte
     let prepared = Prepared {
         config: cfg,
         wire: pinned_wire(),
-        controller: Box::new(AlwaysLoad),
+        controller: Box::new(AlwaysLoad::AT_2_BAR),
         lut_origin: "test".into(),
         stuck_detector: None,
     };

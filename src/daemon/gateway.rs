@@ -1244,33 +1244,12 @@ mod tests {
     use super::*;
     use crate::daemon::config::{DaemonConfig, GatewayConfig};
     use crate::daemon::safety::RECOVER_FRAMES;
+    use crate::testkit::{actuating_cmd, tc1, AlwaysLoad};
     use dogsync_can::health::Cause;
-    use dogsync_can::wire::Tc1;
-
-    /// Loads whenever a gear is requested: makes the gateway's own safety logic visible.
-    struct AlwaysLoad;
-    impl Controller for AlwaysLoad {
-        fn name(&self) -> &'static str {
-            "always-load"
-        }
-        fn step(&mut self, _now_s: f64, inp: &SyncInputs) -> SyncOutputs {
-            SyncOutputs {
-                duty: if inp.requested_gear != 0 { 1.0 } else { 0.0 },
-                dog_enable: inp.requested_gear != 0,
-                phase: if inp.requested_gear != 0 {
-                    SyncPhase::Loading
-                } else {
-                    SyncPhase::Idle
-                },
-                p_est_pa: 1.04e5,
-                ..Default::default()
-            }
-        }
-    }
 
     fn core() -> GatewayCore {
         let s = CoreSettings::from_config(&GatewayConfig::reference());
-        GatewayCore::new(s, Wire::contract(), Box::new(AlwaysLoad)).unwrap()
+        GatewayCore::new(s, Wire::contract(), Box::new(AlwaysLoad::AMBIENT)).unwrap()
     }
 
     fn ms(x: u64) -> Duration {
@@ -1282,7 +1261,7 @@ mod tests {
         for forward_tc1 in [true, false] {
             let mut s = CoreSettings::from_config(&GatewayConfig::reference());
             s.forward_tc1 = forward_tc1;
-            let g = GatewayCore::new(s, Wire::contract(), Box::new(AlwaysLoad)).unwrap();
+            let g = GatewayCore::new(s, Wire::contract(), Box::new(AlwaysLoad::AMBIENT)).unwrap();
             let filters = g.vehicle_rx_filters();
             assert!(!filters.is_empty());
             let wire = Wire::contract();
@@ -1330,7 +1309,7 @@ mod tests {
         // one bus for both sides: no filter
         let mut s = CoreSettings::from_config(&GatewayConfig::reference());
         s.same_bus = true;
-        let g = GatewayCore::new(s, Wire::contract(), Box::new(AlwaysLoad)).unwrap();
+        let g = GatewayCore::new(s, Wire::contract(), Box::new(AlwaysLoad::AMBIENT)).unwrap();
         assert!(g.vehicle_rx_filters().is_empty());
     }
 
@@ -1787,30 +1766,15 @@ mod tests {
     #[test]
     fn tc1_is_forwarded_unchanged_only_from_the_console() {
         let mut g = core();
-        let mut console = Wire::contract();
         let mut out = Outbox::new();
         g.start(Duration::ZERO, &mut out);
         out.clear();
-        let tc1 = console
-            .encode_tc1(
-                0x05,
-                &Tc1 {
-                    requested_gear: Some(2),
-                },
-            )
-            .unwrap();
-        g.on_frame(Duration::ZERO, Side::Vehicle, &tc1, &mut out);
-        assert_eq!(out, vec![(Side::Gearbox, tc1)]);
+        let from_console = tc1(0x05, 2);
+        g.on_frame(Duration::ZERO, Side::Vehicle, &from_console, &mut out);
+        assert_eq!(out, vec![(Side::Gearbox, from_console)]);
         // From SA 0x06: counted, not forwarded.
         out.clear();
-        let other = console
-            .encode_tc1(
-                0x06,
-                &Tc1 {
-                    requested_gear: Some(2),
-                },
-            )
-            .unwrap();
+        let other = tc1(0x06, 2);
         g.on_frame(ms(1), Side::Vehicle, &other, &mut out);
         assert!(out.is_empty());
         assert_eq!(g.counters().drops.tc1_foreign_source, 1);
@@ -2047,17 +2011,7 @@ mod tests {
         assert!(cmd_of(&out).is_safe(), "no input yet");
         // The gate refuses an actuating GW_CSB_CMD while its inputs are stale and sends its safe frame.
         let mut w = Wire::contract();
-        let loading = w
-            .encode_cmd(
-                0x03,
-                &CsbCmd {
-                    duty_pct: 100.0,
-                    dog_enable: 1,
-                    sync_mode: 1,
-                    sync_phase: 2,
-                },
-            )
-            .unwrap();
+        let loading = actuating_cmd(&mut w, 0x03, 2);
         out.clear();
         g.emit(ms(1), Side::Gearbox, loading, &mut out);
         assert!(cmd_of(&out).is_safe());
@@ -2466,17 +2420,7 @@ mod tests {
         let mut io = Wire::contract();
         let last = warm(&mut g, &mut io, 0, 600.0);
         let mut other = Wire::contract();
-        let foreign = other
-            .encode_cmd(
-                0x27,
-                &CsbCmd {
-                    duty_pct: 100.0,
-                    dog_enable: 1,
-                    sync_mode: 1,
-                    sync_phase: 4,
-                },
-            )
-            .unwrap();
+        let foreign = actuating_cmd(&mut other, 0x27, 4);
         let mut out = Outbox::new();
         g.on_frame(ms(last + 3), Side::Gearbox, &foreign, &mut out);
         assert!(cmd_of(&out).is_safe(), "the safe frame at once");

@@ -359,19 +359,8 @@ mod tests {
     use super::*;
     use crate::daemon::config::{load_with_env, GatewayConfig};
     use crate::daemon::gateway::{GatewayCore, Outbox, Side};
+    use crate::testkit::{tc1, Idle};
     use dogsync_base::rng::Rng;
-    use dogsync_can::wire::Tc1;
-    use dogsync_sync::{Controller, SyncInputs, SyncOutputs};
-
-    struct Idle;
-    impl Controller for Idle {
-        fn name(&self) -> &'static str {
-            "idle"
-        }
-        fn step(&mut self, _now_s: f64, _inp: &SyncInputs) -> SyncOutputs {
-            SyncOutputs::default()
-        }
-    }
 
     fn config() -> GatewayConfig {
         let p = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("config/gateway.toml");
@@ -383,17 +372,6 @@ mod tests {
         let a = ClaimedAddress::new();
         a.set(Some(0x03));
         a
-    }
-
-    fn tc1(sa: u8, gear: i16) -> Frame {
-        Wire::contract()
-            .encode_tc1(
-                sa,
-                &Tc1 {
-                    requested_gear: Some(gear),
-                },
-            )
-            .unwrap()
     }
 
     #[test]
