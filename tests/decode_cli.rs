@@ -1,5 +1,7 @@
 //! `dogsync decode` end to end: CSV header and rows, n/a as empty/null, filters, strict mode, errors.
-use std::process::Command;
+mod common;
+use common::dogsync;
+use std::ffi::OsStr;
 
 const LOG: &str = "\
 (1702468800.010000) vcan1 0CFF1080#A00F0000E01F0030
@@ -19,20 +21,10 @@ fn run(args: &[&str]) -> (i32, String, String) {
     std::fs::create_dir_all(&dir).unwrap();
     let log = dir.join("in.log");
     std::fs::write(&log, LOG).unwrap();
-    let out = Command::new(env!("CARGO_BIN_EXE_dogsync"))
-        .arg("decode")
-        .arg(&log)
-        .args(args)
-        .env("RUST_LOG", "info")
-        .env("NO_COLOR", "1")
-        .output()
-        .unwrap();
+    let head = [OsStr::new("decode"), log.as_os_str()];
+    let r = dogsync(head.into_iter().chain(args.iter().map(OsStr::new)));
     std::fs::remove_dir_all(&dir).ok();
-    (
-        out.status.code().unwrap_or(-1),
-        String::from_utf8(out.stdout).unwrap(),
-        String::from_utf8(out.stderr).unwrap(),
-    )
+    r
 }
 
 #[test]
@@ -138,20 +130,9 @@ fn counter_outside_the_replay_window_is_counted_not_fatal() {
     let path = dir.join("w.log");
     std::fs::write(&path, &log).unwrap();
     let go = |extra: &[&str]| {
-        let out = Command::new(env!("CARGO_BIN_EXE_dogsync"))
-            .arg("decode")
-            .arg(&path)
-            .args(["--csv", "--signal", "InputShaftSpeed"])
-            .args(extra)
-            .env("RUST_LOG", "info")
-            .env("NO_COLOR", "1")
-            .output()
-            .unwrap();
-        (
-            out.status.code().unwrap_or(-1),
-            String::from_utf8(out.stdout).unwrap(),
-            String::from_utf8(out.stderr).unwrap(),
-        )
+        let head = [OsStr::new("decode"), path.as_os_str()];
+        let tail = ["--csv", "--signal", "InputShaftSpeed"].iter().chain(extra);
+        dogsync(head.into_iter().chain(tail.map(OsStr::new)))
     };
     let (code, out, err) = go(&[]);
     assert_eq!(code, 0, "{err}");
@@ -163,19 +144,6 @@ fn counter_outside_the_replay_window_is_counted_not_fatal() {
     let rows = out.lines().count() - 1;
     assert!(rows < 4, "--check must drop the out-of-window frame: {out}");
     std::fs::remove_dir_all(&dir).ok();
-}
-
-fn dogsync(args: &[&std::ffi::OsStr]) -> (i32, String, String) {
-    let out = Command::new(env!("CARGO_BIN_EXE_dogsync"))
-        .args(args)
-        .env("NO_COLOR", "1")
-        .output()
-        .unwrap();
-    (
-        out.status.code().unwrap_or(-1),
-        String::from_utf8(out.stdout).unwrap(),
-        String::from_utf8(out.stderr).unwrap(),
-    )
 }
 
 /// The golden closed-loop log converted to ASC, BLF and MF4 decodes to exactly the rows of the

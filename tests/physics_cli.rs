@@ -1,82 +1,21 @@
 //! The physics commands' contract end to end: `dogsync prob|map|stats --json` names and numbers, and bad
 //! input rejected with an error naming it.
+mod common;
+use common::{dogsync, dogsync_json as json, words};
 use serde_json::Value;
-use std::process::Command;
-
-fn dogsync(args: &[&str]) -> (i32, String, String) {
-    let out = Command::new(env!("CARGO_BIN_EXE_dogsync"))
-        .args(args)
-        .current_dir(env!("CARGO_MANIFEST_DIR"))
-        .env("NO_COLOR", "1")
-        .env_remove("RUST_BACKTRACE")
-        .output()
-        .unwrap();
-    (
-        out.status.code().unwrap_or(-1),
-        String::from_utf8(out.stdout).unwrap(),
-        String::from_utf8(out.stderr).unwrap(),
-    )
-}
-
-fn json(args: &[&str]) -> Value {
-    let (code, out, err) = dogsync(args);
-    assert_eq!(code, 0, "{args:?}: {err}");
-    serde_json::from_str(&out).unwrap_or_else(|e| panic!("{args:?}: {e}: {out}"))
-}
 
 #[test]
 fn prob_json_has_p() {
-    let v = json(&[
-        "prob",
-        "--model",
-        "analytical",
-        "--gear",
-        "5",
-        "--rig",
-        "bench",
-        "--dw",
-        "3.6",
-        "--json",
-    ]);
+    let v = json(&words(
+        "prob --model analytical --gear 5 --rig bench --dw 3.6 --json",
+    ));
     let p = v["P"].as_f64().unwrap();
     assert!((p - 0.651).abs() < 5e-4, "{v}");
     // numerical, losses and brake off: agrees with the analytical value
-    let v = json(&[
-        "prob",
-        "--model",
-        "numerical",
-        "--gear",
-        "5",
-        "--rig",
-        "bench",
-        "--dw",
-        "3.6",
-        "--no-losses",
-        "--no-brake",
-        "--start",
-        "t1",
-        "--json",
-    ]);
+    let v = json(&words("prob --model numerical --gear 5 --rig bench --dw 3.6 --no-losses --no-brake --start t1 --json"));
     assert!((v["P"].as_f64().unwrap() - p).abs() < 5e-3, "{v}");
     // with losses the gear wheel is slowed during the slip: lower P
-    let v = json(&[
-        "prob",
-        "--model",
-        "numerical",
-        "--gear",
-        "5",
-        "--rig",
-        "bench",
-        "--dw",
-        "3.6",
-        "--p",
-        "104000",
-        "--w-is4-rpm",
-        "0",
-        "--start",
-        "t1",
-        "--json",
-    ]);
+    let v = json(&words("prob --model numerical --gear 5 --rig bench --dw 3.6 --p 104000 --w-is4-rpm 0 --start t1 --json"));
     assert!(v["P"].as_f64().unwrap() < p - 0.02, "{v}");
 }
 
@@ -115,12 +54,7 @@ fn map_json_and_files() {
 
 #[test]
 fn stats_json_contract_and_numbers() {
-    let v = json(&[
-        "stats",
-        "--data",
-        "data/engagement_statistics.csv",
-        "--json",
-    ]);
+    let v = json(&words("stats --data data/engagement_statistics.csv --json"));
     assert_eq!(
         v["analytical"]["outside_ci"].as_u64(),
         Some(5),
@@ -143,126 +77,62 @@ fn stats_json_contract_and_numbers() {
         assert!((g - want).abs() < 0.02, "{gains:?}");
     }
     // midpoint reading selectable
-    let m = json(&[
-        "stats",
-        "--data",
-        "data/engagement_statistics.csv",
-        "--mean",
-        "midpoint",
-        "--json",
-    ]);
+    let m = json(&words(
+        "stats --data data/engagement_statistics.csv --mean midpoint --json",
+    ));
     let g3 = m["per_gear"][1]["loglik_gain"].as_f64().unwrap();
     assert!((g3 - 151.6).abs() < 0.2, "{g3}");
 }
 
 #[test]
 fn bad_input_is_named() {
-    let (code, _, err) = dogsync(&[
-        "stats",
-        "--data",
-        "data/engagement_statistics.csv",
-        "--clip",
-        "0.7",
-    ]);
+    let (code, _, err) = dogsync(&words(
+        "stats --data data/engagement_statistics.csv --clip 0.7",
+    ));
     assert_ne!(code, 0);
     assert!(err.contains("clip epsilon"), "{err}");
-    let (code, _, err) = dogsync(&["stats", "--data", "/nonexistent/x.csv"]);
+    let (code, _, err) = dogsync(&words("stats --data /nonexistent/x.csv"));
     assert_ne!(code, 0);
     assert!(err.contains("/nonexistent/x.csv"), "{err}");
-    let (code, _, err) = dogsync(&[
-        "prob",
-        "--model",
-        "analytical",
-        "--gear",
-        "13",
-        "--rig",
-        "bench",
-        "--dw",
-        "1",
-        "--json",
-    ]);
+    let (code, _, err) = dogsync(&words(
+        "prob --model analytical --gear 13 --rig bench --dw 1 --json",
+    ));
     assert_ne!(code, 0);
     assert!(err.contains("13"), "{err}");
-    let (code, _, err) = dogsync(&[
-        "prob",
-        "--model",
-        "numerical",
-        "--gear",
-        "5",
-        "--rig",
-        "bench",
-        "--dw",
-        "-1",
-        "--json",
-    ]);
+    let (code, _, err) = dogsync(&words(
+        "prob --model numerical --gear 5 --rig bench --dw -1 --json",
+    ));
     assert_ne!(code, 0, "input shaft turning backwards must be refused");
     assert!(!err.is_empty());
 }
 
 #[test]
 fn prob_refuses_speeds_outside_the_physical_range() {
-    let (code, _, err) = dogsync(&[
-        "prob",
-        "--model",
-        "analytical",
-        "--gear",
-        "5",
-        "--rig",
-        "bench",
-        "--dw",
-        "1e300",
-    ]);
+    let (code, _, err) = dogsync(&words(
+        "prob --model analytical --gear 5 --rig bench --dw 1e300",
+    ));
     assert_ne!(code, 0);
     assert!(
         err.contains("1e300") && err.contains("-1000..1000 rad/s"),
         "{err}"
     );
-    let (code, _, err) = dogsync(&[
-        "prob",
-        "--model",
-        "numerical",
-        "--gear",
-        "5",
-        "--rig",
-        "bench",
-        "--dw",
-        "3",
-        "--w-is4-rpm",
-        "1e9",
-    ]);
+    let (code, _, err) = dogsync(&words(
+        "prob --model numerical --gear 5 --rig bench --dw 3 --w-is4-rpm 1e9",
+    ));
     assert_ne!(code, 0);
     assert!(err.contains("0..10000 rpm"), "{err}");
-    let (code, _, err) = dogsync(&[
-        "prob",
-        "--model",
-        "numerical",
-        "--gear",
-        "5",
-        "--rig",
-        "bench",
-        "--dw",
-        "3",
-        "--p",
-        "1e12",
-    ]);
+    let (code, _, err) = dogsync(&words(
+        "prob --model numerical --gear 5 --rig bench --dw 3 --p 1e12",
+    ));
     assert_ne!(code, 0);
     assert!(
         err.contains("--p 1000000000000") && err.contains("physical range"),
         "{err}"
     );
     // the edge itself is accepted
-    let v = json(&[
-        "prob",
-        "--model",
-        "analytical",
-        "--gear",
-        "5",
-        "--rig",
-        "bench",
-        "--dw",
-        "1000",
-        "--json",
-    ]);
+    let v = json(&words(
+        "prob --model analytical --gear 5 --rig bench --dw 1000 --json",
+    ));
     assert!(v["P"].as_f64().is_some(), "{v}");
 }
 

@@ -3,6 +3,8 @@
 //! file, and `sim --plant-params` runs the closed loop on a plant with the file's parameters and effects
 //! with the nominal synchronizer and with the one on the file's tables, side by side.
 
+mod common;
+use common::{dogsync, dogsync_ok as ok};
 use dogsync::gearbox_file::{effect_ids, GearboxFile};
 use dogsync::sim::{self, Scenario};
 use dogsync_physics::params::{Params, Rig, DEFAULT_TOML};
@@ -12,29 +14,6 @@ use dogsync_sync::curves::{self, CurveSettings};
 use dogsync_sync::lut::Lut;
 use serde_json::Value;
 use std::path::{Path, PathBuf};
-use std::process::Command;
-
-fn dogsync(args: &[&str]) -> (i32, String, String) {
-    let out = Command::new(env!("CARGO_BIN_EXE_dogsync"))
-        .args(args)
-        .current_dir(env!("CARGO_MANIFEST_DIR"))
-        .env("NO_COLOR", "1")
-        .env("RUST_LOG", "info")
-        .env_remove("RUST_BACKTRACE")
-        .output()
-        .unwrap();
-    (
-        out.status.code().unwrap_or(-1),
-        String::from_utf8(out.stdout).unwrap(),
-        String::from_utf8(out.stderr).unwrap(),
-    )
-}
-
-fn ok(args: &[&str]) -> (String, String) {
-    let (code, out, err) = dogsync(args);
-    assert_eq!(code, 0, "{args:?}: {err}");
-    (out, err)
-}
 
 fn dir(tag: &str) -> PathBuf {
     let d = std::env::temp_dir().join(format!("dogsync-plant-params-{tag}-{}", std::process::id()));

@@ -1,24 +1,12 @@
 //! `dogsync replay` (to a candump file target, --map, --loop, timing) and `dogsync plot` end to end.
 use std::path::{Path, PathBuf};
-use std::process::Command;
+mod common;
+use common::dogsync;
 
 fn tmpdir(name: &str) -> PathBuf {
     let d = std::env::temp_dir().join(format!("dogsync-replay-cli-{}-{name}", std::process::id()));
     std::fs::create_dir_all(&d).unwrap();
     d
-}
-
-fn dogsync(args: &[&str]) -> (i32, String, String) {
-    let out = Command::new(env!("CARGO_BIN_EXE_dogsync"))
-        .args(args)
-        .env("NO_COLOR", "1")
-        .output()
-        .unwrap();
-    (
-        out.status.code().unwrap_or(-1),
-        String::from_utf8(out.stdout).unwrap(),
-        String::from_utf8(out.stderr).unwrap(),
-    )
 }
 
 /// (time s, iface, ID#DATA) of a candump -l file.
