@@ -12,6 +12,7 @@ use super::ReplayError;
 use crate::daemon::config::{DaemonConfig, GatewayConfig};
 use crate::daemon::gateway::{CoreSettings, GatewayCore, Outbox, Side};
 use crate::daemon::plant_core::{io_unit_sensors, io_unit_status};
+use dogsync_base::rng::Rng;
 use dogsync_can::codec::Codec;
 use dogsync_can::frame::Frame;
 use dogsync_can::wire::{Wire, IO_UNIT_SA};
@@ -44,6 +45,76 @@ fn enc_err(m: &str, e: dogsync_can::codec::CodecError) -> ReplayError {
     ReplayError::Invalid(format!("encoding {m}: {e}"))
 }
 
+/// When the frames of one 10 ms cycle are on the bus (base = t0 + 10 ms·k) and when the plant is
+/// sampled. TC1 is at +0.2 ms and the gateway decides at +3 ms in both.
+pub enum CycleTiming<'a> {
+    /// Fixed instants: the plant sampled at the cycle's start, GBX_SENSORS at +1 ms, GBX_STATUS at
+    /// +1.5 ms, the gateway's frames at +3 ms; the plant runs on the new command from the next
+    /// sample on (golden fixtures, the live == replay determinism test).
+    Exact,
+    /// A recorder on a real bus: the I/O unit samples at +1 ms ± `sample_s` and stamps GBX_SENSORS /
+    /// GBX_STATUS at +1 ms / +1.5 ms ± `stamp_s`, GW_CSB_CMD is stamped +3 ms ± `stamp_s` and
+    /// GW_SYNC_STATUS 0.2 ms after the decision; the plant is advanced to +3 ms with the old command
+    /// before the new one applies. The draws come from `rng` in that order, every cycle.
+    Jittered {
+        rng: &'a mut Rng,
+        sample_s: f64,
+        stamp_s: f64,
+    },
+}
+
+/// A duration of `x` seconds, rounded to the nanosecond (negative: zero).
+fn secs(x: f64) -> Duration {
+    Duration::from_nanos((x * 1e9).round().max(0.0) as u64)
+}
+
+impl CycleTiming<'_> {
+    fn jitter(&mut self, pick: fn(f64, f64) -> f64) -> f64 {
+        match self {
+            CycleTiming::Exact => 0.0,
+            CycleTiming::Jittered {
+                rng,
+                sample_s,
+                stamp_s,
+            } => rng.range(-1.0, 1.0) * pick(*sample_s, *stamp_s),
+        }
+    }
+    fn sample(&mut self, base: Duration) -> Duration {
+        match self {
+            CycleTiming::Exact => base,
+            _ => base + secs(0.001 + self.jitter(|sample, _| sample)),
+        }
+    }
+    fn sensors_stamp(&mut self, base: Duration) -> Duration {
+        match self {
+            CycleTiming::Exact => base + Duration::from_micros(1000),
+            _ => base + secs(0.001 + self.jitter(|_, stamp| stamp)),
+        }
+    }
+    fn status_stamp(&mut self, base: Duration) -> Duration {
+        match self {
+            CycleTiming::Exact => base + Duration::from_micros(1500),
+            _ => base + secs(0.0015 + self.jitter(|_, stamp| stamp)),
+        }
+    }
+    fn command_stamp(&mut self, t_cmd: Duration) -> Duration {
+        match self {
+            CycleTiming::Exact => t_cmd,
+            _ => t_cmd + secs(self.jitter(|_, stamp| stamp)),
+        }
+    }
+    fn sync_status_stamp(&self, t_cmd: Duration) -> Duration {
+        match self {
+            CycleTiming::Exact => t_cmd,
+            CycleTiming::Jittered { .. } => t_cmd + Duration::from_micros(200),
+        }
+    }
+    /// Whether the plant is advanced to the decision instant on the old command.
+    fn plant_to_decision(&self) -> bool {
+        matches!(self, CycleTiming::Jittered { .. })
+    }
+}
+
 /// Run the episodes one after the other, [`EPISODE_GAP_CYCLES`] of I/O-unit silence between them
 /// (the controller's clock keeps running), from absolute time `t0`.
 /// Gearbox frames are on `vcan1`, TC1 / ETC on `vcan0`. `pressure_sensor`: fit the bench sensor.
@@ -55,6 +126,30 @@ pub fn run(
     pressure_sensor: bool,
     episodes: &[Episode],
     t0: Duration,
+) -> Result<Vec<Logged>, ReplayError> {
+    let plant_config = |ep: &Episode| PlantConfig {
+        rig,
+        seed: ep.seed,
+        pressure_sensor,
+        ..PlantConfig::default()
+    };
+    run_episodes(p, ctl, episodes, t0, plant_config, CycleTiming::Exact)
+}
+
+/// The one closed loop of plant, I/O unit, shift console and gateway over the CAN contract: the
+/// episodes one after the other from absolute time `t0`, [`EPISODE_GAP_CYCLES`] of I/O-unit silence
+/// between them (the gateway keeps cycling: safe, stale inputs), each episode's plant configured by
+/// `plant_config`, the frames stamped by `timing`. The gateway is the daemon's own [`GatewayCore`]
+/// (settings of the repository's `config/gateway.toml`) driving `ctl`; the I/O unit acts on
+/// GW_CSB_CMD as decoded from the wire. The log is in time order (frames of the same instant in the
+/// order they were sent).
+pub fn run_episodes(
+    p: &Params,
+    ctl: Box<dyn Controller>,
+    episodes: &[Episode],
+    t0: Duration,
+    plant_config: impl Fn(&Episode) -> PlantConfig,
+    mut timing: CycleTiming<'_>,
 ) -> Result<Vec<Logged>, ReplayError> {
     let mut io = Wire::contract();
     let mut console = Codec::contract();
@@ -71,8 +166,17 @@ pub fn run(
     for (side, f) in ob.drain(..) {
         out.push((t0, iface(side), f));
     }
+    // A frame on the bus at `t`: logged, received by the gateway, its answers (the forwarded TC1)
+    // logged at the same time.
+    let rx = |out: &mut Vec<Logged>, gw: &mut GatewayCore, ob: &mut Outbox, t, side, f: Frame| {
+        out.push((t, iface(side), f));
+        gw.on_frame(t - t0, side, &f, ob);
+        for (s, f) in ob.drain(..) {
+            out.push((t, iface(s), f));
+        }
+    };
     let mut k: u64 = 0;
-    let (mut duty, mut enable) = (0.0, false);
+    let mut inputs = PlantInputs::default();
     for (n, ep) in episodes.iter().enumerate() {
         if n > 0 {
             // Between episodes the rig restarts: the I/O unit is silent for EPISODE_GAP_CYCLES
@@ -87,16 +191,11 @@ pub fn run(
                 }
                 k += 1;
             }
-            (duty, enable) = (0.0, false);
+            inputs.duty = 0.0;
+            inputs.dog_enable = false;
         }
-        let cfg = PlantConfig {
-            rig,
-            seed: ep.seed,
-            pressure_sensor,
-            ..PlantConfig::default()
-        };
-        let mut plant =
-            Plant::new(p, cfg, ep.init).map_err(|e| ReplayError::Invalid(format!("plant: {e}")))?;
+        let mut plant = Plant::new(p, plant_config(ep), ep.init)
+            .map_err(|e| ReplayError::Invalid(format!("plant: {e}")))?;
         let start_gear = match ep.init {
             Initial::InGear { gear, .. } => gear,
             Initial::Neutral { .. } => 0,
@@ -108,58 +207,60 @@ pub fn run(
                 break;
             }
             let base = t0 + Duration::from_millis(10 * k);
-            let req = if te >= ep.t_request_s {
+            inputs.requested_gear = if te >= ep.t_request_s {
                 ep.request
             } else {
                 start_gear
             };
-            let po = plant.step(
-                log_seconds(base, t0),
-                &PlantInputs {
-                    duty,
-                    dog_enable: enable,
-                    requested_gear: req,
-                },
-            );
-            let mut rx =
-                |out: &mut Vec<Logged>, gw: &mut GatewayCore, dt_us, side: Side, f: Frame| {
-                    let t = base + Duration::from_micros(dt_us);
-                    out.push((t, iface(side), f));
-                    gw.on_frame(t - t0, side, &f, &mut ob);
-                    for (s, f) in ob.drain(..) {
-                        out.push((t, iface(s), f));
-                    }
-                };
             if k.is_multiple_of(5) {
-                let f = enc(&mut console, "TC1", &[("TransRqedGear", req as f64)])?;
-                rx(&mut out, &mut gw, 200, Side::Vehicle, f);
+                let f = enc(
+                    &mut console,
+                    "TC1",
+                    &[("TransRqedGear", inputs.requested_gear as f64)],
+                )?;
+                let t = base + Duration::from_micros(200);
+                rx(&mut out, &mut gw, &mut ob, t, Side::Vehicle, f);
             }
+            // the I/O unit samples its sensors
+            let t_sample = timing.sample(base);
+            let po = plant.step(log_seconds(t_sample, t0), &inputs);
             let f = io
                 .encode_sensors(IO_UNIT_SA, &io_unit_sensors(&po))
                 .map_err(|e| enc_err("GBX_SENSORS", e))?;
-            rx(&mut out, &mut gw, 1000, Side::Gearbox, f);
+            let t = timing.sensors_stamp(base);
+            rx(&mut out, &mut gw, &mut ob, t, Side::Gearbox, f);
             let f = io
                 .encode_status(IO_UNIT_SA, &io_unit_status(&po))
                 .map_err(|e| enc_err("GBX_STATUS", e))?;
-            rx(&mut out, &mut gw, 1500, Side::Gearbox, f);
-            // The gateway's cycle.
+            let t = timing.status_stamp(base);
+            rx(&mut out, &mut gw, &mut ob, t, Side::Gearbox, f);
+            // the gateway's cycle
             let t_cmd = base + Duration::from_micros(3000);
+            let t_cmd_stamp = timing.command_stamp(t_cmd);
             gw.cycle(t_cmd - t0, &mut ob);
+            if timing.plant_to_decision() {
+                // the plant runs on the old command until the new one arrives
+                plant.step(log_seconds(t_cmd, t0), &inputs);
+            }
             for (side, f) in ob.drain(..) {
-                out.push((t_cmd, iface(side), f));
-                // The I/O unit acts on the command as decoded from the wire.
-                if side == Side::Gearbox {
-                    if let Ok(d) = io.codec.decode(&f) {
-                        if d.message.name == "GW_CSB_CMD" {
-                            duty = d.get("CsbSolenoidDuty").flatten().unwrap_or(0.0) / 100.0;
-                            enable = d.get("DogEnable").flatten() == Some(1.0);
-                        }
+                let t = match (side, io.codec.decode(&f)) {
+                    (Side::Gearbox, Ok(d)) if d.message.name == "GW_CSB_CMD" => {
+                        // the I/O unit acts on the command as decoded from the wire
+                        inputs.duty = d.get("CsbSolenoidDuty").flatten().unwrap_or(0.0) / 100.0;
+                        inputs.dog_enable = d.get("DogEnable").flatten() == Some(1.0);
+                        t_cmd_stamp
                     }
-                }
+                    (Side::Gearbox, Ok(d)) if d.message.name == "GW_SYNC_STATUS" => {
+                        timing.sync_status_stamp(t_cmd)
+                    }
+                    _ => t_cmd,
+                };
+                out.push((t, iface(side), f));
             }
             k += 1;
         }
     }
+    out.sort_by_key(|x| x.0);
     Ok(out)
 }
 

@@ -9,19 +9,12 @@
 //! stamp jitter); the gateway decides at +3 ms and the valve receives the new duty then (the plant is
 //! advanced to +3 ms with the old one first). Pure: simulated time, nothing read from a clock.
 
-use super::closed_loop::{Episode, Logged};
-use super::offline::log_seconds;
+use super::closed_loop::{run_episodes, CycleTiming, Episode, Logged};
 use super::ReplayError;
-use crate::daemon::config::{DaemonConfig, GatewayConfig};
-use crate::daemon::gateway::{CoreSettings, GatewayCore, Outbox, Side};
-use crate::daemon::plant_core::{io_unit_sensors, io_unit_status};
 use dogsync_base::rng::Rng;
-use dogsync_can::codec::Codec;
-use dogsync_can::frame::Frame;
-use dogsync_can::wire::{Wire, IO_UNIT_SA};
 use dogsync_physics::params::{rpm_to_rad_s, Params, Rig};
 use dogsync_plant::bench::{HiddenEffects, Sensors};
-use dogsync_plant::{Initial, Plant, PlantConfig, PlantInputs, SensorNoise};
+use dogsync_plant::{Initial, PlantConfig, SensorNoise};
 use dogsync_sync::Controller;
 use serde::{Deserialize, Serialize};
 use std::path::Path;
@@ -209,19 +202,15 @@ pub fn plan(p: &Params, s: &SyncSession) -> Vec<Episode> {
     out
 }
 
-fn enc(c: &mut Codec, m: &str, v: &[(&str, f64)]) -> Result<Frame, ReplayError> {
-    c.encode(m, v).map_err(|e| enc_err(m, e))
-}
-
-fn enc_err(m: &str, e: dogsync_can::codec::CodecError) -> ReplayError {
-    ReplayError::Invalid(format!("encoding {m}: {e}"))
-}
-
 /// Record a session: the planned episodes one after the other, 100 ms of I/O-unit silence between
 /// them ([`super::closed_loop::EPISODE_GAP_CYCLES`]; the controller's clock keeps running), from
 /// absolute time `t0`. Gearbox frames on `vcan1`, TC1 / ETC / the address claim on `vcan0`. The
-/// gateway is the daemon's own [`GatewayCore`] (settings of the repository's `config/gateway.toml`)
-/// driving `ctl`, as in [`super::closed_loop::run`]: one gateway path for live, replay and sessions.
+/// loop is [`super::closed_loop::run_episodes`] (the daemon's own [`GatewayCore`] driving `ctl`,
+/// as in [`super::closed_loop::run`]: one gateway path for live, replay and sessions), with the
+/// plant configured by this file and the I/O unit's sampling and stamp jitter
+/// ([`CycleTiming::Jittered`]).
+///
+/// [`GatewayCore`]: crate::daemon::gateway::GatewayCore
 pub fn record(
     p: &Params,
     ctl: Box<dyn Controller>,
@@ -230,120 +219,19 @@ pub fn record(
 ) -> Result<Vec<Logged>, ReplayError> {
     let episodes = plan(p, &cfg.session);
     let mut rng = Rng::new(cfg.session.seed ^ 0x7177_e500_0000_0003);
-    let (jit_sample, jit_stamp) = (cfg.sensors.sample_jitter_s, cfg.sensors.stamp_jitter_s);
-    let mut io = Wire::contract();
-    let mut console = Codec::contract();
-    let settings = CoreSettings::from_config(&GatewayConfig::reference());
-    let mut gw = GatewayCore::new(settings, Wire::contract(), ctl)
-        .map_err(|e| ReplayError::Invalid(format!("gateway core: {e}")))?;
-    let mut ob = Outbox::with_capacity(16);
-    let iface = |side: Side| match side {
-        Side::Vehicle => "vcan0",
-        Side::Gearbox => "vcan1",
+    let timing = CycleTiming::Jittered {
+        rng: &mut rng,
+        sample_s: cfg.sensors.sample_jitter_s,
+        stamp_s: cfg.sensors.stamp_jitter_s,
     };
-    let mut out: Vec<Logged> = Vec::new();
-    gw.start(Duration::ZERO, &mut ob);
-    for (side, f) in ob.drain(..) {
-        out.push((t0, iface(side), f));
-    }
-    // A frame on the bus at `t`: logged, received by the gateway, its answers (the forwarded TC1)
-    // logged at the same time.
-    let rx = |out: &mut Vec<Logged>, gw: &mut GatewayCore, ob: &mut Outbox, t, side, f: Frame| {
-        out.push((t, iface(side), f));
-        gw.on_frame(t - t0, side, &f, ob);
-        for (s, f) in ob.drain(..) {
-            out.push((t, iface(s), f));
-        }
-    };
-    let mut k: u64 = 0;
-    let mut inputs = PlantInputs::default();
-    let us = |x: f64| Duration::from_nanos((x * 1e9).round().max(0.0) as u64);
-    for (n, ep) in episodes.iter().enumerate() {
-        if n > 0 {
-            // between episodes the rig restarts: the I/O unit is silent while the gateway keeps
-            // cycling (safe: stale inputs), so the next episode starts afresh
-            for _ in 0..super::closed_loop::EPISODE_GAP_CYCLES {
-                let t_cmd = t0 + Duration::from_millis(10 * k) + Duration::from_micros(3000);
-                gw.cycle(t_cmd - t0, &mut ob);
-                for (side, f) in ob.drain(..) {
-                    out.push((t_cmd, iface(side), f));
-                }
-                k += 1;
-            }
-            inputs.duty = 0.0;
-            inputs.dog_enable = false;
-        }
-        let mut plant = Plant::new(p, cfg.plant_config(ep.seed), ep.init)
-            .map_err(|e| ReplayError::Invalid(format!("plant: {e}")))?;
-        let start_gear = match ep.init {
-            Initial::InGear { gear, .. } => gear,
-            Initial::Neutral { .. } => 0,
-        };
-        let k_ep = k;
-        loop {
-            let te = (k - k_ep) as f64 * 0.01;
-            if te > ep.duration_s {
-                break;
-            }
-            let base = t0 + Duration::from_millis(10 * k);
-            inputs.requested_gear = if te >= ep.t_request_s {
-                ep.request
-            } else {
-                start_gear
-            };
-            if k.is_multiple_of(5) {
-                let f = enc(
-                    &mut console,
-                    "TC1",
-                    &[("TransRqedGear", inputs.requested_gear as f64)],
-                )?;
-                let t = base + Duration::from_micros(200);
-                rx(&mut out, &mut gw, &mut ob, t, Side::Vehicle, f);
-            }
-            // the I/O unit samples its sensors
-            let t_sample = base + us(0.001 + rng.range(-1.0, 1.0) * jit_sample);
-            let po = plant.step(log_seconds(t_sample, t0), &inputs);
-            let f = io
-                .encode_sensors(IO_UNIT_SA, &io_unit_sensors(&po))
-                .map_err(|e| enc_err("GBX_SENSORS", e))?;
-            let t = base + us(0.001 + rng.range(-1.0, 1.0) * jit_stamp);
-            rx(&mut out, &mut gw, &mut ob, t, Side::Gearbox, f);
-            let f = io
-                .encode_status(IO_UNIT_SA, &io_unit_status(&po))
-                .map_err(|e| enc_err("GBX_STATUS", e))?;
-            let t = base + us(0.0015 + rng.range(-1.0, 1.0) * jit_stamp);
-            rx(&mut out, &mut gw, &mut ob, t, Side::Gearbox, f);
-            // the gateway's cycle: GW_CSB_CMD stamped with jitter, GW_SYNC_STATUS 0.2 ms later
-            let t_cmd = base + Duration::from_micros(3000);
-            let t_cmd_stamp = t_cmd + us(rng.range(-1.0, 1.0) * jit_stamp);
-            gw.cycle(t_cmd - t0, &mut ob);
-            // the plant runs on the old command until the new one arrives
-            plant.step(log_seconds(t_cmd, t0), &inputs);
-            for (side, f) in ob.drain(..) {
-                let name = match io.codec.decode(&f) {
-                    Ok(d) => d.message.name.as_str(),
-                    Err(_) => "",
-                };
-                let t = match (side, name) {
-                    (Side::Gearbox, "GW_CSB_CMD") => {
-                        // the I/O unit acts on the command as decoded from the wire
-                        let d = io.codec.decode(&f).map_err(|e| {
-                            ReplayError::Invalid(format!("decoding GW_CSB_CMD: {e}"))
-                        })?;
-                        inputs.duty = d.get("CsbSolenoidDuty").flatten().unwrap_or(0.0) / 100.0;
-                        inputs.dog_enable = d.get("DogEnable").flatten() == Some(1.0);
-                        t_cmd_stamp
-                    }
-                    (Side::Gearbox, "GW_SYNC_STATUS") => t_cmd + Duration::from_micros(200),
-                    _ => t_cmd,
-                };
-                out.push((t, iface(side), f));
-            }
-            k += 1;
-        }
-    }
-    out.sort_by_key(|x| x.0);
-    Ok(out)
+    run_episodes(
+        p,
+        ctl,
+        &episodes,
+        t0,
+        |ep| cfg.plant_config(ep.seed),
+        timing,
+    )
 }
 
 #[cfg(test)]
