@@ -5,11 +5,13 @@
 //! independent listener on each bus checks every frame (contract id, counter +1, checksum) and
 //! segments the synchronizations from GBX_STATUS and GW_CSB_CMD the way `tests/vcan/canlog.py`
 //! does; the plant's own summary and its recording (`--record`) must agree with it.
+mod common;
+use common::{ms, opener, repo};
 use dogsync::daemon::config::{load_with_env, GatewayConfig, PlantConfig};
 use dogsync::daemon::gateway_loop;
 use dogsync::daemon::notify::Notifier;
 use dogsync::daemon::plant_loop::{self, End};
-use dogsync_can::bus::{Bus, BusError, MemoryBus, VirtualBus};
+use dogsync_can::bus::{Bus, MemoryBus, VirtualBus};
 use dogsync_can::candump::{self, ReadOptions, Writer};
 use dogsync_can::frame::Frame;
 use dogsync_can::wire::{Msg, Wire};
@@ -17,23 +19,6 @@ use std::path::{Path, PathBuf};
 use std::sync::{Arc, Mutex};
 use std::time::Duration;
 use tokio::time::Instant;
-
-fn repo(p: &str) -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join(p)
-}
-
-fn ms(x: u64) -> Duration {
-    Duration::from_millis(x)
-}
-
-fn opener(v: &VirtualBus, g: &VirtualBus) -> impl FnMut(&str) -> Result<MemoryBus, BusError> {
-    let (v, g) = (v.clone(), g.clone());
-    move |iface: &str| match iface {
-        "vcan0" => Ok(v.endpoint()),
-        "vcan1" => Ok(g.endpoint()),
-        other => Err(BusError::Closed(other.to_string())),
-    }
-}
 
 /// A frame seen on a bus at virtual time `t` (since the test's start).
 #[derive(Clone, Copy, Debug)]

@@ -11,6 +11,8 @@
 //! 30 ms (+ one cycle) or the latest accepted input is implausible; safe state within 40 ms of the
 //! last valid input; every injected fault is counted by the receiver; load resumes afterwards.
 //! (The daemon's own loop replaces the reference loop here once `dogsync gateway` lands.)
+mod common;
+use common::ms;
 
 use dogsync_can::codec::{Codec, CounterWindow, MsgId};
 use dogsync_can::fault::{FaultConfig, FaultInjector, FaultKind, KINDS};
@@ -22,10 +24,6 @@ const CYCLE: Duration = Duration::from_millis(10);
 const STALE: Duration = Duration::from_millis(30);
 const MAX_RPM: f64 = 4000.0;
 const MAX_STEP_RPM: f64 = 300.0;
-
-fn ms(n: u64) -> Duration {
-    Duration::from_millis(n)
-}
 
 /// The plant's GBX_SENSORS sender (its own codec: its own counter sequence).
 struct Plant {

@@ -14,6 +14,8 @@
 //! - afterwards: the faults the receiver can see are counted exactly in the gateway's counters,
 //!   and the scenario's shifts complete.
 //! (The async loops over `VirtualBus`/`FaultBus` are not driven here; the loops only move frames.)
+mod common;
+use common::{ms, repo};
 
 use dogsync::daemon::config::{self, GatewayConfig};
 use dogsync::daemon::gateway::{self, GatewayCore, SafeReason};
@@ -25,18 +27,9 @@ use dogsync_can::frame::Frame;
 use dogsync_can::wire::{Msg, Wire};
 use dogsync_physics::params::Params;
 use std::collections::{BTreeMap, HashMap};
-use std::path::Path;
 use std::time::Duration;
 
 const SENSORS_ID: u32 = 0x0CFF1080;
-
-fn ms(x: u64) -> Duration {
-    Duration::from_millis(x)
-}
-
-fn repo(p: &str) -> std::path::PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join(p)
-}
 
 fn gateway() -> GatewayCore {
     let mut env = BTreeMap::new();

@@ -27,6 +27,8 @@
 //!   keeps every command safe (`judge` passes) and `drop_bursts…` fails on `safe_entries`;
 //! - implausible inputs not forcing the safe state (core and gate trip off): `implausible…` and
 //!   `thirty_percent…` fail in `judge` ("… after an implausible input").
+mod common;
+use common::{ms, repo};
 
 use dogsync::daemon::config::{load_with_env, GatewayConfig, PlantConfig};
 use dogsync::daemon::gateway_loop;
@@ -40,7 +42,6 @@ use dogsync_can::fault::{
 use dogsync_can::frame::Frame;
 use dogsync_can::wire::{CsbCmd, Msg, Wire};
 use std::collections::BTreeMap;
-use std::path::{Path, PathBuf};
 use std::time::Duration;
 use tokio::time::Instant;
 
@@ -56,14 +57,6 @@ const SAFE_BOUND: Duration = Duration::from_millis(30 + 2);
 /// The plant's scenario length and its start offset from the gateway.
 const SCENARIO: Duration = Duration::from_millis(8000);
 const PLANT_OFFSET: Duration = Duration::from_millis(3);
-
-fn ms(x: u64) -> Duration {
-    Duration::from_millis(x)
-}
-
-fn repo(p: &str) -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join(p)
-}
 
 fn gateway_config() -> GatewayConfig {
     let mut env = BTreeMap::new();

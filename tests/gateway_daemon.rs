@@ -4,7 +4,7 @@
 //! TC1 every 50 ms, and listeners on both buses record what the gateway sends with its virtual time.
 
 mod common;
-use common::{tc1, AlwaysLoad};
+use common::{ms, repo, tc1, AlwaysLoad};
 use dogsync::daemon::config::{load_with_env, GatewayConfig};
 use dogsync::daemon::gateway_loop::{self, Control, Options, Prepared, Summary};
 use dogsync::daemon::notify::Notifier;
@@ -13,20 +13,12 @@ use dogsync_can::frame::Frame;
 use dogsync_can::wire::{CsbCmd, GbxSensors, GbxStatus, Msg, Wire};
 use dogsync_sync::Controller;
 use std::collections::BTreeMap;
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 use std::sync::atomic::{AtomicU32, Ordering};
 use std::sync::{Arc, Mutex};
 use std::time::Duration;
 use tokio::sync::{mpsc, oneshot, watch};
 use tokio::time::Instant;
-
-fn repo(p: &str) -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join(p)
-}
-
-fn ms(x: u64) -> Duration {
-    Duration::from_millis(x)
-}
 
 fn config() -> GatewayConfig {
     load_with_env(&repo("config/gateway.toml"), BTreeMap::new()).unwrap()

@@ -3,13 +3,15 @@
 //! 1. the recording replayed through a fresh `GatewayCore` reproduces every frame the gateway sent,
 //!    byte for byte (counters and checksums included), in order: same input frames → same output;
 //! 2. `replay --offline` (`replay::offline::Offline`) over the recording agrees in every cycle.
+mod common;
+use common::{opener, repo};
 use dogsync::daemon::config::{self, GatewayConfig, PlantConfig};
 use dogsync::daemon::gateway::{CoreSettings, GatewayCore, Outbox, Side};
 use dogsync::daemon::gateway_loop::{self, Control, Options};
 use dogsync::daemon::notify::Notifier;
 use dogsync::daemon::plant_loop;
 use dogsync::replay::offline::Offline;
-use dogsync_can::bus::{BusError, MemoryBus, VirtualBus};
+use dogsync_can::bus::VirtualBus;
 use dogsync_can::candump::{self, ReadOptions, Writer};
 use dogsync_can::frame::Frame;
 use dogsync_can::wire::{Msg, Wire};
@@ -18,21 +20,8 @@ use dogsync_physics::params::{Params, Rig};
 use dogsync_sync::lut::Lut;
 use dogsync_sync::synchronizer::Thesis;
 use std::collections::VecDeque;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::sync::{Arc, Mutex};
-
-fn repo(p: &str) -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join(p)
-}
-
-fn opener(v: &VirtualBus, g: &VirtualBus) -> impl FnMut(&str) -> Result<MemoryBus, BusError> {
-    let (v, g) = (v.clone(), g.clone());
-    move |iface: &str| match iface {
-        "vcan0" => Ok(v.endpoint()),
-        "vcan1" => Ok(g.endpoint()),
-        other => Err(BusError::Closed(other.to_string())),
-    }
-}
 
 fn controller(cfg: &GatewayConfig) -> Box<Thesis> {
     let p = Params::load(&cfg.files.gearbox_params).unwrap();

@@ -6,7 +6,7 @@
 //! (safe command at once, recovery after the reopen), and shutdown stops the thread.
 
 mod common;
-use common::{tc1, AlwaysLoad};
+use common::{ms, repo, tc1, AlwaysLoad};
 use dogsync::daemon::config::{load_with_env, GatewayConfig};
 use dogsync::daemon::gateway::Side;
 use dogsync::daemon::gateway_loop::{self, Control, Options, Prepared, Summary};
@@ -17,19 +17,10 @@ use dogsync_can::bus::{Bus, BusError, MemoryBus, Received, VirtualBus};
 use dogsync_can::candump::{self, ReadOptions, Writer};
 use dogsync_can::frame::Frame;
 use dogsync_can::wire::{CsbCmd, GbxSensors, GbxStatus, Msg, Wire};
-use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicBool, AtomicU32, Ordering};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 use tokio::sync::mpsc;
-
-fn repo(p: &str) -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join(p)
-}
-
-fn ms(x: u64) -> Duration {
-    Duration::from_millis(x)
-}
 
 fn prepared() -> Prepared {
     let cfg: GatewayConfig =

@@ -1,20 +1,17 @@
 //! The plant daemon's loop (`daemon::plant_loop::run`) over in-memory buses under paused tokio
 //! time: frame periods on both buses, the scenario's end, shutdown, the recording, and a socket
 //! failure survived with a reopen.
+mod common;
+use common::{buses, opener, repo};
 use dogsync::daemon::config::{self, PlantConfig};
 use dogsync::daemon::plant_loop::{self, Control, End, Options};
-use dogsync_can::bus::{Bus, BusError, MemoryBus, Received, VirtualBus};
+use dogsync_can::bus::{Bus, BusError, MemoryBus, Received};
 use dogsync_can::candump::{self, ReadOptions, Writer};
 use dogsync_can::frame::Frame;
 use dogsync_can::wire::{CsbCmd, Msg, Wire};
 use std::collections::HashMap;
-use std::path::{Path, PathBuf};
 use std::sync::{Arc, Mutex};
 use std::time::Duration;
-
-fn repo(p: &str) -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join(p)
-}
 
 fn plant_config() -> PlantConfig {
     config::load_with_env(&repo("config/plant.toml"), Default::default()).unwrap()
@@ -22,22 +19,6 @@ fn plant_config() -> PlantConfig {
 
 fn prepared(scenario: &str) -> plant_loop::Prepared {
     plant_loop::prepare(plant_config(), Some(&repo(scenario))).unwrap()
-}
-
-fn buses() -> (VirtualBus, VirtualBus) {
-    (
-        VirtualBus::new("vcan0", 16384),
-        VirtualBus::new("vcan1", 16384),
-    )
-}
-
-fn opener(v: &VirtualBus, g: &VirtualBus) -> impl FnMut(&str) -> Result<MemoryBus, BusError> {
-    let (v, g) = (v.clone(), g.clone());
-    move |iface: &str| match iface {
-        "vcan0" => Ok(v.endpoint()),
-        "vcan1" => Ok(g.endpoint()),
-        other => Err(BusError::Closed(other.to_string())),
-    }
 }
 
 fn drain(b: &mut MemoryBus) -> Vec<Frame> {
@@ -50,7 +31,7 @@ fn drain(b: &mut MemoryBus) -> Vec<Frame> {
 
 #[tokio::test(start_paused = true)]
 async fn the_loop_runs_the_scenario_to_its_end_with_the_contract_periods() {
-    let (v, g) = buses();
+    let (v, g) = buses(16384);
     let (mut ov, mut og) = (v.endpoint(), g.endpoint());
     let (_tx, rx) = tokio::sync::mpsc::channel(1);
     let t0 = tokio::time::Instant::now();
@@ -101,7 +82,7 @@ async fn the_loop_runs_the_scenario_to_its_end_with_the_contract_periods() {
 
 #[tokio::test(start_paused = true)]
 async fn shutdown_stops_the_loop_and_the_recording_holds_both_directions() {
-    let (v, g) = buses();
+    let (v, g) = buses(16384);
     let dir = std::env::temp_dir().join(format!("dogsync-plant-rec-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
     let path = dir.join("plant.log");
@@ -218,7 +199,7 @@ impl Bus for Flaky {
 
 #[tokio::test(start_paused = true)]
 async fn a_socket_failure_is_survived_and_the_socket_reopened() {
-    let (v, g) = buses();
+    let (v, g) = buses(16384);
     let mut og = g.endpoint();
     let start = tokio::time::Instant::now();
     let opened = Arc::new(Mutex::new(Vec::new()));

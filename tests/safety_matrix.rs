@@ -18,7 +18,7 @@
 //! [`Interlocks`] switched off in turn, the core matrix must have at least one failing case.
 
 mod common;
-use common::{actuating_cmd, AlwaysLoad};
+use common::{actuating_cmd, ms, AlwaysLoad};
 use dogsync::daemon::config::{DaemonConfig, GatewayConfig};
 use dogsync::daemon::gateway::{CoreSettings, Counters, GatewayCore, Outbox, Side};
 use dogsync::daemon::gateway_loop::{self, Control, Options, Prepared};
@@ -47,9 +47,6 @@ const READ_LATE: u64 = 40;
 const IO_SA: u8 = 0x80;
 const SPOOF_SA: u8 = 0x42;
 
-fn ms(x: u64) -> Duration {
-    Duration::from_millis(x)
-}
 fn us(x: u64) -> Duration {
     Duration::from_micros(x)
 }

@@ -1,13 +1,11 @@
 //! The systemd unit and networkd files in `systemd/`: `systemd-analyze verify` (and its offline
 //! security score) on the gateway unit, and a key check of the `.netdev`/`.network` files, which
 //! `systemd-analyze` cannot verify.
+mod common;
+use common::repo;
 
 use std::path::{Path, PathBuf};
 use std::process::Command;
-
-fn repo(p: &str) -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join(p)
-}
 
 fn have_systemd_analyze() -> bool {
     Command::new("systemd-analyze")

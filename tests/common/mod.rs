@@ -48,3 +48,38 @@ pub fn dogsync_json(args: &[&str]) -> Value {
 pub fn words(line: &str) -> Vec<&str> {
     line.split_whitespace().collect()
 }
+
+/// A path in the repository.
+pub fn repo(p: &str) -> std::path::PathBuf {
+    std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join(p)
+}
+
+/// `x` milliseconds.
+pub fn ms(x: u64) -> std::time::Duration {
+    std::time::Duration::from_millis(x)
+}
+
+/// The two in-memory buses of the contract, `vcan0` (vehicle) and `vcan1` (gearbox), each holding
+/// up to `capacity` frames per receiver.
+pub fn buses(capacity: usize) -> (dogsync_can::bus::VirtualBus, dogsync_can::bus::VirtualBus) {
+    use dogsync_can::bus::VirtualBus;
+    (
+        VirtualBus::new("vcan0", capacity),
+        VirtualBus::new("vcan1", capacity),
+    )
+}
+
+/// The daemons' bus opener over the two in-memory buses: `vcan0` is `v`, `vcan1` is `g`, any other
+/// name is closed.
+pub fn opener(
+    v: &dogsync_can::bus::VirtualBus,
+    g: &dogsync_can::bus::VirtualBus,
+) -> impl FnMut(&str) -> Result<dogsync_can::bus::MemoryBus, dogsync_can::bus::BusError> {
+    use dogsync_can::bus::BusError;
+    let (v, g) = (v.clone(), g.clone());
+    move |iface: &str| match iface {
+        "vcan0" => Ok(v.endpoint()),
+        "vcan1" => Ok(g.endpoint()),
+        other => Err(BusError::Closed(other.to_string())),
+    }
+}
