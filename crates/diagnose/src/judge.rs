@@ -19,6 +19,7 @@ use super::identify::{Identified, ParamInterval};
 use super::locate::{duty_xcorr, locate, whiteness, DutyXcorr, Located, Whiteness};
 use super::segment::{split_train_heldout, Segment};
 use super::simulate::ModelParams;
+use super::structure::{ripple_probe, stick_slip_probe, StructureProbe};
 use super::{DiagnoseError, Recording};
 use dogsync_physics::params::{rad_s_to_rpm, Params};
 use rayon::prelude::*;
@@ -159,6 +160,9 @@ pub struct Diagnosis {
     /// Multi-effect models tried by the forward selection.
     pub pairs: Vec<Candidate>,
     pub skipped: Vec<Skipped>,
+    /// Residual-structure probes for physics outside the library (countershaft ripple, stick-slip) on the
+    /// final model's input-shaft speed residual.
+    pub structure_probes: Vec<StructureProbe>,
     /// The five nominal parameters identified from all segments, with 95 % intervals and whether the
     /// recording determines them.
     pub nominal: BTreeMap<&'static str, ParamInterval>,
@@ -807,6 +811,46 @@ pub fn diagnose_rig(
         .chain(alone)
         .filter(|c| c.accepted)
         .collect();
+    // disturbances outside the library that no fitted parameter can absorb, looked for in the final
+    // model's speed residual against reference signatures of the same recording
+    let sd_w = |i: usize| ctx.sd_w(i);
+    let structure_probes = vec![
+        ripple_probe(
+            rec,
+            &segs,
+            &extended_all,
+            &sd_w,
+            id.consts.i_sp,
+            id.consts.j,
+            PROBE_ALPHA,
+        ),
+        stick_slip_probe(
+            rec,
+            &segs,
+            &extended_all,
+            &sd_w,
+            id.consts.i_sp,
+            id.consts.j,
+            PROBE_ALPHA,
+        ),
+    ];
+    if debug {
+        for sp in &structure_probes {
+            tracing::debug!(
+                "  structure {:20} flagged {} ratio {:8.2} thr {:6.2} gain {:8.1} ref {:6.2} ({}) {:?}",
+                sp.id,
+                sp.flagged,
+                sp.ratio,
+                sp.threshold,
+                sp.gain,
+                sp.reference_gain,
+                sp.references,
+                sp.params
+            );
+        }
+    }
+    let structure_hits: Vec<&StructureProbe> =
+        structure_probes.iter().filter(|sp| sp.flagged).collect();
 
     // named effects with before/after figures; parameters and intervals from the final (full) model
     let mut effects = Vec::new();
@@ -854,7 +898,7 @@ pub fn diagnose_rig(
     }
     let mostly_unexplained =
         residual_left && excess(&final_white_all) > 0.5 * excess(&white_nominal);
-    let verdict = if !probe_hits.is_empty() {
+    let verdict = if !probe_hits.is_empty() || !structure_hits.is_empty() {
         "unexplained"
     } else if !effects.is_empty() && !mostly_unexplained {
         "effect"
@@ -893,6 +937,33 @@ pub fn diagnose_rig(
             z: c.z,
         });
     }
+    for sp in &structure_hits {
+        alternatives.push(Alternative {
+            id: sp.id.to_string(),
+            instead_of: String::new(),
+            params: sp.params.clone(),
+            interval: BTreeMap::new(),
+            heldout_loglik_gain: sp.gain,
+            score: sp.gain / sp.reference_gain,
+            score_gap: 0.0,
+            evidence_ratio: 1.0,
+            z: sp.ratio.sqrt(),
+        });
+    }
+    let mut located = located;
+    for sp in &structure_hits {
+        located.push(
+            Located {
+                signal: "input_shaft_speed",
+                phase: structure_phase(sp.id),
+                rms_ratio: sp.rms_ratio,
+                mean_ratio: 0.0,
+                samples: sp.samples,
+                segments: sp.segments.clone(),
+                times_s: sp.times_s.clone(),
+            },
+        );
+    }
     let mut explanation = explain(
         verdict,
         &effects,
@@ -923,6 +994,26 @@ pub fn diagnose_rig(
         );
     }
 
+    for sp in &structure_hits {
+        explanation += &format!(
+            " The input shaft speed residual follows {} ({}: {}; gain {:.1}, {:.1}× that of the reference signatures against {:.1}){}: physics outside the library.",
+            structure_physics(sp.id),
+            sp.id,
+            sp.params
+                .iter()
+                .map(|(k, v)| format!("{k} = {v:.3e}"))
+                .collect::<Vec<_>>()
+                .join(", "),
+            sp.gain,
+            sp.ratio,
+            sp.threshold,
+            match sp.times_s.first() {
+                Some([a, b]) => format!(", most at {a:.2}–{b:.2} s"),
+                None => String::new(),
+            }
+        );
+    }
+
     let mut focus: Vec<usize> = located
         .iter()
         .flat_map(|l| l.segments.iter().copied())
@@ -945,6 +1036,7 @@ pub fn diagnose_rig(
         candidates: cands,
         pairs: pairs_out,
         skipped,
+        structure_probes,
         nominal: id
             .intervals
             .iter()
@@ -971,6 +1063,24 @@ pub fn diagnose_rig(
             focus,
         }),
     })
+}
+
+/// Phase name of a structure probe's located stretches.
+fn structure_phase(id: &str) -> &'static str {
+    match id {
+        "countershaft_ripple" => "countershaft ripple",
+        _ => "coast-down below the breakaway speed",
+    }
+}
+
+/// What a structure probe's disturbance is, for the explanation.
+fn structure_physics(id: &str) -> &'static str {
+    match id {
+        "countershaft_ripple" => {
+            "a torque ripple locked to the countershaft's rotation (an eccentric or damaged gear, a bearing)"
+        }
+        _ => "a breakaway friction at low countershaft speed (stick-slip in a bearing or seal)",
+    }
 }
 
 fn fmt_params(p: &BTreeMap<&'static str, f64>, u: &BTreeMap<&'static str, f64>) -> String {

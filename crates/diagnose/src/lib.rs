@@ -19,6 +19,7 @@ pub mod recording;
 pub mod report;
 pub mod segment;
 pub mod simulate;
+pub mod structure;
 
 pub use recording::Recording;
 
