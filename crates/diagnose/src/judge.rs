@@ -33,6 +33,10 @@ pub const ALPHA: f64 = 0.01;
 /// and slow model-form differences (integrator, chamber thermodynamics) leave drift-like residue that a
 /// probe absorbs, so the probes are held to a tenfold stricter level than an effect.
 pub const PROBE_ALPHA: f64 = ALPHA / 10.0;
+/// Level of the ripple probe's dispersion test: looser than [`PROBE_ALPHA`] because the probe must also
+/// stand out of its reference orders (a second condition); on 53 null development recordings the largest
+/// gain over the dispersion was 4.7 against the threshold of 6.9 this level gives.
+pub const RIPPLE_ALPHA: f64 = 3.0 * PROBE_ALPHA;
 /// Parameter significance (|value| / standard error) an effect must reach.
 pub const Z_MIN: f64 = 3.0;
 /// Levenberg–Marquardt iterations of a model's refit on all segments, started from its training optimum.
@@ -822,7 +826,7 @@ pub fn diagnose_rig(
             &sd_w,
             id.consts.i_sp,
             id.consts.j,
-            PROBE_ALPHA,
+            RIPPLE_ALPHA,
         ),
         stick_slip_probe(
             rec,
