@@ -941,33 +941,6 @@ pub fn diagnose_rig(
             z: c.z,
         });
     }
-    for sp in &structure_hits {
-        alternatives.push(Alternative {
-            id: sp.id.to_string(),
-            instead_of: String::new(),
-            params: sp.params.clone(),
-            interval: BTreeMap::new(),
-            heldout_loglik_gain: sp.gain,
-            score: sp.gain / sp.reference_gain,
-            score_gap: 0.0,
-            evidence_ratio: 1.0,
-            z: sp.ratio.sqrt(),
-        });
-    }
-    let mut located = located;
-    for sp in &structure_hits {
-        located.push(
-            Located {
-                signal: "input_shaft_speed",
-                phase: structure_phase(sp.id),
-                rms_ratio: sp.rms_ratio,
-                mean_ratio: 0.0,
-                samples: sp.samples,
-                segments: sp.segments.clone(),
-                times_s: sp.times_s.clone(),
-            },
-        );
-    }
     let mut explanation = explain(
         verdict,
         &effects,
@@ -1000,7 +973,7 @@ pub fn diagnose_rig(
 
     for sp in &structure_hits {
         explanation += &format!(
-            " The input shaft speed residual follows {} ({}: {}; gain {:.1}, {:.1}× that of the reference signatures against {:.1}){}: physics outside the library.",
+            " The input shaft speed residual follows {} ({}: {}; gain {:.1}, test statistic {:.1} against {:.1} at the residual's dispersion {:.2}, {:.1}× the reference signatures' gain){}: physics outside the library.",
             structure_physics(sp.id),
             sp.id,
             sp.params
@@ -1011,6 +984,8 @@ pub fn diagnose_rig(
             sp.gain,
             sp.ratio,
             sp.threshold,
+            sp.dispersion,
+            if sp.id == "stick_slip" { 2.0 * sp.gain } else { sp.gain } / sp.reference_gain,
             match sp.times_s.first() {
                 Some([a, b]) => format!(", most at {a:.2}–{b:.2} s"),
                 None => String::new(),
@@ -1018,6 +993,34 @@ pub fn diagnose_rig(
         );
     }
 
+    // the probes' alternatives and stretches, after the explanation of the library's part
+    for sp in &structure_hits {
+        alternatives.push(Alternative {
+            id: sp.id.to_string(),
+            instead_of: String::new(),
+            params: sp.params.clone(),
+            interval: BTreeMap::new(),
+            heldout_loglik_gain: sp.gain,
+            score: sp.gain / sp.reference_gain,
+            score_gap: 0.0,
+            evidence_ratio: 1.0,
+            z: sp.ratio.sqrt(),
+        });
+    }
+    let mut located = located;
+    for sp in &structure_hits {
+        located.push(
+            Located {
+                signal: "input_shaft_speed",
+                phase: structure_phase(sp.id),
+                rms_ratio: sp.rms_ratio,
+                mean_ratio: 0.0,
+                samples: sp.samples,
+                segments: sp.segments.clone(),
+                times_s: sp.times_s.clone(),
+            },
+        );
+    }
     let mut focus: Vec<usize> = located
         .iter()
         .flat_map(|l| l.segments.iter().copied())
