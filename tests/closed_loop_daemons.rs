@@ -12,7 +12,8 @@ use dogsync::daemon::gateway_loop;
 use dogsync::daemon::notify::Notifier;
 use dogsync::daemon::plant_loop::{self, End};
 use dogsync_can::bus::{Bus, MemoryBus, VirtualBus};
-use dogsync_can::candump::{self, ReadOptions, Writer};
+use dogsync_can::candump::{self, ReadOptions};
+use dogsync_can::logfmt::LogRecorder;
 use dogsync_can::frame::Frame;
 use dogsync_can::wire::{Msg, Wire};
 use std::path::{Path, PathBuf};
@@ -166,7 +167,7 @@ async fn closed_loop_with(
     let dir = std::env::temp_dir().join(format!("dogsync-cl-{tag}-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
     let recording = dir.join("plant.log");
-    let w = Arc::new(Mutex::new(Writer::create(&recording, None).unwrap()));
+    let w = Arc::new(Mutex::new(LogRecorder::create(&recording, None).unwrap()));
     let (_ptx, prx) = tokio::sync::mpsc::channel(1);
     let open = opener(&v, &g);
     let plant = tokio::spawn(async move {

@@ -217,7 +217,7 @@ struct Rig {
 fn start(
     prepared: Prepared,
     config_path: Option<PathBuf>,
-    record: Option<Arc<Mutex<dogsync_can::candump::Writer>>>,
+    record: Option<Arc<Mutex<dogsync_can::logfmt::LogRecorder>>>,
 ) -> Rig {
     let t0 = Instant::now();
     let vcan0 = VirtualBus::new("vcan0", 4096);

@@ -12,7 +12,8 @@ use dogsync::daemon::notify::Notifier;
 use dogsync::daemon::plant_loop;
 use dogsync::replay::offline::Offline;
 use dogsync_can::bus::VirtualBus;
-use dogsync_can::candump::{self, ReadOptions, Writer};
+use dogsync_can::candump::{self, ReadOptions};
+use dogsync_can::logfmt::LogRecorder;
 use dogsync_can::frame::Frame;
 use dogsync_can::wire::{Msg, Wire};
 use dogsync_can::Codec;
@@ -41,7 +42,7 @@ async fn live_recording(path: &Path) -> (gateway_loop::Summary, plant_loop::Repo
         config::load_with_env(&repo("config/plant.toml"), Default::default()).unwrap();
     let v = VirtualBus::new("vcan0", 16384);
     let g = VirtualBus::new("vcan1", 16384);
-    let w = Arc::new(Mutex::new(Writer::create(path, Some(1 << 26)).unwrap()));
+    let w = Arc::new(Mutex::new(LogRecorder::create(path, Some(1 << 26)).unwrap()));
     let (gtx, grx) = tokio::sync::mpsc::channel(2);
     let prepared = gateway_loop::prepare(gw_cfg).unwrap();
     let opts = Options {

@@ -14,7 +14,8 @@ use dogsync::daemon::notify::Notifier;
 use dogsync::daemon::tc1_forward::Tc1Filter;
 use dogsync::daemon::tc1_path::{MemoryPort, PortOpener, Tc1Port};
 use dogsync_can::bus::{Bus, BusError, MemoryBus, Received, VirtualBus};
-use dogsync_can::candump::{self, ReadOptions, Writer};
+use dogsync_can::candump::{self, ReadOptions};
+use dogsync_can::logfmt::LogRecorder;
 use dogsync_can::frame::Frame;
 use dogsync_can::wire::{CsbCmd, GbxSensors, GbxStatus, Msg, Wire};
 use std::sync::atomic::{AtomicBool, AtomicU32, Ordering};
@@ -169,7 +170,7 @@ struct Rig {
 
 /// Gateway with the fast path; the gearbox port fails its `fail_at`-th send (0: never); with
 /// `drops` = (at, lost) the vehicle port reports `lost` kernel queue drops with its `at`-th frame.
-fn start(record: Option<Arc<Mutex<Writer>>>, fail_at: u32, drops: Option<(u32, u64)>) -> Rig {
+fn start(record: Option<Arc<Mutex<LogRecorder>>>, fail_at: u32, drops: Option<(u32, u64)>) -> Rig {
     let vcan0 = VirtualBus::new("vcan0", 4096);
     let vcan1 = VirtualBus::new("vcan1", 4096);
     let gbx = spawn_listener(vcan1.endpoint());
@@ -291,7 +292,7 @@ async fn tc1_is_forwarded_once_by_the_fast_path_counted_and_recorded() {
     let dir = std::env::temp_dir().join(format!("dogsync-tc1-path-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
     let path = dir.join("gw.log");
-    let w = Arc::new(Mutex::new(Writer::create(&path, None).unwrap()));
+    let w = Arc::new(Mutex::new(LogRecorder::create(&path, None).unwrap()));
     let r = start(Some(w), 0, None);
     tokio::time::sleep(ms(100)).await;
     let sent = console(&r.vcan0, 60, 8).await;

@@ -6,7 +6,8 @@ use common::{buses, opener, repo};
 use dogsync::daemon::config::{self, PlantConfig};
 use dogsync::daemon::plant_loop::{self, Control, End, Options};
 use dogsync_can::bus::{Bus, BusError, MemoryBus, Received};
-use dogsync_can::candump::{self, ReadOptions, Writer};
+use dogsync_can::candump::{self, ReadOptions};
+use dogsync_can::logfmt::LogRecorder;
 use dogsync_can::frame::Frame;
 use dogsync_can::wire::{CsbCmd, Msg, Wire};
 use std::collections::HashMap;
@@ -86,7 +87,7 @@ async fn shutdown_stops_the_loop_and_the_recording_holds_both_directions() {
     let dir = std::env::temp_dir().join(format!("dogsync-plant-rec-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
     let path = dir.join("plant.log");
-    let w = Arc::new(Mutex::new(Writer::create(&path, Some(1 << 20)).unwrap()));
+    let w = Arc::new(Mutex::new(LogRecorder::create(&path, Some(1 << 20)).unwrap()));
     // a gateway stand-in: forwards TC1 and answers each GBX_STATUS with a safe GW_CSB_CMD
     let mut gw_v = v.endpoint();
     let mut gw_g = g.endpoint();

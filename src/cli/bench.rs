@@ -5,7 +5,7 @@
 //! --json` runs the blind diagnosis benchmark instead ([`crate::cli::blind`]).
 
 use anyhow::Context;
-use dogsync_can::candump::Writer;
+use dogsync_can::logfmt::LogRecorder;
 use dogsync_can::Codec;
 use dogsync_physics::map::{self, Grid, MapSpec};
 use dogsync_physics::numerical::{engage, Case, Options, Start};
@@ -222,7 +222,7 @@ fn cantools_fps(frames: &[dogsync_can::Frame]) -> anyhow::Result<f64> {
     std::fs::create_dir_all(&dir)?;
     let log = dir.join("bench.log");
     {
-        let mut w = Writer::create(&log, None)?;
+        let mut w = LogRecorder::create(&log, None)?;
         for (i, f) in frames.iter().enumerate() {
             w.write(
                 Duration::from_micros(1_700_000_000_000_000 + 3333 * i as u64),

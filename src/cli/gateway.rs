@@ -10,7 +10,7 @@ use dogsync::daemon::notify::Notifier;
 use dogsync::daemon::tc1_forward::Tc1Filter;
 use dogsync::daemon::tc1_path::{PortOpener, SocketCanPort, Tc1Port};
 use dogsync_can::bus::{BusError, SocketCanBus};
-use dogsync_can::candump::Writer;
+use dogsync_can::logfmt::LogRecorder;
 use std::path::PathBuf;
 use std::sync::{Arc, Mutex};
 
@@ -68,7 +68,7 @@ pub fn run(a: Args) -> anyhow::Result<()> {
     });
     let record = match &record_path {
         Some(p) => Some(Arc::new(Mutex::new(
-            Writer::create(p, Some(rotate))
+            LogRecorder::create(p, Some(rotate))
                 .with_context(|| format!("creating the recording {}", p.display()))?,
         ))),
         None => None,

@@ -8,7 +8,7 @@ use anyhow::{bail, Context};
 use dogsync::daemon::config::{self, PlantConfig};
 use dogsync::daemon::plant_loop::{self, Control, End, Options};
 use dogsync_can::bus::SocketCanBus;
-use dogsync_can::candump::Writer;
+use dogsync_can::logfmt::LogRecorder;
 use std::path::PathBuf;
 use std::sync::{Arc, Mutex};
 
@@ -38,7 +38,7 @@ pub fn run(a: Args) -> anyhow::Result<()> {
     let with_scenario = prepared.scenario.is_some();
     let record = match &record_path {
         Some(p) => Some(Arc::new(Mutex::new(
-            Writer::create(p, Some(rotate))
+            LogRecorder::create(p, Some(rotate))
                 .with_context(|| format!("creating the recording {}", p.display()))?,
         ))),
         None => None,

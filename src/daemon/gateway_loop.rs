@@ -23,7 +23,7 @@ use tokio::sync::{mpsc, oneshot};
 use tokio::time::{Instant, MissedTickBehavior};
 
 use dogsync_can::bus::{now_since_epoch, Bus, BusError, Received, Recorder, RxFilter};
-use dogsync_can::candump::Writer;
+use dogsync_can::logfmt::LogRecorder;
 use dogsync_can::frame::Frame;
 use dogsync_can::Codec;
 use dogsync_physics::params::{Params, Rig};
@@ -181,7 +181,7 @@ pub struct Options {
     /// The configuration file, re-read on [`Control::Reload`].
     pub config_path: Option<PathBuf>,
     /// Record both buses' received and sent frames (candump `-l` form).
-    pub record: Option<Arc<Mutex<Writer>>>,
+    pub record: Option<Arc<Mutex<LogRecorder>>>,
     pub notifier: Notifier,
     /// Date each received frame by its arrival (the bus timestamp: the kernel's receive time on
     /// SocketCAN) instead of the moment the loop reads it: a frame that waited in the socket queue
@@ -324,7 +324,7 @@ struct Loop<B, F> {
     slots: Vec<Slot<B>>,
     open: F,
     clock: Clock,
-    record: Option<Arc<Mutex<Writer>>>,
+    record: Option<Arc<Mutex<LogRecorder>>>,
     notifier: Notifier,
     rx_arrival: bool,
     out: Outbox,
@@ -590,7 +590,7 @@ fn filter_vehicle<B: Bus>(b: &mut B, sides: &[Side], filters: &[RxFilter]) {
 fn wrap<B: Bus>(
     b: B,
     iface: &str,
-    record: &Option<Arc<Mutex<Writer>>>,
+    record: &Option<Arc<Mutex<LogRecorder>>>,
     clock: Clock,
 ) -> Endpoint<B> {
     match record {

@@ -19,7 +19,7 @@ use tokio::sync::mpsc;
 use tokio::time::{Instant, MissedTickBehavior};
 
 use dogsync_can::bus::{Bus, BusError, MaybeRecorded, Received, RecordClock};
-use dogsync_can::candump::Writer;
+use dogsync_can::logfmt::LogRecorder;
 use dogsync_can::Codec;
 use dogsync_physics::params::Params;
 
@@ -75,7 +75,7 @@ pub enum Control {
 #[derive(Default)]
 pub struct Options {
     /// Record both buses' received and sent frames (candump `-l` form).
-    pub record: Option<Arc<Mutex<Writer>>>,
+    pub record: Option<Arc<Mutex<LogRecorder>>>,
 }
 
 /// Why the loop ended.

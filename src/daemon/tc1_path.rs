@@ -27,7 +27,7 @@ use std::time::Duration;
 use tokio::sync::mpsc;
 
 use dogsync_can::bus::{from_can_frame_bytes, recvmsg_can, to_socketcan, BusError, MemoryBus};
-use dogsync_can::candump::Writer;
+use dogsync_can::logfmt::LogRecorder;
 use dogsync_can::frame::Frame;
 use dogsync_can::health::QueueDrops;
 
@@ -71,7 +71,7 @@ pub struct Tc1Path {
 
 /// Interface names (for the recording) and the recording.
 pub struct Tc1Record {
-    pub writer: Arc<Mutex<Writer>>,
+    pub writer: Arc<Mutex<LogRecorder>>,
     pub vehicle: String,
     pub gearbox: String,
 }

@@ -5,8 +5,9 @@
 //!
 //! This is the I/O shell around the pure codec; nothing here decodes.
 
-use super::candump::{self, CandumpError, ReadOptions, Reader, Writer};
+use super::candump::{self, CandumpError, ReadOptions, Reader};
 use super::frame::{Frame, FrameError};
+use super::logfmt::LogRecorder;
 use super::health::QueueDrops;
 use super::schedule::Schedule;
 use std::future::Future;
@@ -209,7 +210,7 @@ pub struct CandumpBus {
     iface: Option<String>,
     pacing: Option<Pacing>,
     pending: Option<Received>,
-    writer: Option<Writer>,
+    writer: Option<LogRecorder>,
 }
 
 impl CandumpBus {
@@ -254,7 +255,7 @@ impl CandumpBus {
         iface: &str,
         max_bytes: Option<u64>,
     ) -> Result<CandumpBus, BusError> {
-        let writer = Writer::create(path, max_bytes).map_err(|source| BusError::Io {
+        let writer = LogRecorder::create(path, max_bytes).map_err(|source| BusError::Io {
             iface: path.display().to_string(),
             source,
         })?;
@@ -394,7 +395,7 @@ impl Bus for AnyBus {
 /// interface `iface` (so several buses can record into one file).
 pub struct Recorder<B> {
     inner: B,
-    writer: Arc<Mutex<Writer>>,
+    writer: Arc<Mutex<LogRecorder>>,
     iface: String,
     errors: u64,
     clock: Option<RecordClock>,
@@ -405,7 +406,7 @@ pub type RecordClock = Arc<dyn Fn() -> Duration + Send + Sync>;
 
 impl<B: Bus> Recorder<B> {
     /// Record `inner` as `iface` into `writer`.
-    pub fn new(inner: B, iface: &str, writer: Arc<Mutex<Writer>>) -> Recorder<B> {
+    pub fn new(inner: B, iface: &str, writer: Arc<Mutex<LogRecorder>>) -> Recorder<B> {
         Recorder {
             inner,
             writer,
@@ -420,7 +421,7 @@ impl<B: Bus> Recorder<B> {
     pub fn with_clock(
         inner: B,
         iface: &str,
-        writer: Arc<Mutex<Writer>>,
+        writer: Arc<Mutex<LogRecorder>>,
         clock: RecordClock,
     ) -> Recorder<B> {
         Recorder {
@@ -481,7 +482,7 @@ impl<B: Bus> MaybeRecorded<B> {
     pub fn new(
         inner: B,
         iface: &str,
-        writer: Option<&Arc<Mutex<Writer>>>,
+        writer: Option<&Arc<Mutex<LogRecorder>>>,
         clock: Option<RecordClock>,
     ) -> MaybeRecorded<B> {
         match (writer, clock) {
@@ -1028,7 +1029,7 @@ mod tests {
         let dir = tmp("rec");
         let p = dir.join("rec.log");
         rt().block_on(async {
-            let w = Arc::new(Mutex::new(Writer::create(&p, None).unwrap()));
+            let w = Arc::new(Mutex::new(LogRecorder::create(&p, None).unwrap()));
             let bus = VirtualBus::new("vcan1", 64);
             let mut a = Recorder::new(bus.endpoint(), "vcan1", w.clone());
             let mut b = bus.endpoint();

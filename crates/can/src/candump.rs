@@ -928,8 +928,6 @@ pub struct Writer {
     base: PathBuf,
     max_bytes: Option<u64>,
     out: std::io::BufWriter<std::fs::File>,
-    /// A Vector ASC/BLF or ASAM MF4 recording (by the file's extension) instead of candump.
-    other: Option<Box<crate::logfmt::LogWriter>>,
     written: u64,
     index: u32,
     line: Vec<u8>,
@@ -942,32 +940,15 @@ pub struct Writer {
 pub const FLUSH_INTERVAL: Duration = Duration::from_secs(1);
 
 impl Writer {
-    /// Create (truncate) `path`; rotate when a file would grow past `max_bytes`. A path ending in
-    /// `.asc`, `.blf` or `.mf4` records in that format instead (one file, not rotated; complete
-    /// after every flush).
+    /// Create (truncate) `path`; rotate when a file would grow past `max_bytes`. Always candump,
+    /// whatever the extension ([`crate::logfmt::LogRecorder`] records by extension).
     pub fn create(path: &Path, max_bytes: Option<u64>) -> std::io::Result<Writer> {
-        use crate::logfmt::{ChannelMap, Format, LogWriter};
-        let mut other = None;
-        if let Some(fmt) = Format::from_extension(path).filter(|f| *f != Format::Candump) {
-            if max_bytes.is_some() {
-                tracing::info!(file = %path.display(), format = %fmt, "A recording in this format is one file; rotation by size applies to candump recordings only.");
-            }
-            let w = LogWriter::create(path, None, ChannelMap::default())
-                .map_err(|e| std::io::Error::other(e.to_string()))?;
-            other = Some(Box::new(w));
-        }
-        let f = if other.is_some() {
-            // not written: the format's own writer owns the path
-            std::fs::OpenOptions::new().append(true).open(path)
-        } else {
-            std::fs::File::create(path)
-        }
-        .map_err(|e| std::io::Error::new(e.kind(), format!("{}: {e}", path.display())))?;
+        let f = std::fs::File::create(path)
+            .map_err(|e| std::io::Error::new(e.kind(), format!("{}: {e}", path.display())))?;
         Ok(Writer {
             base: path.to_path_buf(),
-            max_bytes: if other.is_some() { None } else { max_bytes },
+            max_bytes,
             out: std::io::BufWriter::with_capacity(1 << 16, f),
-            other,
             written: 0,
             index: 0,
             line: Vec::with_capacity(256),
@@ -994,19 +975,6 @@ impl Writer {
 
     /// Append one frame.
     pub fn write(&mut self, t: Duration, iface: &str, frame: &Frame) -> std::io::Result<()> {
-        if let Some(o) = &mut self.other {
-            o.write(t, iface, frame)
-                .map_err(|e| std::io::Error::other(e.to_string()))?;
-            match self.last_flush {
-                None => self.last_flush = Some(t),
-                Some(l) if t.saturating_sub(l) >= FLUSH_INTERVAL => {
-                    o.sync().map_err(|e| std::io::Error::other(e.to_string()))?;
-                    self.last_flush = Some(t);
-                }
-                Some(_) => {}
-            }
-            return Ok(());
-        }
         self.line.clear();
         format_line(t, iface, frame, &mut self.line);
         if let Some(max) = self.max_bytes {
@@ -1040,11 +1008,8 @@ impl Writer {
         Ok(())
     }
 
-    /// Flush buffered lines to the file (other formats: the file is complete after this).
+    /// Flush buffered lines to the file.
     pub fn flush(&mut self) -> std::io::Result<()> {
-        if let Some(o) = &mut self.other {
-            return o.sync().map_err(|e| std::io::Error::other(e.to_string()));
-        }
         self.out.flush()
     }
 
@@ -1056,9 +1021,6 @@ impl Writer {
 
 impl Drop for Writer {
     fn drop(&mut self) {
-        if let Some(o) = &mut self.other {
-            let _ = o.finish();
-        }
         let _ = self.out.flush();
     }
 }

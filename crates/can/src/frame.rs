@@ -84,6 +84,13 @@ pub fn is_fd_len(len: usize) -> bool {
     matches!(len, 0..=8 | 12 | 16 | 20 | 24 | 32 | 48 | 64)
 }
 
+const FD_DLC: [usize; 16] = [0, 1, 2, 3, 4, 5, 6, 7, 8, 12, 16, 20, 24, 32, 48, 64];
+
+/// CAN FD DLC of a payload length (the smallest DLC whose length holds `len` bytes; 15 above 64).
+pub fn len_to_dlc(len: usize) -> u8 {
+    FD_DLC.iter().position(|&l| l >= len).unwrap_or(15) as u8
+}
+
 impl Frame {
     fn build(id: u32, flags: u8, data: &[u8]) -> Frame {
         let mut d = [0u8; MAX_FD_LEN];
@@ -272,6 +279,13 @@ impl Frame {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn dlc_of_lengths() {
+        assert_eq!(len_to_dlc(8), 8);
+        assert_eq!(len_to_dlc(12), 9);
+        assert_eq!(len_to_dlc(64), 15);
+    }
 
     #[test]
     fn constructors_validate_ids_and_lengths() {

@@ -1,6 +1,6 @@
 # Files written by dogsync's candump writer load in can-utils' canplayer (real playback):
 # every frame comes out on the bus, unchanged and in order, judged by a candump capture.
-# 1. `dogsync replay LOG --to file:rec.log` (CandumpBus::record -> candump::Writer) rewrites the
+# 1. `dogsync replay LOG --to file:rec.log` (CandumpBus::record -> logfmt::LogRecorder) rewrites the
 #    golden bench log (3000 frames) with its own timestamps; canplayer plays it onto vcan0.
 # 2. when the daemons exist: `dogsync gateway --record` with a small rotate size (the rotating
 #    writer, several files) records a live closed loop; canplayer plays every rotated file in order

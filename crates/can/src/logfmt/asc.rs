@@ -9,7 +9,7 @@
 //! starts like a frame but does not parse is malformed (skipped and counted, or the error in strict
 //! mode). The direction (Rx/Tx) is not kept.
 
-use super::{civil_from_days, days_from_civil, ChannelMap, Format, LogError};
+use super::types::{check_vector_time, civil_from_days, days_from_civil, ChannelMap, Format, LogError};
 use crate::candump::{Form, IfName, ReadStats, Record, KEPT_ERRORS};
 use crate::frame::{is_fd_len, Frame};
 use std::io::{BufRead, Write};
@@ -59,72 +59,7 @@ const MONTH_NAMES: [&str; 12] = [
 ];
 const DAY_NAMES: [&str; 7] = ["Sun", "Mon", "Tue", "Wed", "Thu", "Fri", "Sat"];
 
-/// A header date that is not of the ASC form.
-#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
-#[error("date {text:?} is not of the form 'Wed Dec 13 12:00:00.000 2023'")]
-pub struct BadDate {
-    pub text: String,
-}
-
-/// Why one ASC line that starts like a frame (or a header line) does not parse.
-#[derive(Debug, thiserror::Error)]
-pub enum AscLineError {
-    #[error("longer than {max} bytes")]
-    TooLong { max: usize },
-    #[error(transparent)]
-    Date(#[from] BadDate),
-    #[error("base line {text:?} names neither hex nor dec")]
-    Base { text: String },
-    #[error(transparent)]
-    Frame(#[from] crate::frame::FrameError),
-    /// The channel number has no interface name.
-    #[error(transparent)]
-    Channel(Box<LogError>),
-    #[error("frame line ends after its direction")]
-    EndsAfterDirection,
-    #[error("frame line has no DLC")]
-    NoDlc,
-    #[error("remote frame DLC {dlc} is larger than 8")]
-    RemoteDlc { dlc: u32 },
-    #[error("DLC {dlc} is larger than 15")]
-    DlcTooLarge { dlc: u32 },
-    #[error("DLC {dlc} but only {found} data bytes")]
-    MissingBytes { dlc: u32, found: usize },
-    #[error("frame type {text:?} is neither d (data) nor r (remote)")]
-    FrameType { text: String },
-    #[error("CANFD line has no channel number")]
-    FdNoChannel,
-    /// A CAN FD line that stops after `what` (direction, identifier, message name).
-    #[error("CANFD line ends after its {what}")]
-    FdEndsAfter { what: &'static str },
-    #[error("CANFD BRS {text:?} is neither 0 nor 1")]
-    FdBrs { text: String },
-    #[error("CANFD ESI {text:?} is neither 0 nor 1")]
-    FdEsi { text: String },
-    #[error("CANFD line has no DLC")]
-    FdNoDlc,
-    #[error("CANFD DLC is not a hex digit")]
-    FdDlcNotHex,
-    #[error("CANFD DLC {dlc} is larger than 15")]
-    FdDlcTooLarge { dlc: u8 },
-    #[error("CANFD line has no data length")]
-    FdNoLength,
-    #[error("CANFD data length {len} is not a CAN FD length")]
-    FdLength { len: usize },
-    #[error("data length {len} but only {found} data bytes")]
-    FdMissingBytes { len: usize, found: usize },
-    /// A number in the file's base (`base hex|dec`); `what` names the field.
-    #[error("{what} {text:?} is not a {} number", if *hex { "hexadecimal" } else { "decimal" })]
-    NotANumber {
-        what: &'static str,
-        text: String,
-        hex: bool,
-    },
-    #[error("data byte {text:?} is larger than 255")]
-    ByteTooLarge { text: String },
-    #[error("identifier {text} is larger than 0x{max:X}")]
-    IdTooLarge { text: String, max: u32 },
-}
+pub use super::types::{AscLineError, BadDate};
 
 /// `Wed Dec 13 12:00:00.000 pm 2023` / `Wed Dec 13 12:00:00 2023` / `Mi Dez 13 …` → time since
 /// the epoch (taken as UTC).
@@ -664,7 +599,7 @@ impl<W: Write> Writer<W> {
     }
 
     pub fn write(&mut self, t: Duration, iface: IfName, f: &Frame) -> Result<(), LogError> {
-        super::check_vector_time(Format::Asc, t)?;
+        check_vector_time(Format::Asc, t)?;
         let start = match self.start {
             Some(s) => s,
             None => self.header(t)?,
@@ -694,7 +629,7 @@ impl<W: Write> Writer<W> {
             if f.esi() {
                 flags |= 0x4000;
             }
-            let dlc = crate::logfmt::blf::len_to_dlc(f.len());
+            let dlc = crate::frame::len_to_dlc(f.len());
             let _ = write!(
                 s,
                 "{ts:>11} CANFD {ch:>3} Rx   {id:>8} {:>32} {} {} {dlc:x} {:>2}",

@@ -10,9 +10,9 @@
 //! Error frames: BLF's CAN_ERROR_EXT holds the identifier and data of the damaged frame, not
 //! SocketCAN's error class; they are read as error frames whose class field is that identifier.
 
-use super::{civil_from_days, days_from_civil, ChannelMap, Format, LogError};
+use super::types::{check_vector_time, civil_from_days, days_from_civil, ChannelMap, Format, LogError};
 use crate::candump::{Form, IfName, ReadStats, Record};
-use crate::frame::{is_fd_len, Frame};
+use crate::frame::{is_fd_len, len_to_dlc, Frame};
 use std::io::{Read, Seek, SeekFrom, Write};
 use std::time::Duration;
 
@@ -26,13 +26,6 @@ const CAN_FD_MESSAGE_64: u32 = 101;
 /// Largest object or container content accepted (a bound on memory for damaged files).
 pub const MAX_OBJECT: usize = 16 << 20;
 const CONTAINER_SIZE: usize = 128 * 1024;
-
-const FD_DLC: [usize; 16] = [0, 1, 2, 3, 4, 5, 6, 7, 8, 12, 16, 20, 24, 32, 48, 64];
-
-/// CAN FD DLC of a payload length.
-pub fn len_to_dlc(len: usize) -> u8 {
-    FD_DLC.iter().position(|&l| l >= len).unwrap_or(15) as u8
-}
 
 fn u16_at(b: &[u8], o: usize) -> u16 {
     u16::from_le_bytes([b[o], b[o + 1]])
@@ -570,7 +563,7 @@ impl<W: Write + Seek> Writer<W> {
     }
 
     pub fn write(&mut self, t: Duration, iface: IfName, f: &Frame) -> Result<(), LogError> {
-        super::check_vector_time(Format::Blf, t)?;
+        check_vector_time(Format::Blf, t)?;
         let start = *self
             .start
             .get_or_insert(Duration::from_millis(t.as_millis() as u64));
@@ -850,12 +843,5 @@ mod tests {
                 .count(),
             fr.len()
         );
-    }
-
-    #[test]
-    fn dlc_of_lengths() {
-        assert_eq!(len_to_dlc(8), 8);
-        assert_eq!(len_to_dlc(12), 9);
-        assert_eq!(len_to_dlc(64), 15);
     }
 }

@@ -13,7 +13,7 @@
 //! master in seconds from a start time on a whole nanosecond, fixed 64-byte `DataBytes`; the file
 //! is marked unfinished (`UnFinMF`) until [`Writer::finish`] fills in counts and lengths.
 
-use super::{ChannelMap, Format, LogError};
+use super::types::{ChannelMap, Format, LogError};
 use crate::candump::{Form, IfName, ReadStats, Record};
 use crate::frame::{is_fd_len, Frame};
 use std::borrow::Cow;
@@ -24,35 +24,7 @@ const FMT: Format = Format::Mf4;
 /// Largest decompressed data accepted (a bound on memory for damaged files).
 pub const MAX_DATA: usize = 1 << 31;
 
-/// Why one record of a CAN channel group does not decode to a frame.
-#[derive(Debug, thiserror::Error)]
-pub enum RecordError {
-    #[error("time value outside the record")]
-    TimeOutside,
-    #[error("{bits}-bit float time")]
-    FloatTime { bits: u32 },
-    #[error("time {secs} s after the start of {start:?} is not a time since 1970")]
-    NotSince1970 { secs: f64, start: Duration },
-    #[error("member outside the record")]
-    MemberOutside,
-    #[error("DataBytes offset outside the record")]
-    BytesOffsetOutside,
-    #[error("DataBytes offset {offset} beyond the signal data")]
-    BytesOffsetBeyond { offset: usize },
-    #[error("DataBytes at {offset} run beyond the signal data")]
-    BytesRunBeyond { offset: usize },
-    #[error("DataLength {len} but {bytes} data bytes")]
-    LengthExceedsBytes { len: usize, bytes: usize },
-    #[error("CAN FD DataLength {len} is not a CAN FD length")]
-    FdLength { len: usize },
-    #[error(transparent)]
-    Frame(#[from] crate::frame::FrameError),
-    #[error("bus channel {channel} is larger than 65535")]
-    Channel { channel: u64 },
-    /// The channel number has no interface name.
-    #[error(transparent)]
-    Iface(Box<LogError>),
-}
+pub use super::types::RecordError;
 
 fn err(at: u64, reason: impl Into<String>) -> LogError {
     LogError::at(FMT, at, reason)
@@ -1100,7 +1072,7 @@ impl<W: Write + Seek> Writer<W> {
             };
         r[10..14].copy_from_slice(&idv.to_le_bytes());
         r[14] = if f.is_fd() {
-            super::blf::len_to_dlc(f.len())
+            crate::frame::len_to_dlc(f.len())
         } else {
             f.dlc()
         };

@@ -10,220 +10,15 @@
 pub mod asc;
 pub mod blf;
 pub mod mf4;
+pub mod types;
 
-use crate::candump::{self, CandumpError, IfName, ReadOptions, ReadStats, Record};
+pub use types::{ChannelError, ChannelMap, Format, LogError, MAX_VECTOR_TIME};
+
+use crate::candump::{self, IfName, ReadOptions, ReadStats, Record};
 use crate::frame::Frame;
 use std::io::{BufRead, BufReader, Read, Seek, Write};
 use std::path::{Path, PathBuf};
 use std::time::Duration;
-
-/// A log file format.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Format {
-    /// can-utils candump (`-l` or screen form).
-    Candump,
-    /// Vector ASCII log (`.asc`).
-    Asc,
-    /// Vector binary log (`.blf`).
-    Blf,
-    /// ASAM MDF 4 with CAN bus logging groups (`.mf4`).
-    Mf4,
-}
-
-impl std::fmt::Display for Format {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.write_str(match self {
-            Format::Candump => "candump log",
-            Format::Asc => "ASC log",
-            Format::Blf => "BLF log",
-            Format::Mf4 => "MF4 file",
-        })
-    }
-}
-
-impl Format {
-    /// The format a file name asks for by its extension (`.log`/`.candump` = candump).
-    pub fn from_extension(path: &Path) -> Option<Format> {
-        let ext = path.extension()?.to_str()?.to_ascii_lowercase();
-        match ext.as_str() {
-            "asc" => Some(Format::Asc),
-            "blf" => Some(Format::Blf),
-            "mf4" | "mdf" => Some(Format::Mf4),
-            "log" | "candump" | "txt" => Some(Format::Candump),
-            _ => None,
-        }
-    }
-}
-
-/// Errors of log reading and writing.
-#[derive(Debug, thiserror::Error)]
-pub enum LogError {
-    #[error("{format}, byte {offset}: {reason}")]
-    At {
-        format: Format,
-        offset: u64,
-        reason: String,
-    },
-    #[error("{format}, line {line} (byte {offset}): {reason}")]
-    Line {
-        format: Format,
-        line: u64,
-        offset: u64,
-        reason: asc::AscLineError,
-    },
-    /// A record of an MF4 CAN channel group (the group's block at `offset`) does not decode.
-    #[error("{format}, byte {offset}: a record of this CAN group: {reason}")]
-    Record {
-        format: Format,
-        offset: u64,
-        reason: mf4::RecordError,
-    },
-    #[error(transparent)]
-    Candump(#[from] CandumpError),
-    #[error("{0}")]
-    Io(#[from] std::io::Error),
-    #[error(transparent)]
-    Channel(#[from] ChannelError),
-    #[error("a {format} cannot hold {what}")]
-    Unsupported { format: Format, what: String },
-    #[error("{path}: {summary}; {looks}")]
-    NotFrames {
-        path: String,
-        summary: String,
-        looks: String,
-    },
-}
-
-/// A `--map`/channel mapping that cannot be used.
-#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
-pub enum ChannelError {
-    #[error("channel mapping {spec:?} is not CHANNEL=INTERFACE (for example 1=can0)")]
-    NotAPair { spec: String },
-    #[error("channel {text:?} in {spec:?} is not a channel number 0..65535")]
-    NotANumber { text: String, spec: String },
-    #[error("channel {channel} is mapped twice ({first} and {second})")]
-    ChannelTwice {
-        channel: u16,
-        first: IfName,
-        second: IfName,
-    },
-    #[error("interface {iface} is mapped to two channels ({first} and {second})")]
-    IfaceTwice {
-        iface: IfName,
-        first: u16,
-        second: u16,
-    },
-}
-
-impl LogError {
-    pub(crate) fn at(format: Format, offset: u64, reason: impl Into<String>) -> LogError {
-        LogError::At {
-            format,
-            offset,
-            reason: reason.into(),
-        }
-    }
-}
-
-/// Channel numbers (1-based, as Vector and ASAM tools count them) ↔ interface names.
-///
-/// Unmapped channel N ≥ 1 reads as `can{N-1}` (channel 0, which some writers use, as `ch0`); an unmapped interface is written as channel k+1 when its
-/// name ends in the number k (`vcan0` → 1, `can1` → 2) and that channel is free, else as the lowest
-/// free channel.
-#[derive(Debug, Clone, Default)]
-pub struct ChannelMap {
-    given: Vec<(u16, IfName)>,
-    assigned: Vec<(IfName, u16)>,
-}
-
-impl ChannelMap {
-    /// `1=can0,2=can1` (also accepts repeated use through [`ChannelMap::add`]).
-    pub fn parse(spec: &str) -> Result<ChannelMap, LogError> {
-        let mut m = ChannelMap::default();
-        for part in spec.split(',').map(str::trim).filter(|p| !p.is_empty()) {
-            m.add_spec(part)?;
-        }
-        Ok(m)
-    }
-
-    /// One `N=NAME` pair.
-    pub fn add_spec(&mut self, part: &str) -> Result<(), LogError> {
-        let (n, name) = part.split_once('=').ok_or_else(|| ChannelError::NotAPair {
-            spec: part.to_string(),
-        })?;
-        let ch: u16 = n
-            .trim()
-            .parse()
-            .ok()
-            .ok_or_else(|| ChannelError::NotANumber {
-                text: n.trim().to_string(),
-                spec: part.to_string(),
-            })?;
-        let iface = IfName::new(name.trim())?;
-        self.add(ch, iface)
-    }
-
-    /// Map channel `ch` to `iface`; a channel or interface given twice is an error.
-    pub fn add(&mut self, ch: u16, iface: IfName) -> Result<(), LogError> {
-        if let Some((_, i)) = self.given.iter().find(|(c, _)| *c == ch) {
-            return Err(ChannelError::ChannelTwice {
-                channel: ch,
-                first: *i,
-                second: iface,
-            }
-            .into());
-        }
-        if let Some((c, _)) = self.given.iter().find(|(_, i)| *i == iface) {
-            return Err(ChannelError::IfaceTwice {
-                iface,
-                first: *c,
-                second: ch,
-            }
-            .into());
-        }
-        self.given.push((ch, iface));
-        Ok(())
-    }
-
-    /// The interface of channel `ch`.
-    pub fn iface(&self, ch: u16) -> Result<IfName, LogError> {
-        if let Some((_, i)) = self.given.iter().find(|(c, _)| *c == ch) {
-            return Ok(*i);
-        }
-        if ch == 0 {
-            // some writers count from 0 (python-can's MF4 writer): a name of its own, not can0's
-            return IfName::new("ch0").map_err(LogError::from);
-        }
-        IfName::new(&format!("can{}", ch - 1)).map_err(LogError::from)
-    }
-
-    /// The channel number interface `iface` is written as.
-    pub fn channel(&mut self, iface: IfName) -> u16 {
-        if let Some((c, _)) = self.given.iter().find(|(_, i)| *i == iface) {
-            return *c;
-        }
-        if let Some((_, c)) = self.assigned.iter().find(|(i, _)| *i == iface) {
-            return *c;
-        }
-        let taken = |c: u16, m: &ChannelMap| {
-            m.given.iter().any(|(g, _)| *g == c) || m.assigned.iter().any(|(_, a)| *a == c)
-        };
-        let s = iface.as_str();
-        let digits = s.len() - s.trim_end_matches(|c: char| c.is_ascii_digit()).len();
-        let want = s[s.len() - digits..]
-            .parse::<u16>()
-            .ok()
-            .and_then(|k| k.checked_add(1))
-            .filter(|&c| !taken(c, self));
-        let ch = want.unwrap_or_else(|| {
-            (1..=u16::MAX)
-                .find(|&c| !taken(c, self))
-                .unwrap_or(u16::MAX)
-        });
-        self.assigned.push((iface, ch));
-        ch
-    }
-}
 
 /// Which format `head` (the first bytes of a file) is in, by content. Text that is not ASC is
 /// taken as candump (whose reader then says what it found).
@@ -517,46 +312,86 @@ impl LogWriter {
     }
 }
 
-/// Latest time the Vector formats can date (their headers hold four-digit years): 10000-01-01.
-pub const MAX_VECTOR_TIME: Duration = Duration::from_secs(253_402_300_800);
+/// A recording of frames as they pass: candump (`candump -l`, rotating to `stem.1.ext`, … past
+/// `max_bytes`) unless the path ends in `.asc`, `.blf` or `.mf4`, which record in that format (one
+/// file, not rotated). Either way the file is complete up to the last [`FLUSH_INTERVAL`] of record
+/// time while recording goes on, and after [`LogRecorder::flush`].
+pub struct LogRecorder {
+    inner: Sink,
+    last_flush: Option<Duration>,
+    files: Vec<PathBuf>,
+}
 
-pub(crate) fn check_vector_time(format: Format, t: Duration) -> Result<(), LogError> {
-    if t >= MAX_VECTOR_TIME {
-        return Err(LogError::Unsupported {
-            format,
-            what: format!(
-                "a frame at {} s since 1970, after the year 9999",
-                t.as_secs()
-            ),
-        });
+enum Sink {
+    Candump(candump::Writer),
+    Other(Box<LogWriter>),
+}
+
+pub use candump::FLUSH_INTERVAL;
+
+impl LogRecorder {
+    /// Create (truncate) `path` in the format its extension names (candump for any other).
+    pub fn create(path: &Path, max_bytes: Option<u64>) -> std::io::Result<LogRecorder> {
+        let inner = match Format::from_extension(path).filter(|f| *f != Format::Candump) {
+            None => Sink::Candump(candump::Writer::create(path, max_bytes)?),
+            Some(fmt) => {
+                if max_bytes.is_some() {
+                    tracing::info!(file = %path.display(), format = %fmt, "A recording in this format is one file; rotation by size applies to candump recordings only.");
+                }
+                let w = LogWriter::create(path, None, ChannelMap::default())
+                    .map_err(|e| std::io::Error::other(e.to_string()))?;
+                Sink::Other(Box::new(w))
+            }
+        };
+        Ok(LogRecorder {
+            inner,
+            last_flush: None,
+            files: vec![path.to_path_buf()],
+        })
     }
-    Ok(())
+
+    /// Append one frame.
+    pub fn write(&mut self, t: Duration, iface: &str, frame: &Frame) -> std::io::Result<()> {
+        let o = match &mut self.inner {
+            Sink::Candump(w) => return w.write(t, iface, frame),
+            Sink::Other(o) => o,
+        };
+        o.write(t, iface, frame)
+            .map_err(|e| std::io::Error::other(e.to_string()))?;
+        match self.last_flush {
+            None => self.last_flush = Some(t),
+            Some(l) if t.saturating_sub(l) >= FLUSH_INTERVAL => {
+                o.sync().map_err(|e| std::io::Error::other(e.to_string()))?;
+                self.last_flush = Some(t);
+            }
+            Some(_) => {}
+        }
+        Ok(())
+    }
+
+    /// Write out what is buffered: the file read now is complete.
+    pub fn flush(&mut self) -> std::io::Result<()> {
+        match &mut self.inner {
+            Sink::Candump(w) => w.flush(),
+            Sink::Other(o) => o.sync().map_err(|e| std::io::Error::other(e.to_string())),
+        }
+    }
+
+    /// Files written so far, in order.
+    pub fn files(&self) -> &[PathBuf] {
+        match &self.inner {
+            Sink::Candump(w) => w.files(),
+            Sink::Other(_) => &self.files,
+        }
+    }
 }
 
-/// Days since 1970-01-01 of a civil date (proleptic Gregorian).
-pub(crate) fn days_from_civil(y: i64, m: u32, d: u32) -> i64 {
-    let y = if m <= 2 { y - 1 } else { y };
-    let era = y.div_euclid(400);
-    let yoe = y - era * 400;
-    let mp = (m as i64 + 9) % 12;
-    let doy = (153 * mp + 2) / 5 + d as i64 - 1;
-    let doe = yoe * 365 + yoe / 4 - yoe / 100 + doy;
-    era * 146097 + doe - 719468
-}
-
-/// Civil date (year, month 1-12, day 1-31, weekday 0 = Sunday) of a day count since 1970-01-01.
-pub(crate) fn civil_from_days(z: i64) -> (i64, u32, u32, u32) {
-    let wd = (z + 4).rem_euclid(7) as u32;
-    let z = z + 719468;
-    let era = z.div_euclid(146097);
-    let doe = z - era * 146097;
-    let yoe = (doe - doe / 1460 + doe / 36524 - doe / 146096) / 365;
-    let y = yoe + era * 400;
-    let doy = doe - (365 * yoe + yoe / 4 - yoe / 100);
-    let mp = (5 * doy + 2) / 153;
-    let d = (doy - (153 * mp + 2) / 5 + 1) as u32;
-    let m = if mp < 10 { mp + 3 } else { mp - 9 } as u32;
-    (if m <= 2 { y + 1 } else { y }, m, d, wd)
+impl Drop for LogRecorder {
+    fn drop(&mut self) {
+        if let Sink::Other(o) = &mut self.inner {
+            let _ = o.finish();
+        }
+    }
 }
 
 /// Convert one log to another (by extension of `out`); returns the frames written.
@@ -601,75 +436,14 @@ mod tests {
     use super::*;
 
     #[test]
-    fn channel_mapping_errors_name_the_channel_and_interfaces() {
-        let can = |s: &str| IfName::new(s).unwrap();
-        match ChannelMap::parse("1=can0,1=can1") {
-            Err(LogError::Channel(e)) => {
-                assert_eq!(
-                    e,
-                    ChannelError::ChannelTwice {
-                        channel: 1,
-                        first: can("can0"),
-                        second: can("can1")
-                    }
-                );
-                assert_eq!(e.to_string(), "channel 1 is mapped twice (can0 and can1)");
-            }
-            other => panic!("{other:?}"),
-        }
-        match ChannelMap::parse("1=can0,2=can0") {
-            Err(LogError::Channel(ChannelError::IfaceTwice {
-                iface,
-                first,
-                second,
-            })) => {
-                assert_eq!((iface, first, second), (can("can0"), 1, 2))
-            }
-            other => panic!("{other:?}"),
-        }
-        match ChannelMap::parse("x=can0") {
-            Err(LogError::Channel(ChannelError::NotANumber { text, spec })) => {
-                assert_eq!((text.as_str(), spec.as_str()), ("x", "x=can0"))
-            }
-            other => panic!("{other:?}"),
-        }
-    }
-
-    #[test]
-    fn civil_round_trip() {
-        for d in [-1000i64, 0, 1, 59, 365, 11_000, 19_704, 40_000] {
-            let (y, m, dd, _) = civil_from_days(d);
-            assert_eq!(days_from_civil(y, m, dd), d);
-        }
-        assert_eq!(days_from_civil(2023, 12, 13), 19_704);
-        assert_eq!(civil_from_days(19_704).3, 3); // a Wednesday
-    }
-
-    #[test]
-    fn channel_map_both_ways() {
-        let mut m = ChannelMap::parse("2=vehicle").unwrap();
-        assert_eq!(m.iface(2).unwrap().as_str(), "vehicle");
-        assert_eq!(m.iface(1).unwrap().as_str(), "can0");
-        assert_eq!(m.iface(0).unwrap().as_str(), "ch0");
-        assert_eq!(m.channel(IfName::new("vehicle").unwrap()), 2);
-        assert_eq!(m.channel(IfName::new("vcan0").unwrap()), 1);
-        // vcan1 would be channel 2, which is taken: the lowest free one
-        assert_eq!(m.channel(IfName::new("vcan1").unwrap()), 3);
-        assert_eq!(m.channel(IfName::new("vcan0").unwrap()), 1);
-        assert!(ChannelMap::parse("1=a,1=b").is_err());
-        assert!(ChannelMap::parse("x=a").is_err());
-        assert!(ChannelMap::parse("1").is_err());
-    }
-
-    #[test]
-    fn candump_writer_records_other_formats_by_extension() {
+    fn recorder_records_other_formats_by_extension() {
         let dir =
             std::env::temp_dir().join(format!("dogsync-logfmt-record-{}", std::process::id()));
         std::fs::create_dir_all(&dir).unwrap();
         let f = Frame::new_extended(0x0CFF1080, &[1, 2, 3, 4, 5, 6, 7, 8]).unwrap();
         for ext in ["asc", "blf", "mf4"] {
             let p = dir.join(format!("rec.{ext}"));
-            let mut w = candump::Writer::create(&p, Some(1000)).unwrap();
+            let mut w = LogRecorder::create(&p, Some(1000)).unwrap();
             for k in 0..50u64 {
                 w.write(
                     Duration::new(1_702_468_800, 0) + Duration::from_millis(10 * k),
