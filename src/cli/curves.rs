@@ -3,9 +3,10 @@
 
 use anyhow::Context;
 use dogsync::gearbox_file::GearboxFile;
+use dogsync_base::svg::{Figure, Panel};
 use dogsync_physics::params::{Params, Rig};
 use dogsync_sync::curves::{self, CurveSettings};
-use dogsync_sync::lut::{self, Lut};
+use dogsync_sync::lut::{self, GearCurves, Lut, Polyline};
 use std::path::{Path, PathBuf};
 
 #[derive(clap::Args, Debug)]
@@ -157,7 +158,7 @@ pub fn run(a: Args) -> anyhow::Result<()> {
             let f = a
                 .plots
                 .join(format!("curves_gear{:02}_{:?}.svg", c.gear, c.rig).to_lowercase());
-            curves::plot(c, &f)?;
+            plot(c, &f)?;
         }
         println!(
             "Wrote {} zone plots to {}.",
@@ -179,4 +180,75 @@ pub fn run(a: Args) -> anyhow::Result<()> {
         );
     }
     Ok(())
+}
+
+/// SVG plots of one gear's zones (like thesis Figures 41–47 and 50–51). Pressures in bar.
+fn plot(c: &GearCurves, path: &Path) -> anyhow::Result<()> {
+    let bar = |l: &Polyline| {
+        l.points()
+            .into_iter()
+            .map(|(d, q)| (d, q / 1e5))
+            .collect::<Vec<_>>()
+    };
+    let nm = &c.not_moving;
+    let p1 = Panel::new(
+        &format!(
+            "gear {} ({:?}), not moving: zones and curves",
+            c.gear, c.rig
+        ),
+        "mismatch speed Δω [rad/s]",
+        "chamber pressure p [bar]",
+    )
+    .line("uncertain zone border at t1", bar(&nm.zone_t1))
+    .line("uncertain zone border at t0", bar(&nm.zone_t0))
+    .line("synchronized state (59) at t1", bar(&nm.sync_t1))
+    .line("optimal starting zone", bar(&nm.start_zone))
+    .line("exhaust zone", bar(&nm.exhaust_zone))
+    .line("exhaust curve", bar(&nm.exhaust_curve.polyline()))
+    .line("starting curve", bar(&nm.starting_curve.polyline()));
+    let mut p2 = Panel::new(
+        &format!(
+            "gear {} ({:?}), moving: uncertain zones and limit curves per vehicle-speed window",
+            c.gear, c.rig
+        ),
+        "mismatch speed Δω [rad/s]",
+        "chamber pressure p [bar]",
+    );
+    let mut p3 = Panel::new(
+        "synchronization time curves",
+        "mismatch speed Δω [rad/s]",
+        "t_sync [s]",
+    );
+    for w in &c.moving {
+        let tag = format!("{:.0} rpm", w.w_is_after_rpm);
+        if !w.zone_t1.is_empty() {
+            p2 = p2
+                .line(&format!("zone t1, {tag}"), bar(&w.zone_t1))
+                .line(&format!("zone t0, {tag}"), bar(&w.zone_t0));
+        }
+        p2 = p2
+            .line(&format!("zero-speed curve, {tag}"), bar(&w.zero_speed))
+            .line(
+                &format!("limit curve, {tag}"),
+                bar(&w.limit_curve.polyline()),
+            );
+        p3 = p3.line(
+            &tag,
+            w.t_sync_s
+                .x
+                .iter()
+                .copied()
+                .zip(w.t_sync_s.y.iter().copied())
+                .collect(),
+        );
+    }
+    Figure::new(&format!(
+        "dogsync look-up curves, gear {} {:?}",
+        c.gear, c.rig
+    ))
+    .panel(p1)
+    .panel(p2)
+    .panel(p3)
+    .save(path)
+    .map_err(|e| anyhow::anyhow!("cannot write plot {}: {e}", path.display()))
 }

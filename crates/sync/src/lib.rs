@@ -49,8 +49,6 @@ pub enum SyncError {
     UnknownGear(u8),
     #[error("curve generation for gear {gear} ({rig:?}) failed: {what}")]
     Curves { gear: u8, rig: Rig, what: String },
-    #[error("cannot write plot {path}: {what}")]
-    Plot { path: String, what: String },
 }
 
 /// Shift phase of the gearbox I/O unit's sequencer (GBX_STATUS ShiftPhase, can-interface.md).
