@@ -4,7 +4,7 @@
 //! magnitude log-uniform from the concealed one of config/bench/ to 4× that. Development figures of the
 //! method (the blind benchmark is `dogsync bench --diagnose-blind`, with its own generator).
 //!
-//! `cargo run --release -p dogsync-diagnose --example diagnose_dev -- N SEED` prints one line per case and a
+//! `cargo run --release --example diagnose_dev -- N SEED` prints one line per case and a
 //! JSON summary (`CASE=3,7` runs only those cases of the draw, printing their scenario).
 
 use dogsync_base::rng::Rng;

@@ -558,6 +558,36 @@ fn clamp_speed(rpm: f64) -> f64 {
     }
 }
 
+/// One contract frame of a bench session (GBX_SENSORS, GBX_STATUS, GW_CSB_CMD) with its time, in
+/// physical units already quantised to the wire resolution: what the plant's bench generator
+/// produces and the diagnosis reads as a recording.
+#[derive(Debug, Clone, PartialEq)]
+pub enum BenchFrame {
+    /// GBX_SENSORS.
+    Sensors {
+        t_s: f64,
+        input_rpm: f64,
+        output_rpm: f64,
+        /// None: no sensor fitted (0xFFFF on the wire).
+        pressure_kpa: Option<f64>,
+        clutch_pct: f64,
+    },
+    /// GBX_STATUS (neutral, split position).
+    Status { t_s: f64, split_high: bool },
+    /// GW_CSB_CMD.
+    Cmd { t_s: f64, duty_pct: f64 },
+}
+
+impl BenchFrame {
+    pub fn t_s(&self) -> f64 {
+        match self {
+            BenchFrame::Sensors { t_s, .. }
+            | BenchFrame::Status { t_s, .. }
+            | BenchFrame::Cmd { t_s, .. } => *t_s,
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -2,8 +2,8 @@
 //! recording differ, name the missing physics from a library of candidate effects, model it and show the
 //! fit improve on held-out data.
 //!
-//! May use `dogsync-base`, `dogsync-physics`, `dogsync-can` (reading recordings) and `dogsync-plant`
-//! (the bench frame type); no tokio, no sockets.
+//! May use `dogsync-base`, `dogsync-physics` (including the `[effects]` schema) and `dogsync-can`
+//! (reading recordings, the bench frame type); not the plant; no tokio, no sockets.
 //!
 //! Input is only what a recording holds ([`Recording`]): sensor frames and the commanded duty. Nothing
 //! here can read what a bench scenario hid.
@@ -66,7 +66,7 @@ pub enum IdentifyError {
     #[error("the identified parameters are not physical: {}", problems.join("; "))]
     Unphysical { problems: Vec<String> },
     #[error("the identified effects are not physical: {0}")]
-    UnphysicalEffects(dogsync_plant::bench::EffectError),
+    UnphysicalEffects(dogsync_physics::effects::EffectError),
 }
 
 #[cfg(test)]

@@ -2,7 +2,7 @@
 
 use super::DiagnoseError;
 use dogsync_physics::params::rpm_to_rad_s;
-use dogsync_plant::bench::BenchFrame;
+use dogsync_can::wire::BenchFrame;
 
 /// A recording: 10 ms sensor samples and the commanded duty, times relative to the first frame.
 #[derive(Debug, Clone, Default)]

@@ -6,7 +6,7 @@ use super::judge::Diagnosis;
 use super::{DiagnoseError, IdentifyError, Recording};
 use dogsync_base::svg::{Figure, Panel};
 use dogsync_physics::params::{rad_s_to_rpm, Params};
-use dogsync_plant::bench::HiddenEffects;
+use dogsync_physics::effects::HiddenEffects;
 use serde_json::{json, Value};
 use std::path::Path;
 
@@ -135,7 +135,7 @@ pub fn diagnosis_svg(d: &Diagnosis, rec: &Recording, path: &Path) -> Result<(), 
     })
 }
 
-/// The named effects of a diagnosis in the plant's schema (`dogsync_plant::bench::HiddenEffects`), with
+/// The named effects of a diagnosis in the parameter files' schema (`dogsync_physics::effects::HiddenEffects`), with
 /// the values of the final model. A named `supply_pressure_offset` is not among them: [`params_toml`]
 /// folds it into `pneumatics.p_sup_pa`, and the plant adds an `[effects]` offset to that.
 pub fn plant_effects(d: &Diagnosis) -> HiddenEffects {

@@ -5,6 +5,7 @@
 //! a parameter file, no tokio; may use only `dogsync-base`.
 pub mod analytical;
 pub mod chamber;
+pub mod effects;
 pub mod engagement_stats;
 pub mod map;
 pub mod numerical;
