@@ -7,7 +7,6 @@
 //! messages), `dogsync-sync` (observer, synchronizer, curves), `dogsync-plant` (gearbox plant),
 //! `dogsync-diagnose` (model-mismatch diagnosis). The command-line interface is the binary's own.
 pub mod daemon;
-pub mod fuzz_targets;
 pub mod gearbox_file;
 pub mod replay;
 pub mod sim;

@@ -2,7 +2,7 @@
 //! is named `<target>-<what>` and must pass its fuzz target; the specific findings are also
 //! asserted directly below.
 
-use dogsync::fuzz_targets::TARGETS;
+use dogsync_fuzz_targets::TARGETS;
 use dogsync_can::codec::{Codec, CodecError};
 use dogsync_can::CanError;
 use std::path::Path;

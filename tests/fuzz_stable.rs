@@ -1,10 +1,10 @@
-//! Stable-Rust fuzz tier: every target of `dogsync::fuzz_targets` over the committed corpus
+//! Stable-Rust fuzz tier: every target of `dogsync_fuzz_targets` (fuzz/targets) over the committed corpus
 //! (`fuzz/corpus/<target>/`, which cargo-fuzz grows) plus seeded random and mutated inputs.
 //! The long runs (≥ 10 million executions per target) are the cargo-fuzz ones in docs/reliability.md.
 //!
 //! A failure prints the target, the seed and the input (hex) so it can be turned into a regression.
 
-use dogsync::fuzz_targets::TARGETS;
+use dogsync_fuzz_targets::TARGETS;
 use dogsync_base::rng::Rng;
 use std::path::Path;
 
@@ -227,7 +227,7 @@ macro_rules! target_test {
             let (name, f) = *TARGETS
                 .iter()
                 .find(|(n, _)| *n == stringify!($t))
-                .expect("target is registered in fuzz_targets::TARGETS");
+                .expect("target is registered in dogsync_fuzz_targets::TARGETS");
             let n = run_target(name, f);
             eprintln!("fuzz target {name}: {n} inputs, no failure");
         }
@@ -288,8 +288,8 @@ fn every_target_is_wired() {
         let src =
             std::fs::read_to_string(&bin).unwrap_or_else(|e| panic!("{}: {e}", bin.display()));
         assert!(
-            src.contains(&format!("fuzz_targets::{name}(")),
-            "{} does not call fuzz_targets::{name}",
+            src.contains(&format!("dogsync_fuzz_targets::{name}(")),
+            "{} does not call dogsync_fuzz_targets::{name}",
             bin.display()
         );
         assert!(!corpus(name).is_empty());

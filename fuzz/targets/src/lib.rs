@@ -1,5 +1,8 @@
-//! Fuzz entry points: one function per target, shared by the cargo-fuzz crate in `fuzz/` (nightly,
-//! libFuzzer) and the stable-Rust tier in `tests/fuzz_stable.rs` (committed corpus + seeded mutations).
+//! Fuzz entry points: one function per target, shared by the cargo-fuzz harness in `fuzz/` (nightly,
+//! libFuzzer; `fuzz/fuzz_targets/<name>.rs` calls `dogsync_fuzz_targets::<name>`) and the stable-Rust
+//! tier in the root package's `tests/fuzz_stable.rs` and `tests/fuzz_regressions.rs` (committed corpus,
+//! seeded mutations, found inputs). Not part of the product library: the root package takes it as a
+//! dev-dependency only.
 //!
 //! Each function takes arbitrary bytes and must return without panicking. Beyond "no panic" each
 //! checks properties of what it parsed (round trips, ranges), and panics with a message if one fails:
@@ -277,7 +280,7 @@ pub fn j1939_id(data: &[u8]) {
 /// with effects that loads has valid effects.
 pub fn params_toml(data: &[u8]) {
     let t = text(data);
-    if let Ok(f) = crate::gearbox_file::GearboxFile::from_toml_str(&t, "fuzz") {
+    if let Ok(f) = dogsync::gearbox_file::GearboxFile::from_toml_str(&t, "fuzz") {
         assert!(f.params.problems().is_empty(), "loaded with problems");
         assert!(
             f.effects.validate("effects").is_ok(),
@@ -301,8 +304,8 @@ pub fn params_toml(data: &[u8]) {
 /// Gateway / plant daemon configuration through the pure loader `daemon::config::from_sources`
 /// (TOML text + environment-override layering → typed config → validation). Input: byte 0 selects
 /// the daemon (bit 0: gateway / plant) and how referenced files are checked (bit 1 set: on disk,
-/// [`Disk`](crate::daemon::config::Disk); clear: an in-memory snapshot of the repository's DBC,
-/// parameter and scenario files taken once per process, [`MemoryFiles`](crate::daemon::config::MemoryFiles),
+/// [`Disk`](dogsync::daemon::config::Disk); clear: an in-memory snapshot of the repository's DBC,
+/// parameter and scenario files taken once per process, [`MemoryFiles`](dogsync::daemon::config::MemoryFiles),
 /// so an input costs no file I/O). Either way the file is "in" the repository's `config/`, so the
 /// repository's relative paths resolve to real files and a config can load. Then TOML text up to
 /// the first NUL byte; after it, one override per line `KEY=VALUE` (the `DOGSYNC__` prefix is
@@ -312,11 +315,10 @@ pub fn params_toml(data: &[u8]) {
 /// the validated ranges independently restated here, and survives `toml::to_string` → load (no
 /// overrides) unchanged.
 pub fn daemon_config(data: &[u8]) {
-    use crate::daemon::config::{
+    use dogsync::daemon::config::{
         from_sources, Disk, Files, GatewayConfig, PlantConfig, ENV_PREFIX, ENV_SEPARATOR,
     };
     use std::collections::BTreeMap;
-    use std::path::PathBuf;
     use std::sync::Arc;
     let Some((&sel, rest)) = data.split_first() else {
         return;
@@ -338,7 +340,7 @@ pub fn daemon_config(data: &[u8]) {
         }
         env.insert(k, v.to_string());
     }
-    let dir = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("config");
+    let dir = repository().join("config");
     let files: Arc<dyn Files> = if sel & 2 != 0 {
         Arc::new(Disk)
     } else {
@@ -349,7 +351,7 @@ pub fn daemon_config(data: &[u8]) {
     } else {
         "plant.toml"
     });
-    let named = |e: &crate::daemon::DaemonError| {
+    let named = |e: &dogsync::daemon::DaemonError| {
         let m = e.to_string();
         assert!(
             m.contains(&origin.display().to_string()),
@@ -431,13 +433,23 @@ pub fn daemon_config(data: &[u8]) {
     }
 }
 
+/// The repository's root directory (this crate is `fuzz/targets/` in it), resolved once.
+fn repository() -> &'static std::path::Path {
+    use std::sync::OnceLock;
+    static ROOT: OnceLock<std::path::PathBuf> = OnceLock::new();
+    ROOT.get_or_init(|| {
+        let here = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");
+        std::fs::canonicalize(&here).unwrap_or(here)
+    })
+}
+
 /// The files the repository's two daemon configurations reference, resolved from `config_dir` the
 /// way the loader resolves them, snapshotted once per process (the DBC and parameter parsers have
 /// their own targets; loading them for every input cost ~1 ms).
 fn repository_files(
     config_dir: &std::path::Path,
-) -> std::sync::Arc<dyn crate::daemon::config::Files> {
-    use crate::daemon::config::{DaemonConfig, GatewayConfig, MemoryFiles, PlantConfig};
+) -> std::sync::Arc<dyn dogsync::daemon::config::Files> {
+    use dogsync::daemon::config::{DaemonConfig, GatewayConfig, MemoryFiles, PlantConfig};
     use std::sync::{Arc, OnceLock};
     static FILES: OnceLock<Arc<MemoryFiles>> = OnceLock::new();
     FILES
@@ -477,53 +489,153 @@ fn check_err(e: &LogError) {
     );
 }
 
-/// ASC text through the lenient and the strict reader; every frame read survives the writer and
-/// the reader again (frame, interface, time to the microsecond).
-pub fn log_asc(data: &[u8]) {
+/// One log format as the round-trip targets see it: its reader over arbitrary bytes, its writer
+/// into memory, and what of a record survives writing and reading again.
+trait LogFormat {
+    type Writer: LogSink;
+    /// The records the reader takes from `data`; `None` when it refuses the file at once. A reader
+    /// error must name a place (byte, line).
+    fn read(data: &[u8]) -> Option<Vec<Record>>;
+    fn writer() -> Self::Writer;
+    /// Read what the writer wrote: every record, no error.
+    fn read_back(bytes: &[u8]) -> Vec<Record>;
+    /// `b` is what the format keeps of `a`.
+    fn assert_kept(a: &Record, b: &Record);
+    /// The reader yields records in time order (else in the order written).
+    const TIME_ORDER: bool = false;
+}
+
+/// A log writer into memory.
+trait LogSink {
+    fn write(&mut self, rec: &Record) -> Result<(), LogError>;
+    fn finish_into(self) -> Vec<u8>;
+}
+
+/// Records up to the reader's first error, which must name a place.
+fn until_error(r: impl Iterator<Item = Result<Record, LogError>>) -> Vec<Record> {
     let mut recs = Vec::new();
-    let mut r = asc::Reader::new(data, false, ChannelMap::default());
-    for x in &mut r {
+    for x in r {
         match x {
             Ok(rec) => recs.push(rec),
-            Err(e) => panic!("lenient ASC reader returned an error: {e}"),
-        }
-    }
-    let s = r.stats();
-    assert!(s.records + s.skipped <= s.lines, "{s:?}");
-    let mut strict = asc::Reader::new(data, true, ChannelMap::default());
-    let mut n = 0;
-    while let Some(x) = strict.next() {
-        match x {
-            Ok(_) => n += 1,
             Err(e) => {
                 check_err(&e);
-                assert!(
-                    strict.next().is_none(),
-                    "strict reader went on after an error"
-                );
                 break;
             }
         }
     }
-    assert!(n <= recs.len());
-    // frames before the log's start (relative timestamps can't go back) are refused by the writer
-    let mut w = asc::Writer::new(Vec::new(), ChannelMap::default());
+    recs
+}
+
+/// A log format's bytes through its reader; the frames read survive the writer and the reader.
+/// (Frames the writer refuses, e.g. before an ASC log's start, are left out.)
+fn log_round_trip<F: LogFormat>(data: &[u8]) {
+    let Some(recs) = F::read(data) else {
+        return;
+    };
+    let mut w = F::writer();
     let mut kept = Vec::new();
     let mut names = ChannelMap::default();
     for rec in &recs {
-        if w.write(rec.t.unwrap_or_default(), rec.iface, &rec.frame)
-            .is_ok()
-        {
+        if w.write(rec).is_ok() {
             kept.push(renamed(rec, &mut names));
         }
     }
-    w.finish().unwrap();
-    let text = w_into(w);
-    let back: Vec<_> = asc::Reader::new(&text[..], true, ChannelMap::default())
-        .map(|x| x.unwrap())
-        .collect();
+    let bytes = w.finish_into();
+    let back = F::read_back(&bytes);
     assert_eq!(back.len(), kept.len());
+    if F::TIME_ORDER {
+        kept.sort_by_key(|r| r.t);
+    }
     for (a, b) in kept.iter().zip(&back) {
+        F::assert_kept(a, b);
+    }
+}
+
+/// The record as it reads back: the writer numbers its interface as `names` does, the reader
+/// names that number as the default map does.
+fn renamed(rec: &Record, names: &mut ChannelMap) -> Record {
+    let ch = names.channel(rec.iface);
+    let iface = ChannelMap::default().iface(ch).unwrap_or(rec.iface);
+    Record { iface, ..*rec }
+}
+
+struct Asc;
+struct Blf;
+struct Mf4;
+
+impl LogSink for asc::Writer<Vec<u8>> {
+    fn write(&mut self, rec: &Record) -> Result<(), LogError> {
+        asc::Writer::write(self, rec.t.unwrap_or_default(), rec.iface, &rec.frame)
+    }
+    fn finish_into(mut self) -> Vec<u8> {
+        self.finish().unwrap();
+        self.into_inner()
+    }
+}
+
+impl LogSink for blf::Writer<std::io::Cursor<Vec<u8>>> {
+    fn write(&mut self, rec: &Record) -> Result<(), LogError> {
+        blf::Writer::write(self, rec.t.unwrap_or_default(), rec.iface, &rec.frame)
+    }
+    fn finish_into(mut self) -> Vec<u8> {
+        self.finish().unwrap();
+        self.into_inner().into_inner()
+    }
+}
+
+impl LogSink for mf4::Writer<std::io::Cursor<Vec<u8>>> {
+    fn write(&mut self, rec: &Record) -> Result<(), LogError> {
+        mf4::Writer::write(self, rec.t.unwrap_or_default(), rec.iface, &rec.frame)
+    }
+    fn finish_into(mut self) -> Vec<u8> {
+        self.finish().unwrap();
+        self.into_inner().into_inner()
+    }
+}
+
+/// ASC text: the lenient reader never errs and its counters add up; the strict one stops at its
+/// first error (naming the line) and reads no more than the lenient one. Time survives to the
+/// microsecond; error frames keep their kind.
+impl LogFormat for Asc {
+    type Writer = asc::Writer<Vec<u8>>;
+    fn read(data: &[u8]) -> Option<Vec<Record>> {
+        let mut recs = Vec::new();
+        let mut r = asc::Reader::new(data, false, ChannelMap::default());
+        for x in &mut r {
+            match x {
+                Ok(rec) => recs.push(rec),
+                Err(e) => panic!("lenient ASC reader returned an error: {e}"),
+            }
+        }
+        let s = r.stats();
+        assert!(s.records + s.skipped <= s.lines, "{s:?}");
+        let mut strict = asc::Reader::new(data, true, ChannelMap::default());
+        let mut n = 0;
+        while let Some(x) = strict.next() {
+            match x {
+                Ok(_) => n += 1,
+                Err(e) => {
+                    check_err(&e);
+                    assert!(
+                        strict.next().is_none(),
+                        "strict reader went on after an error"
+                    );
+                    break;
+                }
+            }
+        }
+        assert!(n <= recs.len());
+        Some(recs)
+    }
+    fn writer() -> Self::Writer {
+        asc::Writer::new(Vec::new(), ChannelMap::default())
+    }
+    fn read_back(bytes: &[u8]) -> Vec<Record> {
+        asc::Reader::new(bytes, true, ChannelMap::default())
+            .map(|x| x.unwrap())
+            .collect()
+    }
+    fn assert_kept(a: &Record, b: &Record) {
         let t = a.t.unwrap_or_default();
         assert_eq!(
             b.t,
@@ -537,92 +649,55 @@ pub fn log_asc(data: &[u8]) {
     }
 }
 
-/// The record as it reads back: the writer numbers its interface as `names` does, the reader
-/// names that number as the default map does.
-fn renamed(rec: &Record, names: &mut ChannelMap) -> Record {
-    let ch = names.channel(rec.iface);
-    let iface = ChannelMap::default().iface(ch).unwrap_or(rec.iface);
-    Record { iface, ..*rec }
-}
-
-fn w_into(w: asc::Writer<Vec<u8>>) -> Vec<u8> {
-    w.into_inner()
-}
-
-/// BLF bytes through the reader; frames read survive the writer and the reader exactly.
-pub fn log_blf(data: &[u8]) {
-    let r = match blf::Reader::new(data, ChannelMap::default()) {
-        Ok(r) => r,
-        Err(e) => return check_err(&e),
-    };
-    let mut recs = Vec::new();
-    for x in r {
-        match x {
-            Ok(rec) => recs.push(rec),
+/// BLF bytes: records survive exactly.
+impl LogFormat for Blf {
+    type Writer = blf::Writer<std::io::Cursor<Vec<u8>>>;
+    fn read(data: &[u8]) -> Option<Vec<Record>> {
+        match blf::Reader::new(data, ChannelMap::default()) {
+            Ok(r) => Some(until_error(r)),
             Err(e) => {
                 check_err(&e);
-                break;
+                None
             }
         }
     }
-    let mut w = blf::Writer::new(std::io::Cursor::new(Vec::new()), ChannelMap::default()).unwrap();
-    let mut kept = Vec::new();
-    let mut names = ChannelMap::default();
-    for rec in &recs {
-        if w.write(rec.t.unwrap_or_default(), rec.iface, &rec.frame)
-            .is_ok()
-        {
-            kept.push(renamed(rec, &mut names));
-        }
+    fn writer() -> Self::Writer {
+        blf::Writer::new(std::io::Cursor::new(Vec::new()), ChannelMap::default()).unwrap()
     }
-    w.finish().unwrap();
-    let bytes = w.into_inner().into_inner();
-    let back: Vec<_> = blf::Reader::new(&bytes[..], ChannelMap::default())
-        .unwrap()
-        .map(|x| x.unwrap())
-        .collect();
-    assert_eq!(back.len(), kept.len());
-    for (a, b) in kept.iter().zip(&back) {
+    fn read_back(bytes: &[u8]) -> Vec<Record> {
+        blf::Reader::new(bytes, ChannelMap::default())
+            .unwrap()
+            .map(|x| x.unwrap())
+            .collect()
+    }
+    fn assert_kept(a: &Record, b: &Record) {
         assert_eq!((a.t, a.frame, a.iface), (b.t, b.frame, b.iface));
     }
 }
 
-/// MF4 bytes through the reader; frames read survive the writer and the reader (time to 1 µs:
-/// the writer's float master).
-pub fn log_mf4(data: &[u8]) {
-    let r = match mf4::Reader::new(data, ChannelMap::default()) {
-        Ok(r) => r,
-        Err(e) => return check_err(&e),
-    };
-    let mut recs = Vec::new();
-    for x in r {
-        match x {
-            Ok(rec) => recs.push(rec),
+/// MF4 bytes: read back in time order, time to 1 µs (the writer's float master).
+impl LogFormat for Mf4 {
+    type Writer = mf4::Writer<std::io::Cursor<Vec<u8>>>;
+    const TIME_ORDER: bool = true;
+    fn read(data: &[u8]) -> Option<Vec<Record>> {
+        match mf4::Reader::new(data, ChannelMap::default()) {
+            Ok(r) => Some(until_error(r)),
             Err(e) => {
                 check_err(&e);
-                break;
+                None
             }
         }
     }
-    let mut w = mf4::Writer::new(std::io::Cursor::new(Vec::new()), ChannelMap::default()).unwrap();
-    let mut kept = Vec::new();
-    let mut names = ChannelMap::default();
-    for rec in &recs {
-        if w.write(rec.t.unwrap_or_default(), rec.iface, &rec.frame)
-            .is_ok()
-        {
-            kept.push(renamed(rec, &mut names));
-        }
+    fn writer() -> Self::Writer {
+        mf4::Writer::new(std::io::Cursor::new(Vec::new()), ChannelMap::default()).unwrap()
     }
-    w.finish().unwrap();
-    let bytes = w.into_inner().into_inner();
-    let back: Vec<_> = mf4::Reader::new(&bytes, ChannelMap::default())
-        .unwrap()
-        .map(|x| x.unwrap())
-        .collect();
-    assert_eq!(back.len(), kept.len());
-    kept.sort_by_key(|r| r.t);
-    for (a, b) in kept.iter().zip(&back) {
+    fn read_back(bytes: &[u8]) -> Vec<Record> {
+        mf4::Reader::new(bytes, ChannelMap::default())
+            .unwrap()
+            .map(|x| x.unwrap())
+            .collect()
+    }
+    fn assert_kept(a: &Record, b: &Record) {
         let (ta, tb) = (
             a.t.unwrap().as_nanos() as i128,
             b.t.unwrap().as_nanos() as i128,
@@ -630,4 +705,21 @@ pub fn log_mf4(data: &[u8]) {
         assert!((ta - tb).abs() <= 1000, "time {ta} -> {tb}");
         assert_eq!((a.frame, a.iface), (b.frame, b.iface));
     }
+}
+
+/// ASC text through the lenient and the strict reader; every frame read survives the writer and
+/// the reader again (frame, interface, time to the microsecond).
+pub fn log_asc(data: &[u8]) {
+    log_round_trip::<Asc>(data)
+}
+
+/// BLF bytes through the reader; frames read survive the writer and the reader exactly.
+pub fn log_blf(data: &[u8]) {
+    log_round_trip::<Blf>(data)
+}
+
+/// MF4 bytes through the reader; frames read survive the writer and the reader (time to 1 µs:
+/// the writer's float master).
+pub fn log_mf4(data: &[u8]) {
+    log_round_trip::<Mf4>(data)
 }
