@@ -122,9 +122,10 @@ def discover(crate: Crate) -> None:
             return
         seen.add(file)
         try:
-            code = strip(file.read_text(encoding="utf-8"))
+            raw = file.read_text(encoding="utf-8")
         except OSError as e:
             raise InputError(f"cannot read {file}: {e.strerror}") from e
+        code = strip(raw)
         crate.files.append((file, modpath))
         spans = inline_mods(code)
         for m in MOD_DECL.finditer(code):
@@ -132,6 +133,14 @@ def discover(crate: Crate) -> None:
                 continue
             name = m.group(1)
             inner = [s[2] for s in spans if s[0] <= m.start() < s[1]]
+            # `#[path = "…"]` (the string is blanked in `code`, not in `raw`): relative to this file's folder
+            attr = re.search(r'#\[\s*path\s*=\s*"([^"]*)"\s*\]', raw[m.start():m.end()])
+            if attr:
+                cand = file.parent / attr.group(1)
+                if not cand.is_file():
+                    raise InputError(f"{file}: `#[path]` of `mod {name};` names no file {cand}")
+                visit(cand.resolve(), modpath + inner + [name])
+                continue
             base = child_dir(file).joinpath(*inner)
             for cand in (base / f"{name}.rs", base / name / "mod.rs"):
                 if cand.is_file():
