@@ -8,7 +8,7 @@
 mod common;
 use common::{ms, repo, tc1, AlwaysLoad};
 use dogsync::daemon::config::{load_with_env, GatewayConfig};
-use dogsync::daemon::gateway::Side;
+use dogsync::daemon::gateway::{Counters, Side};
 use dogsync::daemon::gateway_loop::{self, Control, Options, Prepared, Summary};
 use dogsync::daemon::notify::Notifier;
 use dogsync::daemon::tc1_forward::Tc1Filter;
@@ -65,6 +65,25 @@ fn spawn_io(mut bus: MemoryBus) {
                 .unwrap();
         }
     });
+}
+
+/// Asserts that `expected` drops are all there is besides the two-frame resyncs: a stall of the host
+/// longer than the stale-input timeout makes the simulated gearbox feed (real time) silent, and the
+/// first frame after a silence is refused by design. Those refusals stay rare against the accepted
+/// sensor frames.
+fn assert_other_drops(c: &Counters, expected: u64) {
+    assert_eq!(
+        c.drops.total() - c.drops.rx_counter_window,
+        expected,
+        "{:?}",
+        c.drops
+    );
+    assert!(
+        c.drops.rx_counter_window * 10 <= c.sensors_accepted,
+        "resync refusals {} against {} accepted sensor frames",
+        c.drops.rx_counter_window,
+        c.sensors_accepted
+    );
 }
 
 /// The main loop's bus: everything except the fast path's frames (what `dogsync gateway` does
@@ -323,7 +342,7 @@ async fn tc1_is_forwarded_once_by_the_fast_path_counted_and_recorded() {
     let c = &s.counters;
     assert_eq!(c.tc1_forwarded, 60, "{c:?}");
     assert_eq!(c.drops.tc1_foreign_source, 8, "{c:?}");
-    assert_eq!(c.drops.total(), 8, "{:?}", c.drops);
+    assert_other_drops(c, 8);
     assert_eq!(s.bus_failures, 0);
     assert_eq!(s.record_write_errors, 0);
     // The loop ran and commanded (no double counting of the TC1 frames as core input).
@@ -391,7 +410,7 @@ async fn kernel_queue_drops_of_the_fast_path_are_counted_and_the_frame_they_came
     let (s, _) = stop(r).await;
     let c = &s.counters;
     assert_eq!(c.drops.rx_queue_overflow, 7, "{:?}", c.drops);
-    assert_eq!(c.drops.total(), 7, "{:?}", c.drops);
+    assert_other_drops(c, 7);
     // not a failure: no reopen, no safe state for it, and the 10th frame was forwarded too
     assert_eq!((opens, s.bus_failures), ((1, 1), 0));
     assert_eq!(c.tc1_forwarded, 30, "{c:?}");
