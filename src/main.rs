@@ -75,6 +75,7 @@ fn main() -> anyhow::Result<()> {
         Cmd::Bench(a) => cli::bench::run(a),
         Cmd::Identify(a) => cli::identify::run(a),
         Cmd::Diagnose(a) => cli::diagnose::run(a),
+        Cmd::Replay(a) if a.offline => cli::replay_offline::run(&a),
         Cmd::Replay(a) => cli::replay::run(a),
         Cmd::Plot(a) => cli::plot::run(a),
         Cmd::Convert(a) => cli::convert::run(a),

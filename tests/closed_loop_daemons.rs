@@ -1,5 +1,5 @@
-//! The REAL gateway loop (`daemon::gateway_loop::run`) and the REAL plant loop
-//! (`daemon::plant_loop::run`) closed over two in-memory `VirtualBus`es under paused tokio time
+//! The REAL gateway loop (`daemon::gateway::cycle_loop::run`) and the REAL plant loop
+//! (`daemon::plant::cycle_loop::run`) closed over two in-memory `VirtualBus`es under paused tokio time
 //! (virtual, exact, deterministic). The plant starts 3 ms after the gateway (its cycle grid is
 //! 3 ms off the gateway's, as between two ECUs). Judged from what went over the buses: an
 //! independent listener on each bus checks every frame (contract id, counter +1, checksum) and
@@ -8,13 +8,13 @@
 mod common;
 use common::{ms, opener, repo};
 use dogsync::daemon::config::{load_with_env, GatewayConfig, PlantConfig};
-use dogsync::daemon::gateway_loop;
 use dogsync::daemon::notify::Notifier;
-use dogsync::daemon::plant_loop::{self, End};
+use dogsync::daemon::plant::cycle_loop::End;
+use dogsync::daemon::{gateway, plant};
 use dogsync_can::bus::{Bus, MemoryBus, VirtualBus};
 use dogsync_can::candump::{self, ReadOptions};
-use dogsync_can::logfmt::LogRecorder;
 use dogsync_can::frame::Frame;
+use dogsync_can::logfmt::LogRecorder;
 use dogsync_can::wire::{Msg, Wire};
 use std::path::{Path, PathBuf};
 use std::sync::{Arc, Mutex};
@@ -115,8 +115,8 @@ fn syncs(gbx: &[Seen]) -> Vec<Sync> {
 }
 
 struct Run {
-    plant: plant_loop::Report,
-    gateway: gateway_loop::Summary,
+    plant: plant::cycle_loop::Report,
+    gateway: gateway::cycle_loop::Summary,
     vehicle: (Vec<Seen>, Vec<String>),
     gearbox: (Vec<Seen>, Vec<String>),
     recording: PathBuf,
@@ -145,22 +145,25 @@ async fn closed_loop_with(
         .collect();
     let gcfg: GatewayConfig = load_with_env(&repo("config/gateway.toml"), genv).unwrap();
     let pcfg: PlantConfig = load_with_env(&repo("config/plant.toml"), Default::default()).unwrap();
-    let prepared = plant_loop::prepare(pcfg, Some(scenario)).unwrap();
+    let prepared = plant::cycle_loop::prepare(pcfg, Some(scenario)).unwrap();
     let end = Duration::from_secs_f64(prepared.scenario.as_ref().unwrap().end_s);
     let lv = spawn_listener(v.endpoint(), t0, end + ms(200));
     let lg = spawn_listener(g.endpoint(), t0, end + ms(200));
     let start_gateway = |cfg: GatewayConfig| {
-        let prepared = gateway_loop::prepare(cfg).unwrap();
+        let prepared = gateway::cycle_loop::prepare(cfg).unwrap();
         let (tx, rx) = tokio::sync::mpsc::channel(4);
-        let opts = gateway_loop::Options {
+        let opts = gateway::cycle_loop::Options {
             config_path: None,
             record: None,
             notifier: Notifier::from_env(),
             rx_arrival: false,
         };
         let open = opener(&v, &g);
-        let h =
-            tokio::spawn(async move { gateway_loop::run(prepared, open, opts, rx).await.unwrap() });
+        let h = tokio::spawn(async move {
+            gateway::cycle_loop::run(prepared, open, opts, rx)
+                .await
+                .unwrap()
+        });
         (h, tx)
     };
     let (mut gw, mut gw_tx) = start_gateway(gcfg.clone());
@@ -172,9 +175,14 @@ async fn closed_loop_with(
     let open = opener(&v, &g);
     let plant = tokio::spawn(async move {
         tokio::time::sleep(ms(3)).await;
-        plant_loop::run(prepared, open, plant_loop::Options { record: Some(w) }, prx)
-            .await
-            .unwrap()
+        plant::cycle_loop::run(
+            prepared,
+            open,
+            plant::cycle_loop::Options { record: Some(w) },
+            prx,
+        )
+        .await
+        .unwrap()
     });
     if let Some((kill, back)) = gateway_gap {
         tokio::time::sleep_until(t0 + kill).await;
@@ -184,7 +192,10 @@ async fn closed_loop_with(
         (gw, gw_tx) = start_gateway(gcfg);
     }
     let plant = plant.await.unwrap();
-    gw_tx.send(gateway_loop::Control::Shutdown).await.unwrap();
+    gw_tx
+        .send(gateway::cycle_loop::Control::Shutdown)
+        .await
+        .unwrap();
     let gateway = gw.await.unwrap();
     Run {
         plant,

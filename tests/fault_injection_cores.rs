@@ -1,7 +1,7 @@
-//! Fault injection between the REAL daemon cores, in process, seeded: `daemon::plant_core::PlantCore`
+//! Fault injection between the REAL daemon cores, in process, seeded: `daemon::plant::core::PlantCore`
 //! (the gearbox plant and I/O unit running `scenarios/launch_two_upshifts.toml`) and
-//! `daemon::gateway::GatewayCore` (thesis synchronizer, TX gate, replay window, stuck-sensor
-//! detector; built by `gateway_loop::prepare` from `config/gateway.toml` with GBX_SENSORS pinned
+//! `daemon::gateway::core::GatewayCore` (thesis synchronizer, TX gate, replay window, stuck-sensor
+//! detector; built by `gateway::cycle_loop::prepare` from `config/gateway.toml` with GBX_SENSORS pinned
 //! to SA 0x80). A `fault::FaultInjector` corrupts the GBX_SENSORS stream from the plant to the
 //! gateway. Time: plant cycle at 10k ms, its frames arrive at +1 ms, gateway cycle at +5 ms, its
 //! frames arrive at the plant at +7 ms.
@@ -18,10 +18,10 @@ mod common;
 use common::{ms, repo};
 
 use dogsync::daemon::config::{self, GatewayConfig};
-use dogsync::daemon::gateway::{self, GatewayCore, SafeReason};
-use dogsync::daemon::gateway_loop;
-use dogsync::daemon::plant_core::{self, PlantCore, PlantSettings, PlantSummary};
+use dogsync::daemon::gateway::core::{GatewayCore, SafeReason};
+use dogsync::daemon::plant::core::{PlantCore, PlantSettings, PlantSummary};
 use dogsync::daemon::scenario::Scenario;
+use dogsync::daemon::{gateway, side};
 use dogsync_can::fault::{FaultConfig, FaultInjector, FaultKind};
 use dogsync_can::frame::Frame;
 use dogsync_can::wire::{Msg, Wire};
@@ -36,8 +36,8 @@ fn gateway() -> GatewayCore {
     env.insert("DOGSYNC__J1939__IO_UNIT_SA".into(), "0x80".into());
     let cfg: GatewayConfig =
         config::load_with_env(&repo("config/gateway.toml"), env).expect("gateway config");
-    let p = gateway_loop::prepare(cfg.clone()).expect("prepare");
-    let s = gateway::CoreSettings::from_config(&cfg);
+    let p = gateway::cycle_loop::prepare(cfg.clone()).expect("prepare");
+    let s = gateway::settings::CoreSettings::from_config(&cfg);
     let mut g = GatewayCore::new(s, p.wire, p.controller).expect("core");
     if let Some(d) = p.stuck_detector {
         g = g.with_stuck_detector(d);
@@ -78,10 +78,10 @@ fn run(mut r: Run) -> (Outcome, GatewayCore, PlantSummary, FaultInjector) {
     let mut g = gateway();
     let dec = Wire::contract();
     let mut o = Outcome::default();
-    let mut gout = gateway::Outbox::new();
-    let mut pout = plant_core::Outbox::new();
+    let mut gout = side::Outbox::new();
+    let mut pout = side::Outbox::new();
     g.start(Duration::ZERO, &mut gout);
-    let mut to_plant: Vec<(plant_core::Side, Frame)> = Vec::new();
+    let mut to_plant: Vec<(side::Side, Frame)> = Vec::new();
     // Content (send) time of every GBX_SENSORS the plant sent.
     let mut sent_at: HashMap<Frame, Duration> = HashMap::new();
     let mut last_accept: Option<(Duration, Duration)> = None; // (arrival, content)
@@ -110,11 +110,11 @@ fn run(mut r: Run) -> (Outcome, GatewayCore, PlantSummary, FaultInjector) {
             latest_bad = false;
         }
         let arrive = t + ms(1);
-        let mut delivered: Vec<(gateway::Side, Frame)> = Vec::new();
+        let mut delivered: Vec<(side::Side, Frame)> = Vec::new();
         let mut sens = Vec::new();
         for (side, f) in &pout {
             match side {
-                plant_core::Side::Gearbox if f.id() == SENSORS_ID => {
+                side::Side::Gearbox if f.id() == SENSORS_ID => {
                     sent_at.insert(*f, t);
                     match (r.fault)(k) {
                         Some(kind) => r.inj.inject(t, f, kind, &mut sens),
@@ -123,14 +123,14 @@ fn run(mut r: Run) -> (Outcome, GatewayCore, PlantSummary, FaultInjector) {
                         }
                     }
                 }
-                plant_core::Side::Gearbox => delivered.push((gateway::Side::Gearbox, *f)),
-                plant_core::Side::Vehicle => delivered.push((gateway::Side::Vehicle, *f)),
+                side::Side::Gearbox => delivered.push((side::Side::Gearbox, *f)),
+                side::Side::Vehicle => delivered.push((side::Side::Vehicle, *f)),
             }
         }
         if !pout.iter().any(|(_, f)| f.id() == SENSORS_ID) {
             r.inj.release(t, &mut sens);
         }
-        delivered.extend(sens.into_iter().map(|f| (gateway::Side::Gearbox, f)));
+        delivered.extend(sens.into_iter().map(|f| (side::Side::Gearbox, f)));
         if !gw_up {
             continue_cycle(&mut k);
             continue;
@@ -216,11 +216,11 @@ fn continue_cycle(k: &mut u64) {
     *k += 1;
 }
 
-fn route(gout: &gateway::Outbox, to_plant: &mut Vec<(plant_core::Side, Frame)>) {
+fn route(gout: &side::Outbox, to_plant: &mut Vec<(side::Side, Frame)>) {
     for (side, f) in gout {
         let s = match side {
-            gateway::Side::Gearbox => plant_core::Side::Gearbox,
-            gateway::Side::Vehicle => plant_core::Side::Vehicle,
+            side::Side::Gearbox => side::Side::Gearbox,
+            side::Side::Vehicle => side::Side::Vehicle,
         };
         to_plant.push((s, *f));
     }

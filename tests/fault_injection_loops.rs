@@ -1,6 +1,6 @@
-//! Fault injection against the REAL async loops: `daemon::gateway_loop::run` (thesis synchronizer,
+//! Fault injection against the REAL async loops: `daemon::gateway::cycle_loop::run` (thesis synchronizer,
 //! TX gate, replay window, stuck-sensor detector, from `config/gateway.toml` with GBX_SENSORS
-//! pinned to SA 0x80) and `daemon::plant_loop::run` (`scenarios/launch_two_upshifts.toml`) over two
+//! pinned to SA 0x80) and `daemon::plant::cycle_loop::run` (`scenarios/launch_two_upshifts.toml`) over two
 //! in-memory `VirtualBus`es under paused tokio time. The gateway reads both buses through
 //! `fault::FaultBus`: on the gearbox bus its GBX_SENSORS input gets the scenario's faults (the
 //! vehicle bus passes unchanged, logged). Daemon restarts stop the loop task (abort = crash, or
@@ -31,9 +31,8 @@ mod common;
 use common::{ms, repo};
 
 use dogsync::daemon::config::{load_with_env, GatewayConfig, PlantConfig};
-use dogsync::daemon::gateway_loop;
 use dogsync::daemon::notify::Notifier;
-use dogsync::daemon::plant_loop;
+use dogsync::daemon::{gateway, plant};
 use dogsync_can::bus::{Bus, BusError, MemoryBus, VirtualBus};
 use dogsync_can::fault::{
     Delivered, FaultBus, FaultConfig, FaultControl, FaultCounts, FaultHandle, FaultInjector,
@@ -103,10 +102,10 @@ impl Plan {
 
 struct Outcome {
     /// Summaries of the gateways that were shut down (not the aborted ones), in order.
-    gateways: Vec<gateway_loop::Summary>,
+    gateways: Vec<gateway::cycle_loop::Summary>,
     gateways_started: usize,
     /// The last plant's report (its scenario ran to the end).
-    plant: plant_loop::Report,
+    plant: plant::cycle_loop::Report,
     /// Every frame on the gearbox bus (listener without faults).
     gbx: Vec<Seen>,
     /// Every frame the gateway received on the gearbox / vehicle bus.
@@ -134,8 +133,8 @@ fn spawn_listener(
 }
 
 type GwTask = (
-    tokio::task::JoinHandle<gateway_loop::Summary>,
-    tokio::sync::mpsc::Sender<gateway_loop::Control>,
+    tokio::task::JoinHandle<gateway::cycle_loop::Summary>,
+    tokio::sync::mpsc::Sender<gateway::cycle_loop::Control>,
 );
 
 fn start_gateway(
@@ -146,9 +145,9 @@ fn start_gateway(
     gbx: &FaultHandle,
     t0: Instant,
 ) -> GwTask {
-    let prepared = gateway_loop::prepare(cfg.clone()).expect("prepare gateway");
+    let prepared = gateway::cycle_loop::prepare(cfg.clone()).expect("prepare gateway");
     let (tx, rx) = tokio::sync::mpsc::channel(4);
-    let opts = gateway_loop::Options {
+    let opts = gateway::cycle_loop::Options {
         config_path: None,
         record: None,
         notifier: Notifier::from_env(),
@@ -167,17 +166,20 @@ fn start_gateway(
         }
     };
     let h = tokio::spawn(async move {
-        gateway_loop::run(prepared, open, opts, rx)
+        gateway::cycle_loop::run(prepared, open, opts, rx)
             .await
             .expect("gateway loop")
     });
     (h, tx)
 }
 
-fn start_plant(v: &VirtualBus, g: &VirtualBus) -> tokio::task::JoinHandle<plant_loop::Report> {
+fn start_plant(
+    v: &VirtualBus,
+    g: &VirtualBus,
+) -> tokio::task::JoinHandle<plant::cycle_loop::Report> {
     let cfg: PlantConfig = load_with_env(&repo("config/plant.toml"), Default::default()).unwrap();
     let scenario = repo("scenarios/launch_two_upshifts.toml");
-    let prepared = plant_loop::prepare(cfg, Some(&scenario)).expect("prepare plant");
+    let prepared = plant::cycle_loop::prepare(cfg, Some(&scenario)).expect("prepare plant");
     let (v, g) = (v.clone(), g.clone());
     let open = move |iface: &str| match iface {
         "vcan0" => Ok(v.endpoint()),
@@ -187,7 +189,7 @@ fn start_plant(v: &VirtualBus, g: &VirtualBus) -> tokio::task::JoinHandle<plant_
     tokio::spawn(async move {
         // keep the channel's sender alive for the run: a closed channel stops the loop
         let (tx, rx) = tokio::sync::mpsc::channel(1);
-        let r = plant_loop::run(prepared, open, plant_loop::Options::default(), rx)
+        let r = plant::cycle_loop::run(prepared, open, plant::cycle_loop::Options::default(), rx)
             .await
             .expect("plant loop");
         drop(tx);
@@ -226,7 +228,9 @@ async fn run(plan: Plan) -> Outcome {
                     h.abort();
                     let _ = h.await;
                 } else {
-                    tx.send(gateway_loop::Control::Shutdown).await.unwrap();
+                    tx.send(gateway::cycle_loop::Control::Shutdown)
+                        .await
+                        .unwrap();
                     gateways.push(h.await.unwrap());
                 }
             }
@@ -246,7 +250,9 @@ async fn run(plan: Plan) -> Outcome {
     }
     let plant = plant.expect("a plant at the end").await.unwrap();
     let (h, tx) = gw.expect("a gateway at the end");
-    tx.send(gateway_loop::Control::Shutdown).await.unwrap();
+    tx.send(gateway::cycle_loop::Control::Shutdown)
+        .await
+        .unwrap();
     gateways.push(h.await.unwrap());
     let gbx_seen = listener.await.unwrap();
     let c = gbx.lock().unwrap();

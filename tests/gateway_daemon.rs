@@ -1,4 +1,4 @@
-//! The REAL gateway loop (`daemon::gateway_loop::run`) over in-memory `VirtualBus` endpoints, under
+//! The REAL gateway loop (`daemon::gateway::cycle_loop::run`) over in-memory `VirtualBus` endpoints, under
 //! paused tokio time (virtual, exact; auto-advanced when every task waits). A scripted fake I/O
 //! unit sends GBX_SENSORS + GBX_STATUS every 10 ms (3 ms after each gateway cycle), a console sends
 //! TC1 every 50 ms, and listeners on both buses record what the gateway sends with its virtual time.
@@ -6,7 +6,7 @@
 mod common;
 use common::{ms, repo, tc1, AlwaysLoad};
 use dogsync::daemon::config::{load_with_env, GatewayConfig};
-use dogsync::daemon::gateway_loop::{self, Control, Options, Prepared, Summary};
+use dogsync::daemon::gateway::cycle_loop::{self, Control, Options, Prepared, Summary};
 use dogsync::daemon::notify::Notifier;
 use dogsync_can::bus::{Bus, BusError, MemoryBus, Received, VirtualBus};
 use dogsync_can::frame::Frame;
@@ -256,8 +256,7 @@ fn start(
         notifier: Notifier::from_env(),
         rx_arrival: false,
     };
-    let gw =
-        tokio::spawn(async move { gateway_loop::run(prepared, open, opts, rx).await.unwrap() });
+    let gw = tokio::spawn(async move { cycle_loop::run(prepared, open, opts, rx).await.unwrap() });
     Rig {
         t0,
         io: io_tx,
@@ -527,7 +526,7 @@ async fn reload_is_applied_or_refused_with_a_reason() {
         );
     std::fs::write(&file, &text).unwrap();
     let cfg: GatewayConfig = load_with_env(&file, BTreeMap::new()).unwrap();
-    let prepared = gateway_loop::prepare(cfg.clone()).unwrap();
+    let prepared = cycle_loop::prepare(cfg.clone()).unwrap();
     let mut rig = start(prepared, Some(file.clone()), None);
     rig.io.send_modify(|s| s.requested_gear = 0); // in gear, no synchronization
     rig.until(ms(100)).await;

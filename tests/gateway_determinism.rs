@@ -6,15 +6,17 @@
 mod common;
 use common::{opener, repo};
 use dogsync::daemon::config::{self, GatewayConfig, PlantConfig};
-use dogsync::daemon::gateway::{CoreSettings, GatewayCore, Outbox, Side};
-use dogsync::daemon::gateway_loop::{self, Control, Options};
+use dogsync::daemon::gateway::core::GatewayCore;
+use dogsync::daemon::gateway::cycle_loop::{Control, Options};
+use dogsync::daemon::gateway::settings::CoreSettings;
 use dogsync::daemon::notify::Notifier;
-use dogsync::daemon::plant_loop;
+use dogsync::daemon::side::{Outbox, Side};
+use dogsync::daemon::{gateway, plant};
 use dogsync::replay::offline::Offline;
 use dogsync_can::bus::VirtualBus;
 use dogsync_can::candump::{self, ReadOptions};
-use dogsync_can::logfmt::LogRecorder;
 use dogsync_can::frame::Frame;
+use dogsync_can::logfmt::LogRecorder;
 use dogsync_can::wire::{Msg, Wire};
 use dogsync_can::Codec;
 use dogsync_physics::params::{Params, Rig};
@@ -35,29 +37,42 @@ fn controller(cfg: &GatewayConfig) -> Box<Thesis> {
 }
 
 /// Run gateway + plant (scenarios/launch_two_upshifts.toml, 8 s) and return the recording.
-async fn live_recording(path: &Path) -> (gateway_loop::Summary, plant_loop::Report) {
+async fn live_recording(path: &Path) -> (gateway::cycle_loop::Summary, plant::cycle_loop::Report) {
     let gw_cfg: GatewayConfig =
         config::load_with_env(&repo("config/gateway.toml"), Default::default()).unwrap();
     let pl_cfg: PlantConfig =
         config::load_with_env(&repo("config/plant.toml"), Default::default()).unwrap();
     let v = VirtualBus::new("vcan0", 16384);
     let g = VirtualBus::new("vcan1", 16384);
-    let w = Arc::new(Mutex::new(LogRecorder::create(path, Some(1 << 26)).unwrap()));
+    let w = Arc::new(Mutex::new(
+        LogRecorder::create(path, Some(1 << 26)).unwrap(),
+    ));
     let (gtx, grx) = tokio::sync::mpsc::channel(2);
-    let prepared = gateway_loop::prepare(gw_cfg).unwrap();
+    let prepared = gateway::cycle_loop::prepare(gw_cfg).unwrap();
     let opts = Options {
         config_path: None,
         record: Some(w),
         notifier: Notifier::from_env(),
         rx_arrival: false,
     };
-    let gw = tokio::spawn(gateway_loop::run(prepared, opener(&v, &g), opts, grx));
+    let gw = tokio::spawn(gateway::cycle_loop::run(
+        prepared,
+        opener(&v, &g),
+        opts,
+        grx,
+    ));
     let (_ptx, prx) = tokio::sync::mpsc::channel(1);
     let plant =
-        plant_loop::prepare(pl_cfg, Some(&repo("scenarios/launch_two_upshifts.toml"))).unwrap();
-    let report = plant_loop::run(plant, opener(&v, &g), plant_loop::Options::default(), prx)
-        .await
-        .unwrap();
+        plant::cycle_loop::prepare(pl_cfg, Some(&repo("scenarios/launch_two_upshifts.toml")))
+            .unwrap();
+    let report = plant::cycle_loop::run(
+        plant,
+        opener(&v, &g),
+        plant::cycle_loop::Options::default(),
+        prx,
+    )
+    .await
+    .unwrap();
     gtx.send(Control::Shutdown).await.unwrap();
     let summary = gw.await.unwrap().unwrap();
     (summary, report)

@@ -1,4 +1,4 @@
-//! The REAL gateway loop with the TC1 fast path (`daemon::tc1_path`: its own thread, blocking
+//! The REAL gateway loop with the TC1 fast path (`daemon::gateway::tc1_path`: its own thread, blocking
 //! ports) over in-memory buses, in real time (the thread cannot follow a paused tokio clock):
 //! TC1 is forwarded once (by the thread, not a second time by the core), its counts are in the
 //! run summary, `--record` holds the received TC1 and its forwarded copy, the kernel's receive-queue
@@ -8,15 +8,16 @@
 mod common;
 use common::{ms, repo, tc1, AlwaysLoad};
 use dogsync::daemon::config::{load_with_env, GatewayConfig};
-use dogsync::daemon::gateway::{Counters, Side};
-use dogsync::daemon::gateway_loop::{self, Control, Options, Prepared, Summary};
+use dogsync::daemon::gateway::cycle_loop::{self, Control, Options, Prepared, Summary};
+use dogsync::daemon::gateway::settings::Counters;
+use dogsync::daemon::gateway::tc1_forward::Tc1Filter;
+use dogsync::daemon::gateway::tc1_path::{MemoryPort, PortOpener, Tc1Port};
 use dogsync::daemon::notify::Notifier;
-use dogsync::daemon::tc1_forward::Tc1Filter;
-use dogsync::daemon::tc1_path::{MemoryPort, PortOpener, Tc1Port};
+use dogsync::daemon::side::Side;
 use dogsync_can::bus::{Bus, BusError, MemoryBus, Received, VirtualBus};
 use dogsync_can::candump::{self, ReadOptions};
-use dogsync_can::logfmt::LogRecorder;
 use dogsync_can::frame::Frame;
+use dogsync_can::logfmt::LogRecorder;
 use dogsync_can::wire::{CsbCmd, GbxSensors, GbxStatus, Msg, Wire};
 use std::sync::atomic::{AtomicBool, AtomicU32, Ordering};
 use std::sync::{Arc, Mutex};
@@ -250,7 +251,7 @@ fn start(record: Option<Arc<Mutex<LogRecorder>>>, fail_at: u32, drops: Option<(u
         rx_arrival: false,
     };
     let gw = tokio::spawn(async move {
-        gateway_loop::run_with_tc1_path(prepared(), open, opts, rx, Some(ports))
+        cycle_loop::run_with_tc1_path(prepared(), open, opts, rx, Some(ports))
             .await
             .unwrap()
     });

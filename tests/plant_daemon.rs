@@ -1,14 +1,14 @@
-//! The plant daemon's loop (`daemon::plant_loop::run`) over in-memory buses under paused tokio
+//! The plant daemon's loop (`daemon::plant::cycle_loop::run`) over in-memory buses under paused tokio
 //! time: frame periods on both buses, the scenario's end, shutdown, the recording, and a socket
 //! failure survived with a reopen.
 mod common;
 use common::{buses, opener, repo};
 use dogsync::daemon::config::{self, PlantConfig};
-use dogsync::daemon::plant_loop::{self, Control, End, Options};
+use dogsync::daemon::plant::cycle_loop::{self, Control, End, Options};
 use dogsync_can::bus::{Bus, BusError, MemoryBus, Received};
 use dogsync_can::candump::{self, ReadOptions};
-use dogsync_can::logfmt::LogRecorder;
 use dogsync_can::frame::Frame;
+use dogsync_can::logfmt::LogRecorder;
 use dogsync_can::wire::{CsbCmd, Msg, Wire};
 use std::collections::HashMap;
 use std::sync::{Arc, Mutex};
@@ -18,8 +18,8 @@ fn plant_config() -> PlantConfig {
     config::load_with_env(&repo("config/plant.toml"), Default::default()).unwrap()
 }
 
-fn prepared(scenario: &str) -> plant_loop::Prepared {
-    plant_loop::prepare(plant_config(), Some(&repo(scenario))).unwrap()
+fn prepared(scenario: &str) -> cycle_loop::Prepared {
+    cycle_loop::prepare(plant_config(), Some(&repo(scenario))).unwrap()
 }
 
 fn drain(b: &mut MemoryBus) -> Vec<Frame> {
@@ -36,7 +36,7 @@ async fn the_loop_runs_the_scenario_to_its_end_with_the_contract_periods() {
     let (mut ov, mut og) = (v.endpoint(), g.endpoint());
     let (_tx, rx) = tokio::sync::mpsc::channel(1);
     let t0 = tokio::time::Instant::now();
-    let r = plant_loop::run(
+    let r = cycle_loop::run(
         prepared("scenarios/launch_two_upshifts.toml"),
         opener(&v, &g),
         Options::default(),
@@ -87,7 +87,9 @@ async fn shutdown_stops_the_loop_and_the_recording_holds_both_directions() {
     let dir = std::env::temp_dir().join(format!("dogsync-plant-rec-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
     let path = dir.join("plant.log");
-    let w = Arc::new(Mutex::new(LogRecorder::create(&path, Some(1 << 20)).unwrap()));
+    let w = Arc::new(Mutex::new(
+        LogRecorder::create(&path, Some(1 << 20)).unwrap(),
+    ));
     // a gateway stand-in: forwards TC1 and answers each GBX_STATUS with a safe GW_CSB_CMD
     let mut gw_v = v.endpoint();
     let mut gw_g = g.endpoint();
@@ -117,7 +119,7 @@ async fn shutdown_stops_the_loop_and_the_recording_holds_both_directions() {
         tokio::time::sleep(Duration::from_millis(1005)).await;
         tx.send(Control::Shutdown).await.unwrap();
     });
-    let r = plant_loop::run(
+    let r = cycle_loop::run(
         prepared("scenarios/launch_two_upshifts.toml"),
         opener(&v, &g),
         Options {
@@ -221,7 +223,7 @@ async fn a_socket_failure_is_survived_and_the_socket_reopened() {
         })
     };
     let (_tx, rx) = tokio::sync::mpsc::channel(1);
-    let r = plant_loop::run(
+    let r = cycle_loop::run(
         prepared("scenarios/stale_sensors.toml"),
         open,
         Options::default(),

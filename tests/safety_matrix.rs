@@ -9,7 +9,7 @@
 //! genuine stream) leave the command stream exactly as in the fault-free run.
 //!
 //! The same table runs over the real [`GatewayCore`] (frames and cycles interleaved by a scripted
-//! clock) and over the real async loop `gateway_loop::run` (in-memory buses, paused tokio time).
+//! clock) and over the real async loop `gateway::cycle_loop::run` (in-memory buses, paused tokio time).
 //! The controller asks for load and dog enable in every cycle with a requested gear
 //! (`common::AlwaysLoad`), and the I/O unit reports ShiftPhase 4 (waiting for dog enable), so in the
 //! fault-free run every cycle actuates and only the gateway's safety logic can make it safe.
@@ -20,10 +20,12 @@
 mod common;
 use common::{actuating_cmd, ms, AlwaysLoad};
 use dogsync::daemon::config::{DaemonConfig, GatewayConfig};
-use dogsync::daemon::gateway::{CoreSettings, Counters, GatewayCore, Outbox, Side};
-use dogsync::daemon::gateway_loop::{self, Control, Options, Prepared};
+use dogsync::daemon::gateway::core::GatewayCore;
+use dogsync::daemon::gateway::cycle_loop::{self, Control, Options, Prepared};
+use dogsync::daemon::gateway::safety::{Input, Interlocks, RECOVER_FRAMES};
+use dogsync::daemon::gateway::settings::{CoreSettings, Counters};
 use dogsync::daemon::notify::Notifier;
-use dogsync::daemon::safety::{Input, Interlocks, RECOVER_FRAMES};
+use dogsync::daemon::side::{Outbox, Side};
 use dogsync_can::bus::{now_since_epoch, Bus, BusError, MemoryBus, Received, VirtualBus};
 use dogsync_can::frame::Frame;
 use dogsync_can::wire::{CsbCmd, GbxSensors, GbxStatus, Msg, Wire};
@@ -772,7 +774,7 @@ async fn run_loop_with(case: Option<Case>, overflow: bool) -> (Vec<Sent>, Counte
         })
     };
     let (ctl, rx) = mpsc::channel(4);
-    let gw = tokio::spawn(gateway_loop::run(
+    let gw = tokio::spawn(cycle_loop::run(
         prepared,
         open,
         Options {

@@ -1,14 +1,14 @@
 //! `dogsync gateway --config FILE [--record FILE]`: the gateway daemon on SocketCAN. Thin: loads the
 //! configuration, maps SIGTERM/SIGINT/SIGHUP onto the loop's control channel and runs
-//! [`dogsync::daemon::gateway_loop::run`] (the same loop the integration tests run over in-memory buses).
+//! [`dogsync::daemon::gateway::cycle_loop::run`] (the same loop the integration tests run over in-memory buses).
 
 use anyhow::Context;
 use dogsync::daemon::config::{self, GatewayConfig};
-use dogsync::daemon::gateway::Side;
-use dogsync::daemon::gateway_loop::{self, Control, Options};
+use dogsync::daemon::gateway::cycle_loop::{self, Control, Options};
+use dogsync::daemon::gateway::tc1_forward::Tc1Filter;
+use dogsync::daemon::gateway::tc1_path::{PortOpener, SocketCanPort, Tc1Port};
 use dogsync::daemon::notify::Notifier;
-use dogsync::daemon::tc1_forward::Tc1Filter;
-use dogsync::daemon::tc1_path::{PortOpener, SocketCanPort, Tc1Port};
+use dogsync::daemon::side::Side;
 use dogsync_can::bus::{BusError, SocketCanBus};
 use dogsync_can::logfmt::LogRecorder;
 use std::path::PathBuf;
@@ -39,7 +39,7 @@ pub fn run(a: Args) -> anyhow::Result<()> {
         cfg.interfaces.vehicle.clone(),
         cfg.interfaces.gearbox.clone(),
     );
-    let prepared = gateway_loop::prepare(cfg)?;
+    let prepared = cycle_loop::prepare(cfg)?;
     let filter = Tc1Filter::from_codec(&prepared.wire.codec).context("TC1 in the DBC")?;
     // With the fast path, the main sockets leave TC1's frames to it (inverted kernel filter): the
     // originals on the vehicle bus and the fast path's own forwarded copies on the gearbox bus.
@@ -87,7 +87,7 @@ pub fn run(a: Args) -> anyhow::Result<()> {
             // SocketCAN: the kernel's receive timestamps
             rx_arrival: true,
         };
-        let summary = gateway_loop::run_with_tc1_path(prepared, open, opts, rx, tc1_ports).await?;
+        let summary = cycle_loop::run_with_tc1_path(prepared, open, opts, rx, tc1_ports).await?;
         if summary.record_write_errors > 0 {
             tracing::warn!(
                 errors = summary.record_write_errors,

@@ -1,12 +1,12 @@
 //! `dogsync plant --config FILE [--scenario FILE] [--json] [--record FILE]`: the gearbox plant
 //! daemon on SocketCAN (engine, shift console and gearbox I/O unit). Thin: loads the configuration,
-//! maps SIGTERM/SIGINT onto the loop's control channel and runs [`dogsync::daemon::plant_loop::run`]
+//! maps SIGTERM/SIGINT onto the loop's control channel and runs [`dogsync::daemon::plant::cycle_loop::run`]
 //! (the loop the integration tests run over in-memory buses). With a scenario it exits at the
 //! scenario's end with a summary, non-zero when a requested gear was not engaged.
 
 use anyhow::{bail, Context};
 use dogsync::daemon::config::{self, PlantConfig};
-use dogsync::daemon::plant_loop::{self, Control, End, Options};
+use dogsync::daemon::plant::cycle_loop::{self, Control, End, Options};
 use dogsync_can::bus::SocketCanBus;
 use dogsync_can::logfmt::LogRecorder;
 use std::path::PathBuf;
@@ -34,7 +34,7 @@ pub fn run(a: Args) -> anyhow::Result<()> {
     let cfg: PlantConfig = config::load(&a.config)?;
     let record_path = a.record.clone().or_else(|| cfg.record.file.clone());
     let rotate = cfg.record.rotate_bytes;
-    let prepared = plant_loop::prepare(cfg, a.scenario.as_deref())?;
+    let prepared = cycle_loop::prepare(cfg, a.scenario.as_deref())?;
     let with_scenario = prepared.scenario.is_some();
     let record = match &record_path {
         Some(p) => Some(Arc::new(Mutex::new(
@@ -50,7 +50,7 @@ pub fn run(a: Args) -> anyhow::Result<()> {
     let report = rt.block_on(async move {
         let (tx, rx) = tokio::sync::mpsc::channel(4);
         spawn_signals(tx)?;
-        let r = plant_loop::run(prepared, SocketCanBus::open, Options { record }, rx).await?;
+        let r = cycle_loop::run(prepared, SocketCanBus::open, Options { record }, rx).await?;
         anyhow::Ok(r)
     })?;
     let s = &report.summary;

@@ -83,10 +83,8 @@ fn open_target(name: &str) -> anyhow::Result<AnyBus> {
     )?))
 }
 
+/// Play the log onto the bus (`--offline` is [`super::replay_offline::run`], chosen by the caller).
 pub fn run(args: Args) -> anyhow::Result<()> {
-    if args.offline {
-        return crate::cli::replay_offline::run(&args);
-    }
     let to = args.to.clone().unwrap_or_default();
     let routing = Routing::new(&to, &args.maps)?;
     let Some(mut schedule) = Schedule::new(args.speed) else {

@@ -1,18 +1,25 @@
-//! The gateway and plant daemons: typed configuration, scenarios, and the pure per-cycle cores that
-//! the tokio shells in `cli::gateway` / `cli::plant` drive over a `Bus`.
+//! The two daemons, each in its folder: [`gateway`] (the CAN gateway with the synchronizer) and
+//! [`plant`] (the simulated truck side it talks to, for closed-loop tests). Each is a pure per-cycle
+//! core, sans IO, and the tokio cycle loop that drives it over any `Bus` (`cli::gateway` /
+//! `cli::plant` start them).
+//!
+//! What both share sits here: the typed configuration ([`config`]), the plant's scenarios
+//! ([`scenario`]), the two buses and the outbox ([`side`]), the loops' clock ([`clock`]), their cycle
+//! statistics ([`cycle_stats`]), systemd notification ([`notify`]), the playback timer
+//! ([`schedule`]) and [`DaemonError`]. Imports point one way only: a daemon's modules use these shared
+//! ones and each other within their folder without a circle, the shared modules use no daemon's, and
+//! neither daemon's code uses the other's (only the plant core's tests run it against the gateway
+//! core; `tools/module-cycles.py`, run by `tests/module_cycles.rs`, checks it).
 
+pub mod clock;
 pub mod config;
 pub mod cycle_stats;
 pub mod gateway;
-pub mod gateway_loop;
 pub mod notify;
-pub mod plant_core;
-pub mod plant_loop;
-pub mod safety;
+pub mod plant;
 pub mod scenario;
 pub mod schedule;
-pub mod tc1_forward;
-pub mod tc1_path;
+pub mod side;
 
 /// Errors of the daemon configuration, scenarios and cores.
 #[derive(Debug, thiserror::Error)]
@@ -34,7 +41,7 @@ pub enum DaemonError {
     #[error("CAN contract: TC1: {0}")]
     Tc1(dogsync_can::codec::CodecError),
     #[error("CAN contract: TC1 fast path: {0}")]
-    Tc1FastPath(tc1_forward::Tc1Drop),
+    Tc1FastPath(gateway::tc1_forward::Tc1Drop),
     #[error("CAN contract: {0}")]
     Wire(#[from] dogsync_can::wire::WireError),
     #[error("gateway set-up: {0}")]

@@ -10,8 +10,10 @@
 use super::offline::log_seconds;
 use super::ReplayError;
 use crate::daemon::config::{DaemonConfig, GatewayConfig};
-use crate::daemon::gateway::{CoreSettings, GatewayCore, Outbox, Side};
-use crate::daemon::plant_core::{io_unit_sensors, io_unit_status};
+use crate::daemon::gateway::core::GatewayCore;
+use crate::daemon::gateway::settings::CoreSettings;
+use crate::daemon::plant::core::{io_unit_sensors, io_unit_status};
+use crate::daemon::side::{Outbox, Side};
 use dogsync_base::rng::Rng;
 use dogsync_can::codec::Codec;
 use dogsync_can::frame::Frame;

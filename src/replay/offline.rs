@@ -1,5 +1,5 @@
 //! Offline replay (`dogsync replay LOG --offline`): the recorded inputs drive the gateway's own
-//! per-cycle core ([`crate::daemon::gateway::GatewayCore`], the very code `dogsync gateway` runs:
+//! per-cycle core ([`crate::daemon::gateway::core::GatewayCore`], the very code `dogsync gateway` runs:
 //! input checks, stale/implausible safe state, observer + synchronizer, TX gate) as fast as
 //! possible with time taken from the log, and its GW_CSB_CMD / GW_SYNC_STATUS are compared with the
 //! recorded ones.
@@ -14,7 +14,9 @@
 
 use super::ReplayError;
 use crate::daemon::config::{DaemonConfig, GatewayConfig};
-use crate::daemon::gateway::{CoreSettings, Drops, GatewayCore, Outbox, Side};
+use crate::daemon::gateway::core::GatewayCore;
+use crate::daemon::gateway::settings::{CoreSettings, Drops};
+use crate::daemon::side::{Outbox, Side};
 use dogsync_can::codec::{Codec, MsgId, SigRef};
 use dogsync_can::frame::Frame;
 use dogsync_can::wire::Wire;

@@ -210,7 +210,7 @@ pub fn plan(p: &Params, s: &SyncSession) -> Vec<Episode> {
 /// plant configured by this file and the I/O unit's sampling and stamp jitter
 /// ([`CycleTiming::Jittered`]).
 ///
-/// [`GatewayCore`]: crate::daemon::gateway::GatewayCore
+/// [`GatewayCore`]: crate::daemon::gateway::core::GatewayCore
 pub fn record(
     p: &Params,
     ctl: Box<dyn Controller>,

@@ -31,9 +31,9 @@ use dogsync_plant::{Contact, Initial, Plant, PlantConfig as PlantModelConfig, Pl
 use dogsync_plant::{PlantError, PlantOutputs};
 use dogsync_sync::ShiftPhase;
 
-use super::config::PlantConfig;
-use super::scenario::Scenario;
-use super::DaemonError;
+use crate::daemon::config::PlantConfig;
+use crate::daemon::scenario::Scenario;
+use crate::daemon::DaemonError;
 use dogsync_can::wire::{Ccvs1, CsbCmd, Eec1, GbxSensors, GbxStatus, Msg, Tc1, Wire};
 
 /// What the gearbox I/O unit reports of the plant's outputs (speeds in rpm, pressure in kPa,
@@ -62,7 +62,7 @@ pub fn io_unit_status(o: &PlantOutputs) -> GbxStatus {
 }
 
 /// Which bus a frame came from or goes to, and the outbox of frames to send (shared with the gateway).
-pub use super::gateway::{Outbox, Side};
+use crate::daemon::side::{Outbox, Side};
 
 /// PGN of GW_CSB_CMD (source-address pin check before decoding).
 const PGN_GW_CSB_CMD: u32 = 0xFF20;
@@ -110,7 +110,7 @@ impl PlantSettings {
 
     /// The contract defaults (`config/plant.toml` of the repository).
     pub fn contract() -> Self {
-        Self::from_config(&<PlantConfig as super::config::DaemonConfig>::reference())
+        Self::from_config(&<PlantConfig as crate::daemon::config::DaemonConfig>::reference())
     }
 }
 
@@ -454,7 +454,7 @@ impl PlantCore {
             }
             (Side::Gearbox, Msg::Tc1(t)) => {
                 let Some(g) = t.requested_gear else { return };
-                if !(0..=super::scenario::MAX_GEAR as i16).contains(&g) {
+                if !(0..=crate::daemon::scenario::MAX_GEAR as i16).contains(&g) {
                     self.rejected.unsupported_gear += 1;
                     return;
                 }
@@ -807,7 +807,8 @@ mod tests {
     }
 
     use crate::daemon::config::{DaemonConfig, GatewayConfig};
-    use crate::daemon::gateway::{CoreSettings, GatewayCore};
+    use crate::daemon::gateway::core::GatewayCore;
+    use crate::daemon::gateway::settings::CoreSettings;
     use dogsync_sync::lut::Lut;
     use dogsync_sync::Controller;
 

@@ -23,11 +23,12 @@ use dogsync_can::logfmt::LogRecorder;
 use dogsync_can::Codec;
 use dogsync_physics::params::Params;
 
-use super::config::PlantConfig;
-use super::gateway_loop::Clock;
-use super::plant_core::{Outbox, PlantCore, PlantEvent, PlantSettings, PlantSummary, Side};
-use super::scenario::Scenario;
-use super::DaemonError;
+use crate::daemon::clock::Clock;
+use crate::daemon::config::PlantConfig;
+use crate::daemon::plant::core::{PlantCore, PlantEvent, PlantSettings, PlantSummary};
+use crate::daemon::scenario::Scenario;
+use crate::daemon::side::{Outbox, Side};
+use crate::daemon::DaemonError;
 use dogsync_can::wire::Wire;
 
 /// Everything the loop needs, loaded from a configuration.

@@ -5,7 +5,7 @@
 //! ETC1 (vehicle bus; ETC2 every 100 ms) are produced. TC1 from the vehicle bus is forwarded to the
 //! gearbox bus as it arrives (only when addressed to the gateway's claimed address, rate-limited).
 //! Whether actuation is allowed is decided in one place, the receive side's safe-state authority
-//! ([`super::safety::Authority`]): the safe state — exhaust, dog enable off — is commanded at once
+//! ([`crate::daemon::gateway::safety::Authority`]): the safe state — exhaust, dog enable off — is commanded at once
 //! when a required input (GBX_SENSORS, GBX_STATUS) is not live (lost, stale, n/a, implausible, fewer
 //! than 3 good frames since), another node sends our GW_CSB_CMD, a bus failed, a CAN controller is
 //! bus-off (its SocketCAN error frames, `dogsync_can::health`), or at shutdown; with live inputs the
@@ -21,8 +21,8 @@ use std::time::Duration;
 use dogsync_can::bus::RxFilter;
 use dogsync_can::codec::CodecError;
 use dogsync_can::frame::Frame;
-use dogsync_can::gate::{AllowRule, Gate, GateConfig, GateStats, Permit, Rejection};
-use dogsync_can::health::{BusHealth, ControllerState, ErrorCounts, ErrorFrame, Transition};
+use dogsync_can::gate::{Gate, GateStats, Permit, Rejection};
+use dogsync_can::health::{BusHealth, ControllerState, ErrorFrame, Transition};
 use dogsync_can::j1939::{
     AddressClaimer, ClaimState, Id, Name, ADDR_NULL, PGN_ADDRESS_CLAIMED, PGN_REQUEST,
 };
@@ -30,215 +30,16 @@ use dogsync_physics::params::rpm_to_rad_s;
 use dogsync_sync::stuck::{StuckInputs, StuckSensorDetector};
 use dogsync_sync::{Controller, ShiftPhase, SyncInputs, SyncOutputs, SyncPhase};
 
-use super::config::GatewayConfig;
-use super::safety::{Authority, Input, Interlocks, Verdict};
-pub use super::safety::{InputFault, SafeReason};
-use super::tc1_forward::{ClaimedAddress, Tc1Filter, Tc1Policy, Tc1Refusal};
-use super::DaemonError;
+use crate::daemon::config::GatewayConfig;
+use crate::daemon::gateway::safety::{Authority, Input, Verdict};
+pub use crate::daemon::gateway::safety::{InputFault, SafeReason};
+use crate::daemon::gateway::settings::{CoreSettings, Counters};
+use crate::daemon::gateway::tc1_forward::{ClaimedAddress, Tc1Filter, Tc1Policy, Tc1Refusal};
+use crate::daemon::side::{Outbox, Side};
+use crate::daemon::DaemonError;
 use dogsync_can::wire::{
-    CsbCmd, Eec1, Etc1, Etc2, GbxSensors, GbxStatus, Kind, Msg, SyncStatus, Wire, IO_UNIT_SA,
+    CsbCmd, Eec1, Etc1, Etc2, GbxSensors, GbxStatus, Kind, Msg, SyncStatus, Wire,
 };
-
-/// Which bus a frame came from or goes to.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, serde::Serialize)]
-#[serde(rename_all = "lowercase")]
-pub enum Side {
-    Vehicle = 0,
-    Gearbox = 1,
-}
-
-impl Side {
-    pub fn name(self) -> &'static str {
-        match self {
-            Side::Vehicle => "vehicle",
-            Side::Gearbox => "gearbox",
-        }
-    }
-}
-
-/// The settings of the core (the part of the configuration a reload may change, plus identity).
-#[derive(Debug, Clone, PartialEq)]
-pub struct CoreSettings {
-    pub cycle_s: f64,
-    pub stale_input: Duration,
-    pub max_shaft_speed_rpm: f64,
-    pub max_speed_step_rpm: f64,
-    pub address: u8,
-    pub name: u64,
-    /// TC1 is accepted (and forwarded) only from this SA; default 0x05 (the contract's console).
-    pub shift_console_sa: u8,
-    /// The gearbox I/O unit's SA (`j1939.io_unit_sa`, default 0x80) and the engine's (default
-    /// 0x00): never taken as alternative J1939 addresses.
-    pub io_unit_sa: u8,
-    pub engine_sa: u8,
-    /// GBX_STATUS is stale after this long without a valid one (contract: 10 ms period, the same
-    /// three periods as GBX_SENSORS' 30 ms).
-    pub stale_status: Duration,
-    /// Vehicle and gearbox are one interface: TC1 is not forwarded (it is already there).
-    pub same_bus: bool,
-    /// The core forwards TC1 (default). `false`: the TC1 fast path (`daemon::tc1_path`) forwards
-    /// it, and the core ignores TC1-PGN frames ([`super::tc1_forward::Tc1Filter`]) on both buses
-    /// (the originals are the fast path's, the gearbox bus's copies its own).
-    /// Not part of the configuration; kept across reloads.
-    pub forward_tc1: bool,
-    /// The safety interlocks, all on ([`Interlocks::ALL`]). Only the mutation test switches one
-    /// off; not part of the configuration, kept across reloads.
-    pub interlocks: Interlocks,
-}
-
-/// Default source address of the shift console (contract).
-pub const SHIFT_CONSOLE_SA: u8 = 0x05;
-
-impl CoreSettings {
-    pub fn from_config(c: &GatewayConfig) -> Self {
-        let stale = Duration::from_millis((c.timing.stale_input_s * 1000.0).round() as u64);
-        Self {
-            cycle_s: c.timing.cycle_s,
-            stale_input: stale,
-            stale_status: stale,
-            max_shaft_speed_rpm: c.plausibility.max_shaft_speed_rpm,
-            max_speed_step_rpm: c.plausibility.max_speed_step_rpm,
-            address: c.j1939.address,
-            name: c.j1939.name,
-            shift_console_sa: c.j1939.shift_console_sa.unwrap_or(SHIFT_CONSOLE_SA),
-            io_unit_sa: c.j1939.io_unit_sa.unwrap_or(IO_UNIT_SA),
-            engine_sa: c.j1939.engine_sa.unwrap_or(0x00),
-            same_bus: c.interfaces.vehicle == c.interfaces.gearbox,
-            forward_tc1: true,
-            interlocks: Interlocks::ALL,
-        }
-    }
-
-    /// The TX gate of these settings: the contract's allowlist with the gateway's address, the
-    /// console's SA for forwarded TC1, and Cannot Claim from the null address.
-    pub fn gate_config(&self) -> GateConfig {
-        let mut g = GateConfig::contract();
-        for a in g.allow.iter_mut() {
-            match a.message.as_str() {
-                "TC1" => a.sa = Some(self.shift_console_sa),
-                "AddressClaim" => a.sa = Some(self.address),
-                _ => a.sa = Some(self.address),
-            }
-        }
-        g.allow.push(AllowRule {
-            message: "AddressClaim".into(),
-            sa: Some(dogsync_can::j1939::ADDR_NULL),
-            da: None,
-        });
-        g
-    }
-}
-
-/// Dropped or rejected frames, by reason.
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, serde::Serialize)]
-pub struct Drops {
-    /// Received: no DBC message matches (or a pinned source address did not).
-    pub rx_unknown: u64,
-    /// Received: remote or error frame.
-    pub rx_not_data: u64,
-    pub rx_wrong_length: u64,
-    pub rx_bad_checksum: u64,
-    pub rx_repeated_counter: u64,
-    /// Received: counter outside the replay window (replayed, out of order, or a restarted
-    /// sender before resynchronisation; `can::codec::CounterWindow`).
-    pub rx_counter_window: u64,
-    /// Received on the other bus than the contract puts that message on.
-    pub rx_wrong_bus: u64,
-    /// GBX_SENSORS with a "not available" shaft speed.
-    pub rx_speed_not_available: u64,
-    /// GBX_SENSORS with a shaft speed above the plausibility limit.
-    pub rx_speed_too_high: u64,
-    /// GBX_SENSORS with a shaft speed jump above the plausibility limit.
-    pub rx_speed_step: u64,
-    /// Frames lost by a receiver that fell behind (reported by the bus).
-    pub rx_overrun: u64,
-    /// Received frames stamped before the gateway started (not frames of this run).
-    pub rx_before_start: u64,
-    /// Frames the kernel dropped at a full socket receive queue (SO_RXQ_OVFL).
-    pub rx_queue_overflow: u64,
-    /// TC1 from another source address than the shift console's (not forwarded).
-    pub tc1_foreign_source: u64,
-    /// TC1 not addressed to the gateway's claimed address (not forwarded).
-    pub tc1_wrong_destination: u64,
-    /// TC1 beyond the forwarding rate limit (not forwarded).
-    pub tc1_rate_limited: u64,
-    /// GBX_STATUS with ShiftPhase, RequestedGear or CurrentGear n/a, or an undefined ShiftPhase.
-    pub rx_status_invalid: u64,
-    /// GW_CSB_CMD sent by another node on the gearbox bus (the safe state until restart).
-    pub rx_foreign_command: u64,
-    /// Refused by the TX gate: not on the allowlist.
-    pub tx_not_allowed: u64,
-    /// Refused by the TX gate: wrong length.
-    pub tx_wrong_length: u64,
-    /// Refused by the TX gate: a value outside its limit.
-    pub tx_out_of_limits: u64,
-    /// Refused by the TX gate: an actuating value while the gate is in its safe state (the gate's
-    /// safe frame was sent instead).
-    pub tx_unsafe: u64,
-    /// A frame could not be encoded (never expected).
-    pub tx_encode_failed: u64,
-    /// A send failed on the bus (socket error).
-    pub tx_send_failed: u64,
-}
-
-impl Drops {
-    /// All drops and rejections.
-    pub fn total(&self) -> u64 {
-        self.rx_unknown
-            + self.rx_not_data
-            + self.rx_queue_overflow
-            + self.rx_wrong_length
-            + self.rx_bad_checksum
-            + self.rx_repeated_counter
-            + self.rx_counter_window
-            + self.rx_wrong_bus
-            + self.rx_speed_not_available
-            + self.rx_speed_too_high
-            + self.rx_speed_step
-            + self.rx_overrun
-            + self.rx_before_start
-            + self.tc1_foreign_source
-            + self.tc1_wrong_destination
-            + self.tc1_rate_limited
-            + self.rx_status_invalid
-            + self.rx_foreign_command
-            + self.tx_not_allowed
-            + self.tx_wrong_length
-            + self.tx_out_of_limits
-            + self.tx_unsafe
-            + self.tx_encode_failed
-            + self.tx_send_failed
-    }
-}
-
-/// Counters of the core (reported in the statistics log lines and the final summary).
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, serde::Serialize)]
-pub struct Counters {
-    pub cycles: u64,
-    pub rx_frames: u64,
-    /// GBX_SENSORS accepted as inputs.
-    pub sensors_accepted: u64,
-    /// GBX_STATUS accepted as inputs.
-    pub status_accepted: u64,
-    /// Cycles whose load the shift phase did not permit (the command exhausted instead).
-    pub load_interlocked: u64,
-    /// Cycles whose dog enable the shift phase did not permit (the command had it off).
-    pub enable_interlocked: u64,
-    pub tc1_forwarded: u64,
-    /// Address claims and requests (J1939 network management), not decoded further.
-    pub j1939_management: u64,
-    pub tx_frames: u64,
-    pub safe_entries: u64,
-    pub safe_cycles: u64,
-    /// Times the stuck-sensor detector found the input shaft speed frozen (rising edges).
-    pub stuck_detections: u64,
-    /// Frames of counter-carrying messages that never arrived, inferred from counter steps
-    /// (`can::codec::RxStats::missed`): a single lost frame is counted here, not only as a gap.
-    pub rx_missed_frames: u64,
-    /// What the SocketCAN error frames of both buses reported (`can::health`).
-    pub can_errors: ErrorCounts,
-    pub drops: Drops,
-}
 
 /// A state change worth one log line.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -254,9 +55,6 @@ pub enum Event {
 
 /// The gateway's own messages on the vehicle bus, sent from its claimed J1939 address.
 const OWN_VEHICLE_MESSAGES: [&str; 3] = ["AddressClaim", "ETC1", "ETC2"];
-
-/// Frames to send: (bus, frame). The shell reuses one buffer; pushing within capacity never allocates.
-pub type Outbox = Vec<(Side, Frame)>;
 
 /// The command of the safe state (the same content as the TX gate's safe frame: exhaust, enable
 /// off, SyncMode 0, SyncPhase 0).
@@ -503,7 +301,7 @@ impl GatewayCore {
     pub fn note_overrun(&mut self, lost: u64) {
         self.counters.drops.rx_overrun += lost;
     }
-    /// A received frame was stamped before the gateway started (`gateway_loop::arrival`).
+    /// A received frame was stamped before the gateway started (`gateway::cycle_loop::arrival`).
     pub fn note_too_old(&mut self) {
         self.counters.rx_frames += 1;
         self.counters.drops.rx_before_start += 1;
@@ -1243,7 +1041,7 @@ pub fn reload_plan(old: &GatewayConfig, new: &GatewayConfig) -> Result<ReloadPla
 mod tests {
     use super::*;
     use crate::daemon::config::{DaemonConfig, GatewayConfig};
-    use crate::daemon::safety::RECOVER_FRAMES;
+    use crate::daemon::gateway::safety::RECOVER_FRAMES;
     use crate::testkit::{actuating_cmd, tc1, AlwaysLoad};
     use dogsync_can::health::Cause;
 
@@ -2479,5 +2277,114 @@ mod tests {
         assert!(fwd(&mut g, 20_100, 0x0C01_0305).is_empty());
         // to our new address: forwarded as the contract's TC1 to 0x03 on the private bus
         assert_eq!(fwd(&mut g, 20_200, 0x0C01_8105), [0x0C01_0305]);
+    }
+}
+
+/// The TC1 fast path ([`crate::daemon::gateway::tc1_forward`]) against the core it stands in for.
+#[cfg(test)]
+mod tc1_fast_path_tests {
+    use super::*;
+    use crate::daemon::config::{load_with_env, GatewayConfig};
+    use crate::daemon::gateway::tc1_forward::Tc1Forwarder;
+    use crate::testkit::{tc1, Idle};
+    use dogsync_base::rng::Rng;
+
+    fn config() -> GatewayConfig {
+        let p = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("config/gateway.toml");
+        load_with_env(&p, Default::default()).unwrap()
+    }
+
+    /// The fast path and the core give every frame the same verdict: for random TC1-PGN frames
+    /// (random priority, DA, SA, length, payload; RTR), the forwarder's counters equal the core's
+    /// TC1 counts and what it forwards equals the core's forwarded frames.
+    #[test]
+    fn same_verdicts_and_counts_as_the_core_on_random_frames() {
+        let cfg = config();
+        let s = CoreSettings::from_config(&cfg);
+        let mut core = GatewayCore::new(s.clone(), Wire::contract(), Box::new(Idle)).unwrap();
+        let mut out = Outbox::new();
+        core.start(Duration::ZERO, &mut out);
+        out.clear();
+        // the forwarder reads the core's claimed address
+        let mut fw = Tc1Forwarder::new(&s, Wire::contract(), core.tc1_destination()).unwrap();
+        let mut rng = Rng::new(7);
+        let mut pick = |n: u32| (rng.uniform() * n as f64) as u32 % n;
+        let mut forwarded = Vec::new();
+        let mut core_fwd = Vec::new();
+        for k in 0..4000u64 {
+            // 0–20 ms apart: some faster than the rate limit
+            let now = Duration::from_millis(10 * k + u64::from(pick(11)));
+            let prio = pick(8);
+            let da = [0x03, 0xFF, pick(256)][pick(3) as usize];
+            let sa = [0x05, 0x05, pick(256)][pick(3) as usize];
+            let id = (prio << 26) | (0x01 << 16) | (da << 8) | sa;
+            let len = [8, 8, pick(9)][pick(3) as usize] as usize;
+            let data: Vec<u8> = (0..len).map(|_| pick(256) as u8).collect();
+            let f = if pick(20) == 0 {
+                Frame::new_remote(id, true, 8).unwrap()
+            } else {
+                Frame::new_extended(id, &data).unwrap()
+            };
+            if let Ok(g) = fw.forward(now, &f) {
+                forwarded.push(g);
+            }
+            core.on_frame(now, Side::Vehicle, &f, &mut out);
+            core_fwd.extend(out.drain(..).map(|(side, g)| {
+                assert_eq!(side, Side::Gearbox);
+                g
+            }));
+        }
+        assert_eq!(forwarded, core_fwd);
+        let mut sum = Counters::default();
+        fw.counters().add_to(&mut sum);
+        let c = core.counters();
+        assert!(
+            c.tc1_forwarded > 200 && c.drops.tc1_foreign_source > 500,
+            "{c:?}"
+        );
+        assert!(
+            c.drops.tc1_wrong_destination > 500 && c.drops.tc1_rate_limited > 10,
+            "{c:?}"
+        );
+        assert_eq!(
+            sum.drops.tc1_wrong_destination,
+            c.drops.tc1_wrong_destination
+        );
+        assert_eq!(sum.drops.tc1_rate_limited, c.drops.tc1_rate_limited);
+        assert!(
+            c.drops.rx_wrong_length > 100 && c.drops.rx_not_data > 50,
+            "{c:?}"
+        );
+        // The RTR frames are not the fast path's (the main loop's socket gets them).
+        let not_data = c.drops.rx_not_data;
+        assert_eq!(sum.drops.rx_not_data, 0);
+        assert_eq!(sum.rx_frames, c.rx_frames - not_data);
+        assert_eq!(sum.tc1_forwarded, c.tc1_forwarded);
+        // (the core also sent its address claim at the start)
+        assert_eq!(sum.tx_frames, c.tx_frames - 1);
+        assert_eq!(sum.drops.tc1_foreign_source, c.drops.tc1_foreign_source);
+        assert_eq!(sum.drops.rx_wrong_length, c.drops.rx_wrong_length);
+        assert_eq!(sum.drops.total(), c.drops.total() - not_data);
+    }
+
+    #[test]
+    fn a_core_without_tc1_forwarding_ignores_the_fast_paths_frames() {
+        let mut s = CoreSettings::from_config(&config());
+        s.forward_tc1 = false;
+        let mut core = GatewayCore::new(s, Wire::contract(), Box::new(Idle)).unwrap();
+        let mut out = Outbox::new();
+        core.on_frame(Duration::ZERO, Side::Vehicle, &tc1(0x05, 3), &mut out);
+        core.on_frame(Duration::ZERO, Side::Vehicle, &tc1(0x21, 3), &mut out);
+        assert!(out.is_empty());
+        let c = core.counters();
+        assert_eq!((c.rx_frames, c.tc1_forwarded, c.drops.total()), (0, 0, 0));
+        // On the gearbox bus TC1 is the fast path's forwarded copy: ignored too.
+        core.on_frame(Duration::ZERO, Side::Gearbox, &tc1(0x05, 3), &mut out);
+        assert_eq!(core.counters().drops.total(), 0);
+        // Every other frame is still the core's.
+        let etc1 = Frame::new_extended(0x0CF0_0203, &[0xFF; 8]).unwrap();
+        core.on_frame(Duration::ZERO, Side::Gearbox, &etc1, &mut out);
+        assert_eq!(core.counters().rx_frames, 1);
+        assert_eq!(core.counters().drops.rx_wrong_bus, 1);
     }
 }

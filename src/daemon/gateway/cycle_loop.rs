@@ -23,25 +23,26 @@ use tokio::sync::{mpsc, oneshot};
 use tokio::time::{Instant, MissedTickBehavior};
 
 use dogsync_can::bus::{now_since_epoch, Bus, BusError, Received, Recorder, RxFilter};
-use dogsync_can::logfmt::LogRecorder;
 use dogsync_can::frame::Frame;
+use dogsync_can::logfmt::LogRecorder;
 use dogsync_can::Codec;
 use dogsync_physics::params::{Params, Rig};
 use dogsync_sync::lut::Lut;
 use dogsync_sync::Controller;
 
-use super::config::GatewayConfig;
-use super::cycle_stats::{CycleReport, CycleStats};
-use super::gateway::{reload_plan, CoreSettings, Counters, Event, GatewayCore, Outbox, Side};
-use super::notify::Notifier;
-use super::tc1_forward::Tc1Forwarder;
-use super::tc1_path::{PortOpener, Tc1Event, Tc1Path, Tc1Record};
-use super::DaemonError;
+use crate::daemon::clock::Clock;
+use crate::daemon::config::GatewayConfig;
+use crate::daemon::cycle_stats::{CycleReport, CycleStats};
+use crate::daemon::gateway::core::{reload_plan, Event, GatewayCore};
+use crate::daemon::gateway::settings::{CoreSettings, Counters, REOPEN_INTERVAL};
+use crate::daemon::gateway::tc1_forward::Tc1Forwarder;
+use crate::daemon::gateway::tc1_path::{PortOpener, Tc1Event, Tc1Path, Tc1Record};
+use crate::daemon::notify::Notifier;
+use crate::daemon::side::{Outbox, Side};
+use crate::daemon::DaemonError;
 use dogsync_can::health::Transition;
 use dogsync_can::wire::Wire;
 
-/// How often a failed socket is reopened.
-pub const REOPEN_INTERVAL: Duration = Duration::from_millis(100);
 /// Most frames taken from one bus before a cycle (frames queued during a stall of this process).
 pub const DRAIN_MAX: usize = 256;
 /// Longest time the shutdown waits for one safe frame to be queued.
@@ -157,7 +158,7 @@ fn load_lut(
 
 /// Load a configuration file and prepare it.
 pub fn prepare_file(path: &Path) -> Result<Prepared, DaemonError> {
-    prepare(super::config::load(path)?)
+    prepare(crate::daemon::config::load(path)?)
 }
 
 /// Answer to a reload: the list of changes applied, or why it was refused.
@@ -217,35 +218,6 @@ pub struct Summary {
     pub bus_failures: u64,
     pub bus_reopens: u64,
     pub record_write_errors: u64,
-}
-
-/// The loop's clock: core time since the start (whole microseconds) and the recording stamp.
-#[derive(Debug, Clone, Copy)]
-pub struct Clock {
-    start: Instant,
-    anchor: Duration,
-}
-
-impl Clock {
-    pub fn start() -> Clock {
-        let e = now_since_epoch();
-        Clock {
-            start: Instant::now(),
-            anchor: Duration::from_micros(e.as_micros() as u64),
-        }
-    }
-    /// Time since the start, truncated to whole microseconds (the resolution of candump logs).
-    pub fn now(&self) -> Duration {
-        Duration::from_micros(self.start.elapsed().as_micros() as u64)
-    }
-    /// The recording time of `now()`: wall clock at the start + `now()`.
-    pub fn stamp(&self) -> Duration {
-        self.anchor + self.now()
-    }
-    /// The recording time of an earlier `now()` reading.
-    pub fn stamp_at(&self, now: Duration) -> Duration {
-        self.anchor + now
-    }
 }
 
 /// A bus, recorded or not.
@@ -363,7 +335,7 @@ where
     run_with_tc1_path(prepared, open, opts, control, None).await
 }
 
-/// [`run`] with the TC1 fast path (`daemon::tc1_path`) when `tc1` opens its ports and vehicle and
+/// [`run`] with the TC1 fast path (`daemon::gateway::tc1_path`) when `tc1` opens its ports and vehicle and
 /// gearbox are different interfaces: TC1 is then forwarded on its own thread (the core ignores the
 /// vehicle bus's TC1-PGN frames; `open` should leave them out of the main vehicle socket with the
 /// inverted kernel filter), its counts are added to the core's, its port failures are bus failures.
@@ -476,7 +448,7 @@ where
     l.flush_out().await;
 
     let cycle = Duration::from_secs_f64(cfg.timing.cycle_s);
-    let mut tick = tokio::time::interval_at(l.clock.start, cycle);
+    let mut tick = tokio::time::interval_at(l.clock.started(), cycle);
     tick.set_missed_tick_behavior(MissedTickBehavior::Skip);
     let mut reopen = tokio::time::interval(REOPEN_INTERVAL);
     reopen.set_missed_tick_behavior(MissedTickBehavior::Delay);
@@ -486,7 +458,7 @@ where
         Option<Reply>,
     )> = None;
 
-    let far = l.clock.start + Duration::from_secs(86_400 * 365);
+    let far = l.clock.started() + Duration::from_secs(86_400 * 365);
     loop {
         let any_failed = l.slots.iter().any(|s| s.bus.is_none());
         // the stale deadline, and the address claim's delayed answer (J1939-81)
@@ -494,7 +466,7 @@ where
             .into_iter()
             .flatten()
             .min()
-            .map(|d| l.clock.start + d);
+            .map(|d| l.clock.started() + d);
         let ev = {
             let (a, b) = l.slots.split_at_mut(1);
             let b0 = &mut a[0].bus;

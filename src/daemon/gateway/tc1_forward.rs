@@ -2,8 +2,8 @@
 //! to the gearbox bus, and if so, the frame the TX gate lets out.
 //!
 //! The gateway forwards TC1 (the shift console's gear request) as it arrives. In the core
-//! ([`super::gateway::GatewayCore`]) that waits behind the tokio loop's wake-up; the fast path
-//! (`daemon::tc1_path`) forwards on a dedicated thread with blocking sockets instead, and this is
+//! ([`crate::daemon::gateway::core::GatewayCore`]) that waits behind the tokio loop's wake-up; the fast path
+//! (`daemon::gateway::tc1_path`) forwards on a dedicated thread with blocking sockets instead, and this is
 //! its decision. It gives every frame the same verdict as the core: the receive checks of the
 //! codec (unknown/pinned source, not data, wrong length), the shift-console source address check
 //! (`tc1_foreign_source`), the destination and rate checks of [`Tc1Policy`] (only a TC1 addressed
@@ -30,7 +30,7 @@ use dogsync_can::gate::{Gate, Permit, Rejection};
 use dogsync_can::j1939::Id;
 use dogsync_can::Codec;
 
-use super::gateway::{CoreSettings, Counters};
+use crate::daemon::gateway::settings::{CoreSettings, Counters};
 use dogsync_can::wire::{Msg, Wire};
 
 /// Why a frame is not forwarded.
@@ -264,7 +264,7 @@ pub struct Tc1Forwarder {
 impl Tc1Forwarder {
     /// The forwarder of a core with settings `s` over the wire layer `wire` (a clone of the core's:
     /// the same DBC messages and source-address pins); `to`: the core's claimed address
-    /// ([`super::gateway::GatewayCore::tc1_destination`]).
+    /// ([`crate::daemon::gateway::core::GatewayCore::tc1_destination`]).
     pub fn new(s: &CoreSettings, wire: Wire, to: ClaimedAddress) -> Result<Tc1Forwarder, Tc1Drop> {
         let gate = Gate::new(&s.gate_config(), &wire.codec).map_err(Tc1Drop::Gate)?;
         let filter = Tc1Filter::from_codec(&wire.codec).map_err(Tc1Drop::Receive)?;
@@ -358,9 +358,7 @@ impl Tc1Forwarder {
 mod tests {
     use super::*;
     use crate::daemon::config::{load_with_env, GatewayConfig};
-    use crate::daemon::gateway::{GatewayCore, Outbox, Side};
-    use crate::testkit::{tc1, Idle};
-    use dogsync_base::rng::Rng;
+    use crate::testkit::tc1;
 
     fn config() -> GatewayConfig {
         let p = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("config/gateway.toml");
@@ -461,79 +459,6 @@ mod tests {
         ));
     }
 
-    /// The fast path and the core give every frame the same verdict: for random TC1-PGN frames
-    /// (random priority, DA, SA, length, payload; RTR), the forwarder's counters equal the core's
-    /// TC1 counts and what it forwards equals the core's forwarded frames.
-    #[test]
-    fn same_verdicts_and_counts_as_the_core_on_random_frames() {
-        let cfg = config();
-        let s = CoreSettings::from_config(&cfg);
-        let mut core = GatewayCore::new(s.clone(), Wire::contract(), Box::new(Idle)).unwrap();
-        let mut out = Outbox::new();
-        core.start(Duration::ZERO, &mut out);
-        out.clear();
-        // the forwarder reads the core's claimed address
-        let mut fw = Tc1Forwarder::new(&s, Wire::contract(), core.tc1_destination()).unwrap();
-        let mut rng = Rng::new(7);
-        let mut pick = |n: u32| (rng.uniform() * n as f64) as u32 % n;
-        let mut forwarded = Vec::new();
-        let mut core_fwd = Vec::new();
-        for k in 0..4000u64 {
-            // 0–20 ms apart: some faster than the rate limit
-            let now = Duration::from_millis(10 * k + u64::from(pick(11)));
-            let prio = pick(8);
-            let da = [0x03, 0xFF, pick(256)][pick(3) as usize];
-            let sa = [0x05, 0x05, pick(256)][pick(3) as usize];
-            let id = (prio << 26) | (0x01 << 16) | (da << 8) | sa;
-            let len = [8, 8, pick(9)][pick(3) as usize] as usize;
-            let data: Vec<u8> = (0..len).map(|_| pick(256) as u8).collect();
-            let f = if pick(20) == 0 {
-                Frame::new_remote(id, true, 8).unwrap()
-            } else {
-                Frame::new_extended(id, &data).unwrap()
-            };
-            if let Ok(g) = fw.forward(now, &f) {
-                forwarded.push(g);
-            }
-            core.on_frame(now, Side::Vehicle, &f, &mut out);
-            core_fwd.extend(out.drain(..).map(|(side, g)| {
-                assert_eq!(side, Side::Gearbox);
-                g
-            }));
-        }
-        assert_eq!(forwarded, core_fwd);
-        let mut sum = Counters::default();
-        fw.counters().add_to(&mut sum);
-        let c = core.counters();
-        assert!(
-            c.tc1_forwarded > 200 && c.drops.tc1_foreign_source > 500,
-            "{c:?}"
-        );
-        assert!(
-            c.drops.tc1_wrong_destination > 500 && c.drops.tc1_rate_limited > 10,
-            "{c:?}"
-        );
-        assert_eq!(
-            sum.drops.tc1_wrong_destination,
-            c.drops.tc1_wrong_destination
-        );
-        assert_eq!(sum.drops.tc1_rate_limited, c.drops.tc1_rate_limited);
-        assert!(
-            c.drops.rx_wrong_length > 100 && c.drops.rx_not_data > 50,
-            "{c:?}"
-        );
-        // The RTR frames are not the fast path's (the main loop's socket gets them).
-        let not_data = c.drops.rx_not_data;
-        assert_eq!(sum.drops.rx_not_data, 0);
-        assert_eq!(sum.rx_frames, c.rx_frames - not_data);
-        assert_eq!(sum.tc1_forwarded, c.tc1_forwarded);
-        // (the core also sent its address claim at the start)
-        assert_eq!(sum.tx_frames, c.tx_frames - 1);
-        assert_eq!(sum.drops.tc1_foreign_source, c.drops.tc1_foreign_source);
-        assert_eq!(sum.drops.rx_wrong_length, c.drops.rx_wrong_length);
-        assert_eq!(sum.drops.total(), c.drops.total() - not_data);
-    }
-
     #[test]
     fn only_tc1_to_the_claimed_address_is_forwarded_as_the_contracts_id() {
         let s = CoreSettings::from_config(&config());
@@ -568,26 +493,5 @@ mod tests {
         let mut sum = Counters::default();
         fw.counters().add_to(&mut sum);
         assert_eq!((sum.tc1_forwarded, sum.drops.tc1_wrong_destination), (1, 3));
-    }
-
-    #[test]
-    fn a_core_without_tc1_forwarding_ignores_the_fast_paths_frames() {
-        let mut s = CoreSettings::from_config(&config());
-        s.forward_tc1 = false;
-        let mut core = GatewayCore::new(s, Wire::contract(), Box::new(Idle)).unwrap();
-        let mut out = Outbox::new();
-        core.on_frame(Duration::ZERO, Side::Vehicle, &tc1(0x05, 3), &mut out);
-        core.on_frame(Duration::ZERO, Side::Vehicle, &tc1(0x21, 3), &mut out);
-        assert!(out.is_empty());
-        let c = core.counters();
-        assert_eq!((c.rx_frames, c.tc1_forwarded, c.drops.total()), (0, 0, 0));
-        // On the gearbox bus TC1 is the fast path's forwarded copy: ignored too.
-        core.on_frame(Duration::ZERO, Side::Gearbox, &tc1(0x05, 3), &mut out);
-        assert_eq!(core.counters().drops.total(), 0);
-        // Every other frame is still the core's.
-        let etc1 = Frame::new_extended(0x0CF0_0203, &[0xFF; 8]).unwrap();
-        core.on_frame(Duration::ZERO, Side::Gearbox, &etc1, &mut out);
-        assert_eq!(core.counters().rx_frames, 1);
-        assert_eq!(core.counters().drops.rx_wrong_bus, 1);
     }
 }

@@ -27,14 +27,15 @@ use std::time::Duration;
 use tokio::sync::mpsc;
 
 use dogsync_can::bus::{from_can_frame_bytes, recvmsg_can, to_socketcan, BusError, MemoryBus};
-use dogsync_can::logfmt::LogRecorder;
 use dogsync_can::frame::Frame;
 use dogsync_can::health::QueueDrops;
+use dogsync_can::logfmt::LogRecorder;
 
-use super::gateway::Side;
-use super::gateway_loop::{Clock, REOPEN_INTERVAL};
-use super::tc1_forward::{bump, Tc1Counters, Tc1Drop, Tc1Filter, Tc1Forwarder};
-use super::DaemonError;
+use crate::daemon::clock::Clock;
+use crate::daemon::gateway::settings::REOPEN_INTERVAL;
+use crate::daemon::gateway::tc1_forward::{bump, Tc1Counters, Tc1Drop, Tc1Filter, Tc1Forwarder};
+use crate::daemon::side::Side;
+use crate::daemon::DaemonError;
 
 /// Longest wait of one read: how often the thread checks its stop flag.
 pub const POLL: Duration = Duration::from_millis(10);
