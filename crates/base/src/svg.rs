@@ -12,9 +12,13 @@ const PALETTE: [&str; 8] = [
 /// A heat map on a rectilinear grid: `z[iy * x.len() + ix]`. NaN cells are left blank.
 #[derive(Debug, Clone, Default)]
 pub struct Heat {
+    /// Column coordinates (ascending), one per cell column.
     pub x: Vec<f64>,
+    /// Row coordinates (ascending), one per cell row.
     pub y: Vec<f64>,
+    /// Cell values, row-major: `z[iy * x.len() + ix]`; NaN leaves the cell blank.
     pub z: Vec<f64>,
+    /// Label of the colour scale.
     pub z_label: String,
 }
 
@@ -42,6 +46,7 @@ pub struct Panel {
 }
 
 impl Panel {
+    /// An empty panel with a title and axis labels (units in the label text).
     pub fn new(title: &str, x_label: &str, y_label: &str) -> Self {
         Panel {
             title: title.into(),
@@ -129,9 +134,12 @@ pub struct Figure {
 /// Errors of writing a figure.
 #[derive(Debug, thiserror::Error)]
 pub enum SvgError {
+    /// The file could not be created or written.
     #[error("cannot write SVG {path}: {source}")]
     Io {
+        /// The path that was written to.
         path: String,
+        /// The operating system's error.
         source: std::io::Error,
     },
 }
@@ -190,6 +198,7 @@ fn colormap(t: f64) -> String {
 }
 
 impl Figure {
+    /// An empty figure, 900 px wide with 320 px per panel.
     pub fn new(title: &str) -> Self {
         Figure {
             title: title.into(),
@@ -198,10 +207,12 @@ impl Figure {
             panel_height: 320.0,
         }
     }
+    /// Append a panel below the existing ones.
     pub fn panel(mut self, p: Panel) -> Self {
         self.panels.push(p);
         self
     }
+    /// Set the width and the height of each panel, in px.
     pub fn size(mut self, width: f64, panel_height: f64) -> Self {
         self.width = width;
         self.panel_height = panel_height;

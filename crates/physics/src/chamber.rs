@@ -34,8 +34,11 @@ pub struct Curve {
 /// Brake pressure integrals at one time: (p, I, J) relative to a reference start.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct PIJ {
+    /// Chamber pressure p [Pa, absolute].
     pub p: f64,
+    /// I = ∫ max(p − p_amb, 0) dt since the reference start [Pa s].
     pub i: f64,
+    /// J = ∫ I dt since the reference start [Pa s²].
     pub j: f64,
 }
 
@@ -141,6 +144,7 @@ impl Curve {
 /// The two master curves of one pneumatic parameter set.
 #[derive(Debug)]
 pub struct Chamber {
+    /// The pneumatic parameters the curves were integrated with.
     pub pn: Pneumatics,
     /// u = 0 from 2 p_sup down to p_amb.
     pub exhaust: Curve,

@@ -11,21 +11,34 @@ use std::path::Path;
 /// Errors of reading the engagement statistics.
 #[derive(Debug, thiserror::Error)]
 pub enum EngagementStatsError {
+    /// The file could not be read.
     #[error("cannot read {path}: {source}")]
     Io {
+        /// The statistics file.
         path: String,
+        /// The operating system's error.
         source: std::io::Error,
     },
+    /// A row is malformed.
     #[error("{path}:{line}: {why}")]
     Parse {
+        /// The statistics file.
         path: String,
+        /// Line number, 1-based.
         line: usize,
+        /// What is wrong with the row.
         why: String,
     },
+    /// The file has a header but no data rows.
     #[error("{path}: no data rows")]
-    Empty { path: String },
+    Empty {
+        /// The statistics file.
+        path: String,
+    },
+    /// A statistics option is out of range.
     #[error("bad statistics option: {0}")]
     BadOption(String),
+    /// The parameters could not be loaded.
     #[error(transparent)]
     Params(#[from] crate::params::ParamsError),
 }
@@ -33,10 +46,15 @@ pub enum EngagementStatsError {
 /// One class of Tables 9–11: mismatch speed interval at face contact, trials and successes.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Class {
+    /// Gear number.
     pub gear: u8,
+    /// Lower end of the mismatch speed class at face contact [rad/s].
     pub lo_rad_s: f64,
+    /// Upper end of the class [rad/s].
     pub hi_rad_s: f64,
+    /// Shifts in the class, N.
     pub trials: u32,
+    /// Successful engagements among them.
     pub successes: u32,
 }
 
@@ -179,7 +197,10 @@ pub enum Clip {
 #[serde(rename_all = "snake_case")]
 pub enum ClassMean {
     /// Uniform average over [lo, hi] by the midpoint rule with this many points (default 200).
-    Uniform { points: usize },
+    Uniform {
+        /// Number of midpoint-rule points across the class.
+        points: usize,
+    },
     /// P at the class midpoint (lo + hi)/2.
     Midpoint,
 }
@@ -188,7 +209,9 @@ pub enum ClassMean {
 /// others are kept to reproduce the hypothesis table of docs/physics-validation.md).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct StatsOptions {
+    /// How the model P of a class is formed.
     pub mean: ClassMean,
+    /// How P is clipped before the log-likelihood.
     pub clip: Clip,
 }
 
@@ -227,15 +250,25 @@ impl StatsOptions {
 /// One class evaluated for one model.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct ClassResult {
+    /// Gear number.
     pub gear: u8,
+    /// Lower end of the class [rad/s].
     pub lo_rad_s: f64,
+    /// Upper end of the class [rad/s].
     pub hi_rad_s: f64,
+    /// Shifts in the class, N.
     pub trials: u32,
+    /// Successful engagements.
     pub successes: u32,
+    /// Observed success frequency, successes / N.
     pub frequency: f64,
+    /// Half-width of the confidence interval, 1/√(4N(1 − δ)).
     pub ci_half_width: f64,
+    /// The model's engagement probability for the class.
     pub p_model: f64,
+    /// Whether `p_model` lies within frequency ± half-width.
     pub inside_ci: bool,
+    /// Binomial log-likelihood of the successes under the clipped `p_model`.
     pub loglik: f64,
 }
 
@@ -289,7 +322,9 @@ pub fn evaluate_with(
 /// friction losses, starting at face contact).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Report {
+    /// Classes under the analytical model (eq 24).
     pub analytical: Vec<ClassResult>,
+    /// Classes under the numerical model (eq 30–45).
     pub numerical: Vec<ClassResult>,
 }
 

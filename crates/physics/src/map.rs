@@ -10,16 +10,40 @@ use serde::{Deserialize, Serialize};
 /// Errors of map specification.
 #[derive(Debug, thiserror::Error, PartialEq)]
 pub enum MapError {
+    /// A grid specification is malformed (`name` is the grid, `why` the problem).
     #[error("grid {name}: {why} (expected LO:HI:N with N >= 1 points)")]
-    BadGrid { name: String, why: String },
+    BadGrid {
+        /// Which grid (`dw` or `p`).
+        name: String,
+        /// What is wrong with it.
+        why: String,
+    },
+    /// The Δω grid starts below −ω2 [rad/s]: the input shaft would turn backwards (eq 48).
     #[error("grid dw starts at {lo} rad/s, below -w2 = {min} rad/s: the input shaft cannot turn backwards (eq 48)")]
-    BackwardsInput { lo: f64, min: f64 },
+    BackwardsInput {
+        /// First Δω of the grid [rad/s].
+        lo: f64,
+        /// −ω2 [rad/s].
+        min: f64,
+    },
+    /// A pressure grid end lies outside [lo, hi] Pa (half ambient to twice supply).
     #[error("grid p: pressures must lie within [{lo}, {hi}] Pa, found {found} Pa")]
-    BadPressure { lo: f64, hi: f64, found: f64 },
+    BadPressure {
+        /// Lower bound [Pa].
+        lo: f64,
+        /// Upper bound [Pa].
+        hi: f64,
+        /// The offending grid end [Pa].
+        found: f64,
+    },
+    /// A quantity is not finite or outside its physical range.
     #[error("{what} = {value:?} is outside the physical range {range}")]
     OutOfRange {
+        /// Name of the quantity.
         what: &'static str,
+        /// The rejected value.
         value: f64,
+        /// The accepted range, as text.
         range: String,
     },
 }
@@ -54,8 +78,11 @@ pub fn check_ranges(dw_rad_s: &[f64], w_is4_rpm: f64) -> Result<(), MapError> {
 /// Inclusive linear grid of `n` points from `lo` to `hi`.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct Grid {
+    /// First point.
     pub lo: f64,
+    /// Last point (equal to `lo` when `n` = 1).
     pub hi: f64,
+    /// Number of points, ≥ 1.
     pub n: usize,
 }
 
@@ -100,6 +127,7 @@ impl Grid {
         }
     }
 
+    /// All `n` points, `lo` first.
     pub fn points(&self) -> Vec<f64> {
         (0..self.n).map(|k| self.at(k)).collect()
     }
@@ -108,13 +136,19 @@ impl Grid {
 /// What to map.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct MapSpec {
+    /// The gear whose engagement is mapped.
     pub gear: Gear,
+    /// Output side: bench or vehicle (sets J2).
     pub rig: Rig,
     /// Input shaft speed after the shift, ω_is,4 [rpm] (sets ω2 = ω_is,4/(i_sp i_ma), eq 46).
     pub w_is4_rpm: f64,
+    /// Where each simulation starts: t0 (dog starts moving) or t1 (face contact).
     pub start: Start,
+    /// Grid of the initial mismatch speed Δω [rad/s] (eq 47).
     pub dw: Grid,
+    /// Grid of the initial chamber pressure p [Pa, absolute].
     pub p: Grid,
+    /// Model switches of every simulation.
     pub options: Options,
 }
 
@@ -150,12 +184,16 @@ impl MapSpec {
 /// A computed map: `prob[ip * dw.len() + idw]`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Map {
+    /// The Δω grid points [rad/s].
     pub dw_rad_s: Vec<f64>,
+    /// The pressure grid points [Pa, absolute].
     pub p_pa: Vec<f64>,
+    /// Engagement probability per cell, `prob[ip * dw_rad_s.len() + idw]` (eq 24, 45).
     pub prob: Vec<f64>,
 }
 
 impl Map {
+    /// Engagement probability at Δω index `idw` and pressure index `ip`.
     pub fn at(&self, idw: usize, ip: usize) -> f64 {
         self.prob[ip * self.dw_rad_s.len() + idw]
     }

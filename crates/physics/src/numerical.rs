@@ -27,18 +27,46 @@ use std::f64::consts::PI;
 /// Errors of case validation.
 #[derive(Debug, thiserror::Error, PartialEq)]
 pub enum NumericalError {
+    /// The initial Δω [rad/s] is below −ω2: the input shaft would turn backwards (eq 48).
     #[error("initial mismatch speed {dw0} rad/s is below -w2 = {min} rad/s: the input shaft cannot turn backwards (eq 48)")]
-    BackwardsInput { dw0: f64, min: f64 },
+    BackwardsInput {
+        /// Initial mismatch speed [rad/s].
+        dw0: f64,
+        /// −ω2 [rad/s].
+        min: f64,
+    },
+    /// ω2 [rad/s] is negative or not finite.
     #[error("output side speed w2 = {0} rad/s must be finite and >= 0")]
     BadW2(f64),
+    /// The initial chamber pressure [Pa] is outside [lo, hi].
     #[error("initial chamber pressure {p0} Pa must be within [{lo}, {hi}] Pa")]
-    BadPressure { p0: f64, lo: f64, hi: f64 },
+    BadPressure {
+        /// Initial pressure [Pa].
+        p0: f64,
+        /// Lower bound [Pa].
+        lo: f64,
+        /// Upper bound [Pa].
+        hi: f64,
+    },
+    /// Duty step `index` is malformed (time order, duty outside [0, 1]).
     #[error("duty step {index}: {why}")]
-    BadDuty { index: usize, why: String },
+    BadDuty {
+        /// Index of the step, 0-based.
+        index: usize,
+        /// What is wrong with it.
+        why: String,
+    },
+    /// An integrator option is out of range.
     #[error("options: {0}")]
     BadOptions(String),
+    /// The face contact is not over-damped: d_f ≤ 2 √(k_f m2) [N s/m] (eq 57).
     #[error("contact is not over-damped: d_f = {d} N s/m must exceed 2 sqrt(k_f m2) = {min} N s/m (eq 57)")]
-    Underdamped { d: f64, min: f64 },
+    Underdamped {
+        /// Face damping d_f [N s/m].
+        d: f64,
+        /// 2 √(k_f m2) [N s/m].
+        min: f64,
+    },
 }
 
 /// Simulation start time.
@@ -142,15 +170,19 @@ impl Options {
 /// One engagement simulation.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Case {
+    /// The gear being engaged.
     pub gear: Gear,
+    /// Output side: bench or vehicle (sets J2).
     pub rig: Rig,
     /// Output side speed reduced to the gear wheel, ω2 = ω_is,4/(i_sp i_ma) = i_ra ω_os (eq 46).
     pub w2_rad_s: f64,
+    /// Where the simulation starts: t0 (dog starts moving) or t1 (face contact).
     pub start: Start,
     /// Mismatch speed Δω = ω1 − ω2 at the start (eq 47).
     pub dw0_rad_s: f64,
     /// Chamber pressure at the start (absolute).
     pub p0_pa: f64,
+    /// Solenoid duty u over time (1 = load, 0 = exhaust).
     pub duty: Duty,
 }
 
@@ -234,9 +266,13 @@ pub struct Outcome {
     pub dphi_max_rad: f64,
     /// Time of the stop, from t0.
     pub t_stop_s: f64,
+    /// Why the simulation stopped.
     pub stop: Stop,
+    /// Gear wheel speed ω1 at the stop [rad/s].
     pub w1_end_rad_s: f64,
+    /// Sliding dog speed ω2 at the stop [rad/s].
     pub w2_end_rad_s: f64,
+    /// Chamber pressure at the stop [Pa, absolute].
     pub p_end_pa: f64,
     /// Number of sign-change events (stick, slip reversal, held wheel, rest).
     pub events: u32,
@@ -245,9 +281,13 @@ pub struct Outcome {
 /// Time series of one simulation (times from t0).
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
 pub struct Trace {
+    /// Sample times from t0 [s].
     pub t_s: Vec<f64>,
+    /// Gear wheel speed ω1 [rad/s].
     pub w1_rad_s: Vec<f64>,
+    /// Sliding dog speed ω2 [rad/s].
     pub w2_rad_s: Vec<f64>,
+    /// Chamber pressure p [Pa, absolute].
     pub p_pa: Vec<f64>,
     /// Axial contact force F_f (eq 35).
     pub f_contact_n: Vec<f64>,
@@ -878,11 +918,15 @@ pub fn engage_trace(p: &Params, c: &Case, o: &Options) -> (Outcome, Trace) {
 /// [`FreeFly::carry_back`] (the reverse-time model, `physics::reverse`) carries it back.
 #[derive(Debug, Clone, Copy)]
 pub struct FreeFly<'a> {
+    /// The physics parameters.
     pub p: &'a Params,
+    /// The gear whose input side turns (stage ratios, reduced inertia J1).
     pub g: &'a Gear,
+    /// Output side: bench or vehicle.
     pub rig: Rig,
     /// Output side speed reduced to the gear wheel (eq 46).
     pub w2_rad_s: f64,
+    /// Model switches (losses, brake, integrator tolerances).
     pub o: &'a Options,
 }
 

@@ -9,13 +9,23 @@ use std::path::Path;
 /// Errors of parameter loading and validation.
 #[derive(Debug, thiserror::Error)]
 pub enum ParamsError {
+    /// The file could not be read or does not match the schema (missing or unknown field).
     #[error("cannot read parameter file {path}: {source}")]
     Load {
+        /// The parameter file.
         path: String,
+        /// The `config` crate's error, naming the field.
         source: config::ConfigError,
     },
+    /// Values are read but non-physical; each problem names its field.
     #[error("invalid parameters in {path}:\n  - {}", problems.join("\n  - "))]
-    Invalid { path: String, problems: Vec<String> },
+    Invalid {
+        /// The parameter file.
+        path: String,
+        /// One message per non-physical field.
+        problems: Vec<String>,
+    },
+    /// A gear number outside 1..=12.
     #[error("gear {0} is not in the gear table (valid: 1..=12)")]
     UnknownGear(u8),
 }
@@ -24,16 +34,27 @@ pub enum ParamsError {
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct Dog {
+    /// Tooth face chamfer angle α_f [rad].
     pub alpha_f_rad: f64,
+    /// Shift actuator force F_act [N].
     pub f_act_n: f64,
+    /// Backlash angle Φ [rad].
     pub phi_backlash_rad: f64,
+    /// Reduced sliding dog mass m2 [kg].
     pub m2_kg: f64,
+    /// Face friction coefficient μ_f.
     pub mu_f: f64,
+    /// Face friction radius r_f [m].
     pub r_f_m: f64,
+    /// Axial dog speed at face contact v1 [m/s].
     pub v1_m_s: f64,
+    /// Number of dog teeth z.
     pub z_teeth: u32,
+    /// Face contact damping d_f [N s/m] (eq 35).
     pub d_f_ns_m: f64,
+    /// Face contact stiffness k_f [N/m] (eq 35).
     pub k_f_n_m: f64,
+    /// Dog free-fly time to face contact, t1 − t0 [s] (eq 32–33).
     pub t_fly_s: f64,
 }
 
@@ -41,17 +62,29 @@ pub struct Dog {
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct Inertia {
+    /// Clutch disc J_cl [kg m²].
     pub j_cl_kgm2: f64,
+    /// Countershaft J_cs [kg m²].
     pub j_cs_kgm2: f64,
+    /// Drive shaft J_ds [kg m²], one of two.
     pub j_ds_kgm2: f64,
+    /// Input shaft J_is [kg m²].
     pub j_is_kgm2: f64,
+    /// Main shaft J_ms [kg m²].
     pub j_ms_kgm2: f64,
+    /// Output shaft J_os [kg m²].
     pub j_os_kgm2: f64,
+    /// Propeller shaft J_ps [kg m²].
     pub j_ps_kgm2: f64,
+    /// Wheel J_wh [kg m²], one of two.
     pub j_wh_kgm2: f64,
+    /// Output side inertia on the test bench, J2 [kg m²].
     pub j2_bench_kgm2: f64,
+    /// Vehicle mass m_veh [kg].
     pub m_veh_kg: f64,
+    /// Wheel radius r_wh [m].
     pub r_wh_m: f64,
+    /// Final drive ratio i_fd.
     pub i_fd: f64,
 }
 
@@ -59,13 +92,21 @@ pub struct Inertia {
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct Pneumatics {
+    /// Adiabatic exponent κ of air.
     pub kappa: f64,
+    /// Ambient pressure p_amb [Pa, absolute].
     pub p_amb_pa: f64,
+    /// Supply pressure p_sup [Pa, absolute].
     pub p_sup_pa: f64,
+    /// Specific gas constant R [J/(kg K)].
     pub r_gas_j_kgk: f64,
+    /// Supply temperature T_sup [K].
     pub t_sup_k: f64,
+    /// Brake chamber volume V_csb [m³].
     pub v_csb_m3: f64,
+    /// Equivalent load orifice cross-section A_load [m²] (eq 41).
     pub a_load_m2: f64,
+    /// Equivalent exhaust orifice cross-section A_exh [m²] (eq 42).
     pub a_exh_m2: f64,
 }
 
@@ -73,26 +114,35 @@ pub struct Pneumatics {
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct Losses {
+    /// Friction loss constant a [N m] (eq 37).
     pub a_nm: f64,
+    /// Friction loss linear coefficient b [N m s/rad] (eq 37).
     pub b_nms_rad: f64,
+    /// Brake torque per gauge pressure c_csb [N m/Pa] (eq 38).
     pub c_csb_nm_pa: f64,
 }
 
+/// Smoothing of the sign function (eq 58).
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct Numerics {
+    /// Sigmoid flatness σ of sgn(x) ≈ 2/(1+e^(−σx)) − 1.
     pub sigma: f64,
 }
 
+/// Settings of the engagement statistics.
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct Stats {
+    /// Confidence level δ of the class intervals, half-width 1/√(4N(1 − δ)).
     pub delta_conf: f64,
 }
 
+/// The engine while declutched.
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct Engine {
+    /// Engine low idle speed [rpm].
     pub idle_rpm: f64,
 }
 
@@ -100,9 +150,13 @@ pub struct Engine {
 #[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct Gear {
+    /// Gear number, 1..=12.
     pub gear: u8,
+    /// Split stage ratio i_sp.
     pub i_sp: f64,
+    /// Main stage ratio i_ma.
     pub i_ma: f64,
+    /// Range stage ratio i_ra.
     pub i_ra: f64,
 }
 
@@ -117,7 +171,9 @@ impl Gear {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
 #[serde(rename_all = "lowercase")]
 pub enum Rig {
+    /// The test bench: a fixed output inertia J2 (`inertia.j2_bench_kgm2`).
     Bench,
+    /// The vehicle: J2 reduced from the driveline and the vehicle mass.
     Vehicle,
 }
 
@@ -125,13 +181,21 @@ pub enum Rig {
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct Params {
+    /// Sliding dog and teeth (Table 6).
     pub dog: Dog,
+    /// Driveline inertias (Table 7).
     pub inertia: Inertia,
+    /// Brake chamber pneumatics (Table 8).
     pub pneumatics: Pneumatics,
+    /// Countershaft losses and brake (eq 37, 38).
     pub losses: Losses,
+    /// Sign function smoothing.
     pub numerics: Numerics,
+    /// Statistics settings.
     pub stats: Stats,
+    /// Engine idle.
     pub engine: Engine,
+    /// The 12 forward gears.
     pub gears: Vec<Gear>,
 }
 

@@ -1,4 +1,5 @@
-//! Brake chamber pneumatics: orifice flow through the 3/2 solenoid valve into an isothermal chamber.
+//! Brake chamber pneumatics: orifice flow through the 3/2 solenoid valve into an isothermal chamber
+//! (eq 39–44).
 
 use crate::params::Pneumatics;
 

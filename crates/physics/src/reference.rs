@@ -13,8 +13,11 @@ use std::f64::consts::PI;
 pub struct RefOutcome {
     /// Engagement probability (eq 24, 45).
     pub p_engage: f64,
+    /// Relative turning after face contact [rad] (eq 45).
     pub dphi_max_rad: f64,
+    /// Mismatch speed at face contact t1 [rad/s].
     pub dw1_rad_s: f64,
+    /// Chamber pressure at face contact t1 [Pa, absolute].
     pub p1_pa: f64,
     /// Accepted and rejected steps.
     pub steps: (usize, usize),
@@ -72,7 +75,7 @@ impl Rhs<'_> {
     }
 }
 
-/// Integrate the thesis formulation with relative tolerance `rtol` (e.g. 1e-9).
+/// Integrate the thesis formulation (eq 30–45, sigmoid sgn of eq 58) with relative tolerance `rtol` (e.g. 1e-9).
 pub fn engage(p: &Params, c: &Case, o: &Options, rtol: f64) -> RefOutcome {
     let t_fly = p.dog.t_fly_s;
     let offset = if c.start == Start::T1 { t_fly } else { 0.0 };
