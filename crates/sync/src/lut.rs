@@ -14,24 +14,31 @@ pub const LUT_FORMAT_VERSION: u32 = 1;
 /// A polyline on the (Δω, p) plane, in plotting order.
 #[derive(Debug, Clone, Default, Serialize, Deserialize, PartialEq)]
 pub struct Polyline {
+    /// Mismatch speeds Δω of the points [rad/s].
     pub dw_rad_s: Vec<f64>,
+    /// Chamber pressures of the points [Pa, absolute].
     pub p_pa: Vec<f64>,
 }
 
 impl Polyline {
+    /// An empty polyline.
     pub fn new() -> Self {
         Self::default()
     }
+    /// Append the point (Δω [rad/s], p [Pa]).
     pub fn push(&mut self, dw: f64, p: f64) {
         self.dw_rad_s.push(dw);
         self.p_pa.push(p);
     }
+    /// Number of points.
     pub fn len(&self) -> usize {
         self.dw_rad_s.len()
     }
+    /// Whether there are no points.
     pub fn is_empty(&self) -> bool {
         self.dw_rad_s.is_empty()
     }
+    /// The points as (Δω, p) pairs.
     pub fn points(&self) -> Vec<(f64, f64)> {
         self.dw_rad_s
             .iter()
@@ -57,7 +64,9 @@ impl Polyline {
 /// curve's first point every pressure counts as crossed, right of its last point none does.
 #[derive(Debug, Clone, Default, Serialize, Deserialize, PartialEq)]
 pub struct Curve {
+    /// Mismatch speeds Δω, strictly ascending [rad/s].
     pub dw_rad_s: Vec<f64>,
+    /// Border pressures p(Δω), non-decreasing [Pa, absolute].
     pub p_pa: Vec<f64>,
 }
 
@@ -108,6 +117,7 @@ impl Curve {
         p >= self.p_at(dw)
     }
 
+    /// The curve's points as a polyline (for plotting).
     pub fn polyline(&self) -> Polyline {
         Polyline {
             dw_rad_s: self.dw_rad_s.clone(),
@@ -119,11 +129,14 @@ impl Curve {
 /// A table y(x), x ascending, linear interpolation, clamped at the ends.
 #[derive(Debug, Clone, Default, Serialize, Deserialize, PartialEq)]
 pub struct Table {
+    /// Abscissae, ascending.
     pub x: Vec<f64>,
+    /// Values at the abscissae.
     pub y: Vec<f64>,
 }
 
 impl Table {
+    /// y(x) by linear interpolation, clamped to the end values (NaN for an empty table).
     pub fn at(&self, x: f64) -> f64 {
         let n = self.x.len();
         if n == 0 {
@@ -146,12 +159,16 @@ impl Table {
 /// baseline enables the dog when Δω ≤ `dw0_enable` (the window centre carried back from a full chamber).
 #[derive(Debug, Clone, Default, Serialize, Deserialize, PartialEq)]
 pub struct PriorArtWindow {
+    /// Lower end of the target mismatch at face contact [rad/s].
     pub dw1_lo_rad_s: f64,
+    /// Upper end of the target mismatch at face contact [rad/s].
     pub dw1_hi_rad_s: f64,
+    /// The fixed-window baseline enables the dog at or below this Δω [rad/s].
     pub dw0_enable_rad_s: f64,
 }
 
 impl PriorArtWindow {
+    /// Centre of the target window [rad/s].
     pub fn centre(&self) -> f64 {
         0.5 * (self.dw1_lo_rad_s + self.dw1_hi_rad_s)
     }
@@ -174,7 +191,9 @@ pub struct NotMoving {
     pub exhaust_curve: Curve,
     /// Right border of the optimal starting zone: enable the dog when crossed.
     pub starting_curve: Curve,
+    /// Width of the synchronized state (59) [rad/s].
     pub window_rad_s: f64,
+    /// The prior-art target window when not moving.
     pub prior_art: PriorArtWindow,
 }
 
@@ -187,9 +206,11 @@ pub struct MovingWindow {
     pub w_is_after_rpm: f64,
     /// Closed uncertain zone at t1 (empty when it has disappeared).
     pub zone_t1: Polyline,
+    /// The t1 zone border carried back to t0.
     pub zone_t0: Polyline,
     /// Synchronized state (60) at t1 and the optimal starting zone at t0.
     pub sync_t1: Polyline,
+    /// Optimal starting zone at t0 (closed polygon).
     pub start_zone: Polyline,
     /// Reverse transform of Δω1 = 0.
     pub zero_speed: Polyline,
@@ -197,13 +218,16 @@ pub struct MovingWindow {
     pub limit_curve: Curve,
     /// Time to reach the limit curve when loading starts now at Δω from ambient pressure.
     pub t_sync_s: Table,
+    /// Width of the synchronized state (60) [rad/s].
     pub window_rad_s: f64,
 }
 
 /// All curves of one gear on one rig.
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
 pub struct GearCurves {
+    /// Gear number, 1..=12.
     pub gear: u8,
+    /// The rig the curves were made for (sets J2).
     pub rig: Rig,
     /// Optimal mismatch speed (25) with this rig's output inertia.
     pub dw_opt_rad_s: f64,
@@ -211,9 +235,11 @@ pub struct GearCurves {
     pub dw_exh_min_rad_s: f64,
     /// Separating output shaft speed (80): moving if ω_os ≥ this.
     pub w_out_sel_rad_s: f64,
+    /// Curves of the not-moving sub-algorithm.
     pub not_moving: NotMoving,
     /// Ascending by `w2_rad_s`; the first window starts at the separating speed.
     pub moving: Vec<MovingWindow>,
+    /// The prior-art target window when moving.
     pub moving_prior_art: PriorArtWindow,
 }
 
@@ -233,11 +259,15 @@ impl GearCurves {
 /// The look-up table file of one gearbox configuration.
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
 pub struct Lut {
+    /// File format version ([`LUT_FORMAT_VERSION`]).
     pub format_version: u32,
     /// `Params::hash_hex()` of the parameters the curves were generated from.
     pub params_hash: String,
+    /// Version and settings of the generator (`dogsync curves`), as text.
     pub generator: String,
+    /// Dog free-fly time t1 − t0 the curves assume [s].
     pub t_fly_s: f64,
+    /// Curves per gear and rig.
     pub curves: Vec<GearCurves>,
 }
 

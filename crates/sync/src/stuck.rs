@@ -26,12 +26,17 @@ use dogsync_physics::params::Params;
 /// Errors of the detector's configuration.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum StuckError {
+    /// A setting is out of range.
     #[error("stuck-sensor detector: {field} = {value} must be {rule}")]
     Invalid {
+        /// The setting's name.
         field: &'static str,
+        /// The rejected value.
         value: f64,
+        /// What it must be.
         rule: &'static str,
     },
+    /// No gear to bound the input shaft's deceleration with.
     #[error("stuck-sensor detector: the gear table is empty or has non-positive inertias")]
     NoGears,
 }
@@ -70,7 +75,9 @@ impl Default for StuckConfig {
 /// One cycle's inputs (the latest accepted GBX_SENSORS / GBX_STATUS, the observer's estimate).
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct StuckInputs {
+    /// Input shaft speed [rpm], if received.
     pub input_rpm: Option<f64>,
+    /// Clutch position [%] (0 engaged … 100 open), if received.
     pub clutch_pct: Option<f64>,
     /// GBX_STATUS ShiftPhase code.
     pub shift_phase: Option<u8>,
@@ -88,13 +95,17 @@ pub enum StuckVerdict {
     /// The input shaft speed has read `rpm` for `for_s` while the physics requires a change of at
     /// least `required_rpm`.
     Stuck {
+        /// The reading that does not move [rpm].
         rpm: f64,
+        /// How long it has not moved [s].
         for_s: f64,
+        /// The change the physics requires over that time [rpm].
         required_rpm: f64,
     },
 }
 
 impl StuckVerdict {
+    /// Whether the verdict is [`StuckVerdict::Stuck`].
     pub fn is_stuck(&self) -> bool {
         matches!(self, StuckVerdict::Stuck { .. })
     }

@@ -21,18 +21,25 @@ const DT_MAX: f64 = 0.1;
 /// Sensor and sequencer inputs of one control cycle.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct SyncInputs {
+    /// Input shaft speed ω_is [rad/s].
     pub w_is_rad_s: f64,
+    /// Output shaft speed ω_os [rad/s].
     pub w_os_rad_s: f64,
     /// Bench chamber pressure sensor (absolute), if fitted: compared, never used.
     pub p_sensor_pa: Option<f64>,
     /// Gear the sequencer shifts to (0 = neutral).
     pub requested_gear: u8,
+    /// Gear engaged now (0 = neutral).
     pub current_gear: u8,
+    /// The sequencer's shift phase (GBX_STATUS).
     pub phase: ShiftPhase,
+    /// The split actuator is moving.
     pub split_shifting: bool,
+    /// The range actuator is moving.
     pub range_shifting: bool,
     /// −1 … 1 (0 = neutral), as on GBX_STATUS.
     pub split_pos: f64,
+    /// −1 (low range) … 1 (high range), 0 = neutral.
     pub range_pos: f64,
 }
 
@@ -57,9 +64,12 @@ impl Default for SyncInputs {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize)]
 #[repr(u8)]
 pub enum SyncMode {
+    /// No synchronization.
     #[default]
     None = 0,
+    /// Not-moving sub-algorithm (vehicle at rest, ω_os below the selector (80)).
     NotMoving = 1,
+    /// Moving sub-algorithm (ω_os at or above the selector (80)).
     Moving = 2,
 }
 
@@ -67,21 +77,31 @@ pub enum SyncMode {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize)]
 #[repr(u8)]
 pub enum SyncPhase {
+    /// No synchronization.
     #[default]
     Idle = 0,
+    /// Waiting for the main gearbox to reach neutral or the stages to settle.
     Waiting = 1,
+    /// Chamber loading (duty 1).
     Loading = 2,
+    /// Chamber exhausting before the dog is enabled.
     Exhausting = 3,
+    /// Dog enabled: the sliding dog moves toward the faces.
     DogEnabled = 4,
+    /// The synchronization finished (engaged).
     Done = 5,
+    /// The synchronization was aborted ([`AbortReason`]).
     Aborted = 6,
 }
 
 /// Why a synchronization was aborted.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
 pub enum AbortReason {
+    /// The sequencer no longer requests the gear.
     RequestWithdrawn,
+    /// The I/O unit reported tooth-on-tooth.
     ToothOnTooth,
+    /// The shaft speeds are outside the plausible range or not finite.
     ImplausibleSpeeds,
 }
 
@@ -90,8 +110,11 @@ pub enum AbortReason {
 pub struct SyncOutputs {
     /// Solenoid duty 0 (exhaust) … 1 (load).
     pub duty: f64,
+    /// Dog enable: the sliding dog may move.
     pub dog_enable: bool,
+    /// The sub-algorithm running.
     pub mode: SyncMode,
+    /// The synchronizer phase.
     pub phase: SyncPhase,
     /// Estimated chamber pressure p̂ (absolute) [Pa].
     pub p_est_pa: f64,
@@ -103,11 +126,13 @@ pub struct SyncOutputs {
     pub p_residual_pa: Option<f64>,
     /// Load phases commanded in the current (or last) synchronization.
     pub actuations: u32,
+    /// Why the current (or last) synchronization was aborted, if it was.
     pub abort: Option<AbortReason>,
 }
 
 /// A countershaft brake synchronizer: the thesis algorithm or a baseline.
 pub trait Controller: Send {
+    /// Name of the algorithm, as [`crate::baselines::by_name`] accepts it and reports show it.
     fn name(&self) -> &'static str;
     /// One control cycle at time `now_s` (seconds, monotonic, supplied by the caller).
     fn step(&mut self, now_s: f64, inp: &SyncInputs) -> SyncOutputs;
@@ -116,38 +141,52 @@ pub trait Controller: Send {
 /// What a policy sees each cycle inside a synchronization.
 #[derive(Debug, Clone, Copy)]
 pub struct Ctx<'a> {
+    /// The cycle's time [s, monotonic].
     pub now_s: f64,
     /// Time since the synchronization started [s].
     pub t_s: f64,
+    /// Time since the previous cycle [s].
     pub dt_s: f64,
+    /// Mismatch speed (3) with the requested gear's ratios [rad/s].
     pub dw_rad_s: f64,
+    /// Observer estimate p̂ of the chamber pressure [Pa, absolute].
     pub p_hat_pa: f64,
     /// p̂ one control cycle ahead if the chamber keeps loading (observer model, no sensor derivative).
     pub p_next_load_pa: f64,
     /// Sliding-dog speed ω2 = i_ra ω_os of the requested gear.
     pub w2_rad_s: f64,
+    /// The requested gear's stage ratios.
     pub gear: Gear,
+    /// The sub-algorithm chosen at the start (80).
     pub mode: SyncMode,
+    /// The look-up curves of the requested gear.
     pub curves: &'a GearCurves,
     /// Split and range in the requested positions, not moving.
     pub stages_ready: bool,
     /// max(t_sp, t_ra): estimated remaining split/range actuation time [s].
     pub t_stage_s: f64,
+    /// Dog free-fly time t1 − t0 [s].
     pub t_fly_s: f64,
+    /// Engine low idle [rad/s].
     pub idle_rad_s: f64,
 }
 
 /// The decision of a policy for one cycle.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Decision {
+    /// Solenoid duty 0 (exhaust) … 1 (load).
     pub duty: f64,
+    /// Enable the dog.
     pub enable: bool,
+    /// The phase to report.
     pub phase: SyncPhase,
+    /// The moving sub-algorithm's t_sync(Δω) [s], if it computes one.
     pub t_sync_s: Option<f64>,
 }
 
 /// Duty and dog-enable rules of one algorithm, inside a synchronization.
 pub trait Policy: Send {
+    /// Name of the algorithm, as [`crate::baselines::by_name`] accepts it and reports show it.
     fn name(&self) -> &'static str;
     /// A new synchronization starts (reset per-sync state).
     fn start(&mut self, ctx: &Ctx);
@@ -246,12 +285,15 @@ impl<P: Policy> Synchronizer<P> {
         })
     }
 
+    /// The rig the synchronizer was built for.
     pub fn rig(&self) -> Rig {
         self.rig
     }
+    /// The policy (the algorithm's own state).
     pub fn policy(&self) -> &P {
         &self.policy
     }
+    /// The pressure observer.
     pub fn observer(&self) -> &PressureObserver {
         &self.observer
     }
@@ -524,6 +566,7 @@ pub struct ThesisPolicy;
 pub type Thesis = Synchronizer<ThesisPolicy>;
 
 impl Thesis {
+    /// The thesis synchronizer for `rig`, with the curves of `lut` (fails if a gear's curves are missing).
     pub fn thesis(params: &Params, lut: &Lut, rig: Rig) -> Result<Self, SyncError> {
         Synchronizer::new(params, lut, rig, ThesisPolicy)
     }

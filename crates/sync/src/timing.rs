@@ -34,8 +34,11 @@ pub fn time_steps(
 /// Median, 99th percentile and maximum of step times [ns].
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Quantiles {
+    /// Median step time [ns].
     pub p50: f64,
+    /// 99th percentile step time [ns].
     pub p99: f64,
+    /// Longest step time [ns].
     pub max: f64,
 }
 
