@@ -29,13 +29,18 @@ pub const OUTSIDE: [&str; 4] = [
 /// What a case hides.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
 pub enum Class {
+    /// No hidden effect: the nominal model with drawn parameters.
     Null,
+    /// One effect of the diagnosis library.
     Single,
+    /// Two library effects at once.
     Pair,
+    /// One effect outside the library.
     Outside,
 }
 
 impl Class {
+    /// The class as reports name it: `none`, `single`, `pair`, `outside`.
     pub fn name(&self) -> &'static str {
         match self {
             Class::Null => "none",
@@ -49,12 +54,15 @@ impl Class {
 /// A hidden effect with its true parameters.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Effect {
+    /// Identifier of the effect (the diagnosis library's id for library effects).
     pub id: &'static str,
+    /// Whether the diagnosis library has this effect.
     pub in_library: bool,
     /// True parameters in the diagnosis' names and units (library effects), or descriptive ones.
     pub params: Vec<(&'static str, f64)>,
     /// The magnitude drawn and the smallest this recording reveals (same unit: the first parameter's).
     pub magnitude: f64,
+    /// The smallest magnitude this recording reveals ([`REVEAL_CHI2`]).
     pub smallest: f64,
 }
 
@@ -71,13 +79,21 @@ struct Shape {
 /// A generated case.
 #[derive(Debug, Clone)]
 pub struct Case {
+    /// Index of the case within the benchmark.
     pub index: u64,
+    /// The case's own seed, derived from the benchmark seed and the index.
     pub seed: u64,
+    /// The recording's conditions.
     pub setup: Setup,
+    /// The true nominal parameters (within ±15 % of the configured ones).
     pub truth: Nominal,
+    /// What the case hides.
     pub class: Class,
+    /// The hidden effects with their true parameters.
     pub effects: Vec<Effect>,
+    /// Everything the plant simulated with.
     pub physics: Physics,
+    /// The recording: frames, noise-free samples, commands.
     pub recorded: Recorded,
     /// Replays run to find the smallest revealable magnitudes.
     pub replays: u32,
@@ -285,8 +301,11 @@ pub fn case_seed(seed: u64, index: u64) -> u64 {
 /// The draws of a case made before any simulation: conditions, true nominal values, class.
 #[derive(Debug, Clone)]
 pub struct Draft {
+    /// The recording's conditions.
     pub setup: Setup,
+    /// The true nominal parameters.
     pub truth: Nominal,
+    /// What the case hides.
     pub class: Class,
     shape: Shape,
     rand: Rand,

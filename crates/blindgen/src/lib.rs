@@ -25,6 +25,18 @@
 //! library; each effect's magnitude is log-uniform between the smallest this recording reveals
 //! ([`case::REVEAL_CHI2`]: signature energy after the nominal parameters absorbed what they can,
 //! weighted by noise, quantisation and timing scatter) and 4× that.
+//!
+//! Read first: [`case::generate`] → [`case::Case`] (its `recorded` frames are what the diagnosis sees,
+//! everything else is the truth it is scored against).
+//!
+//! - [`case`]: drawing a case (conditions, true parameters, class, effects) and sizing the effects.
+//! - [`session`]: the recording forms (bench session, vehicle synchronizations), the I/O unit's
+//!   sampling, noise, quantisation and frame loss, and the generator's own sequencer.
+//! - [`plant`]: the second implementation of the input side and the chamber ([`plant::Plant`]) with
+//!   the hidden physics ([`plant::Hidden`]).
+//! - [`wire`]: its own frame encoder and candump writer ([`wire::candump`]).
+//! - [`rng`]: its own random source ([`rng::Rand`], xoshiro256**).
+#![deny(missing_docs)]
 pub mod case;
 pub mod plant;
 pub mod rng;

@@ -5,30 +5,55 @@
 
 /// Physical constants that are not drawn (config/gearbox.toml, thesis Tables 6–8).
 pub mod k {
+    /// Adiabatic exponent κ.
     pub const KAPPA: f64 = 1.4;
+    /// Ambient pressure [Pa, absolute].
     pub const P_AMB: f64 = 1.04e5;
+    /// Supply pressure [Pa, absolute].
     pub const P_SUP: f64 = 9.0e5;
+    /// Gas constant of air [J/(kg K)].
     pub const R_GAS: f64 = 287.14;
+    /// Supply temperature [K].
     pub const T_SUP: f64 = 293.0;
+    /// Brake chamber volume [m³].
     pub const V_CSB: f64 = 0.012;
+    /// Sigmoid flatness σ of the smoothed sign (eq 58).
     pub const SIGMA: f64 = 1000.0;
+    /// Clutch disc inertia [kg m²].
     pub const J_CL: f64 = 0.1;
+    /// Countershaft inertia [kg m²].
     pub const J_CS: f64 = 0.1936;
+    /// Input shaft inertia [kg m²].
     pub const J_IS: f64 = 0.0182;
+    /// Drive shaft inertia [kg m²], one of two.
     pub const J_DS: f64 = 0.01;
+    /// Main shaft inertia [kg m²].
     pub const J_MS: f64 = 0.01;
+    /// Output shaft inertia [kg m²].
     pub const J_OS: f64 = 0.246;
+    /// Propeller shaft inertia [kg m²].
     pub const J_PS: f64 = 0.23;
+    /// Wheel inertia [kg m²], one of two.
     pub const J_WH: f64 = 6.0;
+    /// Bench output inertia [kg m²].
     pub const J2_BENCH: f64 = 0.4;
+    /// Vehicle mass [kg].
     pub const M_VEH: f64 = 9100.0;
+    /// Wheel radius [m].
     pub const R_WH: f64 = 0.535;
+    /// Final drive ratio.
     pub const I_FD: f64 = 3.74;
+    /// Face friction coefficient.
     pub const MU_F: f64 = 0.1;
+    /// Face friction radius [m].
     pub const R_F: f64 = 0.0473;
+    /// Tooth face chamfer angle [rad].
     pub const ALPHA_F: f64 = 0.9599;
+    /// Shift actuator force [N].
     pub const F_ACT: f64 = 2200.0;
+    /// Dog free-fly time to face contact [s].
     pub const T_FLY: f64 = 0.100;
+    /// Engine low idle [rpm].
     pub const IDLE_RPM: f64 = 600.0;
 }
 
@@ -48,6 +73,7 @@ pub struct Nominal {
 }
 
 impl Nominal {
+    /// The values of config/gearbox.toml.
     pub const CONFIG: Nominal = Nominal {
         a_nm: 5.4668,
         b_nms: 0.0835,
@@ -65,6 +91,7 @@ impl Nominal {
             self.a_exh_m2,
         ]
     }
+    /// The parameters from an array in [`Nominal::to_array`]'s order.
     pub fn from_array(x: [f64; 5]) -> Nominal {
         Nominal {
             a_nm: x[0],
@@ -88,18 +115,27 @@ pub enum Drifting {
 /// Hidden physics switched on in a case (0 = absent).
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct Hidden {
+    /// Valve dead time on switching to load [s].
     pub dead_load_s: f64,
+    /// Valve dead time on switching to exhaust [s].
     pub dead_exhaust_s: f64,
+    /// Brake spring preload: gauge pressure below which the brake gives no torque [Pa].
     pub preload_pa: f64,
+    /// Quadratic drag on the countershaft [N m s²/rad²].
     pub quad_drag_nms2: f64,
+    /// Pressure sensor first-order lag [s].
     pub p_lag_s: f64,
+    /// Speed sensor first-order lag [s].
     pub w_lag_s: f64,
+    /// Chamber leak cross-section, added to the exhaust orifice [m²].
     pub leak_m2: f64,
+    /// Offset of the supply pressure from its nominal value [Pa].
     pub supply_dp_pa: f64,
     /// Wall heat-exchange time constant of the chamber gas temperature [s]. Always > 0: the chamber is
     /// never isothermal; as a library effect it is drawn large enough to be seen, otherwise it is a
     /// nuisance far below what a recording reveals.
     pub wall_tau_s: f64,
+    /// Load torque against the turning output shaft [N m].
     pub output_load_nm: f64,
     /// Relative change of the drifting parameter from the start to the end of the recording.
     pub drift: Option<(Drifting, f64)>,
@@ -115,7 +151,9 @@ pub const WALL_TAU_NUISANCE_S: f64 = 2.0e-5;
 /// Everything the plant needs: true nominal values and hidden physics.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Physics {
+    /// The true nominal parameters.
     pub nom: Nominal,
+    /// The hidden physics.
     pub fx: Hidden,
     /// Length of the recording [s] (for the drift).
     pub length_s: f64,
@@ -126,7 +164,12 @@ pub struct Physics {
 pub enum Input {
     /// Neutral: turning freely; the clutch may still transmit `cap_nm` (torque capacity) towards the
     /// engine speed `w_engine` [rad/s] (input shaft side).
-    Free { cap_nm: f64, w_engine: f64 },
+    Free {
+        /// Clutch torque capacity [N m].
+        cap_nm: f64,
+        /// Engine speed [rad/s, input shaft side].
+        w_engine: f64,
+    },
     /// In gear: the countershaft turns with the output shaft (kinematic).
     Tied,
 }
@@ -137,16 +180,24 @@ pub enum Output {
     /// Held at its speed (bench drive, braked vehicle, or in gear with the vehicle).
     Held,
     /// Free on its inertia [kg m², output shaft] (coasting).
-    Free { j_out: f64 },
+    Free {
+        /// Output side inertia [kg m², output shaft].
+        j_out: f64,
+    },
 }
 
 /// The drivetrain's configuration during a step.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Drive {
+    /// Split stage ratio.
     pub i_sp: f64,
+    /// Main stage ratio.
     pub i_ma: f64,
+    /// Range stage ratio.
     pub i_ra: f64,
+    /// How the input side is connected.
     pub input: Input,
+    /// How the output shaft moves.
     pub output: Output,
     /// The dog rests on the gear wheel's tooth faces (face friction acts).
     pub faces: bool,
@@ -190,7 +241,9 @@ pub struct State {
     pub th: f64,
     /// Sensor-side states behind their lags: pressure, input shaft speed, output shaft speed.
     pub lag_p: f64,
+    /// Input shaft speed behind the sensor lag [rad/s].
     pub lag_wis: f64,
+    /// Output shaft speed behind the sensor lag [rad/s].
     pub lag_wos: f64,
 }
 
@@ -316,8 +369,11 @@ impl Physics {
 /// The plant: state, valve, pending valve switches.
 #[derive(Debug, Clone)]
 pub struct Plant {
+    /// Parameters and hidden physics.
     pub phys: Physics,
+    /// Simulated time [s].
     pub t: f64,
+    /// The state at `t`.
     pub x: State,
     /// Valve position in force (1 = load).
     pub valve: f64,
@@ -325,6 +381,7 @@ pub struct Plant {
     pending: Vec<(f64, f64)>,
     /// The last commanded position (to detect changes).
     last_cmd: f64,
+    /// The drivetrain's configuration in force.
     pub drive: Drive,
     /// Newton failures that needed a smaller step (diagnostic).
     pub refinements: u64,
@@ -332,11 +389,13 @@ pub struct Plant {
     jac: Option<([[f64; 5]; 5], f64, f64, u32)>,
     /// Step while the chamber is at rest and while it is active [s].
     pub h_quiet: f64,
+    /// Step while the chamber is active or the dog is on its faces [s].
     pub h_active: f64,
 }
 
 /// Default steps: 1 ms with the chamber at rest, 0.1 ms while it is active or the dog is on its faces.
 pub const H_QUIET_S: f64 = 1e-3;
+/// Default step while the chamber is active or the dog is on its faces [s].
 pub const H_ACTIVE_S: f64 = 1e-4;
 
 fn solve5(mut a: [[f64; 5]; 5], mut b: [f64; 5]) -> Option<[f64; 5]> {
@@ -381,6 +440,7 @@ fn lag(y0: f64, x0: f64, x1: f64, h: f64, tau: f64) -> f64 {
 }
 
 impl Plant {
+    /// A plant at time 0 in state `x`, valve exhausting, default steps.
     pub fn new(phys: Physics, x: State, drive: Drive) -> Plant {
         Plant {
             phys,

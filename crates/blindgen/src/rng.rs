@@ -17,6 +17,7 @@ fn splitmix(x: &mut u64) -> u64 {
 }
 
 impl Rand {
+    /// A generator whose whole stream is fixed by `seed`.
     pub fn new(seed: u64) -> Rand {
         let mut x = seed ^ 0x6a09_e667_f3bc_c908;
         let s = [
@@ -27,6 +28,7 @@ impl Rand {
         ];
         Rand { s, spare: None }
     }
+    /// The next 64 random bits (xoshiro256**).
     pub fn next_u64(&mut self) -> u64 {
         let r = self.s[1].wrapping_mul(5).rotate_left(7).wrapping_mul(9);
         let t = self.s[1] << 17;

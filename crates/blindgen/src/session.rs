@@ -17,6 +17,7 @@ pub enum Kind {
 }
 
 impl Kind {
+    /// The recording form's name: `bench_session` or `vehicle_sync_session`.
     pub fn name(&self) -> &'static str {
         match self {
             Kind::Bench => "bench_session",
@@ -28,11 +29,15 @@ impl Kind {
 /// Conditions of a recording that are not physics under test.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Setup {
+    /// Bench session or vehicle synchronizations.
     pub kind: Kind,
+    /// Whether the bench chamber pressure sensor is fitted.
     pub pressure_sensor: bool,
     /// High split (even gears) instead of low.
     pub split_high: bool,
+    /// Speed sensor noise, standard deviation [rpm].
     pub speed_noise_rpm: f64,
+    /// Pressure sensor noise, standard deviation [kPa].
     pub pressure_noise_kpa: f64,
     /// Sampling instant scatter, uniform ± [s].
     pub sample_jitter_s: f64,
@@ -40,6 +45,7 @@ pub struct Setup {
     pub stamp_jitter_s: f64,
     /// Probability that a frame is lost on the bus.
     pub loss: f64,
+    /// Length of the recording [s].
     pub length_s: f64,
     /// Bench: output shaft turning freely at this speed [rpm] (0 = held at rest).
     pub output_rpm: f64,
@@ -58,41 +64,58 @@ pub struct Setup {
 /// One sensor sample as the physics had it (noise-free, unquantised) and whether a diagnosis models it.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Sample {
+    /// Sampling instant [s].
     pub t: f64,
+    /// Input shaft speed [rad/s].
     pub w_is: f64,
+    /// Output shaft speed [rad/s].
     pub w_os: f64,
+    /// Chamber pressure [Pa, absolute].
     pub p: f64,
+    /// Whether the thesis model covers the sample (clutch fully open).
     pub modelled: bool,
 }
 
 /// The controller's decision in each cycle, so that a replay applies the same commands.
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct Script {
+    /// Commanded duty per cycle (1 = load).
     pub duty: Vec<f64>,
+    /// Commanded dog enable per cycle.
     pub dog: Vec<bool>,
 }
 
 /// A recording.
 #[derive(Debug, Clone)]
 pub struct Recorded {
+    /// The frames on both buses, time ordered.
     pub frames: Vec<Frame>,
+    /// The noise-free samples behind the sensor frames.
     pub samples: Vec<Sample>,
+    /// The commands of each cycle.
     pub script: Script,
     /// Frames transmitted and frames lost on the bus.
     pub sent: u64,
+    /// Frames lost on the bus.
     pub lost: u64,
+    /// Newton failures of the plant that needed a smaller step.
     pub refinements: u64,
 }
 
 /// Ratios of a gear (model.md table).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Gear {
+    /// Gear number, 1..=12.
     pub n: i32,
+    /// Split stage ratio.
     pub i_sp: f64,
+    /// Main stage ratio.
     pub i_ma: f64,
+    /// Range stage ratio.
     pub i_ra: f64,
 }
 
+/// Stage ratios of gear `n` (1..=12), from the model.md gear table.
 pub fn gear(n: i32) -> Gear {
     let i_sp = if n % 2 == 1 { 0.95 } else { 0.741 };
     let m = ((n - 1) % 6) / 2;

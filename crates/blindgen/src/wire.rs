@@ -21,7 +21,9 @@ pub struct Frame {
     pub t: f64,
     /// 0 = vehicle bus (vcan0), 1 = gearbox bus (vcan1).
     pub bus: u8,
+    /// 29-bit CAN identifier.
     pub id: u32,
+    /// The eight data bytes.
     pub data: [u8; 8],
 }
 
@@ -81,11 +83,17 @@ pub fn sensors(
 /// Sequencer status of the I/O unit.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Status {
+    /// Gear being shifted to (0 = neutral).
     pub requested_gear: i32,
+    /// Gear engaged (0 = neutral).
     pub current_gear: i32,
+    /// ShiftPhase code 0…8 (15 = not available).
     pub phase: u8,
+    /// Main shift position, −1 … 1 (0 = neutral).
     pub main_pos: f64,
+    /// Split position, −1 (low) … 1 (high).
     pub split_pos: f64,
+    /// Range position, −1 (low) … 1 (high).
     pub range_pos: f64,
 }
 
