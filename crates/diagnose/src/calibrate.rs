@@ -138,13 +138,17 @@ pub const LOW_FREQ_FLOOR: f64 = 2.0;
 /// Null distribution of the whiteness statistics of one signal.
 #[derive(Debug, Clone, Serialize)]
 pub struct NullWhiteness {
+    /// Signal name (one of [`crate::locate::SIGNALS`]).
     pub signal: &'static str,
     /// Critical Ljung–Box Q (bootstrap mean + 4 sd, at least the χ² 99 % quantile).
     pub ljung_box_crit: f64,
+    /// Bootstrap mean of the Ljung–Box Q.
     pub ljung_box_mean: f64,
     /// Critical low-frequency ratio (bootstrap mean + 4 sd, at least [`LOW_FREQ_FLOOR`]).
     pub low_freq_crit: f64,
+    /// Bootstrap mean of the low-frequency ratio.
     pub low_freq_mean: f64,
+    /// Number of bootstrap replicates.
     pub replicates: usize,
 }
 

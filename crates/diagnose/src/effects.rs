@@ -8,26 +8,44 @@ use serde::Serialize;
 /// A fitted quantity of the model.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize)]
 pub enum Field {
+    /// Friction loss constant a [N m].
     A,
+    /// Friction loss linear coefficient b [N m s/rad].
     B,
+    /// Brake torque constant c_csb [N m/Pa].
     CCsb,
+    /// Equivalent load cross-section A_load [m²].
     ALoad,
+    /// Equivalent exhaust cross-section A_exh [m²].
     AExh,
+    /// Valve dead time on switching to load [s].
     DeadLoad,
+    /// Valve dead time on switching to exhaust [s].
     DeadExh,
+    /// Brake preload: gauge pressure below which the brake gives no torque [Pa].
     PreloadDp,
+    /// Quadratic drag coefficient on the countershaft [N m s²/rad²].
     QuadC,
+    /// Pressure sensor lag time constant [s].
     TauP,
+    /// Speed sensor lag time constant [s].
     TauW,
+    /// Chamber leak cross-section [m²].
     LeakArea,
+    /// Supply pressure offset [Pa].
     SupDp,
+    /// Chamber wall heat-exchange time constant [s].
     ThermalTau,
+    /// Load torque on the output shaft [N m].
     OutTorque,
+    /// Relative drift of a over the recording.
     DriftA,
+    /// Relative drift of c_csb over the recording.
     DriftC,
 }
 
 impl Field {
+    /// This field's value in `m`.
     pub fn get(&self, m: &ModelParams) -> f64 {
         match self {
             Field::A => m.a,
@@ -49,6 +67,7 @@ impl Field {
             Field::DriftC => m.drift_c,
         }
     }
+    /// Set this field of `m` to `v`.
     pub fn set(&self, m: &mut ModelParams, v: f64) {
         let r = match self {
             Field::A => &mut m.a,
@@ -116,8 +135,11 @@ impl Field {
 /// What a recording must contain for an effect to be identifiable.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Needs {
+    /// Any recording.
     Nothing,
+    /// A recording with the chamber pressure sensor.
     PressureSensor,
+    /// A recording in which the output shaft turns.
     TurningOutputShaft,
     /// Applies to engagement statistics (`--stats`), not to time series.
     Statistics,
@@ -126,9 +148,11 @@ pub enum Needs {
 /// One candidate effect.
 #[derive(Debug, Clone)]
 pub struct Effect {
+    /// Identifier, as in the `diagnose --json` output.
     pub id: &'static str,
     /// (JSON parameter name, model field, start value of the fit).
     pub params: &'static [(&'static str, Field, f64)],
+    /// What the recording must contain.
     pub needs: Needs,
     /// What the effect is, in a sentence.
     pub physics: &'static str,

@@ -177,11 +177,15 @@ pub fn estimate_jitter(ctx: &Ctx, m: &ModelParams, segs: &[Segment]) -> f64 {
 
 /// Everything a fit needs.
 pub struct Ctx<'a> {
+    /// The recording.
     pub rec: &'a Recording,
+    /// Constants of the model (inertias, split, pneumatics).
     pub consts: &'a ModelConsts,
+    /// Sensor noise levels that normalise the residuals.
     pub noise: Noise,
     /// Measured slopes |dy/dt| per sample (see [`slopes`]).
     pub slope_w: Vec<f64>,
+    /// Measured pressure slopes |dp/dt| per sample, with a pressure sensor.
     pub slope_p: Option<Vec<f64>>,
     /// The output shaft as one free coast-down over the whole recording (see [`OutputLine`]).
     pub os_line: Option<OutputLine>,
@@ -194,10 +198,13 @@ pub struct Ctx<'a> {
 /// stretches together say about a slow deceleration).
 #[derive(Debug, Clone, Copy)]
 pub struct OutputLine {
+    /// Reference time of the line [s].
     pub t_ref: f64,
     /// Number of samples, Σ w_os and Σ (t − t_ref) over them.
     pub n: usize,
+    /// Σ w_os [rad/s].
     pub sum_w: f64,
+    /// Σ (t − t_ref) [s].
     pub sum_dt: f64,
 }
 
@@ -250,13 +257,18 @@ pub fn output_line(rec: &Recording) -> Option<OutputLine> {
 /// Residuals of one segment, per signal, normalised by the noise (initial speeds profiled out).
 #[derive(Debug, Clone, Default)]
 pub struct SegResid {
+    /// Input shaft speed residuals.
     pub w: Vec<f64>,
+    /// Chamber pressure residuals (empty without a sensor).
     pub p: Vec<f64>,
+    /// Output shaft speed residuals (empty unless the output coasts freely).
     pub os: Vec<f64>,
+    /// The simulation the residuals were taken from.
     pub sim: SimOut,
 }
 
 impl SegResid {
+    /// Sum of the squared normalised residuals.
     pub fn sse(&self) -> f64 {
         self.w
             .iter()
@@ -265,12 +277,14 @@ impl SegResid {
             .map(|r| r * r)
             .sum()
     }
+    /// Number of residuals.
     pub fn n(&self) -> usize {
         self.w.len() + self.p.len() + self.os.len()
     }
 }
 
 impl<'a> Ctx<'a> {
+    /// A fit context for `rec` (computes the measured slopes once).
     pub fn new(rec: &'a Recording, consts: &'a ModelConsts, noise: Noise) -> Self {
         Ctx {
             rec,
@@ -405,13 +419,17 @@ impl<'a> Ctx<'a> {
 /// Result of a fit.
 #[derive(Debug, Clone)]
 pub struct FitResult {
+    /// The fitted model parameters.
     pub params: ModelParams,
+    /// The fields that were free in the fit.
     pub free: Vec<Field>,
     /// Standard errors of the free parameters (same order), physical units.
     pub se: Vec<f64>,
     /// Normalised SSE on the fitted segments.
     pub sse: f64,
+    /// Number of residuals.
     pub n: usize,
+    /// Levenberg–Marquardt iterations.
     pub iterations: usize,
 }
 

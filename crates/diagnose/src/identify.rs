@@ -13,8 +13,11 @@ use serde::Serialize;
 /// An estimate with its standard error.
 #[derive(Debug, Clone, Copy, Serialize)]
 pub struct Est {
+    /// The estimate (physical units).
     pub value: f64,
+    /// Its standard error.
     pub se: f64,
+    /// Number of observations behind it.
     pub n: usize,
 }
 
@@ -23,11 +26,13 @@ pub struct Est {
 pub struct Direct {
     /// a, b from the coast-down regression (49–52).
     pub a: Est,
+    /// b from the coast-down regression (49–52).
     pub b: Est,
     /// c_csb, mean of (54).
     pub c_csb: Est,
     /// Effective cross-sections, means of (55), (56); None without a pressure sensor.
     pub a_load: Option<Est>,
+    /// Effective exhaust cross-section, mean of (56).
     pub a_exh: Option<Est>,
     /// Whether c_csb used the measured pressure or the nominal chamber model's.
     pub pressure_source: &'static str,
@@ -36,10 +41,15 @@ pub struct Direct {
 /// The result of `identify`.
 #[derive(Debug, Clone)]
 pub struct Identified {
+    /// Constants of the model.
     pub consts: ModelConsts,
+    /// The modelled stretches.
     pub segments: Vec<Segment>,
+    /// Sensor noise levels estimated from the recording.
     pub noise: Noise,
+    /// The direct estimates (eq 49–56).
     pub direct: Direct,
+    /// The simulation fit started from the direct estimates.
     pub refined: FitResult,
     /// 95 % intervals of the five nominal parameters (profile likelihood where the standard error is large).
     pub intervals: Vec<ParamInterval>,
@@ -48,13 +58,16 @@ pub struct Identified {
 /// A nominal parameter with its 95 % interval, and whether the recording determines it.
 #[derive(Debug, Clone, Serialize)]
 pub struct ParamInterval {
+    /// Parameter name, as in the JSON output.
     pub name: &'static str,
+    /// Identified value.
     pub value: f64,
     /// Standard error from the curvature at the optimum.
     pub se: f64,
     /// 95 % interval; an end is None when the likelihood does not rise enough before the search limit
     /// (the recording does not bound the parameter on that side).
     pub lo: Option<f64>,
+    /// Upper end of the interval, if the recording bounds it.
     pub hi: Option<f64>,
     /// True when both ends exist and the half-width is at most half the value.
     pub determined: bool,

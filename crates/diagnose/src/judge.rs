@@ -54,19 +54,28 @@ const FORWARD_POOL: usize = 5;
 pub struct Heldout {
     /// RMS of the noise-normalised residual of all signals (1 = sensor noise).
     pub rmse: f64,
+    /// RMS of the input shaft speed residual [rpm].
     pub rmse_speed_rpm: f64,
+    /// RMS of the chamber pressure residual [kPa], with a sensor.
     pub rmse_pressure_kpa: Option<f64>,
+    /// Fit % of the input shaft speed, 100 (1 − ‖y − ŷ‖ / ‖y − ȳ‖).
     pub fit_percent_speed: f64,
+    /// Fit % of the chamber pressure, with a sensor.
     pub fit_percent_pressure: Option<f64>,
+    /// Sum of the squared normalised residuals.
     pub sse: f64,
+    /// Number of residuals.
     pub n: usize,
 }
 
 /// A candidate as tried.
 #[derive(Debug, Clone, Serialize)]
 pub struct Candidate {
+    /// Effect identifier, or identifiers joined with `+` for a multi-effect model.
     pub id: String,
+    /// Fitted parameters by JSON name.
     pub params: BTreeMap<&'static str, f64>,
+    /// Standard errors of the parameters.
     pub uncertainty: BTreeMap<&'static str, f64>,
     /// 95 % intervals (±1.96 standard errors, clipped to the physical range).
     pub interval: BTreeMap<&'static str, [f64; 2]>,
@@ -82,14 +91,19 @@ pub struct Candidate {
     pub heldout_quasi_gain: f64,
     /// The likelihood ratio divided by the dispersion, and the threshold it must pass.
     pub quasi_gain: f64,
+    /// The threshold the quasi-likelihood gain must pass.
     pub threshold: f64,
     /// Quasi-log-likelihood gain on all segments minus one per parameter (ranking of candidates).
     pub score: f64,
     /// AIC and BIC differences on the training segments (negative = better, quasi-likelihood).
     pub delta_aic: f64,
+    /// BIC difference on the training segments (negative = better).
     pub delta_bic: f64,
+    /// Held-out normalised RMS of the model it extends.
     pub heldout_rmse_before: f64,
+    /// Held-out normalised RMS with the candidate.
     pub heldout_rmse_after: f64,
+    /// Whether the candidate passed every test.
     pub accepted: bool,
     /// Levenberg–Marquardt iterations of the best start.
     pub iterations: usize,
@@ -98,28 +112,47 @@ pub struct Candidate {
 /// An effect named by the diagnosis.
 #[derive(Debug, Clone, Serialize)]
 pub struct NamedEffect {
+    /// Effect identifier.
     pub id: String,
+    /// Fitted parameters by JSON name.
     pub params: BTreeMap<&'static str, f64>,
+    /// Standard errors of the parameters.
     pub uncertainty: BTreeMap<&'static str, f64>,
     /// 95 % intervals of the parameters.
     pub interval: BTreeMap<&'static str, [f64; 2]>,
+    /// Held-out normalised RMS without the effect.
     pub heldout_rmse_before: f64,
+    /// Held-out normalised RMS with the effect.
     pub heldout_rmse_after: f64,
+    /// Held-out input shaft speed RMS without the effect [rpm].
     pub heldout_rmse_speed_rpm_before: f64,
+    /// Held-out input shaft speed RMS with the effect [rpm].
     pub heldout_rmse_speed_rpm_after: f64,
+    /// Held-out chamber pressure RMS without the effect [kPa], with a sensor.
     pub heldout_rmse_pressure_kpa_before: Option<f64>,
+    /// Held-out chamber pressure RMS with the effect [kPa], with a sensor.
     pub heldout_rmse_pressure_kpa_after: Option<f64>,
+    /// Held-out fit % of the input shaft speed without the effect.
     pub fit_percent_before: f64,
+    /// Held-out fit % of the input shaft speed with the effect.
     pub fit_percent_after: f64,
+    /// Held-out log-likelihood gain of the effect.
     pub heldout_loglik_gain: f64,
+    /// The held-out gain divided by the dispersion.
     pub heldout_quasi_gain: f64,
+    /// The threshold the quasi-likelihood gain had to pass.
     pub threshold: f64,
+    /// AIC difference on the training segments (negative = better).
     pub delta_aic: f64,
+    /// BIC difference on the training segments (negative = better).
     pub delta_bic: f64,
+    /// Residual whiteness per signal with the effect.
     pub whiteness_after: Vec<Whiteness>,
     /// The nominal parameters refitted together with the effect.
     pub nominal_refit: BTreeMap<&'static str, f64>,
+    /// What the effect is, in a sentence.
     pub physics: &'static str,
+    /// What an engineer does about it.
     pub action: &'static str,
 }
 
@@ -127,42 +160,59 @@ pub struct NamedEffect {
 /// explains part of the structure), with the evidence for it.
 #[derive(Debug, Clone, Serialize)]
 pub struct Alternative {
+    /// Effect identifier.
     pub id: String,
     /// The named effect it competes with ("" when none was named).
     pub instead_of: String,
+    /// Fitted parameters by JSON name.
     pub params: BTreeMap<&'static str, f64>,
+    /// 95 % intervals of the parameters.
     pub interval: BTreeMap<&'static str, [f64; 2]>,
+    /// Held-out log-likelihood gain.
     pub heldout_loglik_gain: f64,
+    /// Its ranking score (quasi-log-likelihood gain minus one per parameter).
     pub score: f64,
     /// Score of the named effect minus this one's (log-likelihood units).
     pub score_gap: f64,
     /// exp(score gap): how much more likely the named effect is.
     pub evidence_ratio: f64,
+    /// Smallest |value| / standard error of its parameters.
     pub z: f64,
 }
 
+/// A library effect not tried, and why (the recording cannot show it).
 #[derive(Debug, Clone, Serialize)]
 pub struct Skipped {
+    /// Effect identifier.
     pub id: &'static str,
+    /// Why it was not tried.
     pub reason: &'static str,
 }
 
 /// The whole diagnosis (serialised as the `diagnose --json` output).
 #[derive(Debug, Clone, Serialize)]
 pub struct Diagnosis {
+    /// `effect` (effects named), `unexplained` (structure left that the library does not explain) or `none`.
     pub verdict: &'static str,
+    /// The effects named, in order of selection.
     pub effects: Vec<NamedEffect>,
+    /// Where the nominal model misfits most.
     pub located: Vec<Located>,
+    /// The verdict in sentences.
     pub explanation: String,
     /// Look-alikes of the named effects within [`ALT_MARGIN`], with their evidence.
     pub alternatives: Vec<Alternative>,
+    /// Residual whiteness per signal of the nominal model.
     pub whiteness: Vec<Whiteness>,
     /// Null distribution of the whiteness statistics (parametric bootstrap of the fitted nominal model).
     pub null_whiteness: Vec<NullWhiteness>,
+    /// Cross-correlation of the nominal residuals with the duty changes.
     pub duty_xcorr: Vec<DutyXcorr>,
+    /// Single-effect candidates as tried.
     pub candidates: Vec<Candidate>,
     /// Multi-effect models tried by the forward selection.
     pub pairs: Vec<Candidate>,
+    /// Library effects not tried.
     pub skipped: Vec<Skipped>,
     /// Residual-structure probes for physics outside the library (countershaft ripple, stick-slip) on the
     /// final model's input-shaft speed residual.
@@ -170,14 +220,23 @@ pub struct Diagnosis {
     /// The five nominal parameters identified from all segments, with 95 % intervals and whether the
     /// recording determines them.
     pub nominal: BTreeMap<&'static str, ParamInterval>,
+    /// Held-out figures of the nominal model.
     pub nominal_heldout: Heldout,
+    /// Held-out figures of the final model.
     pub final_heldout: Heldout,
+    /// Residual whiteness per signal of the final model.
     pub final_whiteness: Vec<Whiteness>,
+    /// Sensor noise levels estimated from the recording.
     pub noise: super::fit::Noise,
+    /// Whether the recording has the chamber pressure sensor.
     pub pressure_sensor: bool,
+    /// Number of modelled stretches.
     pub segments: usize,
+    /// Stretches used for fitting.
     pub train_segments: usize,
+    /// Stretches held out for judging.
     pub heldout_segments: usize,
+    /// Wall-clock time of the diagnosis [s].
     pub seconds: f64,
     /// The final model's parameters (nominal and effects), for `--write-params`.
     #[serde(skip)]
@@ -190,9 +249,13 @@ pub struct Diagnosis {
 /// What the SVG needs.
 #[derive(Debug, Clone)]
 pub struct PlotData {
+    /// The modelled stretches.
     pub segments: Vec<Segment>,
+    /// Residuals of the nominal model per stretch.
     pub nominal: Vec<SegResid>,
+    /// Residuals of the final model per stretch.
     pub extended: Vec<SegResid>,
+    /// Stretches to draw (at most two, those that misfit most).
     pub focus: Vec<usize>,
 }
 

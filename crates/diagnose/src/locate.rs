@@ -12,11 +12,13 @@ use std::collections::BTreeMap;
 pub struct Located {
     /// "input_shaft_speed", "chamber_pressure" or "output_shaft_speed".
     pub signal: &'static str,
+    /// Phase of the samples ([`crate::segment::Phase::name`]).
     pub phase: &'static str,
     /// RMS of the residual in units of the sensor noise (1 = noise only).
     pub rms_ratio: f64,
     /// Mean residual (measured − model) in units of the noise.
     pub mean_ratio: f64,
+    /// Number of samples in the phase.
     pub samples: usize,
     /// Segment numbers (0-based, in time order) where this phase misfits most.
     pub segments: Vec<usize>,
@@ -27,14 +29,17 @@ pub struct Located {
 /// Residual whiteness of one signal.
 #[derive(Debug, Clone, Serialize)]
 pub struct Whiteness {
+    /// Signal name (one of [`SIGNALS`]).
     pub signal: &'static str,
     /// Ljung–Box statistic over lags 1..=20, pooled over segments.
     pub ljung_box_q: f64,
     /// Its 99 % quantile under white residuals.
     pub q99: f64,
+    /// Whether Q is below its 99 % quantile.
     pub white: bool,
     /// Lag-1 autocorrelation.
     pub lag1: f64,
+    /// RMS of the residual in units of the sensor noise.
     pub rms_ratio: f64,
     /// Power of the residual's 100 ms block means (times the block length) over the residual's power: 1 for
     /// white residuals, larger when slow structure is left (a drift, a periodic or stick-slip disturbance).
@@ -64,9 +69,11 @@ fn low_freq_ratio(series: &[Vec<f64>]) -> f64 {
 /// Cross-correlation of a residual with the duty changes.
 #[derive(Debug, Clone, Serialize)]
 pub struct DutyXcorr {
+    /// Signal name (one of [`SIGNALS`]).
     pub signal: &'static str,
     /// Lag of the largest |correlation| of the residual with duty changes (0…200 ms).
     pub peak_lag_s: f64,
+    /// That largest correlation.
     pub peak_corr: f64,
     /// |corr| significant against 3/sqrt(n).
     pub significant: bool,
@@ -74,6 +81,7 @@ pub struct DutyXcorr {
     pub delay_estimate_s: f64,
 }
 
+/// The residual signals, in report order.
 pub const SIGNALS: [&str; 3] = [
     "input_shaft_speed",
     "chamber_pressure",

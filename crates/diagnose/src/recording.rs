@@ -80,6 +80,7 @@ impl RecordingBuilder {
         self.last_status = Some((current_gear, shift_phase));
     }
 
+    /// The recording, relative to its first sample (at least 50 GBX_SENSORS frames).
     pub fn finish(self, origin: &str) -> Result<Recording, DiagnoseError> {
         if self.t.len() < 50 {
             return Err(DiagnoseError::Empty {
@@ -134,7 +135,9 @@ impl RecordingBuilder {
 /// What reading a log found besides the samples.
 #[derive(Debug, Clone, Default, serde::Serialize)]
 pub struct LogStats {
+    /// Lines read.
     pub lines: u64,
+    /// Frames parsed.
     pub frames: u64,
     /// Malformed lines skipped by the candump reader.
     pub skipped_lines: u64,
@@ -298,9 +301,11 @@ impl Recording {
         Self::from_log(log, &name)
     }
 
+    /// Number of samples.
     pub fn len(&self) -> usize {
         self.t.len()
     }
+    /// Whether there are no samples.
     pub fn is_empty(&self) -> bool {
         self.t.is_empty()
     }

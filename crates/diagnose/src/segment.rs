@@ -10,14 +10,18 @@ use serde::Serialize;
 /// A modelled stretch: samples `i0..i1` of the recording.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 pub struct Segment {
+    /// First sample.
     pub i0: usize,
+    /// One past the last sample.
     pub i1: usize,
 }
 
 impl Segment {
+    /// Number of samples.
     pub fn len(&self) -> usize {
         self.i1 - self.i0
     }
+    /// Whether the segment has no samples.
     pub fn is_empty(&self) -> bool {
         self.i1 <= self.i0
     }
@@ -44,6 +48,7 @@ pub enum Phase {
 }
 
 impl Phase {
+    /// The phase as reports name it (`load onset`, `coast-down at high speed`, …).
     pub fn name(&self) -> &'static str {
         match self {
             Phase::LoadOnset => "load onset",

@@ -89,6 +89,7 @@ pub struct ModelConsts {
     /// neutral throughout), so that one coast-down may describe it; in the vehicle it is coupled to the
     /// vehicle between the modelled stretches.
     pub free_output: bool,
+    /// Chamber pneumatics.
     pub pn: Pneumatics,
     psi2: Vec<f64>,
     pi_lo: f64,
