@@ -24,22 +24,46 @@ pub use dogsync_physics::effects::{
 /// Errors of the bench-session generator.
 #[derive(Debug, thiserror::Error)]
 pub enum BenchError {
+    /// The scenario file could not be read.
     #[error("cannot read bench scenario {path}: {source}")]
     Read {
+        /// The scenario file.
         path: String,
+        /// The operating system's error.
         source: std::io::Error,
     },
+    /// The scenario file is not valid TOML of the scenario schema.
     #[error("invalid bench scenario {path}: {source}")]
     Parse {
+        /// The scenario file.
         path: String,
+        /// The TOML error, naming the key.
         source: toml::de::Error,
     },
+    /// A value of the scenario is out of range.
     #[error("invalid bench scenario {path}: {problem}")]
-    Invalid { path: String, problem: String },
+    Invalid {
+        /// The scenario file.
+        path: String,
+        /// What is wrong.
+        problem: String,
+    },
+    /// The scenario's hidden effects are out of range.
     #[error("invalid bench scenario {path}: {problem}")]
-    Effect { path: String, problem: EffectError },
+    Effect {
+        /// The scenario file.
+        path: String,
+        /// Which effect parameter and why.
+        problem: EffectError,
+    },
+    /// A frame could not be encoded.
     #[error("cannot encode bench frame at t = {t_s} s: {reason}")]
-    Encode { t_s: f64, reason: String },
+    Encode {
+        /// Session time of the frame [s].
+        t_s: f64,
+        /// Why the codec refused it.
+        reason: String,
+    },
 }
 
 /// The session schedule.
@@ -111,10 +135,15 @@ impl Default for Sensors {
 #[derive(Debug, Clone, Default, Serialize, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields, default)]
 pub struct Truth {
+    /// True friction loss constant a [N m].
     pub a_nm: Option<f64>,
+    /// True friction loss linear coefficient b [N m s/rad].
     pub b_nms_rad: Option<f64>,
+    /// True brake torque constant c_csb [N m/Pa].
     pub c_csb_nm_pa: Option<f64>,
+    /// True equivalent load cross-section A_load [m²].
     pub a_load_m2: Option<f64>,
+    /// True equivalent exhaust cross-section A_exh [m²].
     pub a_exh_m2: Option<f64>,
 }
 
@@ -122,9 +151,13 @@ pub struct Truth {
 #[derive(Debug, Clone, Default, Serialize, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields, default)]
 pub struct BenchConfig {
+    /// The session schedule (`[session]`).
     pub session: Session,
+    /// The I/O unit's sensors (`[sensors]`).
     pub sensors: Sensors,
+    /// True parameters that differ from the configuration (`[truth]`).
     pub truth: Truth,
+    /// Hidden effects (`[effects]`).
     pub effects: HiddenEffects,
 }
 
@@ -234,8 +267,11 @@ impl BenchConfig {
 /// What the generator did (for logs and tests; never given to the diagnosis).
 #[derive(Debug, Clone, Default)]
 pub struct SessionSummary {
+    /// Spin-ups with the clutch closed.
     pub spinups: usize,
+    /// Brake pulses.
     pub pulses: usize,
+    /// Stretches at standstill.
     pub standstills: usize,
 }
 

@@ -17,6 +17,7 @@ pub struct Contact {
     pub attempt: u32,
     /// Mismatch speed Δω1 and chamber pressure p1 at face contact.
     pub dw1_rad_s: f64,
+    /// Chamber pressure at face contact [Pa, absolute].
     pub p1_pa: f64,
     /// Solenoid duty during the contact phase.
     pub duty: f64,
@@ -24,7 +25,9 @@ pub struct Contact {
     pub p_engage: f64,
     /// Random initial relative position ξ and the turning it requires (eq 19–21).
     pub xi_rad: f64,
+    /// Turning ξ requires before the teeth enter the slots [rad] (eq 21).
     pub dphi_req_rad: f64,
+    /// Largest relative turning after contact [rad] (eq 45).
     pub dphi_max_rad: f64,
     /// Engaged (teeth entered the slots) or permanent tooth-on-tooth.
     pub engaged: bool,
@@ -36,7 +39,9 @@ pub struct Contact {
     pub torsional_peak_nm: f64,
     /// Speeds at the end of the contact phase (reduced to the gear wheel).
     pub w1_end_rad_s: f64,
+    /// Sliding dog speed at the end of the contact phase [rad/s].
     pub w2_end_rad_s: f64,
+    /// Chamber pressure at the end of the contact phase [Pa, absolute].
     pub p_end_pa: f64,
 }
 

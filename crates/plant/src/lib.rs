@@ -5,6 +5,17 @@
 //! May use `dogsync-base`, `dogsync-physics`, `dogsync-sync` (shift phases, positions) and
 //! `dogsync-can` (encoding a bench recording); no tokio, no sockets.
 //!
+//! Read first: [`PlantConfig`] and [`Initial`] → [`Plant::new`], then [`PlantInputs`] →
+//! [`Plant::step`] → [`PlantOutputs`].
+//!
+//! - here: [`Plant`] with its sequencer, shafts, clutch and actuators.
+//! - [`dog`]: the sliding dog's free fly and face contact ([`Contact`], one per attempt).
+//! - [`bench`]: the bench-session generator (`dogsync bench-session`): a scenario file
+//!   ([`bench::BenchConfig`]) with true parameters and hidden effects → [`bench::BenchFrame`]s.
+//! - `effects` (private): the hidden effects integrated on 0.1 ms sub-steps when any is switched on
+//!   in [`PlantConfig::effects`].
+//!
+//! What it models:
 //! - Input side (clutch disc, input shaft, countershaft, gear wheels): brake torque, friction loss
 //!   and the brake chamber pneumatics with `physics::numerical::FreeFly::step` (eq 30, 37–44, exact
 //!   between control cycles).
@@ -19,10 +30,11 @@
 //! Simplifications, documented: the duty during a face-contact phase is the one commanded at contact;
 //! the split synchromesh closes its slip linearly over the second half of the split stroke,
 //! conserving the input side's angular momentum; the brake torque in gear is not fed to the vehicle.
-pub mod actuators;
+#![deny(missing_docs)]
+pub(crate) mod actuators;
 pub mod bench;
 pub mod dog;
-pub mod effects;
+pub(crate) mod effects;
 
 use actuators::Actuator;
 pub use dog::Contact;
@@ -36,14 +48,20 @@ use serde::{Deserialize, Serialize};
 /// Errors of plant configuration.
 #[derive(Debug, thiserror::Error)]
 pub enum PlantError {
+    /// A setting is out of range.
     #[error("plant config: {field} = {value} {why}")]
     Config {
+        /// The setting's name.
         field: &'static str,
+        /// The rejected value.
         value: f64,
+        /// What it must be.
         why: &'static str,
     },
+    /// A gear number not in the gear table.
     #[error("plant: gear {0} is not in the gear table")]
     UnknownGear(u8),
+    /// The hidden effects are misconfigured.
     #[error("plant config: {0}")]
     Effects(#[from] bench::EffectError),
 }
@@ -62,19 +80,25 @@ pub struct SensorNoise {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct PlantConfig {
+    /// Output side: bench (held speed) or vehicle (coasting).
     pub rig: Rig,
     /// Torsional stiffness of the driveline at the dog for eq 1 [N m/rad] (assumed, not in the thesis).
     pub torsional_stiffness_nm_rad: f64,
+    /// Main clutch opening time [s].
     pub clutch_open_s: f64,
+    /// Main clutch closing time [s].
     pub clutch_close_s: f64,
+    /// Main shift stroke from a gear to neutral [s].
     pub main_to_neutral_s: f64,
     /// Full split / range stroke (thesis: 0.2 s / 0.4 s).
     pub split_s: f64,
+    /// Full range stroke [s].
     pub range_s: f64,
     /// Dog stroke after engagement until the gear counts as engaged.
     pub stroke_after_engage_s: f64,
     /// Time after contact until a permanent tooth-on-tooth is reported, and the retract time.
     pub tot_detect_s: f64,
+    /// Dog retract time after a tooth-on-tooth [s].
     pub dog_retract_s: f64,
     /// Attempts per shift before the sequencer gives up (stays in tooth-on-tooth).
     pub max_attempts: u32,
@@ -128,6 +152,7 @@ impl Default for PlantConfig {
 }
 
 impl PlantConfig {
+    /// Check every setting (bad value → [`PlantError::Config`] naming it).
     pub fn validate(&self) -> Result<(), PlantError> {
         let pos = |field, value: f64| {
             if value.is_finite() && value > 0.0 {
@@ -203,6 +228,7 @@ impl PlantConfig {
 pub struct PlantInputs {
     /// Countershaft brake solenoid duty 0 … 1.
     pub duty: f64,
+    /// Dog enable: the sliding dog may move.
     pub dog_enable: bool,
     /// Gear requested by the shift console (0 = neutral).
     pub requested_gear: u8,
@@ -211,8 +237,11 @@ pub struct PlantInputs {
 /// Sensor and status outputs (the GBX_SENSORS / GBX_STATUS signals, in SI units).
 #[derive(Debug, Clone, PartialEq, Default)]
 pub struct PlantOutputs {
+    /// Plant time [s].
     pub t_s: f64,
+    /// Input shaft speed [rad/s].
     pub w_is_rad_s: f64,
+    /// Output shaft speed [rad/s].
     pub w_os_rad_s: f64,
     /// Chamber pressure (absolute) if a sensor is fitted.
     pub p_sensor_pa: Option<f64>,
@@ -220,13 +249,19 @@ pub struct PlantOutputs {
     pub clutch_pos_pct: f64,
     /// Gear the sequencer is shifting to (0 = neutral).
     pub requested_gear: u8,
+    /// Gear engaged (0 = neutral).
     pub current_gear: u8,
+    /// The sequencer's shift phase.
     pub phase: ShiftPhase,
+    /// The split actuator is moving.
     pub split_shifting: bool,
+    /// The range actuator is moving.
     pub range_shifting: bool,
     /// −1 … 1, 0 = neutral.
     pub main_pos: f64,
+    /// −1 (low split) … 1 (high split).
     pub split_pos: f64,
+    /// −1 (low range) … 1 (high range).
     pub range_pos: f64,
     /// Set in the step in which the dog reached the faces.
     pub contact: Option<Contact>,
@@ -240,9 +275,19 @@ pub struct PlantOutputs {
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum Initial {
     /// Standing still in neutral, clutch engaged, engine at low idle; split/range in the positions of `gear`.
-    Neutral { gear_positions: u8, w_os_rad_s: f64 },
+    Neutral {
+        /// The gear whose split/range positions are set.
+        gear_positions: u8,
+        /// Output shaft speed [rad/s].
+        w_os_rad_s: f64,
+    },
     /// Driving in `gear` with the clutch engaged at output shaft speed `w_os_rad_s`.
-    InGear { gear: u8, w_os_rad_s: f64 },
+    InGear {
+        /// The gear engaged.
+        gear: u8,
+        /// Output shaft speed [rad/s].
+        w_os_rad_s: f64,
+    },
 }
 
 #[derive(Debug, Clone)]
@@ -318,6 +363,7 @@ fn main_pos_of(p: &Params, g: &Gear) -> f64 {
 }
 
 impl Plant {
+    /// A plant with the physics `p` and settings `cfg` in the initial condition `init` (checks `cfg`).
     pub fn new(p: &Params, cfg: PlantConfig, init: Initial) -> Result<Self, PlantError> {
         cfg.validate()?;
         let idle = p.idle_rad_s();
@@ -376,6 +422,7 @@ impl Plant {
         })
     }
 
+    /// The plant's settings.
     pub fn config(&self) -> &PlantConfig {
         &self.cfg
     }
