@@ -326,7 +326,7 @@ mod tests {
     use dogsync_physics::params::Params;
 
     #[test]
-    fn library_has_the_issue_ids_and_parameter_names() {
+    fn library_has_the_documented_effect_ids_and_parameter_names() {
         let want: &[(&str, &[&str])] = &[
             ("valve_dead_time", &["load_s", "exhaust_s"]),
             ("spring_preload", &["dp_pa"]),
