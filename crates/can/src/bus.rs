@@ -19,33 +19,67 @@ use std::time::{Duration, SystemTime, UNIX_EPOCH};
 /// Bus errors.
 #[derive(Debug, thiserror::Error)]
 pub enum BusError {
+    /// Opening, reading or writing a CAN interface failed.
     #[error("CAN interface {iface}: {source}")]
     Io {
+        /// The interface name.
         iface: String,
+        /// The operating system's error.
         source: std::io::Error,
     },
+    /// The bus has ended: the log is exhausted or every sender is gone (the bus name).
     #[error("bus {0} is closed (end of log or all senders gone)")]
     Closed(String),
+    /// An in-memory receiver fell behind its bus and lost frames.
     #[error("bus {bus}: receiver fell behind and lost {lost} frames")]
-    Overrun { bus: String, lost: u64 },
+    Overrun {
+        /// The bus name.
+        bus: String,
+        /// Frames lost.
+        lost: u64,
+    },
     /// The kernel dropped frames at the socket's full receive queue (SO_RXQ_OVFL); the next
     /// `recv` returns the frame read with this report.
     #[error("CAN interface {iface}: the kernel dropped {lost} received frames (socket receive queue full)")]
-    QueueOverflow { iface: String, lost: u64 },
+    QueueOverflow {
+        /// The interface name.
+        iface: String,
+        /// Frames the kernel dropped.
+        lost: u64,
+    },
+    /// The bus cannot do what was asked (e.g. filters on a log).
     #[error("bus {bus}: {what} is not supported")]
-    Unsupported { bus: String, what: String },
+    Unsupported {
+        /// The bus name.
+        bus: String,
+        /// What was asked.
+        what: String,
+    },
     /// A frame that the socket cannot carry, or read bytes that are no frame.
     #[error("bus {bus}: {reason} is not supported")]
-    Frame { bus: String, reason: ConvertError },
+    Frame {
+        /// The bus name.
+        bus: String,
+        /// What the frame conversion refused.
+        reason: ConvertError,
+    },
+    /// Reading or writing a candump log failed.
     #[error("bus {bus}: {source}")]
-    Candump { bus: String, source: CandumpError },
+    Candump {
+        /// The bus name.
+        bus: String,
+        /// The log's error.
+        source: CandumpError,
+    },
 }
 
 /// A received frame with its timestamp (time since the UNIX epoch; for replayed logs, the
 /// recorded time).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct Received {
+    /// The frame.
     pub frame: Frame,
+    /// Receive time since the UNIX epoch (for a replayed log: the recorded time).
     pub t: Duration,
 }
 
@@ -353,8 +387,11 @@ impl Bus for CandumpBus {
 /// One of the bus implementations, chosen at run time (e.g. from a config's interface name).
 #[allow(clippy::large_enum_variant)]
 pub enum AnyBus {
+    /// A SocketCAN interface.
     SocketCan(SocketCanBus),
+    /// An in-memory bus endpoint.
     Memory(MemoryBus),
+    /// A candump log played back or written.
     Candump(CandumpBus),
 }
 
@@ -472,7 +509,9 @@ impl<B: Bus> Bus for Recorder<B> {
 /// A bus that is recorded or not, chosen at run time (e.g. by a `--record` option): the loop
 /// driving it has one bus type either way.
 pub enum MaybeRecorded<B> {
+    /// The bus itself.
     Plain(B),
+    /// The bus with every frame recorded to a candump log.
     Recorded(Recorder<B>),
 }
 

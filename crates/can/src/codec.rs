@@ -50,60 +50,119 @@ pub enum ValueError {
 /// Codec errors: unknown frames, wrong lengths, bad values, failed protection checks.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum CodecError {
+    /// No DBC message has this frame's identifier.
     #[error("no DBC message matches frame id 0x{id:X}{}", if *.extended { " (29-bit)" } else { " (11-bit)" })]
-    UnknownFrame { id: u32, extended: bool },
+    UnknownFrame {
+        /// The frame's identifier.
+        id: u32,
+        /// Whether it is 29-bit.
+        extended: bool,
+    },
+    /// A remote request or error frame where a data frame is expected.
     #[error("frame 0x{id:X} is a remote request or error frame, not data")]
-    NotData { id: u32 },
+    NotData {
+        /// The frame's identifier.
+        id: u32,
+    },
+    /// The frame's length differs from the message's DBC length.
     #[error("{message} expects {expected} data bytes, frame 0x{id:X} has {got}")]
     WrongLength {
+        /// The message's DBC name.
         message: String,
+        /// The frame's identifier.
         id: u32,
+        /// Data bytes the DBC gives.
         expected: u8,
+        /// Data bytes the frame has.
         got: usize,
     },
+    /// The TSC1-style checksum does not match the frame.
     #[error("{message}: wrong checksum {got} (expected {expected}) in frame 0x{id:X}")]
     BadChecksum {
+        /// The message's DBC name.
         message: String,
+        /// The frame's identifier.
         id: u32,
+        /// Checksum in the frame.
         got: u8,
+        /// Checksum computed from the frame.
         expected: u8,
     },
+    /// The rolling counter repeats the last accepted one.
     #[error("{message}: repeated counter {counter} in frame 0x{id:X}")]
     RepeatedCounter {
+        /// The message's DBC name.
         message: String,
+        /// The frame's identifier.
         id: u32,
+        /// The repeated counter.
         counter: u8,
     },
+    /// The rolling counter is outside the replay window.
     #[error("{message}: counter {counter} after the last accepted {last} (step {step}) {why}, frame 0x{id:X}")]
     CounterOutOfWindow {
+        /// The message's DBC name.
         message: String,
+        /// The frame's identifier.
         id: u32,
+        /// Counter in the frame.
         counter: u8,
+        /// Last accepted counter.
         last: u8,
+        /// Step from the last accepted counter (mod 16).
         step: u8,
+        /// Which window rule it breaks.
         why: WindowViolation,
     },
+    /// A multiplexor value that selects no signal.
     #[error("{message}: multiplexor {signal} = {value} selects no signal (frame 0x{id:X})")]
     UnknownMux {
+        /// The message's DBC name.
         message: String,
+        /// The frame's identifier.
         id: u32,
+        /// The multiplexor signal.
         signal: String,
+        /// Its raw value.
         value: u64,
     },
+    /// No message of this name in the loaded DBC files.
     #[error("no message named {0} in the loaded DBC files")]
     UnknownMessage(String),
+    /// The message has no signal of this name.
     #[error("message {message} has no signal named {signal}")]
-    UnknownSignal { message: String, signal: String },
+    UnknownSignal {
+        /// The message's DBC name.
+        message: String,
+        /// The signal asked for.
+        signal: String,
+    },
+    /// A value cannot be encoded in the signal (not finite, out of range, not representable).
     #[error("message {message} signal {signal}: {reason}")]
     BadValue {
+        /// The message's DBC name.
         message: String,
+        /// The signal.
         signal: String,
+        /// Why the value does not fit.
         reason: ValueError,
     },
+    /// A checksum was given to encode; the codec computes it.
     #[error("message {message}: the checksum is computed by the codec and cannot be given")]
-    ChecksumGiven { message: String },
+    ChecksumGiven {
+        /// The message's DBC name.
+        message: String,
+    },
+    /// Two messages of the loaded DBC files collide.
     #[error("message {a} and {b} both match {what}")]
-    Duplicate { a: String, b: String, what: String },
+    Duplicate {
+        /// The first (message, or message and signal).
+        a: String,
+        /// The second.
+        b: String,
+        /// What both have (a name, an identifier).
+        what: String,
+    },
 }
 
 /// Index of a message in a [`Codec`].
@@ -113,7 +172,9 @@ pub struct MsgId(pub u16);
 /// A (message, signal) pair resolved once for fast access by index.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
 pub struct SigRef {
+    /// The message.
     pub msg: MsgId,
+    /// Index of the signal within the message.
     pub sig: u16,
 }
 
@@ -122,9 +183,13 @@ pub struct SigRef {
 /// counts the accepted frames that restarted the counter sequence.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, serde::Serialize)]
 pub struct RxStats {
+    /// Frames accepted.
     pub accepted: u64,
+    /// Frames with a wrong checksum.
     pub bad_checksum: u64,
+    /// Frames repeating the last accepted counter.
     pub repeated_counter: u64,
+    /// Frames with the wrong length.
     pub wrong_length: u64,
     /// Counter neither repeated nor 1…`max_step` ahead: replayed, or out of order.
     pub out_of_window: u64,
@@ -148,11 +213,26 @@ impl RxStats {
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum WindowViolation {
     /// More than `max_step` ahead.
-    Ahead { max_step: u8 },
+    Ahead {
+        /// Largest step the window accepts.
+        max_step: u8,
+    },
     /// A step of s > 1 sooner than (s − 1) periods + half a period after the last accepted frame.
-    Early { elapsed_ms: f64, needed_ms: f64 },
+    Early {
+        /// Time since the last accepted frame [ms].
+        elapsed_ms: f64,
+        /// Time the step needs [ms].
+        needed_ms: f64,
+    },
     /// After a silence: waiting for `resync_frames` consecutive frames.
-    Resynchronising { silent_ms: f64, have: u8, need: u8 },
+    Resynchronising {
+        /// Length of the silence [ms].
+        silent_ms: f64,
+        /// Consecutive frames so far.
+        have: u8,
+        /// Consecutive frames needed.
+        need: u8,
+    },
 }
 
 impl std::fmt::Display for WindowViolation {
@@ -241,7 +321,9 @@ struct RxState {
 /// Decoded view of one frame; signal values are computed lazily (no allocation).
 #[derive(Debug, Clone, Copy)]
 pub struct Decoded<'a> {
+    /// The message's index in the codec.
     pub id: MsgId,
+    /// The message's DBC definition.
     pub message: &'a MessageDef,
     data: &'a [u8; 64],
 }

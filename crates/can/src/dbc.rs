@@ -9,24 +9,42 @@ use std::path::Path;
 /// Errors loading a DBC file.
 #[derive(Debug, thiserror::Error)]
 pub enum DbcError {
+    /// The file could not be read.
     #[error("cannot read DBC file {path}: {source}")]
     Io {
+        /// The DBC file.
         path: String,
+        /// The operating system's error.
         source: std::io::Error,
     },
+    /// The text is not valid DBC.
     #[error("DBC {origin} does not parse: {reason}")]
-    Parse { origin: String, reason: String },
-    #[error("DBC {origin}: message {message}: {reason}")]
-    Message {
+    Parse {
+        /// The DBC file or text's name.
         origin: String,
-        message: String,
+        /// The parser's message.
         reason: String,
     },
+    /// A message definition is not supported or inconsistent.
+    #[error("DBC {origin}: message {message}: {reason}")]
+    Message {
+        /// The DBC file or text's name.
+        origin: String,
+        /// The message.
+        message: String,
+        /// What is wrong.
+        reason: String,
+    },
+    /// A signal definition is not supported or inconsistent.
     #[error("DBC {origin}: message {message} signal {signal}: {reason}")]
     Signal {
+        /// The DBC file or text's name.
         origin: String,
+        /// The message.
         message: String,
+        /// The signal.
         signal: String,
+        /// What is wrong.
         reason: String,
     },
 }
@@ -56,15 +74,20 @@ pub enum Order {
 /// How raw bits are interpreted.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Kind {
+    /// Unsigned integer.
     Unsigned,
+    /// Two's complement signed integer.
     Signed,
+    /// IEEE 754 single (32 bits).
     F32,
+    /// IEEE 754 double (64 bits).
     F64,
 }
 
 /// Special meaning of a signal for the codec.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Role {
+    /// An ordinary signal.
     Plain,
     /// 4-bit rolling counter at bits 56..60 (TSC1 style).
     Counter,
@@ -76,8 +99,22 @@ pub enum Role {
 /// integers p, o, q, so 0.05·8160 prints as 408, not 408.00000000000006.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum Scale {
-    Rational { p: f64, o: f64, q: f64 },
-    Float { factor: f64, offset: f64 },
+    /// Exact rational scale: physical = (raw · p + o) / q.
+    Rational {
+        /// Integer numerator factor.
+        p: f64,
+        /// Integer offset numerator.
+        o: f64,
+        /// Integer denominator.
+        q: f64,
+    },
+    /// Floating-point scale: physical = raw · factor + offset.
+    Float {
+        /// DBC factor.
+        factor: f64,
+        /// DBC offset.
+        offset: f64,
+    },
 }
 
 impl Scale {
@@ -154,17 +191,25 @@ impl Scale {
 /// One signal with its precomputed layout.
 #[derive(Debug, Clone)]
 pub struct SignalDef {
+    /// Signal name.
     pub name: String,
+    /// Physical unit, as in the DBC.
     pub unit: String,
     /// DBC start bit as written.
     pub start_bit: u16,
+    /// Length in bits.
     pub size: u8,
+    /// Byte order.
     pub order: Order,
+    /// How the raw bits are read.
     pub kind: Kind,
+    /// Raw → physical scale.
     pub scale: Scale,
     /// Physical range from the DBC; `min >= max` means "no range given".
     pub min: f64,
+    /// Upper end of the physical range (see `min`).
     pub max: f64,
+    /// Counter, checksum or plain.
     pub role: Role,
     /// All-ones raw value means "not available" (J1939 convention; see [`na_capable`]).
     pub na_capable: bool,
@@ -174,6 +219,7 @@ pub struct SignalDef {
     /// Present only when signal `selector` (a multiplexor, itself perhaps multiplexed) has a raw
     /// value in one of `ranges` (`SG_MUL_VAL_`, or the single value of `mN`).
     pub mux: Option<MuxCond>,
+    /// This signal is the message's multiplexor.
     pub is_multiplexor: bool,
     /// Mask of `size` low bits.
     pub mask: u64,
@@ -355,13 +401,17 @@ impl SignalDef {
 /// One message with its signals.
 #[derive(Debug, Clone)]
 pub struct MessageDef {
+    /// Message name.
     pub name: String,
     /// Identifier without the DBC extended flag.
     pub id: u32,
+    /// 29-bit (extended) identifier.
     pub extended: bool,
     /// Payload length in bytes.
     pub size: u8,
+    /// Transmitting node, if the DBC names one.
     pub transmitter: Option<String>,
+    /// The signals, in DBC order.
     pub signals: Vec<SignalDef>,
     /// Index of the multiplexor signal, if any.
     pub multiplexor: Option<usize>,

@@ -16,8 +16,14 @@ use std::time::Duration;
 /// Errors of the fault layer.
 #[derive(Debug, thiserror::Error)]
 pub enum FaultError {
+    /// A fault probability outside [0, 1].
     #[error("fault probability {name} = {p} must be in [0, 1]")]
-    Probability { name: &'static str, p: f64 },
+    Probability {
+        /// Which probability.
+        name: &'static str,
+        /// Its value.
+        p: f64,
+    },
 }
 
 /// The kinds of fault.
@@ -80,6 +86,7 @@ impl FaultCounts {
 /// Random fault configuration: each frame gets at most one fault, kind `k` with probability `p[k]`.
 #[derive(Debug, Clone)]
 pub struct FaultConfig {
+    /// Probability of each [`FaultKind`], in declaration order; their sum at most 1.
     pub p: [f64; 9],
     /// Delay of [`FaultKind::Delay`].
     pub delay: Duration,
@@ -306,6 +313,7 @@ impl FaultInjector {
 pub struct Delivered {
     /// When the reader got it: time since the bus's start instant (tokio clock).
     pub t: Duration,
+    /// The frame as delivered.
     pub frame: Frame,
     /// The fault that produced this frame (`None`: the original, unchanged; the first copy of a
     /// [`FaultKind::Duplicate`] is the original, the second is tagged `Duplicate`; a frame
@@ -320,13 +328,16 @@ pub type Script = Box<dyn FnMut(Duration, &Frame) -> Option<Option<FaultKind>> +
 /// The state a test shares with the [`FaultBus`]es it created (behind [`FaultHandle`]): the
 /// injector, which frames it may touch, a script, the interface state, and the delivery log.
 pub struct FaultControl {
+    /// The random fault injector.
     pub injector: FaultInjector,
     /// Identifiers whose frames get faults; the others pass unchanged (empty: every frame).
     pub ids: Vec<u32>,
+    /// A script that overrides the injector per frame.
     pub script: Option<Script>,
     /// The interface is down: received frames are lost (counted in `lost_down`) and sends fail
     /// with `ENETDOWN`, as on a SocketCAN interface that was set down.
     pub down: bool,
+    /// Frames lost while the interface was down.
     pub lost_down: u64,
     /// Every frame delivered to the reader, in order.
     pub log: Vec<Delivered>,

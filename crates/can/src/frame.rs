@@ -6,14 +6,32 @@
 /// Errors building a [`Frame`].
 #[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
 pub enum FrameError {
+    /// The identifier does not fit its format (11 or 29 bits).
     #[error("identifier 0x{id:X} does not fit in {bits} bits")]
-    IdTooLarge { id: u32, bits: u8 },
+    IdTooLarge {
+        /// The identifier.
+        id: u32,
+        /// Bits of its format (11 or 29).
+        bits: u8,
+    },
+    /// More than 8 data bytes in a classic frame.
     #[error("{len} data bytes is too long for a classic CAN frame (max 8)")]
-    ClassicTooLong { len: usize },
+    ClassicTooLong {
+        /// Data bytes given.
+        len: usize,
+    },
+    /// A length CAN FD does not have.
     #[error("{len} data bytes is not a CAN FD length (0-8, 12, 16, 20, 24, 32, 48, 64)")]
-    BadFdLength { len: usize },
+    BadFdLength {
+        /// Data bytes given.
+        len: usize,
+    },
+    /// A remote request with a DLC above 8.
     #[error("remote request DLC {dlc} is larger than 8")]
-    BadRtrDlc { dlc: u8 },
+    BadRtrDlc {
+        /// The DLC given.
+        dlc: u8,
+    },
 }
 
 /// Maximum payload of a CAN FD frame.

@@ -21,29 +21,51 @@ use std::collections::BTreeMap;
 /// Why a frame did not pass (or why a gate configuration is invalid).
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum Rejection {
+    /// The frame's PGN, source address or destination is not allowlisted.
     #[error("frame 0x{id:X} is not on the TX allowlist ({reason})")]
-    NotAllowed { id: u32, reason: &'static str },
+    NotAllowed {
+        /// The frame's identifier.
+        id: u32,
+        /// What is not allowlisted.
+        reason: &'static str,
+    },
+    /// The frame's length is not the allowlisted one.
     #[error("{message}: {got} data bytes, the allowlist requires {want}")]
     WrongLength {
+        /// The message's DBC name.
         message: String,
+        /// Data bytes the frame has.
         got: usize,
+        /// Data bytes the allowlist requires.
         want: u8,
     },
+    /// A signal value is outside its limit (or "not available" where that is refused).
     #[error("{message}: {signal} = {value:?} is outside the limit [{min}, {max}]")]
     OutOfLimits {
+        /// The message's DBC name.
         message: String,
+        /// The signal.
         signal: String,
+        /// The value (None: not available).
         value: Option<f64>,
+        /// Lower limit.
         min: f64,
+        /// Upper limit.
         max: f64,
     },
+    /// An actuating signal leaves its safe value without the permit.
     #[error("{message}: {signal} must be at its safe value {safe}: {why}")]
     Unsafe {
+        /// The message's DBC name.
         message: String,
+        /// The signal.
         signal: String,
+        /// Its safe value.
         safe: f64,
+        /// Why actuation is not permitted (the permit's reason).
         why: String,
     },
+    /// The gate configuration is invalid (names the rule).
     #[error("gate configuration: {0}")]
     Config(String),
 }
@@ -66,9 +88,13 @@ pub struct AllowRule {
 #[derive(Debug, Clone, serde::Deserialize, serde::Serialize)]
 #[serde(deny_unknown_fields)]
 pub struct LimitRule {
+    /// DBC message name.
     pub message: String,
+    /// Signal name.
     pub signal: String,
+    /// Lower limit (physical value).
     pub min: f64,
+    /// Upper limit (physical value).
     pub max: f64,
     /// Let the "not available" pattern through (default: rejected).
     #[serde(default)]
@@ -79,6 +105,7 @@ pub struct LimitRule {
 #[derive(Debug, Clone, serde::Deserialize, serde::Serialize)]
 #[serde(deny_unknown_fields)]
 pub struct SafeRule {
+    /// DBC message name.
     pub message: String,
     /// Signal → safe physical value (e.g. CsbSolenoidDuty = 0, DogEnable = 0), enforced while safe.
     pub values: BTreeMap<String, f64>,
@@ -91,9 +118,12 @@ pub struct SafeRule {
 #[derive(Debug, Clone, serde::Deserialize, serde::Serialize)]
 #[serde(deny_unknown_fields)]
 pub struct GateConfig {
+    /// The allowlisted messages; nothing else passes.
     pub allow: Vec<AllowRule>,
+    /// Value limits.
     #[serde(default)]
     pub limits: Vec<LimitRule>,
+    /// Safe contents of the actuating messages.
     #[serde(default)]
     pub safe: Vec<SafeRule>,
 }
@@ -156,7 +186,9 @@ type SafeTemplate = (Vec<(SignalDef, u64, f64, u8)>, Frame);
 /// `why` says why the others may not (the refusal's text).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct Permit {
+    /// Bits of the actuating signals that may leave their safe value.
     pub allow: u8,
+    /// Why the others may not (shown in the refusal).
     pub why: &'static str,
 }
 
@@ -191,8 +223,11 @@ struct Rule {
 /// Per-rule counts.
 #[derive(Debug, Clone, PartialEq, Eq, serde::Serialize)]
 pub struct GateStats {
+    /// DBC message name of the rule.
     pub message: String,
+    /// Frames passed.
     pub passed: u64,
+    /// Frames refused.
     pub rejected: u64,
 }
 

@@ -40,11 +40,17 @@ pub mod class {
 
 /// Controller status bits: data\[1\] of a [`class::CONTROLLER`] error frame.
 pub mod ctrl {
+    /// The controller's receive buffer overflowed.
     pub const RX_OVERFLOW: u8 = 0x01;
+    /// The controller's transmit buffer overflowed.
     pub const TX_OVERFLOW: u8 = 0x02;
+    /// Receive error counter reached the warning level (96).
     pub const RX_WARNING: u8 = 0x04;
+    /// Transmit error counter reached the warning level (96).
     pub const TX_WARNING: u8 = 0x08;
+    /// Receive error counter reached error-passive (128).
     pub const RX_PASSIVE: u8 = 0x10;
+    /// Transmit error counter reached error-passive (128).
     pub const TX_PASSIVE: u8 = 0x20;
     /// Recovered to error-active.
     pub const ACTIVE: u8 = 0x40;
@@ -111,13 +117,18 @@ impl ErrorFrame {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum ControllerState {
+    /// Normal operation: both error counters below 96.
     ErrorActive,
+    /// An error counter at or above 96.
     ErrorWarning,
+    /// An error counter at or above 128: the controller sends only passive error flags.
     ErrorPassive,
+    /// The transmit error counter passed 255: the controller is off the bus.
     BusOff,
 }
 
 impl ControllerState {
+    /// The state as logs name it: `error-active`, `error-warning`, `error-passive`, `bus-off`.
     pub fn name(self) -> &'static str {
         match self {
             ControllerState::ErrorActive => "error-active",
@@ -132,7 +143,10 @@ impl ControllerState {
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Cause {
     /// An error frame reported the new state (with the controller's error counters if it had them).
-    ErrorFrame { counters: Option<(u8, u8)> },
+    ErrorFrame {
+        /// The controller's (transmit, receive) error counters (data[6], data[7]), if reported.
+        counters: Option<(u8, u8)>,
+    },
     /// The controller reported its restart after a bus-off.
     Restarted,
     /// Frames kept arriving for [`BusHealth::hold`] after the bus-off without a restart report.
@@ -144,8 +158,11 @@ pub enum Cause {
 /// A state change: worth one log line.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct Transition {
+    /// State before.
     pub from: ControllerState,
+    /// State after.
     pub to: ControllerState,
+    /// What made it change.
     pub cause: Cause,
 }
 
@@ -153,8 +170,11 @@ pub struct Transition {
 /// and once in every class it carries).
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, serde::Serialize)]
 pub struct ErrorCounts {
+    /// Error frames received.
     pub error_frames: u64,
+    /// Error frames reporting bus-off.
     pub bus_off: u64,
+    /// Error frames reporting a restart after bus-off.
     pub restarts: u64,
     /// Entries into error-passive (RX or TX).
     pub error_passive: u64,
@@ -162,11 +182,17 @@ pub struct ErrorCounts {
     pub error_warning: u64,
     /// Frames lost in the controller (RX/TX buffer overflow).
     pub controller_overflow: u64,
+    /// Error frames with the protocol-violation class (bit, form, stuff errors …).
     pub protocol_violations: u64,
+    /// Error frames with the bus-error class.
     pub bus_errors: u64,
+    /// Error frames with the lost-arbitration class.
     pub lost_arbitration: u64,
+    /// Error frames with the no-acknowledgement class.
     pub no_ack: u64,
+    /// Error frames with the transmit-timeout class.
     pub tx_timeouts: u64,
+    /// Error frames with the transceiver class (CAN_H / CAN_L wiring).
     pub transceiver: u64,
 }
 
@@ -218,15 +244,19 @@ impl BusHealth {
             hold,
         }
     }
+    /// The controller's current state.
     pub fn state(&self) -> ControllerState {
         self.state
     }
+    /// Whether the controller is bus-off.
     pub fn is_bus_off(&self) -> bool {
         self.state == ControllerState::BusOff
     }
+    /// What the error frames reported so far.
     pub fn counts(&self) -> &ErrorCounts {
         &self.counts
     }
+    /// How long frames must keep arriving after a bus-off before the bus counts as recovered.
     pub fn hold(&self) -> Duration {
         self.hold
     }

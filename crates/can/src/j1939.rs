@@ -10,14 +10,29 @@ use std::time::Duration;
 /// Errors of the J1939 layer.
 #[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
 pub enum J1939Error {
+    /// A priority outside 0..=7.
     #[error("priority {0} is out of range 0..=7")]
     Priority(u8),
+    /// A PGN wider than 18 bits.
     #[error("PGN 0x{0:X} is out of range (18 bits)")]
     Pgn(u32),
+    /// A PDU1 PGN whose low byte is not 0.
     #[error("PGN 0x{pgn:X} is PDU1 (PF < 240), so its low byte must be 0, not 0x{low:02X}")]
-    Pdu1LowByte { pgn: u32, low: u8 },
+    Pdu1LowByte {
+        /// The PGN.
+        pgn: u32,
+        /// Its low byte.
+        low: u8,
+    },
+    /// A destination address on a PDU2 (broadcast) PGN.
     #[error("PGN 0x{pgn:X} is PDU2 (broadcast), it cannot take destination address 0x{da:02X}")]
-    Pdu2Destination { pgn: u32, da: u8 },
+    Pdu2Destination {
+        /// The PGN.
+        pgn: u32,
+        /// The destination address.
+        da: u8,
+    },
+    /// A preferred address that cannot be claimed (0xFE, 0xFF).
     #[error("preferred address 0x{0:02X} cannot be claimed: 0xFE is the null and 0xFF the global address (a claimable address is 0x00–0xFD)")]
     NotClaimable(u8),
 }
@@ -203,7 +218,12 @@ pub enum ClaimState {
     /// `start` not yet called.
     Idle,
     /// Claim sent for `addr` at `since`; contention window (250 ms) open.
-    Claiming { addr: u8, since: Duration },
+    Claiming {
+        /// The address being claimed.
+        addr: u8,
+        /// When the claim was sent.
+        since: Duration,
+    },
     /// Address held.
     Claimed(u8),
     /// Lost every candidate address; sent Cannot Claim from the null address.

@@ -46,6 +46,7 @@
 //! assert_eq!(io_codec.receive(&safe.frame).unwrap().get("CsbSolenoidDuty"), Some(Some(0.0)));
 //! # });
 //! ```
+#![warn(missing_docs)]
 pub mod bus;
 pub mod candump;
 pub mod codec;
@@ -65,8 +66,10 @@ pub use frame::Frame;
 /// Errors that combine the layers (loading a codec from files).
 #[derive(Debug, thiserror::Error)]
 pub enum CanError {
+    /// A DBC file could not be loaded.
     #[error(transparent)]
     Dbc(#[from] dbc::DbcError),
+    /// The loaded DBC files do not make a valid codec.
     #[error(transparent)]
     Codec(#[from] codec::CodecError),
 }

@@ -24,57 +24,77 @@ pub const IO_UNIT_SA: u8 = 0x80;
 /// EEC1: engine speed.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct Eec1 {
+    /// Engine speed [rpm].
     pub engine_rpm: Option<f64>,
 }
 
 /// CCVS1: wheel-based vehicle speed.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct Ccvs1 {
+    /// Wheel-based vehicle speed [km/h].
     pub speed_kmh: Option<f64>,
 }
 
 /// TC1: the shift console's requested gear (0 = neutral, negative = reverse).
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct Tc1 {
+    /// Requested gear (0 = neutral, negative = reverse).
     pub requested_gear: Option<i16>,
 }
 
 /// ETC1: shift in process, transmission output and input shaft speeds.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct Etc1 {
+    /// Shift in process: 0 no, 1 yes.
     pub shift_in_process: Option<u8>,
+    /// Transmission output shaft speed [rpm].
     pub output_rpm: Option<f64>,
+    /// Transmission input shaft speed [rpm].
     pub input_rpm: Option<f64>,
 }
 
 /// ETC2: selected gear, actual ratio, current gear.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct Etc2 {
+    /// Selected gear (the gear being shifted to; 0 = neutral).
     pub selected_gear: Option<i16>,
+    /// Actual ratio, input / output shaft speed.
     pub actual_ratio: Option<f64>,
+    /// Current gear (0 = neutral).
     pub current_gear: Option<i16>,
 }
 
 /// GBX_SENSORS: shaft speeds, chamber pressure (None: no sensor fitted), clutch position.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct GbxSensors {
+    /// Input shaft speed [rpm].
     pub input_rpm: Option<f64>,
+    /// Output shaft speed [rpm].
     pub output_rpm: Option<f64>,
+    /// Brake chamber pressure [kPa, absolute] (None: no sensor fitted).
     pub chamber_kpa: Option<f64>,
+    /// Clutch position [%] (0 engaged … 100 open).
     pub clutch_pct: Option<f64>,
 }
 
 /// GBX_STATUS: the I/O unit's shift sequencer.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct GbxStatus {
+    /// Gear the sequencer is shifting to (0 = neutral).
     pub requested_gear: Option<i16>,
+    /// Gear engaged (0 = neutral).
     pub current_gear: Option<i16>,
     /// ShiftPhase code (contract table; 15 = n/a → None).
     pub shift_phase: Option<u8>,
+    /// The split actuator is moving.
     pub split_shifting: Option<bool>,
+    /// The range actuator is moving.
     pub range_shifting: Option<bool>,
+    /// Main shift position, −1 … 1 (0 = neutral).
     pub main_position: Option<f64>,
+    /// Split position, −1 (low) … 1 (high).
     pub split_position: Option<f64>,
+    /// Range position, −1 (low) … 1 (high).
     pub range_position: Option<f64>,
 }
 
@@ -109,22 +129,34 @@ impl CsbCmd {
 /// GW_SYNC_STATUS: estimated chamber pressure, mismatch speed, current t_sync.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct SyncStatus {
+    /// Observer estimate of the chamber pressure [kPa, absolute].
     pub est_chamber_kpa: Option<f64>,
+    /// Mismatch speed with the requested gear's ratios [rad/s] (None in neutral).
     pub mismatch_rad_s: Option<f64>,
+    /// The moving sub-algorithm's current t_sync [ms].
     pub sync_time_ms: Option<f64>,
 }
 
 /// A decoded contract message.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum Msg {
+    /// EEC1 (engine).
     Eec1(Eec1),
+    /// CCVS1 (vehicle speed).
     Ccvs1(Ccvs1),
+    /// TC1 (shift console).
     Tc1(Tc1),
+    /// ETC1 (gateway, vehicle bus).
     Etc1(Etc1),
+    /// ETC2 (gateway, vehicle bus).
     Etc2(Etc2),
+    /// GBX_SENSORS (I/O unit).
     Sensors(GbxSensors),
+    /// GBX_STATUS (I/O unit).
     Status(GbxStatus),
+    /// GW_CSB_CMD (gateway, gearbox bus).
     Cmd(CsbCmd),
+    /// GW_SYNC_STATUS (gateway, gearbox bus).
     SyncStatus(SyncStatus),
 }
 
@@ -132,14 +164,23 @@ pub enum Msg {
 /// contract puts it on.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Kind {
+    /// EEC1.
     Eec1,
+    /// CCVS1.
     Ccvs1,
+    /// TC1.
     Tc1,
+    /// ETC1.
     Etc1,
+    /// ETC2.
     Etc2,
+    /// GBX_SENSORS.
     Sensors,
+    /// GBX_STATUS.
     Status,
+    /// GW_CSB_CMD.
     Cmd,
+    /// GW_SYNC_STATUS.
     SyncStatus,
 }
 
@@ -206,6 +247,7 @@ struct Sig {
 /// The contract messages over a codec.
 #[derive(Debug, Clone)]
 pub struct Wire {
+    /// The DBC-driven codec underneath (counters, replay windows, statistics).
     pub codec: Codec,
     ids: Ids,
     sig: Sig,
@@ -433,16 +475,19 @@ impl Wire {
         f.is_extended() && self.codec.lookup(f.id(), true) == Some(self.ids.tc1)
     }
 
+    /// Encode EEC1 from source address `sa`.
     pub fn encode_eec1(&mut self, sa: u8, m: &Eec1) -> Result<Frame, CodecError> {
         self.codec
             .encode_from("EEC1", sa, &[("EngSpeed", m.engine_rpm)])
     }
 
+    /// Encode CCVS1 from source address `sa`.
     pub fn encode_ccvs1(&mut self, sa: u8, m: &Ccvs1) -> Result<Frame, CodecError> {
         self.codec
             .encode_from("CCVS1", sa, &[("WheelBasedVehicleSpeed", m.speed_kmh)])
     }
 
+    /// Encode TC1 from source address `sa`.
     pub fn encode_tc1(&mut self, sa: u8, m: &Tc1) -> Result<Frame, CodecError> {
         self.codec.encode_from(
             "TC1",
@@ -451,6 +496,7 @@ impl Wire {
         )
     }
 
+    /// Encode ETC1 from source address `sa`.
     pub fn encode_etc1(&mut self, sa: u8, m: &Etc1) -> Result<Frame, CodecError> {
         self.codec.encode_from(
             "ETC1",
@@ -463,6 +509,7 @@ impl Wire {
         )
     }
 
+    /// Encode ETC2 from source address `sa`.
     pub fn encode_etc2(&mut self, sa: u8, m: &Etc2) -> Result<Frame, CodecError> {
         self.codec.encode_from(
             "ETC2",
@@ -478,6 +525,7 @@ impl Wire {
         )
     }
 
+    /// Encode GBX_SENSORS from source address `sa` (counter and checksum filled in).
     pub fn encode_sensors(&mut self, sa: u8, m: &GbxSensors) -> Result<Frame, CodecError> {
         self.codec.encode_from(
             "GBX_SENSORS",
@@ -494,6 +542,7 @@ impl Wire {
         )
     }
 
+    /// Encode GBX_STATUS from source address `sa` (counter and checksum filled in).
     pub fn encode_status(&mut self, sa: u8, m: &GbxStatus) -> Result<Frame, CodecError> {
         let pos = |p: Option<f64>| p.map(|x| x.clamp(-1.25, 1.25));
         self.codec.encode_from(
@@ -512,6 +561,7 @@ impl Wire {
         )
     }
 
+    /// Encode GW_CSB_CMD from source address `sa` (counter and checksum filled in).
     pub fn encode_cmd(&mut self, sa: u8, m: &CsbCmd) -> Result<Frame, CodecError> {
         self.codec.encode_from(
             "GW_CSB_CMD",
@@ -525,6 +575,7 @@ impl Wire {
         )
     }
 
+    /// Encode GW_SYNC_STATUS from source address `sa` (counter and checksum filled in).
     pub fn encode_sync_status(&mut self, sa: u8, m: &SyncStatus) -> Result<Frame, CodecError> {
         self.codec.encode_from(
             "GW_SYNC_STATUS",
