@@ -14,14 +14,31 @@ use std::time::Duration;
 /// candump errors.
 #[derive(Debug, thiserror::Error)]
 pub enum CandumpError {
+    /// A line is malformed.
     #[error("line {line}: {reason}")]
-    Line { line: u64, reason: LineError },
+    Line {
+        /// Line number, 1-based.
+        line: u64,
+        /// What is wrong.
+        reason: LineError,
+    },
+    /// A line exceeds the line cap.
     #[error("line {line}: longer than the {cap}-byte line cap")]
-    TooLong { line: u64, cap: usize },
+    TooLong {
+        /// Line number, 1-based.
+        line: u64,
+        /// The cap [bytes].
+        cap: usize,
+    },
+    /// Reading the log failed.
     #[error("reading candump log: {0}")]
     Io(#[from] std::io::Error),
+    /// An interface name that is empty or longer than 15 bytes.
     #[error("interface name {name:?} is empty or longer than 15 bytes")]
-    IfName { name: String },
+    IfName {
+        /// The name.
+        name: String,
+    },
 }
 
 /// Why one candump line (or one `ID#DATA` frame text) does not parse; the texts quoted are the
@@ -169,7 +186,9 @@ impl std::fmt::Display for IfName {
 pub struct Record {
     /// Timestamp as recorded (absolute for `-l`; screen form has one only with `-t…`).
     pub t: Option<Duration>,
+    /// The interface the frame was on.
     pub iface: IfName,
+    /// The frame.
     pub frame: Frame,
     /// Which form the line was in.
     pub form: Form,
@@ -698,7 +717,9 @@ impl Default for ReadOptions {
 /// What a reader has seen so far.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, serde::Serialize)]
 pub struct ReadStats {
+    /// Lines read.
     pub lines: u64,
+    /// Frames parsed.
     pub records: u64,
     /// Malformed lines skipped (lenient mode).
     pub skipped: u64,

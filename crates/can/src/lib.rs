@@ -1,12 +1,28 @@
-//! CAN layer: frames, J1939 identifiers and address claim, DBC-driven codec, candump logs,
-//! the async bus trait with SocketCAN / in-memory / candump implementations, and the TX safety gate.
+//! CAN layer: frames, J1939 identifiers and address claim, the DBC-driven codec, CAN log files
+//! (candump, ASC, BLF, MF4), the async bus trait with SocketCAN / in-memory / candump
+//! implementations, controller health, and the TX safety gate.
 //!
-//! May use `dogsync-base` only (no physics): the layer every daemon, recording tool and diagnosis
-//! sits on. `wire` is the typed view of the contract messages; `fault` injects bus faults for tests.
+//! May use `dogsync-base` only (no physics, no synchronizer): the layer every daemon, recording tool
+//! and diagnosis sits on. Pure core — no tokio, no sockets, time is an argument: `frame`, `j1939`,
+//! `dbc`, `codec`, `wire`, `candump` and `logfmt` (parsing and formatting), `gate`, `health`,
+//! `schedule`. The I/O shell: `bus` (tokio, SocketCAN) and `fault` (a fault-injecting bus for tests).
 //!
-//! Pure core: `frame`, `j1939`, `dbc`, `codec`, `candump` (parsing/formatting), `gate`, `health`
-//! (controller state from error frames, kernel queue drops) — no tokio, no
-//! sockets, time is an argument. `bus` is the I/O shell.
+//! Read first: [`Codec`] (`Codec::contract()`, `receive`, `encode`), [`wire::Wire`] (the typed
+//! contract messages over it), [`gate::Gate`] with [`gate::Permit`], and the [`bus::Bus`] trait.
+//!
+//! - [`frame`]: [`Frame`], classic and FD, 11/29-bit.
+//! - [`j1939`]: identifiers (priority, PGN, addresses), NAME, [`j1939::AddressClaimer`].
+//! - [`dbc`]: DBC files → [`dbc::MessageDef`] / [`dbc::SignalDef`] with precomputed layouts.
+//! - [`codec`]: decode and encode by DBC, rolling counters, TSC1 checksums, replay windows,
+//!   per-message [`codec::RxStats`].
+//! - [`wire`]: [`wire::Msg`] and the per-message structs of shared/spec/can-interface.md.
+//! - [`gate`]: the TX safety gate (allowlist, limits, safe values unless permitted).
+//! - [`health`]: the controller's state from SocketCAN error frames, kernel queue drops.
+//! - [`candump`]: candump's log and screen forms ([`candump::Record`]); [`logfmt`]: ASC, BLF, MF4,
+//!   format detection and [`logfmt::LogReader`] / [`logfmt::LogWriter`] over all four.
+//! - [`schedule`]: drift-free playback timing of a log.
+//! - [`bus`]: [`bus::Bus`], `SocketCanBus`, `VirtualBus`, `CandumpBus`, the `Recorder`.
+//! - [`fault`]: the sans-IO [`fault::FaultInjector`] and [`fault::FaultBus`] around any bus, for tests.
 //!
 //! A gateway cycle in miniature (in-memory buses; the same code runs on `SocketCanBus`):
 //! ```

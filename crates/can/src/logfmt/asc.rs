@@ -198,6 +198,7 @@ enum Line {
 }
 
 impl<R: BufRead> Reader<R> {
+    /// A reader of ASC text from `inner`; `strict` fails on the first malformed line instead of skipping it; `channels` maps channel numbers to interface names.
     pub fn new(inner: R, strict: bool, channels: ChannelMap) -> Reader<R> {
         Reader {
             inner,
@@ -215,9 +216,11 @@ impl<R: BufRead> Reader<R> {
             cache: None,
         }
     }
+    /// What the reader has seen so far.
     pub fn stats(&self) -> ReadStats {
         self.stats
     }
+    /// The first malformed lines skipped (lenient mode), with the reason.
     pub fn first_errors(&self) -> &[String] {
         &self.first_errors
     }
@@ -576,6 +579,7 @@ pub struct Writer<W: Write> {
 }
 
 impl<W: Write> Writer<W> {
+    /// A writer of ASC text to `out`; `channels` maps interface names to channel numbers.
     pub fn new(out: W, channels: ChannelMap) -> Writer<W> {
         Writer {
             out,
@@ -598,6 +602,7 @@ impl<W: Write> Writer<W> {
         Ok(start)
     }
 
+    /// Append the frame `f` seen on `iface` at `t` (since the UNIX epoch).
     pub fn write(&mut self, t: Duration, iface: IfName, f: &Frame) -> Result<(), LogError> {
         check_vector_time(Format::Asc, t)?;
         let start = match self.start {
@@ -671,6 +676,7 @@ impl<W: Write> Writer<W> {
         self.out
     }
 
+    /// Write the trailer and flush; later calls do nothing.
     pub fn finish(&mut self) -> Result<(), LogError> {
         if self.finished {
             return Ok(());

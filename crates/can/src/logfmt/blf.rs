@@ -178,6 +178,7 @@ impl<R: Read> Reader<R> {
         })
     }
 
+    /// What the reader has seen so far.
     pub fn stats(&self) -> ReadStats {
         self.stats
     }
@@ -547,6 +548,7 @@ pub struct Writer<W: Write + Seek> {
 }
 
 impl<W: Write + Seek> Writer<W> {
+    /// A writer of BLF to `out`; `channels` maps interface names to channel numbers.
     pub fn new(mut out: W, channels: ChannelMap) -> Result<Writer<W>, LogError> {
         out.write_all(&[0u8; FILE_HEADER_SIZE])?;
         Ok(Writer {
@@ -562,6 +564,7 @@ impl<W: Write + Seek> Writer<W> {
         })
     }
 
+    /// Append the frame `f` seen on `iface` at `t` (since the UNIX epoch).
     pub fn write(&mut self, t: Duration, iface: IfName, f: &Frame) -> Result<(), LogError> {
         check_vector_time(Format::Blf, t)?;
         let start = *self
@@ -667,6 +670,7 @@ impl<W: Write + Seek> Writer<W> {
         Ok(())
     }
 
+    /// Write the last container and the header's counts and flush; later calls do nothing.
     pub fn finish(&mut self) -> Result<(), LogError> {
         if self.finished {
             return Ok(());

@@ -370,6 +370,7 @@ pub struct Reader {
 }
 
 impl Reader {
+    /// A reader over the whole MF4 file in `buf`; `channels` maps channel numbers to interface names.
     pub fn new(buf: &[u8], channels: ChannelMap) -> Result<Reader, LogError> {
         let (recs, err) = read_all(buf, &channels)?;
         Ok(Reader {
@@ -382,6 +383,7 @@ impl Reader {
             pending_err: err,
         })
     }
+    /// What the reader has seen so far.
     pub fn stats(&self) -> ReadStats {
         self.stats
     }
@@ -920,6 +922,7 @@ pub struct Writer<W: Write + Seek> {
 }
 
 impl<W: Write + Seek> Writer<W> {
+    /// A writer of MF4 to `out`; `channels` maps interface names to channel numbers.
     pub fn new(mut out: W, channels: ChannelMap) -> Result<Writer<W>, LogError> {
         let mut o = Out { buf: Vec::new() };
         // identification block (unfinished until finish())
@@ -1033,6 +1036,7 @@ impl<W: Write + Seek> Writer<W> {
         })
     }
 
+    /// Append the frame `f` seen on `iface` at `t` (since the UNIX epoch).
     pub fn write(&mut self, t: Duration, iface: IfName, f: &Frame) -> Result<(), LogError> {
         if t.as_nanos() > u64::MAX as u128 {
             return Err(LogError::Unsupported {
@@ -1105,6 +1109,7 @@ impl<W: Write + Seek> Writer<W> {
         self.patch()
     }
 
+    /// Complete the blocks (sizes, links) and flush; later calls do nothing.
     pub fn finish(&mut self) -> Result<(), LogError> {
         if self.finished {
             return Ok(());
@@ -1138,6 +1143,7 @@ impl<W: Write + Seek> Writer<W> {
         Ok(())
     }
 
+    /// The underlying writer.
     pub fn into_inner(self) -> W {
         self.out
     }

@@ -87,9 +87,13 @@ pub struct OpenOptions {
 
 /// A reader over any of the formats.
 pub enum LogReader {
+    /// A candump log.
     Candump(candump::Reader<Box<dyn BufRead + Send>>),
+    /// A Vector ASC log.
     Asc(asc::Reader<BufReader<std::fs::File>>),
+    /// A Vector BLF log.
     Blf(blf::Reader<BufReader<std::fs::File>>),
+    /// An ASAM MDF 4 (MF4) log.
     Mf4(mf4::Reader),
 }
 
@@ -234,9 +238,13 @@ impl Iterator for Log {
 
 /// A log writer for any of the formats.
 pub enum LogWriter {
+    /// A candump log.
     Candump(candump::Writer),
+    /// A Vector ASC log.
     Asc(asc::Writer<std::io::BufWriter<std::fs::File>>),
+    /// A Vector BLF log.
     Blf(blf::Writer<std::io::BufWriter<std::fs::File>>),
+    /// An ASAM MDF 4 (MF4) log.
     Mf4(mf4::Writer<std::fs::File>),
 }
 
