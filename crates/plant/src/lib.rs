@@ -10,7 +10,7 @@
 //!
 //! - here: [`Plant`] with its sequencer, shafts, clutch and actuators.
 //! - [`dog`]: the sliding dog's free fly and face contact ([`Contact`], one per attempt).
-//! - [`bench`]: the bench-session generator (`dogsync bench-session`): a scenario file
+//! - [`bench`](mod@bench): the bench-session generator (`dogsync bench-session`): a scenario file
 //!   ([`bench::BenchConfig`]) with true parameters and hidden effects → [`bench::BenchFrame`]s.
 //! - `effects` (private): the hidden effects integrated on 0.1 ms sub-steps when any is switched on
 //!   in [`PlantConfig::effects`].
