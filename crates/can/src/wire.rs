@@ -616,20 +616,35 @@ fn clamp_speed(rpm: f64) -> f64 {
 pub enum BenchFrame {
     /// GBX_SENSORS.
     Sensors {
+        /// Sample time [s].
         t_s: f64,
+        /// Input shaft speed [rpm].
         input_rpm: f64,
+        /// Output shaft speed [rpm].
         output_rpm: f64,
         /// None: no sensor fitted (0xFFFF on the wire).
         pressure_kpa: Option<f64>,
+        /// Clutch position [%] (0 engaged … 100 open).
         clutch_pct: f64,
     },
     /// GBX_STATUS (neutral, split position).
-    Status { t_s: f64, split_high: bool },
+    Status {
+        /// Frame time [s].
+        t_s: f64,
+        /// High split (even gears) instead of low.
+        split_high: bool,
+    },
     /// GW_CSB_CMD.
-    Cmd { t_s: f64, duty_pct: f64 },
+    Cmd {
+        /// Frame time [s].
+        t_s: f64,
+        /// Commanded duty [%] (100 = load).
+        duty_pct: f64,
+    },
 }
 
 impl BenchFrame {
+    /// Time of the frame [s].
     pub fn t_s(&self) -> f64 {
         match self {
             BenchFrame::Sensors { t_s, .. }

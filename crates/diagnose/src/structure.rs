@@ -49,19 +49,25 @@ pub struct StructureProbe {
     pub reference_gain: f64,
     /// Dispersion of the detrended speed residual (variance × long-run factor, at least 1).
     pub dispersion: f64,
-    /// The gain (twice the gain for the one-sided stick-slip test) over the dispersion, and the value it
-    /// must exceed (level `alpha` under the null); the gain must also exceed [`REFERENCE_FACTOR`] × the
+    /// The gain (twice the gain for the one-sided stick-slip test) over the dispersion; it must exceed
+    /// [`threshold`](Self::threshold), and the gain must also exceed [`REFERENCE_FACTOR`] × the
     /// reference gain.
     pub ratio: f64,
+    /// The value [`ratio`](Self::ratio) must exceed: its quantile at level `alpha` under the null.
     pub threshold: f64,
     /// Reference signatures the recording carries.
     pub references: usize,
+    /// Whether the probe names its disturbance: enough references, a best signature, the ratio over the
+    /// threshold and the gain over [`REFERENCE_FACTOR`] × the reference gain.
     pub flagged: bool,
-    /// Stretches [start, end] in s where the fitted signature is largest, their segments (0-based) and
-    /// the RMS of the residual there (units of the noise).
+    /// Stretches [start, end] in s where the fitted signature is largest (the part of each of the three
+    /// segments carrying most of its energy where it exceeds a fifth of its peak), largest first.
     pub times_s: Vec<[f64; 2]>,
+    /// The segments (0-based) of those stretches.
     pub segments: Vec<usize>,
+    /// RMS of the speed residual over those stretches (units of the noise).
     pub rms_ratio: f64,
+    /// Samples in those stretches.
     pub samples: usize,
 }
 

@@ -9,48 +9,76 @@ use serde::{Deserialize, Serialize};
 /// path (its unit the key's suffix).
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum EffectError {
+    /// A parameter that must be finite and non-negative is not.
     #[error("{key} = {value} must be finite and >= 0")]
-    Negative { key: String, value: f64 },
+    Negative {
+        /// The parameter's dotted path.
+        key: String,
+        /// The rejected value.
+        value: f64,
+    },
+    /// The supply pressure offset is not finite or not below 4e5 Pa in magnitude.
     #[error("{key} = {value} must be finite with |dp| < 4e5")]
-    SupplyOffset { key: String, value: f64 },
+    SupplyOffset {
+        /// The parameter's dotted path.
+        key: String,
+        /// The rejected value [Pa].
+        value: f64,
+    },
 }
 
+/// Valve dead times per direction.
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct ValveDeadTime {
+    /// Delay of a switch to load [s].
     pub load_s: f64,
+    /// Delay of a switch to exhaust [s].
     pub exhaust_s: f64,
 }
+/// A pressure offset.
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct DpPa {
+    /// The offset [Pa].
     pub dp_pa: f64,
 }
+/// A quadratic drag on the countershaft.
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct QuadraticDrag {
+    /// Drag torque per squared speed [N m s²/rad²].
     pub c_nms2: f64,
 }
+/// A first-order time constant.
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct Tau {
+    /// The time constant [s].
     pub tau_s: f64,
 }
+/// A chamber leak.
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct Leak {
+    /// Leak cross-section [m²].
     pub area_m2: f64,
 }
+/// A constant load torque.
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct Torque {
+    /// The torque [N m].
     pub torque_nm: f64,
 }
 
+/// A countershaft torque ripple.
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct Ripple {
+    /// Ripple amplitude [N m].
     pub amplitude_nm: f64,
+    /// Ripple periods per countershaft revolution.
     pub per_rev: f64,
 }
 

@@ -9,6 +9,8 @@
 //! [`numerical::Outcome`].
 //!
 //! - [`params`]: typed parameters, reduced inertias J1/J2, the factor K (eq 12, 17, 36), unit helpers.
+//! - [`effects`]: the `[effects]` schema ([`effects::HiddenEffects`]): physical extensions of the
+//!   thesis model that the plant simulates and the diagnosis names and fits.
 //! - [`pneumatics`]: orifice flows and the isothermal chamber, ṗ = f(p, u) (eq 39–44).
 //! - [`chamber`]: exact pressure trajectories p(t) and the integrals I, J under a duty schedule
 //!   (master curves, [`chamber::Schedule`]); what makes the numerical model event-driven.
