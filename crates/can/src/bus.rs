@@ -582,18 +582,34 @@ pub struct SocketCanBus {
 /// Why a frame does not convert between our form and a classic SocketCAN frame.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum ConvertError {
+    /// A CAN FD frame for a classic socket.
     #[error("CAN FD frames need a CAN FD socket")]
     FdOnClassicSocket,
+    /// An error frame SocketCAN cannot construct.
     #[error(transparent)]
     ErrorFrame(socketcan::ConstructionError),
+    /// An identifier SocketCAN does not accept.
     #[error("identifier 0x{id:X} out of range")]
-    IdOutOfRange { id: u32 },
+    IdOutOfRange {
+        /// The identifier.
+        id: u32,
+    },
+    /// The frame does not fit a classic CAN frame.
     #[error("frame does not fit a classic CAN frame")]
     NotClassic,
+    /// A socket read of another length than a classic CAN frame.
     #[error("a {len}-byte read is not a classic CAN frame ({CAN_MTU} bytes)")]
-    ReadLength { len: usize },
+    ReadLength {
+        /// Bytes read.
+        len: usize,
+    },
+    /// A classic CAN frame from the socket whose length field is above 8.
     #[error("classic CAN frame with length {len}")]
-    ClassicLength { len: usize },
+    ClassicLength {
+        /// Its length field.
+        len: usize,
+    },
+    /// The fields do not make a valid frame.
     #[error(transparent)]
     Frame(#[from] FrameError),
 }

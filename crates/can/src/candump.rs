@@ -46,83 +46,176 @@ pub enum CandumpError {
 /// own message (so it is not also the error's `source`: a report would print it twice).
 #[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
 pub enum LineError {
+    /// The identifier is not hexadecimal.
     #[error("identifier {text:?} is not hexadecimal")]
-    IdNotHex { text: String },
+    IdNotHex {
+        /// The identifier as written.
+        text: String,
+    },
+    /// An 11-bit identifier above 0x7FF.
     #[error("11-bit identifier 0x{id:X} is larger than 0x7FF")]
-    StandardIdTooLarge { id: u32 },
+    StandardIdTooLarge {
+        /// The identifier.
+        id: u32,
+    },
+    /// A 29-bit identifier with bits above 28 set.
     #[error("29-bit identifier 0x{id:X} has bits above 28 set")]
-    ExtendedIdTooLarge { id: u32 },
+    ExtendedIdTooLarge {
+        /// The identifier.
+        id: u32,
+    },
+    /// The identifier has neither 3 (11-bit) nor 8 (29-bit) hex digits.
     #[error("identifier has {digits} hex digits; candump uses 3 (11-bit) or 8 (29-bit)")]
-    IdDigits { digits: usize },
+    IdDigits {
+        /// Hex digits it has.
+        digits: usize,
+    },
+    /// The data has an odd number of hex digits.
     #[error("odd number of hex digits in the data")]
     OddHexDigits,
+    /// The data is not hexadecimal.
     #[error("data {text:?} is not hexadecimal")]
-    DataNotHex { text: String },
+    DataNotHex {
+        /// The data as written.
+        text: String,
+    },
+    /// More than 64 data bytes.
     #[error("more than 64 data bytes")]
     TooManyBytes,
+    /// No `#` between identifier and data.
     #[error("frame has no '#' between identifier and data")]
     NoHash,
+    /// A CAN FD frame (`##`) without its flags nibble.
     #[error("CAN FD frame lacks the flags nibble after '##'")]
     NoFdFlags,
+    /// The CAN FD flags after `##` are not one hex digit.
     #[error("CAN FD flags after '##' must be one hex digit")]
     BadFdFlags,
+    /// An error frame marked CAN FD.
     #[error("an error frame cannot be CAN FD")]
     ErrorFrameFd,
+    /// An error frame marked as a remote request.
     #[error("an error frame cannot be a remote request")]
     ErrorFrameRemote,
+    /// The length of a remote request is not one digit 0–8.
     #[error("remote request length must be one digit 0-8")]
     RemoteLenDigit,
+    /// `_` not followed by one raw DLC digit 9–F.
     #[error("'_' must be followed by one raw DLC digit 9-F")]
     RawDlcSuffix,
+    /// More than 8 data bytes in a classic frame.
     #[error("{bytes} data bytes in a classic frame (max 8; CAN FD uses '##')")]
-    ClassicTooLong { bytes: usize },
+    ClassicTooLong {
+        /// Data bytes given.
+        bytes: usize,
+    },
+    /// The fields do not make a valid frame.
     #[error(transparent)]
     Frame(#[from] FrameError),
+    /// The timestamp has no `.`.
     #[error("timestamp has no '.'")]
     TimeNoDot,
+    /// The timestamp's seconds are not a number.
     #[error("timestamp seconds {text:?} are not a number")]
-    TimeSeconds { text: String },
+    TimeSeconds {
+        /// The seconds as written.
+        text: String,
+    },
+    /// The timestamp's fraction is not 1–9 digits.
     #[error("timestamp fraction {text:?} must be 1-9 digits")]
-    TimeFraction { text: String },
+    TimeFraction {
+        /// The fraction as written.
+        text: String,
+    },
+    /// The timestamp's seconds overflow.
     #[error("timestamp seconds overflow")]
     TimeOverflow,
+    /// The timestamp's `(` is not closed.
     #[error("timestamp '(' is not closed")]
     TimeNotClosed,
+    /// A date timestamp (`candump -tA`), which is not read.
     #[error("date timestamps (candump -tA) are not supported; use -l, -L or -ta")]
     DateTimestamp,
+    /// The interface name is not UTF-8.
     #[error("interface name is not UTF-8")]
     IfaceNotUtf8,
+    /// The interface name is empty or longer than 15 bytes.
     #[error("interface name {name:?} is empty or longer than 15 bytes")]
-    IfName { name: String },
+    IfName {
+        /// The name as written.
+        name: String,
+    },
+    /// No interface name after the timestamp.
     #[error("no interface name after the timestamp")]
     NoIface,
+    /// No frame after the interface name.
     #[error("no frame after the interface name")]
     NoFrame,
+    /// Text after the frame.
     #[error("unexpected text {text:?} after the frame")]
-    AfterFrame { text: String },
+    AfterFrame {
+        /// The text.
+        text: String,
+    },
+    /// A log-form line without its `(sec.usec)` timestamp.
     #[error("log form line without a '(sec.usec)' timestamp")]
     NoTimestamp,
     /// A screen-form token that is not there (`what` names it).
     #[error("missing {what}")]
-    Missing { what: &'static str },
+    Missing {
+        /// The missing token.
+        what: &'static str,
+    },
+    /// A screen-form line without `[len]` after the identifier.
     #[error("expected '[len]' after the identifier, found {text:?}")]
-    NoLength { text: String },
+    NoLength {
+        /// What stands there instead.
+        text: String,
+    },
+    /// The screen-form `[len]` is not a number.
     #[error("length {text:?} is not a number")]
-    LengthNotNumber { text: String },
+    LengthNotNumber {
+        /// The length as written.
+        text: String,
+    },
+    /// A remote request on a CAN FD or error frame.
     #[error("remote request on a CAN FD or error frame")]
     RemoteNotClassic,
+    /// A malformed `remote request` token.
     #[error("malformed 'remote request'")]
     MalformedRemote,
+    /// A remote request longer than 8 bytes.
     #[error("remote request length {len} is larger than 8")]
-    RemoteTooLong { len: usize },
+    RemoteTooLong {
+        /// The length given.
+        len: usize,
+    },
+    /// A screen-form data byte that is not two hex digits.
     #[error("data byte {text:?} is not two hex digits")]
-    ByteNotTwoDigits { text: String },
+    ByteNotTwoDigits {
+        /// The byte as written.
+        text: String,
+    },
+    /// A screen-form data byte that is not hexadecimal.
     #[error("data byte {text:?} is not hexadecimal")]
-    ByteNotHex { text: String },
+    ByteNotHex {
+        /// The byte as written.
+        text: String,
+    },
+    /// The screen-form `[len]` and the data bytes disagree.
     #[error("[{len}] announces {len} bytes but the line has {found}")]
-    LengthMismatch { len: usize, found: usize },
+    LengthMismatch {
+        /// Bytes announced by `[len]`.
+        len: usize,
+        /// Bytes on the line.
+        found: usize,
+    },
+    /// Text after the data bytes.
     #[error("unexpected text {text:?} after the data bytes")]
-    AfterData { text: String },
+    AfterData {
+        /// The text.
+        text: String,
+    },
 }
 
 fn text(b: &[u8]) -> String {

@@ -41,8 +41,10 @@ pub enum ValueError {
     /// `None` given for a signal without a not-available pattern.
     #[error("has no not-available value")]
     NoNotAvailable,
+    /// The value does not encode into the signal.
     #[error(transparent)]
     Encode(#[from] dbc::EncodeError),
+    /// The encoded bytes do not make a valid frame.
     #[error(transparent)]
     Frame(#[from] super::frame::FrameError),
 }

@@ -52,14 +52,40 @@ pub enum DbcError {
 /// Why a physical value cannot be encoded into a signal.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum EncodeError {
+    /// The value is NaN or infinite.
     #[error("value {value} is not a finite number")]
-    NotFinite { value: f64 },
+    NotFinite {
+        /// The value (physical units).
+        value: f64,
+    },
+    /// The value lies outside the signal's DBC range.
     #[error("value {value} is outside the DBC range [{min}, {max}]")]
-    OutOfRange { value: f64, min: f64, max: f64 },
+    OutOfRange {
+        /// The value (physical units).
+        value: f64,
+        /// Smallest value of the signal's range.
+        min: f64,
+        /// Largest value of the signal's range.
+        max: f64,
+    },
+    /// The raw value does not fit the signal's bits.
     #[error("value {value} needs raw {raw}, which does not fit {bits} bits")]
-    DoesNotFit { value: f64, raw: f64, bits: u8 },
+    DoesNotFit {
+        /// The value (physical units).
+        value: f64,
+        /// The raw value it scales to.
+        raw: f64,
+        /// Width of the signal [bits].
+        bits: u8,
+    },
+    /// The value's raw form is the signal's not-available pattern.
     #[error("value {value} encodes to the not-available pattern 0x{raw:X}; pass None instead")]
-    NotAvailablePattern { value: f64, raw: u64 },
+    NotAvailablePattern {
+        /// The value (physical units).
+        value: f64,
+        /// The raw value it scales to.
+        raw: u64,
+    },
 }
 
 /// Byte order of a signal.

@@ -10,16 +10,20 @@
 //! Read first: [`Codec`] (`Codec::contract()`, `receive`, `encode`), [`wire::Wire`] (the typed
 //! contract messages over it), [`gate::Gate`] with [`gate::Permit`], and the [`bus::Bus`] trait.
 //!
-//! - [`frame`]: [`Frame`], classic and FD, 11/29-bit.
+//! - [`frame`]: [`Frame`], classic and FD, 11/29-bit; the FD length ↔ DLC tables
+//!   ([`frame::len_to_dlc`]).
 //! - [`j1939`]: identifiers (priority, PGN, addresses), NAME, [`j1939::AddressClaimer`].
 //! - [`dbc`]: DBC files → [`dbc::MessageDef`] / [`dbc::SignalDef`] with precomputed layouts.
 //! - [`codec`]: decode and encode by DBC, rolling counters, TSC1 checksums, replay windows,
 //!   per-message [`codec::RxStats`].
-//! - [`wire`]: [`wire::Msg`] and the per-message structs of shared/spec/can-interface.md.
+//! - [`wire`]: [`wire::Msg`] and the per-message structs of shared/spec/can-interface.md, and
+//!   [`wire::BenchFrame`] (a bench session's frames in physical units).
 //! - [`gate`]: the TX safety gate (allowlist, limits, safe values unless permitted).
 //! - [`health`]: the controller's state from SocketCAN error frames, kernel queue drops.
 //! - [`candump`]: candump's log and screen forms ([`candump::Record`]); [`logfmt`]: ASC, BLF, MF4,
-//!   format detection and [`logfmt::LogReader`] / [`logfmt::LogWriter`] over all four.
+//!   format detection, [`logfmt::LogReader`] / [`logfmt::LogWriter`] over all four and the
+//!   [`logfmt::LogRecorder`] of `--record`; [`logfmt::types`]: what the formats share
+//!   ([`logfmt::Format`], [`logfmt::LogError`] and its per-format reasons, [`logfmt::ChannelMap`]).
 //! - [`schedule`]: drift-free playback timing of a log.
 //! - [`bus`]: [`bus::Bus`], `SocketCanBus`, `VirtualBus`, `CandumpBus`, the `Recorder`.
 //! - [`fault`]: the sans-IO [`fault::FaultInjector`] and [`fault::FaultBus`] around any bus, for tests.
@@ -62,7 +66,7 @@
 //! assert_eq!(io_codec.receive(&safe.frame).unwrap().get("CsbSolenoidDuty"), Some(Some(0.0)));
 //! # });
 //! ```
-#![warn(missing_docs)]
+#![deny(missing_docs)]
 pub mod bus;
 pub mod candump;
 pub mod codec;

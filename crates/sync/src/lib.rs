@@ -1,8 +1,8 @@
 //! Synchronizer of the main gearbox (thesis Chapter 3): the pressure observer, the look-up curves, the
 //! thesis' look-up algorithm with its two sub-algorithms, three prior-art baselines behind the same
 //! [`Controller`] interface, and the stuck-sensor detector. Pure and sans-IO: `step(now, inputs) ->
-//! outputs`, time is an argument, no allocation per cycle. May use `dogsync-base` and
-//! `dogsync-physics`; no CAN, no tokio, no sockets, no I/O but loading and writing a look-up table.
+//! outputs`, time is an argument, no allocation per cycle. May use `dogsync-physics`
+//! only; no CAN, no tokio, no sockets, no I/O but loading and writing a look-up table.
 //!
 //! Read first: [`SyncInputs`] → [`Controller::step`] → [`SyncOutputs`], then [`Synchronizer`] (the
 //! frame every algorithm shares) and [`lut::GearCurves`] (what the algorithm looks up).

@@ -47,38 +47,63 @@ impl Format {
 /// Errors of log reading and writing.
 #[derive(Debug, thiserror::Error)]
 pub enum LogError {
+    /// The file is malformed at a byte offset.
     #[error("{format}, byte {offset}: {reason}")]
     At {
+        /// The log format.
         format: Format,
+        /// Byte offset in the file.
         offset: u64,
+        /// What is wrong.
         reason: String,
     },
+    /// A text line is malformed.
     #[error("{format}, line {line} (byte {offset}): {reason}")]
     Line {
+        /// The log format.
         format: Format,
+        /// Line number, 1-based.
         line: u64,
+        /// Byte offset of the line.
         offset: u64,
+        /// What is wrong with it.
         reason: AscLineError,
     },
     /// A record of an MF4 CAN channel group (the group's block at `offset`) does not decode.
     #[error("{format}, byte {offset}: a record of this CAN group: {reason}")]
     Record {
+        /// The log format.
         format: Format,
+        /// Byte offset of the channel group's block.
         offset: u64,
+        /// Why the record does not decode.
         reason: RecordError,
     },
+    /// A candump log's error.
     #[error(transparent)]
     Candump(#[from] CandumpError),
+    /// Reading or writing the file failed.
     #[error("{0}")]
     Io(#[from] std::io::Error),
+    /// A channel mapping is malformed, or a channel or interface has none.
     #[error(transparent)]
     Channel(#[from] ChannelError),
+    /// The format cannot hold a frame or time stamp.
     #[error("a {format} cannot hold {what}")]
-    Unsupported { format: Format, what: String },
+    Unsupported {
+        /// The log format.
+        format: Format,
+        /// What it cannot hold.
+        what: String,
+    },
+    /// The file holds no CAN frames of any known format.
     #[error("{path}: {summary}; {looks}")]
     NotFrames {
+        /// The file.
         path: String,
+        /// What was found.
         summary: String,
+        /// What the file looks like instead.
         looks: String,
     },
 }
@@ -87,94 +112,203 @@ pub enum LogError {
 #[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
 #[error("date {text:?} is not of the form 'Wed Dec 13 12:00:00.000 2023'")]
 pub struct BadDate {
+    /// The date as written.
     pub text: String,
 }
 
 /// Why one ASC line that starts like a frame (or a header line) does not parse.
 #[derive(Debug, thiserror::Error)]
 pub enum AscLineError {
+    /// The line is longer than the reader takes.
     #[error("longer than {max} bytes")]
-    TooLong { max: usize },
+    TooLong {
+        /// Longest line read [bytes].
+        max: usize,
+    },
+    /// The header date is malformed.
     #[error(transparent)]
     Date(#[from] BadDate),
+    /// The `base` line names neither hex nor dec.
     #[error("base line {text:?} names neither hex nor dec")]
-    Base { text: String },
+    Base {
+        /// The line's base word.
+        text: String,
+    },
+    /// The fields do not make a valid frame.
     #[error(transparent)]
     Frame(#[from] crate::frame::FrameError),
     /// The channel number has no interface name.
     #[error(transparent)]
     Channel(Box<LogError>),
+    /// A frame line ends after its direction (`Rx`/`Tx`).
     #[error("frame line ends after its direction")]
     EndsAfterDirection,
+    /// A frame line without a DLC.
     #[error("frame line has no DLC")]
     NoDlc,
+    /// A remote frame's DLC above 8.
     #[error("remote frame DLC {dlc} is larger than 8")]
-    RemoteDlc { dlc: u32 },
+    RemoteDlc {
+        /// The DLC given.
+        dlc: u32,
+    },
+    /// A DLC above 15.
     #[error("DLC {dlc} is larger than 15")]
-    DlcTooLarge { dlc: u32 },
+    DlcTooLarge {
+        /// The DLC given.
+        dlc: u32,
+    },
+    /// Fewer data bytes than the DLC announces.
     #[error("DLC {dlc} but only {found} data bytes")]
-    MissingBytes { dlc: u32, found: usize },
+    MissingBytes {
+        /// The DLC given.
+        dlc: u32,
+        /// Data bytes on the line.
+        found: usize,
+    },
+    /// A frame type other than `d` (data) or `r` (remote).
     #[error("frame type {text:?} is neither d (data) nor r (remote)")]
-    FrameType { text: String },
+    FrameType {
+        /// The type as written.
+        text: String,
+    },
+    /// A `CANFD` line without a channel number.
     #[error("CANFD line has no channel number")]
     FdNoChannel,
     /// A CAN FD line that stops after `what` (direction, identifier, message name).
     #[error("CANFD line ends after its {what}")]
-    FdEndsAfter { what: &'static str },
+    FdEndsAfter {
+        /// The last field present.
+        what: &'static str,
+    },
+    /// A `CANFD` line's BRS flag is neither 0 nor 1.
     #[error("CANFD BRS {text:?} is neither 0 nor 1")]
-    FdBrs { text: String },
+    FdBrs {
+        /// The flag as written.
+        text: String,
+    },
+    /// A `CANFD` line's ESI flag is neither 0 nor 1.
     #[error("CANFD ESI {text:?} is neither 0 nor 1")]
-    FdEsi { text: String },
+    FdEsi {
+        /// The flag as written.
+        text: String,
+    },
+    /// A `CANFD` line without a DLC.
     #[error("CANFD line has no DLC")]
     FdNoDlc,
+    /// A `CANFD` line's DLC is not a hex digit.
     #[error("CANFD DLC is not a hex digit")]
     FdDlcNotHex,
+    /// A `CANFD` line's DLC above 15.
     #[error("CANFD DLC {dlc} is larger than 15")]
-    FdDlcTooLarge { dlc: u8 },
+    FdDlcTooLarge {
+        /// The DLC given.
+        dlc: u8,
+    },
+    /// A `CANFD` line without its data length.
     #[error("CANFD line has no data length")]
     FdNoLength,
+    /// A `CANFD` data length that is not a CAN FD length.
     #[error("CANFD data length {len} is not a CAN FD length")]
-    FdLength { len: usize },
+    FdLength {
+        /// The data length given [bytes].
+        len: usize,
+    },
+    /// Fewer data bytes than the `CANFD` data length announces.
     #[error("data length {len} but only {found} data bytes")]
-    FdMissingBytes { len: usize, found: usize },
+    FdMissingBytes {
+        /// The data length given [bytes].
+        len: usize,
+        /// Data bytes on the line.
+        found: usize,
+    },
     /// A number in the file's base (`base hex|dec`); `what` names the field.
     #[error("{what} {text:?} is not a {} number", if *hex { "hexadecimal" } else { "decimal" })]
     NotANumber {
+        /// The field.
         what: &'static str,
+        /// The number as written.
         text: String,
+        /// Whether the file's base is hexadecimal.
         hex: bool,
     },
+    /// A data byte above 255.
     #[error("data byte {text:?} is larger than 255")]
-    ByteTooLarge { text: String },
+    ByteTooLarge {
+        /// The byte as written.
+        text: String,
+    },
+    /// An identifier too large for its kind (11- or 29-bit).
     #[error("identifier {text} is larger than 0x{max:X}")]
-    IdTooLarge { text: String, max: u32 },
+    IdTooLarge {
+        /// The identifier as written.
+        text: String,
+        /// Largest identifier of its kind.
+        max: u32,
+    },
 }
 
 /// Why one record of a CAN channel group does not decode to a frame.
 #[derive(Debug, thiserror::Error)]
 pub enum RecordError {
+    /// The time value lies outside the record.
     #[error("time value outside the record")]
     TimeOutside,
+    /// A float time channel of a width other than 32 or 64 bits.
     #[error("{bits}-bit float time")]
-    FloatTime { bits: u32 },
+    FloatTime {
+        /// Its width [bits].
+        bits: u32,
+    },
+    /// The time does not give a time since 1970.
     #[error("time {secs} s after the start of {start:?} is not a time since 1970")]
-    NotSince1970 { secs: f64, start: Duration },
+    NotSince1970 {
+        /// The record's time [s].
+        secs: f64,
+        /// The file's start time (since 1970).
+        start: Duration,
+    },
+    /// A member of the CAN frame structure lies outside the record.
     #[error("member outside the record")]
     MemberOutside,
+    /// The DataBytes offset lies outside the record.
     #[error("DataBytes offset outside the record")]
     BytesOffsetOutside,
+    /// The DataBytes offset points beyond the signal data.
     #[error("DataBytes offset {offset} beyond the signal data")]
-    BytesOffsetBeyond { offset: usize },
+    BytesOffsetBeyond {
+        /// The offset [bytes].
+        offset: usize,
+    },
+    /// The data bytes run beyond the signal data.
     #[error("DataBytes at {offset} run beyond the signal data")]
-    BytesRunBeyond { offset: usize },
+    BytesRunBeyond {
+        /// Their offset [bytes].
+        offset: usize,
+    },
+    /// The DataLength exceeds the data bytes present.
     #[error("DataLength {len} but {bytes} data bytes")]
-    LengthExceedsBytes { len: usize, bytes: usize },
+    LengthExceedsBytes {
+        /// The DataLength [bytes].
+        len: usize,
+        /// Data bytes present.
+        bytes: usize,
+    },
+    /// A CAN FD DataLength that is not a CAN FD length.
     #[error("CAN FD DataLength {len} is not a CAN FD length")]
-    FdLength { len: usize },
+    FdLength {
+        /// The DataLength [bytes].
+        len: usize,
+    },
+    /// The fields do not make a valid frame.
     #[error(transparent)]
     Frame(#[from] crate::frame::FrameError),
+    /// A bus channel number above 65535.
     #[error("bus channel {channel} is larger than 65535")]
-    Channel { channel: u64 },
+    Channel {
+        /// The channel number.
+        channel: u64,
+    },
     /// The channel number has no interface name.
     #[error(transparent)]
     Iface(Box<LogError>),
@@ -183,20 +317,38 @@ pub enum RecordError {
 /// A `--map`/channel mapping that cannot be used.
 #[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
 pub enum ChannelError {
+    /// A mapping that is not `CHANNEL=INTERFACE`.
     #[error("channel mapping {spec:?} is not CHANNEL=INTERFACE (for example 1=can0)")]
-    NotAPair { spec: String },
+    NotAPair {
+        /// The mapping as given.
+        spec: String,
+    },
+    /// The channel of a mapping is not a number 0–65535.
     #[error("channel {text:?} in {spec:?} is not a channel number 0..65535")]
-    NotANumber { text: String, spec: String },
+    NotANumber {
+        /// The channel as given.
+        text: String,
+        /// The mapping as given.
+        spec: String,
+    },
+    /// A channel mapped twice.
     #[error("channel {channel} is mapped twice ({first} and {second})")]
     ChannelTwice {
+        /// The channel.
         channel: u16,
+        /// Its first interface.
         first: IfName,
+        /// Its second interface.
         second: IfName,
     },
+    /// An interface mapped to two channels.
     #[error("interface {iface} is mapped to two channels ({first} and {second})")]
     IfaceTwice {
+        /// The interface.
         iface: IfName,
+        /// Its first channel.
         first: u16,
+        /// Its second channel.
         second: u16,
     },
 }
