@@ -11,7 +11,9 @@
 //! - here: [`Plant`] with its sequencer, shafts, clutch and actuators.
 //! - [`dog`]: the sliding dog's free fly and face contact ([`Contact`], one per attempt).
 //! - [`bench`](mod@bench): the bench-session generator (`dogsync bench-session`): a scenario file
-//!   ([`bench::BenchConfig`]) with true parameters and hidden effects → [`bench::BenchFrame`]s.
+//!   ([`bench::BenchConfig`]) with true parameters and hidden effects → [`bench::BenchFrame`]s
+//!   (the frame type is `dogsync_can::wire::BenchFrame`, the `[effects]` schema
+//!   `dogsync_physics::effects`; both re-exported here).
 //! - `effects` (private): the hidden effects integrated on 0.1 ms sub-steps when any is switched on
 //!   in [`PlantConfig::effects`].
 //!
