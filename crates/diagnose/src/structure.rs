@@ -162,7 +162,8 @@ fn speed_residuals(rec: &Recording, segs: &[Segment], res: &[SegResid]) -> (Vec<
 
 /// Where a fitted signature lies: the stretches (the part of a segment where it exceeds a fifth of its
 /// peak) of the three segments that carry most of its energy, largest first; those segments; and the RMS
-/// of the residual `r` over the stretches with their sample count.
+/// of the residual `r` over the stretches with their sample count; empty when no signature was fitted.
+#[derive(Default)]
 struct Stretches {
     times_s: Vec<[f64; 2]>,
     segments: Vec<usize>,
@@ -282,12 +283,7 @@ pub fn ripple_probe(
         }
         None => (0.0, None),
     };
-    let st = st.unwrap_or(Stretches {
-        times_s: Vec::new(),
-        segments: Vec::new(),
-        rms_ratio: 0.0,
-        samples: 0,
-    });
+    let st = st.unwrap_or_default();
     let ratio = gain / phi;
     StructureProbe {
         id: "countershaft_ripple",
@@ -435,12 +431,7 @@ pub fn stick_slip_probe(
         }
         None => (0.0, None),
     };
-    let st = st.unwrap_or(Stretches {
-        times_s: Vec::new(),
-        segments: Vec::new(),
-        rms_ratio: 0.0,
-        samples: 0,
-    });
+    let st = st.unwrap_or_default();
     let ratio = 2.0 * gain / phi;
     StructureProbe {
         id: "stick_slip",
