@@ -2,9 +2,9 @@
 //! is named `<target>-<what>` and must pass its fuzz target; the specific findings are also
 //! asserted directly below.
 
-use dogsync_fuzz_targets::TARGETS;
 use dogsync_can::codec::{Codec, CodecError};
 use dogsync_can::CanError;
+use dogsync_fuzz_targets::TARGETS;
 use std::path::Path;
 
 /// Bytes allocated by the calling thread: the subscript findings below are judged by what a load

@@ -4,8 +4,8 @@
 //!
 //! A failure prints the target, the seed and the input (hex) so it can be turned into a regression.
 
-use dogsync_fuzz_targets::TARGETS;
 use dogsync_base::rng::Rng;
+use dogsync_fuzz_targets::TARGETS;
 use std::path::Path;
 
 /// Tokens that matter to the parsers (candump, DBC, TOML, numbers) spliced into mutations.

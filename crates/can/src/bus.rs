@@ -7,8 +7,8 @@
 
 use super::candump::{self, CandumpError, ReadOptions, Reader};
 use super::frame::{Frame, FrameError};
-use super::logfmt::LogRecorder;
 use super::health::QueueDrops;
+use super::logfmt::LogRecorder;
 use super::schedule::Schedule;
 use std::future::Future;
 use std::path::Path;

@@ -2,7 +2,9 @@
 //! mapped onto fields of [`ModelParams`]. The nominal parameters it trades off against are refitted with it.
 
 use super::simulate::ModelParams;
-use dogsync_physics::effects::{DpPa, HiddenEffects, Leak, QuadraticDrag, Tau, Torque, ValveDeadTime};
+use dogsync_physics::effects::{
+    DpPa, HiddenEffects, Leak, QuadraticDrag, Tau, Torque, ValveDeadTime,
+};
 use serde::Serialize;
 
 /// A fitted quantity of the model.

@@ -1072,17 +1072,15 @@ pub fn diagnose_rig(
     }
     let mut located = located;
     for sp in &structure_hits {
-        located.push(
-            Located {
-                signal: "input_shaft_speed",
-                phase: structure_phase(sp.id),
-                rms_ratio: sp.rms_ratio,
-                mean_ratio: 0.0,
-                samples: sp.samples,
-                segments: sp.segments.clone(),
-                times_s: sp.times_s.clone(),
-            },
-        );
+        located.push(Located {
+            signal: "input_shaft_speed",
+            phase: structure_phase(sp.id),
+            rms_ratio: sp.rms_ratio,
+            mean_ratio: 0.0,
+            samples: sp.samples,
+            segments: sp.segments.clone(),
+            times_s: sp.times_s.clone(),
+        });
     }
     let mut focus: Vec<usize> = located
         .iter()

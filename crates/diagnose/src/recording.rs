@@ -1,8 +1,8 @@
 //! The measured time series a diagnosis works on, in SI units, built from decoded frames.
 
 use super::DiagnoseError;
-use dogsync_physics::params::rpm_to_rad_s;
 use dogsync_can::wire::BenchFrame;
+use dogsync_physics::params::rpm_to_rad_s;
 
 /// A recording: 10 ms sensor samples and the commanded duty, times relative to the first frame.
 #[derive(Debug, Clone, Default)]

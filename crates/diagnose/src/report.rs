@@ -5,8 +5,8 @@ use super::identify::Identified;
 use super::judge::Diagnosis;
 use super::{DiagnoseError, IdentifyError, Recording};
 use dogsync_base::svg::{Figure, Panel};
-use dogsync_physics::params::{rad_s_to_rpm, Params};
 use dogsync_physics::effects::HiddenEffects;
+use dogsync_physics::params::{rad_s_to_rpm, Params};
 use serde_json::{json, Value};
 use std::path::Path;
 

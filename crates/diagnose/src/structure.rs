@@ -154,7 +154,11 @@ fn regress(r: &[Vec<f64>], x: &[Vec<Vec<f64>>]) -> Option<(f64, Vec<f64>)> {
 }
 
 /// Input-shaft speed residuals of `res` (normalised) with their segments' sample times.
-fn speed_residuals(rec: &Recording, segs: &[Segment], res: &[SegResid]) -> (Vec<Vec<f64>>, Vec<Vec<f64>>) {
+fn speed_residuals(
+    rec: &Recording,
+    segs: &[Segment],
+    res: &[SegResid],
+) -> (Vec<Vec<f64>>, Vec<Vec<f64>>) {
     let r: Vec<Vec<f64>> = res.iter().map(|s| s.w.clone()).collect();
     let t: Vec<Vec<f64>> = segs.iter().map(|s| rec.t[s.i0..s.i1].to_vec()).collect();
     (r, t)
@@ -398,8 +402,7 @@ pub fn stick_slip_probe(
         .iter()
         .filter_map(|&wc| {
             let width = 2.5 + 0.25 * wc;
-            regress(&r, &column(&|w: f64| (-((w - wc) / width).powi(2)).exp()))
-                .map(|(g, _)| g)
+            regress(&r, &column(&|w: f64| (-((w - wc) / width).powi(2)).exp())).map(|(g, _)| g)
         })
         .collect();
     // twice the gain of a single regressor: 1 on average for white residuals
@@ -523,9 +526,7 @@ mod tests {
         let mut nz = Noise(seed);
         segs.iter()
             .map(|s| SegResid {
-                w: (s.i0..s.i1)
-                    .map(|i| nz.normal() + signal(i) / SD)
-                    .collect(),
+                w: (s.i0..s.i1).map(|i| nz.normal() + signal(i) / SD).collect(),
                 p: Vec::new(),
                 os: Vec::new(),
                 sim: crate::simulate::SimOut {

@@ -9,7 +9,9 @@
 //! starts like a frame but does not parse is malformed (skipped and counted, or the error in strict
 //! mode). The direction (Rx/Tx) is not kept.
 
-use super::types::{check_vector_time, civil_from_days, days_from_civil, ChannelMap, Format, LogError};
+use super::types::{
+    check_vector_time, civil_from_days, days_from_civil, ChannelMap, Format, LogError,
+};
 use crate::candump::{Form, IfName, ReadStats, Record, KEPT_ERRORS};
 use crate::frame::{is_fd_len, Frame};
 use std::io::{BufRead, Write};

@@ -10,7 +10,9 @@
 //! Error frames: BLF's CAN_ERROR_EXT holds the identifier and data of the damaged frame, not
 //! SocketCAN's error class; they are read as error frames whose class field is that identifier.
 
-use super::types::{check_vector_time, civil_from_days, days_from_civil, ChannelMap, Format, LogError};
+use super::types::{
+    check_vector_time, civil_from_days, days_from_civil, ChannelMap, Format, LogError,
+};
 use crate::candump::{Form, IfName, ReadStats, Record};
 use crate::frame::{is_fd_len, len_to_dlc, Frame};
 use std::io::{Read, Seek, SeekFrom, Write};
