@@ -1,9 +1,12 @@
 #!/usr/bin/env bash
 # Runs every command that prints JSON (or writes a data file) with two dogsync binaries on the same inputs
 # and compares the outputs byte for byte, after dropping the keys that measure time (seconds, elapsed, ...).
-# Usage: tools/compare-commands.sh OLD_BIN NEW_BIN   (run from the repository root)
+# Usage: tools/compare-commands.sh OLD_BIN NEW_BIN   (run from the repository root; paths may be relative)
 set -euo pipefail
-old=$1 new=$2
+[ $# -eq 2 ] || { echo "usage: $0 OLD_BIN NEW_BIN" >&2; exit 2; }
+# the commands run in scratch directories: resolve both binaries from here first
+old=$(realpath -e "$1") || { echo "$0: no binary at $1" >&2; exit 2; }
+new=$(realpath -e "$2") || { echo "$0: no binary at $2" >&2; exit 2; }
 work=$(mktemp -d)
 trap 'rm -rf "$work"' EXIT
 fail=0
