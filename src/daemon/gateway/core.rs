@@ -43,7 +43,7 @@ use dogsync_can::wire::{
 
 /// A state change worth one log line.
 #[derive(Debug, Clone, Copy, PartialEq)]
-pub enum Event {
+pub(crate) enum Event {
     SafeEntered(SafeReason),
     SafeLeft,
     AddressClaimed(u8),
@@ -58,7 +58,7 @@ const OWN_VEHICLE_MESSAGES: [&str; 3] = ["AddressClaim", "ETC1", "ETC2"];
 
 /// The command of the safe state (the same content as the TX gate's safe frame: exhaust, enable
 /// off, SyncMode 0, SyncPhase 0).
-pub const SAFE_CMD: CsbCmd = CsbCmd {
+pub(crate) const SAFE_CMD: CsbCmd = CsbCmd {
     duty_pct: 0.0,
     dog_enable: 0,
     sync_mode: 0,
@@ -228,7 +228,7 @@ impl GatewayCore {
     pub fn last_command(&self) -> CsbCmd {
         self.last_cmd
     }
-    pub fn controller_name(&self) -> &'static str {
+    pub(crate) fn controller_name(&self) -> &'static str {
         self.ctrl.name()
     }
     /// The J1939 address in use on the vehicle bus, once claimed.
@@ -236,7 +236,7 @@ impl GatewayCore {
         self.claimer.address()
     }
     /// The latest valid GBX_SENSORS, if the input is live at `now` (fresh, no fault since).
-    pub fn fresh_sensors(&self, now: Duration) -> Option<GbxSensors> {
+    pub(crate) fn fresh_sensors(&self, now: Duration) -> Option<GbxSensors> {
         let (_, s) = self.sensors?;
         self.auth
             .reason_of(Input::Sensors, now)
@@ -253,7 +253,7 @@ impl GatewayCore {
     /// messages on the wrong bus — the core would only count; a socket with these filters never
     /// wakes it for them (a flood of foreign frames costs the gateway nothing). Empty (receive
     /// everything) when one bus carries both sides.
-    pub fn vehicle_rx_filters(&self) -> Vec<RxFilter> {
+    pub(crate) fn vehicle_rx_filters(&self) -> Vec<RxFilter> {
         if self.s.same_bus {
             return Vec::new();
         }
@@ -282,7 +282,7 @@ impl GatewayCore {
 
     /// The address TC1 must be addressed to, shared with the TC1 fast path (updated by the core
     /// whenever its claim changes).
-    pub fn tc1_destination(&self) -> ClaimedAddress {
+    pub(crate) fn tc1_destination(&self) -> ClaimedAddress {
         self.tc1_to.clone()
     }
     /// Engine speed from the latest EEC1 (for logs).
@@ -294,20 +294,20 @@ impl GatewayCore {
         self.gate.stats()
     }
     /// State changes since the last call (the shell logs them).
-    pub fn drain_events(&mut self) -> std::vec::Drain<'_, Event> {
+    pub(crate) fn drain_events(&mut self) -> std::vec::Drain<'_, Event> {
         self.events.drain(..)
     }
     /// The bus reported lost frames (receiver overrun).
-    pub fn note_overrun(&mut self, lost: u64) {
+    pub(crate) fn note_overrun(&mut self, lost: u64) {
         self.counters.drops.rx_overrun += lost;
     }
     /// A received frame was stamped before the gateway started (`gateway::cycle_loop::arrival`).
-    pub fn note_too_old(&mut self) {
+    pub(crate) fn note_too_old(&mut self) {
         self.counters.rx_frames += 1;
         self.counters.drops.rx_before_start += 1;
     }
     /// A send failed on the bus.
-    pub fn note_send_failed(&mut self) {
+    pub(crate) fn note_send_failed(&mut self) {
         self.counters.drops.tx_send_failed += 1;
     }
 
@@ -322,7 +322,7 @@ impl GatewayCore {
     /// Swap settings and (optionally) the controller, keeping inputs and codec state (config reload).
     /// Refused while a synchronization runs (a new controller's observer would start from ambient)
     /// and for settings that need a restart.
-    pub fn reconfigure(
+    pub(crate) fn reconfigure(
         &mut self,
         s: CoreSettings,
         ctrl: Option<Box<dyn Controller>>,
@@ -369,7 +369,13 @@ impl GatewayCore {
 
     /// A bus (socket) failed or recovered. On failure the safe frames are produced at once (the
     /// shell sends them on whatever bus still works); on recovery the receive counters restart.
-    pub fn set_bus_failed(&mut self, now: Duration, side: Side, failed: bool, out: &mut Outbox) {
+    pub(crate) fn set_bus_failed(
+        &mut self,
+        now: Duration,
+        side: Side,
+        failed: bool,
+        out: &mut Outbox,
+    ) {
         let was = self.bus_failed[side as usize];
         self.bus_failed[side as usize] = failed;
         self.auth.set_bus_failed(side as usize, failed);
@@ -387,12 +393,12 @@ impl GatewayCore {
     }
 
     /// The controller of `side`'s bus, as its error frames tell.
-    pub fn bus_health(&self, side: Side) -> &BusHealth {
+    pub(crate) fn bus_health(&self, side: Side) -> &BusHealth {
         &self.health[side as usize]
     }
 
     /// Frames the kernel dropped at a full socket receive queue (reported by the bus).
-    pub fn note_queue_overflow(&mut self, lost: u64) {
+    pub(crate) fn note_queue_overflow(&mut self, lost: u64) {
         self.counters.drops.rx_queue_overflow += lost;
     }
 
@@ -610,7 +616,7 @@ impl GatewayCore {
     }
 
     /// ShiftPhase 0–8 (not n/a, not 9–14) and RequestedGear, CurrentGear available.
-    pub fn check_status(m: &GbxStatus) -> Result<(), InputFault> {
+    pub(crate) fn check_status(m: &GbxStatus) -> Result<(), InputFault> {
         match (m.shift_phase, m.requested_gear, m.current_gear) {
             (Some(p), Some(_), Some(_)) if p <= 8 => Ok(()),
             (Some(p), Some(_), Some(_)) if p < 15 => Err(InputFault::PhaseUndefined),
@@ -619,7 +625,7 @@ impl GatewayCore {
     }
 
     /// Every input check of one GBX_SENSORS frame, in order; the first failing one is reported.
-    pub fn check_sensors(&self, now: Duration, m: &GbxSensors) -> Result<(), InputFault> {
+    pub(crate) fn check_sensors(&self, now: Duration, m: &GbxSensors) -> Result<(), InputFault> {
         let (wi, wo) = Self::check_available(m)?;
         self.check_max_speed(wi, wo)?;
         self.check_speed_step(now, wi, wo)?;
@@ -891,12 +897,12 @@ impl GatewayCore {
     /// When the address claim has a delayed frame to send (the Cannot Claim answer to a request,
     /// J1939-81's pseudo-random 0–153 ms): the loop wakes then and calls
     /// [`GatewayCore::poll_claim`].
-    pub fn claim_due(&self) -> Option<Duration> {
+    pub(crate) fn claim_due(&self) -> Option<Duration> {
         self.claimer.due()
     }
 
     /// Send the address claim's delayed frame if it is due.
-    pub fn poll_claim(&mut self, now: Duration, out: &mut Outbox) {
+    pub(crate) fn poll_claim(&mut self, now: Duration, out: &mut Outbox) {
         if let Some(f) = self.claimer.poll(now) {
             self.emit(now, Side::Vehicle, f, out);
         }
@@ -945,11 +951,11 @@ impl GatewayCore {
 
 /// The contract's input timeout: the gateway commands the safe state when no valid GBX_SENSORS
 /// arrived for 30 ms. No configuration (at start or by a reload) may exceed it.
-pub const CONTRACT_STALE_INPUT_S: f64 = 0.030;
+pub(crate) const CONTRACT_STALE_INPUT_S: f64 = 0.030;
 
 /// Why a configuration reload is refused (the running configuration stays).
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
-pub enum ReloadRefused {
+pub(crate) enum ReloadRefused {
     #[error("a synchronization is in progress (phase {phase:?}); reload again when it is done")]
     Synchronizing { phase: SyncPhase },
     /// `fields` name the settings that differ and only take effect at start-up.
@@ -961,7 +967,7 @@ pub enum ReloadRefused {
 
 /// What a configuration reload (SIGHUP) changes.
 #[derive(Debug, Clone, PartialEq)]
-pub struct ReloadPlan {
+pub(crate) struct ReloadPlan {
     pub settings: CoreSettings,
     /// Human-readable list of what changes, for the log line.
     pub changes: Vec<String>,
@@ -971,7 +977,10 @@ pub struct ReloadPlan {
 /// Interfaces, DBC files, J1939 identity and pins, recording and the cycle time need a restart;
 /// stale timeout, statistics interval, plausibility limits, parameters and look-up tables
 /// (re-read on every reload) are applied live.
-pub fn reload_plan(old: &GatewayConfig, new: &GatewayConfig) -> Result<ReloadPlan, ReloadRefused> {
+pub(crate) fn reload_plan(
+    old: &GatewayConfig,
+    new: &GatewayConfig,
+) -> Result<ReloadPlan, ReloadRefused> {
     // (a loaded file is validated; this also holds for a configuration applied directly)
     if new.timing.stale_input_s > CONTRACT_STALE_INPUT_S {
         return Err(ReloadRefused::AboveContract {

@@ -44,9 +44,9 @@ use dogsync_can::health::Transition;
 use dogsync_can::wire::Wire;
 
 /// Most frames taken from one bus before a cycle (frames queued during a stall of this process).
-pub const DRAIN_MAX: usize = 256;
+pub(crate) const DRAIN_MAX: usize = 256;
 /// Longest time the shutdown waits for one safe frame to be queued.
-pub const SHUTDOWN_SEND_TIMEOUT: Duration = Duration::from_millis(20);
+pub(crate) const SHUTDOWN_SEND_TIMEOUT: Duration = Duration::from_millis(20);
 
 /// Everything the core needs, loaded from a configuration (off the cycle loop: loading the
 /// look-up table may take a while).
@@ -157,12 +157,12 @@ fn load_lut(
 }
 
 /// Load a configuration file and prepare it.
-pub fn prepare_file(path: &Path) -> Result<Prepared, DaemonError> {
+pub(crate) fn prepare_file(path: &Path) -> Result<Prepared, DaemonError> {
     prepare(crate::daemon::config::load(path)?)
 }
 
 /// Answer to a reload: the list of changes applied, or why it was refused.
-pub type Reply = oneshot::Sender<Result<Vec<String>, String>>;
+pub(crate) type Reply = oneshot::Sender<Result<Vec<String>, String>>;
 
 /// Commands to the running loop.
 pub enum Control {

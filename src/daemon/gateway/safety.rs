@@ -28,9 +28,9 @@ pub const RECOVER_FRAMES: u32 = 3;
 
 /// ShiftPhase codes in which the CSB may be loaded: 3 in neutral, 4 waiting for dog enable,
 /// 5 dog moving (main gearbox in neutral, clutch open).
-pub const LOAD_PHASES: [u8; 3] = [3, 4, 5];
+pub(crate) const LOAD_PHASES: [u8; 3] = [3, 4, 5];
 /// ShiftPhase codes in which DogEnable may be 1: 4 waiting for dog enable, 5 dog moving.
-pub const ENABLE_PHASES: [u8; 2] = [4, 5];
+pub(crate) const ENABLE_PHASES: [u8; 2] = [4, 5];
 
 /// A required input message of the synchronizer. (Its inputs all come from the gearbox bus: the
 /// requested gear is GBX_STATUS's; EEC1 is only logged and TC1 only forwarded.)
@@ -44,7 +44,7 @@ pub enum Input {
 }
 
 /// Every required input.
-pub const INPUTS: [Input; 2] = [Input::Sensors, Input::Status];
+pub(crate) const INPUTS: [Input; 2] = [Input::Sensors, Input::Status];
 
 impl Input {
     /// The contract's message name.
@@ -105,7 +105,7 @@ pub enum SafeReason {
 }
 
 impl SafeReason {
-    pub fn describe(self) -> &'static str {
+    pub(crate) fn describe(self) -> &'static str {
         match self {
             SafeReason::NoInput => "no valid GBX_SENSORS received yet",
             SafeReason::StaleInput => {
@@ -276,7 +276,7 @@ impl Authority {
     }
 
     /// New timeouts (configuration reload); the state is kept.
-    pub fn set_timeouts(&mut self, sensors: Duration, status: Duration) {
+    pub(crate) fn set_timeouts(&mut self, sensors: Duration, status: Duration) {
         self.timeout = [sensors, status];
     }
 
@@ -326,29 +326,29 @@ impl Authority {
     }
 
     /// Another node sends our command: latched.
-    pub fn foreign_command(&mut self) {
+    pub(crate) fn foreign_command(&mut self) {
         if self.locks.foreign_command {
             self.foreign_command = true;
         }
     }
 
-    pub fn set_bus_failed(&mut self, side: usize, failed: bool) {
+    pub(crate) fn set_bus_failed(&mut self, side: usize, failed: bool) {
         self.bus_failed[side.min(1)] = failed;
     }
-    pub fn any_bus_failed(&self) -> bool {
+    pub(crate) fn any_bus_failed(&self) -> bool {
         self.bus_failed.iter().any(|&b| b)
     }
     /// The CAN controller of bus `side` is bus-off (or works again).
-    pub fn set_bus_off(&mut self, side: usize, off: bool) {
+    pub(crate) fn set_bus_off(&mut self, side: usize, off: bool) {
         self.bus_off[side.min(1)] = off;
     }
-    pub fn any_bus_off(&self) -> bool {
+    pub(crate) fn any_bus_off(&self) -> bool {
         self.bus_off.iter().any(|&b| b)
     }
-    pub fn shut_down(&mut self) {
+    pub(crate) fn shut_down(&mut self) {
         self.shutdown = true;
     }
-    pub fn set_stuck(&mut self, stuck: bool) {
+    pub(crate) fn set_stuck(&mut self, stuck: bool) {
         self.stuck = stuck;
     }
 
@@ -392,7 +392,7 @@ impl Authority {
     }
 
     /// Why `input` is not live at `now`, if it is not (the sensors' reason alone, for logs/replay).
-    pub fn reason_of(&self, input: Input, now: Duration) -> Option<SafeReason> {
+    pub(crate) fn reason_of(&self, input: Input, now: Duration) -> Option<SafeReason> {
         self.input_reason(input, now)
     }
 
@@ -443,7 +443,7 @@ impl Authority {
     }
 
     /// Forget the inputs (nothing is live until new good frames arrive), e.g. after a bus outage.
-    pub fn reset_inputs(&mut self) {
+    pub(crate) fn reset_inputs(&mut self) {
         self.live = [Liveness::default(); 2];
         self.phase = None;
     }

@@ -41,7 +41,7 @@ pub struct CoreSettings {
 }
 
 /// Default source address of the shift console (contract).
-pub const SHIFT_CONSOLE_SA: u8 = 0x05;
+pub(crate) const SHIFT_CONSOLE_SA: u8 = 0x05;
 
 impl CoreSettings {
     pub fn from_config(c: &GatewayConfig) -> Self {
@@ -65,7 +65,7 @@ impl CoreSettings {
 
     /// The TX gate of these settings: the contract's allowlist with the gateway's address, the
     /// console's SA for forwarded TC1, and Cannot Claim from the null address.
-    pub fn gate_config(&self) -> GateConfig {
+    pub(crate) fn gate_config(&self) -> GateConfig {
         let mut g = GateConfig::contract();
         for a in g.allow.iter_mut() {
             match a.message.as_str() {
@@ -195,4 +195,4 @@ pub struct Counters {
 }
 
 /// How often a failed socket is reopened.
-pub const REOPEN_INTERVAL: Duration = Duration::from_millis(100);
+pub(crate) const REOPEN_INTERVAL: Duration = Duration::from_millis(100);

@@ -100,7 +100,7 @@ impl Tc1Filter {
 /// thread: written by the core whenever its claim changes, read per TC1 frame. `None` while no
 /// address is held (before the claim, after "cannot claim").
 #[derive(Debug, Clone, Default)]
-pub struct ClaimedAddress(Arc<AtomicU16>);
+pub(crate) struct ClaimedAddress(Arc<AtomicU16>);
 
 const NO_ADDRESS: u16 = 0x100;
 
@@ -119,13 +119,13 @@ impl ClaimedAddress {
 
 /// Forwarded TC1 frames: at most [`TC1_BURST`] in a row, then one per [`TC1_MIN_INTERVAL`]
 /// (twice the contract's 50 ms rate: a console sending on change as well as periodically fits).
-pub const TC1_MIN_INTERVAL: Duration = Duration::from_millis(25);
+pub(crate) const TC1_MIN_INTERVAL: Duration = Duration::from_millis(25);
 /// See [`TC1_MIN_INTERVAL`].
-pub const TC1_BURST: u32 = 2;
+pub(crate) const TC1_BURST: u32 = 2;
 
 /// Why a TC1 from the console is not forwarded (beyond the receive and source checks).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Tc1Refusal {
+pub(crate) enum Tc1Refusal {
     /// Not addressed to the address the gateway holds now (another DA, global, or no address held).
     WrongDestination { da: u8, ours: Option<u8> },
     /// More than the rate limit allows.
@@ -137,7 +137,7 @@ pub enum Tc1Refusal {
 /// (its priority and the gateway's configured address as DA on the private bus, the console's
 /// SA, the data unchanged), rate-limited by a token bucket.
 #[derive(Debug, Clone)]
-pub struct Tc1Policy {
+pub(crate) struct Tc1Policy {
     /// The forwarded copy's identifier.
     id: u32,
     /// Accumulated allowance (µs of TC1_MIN_INTERVAL each frame costs), at most TC1_BURST frames.
@@ -194,7 +194,7 @@ impl Tc1Policy {
 /// Counts of the fast path, shared between its thread and the main loop (relaxed atomics: each is
 /// an independent tally).
 #[derive(Debug, Default)]
-pub struct Tc1Counters {
+pub(crate) struct Tc1Counters {
     pub rx_frames: AtomicU64,
     pub forwarded: AtomicU64,
     pub foreign_source: AtomicU64,
@@ -225,7 +225,7 @@ pub(crate) fn bump(a: &AtomicU64) {
 
 impl Tc1Counters {
     /// Add the fast path's counts to the core's: the run's counters as if the core had forwarded.
-    pub fn add_to(&self, c: &mut Counters) {
+    pub(crate) fn add_to(&self, c: &mut Counters) {
         c.rx_frames += get(&self.rx_frames);
         c.tc1_forwarded += get(&self.forwarded);
         c.tx_frames += get(&self.forwarded);
@@ -251,7 +251,7 @@ impl Tc1Counters {
 
 /// The fast path's decision: one vehicle-bus frame in, the frame to send on the gearbox bus or why
 /// not. Pure: time is an argument, counters are atomics.
-pub struct Tc1Forwarder {
+pub(crate) struct Tc1Forwarder {
     wire: Wire,
     gate: Gate,
     filter: Tc1Filter,

@@ -38,7 +38,7 @@ use crate::daemon::side::Side;
 use crate::daemon::DaemonError;
 
 /// Longest wait of one read: how often the thread checks its stop flag.
-pub const POLL: Duration = Duration::from_millis(10);
+pub(crate) const POLL: Duration = Duration::from_millis(10);
 
 /// One blocking endpoint of the fast path.
 pub trait Tc1Port: Send {
@@ -54,7 +54,7 @@ pub type PortOpener = Box<dyn FnMut(Side, Tc1Filter) -> Result<Box<dyn Tc1Port>,
 
 /// What the thread tells the main loop.
 #[derive(Debug)]
-pub enum Tc1Event {
+pub(crate) enum Tc1Event {
     /// The port of `side` failed: the bus counts as failed until [`Tc1Event::Reopened`].
     Failed { side: Side, error: BusError },
     /// The port of `side` works again.
@@ -62,7 +62,7 @@ pub enum Tc1Event {
 }
 
 /// A running fast path.
-pub struct Tc1Path {
+pub(crate) struct Tc1Path {
     stop: Arc<AtomicBool>,
     handle: Option<JoinHandle<()>>,
     events: mpsc::UnboundedReceiver<Tc1Event>,
@@ -71,7 +71,7 @@ pub struct Tc1Path {
 }
 
 /// Interface names (for the recording) and the recording.
-pub struct Tc1Record {
+pub(crate) struct Tc1Record {
     pub writer: Arc<Mutex<LogRecorder>>,
     pub vehicle: String,
     pub gearbox: String,
@@ -129,7 +129,7 @@ impl Tc1Path {
 
     /// The next event; cancel-safe. If the thread ended unexpectedly, one final
     /// [`Tc1Event::Failed`] for the vehicle side, then never again.
-    pub async fn next_event(&mut self) -> Tc1Event {
+    pub(crate) async fn next_event(&mut self) -> Tc1Event {
         match self.events.recv().await {
             Some(e) => e,
             None if !self.ended => {
