@@ -9,7 +9,7 @@ use dogsync_can::bus::now_since_epoch;
 
 /// The loop's clock: core time since the start (whole microseconds) and the recording stamp.
 #[derive(Debug, Clone, Copy)]
-pub struct Clock {
+pub(crate) struct Clock {
     start: Instant,
     anchor: Duration,
 }
@@ -35,7 +35,7 @@ impl Clock {
         self.anchor + self.now()
     }
     /// The recording time of an earlier `now()` reading.
-    pub fn stamp_at(&self, now: Duration) -> Duration {
+    pub(crate) fn stamp_at(&self, now: Duration) -> Duration {
         self.anchor + now
     }
 }

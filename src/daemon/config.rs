@@ -22,9 +22,9 @@ pub const ENV_PREFIX: &str = "DOGSYNC";
 pub const ENV_SEPARATOR: &str = "__";
 
 /// The repository's gateway configuration, embedded as the reference layout.
-pub const GATEWAY_TOML: &str = include_str!("../../config/gateway.toml");
+pub(crate) const GATEWAY_TOML: &str = include_str!("../../config/gateway.toml");
 /// The repository's plant configuration, embedded as the reference layout.
-pub const PLANT_TOML: &str = include_str!("../../config/plant.toml");
+pub(crate) const PLANT_TOML: &str = include_str!("../../config/plant.toml");
 
 /// CAN interface names. Vehicle and gearbox may be the same interface.
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
@@ -368,7 +368,7 @@ pub struct Origin {
 
 impl Origin {
     /// The source of a dotted key: the override variable if one set it, else the file.
-    pub fn source_of(&self, key: &str) -> Source {
+    pub(crate) fn source_of(&self, key: &str) -> Source {
         let var = env_var_name(key);
         if self.env.contains_key(&var) {
             Source::Env(var)
@@ -387,7 +387,7 @@ impl Origin {
 }
 
 /// `timing.cycle_s` → `DOGSYNC__TIMING__CYCLE_S`.
-pub fn env_var_name(key: &str) -> String {
+pub(crate) fn env_var_name(key: &str) -> String {
     let mut s = String::from(ENV_PREFIX);
     for part in key.split('.') {
         s.push_str(ENV_SEPARATOR);
@@ -897,7 +897,7 @@ enum IntOrText {
 /// A J1939 number written as text that is neither decimal nor `0x`-hex.
 #[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
 #[error("`{text}` is not an integer (decimal or 0x-hex)")]
-pub struct NotAnInteger {
+pub(crate) struct NotAnInteger {
     pub text: String,
 }
 

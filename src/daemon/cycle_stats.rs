@@ -2,9 +2,9 @@
 //! recording a cycle never allocates. The shell measures the times; this only counts them.
 
 /// Histogram resolution.
-pub const BIN_S: f64 = 1e-6;
+pub(crate) const BIN_S: f64 = 1e-6;
 /// Number of bins (values above the last bin are counted in it; the exact maximum is kept apart).
-pub const BINS: usize = 20_000;
+pub(crate) const BINS: usize = 20_000;
 
 /// A fixed-resolution histogram of durations (1 µs bins up to 20 ms).
 #[derive(Debug, Clone)]
@@ -43,7 +43,7 @@ impl Histogram {
         self.n
     }
 
-    pub fn max_s(&self) -> f64 {
+    pub(crate) fn max_s(&self) -> f64 {
         self.max_s
     }
 
@@ -56,7 +56,7 @@ impl Histogram {
     }
 
     /// The q-quantile (0..=1), as the upper edge of its bin, never above the recorded maximum.
-    pub fn quantile_s(&self, q: f64) -> f64 {
+    pub(crate) fn quantile_s(&self, q: f64) -> f64 {
         if self.n == 0 {
             return 0.0;
         }
@@ -74,7 +74,7 @@ impl Histogram {
         self.max_s
     }
 
-    pub fn reset(&mut self) {
+    pub(crate) fn reset(&mut self) {
         self.bins.fill(0);
         self.n = 0;
         self.sum_s = 0.0;
@@ -99,7 +99,7 @@ pub struct CycleReport {
 
 /// Period jitter and step time of a loop with a nominal period.
 #[derive(Debug, Clone)]
-pub struct CycleStats {
+pub(crate) struct CycleStats {
     nominal_s: f64,
     jitter: Histogram,
     step: Histogram,
@@ -134,7 +134,7 @@ impl CycleStats {
     }
 
     /// The interval's summary; the counters restart.
-    pub fn take_report(&mut self) -> CycleReport {
+    pub(crate) fn take_report(&mut self) -> CycleReport {
         let r = CycleReport {
             cycles: self.step.count(),
             overruns: self.overruns,

@@ -38,7 +38,7 @@ impl Notifier {
     }
 
     /// The daemon is up (buses open, address claimed).
-    pub fn ready(&self, status: &str) {
+    pub(crate) fn ready(&self, status: &str) {
         self.send(&[
             sd_notify::NotifyState::Ready,
             sd_notify::NotifyState::Status(status),

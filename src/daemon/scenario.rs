@@ -68,7 +68,7 @@ pub struct Scenario {
 }
 
 /// Largest gear number a scenario may request.
-pub const MAX_GEAR: u8 = 12;
+pub(crate) const MAX_GEAR: u8 = 12;
 
 impl Scenario {
     /// Load and validate a scenario file.
@@ -175,7 +175,7 @@ impl Scenario {
     }
 
     /// Whether GBX_SENSORS is silenced at `t_s` (inside any `silence_sensors_s` window).
-    pub fn sensors_silent(&self, t_s: f64) -> bool {
+    pub(crate) fn sensors_silent(&self, t_s: f64) -> bool {
         self.steps.iter().any(|s| {
             s.silence_sensors_s
                 .is_some_and(|d| t_s >= s.at_s && t_s < s.at_s + d)
@@ -183,7 +183,7 @@ impl Scenario {
     }
 
     /// Whether GBX_STATUS is silenced at `t_s`.
-    pub fn status_silent(&self, t_s: f64) -> bool {
+    pub(crate) fn status_silent(&self, t_s: f64) -> bool {
         self.steps.iter().any(|s| {
             s.silence_status_s
                 .is_some_and(|d| t_s >= s.at_s && t_s < s.at_s + d)
@@ -191,7 +191,7 @@ impl Scenario {
     }
 
     /// Number of gear requests that change the requested gear (shifts the scenario asks for).
-    pub fn shift_requests(&self) -> usize {
+    pub(crate) fn shift_requests(&self) -> usize {
         let mut g = self.initial.gear;
         let mut n = 0;
         for s in &self.steps {

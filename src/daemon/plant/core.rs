@@ -38,7 +38,7 @@ use dogsync_can::wire::{Ccvs1, CsbCmd, Eec1, GbxSensors, GbxStatus, Msg, Tc1, Wi
 
 /// What the gearbox I/O unit reports of the plant's outputs (speeds in rpm, pressure in kPa,
 /// none without a fitted sensor). The one mapping of every simulated I/O unit.
-pub fn io_unit_sensors(o: &PlantOutputs) -> GbxSensors {
+pub(crate) fn io_unit_sensors(o: &PlantOutputs) -> GbxSensors {
     GbxSensors {
         input_rpm: Some(rad_s_to_rpm(o.w_is_rad_s)),
         output_rpm: Some(rad_s_to_rpm(o.w_os_rad_s)),
@@ -48,7 +48,7 @@ pub fn io_unit_sensors(o: &PlantOutputs) -> GbxSensors {
 }
 
 /// What the gearbox I/O unit reports of the plant's shift sequencer.
-pub fn io_unit_status(o: &PlantOutputs) -> GbxStatus {
+pub(crate) fn io_unit_status(o: &PlantOutputs) -> GbxStatus {
     GbxStatus {
         requested_gear: Some(o.requested_gear as i16),
         current_gear: Some(o.current_gear as i16),
@@ -247,7 +247,7 @@ pub struct PlantSummary {
 
 /// A state change worth one log line (drained by the shell).
 #[derive(Debug, Clone, PartialEq)]
-pub enum PlantEvent {
+pub(crate) enum PlantEvent {
     ShiftRequested { gear: u8, t_s: f64 },
     Contact { gear: u8, contact: Contact },
     Engaged { gear: u8, t_s: f64 },
@@ -389,10 +389,10 @@ impl PlantCore {
         self.applied
     }
     /// The I/O unit holds the safe state for lack of a valid command (or never had one).
-    pub fn command_stale(&self) -> bool {
+    pub(crate) fn command_stale(&self) -> bool {
         self.cmd.is_none() || self.timed_out
     }
-    pub fn drain_events(&mut self) -> std::vec::Drain<'_, PlantEvent> {
+    pub(crate) fn drain_events(&mut self) -> std::vec::Drain<'_, PlantEvent> {
         self.events.drain(..)
     }
     /// The scenario's end time, if any.

@@ -104,7 +104,7 @@ pub struct Report {
 }
 
 /// How often a failed socket is reopened.
-pub const REOPEN_INTERVAL: Duration = Duration::from_millis(100);
+pub(crate) const REOPEN_INTERVAL: Duration = Duration::from_millis(100);
 
 /// One interface (one slot serves both sides when vehicle = gearbox); `bus` is None while failed.
 struct Slot<B> {
