@@ -45,7 +45,7 @@ pub struct Shift {
 
 impl Shift {
     /// The plant's state before this shift: neutral at standstill (launch) or in `from` (upshift).
-    pub fn initial(&self) -> Initial {
+    pub(crate) fn initial(&self) -> Initial {
         match self.kind {
             Kind::Launch => Initial::Neutral {
                 gear_positions: self.to,
@@ -158,7 +158,7 @@ pub struct ShiftResult {
 }
 
 impl ShiftResult {
-    pub fn first_contact(&self) -> Option<&Contact> {
+    pub(crate) fn first_contact(&self) -> Option<&Contact> {
         self.contacts.first()
     }
 }
@@ -178,7 +178,7 @@ pub fn run_shift(
 
 /// [`run_shift`] on the plant of `p` with the hidden `effects` switched on (`PlantConfig::effects`);
 /// the controller brings its own parameters and tables.
-pub fn run_shift_on(
+pub(crate) fn run_shift_on(
     p: &Params,
     effects: &HiddenEffects,
     ctl: &mut dyn Controller,
@@ -277,8 +277,8 @@ pub fn run_shift_on(
 }
 
 /// Cycles per shift of [`record_inputs`] and the cycle at which the new gear is requested.
-pub const RECORD_CYCLES: usize = 300;
-pub const RECORD_REQUEST_AT: usize = 50;
+pub(crate) const RECORD_CYCLES: usize = 300;
+pub(crate) const RECORD_REQUEST_AT: usize = 50;
 
 /// The controller inputs of `shifts` run in closed loop with `ctl` on the default (vehicle) plant,
 /// [`RECORD_CYCLES`] cycles each with the new gear requested from cycle [`RECORD_REQUEST_AT`], as

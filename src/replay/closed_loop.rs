@@ -34,10 +34,10 @@ pub struct Episode {
 }
 
 /// Cycles (10 ms each) between two episodes in which the I/O unit sends nothing.
-pub const EPISODE_GAP_CYCLES: u64 = 10;
+pub(crate) const EPISODE_GAP_CYCLES: u64 = 10;
 
 /// A recorded frame: (absolute time, interface, frame).
-pub type Logged = (Duration, &'static str, Frame);
+pub(crate) type Logged = (Duration, &'static str, Frame);
 
 fn enc(c: &mut Codec, m: &str, v: &[(&str, f64)]) -> Result<Frame, ReplayError> {
     c.encode(m, v).map_err(|e| enc_err(m, e))
@@ -49,7 +49,7 @@ fn enc_err(m: &str, e: dogsync_can::codec::CodecError) -> ReplayError {
 
 /// When the frames of one 10 ms cycle are on the bus (base = t0 + 10 ms·k) and when the plant is
 /// sampled. TC1 is at +0.2 ms and the gateway decides at +3 ms in both.
-pub enum CycleTiming<'a> {
+pub(crate) enum CycleTiming<'a> {
     /// Fixed instants: the plant sampled at the cycle's start, GBX_SENSORS at +1 ms, GBX_STATUS at
     /// +1.5 ms, the gateway's frames at +3 ms; the plant runs on the new command from the next
     /// sample on (golden fixtures, the live == replay determinism test).
@@ -145,7 +145,7 @@ pub fn run(
 /// (settings of the repository's `config/gateway.toml`) driving `ctl`; the I/O unit acts on
 /// GW_CSB_CMD as decoded from the wire. The log is in time order (frames of the same instant in the
 /// order they were sent).
-pub fn run_episodes(
+pub(crate) fn run_episodes(
     p: &Params,
     ctl: Box<dyn Controller>,
     episodes: &[Episode],

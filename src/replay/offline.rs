@@ -93,7 +93,7 @@ impl Command {
 }
 
 /// Seconds from `t0` to `t` as the gateway's clock: exact microseconds, then f64.
-pub fn log_seconds(t: Duration, t0: Duration) -> f64 {
+pub(crate) fn log_seconds(t: Duration, t0: Duration) -> f64 {
     t.saturating_sub(t0).as_micros() as f64 * 1e-6
 }
 
@@ -244,7 +244,7 @@ impl<'a> Offline<'a> {
     }
 
     /// As [`Offline::new`] with the gateway settings (timing, plausibility, J1939) of `cfg`.
-    pub fn with_config(
+    pub(crate) fn with_config(
         codec: &'a mut Codec,
         ctl: Box<dyn Controller>,
         pn: &Pneumatics,

@@ -35,7 +35,7 @@ fn all_names(codec: &Codec) -> Vec<String> {
 }
 
 /// Up to five names closest to `want` (by the whole name and by the signal part).
-pub fn close_matches(codec: &Codec, want: &str) -> Vec<String> {
+pub(crate) fn close_matches(codec: &Codec, want: &str) -> Vec<String> {
     let want_l = want.to_lowercase();
     let mut scored: Vec<(usize, String)> = all_names(codec)
         .into_iter()
@@ -109,7 +109,7 @@ pub fn resolve(codec: &Codec, names: &[String]) -> Result<Vec<(SigRef, String)>,
 }
 
 /// Per wanted signal: its (t, value) points, and how many values were "not available".
-pub type Collected = (Vec<Vec<(f64, f64)>>, Vec<u64>);
+pub(crate) type Collected = (Vec<Vec<(f64, f64)>>, Vec<u64>);
 
 /// Collect (t − t_first, value) for each wanted signal; "not available" values are skipped and
 /// counted per signal. Frames that do not decode (unknown, wrong length) are ignored; untimed
