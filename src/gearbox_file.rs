@@ -15,34 +15,55 @@ use std::path::Path;
 /// Errors of reading a gearbox parameter file.
 #[derive(Debug, thiserror::Error)]
 pub enum GearboxFileError {
+    /// The file cannot be read.
     #[error("cannot read parameter file {path}: {source}")]
     Read {
+        /// The file, as given.
         path: String,
+        /// The I/O error.
         source: std::io::Error,
     },
+    /// The file is not TOML.
     #[error("parameter file {path} is not TOML: {source}")]
     Toml {
+        /// The file, as given.
         path: String,
+        /// The TOML parser's message.
         source: toml::de::Error,
     },
+    /// The `[effects]` table is not in the plant's schema.
     #[error("parameter file {path}: [effects]: {source}")]
     Effects {
+        /// The file, as given.
         path: String,
+        /// The schema error.
         source: toml::de::Error,
     },
+    /// An effect is out of its range.
     #[error("parameter file {path}: {why}")]
     InvalidEffect {
+        /// The file, as given.
         path: String,
+        /// Which effect, and why.
         why: dogsync_plant::bench::EffectError,
     },
+    /// The parameters without `[effects]` cannot be written back to TOML for `Params` to parse.
     #[error("parameter file {path}: cannot re-read the parameters: {reason}")]
     Reread {
+        /// The file, as given.
         path: String,
+        /// The TOML writer's message.
         reason: toml::ser::Error,
     },
     /// The effects make the parameters leave their valid ranges (`problems` of the curve parameters).
     #[error("parameter file {path}: with effects.supply_pressure_offset the supply is not physical: {}", problems.join("; "))]
-    Unphysical { path: String, problems: Vec<String> },
+    Unphysical {
+        /// The file, as given.
+        path: String,
+        /// The parameters out of range, one message each.
+        problems: Vec<String>,
+    },
+    /// The parameters themselves are invalid.
     #[error(transparent)]
     Params(#[from] ParamsError),
 }
