@@ -24,30 +24,62 @@ pub mod side;
 /// Errors of the daemon configuration, scenarios and cores.
 #[derive(Debug, thiserror::Error)]
 pub enum DaemonError {
+    /// A configuration file cannot be read.
     #[error("cannot read configuration {path}: {reason}")]
-    ConfigRead { path: String, reason: String },
+    ConfigRead {
+        /// The file, as given.
+        path: String,
+        /// The I/O error.
+        reason: String,
+    },
+    /// A configuration has one or more invalid keys or files; every problem is listed.
     #[error("invalid configuration {path} ({} problem{}):\n  - {}", problems.len(), if problems.len() == 1 { "" } else { "s" }, problems.iter().map(ToString::to_string).collect::<Vec<_>>().join("\n  - "))]
     ConfigInvalid {
+        /// The file, as given.
         path: String,
+        /// Each problem, with its key and where its value came from.
         problems: Vec<config::ConfigProblem>,
     },
+    /// A scenario file cannot be read.
     #[error("cannot read scenario {path}: {reason}")]
-    ScenarioRead { path: String, reason: String },
+    ScenarioRead {
+        /// The file, as given.
+        path: String,
+        /// The I/O error.
+        reason: String,
+    },
     /// The contract DBC files do not give the TX gate its allowlist.
     #[error("CAN contract: TX gate: {0}")]
     TxGate(dogsync_can::gate::Rejection),
+    /// The configured J1939 source address cannot be claimed (not in the claimable range).
     #[error("CAN contract: j1939.address: {0}")]
     Address(dogsync_can::j1939::J1939Error),
+    /// The contract DBC files do not define TC1 as the gateway forwards it.
     #[error("CAN contract: TC1: {0}")]
     Tc1(dogsync_can::codec::CodecError),
+    /// The TC1 fast path cannot be set up: the TX gate or the codec refuses TC1 as the contract has it.
     #[error("CAN contract: TC1 fast path: {0}")]
     Tc1FastPath(gateway::tc1_forward::Tc1Drop),
+    /// The contract DBC files lack a message or signal the daemons exchange.
     #[error("CAN contract: {0}")]
     Wire(#[from] dogsync_can::wire::WireError),
+    /// Setting up the gateway failed (DBC files, look-up table, TC1 thread); the text says which step.
     #[error("gateway set-up: {0}")]
     Setup(String),
+    /// A CAN bus cannot be opened.
     #[error("CAN bus {iface}: {reason}")]
-    Bus { iface: String, reason: String },
+    Bus {
+        /// The interface, or which bus it is.
+        iface: String,
+        /// The bus error.
+        reason: String,
+    },
+    /// A scenario file is invalid; every problem is listed.
     #[error("invalid scenario {path}:\n  - {}", problems.join("\n  - "))]
-    ScenarioInvalid { path: String, problems: Vec<String> },
+    ScenarioInvalid {
+        /// The file, as given.
+        path: String,
+        /// Each problem, naming its step or key.
+        problems: Vec<String>,
+    },
 }
