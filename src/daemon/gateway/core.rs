@@ -204,9 +204,11 @@ impl GatewayCore {
         self.auth.set_stuck(self.sensor_stuck);
     }
 
+    /// The settings the core runs with (from the configuration).
     pub fn settings(&self) -> &CoreSettings {
         &self.s
     }
+    /// The counters so far, with the codec's missed frames and both buses' error counts.
     pub fn counters(&self) -> Counters {
         Counters {
             rx_missed_frames: self.wire.codec.missed_frames(),
@@ -222,9 +224,11 @@ impl GatewayCore {
     pub fn safe_reason(&self) -> Option<SafeReason> {
         self.safe
     }
+    /// The synchronizer's outputs of the last cycle.
     pub fn last_outputs(&self) -> &SyncOutputs {
         &self.last_out
     }
+    /// The command sent in the last cycle (the safe command in the safe state).
     pub fn last_command(&self) -> CsbCmd {
         self.last_cmd
     }

@@ -158,6 +158,7 @@ pub struct Interlocks {
 }
 
 impl Interlocks {
+    /// Every interlock on (the shipped gateway).
     pub const ALL: Interlocks = Interlocks {
         sensors_liveness: true,
         status_liveness: true,
@@ -280,6 +281,7 @@ impl Authority {
         self.timeout = [sensors, status];
     }
 
+    /// The interlocks switched on.
     pub fn interlocks(&self) -> Interlocks {
         self.locks
     }
