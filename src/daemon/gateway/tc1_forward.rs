@@ -38,16 +38,29 @@ use dogsync_can::wire::{Msg, Wire};
 pub enum Tc1Drop {
     /// Not a TC1-PGN frame: not the fast path's (the main loop handles it; not counted here).
     #[error("frame 0x{id:X} is not a TC1 frame")]
-    NotTc1 { id: u32 },
+    NotTc1 {
+        /// The frame's 29-bit identifier.
+        id: u32,
+    },
     /// The codec refused it on receive (unknown or pinned source, not data, wrong length).
     #[error("TC1 refused on receive: {0}")]
     Receive(CodecError),
     /// From another source address than the shift console's.
     #[error("TC1 from source address 0x{sa:02X}, not the shift console's 0x{console:02X}")]
-    ForeignSource { sa: u8, console: u8 },
+    ForeignSource {
+        /// The frame's source address.
+        sa: u8,
+        /// The shift console's address (configured).
+        console: u8,
+    },
     /// Not addressed to the gateway's claimed address.
     #[error("TC1 to 0x{da:02X}, the gateway holds {}", ours.map_or("no address".to_string(), |a| format!("0x{a:02X}")))]
-    WrongDestination { da: u8, ours: Option<u8> },
+    WrongDestination {
+        /// The frame's destination address.
+        da: u8,
+        /// The gateway's claimed address (None while unclaimed).
+        ours: Option<u8>,
+    },
     /// Beyond the forwarding rate limit.
     #[error("TC1 beyond the forwarding rate limit (2 in a row, then one per 25 ms)")]
     RateLimited,
