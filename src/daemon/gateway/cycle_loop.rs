@@ -51,8 +51,11 @@ pub(crate) const SHUTDOWN_SEND_TIMEOUT: Duration = Duration::from_millis(20);
 /// Everything the core needs, loaded from a configuration (off the cycle loop: loading the
 /// look-up table may take a while).
 pub struct Prepared {
+    /// The configuration it was loaded from.
     pub config: GatewayConfig,
+    /// The CAN contract (DBC codec and message layout) of the configuration's DBC files.
     pub wire: Wire,
+    /// The synchronizer the configuration selects (`controller.algorithm`).
     pub controller: Box<dyn Controller>,
     /// Where the look-up table came from (file path or "generated in memory").
     pub lut_origin: String,
@@ -169,10 +172,15 @@ pub enum Control {
     /// Send the safe frames and return (SIGTERM, SIGINT).
     Shutdown,
     /// Re-read the configuration file the loop was started with (SIGHUP).
-    Reload { reply: Option<Reply> },
+    Reload {
+        /// Where the answer goes (None: nobody waits for it).
+        reply: Option<Reply>,
+    },
     /// Apply an already prepared configuration (tests, or a caller that loads it itself).
     Apply {
+        /// The configuration to apply.
         prepared: Box<Prepared>,
+        /// Where the answer goes (None: nobody waits for it).
         reply: Option<Reply>,
     },
 }
@@ -183,6 +191,7 @@ pub struct Options {
     pub config_path: Option<PathBuf>,
     /// Record both buses' received and sent frames (candump `-l` form).
     pub record: Option<Arc<Mutex<LogRecorder>>>,
+    /// Readiness, status and watchdog notification to systemd.
     pub notifier: Notifier,
     /// Date each received frame by its arrival (the bus timestamp: the kernel's receive time on
     /// SocketCAN) instead of the moment the loop reads it: a frame that waited in the socket queue
@@ -207,16 +216,23 @@ pub fn arrival(now: Duration, wall_now: Duration, stamp: Duration) -> Option<Dur
 /// What a run did, logged at exit and returned.
 #[derive(Debug, Clone, serde::Serialize)]
 pub struct Summary {
+    /// Time the loop ran (s).
     pub run_s: f64,
     /// The synchronizer that ran at the end (`controller.algorithm`; a reload may change it).
     pub controller: &'static str,
+    /// The core's counters at the end.
     pub counters: Counters,
     /// Cycle statistics over the whole run.
     pub cycle: CycleReport,
+    /// Reloads applied.
     pub reloads_applied: u64,
+    /// Reloads refused (the configuration invalid or a change a reload cannot make).
     pub reloads_refused: u64,
+    /// Times a bus's socket failed (each one commands the safe state and is reopened).
     pub bus_failures: u64,
+    /// Times a failed socket was reopened.
     pub bus_reopens: u64,
+    /// Frames the recording could not write.
     pub record_write_errors: u64,
 }
 

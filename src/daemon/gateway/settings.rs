@@ -13,17 +13,24 @@ use crate::daemon::gateway::safety::Interlocks;
 /// The settings of the core (the part of the configuration a reload may change, plus identity).
 #[derive(Debug, Clone, PartialEq)]
 pub struct CoreSettings {
+    /// Control cycle period (s).
     pub cycle_s: f64,
+    /// GBX_SENSORS is stale after this long without a valid one.
     pub stale_input: Duration,
+    /// Plausibility: highest shaft speed accepted (rpm).
     pub max_shaft_speed_rpm: f64,
+    /// Plausibility: largest speed step between two frames accepted (rpm).
     pub max_speed_step_rpm: f64,
+    /// Preferred J1939 source address on the vehicle bus.
     pub address: u8,
+    /// J1939 NAME claimed with the address (64 bits).
     pub name: u64,
     /// TC1 is accepted (and forwarded) only from this SA; default 0x05 (the contract's console).
     pub shift_console_sa: u8,
     /// The gearbox I/O unit's SA (`j1939.io_unit_sa`, default 0x80) and the engine's (default
     /// 0x00): never taken as alternative J1939 addresses.
     pub io_unit_sa: u8,
+    /// The engine's SA (see `io_unit_sa`).
     pub engine_sa: u8,
     /// GBX_STATUS is stale after this long without a valid one (contract: 10 ms period, the same
     /// three periods as GBX_SENSORS' 30 ms).
@@ -44,6 +51,7 @@ pub struct CoreSettings {
 pub(crate) const SHIFT_CONSOLE_SA: u8 = 0x05;
 
 impl CoreSettings {
+    /// The settings a configuration gives (TC1 forwarded by the core, every interlock on).
     pub fn from_config(c: &GatewayConfig) -> Self {
         let stale = Duration::from_millis((c.timing.stale_input_s * 1000.0).round() as u64);
         Self {
@@ -90,8 +98,11 @@ pub struct Drops {
     pub rx_unknown: u64,
     /// Received: remote or error frame.
     pub rx_not_data: u64,
+    /// Received: data length not the DBC's.
     pub rx_wrong_length: u64,
+    /// Received: checksum does not match.
     pub rx_bad_checksum: u64,
+    /// Received: the same counter value as the previous frame.
     pub rx_repeated_counter: u64,
     /// Received: counter outside the replay window (replayed, out of order, or a restarted
     /// sender before resynchronisation; `can::codec::CounterWindow`).
@@ -168,7 +179,9 @@ impl Drops {
 /// Counters of the core (reported in the statistics log lines and the final summary).
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, serde::Serialize)]
 pub struct Counters {
+    /// Control cycles run.
     pub cycles: u64,
+    /// Frames received on both buses.
     pub rx_frames: u64,
     /// GBX_SENSORS accepted as inputs.
     pub sensors_accepted: u64,
@@ -178,11 +191,15 @@ pub struct Counters {
     pub load_interlocked: u64,
     /// Cycles whose dog enable the shift phase did not permit (the command had it off).
     pub enable_interlocked: u64,
+    /// TC1 frames forwarded to the gearbox bus by the core.
     pub tc1_forwarded: u64,
     /// Address claims and requests (J1939 network management), not decoded further.
     pub j1939_management: u64,
+    /// Frames sent.
     pub tx_frames: u64,
+    /// Times the safe state was entered.
     pub safe_entries: u64,
+    /// Cycles spent in the safe state.
     pub safe_cycles: u64,
     /// Times the stuck-sensor detector found the input shaft speed frozen (rising edges).
     pub stuck_detections: u64,
@@ -191,6 +208,7 @@ pub struct Counters {
     pub rx_missed_frames: u64,
     /// What the SocketCAN error frames of both buses reported (`can::health`).
     pub can_errors: ErrorCounts,
+    /// Dropped or rejected frames, by reason.
     pub drops: Drops,
 }
 
