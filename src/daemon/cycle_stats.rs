@@ -39,6 +39,7 @@ impl Histogram {
         }
     }
 
+    /// Durations counted.
     pub fn count(&self) -> u64 {
         self.n
     }
@@ -47,6 +48,7 @@ impl Histogram {
         self.max_s
     }
 
+    /// Mean of the durations counted (s; 0 when none).
     pub fn mean_s(&self) -> f64 {
         if self.n == 0 {
             0.0
@@ -85,15 +87,21 @@ impl Histogram {
 /// Summary of one statistics interval.
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
 pub struct CycleReport {
+    /// Cycles run in the interval.
     pub cycles: u64,
     /// Cycles that started more than one nominal period late.
     pub overruns: u64,
+    /// Mean period between cycle starts (s).
     pub period_mean_s: f64,
     /// |actual period − nominal period|.
     pub jitter_p99_s: f64,
+    /// Largest period jitter (s).
     pub jitter_max_s: f64,
+    /// Median step time, the core's work in one cycle (s).
     pub step_p50_s: f64,
+    /// 99th-percentile step time (s).
     pub step_p99_s: f64,
+    /// Longest step time (s).
     pub step_max_s: f64,
 }
 

@@ -54,14 +54,17 @@ impl Notifier {
         }
     }
 
+    /// Tell systemd a status line (`STATUS=`).
     pub fn status(&self, status: &str) {
         self.send(&[sd_notify::NotifyState::Status(status)]);
     }
 
+    /// Tell systemd the configuration is being reloaded (`RELOADING=1`).
     pub fn reloading(&self) {
         self.send(&[sd_notify::NotifyState::Reloading]);
     }
 
+    /// Tell systemd the daemon is stopping (`STOPPING=1`).
     pub fn stopping(&self) {
         self.send(&[sd_notify::NotifyState::Stopping]);
     }

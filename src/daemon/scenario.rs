@@ -58,11 +58,14 @@ impl Default for Initial {
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct Scenario {
+    /// Name of the scenario (in logs and the summary).
     pub name: String,
     /// The plant exits (with its summary) at this scenario time.
     pub end_s: f64,
+    /// The plant's state at scenario time 0 (defaults when absent).
     #[serde(default)]
     pub initial: Initial,
+    /// What happens when, in time order (`[[step]]` tables).
     #[serde(default, rename = "step")]
     pub steps: Vec<Step>,
 }

@@ -7,11 +7,14 @@ use dogsync_can::frame::Frame;
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, serde::Serialize)]
 #[serde(rename_all = "lowercase")]
 pub enum Side {
+    /// The vehicle's J1939 bus (engine, shift console, gateway).
     Vehicle = 0,
+    /// The private gearbox bus (gateway and gearbox I/O unit).
     Gearbox = 1,
 }
 
 impl Side {
+    /// The bus's name in logs and JSON ("vehicle", "gearbox").
     pub fn name(self) -> &'static str {
         match self {
             Side::Vehicle => "vehicle",

@@ -33,9 +33,13 @@ use dogsync_can::wire::Wire;
 
 /// Everything the loop needs, loaded from a configuration.
 pub struct Prepared {
+    /// The configuration it was loaded from.
     pub config: PlantConfig,
+    /// The gearbox parameters (`files.gearbox_params`).
     pub params: Params,
+    /// The CAN contract of the configuration's DBC files.
     pub wire: Wire,
+    /// The scenario to play, if one is given.
     pub scenario: Option<Scenario>,
 }
 
@@ -83,23 +87,30 @@ pub struct Options {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
 #[serde(rename_all = "snake_case")]
 pub enum End {
+    /// The scenario reached its end time.
     ScenarioEnd,
+    /// A shutdown was commanded.
     Shutdown,
 }
 
 /// What a run did.
 #[derive(Debug, Clone, serde::Serialize)]
 pub struct Report {
+    /// Why the loop ended.
     pub end: End,
+    /// Time the loop ran (s).
     pub run_s: f64,
+    /// The core's summary: shifts, counters, timeouts.
     pub summary: PlantSummary,
     /// Frames the bus refused to send.
     pub send_errors: u64,
     /// Frames lost because the loop fell behind a bus.
     pub overrun_frames: u64,
+    /// Frames the recording could not write.
     pub record_write_errors: u64,
     /// Socket failures (the plant kept running and reopened the socket).
     pub bus_failures: u64,
+    /// Times a failed socket was reopened.
     pub bus_reopens: u64,
 }
 
