@@ -10,7 +10,7 @@ use dogsync_plant::{to_sync_inputs, Contact, Initial, Plant, PlantConfig, PlantI
 use dogsync_sync::{Controller, ShiftPhase, SyncInputs, SyncOutputs};
 use serde::Serialize;
 
-/// Control cycle [s].
+/// Control cycle (s).
 pub const CYCLE_S: f64 = 0.010;
 
 /// Errors of the closed loop.
@@ -37,7 +37,7 @@ pub struct Shift {
     /// Gear before the shift (0 = neutral).
     pub from: u8,
     pub to: u8,
-    /// Output shaft speed [rad/s].
+    /// Output shaft speed (rad/s).
     pub w_os_rad_s: f64,
     /// Seed of this shift's ξ draws.
     pub seed: u64,
@@ -148,9 +148,9 @@ pub struct ShiftResult {
     pub tooth_on_tooth: bool,
     /// Largest number of load phases within one synchronization.
     pub actuations_max: u32,
-    /// From phase 3 (clutch open / main in neutral) to the first face contact [s].
+    /// From phase 3 (clutch open / main in neutral) to the first face contact (s).
     pub sync_time_s: Option<f64>,
-    /// Time of phase 3 entry, and the end of the shift (in gear) [s, episode clock].
+    /// Time of phase 3 entry, and the end of the shift (in gear) (s, episode clock).
     pub t_neutral_s: Option<f64>,
     pub t_done_s: Option<f64>,
     #[serde(skip)]

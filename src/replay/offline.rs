@@ -107,7 +107,7 @@ pub struct Divergence {
     pub recomputed: f64,
 }
 
-/// Pressure comparison [kPa].
+/// Pressure comparison (kPa).
 #[derive(Debug, Clone, Default, Serialize)]
 pub struct PressureCmp {
     pub samples: u64,
@@ -300,7 +300,7 @@ impl<'a> Offline<'a> {
         }
     }
 
-    /// The chamber pressure sensor [Pa] of the core's fresh, valid inputs at `now`.
+    /// The chamber pressure sensor (Pa) of the core's fresh, valid inputs at `now`.
     fn sensor_pa(&self, now: Duration) -> Option<f64> {
         self.core
             .fresh_sensors(now)

@@ -178,7 +178,7 @@ pub struct PlayStats {
     pub passes: u64,
     /// Frames without a timestamp (screen form without `-t`): sent together with the previous one.
     pub untimed: u64,
-    /// Recorded time covered, summed over passes [s].
+    /// Recorded time covered, summed over passes (s).
     pub log_span_s: f64,
     /// Offset at which the last frame was due.
     pub last_due: Duration,

@@ -185,7 +185,7 @@ pub struct ShiftRecord {
     pub requested: u8,
     /// Gear engaged before the request.
     pub from: u8,
-    /// Scenario time of the request [s].
+    /// Scenario time of the request (s).
     pub t_request_s: f64,
     /// The I/O unit started the shift (it had the request).
     pub started: bool,
@@ -200,15 +200,15 @@ pub struct ShiftRecord {
     pub enable_edges: u32,
     /// Synchronization mode the gateway reported (GW_CSB_CMD SyncMode: 1 not moving, 2 moving).
     pub sync_mode: Option<u8>,
-    /// From the main gearbox in neutral with the clutch open (ShiftPhase 3) to the first face contact [s].
+    /// From the main gearbox in neutral with the clutch open (ShiftPhase 3) to the first face contact (s).
     pub sync_s: Option<f64>,
-    /// |Δω1| at the first face contact [rad/s].
+    /// |Δω1| at the first face contact (rad/s).
     pub dw_contact_rad_s: Option<f64>,
-    /// Chamber pressure at the first face contact [kPa, absolute].
+    /// Chamber pressure at the first face contact (kPa, absolute).
     pub p_contact_kpa: Option<f64>,
-    /// Post-engagement torsional peak of the engaging contact (eq 1) [N m].
+    /// Post-engagement torsional peak of the engaging contact (eq 1) (N m).
     pub torsional_peak_nm: Option<f64>,
-    /// Scenario time when the gear engaged [s].
+    /// Scenario time when the gear engaged (s).
     pub t_engaged_s: Option<f64>,
     /// Why the gear was not engaged (None when engaged).
     pub why: Option<String>,
