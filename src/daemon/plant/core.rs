@@ -70,25 +70,38 @@ const PGN_GW_CSB_CMD: u32 = 0xFF20;
 /// The settings of the core, from `config/plant.toml`.
 #[derive(Debug, Clone, PartialEq)]
 pub struct PlantSettings {
+    /// Plant integration period and GBX_SENSORS/GBX_STATUS/EEC1 period (s).
     pub cycle_s: f64,
+    /// No valid GW_CSB_CMD for this long puts the I/O unit in the safe state (s).
     pub command_timeout_s: f64,
+    /// CCVS1 period (s).
     pub ccvs1_period_s: f64,
+    /// TC1 period (s).
     pub tc1_period_s: f64,
+    /// Source address the engine's frames are sent with.
     pub engine_sa: u8,
+    /// Source address the shift console's TC1 is sent with.
     pub shift_console_sa: u8,
+    /// Source address the gearbox I/O unit's frames are sent with.
     pub io_unit_sa: u8,
     /// Accept GW_CSB_CMD only from this SA.
     pub gateway_sa: Option<u8>,
+    /// Which output side is simulated: the vehicle or the test bench.
     pub rig: Rig,
+    /// Seed of the random tooth position at each engagement.
     pub seed: u64,
+    /// Vehicle acceleration while driving in gear with the clutch closed (m/s²).
     pub drive_accel_m_s2: f64,
+    /// The vehicle stops accelerating when the engine reaches this speed in gear (rpm).
     pub drive_max_engine_rpm: f64,
+    /// Torque capacity of the closed clutch (N m).
     pub clutch_torque_nm: f64,
     /// Vehicle and gearbox are one interface: the I/O unit hears the shift console's TC1 directly.
     pub same_bus: bool,
 }
 
 impl PlantSettings {
+    /// The settings a configuration gives.
     pub fn from_config(c: &PlantConfig) -> Self {
         Self {
             cycle_s: c.timing.cycle_s,
@@ -121,8 +134,11 @@ pub struct Rejected {
     pub unknown: u64,
     /// Remote or error frame.
     pub not_data: u64,
+    /// Data length not the DBC's.
     pub wrong_length: u64,
+    /// Checksum does not match.
     pub bad_checksum: u64,
+    /// The same counter value as the previous frame.
     pub repeated_counter: u64,
     /// Counter outside the codec's replay window (a replayed or out-of-order frame, or a
     /// restarted sender before the window resynchronised; `can::codec::CounterWindow`).
@@ -134,6 +150,7 @@ pub struct Rejected {
 }
 
 impl Rejected {
+    /// Rejected frames of every reason.
     pub fn total(&self) -> u64 {
         self.unknown
             + self.not_data
@@ -162,8 +179,11 @@ impl Rejected {
 /// Counters of the core.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize)]
 pub struct PlantCounters {
+    /// Cycles run.
     pub cycles: u64,
+    /// Frames received on both buses.
     pub rx_frames: u64,
+    /// Valid GW_CSB_CMD frames taken as the command.
     pub commands_accepted: u64,
     /// Valid TC1 frames received on the gearbox bus (forwarded by the gateway).
     pub tc1_received: u64,
@@ -171,6 +191,7 @@ pub struct PlantCounters {
     pub command_timeouts: u64,
     /// Cycles in which the I/O unit held the safe state for lack of a valid command.
     pub timeout_cycles: u64,
+    /// Frames sent.
     pub tx_frames: u64,
     /// GBX_SENSORS / GBX_STATUS frames not sent because of a scenario silence window.
     pub silenced_frames: u64,
@@ -189,6 +210,7 @@ pub struct ShiftRecord {
     pub t_request_s: f64,
     /// The I/O unit started the shift (it had the request).
     pub started: bool,
+    /// The requested gear engaged.
     pub engaged: bool,
     /// Any face contact that ended in a permanent tooth-on-tooth.
     pub tooth_on_tooth: bool,
@@ -221,27 +243,38 @@ pub struct ShiftRecord {
 /// One command timeout: the last valid command, when the I/O unit went safe, when commands resumed.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 pub struct Timeout {
+    /// Scenario time of the last valid command (s).
     pub last_cmd_s: f64,
+    /// Scenario time the I/O unit went safe (s).
     pub safe_at_s: f64,
+    /// Scenario time commands resumed (s; None if they did not).
     pub resumed_s: Option<f64>,
 }
 
 /// The summary printed at the end of a scenario (`dogsync plant --json`).
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct PlantSummary {
+    /// Name of the scenario played, if any.
     pub scenario: Option<String>,
+    /// Each shift, in order.
     pub shifts: Vec<ShiftRecord>,
     /// Every requested gear engaged (false when nothing was requested but the scenario asked).
     pub engaged_all: bool,
+    /// Times the commands stopped for `command_timeout_s`.
     pub command_timeouts: u64,
     /// Each command timeout (at most the first 100).
     pub timeouts: Vec<Timeout>,
+    /// Rejected received frames, by reason.
     pub rejected: Rejected,
+    /// Gear engaged at the end.
     pub final_gear: u8,
+    /// Scenario time at the end (s).
     pub end_s: f64,
     /// Load phases / dog enables applied while no shift was requested.
     pub load_phases_outside_shifts: u32,
+    /// Rising edges of the dog enable while no shift was requested.
     pub enable_edges_outside_shifts: u32,
+    /// The core's counters.
     pub counters: PlantCounters,
 }
 
@@ -368,15 +401,19 @@ impl PlantCore {
         })
     }
 
+    /// The settings the core runs with.
     pub fn settings(&self) -> &PlantSettings {
         &self.s
     }
+    /// The counters so far.
     pub fn counters(&self) -> PlantCounters {
         self.counters
     }
+    /// Rejected received frames so far, by reason.
     pub fn rejected(&self) -> Rejected {
         self.rejected
     }
+    /// The shifts so far.
     pub fn shifts(&self) -> &[ShiftRecord] {
         &self.shifts
     }
