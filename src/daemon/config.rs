@@ -30,7 +30,9 @@ pub(crate) const PLANT_TOML: &str = include_str!("../../config/plant.toml");
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct Interfaces {
+    /// The vehicle's J1939 bus (SocketCAN interface name).
     pub vehicle: String,
+    /// The private gearbox bus (SocketCAN interface name).
     pub gearbox: String,
 }
 
@@ -50,7 +52,9 @@ pub struct GatewayTiming {
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct GatewayFiles {
+    /// DBC of the vehicle bus.
     pub vehicle_dbc: PathBuf,
+    /// DBC of the gearbox bus.
     pub gearbox_dbc: PathBuf,
     /// Gearbox physics parameters (`Params::load`).
     pub gearbox_params: PathBuf,
@@ -116,12 +120,19 @@ pub struct Record {
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct GatewayConfig {
+    /// `[interfaces]`: the two CAN interfaces.
     pub interfaces: Interfaces,
+    /// `[timing]`: cycle, input timeout and statistics interval.
     pub timing: GatewayTiming,
+    /// `[files]`: DBC files, gearbox parameters, look-up table.
     pub files: GatewayFiles,
+    /// `[j1939]`: address, NAME and source-address pins.
     pub j1939: GatewayJ1939,
+    /// `[plausibility]`: sensor limits.
     pub plausibility: Plausibility,
+    /// `[controller]`: the synchronizer and the rig its curves assume.
     pub controller: GatewayController,
+    /// `[record]`: optional candump recording.
     pub record: Record,
 }
 
@@ -143,8 +154,11 @@ pub struct PlantTiming {
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct PlantFiles {
+    /// DBC of the vehicle bus.
     pub vehicle_dbc: PathBuf,
+    /// DBC of the gearbox bus.
     pub gearbox_dbc: PathBuf,
+    /// Gearbox physics parameters of the simulated plant (`Params::load`).
     pub gearbox_params: PathBuf,
     /// Default scenario when `--scenario` is not given.
     #[serde(default)]
@@ -155,10 +169,13 @@ pub struct PlantFiles {
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct PlantJ1939 {
+    /// Source address of the simulated engine (EEC1, CCVS1).
     #[serde(deserialize_with = "de_u8")]
     pub engine_sa: u8,
+    /// Source address of the simulated shift console (TC1).
     #[serde(deserialize_with = "de_u8")]
     pub shift_console_sa: u8,
+    /// Source address of the simulated gearbox I/O unit (GBX_SENSORS, GBX_STATUS).
     #[serde(deserialize_with = "de_u8")]
     pub io_unit_sa: u8,
     /// Pin: accept GW_CSB_CMD only from this SA (default: any SA).
@@ -187,11 +204,17 @@ pub struct PlantModel {
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct PlantConfig {
+    /// `[interfaces]`: the two CAN interfaces.
     pub interfaces: Interfaces,
+    /// `[timing]`: cycle, command timeout and the console's and engine's periods.
     pub timing: PlantTiming,
+    /// `[files]`: DBC files, gearbox parameters, default scenario.
     pub files: PlantFiles,
+    /// `[j1939]`: the simulated nodes' source addresses and the gateway pin.
     pub j1939: PlantJ1939,
+    /// `[plant]`: rig, seed and drive of the simulated truck.
     pub plant: PlantModel,
+    /// `[record]`: optional candump recording.
     pub record: Record,
 }
 
@@ -216,6 +239,7 @@ impl std::fmt::Display for Source {
 /// Why a file a configuration references cannot be used.
 #[derive(Debug, Clone, thiserror::Error)]
 pub enum FileProblem {
+    /// A DBC file does not parse.
     #[error(transparent)]
     Dbc(Arc<dogsync_can::dbc::DbcError>),
     /// The two DBC files do not load together.
@@ -224,12 +248,16 @@ pub enum FileProblem {
     /// The two DBC files load but lack a contract message or signal.
     #[error(transparent)]
     Contract(Arc<dogsync_can::wire::WireError>),
+    /// The gearbox parameter file is invalid.
     #[error(transparent)]
     Params(Arc<dogsync_physics::params::ParamsError>),
+    /// The scenario file is invalid.
     #[error(transparent)]
     Scenario(Arc<DaemonError>),
+    /// The file cannot be read.
     #[error("cannot read: {0}")]
     Unreadable(Arc<std::io::Error>),
+    /// An in-memory file set (`MemoryFiles`) has no file of that path.
     #[error("not in the in-memory file set (no such file)")]
     NotInMemory,
 }
@@ -237,38 +265,84 @@ pub enum FileProblem {
 /// What is wrong with the value of one field (after it parsed as its type).
 #[derive(Debug, Clone, thiserror::Error)]
 pub enum Fault {
+    /// A number outside its valid range.
     #[error("= {value} must be within [{lo}, {hi}]")]
-    OutOfRange { value: f64, lo: f64, hi: f64 },
+    OutOfRange {
+        /// The value given.
+        value: f64,
+        /// Lowest valid value.
+        lo: f64,
+        /// Highest valid value.
+        hi: f64,
+    },
+    /// An integer below its minimum.
     #[error("= {value} must be at least {min}")]
-    BelowMinimum { value: u64, min: u64 },
+    BelowMinimum {
+        /// The value given.
+        value: u64,
+        /// Smallest valid value.
+        min: u64,
+    },
     /// A timeout shorter than two cycles (`why` says what that would break, or is empty).
     #[error("= {value} must be at least 2 × timing.cycle_s = {}{why}", 2.0 * cycle_s)]
     BelowTwoCycles {
+        /// The value given (s).
         value: f64,
+        /// The control cycle it is compared with (s).
         cycle_s: f64,
+        /// What a shorter timeout would break (may be empty).
         why: &'static str,
     },
+    /// A name that cannot be a network interface.
     #[error("= {name:?} is not a network interface name (1–15 characters, no spaces, '/' or ':')")]
-    NotAnInterface { name: String },
+    NotAnInterface {
+        /// The name given.
+        name: String,
+    },
+    /// A J1939 address that is not a unicast address.
     #[error("= 0x{address:02X} is not a unicast J1939 address (0x00–0xFD)")]
-    NotUnicast { address: u8 },
+    NotUnicast {
+        /// The address given.
+        address: u8,
+    },
+    /// A pinned source address equal to the gateway's own.
     #[error("= 0x{address:02X} is the gateway's own address")]
-    OwnAddress { address: u8 },
+    OwnAddress {
+        /// The address given.
+        address: u8,
+    },
+    /// A `controller.algorithm` that names no synchronizer.
     #[error("= {name:?} is not an algorithm; one of {}", known.join(", "))]
     UnknownAlgorithm {
+        /// The name given.
         name: String,
+        /// The synchronizers there are.
         known: &'static [&'static str],
     },
+    /// A referenced file that cannot be used.
     #[error("= {}: {problem}", path.display())]
-    File { path: PathBuf, problem: FileProblem },
+    File {
+        /// The file, resolved against the configuration's directory.
+        path: PathBuf,
+        /// What is wrong with it.
+        problem: FileProblem,
+    },
     /// The field's file together with the file of field `with` (the two DBC files).
     #[error("+ {with}: {problem}")]
     Contract {
+        /// The other field's key.
         with: &'static str,
+        /// What is wrong with the pair.
         problem: FileProblem,
     },
+    /// A file (the recording) whose directory does not exist.
     #[error("= {}: directory {} does not exist", file.display(), dir.display())]
-    NoDirectory { file: PathBuf, dir: PathBuf },
+    NoDirectory {
+        /// The file.
+        file: PathBuf,
+        /// Its directory, which does not exist.
+        dir: PathBuf,
+    },
 }
 
 /// One problem of a configuration: the field's dotted key path (its unit is the key's suffix,
@@ -278,37 +352,66 @@ pub enum Fault {
 pub enum ConfigProblem {
     /// An environment variable with the prefix that does not name a key.
     #[error("environment {name:?}: not a configuration override (`{ENV_PREFIX}{ENV_SEPARATOR}SECTION{ENV_SEPARATOR}KEY`, letters, digits and '_' only)")]
-    NotAnOverride { name: String },
+    NotAnOverride {
+        /// The variable's name.
+        name: String,
+    },
+    /// A key the table does not have.
     #[error("{from}: unknown field `{key}` (known in this table: {})", known.join(", "))]
     UnknownField {
+        /// Where the key came from.
         from: Source,
+        /// The dotted key path.
         key: String,
+        /// The keys the table has.
         known: Vec<String>,
     },
+    /// A key that must be a table holds a value.
     #[error("{from}: `{key}` must be a table [{key}], found {found}")]
     NotATable {
+        /// Where the value came from.
         from: Source,
+        /// The dotted key path.
         key: String,
+        /// The kind of value found.
         found: String,
     },
     /// The value does not deserialize as the field's type (`reason` is serde's message).
     #[error("{from}: field `{key}` = {value}: {reason}")]
     Mistyped {
+        /// Where the value came from.
         from: Source,
+        /// The dotted key path.
         key: String,
+        /// The value as written.
         value: String,
+        /// Serde's message.
         reason: String,
     },
+    /// A required key is absent.
     #[error("{}: missing field `{key}`", file.display())]
-    Missing { file: PathBuf, key: String },
+    Missing {
+        /// The configuration file.
+        file: PathBuf,
+        /// The dotted key path.
+        key: String,
+    },
     /// The repaired tree still does not deserialize (serde's message).
     #[error("{}: {reason}", file.display())]
-    Unparsable { file: PathBuf, reason: String },
+    Unparsable {
+        /// The configuration file.
+        file: PathBuf,
+        /// Serde's message.
+        reason: String,
+    },
     /// The value parsed but breaks a range, cross-field or referenced-file rule.
     #[error("{from}: `{key}` {fault}")]
     Invalid {
+        /// Where the value came from.
         from: Source,
+        /// The dotted key path.
         key: String,
+        /// The rule it breaks.
         fault: Fault,
     },
 }
@@ -347,7 +450,10 @@ pub fn unit_of(key: &str) -> Option<&'static str> {
         .map(|&(_, unit)| unit)
 }
 
-/// Which daemon a config file belongs to.
+/// Which daemon a config file belongs to: `Gateway` (`config/gateway.toml`) or `Plant`
+/// (`config/plant.toml`).
+// No doc comments on the variants: clap would print them as help of the possible values.
+#[allow(missing_docs)]
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
 pub enum ConfigKind {
     Gateway,
@@ -357,6 +463,7 @@ pub enum ConfigKind {
 /// Where the configuration came from: the file and the override variables that were applied.
 #[derive(Debug, Clone)]
 pub struct Origin {
+    /// The configuration file.
     pub file: PathBuf,
     /// Override variables (upper-case name → value) with the `DOGSYNC__` prefix.
     pub env: BTreeMap<String, String>,
