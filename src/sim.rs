@@ -16,8 +16,10 @@ pub const CYCLE_S: f64 = 0.010;
 /// Errors of the closed loop.
 #[derive(Debug, thiserror::Error)]
 pub enum SimError {
+    /// The plant refused its configuration or initial state.
     #[error(transparent)]
     Plant(#[from] dogsync_plant::PlantError),
+    /// A shift names a gear the parameters do not have.
     #[error("gear {0} is not in the gear table")]
     UnknownGear(u8),
 }
@@ -26,16 +28,20 @@ pub enum SimError {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
 #[serde(rename_all = "lowercase")]
 pub enum Kind {
+    /// Pulling away in a gear from standstill in neutral.
     Launch,
+    /// A shift into a higher gear while driving.
     Upshift,
 }
 
 /// One shift to simulate.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 pub struct Shift {
+    /// Launch or upshift.
     pub kind: Kind,
     /// Gear before the shift (0 = neutral).
     pub from: u8,
+    /// Gear to engage.
     pub to: u8,
     /// Output shaft speed (rad/s).
     pub w_os_rad_s: f64,
@@ -59,7 +65,10 @@ impl Shift {
     }
 }
 
-/// Scenario families of the `sim` command.
+/// Scenario families of the `sim` command: `Launch` (launches only), `Upshift` (upshifts only),
+/// `Mixed` (launches and upshifts in turn).
+// No doc comments on the variants: clap would print them as help of the possible values.
+#[allow(missing_docs)]
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum, Serialize)]
 #[serde(rename_all = "lowercase")]
 pub enum Scenario {
@@ -123,28 +132,44 @@ pub fn scenario(p: &Params, sc: Scenario, n: usize, seed: u64) -> Vec<Shift> {
 /// One recorded control cycle.
 #[derive(Debug, Clone, Copy, Serialize)]
 pub struct Sample {
+    /// Episode time (s).
     pub t_s: f64,
+    /// Mismatch speed Δω across the dog (eq 3), the synchronizer's (rad/s).
     pub dw_rad_s: f64,
+    /// The synchronizer's chamber pressure estimate p̂, absolute (Pa).
     pub p_est_pa: f64,
+    /// The plant's true chamber pressure, absolute (Pa).
     pub p_true_pa: f64,
+    /// Commanded solenoid duty, 0 (exhaust) … 1 (load).
     pub duty: f64,
+    /// Commanded dog enable.
     pub dog_enable: bool,
+    /// The plant's shift phase (GBX_STATUS code 0…8).
     pub phase: u8,
+    /// The synchronizer's phase (its number).
     pub sync_phase: u8,
+    /// Input shaft speed (rad/s).
     pub w_is_rad_s: f64,
+    /// Split actuator position, −1 (low) … 1 (high).
     pub split_pos: f64,
+    /// Range actuator position, −1 (low) … 1 (high).
     pub range_pos: f64,
+    /// Main shift position, −1 … 1, 0 = neutral.
     pub main_pos: f64,
 }
 
 /// Result of one shift.
 #[derive(Debug, Clone, Serialize)]
 pub struct ShiftResult {
+    /// The shift simulated.
     pub shift: Shift,
     /// Mode the synchronizer chose (1 not moving, 2 moving).
     pub mode: u8,
+    /// Each face contact of the sliding dog, in order.
     pub contacts: Vec<Contact>,
+    /// The gear engaged.
     pub engaged: bool,
+    /// A face contact ended in a permanent tooth-on-tooth.
     pub tooth_on_tooth: bool,
     /// Largest number of load phases within one synchronization.
     pub actuations_max: u32,
@@ -152,7 +177,9 @@ pub struct ShiftResult {
     pub sync_time_s: Option<f64>,
     /// Time of phase 3 entry, and the end of the shift (in gear) (s, episode clock).
     pub t_neutral_s: Option<f64>,
+    /// End of the shift, in gear (s, episode clock).
     pub t_done_s: Option<f64>,
+    /// Every control cycle of the shift (not serialized).
     #[serde(skip)]
     pub trace: Vec<Sample>,
 }
@@ -320,23 +347,41 @@ pub fn record_inputs(
 /// Summary of many shifts (the `sim --json` contract keys first).
 #[derive(Debug, Clone, Serialize)]
 pub struct Summary {
+    /// Shifts simulated.
     pub shifts: usize,
+    /// Shifts that ended in a permanent tooth-on-tooth.
     pub tooth_on_tooth: usize,
+    /// Largest number of load phases within one synchronization.
     pub actuations_per_sync_max: u32,
+    /// Mean |Δω| at the first face contact (rad/s; NaN without contacts).
     pub mean_abs_dw_contact_rad_s: f64,
+    /// 95th percentile of |Δω| at the first face contact (rad/s).
     pub p95_abs_dw_contact_rad_s: f64,
+    /// Mean synchronization time, phase 3 to the first face contact (s).
     pub mean_sync_time_s: f64,
+    /// Mean post-engagement torsional peak of the engaging contacts (eq 1) (N m).
     pub torsional_peak_nm_mean: f64,
+    /// Name of the synchronizer that ran.
     pub algorithm: String,
+    /// The scenario family.
     pub scenario: String,
+    /// The output side simulated.
     pub rig: Rig,
+    /// Seed the shifts were drawn with.
     pub seed: u64,
+    /// Launches among the shifts.
     pub launches: usize,
+    /// Upshifts among the shifts.
     pub upshifts: usize,
+    /// Shifts whose gear did not engage.
     pub not_engaged: usize,
+    /// Mean synchronization time of the launches (s).
     pub launch_mean_sync_time_s: f64,
+    /// Mean synchronization time of the upshifts (s).
     pub upshift_mean_sync_time_s: f64,
+    /// Mean |Δω| at the first face contact of the launches (rad/s).
     pub launch_mean_abs_dw_contact_rad_s: f64,
+    /// Mean |Δω| at the first face contact of the upshifts (rad/s).
     pub upshift_mean_abs_dw_contact_rad_s: f64,
 }
 
@@ -442,10 +487,15 @@ pub fn run_all_on(
 /// on its nominal parameters and tables, once on those regenerated from the plant's parameter file.
 #[derive(Debug, Clone, Serialize)]
 pub struct Comparison {
+    /// The scenario family.
     pub scenario: String,
+    /// Shifts simulated with each synchronizer.
     pub shifts: usize,
+    /// Seed the shifts were drawn with.
     pub seed: u64,
+    /// The synchronizer on its nominal parameters and tables.
     pub nominal: Summary,
+    /// The synchronizer on the tables regenerated from the plant's parameter file.
     pub fitted: Summary,
 }
 
