@@ -26,10 +26,15 @@ use std::time::Duration;
 /// One episode of the loop: an initial state and a gear request from `t_request_s` on.
 #[derive(Debug, Clone, Copy)]
 pub struct Episode {
+    /// The plant's state at the episode's start.
     pub init: Initial,
+    /// Gear requested from `t_request_s` on.
     pub request: u8,
+    /// Episode time of the gear request (s).
     pub t_request_s: f64,
+    /// Length of the episode (s).
     pub duration_s: f64,
+    /// Seed of the plant's random draws in this episode.
     pub seed: u64,
 }
 

@@ -74,12 +74,16 @@ impl Sigs {
 pub struct Command {
     /// Duty in 0.4 % steps (0 … 250).
     pub duty_raw: u8,
+    /// Dog enable (0 or 1).
     pub dog_enable: u8,
+    /// Synchronization mode (SyncMode: 0 none, 1 not moving, 2 moving).
     pub sync_mode: u8,
+    /// Synchronizer phase (SyncPhase).
     pub sync_phase: u8,
 }
 
 impl Command {
+    /// The safe command: exhaust, dog enable off.
     pub const SAFE: Command = Command {
         duty_raw: 0,
         dog_enable: 0,
@@ -102,26 +106,37 @@ pub(crate) fn log_seconds(t: Duration, t0: Duration) -> f64 {
 pub struct Divergence {
     /// Seconds after the log's first frame.
     pub t: f64,
+    /// The signal, as `Message.Signal`.
     pub signal: String,
+    /// Its recorded value.
     pub recorded: f64,
+    /// Its recomputed value.
     pub recomputed: f64,
 }
 
 /// Pressure comparison (kPa).
 #[derive(Debug, Clone, Default, Serialize)]
 pub struct PressureCmp {
+    /// Samples compared.
     pub samples: u64,
+    /// Root mean square of the difference (kPa).
     pub rms_kpa: f64,
+    /// Largest absolute difference (kPa).
     pub max_abs_kpa: f64,
 }
 
 /// Counts of cycles where each recorded decision equals the recomputed one.
 #[derive(Debug, Clone, Default, Serialize)]
 pub struct Agreement {
+    /// Cycles compared.
     pub compared: u64,
+    /// Cycles with equal duty.
     pub duty: u64,
+    /// Cycles with equal dog enable.
     pub dog_enable: u64,
+    /// Cycles with equal sync mode.
     pub sync_mode: u64,
+    /// Cycles with equal sync phase.
     pub sync_phase: u64,
     /// All four equal.
     pub all: u64,
@@ -130,11 +145,15 @@ pub struct Agreement {
 /// The offline report (`--json`).
 #[derive(Debug, Clone, Default, Serialize)]
 pub struct Report {
+    /// Frames read from the log.
     pub frames: u64,
+    /// Gateway cycles recomputed.
     pub cycles: u64,
     /// "GW_CSB_CMD" (recorded command instants) or "log clock" (every 10 ms).
     pub cycle_source: String,
+    /// Time from the log's first to its last frame (s).
     pub log_span_s: f64,
+    /// TC1 frames in the log.
     pub tc1_frames: u64,
     /// Input frames dropped by the gateway core (wrong length, bad checksum, repeated counter,
     /// wrong bus, n/a or implausible speeds, invalid status, foreign command, refused TC1).
@@ -143,6 +162,7 @@ pub struct Report {
     pub gateway_drops: Drops,
     /// Cycles in the safe state (stale, implausible or no inputs).
     pub safe_cycles: u64,
+    /// How often the recorded decisions equal the recomputed ones.
     pub decisions: Agreement,
     /// Recomputed p̂ (the synchronizer's observer, driven by the recomputed duty) vs the chamber
     /// pressure sensor, where fitted (null: no sensor).
@@ -154,6 +174,7 @@ pub struct Report {
     pub recorded_estimate_vs_sensor: Option<PressureCmp>,
     /// Recorded vs recomputed EstChamberPressure.
     pub estimate_recorded_vs_recomputed: Option<PressureCmp>,
+    /// The first cycle where any signal differs (None: recorded and recomputed agree).
     pub first_divergence: Option<Divergence>,
     /// Per-signal: first divergence of each signal.
     pub divergences: Vec<Divergence>,
@@ -512,6 +533,7 @@ impl<'a> Offline<'a> {
         }
     }
 
+    /// The report of everything fed so far.
     pub fn finish(mut self) -> Report {
         self.r.load_spans.extend(self.load_open.take());
         self.r.enable_spans.extend(self.enable_open.take());

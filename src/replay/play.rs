@@ -65,7 +65,9 @@ impl Routing {
 
 /// Time since the playback start, and sleeping until an offset from it.
 pub trait Clock {
+    /// Time since the playback start.
     fn now(&self) -> Duration;
+    /// Wait until `offset` after the playback start.
     fn sleep_until(&mut self, offset: Duration) -> impl Future<Output = ()> + Send;
 }
 
@@ -75,6 +77,7 @@ pub struct TokioClock {
 }
 
 impl TokioClock {
+    /// A clock anchored now.
     pub fn start() -> TokioClock {
         TokioClock {
             start: tokio::time::Instant::now(),
@@ -129,6 +132,7 @@ impl Default for Lateness {
 }
 
 impl Lateness {
+    /// Count one send `late` after its due time.
     pub fn add(&mut self, late: Duration) {
         let us = late.as_micros();
         if (us as usize) < HIST_US {
@@ -140,9 +144,11 @@ impl Lateness {
         self.sum_us += late.as_secs_f64() * 1e6;
         self.max = self.max.max(late);
     }
+    /// Sends counted.
     pub fn count(&self) -> u64 {
         self.n
     }
+    /// Mean lateness (µs; 0 when none).
     pub fn mean_us(&self) -> f64 {
         if self.n == 0 {
             0.0
@@ -150,6 +156,7 @@ impl Lateness {
             self.sum_us / self.n as f64
         }
     }
+    /// Largest lateness (µs).
     pub fn max_us(&self) -> f64 {
         self.max.as_secs_f64() * 1e6
     }
@@ -175,6 +182,7 @@ impl Lateness {
 pub struct PlayStats {
     /// Frames sent per target (index as in [`Routing::targets`]).
     pub sent: Vec<u64>,
+    /// Passes over the log played.
     pub passes: u64,
     /// Frames without a timestamp (screen form without `-t`): sent together with the previous one.
     pub untimed: u64,
@@ -184,10 +192,12 @@ pub struct PlayStats {
     pub last_due: Duration,
     /// Clock reading after the last send.
     pub finished: Duration,
+    /// How late the sends returned.
     pub lateness: Lateness,
 }
 
 impl PlayStats {
+    /// Frames sent to all targets.
     pub fn frames(&self) -> u64 {
         self.sent.iter().sum()
     }

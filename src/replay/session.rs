@@ -23,15 +23,29 @@ use std::time::Duration;
 /// A session file value out of its range (`key` is the dotted path, its unit the key's suffix).
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum SessionError {
+    /// A value outside its range.
     #[error("{key} = {value} must be in [{lo}, {hi}]")]
     OutOfRange {
+        /// The dotted key path.
         key: &'static str,
+        /// The value given.
         value: f64,
+        /// Lowest valid value.
         lo: f64,
+        /// Highest valid value.
         hi: f64,
     },
+    /// `session.engine_rpm` is not an increasing pair within the gearbox's usable range.
     #[error("session.engine_rpm = {rpm:?} must be increasing within [{lo}, {hi}]")]
-    EngineRpm { rpm: [f64; 2], lo: f64, hi: f64 },
+    EngineRpm {
+        /// The pair given (rpm).
+        rpm: [f64; 2],
+        /// Lowest valid speed (rpm).
+        lo: f64,
+        /// Highest valid speed (rpm).
+        hi: f64,
+    },
+    /// An effect of `[effects]` is out of its range.
     #[error(transparent)]
     Effect(#[from] dogsync_plant::bench::EffectError),
 }
@@ -72,8 +86,11 @@ impl Default for SyncSession {
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct SyncSessionConfig {
+    /// `[session]`: the schedule.
     pub session: SyncSession,
+    /// `[sensors]`: sensor imperfections, as in the bench scenarios.
     pub sensors: Sensors,
+    /// `[effects]`: the plant's hidden effects.
     pub effects: HiddenEffects,
 }
 
@@ -96,6 +113,7 @@ impl SyncSessionConfig {
         Self::from_toml_str(&text, &path.display().to_string())
     }
 
+    /// Check every value's range, the effects' included.
     pub fn validate(&self) -> Result<(), SessionError> {
         let s = &self.session;
         let range = |key, value: f64, lo, hi| {
