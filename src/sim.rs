@@ -308,7 +308,7 @@ pub(crate) const RECORD_CYCLES: usize = 300;
 pub(crate) const RECORD_REQUEST_AT: usize = 50;
 
 /// The controller inputs of `shifts` run in closed loop with `ctl` on the default (vehicle) plant,
-/// [`RECORD_CYCLES`] cycles each with the new gear requested from cycle [`RECORD_REQUEST_AT`], as
+/// `RECORD_CYCLES` cycles each with the new gear requested from cycle `RECORD_REQUEST_AT`, as
 /// `(now, inputs)` on one running clock: the input trace the controller step benchmarks replay.
 pub fn record_inputs(
     p: &Params,

@@ -122,7 +122,7 @@ impl CycleTiming<'_> {
     }
 }
 
-/// Run the episodes one after the other, [`EPISODE_GAP_CYCLES`] of I/O-unit silence between them
+/// Run the episodes one after the other, `EPISODE_GAP_CYCLES` of I/O-unit silence between them
 /// (the controller's clock keeps running), from absolute time `t0`.
 /// Gearbox frames are on `vcan1`, TC1 / ETC on `vcan0`. `pressure_sensor`: fit the bench sensor.
 /// The gateway core runs with the settings of the repository's `config/gateway.toml`.

@@ -221,12 +221,12 @@ pub fn plan(p: &Params, s: &SyncSession) -> Vec<Episode> {
 }
 
 /// Record a session: the planned episodes one after the other, 100 ms of I/O-unit silence between
-/// them ([`super::closed_loop::EPISODE_GAP_CYCLES`]; the controller's clock keeps running), from
+/// them (`super::closed_loop::EPISODE_GAP_CYCLES`; the controller's clock keeps running), from
 /// absolute time `t0`. Gearbox frames on `vcan1`, TC1 / ETC / the address claim on `vcan0`. The
-/// loop is [`super::closed_loop::run_episodes`] (the daemon's own [`GatewayCore`] driving `ctl`,
+/// loop is `super::closed_loop::run_episodes` (the daemon's own [`GatewayCore`] driving `ctl`,
 /// as in [`super::closed_loop::run`]: one gateway path for live, replay and sessions), with the
 /// plant configured by this file and the I/O unit's sampling and stamp jitter
-/// ([`CycleTiming::Jittered`]).
+/// (`CycleTiming::Jittered`).
 ///
 /// [`GatewayCore`]: crate::daemon::gateway::core::GatewayCore
 pub fn record(

@@ -13,7 +13,7 @@
 //! ([`dogsync_can::gate::Gate`]) every frame leaves through only reads that decision (a
 //! [`dogsync_can::gate::Permit`]). Frames are checked against the bus the contract puts their
 //! message on before their counter enters the replay window. The J1939 address claim (PGN 60928)
-//! runs on the vehicle bus. Every dropped or rejected frame is counted by reason ([`Drops`]). Time
+//! runs on the vehicle bus. Every dropped or rejected frame is counted by reason ([`Drops`](super::settings::Drops)). Time
 //! is an argument (`Duration` since the start), never read here.
 
 use std::time::Duration;

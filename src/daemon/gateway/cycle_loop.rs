@@ -13,7 +13,7 @@
 //! replay of the recording feeds the core the very times the live loop used.
 //!
 //! A socket error marks its bus failed: the core commands exhaust + enable off at once (sent on
-//! whatever bus still works), and the socket is reopened every [`REOPEN_INTERVAL`] until it works.
+//! whatever bus still works), and the socket is reopened every `REOPEN_INTERVAL` until it works.
 
 use std::path::{Path, PathBuf};
 use std::sync::{Arc, Mutex};

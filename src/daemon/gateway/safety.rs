@@ -144,9 +144,9 @@ pub struct Interlocks {
     pub input_faults: bool,
     /// After a fault, [`RECOVER_FRAMES`] good frames in a row (off: one).
     pub recovery_frames: bool,
-    /// DogEnable only in [`ENABLE_PHASES`].
+    /// DogEnable only in `ENABLE_PHASES`.
     pub enable_phase: bool,
-    /// Duty > 0 only in [`LOAD_PHASES`].
+    /// Duty > 0 only in `LOAD_PHASES`.
     pub load_phase: bool,
     /// A foreign GW_CSB_CMD latches the safe state.
     pub foreign_command: bool,

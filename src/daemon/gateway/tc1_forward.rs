@@ -6,11 +6,11 @@
 //! (`daemon::gateway::tc1_path`) forwards on a dedicated thread with blocking sockets instead, and this is
 //! its decision. It gives every frame the same verdict as the core: the receive checks of the
 //! codec (unknown/pinned source, not data, wrong length), the shift-console source address check
-//! (`tc1_foreign_source`), the destination and rate checks of [`Tc1Policy`] (only a TC1 addressed
-//! to the gateway's claimed address, read from the core's [`ClaimedAddress`]; the copy with the
+//! (`tc1_foreign_source`), the destination and rate checks of `Tc1Policy` (only a TC1 addressed
+//! to the gateway's claimed address, read from the core's `ClaimedAddress`; the copy with the
 //! contract's priority; `tc1_wrong_destination`, `tc1_rate_limited`), and the TX gate's allowlist and
-//! length check ([`dogsync_can::gate::Gate`], built from the same [`CoreSettings::gate_config`]). Counting goes to shared atomic
-//! [`Tc1Counters`], which the main loop adds to the core's counters for its statistics and summary.
+//! length check ([`dogsync_can::gate::Gate`], built from the same `CoreSettings::gate_config`). Counting goes to shared atomic
+//! `Tc1Counters`, which the main loop adds to the core's counters for its statistics and summary.
 //!
 //! Which frames belong to the fast path is [`Tc1Filter`]: every classic 29-bit data frame with
 //! TC1's PGN (any priority, DA and SA). The fast path's socket receives exactly those (kernel

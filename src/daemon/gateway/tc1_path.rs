@@ -2,21 +2,21 @@
 //! on a blocking socket and writes the forwarded copy on the gearbox bus at once, so that TC1's
 //! frame-in → frame-out latency is that of a plain read→write loop, not the tokio loop's wake-up.
 //!
-//! The decision is [`Tc1Forwarder`] (pure); this module only moves frames:
+//! The decision is `Tc1Forwarder` (pure); this module only moves frames:
 //! - the ports ([`Tc1Port`]): on SocketCAN ([`SocketCanPort`]) a vehicle-bus raw socket with a
 //!   kernel filter for TC1's PGN (any SA; the SA check stays in the forwarder) and a read timeout
-//!   of [`POLL`], and a transmit-only gearbox-bus socket; [`MemoryPort`] does the same over the
+//!   of `POLL`, and a transmit-only gearbox-bus socket; [`MemoryPort`] does the same over the
 //!   in-memory bus (tests);
 //! - the counters: the forwarder's shared atomics, added by the main loop to the core's;
 //! - the recording (`--record`): the received TC1 (vehicle interface) and its forwarded copy
 //!   (gearbox interface) into the same candump writer, stamped with the loop's clock;
-//! - failures: a failing socket is reported to the main loop ([`Tc1Event::Failed`]: the core
-//!   commands the safe state as for any bus failure) and reopened every [`REOPEN_INTERVAL`]
-//!   ([`Tc1Event::Reopened`]);
-//! - stopping: the thread checks its stop flag at least every [`POLL`] (the read timeout), so
-//!   [`Tc1Path::stop`] returns well within the SIGTERM budget.
+//! - failures: a failing socket is reported to the main loop (`Tc1Event::Failed`: the core
+//!   commands the safe state as for any bus failure) and reopened every `REOPEN_INTERVAL`
+//!   (`Tc1Event::Reopened`);
+//! - stopping: the thread checks its stop flag at least every `POLL` (the read timeout), so
+//!   `Tc1Path::stop` returns well within the SIGTERM budget.
 //!
-//! Real time only: the thread reads the loop's [`Clock`] from outside the runtime, which is not
+//! Real time only: the thread reads the loop's `Clock` from outside the runtime, which is not
 //! the virtual clock of a paused tokio test.
 
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -296,7 +296,7 @@ impl SocketCanPort {
     }
 
     /// The vehicle side: only `filter`'s frames (kernel filter), no error frames (the main loop's
-    /// vehicle socket receives them), reads time out after [`POLL`], kernel receive-queue drops
+    /// vehicle socket receives them), reads time out after `POLL`, kernel receive-queue drops
     /// reported.
     pub fn open_receiver(iface: &str, filter: Tc1Filter) -> Result<SocketCanPort, BusError> {
         use socketcan::{CanFilter, Socket, SocketOptions};

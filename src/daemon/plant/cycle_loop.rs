@@ -154,7 +154,7 @@ fn fail<B: Bus>(slot: &mut Slot<B>, n: &mut ShellCounts, e: &BusError) {
 
 /// Run the plant until the scenario ends or [`Control::Shutdown`] (or the channel closes).
 /// `open(iface)` opens one interface; it is called once per distinct interface at the start and
-/// again every [`REOPEN_INTERVAL`] to reopen a failed one (the plant keeps simulating meanwhile;
+/// again every `REOPEN_INTERVAL` to reopen a failed one (the plant keeps simulating meanwhile;
 /// without commands its I/O unit goes safe after the command timeout).
 pub async fn run<B, F>(
     prepared: Prepared,
