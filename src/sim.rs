@@ -9,9 +9,17 @@ use dogsync_plant::bench::HiddenEffects;
 use dogsync_plant::{to_sync_inputs, Contact, Initial, Plant, PlantConfig, PlantInputs};
 use dogsync_sync::{Controller, ShiftPhase, SyncInputs, SyncOutputs};
 use serde::Serialize;
+use std::time::Duration;
 
+/// Control cycle.
+pub const CYCLE: Duration = Duration::from_millis(10);
 /// Control cycle (s).
-pub const CYCLE_S: f64 = 0.010;
+pub const CYCLE_S: f64 = CYCLE.as_secs_f64();
+
+/// `k` control cycles: the loops' clock is a cycle count times the period.
+fn cycles(k: u64) -> Duration {
+    Duration::from_nanos(CYCLE.as_nanos() as u64 * k)
+}
 
 /// Errors of the closed loop.
 #[derive(Debug, thiserror::Error)]
@@ -243,14 +251,16 @@ pub(crate) fn run_shift_on(
     let mut started = false;
     loop {
         let te = k as f64 * CYCLE_S;
-        let now = t0 + te;
+        // the controller's clock counts cycles; the plant keeps the seconds clock its results were
+        // computed with (`Plant::step_s`)
+        let now = Duration::from_secs_f64(t0) + cycles(k);
         let req = if te >= settle { shift.to } else { shift.from };
         let inp = PlantInputs {
             duty: out.duty,
             dog_enable: out.dog_enable,
             requested_gear: req,
         };
-        let po = plant.step(now, &inp);
+        let po = plant.step_s(t0 + te, &inp);
         if let Some(c) = &po.contact {
             if res.sync_time_s.is_none() {
                 res.sync_time_s = res.t_neutral_s.map(|t| te - t);
@@ -314,9 +324,9 @@ pub fn record_inputs(
     p: &Params,
     ctl: &mut dyn Controller,
     shifts: &[Shift],
-) -> Result<Vec<(f64, SyncInputs)>, SimError> {
+) -> Result<Vec<(Duration, SyncInputs)>, SimError> {
     let mut rec = Vec::with_capacity(shifts.len() * RECORD_CYCLES);
-    let mut t0 = 0.0;
+    let mut t0 = Duration::ZERO;
     for s in shifts {
         let cfg = PlantConfig {
             seed: s.seed,
@@ -325,7 +335,7 @@ pub fn record_inputs(
         let mut pl = Plant::new(p, cfg, s.initial())?;
         let mut out = SyncOutputs::default();
         for k in 0..RECORD_CYCLES {
-            let now = t0 + k as f64 * CYCLE_S;
+            let now = t0 + cycles(k as u64);
             let req = if k >= RECORD_REQUEST_AT { s.to } else { s.from };
             let po = pl.step(
                 now,
@@ -339,7 +349,7 @@ pub fn record_inputs(
             out = ctl.step(now, &si);
             rec.push((now, si));
         }
-        t0 += RECORD_CYCLES as f64 * CYCLE_S;
+        t0 += cycles(RECORD_CYCLES as u64);
     }
     Ok(rec)
 }
@@ -548,7 +558,7 @@ mod tests {
         let rec = record_inputs(&p, &mut *ctl, &shifts).unwrap();
         assert_eq!(rec.len(), 2 * RECORD_CYCLES);
         for (k, (t, _)) in rec.iter().enumerate() {
-            assert!((t - k as f64 * CYCLE_S).abs() < 1e-9, "cycle {k} at {t}");
+            assert_eq!(*t, CYCLE * k as u32, "cycle {k} at {t:?}");
         }
         for (s, chunk) in shifts.iter().zip(rec.chunks(RECORD_CYCLES)) {
             let (before, after) = chunk.split_at(RECORD_REQUEST_AT);

@@ -228,9 +228,10 @@ pub(crate) fn run_episodes(
                 let t = base + Duration::from_micros(200);
                 rx(&mut out, &mut gw, &mut ob, t, Side::Vehicle, f);
             }
-            // the I/O unit samples its sensors
+            // the I/O unit samples its sensors; the plant runs on the log's clock in seconds
+            // (`log_seconds`, the clock the recorded sessions were computed with)
             let t_sample = timing.sample(base);
-            let po = plant.step(log_seconds(t_sample, t0), &inputs);
+            let po = plant.step_s(log_seconds(t_sample, t0), &inputs);
             let f = io
                 .encode_sensors(IO_UNIT_SA, &io_unit_sensors(&po))
                 .map_err(|e| enc_err("GBX_SENSORS", e))?;
@@ -247,7 +248,7 @@ pub(crate) fn run_episodes(
             gw.cycle(t_cmd - t0, &mut ob);
             if timing.plant_to_decision() {
                 // the plant runs on the old command until the new one arrives
-                plant.step(log_seconds(t_cmd, t0), &inputs);
+                plant.step_s(log_seconds(t_cmd, t0), &inputs);
             }
             for (side, f) in ob.drain(..) {
                 let t = match (side, io.codec.decode(&f)) {

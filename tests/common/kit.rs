@@ -7,6 +7,7 @@
 use dogsync_can::frame::Frame;
 use dogsync_can::wire::{CsbCmd, Tc1, Wire};
 use dogsync_sync::{Controller, SyncInputs, SyncOutputs, SyncPhase};
+use std::time::Duration;
 
 /// Loads with dog enable on whenever a gear is requested: makes the gateway's own safety logic
 /// (stale inputs, gate, safe state) visible in the commands. Reports `p_est_pa` as its pressure
@@ -27,7 +28,7 @@ impl Controller for AlwaysLoad {
     fn name(&self) -> &'static str {
         "always-load"
     }
-    fn step(&mut self, _now_s: f64, inp: &SyncInputs) -> SyncOutputs {
+    fn step(&mut self, _now: Duration, inp: &SyncInputs) -> SyncOutputs {
         let on = inp.requested_gear != 0;
         SyncOutputs {
             duty: if on { 1.0 } else { 0.0 },
@@ -51,7 +52,7 @@ impl Controller for Idle {
     fn name(&self) -> &'static str {
         "idle"
     }
-    fn step(&mut self, _now_s: f64, _inp: &SyncInputs) -> SyncOutputs {
+    fn step(&mut self, _now: Duration, _inp: &SyncInputs) -> SyncOutputs {
         SyncOutputs::default()
     }
 }

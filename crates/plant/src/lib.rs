@@ -46,6 +46,7 @@ use dogsync_physics::numerical::{FreeFly, Options, Trace};
 use dogsync_physics::params::{Gear, Params, Rig};
 use dogsync_sync::{range_pos_of, split_pos_of, ShiftPhase};
 use serde::{Deserialize, Serialize};
+use std::time::Duration;
 
 /// Errors of plant configuration.
 #[derive(Debug, thiserror::Error)]
@@ -315,6 +316,7 @@ pub struct Plant {
     cfg: PlantConfig,
     rng: Rng,
     opts: Options,
+    /// Time of the last step [s].
     t: Option<f64>,
     // driveline state
     w_cs: f64,
@@ -571,8 +573,19 @@ impl Plant {
         }
     }
 
-    /// Advance the plant to `now` with the inputs held since the last step; return the sensors at `now`.
-    pub fn step(&mut self, now_s: f64, inp: &PlantInputs) -> PlantOutputs {
+    /// Advance the plant to `now` (monotonic time since the start of the run, supplied by the
+    /// caller) with the inputs held since the last step; return the sensors at `now`. A `now` not
+    /// after the last step's advances nothing. The physics runs in seconds: [`Plant::step_s`] at
+    /// `now.as_secs_f64()`.
+    pub fn step(&mut self, now: Duration, inp: &PlantInputs) -> PlantOutputs {
+        self.step_s(now.as_secs_f64(), inp)
+    }
+
+    /// [`Plant::step`] on a clock of `f64` seconds, for a loop that counts its time in seconds (the
+    /// `sim` loop: `t0 + k · 0.01`). The actuators integrate the differences of successive times,
+    /// so the same instants in another representation (a few units in the last place apart) may end
+    /// a travel one step earlier or later; a loop keeps to one clock.
+    pub fn step_s(&mut self, now_s: f64, inp: &PlantInputs) -> PlantOutputs {
         let dt = match self.t {
             Some(t) if now_s.is_finite() && now_s > t => now_s - t,
             _ => 0.0,
@@ -952,11 +965,16 @@ pub fn to_sync_inputs(o: &PlantOutputs) -> dogsync_sync::SyncInputs {
 mod tests {
     use super::*;
 
+    /// `x` seconds as the plant's clock.
+    fn secs(x: f64) -> Duration {
+        Duration::from_secs_f64(x)
+    }
+
     fn run_to(pl: &mut Plant, t: &mut f64, until: f64, inp: &PlantInputs) -> PlantOutputs {
-        let mut o = pl.step(*t, inp);
+        let mut o = pl.step(secs(*t), inp);
         while *t < until - 1e-9 {
             *t += 0.01;
-            o = pl.step(*t, inp);
+            o = pl.step(secs(*t), inp);
         }
         o
     }
@@ -978,7 +996,7 @@ mod tests {
         )
         .unwrap();
         let mut t = 0.0;
-        let o = pl.step(t, &PlantInputs::default());
+        let o = pl.step(secs(t), &PlantInputs::default());
         assert_eq!((o.phase, o.current_gear), (ShiftPhase::InGear, 0));
         assert!((o.w_is_rad_s - p.idle_rad_s()).abs() < 1e-9);
         let req = PlantInputs {
@@ -1034,11 +1052,11 @@ mod tests {
             let mut o = run_to(&mut pl, &mut t, 0.2, &PlantInputs { duty: 1.0, ..req });
             for _ in 0..5 {
                 t += 0.01;
-                o = pl.step(t, &PlantInputs { duty: 1.0, ..req });
+                o = pl.step(secs(t), &PlantInputs { duty: 1.0, ..req });
             }
             while o.w_is_rad_s / (0.95 * 1.0526) > 9.0 || o.p_true_pa > 1.2e5 {
                 t += 0.01;
-                o = pl.step(t, &req);
+                o = pl.step(secs(t), &req);
             }
             let go = PlantInputs {
                 dog_enable: true,
@@ -1048,7 +1066,7 @@ mod tests {
             let mut c = None;
             for _ in 0..200 {
                 t += 0.01;
-                let o = pl.step(t, &go);
+                let o = pl.step(secs(t), &go);
                 if o.contact.is_some() && c.is_none() {
                     assert!(
                         (t - t_en - p.dog.t_fly_s).abs() < 1e-6,
@@ -1089,7 +1107,7 @@ mod tests {
         .unwrap();
         let mut t = 0.0;
         let o = pl.step(
-            t,
+            secs(t),
             &PlantInputs {
                 requested_gear: 5,
                 ..Default::default()
@@ -1105,7 +1123,7 @@ mod tests {
         let mut t_wait = None;
         for _ in 0..200 {
             t += 0.01;
-            let o = pl.step(t, &req);
+            let o = pl.step(secs(t), &req);
             if o.phase == ShiftPhase::InNeutral && t_neutral.is_none() {
                 t_neutral = Some(t);
                 assert!(o.range_shifting && !o.split_shifting && o.current_gear == 0);
@@ -1151,7 +1169,7 @@ mod tests {
             let mut trace = Vec::new();
             for _ in 0..150 {
                 t += 0.01;
-                let o = pl.step(t, &req);
+                let o = pl.step(secs(t), &req);
                 trace.push((t, o.w_is_rad_s, o.clutch_pos_pct, o.current_gear));
             }
             trace

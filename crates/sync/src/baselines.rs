@@ -243,6 +243,12 @@ pub fn by_name(
 #[cfg(test)]
 mod tests {
     use super::*;
+    use std::time::Duration;
+
+    /// `x` seconds as the controller's clock.
+    fn secs(x: f64) -> Duration {
+        Duration::from_secs_f64(x)
+    }
     use crate::synchronizer::tests::synthetic_lut;
     use crate::{range_pos_of, split_pos_of, Controller, ShiftPhase, SyncInputs};
 
@@ -278,9 +284,12 @@ mod tests {
         let lut = synthetic_lut(&p);
         let mut s = by_name("window", &p, &lut, Rig::Vehicle).unwrap().unwrap();
         // not moving: enable window at Δω ≤ 30 (synthetic)
-        let o = s.step(0.0, &inp(&p, 1, 40.0, 0.0, ShiftPhase::InNeutral));
+        let o = s.step(secs(0.0), &inp(&p, 1, 40.0, 0.0, ShiftPhase::InNeutral));
         assert_eq!((o.duty, o.dog_enable), (1.0, false));
-        let o = s.step(0.01, &inp(&p, 1, 29.0, 0.0, ShiftPhase::WaitingForDog));
+        let o = s.step(
+            secs(0.01),
+            &inp(&p, 1, 29.0, 0.0, ShiftPhase::WaitingForDog),
+        );
         assert_eq!((o.duty, o.dog_enable, o.actuations), (0.0, true, 1));
     }
 
@@ -296,7 +305,7 @@ mod tests {
         let mut dw = 30.0;
         let mut enabled_at = None;
         for _ in 0..100 {
-            let o = s.step(t, &inp(&p, 5, dw, 30.0, ShiftPhase::WaitingForDog));
+            let o = s.step(secs(t), &inp(&p, 5, dw, 30.0, ShiftPhase::WaitingForDog));
             if o.dog_enable && enabled_at.is_none() {
                 enabled_at = Some(dw);
                 assert_eq!(o.duty, 1.0, "still braking when the dog starts");
@@ -329,7 +338,7 @@ mod tests {
             } else {
                 ShiftPhase::WaitingForDog
             };
-            let o = s.step(t, &inp(&p, 5, dw, 30.0, ph));
+            let o = s.step(secs(t), &inp(&p, 5, dw, 30.0, ph));
             if o.duty == 0.0 && cut.is_none() {
                 cut = Some(dw);
             }

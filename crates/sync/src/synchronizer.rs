@@ -11,6 +11,7 @@ use super::lut::{GearCurves, Lut};
 use super::observer::PressureObserver;
 use super::{range_pos_of, split_pos_of, ShiftPhase, SyncError};
 use dogsync_physics::params::{Gear, Params, Rig};
+use std::time::Duration;
 
 /// Highest plausible input / output shaft speed [rad/s] (≈ 4000 / 3000 rpm).
 const W_IS_MAX: f64 = 420.0;
@@ -134,14 +135,15 @@ pub struct SyncOutputs {
 pub trait Controller: Send {
     /// Name of the algorithm, as [`crate::baselines::by_name`] accepts it and reports show it.
     fn name(&self) -> &'static str;
-    /// One control cycle at time `now_s` (seconds, monotonic, supplied by the caller).
-    fn step(&mut self, now_s: f64, inp: &SyncInputs) -> SyncOutputs;
+    /// One control cycle at `now`: monotonic time since the start of the run, supplied by the
+    /// caller (the controller never reads a clock).
+    fn step(&mut self, now: Duration, inp: &SyncInputs) -> SyncOutputs;
 }
 
 /// What a policy sees each cycle inside a synchronization.
 #[derive(Debug, Clone, Copy)]
 pub struct Ctx<'a> {
-    /// The cycle's time [s, monotonic].
+    /// The cycle's time `now` in seconds (`now.as_secs_f64()`), for the policies' arithmetic.
     pub now_s: f64,
     /// Time since the synchronization started [s].
     pub t_s: f64,
@@ -211,10 +213,12 @@ pub fn mismatch(g: &Gear, w_is: f64, w_os: f64) -> f64 {
     w_is / (g.i_sp * g.i_ma) - g.i_ra * w_os
 }
 
-/// Estimated remaining actuation time of a stage (Figure 51): falls with slope −1 from `t_rep`
-/// from the moment the new position was requested; 0 when the stage is not shifted.
-fn remaining(since: Option<f64>, t_rep: f64, now: f64) -> f64 {
-    since.map_or(0.0, |t0| (t_rep - (now - t0)).max(0.0))
+/// Estimated remaining actuation time of a stage [s] (Figure 51): falls with slope −1 from `t_rep_s`
+/// from the moment `since` the new position was requested; 0 when the stage is not shifted.
+fn remaining(since: Option<Duration>, t_rep_s: f64, now: Duration) -> f64 {
+    since.map_or(0.0, |t0| {
+        (t_rep_s - (now.as_secs_f64() - t0.as_secs_f64())).max(0.0)
+    })
 }
 
 /// The common frame of every synchronizer; generic over the decision policy.
@@ -229,18 +233,21 @@ pub struct Synchronizer<P: Policy> {
     t_split_s: f64,
     t_range_s: f64,
     observer: PressureObserver,
-    last_now: Option<f64>,
+    /// The previous cycle's time.
+    last_now: Option<Duration>,
     duty: f64,
     enable: bool,
     phase: SyncPhase,
     mode: SyncMode,
     gear: u8,
-    t_start: f64,
-    t_enable: Option<f64>,
+    /// When the synchronization started, and when the dog started moving.
+    t_start: Duration,
+    t_enable: Option<Duration>,
     contact_done: bool,
     actuations: u32,
-    split_since: Option<f64>,
-    range_since: Option<f64>,
+    /// When the split / range actuator started moving towards the requested position.
+    split_since: Option<Duration>,
+    range_since: Option<Duration>,
     abort: Option<AbortReason>,
     t_sync_s: Option<f64>,
 }
@@ -274,7 +281,7 @@ impl<P: Policy> Synchronizer<P> {
             phase: SyncPhase::Idle,
             mode: SyncMode::None,
             gear: 0,
-            t_start: 0.0,
+            t_start: Duration::ZERO,
             t_enable: None,
             contact_done: false,
             actuations: 0,
@@ -345,15 +352,14 @@ impl<P: Policy> Controller for Synchronizer<P> {
         self.policy.name()
     }
 
-    fn step(&mut self, now_s: f64, inp: &SyncInputs) -> SyncOutputs {
+    fn step(&mut self, now: Duration, inp: &SyncInputs) -> SyncOutputs {
+        // the cycle's time in seconds for the arithmetic below (converted here, once)
+        let now_s = now.as_secs_f64();
         // 1. observer: integrate the duty applied since the last cycle
-        let dt = match self.last_now {
-            Some(t) if now_s.is_finite() => (now_s - t).clamp(0.0, DT_MAX),
-            _ => 0.0,
-        };
-        if now_s.is_finite() {
-            self.last_now = Some(now_s);
-        }
+        let dt = self
+            .last_now
+            .map_or(0.0, |t| (now_s - t.as_secs_f64()).clamp(0.0, DT_MAX));
+        self.last_now = Some(now);
         self.observer.step(dt, self.duty);
         let resid = self.observer.compare(inp.p_sensor_pa);
         let p_hat = self.observer.p_hat_pa();
@@ -382,21 +388,21 @@ impl<P: Policy> Controller for Synchronizer<P> {
             let range_needed =
                 inp.range_shifting || (inp.range_pos - range_pos_of(req)).abs() > 0.5;
             if inp.split_shifting && self.split_since.is_none() {
-                self.split_since = Some(now_s);
+                self.split_since = Some(now);
             }
             if !split_needed {
                 self.split_since = None;
             }
             if inp.range_shifting && self.range_since.is_none() {
-                self.range_since = Some(now_s);
+                self.range_since = Some(now);
             }
             if !range_needed {
                 self.range_since = None;
             }
-            let rem = |needed: bool, since: Option<f64>, t_rep: f64| match (needed, since) {
+            let rem = |needed: bool, since: Option<Duration>, t_rep: f64| match (needed, since) {
                 (false, _) => 0.0,
                 (true, None) => t_rep,
-                (true, s) => remaining(s, t_rep, now_s),
+                (true, s) => remaining(s, t_rep, now),
             };
             t_stage = rem(split_needed, self.split_since, self.t_split_s).max(rem(
                 range_needed,
@@ -480,7 +486,7 @@ impl<P: Policy> Controller for Synchronizer<P> {
             } else {
                 SyncPhase::Loading
             };
-            self.t_start = now_s;
+            self.t_start = now;
             self.t_enable = None;
             self.contact_done = false;
             self.actuations = 0;
@@ -515,7 +521,7 @@ impl<P: Policy> Controller for Synchronizer<P> {
             let curves = self.curves[self.gear as usize].as_ref().expect("checked");
             let ctx = Ctx {
                 now_s,
-                t_s: now_s - self.t_start,
+                t_s: now_s - self.t_start.as_secs_f64(),
                 dt_s: dt,
                 dw_rad_s: dw,
                 p_hat_pa: p_hat,
@@ -531,10 +537,11 @@ impl<P: Policy> Controller for Synchronizer<P> {
             };
             // the dog starts when the sequencer reports it moving; it reaches the faces t1 − t0 later
             if self.enable && self.t_enable.is_none() && inp.phase == ShiftPhase::DogMoving {
-                self.t_enable = Some(now_s);
+                self.t_enable = Some(now);
             }
             if let Some(te) = self.t_enable {
-                if !self.contact_done && now_s - te >= self.t_fly_s - 1e-9 {
+                if !self.contact_done && now.saturating_sub(te).as_secs_f64() >= self.t_fly_s - 1e-9
+                {
                     self.contact_done = true;
                     self.policy.contact(&ctx, dw);
                 }
@@ -682,6 +689,12 @@ impl Policy for ThesisPolicy {
 #[cfg(test)]
 pub(crate) mod tests {
     use super::*;
+    use std::time::Duration;
+
+    /// `x` seconds as the controller's clock.
+    fn secs(x: f64) -> Duration {
+        Duration::from_secs_f64(x)
+    }
     use crate::lut::*;
 
     /// A small synthetic table: straight curves that make every transition easy to provoke.
@@ -799,21 +812,21 @@ pub(crate) mod tests {
     fn idle_until_a_gear_is_requested_in_neutral() {
         let (p, mut s) = sync();
         let mut i = at(&p, 1, 20.0, 0.0, ShiftPhase::OpeningClutch);
-        let o = s.step(0.0, &i);
+        let o = s.step(secs(0.0), &i);
         assert_eq!(
             (o.phase, o.duty, o.dog_enable),
             (SyncPhase::Idle, 0.0, false)
         );
         i.requested_gear = 0;
         i.phase = ShiftPhase::InNeutral;
-        assert_eq!(s.step(0.01, &i).phase, SyncPhase::Idle);
+        assert_eq!(s.step(secs(0.01), &i).phase, SyncPhase::Idle);
     }
 
     #[test]
     fn not_moving_load_exhaust_enable_with_one_load_phase() {
         let (p, mut s) = sync();
         // right of the exhaust curve at ambient: load
-        let o = s.step(0.0, &at(&p, 1, 20.0, 0.0, ShiftPhase::InNeutral));
+        let o = s.step(secs(0.0), &at(&p, 1, 20.0, 0.0, ShiftPhase::InNeutral));
         assert_eq!(
             (o.mode, o.phase, o.duty),
             (SyncMode::NotMoving, SyncPhase::Loading, 1.0)
@@ -824,7 +837,7 @@ pub(crate) mod tests {
         let mut o = o;
         while o.phase == SyncPhase::Loading {
             t += 0.01;
-            o = s.step(t, &at(&p, 1, 20.0, 0.0, ShiftPhase::InNeutral));
+            o = s.step(secs(t), &at(&p, 1, 20.0, 0.0, ShiftPhase::InNeutral));
             assert!(t < 1.0);
         }
         assert_eq!((o.phase, o.duty), (SyncPhase::Exhausting, 0.0));
@@ -834,13 +847,19 @@ pub(crate) mod tests {
             o.p_est_pa
         );
         // exhausting, right of the starting curve: stay
-        let o = s.step(t + 0.01, &at(&p, 1, 12.0, 0.0, ShiftPhase::WaitingForDog));
+        let o = s.step(
+            secs(t + 0.01),
+            &at(&p, 1, 12.0, 0.0, ShiftPhase::WaitingForDog),
+        );
         assert_eq!(
             (o.phase, o.duty, o.dog_enable),
             (SyncPhase::Exhausting, 0.0, false)
         );
         // left of the starting curve: enable, no new load phase
-        let o = s.step(t + 0.02, &at(&p, 1, 5.9, 0.0, ShiftPhase::WaitingForDog));
+        let o = s.step(
+            secs(t + 0.02),
+            &at(&p, 1, 5.9, 0.0, ShiftPhase::WaitingForDog),
+        );
         assert_eq!(
             (o.phase, o.duty, o.dog_enable),
             (SyncPhase::DogEnabled, 0.0, true)
@@ -849,16 +868,16 @@ pub(crate) mod tests {
         // engaged: done
         let mut i = at(&p, 1, 0.0, 0.0, ShiftPhase::Engaged);
         i.current_gear = 1;
-        let o = s.step(t + 0.2, &i);
+        let o = s.step(secs(t + 0.2), &i);
         assert_eq!((o.phase, o.dog_enable), (SyncPhase::Done, false));
         i.phase = ShiftPhase::InGear;
-        assert_eq!(s.step(t + 0.3, &i).phase, SyncPhase::Idle);
+        assert_eq!(s.step(secs(t + 0.3), &i).phase, SyncPhase::Idle);
     }
 
     #[test]
     fn not_moving_already_left_of_the_exhaust_curve_does_not_load() {
         let (p, mut s) = sync();
-        let o = s.step(0.0, &at(&p, 3, 5.5, 0.0, ShiftPhase::InNeutral));
+        let o = s.step(secs(0.0), &at(&p, 3, 5.5, 0.0, ShiftPhase::InNeutral));
         assert_eq!(
             (o.phase, o.duty, o.actuations),
             (SyncPhase::DogEnabled, 0.0, 0)
@@ -870,11 +889,11 @@ pub(crate) mod tests {
         let (p, mut s) = sync();
         let mut i = at(&p, 2, 4.0, 0.0, ShiftPhase::InNeutral);
         i.split_shifting = true;
-        let o = s.step(0.0, &i);
+        let o = s.step(secs(0.0), &i);
         assert_eq!((o.phase, o.dog_enable), (SyncPhase::Exhausting, false));
         i.split_shifting = false;
         i.phase = ShiftPhase::WaitingForDog;
-        assert!(s.step(0.01, &i).dog_enable);
+        assert!(s.step(secs(0.01), &i).dog_enable);
     }
 
     #[test]
@@ -884,7 +903,7 @@ pub(crate) mod tests {
         let mut i = at(&p, 7, 40.0, 30.0, ShiftPhase::InNeutral);
         i.range_pos = -1.0;
         i.range_shifting = true;
-        let o = s.step(0.0, &i);
+        let o = s.step(secs(0.0), &i);
         assert_eq!(
             (o.mode, o.phase, o.duty),
             (SyncMode::Moving, SyncPhase::Waiting, 0.0)
@@ -895,7 +914,7 @@ pub(crate) mod tests {
         let mut o = o;
         while o.phase == SyncPhase::Waiting {
             t += 0.01;
-            o = s.step(t, &i);
+            o = s.step(secs(t), &i);
         }
         assert!((t - 0.2).abs() < 0.011, "load started at {t}");
         assert_eq!(
@@ -907,14 +926,14 @@ pub(crate) mod tests {
     #[test]
     fn moving_exhausts_and_enables_in_the_same_cycle_at_the_limit_curve() {
         let (p, mut s) = sync();
-        let o = s.step(0.0, &at(&p, 5, 30.0, 30.0, ShiftPhase::InNeutral));
+        let o = s.step(secs(0.0), &at(&p, 5, 30.0, 30.0, ShiftPhase::InNeutral));
         assert_eq!((o.phase, o.duty), (SyncPhase::Loading, 1.0));
         // at Δω = 10 the limit curve is at 5 bar: load until p̂ ≥ 5 bar
         let mut t = 0.0;
         let mut o = o;
         while o.phase == SyncPhase::Loading {
             t += 0.01;
-            o = s.step(t, &at(&p, 5, 10.0, 30.0, ShiftPhase::WaitingForDog));
+            o = s.step(secs(t), &at(&p, 5, 10.0, 30.0, ShiftPhase::WaitingForDog));
             assert!(t < 1.0);
         }
         assert!(o.p_est_pa >= 5e5);
@@ -929,18 +948,18 @@ pub(crate) mod tests {
         let (p, mut s) = sync();
         let mut i = at(&p, 7, 30.0, 30.0, ShiftPhase::InNeutral);
         i.range_shifting = true;
-        s.step(0.0, &i);
-        s.step(0.3, &i);
+        s.step(secs(0.0), &i);
+        s.step(secs(0.3), &i);
         // limit curve crossed (Δω = −1) but range still moving: keep loading
         let mut j = at(&p, 7, -1.0, 30.0, ShiftPhase::InNeutral);
         j.range_shifting = true;
-        let o = s.step(0.31, &j);
+        let o = s.step(secs(0.31), &j);
         assert_eq!(
             (o.phase, o.duty, o.dog_enable),
             (SyncPhase::Loading, 1.0, false)
         );
         j.range_shifting = false;
-        let o = s.step(0.32, &j);
+        let o = s.step(secs(0.32), &j);
         assert_eq!(
             (o.phase, o.duty, o.dog_enable, o.actuations),
             (SyncPhase::DogEnabled, 0.0, true, 1)
@@ -950,26 +969,26 @@ pub(crate) mod tests {
     #[test]
     fn aborts_on_withdrawn_request_tooth_on_tooth_and_implausible_speeds_then_retries() {
         let (p, mut s) = sync();
-        s.step(0.0, &at(&p, 1, 20.0, 0.0, ShiftPhase::InNeutral));
+        s.step(secs(0.0), &at(&p, 1, 20.0, 0.0, ShiftPhase::InNeutral));
         // request withdrawn
         let mut i = at(&p, 1, 20.0, 0.0, ShiftPhase::InNeutral);
         i.requested_gear = 0;
-        let o = s.step(0.01, &i);
+        let o = s.step(secs(0.01), &i);
         assert_eq!(
             (o.phase, o.duty, o.abort),
             (SyncPhase::Aborted, 0.0, Some(AbortReason::RequestWithdrawn))
         );
         // new request: a new synchronization
-        let o = s.step(0.02, &at(&p, 3, 20.0, 0.0, ShiftPhase::InNeutral));
+        let o = s.step(secs(0.02), &at(&p, 3, 20.0, 0.0, ShiftPhase::InNeutral));
         assert_eq!((o.phase, o.actuations), (SyncPhase::Loading, 1));
         // tooth-on-tooth reported
-        let o = s.step(0.03, &at(&p, 3, 1.0, 0.0, ShiftPhase::ToothOnTooth));
+        let o = s.step(secs(0.03), &at(&p, 3, 1.0, 0.0, ShiftPhase::ToothOnTooth));
         assert_eq!(
             (o.phase, o.abort, o.dog_enable),
             (SyncPhase::Aborted, Some(AbortReason::ToothOnTooth), false)
         );
         // retry when the sequencer waits again: already left of both curves → enable without loading
-        let o = s.step(0.5, &at(&p, 3, 1.0, 0.0, ShiftPhase::WaitingForDog));
+        let o = s.step(secs(0.5), &at(&p, 3, 1.0, 0.0, ShiftPhase::WaitingForDog));
         assert_eq!(
             (o.phase, o.dog_enable, o.actuations),
             (SyncPhase::DogEnabled, true, 0)
@@ -977,7 +996,7 @@ pub(crate) mod tests {
         // implausible speeds
         let mut i = at(&p, 3, 1.0, 0.0, ShiftPhase::DogMoving);
         i.w_is_rad_s = f64::NAN;
-        let o = s.step(0.51, &i);
+        let o = s.step(secs(0.51), &i);
         assert_eq!(
             (o.phase, o.abort, o.duty, o.dog_enable),
             (
@@ -988,7 +1007,7 @@ pub(crate) mod tests {
             )
         );
         i.w_is_rad_s = 1e4;
-        assert_eq!(s.step(0.52, &i).phase, SyncPhase::Aborted);
+        assert_eq!(s.step(secs(0.52), &i).phase, SyncPhase::Aborted);
     }
 
     #[test]
@@ -999,10 +1018,10 @@ pub(crate) mod tests {
         let mut last = 0.0;
         for k in 0..5 {
             i.p_sensor_pa = Some(1.0e5 * k as f64);
-            let o = s.step(0.01 * k as f64, &i);
+            let o = s.step(secs(0.01 * k as f64), &i);
             let mut j = i;
             j.p_sensor_pa = None;
-            let o2 = s2.step(0.01 * k as f64, &j);
+            let o2 = s2.step(secs(0.01 * k as f64), &j);
             assert_eq!(o.p_est_pa, o2.p_est_pa);
             assert!(o.p_est_pa >= last);
             last = o.p_est_pa;

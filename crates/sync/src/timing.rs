@@ -5,7 +5,7 @@
 
 use super::{Controller, SyncInputs};
 use std::hint::black_box;
-use std::time::Instant;
+use std::time::{Duration, Instant};
 
 /// Replay `rec` through `ctl` `reps` times (each repetition 1000 s later on the controller's clock)
 /// and push the duration of every `step` [ns] onto `ns`. Returns the sum of the duties (a checksum
@@ -13,17 +13,17 @@ use std::time::Instant;
 /// `rec.len() · reps` more values, so an allocation counter read around it counts `step`'s own.
 pub fn time_steps(
     ctl: &mut dyn Controller,
-    rec: &[(f64, SyncInputs)],
+    rec: &[(Duration, SyncInputs)],
     reps: usize,
     ns: &mut Vec<f64>,
 ) -> f64 {
     ns.reserve(rec.len() * reps);
     let mut sum = 0.0;
     for rep in 0..reps {
-        let off = rep as f64 * 1000.0;
+        let off = Duration::from_secs(1000 * rep as u64);
         for (t, i) in rec {
             let s = Instant::now();
-            let o = black_box(ctl.step(t + off, black_box(i)));
+            let o = black_box(ctl.step(*t + off, black_box(i)));
             ns.push(s.elapsed().as_nanos() as f64);
             sum += o.duty;
         }
@@ -62,13 +62,13 @@ mod tests {
     use crate::SyncOutputs;
 
     /// Records the times it is stepped at and answers with duty = the call count.
-    struct Probe(Vec<f64>);
+    struct Probe(Vec<Duration>);
     impl Controller for Probe {
         fn name(&self) -> &'static str {
             "probe"
         }
-        fn step(&mut self, now_s: f64, _: &SyncInputs) -> SyncOutputs {
-            self.0.push(now_s);
+        fn step(&mut self, now: Duration, _: &SyncInputs) -> SyncOutputs {
+            self.0.push(now);
             SyncOutputs {
                 duty: self.0.len() as f64,
                 ..Default::default()
@@ -78,8 +78,8 @@ mod tests {
 
     #[test]
     fn every_recorded_cycle_is_stepped_once_per_repetition_on_a_running_clock() {
-        let rec: Vec<(f64, SyncInputs)> = (0..7)
-            .map(|k| (k as f64 * 0.01, SyncInputs::default()))
+        let rec: Vec<(Duration, SyncInputs)> = (0..7)
+            .map(|k| (Duration::from_millis(10 * k), SyncInputs::default()))
             .collect();
         let mut probe = Probe(Vec::new());
         let mut ns = Vec::new();
@@ -87,7 +87,8 @@ mod tests {
         assert_eq!(ns.len(), 21);
         assert_eq!(probe.0.len(), 21);
         assert!(probe.0.windows(2).all(|w| w[1] > w[0]), "{:?}", probe.0);
-        assert!((probe.0[7] - 1000.0).abs() < 1e-9 && (probe.0[20] - 2000.06).abs() < 1e-9);
+        assert_eq!(probe.0[7], Duration::from_secs(1000));
+        assert_eq!(probe.0[20], Duration::from_millis(2_000_060));
         assert_eq!(sum, (1..=21).sum::<usize>() as f64);
         assert!(ns.iter().all(|&x| x >= 0.0 && x.is_finite()));
     }

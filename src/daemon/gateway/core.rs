@@ -773,7 +773,7 @@ impl GatewayCore {
         }
         self.safe = reason;
         let inp = self.inputs(reason.is_none());
-        let o = self.ctrl.step(now.as_secs_f64(), &inp);
+        let o = self.ctrl.step(now, &inp);
         self.last_out = o;
         let cmd = if reason.is_some() {
             self.counters.safe_cycles += 1;
@@ -1807,7 +1807,7 @@ mod tests {
             fn name(&self) -> &'static str {
                 "rogue"
             }
-            fn step(&mut self, _: f64, _: &SyncInputs) -> SyncOutputs {
+            fn step(&mut self, _: Duration, _: &SyncInputs) -> SyncOutputs {
                 SyncOutputs {
                     duty: 1.0,
                     dog_enable: true,

@@ -366,7 +366,7 @@ impl PlantCore {
         let mut plant = Plant::new(p, cfg, init).map_err(|e: PlantError| {
             DaemonError::Setup(format!("cannot build the gearbox plant: {e}"))
         })?;
-        let out = plant.step(0.0, &PlantInputs::default());
+        let out = plant.step(Duration::ZERO, &PlantInputs::default());
         let rx_vehicle = wire.clone();
         let rx_gearbox = wire.clone();
         Ok(Self {
@@ -562,7 +562,7 @@ impl PlantCore {
             return;
         }
         self.t_plant = Some(t);
-        let o = self.plant.step(secs(t), &self.applied);
+        let o = self.plant.step(t, &self.applied);
         self.book(&o);
         self.out = o;
     }
@@ -816,7 +816,7 @@ mod tests {
             w_os_rad_s: 40.0,
         };
         let mut plant = Plant::new(&p, cfg, init).unwrap();
-        let o = plant.step(0.01, &Default::default());
+        let o = plant.step(Duration::from_millis(10), &Default::default());
         let s = io_unit_sensors(&o);
         // 1 rad/s = 60 / 2π rpm
         assert!((s.output_rpm.unwrap() - 40.0 * 60.0 / std::f64::consts::TAU).abs() < 1e-9);
