@@ -27,7 +27,7 @@ use serde::Serialize;
 use std::time::Duration;
 
 /// Cycle period for logs without recorded commands.
-pub const CYCLE_S: f64 = 0.010;
+pub const CYCLE: Duration = Duration::from_millis(10);
 
 /// Contract signals resolved once.
 #[derive(Debug, Clone, Copy)]
@@ -99,6 +99,12 @@ impl Command {
 /// Seconds from `t0` to `t` as the gateway's clock: exact microseconds, then f64.
 pub(crate) fn log_seconds(t: Duration, t0: Duration) -> f64 {
     t.saturating_sub(t0).as_micros() as f64 * 1e-6
+}
+
+/// Time of `t` after `t0` on the log's clock: whole microseconds, as a candump log stamps it
+/// (zero before `t0`).
+pub fn log_time(t: Duration, t0: Duration) -> Duration {
+    Duration::from_micros(t.saturating_sub(t0).as_micros() as u64)
 }
 
 /// The first cycle where recorded and recomputed differ.
@@ -218,7 +224,8 @@ pub struct Offline<'a> {
     started: bool,
     t0: Option<Duration>,
     t_last: Duration,
-    last_cycle_s: Option<f64>,
+    /// The last cycle's time on the log clock.
+    last_cycle: Option<Duration>,
     saw_cmd: bool,
     /// Recomputed outputs of the last cycle (for GW_SYNC_STATUS that follows its command).
     last_out: Option<SyncOutputs>,
@@ -229,7 +236,8 @@ pub struct Offline<'a> {
     est_rec: Acc,
     obs: PressureObserver,
     obs_u: f64,
-    obs_t: Option<f64>,
+    /// When the stand-alone observer last integrated.
+    obs_t: Option<Duration>,
     obs_acc: Acc,
     /// Open load / enable spans (start, last) of the recomputed commands.
     load_open: Option<[f64; 2]>,
@@ -289,7 +297,7 @@ impl<'a> Offline<'a> {
             started: false,
             t0: None,
             t_last: Duration::ZERO,
-            last_cycle_s: None,
+            last_cycle: None,
             saw_cmd: false,
             last_out: None,
             tc1_frames: 0,
@@ -341,7 +349,7 @@ impl<'a> Offline<'a> {
         if let Some(p) = self.sensor_pa(now) {
             self.est_sensor.add((out.p_est_pa - p) * 1e-3);
         }
-        self.last_cycle_s = Some(log_seconds(now, Duration::ZERO));
+        self.last_cycle = Some(log_time(now, Duration::ZERO));
         self.last_out = Some(out);
         let s = self.sigs;
         let mut cmd = Command::SAFE;
@@ -430,13 +438,9 @@ impl<'a> Offline<'a> {
         }
         if !self.saw_cmd {
             // No recorded commands (yet): cycle on the log clock.
-            while self
-                .last_cycle_s
-                .is_none_or(|c| now_s - c >= CYCLE_S - 1e-9)
-            {
-                let at = self.last_cycle_s.map_or(now, |c| {
-                    Duration::from_micros(((c + CYCLE_S) * 1e6).round() as u64)
-                });
+            let now_us = log_time(t, t0);
+            while self.last_cycle.is_none_or(|c| now_us >= c + CYCLE) {
+                let at = self.last_cycle.map_or(now, |c| c + CYCLE);
                 self.cycle(at);
             }
         }
@@ -479,12 +483,13 @@ impl<'a> Offline<'a> {
         // Stand-alone observer: integrate the duty in force since the last command, compare,
         // then apply this command's duty.
         if let Some(tp) = self.obs_t {
-            self.obs.step((now_s - tp).clamp(0.0, 0.1), self.obs_u);
+            let dt_s = now_s - log_seconds(tp, Duration::ZERO);
+            self.obs.step(dt_s.clamp(0.0, 0.1), self.obs_u);
             if let Some(p) = self.sensor_pa(now) {
                 self.obs_acc.add((self.obs.p_hat_pa() - p) * 1e-3);
             }
         }
-        self.obs_t = Some(now_s);
+        self.obs_t = Some(now);
         self.obs_u = rec.duty_raw as f64 * 0.004;
         let a = &mut self.r.decisions;
         a.compared += 1;
