@@ -144,7 +144,7 @@ impl ControllerState {
 pub enum Cause {
     /// An error frame reported the new state (with the controller's error counters if it had them).
     ErrorFrame {
-        /// The controller's (transmit, receive) error counters (data[6], data[7]), if reported.
+        /// The controller's (transmit, receive) error counters (`data[6]`, `data[7]`), if reported.
         counters: Option<(u8, u8)>,
     },
     /// The controller reported its restart after a bus-off.

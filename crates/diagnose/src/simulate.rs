@@ -19,9 +19,9 @@ pub struct ModelParams {
     pub b: f64,
     /// Brake torque constant c_csb [N m/Pa] (eq 38).
     pub c_csb: f64,
-    /// Effective load cross-section [m²] (eq 40).
+    /// Effective load cross-section \[m²\] (eq 40).
     pub a_load: f64,
-    /// Effective exhaust cross-section [m²] (eq 40).
+    /// Effective exhaust cross-section \[m²\] (eq 40).
     pub a_exh: f64,
     /// valve_dead_time.load_s
     pub dead_load_s: f64,
@@ -158,9 +158,9 @@ pub struct SimOut {
     pub w_is: Vec<f64>,
     /// Sensitivity of `w_is` to the initial countershaft speed.
     pub g_w0: Vec<f64>,
-    /// Chamber pressure as the sensor reports it [Pa].
+    /// Chamber pressure as the sensor reports it \[Pa\].
     pub p: Vec<f64>,
-    /// True chamber pressure [Pa].
+    /// True chamber pressure \[Pa\].
     pub p_true: Vec<f64>,
     /// Output shaft speed as the sensor reports it [rad/s].
     pub w_os: Vec<f64>,
@@ -238,7 +238,7 @@ const CHAMBER_HISTORY_S: f64 = 1.5;
 
 /// Chamber pressure at time `t` from the recorded command alone (eq 39–44, isothermal, with the model's dead
 /// times, leak and supply offset): the chamber is at ambient when no load was commanded for
-/// [`CHAMBER_HISTORY_S`], and is integrated from there. Nothing flows below ambient, so the result is never
+/// `CHAMBER_HISTORY_S` (1.5 s), and is integrated from there. Nothing flows below ambient, so the result is never
 /// below p_amb.
 pub fn chamber_from_commands(c: &ModelConsts, m: &ModelParams, rec: &Recording, t: f64) -> f64 {
     let pn = &c.pn;

@@ -83,7 +83,7 @@ impl Curve {
         }
     }
 
-    /// Duration of the tabulated part [s]; after it the pressure is constant.
+    /// Duration of the tabulated part \[s\]; after it the pressure is constant.
     pub fn duration(&self) -> f64 {
         (self.p.len() - 1) as f64 * self.dt
     }

@@ -29,11 +29,11 @@ pub enum MapError {
     /// A pressure grid end lies outside [lo, hi] Pa (half ambient to twice supply).
     #[error("grid p: pressures must lie within [{lo}, {hi}] Pa, found {found} Pa")]
     BadPressure {
-        /// Lower bound [Pa].
+        /// Lower bound \[Pa\].
         lo: f64,
-        /// Upper bound [Pa].
+        /// Upper bound \[Pa\].
         hi: f64,
-        /// The offending grid end [Pa].
+        /// The offending grid end \[Pa\].
         found: f64,
     },
     /// A quantity is not finite or outside its physical range.
@@ -51,7 +51,7 @@ pub enum MapError {
 /// Largest mismatch speed |Δω| taken [rad/s] (≈ 9 550 rpm between the dog rings; a truck input
 /// shaft turns below 3 000 rpm).
 pub const DW_LIMIT_RAD_S: f64 = 1000.0;
-/// Largest input shaft speed after the shift ω_is,4 taken [rpm].
+/// Largest input shaft speed after the shift ω_is,4 taken \[rpm\].
 pub const W_IS4_LIMIT_RPM: f64 = 10_000.0;
 
 /// Check a mismatch speed and an input shaft speed against the physical ranges.
@@ -140,7 +140,7 @@ pub struct MapSpec {
     pub gear: Gear,
     /// Output side: bench or vehicle (sets J2).
     pub rig: Rig,
-    /// Input shaft speed after the shift, ω_is,4 [rpm] (sets ω2 = ω_is,4/(i_sp i_ma), eq 46).
+    /// Input shaft speed after the shift, ω_is,4 \[rpm\] (sets ω2 = ω_is,4/(i_sp i_ma), eq 46).
     pub w_is4_rpm: f64,
     /// Where each simulation starts: t0 (dog starts moving) or t1 (face contact).
     pub start: Start,

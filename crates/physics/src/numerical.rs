@@ -38,14 +38,14 @@ pub enum NumericalError {
     /// ω2 [rad/s] is negative or not finite.
     #[error("output side speed w2 = {0} rad/s must be finite and >= 0")]
     BadW2(f64),
-    /// The initial chamber pressure [Pa] is outside [lo, hi].
+    /// The initial chamber pressure \[Pa\] is outside [lo, hi].
     #[error("initial chamber pressure {p0} Pa must be within [{lo}, {hi}] Pa")]
     BadPressure {
-        /// Initial pressure [Pa].
+        /// Initial pressure \[Pa\].
         p0: f64,
-        /// Lower bound [Pa].
+        /// Lower bound \[Pa\].
         lo: f64,
-        /// Upper bound [Pa].
+        /// Upper bound \[Pa\].
         hi: f64,
     },
     /// Duty step `index` is malformed (time order, duty outside [0, 1]).
@@ -140,7 +140,7 @@ pub struct Options {
     pub t_end_s: f64,
     /// Emulate the sigmoid sgn's creep of stuck faces and of a held gear wheel (eq 58).
     pub creep: bool,
-    /// Largest step between events [s] (the steps are exact integrals; this bounds event detection).
+    /// Largest step between events \[s\] (the steps are exact integrals; this bounds event detection).
     pub step_s: f64,
 }
 
@@ -281,7 +281,7 @@ pub struct Outcome {
 /// Time series of one simulation (times from t0).
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
 pub struct Trace {
-    /// Sample times from t0 [s].
+    /// Sample times from t0 \[s\].
     pub t_s: Vec<f64>,
     /// Gear wheel speed ω1 [rad/s].
     pub w1_rad_s: Vec<f64>,

@@ -34,17 +34,17 @@ pub enum ParamsError {
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct Dog {
-    /// Tooth face chamfer angle α_f [rad].
+    /// Tooth face chamfer angle α_f \[rad\].
     pub alpha_f_rad: f64,
-    /// Shift actuator force F_act [N].
+    /// Shift actuator force F_act \[N\].
     pub f_act_n: f64,
-    /// Backlash angle Φ [rad].
+    /// Backlash angle Φ \[rad\].
     pub phi_backlash_rad: f64,
-    /// Reduced sliding dog mass m2 [kg].
+    /// Reduced sliding dog mass m2 \[kg\].
     pub m2_kg: f64,
     /// Face friction coefficient μ_f.
     pub mu_f: f64,
-    /// Face friction radius r_f [m].
+    /// Face friction radius r_f \[m\].
     pub r_f_m: f64,
     /// Axial dog speed at face contact v1 [m/s].
     pub v1_m_s: f64,
@@ -54,7 +54,7 @@ pub struct Dog {
     pub d_f_ns_m: f64,
     /// Face contact stiffness k_f [N/m] (eq 35).
     pub k_f_n_m: f64,
-    /// Dog free-fly time to face contact, t1 − t0 [s] (eq 32–33).
+    /// Dog free-fly time to face contact, t1 − t0 \[s\] (eq 32–33).
     pub t_fly_s: f64,
 }
 
@@ -80,9 +80,9 @@ pub struct Inertia {
     pub j_wh_kgm2: f64,
     /// Output side inertia on the test bench, J2 [kg m²].
     pub j2_bench_kgm2: f64,
-    /// Vehicle mass m_veh [kg].
+    /// Vehicle mass m_veh \[kg\].
     pub m_veh_kg: f64,
-    /// Wheel radius r_wh [m].
+    /// Wheel radius r_wh \[m\].
     pub r_wh_m: f64,
     /// Final drive ratio i_fd.
     pub i_fd: f64,
@@ -100,13 +100,13 @@ pub struct Pneumatics {
     pub p_sup_pa: f64,
     /// Specific gas constant R [J/(kg K)].
     pub r_gas_j_kgk: f64,
-    /// Supply temperature T_sup [K].
+    /// Supply temperature T_sup \[K\].
     pub t_sup_k: f64,
-    /// Brake chamber volume V_csb [m³].
+    /// Brake chamber volume V_csb \[m³\].
     pub v_csb_m3: f64,
-    /// Equivalent load orifice cross-section A_load [m²] (eq 41).
+    /// Equivalent load orifice cross-section A_load \[m²\] (eq 41).
     pub a_load_m2: f64,
-    /// Equivalent exhaust orifice cross-section A_exh [m²] (eq 42).
+    /// Equivalent exhaust orifice cross-section A_exh \[m²\] (eq 42).
     pub a_exh_m2: f64,
 }
 
@@ -142,7 +142,7 @@ pub struct Stats {
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct Engine {
-    /// Engine low idle speed [rpm].
+    /// Engine low idle speed \[rpm\].
     pub idle_rpm: f64,
 }
 

@@ -13,7 +13,7 @@ use std::f64::consts::PI;
 pub struct RefOutcome {
     /// Engagement probability (eq 24, 45).
     pub p_engage: f64,
-    /// Relative turning after face contact [rad] (eq 45).
+    /// Relative turning after face contact \[rad\] (eq 45).
     pub dphi_max_rad: f64,
     /// Mismatch speed at face contact t1 [rad/s].
     pub dw1_rad_s: f64,

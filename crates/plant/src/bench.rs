@@ -59,7 +59,7 @@ pub enum BenchError {
     /// A frame could not be encoded.
     #[error("cannot encode bench frame at t = {t_s} s: {reason}")]
     Encode {
-        /// Session time of the frame [s].
+        /// Session time of the frame \[s\].
         t_s: f64,
         /// Why the codec refused it.
         reason: String,
@@ -141,9 +141,9 @@ pub struct Truth {
     pub b_nms_rad: Option<f64>,
     /// True brake torque constant c_csb [N m/Pa].
     pub c_csb_nm_pa: Option<f64>,
-    /// True equivalent load cross-section A_load [m²].
+    /// True equivalent load cross-section A_load \[m²\].
     pub a_load_m2: Option<f64>,
-    /// True equivalent exhaust cross-section A_exh [m²].
+    /// True equivalent exhaust cross-section A_exh \[m²\].
     pub a_exh_m2: Option<f64>,
 }
 

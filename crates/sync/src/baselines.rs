@@ -92,7 +92,7 @@ impl Policy for WindowPolicy {
     }
 }
 
-/// Speed-gradient prediction [31]: brake at full; start the dog when the predicted time to the
+/// Speed-gradient prediction \[31\]: brake at full; start the dog when the predicted time to the
 /// window centre is not longer than the dog's actuation time; the brake stays on until the window.
 #[derive(Debug, Clone, Default)]
 pub struct GradientPolicy {
@@ -129,7 +129,7 @@ impl Policy for GradientPolicy {
     }
 }
 
-/// Lead-time cut-off with learning [32]: brake at full, exhaust a lead time τ before the predicted
+/// Lead-time cut-off with learning \[32\]: brake at full, exhaust a lead time τ before the predicted
 /// synchronous speed (window centre); start the dog by the gradient prediction; after each shift
 /// correct τ by (measured contact mismatch − window centre) / measured maximal speed gradient.
 #[derive(Debug, Clone)]

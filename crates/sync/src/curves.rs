@@ -26,7 +26,7 @@ pub struct CurveSettings {
     pub window_not_moving: f64,
     /// Width of the moving synchronized state (60) [rad/s] (thesis: 3).
     pub window_moving: f64,
-    /// Input shaft speeds after engagement [rpm] at the lower edges of the moving windows; the first
+    /// Input shaft speeds after engagement \[rpm\] at the lower edges of the moving windows; the first
     /// is half of the engine low idle (the selector (80)), filled in automatically when empty.
     pub moving_rpm: Vec<f64>,
     /// Step of the synchronization time curve [rad/s] and its end (thesis: 25 and 200).

@@ -25,7 +25,7 @@ impl Polyline {
     pub fn new() -> Self {
         Self::default()
     }
-    /// Append the point (Δω [rad/s], p [Pa]).
+    /// Append the point (Δω [rad/s], p \[Pa\]).
     pub fn push(&mut self, dw: f64, p: f64) {
         self.dw_rad_s.push(dw);
         self.p_pa.push(p);
@@ -202,7 +202,7 @@ pub struct NotMoving {
 pub struct MovingWindow {
     /// Sliding-dog speed ω2 = i_ra ω_os at the window's lower edge (the curves are made there).
     pub w2_rad_s: f64,
-    /// Input shaft speed after engagement at that ω2 [rpm].
+    /// Input shaft speed after engagement at that ω2 \[rpm\].
     pub w_is_after_rpm: f64,
     /// Closed uncertain zone at t1 (empty when it has disappeared).
     pub zone_t1: Polyline,
@@ -265,7 +265,7 @@ pub struct Lut {
     pub params_hash: String,
     /// Version and settings of the generator (`dogsync curves`), as text.
     pub generator: String,
-    /// Dog free-fly time t1 − t0 the curves assume [s].
+    /// Dog free-fly time t1 − t0 the curves assume \[s\].
     pub t_fly_s: f64,
     /// Curves per gear and rig.
     pub curves: Vec<GearCurves>,

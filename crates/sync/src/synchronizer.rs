@@ -117,13 +117,13 @@ pub struct SyncOutputs {
     pub mode: SyncMode,
     /// The synchronizer phase.
     pub phase: SyncPhase,
-    /// Estimated chamber pressure p̂ (absolute) [Pa].
+    /// Estimated chamber pressure p̂ (absolute) \[Pa\].
     pub p_est_pa: f64,
     /// Mismatch speed (3) with the requested gear's ratios [rad/s].
     pub dw_rad_s: f64,
-    /// The moving sub-algorithm's current t_sync(Δω) [s].
+    /// The moving sub-algorithm's current t_sync(Δω) \[s\].
     pub t_sync_s: Option<f64>,
-    /// Bench sensor − p̂ [Pa], if a sensor is fitted.
+    /// Bench sensor − p̂ \[Pa\], if a sensor is fitted.
     pub p_residual_pa: Option<f64>,
     /// Load phases commanded in the current (or last) synchronization.
     pub actuations: u32,
@@ -145,9 +145,9 @@ pub trait Controller: Send {
 pub struct Ctx<'a> {
     /// The cycle's time `now` in seconds (`now.as_secs_f64()`), for the policies' arithmetic.
     pub now_s: f64,
-    /// Time since the synchronization started [s].
+    /// Time since the synchronization started \[s\].
     pub t_s: f64,
-    /// Time since the previous cycle [s].
+    /// Time since the previous cycle \[s\].
     pub dt_s: f64,
     /// Mismatch speed (3) with the requested gear's ratios [rad/s].
     pub dw_rad_s: f64,
@@ -165,9 +165,9 @@ pub struct Ctx<'a> {
     pub curves: &'a GearCurves,
     /// Split and range in the requested positions, not moving.
     pub stages_ready: bool,
-    /// max(t_sp, t_ra): estimated remaining split/range actuation time [s].
+    /// max(t_sp, t_ra): estimated remaining split/range actuation time \[s\].
     pub t_stage_s: f64,
-    /// Dog free-fly time t1 − t0 [s].
+    /// Dog free-fly time t1 − t0 \[s\].
     pub t_fly_s: f64,
     /// Engine low idle [rad/s].
     pub idle_rad_s: f64,
@@ -182,7 +182,7 @@ pub struct Decision {
     pub enable: bool,
     /// The phase to report.
     pub phase: SyncPhase,
-    /// The moving sub-algorithm's t_sync(Δω) [s], if it computes one.
+    /// The moving sub-algorithm's t_sync(Δω) \[s\], if it computes one.
     pub t_sync_s: Option<f64>,
 }
 
