@@ -6,6 +6,8 @@
 //!   plant noise) are reproducible across platforms and versions.
 //! - [`svg`]: [`svg::Figure`] of stacked [`svg::Panel`]s with line, point and heat-map series; every
 //!   command that draws uses it so the plots look alike.
+//! - [`error`]: [`error::Chain`], an error and its sources on one line (logs, report fields).
 #![deny(missing_docs)]
+pub mod error;
 pub mod rng;
 pub mod svg;
