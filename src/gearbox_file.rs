@@ -16,7 +16,7 @@ use std::path::Path;
 #[derive(Debug, thiserror::Error)]
 pub enum GearboxFileError {
     /// The file cannot be read.
-    #[error("cannot read parameter file {path}: {source}")]
+    #[error("cannot read parameter file {path}")]
     Read {
         /// The file, as given.
         path: String,
@@ -24,7 +24,7 @@ pub enum GearboxFileError {
         source: std::io::Error,
     },
     /// The file is not TOML.
-    #[error("parameter file {path} is not TOML: {source}")]
+    #[error("parameter file {path} is not TOML")]
     Toml {
         /// The file, as given.
         path: String,
@@ -32,7 +32,7 @@ pub enum GearboxFileError {
         source: toml::de::Error,
     },
     /// The `[effects]` table is not in the plant's schema.
-    #[error("parameter file {path}: [effects]: {source}")]
+    #[error("parameter file {path}: [effects]")]
     Effects {
         /// The file, as given.
         path: String,

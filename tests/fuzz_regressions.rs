@@ -188,7 +188,7 @@ fn params_top_level_key_with_a_subscript_is_refused_without_allocating() {
     let (r, bytes) = allocated::by(|| {
         dogsync_physics::params::Params::from_toml_str(&text, "found.toml")
             .map(|_| ())
-            .map_err(|e| e.to_string())
+            .map_err(|e| dogsync_base::error::Chain(&e).to_string())
     });
     let err = r.unwrap_err();
     assert!(bytes < LOAD_BYTES_LIMIT, "{bytes} bytes allocated");

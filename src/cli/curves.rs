@@ -250,5 +250,5 @@ fn plot(c: &GearCurves, path: &Path) -> anyhow::Result<()> {
     .panel(p2)
     .panel(p3)
     .save(path)
-    .map_err(|e| anyhow::anyhow!("cannot write plot {}: {e}", path.display()))
+    .with_context(|| format!("cannot write plot {}", path.display()))
 }

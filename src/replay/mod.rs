@@ -22,13 +22,13 @@ pub enum ReplayError {
         why: String,
     },
     /// The candump log cannot be read or parsed.
-    #[error("reading the log: {0}")]
+    #[error("reading the log")]
     Read(#[from] CandumpError),
     /// A log file cannot be read or parsed in its format (`dogsync_can::logfmt`).
     #[error(transparent)]
     Log(#[from] dogsync_can::logfmt::LogError),
     /// A bus refused a frame during playback.
-    #[error("sending frame {frame} to {target}: {source}")]
+    #[error("sending frame {frame} to {target}")]
     Send {
         /// The interface it was sent to.
         target: String,

@@ -135,7 +135,7 @@ pub struct Figure {
 #[derive(Debug, thiserror::Error)]
 pub enum SvgError {
     /// The file could not be created or written.
-    #[error("cannot write SVG {path}: {source}")]
+    #[error("cannot write SVG {path}")]
     Io {
         /// The path that was written to.
         path: String,

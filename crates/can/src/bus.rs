@@ -20,7 +20,7 @@ use std::time::{Duration, SystemTime, UNIX_EPOCH};
 #[derive(Debug, thiserror::Error)]
 pub enum BusError {
     /// Opening, reading or writing a CAN interface failed.
-    #[error("CAN interface {iface}: {source}")]
+    #[error("CAN interface {iface}")]
     Io {
         /// The interface name.
         iface: String,
@@ -64,7 +64,7 @@ pub enum BusError {
         reason: ConvertError,
     },
     /// Reading or writing a candump log failed.
-    #[error("bus {bus}: {source}")]
+    #[error("bus {bus}")]
     Candump {
         /// The bus name.
         bus: String,

@@ -31,7 +31,7 @@ pub enum CandumpError {
         cap: usize,
     },
     /// Reading the log failed.
-    #[error("reading candump log: {0}")]
+    #[error("reading candump log")]
     Io(#[from] std::io::Error),
     /// An interface name that is empty or longer than 15 bytes.
     #[error("interface name {name:?} is empty or longer than 15 bytes")]

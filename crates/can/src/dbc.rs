@@ -10,7 +10,7 @@ use std::path::Path;
 #[derive(Debug, thiserror::Error)]
 pub enum DbcError {
     /// The file could not be read.
-    #[error("cannot read DBC file {path}: {source}")]
+    #[error("cannot read DBC file {path}")]
     Io {
         /// The DBC file.
         path: String,

@@ -10,7 +10,7 @@ use std::path::Path;
 #[derive(Debug, thiserror::Error)]
 pub enum ParamsError {
     /// The file could not be read or does not match the schema (missing or unknown field).
-    #[error("cannot read parameter file {path}: {source}")]
+    #[error("cannot read parameter file {path}")]
     Load {
         /// The parameter file.
         path: String,
@@ -494,14 +494,10 @@ mod tests {
     #[test]
     fn rejects_missing_and_unknown_fields() {
         let missing = DEFAULT_TOML.replace("v_csb_m3 = 0.012", "");
-        let err = Params::from_toml_str(&missing, "test")
-            .unwrap_err()
-            .to_string();
+        let err = dogsync_base::error::Chain(&Params::from_toml_str(&missing, "test").unwrap_err()).to_string();
         assert!(err.contains("v_csb_m3"), "{err}");
         let unknown = DEFAULT_TOML.replace("v_csb_m3 = 0.012", "v_csb_m3 = 0.012\nv_csb_l = 12");
-        let err = Params::from_toml_str(&unknown, "test")
-            .unwrap_err()
-            .to_string();
+        let err = dogsync_base::error::Chain(&Params::from_toml_str(&unknown, "test").unwrap_err()).to_string();
         assert!(err.contains("v_csb_l"), "{err}");
     }
 

@@ -65,7 +65,7 @@ pub enum PlantError {
     #[error("plant: gear {0} is not in the gear table")]
     UnknownGear(u8),
     /// The hidden effects are misconfigured.
-    #[error("plant config: {0}")]
+    #[error("plant config")]
     Effects(#[from] bench::EffectError),
 }
 

@@ -34,7 +34,7 @@ use dogsync_physics::params::Rig;
 #[derive(Debug, thiserror::Error)]
 pub enum SyncError {
     /// The table file could not be read or written.
-    #[error("cannot access look-up table {path}: {source}")]
+    #[error("cannot access look-up table {path}")]
     Io {
         /// The table file.
         path: String,

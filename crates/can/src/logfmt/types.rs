@@ -83,7 +83,7 @@ pub enum LogError {
     #[error(transparent)]
     Candump(#[from] CandumpError),
     /// Reading or writing the file failed.
-    #[error("{0}")]
+    #[error(transparent)]
     Io(#[from] std::io::Error),
     /// A channel mapping is malformed, or a channel or interface has none.
     #[error(transparent)]
