@@ -4,6 +4,7 @@
 //! `diagnose` call as `dogsync diagnose LOG --json [--rig vehicle]`, and the verdict is compared with
 //! what was hidden. Seeds 1000–1999 are for developing the method; judging seeds are ≥ 100000.
 
+use dogsync_base::error::Chain;
 use dogsync_blindgen::case::{generate, Case, Class};
 use dogsync_blindgen::session::Kind;
 use dogsync_diagnose::judge::diagnose_rig;
@@ -163,7 +164,7 @@ pub fn diagnose_case(c: &Case, p: &Params, generate_s: f64) -> Outcome {
             generate_s,
             dropped_frames: 0,
             skipped_lines: 0,
-            error: Some(e.to_string()),
+            error: Some(Chain(&e).to_string()),
         },
     }
 }

@@ -1,5 +1,6 @@
 //! `dogsync validate --config FILE`: check a gateway or plant configuration and report every problem.
 
+use dogsync_base::error::Chain;
 use dogsync::daemon::config::{self, ConfigKind, GatewayConfig, PlantConfig};
 use dogsync::daemon::scenario::Scenario;
 use std::path::PathBuf;
@@ -29,11 +30,11 @@ pub fn run(a: Args) -> anyhow::Result<()> {
         ConfigKind::Plant => config::load::<PlantConfig>(&a.config).map(|_| ()),
     };
     if let Err(e) = result {
-        problems.push(e.to_string());
+        problems.push(Chain(&e).to_string());
     }
     if let Some(s) = &a.scenario {
         if let Err(e) = Scenario::load(s) {
-            problems.push(e.to_string());
+            problems.push(Chain(&e).to_string());
         }
     }
     if problems.is_empty() {

@@ -8,6 +8,7 @@
 //! referenced files — each naming the field and where its value came from (file or variable).
 //! Relative paths inside a config file are resolved against that file's directory.
 
+use dogsync_base::error::Chain;
 use serde::de::DeserializeOwned;
 use serde::{Deserialize, Deserializer, Serialize};
 use std::collections::{BTreeMap, HashMap, HashSet};
@@ -590,7 +591,7 @@ pub fn detect_kind(path: &Path) -> Result<ConfigKind, DaemonError> {
 fn merged_tree(origin: &Origin) -> Result<(serde_json::Value, Vec<ConfigProblem>), DaemonError> {
     let text = std::fs::read_to_string(&origin.file).map_err(|e| DaemonError::ConfigRead {
         path: origin.file.display().to_string(),
-        reason: e.to_string(),
+        reason: Chain(&e).to_string(),
     })?;
     layered_tree(&text, origin)
 }
@@ -606,7 +607,7 @@ fn layered_tree(
 ) -> Result<(serde_json::Value, Vec<ConfigProblem>), DaemonError> {
     let table: toml::Table = toml::from_str(text).map_err(|e| DaemonError::ConfigRead {
         path: origin.file.display().to_string(),
-        reason: e.to_string(),
+        reason: Chain(&e).to_string(),
     })?;
     let mut tree = toml_to_json(toml::Value::Table(table));
     let mut bad = Vec::new();
@@ -724,7 +725,7 @@ fn from_tree<T: DaemonConfig>(
         }
         Err(e) => problems.push(ConfigProblem::Unparsable {
             file: origin.file.clone(),
-            reason: e.to_string(),
+            reason: Chain(&e).to_string(),
         }),
     }
     Err(DaemonError::ConfigInvalid {
@@ -954,7 +955,7 @@ fn structural_problems<T: DaemonConfig>(
                         from: origin.source_of(&key),
                         key: key.clone(),
                         value: uv.to_string(),
-                        reason: e.to_string(),
+                        reason: Chain(&e).to_string(),
                     });
                     fix.insert(k.clone(), rv.clone());
                     bad.insert(key);

@@ -61,11 +61,69 @@ pub enum DaemonError {
     #[error("CAN contract: TC1 fast path: {0}")]
     Tc1FastPath(gateway::tc1_forward::Tc1Drop),
     /// The contract DBC files lack a message or signal the daemons exchange.
-    #[error("CAN contract: {0}")]
+    #[error("CAN contract")]
     Wire(#[from] dogsync_can::wire::WireError),
-    /// Setting up the gateway failed (DBC files, look-up table, TC1 thread); the text says which step.
-    #[error("gateway set-up: {0}")]
-    Setup(String),
+    /// The contract DBC files do not load.
+    #[error("{daemon} set-up: loading the DBC files")]
+    Dbc {
+        /// The daemon being set up (`gateway` or `plant`).
+        daemon: &'static str,
+        /// Why the files do not load.
+        #[source]
+        source: dogsync_can::CanError,
+    },
+    /// A configured source address cannot be pinned on a message.
+    #[error("gateway set-up: {key}: pinning {message}")]
+    PinSource {
+        /// The configuration key of the address (`j1939.engine_sa`).
+        key: &'static str,
+        /// The message the address is pinned on.
+        message: &'static str,
+        /// Why the codec refuses the pin.
+        #[source]
+        source: dogsync_can::codec::CodecError,
+    },
+    /// The gearbox parameter file does not load.
+    #[error("{daemon} set-up: files.gearbox_params {}", path.display())]
+    Params {
+        /// The daemon being set up (`gateway` or `plant`).
+        daemon: &'static str,
+        /// The file.
+        path: std::path::PathBuf,
+        /// Why it does not load.
+        #[source]
+        source: dogsync_physics::params::ParamsError,
+    },
+    /// The look-up table file does not load.
+    #[error("gateway set-up: look-up table {}", path.display())]
+    Lut {
+        /// The file.
+        path: std::path::PathBuf,
+        /// Why it does not load.
+        #[source]
+        source: dogsync_sync::SyncError,
+    },
+    /// The look-up table cannot be generated from the parameters.
+    #[error("gateway set-up: generating the look-up table")]
+    LutGenerate(#[source] dogsync_sync::SyncError),
+    /// The gearbox plant model refuses its configuration.
+    #[error("plant set-up: cannot build the gearbox plant")]
+    Plant(#[source] dogsync_plant::PlantError),
+    /// The configured synchronizer cannot be built.
+    #[error("gateway set-up: building the synchronizer")]
+    Synchronizer(#[source] dogsync_sync::SyncError),
+    /// `controller.algorithm` names no synchronizer.
+    #[error("gateway set-up: controller.algorithm: {name:?} is not an algorithm")]
+    Algorithm {
+        /// The configured name.
+        name: String,
+    },
+    /// The stuck-sensor detector refuses the parameters.
+    #[error("gateway set-up: building the stuck-sensor detector")]
+    StuckDetector(#[source] dogsync_sync::stuck::StuckError),
+    /// The TC1 fast path thread does not start.
+    #[error("gateway set-up: starting the TC1 fast path thread")]
+    Thread(#[source] std::io::Error),
     /// A CAN bus cannot be opened.
     #[error("CAN bus {iface}: {reason}")]
     Bus {

@@ -1,6 +1,7 @@
 //! systemd readiness and watchdog notifications (sd_notify). Without `NOTIFY_SOCKET` (not started by
 //! systemd) every call is a no-op. Pings are rate-limited to half the unit's `WatchdogSec`.
 
+use dogsync_base::error::Chain;
 use std::time::{Duration, Instant};
 
 /// READY / WATCHDOG / STOPPING / RELOADING notifications for one daemon.
@@ -32,7 +33,7 @@ impl Notifier {
     fn send(&self, state: &[sd_notify::NotifyState]) {
         if self.enabled {
             if let Err(e) = sd_notify::notify(false, state) {
-                tracing::warn!(error = %e, "Could not notify systemd.");
+                tracing::warn!(error = %Chain(&e), "Could not notify systemd.");
             }
         }
     }

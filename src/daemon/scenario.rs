@@ -11,6 +11,7 @@
 //! silence_sensors_s = 0.2  # the I/O unit stops sending GBX_SENSORS for this long
 //! ```
 
+use dogsync_base::error::Chain;
 use serde::{Deserialize, Serialize};
 use std::path::Path;
 
@@ -78,7 +79,7 @@ impl Scenario {
     pub fn load(path: &Path) -> Result<Self, DaemonError> {
         let text = std::fs::read_to_string(path).map_err(|e| DaemonError::ScenarioRead {
             path: path.display().to_string(),
-            reason: e.to_string(),
+            reason: Chain(&e).to_string(),
         })?;
         Self::from_toml_str(&text, &path.display().to_string())
     }
@@ -87,7 +88,7 @@ impl Scenario {
     pub fn from_toml_str(text: &str, origin: &str) -> Result<Self, DaemonError> {
         let s: Scenario = toml::from_str(text).map_err(|e| DaemonError::ScenarioRead {
             path: origin.to_string(),
-            reason: e.to_string(),
+            reason: Chain(&e).to_string(),
         })?;
         let problems = s.problems();
         if problems.is_empty() {

@@ -15,6 +15,7 @@
 //! A socket error marks its bus failed: the core commands exhaust + enable off at once (sent on
 //! whatever bus still works), and the socket is reopened every `REOPEN_INTERVAL` until it works.
 
+use dogsync_base::error::Chain;
 use std::path::{Path, PathBuf};
 use std::sync::{Arc, Mutex};
 use std::time::Duration;
@@ -68,11 +69,14 @@ pub struct Prepared {
 /// generated in memory), and build the configured synchronizer (`[controller]`).
 pub fn prepare(config: GatewayConfig) -> Result<Prepared, DaemonError> {
     let f = &config.files;
-    let setup = |what: &str, e: &dyn std::fmt::Display| DaemonError::Setup(format!("{what}: {e}"));
-    let mut codec = Codec::from_files(&[&f.vehicle_dbc, &f.gearbox_dbc])
-        .map_err(|e| setup("loading the DBC files", &e))?;
+    let mut codec = Codec::from_files(&[&f.vehicle_dbc, &f.gearbox_dbc]).map_err(|source| {
+        DaemonError::Dbc {
+            daemon: "gateway",
+            source,
+        }
+    })?;
     let j = &config.j1939;
-    let pins: [(&[&str], Option<u8>, &str); 3] = [
+    let pins: [(&[&'static str], Option<u8>, &'static str); 3] = [
         (&["EEC1", "CCVS1"], j.engine_sa, "j1939.engine_sa"),
         (&["TC1"], j.shift_console_sa, "j1939.shift_console_sa"),
         (
@@ -86,16 +90,19 @@ pub fn prepare(config: GatewayConfig) -> Result<Prepared, DaemonError> {
             for m in msgs {
                 codec
                     .pin_source(m, sa)
-                    .map_err(|e| setup(&format!("{key}: pinning {m}"), &e))?;
+                    .map_err(|source| DaemonError::PinSource {
+                        key,
+                        message: *m,
+                        source,
+                    })?;
             }
         }
     }
     let wire = Wire::new(codec)?;
-    let params = Params::load(&f.gearbox_params).map_err(|e| {
-        setup(
-            &format!("files.gearbox_params {}", f.gearbox_params.display()),
-            &e,
-        )
+    let params = Params::load(&f.gearbox_params).map_err(|source| DaemonError::Params {
+        daemon: "gateway",
+        path: f.gearbox_params.clone(),
+        source,
     })?;
     let (lut, lut_origin) = load_lut(
         &params,
@@ -106,18 +113,15 @@ pub fn prepare(config: GatewayConfig) -> Result<Prepared, DaemonError> {
     let ctl = &config.controller;
     let controller: Box<dyn Controller> =
         dogsync_sync::baselines::by_name(&ctl.algorithm, &params, &lut, ctl.rig)
-            .map_err(|e| setup("building the synchronizer", &e))?
-            .ok_or_else(|| {
-                setup(
-                    "controller.algorithm",
-                    &format!("{:?} is not an algorithm", ctl.algorithm),
-                )
+            .map_err(DaemonError::Synchronizer)?
+            .ok_or_else(|| DaemonError::Algorithm {
+                name: ctl.algorithm.clone(),
             })?;
     let stuck_detector = dogsync_sync::stuck::StuckSensorDetector::new(
         &params,
         dogsync_sync::stuck::StuckConfig::default(),
     )
-    .map_err(|e| setup("building the stuck-sensor detector", &e))?;
+    .map_err(DaemonError::StuckDetector)?;
     Ok(Prepared {
         config,
         wire,
@@ -133,13 +137,14 @@ fn load_lut(
     params_file: &Path,
     rig: Rig,
 ) -> Result<(Lut, String), DaemonError> {
-    let setup = |p: &Path, e: &dyn std::fmt::Display| {
-        DaemonError::Setup(format!("look-up table {}: {e}", p.display()))
+    let setup = |p: &Path, source| DaemonError::Lut {
+        path: p.to_path_buf(),
+        source,
     };
     if let Some(p) = file {
         return Lut::load(p, params)
             .map(|l| (l, p.display().to_string()))
-            .map_err(|e| setup(p, &e));
+            .map_err(|e| setup(p, e));
     }
     let dir = params_file
         .parent()
@@ -150,12 +155,12 @@ fn load_lut(
     if path.exists() {
         return Lut::load(&path, params)
             .map(|l| (l, path.display().to_string()))
-            .map_err(|e| setup(&path, &e));
+            .map_err(|e| setup(&path, e));
     }
     tracing::info!(path = %path.display(), "No look-up table for these parameters; generating it in memory.");
     let s = dogsync_sync::curves::CurveSettings::thesis(params);
     let lut = dogsync_sync::curves::generate(params, &[rig], &s, &|_, _| {})
-        .map_err(|e| DaemonError::Setup(format!("generating the look-up table: {e}")))?;
+        .map_err(DaemonError::LutGenerate)?;
     Ok((lut, "generated in memory".into()))
 }
 
@@ -398,7 +403,7 @@ where
     for (iface, sides) in names {
         let mut b = open(&iface).map_err(|e| DaemonError::Bus {
             iface: iface.clone(),
-            reason: e.to_string(),
+            reason: Chain(&e).to_string(),
         })?;
         filter_vehicle(&mut b, sides, &vehicle_filters);
         let bus = Some(wrap(b, &iface, &opts.record, clock));
@@ -537,7 +542,7 @@ where
                 let reply = reload_task.take().and_then(|(_, r)| r);
                 match r {
                     Ok(Ok(p)) => l.apply(p, reply),
-                    Ok(Err(e)) => l.refuse(reply, e.to_string()),
+                    Ok(Err(e)) => l.refuse(reply, Chain(&e).to_string()),
                     Err(e) => l.refuse(reply, format!("loading the configuration failed: {e}")),
                 }
             }
@@ -571,7 +576,7 @@ fn filter_vehicle<B: Bus>(b: &mut B, sides: &[Side], filters: &[RxFilter]) {
         return;
     }
     if let Err(e) = b.set_rx_filters(filters) {
-        tracing::warn!(iface = %b.name(), error = %e, "Could not filter the vehicle bus; receiving all of its traffic.");
+        tracing::warn!(iface = %b.name(), error = %Chain(&e), "Could not filter the vehicle bus; receiving all of its traffic.");
     }
 }
 
@@ -634,7 +639,7 @@ where
         }
         slot.attempts = 0;
         self.bus_failures += 1;
-        tracing::error!(iface = %slot.iface, error = %e, "CAN socket failed; commanding exhaust and dog enable off and reopening it.");
+        tracing::error!(iface = %slot.iface, error = %Chain(&e), "CAN socket failed; commanding exhaust and dog enable off and reopening it.");
         let sides = slot.sides;
         for &side in sides {
             self.core.set_bus_failed(now, side, true, &mut self.out);
@@ -664,7 +669,7 @@ where
                 }
                 Err(e) => {
                     if self.slots[i].attempts == 1 {
-                        tracing::warn!(iface = %iface, error = %e, "Cannot reopen the CAN socket yet; retrying every 100 ms.");
+                        tracing::warn!(iface = %iface, error = %Chain(&e), "Cannot reopen the CAN socket yet; retrying every 100 ms.");
                     }
                 }
             }
@@ -768,7 +773,7 @@ where
             Tc1Event::Failed { side, error } => {
                 self.tc1_down[side as usize] = true;
                 self.bus_failures += 1;
-                tracing::error!(side = side.name(), error = %error, "CAN socket failed (TC1 fast path); commanding exhaust and dog enable off and reopening it.");
+                tracing::error!(side = side.name(), error = %Chain(&error), "CAN socket failed (TC1 fast path); commanding exhaust and dog enable off and reopening it.");
                 self.core.set_bus_failed(now, side, true, &mut self.out);
             }
             Tc1Event::Reopened { side, attempts } => {
@@ -932,7 +937,7 @@ where
         if let Some(w) = &self.record {
             if let Ok(mut w) = w.lock() {
                 if let Err(e) = w.flush() {
-                    tracing::error!(error = %e, "Flushing the recording failed.");
+                    tracing::error!(error = %Chain(&e), "Flushing the recording failed.");
                     self.record_write_errors += 1;
                 }
             }

@@ -19,6 +19,7 @@
 //! Real time only: the thread reads the loop's `Clock` from outside the runtime, which is not
 //! the virtual clock of a paused tokio test.
 
+use dogsync_base::error::Chain;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Mutex};
 use std::thread::JoinHandle;
@@ -90,7 +91,7 @@ impl Tc1Path {
         let mut start = |side: Side| {
             open(side, filter).map_err(|e| DaemonError::Bus {
                 iface: format!("{} bus (TC1 fast path)", side.name()),
-                reason: e.to_string(),
+                reason: Chain(&e).to_string(),
             })
         };
         let rx = start(Side::Vehicle)?;
@@ -112,7 +113,7 @@ impl Tc1Path {
         let handle = std::thread::Builder::new()
             .name("tc1-fast-path".into())
             .spawn(move || t.run())
-            .map_err(|e| DaemonError::Setup(format!("starting the TC1 fast path thread: {e}")))?;
+            .map_err(DaemonError::Thread)?;
         Ok(Tc1Path {
             stop,
             handle: Some(handle),

@@ -19,6 +19,7 @@
 //!   engaged, tooth-on-tooth, load phases and dog-enable edges as applied by the I/O unit,
 //!   synchronization time, |Δω| at face contact.
 
+use dogsync_base::error::Chain;
 use std::time::Duration;
 
 use serde::Serialize;
@@ -363,9 +364,7 @@ impl PlantCore {
             clutch_torque_nm: s.clutch_torque_nm,
             ..PlantModelConfig::default()
         };
-        let mut plant = Plant::new(p, cfg, init).map_err(|e: PlantError| {
-            DaemonError::Setup(format!("cannot build the gearbox plant: {e}"))
-        })?;
+        let mut plant = Plant::new(p, cfg, init).map_err(|e: PlantError| DaemonError::Plant(e))?;
         let out = plant.step(Duration::ZERO, &PlantInputs::default());
         let rx_vehicle = wire.clone();
         let rx_gearbox = wire.clone();
@@ -728,7 +727,7 @@ impl PlantCore {
                 }
                 Some(Err(e)) => {
                     if self.counters.tx_encode_errors == 0 {
-                        tracing::error!(error = %e, "The plant could not encode a frame; further failures are only counted.");
+                        tracing::error!(error = %Chain(&e), "The plant could not encode a frame; further failures are only counted.");
                     }
                     self.counters.tx_encode_errors += 1;
                 }

@@ -11,6 +11,7 @@
 //! whole microseconds, so `#[tokio::test(start_paused = true)]` runs are exact and deterministic.
 //! A recording (`--record`) stamps every frame with the start's wall-clock time plus that `now`.
 
+use dogsync_base::error::Chain;
 use std::path::Path;
 use std::sync::{Arc, Mutex};
 use std::time::Duration;
@@ -47,15 +48,17 @@ pub struct Prepared {
 /// and the scenario (`scenario` overrides `files.scenario`).
 pub fn prepare(config: PlantConfig, scenario: Option<&Path>) -> Result<Prepared, DaemonError> {
     let f = &config.files;
-    let setup = DaemonError::Setup;
-    let codec = Codec::from_files(&[&f.vehicle_dbc, &f.gearbox_dbc])
-        .map_err(|e| setup(format!("loading the DBC files: {e}")))?;
+    let codec = Codec::from_files(&[&f.vehicle_dbc, &f.gearbox_dbc]).map_err(|source| {
+        DaemonError::Dbc {
+            daemon: "plant",
+            source,
+        }
+    })?;
     let wire = Wire::new(codec)?;
-    let params = Params::load(&f.gearbox_params).map_err(|e| {
-        setup(format!(
-            "files.gearbox_params {}: {e}",
-            f.gearbox_params.display()
-        ))
+    let params = Params::load(&f.gearbox_params).map_err(|source| DaemonError::Params {
+        daemon: "plant",
+        path: f.gearbox_params.clone(),
+        source,
     })?;
     let scenario = match scenario.or(f.scenario.as_deref()) {
         Some(p) => Some(Scenario::load(p)?),
@@ -148,7 +151,7 @@ fn fail<B: Bus>(slot: &mut Slot<B>, n: &mut ShellCounts, e: &BusError) {
         n.record_write_errors += b.write_errors();
         n.bus_failures += 1;
         slot.attempts = 0;
-        tracing::error!(iface = %slot.iface, error = %e, "CAN socket failed; the plant keeps running and reopens it.");
+        tracing::error!(iface = %slot.iface, error = %Chain(&e), "CAN socket failed; the plant keeps running and reopens it.");
     }
 }
 
@@ -195,7 +198,7 @@ where
     for (iface, rx_side) in names {
         let bus = open(&iface).map_err(|e| DaemonError::Bus {
             iface: iface.clone(),
-            reason: e.to_string(),
+            reason: Chain(&e).to_string(),
         })?;
         slots.push(Slot {
             bus: Some(wrap(bus, &iface)),
@@ -296,7 +299,7 @@ where
                             tracing::info!(iface = %slot.iface, attempts = slot.attempts, "Reopened the CAN socket.");
                         }
                         Err(e) if slot.attempts == 1 => {
-                            tracing::warn!(iface = %slot.iface, error = %e, "Reopening the CAN socket failed; retrying every 100 ms.")
+                            tracing::warn!(iface = %slot.iface, error = %Chain(&e), "Reopening the CAN socket failed; retrying every 100 ms.")
                         }
                         Err(_) => {}
                     }
