@@ -66,26 +66,28 @@ pub enum DiagnoseError {
         need: usize,
     },
     /// A recording could not be read.
-    #[error("cannot read recording {path}: {reason}")]
+    #[error("cannot read recording {path}")]
     Read {
         /// The recording.
         path: String,
         /// What went wrong.
-        reason: String,
+        #[source]
+        source: ReadError,
     },
     /// The identification failed.
-    #[error("identification failed: {0}")]
+    #[error("identification failed")]
     Identify(#[from] IdentifyError),
     /// An output file could not be written.
-    #[error("cannot write {path}: {reason}")]
+    #[error("cannot write {path}")]
     Write {
         /// The output file.
         path: String,
         /// What went wrong.
-        reason: String,
+        #[source]
+        source: WriteError,
     },
     /// The engagement statistics could not be evaluated.
-    #[error("statistics: {0}")]
+    #[error("statistics")]
     Stats(#[from] dogsync_physics::engagement_stats::EngagementStatsError),
     /// A gear of the statistics file is not in the gear table.
     #[error("statistics: {}: {reason}", file.display())]
@@ -95,6 +97,40 @@ pub enum DiagnoseError {
         /// The parameter error.
         reason: dogsync_physics::params::ParamsError,
     },
+}
+
+/// Why a recording could not be read ([`DiagnoseError::Read`]).
+#[derive(Debug, thiserror::Error)]
+pub enum ReadError {
+    /// The log file does not open or does not parse.
+    #[error(transparent)]
+    Log(#[from] dogsync_can::logfmt::LogError),
+    /// The contract codec lacks a message the recording is read by.
+    #[error(transparent)]
+    Codec(#[from] dogsync_can::codec::CodecError),
+    /// A frame of the log has no time stamp.
+    #[error("frame {frame} has no time stamp (record with candump -l or -t a)")]
+    NoTimeStamp {
+        /// The frame's number in the log, 1-based.
+        frame: u64,
+    },
+}
+
+impl From<dogsync_can::candump::CandumpError> for ReadError {
+    fn from(e: dogsync_can::candump::CandumpError) -> Self {
+        ReadError::Log(e.into())
+    }
+}
+
+/// Why an output file could not be written ([`DiagnoseError::Write`]).
+#[derive(Debug, thiserror::Error)]
+pub enum WriteError {
+    /// The figure could not be saved.
+    #[error(transparent)]
+    Svg(#[from] dogsync_base::svg::SvgError),
+    /// The parameter file does not serialize.
+    #[error(transparent)]
+    Toml(#[from] toml::ser::Error),
 }
 
 /// Why the parameters could not be identified from a recording.

@@ -194,13 +194,13 @@ impl Recording {
     ) -> Result<(Recording, LogStats), DiagnoseError>
     where
         I: Iterator<Item = Result<dogsync_can::candump::Record, E>>,
-        E: std::fmt::Display,
+        E: Into<crate::ReadError>,
     {
         let mut codec = dogsync_can::Codec::contract();
         let ids = |c: &dogsync_can::Codec, n: &str| {
             c.message_id(n).map_err(|e| DiagnoseError::Read {
                 path: origin.into(),
-                reason: e.to_string(),
+                source: e.into(),
             })
         };
         let (m_sens, m_stat, m_cmd) = (
@@ -213,16 +213,13 @@ impl Recording {
         for r in &mut *rd {
             let rec = r.map_err(|e| DiagnoseError::Read {
                 path: origin.into(),
-                reason: e.to_string(),
+                source: e.into(),
             })?;
             st.frames += 1;
             let Some(t) = rec.t else {
                 return Err(DiagnoseError::Read {
                     path: origin.into(),
-                    reason: format!(
-                        "frame {} has no time stamp (record with candump -l or -t a)",
-                        st.frames
-                    ),
+                    source: crate::ReadError::NoTimeStamp { frame: st.frames },
                 });
             };
             let t = t.as_secs_f64();
@@ -296,7 +293,7 @@ impl Recording {
         };
         let log = dogsync_can::logfmt::open(path, &opts).map_err(|e| DiagnoseError::Read {
             path: name.clone(),
-            reason: e.to_string(),
+            source: e.into(),
         })?;
         Self::from_log(log, &name)
     }

@@ -131,7 +131,7 @@ pub fn diagnosis_svg(d: &Diagnosis, rec: &Recording, path: &Path) -> Result<(), 
     }
     fig.save(path).map_err(|e| DiagnoseError::Write {
         path: path.display().to_string(),
-        reason: e.to_string(),
+        source: e.into(),
     })
 }
 
@@ -192,7 +192,7 @@ pub fn params_toml(d: &Diagnosis, p: &Params, origin: &str) -> Result<String, Di
         .map_err(IdentifyError::UnphysicalEffects)?;
     let write_err = |e: toml::ser::Error| DiagnoseError::Write {
         path: origin.into(),
-        reason: e.to_string(),
+        source: e.into(),
     };
     let body = toml::to_string(&q).map_err(write_err)?;
     #[derive(serde::Serialize)]

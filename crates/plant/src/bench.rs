@@ -25,7 +25,7 @@ pub use dogsync_physics::effects::{
 #[derive(Debug, thiserror::Error)]
 pub enum BenchError {
     /// The scenario file could not be read.
-    #[error("cannot read bench scenario {path}: {source}")]
+    #[error("cannot read bench scenario {path}")]
     Read {
         /// The scenario file.
         path: String,
@@ -33,7 +33,7 @@ pub enum BenchError {
         source: std::io::Error,
     },
     /// The scenario file is not valid TOML of the scenario schema.
-    #[error("invalid bench scenario {path}: {source}")]
+    #[error("invalid bench scenario {path}")]
     Parse {
         /// The scenario file.
         path: String,
@@ -57,12 +57,19 @@ pub enum BenchError {
         problem: EffectError,
     },
     /// A frame could not be encoded.
-    #[error("cannot encode bench frame at t = {t_s} s: {reason}")]
+    #[error("cannot encode bench frame at t = {t_s} s")]
     Encode {
         /// Session time of the frame \[s\].
         t_s: f64,
         /// Why the codec refused it.
-        reason: String,
+        #[source]
+        source: dogsync_can::codec::CodecError,
+    },
+    /// A frame's session time is negative or not finite.
+    #[error("cannot encode bench frame at t = {t_s} s: negative time stamp")]
+    TimeStamp {
+        /// Session time of the frame \[s\].
+        t_s: f64,
     },
 }
 
@@ -622,10 +629,7 @@ pub fn to_candump(frames: &[BenchFrame], iface: &str) -> Result<Vec<u8>, BenchEr
     let mut out = Vec::with_capacity(frames.len() * 40);
     for f in frames {
         let t_s = f.t_s();
-        let enc = |e: dogsync_can::codec::CodecError| BenchError::Encode {
-            t_s,
-            reason: e.to_string(),
-        };
+        let enc = |source: dogsync_can::codec::CodecError| BenchError::Encode { t_s, source };
         let frame = match f {
             BenchFrame::Sensors {
                 input_rpm,
@@ -674,10 +678,7 @@ pub fn to_candump(frames: &[BenchFrame], iface: &str) -> Result<Vec<u8>, BenchEr
                 .map_err(enc)?,
         };
         if !(t_s >= 0.0 && t_s.is_finite()) {
-            return Err(BenchError::Encode {
-                t_s,
-                reason: "negative time stamp".into(),
-            });
+            return Err(BenchError::TimeStamp { t_s });
         }
         let t =
             std::time::Duration::from_secs(LOG_EPOCH_S) + std::time::Duration::from_secs_f64(t_s);
@@ -772,11 +773,11 @@ mod tests {
     #[test]
     fn bad_scenario_values_are_named() {
         let e = BenchConfig::from_toml_str("[session]\nsplit = \"mid\"\n", "x.toml").unwrap_err();
-        assert!(e.to_string().contains("session.split"), "{e}");
+        assert!(dogsync_base::error::Chain(&e).to_string().contains("session.split"), "{e}");
         let e = BenchConfig::from_toml_str("[effects.chamber_leak]\narea_m2 = -1.0\n", "x.toml")
             .unwrap_err();
-        assert!(e.to_string().contains("chamber_leak.area_m2"), "{e}");
+        assert!(dogsync_base::error::Chain(&e).to_string().contains("chamber_leak.area_m2"), "{e}");
         let e = BenchConfig::from_toml_str("[effects.nonsense]\nx = 1\n", "x.toml").unwrap_err();
-        assert!(e.to_string().contains("nonsense"), "{e}");
+        assert!(dogsync_base::error::Chain(&e).to_string().contains("nonsense"), "{e}");
     }
 }
