@@ -212,35 +212,40 @@ mod tests {
     #[test]
     fn unknown_keys_are_refused_naming_the_key_and_the_file() {
         let bad_effect = format!("{DEFAULT_TOML}\n[effects.valve_dead_time]\nload_s = 0.02\nexhaust_s = 0.0\nlaod_ms = 3.0\n");
-        let e = GearboxFile::from_toml_str(&bad_effect, "fitted.toml")
-            .unwrap_err()
-            .to_string();
+        let e = dogsync_base::error::Chain(
+            &GearboxFile::from_toml_str(&bad_effect, "fitted.toml").unwrap_err(),
+        )
+        .to_string();
         assert!(e.contains("fitted.toml") && e.contains("laod_ms"), "{e}");
         let bad_switch = format!("{DEFAULT_TOML}\n[effects.valve_deadtime]\nload_s = 0.02\n");
-        let e = GearboxFile::from_toml_str(&bad_switch, "fitted.toml")
-            .unwrap_err()
-            .to_string();
+        let e = dogsync_base::error::Chain(
+            &GearboxFile::from_toml_str(&bad_switch, "fitted.toml").unwrap_err(),
+        )
+        .to_string();
         assert!(
             e.contains("fitted.toml") && e.contains("valve_deadtime"),
             "{e}"
         );
         let bad_param = DEFAULT_TOML.replace("[losses]", "[losses]\nd_nm = 1.0");
         assert_ne!(bad_param, DEFAULT_TOML);
-        let e = GearboxFile::from_toml_str(&bad_param, "fitted.toml")
-            .unwrap_err()
-            .to_string();
+        let e = dogsync_base::error::Chain(
+            &GearboxFile::from_toml_str(&bad_param, "fitted.toml").unwrap_err(),
+        )
+        .to_string();
         assert!(e.contains("fitted.toml") && e.contains("d_nm"), "{e}");
         let negative = format!("{DEFAULT_TOML}\n[effects.chamber_leak]\narea_m2 = -1e-5\n");
-        let e = GearboxFile::from_toml_str(&negative, "fitted.toml")
-            .unwrap_err()
-            .to_string();
+        let e = dogsync_base::error::Chain(
+            &GearboxFile::from_toml_str(&negative, "fitted.toml").unwrap_err(),
+        )
+        .to_string();
         assert!(
             e.contains("fitted.toml") && e.contains("effects.chamber_leak.area_m2"),
             "{e}"
         );
-        let e = GearboxFile::from_toml_str("[dog\n", "broken.toml")
-            .unwrap_err()
-            .to_string();
+        let e = dogsync_base::error::Chain(
+            &GearboxFile::from_toml_str("[dog\n", "broken.toml").unwrap_err(),
+        )
+        .to_string();
         assert!(e.contains("broken.toml"), "{e}");
     }
 }

@@ -18,7 +18,13 @@ fn a_missing_file_is_named_and_its_os_error_printed_once() {
     let bench_out = out("chain-bench.log");
     let asc_out = out("chain-convert.asc");
     let cases: Vec<Vec<&str>> = vec![
-        vec!["bench-session", "--config", "missing.toml", "--out", &bench_out],
+        vec![
+            "bench-session",
+            "--config",
+            "missing.toml",
+            "--out",
+            &bench_out,
+        ],
         vec!["validate", "--config", "missing.toml"],
         vec!["gateway", "--config", "missing.toml"],
         vec!["plant", "--config", "missing.toml"],
@@ -48,6 +54,9 @@ fn a_malformed_scenario_prints_the_parser_error_once() {
     std::fs::write(&bad, "garbage = [\n").unwrap();
     let bench_out = format!("{dir}/out.log");
     let err = fails(&["bench-session", "--config", &bad, "--out", &bench_out]);
-    assert!(err.contains("invalid bench scenario") && err.contains("bad.toml"), "{err}");
+    assert!(
+        err.contains("invalid bench scenario") && err.contains("bad.toml"),
+        "{err}"
+    );
     assert_eq!(err.matches("unclosed array").count(), 1, "{err}");
 }

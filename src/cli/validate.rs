@@ -1,8 +1,8 @@
 //! `dogsync validate --config FILE`: check a gateway or plant configuration and report every problem.
 
-use dogsync_base::error::Chain;
 use dogsync::daemon::config::{self, ConfigKind, GatewayConfig, PlantConfig};
 use dogsync::daemon::scenario::Scenario;
+use dogsync_base::error::Chain;
 use std::path::PathBuf;
 
 /// Check a daemon configuration file (with DOGSYNC__… overrides) and every file it references.

@@ -494,10 +494,12 @@ mod tests {
     #[test]
     fn rejects_missing_and_unknown_fields() {
         let missing = DEFAULT_TOML.replace("v_csb_m3 = 0.012", "");
-        let err = dogsync_base::error::Chain(&Params::from_toml_str(&missing, "test").unwrap_err()).to_string();
+        let err = dogsync_base::error::Chain(&Params::from_toml_str(&missing, "test").unwrap_err())
+            .to_string();
         assert!(err.contains("v_csb_m3"), "{err}");
         let unknown = DEFAULT_TOML.replace("v_csb_m3 = 0.012", "v_csb_m3 = 0.012\nv_csb_l = 12");
-        let err = dogsync_base::error::Chain(&Params::from_toml_str(&unknown, "test").unwrap_err()).to_string();
+        let err = dogsync_base::error::Chain(&Params::from_toml_str(&unknown, "test").unwrap_err())
+            .to_string();
         assert!(err.contains("v_csb_l"), "{err}");
     }
 

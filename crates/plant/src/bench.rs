@@ -773,11 +773,26 @@ mod tests {
     #[test]
     fn bad_scenario_values_are_named() {
         let e = BenchConfig::from_toml_str("[session]\nsplit = \"mid\"\n", "x.toml").unwrap_err();
-        assert!(dogsync_base::error::Chain(&e).to_string().contains("session.split"), "{e}");
+        assert!(
+            dogsync_base::error::Chain(&e)
+                .to_string()
+                .contains("session.split"),
+            "{e}"
+        );
         let e = BenchConfig::from_toml_str("[effects.chamber_leak]\narea_m2 = -1.0\n", "x.toml")
             .unwrap_err();
-        assert!(dogsync_base::error::Chain(&e).to_string().contains("chamber_leak.area_m2"), "{e}");
+        assert!(
+            dogsync_base::error::Chain(&e)
+                .to_string()
+                .contains("chamber_leak.area_m2"),
+            "{e}"
+        );
         let e = BenchConfig::from_toml_str("[effects.nonsense]\nx = 1\n", "x.toml").unwrap_err();
-        assert!(dogsync_base::error::Chain(&e).to_string().contains("nonsense"), "{e}");
+        assert!(
+            dogsync_base::error::Chain(&e)
+                .to_string()
+                .contains("nonsense"),
+            "{e}"
+        );
     }
 }
