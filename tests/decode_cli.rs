@@ -178,6 +178,46 @@ fn asc_blf_mf4_logs_decode_like_the_candump_original() {
     std::fs::remove_dir_all(&dir).ok();
 }
 
+/// The mixed-frame golden log (classic, extended, remote, FD and error frames on two interfaces)
+/// converted to ASC, BLF and MF4 and back is the original line for line; ASC keeps an error frame
+/// without its class and data.
+#[test]
+fn mixed_frames_convert_to_every_format_and_back_unchanged() {
+    let golden = common::repo("tests/data/mixed-frames.log");
+    let want = std::fs::read_to_string(&golden).unwrap();
+    let dir = std::env::temp_dir().join(format!("dogsync-convert-mixed-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    for ext in ["asc", "blf", "mf4"] {
+        let conv = dir.join(format!("mixed.{ext}"));
+        let back = dir.join(format!("mixed-{ext}.log"));
+        let (c, _, err) = dogsync([OsStr::new("convert"), golden.as_os_str(), conv.as_os_str()]);
+        assert_eq!(c, 0, "{ext}: {err}");
+        let (c, _, err) = dogsync([
+            OsStr::new("convert"),
+            conv.as_os_str(),
+            back.as_os_str(),
+            OsStr::new("--channel"),
+            OsStr::new("1=vcan0,2=vcan1"),
+        ]);
+        assert_eq!(c, 0, "{ext}: {err}");
+        let got = std::fs::read_to_string(&back).unwrap();
+        assert_eq!(got.lines().count(), want.lines().count(), "{ext}: {got}");
+        for (g, w) in got.lines().zip(want.lines()) {
+            // an error frame: the error flag in an 8-digit identifier
+            let w = match w.rsplit_once(' ') {
+                Some((head, frame))
+                    if ext == "asc" && frame.find('#') == Some(8) && frame.starts_with('2') =>
+                {
+                    format!("{head} 20000000#")
+                }
+                _ => w.to_string(),
+            };
+            assert_eq!(g, w, "{ext}");
+        }
+    }
+    std::fs::remove_dir_all(&dir).ok();
+}
+
 /// A file with no frames at all is an error that says what it looks like, not an empty output.
 #[test]
 fn a_file_that_is_no_log_is_an_error_saying_what_it_looks_like() {

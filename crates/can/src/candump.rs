@@ -1412,30 +1412,15 @@ mod tests {
 
     #[test]
     fn format_then_parse_roundtrips_every_kind() {
-        let frames = [
-            Frame::new_extended(0x0CFF1080, &[0xA0, 0x0F, 0, 0, 0xE0, 0x1F, 0, 0xA5]).unwrap(),
-            Frame::new_standard(0x7FF, &[]).unwrap(),
-            Frame::new_remote(0x123, false, 3).unwrap(),
-            Frame::new_remote(0x1234567, true, 0).unwrap(),
-            Frame::new_error(0x04, &[0, 4, 0, 0, 0, 0, 0, 0]).unwrap(),
-            Frame::new_fd(0x18FF2103, true, &[7; 64], true, false).unwrap(),
-            Frame::new_fd(0x100, false, &[1, 2], false, true).unwrap(),
-        ];
-        for f in frames {
-            let mut out = Vec::new();
-            format_line(Duration::new(1702468800, 10_000_000), "vcan1", &f, &mut out);
-            let s = String::from_utf8(out).unwrap();
-            assert!(s.starts_with("(1702468800.010000) vcan1 "), "{s}");
-            let r = rec(&s);
-            assert_eq!(r.frame, f, "{s}");
-        }
+        let fr = crate::fixture::mixed();
+        let text = crate::fixture::mixed_as_candump();
+        let back: Vec<Record> = text.lines().map(rec).collect();
+        crate::fixture::assert_read_back(crate::logfmt::Format::Candump, &back, &fr);
+        crate::fixture::assert_round_trip(crate::logfmt::Format::Candump, &fr);
+        let frame =
+            Frame::new_extended(0x0CFF1080, &[0xA0, 0x0F, 0, 0, 0xE0, 0x1F, 0, 0xA5]).unwrap();
         let mut out = Vec::new();
-        format_line(
-            Duration::from_micros(1_500_000),
-            "can0",
-            &frames[0],
-            &mut out,
-        );
+        format_line(Duration::from_micros(1_500_000), "can0", &frame, &mut out);
         assert_eq!(
             String::from_utf8(out).unwrap(),
             "(0000000001.500000) can0 0CFF1080#A00F0000E01F00A5\n"

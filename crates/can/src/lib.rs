@@ -72,6 +72,8 @@ pub mod candump;
 pub mod codec;
 pub mod dbc;
 pub mod fault;
+#[cfg(test)]
+mod fixture;
 pub mod frame;
 pub mod gate;
 pub mod health;

@@ -838,27 +838,6 @@ Begin Triggerblock Wed Dec 13 12:00:00.000 pm 2023\n   0.000000 Start of measure
 
     #[test]
     fn write_then_read_is_exact_to_the_microsecond() {
-        let t0 = Duration::new(1_702_468_800, 123_456_000);
-        let frames = [
-            Frame::new_extended(0x18FEF100, &[1, 2, 3]).unwrap(),
-            Frame::new_remote(0x7FF, false, 8).unwrap(),
-            Frame::new_fd(0x1A0, false, &[9; 48], false, true).unwrap(),
-            Frame::new(0x10, false, &[]).unwrap(),
-        ];
-        let mut w = Writer::new(Vec::new(), ChannelMap::default());
-        for (i, f) in frames.iter().enumerate() {
-            let iface = IfName::new(if i % 2 == 0 { "vcan0" } else { "vcan1" }).unwrap();
-            w.write(t0 + Duration::from_micros(1_000_001 * i as u64), iface, f)
-                .unwrap();
-        }
-        w.finish().unwrap();
-        let text = String::from_utf8(w.out).unwrap();
-        let back: Vec<Record> = read(&text).into_iter().map(|r| r.unwrap()).collect();
-        assert_eq!(back.len(), frames.len(), "{text}");
-        for (i, r) in back.iter().enumerate() {
-            assert_eq!(r.frame, frames[i]);
-            assert_eq!(r.t, Some(t0 + Duration::from_micros(1_000_001 * i as u64)));
-            assert_eq!(r.iface.as_str(), if i % 2 == 0 { "can0" } else { "can1" });
-        }
+        crate::fixture::assert_round_trip(Format::Asc, &crate::fixture::mixed());
     }
 }

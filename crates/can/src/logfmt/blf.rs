@@ -713,43 +713,16 @@ impl<W: Write + Seek> Writer<W> {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::fixture;
     use std::io::Cursor;
 
+    /// The shared mixed recording, then enough frames to span several containers.
     fn frames() -> Vec<(Duration, IfName, Frame)> {
-        let t0 = Duration::new(1_702_468_800, 123_456_789);
-        let a = IfName::new("vcan0").unwrap();
-        let b = IfName::new("vcan1").unwrap();
-        let mut v = vec![
-            (
-                t0,
-                a,
-                Frame::new_extended(0x18FEF100, &[1, 2, 3, 4, 5, 6, 7, 8]).unwrap(),
-            ),
-            (
-                t0 + Duration::from_nanos(1),
-                b,
-                Frame::new_remote(0x123, false, 3).unwrap(),
-            ),
-            (
-                t0 + Duration::from_millis(5),
-                a,
-                Frame::new_fd(0x1A0, true, &[7; 64], true, false).unwrap(),
-            ),
-            (
-                t0 + Duration::from_millis(6),
-                b,
-                Frame::new_error(0x55, &[1, 2]).unwrap(),
-            ),
-            (
-                t0 + Duration::from_millis(7),
-                b,
-                Frame::new(0x7FF, false, &[]).unwrap(),
-            ),
-        ];
-        // enough frames to span several containers
+        let mut v = fixture::mixed();
+        let (end, a, _) = v[v.len() - 1];
         for i in 0..20_000u32 {
             v.push((
-                t0 + Duration::from_micros(10_000 + i as u64 * 100),
+                end + Duration::from_micros(100 + i as u64 * 100),
                 a,
                 Frame::new_extended(0x0CFF1080, &i.to_le_bytes()).unwrap(),
             ));
@@ -757,42 +730,15 @@ mod tests {
         v
     }
 
-    fn write(fr: &[(Duration, IfName, Frame)]) -> Vec<u8> {
-        let mut w = Writer::new(Cursor::new(Vec::new()), ChannelMap::default()).unwrap();
-        for (t, i, f) in fr {
-            w.write(*t, *i, f).unwrap();
-        }
-        w.finish().unwrap();
-        w.into_inner().into_inner()
-    }
-
     #[test]
     fn round_trip_exact_to_the_nanosecond() {
-        let fr = frames();
-        let bytes = write(&fr);
-        let back: Vec<Record> = Reader::new(&bytes[..], ChannelMap::default())
-            .unwrap()
-            .map(|r| r.unwrap())
-            .collect();
-        assert_eq!(back.len(), fr.len());
-        for (r, (t, i, f)) in back.iter().zip(&fr) {
-            assert_eq!(r.t, Some(*t));
-            assert_eq!(r.frame, *f);
-            assert_eq!(
-                r.iface.as_str(),
-                if i.as_str() == "vcan0" {
-                    "can0"
-                } else {
-                    "can1"
-                }
-            );
-        }
+        fixture::assert_round_trip(Format::Blf, &frames());
     }
 
     #[test]
     fn every_truncation_is_an_error_or_a_prefix() {
         let fr = &frames()[..40];
-        let bytes = write(fr);
+        let bytes = fixture::write(Format::Blf, fr);
         for cut in 0..bytes.len() {
             match Reader::new(&bytes[..cut], ChannelMap::default()) {
                 Err(e) => assert!(e.to_string().contains("byte"), "{e}"),
@@ -813,7 +759,7 @@ mod tests {
 
     #[test]
     fn bad_signature_and_sizes_name_offsets() {
-        let mut bytes = write(&frames()[..3]);
+        let mut bytes = fixture::write(Format::Blf, &frames()[..3]);
         assert!(Reader::new(&b"LOGX"[..], ChannelMap::default()).is_err());
         bytes[144] = b'X';
         let e = Reader::new(&bytes[..], ChannelMap::default())

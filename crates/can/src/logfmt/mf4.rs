@@ -1152,76 +1152,17 @@ impl<W: Write + Seek> Writer<W> {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::fixture;
     use std::io::Cursor;
-
-    fn sample() -> Vec<(Duration, IfName, Frame)> {
-        let t0 = Duration::new(1_702_468_800, 123_456_789);
-        let a = IfName::new("vcan0").unwrap();
-        let b = IfName::new("vcan1").unwrap();
-        vec![
-            (
-                t0,
-                a,
-                Frame::new_extended(0x18FEF100, &[1, 2, 3, 4, 5, 6, 7, 8]).unwrap(),
-            ),
-            (
-                t0 + Duration::from_nanos(1),
-                b,
-                Frame::new_remote(0x123, false, 3).unwrap(),
-            ),
-            (
-                t0 + Duration::from_millis(5),
-                a,
-                Frame::new_fd(0x1A0, true, &[7; 64], true, false).unwrap(),
-            ),
-            (
-                t0 + Duration::from_millis(6),
-                b,
-                Frame::new_error(0x55, &[1, 2]).unwrap(),
-            ),
-            (
-                t0 + Duration::new(3600, 7),
-                b,
-                Frame::new(0x7FF, false, &[]).unwrap(),
-            ),
-        ]
-    }
-
-    fn write(fr: &[(Duration, IfName, Frame)]) -> Vec<u8> {
-        let mut w = Writer::new(Cursor::new(Vec::new()), ChannelMap::default()).unwrap();
-        for (t, i, f) in fr {
-            w.write(*t, *i, f).unwrap();
-        }
-        w.finish().unwrap();
-        w.into_inner().into_inner()
-    }
 
     #[test]
     fn round_trip_exact_to_the_nanosecond() {
-        let fr = sample();
-        let bytes = write(&fr);
-        let back: Vec<Record> = Reader::new(&bytes, ChannelMap::default())
-            .unwrap()
-            .map(|r| r.unwrap())
-            .collect();
-        assert_eq!(back.len(), fr.len());
-        for (r, (t, i, f)) in back.iter().zip(&fr) {
-            assert_eq!(r.t, Some(*t));
-            assert_eq!(r.frame, *f, "{r:?}");
-            assert_eq!(
-                r.iface.as_str(),
-                if i.as_str() == "vcan0" {
-                    "can0"
-                } else {
-                    "can1"
-                }
-            );
-        }
+        fixture::assert_round_trip(Format::Mf4, &fixture::mixed());
     }
 
     #[test]
     fn truncations_and_damage_are_errors_naming_bytes() {
-        let bytes = write(&sample());
+        let bytes = fixture::write(Format::Mf4, &fixture::mixed());
         for cut in (0..bytes.len()).step_by(3) {
             match Reader::new(&bytes[..cut], ChannelMap::default()) {
                 Err(e) => assert!(e.to_string().contains("byte"), "{e}"),
@@ -1244,7 +1185,7 @@ mod tests {
 
     #[test]
     fn complete_after_every_sync() {
-        let fr = sample();
+        let fr = fixture::mixed();
         let mut w = Writer::new(Cursor::new(Vec::new()), ChannelMap::default()).unwrap();
         for (k, (t, i, f)) in fr.iter().enumerate() {
             w.write(*t, *i, f).unwrap();
