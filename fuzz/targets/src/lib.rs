@@ -511,6 +511,25 @@ trait LogSink {
     fn finish_into(self) -> Vec<u8>;
 }
 
+/// What a binary reader takes: `None` when it refuses the file at once (the error must name a
+/// place), else its records up to its first error.
+fn read_binary<R: Iterator<Item = Result<Record, LogError>>>(
+    r: Result<R, LogError>,
+) -> Option<Vec<Record>> {
+    match r {
+        Ok(r) => Some(until_error(r)),
+        Err(e) => {
+            check_err(&e);
+            None
+        }
+    }
+}
+
+/// Every record of a log the writer wrote: no error.
+fn every_record(r: impl Iterator<Item = Result<Record, LogError>>) -> Vec<Record> {
+    r.map(|x| x.unwrap()).collect()
+}
+
 /// Records up to the reader's first error, which must name a place.
 fn until_error(r: impl Iterator<Item = Result<Record, LogError>>) -> Vec<Record> {
     let mut recs = Vec::new();
@@ -631,9 +650,7 @@ impl LogFormat for Asc {
         asc::Writer::new(Vec::new(), ChannelMap::default())
     }
     fn read_back(bytes: &[u8]) -> Vec<Record> {
-        asc::Reader::new(bytes, true, ChannelMap::default())
-            .map(|x| x.unwrap())
-            .collect()
+        every_record(asc::Reader::new(bytes, true, ChannelMap::default()))
     }
     fn assert_kept(a: &Record, b: &Record) {
         let t = a.t.unwrap_or_default();
@@ -653,22 +670,13 @@ impl LogFormat for Asc {
 impl LogFormat for Blf {
     type Writer = blf::Writer<std::io::Cursor<Vec<u8>>>;
     fn read(data: &[u8]) -> Option<Vec<Record>> {
-        match blf::Reader::new(data, ChannelMap::default()) {
-            Ok(r) => Some(until_error(r)),
-            Err(e) => {
-                check_err(&e);
-                None
-            }
-        }
+        read_binary(blf::Reader::new(data, ChannelMap::default()))
     }
     fn writer() -> Self::Writer {
         blf::Writer::new(std::io::Cursor::new(Vec::new()), ChannelMap::default()).unwrap()
     }
     fn read_back(bytes: &[u8]) -> Vec<Record> {
-        blf::Reader::new(bytes, ChannelMap::default())
-            .unwrap()
-            .map(|x| x.unwrap())
-            .collect()
+        every_record(blf::Reader::new(bytes, ChannelMap::default()).unwrap())
     }
     fn assert_kept(a: &Record, b: &Record) {
         assert_eq!((a.t, a.frame, a.iface), (b.t, b.frame, b.iface));
@@ -680,22 +688,13 @@ impl LogFormat for Mf4 {
     type Writer = mf4::Writer<std::io::Cursor<Vec<u8>>>;
     const TIME_ORDER: bool = true;
     fn read(data: &[u8]) -> Option<Vec<Record>> {
-        match mf4::Reader::new(data, ChannelMap::default()) {
-            Ok(r) => Some(until_error(r)),
-            Err(e) => {
-                check_err(&e);
-                None
-            }
-        }
+        read_binary(mf4::Reader::new(data, ChannelMap::default()))
     }
     fn writer() -> Self::Writer {
         mf4::Writer::new(std::io::Cursor::new(Vec::new()), ChannelMap::default()).unwrap()
     }
     fn read_back(bytes: &[u8]) -> Vec<Record> {
-        mf4::Reader::new(bytes, ChannelMap::default())
-            .unwrap()
-            .map(|x| x.unwrap())
-            .collect()
+        every_record(mf4::Reader::new(bytes, ChannelMap::default()).unwrap())
     }
     fn assert_kept(a: &Record, b: &Record) {
         let (ta, tb) = (
