@@ -14,82 +14,31 @@ use dogsync_physics::params::Params;
 use dogsync_plant::bench::{generate, to_candump, BenchConfig};
 use std::collections::BTreeMap;
 
-/// (id, toml table body for magnitude factor f, [(json param, true value)]) for one effect.
+/// (toml table for magnitude factor f, [(json param, true value)]) for one effect.
 fn effect(id: &str, f: f64, sensor: bool) -> (String, Vec<(&'static str, f64)>) {
     let dt = if sensor { 1.0 } else { 3.0 };
-    match id {
-        "valve_dead_time" => {
-            let (l, e) = (0.0003 * f * dt, 0.0002 * f * dt);
-            (
-                format!("[effects.valve_dead_time]\nload_s = {l}\nexhaust_s = {e}\n"),
-                vec![("load_s", l), ("exhaust_s", e)],
-            )
-        }
-        "spring_preload" => {
-            let v = 4000.0 * f;
-            (
-                format!("[effects.spring_preload]\ndp_pa = {v}\n"),
-                vec![("dp_pa", v)],
-            )
-        }
-        "quadratic_drag" => {
-            let v = 6.5e-5 * f;
-            (
-                format!("[effects.quadratic_drag]\nc_nms2 = {v}\n"),
-                vec![("c_nms2", v)],
-            )
-        }
-        "pressure_sensor_lag" => {
-            let v = 0.00027 * f;
-            (
-                format!("[effects.pressure_sensor_lag]\ntau_s = {v}\n"),
-                vec![("tau_s", v)],
-            )
-        }
-        "speed_sensor_lag" => {
-            let v = 0.0008 * f;
-            (
-                format!("[effects.speed_sensor_lag]\ntau_s = {v}\n"),
-                vec![("tau_s", v)],
-            )
-        }
-        "chamber_leak" => {
-            let v = 1.0e-5 * f * if sensor { 1.0 } else { 2.0 };
-            (
-                format!("[effects.chamber_leak]\narea_m2 = {v}\n"),
-                vec![("area_m2", v)],
-            )
-        }
-        "supply_pressure_offset" => {
-            let v = -1500.0 * f * if sensor { 1.0 } else { 4.0 };
-            (
-                format!("[effects.supply_pressure_offset]\ndp_pa = {v}\n"),
-                vec![("dp_pa", v)],
-            )
-        }
-        "thermal_chamber" => {
-            let v = 0.0006 * f;
-            (
-                format!("[effects.thermal_chamber]\ntau_s = {v}\n"),
-                vec![("tau_s", v)],
-            )
-        }
-        "output_shaft_load" => {
-            let v = 0.06 * f;
-            (
-                format!("[effects.output_shaft_load]\ntorque_nm = {v}\n"),
-                vec![("torque_nm", v)],
-            )
-        }
-        "countershaft_ripple" => {
-            let v = 3.0 * f;
-            (
-                format!("[effects.countershaft_ripple]\namplitude_nm = {v}\nper_rev = 1.0\n"),
-                vec![],
-            )
-        }
+    let params = match id {
+        "valve_dead_time" => vec![("load_s", 0.0003 * f * dt), ("exhaust_s", 0.0002 * f * dt)],
+        "spring_preload" => vec![("dp_pa", 4000.0 * f)],
+        "quadratic_drag" => vec![("c_nms2", 6.5e-5 * f)],
+        "pressure_sensor_lag" => vec![("tau_s", 0.00027 * f)],
+        "speed_sensor_lag" => vec![("tau_s", 0.0008 * f)],
+        "chamber_leak" => vec![("area_m2", 1.0e-5 * f * if sensor { 1.0 } else { 2.0 })],
+        "supply_pressure_offset" => vec![("dp_pa", -1500.0 * f * if sensor { 1.0 } else { 4.0 })],
+        "thermal_chamber" => vec![("tau_s", 0.0006 * f)],
+        "output_shaft_load" => vec![("torque_nm", 0.06 * f)],
+        // outside the library: its parameters are not scored
+        "countershaft_ripple" => vec![],
         _ => unreachable!(),
+    };
+    let mut table = format!("[effects.{id}]\n");
+    if id == "countershaft_ripple" {
+        table += &format!("amplitude_nm = {}\nper_rev = 1.0\n", 3.0 * f);
     }
+    for (k, v) in &params {
+        table += &format!("{k} = {v}\n");
+    }
+    (table, params)
 }
 
 const ALL: [&str; 9] = [
