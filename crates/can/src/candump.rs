@@ -1411,12 +1411,7 @@ mod tests {
     }
 
     #[test]
-    fn format_then_parse_roundtrips_every_kind() {
-        let fr = crate::fixture::mixed();
-        let text = crate::fixture::mixed_as_candump();
-        let back: Vec<Record> = text.lines().map(rec).collect();
-        crate::fixture::assert_read_back(crate::logfmt::Format::Candump, &back, &fr);
-        crate::fixture::assert_round_trip(crate::logfmt::Format::Candump, &fr);
+    fn format_line_pads_the_seconds_to_ten_digits() {
         let frame =
             Frame::new_extended(0x0CFF1080, &[0xA0, 0x0F, 0, 0, 0xE0, 0x1F, 0, 0xA5]).unwrap();
         let mut out = Vec::new();

@@ -6,8 +6,6 @@
 
 use crate::candump::{self, IfName, Record};
 use crate::frame::Frame;
-use crate::logfmt::{asc, blf, mf4, ChannelMap, Format};
-use std::io::Cursor;
 use std::time::Duration;
 
 /// The golden file of [`mixed`], relative to the repository root.
@@ -41,104 +39,107 @@ pub(crate) fn mixed() -> Vec<(Duration, IfName, Frame)> {
     .collect()
 }
 
-/// `(t, iface, frame)` as a log of `format` written by dogsync and read back with the default
-/// channel map keeps it: candump and ASC keep whole microseconds, ASC keeps no error class or
-/// data, and the channel formats number `vcanK` as channel K+1, read back as `canK`.
+/// What a log format keeps of a recording written by dogsync and read back with the default
+/// channel map.
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct Keeps {
+    /// The format's name in messages.
+    pub name: &'static str,
+    /// Whole microseconds only (else nanoseconds).
+    pub micros: bool,
+    /// Channel numbers: `vcanK` is written as channel K+1 and read back as `canK`.
+    pub channels: bool,
+    /// Error frames keep their class and data.
+    pub error_class: bool,
+}
+
+/// candump: microseconds, interface names, error class and data.
+pub(crate) const CANDUMP: Keeps = Keeps {
+    name: "candump",
+    micros: true,
+    channels: false,
+    error_class: true,
+};
+/// ASC: microseconds, channels, error frames without class or data.
+pub(crate) const ASC: Keeps = Keeps {
+    name: "ASC",
+    micros: true,
+    channels: true,
+    error_class: false,
+};
+/// BLF: nanoseconds, channels, everything of the frame.
+pub(crate) const BLF: Keeps = Keeps {
+    name: "BLF",
+    micros: false,
+    channels: true,
+    error_class: true,
+};
+/// MF4: as BLF.
+pub(crate) const MF4: Keeps = Keeps { name: "MF4", ..BLF };
+
+/// `(t, iface, frame)` as a format that `keeps` this much gives it back.
 pub(crate) fn kept(
-    format: Format,
+    keeps: Keeps,
     t: Duration,
     iface: IfName,
     f: &Frame,
 ) -> (Duration, String, Frame) {
-    let micros = |t: Duration| Duration::from_micros(t.as_micros() as u64);
-    let channel = |i: IfName| i.as_str().replacen("vcan", "can", 1);
-    match format {
-        Format::Candump => (micros(t), iface.as_str().to_string(), *f),
-        Format::Asc if f.is_error() => {
-            (micros(t), channel(iface), Frame::new_error(0, &[]).unwrap())
-        }
-        Format::Asc => (micros(t), channel(iface), *f),
-        Format::Blf | Format::Mf4 => (t, channel(iface), *f),
-    }
+    let t = if keeps.micros {
+        Duration::from_micros(t.as_micros() as u64)
+    } else {
+        t
+    };
+    let iface = if keeps.channels {
+        iface.as_str().replacen("vcan", "can", 1)
+    } else {
+        iface.as_str().to_string()
+    };
+    let f = if f.is_error() && !keeps.error_class {
+        Frame::new_error(0, &[]).unwrap()
+    } else {
+        *f
+    };
+    (t, iface, f)
 }
 
-/// Assert that `back`, read from a `format` log of `written`, is `written` as the format keeps it.
+/// Assert that `back`, read from a log of `written`, is `written` as the format keeps it.
 pub(crate) fn assert_read_back(
-    format: Format,
+    keeps: Keeps,
     back: &[Record],
     written: &[(Duration, IfName, Frame)],
 ) {
-    assert_eq!(back.len(), written.len(), "{format}: records read back");
+    let name = keeps.name;
+    assert_eq!(back.len(), written.len(), "{name}: records read back");
     for (k, (r, (t, i, f))) in back.iter().zip(written).enumerate() {
-        let (t, iface, frame) = kept(format, *t, *i, f);
-        assert_eq!(r.t, Some(t), "{format}: record {k}: time");
-        assert_eq!(r.iface.as_str(), iface, "{format}: record {k}: interface");
-        assert_eq!(r.frame, frame, "{format}: record {k}: frame");
+        let (t, iface, frame) = kept(keeps, *t, *i, f);
+        assert_eq!(r.t, Some(t), "{name}: record {k}: time");
+        assert_eq!(r.iface.as_str(), iface, "{name}: record {k}: interface");
+        assert_eq!(r.frame, frame, "{name}: record {k}: frame");
     }
-}
-
-/// `fr` written as a complete `format` log by dogsync's writer (default channel map).
-pub(crate) fn write(format: Format, fr: &[(Duration, IfName, Frame)]) -> Vec<u8> {
-    let channels = ChannelMap::default;
-    let cursor = || Cursor::new(Vec::new());
-    match format {
-        Format::Candump => {
-            let mut out = Vec::new();
-            for (t, i, f) in fr {
-                candump::format_line(*t, i.as_str(), f, &mut out);
-            }
-            out
-        }
-        Format::Asc => {
-            let mut w = asc::Writer::new(Vec::new(), channels());
-            fr.iter().for_each(|(t, i, f)| w.write(*t, *i, f).unwrap());
-            w.finish().unwrap();
-            w.into_inner()
-        }
-        Format::Blf => {
-            let mut w = blf::Writer::new(cursor(), channels()).unwrap();
-            fr.iter().for_each(|(t, i, f)| w.write(*t, *i, f).unwrap());
-            w.finish().unwrap();
-            w.into_inner().into_inner()
-        }
-        Format::Mf4 => {
-            let mut w = mf4::Writer::new(cursor(), channels()).unwrap();
-            fr.iter().for_each(|(t, i, f)| w.write(*t, *i, f).unwrap());
-            w.finish().unwrap();
-            w.into_inner().into_inner()
-        }
-    }
-}
-
-/// The records of a whole `format` log in `bytes` (default channel map); a damaged log panics.
-pub(crate) fn read(format: Format, bytes: &[u8]) -> Vec<Record> {
-    let channels = ChannelMap::default;
-    match format {
-        Format::Candump => candump::Reader::new(bytes, candump::ReadOptions::default())
-            .map(|r| r.unwrap())
-            .collect(),
-        Format::Asc => asc::Reader::new(bytes, true, channels())
-            .map(|r| r.unwrap())
-            .collect(),
-        Format::Blf => blf::Reader::new(bytes, channels())
-            .unwrap()
-            .map(|r| r.unwrap())
-            .collect(),
-        Format::Mf4 => mf4::Reader::new(bytes, channels())
-            .unwrap()
-            .map(|r| r.unwrap())
-            .collect(),
-    }
-}
-
-/// Write `fr` as a `format` log, read it back and assert it is `fr` as the format keeps it.
-pub(crate) fn assert_round_trip(format: Format, fr: &[(Duration, IfName, Frame)]) {
-    assert_read_back(format, &read(format, &write(format, fr)), fr);
 }
 
 /// [`mixed`] as candump writes it.
 pub(crate) fn mixed_as_candump() -> String {
-    String::from_utf8(write(Format::Candump, &mixed())).unwrap()
+    let mut out = Vec::new();
+    for (t, i, f) in mixed() {
+        candump::format_line(t, i.as_str(), &f, &mut out);
+    }
+    String::from_utf8(out).unwrap()
+}
+
+#[test]
+fn candump_round_trip_line_by_line_and_through_the_reader() {
+    let fr = mixed();
+    let text = mixed_as_candump();
+    let back: Vec<Record> = text
+        .lines()
+        .map(|l| candump::parse_line(l).unwrap().unwrap())
+        .collect();
+    assert_read_back(CANDUMP, &back, &fr);
+    let back: Vec<Record> = candump::Reader::new(text.as_bytes(), candump::ReadOptions::default())
+        .map(|r| r.unwrap())
+        .collect();
+    assert_read_back(CANDUMP, &back, &fr);
 }
 
 #[test]

@@ -838,6 +838,14 @@ Begin Triggerblock Wed Dec 13 12:00:00.000 pm 2023\n   0.000000 Start of measure
 
     #[test]
     fn write_then_read_is_exact_to_the_microsecond() {
-        crate::fixture::assert_round_trip(Format::Asc, &crate::fixture::mixed());
+        let fr = crate::fixture::mixed();
+        let mut w = Writer::new(Vec::new(), ChannelMap::default());
+        for (t, i, f) in &fr {
+            w.write(*t, *i, f).unwrap();
+        }
+        w.finish().unwrap();
+        let text = String::from_utf8(w.out).unwrap();
+        let back: Vec<Record> = read(&text).into_iter().map(|r| r.unwrap()).collect();
+        crate::fixture::assert_read_back(crate::fixture::ASC, &back, &fr);
     }
 }

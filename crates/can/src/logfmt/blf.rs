@@ -730,15 +730,30 @@ mod tests {
         v
     }
 
+    fn write(fr: &[(Duration, IfName, Frame)]) -> Vec<u8> {
+        let mut w = Writer::new(Cursor::new(Vec::new()), ChannelMap::default()).unwrap();
+        for (t, i, f) in fr {
+            w.write(*t, *i, f).unwrap();
+        }
+        w.finish().unwrap();
+        w.into_inner().into_inner()
+    }
+
     #[test]
     fn round_trip_exact_to_the_nanosecond() {
-        fixture::assert_round_trip(Format::Blf, &frames());
+        let fr = frames();
+        let bytes = write(&fr);
+        let back: Vec<Record> = Reader::new(&bytes[..], ChannelMap::default())
+            .unwrap()
+            .map(|r| r.unwrap())
+            .collect();
+        fixture::assert_read_back(fixture::BLF, &back, &fr);
     }
 
     #[test]
     fn every_truncation_is_an_error_or_a_prefix() {
         let fr = &frames()[..40];
-        let bytes = fixture::write(Format::Blf, fr);
+        let bytes = write(fr);
         for cut in 0..bytes.len() {
             match Reader::new(&bytes[..cut], ChannelMap::default()) {
                 Err(e) => assert!(e.to_string().contains("byte"), "{e}"),
@@ -759,7 +774,7 @@ mod tests {
 
     #[test]
     fn bad_signature_and_sizes_name_offsets() {
-        let mut bytes = fixture::write(Format::Blf, &frames()[..3]);
+        let mut bytes = write(&frames()[..3]);
         assert!(Reader::new(&b"LOGX"[..], ChannelMap::default()).is_err());
         bytes[144] = b'X';
         let e = Reader::new(&bytes[..], ChannelMap::default())

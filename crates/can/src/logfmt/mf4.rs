@@ -1155,14 +1155,29 @@ mod tests {
     use crate::fixture;
     use std::io::Cursor;
 
+    fn write(fr: &[(Duration, IfName, Frame)]) -> Vec<u8> {
+        let mut w = Writer::new(Cursor::new(Vec::new()), ChannelMap::default()).unwrap();
+        for (t, i, f) in fr {
+            w.write(*t, *i, f).unwrap();
+        }
+        w.finish().unwrap();
+        w.into_inner().into_inner()
+    }
+
     #[test]
     fn round_trip_exact_to_the_nanosecond() {
-        fixture::assert_round_trip(Format::Mf4, &fixture::mixed());
+        let fr = fixture::mixed();
+        let bytes = write(&fr);
+        let back: Vec<Record> = Reader::new(&bytes, ChannelMap::default())
+            .unwrap()
+            .map(|r| r.unwrap())
+            .collect();
+        fixture::assert_read_back(fixture::MF4, &back, &fr);
     }
 
     #[test]
     fn truncations_and_damage_are_errors_naming_bytes() {
-        let bytes = fixture::write(Format::Mf4, &fixture::mixed());
+        let bytes = write(&fixture::mixed());
         for cut in (0..bytes.len()).step_by(3) {
             match Reader::new(&bytes[..cut], ChannelMap::default()) {
                 Err(e) => assert!(e.to_string().contains("byte"), "{e}"),
