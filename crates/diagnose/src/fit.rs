@@ -50,6 +50,9 @@ fn mad_sigma(t: &[f64], x: &[f64], idx: &[usize]) -> f64 {
     1.4826 * dev[dev.len() / 2]
 }
 
+/// Fewest modelled samples with the output shaft turning for its speed to be modelled.
+const OS_MOVING_MIN: usize = 50;
+
 /// Estimate the sensor noise from the modelled stretches (samples at standstill excluded for speeds).
 pub fn estimate_noise(rec: &Recording, segs: &[Segment]) -> Noise {
     // quiet samples: exhaust commanded for a while (chamber at rest, smooth coast-down)
@@ -77,7 +80,9 @@ pub fn estimate_noise(rec: &Recording, segs: &[Segment]) -> Noise {
         .copied()
         .filter(|&i| rec.w_os[i - 1] > 2.0 && rec.w_os[i + 1] > 2.0)
         .collect();
-    let w_os = if os_moving.len() > all.len() / 2 && !os_moving.is_empty() {
+    // a turning output shaft in a tenth of the modelled samples is enough to see a load on it (closed-loop
+    // sessions with more launches from standstill than upshifts); stretches at rest add nothing
+    let w_os = if os_moving.len() >= OS_MOVING_MIN && os_moving.len() * 10 >= all.len() {
         Some(mad_sigma(&rec.t, &rec.w_os, &os_moving).max(q_w))
     } else {
         None

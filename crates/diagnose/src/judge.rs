@@ -359,6 +359,7 @@ fn try_model(
     all: &[Segment],
     start: &ModelParams,
     effects: &[&'static Effect],
+    extra_starts: &[ModelParams],
 ) -> Tried {
     let mut free = nominal_fields();
     let mut new_fields: Vec<(Field, f64)> = Vec::new();
@@ -371,7 +372,7 @@ fn try_model(
         }
     }
     // multi-start over the new effect parameters: start value ×{1/100, 1/10, 1, 10} (±scale for 0)
-    let starts: Vec<ModelParams> = [0.01, 0.1, 1.0, 10.0]
+    let mut starts: Vec<ModelParams> = [0.01, 0.1, 1.0, 10.0]
         .iter()
         .map(|mult| {
             let mut m = start.clone();
@@ -387,11 +388,11 @@ fn try_model(
             m
         })
         .collect();
-    let n_starts = if new_fields.is_empty() {
-        1
-    } else {
-        starts.len()
-    };
+    if new_fields.is_empty() {
+        starts.truncate(1);
+    }
+    starts.extend(extra_starts.iter().cloned());
+    let n_starts = starts.len();
     // a few iterations from every start, then the best one to convergence
     let fr = starts[..n_starts]
         .par_iter()
@@ -403,10 +404,10 @@ fn try_model(
     } else {
         fr
     };
-    let (h, r) = heldout(ctx, &fr.params, held);
     // the likelihood-ratio test uses every segment: refit from the training optimum (close to the
     // all-segment one, so a few iterations converge)
     let fa = fit(ctx, all, &fr.params, &free, ALL_ITERS);
+    let (h, r) = heldout(ctx, &fr.params, held);
     let all_res = ctx.resid_all(&fa.params, all);
     let z_each = effects
         .iter()
@@ -434,6 +435,32 @@ fn try_model(
         held_res: r,
         z_each,
     }
+}
+
+/// A start that shares what one effect alone absorbed between it and the effects already named: each named
+/// effect's parameters at half their value in `cur`, the added effect's at half of its own single fit
+/// (`single`). Look-alikes each absorb the other when fitted alone (a dead time takes a speed-sensor lag's
+/// delay, a thermal chamber a leak's pressure loss); continued from the first effect's optimum, the added
+/// one sits at its bound of zero where the gradient holds it, so the joint optimum is also approached
+/// from between the two.
+fn shared_start(
+    cur: &ModelParams,
+    named: &[&'static Effect],
+    added: &'static Effect,
+    single: &ModelParams,
+) -> ModelParams {
+    let mut m = cur.clone();
+    for e in named {
+        for (_, f, _) in e.params {
+            let (_, lo, hi) = f.scale_bounds();
+            f.set(&mut m, (0.5 * f.get(cur)).clamp(lo, hi));
+        }
+    }
+    for (_, f, _) in added.params {
+        let (_, lo, hi) = f.scale_bounds();
+        f.set(&mut m, (0.5 * f.get(single)).clamp(lo, hi));
+    }
+    m
 }
 
 /// The model a candidate extends.
@@ -620,7 +647,7 @@ pub fn diagnose_rig(
 
     let singles: Vec<Tried> = applicable
         .par_iter()
-        .map(|e| try_model(&ctx, &train, &held, &segs, &nominal_train.params, &[*e]))
+        .map(|e| try_model(&ctx, &train, &held, &segs, &nominal_train.params, &[*e], &[]))
         .collect();
     let n_app = singles.len();
     let cands: Vec<Candidate> = singles
@@ -664,6 +691,12 @@ pub fn diagnose_rig(
                 &segs,
                 &nominal_train.params,
                 &[singles[a].effects[0], singles[b].effects[0]],
+                &[shared_start(
+                    &singles[a].fr.params,
+                    &singles[a].effects,
+                    singles[b].effects[0],
+                    &singles[b].fr.params,
+                )],
             );
             let c = judge_model(&t, &nom_base, 0, n_app * (n_app - 1) / 2, 1.0);
             pairs_out.push(c.clone());
@@ -715,7 +748,13 @@ pub fn diagnose_rig(
             .map(|&k| {
                 let mut eff = cur.effects.clone();
                 eff.push(singles[k].effects[0]);
-                try_model(&ctx, &train, &held, &segs, &cur.fr.params, &eff)
+                let shared = shared_start(
+                    &cur.fr.params,
+                    &cur.effects,
+                    singles[k].effects[0],
+                    &singles[k].fr.params,
+                );
+                try_model(&ctx, &train, &held, &segs, &cur.fr.params, &eff, &[shared])
             })
             .collect();
         let base = Base {
@@ -847,7 +886,7 @@ pub fn diagnose_rig(
         .map(|e| {
             let mut eff = probe_effects.clone();
             eff.push(e);
-            let t = try_model(&ctx, &train, &held, &segs, &probe_start, &eff);
+            let t = try_model(&ctx, &train, &held, &segs, &probe_start, &eff, &[]);
             // in the same family as the library's candidates (Bonferroni over both), at PROBE_ALPHA
             let tests = ((n_app + PROBES.len()) as f64 * ALPHA / PROBE_ALPHA).round() as usize;
             let mut c = judge_model(&t, &probe_base, n_old, tests, probe_phi);
@@ -859,7 +898,7 @@ pub fn diagnose_rig(
         Some(first) => PROBES
             .par_iter()
             .map(|e| {
-                let t = try_model(&ctx, &train, &held, &segs, &nominal_train.params, &[e]);
+                let t = try_model(&ctx, &train, &held, &segs, &nominal_train.params, &[e], &[]);
                 let tests = ((n_app + PROBES.len()) as f64 * ALPHA / PROBE_ALPHA).round() as usize;
                 let mut c = judge_model(&t, &nom_base, 0, tests, 1.0);
                 c.accepted = c.accepted && c.score > first.cand.score;
