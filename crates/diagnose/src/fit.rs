@@ -813,6 +813,45 @@ mod tests {
     }
 
     #[test]
+    fn the_output_speed_is_modelled_when_it_turns_in_a_tenth_of_the_stretches() {
+        // ten stretches of 300 samples; the output turns (250 rpm) in the last `turning` of them, at rest
+        // in the others (a launch from standstill)
+        let rec_with = |turning: usize| {
+            let (mut rec, _) = output_rec(0.0, false, 7);
+            for (i, w) in rec.w_os.iter_mut().enumerate() {
+                if i < (10 - turning) * 600 {
+                    *w = 0.0;
+                }
+            }
+            rec
+        };
+        let segs: Vec<Segment> = (0..10)
+            .map(|k| Segment {
+                i0: k * 600 + 100,
+                i1: k * 600 + 400,
+            })
+            .collect();
+        for (turning, modelled) in [(0, false), (2, true), (3, true), (10, true)] {
+            let n = estimate_noise(&rec_with(turning), &segs);
+            assert_eq!(n.w_os.is_some(), modelled, "{turning} of 10 turning");
+            if let Some(so) = n.w_os {
+                let want = 0.5 * std::f64::consts::PI / 30.0;
+                assert!((so - want).abs() < 0.2 * want, "{so} for {turning} of 10");
+            }
+        }
+        // one short stretch: turning throughout it, but in fewer samples than OS_MOVING_MIN
+        let turning_in = |i0: usize, i1: usize| {
+            let mut r = rec_with(0);
+            r.w_os[i0..i1].iter_mut().for_each(|w| *w = 30.0);
+            r
+        };
+        let short = [Segment { i0: 5500, i1: 5540 }];
+        assert!(estimate_noise(&turning_in(5490, 5550), &short).w_os.is_none());
+        let longer = [Segment { i0: 5500, i1: 5500 + OS_MOVING_MIN + 10 }];
+        assert!(estimate_noise(&turning_in(5490, 5600), &longer).w_os.is_some());
+    }
+
+    #[test]
     fn mad_sigma_recovers_white_noise_on_a_smooth_curve() {
         let mut rng = dogsync_base::rng::Rng::new(5);
         let t: Vec<f64> = (0..3000)

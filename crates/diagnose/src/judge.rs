@@ -1357,6 +1357,32 @@ mod tests {
     }
 
     #[test]
+    fn a_shared_start_halves_the_named_effects_and_takes_half_of_the_added_single_fit() {
+        use super::super::effects::by_id;
+        let p = Params::thesis();
+        let mut cur = ModelParams::nominal(&p);
+        cur.dead_load_s = 8e-4;
+        cur.dead_exh_s = 6e-4;
+        cur.a = 5.5;
+        let mut single = ModelParams::nominal(&p);
+        single.tau_w_s = 6e-4;
+        single.a = 7.0;
+        let dead = by_id("valve_dead_time").unwrap();
+        let lag = by_id("speed_sensor_lag").unwrap();
+        let m = shared_start(&cur, &[dead], lag, &single);
+        assert_eq!((m.dead_load_s, m.dead_exh_s), (4e-4, 3e-4));
+        assert_eq!(m.tau_w_s, 3e-4);
+        // the nominal parameters stay those of the current model
+        assert_eq!(m.a, 5.5);
+        // a parameter with a lower bound above zero stays inside it
+        let thermal = by_id("thermal_chamber").unwrap();
+        let mut th = ModelParams::nominal(&p);
+        th.thermal_tau_s = 1.2e-5;
+        let m = shared_start(&th, &[thermal], lag, &single);
+        assert_eq!(m.thermal_tau_s, Field::ThermalTau.scale_bounds().1);
+    }
+
+    #[test]
     fn probes_are_outside_the_library_and_never_named() {
         for p in PROBES {
             assert!(LIBRARY.iter().all(|e| e.id != p.id), "{}", p.id);
