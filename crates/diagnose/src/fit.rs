@@ -846,9 +846,16 @@ mod tests {
             r
         };
         let short = [Segment { i0: 5500, i1: 5540 }];
-        assert!(estimate_noise(&turning_in(5490, 5550), &short).w_os.is_none());
-        let longer = [Segment { i0: 5500, i1: 5500 + OS_MOVING_MIN + 10 }];
-        assert!(estimate_noise(&turning_in(5490, 5600), &longer).w_os.is_some());
+        assert!(estimate_noise(&turning_in(5490, 5550), &short)
+            .w_os
+            .is_none());
+        let longer = [Segment {
+            i0: 5500,
+            i1: 5500 + OS_MOVING_MIN + 10,
+        }];
+        assert!(estimate_noise(&turning_in(5490, 5600), &longer)
+            .w_os
+            .is_some());
     }
 
     #[test]

@@ -647,7 +647,17 @@ pub fn diagnose_rig(
 
     let singles: Vec<Tried> = applicable
         .par_iter()
-        .map(|e| try_model(&ctx, &train, &held, &segs, &nominal_train.params, &[*e], &[]))
+        .map(|e| {
+            try_model(
+                &ctx,
+                &train,
+                &held,
+                &segs,
+                &nominal_train.params,
+                &[*e],
+                &[],
+            )
+        })
         .collect();
     let n_app = singles.len();
     let cands: Vec<Candidate> = singles
