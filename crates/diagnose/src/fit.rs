@@ -382,6 +382,13 @@ impl<'a> Ctx<'a> {
                     })
                     .collect()
             }
+            // a stretch with the output shaft at rest (a launch from standstill) has nothing to say
+            // about a load on it: no residual rather than a run of zeros
+            (Some(_), None)
+                if (seg.i0..seg.i1).filter(|&i| rec.w_os[i] > 2.0).count() * 2 < seg.len() =>
+            {
+                Vec::new()
+            }
             (Some(so), None) => {
                 let mut r: Vec<f64> = (0..seg.len())
                     .map(|k| rec.w_os[seg.i0 + k] - sim.w_os[k])
