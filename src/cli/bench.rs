@@ -29,7 +29,7 @@ pub struct Args {
     /// Seed of the blind benchmark (development seeds 1000–1999, judging seeds ≥ 100000).
     #[arg(long, default_value_t = 100_000)]
     pub seed: u64,
-    /// Length of each blind recording [s].
+    /// Length of each blind recording (s).
     #[arg(long, default_value_t = 60.0)]
     pub blind_length_s: f64,
     /// Write each blind case's candump log to this directory (case-<index>.log).
@@ -56,7 +56,7 @@ fn engagement_us(p: &Params) -> anyhow::Result<f64> {
 }
 
 /// The SciPy LSODA peer (benches/peer_scipy.py) on the same case as `engagement_us`, rtol 1e-3
-/// (already within 4e-4 of the reference probability, docs/physics-validation.md); median of 11 [ms].
+/// (already within 4e-4 of the reference probability, docs/physics-validation.md); median of 11 (ms).
 fn lsoda_ms(p: &Params) -> anyhow::Result<f64> {
     use std::io::Write;
     use std::process::{Command, Stdio};
@@ -131,7 +131,7 @@ fn lsoda_ms(p: &Params) -> anyhow::Result<f64> {
 }
 
 /// The thesis synchronizer's `step` (observer + look-up algorithm) over the cycles of 20 mixed
-/// closed-loop shifts (vehicle), replayed 3 times: (p50, p99) [ns] per step.
+/// closed-loop shifts (vehicle), replayed 3 times: (p50, p99) (ns) per step.
 fn controller_step_ns(p: &Params) -> anyhow::Result<(f64, f64)> {
     use dogsync::sim::{self, Scenario};
     use dogsync_sync::{baselines, curves, timing};

@@ -20,16 +20,16 @@ pub struct Args {
     pub gear: u8,
     #[arg(long, value_enum)]
     pub rig: Rig,
-    /// Input shaft speed after the shift ω_is,4 [rpm] (0: not moving).
+    /// Input shaft speed after the shift ω_is,4 (rpm) (0: not moving).
     #[arg(long = "w-is4-rpm", default_value_t = 0.0)]
     pub w_is4_rpm: f64,
     /// Start at t0 (free fly first) or t1 (face contact, as the thesis' figures).
     #[arg(long, value_enum, default_value = "t1")]
     pub start: Start,
-    /// Mismatch speed grid LO:HI:N [rad/s], N points including both ends.
+    /// Mismatch speed grid LO:HI:N (rad/s), N points including both ends.
     #[arg(long, allow_hyphen_values = true)]
     pub dw: String,
-    /// Chamber pressure grid LO:HI:N [Pa], N points including both ends.
+    /// Chamber pressure grid LO:HI:N (Pa), N points including both ends.
     #[arg(long)]
     pub p: String,
     /// Output directory (created).

@@ -25,7 +25,7 @@ pub struct Args {
     pub gear: u8,
     #[arg(long, value_enum)]
     pub rig: Rig,
-    /// Mismatch speed Δω = ω1 − ω2 at the start [rad/s] (at face contact for --start t1).
+    /// Mismatch speed Δω = ω1 − ω2 at the start (rad/s) (at face contact for --start t1).
     #[arg(long, allow_hyphen_values = true)]
     pub dw: f64,
     /// Initial brake chamber pressure [Pa, absolute]; default ambient. Numerical model only.

@@ -191,7 +191,7 @@ fn params_of(id: &'static str, m: f64, sh: &Shape) -> Vec<(&'static str, f64)> {
     }
 }
 
-/// Noise-free observations of the modelled samples (speeds [rad/s], pressure [Pa]) and, from the
+/// Noise-free observations of the modelled samples (speeds (rad/s), pressure (Pa)) and, from the
 /// reference replay, the standard deviation of each: sensor noise, quantisation, and the timing scatter
 /// (sampling and stamp jitter) times the signal's slope.
 fn observe(s: &Setup, base: &[Sample], rec: &Recorded) -> Vec<f64> {

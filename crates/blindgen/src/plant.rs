@@ -13,62 +13,62 @@ pub mod k {
     pub const P_SUP: f64 = 9.0e5;
     /// Gas constant of air [J/(kg K)].
     pub const R_GAS: f64 = 287.14;
-    /// Supply temperature \[K\].
+    /// Supply temperature (K).
     pub const T_SUP: f64 = 293.0;
-    /// Brake chamber volume \[m³\].
+    /// Brake chamber volume (m³).
     pub const V_CSB: f64 = 0.012;
     /// Sigmoid flatness σ of the smoothed sign (eq 58).
     pub const SIGMA: f64 = 1000.0;
-    /// Clutch disc inertia [kg m²].
+    /// Clutch disc inertia (kg m²).
     pub const J_CL: f64 = 0.1;
-    /// Countershaft inertia [kg m²].
+    /// Countershaft inertia (kg m²).
     pub const J_CS: f64 = 0.1936;
-    /// Input shaft inertia [kg m²].
+    /// Input shaft inertia (kg m²).
     pub const J_IS: f64 = 0.0182;
-    /// Drive shaft inertia [kg m²], one of two.
+    /// Drive shaft inertia (kg m²), one of two.
     pub const J_DS: f64 = 0.01;
-    /// Main shaft inertia [kg m²].
+    /// Main shaft inertia (kg m²).
     pub const J_MS: f64 = 0.01;
-    /// Output shaft inertia [kg m²].
+    /// Output shaft inertia (kg m²).
     pub const J_OS: f64 = 0.246;
-    /// Propeller shaft inertia [kg m²].
+    /// Propeller shaft inertia (kg m²).
     pub const J_PS: f64 = 0.23;
-    /// Wheel inertia [kg m²], one of two.
+    /// Wheel inertia (kg m²), one of two.
     pub const J_WH: f64 = 6.0;
-    /// Bench output inertia [kg m²].
+    /// Bench output inertia (kg m²).
     pub const J2_BENCH: f64 = 0.4;
-    /// Vehicle mass \[kg\].
+    /// Vehicle mass (kg).
     pub const M_VEH: f64 = 9100.0;
-    /// Wheel radius \[m\].
+    /// Wheel radius (m).
     pub const R_WH: f64 = 0.535;
     /// Final drive ratio.
     pub const I_FD: f64 = 3.74;
     /// Face friction coefficient.
     pub const MU_F: f64 = 0.1;
-    /// Face friction radius \[m\].
+    /// Face friction radius (m).
     pub const R_F: f64 = 0.0473;
-    /// Tooth face chamfer angle \[rad\].
+    /// Tooth face chamfer angle (rad).
     pub const ALPHA_F: f64 = 0.9599;
-    /// Shift actuator force \[N\].
+    /// Shift actuator force (N).
     pub const F_ACT: f64 = 2200.0;
-    /// Dog free-fly time to face contact \[s\].
+    /// Dog free-fly time to face contact (s).
     pub const T_FLY: f64 = 0.100;
-    /// Engine low idle \[rpm\].
+    /// Engine low idle (rpm).
     pub const IDLE_RPM: f64 = 600.0;
 }
 
 /// The five nominal parameters (config/gearbox.toml values in [`Nominal::CONFIG`]).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Nominal {
-    /// Friction loss constant on the countershaft [N m].
+    /// Friction loss constant on the countershaft (N m).
     pub a_nm: f64,
     /// Friction loss linear coefficient [N m s/rad].
     pub b_nms: f64,
     /// Brake torque constant [N m/Pa].
     pub c_csb: f64,
-    /// Equivalent load cross-section \[m²\].
+    /// Equivalent load cross-section (m²).
     pub a_load_m2: f64,
-    /// Equivalent exhaust cross-section \[m²\].
+    /// Equivalent exhaust cross-section (m²).
     pub a_exh_m2: f64,
 }
 
@@ -115,37 +115,37 @@ pub enum Drifting {
 /// Hidden physics switched on in a case (0 = absent).
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct Hidden {
-    /// Valve dead time on switching to load \[s\].
+    /// Valve dead time on switching to load (s).
     pub dead_load_s: f64,
-    /// Valve dead time on switching to exhaust \[s\].
+    /// Valve dead time on switching to exhaust (s).
     pub dead_exhaust_s: f64,
-    /// Brake spring preload: gauge pressure below which the brake gives no torque \[Pa\].
+    /// Brake spring preload: gauge pressure below which the brake gives no torque (Pa).
     pub preload_pa: f64,
     /// Quadratic drag on the countershaft [N m s²/rad²].
     pub quad_drag_nms2: f64,
-    /// Pressure sensor first-order lag \[s\].
+    /// Pressure sensor first-order lag (s).
     pub p_lag_s: f64,
-    /// Speed sensor first-order lag \[s\].
+    /// Speed sensor first-order lag (s).
     pub w_lag_s: f64,
-    /// Chamber leak cross-section, added to the exhaust orifice \[m²\].
+    /// Chamber leak cross-section, added to the exhaust orifice (m²).
     pub leak_m2: f64,
-    /// Offset of the supply pressure from its nominal value \[Pa\].
+    /// Offset of the supply pressure from its nominal value (Pa).
     pub supply_dp_pa: f64,
-    /// Wall heat-exchange time constant of the chamber gas temperature \[s\]. Always > 0: the chamber is
+    /// Wall heat-exchange time constant of the chamber gas temperature (s). Always > 0: the chamber is
     /// never isothermal; as a library effect it is drawn large enough to be seen, otherwise it is a
     /// nuisance far below what a recording reveals.
     pub wall_tau_s: f64,
-    /// Load torque against the turning output shaft [N m].
+    /// Load torque against the turning output shaft (N m).
     pub output_load_nm: f64,
     /// Relative change of the drifting parameter from the start to the end of the recording.
     pub drift: Option<(Drifting, f64)>,
-    /// Countershaft torque ripple: amplitude [N m], per revolution, phase \[rad\].
+    /// Countershaft torque ripple: amplitude (N m), per revolution, phase (rad).
     pub ripple: Option<(f64, f64, f64)>,
-    /// Low-speed breakaway friction (Stribeck): extra torque [N m] at rest, speed scale [rad/s].
+    /// Low-speed breakaway friction (Stribeck): extra torque (N m) at rest, speed scale (rad/s).
     pub stick: Option<(f64, f64)>,
 }
 
-/// Wall heat-exchange time constant of a chamber without the thermal effect \[s\].
+/// Wall heat-exchange time constant of a chamber without the thermal effect (s).
 pub const WALL_TAU_NUISANCE_S: f64 = 2.0e-5;
 
 /// Everything the plant needs: true nominal values and hidden physics.
@@ -155,7 +155,7 @@ pub struct Physics {
     pub nom: Nominal,
     /// The hidden physics.
     pub fx: Hidden,
-    /// Length of the recording \[s\] (for the drift).
+    /// Length of the recording (s) (for the drift).
     pub length_s: f64,
 }
 
@@ -163,9 +163,9 @@ pub struct Physics {
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum Input {
     /// Neutral: turning freely; the clutch may still transmit `cap_nm` (torque capacity) towards the
-    /// engine speed `w_engine` [rad/s] (input shaft side).
+    /// engine speed `w_engine` (rad/s) (input shaft side).
     Free {
-        /// Clutch torque capacity [N m].
+        /// Clutch torque capacity (N m).
         cap_nm: f64,
         /// Engine speed [rad/s, input shaft side].
         w_engine: f64,
@@ -204,7 +204,7 @@ pub struct Drive {
 }
 
 impl Drive {
-    /// J_cs,red of the split in use [kg m²].
+    /// J_cs,red of the split in use (kg m²).
     pub fn j_red(&self) -> f64 {
         k::J_CS + (k::J_CL + k::J_IS) * self.i_sp * self.i_sp
     }
@@ -214,7 +214,7 @@ impl Drive {
     }
 }
 
-/// Output-shaft inertia of a rig in a range [kg m²] (model.md "Reduced inertias", J2 · i_ra²).
+/// Output-shaft inertia of a rig in a range (kg m²) (model.md "Reduced inertias", J2 · i_ra²).
 pub fn output_inertia(vehicle: bool, i_ra: f64) -> f64 {
     if vehicle {
         k::J_MS * i_ra * i_ra
@@ -229,21 +229,21 @@ pub fn output_inertia(vehicle: bool, i_ra: f64) -> f64 {
 /// Plant state.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct State {
-    /// Countershaft speed [rad/s].
+    /// Countershaft speed (rad/s).
     pub w_cs: f64,
     /// Chamber pressure [Pa abs].
     pub p: f64,
-    /// Chamber gas temperature \[K\].
+    /// Chamber gas temperature (K).
     pub temp: f64,
-    /// Output shaft speed [rad/s].
+    /// Output shaft speed (rad/s).
     pub w_os: f64,
-    /// Countershaft angle \[rad\].
+    /// Countershaft angle (rad).
     pub th: f64,
     /// Sensor-side states behind their lags: pressure, input shaft speed, output shaft speed.
     pub lag_p: f64,
-    /// Input shaft speed behind the sensor lag [rad/s].
+    /// Input shaft speed behind the sensor lag (rad/s).
     pub lag_wis: f64,
-    /// Output shaft speed behind the sensor lag [rad/s].
+    /// Output shaft speed behind the sensor lag (rad/s).
     pub lag_wos: f64,
 }
 
@@ -371,7 +371,7 @@ impl Physics {
 pub struct Plant {
     /// Parameters and hidden physics.
     pub phys: Physics,
-    /// Simulated time \[s\].
+    /// Simulated time (s).
     pub t: f64,
     /// The state at `t`.
     pub x: State,
@@ -387,15 +387,15 @@ pub struct Plant {
     pub refinements: u64,
     /// Iteration matrix I − h/2 J kept between steps: (matrix, h, valve, age).
     jac: Option<([[f64; 5]; 5], f64, f64, u32)>,
-    /// Step while the chamber is at rest and while it is active \[s\].
+    /// Step while the chamber is at rest and while it is active (s).
     pub h_quiet: f64,
-    /// Step while the chamber is active or the dog is on its faces \[s\].
+    /// Step while the chamber is active or the dog is on its faces (s).
     pub h_active: f64,
 }
 
 /// Default steps: 1 ms with the chamber at rest, 0.1 ms while it is active or the dog is on its faces.
 pub const H_QUIET_S: f64 = 1e-3;
-/// Default step while the chamber is active or the dog is on its faces \[s\].
+/// Default step while the chamber is active or the dog is on its faces (s).
 pub const H_ACTIVE_S: f64 = 1e-4;
 
 fn solve5(mut a: [[f64; 5]; 5], mut b: [f64; 5]) -> Option<[f64; 5]> {
@@ -631,7 +631,7 @@ impl Plant {
         self.t += h;
     }
 
-    /// What ideal sensors read now: input shaft speed, output shaft speed [rad/s], pressure \[Pa\].
+    /// What ideal sensors read now: input shaft speed, output shaft speed (rad/s), pressure (Pa).
     pub fn sensed(&self) -> (f64, f64, f64) {
         (self.x.lag_wis, self.x.lag_wos, self.x.lag_p)
     }

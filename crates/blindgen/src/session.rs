@@ -35,27 +35,27 @@ pub struct Setup {
     pub pressure_sensor: bool,
     /// High split (even gears) instead of low.
     pub split_high: bool,
-    /// Speed sensor noise, standard deviation \[rpm\].
+    /// Speed sensor noise, standard deviation (rpm).
     pub speed_noise_rpm: f64,
-    /// Pressure sensor noise, standard deviation \[kPa\].
+    /// Pressure sensor noise, standard deviation (kPa).
     pub pressure_noise_kpa: f64,
-    /// Sampling instant scatter, uniform ± \[s\].
+    /// Sampling instant scatter, uniform ± (s).
     pub sample_jitter_s: f64,
-    /// Time-stamp scatter, uniform ± \[s\].
+    /// Time-stamp scatter, uniform ± (s).
     pub stamp_jitter_s: f64,
     /// Probability that a frame is lost on the bus.
     pub loss: f64,
-    /// Length of the recording \[s\].
+    /// Length of the recording (s).
     pub length_s: f64,
-    /// Bench: output shaft turning freely at this speed \[rpm\] (0 = held at rest).
+    /// Bench: output shaft turning freely at this speed (rpm) (0 = held at rest).
     pub output_rpm: f64,
-    /// Clutch drive: time from engaged to fully open \[s\].
+    /// Clutch drive: time from engaged to fully open (s).
     pub clutch_travel_s: f64,
-    /// Clutch position [%] where it stops transmitting torque.
+    /// Clutch position (%) where it stops transmitting torque.
     pub clutch_kiss_pct: f64,
-    /// Engine speed response time constant \[s\].
+    /// Engine speed response time constant (s).
     pub engine_tau_s: f64,
-    /// Engine idle \[rpm\].
+    /// Engine idle (rpm).
     pub idle_rpm: f64,
     /// Seed of the schedule, jitter, noise and loss.
     pub seed: u64,
@@ -64,11 +64,11 @@ pub struct Setup {
 /// One sensor sample as the physics had it (noise-free, unquantised) and whether a diagnosis models it.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Sample {
-    /// Sampling instant \[s\].
+    /// Sampling instant (s).
     pub t: f64,
-    /// Input shaft speed [rad/s].
+    /// Input shaft speed (rad/s).
     pub w_is: f64,
-    /// Output shaft speed [rad/s].
+    /// Output shaft speed (rad/s).
     pub w_os: f64,
     /// Chamber pressure [Pa, absolute].
     pub p: f64,
@@ -160,7 +160,7 @@ impl Clutch {
     }
 }
 
-/// Torque capacity of the clutch at a position [N m].
+/// Torque capacity of the clutch at a position (N m).
 fn capacity(pos: f64, kiss: f64) -> f64 {
     if pos >= kiss {
         0.0
@@ -271,7 +271,7 @@ struct Episode {
     to: i32,
     t_req: f64,
     w_engine: f64,
-    /// Synchronizer choices: exhaust margin above the target [rad/s], target mismatch at contact,
+    /// Synchronizer choices: exhaust margin above the target (rad/s), target mismatch at contact,
     /// lead time, initial wait.
     dw_exh: f64,
     dw_target: f64,

@@ -17,7 +17,7 @@ pub const ID_EEC1: u32 = 0x0CF0_0400;
 /// One frame on a bus at a time.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Frame {
-    /// Log time \[s\] from the log epoch.
+    /// Log time (s) from the log epoch.
     pub t: f64,
     /// 0 = vehicle bus (vcan0), 1 = gearbox bus (vcan1).
     pub bus: u8,
@@ -60,7 +60,7 @@ fn seal(id: u32, mut d: [u8; 8], counter: u8) -> [u8; 8] {
     d
 }
 
-/// GBX_SENSORS: speeds \[rpm\], pressure [kPa abs] or None (0xFFFF), clutch [%].
+/// GBX_SENSORS: speeds (rpm), pressure [kPa abs] or None (0xFFFF), clutch (%).
 pub fn sensors(
     in_rpm: f64,
     out_rpm: f64,
@@ -110,7 +110,7 @@ pub fn status(s: &Status, counter: u8) -> [u8; 8] {
     seal(ID_STATUS, d, counter)
 }
 
-/// GW_CSB_CMD: duty [%], dog enable, sync mode, sync phase.
+/// GW_CSB_CMD: duty (%), dog enable, sync mode, sync phase.
 pub fn command(duty_pct: f64, dog: bool, mode: u8, phase: u8, counter: u8) -> [u8; 8] {
     let mut d = [0xFFu8; 8];
     d[0] = raw(duty_pct, 0.4, 0.0, 250) as u8;
@@ -118,7 +118,7 @@ pub fn command(duty_pct: f64, dog: bool, mode: u8, phase: u8, counter: u8) -> [u
     seal(ID_CMD, d, counter)
 }
 
-/// GW_SYNC_STATUS: estimated pressure \[kPa\], mismatch [rad/s]; no sync-time curve (0xFFFF).
+/// GW_SYNC_STATUS: estimated pressure (kPa), mismatch (rad/s); no sync-time curve (0xFFFF).
 pub fn sync_status(p_est_kpa: f64, dw_rad_s: f64) -> [u8; 8] {
     let mut d = [0xFFu8; 8];
     put16(&mut d, 0, raw(p_est_kpa, 0.05, 0.0, 0xFAFF));
@@ -133,7 +133,7 @@ pub fn tc1(gear: i32) -> [u8; 8] {
     d
 }
 
-/// EEC1: engine speed \[rpm\].
+/// EEC1: engine speed (rpm).
 pub fn eec1(rpm: f64) -> [u8; 8] {
     let mut d = [0xFFu8; 8];
     put16(&mut d, 3, raw(rpm, 0.125, 0.0, 0xFAFF));

@@ -27,7 +27,7 @@ pub enum CandumpError {
     TooLong {
         /// Line number, 1-based.
         line: u64,
-        /// The cap \[bytes\].
+        /// The cap (bytes).
         cap: usize,
     },
     /// Reading the log failed.

@@ -221,14 +221,14 @@ pub enum WindowViolation {
     },
     /// A step of s > 1 sooner than (s − 1) periods + half a period after the last accepted frame.
     Early {
-        /// Time since the last accepted frame \[ms\].
+        /// Time since the last accepted frame (ms).
         elapsed_ms: f64,
-        /// Time the step needs \[ms\].
+        /// Time the step needs (ms).
         needed_ms: f64,
     },
     /// After a silence: waiting for `resync_frames` consecutive frames.
     Resynchronising {
-        /// Length of the silence \[ms\].
+        /// Length of the silence (ms).
         silent_ms: f64,
         /// Consecutive frames so far.
         have: u8,

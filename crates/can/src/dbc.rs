@@ -75,7 +75,7 @@ pub enum EncodeError {
         value: f64,
         /// The raw value it scales to.
         raw: f64,
-        /// Width of the signal \[bits\].
+        /// Width of the signal (bits).
         bits: u8,
     },
     /// The value's raw form is the signal's not-available pattern.

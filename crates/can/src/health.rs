@@ -18,13 +18,13 @@ use crate::frame::Frame;
 pub mod class {
     /// TX timeout (by the netdevice driver).
     pub const TX_TIMEOUT: u32 = 0x0001;
-    /// Lost arbitration (bit position in data\[0\]).
+    /// Lost arbitration (bit position in `data[0]`).
     pub const LOST_ARBITRATION: u32 = 0x0002;
-    /// Controller problems (data\[1\], [`super::ctrl`]).
+    /// Controller problems (`data[1]`, [`super::ctrl`]).
     pub const CONTROLLER: u32 = 0x0004;
-    /// Protocol violations (data\[2\], data\[3\]).
+    /// Protocol violations (`data[2]`, `data[3]`).
     pub const PROTOCOL: u32 = 0x0008;
-    /// Transceiver status (data\[4\]).
+    /// Transceiver status (`data[4]`).
     pub const TRANSCEIVER: u32 = 0x0010;
     /// No acknowledge on transmission.
     pub const NO_ACK: u32 = 0x0020;
@@ -34,11 +34,11 @@ pub mod class {
     pub const BUS_ERROR: u32 = 0x0080;
     /// Controller restarted.
     pub const RESTARTED: u32 = 0x0100;
-    /// TX error counter in data\[6\], RX error counter in data\[7\].
+    /// TX error counter in `data[6]`, RX error counter in `data[7]`.
     pub const COUNTERS: u32 = 0x0200;
 }
 
-/// Controller status bits: data\[1\] of a [`class::CONTROLLER`] error frame.
+/// Controller status bits: `data[1]` of a [`class::CONTROLLER`] error frame.
 pub mod ctrl {
     /// The controller's receive buffer overflowed.
     pub const RX_OVERFLOW: u8 = 0x01;

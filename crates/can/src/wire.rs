@@ -24,14 +24,14 @@ pub const IO_UNIT_SA: u8 = 0x80;
 /// EEC1: engine speed.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct Eec1 {
-    /// Engine speed \[rpm\].
+    /// Engine speed (rpm).
     pub engine_rpm: Option<f64>,
 }
 
 /// CCVS1: wheel-based vehicle speed.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct Ccvs1 {
-    /// Wheel-based vehicle speed [km/h].
+    /// Wheel-based vehicle speed (km/h).
     pub speed_kmh: Option<f64>,
 }
 
@@ -47,9 +47,9 @@ pub struct Tc1 {
 pub struct Etc1 {
     /// Shift in process: 0 no, 1 yes.
     pub shift_in_process: Option<u8>,
-    /// Transmission output shaft speed \[rpm\].
+    /// Transmission output shaft speed (rpm).
     pub output_rpm: Option<f64>,
-    /// Transmission input shaft speed \[rpm\].
+    /// Transmission input shaft speed (rpm).
     pub input_rpm: Option<f64>,
 }
 
@@ -67,13 +67,13 @@ pub struct Etc2 {
 /// GBX_SENSORS: shaft speeds, chamber pressure (None: no sensor fitted), clutch position.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct GbxSensors {
-    /// Input shaft speed \[rpm\].
+    /// Input shaft speed (rpm).
     pub input_rpm: Option<f64>,
-    /// Output shaft speed \[rpm\].
+    /// Output shaft speed (rpm).
     pub output_rpm: Option<f64>,
-    /// Brake chamber pressure [kPa, absolute] (None: no sensor fitted).
+    /// Brake chamber pressure (kPa, absolute) (None: no sensor fitted).
     pub chamber_kpa: Option<f64>,
-    /// Clutch position [%] (0 engaged … 100 open).
+    /// Clutch position (%) (0 engaged … 100 open).
     pub clutch_pct: Option<f64>,
 }
 
@@ -129,11 +129,11 @@ impl CsbCmd {
 /// GW_SYNC_STATUS: estimated chamber pressure, mismatch speed, current t_sync.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct SyncStatus {
-    /// Observer estimate of the chamber pressure [kPa, absolute].
+    /// Observer estimate of the chamber pressure (kPa, absolute).
     pub est_chamber_kpa: Option<f64>,
-    /// Mismatch speed with the requested gear's ratios [rad/s] (None in neutral).
+    /// Mismatch speed with the requested gear's ratios (rad/s) (None in neutral).
     pub mismatch_rad_s: Option<f64>,
-    /// The moving sub-algorithm's current t_sync \[ms\].
+    /// The moving sub-algorithm's current t_sync (ms).
     pub sync_time_ms: Option<f64>,
 }
 
@@ -616,35 +616,35 @@ fn clamp_speed(rpm: f64) -> f64 {
 pub enum BenchFrame {
     /// GBX_SENSORS.
     Sensors {
-        /// Sample time \[s\].
+        /// Sample time (s).
         t_s: f64,
-        /// Input shaft speed \[rpm\].
+        /// Input shaft speed (rpm).
         input_rpm: f64,
-        /// Output shaft speed \[rpm\].
+        /// Output shaft speed (rpm).
         output_rpm: f64,
         /// None: no sensor fitted (0xFFFF on the wire).
         pressure_kpa: Option<f64>,
-        /// Clutch position [%] (0 engaged … 100 open).
+        /// Clutch position (%) (0 engaged … 100 open).
         clutch_pct: f64,
     },
     /// GBX_STATUS (neutral, split position).
     Status {
-        /// Frame time \[s\].
+        /// Frame time (s).
         t_s: f64,
         /// High split (even gears) instead of low.
         split_high: bool,
     },
     /// GW_CSB_CMD.
     Cmd {
-        /// Frame time \[s\].
+        /// Frame time (s).
         t_s: f64,
-        /// Commanded duty [%] (100 = load).
+        /// Commanded duty (%) (100 = load).
         duty_pct: f64,
     },
 }
 
 impl BenchFrame {
-    /// Time of the frame \[s\].
+    /// Time of the frame (s).
     pub fn t_s(&self) -> f64 {
         match self {
             BenchFrame::Sensors { t_s, .. }

@@ -10,35 +10,35 @@ use serde::Serialize;
 /// A fitted quantity of the model.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize)]
 pub enum Field {
-    /// Friction loss constant a [N m].
+    /// Friction loss constant a (N m).
     A,
     /// Friction loss linear coefficient b [N m s/rad].
     B,
     /// Brake torque constant c_csb [N m/Pa].
     CCsb,
-    /// Equivalent load cross-section A_load \[m²\].
+    /// Equivalent load cross-section A_load (m²).
     ALoad,
-    /// Equivalent exhaust cross-section A_exh \[m²\].
+    /// Equivalent exhaust cross-section A_exh (m²).
     AExh,
-    /// Valve dead time on switching to load \[s\].
+    /// Valve dead time on switching to load (s).
     DeadLoad,
-    /// Valve dead time on switching to exhaust \[s\].
+    /// Valve dead time on switching to exhaust (s).
     DeadExh,
-    /// Brake preload: gauge pressure below which the brake gives no torque \[Pa\].
+    /// Brake preload: gauge pressure below which the brake gives no torque (Pa).
     PreloadDp,
     /// Quadratic drag coefficient on the countershaft [N m s²/rad²].
     QuadC,
-    /// Pressure sensor lag time constant \[s\].
+    /// Pressure sensor lag time constant (s).
     TauP,
-    /// Speed sensor lag time constant \[s\].
+    /// Speed sensor lag time constant (s).
     TauW,
-    /// Chamber leak cross-section \[m²\].
+    /// Chamber leak cross-section (m²).
     LeakArea,
-    /// Supply pressure offset \[Pa\].
+    /// Supply pressure offset (Pa).
     SupDp,
-    /// Chamber wall heat-exchange time constant \[s\].
+    /// Chamber wall heat-exchange time constant (s).
     ThermalTau,
-    /// Load torque on the output shaft [N m].
+    /// Load torque on the output shaft (N m).
     OutTorque,
     /// Relative drift of a over the recording.
     DriftA,

@@ -12,13 +12,13 @@ use serde::Serialize;
 /// Sensor noise (standard deviations) estimated from the recording itself.
 #[derive(Debug, Clone, Copy, Serialize)]
 pub struct Noise {
-    /// Input shaft speed [rad/s].
+    /// Input shaft speed (rad/s).
     pub w_is: f64,
-    /// Chamber pressure \[Pa\], when a sensor is fitted.
+    /// Chamber pressure (Pa), when a sensor is fitted.
     pub p: Option<f64>,
-    /// Output shaft speed [rad/s], when the output shaft turns.
+    /// Output shaft speed (rad/s), when the output shaft turns.
     pub w_os: Option<f64>,
-    /// Standard deviation of the sampling instant around the frame's time stamp \[s\] (estimated from the
+    /// Standard deviation of the sampling instant around the frame's time stamp (s) (estimated from the
     /// nominal model's residuals, see [`estimate_jitter`]; 0 before). A sample taken δ late reads
     /// y + ẏ·δ: on a fast transient that is far above the sensor noise, so every residual is weighted
     /// with its own standard deviation √(σ² + σ_j² ẏ²).
@@ -203,13 +203,13 @@ pub struct Ctx<'a> {
 /// stretches together say about a slow deceleration).
 #[derive(Debug, Clone, Copy)]
 pub struct OutputLine {
-    /// Reference time of the line \[s\].
+    /// Reference time of the line (s).
     pub t_ref: f64,
     /// Number of samples, Σ w_os and Σ (t − t_ref) over them.
     pub n: usize,
-    /// Σ w_os [rad/s].
+    /// Σ w_os (rad/s).
     pub sum_w: f64,
-    /// Σ (t − t_ref) \[s\].
+    /// Σ (t − t_ref) (s).
     pub sum_dt: f64,
 }
 

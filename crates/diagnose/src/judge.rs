@@ -54,9 +54,9 @@ const FORWARD_POOL: usize = 5;
 pub struct Heldout {
     /// RMS of the noise-normalised residual of all signals (1 = sensor noise).
     pub rmse: f64,
-    /// RMS of the input shaft speed residual \[rpm\].
+    /// RMS of the input shaft speed residual (rpm).
     pub rmse_speed_rpm: f64,
-    /// RMS of the chamber pressure residual \[kPa\], with a sensor.
+    /// RMS of the chamber pressure residual (kPa), with a sensor.
     pub rmse_pressure_kpa: Option<f64>,
     /// Fit % of the input shaft speed, 100 (1 − ‖y − ŷ‖ / ‖y − ȳ‖).
     pub fit_percent_speed: f64,
@@ -124,13 +124,13 @@ pub struct NamedEffect {
     pub heldout_rmse_before: f64,
     /// Held-out normalised RMS with the effect.
     pub heldout_rmse_after: f64,
-    /// Held-out input shaft speed RMS without the effect \[rpm\].
+    /// Held-out input shaft speed RMS without the effect (rpm).
     pub heldout_rmse_speed_rpm_before: f64,
-    /// Held-out input shaft speed RMS with the effect \[rpm\].
+    /// Held-out input shaft speed RMS with the effect (rpm).
     pub heldout_rmse_speed_rpm_after: f64,
-    /// Held-out chamber pressure RMS without the effect \[kPa\], with a sensor.
+    /// Held-out chamber pressure RMS without the effect (kPa), with a sensor.
     pub heldout_rmse_pressure_kpa_before: Option<f64>,
-    /// Held-out chamber pressure RMS with the effect \[kPa\], with a sensor.
+    /// Held-out chamber pressure RMS with the effect (kPa), with a sensor.
     pub heldout_rmse_pressure_kpa_after: Option<f64>,
     /// Held-out fit % of the input shaft speed without the effect.
     pub fit_percent_before: f64,
@@ -236,7 +236,7 @@ pub struct Diagnosis {
     pub train_segments: usize,
     /// Stretches held out for judging.
     pub heldout_segments: usize,
-    /// Wall-clock time of the diagnosis \[s\].
+    /// Wall-clock time of the diagnosis (s).
     pub seconds: f64,
     /// The final model's parameters (nominal and effects), for `--write-params`.
     #[serde(skip)]

@@ -7,15 +7,15 @@ use dogsync_physics::params::rpm_to_rad_s;
 /// A recording: 10 ms sensor samples and the commanded duty, times relative to the first frame.
 #[derive(Debug, Clone, Default)]
 pub struct Recording {
-    /// Sensor frame times \[s\].
+    /// Sensor frame times (s).
     pub t: Vec<f64>,
-    /// Input shaft speed [rad/s].
+    /// Input shaft speed (rad/s).
     pub w_is: Vec<f64>,
-    /// Output shaft speed [rad/s].
+    /// Output shaft speed (rad/s).
     pub w_os: Vec<f64>,
     /// Chamber pressure [Pa, absolute]; None when no sensor was fitted (0xFFFF throughout).
     pub p: Option<Vec<f64>>,
-    /// Clutch position [%] (100 = fully open).
+    /// Clutch position (%) (100 = fully open).
     pub clutch_pct: Vec<f64>,
     /// Commanded solenoid duty changes (time, duty 0…1), first entry at or before the first sample.
     pub cmd: Vec<(f64, f64)>,
@@ -23,7 +23,7 @@ pub struct Recording {
     pub split_high: Option<bool>,
     /// Sequencer state per sample from GBX_STATUS (current gear, shift phase), when present.
     pub status: Option<Vec<(i16, u8)>>,
-    /// Absolute time of the first frame \[s\] (log time base).
+    /// Absolute time of the first frame (s) (log time base).
     pub t0_abs: f64,
 }
 

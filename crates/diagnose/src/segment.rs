@@ -72,7 +72,7 @@ const MIN_LEN_SYNC: usize = 15;
 const PERIOD_S: f64 = 0.01;
 /// Kept standstill after the input shaft stopped.
 const STANDSTILL_KEEP_S: f64 = 0.5;
-/// Input shaft speed regarded as standstill [rad/s].
+/// Input shaft speed regarded as standstill (rad/s).
 pub const STANDSTILL_RAD_S: f64 = 1.0;
 /// Shift phase "dog moving" in GBX_STATUS; a synchronization is modelled up to face contact after it.
 const PHASE_DOG_MOVING: u8 = 5;

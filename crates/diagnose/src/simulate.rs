@@ -13,15 +13,15 @@ use serde::Serialize;
 /// Model parameters: the nominal ones (identified) and the extensions (0 = absent).
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct ModelParams {
-    /// Friction loss constant a [N m] (eq 37).
+    /// Friction loss constant a (N m) (eq 37).
     pub a: f64,
     /// Friction loss linear coefficient b [N m s/rad] (eq 37).
     pub b: f64,
     /// Brake torque constant c_csb [N m/Pa] (eq 38).
     pub c_csb: f64,
-    /// Effective load cross-section \[m²\] (eq 40).
+    /// Effective load cross-section (m²) (eq 40).
     pub a_load: f64,
-    /// Effective exhaust cross-section \[m²\] (eq 40).
+    /// Effective exhaust cross-section (m²) (eq 40).
     pub a_exh: f64,
     /// valve_dead_time.load_s
     pub dead_load_s: f64,
@@ -78,7 +78,7 @@ impl ModelParams {
 /// Known constants of the bench (inertias, ratio, chamber), not identified.
 #[derive(Debug, Clone)]
 pub struct ModelConsts {
-    /// J_cs,red [kg m²].
+    /// J_cs,red (kg m²).
     pub j: f64,
     /// Split ratio of the selected split position.
     pub i_sp: f64,
@@ -154,15 +154,15 @@ impl ModelConsts {
 /// Simulated measured signals at the segment's sample times.
 #[derive(Debug, Clone, Default)]
 pub struct SimOut {
-    /// Input shaft speed as the sensor reports it [rad/s].
+    /// Input shaft speed as the sensor reports it (rad/s).
     pub w_is: Vec<f64>,
     /// Sensitivity of `w_is` to the initial countershaft speed.
     pub g_w0: Vec<f64>,
-    /// Chamber pressure as the sensor reports it \[Pa\].
+    /// Chamber pressure as the sensor reports it (Pa).
     pub p: Vec<f64>,
-    /// True chamber pressure \[Pa\].
+    /// True chamber pressure (Pa).
     pub p_true: Vec<f64>,
-    /// Output shaft speed as the sensor reports it [rad/s].
+    /// Output shaft speed as the sensor reports it (rad/s).
     pub w_os: Vec<f64>,
 }
 

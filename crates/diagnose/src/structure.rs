@@ -23,7 +23,7 @@ use std::collections::BTreeMap;
 pub const RIPPLE_ORDERS: [f64; 3] = [1.0, 2.0, 3.0];
 /// Reference orders of the ripple probe: at least 0.4 from every tested order.
 pub const RIPPLE_REFERENCE_ORDERS: [f64; 10] = [0.4, 0.6, 1.4, 1.6, 2.4, 2.6, 3.4, 3.6, 4.4, 4.6];
-/// Countershaft speed below which the ripple's small-signal speed signature no longer holds [rad/s].
+/// Countershaft speed below which the ripple's small-signal speed signature no longer holds (rad/s).
 const RIPPLE_MIN_RAD_S: f64 = 3.0;
 /// Breakaway speed scales of the stick-slip probe (countershaft, rad/s).
 pub const STICK_SCALES: [f64; 3] = [1.5, 2.5, 4.0];
@@ -310,7 +310,7 @@ pub fn ripple_probe(
 }
 
 /// The speed lost to an extra friction `bump(ω_cs)` [per N m of magnitude] up to every sample of a segment
-/// along the model's trajectory `w_model` (input shaft, rad/s): the input-shaft speed [rad/s] per N m, never
+/// along the model's trajectory `w_model` (input shaft, rad/s): the input-shaft speed (rad/s) per N m, never
 /// more than the model's speed (friction stops a shaft, it does not reverse it), divided by the samples'
 /// standard deviations.
 fn friction_column(

@@ -11,7 +11,7 @@ use crate::pneumatics::dpdt;
 use std::cell::RefCell;
 use std::rc::Rc;
 
-/// Table spacing of the master curves [s].
+/// Table spacing of the master curves (s).
 const DT_TAB: f64 = 2e-5;
 /// RK4 sub-steps per table cell.
 const SUB: usize = 4;
@@ -20,9 +20,9 @@ const SUB: usize = 4;
 #[derive(Debug, Clone)]
 pub struct Curve {
     dt: f64,
-    /// Pressure [Pa].
+    /// Pressure (Pa).
     p: Vec<f64>,
-    /// max(p − p_amb, 0) [Pa].
+    /// max(p − p_amb, 0) (Pa).
     e: Vec<f64>,
     /// ∫ e dt [Pa s] from the start of the table.
     i: Vec<f64>,
@@ -83,7 +83,7 @@ impl Curve {
         }
     }
 
-    /// Duration of the tabulated part \[s\]; after it the pressure is constant.
+    /// Duration of the tabulated part (s); after it the pressure is constant.
     pub fn duration(&self) -> f64 {
         (self.p.len() - 1) as f64 * self.dt
     }

@@ -22,7 +22,7 @@ pub enum EffectError {
     SupplyOffset {
         /// The parameter's dotted path.
         key: String,
-        /// The rejected value \[Pa\].
+        /// The rejected value (Pa).
         value: f64,
     },
 }
@@ -31,16 +31,16 @@ pub enum EffectError {
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct ValveDeadTime {
-    /// Delay of a switch to load \[s\].
+    /// Delay of a switch to load (s).
     pub load_s: f64,
-    /// Delay of a switch to exhaust \[s\].
+    /// Delay of a switch to exhaust (s).
     pub exhaust_s: f64,
 }
 /// A pressure offset.
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct DpPa {
-    /// The offset \[Pa\].
+    /// The offset (Pa).
     pub dp_pa: f64,
 }
 /// A quadratic drag on the countershaft.
@@ -54,21 +54,21 @@ pub struct QuadraticDrag {
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct Tau {
-    /// The time constant \[s\].
+    /// The time constant (s).
     pub tau_s: f64,
 }
 /// A chamber leak.
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct Leak {
-    /// Leak cross-section \[m²\].
+    /// Leak cross-section (m²).
     pub area_m2: f64,
 }
 /// A constant load torque.
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct Torque {
-    /// The torque [N m].
+    /// The torque (N m).
     pub torque_nm: f64,
 }
 
@@ -76,7 +76,7 @@ pub struct Torque {
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct Ripple {
-    /// Ripple amplitude [N m].
+    /// Ripple amplitude (N m).
     pub amplitude_nm: f64,
     /// Ripple periods per countershaft revolution.
     pub per_rev: f64,

@@ -48,9 +48,9 @@ pub enum EngagementStatsError {
 pub struct Class {
     /// Gear number.
     pub gear: u8,
-    /// Lower end of the mismatch speed class at face contact [rad/s].
+    /// Lower end of the mismatch speed class at face contact (rad/s).
     pub lo_rad_s: f64,
-    /// Upper end of the class [rad/s].
+    /// Upper end of the class (rad/s).
     pub hi_rad_s: f64,
     /// Shifts in the class, N.
     pub trials: u32,
@@ -252,9 +252,9 @@ impl StatsOptions {
 pub struct ClassResult {
     /// Gear number.
     pub gear: u8,
-    /// Lower end of the class [rad/s].
+    /// Lower end of the class (rad/s).
     pub lo_rad_s: f64,
-    /// Upper end of the class [rad/s].
+    /// Upper end of the class (rad/s).
     pub hi_rad_s: f64,
     /// Shifts in the class, N.
     pub trials: u32,

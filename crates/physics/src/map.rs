@@ -21,19 +21,19 @@ pub enum MapError {
     /// The Δω grid starts below −ω2 [rad/s]: the input shaft would turn backwards (eq 48).
     #[error("grid dw starts at {lo} rad/s, below -w2 = {min} rad/s: the input shaft cannot turn backwards (eq 48)")]
     BackwardsInput {
-        /// First Δω of the grid [rad/s].
+        /// First Δω of the grid (rad/s).
         lo: f64,
-        /// −ω2 [rad/s].
+        /// −ω2 (rad/s).
         min: f64,
     },
     /// A pressure grid end lies outside [lo, hi] Pa (half ambient to twice supply).
     #[error("grid p: pressures must lie within [{lo}, {hi}] Pa, found {found} Pa")]
     BadPressure {
-        /// Lower bound \[Pa\].
+        /// Lower bound (Pa).
         lo: f64,
-        /// Upper bound \[Pa\].
+        /// Upper bound (Pa).
         hi: f64,
-        /// The offending grid end \[Pa\].
+        /// The offending grid end (Pa).
         found: f64,
     },
     /// A quantity is not finite or outside its physical range.
@@ -48,10 +48,10 @@ pub enum MapError {
     },
 }
 
-/// Largest mismatch speed |Δω| taken [rad/s] (≈ 9 550 rpm between the dog rings; a truck input
+/// Largest mismatch speed |Δω| taken (rad/s) (≈ 9 550 rpm between the dog rings; a truck input
 /// shaft turns below 3 000 rpm).
 pub const DW_LIMIT_RAD_S: f64 = 1000.0;
-/// Largest input shaft speed after the shift ω_is,4 taken \[rpm\].
+/// Largest input shaft speed after the shift ω_is,4 taken (rpm).
 pub const W_IS4_LIMIT_RPM: f64 = 10_000.0;
 
 /// Check a mismatch speed and an input shaft speed against the physical ranges.
@@ -140,11 +140,11 @@ pub struct MapSpec {
     pub gear: Gear,
     /// Output side: bench or vehicle (sets J2).
     pub rig: Rig,
-    /// Input shaft speed after the shift, ω_is,4 \[rpm\] (sets ω2 = ω_is,4/(i_sp i_ma), eq 46).
+    /// Input shaft speed after the shift, ω_is,4 (rpm) (sets ω2 = ω_is,4/(i_sp i_ma), eq 46).
     pub w_is4_rpm: f64,
     /// Where each simulation starts: t0 (dog starts moving) or t1 (face contact).
     pub start: Start,
-    /// Grid of the initial mismatch speed Δω [rad/s] (eq 47).
+    /// Grid of the initial mismatch speed Δω (rad/s) (eq 47).
     pub dw: Grid,
     /// Grid of the initial chamber pressure p [Pa, absolute].
     pub p: Grid,
@@ -184,7 +184,7 @@ impl MapSpec {
 /// A computed map: `prob[ip * dw.len() + idw]`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Map {
-    /// The Δω grid points [rad/s].
+    /// The Δω grid points (rad/s).
     pub dw_rad_s: Vec<f64>,
     /// The pressure grid points [Pa, absolute].
     pub p_pa: Vec<f64>,

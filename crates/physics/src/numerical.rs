@@ -27,25 +27,25 @@ use std::f64::consts::PI;
 /// Errors of case validation.
 #[derive(Debug, thiserror::Error, PartialEq)]
 pub enum NumericalError {
-    /// The initial Δω [rad/s] is below −ω2: the input shaft would turn backwards (eq 48).
+    /// The initial Δω (rad/s) is below −ω2: the input shaft would turn backwards (eq 48).
     #[error("initial mismatch speed {dw0} rad/s is below -w2 = {min} rad/s: the input shaft cannot turn backwards (eq 48)")]
     BackwardsInput {
-        /// Initial mismatch speed [rad/s].
+        /// Initial mismatch speed (rad/s).
         dw0: f64,
-        /// −ω2 [rad/s].
+        /// −ω2 (rad/s).
         min: f64,
     },
-    /// ω2 [rad/s] is negative or not finite.
+    /// ω2 (rad/s) is negative or not finite.
     #[error("output side speed w2 = {0} rad/s must be finite and >= 0")]
     BadW2(f64),
-    /// The initial chamber pressure \[Pa\] is outside [lo, hi].
+    /// The initial chamber pressure (Pa) is outside [lo, hi].
     #[error("initial chamber pressure {p0} Pa must be within [{lo}, {hi}] Pa")]
     BadPressure {
-        /// Initial pressure \[Pa\].
+        /// Initial pressure (Pa).
         p0: f64,
-        /// Lower bound \[Pa\].
+        /// Lower bound (Pa).
         lo: f64,
-        /// Upper bound \[Pa\].
+        /// Upper bound (Pa).
         hi: f64,
     },
     /// Duty step `index` is malformed (time order, duty outside [0, 1]).
@@ -140,7 +140,7 @@ pub struct Options {
     pub t_end_s: f64,
     /// Emulate the sigmoid sgn's creep of stuck faces and of a held gear wheel (eq 58).
     pub creep: bool,
-    /// Largest step between events \[s\] (the steps are exact integrals; this bounds event detection).
+    /// Largest step between events (s) (the steps are exact integrals; this bounds event detection).
     pub step_s: f64,
 }
 
@@ -268,9 +268,9 @@ pub struct Outcome {
     pub t_stop_s: f64,
     /// Why the simulation stopped.
     pub stop: Stop,
-    /// Gear wheel speed ω1 at the stop [rad/s].
+    /// Gear wheel speed ω1 at the stop (rad/s).
     pub w1_end_rad_s: f64,
-    /// Sliding dog speed ω2 at the stop [rad/s].
+    /// Sliding dog speed ω2 at the stop (rad/s).
     pub w2_end_rad_s: f64,
     /// Chamber pressure at the stop [Pa, absolute].
     pub p_end_pa: f64,
@@ -281,11 +281,11 @@ pub struct Outcome {
 /// Time series of one simulation (times from t0).
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
 pub struct Trace {
-    /// Sample times from t0 \[s\].
+    /// Sample times from t0 (s).
     pub t_s: Vec<f64>,
-    /// Gear wheel speed ω1 [rad/s].
+    /// Gear wheel speed ω1 (rad/s).
     pub w1_rad_s: Vec<f64>,
-    /// Sliding dog speed ω2 [rad/s].
+    /// Sliding dog speed ω2 (rad/s).
     pub w2_rad_s: Vec<f64>,
     /// Chamber pressure p [Pa, absolute].
     pub p_pa: Vec<f64>,

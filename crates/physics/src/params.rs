@@ -34,19 +34,19 @@ pub enum ParamsError {
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct Dog {
-    /// Tooth face chamfer angle α_f \[rad\].
+    /// Tooth face chamfer angle α_f (rad).
     pub alpha_f_rad: f64,
-    /// Shift actuator force F_act \[N\].
+    /// Shift actuator force F_act (N).
     pub f_act_n: f64,
-    /// Backlash angle Φ \[rad\].
+    /// Backlash angle Φ (rad).
     pub phi_backlash_rad: f64,
-    /// Reduced sliding dog mass m2 \[kg\].
+    /// Reduced sliding dog mass m2 (kg).
     pub m2_kg: f64,
     /// Face friction coefficient μ_f.
     pub mu_f: f64,
-    /// Face friction radius r_f \[m\].
+    /// Face friction radius r_f (m).
     pub r_f_m: f64,
-    /// Axial dog speed at face contact v1 [m/s].
+    /// Axial dog speed at face contact v1 (m/s).
     pub v1_m_s: f64,
     /// Number of dog teeth z.
     pub z_teeth: u32,
@@ -54,7 +54,7 @@ pub struct Dog {
     pub d_f_ns_m: f64,
     /// Face contact stiffness k_f [N/m] (eq 35).
     pub k_f_n_m: f64,
-    /// Dog free-fly time to face contact, t1 − t0 \[s\] (eq 32–33).
+    /// Dog free-fly time to face contact, t1 − t0 (s) (eq 32–33).
     pub t_fly_s: f64,
 }
 
@@ -62,27 +62,27 @@ pub struct Dog {
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct Inertia {
-    /// Clutch disc J_cl [kg m²].
+    /// Clutch disc J_cl (kg m²).
     pub j_cl_kgm2: f64,
-    /// Countershaft J_cs [kg m²].
+    /// Countershaft J_cs (kg m²).
     pub j_cs_kgm2: f64,
-    /// Drive shaft J_ds [kg m²], one of two.
+    /// Drive shaft J_ds (kg m²), one of two.
     pub j_ds_kgm2: f64,
-    /// Input shaft J_is [kg m²].
+    /// Input shaft J_is (kg m²).
     pub j_is_kgm2: f64,
-    /// Main shaft J_ms [kg m²].
+    /// Main shaft J_ms (kg m²).
     pub j_ms_kgm2: f64,
-    /// Output shaft J_os [kg m²].
+    /// Output shaft J_os (kg m²).
     pub j_os_kgm2: f64,
-    /// Propeller shaft J_ps [kg m²].
+    /// Propeller shaft J_ps (kg m²).
     pub j_ps_kgm2: f64,
-    /// Wheel J_wh [kg m²], one of two.
+    /// Wheel J_wh (kg m²), one of two.
     pub j_wh_kgm2: f64,
-    /// Output side inertia on the test bench, J2 [kg m²].
+    /// Output side inertia on the test bench, J2 (kg m²).
     pub j2_bench_kgm2: f64,
-    /// Vehicle mass m_veh \[kg\].
+    /// Vehicle mass m_veh (kg).
     pub m_veh_kg: f64,
-    /// Wheel radius r_wh \[m\].
+    /// Wheel radius r_wh (m).
     pub r_wh_m: f64,
     /// Final drive ratio i_fd.
     pub i_fd: f64,
@@ -100,13 +100,13 @@ pub struct Pneumatics {
     pub p_sup_pa: f64,
     /// Specific gas constant R [J/(kg K)].
     pub r_gas_j_kgk: f64,
-    /// Supply temperature T_sup \[K\].
+    /// Supply temperature T_sup (K).
     pub t_sup_k: f64,
-    /// Brake chamber volume V_csb \[m³\].
+    /// Brake chamber volume V_csb (m³).
     pub v_csb_m3: f64,
-    /// Equivalent load orifice cross-section A_load \[m²\] (eq 41).
+    /// Equivalent load orifice cross-section A_load (m²) (eq 41).
     pub a_load_m2: f64,
-    /// Equivalent exhaust orifice cross-section A_exh \[m²\] (eq 42).
+    /// Equivalent exhaust orifice cross-section A_exh (m²) (eq 42).
     pub a_exh_m2: f64,
 }
 
@@ -114,7 +114,7 @@ pub struct Pneumatics {
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct Losses {
-    /// Friction loss constant a [N m] (eq 37).
+    /// Friction loss constant a (N m) (eq 37).
     pub a_nm: f64,
     /// Friction loss linear coefficient b [N m s/rad] (eq 37).
     pub b_nms_rad: f64,
@@ -142,7 +142,7 @@ pub struct Stats {
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct Engine {
-    /// Engine low idle speed \[rpm\].
+    /// Engine low idle speed (rpm).
     pub idle_rpm: f64,
 }
 

@@ -13,9 +13,9 @@ use std::f64::consts::PI;
 pub struct RefOutcome {
     /// Engagement probability (eq 24, 45).
     pub p_engage: f64,
-    /// Relative turning after face contact \[rad\] (eq 45).
+    /// Relative turning after face contact (rad) (eq 45).
     pub dphi_max_rad: f64,
-    /// Mismatch speed at face contact t1 [rad/s].
+    /// Mismatch speed at face contact t1 (rad/s).
     pub dw1_rad_s: f64,
     /// Chamber pressure at face contact t1 [Pa, absolute].
     pub p1_pa: f64,

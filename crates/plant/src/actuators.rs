@@ -7,7 +7,7 @@
 pub struct Actuator {
     pub pos: f64,
     pub target: f64,
-    /// Time for the stroke `span` [s].
+    /// Time for the stroke `span` (s).
     pub t_full_s: f64,
     pub span: f64,
 }
@@ -43,7 +43,7 @@ impl Actuator {
     pub fn moving(&self) -> bool {
         !self.done()
     }
-    /// Time left to reach the target [s].
+    /// Time left to reach the target (s).
     pub fn remaining_s(&self) -> f64 {
         (self.target - self.pos).abs() * self.t_full_s / self.span
     }

@@ -59,7 +59,7 @@ pub enum BenchError {
     /// A frame could not be encoded.
     #[error("cannot encode bench frame at t = {t_s} s")]
     Encode {
-        /// Session time of the frame \[s\].
+        /// Session time of the frame (s).
         t_s: f64,
         /// Why the codec refused it.
         #[source]
@@ -68,7 +68,7 @@ pub enum BenchError {
     /// A frame's session time is negative or not finite.
     #[error("cannot encode bench frame at t = {t_s} s: negative time stamp")]
     TimeStamp {
-        /// Session time of the frame \[s\].
+        /// Session time of the frame (s).
         t_s: f64,
     },
 }
@@ -142,15 +142,15 @@ impl Default for Sensors {
 #[derive(Debug, Clone, Default, Serialize, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields, default)]
 pub struct Truth {
-    /// True friction loss constant a [N m].
+    /// True friction loss constant a (N m).
     pub a_nm: Option<f64>,
     /// True friction loss linear coefficient b [N m s/rad].
     pub b_nms_rad: Option<f64>,
     /// True brake torque constant c_csb [N m/Pa].
     pub c_csb_nm_pa: Option<f64>,
-    /// True equivalent load cross-section A_load \[m²\].
+    /// True equivalent load cross-section A_load (m²).
     pub a_load_m2: Option<f64>,
-    /// True equivalent exhaust cross-section A_exh \[m²\].
+    /// True equivalent exhaust cross-section A_exh (m²).
     pub a_exh_m2: Option<f64>,
 }
 

@@ -11,7 +11,7 @@ use dogsync_physics::params::{Gear, Params, Rig};
 /// What happened at one face contact.
 #[derive(Debug, Clone, PartialEq, serde::Serialize)]
 pub struct Contact {
-    /// Time of face contact t1 \[s\] (plant clock).
+    /// Time of face contact t1 (s) (plant clock).
     pub t1_s: f64,
     /// Attempt number of this shift (1 = first).
     pub attempt: u32,
@@ -25,21 +25,21 @@ pub struct Contact {
     pub p_engage: f64,
     /// Random initial relative position ξ and the turning it requires (eq 19–21).
     pub xi_rad: f64,
-    /// Turning ξ requires before the teeth enter the slots \[rad\] (eq 21).
+    /// Turning ξ requires before the teeth enter the slots (rad) (eq 21).
     pub dphi_req_rad: f64,
-    /// Largest relative turning after contact \[rad\] (eq 45).
+    /// Largest relative turning after contact (rad) (eq 45).
     pub dphi_max_rad: f64,
     /// Engaged (teeth entered the slots) or permanent tooth-on-tooth.
     pub engaged: bool,
-    /// Time from contact to engagement (or to the end of the contact simulation) \[s\].
+    /// Time from contact to engagement (or to the end of the contact simulation) (s).
     pub t_phase_s: f64,
     /// Mismatch at engagement Δω3 (0 for tooth-on-tooth).
     pub dw3_rad_s: f64,
-    /// Post-engagement torsional peak (eq 1) [N m].
+    /// Post-engagement torsional peak (eq 1) (N m).
     pub torsional_peak_nm: f64,
     /// Speeds at the end of the contact phase (reduced to the gear wheel).
     pub w1_end_rad_s: f64,
-    /// Sliding dog speed at the end of the contact phase [rad/s].
+    /// Sliding dog speed at the end of the contact phase (rad/s).
     pub w2_end_rad_s: f64,
     /// Chamber pressure at the end of the contact phase [Pa, absolute].
     pub p_end_pa: f64,

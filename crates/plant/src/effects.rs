@@ -12,7 +12,7 @@ use super::bench::HiddenEffects;
 use dogsync_physics::params::Pneumatics;
 use dogsync_physics::pneumatics::psi;
 
-/// Sub-step of the effect integration [s].
+/// Sub-step of the effect integration (s).
 const H_MAX_S: f64 = 1e-4;
 
 /// The effects resolved to numbers (0 = absent).
@@ -57,7 +57,7 @@ impl Fx {
 /// Loss and brake constants of the input side, reduced to the countershaft.
 #[derive(Debug, Clone, Copy)]
 pub struct InputSide {
-    /// J_cs,red of the split in use [kg m²].
+    /// J_cs,red of the split in use (kg m²).
     pub j: f64,
     pub a_nm: f64,
     pub b_nms_rad: f64,
@@ -69,13 +69,13 @@ pub struct InputSide {
 pub struct FxState {
     /// Valve position changes as the valve sees them: (time, duty), time ordered.
     valve: Vec<(f64, f64)>,
-    /// Chamber gas temperature [K] (thermal chamber).
+    /// Chamber gas temperature (K) (thermal chamber).
     pub temp_k: f64,
-    /// Sensor-side lag states: pressure [Pa], countershaft speed [rad/s], output shaft speed [rad/s].
+    /// Sensor-side lag states: pressure (Pa), countershaft speed (rad/s), output shaft speed (rad/s).
     pub p_meas: f64,
     pub wcs_meas: f64,
     pub wos_meas: f64,
-    /// Countershaft angle [rad] (ripple).
+    /// Countershaft angle (rad) (ripple).
     pub theta: f64,
 }
 

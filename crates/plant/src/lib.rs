@@ -73,9 +73,9 @@ pub enum PlantError {
 #[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct SensorNoise {
-    /// Standard deviation on the input and output shaft speed sensors \[rpm\].
+    /// Standard deviation on the input and output shaft speed sensors (rpm).
     pub speed_noise_rpm: f64,
-    /// Standard deviation on the chamber pressure sensor \[kPa\].
+    /// Standard deviation on the chamber pressure sensor (kPa).
     pub pressure_noise_kpa: f64,
 }
 
@@ -87,21 +87,21 @@ pub struct PlantConfig {
     pub rig: Rig,
     /// Torsional stiffness of the driveline at the dog for eq 1 [N m/rad] (assumed, not in the thesis).
     pub torsional_stiffness_nm_rad: f64,
-    /// Main clutch opening time \[s\].
+    /// Main clutch opening time (s).
     pub clutch_open_s: f64,
-    /// Main clutch closing time \[s\].
+    /// Main clutch closing time (s).
     pub clutch_close_s: f64,
-    /// Main shift stroke from a gear to neutral \[s\].
+    /// Main shift stroke from a gear to neutral (s).
     pub main_to_neutral_s: f64,
     /// Full split / range stroke (thesis: 0.2 s / 0.4 s).
     pub split_s: f64,
-    /// Full range stroke \[s\].
+    /// Full range stroke (s).
     pub range_s: f64,
     /// Dog stroke after engagement until the gear counts as engaged.
     pub stroke_after_engage_s: f64,
     /// Time after contact until a permanent tooth-on-tooth is reported, and the retract time.
     pub tot_detect_s: f64,
-    /// Dog retract time after a tooth-on-tooth \[s\].
+    /// Dog retract time after a tooth-on-tooth (s).
     pub dog_retract_s: f64,
     /// Attempts per shift before the sequencer gives up (stays in tooth-on-tooth).
     pub max_attempts: u32,
@@ -113,9 +113,9 @@ pub struct PlantConfig {
     /// (0: the vehicle keeps its speed, as in `sim`). The engine then runs at the input shaft speed,
     /// at least low idle (the clutch slips below it).
     pub drive_accel_m_s2: f64,
-    /// Driving stops accelerating when the engine reaches this speed in the engaged gear \[rpm\].
+    /// Driving stops accelerating when the engine reaches this speed in the engaged gear (rpm).
     pub drive_max_engine_rpm: f64,
-    /// Torque capacity of the fully closed clutch [N m]. While it closes in neutral, the slipping
+    /// Torque capacity of the fully closed clutch (N m). While it closes in neutral, the slipping
     /// clutch drags the input side towards the engine's low idle with a torque growing linearly
     /// over the closing stroke (plant model, not in the thesis), instead of a jump to idle.
     pub clutch_torque_nm: f64,
@@ -240,11 +240,11 @@ pub struct PlantInputs {
 /// Sensor and status outputs (the GBX_SENSORS / GBX_STATUS signals, in SI units).
 #[derive(Debug, Clone, PartialEq, Default)]
 pub struct PlantOutputs {
-    /// Plant time \[s\].
+    /// Plant time (s).
     pub t_s: f64,
-    /// Input shaft speed [rad/s].
+    /// Input shaft speed (rad/s).
     pub w_is_rad_s: f64,
-    /// Output shaft speed [rad/s].
+    /// Output shaft speed (rad/s).
     pub w_os_rad_s: f64,
     /// Chamber pressure (absolute) if a sensor is fitted.
     pub p_sensor_pa: Option<f64>,
@@ -281,14 +281,14 @@ pub enum Initial {
     Neutral {
         /// The gear whose split/range positions are set.
         gear_positions: u8,
-        /// Output shaft speed [rad/s].
+        /// Output shaft speed (rad/s).
         w_os_rad_s: f64,
     },
     /// Driving in `gear` with the clutch engaged at output shaft speed `w_os_rad_s`.
     InGear {
         /// The gear engaged.
         gear: u8,
-        /// Output shaft speed [rad/s].
+        /// Output shaft speed (rad/s).
         w_os_rad_s: f64,
     },
 }
@@ -316,7 +316,7 @@ pub struct Plant {
     cfg: PlantConfig,
     rng: Rng,
     opts: Options,
-    /// Time of the last step [s].
+    /// Time of the last step (s).
     t: Option<f64>,
     // driveline state
     w_cs: f64,

@@ -41,7 +41,7 @@ impl Gradient {
             self.max_abs = self.max_abs.max(g.abs());
         }
     }
-    /// d(Δω)/dt over the ring [rad/s²].
+    /// d(Δω)/dt over the ring (rad/s²).
     fn slope(&self) -> Option<f64> {
         if self.n < 2 {
             return None;
@@ -136,7 +136,7 @@ impl Policy for GradientPolicy {
 pub struct LeadTimePolicy {
     grad: Gradient,
     released: bool,
-    /// Learned lead time per gear and sub-algorithm [s].
+    /// Learned lead time per gear and sub-algorithm (s).
     tau_s: [[f64; 2]; 16],
     gear: usize,
     mode: usize,

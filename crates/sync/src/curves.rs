@@ -20,18 +20,18 @@ use std::sync::atomic::{AtomicUsize, Ordering};
 pub struct CurveSettings {
     /// Pressure levels of the not-moving border and of the moving zone's slices (thesis: 51).
     pub n_p: usize,
-    /// Bisection tolerance on Δω [rad/s] (thesis: 1/2¹² of the 1 rad/s start step).
+    /// Bisection tolerance on Δω (rad/s) (thesis: 1/2¹² of the 1 rad/s start step).
     pub dw_tol: f64,
-    /// Width of the synchronized state, not moving (59) / moving (60) [rad/s] (thesis: 2 / 3).
+    /// Width of the synchronized state, not moving (59) / moving (60) (rad/s) (thesis: 2 / 3).
     pub window_not_moving: f64,
-    /// Width of the moving synchronized state (60) [rad/s] (thesis: 3).
+    /// Width of the moving synchronized state (60) (rad/s) (thesis: 3).
     pub window_moving: f64,
-    /// Input shaft speeds after engagement \[rpm\] at the lower edges of the moving windows; the first
+    /// Input shaft speeds after engagement (rpm) at the lower edges of the moving windows; the first
     /// is half of the engine low idle (the selector (80)), filled in automatically when empty.
     pub moving_rpm: Vec<f64>,
-    /// Step of the synchronization time curve [rad/s] and its end (thesis: 25 and 200).
+    /// Step of the synchronization time curve (rad/s) and its end (thesis: 25 and 200).
     pub t_sync_step: f64,
-    /// Last Δω of the synchronization time curve [rad/s] (thesis: 200).
+    /// Last Δω of the synchronization time curve (rad/s) (thesis: 200).
     pub t_sync_end: f64,
 }
 
@@ -511,7 +511,7 @@ pub fn moving(
     })
 }
 
-/// Time from the start of loading at (Δω, p_amb) until the limit curve is crossed [s].
+/// Time from the start of loading at (Δω, p_amb) until the limit curve is crossed (s).
 fn time_to_limit(o: &Oracle, c: &Curve, dw0: f64) -> f64 {
     let h = 1e-3;
     let (mut d, mut q) = (dw0, o.p.pneumatics.p_amb_pa);

@@ -14,7 +14,7 @@ pub const LUT_FORMAT_VERSION: u32 = 1;
 /// A polyline on the (Δω, p) plane, in plotting order.
 #[derive(Debug, Clone, Default, Serialize, Deserialize, PartialEq)]
 pub struct Polyline {
-    /// Mismatch speeds Δω of the points [rad/s].
+    /// Mismatch speeds Δω of the points (rad/s).
     pub dw_rad_s: Vec<f64>,
     /// Chamber pressures of the points [Pa, absolute].
     pub p_pa: Vec<f64>,
@@ -25,7 +25,7 @@ impl Polyline {
     pub fn new() -> Self {
         Self::default()
     }
-    /// Append the point (Δω [rad/s], p \[Pa\]).
+    /// Append the point (Δω (rad/s), p (Pa)).
     pub fn push(&mut self, dw: f64, p: f64) {
         self.dw_rad_s.push(dw);
         self.p_pa.push(p);
@@ -64,7 +64,7 @@ impl Polyline {
 /// curve's first point every pressure counts as crossed, right of its last point none does.
 #[derive(Debug, Clone, Default, Serialize, Deserialize, PartialEq)]
 pub struct Curve {
-    /// Mismatch speeds Δω, strictly ascending [rad/s].
+    /// Mismatch speeds Δω, strictly ascending (rad/s).
     pub dw_rad_s: Vec<f64>,
     /// Border pressures p(Δω), non-decreasing [Pa, absolute].
     pub p_pa: Vec<f64>,
@@ -159,16 +159,16 @@ impl Table {
 /// baseline enables the dog when Δω ≤ `dw0_enable` (the window centre carried back from a full chamber).
 #[derive(Debug, Clone, Default, Serialize, Deserialize, PartialEq)]
 pub struct PriorArtWindow {
-    /// Lower end of the target mismatch at face contact [rad/s].
+    /// Lower end of the target mismatch at face contact (rad/s).
     pub dw1_lo_rad_s: f64,
-    /// Upper end of the target mismatch at face contact [rad/s].
+    /// Upper end of the target mismatch at face contact (rad/s).
     pub dw1_hi_rad_s: f64,
-    /// The fixed-window baseline enables the dog at or below this Δω [rad/s].
+    /// The fixed-window baseline enables the dog at or below this Δω (rad/s).
     pub dw0_enable_rad_s: f64,
 }
 
 impl PriorArtWindow {
-    /// Centre of the target window [rad/s].
+    /// Centre of the target window (rad/s).
     pub fn centre(&self) -> f64 {
         0.5 * (self.dw1_lo_rad_s + self.dw1_hi_rad_s)
     }
@@ -191,7 +191,7 @@ pub struct NotMoving {
     pub exhaust_curve: Curve,
     /// Right border of the optimal starting zone: enable the dog when crossed.
     pub starting_curve: Curve,
-    /// Width of the synchronized state (59) [rad/s].
+    /// Width of the synchronized state (59) (rad/s).
     pub window_rad_s: f64,
     /// The prior-art target window when not moving.
     pub prior_art: PriorArtWindow,
@@ -202,7 +202,7 @@ pub struct NotMoving {
 pub struct MovingWindow {
     /// Sliding-dog speed ω2 = i_ra ω_os at the window's lower edge (the curves are made there).
     pub w2_rad_s: f64,
-    /// Input shaft speed after engagement at that ω2 \[rpm\].
+    /// Input shaft speed after engagement at that ω2 (rpm).
     pub w_is_after_rpm: f64,
     /// Closed uncertain zone at t1 (empty when it has disappeared).
     pub zone_t1: Polyline,
@@ -218,7 +218,7 @@ pub struct MovingWindow {
     pub limit_curve: Curve,
     /// Time to reach the limit curve when loading starts now at Δω from ambient pressure.
     pub t_sync_s: Table,
-    /// Width of the synchronized state (60) [rad/s].
+    /// Width of the synchronized state (60) (rad/s).
     pub window_rad_s: f64,
 }
 
@@ -265,7 +265,7 @@ pub struct Lut {
     pub params_hash: String,
     /// Version and settings of the generator (`dogsync curves`), as text.
     pub generator: String,
-    /// Dog free-fly time t1 − t0 the curves assume \[s\].
+    /// Dog free-fly time t1 − t0 the curves assume (s).
     pub t_fly_s: f64,
     /// Curves per gear and rig.
     pub curves: Vec<GearCurves>,

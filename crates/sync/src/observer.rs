@@ -30,7 +30,7 @@ impl PressureObserver {
         }
     }
 
-    /// Current estimate p̂ \[Pa\].
+    /// Current estimate p̂ (Pa).
     pub fn p_hat_pa(&self) -> f64 {
         self.p_hat_pa
     }

@@ -75,9 +75,9 @@ impl Default for StuckConfig {
 /// One cycle's inputs (the latest accepted GBX_SENSORS / GBX_STATUS, the observer's estimate).
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct StuckInputs {
-    /// Input shaft speed \[rpm\], if received.
+    /// Input shaft speed (rpm), if received.
     pub input_rpm: Option<f64>,
-    /// Clutch position [%] (0 engaged … 100 open), if received.
+    /// Clutch position (%) (0 engaged … 100 open), if received.
     pub clutch_pct: Option<f64>,
     /// GBX_STATUS ShiftPhase code.
     pub shift_phase: Option<u8>,
@@ -95,11 +95,11 @@ pub enum StuckVerdict {
     /// The input shaft speed has read `rpm` for `for_s` while the physics requires a change of at
     /// least `required_rpm`.
     Stuck {
-        /// The reading that does not move \[rpm\].
+        /// The reading that does not move (rpm).
         rpm: f64,
-        /// How long it has not moved \[s\].
+        /// How long it has not moved (s).
         for_s: f64,
-        /// The change the physics requires over that time \[rpm\].
+        /// The change the physics requires over that time (rpm).
         required_rpm: f64,
     },
 }
@@ -115,7 +115,7 @@ impl StuckVerdict {
 struct Anchor {
     t: Duration,
     rpm: f64,
-    /// Lower bound of the speed change accumulated since `t` [rpm].
+    /// Lower bound of the speed change accumulated since `t` (rpm).
     required_rpm: f64,
     last_t: Duration,
 }

@@ -13,18 +13,18 @@ use super::{range_pos_of, split_pos_of, ShiftPhase, SyncError};
 use dogsync_physics::params::{Gear, Params, Rig};
 use std::time::Duration;
 
-/// Highest plausible input / output shaft speed [rad/s] (≈ 4000 / 3000 rpm).
+/// Highest plausible input / output shaft speed (rad/s) (≈ 4000 / 3000 rpm).
 const W_IS_MAX: f64 = 420.0;
 const W_OS_MAX: f64 = 315.0;
-/// Longest cycle the observer integrates in one go [s]; longer gaps are treated as this.
+/// Longest cycle the observer integrates in one go (s); longer gaps are treated as this.
 const DT_MAX: f64 = 0.1;
 
 /// Sensor and sequencer inputs of one control cycle.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct SyncInputs {
-    /// Input shaft speed ω_is [rad/s].
+    /// Input shaft speed ω_is (rad/s).
     pub w_is_rad_s: f64,
-    /// Output shaft speed ω_os [rad/s].
+    /// Output shaft speed ω_os (rad/s).
     pub w_os_rad_s: f64,
     /// Bench chamber pressure sensor (absolute), if fitted: compared, never used.
     pub p_sensor_pa: Option<f64>,
@@ -117,13 +117,13 @@ pub struct SyncOutputs {
     pub mode: SyncMode,
     /// The synchronizer phase.
     pub phase: SyncPhase,
-    /// Estimated chamber pressure p̂ (absolute) \[Pa\].
+    /// Estimated chamber pressure p̂ (absolute) (Pa).
     pub p_est_pa: f64,
-    /// Mismatch speed (3) with the requested gear's ratios [rad/s].
+    /// Mismatch speed (3) with the requested gear's ratios (rad/s).
     pub dw_rad_s: f64,
-    /// The moving sub-algorithm's current t_sync(Δω) \[s\].
+    /// The moving sub-algorithm's current t_sync(Δω) (s).
     pub t_sync_s: Option<f64>,
-    /// Bench sensor − p̂ \[Pa\], if a sensor is fitted.
+    /// Bench sensor − p̂ (Pa), if a sensor is fitted.
     pub p_residual_pa: Option<f64>,
     /// Load phases commanded in the current (or last) synchronization.
     pub actuations: u32,
@@ -145,11 +145,11 @@ pub trait Controller: Send {
 pub struct Ctx<'a> {
     /// The cycle's time `now` in seconds (`now.as_secs_f64()`), for the policies' arithmetic.
     pub now_s: f64,
-    /// Time since the synchronization started \[s\].
+    /// Time since the synchronization started (s).
     pub t_s: f64,
-    /// Time since the previous cycle \[s\].
+    /// Time since the previous cycle (s).
     pub dt_s: f64,
-    /// Mismatch speed (3) with the requested gear's ratios [rad/s].
+    /// Mismatch speed (3) with the requested gear's ratios (rad/s).
     pub dw_rad_s: f64,
     /// Observer estimate p̂ of the chamber pressure [Pa, absolute].
     pub p_hat_pa: f64,
@@ -165,11 +165,11 @@ pub struct Ctx<'a> {
     pub curves: &'a GearCurves,
     /// Split and range in the requested positions, not moving.
     pub stages_ready: bool,
-    /// max(t_sp, t_ra): estimated remaining split/range actuation time \[s\].
+    /// max(t_sp, t_ra): estimated remaining split/range actuation time (s).
     pub t_stage_s: f64,
-    /// Dog free-fly time t1 − t0 \[s\].
+    /// Dog free-fly time t1 − t0 (s).
     pub t_fly_s: f64,
-    /// Engine low idle [rad/s].
+    /// Engine low idle (rad/s).
     pub idle_rad_s: f64,
 }
 
@@ -182,7 +182,7 @@ pub struct Decision {
     pub enable: bool,
     /// The phase to report.
     pub phase: SyncPhase,
-    /// The moving sub-algorithm's t_sync(Δω) \[s\], if it computes one.
+    /// The moving sub-algorithm's t_sync(Δω) (s), if it computes one.
     pub t_sync_s: Option<f64>,
 }
 
@@ -213,7 +213,7 @@ pub fn mismatch(g: &Gear, w_is: f64, w_os: f64) -> f64 {
     w_is / (g.i_sp * g.i_ma) - g.i_ra * w_os
 }
 
-/// Estimated remaining actuation time of a stage [s] (Figure 51): falls with slope −1 from `t_rep_s`
+/// Estimated remaining actuation time of a stage (s) (Figure 51): falls with slope −1 from `t_rep_s`
 /// from the moment `since` the new position was requested; 0 when the stage is not shifted.
 fn remaining(since: Option<Duration>, t_rep_s: f64, now: Duration) -> f64 {
     since.map_or(0.0, |t0| {

@@ -8,7 +8,7 @@ use std::hint::black_box;
 use std::time::{Duration, Instant};
 
 /// Replay `rec` through `ctl` `reps` times (each repetition 1000 s later on the controller's clock)
-/// and push the duration of every `step` \[ns\] onto `ns`. Returns the sum of the duties (a checksum
+/// and push the duration of every `step` (ns) onto `ns`. Returns the sum of the duties (a checksum
 /// that keeps the calls from being optimized away). Allocates nothing itself when `ns` has room for
 /// `rec.len() · reps` more values, so an allocation counter read around it counts `step`'s own.
 pub fn time_steps(
@@ -31,14 +31,14 @@ pub fn time_steps(
     sum
 }
 
-/// Median, 99th percentile and maximum of step times \[ns\].
+/// Median, 99th percentile and maximum of step times (ns).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Quantiles {
-    /// Median step time \[ns\].
+    /// Median step time (ns).
     pub p50: f64,
-    /// 99th percentile step time \[ns\].
+    /// 99th percentile step time (ns).
     pub p99: f64,
-    /// Longest step time \[ns\].
+    /// Longest step time (ns).
     pub max: f64,
 }
 

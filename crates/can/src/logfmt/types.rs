@@ -122,7 +122,7 @@ pub enum AscLineError {
     /// The line is longer than the reader takes.
     #[error("longer than {max} bytes")]
     TooLong {
-        /// Longest line read \[bytes\].
+        /// Longest line read (bytes).
         max: usize,
     },
     /// The header date is malformed.
@@ -211,13 +211,13 @@ pub enum AscLineError {
     /// A `CANFD` data length that is not a CAN FD length.
     #[error("CANFD data length {len} is not a CAN FD length")]
     FdLength {
-        /// The data length given \[bytes\].
+        /// The data length given (bytes).
         len: usize,
     },
     /// Fewer data bytes than the `CANFD` data length announces.
     #[error("data length {len} but only {found} data bytes")]
     FdMissingBytes {
-        /// The data length given \[bytes\].
+        /// The data length given (bytes).
         len: usize,
         /// Data bytes on the line.
         found: usize,
@@ -257,13 +257,13 @@ pub enum RecordError {
     /// A float time channel of a width other than 32 or 64 bits.
     #[error("{bits}-bit float time")]
     FloatTime {
-        /// Its width \[bits\].
+        /// Its width (bits).
         bits: u32,
     },
     /// The time does not give a time since 1970.
     #[error("time {secs} s after the start of {start:?} is not a time since 1970")]
     NotSince1970 {
-        /// The record's time \[s\].
+        /// The record's time (s).
         secs: f64,
         /// The file's start time (since 1970).
         start: Duration,
@@ -277,19 +277,19 @@ pub enum RecordError {
     /// The DataBytes offset points beyond the signal data.
     #[error("DataBytes offset {offset} beyond the signal data")]
     BytesOffsetBeyond {
-        /// The offset \[bytes\].
+        /// The offset (bytes).
         offset: usize,
     },
     /// The data bytes run beyond the signal data.
     #[error("DataBytes at {offset} run beyond the signal data")]
     BytesRunBeyond {
-        /// Their offset \[bytes\].
+        /// Their offset (bytes).
         offset: usize,
     },
     /// The DataLength exceeds the data bytes present.
     #[error("DataLength {len} but {bytes} data bytes")]
     LengthExceedsBytes {
-        /// The DataLength \[bytes\].
+        /// The DataLength (bytes).
         len: usize,
         /// Data bytes present.
         bytes: usize,
@@ -297,7 +297,7 @@ pub enum RecordError {
     /// A CAN FD DataLength that is not a CAN FD length.
     #[error("CAN FD DataLength {len} is not a CAN FD length")]
     FdLength {
-        /// The DataLength \[bytes\].
+        /// The DataLength (bytes).
         len: usize,
     },
     /// The fields do not make a valid frame.
