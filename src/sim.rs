@@ -6,7 +6,9 @@
 use dogsync_base::rng::Rng;
 use dogsync_physics::params::{Params, Rig};
 use dogsync_plant::bench::HiddenEffects;
-use dogsync_plant::{to_sync_inputs, Contact, Initial, Plant, PlantConfig, PlantInputs};
+use dogsync_plant::{
+    to_sync_inputs, Contact, Initial, Plant, PlantConfig, PlantInputs, PlantOutputs,
+};
 use dogsync_sync::{Controller, ShiftPhase, SyncInputs, SyncOutputs};
 use serde::Serialize;
 use std::time::Duration;
@@ -198,6 +200,117 @@ impl ShiftResult {
     }
 }
 
+/// The two clocks of the in-process loop at the start of an episode: the controller's instant `now`
+/// and the plant's seconds clock `plant_s`. The plant integrates differences of successive times, so
+/// each caller keeps the seconds clock its figures were computed with (`Plant::step_s`).
+#[derive(Debug, Clone, Copy)]
+pub struct Clock {
+    /// The controller's instant.
+    pub now: Duration,
+    /// The plant's time (s).
+    pub plant_s: f64,
+}
+
+impl Clock {
+    /// Both clocks `k` cycles later.
+    fn after(self, k: u64) -> Clock {
+        Clock {
+            now: self.now + cycles(k),
+            plant_s: self.plant_s + k as f64 * CYCLE_S,
+        }
+    }
+}
+
+/// The instant of one control cycle: its number `k` in the episode, the episode clock `te`
+/// (`k`·[`CYCLE_S`], s) and both clocks of the loop `k` cycles after the episode's start.
+#[derive(Debug, Clone, Copy)]
+pub struct Tick {
+    /// Cycle number in the episode.
+    pub k: u64,
+    /// Episode time (s).
+    pub te: f64,
+    /// The controller's instant.
+    pub now: Duration,
+    /// The plant's time (s).
+    pub plant_s: f64,
+}
+
+/// What one cycle of the in-process loop produced.
+pub struct Stepped<'a> {
+    /// The plant's outputs at `now`.
+    pub plant: &'a PlantOutputs,
+    /// What the controller was given (the plant's outputs as signals).
+    pub inputs: &'a SyncInputs,
+    /// What the controller decided (the plant's inputs of the next cycle).
+    pub outputs: &'a SyncOutputs,
+    /// The plant model (attempts, configuration).
+    pub model: &'a Plant,
+}
+
+/// The in-process coupling of plant and controller: the plant's outputs go to the controller as
+/// signals ([`to_sync_inputs`]), the controller's duty and dog enable drive the plant from the next
+/// cycle on; no codec, no gateway, no jitter. (The loop over the CAN contract, through the codec
+/// and the gateway core, is [`crate::replay::closed_loop::run_episodes`].)
+pub struct InProcess<'c> {
+    plant: Plant,
+    ctl: &'c mut dyn Controller,
+    out: SyncOutputs,
+}
+
+impl<'c> InProcess<'c> {
+    /// `plant` at its initial state, `ctl` with its clock wherever it is; no command yet.
+    pub fn new(plant: Plant, ctl: &'c mut dyn Controller) -> Self {
+        InProcess {
+            plant,
+            ctl,
+            out: SyncOutputs::default(),
+        }
+    }
+
+    /// Run cycles from `t0`: each cycle steps the plant on the previous decision with the gear
+    /// `request(tick)`, steps the controller on what the plant reports, hands both to `each` and
+    /// advances both clocks by one cycle; it stops after the first cycle for which `each` returns
+    /// true. Returns the clocks after the last cycle.
+    pub fn run(
+        &mut self,
+        t0: Clock,
+        request: impl Fn(&Tick) -> u8,
+        mut each: impl FnMut(&Tick, &Stepped<'_>) -> bool,
+    ) -> Clock {
+        let mut k = 0u64;
+        loop {
+            let te = k as f64 * CYCLE_S;
+            let c = Tick {
+                k,
+                te,
+                now: t0.now + cycles(k),
+                plant_s: t0.plant_s + te,
+            };
+            let inp = PlantInputs {
+                duty: self.out.duty,
+                dog_enable: self.out.dog_enable,
+                requested_gear: request(&c),
+            };
+            let po = self.plant.step_s(c.plant_s, &inp);
+            let si = to_sync_inputs(&po);
+            self.out = self.ctl.step(c.now, &si);
+            let stop = each(
+                &c,
+                &Stepped {
+                    plant: &po,
+                    inputs: &si,
+                    outputs: &self.out,
+                    model: &self.plant,
+                },
+            );
+            k += 1;
+            if stop {
+                return t0.after(k);
+            }
+        }
+    }
+}
+
 /// Run one shift with `ctl`, starting at global time `t0` (the controller's clock keeps running
 /// across shifts), on the plant of `p` without hidden effects. Returns the result and the time at the end.
 pub fn run_shift(
@@ -231,7 +344,7 @@ pub(crate) fn run_shift_on(
     let init = shift.initial();
     p.gear(shift.to)
         .map_err(|_| SimError::UnknownGear(shift.to))?;
-    let mut plant = Plant::new(p, cfg, init)?;
+    let plant = Plant::new(p, cfg, init)?;
     let mut res = ShiftResult {
         shift: *shift,
         mode: 0,
@@ -246,71 +359,66 @@ pub(crate) fn run_shift_on(
     };
     let settle = 1.0;
     let t_end = settle + 6.0;
-    let mut k = 0u64;
-    let mut out = SyncOutputs::default();
     let mut started = false;
-    loop {
-        let te = k as f64 * CYCLE_S;
-        // the controller's clock counts cycles; the plant keeps the seconds clock its results were
-        // computed with (`Plant::step_s`)
-        let now = Duration::from_secs_f64(t0) + cycles(k);
-        let req = if te >= settle { shift.to } else { shift.from };
-        let inp = PlantInputs {
-            duty: out.duty,
-            dog_enable: out.dog_enable,
-            requested_gear: req,
-        };
-        let po = plant.step_s(t0 + te, &inp);
-        if let Some(c) = &po.contact {
-            if res.sync_time_s.is_none() {
-                res.sync_time_s = res.t_neutral_s.map(|t| te - t);
+    let mut lp = InProcess::new(plant, ctl);
+    // the controller's clock counts cycles from the shift's start; the plant keeps the seconds
+    // clock the figures were computed with
+    let start = Clock {
+        now: Duration::from_secs_f64(t0),
+        plant_s: t0,
+    };
+    let t1 = lp.run(
+        start,
+        |c| if c.te >= settle { shift.to } else { shift.from },
+        |c, st| {
+            let (te, po, out, plant) = (c.te, st.plant, st.outputs, st.model);
+            if let Some(ct) = &po.contact {
+                if res.sync_time_s.is_none() {
+                    res.sync_time_s = res.t_neutral_s.map(|t| te - t);
+                }
+                res.tooth_on_tooth |= !ct.engaged;
+                res.engaged |= ct.engaged;
+                let mut ct = ct.clone();
+                ct.t1_s -= t0;
+                res.contacts.push(ct);
             }
-            res.tooth_on_tooth |= !c.engaged;
-            res.engaged |= c.engaged;
-            let mut c = c.clone();
-            c.t1_s -= t0;
-            res.contacts.push(c);
-        }
-        if po.phase == ShiftPhase::InNeutral && res.t_neutral_s.is_none() && te >= settle {
-            res.t_neutral_s = Some(te);
-        }
-        out = ctl.step(now, &to_sync_inputs(&po));
-        if out.mode as u8 != 0 && res.mode == 0 && te >= settle {
-            res.mode = out.mode as u8;
-        }
-        res.actuations_max = res
-            .actuations_max
-            .max(if te >= settle { out.actuations } else { 0 });
-        if record {
-            res.trace.push(Sample {
-                t_s: te,
-                dw_rad_s: out.dw_rad_s,
-                p_est_pa: out.p_est_pa,
-                p_true_pa: po.p_true_pa,
-                duty: out.duty,
-                dog_enable: out.dog_enable,
-                phase: po.phase.code(),
-                sync_phase: out.phase as u8,
-                w_is_rad_s: po.w_is_rad_s,
-                split_pos: po.split_pos,
-                range_pos: po.range_pos,
-                main_pos: po.main_pos,
-            });
-        }
-        started |= te >= settle && po.phase != ShiftPhase::InGear;
-        let done = started && po.phase == ShiftPhase::InGear && po.current_gear == shift.to;
-        let stuck = started
-            && po.phase == ShiftPhase::ToothOnTooth
-            && plant.attempts() >= plant.config().max_attempts;
-        if done {
-            res.t_done_s = Some(te);
-        }
-        k += 1;
-        if done || stuck || te >= t_end {
-            break;
-        }
-    }
-    Ok((res, t0 + k as f64 * CYCLE_S))
+            if po.phase == ShiftPhase::InNeutral && res.t_neutral_s.is_none() && te >= settle {
+                res.t_neutral_s = Some(te);
+            }
+            if out.mode as u8 != 0 && res.mode == 0 && te >= settle {
+                res.mode = out.mode as u8;
+            }
+            res.actuations_max =
+                res.actuations_max
+                    .max(if te >= settle { out.actuations } else { 0 });
+            if record {
+                res.trace.push(Sample {
+                    t_s: te,
+                    dw_rad_s: out.dw_rad_s,
+                    p_est_pa: out.p_est_pa,
+                    p_true_pa: po.p_true_pa,
+                    duty: out.duty,
+                    dog_enable: out.dog_enable,
+                    phase: po.phase.code(),
+                    sync_phase: out.phase as u8,
+                    w_is_rad_s: po.w_is_rad_s,
+                    split_pos: po.split_pos,
+                    range_pos: po.range_pos,
+                    main_pos: po.main_pos,
+                });
+            }
+            started |= te >= settle && po.phase != ShiftPhase::InGear;
+            let done = started && po.phase == ShiftPhase::InGear && po.current_gear == shift.to;
+            let stuck = started
+                && po.phase == ShiftPhase::ToothOnTooth
+                && plant.attempts() >= plant.config().max_attempts;
+            if done {
+                res.t_done_s = Some(te);
+            }
+            done || stuck || te >= t_end
+        },
+    );
+    Ok((res, t1.plant_s))
 }
 
 /// Cycles per shift of [`record_inputs`] and the cycle at which the new gear is requested.
@@ -326,30 +434,30 @@ pub fn record_inputs(
     shifts: &[Shift],
 ) -> Result<Vec<(Duration, SyncInputs)>, SimError> {
     let mut rec = Vec::with_capacity(shifts.len() * RECORD_CYCLES);
-    let mut t0 = Duration::ZERO;
+    let mut t0 = Clock {
+        now: Duration::ZERO,
+        plant_s: 0.0,
+    };
     for s in shifts {
         let cfg = PlantConfig {
             seed: s.seed,
             ..Default::default()
         };
-        let mut pl = Plant::new(p, cfg, s.initial())?;
-        let mut out = SyncOutputs::default();
-        for k in 0..RECORD_CYCLES {
-            let now = t0 + cycles(k as u64);
-            let req = if k >= RECORD_REQUEST_AT { s.to } else { s.from };
-            let po = pl.step(
-                now,
-                &PlantInputs {
-                    duty: out.duty,
-                    dog_enable: out.dog_enable,
-                    requested_gear: req,
-                },
-            );
-            let si = to_sync_inputs(&po);
-            out = ctl.step(now, &si);
-            rec.push((now, si));
-        }
-        t0 += cycles(RECORD_CYCLES as u64);
+        let mut lp = InProcess::new(Plant::new(p, cfg, s.initial())?, &mut *ctl);
+        t0 = lp.run(
+            t0,
+            |c| {
+                if c.k >= RECORD_REQUEST_AT as u64 {
+                    s.to
+                } else {
+                    s.from
+                }
+            },
+            |c, st| {
+                rec.push((c.now, *st.inputs));
+                c.k + 1 >= RECORD_CYCLES as u64
+            },
+        );
     }
     Ok(rec)
 }
