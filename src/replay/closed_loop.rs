@@ -12,12 +12,12 @@ use super::ReplayError;
 use crate::daemon::config::{DaemonConfig, GatewayConfig};
 use crate::daemon::gateway::core::GatewayCore;
 use crate::daemon::gateway::settings::CoreSettings;
-use crate::daemon::plant::core::{io_unit_sensors, io_unit_status};
+use crate::daemon::plant::io_unit::{io_unit_sensors, io_unit_status, IoUnit};
 use crate::daemon::side::{Outbox, Side};
 use dogsync_base::rng::Rng;
 use dogsync_can::codec::Codec;
 use dogsync_can::frame::Frame;
-use dogsync_can::wire::{Wire, IO_UNIT_SA};
+use dogsync_can::wire::{Msg, Wire, IO_UNIT_SA};
 use dogsync_physics::params::{Params, Rig};
 use dogsync_plant::{Initial, Plant, PlantConfig, PlantInputs};
 use dogsync_sync::Controller;
@@ -183,7 +183,6 @@ pub(crate) fn run_episodes(
         }
     };
     let mut k: u64 = 0;
-    let mut inputs = PlantInputs::default();
     for (n, ep) in episodes.iter().enumerate() {
         if n > 0 {
             // Between episodes the rig restarts: the I/O unit is silent for EPISODE_GAP_CYCLES
@@ -198,11 +197,11 @@ pub(crate) fn run_episodes(
                 }
                 k += 1;
             }
-            inputs.duty = 0.0;
-            inputs.dog_enable = false;
         }
-        let mut plant = Plant::new(p, plant_config(ep), ep.init)
+        // Every episode starts exhausted with the dog enable off.
+        let plant = Plant::new(p, plant_config(ep), ep.init)
             .map_err(|e| ReplayError::Invalid(format!("plant: {e}")))?;
+        let mut unit = IoUnit::new(plant, PlantInputs::default());
         let start_gear = match ep.init {
             Initial::InGear { gear, .. } => gear,
             Initial::Neutral { .. } => 0,
@@ -214,16 +213,17 @@ pub(crate) fn run_episodes(
                 break;
             }
             let base = t0 + Duration::from_millis(10 * k);
-            inputs.requested_gear = if te >= ep.t_request_s {
+            let requested_gear = if te >= ep.t_request_s {
                 ep.request
             } else {
                 start_gear
             };
+            unit.request_gear(requested_gear);
             if k.is_multiple_of(5) {
                 let f = enc(
                     &mut console,
                     "TC1",
-                    &[("TransRqedGear", inputs.requested_gear as f64)],
+                    &[("TransRqedGear", requested_gear as f64)],
                 )?;
                 let t = base + Duration::from_micros(200);
                 rx(&mut out, &mut gw, &mut ob, t, Side::Vehicle, f);
@@ -231,7 +231,14 @@ pub(crate) fn run_episodes(
             // the I/O unit samples its sensors; the plant runs on the log's clock in seconds
             // (`log_seconds`, the clock the recorded sessions were computed with)
             let t_sample = timing.sample(base);
-            let po = plant.step_s(log_seconds(t_sample, t0), &inputs);
+            let po = unit
+                .advance(log_seconds(t_sample, t0))
+                .ok_or_else(|| {
+                    ReplayError::Invalid(format!(
+                        "I/O unit sample at {t_sample:?} not after the last"
+                    ))
+                })?
+                .clone();
             let f = io
                 .encode_sensors(IO_UNIT_SA, &io_unit_sensors(&po))
                 .map_err(|e| enc_err("GBX_SENSORS", e))?;
@@ -248,17 +255,16 @@ pub(crate) fn run_episodes(
             gw.cycle(t_cmd - t0, &mut ob);
             if timing.plant_to_decision() {
                 // the plant runs on the old command until the new one arrives
-                plant.step_s(log_seconds(t_cmd, t0), &inputs);
+                unit.advance(log_seconds(t_cmd, t0));
             }
             for (side, f) in ob.drain(..) {
-                let t = match (side, io.codec.decode(&f)) {
-                    (Side::Gearbox, Ok(d)) if d.message.name == "GW_CSB_CMD" => {
+                let t = match (side, io.decode(&f)) {
+                    (Side::Gearbox, Ok(Some(Msg::Cmd(c)))) => {
                         // the I/O unit acts on the command as decoded from the wire
-                        inputs.duty = d.get("CsbSolenoidDuty").flatten().unwrap_or(0.0) / 100.0;
-                        inputs.dog_enable = d.get("DogEnable").flatten() == Some(1.0);
+                        unit.apply(unit.command_inputs(&c));
                         t_cmd_stamp
                     }
-                    (Side::Gearbox, Ok(d)) if d.message.name == "GW_SYNC_STATUS" => {
+                    (Side::Gearbox, Ok(Some(Msg::SyncStatus(_)))) => {
                         timing.sync_status_stamp(t_cmd)
                     }
                     _ => t_cmd,

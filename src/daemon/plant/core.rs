@@ -35,32 +35,9 @@ use dogsync_sync::ShiftPhase;
 use crate::daemon::config::PlantConfig;
 use crate::daemon::scenario::Scenario;
 use crate::daemon::DaemonError;
-use dogsync_can::wire::{Ccvs1, CsbCmd, Eec1, GbxSensors, GbxStatus, Msg, Tc1, Wire};
+use dogsync_can::wire::{Ccvs1, CsbCmd, Eec1, Msg, Tc1, Wire};
 
-/// What the gearbox I/O unit reports of the plant's outputs (speeds in rpm, pressure in kPa,
-/// none without a fitted sensor). The one mapping of every simulated I/O unit.
-pub(crate) fn io_unit_sensors(o: &PlantOutputs) -> GbxSensors {
-    GbxSensors {
-        input_rpm: Some(rad_s_to_rpm(o.w_is_rad_s)),
-        output_rpm: Some(rad_s_to_rpm(o.w_os_rad_s)),
-        chamber_kpa: o.p_sensor_pa.map(|p| p * 1e-3),
-        clutch_pct: Some(o.clutch_pos_pct),
-    }
-}
-
-/// What the gearbox I/O unit reports of the plant's shift sequencer.
-pub(crate) fn io_unit_status(o: &PlantOutputs) -> GbxStatus {
-    GbxStatus {
-        requested_gear: Some(o.requested_gear as i16),
-        current_gear: Some(o.current_gear as i16),
-        shift_phase: Some(o.phase.code()),
-        split_shifting: Some(o.split_shifting),
-        range_shifting: Some(o.range_shifting),
-        main_position: Some(o.main_pos),
-        split_position: Some(o.split_pos),
-        range_position: Some(o.range_pos),
-    }
-}
+use super::io_unit::{io_unit_sensors, io_unit_status, IoUnit};
 
 /// Which bus a frame came from or goes to, and the outbox of frames to send (shared with the gateway).
 use crate::daemon::side::{Outbox, Side};
@@ -295,15 +272,12 @@ pub struct PlantCore {
     tx: Wire,
     rx_vehicle: Wire,
     rx_gearbox: Wire,
-    plant: Plant,
+    /// The gearbox I/O unit: the plant and the inputs it applies now (duty, enable, its requested
+    /// gear).
+    io: IoUnit,
     scenario: Option<Scenario>,
-    /// Plant time of the last step.
-    t_plant: Option<Duration>,
-    out: PlantOutputs,
     /// The latest valid command and when it arrived.
     cmd: Option<(Duration, CsbCmd)>,
-    /// Inputs the I/O unit applies now (duty, enable, its requested gear).
-    applied: PlantInputs,
     timed_out: bool,
     /// The gear the I/O unit was asked for (forwarded TC1), and the console's request.
     io_request: u8,
@@ -364,24 +338,23 @@ impl PlantCore {
             clutch_torque_nm: s.clutch_torque_nm,
             ..PlantModelConfig::default()
         };
-        let mut plant = Plant::new(p, cfg, init).map_err(|e: PlantError| DaemonError::Plant(e))?;
-        let out = plant.step(Duration::ZERO, &PlantInputs::default());
+        let plant = Plant::new(p, cfg, init).map_err(|e: PlantError| DaemonError::Plant(e))?;
+        let mut io = IoUnit::new(plant, PlantInputs::default());
+        io.advance(0.0);
+        io.apply(PlantInputs {
+            duty: 0.0,
+            dog_enable: false,
+            requested_gear: gear0,
+        });
         let rx_vehicle = wire.clone();
         let rx_gearbox = wire.clone();
         Ok(Self {
             tx: wire,
             rx_vehicle,
             rx_gearbox,
-            plant,
-            t_plant: Some(Duration::ZERO),
-            applied: PlantInputs {
-                duty: 0.0,
-                dog_enable: false,
-                requested_gear: gear0,
-            },
+            io,
             io_request: gear0,
             console_request: gear0,
-            out,
             scenario,
             cmd: None,
             timed_out: false,
@@ -418,11 +391,11 @@ impl PlantCore {
     }
     /// The plant's latest outputs.
     pub fn outputs(&self) -> &PlantOutputs {
-        &self.out
+        self.io.outputs()
     }
     /// What the I/O unit applies now.
     pub fn applied(&self) -> PlantInputs {
-        self.applied
+        self.io.applied()
     }
     /// The I/O unit holds the safe state for lack of a valid command (or never had one).
     pub(crate) fn command_stale(&self) -> bool {
@@ -477,11 +450,7 @@ impl PlantCore {
                         t.resumed_s.get_or_insert(secs(now));
                     }
                 }
-                self.apply(PlantInputs {
-                    duty: c.duty_pct / 100.0,
-                    dog_enable: c.dog_enable == 1,
-                    requested_gear: self.io_request,
-                });
+                self.apply(self.io.command_inputs(&c));
                 if let Some(r) = self.active_shift() {
                     if c.sync_mode != 0 && r.sync_mode.is_none() {
                         r.sync_mode = Some(c.sync_mode);
@@ -552,25 +521,23 @@ impl PlantCore {
                 });
             }
         }
-        self.applied.requested_gear = self.io_request;
+        self.io.request_gear(self.io_request);
         self.step_plant(now);
     }
 
+    /// Advance the plant to `t` (not back in time) and book what it did.
     fn step_plant(&mut self, t: Duration) {
-        if self.t_plant.is_some_and(|tp| t <= tp) {
-            return;
+        if let Some(o) = self.io.advance(secs(t)) {
+            Self::book(&mut self.shifts, &mut self.events, o);
         }
-        self.t_plant = Some(t);
-        let o = self.plant.step(t, &self.applied);
-        self.book(&o);
-        self.out = o;
     }
 
     /// Apply new inputs, counting rising edges of duty and enable.
     fn apply(&mut self, new: PlantInputs) {
-        let load = self.applied.duty <= 0.0 && new.duty > 0.0;
-        let enable = !self.applied.dog_enable && new.dog_enable;
-        self.applied = new;
+        let old = self.io.applied();
+        let load = old.duty <= 0.0 && new.duty > 0.0;
+        let enable = !old.dog_enable && new.dog_enable;
+        self.io.apply(new);
         if !(load || enable) {
             return;
         }
@@ -588,18 +555,18 @@ impl PlantCore {
 
     /// The shift in progress: the latest one, until it is engaged and the clutch is closed again.
     fn active_shift(&mut self) -> Option<&mut ShiftRecord> {
-        let in_gear = self.out.phase == ShiftPhase::InGear;
+        let in_gear = self.io.outputs().phase == ShiftPhase::InGear;
         self.shifts.last_mut().filter(|r| !(r.engaged && in_gear))
     }
 
     fn new_shift(&mut self, gear: u8, t: f64) {
-        let now_phase = self.out.phase;
+        let now_phase = self.io.outputs().phase;
         if let Some(prev) = self.shifts.last_mut() {
             prev.close(now_phase, "a new gear was requested first");
         }
         self.shifts.push(ShiftRecord {
             requested: gear,
-            from: self.out.current_gear,
+            from: self.io.outputs().current_gear,
             t_request_s: t,
             started: false,
             engaged: false,
@@ -622,8 +589,8 @@ impl PlantCore {
     }
 
     /// Per-step bookkeeping of the active shift.
-    fn book(&mut self, o: &PlantOutputs) {
-        let Some(r) = self.shifts.last_mut() else {
+    fn book(shifts: &mut [ShiftRecord], events: &mut Vec<PlantEvent>, o: &PlantOutputs) {
+        let Some(r) = shifts.last_mut() else {
             return;
         };
         if r.engaged {
@@ -647,7 +614,7 @@ impl PlantCore {
                 if c.engaged {
                     r.torsional_peak_nm = Some(c.torsional_peak_nm);
                 }
-                self.events.push(PlantEvent::Contact {
+                events.push(PlantEvent::Contact {
                     gear: r.requested,
                     contact: c.clone(),
                 });
@@ -656,7 +623,7 @@ impl PlantCore {
         if r.started && o.current_gear == r.requested && r.requested != 0 {
             r.engaged = true;
             r.t_engaged_s = Some(o.t_s);
-            self.events.push(PlantEvent::Engaged {
+            events.push(PlantEvent::Engaged {
                 gear: r.requested,
                 t_s: o.t_s,
             });
@@ -671,7 +638,7 @@ impl PlantCore {
 
     fn emit(&mut self, now: Duration, out: &mut Outbox) {
         let t = secs(now);
-        let o = &self.out;
+        let o = self.io.outputs();
         let sc = self.scenario.as_ref();
         let sensors = io_unit_sensors(o);
         let status = io_unit_status(o);
@@ -740,7 +707,7 @@ impl PlantCore {
     pub fn summary(&self, now: Duration) -> PlantSummary {
         let mut shifts = self.shifts.clone();
         if let Some(last) = shifts.last_mut() {
-            last.close(self.out.phase, "the scenario ended first");
+            last.close(self.io.outputs().phase, "the scenario ended first");
         }
         let asked = self
             .scenario
@@ -754,7 +721,7 @@ impl PlantCore {
             command_timeouts: self.counters.command_timeouts,
             timeouts: self.timeouts.clone(),
             rejected: self.rejected,
-            final_gear: self.out.current_gear,
+            final_gear: self.io.outputs().current_gear,
             end_s: secs(now),
             load_phases_outside_shifts: self.outside_load,
             enable_edges_outside_shifts: self.outside_enable,

@@ -4,3 +4,4 @@
 
 pub mod core;
 pub mod cycle_loop;
+pub mod io_unit;
