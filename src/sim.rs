@@ -687,8 +687,7 @@ mod tests {
     /// The stuck-sensor detector on the closed loop's traces.
     mod stuck_sensor {
         use super::super::*;
-        use dogsync_sync::baselines;
-        use dogsync_sync::lut::Lut;
+        use crate::testkit::{committed_lut, thesis};
         use dogsync_sync::stuck::{StuckConfig, StuckInputs, StuckSensorDetector};
         use std::time::Duration;
 
@@ -708,14 +707,8 @@ mod tests {
         #[test]
         fn closed_loop_shifts_give_no_false_detection_and_a_freeze_is_found() {
             let p = Params::thesis();
-            let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
-                .join("config/lut")
-                .join(format!("gearbox-{}.json", p.hash_hex()));
-            let lut = Lut::load(&path, &p).unwrap();
             let rig = dogsync_physics::params::Rig::Vehicle;
-            let mut ctl = baselines::by_name("thesis", &p, &lut, rig)
-                .unwrap()
-                .unwrap();
+            let mut ctl = thesis(&p, &committed_lut(&p), rig);
             let shifts = scenario(&p, Scenario::Mixed, 40, 7);
             let mut t0 = 0.0;
             let mut judged = 0u64;

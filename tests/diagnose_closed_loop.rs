@@ -6,36 +6,22 @@
 //! log, read back and diagnosed. The test knows what was hidden (it reads the session file); the
 //! diagnosis only gets the log bytes.
 
+mod common;
+
+use common::{committed_lut, thesis};
 use dogsync::replay::closed_loop::to_candump;
 use dogsync::replay::session::{record, SyncSessionConfig};
 use dogsync_diagnose::judge::{diagnose_rig, Diagnosis};
 use dogsync_diagnose::Recording;
-use dogsync_physics::params::{Params, Rig};
-use dogsync_sync::curves::{generate, CurveSettings};
-use dogsync_sync::lut::{default_path, Lut};
-use dogsync_sync::synchronizer::Thesis;
+use dogsync_physics::params::Params;
+use dogsync_sync::lut::Lut;
 use std::path::Path;
 use std::sync::OnceLock;
 use std::time::Duration;
 
 fn lut() -> &'static Lut {
     static L: OnceLock<Lut> = OnceLock::new();
-    L.get_or_init(|| {
-        let p = Params::thesis();
-        let f = default_path(
-            &Path::new(env!("CARGO_MANIFEST_DIR")).join("config/lut"),
-            &p,
-        );
-        Lut::load(&f, &p).unwrap_or_else(|_| {
-            generate(
-                &p,
-                &[Rig::Bench, Rig::Vehicle],
-                &CurveSettings::thesis(&p),
-                &|_, _| {},
-            )
-            .unwrap()
-        })
-    })
+    L.get_or_init(|| committed_lut(&Params::thesis()))
 }
 
 fn session(name: &str) -> SyncSessionConfig {
@@ -49,8 +35,13 @@ fn session(name: &str) -> SyncSessionConfig {
 fn run(name: &str) -> (SyncSessionConfig, Diagnosis) {
     let p = Params::thesis();
     let cfg = session(name);
-    let ctl = Thesis::thesis(&p, lut(), cfg.session.rig).unwrap();
-    let frames = record(&p, Box::new(ctl), &cfg, Duration::from_secs(1_702_468_800)).unwrap();
+    let frames = record(
+        &p,
+        thesis(&p, lut(), cfg.session.rig),
+        &cfg,
+        Duration::from_secs(1_702_468_800),
+    )
+    .unwrap();
     let log = to_candump(&frames);
     let (rec, stats) = Recording::from_candump(&log[..], name).unwrap();
     assert_eq!((stats.dropped_frames, stats.skipped_lines), (0, 0));

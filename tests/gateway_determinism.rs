@@ -4,7 +4,7 @@
 //!    byte for byte (counters and checksums included), in order: same input frames → same output;
 //! 2. `replay --offline` (`replay::offline::Offline`) over the recording agrees in every cycle.
 mod common;
-use common::{opener, repo};
+use common::{committed_lut, opener, repo, thesis};
 use dogsync::daemon::config::{self, GatewayConfig, PlantConfig};
 use dogsync::daemon::gateway::core::GatewayCore;
 use dogsync::daemon::gateway::cycle_loop::{Control, Options};
@@ -20,20 +20,14 @@ use dogsync_can::logfmt::LogRecorder;
 use dogsync_can::wire::{Msg, Wire};
 use dogsync_can::Codec;
 use dogsync_physics::params::{Params, Rig};
-use dogsync_sync::lut::Lut;
-use dogsync_sync::synchronizer::Thesis;
+use dogsync_sync::Controller;
 use std::collections::VecDeque;
 use std::path::Path;
 use std::sync::{Arc, Mutex};
 
-fn controller(cfg: &GatewayConfig) -> Box<Thesis> {
+fn controller(cfg: &GatewayConfig) -> Box<dyn Controller> {
     let p = Params::load(&cfg.files.gearbox_params).unwrap();
-    let lut = Lut::load(
-        &repo(&format!("config/lut/gearbox-{}.json", p.hash_hex())),
-        &p,
-    )
-    .unwrap();
-    Box::new(Thesis::thesis(&p, &lut, Rig::Vehicle).unwrap())
+    thesis(&p, &committed_lut(&p), Rig::Vehicle)
 }
 
 /// Run gateway + plant (scenarios/launch_two_upshifts.toml, 8 s) and return the recording.

@@ -4,12 +4,11 @@
 //! with the nominal synchronizer and with the one on the file's tables, side by side.
 
 mod common;
-use common::{dogsync, dogsync_ok as ok};
+use common::{committed_lut, dogsync, dogsync_ok as ok, thesis};
 use dogsync::gearbox_file::{effect_ids, GearboxFile};
 use dogsync::sim::{self, Scenario};
 use dogsync_physics::params::{Params, Rig, DEFAULT_TOML};
 use dogsync_plant::bench::{BenchConfig, HiddenEffects};
-use dogsync_sync::baselines;
 use dogsync_sync::curves::{self, CurveSettings};
 use dogsync_sync::lut::Lut;
 use serde_json::Value;
@@ -38,14 +37,6 @@ fn json_of(x: &impl serde::Serialize) -> Value {
 
 fn s(p: &Path) -> &str {
     p.to_str().unwrap()
-}
-
-/// The committed table of the embedded parameters.
-fn committed_lut(p: &Params) -> Lut {
-    let path = Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join("config/lut")
-        .join(format!("gearbox-{}.json", p.hash_hex()));
-    Lut::load(&path, p).unwrap()
 }
 
 /// The embedded parameter file with an `[effects]` table appended.
@@ -267,9 +258,7 @@ fn summary(
     n: usize,
     seed: u64,
 ) -> sim::Summary {
-    let mut ctl = baselines::by_name("thesis", p, lut, Rig::Vehicle)
-        .unwrap()
-        .unwrap();
+    let mut ctl = thesis(p, lut, Rig::Vehicle);
     let shifts = sim::scenario(plant, sc, n, seed);
     let rs = sim::run_all_on(plant, effects, ctl.as_mut(), Rig::Vehicle, &shifts).unwrap();
     let name = format!("{sc:?}").to_lowercase();

@@ -83,3 +83,25 @@ pub fn actuating_cmd(w: &mut Wire, sa: u8, sync_phase: u8) -> Frame {
     )
     .unwrap()
 }
+
+/// The synchronizer table committed for `p` (`config/lut/gearbox-<params hash>.json` of the
+/// repository), the one the closed loops run the thesis synchronizer on.
+pub fn committed_lut(p: &dogsync_physics::params::Params) -> dogsync_sync::lut::Lut {
+    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("config/lut")
+        .join(format!("gearbox-{}.json", p.hash_hex()));
+    dogsync_sync::lut::Lut::load(&path, p)
+        .unwrap_or_else(|e| panic!("the committed table {}: {e}", path.display()))
+}
+
+/// The thesis synchronizer (as the `sim` command builds it) on `p` and `lut` for `rig`.
+pub fn thesis(
+    p: &dogsync_physics::params::Params,
+    lut: &dogsync_sync::lut::Lut,
+    rig: dogsync_physics::params::Rig,
+) -> Box<dyn Controller> {
+    Box::new(
+        dogsync_sync::synchronizer::Thesis::thesis(p, lut, rig)
+            .unwrap_or_else(|e| panic!("the thesis synchronizer on {rig:?}: {e}")),
+    )
+}

@@ -812,8 +812,7 @@ mod tests {
     use crate::daemon::config::{DaemonConfig, GatewayConfig};
     use crate::daemon::gateway::core::GatewayCore;
     use crate::daemon::gateway::settings::CoreSettings;
-    use dogsync_sync::lut::Lut;
-    use dogsync_sync::Controller;
+    use crate::testkit::{committed_lut, thesis};
 
     const MS: Duration = Duration::from_millis(1);
 
@@ -834,12 +833,6 @@ mod tests {
         .unwrap()
     }
 
-    fn lut(p: &Params) -> Lut {
-        let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
-            .join(format!("config/lut/gearbox-{}.json", p.hash_hex()));
-        Lut::load(&path, p).unwrap()
-    }
-
     /// The gateway's side for the tests: the gateway daemon's own core (settings of the
     /// repository's `config/gateway.toml`, thesis synchronizer) receives the plant's frames and
     /// cycles 3 ms after them; what it sends to the gearbox bus (forwarded TC1, GW_CSB_CMD,
@@ -852,10 +845,7 @@ mod tests {
 
     impl StandIn {
         fn new(p: &Params) -> Self {
-            let lut = lut(p);
-            let ctl: Box<dyn Controller> = Box::new(
-                dogsync_sync::synchronizer::Thesis::thesis(p, &lut, Rig::Vehicle).unwrap(),
-            );
+            let ctl = thesis(p, &committed_lut(p), Rig::Vehicle);
             let settings = CoreSettings::from_config(&GatewayConfig::reference());
             Self {
                 gw: GatewayCore::new(settings, Wire::contract(), ctl).unwrap(),
