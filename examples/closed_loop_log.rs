@@ -5,7 +5,6 @@
 //! `cargo run --release --example closed_loop_log [OUT]`
 use dogsync::replay::closed_loop::{self, Episode};
 use dogsync_physics::params::{rpm_to_rad_s, Params, Rig};
-use dogsync_plant::Initial;
 use dogsync_sync::curves::{generate, CurveSettings};
 use dogsync_sync::synchronizer::Thesis;
 use std::time::Duration;
@@ -13,26 +12,8 @@ use std::time::Duration;
 pub fn episodes(p: &Params) -> Vec<Episode> {
     let g4 = p.gear(4).unwrap();
     vec![
-        Episode {
-            init: Initial::Neutral {
-                gear_positions: 2,
-                w_os_rad_s: 0.0,
-            },
-            request: 2,
-            t_request_s: 0.5,
-            duration_s: 3.0,
-            seed: 11,
-        },
-        Episode {
-            init: Initial::InGear {
-                gear: 4,
-                w_os_rad_s: rpm_to_rad_s(1800.0) / g4.total(),
-            },
-            request: 6,
-            t_request_s: 0.5,
-            duration_s: 3.0,
-            seed: 12,
-        },
+        Episode::launch(2, 0.5, 3.0, 11),
+        Episode::upshift(4, 6, rpm_to_rad_s(1800.0) / g4.total(), 0.5, 3.0, 12),
     ]
 }
 

@@ -647,21 +647,12 @@ pub fn compare(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use dogsync_sync::{baselines, curves};
+    use crate::testkit::{committed_lut, thesis};
 
     #[test]
     fn recorded_inputs_follow_the_closed_loop_on_one_running_clock() {
         let p = Params::thesis();
-        let lut = curves::generate(
-            &p,
-            &[Rig::Vehicle],
-            &curves::CurveSettings::thesis(&p),
-            &|_, _| {},
-        )
-        .unwrap();
-        let mut ctl = baselines::by_name("thesis", &p, &lut, Rig::Vehicle)
-            .unwrap()
-            .unwrap();
+        let mut ctl = thesis(&p, &committed_lut(&p), Rig::Vehicle);
         let shifts = [launch(1, 3), scenario(&p, Scenario::Upshift, 1, 5)[0]];
         let rec = record_inputs(&p, &mut *ctl, &shifts).unwrap();
         assert_eq!(rec.len(), 2 * RECORD_CYCLES);

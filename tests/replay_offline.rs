@@ -5,7 +5,6 @@ use dogsync::replay::offline::{Offline, Report};
 use dogsync_can::candump::{self, ReadOptions};
 use dogsync_can::Codec;
 use dogsync_physics::params::{rpm_to_rad_s, Params, Rig};
-use dogsync_plant::Initial;
 use dogsync_sync::curves::{generate, CurveSettings};
 use dogsync_sync::lut::Lut;
 use dogsync_sync::synchronizer::Thesis;
@@ -38,26 +37,8 @@ fn live_closed_loop_replayed_offline_reproduces_every_command() {
     let lut = lut(&p);
     let g5 = p.gear(5).unwrap();
     let eps = [
-        Episode {
-            init: Initial::Neutral {
-                gear_positions: 3,
-                w_os_rad_s: 0.0,
-            },
-            request: 3,
-            t_request_s: 0.3,
-            duration_s: 2.5,
-            seed: 5,
-        },
-        Episode {
-            init: Initial::InGear {
-                gear: 5,
-                w_os_rad_s: rpm_to_rad_s(1600.0) / g5.total(),
-            },
-            request: 7,
-            t_request_s: 0.4,
-            duration_s: 3.0,
-            seed: 6,
-        },
+        Episode::launch(3, 0.3, 2.5, 5),
+        Episode::upshift(5, 7, rpm_to_rad_s(1600.0) / g5.total(), 0.4, 3.0, 6),
     ];
     let live = Box::new(Thesis::thesis(&p, &lut, Rig::Bench).unwrap());
     let t0 = Duration::from_secs(1_750_000_000) + Duration::from_micros(123_456);

@@ -38,6 +38,45 @@ pub struct Episode {
     pub seed: u64,
 }
 
+impl Episode {
+    /// A launch: in neutral at standstill with split and range already in `gear`'s positions,
+    /// `gear` requested from `t_request_s` on.
+    pub fn launch(gear: u8, t_request_s: f64, duration_s: f64, seed: u64) -> Self {
+        Episode {
+            init: Initial::Neutral {
+                gear_positions: gear,
+                w_os_rad_s: 0.0,
+            },
+            request: gear,
+            t_request_s,
+            duration_s,
+            seed,
+        }
+    }
+
+    /// An upshift: in gear `from` with the output shaft at `w_os_rad_s`, `to` requested from
+    /// `t_request_s` on.
+    pub fn upshift(
+        from: u8,
+        to: u8,
+        w_os_rad_s: f64,
+        t_request_s: f64,
+        duration_s: f64,
+        seed: u64,
+    ) -> Self {
+        Episode {
+            init: Initial::InGear {
+                gear: from,
+                w_os_rad_s,
+            },
+            request: to,
+            t_request_s,
+            duration_s,
+            seed,
+        }
+    }
+}
+
 /// Cycles (10 ms each) between two episodes in which the I/O unit sends nothing.
 pub(crate) const EPISODE_GAP_CYCLES: u64 = 10;
 

@@ -14,7 +14,7 @@ use super::ReplayError;
 use dogsync_base::rng::Rng;
 use dogsync_physics::params::{rpm_to_rad_s, Params, Rig};
 use dogsync_plant::bench::{HiddenEffects, Sensors};
-use dogsync_plant::{Initial, PlantConfig, SensorNoise};
+use dogsync_plant::{PlantConfig, SensorNoise};
 use dogsync_sync::Controller;
 use serde::{Deserialize, Serialize};
 use std::path::Path;
@@ -187,32 +187,14 @@ pub fn plan(p: &Params, s: &SyncSession) -> Vec<Episode> {
             let (from, to) = (odd[k.min(odd.len() - 2)], odd[k.min(odd.len() - 2) + 1]);
             let g = p.gear(from).expect("gear in table");
             let w_e = rpm_to_rad_s(rng.range(s.engine_rpm[0], s.engine_rpm[1]));
-            Episode {
-                init: Initial::InGear {
-                    gear: from,
-                    w_os_rad_s: w_e / g.total(),
-                },
-                request: to,
-                t_request_s: rng.range(0.15, 0.35),
-                duration_s: 1.6,
-                seed,
-            }
+            Episode::upshift(from, to, w_e / g.total(), rng.range(0.15, 0.35), 1.6, seed)
         } else {
             let g = if rng.uniform() < 0.5 || odd.len() < 2 {
                 odd[0]
             } else {
                 odd[1]
             };
-            Episode {
-                init: Initial::Neutral {
-                    gear_positions: g,
-                    w_os_rad_s: 0.0,
-                },
-                request: g,
-                t_request_s: rng.range(0.15, 0.35),
-                duration_s: 1.8,
-                seed,
-            }
+            Episode::launch(g, rng.range(0.15, 0.35), 1.8, seed)
         };
         t += ep.duration_s + 0.01;
         out.push(ep);
@@ -255,6 +237,7 @@ pub fn record(
 #[cfg(test)]
 mod tests {
     use super::*;
+    use dogsync_plant::Initial;
 
     #[test]
     fn plan_mixes_launches_and_upshifts_within_the_low_split() {
