@@ -9,8 +9,9 @@ use serde_json::Value;
 use std::ffi::OsStr;
 use std::process::Command;
 
-/// Run the built `dogsync` with `args` in the repository root (`NO_COLOR=1`, `RUST_LOG=info`, no
-/// `RUST_BACKTRACE`): exit code (-1 when killed by a signal), stdout, stderr.
+/// Run the built `dogsync` with `args` in the repository root (`NO_COLOR=1`, `RUST_LOG=info`, neither
+/// `RUST_BACKTRACE` nor `RUST_LIB_BACKTRACE`, so an error prints as a user sees it): exit code (-1 when
+/// killed by a signal), stdout, stderr.
 pub fn dogsync<I, S>(args: I) -> (i32, String, String)
 where
     I: IntoIterator<Item = S>,
@@ -22,6 +23,7 @@ where
         .env("NO_COLOR", "1")
         .env("RUST_LOG", "info")
         .env_remove("RUST_BACKTRACE")
+        .env_remove("RUST_LIB_BACKTRACE")
         .output()
         .unwrap();
     (
