@@ -279,12 +279,12 @@ impl<'c> InProcess<'c> {
     ) -> Clock {
         let mut k = 0u64;
         loop {
-            let te = k as f64 * CYCLE_S;
+            let at = t0.after(k);
             let c = Tick {
                 k,
-                te,
-                now: t0.now + cycles(k),
-                plant_s: t0.plant_s + te,
+                te: k as f64 * CYCLE_S,
+                now: at.now,
+                plant_s: at.plant_s,
             };
             let inp = PlantInputs {
                 duty: self.out.duty,
