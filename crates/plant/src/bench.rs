@@ -45,8 +45,8 @@ pub enum BenchError {
     Invalid {
         /// The scenario file.
         path: String,
-        /// What is wrong.
-        problem: String,
+        /// Which value and the rule it breaks.
+        problem: BenchProblem,
     },
     /// The scenario's hidden effects are out of range.
     #[error("invalid bench scenario {path}: {problem}")]
@@ -71,6 +71,89 @@ pub enum BenchError {
         /// Session time of the frame (s).
         t_s: f64,
     },
+}
+
+/// A bench-scenario value that breaks its rule: the key, the value as read and the rule.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum BenchProblem {
+    /// A number outside its interval (`(1, 3600]`, `[0, 0.004]`, …).
+    #[error("{key} = {value} must be in {range}")]
+    OutOfRange {
+        /// The dotted key (`session.duration_s`).
+        key: &'static str,
+        /// The value read, in the key's unit.
+        value: f64,
+        /// The interval it must be in.
+        range: Interval,
+    },
+    /// A choice that is none of the allowed words.
+    #[error("{key} = {value:?} must be \"low\" or \"high\"")]
+    Split {
+        /// The dotted key (`session.split`).
+        key: &'static str,
+        /// The value read.
+        value: String,
+    },
+    /// A `[lo, hi]` pair that is not increasing within its interval.
+    #[error("{key} = {value:?} must be increasing within {range}")]
+    PairOutside {
+        /// The dotted key (`session.spinup_rpm`).
+        key: &'static str,
+        /// The pair read, in the key's unit.
+        value: [f64; 2],
+        /// The interval both must be in.
+        range: Interval,
+    },
+    /// A `[lo, hi]` count pair that is not increasing.
+    #[error("{key} = {value:?} must be increasing")]
+    CountsDecreasing {
+        /// The dotted key (`session.pulses_per_coast`).
+        key: &'static str,
+        /// The pair read.
+        value: [u32; 2],
+    },
+    /// A value that must be finite and not negative.
+    #[error("{key} = {value} must be finite and >= 0")]
+    Negative {
+        /// The dotted key (`truth.a_nm`).
+        key: &'static str,
+        /// The value read, in the key's unit.
+        value: f64,
+    },
+}
+
+/// An interval of the real line, each end open or closed; displayed as `(1, 3600]`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Interval {
+    /// Lower end.
+    pub lo: f64,
+    /// Whether `lo` belongs to the interval.
+    pub lo_closed: bool,
+    /// Upper end.
+    pub hi: f64,
+    /// Whether `hi` belongs to the interval.
+    pub hi_closed: bool,
+}
+
+impl Interval {
+    fn new(lo_closed: bool, lo: f64, hi: f64, hi_closed: bool) -> Self {
+        Interval {
+            lo,
+            lo_closed,
+            hi,
+            hi_closed,
+        }
+    }
+}
+
+impl std::fmt::Display for Interval {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        let (open, close) = (
+            if self.lo_closed { '[' } else { '(' },
+            if self.hi_closed { ']' } else { ')' },
+        );
+        write!(f, "{open}{}, {}{close}", self.lo, self.hi)
+    }
 }
 
 /// The session schedule.
@@ -190,7 +273,7 @@ impl BenchConfig {
     }
 
     fn validate(&self, origin: &str) -> Result<(), BenchError> {
-        let bad = |problem: String| {
+        let bad = |problem: BenchProblem| {
             Err(BenchError::Invalid {
                 path: origin.into(),
                 problem,
@@ -198,66 +281,74 @@ impl BenchConfig {
         };
         let s = &self.session;
         if !(s.duration_s.is_finite() && s.duration_s > 1.0 && s.duration_s <= 3600.0) {
-            return bad(format!(
-                "session.duration_s = {} must be in (1, 3600]",
-                s.duration_s
-            ));
+            return bad(BenchProblem::OutOfRange {
+                key: "session.duration_s",
+                value: s.duration_s,
+                range: Interval::new(false, 1.0, 3600.0, true),
+            });
         }
         if s.split != "low" && s.split != "high" {
-            return bad(format!(
-                "session.split = {:?} must be \"low\" or \"high\"",
-                s.split
-            ));
+            return bad(BenchProblem::Split {
+                key: "session.split",
+                value: s.split.clone(),
+            });
         }
         if !(s.spinup_rpm[0] > 100.0
             && s.spinup_rpm[1] >= s.spinup_rpm[0]
             && s.spinup_rpm[1] < 3000.0)
         {
-            return bad(format!(
-                "session.spinup_rpm = {:?} must be increasing within (100, 3000)",
-                s.spinup_rpm
-            ));
+            return bad(BenchProblem::PairOutside {
+                key: "session.spinup_rpm",
+                value: s.spinup_rpm,
+                range: Interval::new(false, 100.0, 3000.0, false),
+            });
         }
         if !(s.pulse_ms[0] >= 10.0 && s.pulse_ms[1] >= s.pulse_ms[0] && s.pulse_ms[1] <= 2000.0) {
-            return bad(format!(
-                "session.pulse_ms = {:?} must be increasing within [10, 2000]",
-                s.pulse_ms
-            ));
+            return bad(BenchProblem::PairOutside {
+                key: "session.pulse_ms",
+                value: s.pulse_ms,
+                range: Interval::new(true, 10.0, 2000.0, true),
+            });
         }
         if s.pulses_per_coast[1] < s.pulses_per_coast[0] {
-            return bad(format!(
-                "session.pulses_per_coast = {:?} must be increasing",
-                s.pulses_per_coast
-            ));
+            return bad(BenchProblem::CountsDecreasing {
+                key: "session.pulses_per_coast",
+                value: s.pulses_per_coast,
+            });
         }
         if !(s.output_rpm >= 0.0 && s.output_rpm < 3000.0) {
-            return bad(format!(
-                "session.output_rpm = {} must be in [0, 3000)",
-                s.output_rpm
-            ));
+            return bad(BenchProblem::OutOfRange {
+                key: "session.output_rpm",
+                value: s.output_rpm,
+                range: Interval::new(true, 0.0, 3000.0, false),
+            });
         }
         let n = &self.sensors;
-        for (name, v, hi) in [
+        for (key, value, hi) in [
             ("sensors.speed_noise_rpm", n.speed_noise_rpm, 100.0),
             ("sensors.pressure_noise_kpa", n.pressure_noise_kpa, 100.0),
             ("sensors.sample_jitter_s", n.sample_jitter_s, 0.004),
             ("sensors.stamp_jitter_s", n.stamp_jitter_s, 0.004),
         ] {
-            if !(v.is_finite() && (0.0..=hi).contains(&v)) {
-                return bad(format!("{name} = {v} must be in [0, {hi}]"));
+            if !(value.is_finite() && (0.0..=hi).contains(&value)) {
+                return bad(BenchProblem::OutOfRange {
+                    key,
+                    value,
+                    range: Interval::new(true, 0.0, hi, true),
+                });
             }
         }
         let t = &self.truth;
-        for (name, v) in [
+        for (key, v) in [
             ("truth.a_nm", t.a_nm),
             ("truth.b_nms_rad", t.b_nms_rad),
             ("truth.c_csb_nm_pa", t.c_csb_nm_pa),
             ("truth.a_load_m2", t.a_load_m2),
             ("truth.a_exh_m2", t.a_exh_m2),
         ] {
-            if let Some(v) = v {
-                if !(v.is_finite() && v >= 0.0) {
-                    return bad(format!("{name} = {v} must be finite and >= 0"));
+            if let Some(value) = v {
+                if !(value.is_finite() && value >= 0.0) {
+                    return bad(BenchProblem::Negative { key, value });
                 }
             }
         }
@@ -794,5 +885,70 @@ mod tests {
                 .contains("nonsense"),
             "{e}"
         );
+    }
+
+    #[test]
+    fn range_problems_are_typed_and_read_as_before() {
+        let cases = [
+            (
+                "[session]\nduration_s = 0.5\n",
+                BenchProblem::OutOfRange {
+                    key: "session.duration_s",
+                    value: 0.5,
+                    range: Interval::new(false, 1.0, 3600.0, true),
+                },
+                "session.duration_s = 0.5 must be in (1, 3600]",
+            ),
+            (
+                "[session]\nspinup_rpm = [900.0, 800.0]\n",
+                BenchProblem::PairOutside {
+                    key: "session.spinup_rpm",
+                    value: [900.0, 800.0],
+                    range: Interval::new(false, 100.0, 3000.0, false),
+                },
+                "session.spinup_rpm = [900.0, 800.0] must be increasing within (100, 3000)",
+            ),
+            (
+                "[session]\npulses_per_coast = [3, 2]\n",
+                BenchProblem::CountsDecreasing {
+                    key: "session.pulses_per_coast",
+                    value: [3, 2],
+                },
+                "session.pulses_per_coast = [3, 2] must be increasing",
+            ),
+            (
+                "[sensors]\nsample_jitter_s = 0.01\n",
+                BenchProblem::OutOfRange {
+                    key: "sensors.sample_jitter_s",
+                    value: 0.01,
+                    range: Interval::new(true, 0.0, 0.004, true),
+                },
+                "sensors.sample_jitter_s = 0.01 must be in [0, 0.004]",
+            ),
+            (
+                "[truth]\na_nm = -1.0\n",
+                BenchProblem::Negative {
+                    key: "truth.a_nm",
+                    value: -1.0,
+                },
+                "truth.a_nm = -1 must be finite and >= 0",
+            ),
+        ];
+        for (text, want, line) in cases {
+            match BenchConfig::from_toml_str(text, "b.toml").unwrap_err() {
+                e @ BenchError::Invalid { .. } => {
+                    assert_eq!(
+                        e.to_string(),
+                        format!("invalid bench scenario b.toml: {line}")
+                    );
+                    let BenchError::Invalid { path, problem } = e else {
+                        unreachable!()
+                    };
+                    assert_eq!(path, "b.toml");
+                    assert_eq!(problem, want);
+                }
+                e => panic!("{text}: {e}"),
+            }
+        }
     }
 }
