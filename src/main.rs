@@ -61,7 +61,7 @@ fn main() -> anyhow::Result<()> {
         )
         .init();
     let cli = Cli::parse();
-    match cli.cmd {
+    let result = match cli.cmd {
         Cmd::Validate(a) => cli::validate::run(a),
         Cmd::Prob(a) => cli::prob::run(a),
         Cmd::Map(a) => cli::map::run(a),
@@ -81,5 +81,6 @@ fn main() -> anyhow::Result<()> {
         Cmd::Convert(a) => cli::convert::run(a),
         Cmd::Gateway(a) => cli::gateway::run(a),
         Cmd::Plant(a) => cli::plant::run(a),
-    }
+    };
+    result.map_err(cli::as_reported)
 }

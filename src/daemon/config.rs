@@ -8,7 +8,6 @@
 //! referenced files — each naming the field and where its value came from (file or variable).
 //! Relative paths inside a config file are resolved against that file's directory.
 
-use dogsync_base::error::Chain;
 use serde::de::DeserializeOwned;
 use serde::{Deserialize, Deserializer, Serialize};
 use std::collections::{BTreeMap, HashMap, HashSet};
@@ -377,7 +376,7 @@ pub enum ConfigProblem {
         /// The kind of value found.
         found: String,
     },
-    /// The value does not deserialize as the field's type (`reason` is serde's message).
+    /// The value does not deserialize as the field's type (`reason`: serde's error).
     #[error("{from}: field `{key}` = {value}: {reason}")]
     Mistyped {
         /// Where the value came from.
@@ -386,8 +385,8 @@ pub enum ConfigProblem {
         key: String,
         /// The value as written.
         value: String,
-        /// Serde's message.
-        reason: String,
+        /// Serde's error (shared: a problem is cloned into reports).
+        reason: Arc<serde_json::Error>,
     },
     /// A required key is absent.
     #[error("{}: missing field `{key}`", file.display())]
@@ -397,13 +396,13 @@ pub enum ConfigProblem {
         /// The dotted key path.
         key: String,
     },
-    /// The repaired tree still does not deserialize (serde's message).
+    /// The repaired tree still does not deserialize (`reason`: serde's error).
     #[error("{}: {reason}", file.display())]
     Unparsable {
         /// The configuration file.
         file: PathBuf,
-        /// Serde's message.
-        reason: String,
+        /// Serde's error (shared: a problem is cloned into reports).
+        reason: Arc<serde_json::Error>,
     },
     /// The value parsed but breaks a range, cross-field or referenced-file rule.
     #[error("{from}: `{key}` {fault}")]
@@ -589,9 +588,9 @@ pub fn detect_kind(path: &Path) -> Result<ConfigKind, DaemonError> {
 }
 
 fn merged_tree(origin: &Origin) -> Result<(serde_json::Value, Vec<ConfigProblem>), DaemonError> {
-    let text = std::fs::read_to_string(&origin.file).map_err(|e| DaemonError::ConfigRead {
+    let text = std::fs::read_to_string(&origin.file).map_err(|source| DaemonError::ConfigRead {
         path: origin.file.display().to_string(),
-        reason: Chain(&e).to_string(),
+        source,
     })?;
     layered_tree(&text, origin)
 }
@@ -605,9 +604,9 @@ fn layered_tree(
     text: &str,
     origin: &Origin,
 ) -> Result<(serde_json::Value, Vec<ConfigProblem>), DaemonError> {
-    let table: toml::Table = toml::from_str(text).map_err(|e| DaemonError::ConfigRead {
+    let table: toml::Table = toml::from_str(text).map_err(|source| DaemonError::ConfigParse {
         path: origin.file.display().to_string(),
-        reason: Chain(&e).to_string(),
+        source,
     })?;
     let mut tree = toml_to_json(toml::Value::Table(table));
     let mut bad = Vec::new();
@@ -725,7 +724,7 @@ fn from_tree<T: DaemonConfig>(
         }
         Err(e) => problems.push(ConfigProblem::Unparsable {
             file: origin.file.clone(),
-            reason: Chain(&e).to_string(),
+            reason: Arc::new(e),
         }),
     }
     Err(DaemonError::ConfigInvalid {
@@ -955,7 +954,7 @@ fn structural_problems<T: DaemonConfig>(
                         from: origin.source_of(&key),
                         key: key.clone(),
                         value: uv.to_string(),
-                        reason: Chain(&e).to_string(),
+                        reason: Arc::new(e),
                     });
                     fix.insert(k.clone(), rv.clone());
                     bad.insert(key);
@@ -1411,6 +1410,40 @@ mod tests {
             .iter()
             .map(|(k, v)| (k.to_string(), v.to_string()))
             .collect()
+    }
+
+    #[test]
+    fn an_unreadable_or_malformed_file_carries_its_typed_cause() {
+        let e = load::<GatewayConfig>(Path::new("no-such-config.toml")).unwrap_err();
+        assert!(matches!(e, DaemonError::ConfigRead { .. }), "{e:?}");
+        assert_eq!(
+            e.to_string(),
+            "cannot read configuration no-such-config.toml"
+        );
+        let io = std::error::Error::source(&e)
+            .and_then(|c| c.downcast_ref::<std::io::Error>())
+            .expect("the OS error is the source");
+        assert_eq!(io.kind(), std::io::ErrorKind::NotFound);
+        assert!(e.causes_on_its_line());
+
+        let path =
+            std::env::temp_dir().join(format!("dogsync-unclosed-{}.toml", std::process::id()));
+        std::fs::write(&path, "garbage = [\n").unwrap();
+        let e = load::<PlantConfig>(&path).unwrap_err();
+        std::fs::remove_file(&path).unwrap();
+        assert!(matches!(e, DaemonError::ConfigParse { .. }), "{e:?}");
+        assert_eq!(
+            e.to_string(),
+            format!("cannot read configuration {}", path.display())
+        );
+        let toml = std::error::Error::source(&e)
+            .and_then(|c| c.downcast_ref::<toml::de::Error>())
+            .expect("the TOML error is the source");
+        assert!(toml.to_string().contains("unclosed array"), "{toml}");
+        assert_eq!(
+            dogsync_base::error::Chain(&e).to_string(),
+            format!("cannot read configuration {}: {toml}", path.display())
+        );
     }
 
     #[test]

@@ -25,12 +25,22 @@ pub mod side;
 #[derive(Debug, thiserror::Error)]
 pub enum DaemonError {
     /// A configuration file cannot be read.
-    #[error("cannot read configuration {path}: {reason}")]
+    #[error("cannot read configuration {path}")]
     ConfigRead {
         /// The file, as given.
         path: String,
-        /// The I/O error.
-        reason: String,
+        /// The operating system's error.
+        #[source]
+        source: std::io::Error,
+    },
+    /// A configuration file is not TOML.
+    #[error("cannot read configuration {path}")]
+    ConfigParse {
+        /// The file, as given.
+        path: String,
+        /// The TOML error, with line and column.
+        #[source]
+        source: toml::de::Error,
     },
     /// A configuration has one or more invalid keys or files; every problem is listed.
     #[error("invalid configuration {path} ({} problem{}):\n  - {}", problems.len(), if problems.len() == 1 { "" } else { "s" }, problems.iter().map(ToString::to_string).collect::<Vec<_>>().join("\n  - "))]
@@ -41,12 +51,22 @@ pub enum DaemonError {
         problems: Vec<config::ConfigProblem>,
     },
     /// A scenario file cannot be read.
-    #[error("cannot read scenario {path}: {reason}")]
+    #[error("cannot read scenario {path}")]
     ScenarioRead {
         /// The file, as given.
         path: String,
-        /// The I/O error.
-        reason: String,
+        /// The operating system's error.
+        #[source]
+        source: std::io::Error,
+    },
+    /// A scenario file is not TOML of the scenario schema.
+    #[error("cannot read scenario {path}")]
+    ScenarioParse {
+        /// The file, as given.
+        path: String,
+        /// The TOML error, naming the key.
+        #[source]
+        source: toml::de::Error,
     },
     /// The contract DBC files do not give the TX gate its allowlist.
     #[error("CAN contract: TX gate: {0}")]
@@ -125,19 +145,36 @@ pub enum DaemonError {
     #[error("gateway set-up: starting the TC1 fast path thread")]
     Thread(#[source] std::io::Error),
     /// A CAN bus cannot be opened.
-    #[error("CAN bus {iface}: {reason}")]
+    #[error("CAN bus {iface}")]
     Bus {
         /// The interface, or which bus it is.
         iface: String,
-        /// The bus error.
-        reason: String,
+        /// Why it does not open.
+        #[source]
+        source: dogsync_can::bus::BusError,
     },
     /// A scenario file is invalid; every problem is listed.
-    #[error("invalid scenario {path}:\n  - {}", problems.join("\n  - "))]
+    #[error("invalid scenario {path}:\n  - {}", problems.iter().map(ToString::to_string).collect::<Vec<_>>().join("\n  - "))]
     ScenarioInvalid {
         /// The file, as given.
         path: String,
         /// Each problem, naming its step or key.
-        problems: Vec<String>,
+        problems: Vec<scenario::ScenarioProblem>,
     },
+}
+
+impl DaemonError {
+    /// Whether the command line prints this error's causes on its own line after `": "` (as
+    /// [`dogsync_base::error::Chain`] does) rather than each below it: the read and bus errors,
+    /// whose message has always ended with the reason.
+    pub fn causes_on_its_line(&self) -> bool {
+        matches!(
+            self,
+            DaemonError::ConfigRead { .. }
+                | DaemonError::ConfigParse { .. }
+                | DaemonError::ScenarioRead { .. }
+                | DaemonError::ScenarioParse { .. }
+                | DaemonError::Bus { .. }
+        )
+    }
 }

@@ -83,12 +83,12 @@ pub(crate) const EPISODE_GAP_CYCLES: u64 = 10;
 /// A recorded frame: (absolute time, interface, frame).
 pub(crate) type Logged = (Duration, &'static str, Frame);
 
-fn enc(c: &mut Codec, m: &str, v: &[(&str, f64)]) -> Result<Frame, ReplayError> {
-    c.encode(m, v).map_err(|e| enc_err(m, e))
+fn enc(c: &mut Codec, message: &'static str, v: &[(&str, f64)]) -> Result<Frame, ReplayError> {
+    c.encode(message, v).map_err(|e| enc_err(message, e))
 }
 
-fn enc_err(m: &str, e: dogsync_can::codec::CodecError) -> ReplayError {
-    ReplayError::Invalid(format!("encoding {m}: {e}"))
+fn enc_err(message: &'static str, source: dogsync_can::codec::CodecError) -> ReplayError {
+    ReplayError::Encode { message, source }
 }
 
 /// When the frames of one 10 ms cycle are on the bus (base = t0 + 10 ms·k) and when the plant is
@@ -201,7 +201,7 @@ pub(crate) fn run_episodes(
     let mut console = Codec::contract();
     let settings = CoreSettings::from_config(&GatewayConfig::reference());
     let mut gw = GatewayCore::new(settings, Wire::contract(), ctl)
-        .map_err(|e| ReplayError::Invalid(format!("gateway core: {e}")))?;
+        .map_err(|e| ReplayError::GatewayCore(Box::new(e)))?;
     let mut ob = Outbox::with_capacity(16);
     let mut out: Vec<Logged> = Vec::new();
     let iface = |side: Side| match side {
@@ -238,8 +238,7 @@ pub(crate) fn run_episodes(
             }
         }
         // Every episode starts exhausted with the dog enable off.
-        let plant = Plant::new(p, plant_config(ep), ep.init)
-            .map_err(|e| ReplayError::Invalid(format!("plant: {e}")))?;
+        let plant = Plant::new(p, plant_config(ep), ep.init).map_err(ReplayError::Plant)?;
         let mut unit = IoUnit::new(plant, PlantInputs::default());
         let start_gear = match ep.init {
             Initial::InGear { gear, .. } => gear,
@@ -272,11 +271,7 @@ pub(crate) fn run_episodes(
             let t_sample = timing.sample(base);
             let po = unit
                 .advance(log_seconds(t_sample, t0))
-                .ok_or_else(|| {
-                    ReplayError::Invalid(format!(
-                        "I/O unit sample at {t_sample:?} not after the last"
-                    ))
-                })?
+                .ok_or(ReplayError::SampleOrder { at: t_sample })?
                 .clone();
             let f = io
                 .encode_sensors(IO_UNIT_SA, &io_unit_sensors(&po))

@@ -47,12 +47,16 @@ struct Sigs {
 impl Sigs {
     fn new(c: &Codec) -> Result<Sigs, ReplayError> {
         let s = |m: &str, n: &str| {
-            c.signal_ref(m, n)
-                .map_err(|e| ReplayError::Invalid(format!("the DBC lacks {m}.{n}: {e}")))
+            c.signal_ref(m, n).map_err(|source| ReplayError::DbcLacks {
+                name: format!("{m}.{n}"),
+                source,
+            })
         };
         let m = |n: &str| {
-            c.message_id(n)
-                .map_err(|e| ReplayError::Invalid(format!("the DBC lacks {n}: {e}")))
+            c.message_id(n).map_err(|source| ReplayError::DbcLacks {
+                name: n.to_string(),
+                source,
+            })
         };
         Ok(Sigs {
             sensors: m("GBX_SENSORS")?,
@@ -280,12 +284,11 @@ impl<'a> Offline<'a> {
         cfg: &GatewayConfig,
     ) -> Result<Self, ReplayError> {
         let sigs = Sigs::new(codec)?;
-        let wire = Wire::new(codec.clone())
-            .map_err(|e| ReplayError::Invalid(format!("gateway core: {e}")))?;
+        let wire = Wire::new(codec.clone()).map_err(ReplayError::GatewayWire)?;
         let s = CoreSettings::from_config(cfg);
         let gw_sa = s.address;
-        let core = GatewayCore::new(s, wire, ctl)
-            .map_err(|e| ReplayError::Invalid(format!("gateway core: {e}")))?;
+        let core =
+            GatewayCore::new(s, wire, ctl).map_err(|e| ReplayError::GatewayCore(Box::new(e)))?;
         Ok(Offline {
             codec,
             core,
@@ -569,5 +572,62 @@ impl<'a> Offline<'a> {
         self.r.observer_on_recorded_duty_vs_sensor = self.obs_acc.get();
         self.r.estimate_recorded_vs_recomputed = self.est_rec.get();
         self.r
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use dogsync_can::codec::{CodecError, GEARBOX_DBC, VEHICLE_DBC};
+
+    fn without(mut filter: impl FnMut(&str) -> bool) -> Codec {
+        let gearbox: String = GEARBOX_DBC
+            .lines()
+            .filter(|l| !filter(l))
+            .map(|l| format!("{l}\n"))
+            .collect();
+        Codec::from_strs(&[("vehicle.dbc", VEHICLE_DBC), ("gearbox.dbc", &gearbox)]).unwrap()
+    }
+
+    #[test]
+    fn a_dbc_without_a_contract_signal_is_named_with_the_codec_error() {
+        let c = without(|l| l.contains("SG_ DogEnable"));
+        let e = Sigs::new(&c).unwrap_err();
+        assert_eq!(e.to_string(), "the DBC lacks GW_CSB_CMD.DogEnable");
+        let codec = std::error::Error::source(&e)
+            .and_then(|s| s.downcast_ref::<CodecError>())
+            .expect("the codec error is the source");
+        assert!(
+            matches!(codec, CodecError::UnknownSignal { message, signal } if message == "GW_CSB_CMD" && signal == "DogEnable"),
+            "{codec:?}"
+        );
+        assert_eq!(
+            dogsync_base::error::Chain(&e).to_string(),
+            "the DBC lacks GW_CSB_CMD.DogEnable: message GW_CSB_CMD has no signal named DogEnable"
+        );
+        assert!(e.causes_on_its_line());
+    }
+
+    #[test]
+    fn a_dbc_without_a_contract_message_is_named_with_the_codec_error() {
+        // drop GW_SYNC_STATUS: its BO_ line, its signals and every attribute or comment naming it
+        let mut in_msg = false;
+        let c = without(|l| {
+            if l.starts_with("BO_ ") {
+                in_msg = l.contains("GW_SYNC_STATUS");
+            } else if !l.starts_with(" SG_") {
+                in_msg = false;
+            }
+            in_msg || l.contains("2566856963")
+        });
+        let e = Sigs::new(&c).unwrap_err();
+        assert_eq!(e.to_string(), "the DBC lacks GW_SYNC_STATUS");
+        let codec = std::error::Error::source(&e)
+            .and_then(|s| s.downcast_ref::<CodecError>())
+            .expect("the codec error is the source");
+        assert!(
+            matches!(codec, CodecError::UnknownMessage(m) if m == "GW_SYNC_STATUS"),
+            "{codec:?}"
+        );
     }
 }

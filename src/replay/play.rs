@@ -4,7 +4,7 @@
 //! The clock is a trait ([`Clock`]): tokio in the CLI, a virtual clock with injected oversleep in
 //! tests. Buses are any [`Bus`] (SocketCAN, in-memory, candump file).
 
-use super::ReplayError;
+use super::{MapProblem, ReplayError};
 use dogsync_can::bus::Bus;
 use dogsync_can::candump::Record;
 use dogsync_can::schedule::Schedule;
@@ -34,12 +34,12 @@ impl Routing {
                 .filter(|(a, b)| !a.is_empty() && !b.is_empty())
                 .ok_or_else(|| ReplayError::BadMap {
                     arg: m.clone(),
-                    why: "expected rec_iface=live_iface".into(),
+                    why: MapProblem::Form,
                 })?;
             if r.map.iter().any(|(x, _)| x == rec) {
                 return Err(ReplayError::BadMap {
                     arg: m.clone(),
-                    why: format!("recorded interface {rec} is mapped twice"),
+                    why: MapProblem::Twice(rec.to_string()),
                 });
             }
             let i = match r.targets.iter().position(|t| t == live) {
@@ -475,5 +475,24 @@ mod tests {
             // 199 ms of log at 4x: never early.
             assert!(st.finished.as_secs_f64() >= 0.199 / 4.0);
         });
+    }
+
+    #[test]
+    fn a_bad_map_names_the_argument_and_the_problem() {
+        let e = Routing::new("vcan0", &["vcan1".into()]).unwrap_err();
+        assert!(
+            matches!(&e, ReplayError::BadMap { arg, why: MapProblem::Form } if arg == "vcan1"),
+            "{e:?}"
+        );
+        assert_eq!(e.to_string(), "--map vcan1: expected rec_iface=live_iface");
+        let e = Routing::new("vcan0", &["can0=vcan0".into(), "can0=vcan1".into()]).unwrap_err();
+        assert!(
+            matches!(&e, ReplayError::BadMap { why: MapProblem::Twice(rec), .. } if rec == "can0"),
+            "{e:?}"
+        );
+        assert_eq!(
+            e.to_string(),
+            "--map can0=vcan1: recorded interface can0 is mapped twice"
+        );
     }
 }

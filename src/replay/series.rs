@@ -138,12 +138,7 @@ where
         }
         let t = rec
             .t
-            .ok_or_else(|| {
-                ReplayError::Invalid(format!(
-                    "frame {} has no timestamp; plotting needs candump -l/-L or -t a logs",
-                    k + 1
-                ))
-            })?
+            .ok_or(ReplayError::Untimed { frame: k + 1 })?
             .as_secs_f64();
         let x = t - t0.unwrap_or(t);
         for (i, (r, _)) in wanted.iter().enumerate() {

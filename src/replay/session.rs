@@ -97,8 +97,11 @@ pub struct SyncSessionConfig {
 impl SyncSessionConfig {
     /// Parse from TOML text; `origin` names the source in errors.
     pub fn from_toml_str(text: &str, origin: &str) -> Result<Self, ReplayError> {
-        let c: SyncSessionConfig = toml::from_str(text)
-            .map_err(|e| ReplayError::Invalid(format!("invalid session {origin}: {e}")))?;
+        let c: SyncSessionConfig =
+            toml::from_str(text).map_err(|source| ReplayError::SessionParse {
+                origin: origin.to_string(),
+                source,
+            })?;
         c.validate().map_err(|problem| ReplayError::Session {
             origin: origin.to_string(),
             problem,
@@ -108,8 +111,10 @@ impl SyncSessionConfig {
 
     /// Read a session file.
     pub fn load(path: &Path) -> Result<Self, ReplayError> {
-        let text = std::fs::read_to_string(path)
-            .map_err(|e| ReplayError::Invalid(format!("cannot read {}: {e}", path.display())))?;
+        let text = std::fs::read_to_string(path).map_err(|source| ReplayError::SessionRead {
+            path: path.to_path_buf(),
+            source,
+        })?;
         Self::from_toml_str(&text, &path.display().to_string())
     }
 
@@ -279,9 +284,30 @@ mod tests {
                 .to_string();
         assert!(e.contains("effects.chamber_leak.area_m2"), "{e}");
         let e = SyncSessionConfig::from_toml_str("[session]\nrigg = \"bench\"\n", "z.toml")
-            .unwrap_err()
-            .to_string();
-        assert!(e.contains("rigg"), "{e}");
+            .unwrap_err();
+        assert_eq!(e.to_string(), "invalid session z.toml");
+        let toml = std::error::Error::source(&e)
+            .and_then(|c| c.downcast_ref::<toml::de::Error>())
+            .expect("the TOML error is the source");
+        assert!(toml.to_string().contains("rigg"), "{toml}");
+        let line = dogsync_base::error::Chain(&e).to_string();
+        assert_eq!(line, format!("invalid session z.toml: {toml}"));
+    }
+
+    #[test]
+    fn a_missing_session_file_carries_the_os_error() {
+        let path = Path::new("no-such-session.toml");
+        let e = SyncSessionConfig::load(path).unwrap_err();
+        assert!(e.causes_on_its_line());
+        assert_eq!(e.to_string(), "cannot read no-such-session.toml");
+        let io = std::error::Error::source(&e)
+            .and_then(|c| c.downcast_ref::<std::io::Error>())
+            .expect("the OS error is the source");
+        assert_eq!(io.kind(), std::io::ErrorKind::NotFound);
+        assert_eq!(
+            dogsync_base::error::Chain(&e).to_string(),
+            format!("cannot read no-such-session.toml: {io}")
+        );
     }
 
     #[test]

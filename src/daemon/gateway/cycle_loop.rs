@@ -403,7 +403,7 @@ where
     for (iface, sides) in names {
         let mut b = open(&iface).map_err(|e| DaemonError::Bus {
             iface: iface.clone(),
-            reason: Chain(&e).to_string(),
+            source: e,
         })?;
         filter_vehicle(&mut b, sides, &vehicle_filters);
         let bus = Some(wrap(b, &iface, &opts.record, clock));

@@ -19,7 +19,6 @@
 //! Real time only: the thread reads the loop's `Clock` from outside the runtime, which is not
 //! the virtual clock of a paused tokio test.
 
-use dogsync_base::error::Chain;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Mutex};
 use std::thread::JoinHandle;
@@ -91,7 +90,7 @@ impl Tc1Path {
         let mut start = |side: Side| {
             open(side, filter).map_err(|e| DaemonError::Bus {
                 iface: format!("{} bus (TC1 fast path)", side.name()),
-                reason: Chain(&e).to_string(),
+                source: e,
             })
         };
         let rx = start(Side::Vehicle)?;

@@ -198,7 +198,7 @@ where
     for (iface, rx_side) in names {
         let bus = open(&iface).map_err(|e| DaemonError::Bus {
             iface: iface.clone(),
-            reason: Chain(&e).to_string(),
+            source: e,
         })?;
         slots.push(Slot {
             bus: Some(wrap(bus, &iface)),
