@@ -252,3 +252,35 @@ async fn a_socket_failure_is_survived_and_the_socket_reopened() {
         "6 s of cycles, 0.1 s silenced by the scenario"
     );
 }
+
+#[tokio::test(start_paused = true)]
+async fn a_bus_that_does_not_open_is_named_with_the_bus_error() {
+    let open = |iface: &str| -> Result<MemoryBus, BusError> {
+        Err(BusError::Io {
+            iface: iface.into(),
+            source: std::io::Error::from_raw_os_error(libc::ENODEV),
+        })
+    };
+    let (_tx, rx) = tokio::sync::mpsc::channel(1);
+    let e = cycle_loop::run(
+        prepared("scenarios/launch_two_upshifts.toml"),
+        open,
+        Options::default(),
+        rx,
+    )
+    .await
+    .unwrap_err();
+    assert!(e.causes_on_its_line());
+    assert_eq!(e.to_string(), "CAN bus vcan0");
+    let bus = std::error::Error::source(&e)
+        .and_then(|c| c.downcast_ref::<BusError>())
+        .expect("the bus error is the source");
+    assert!(
+        matches!(bus, BusError::Io { iface, .. } if iface == "vcan0"),
+        "{bus:?}"
+    );
+    assert_eq!(
+        dogsync_base::error::Chain(&e).to_string(),
+        "CAN bus vcan0: CAN interface vcan0: No such device (os error 19)"
+    );
+}
