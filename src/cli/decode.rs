@@ -4,7 +4,7 @@
 
 use anyhow::{bail, Context};
 use dogsync_can::candump::{ReadOptions, Record};
-use dogsync_can::codec::{Codec, CodecError};
+use dogsync_can::codec::{Codec, RxFault};
 use std::io::Write;
 use std::path::PathBuf;
 use std::time::Duration;
@@ -206,47 +206,23 @@ pub fn run(args: Args) -> anyhow::Result<()> {
                 continue;
             }
         }
-        let verdict = codec.receive(&rec.frame).map(|_| ());
-        match verdict {
-            Ok(()) => {}
-            Err(CodecError::UnknownFrame { .. }) => {
-                s.unknown += 1;
+        if let Err(e) = codec.receive(&rec.frame).map(|_| ()) {
+            // (its counter, whether it failed a protection check: dropped only with --check)
+            let (n, protection) = match e.rx_fault() {
+                Some(RxFault::UnknownFrame) => (&mut s.unknown, false),
+                Some(RxFault::NotData) => (&mut s.not_data, false),
+                Some(RxFault::WrongLength) => (&mut s.wrong_length, false),
+                Some(RxFault::UnknownMux) => (&mut s.unknown_mux, false),
+                Some(RxFault::BadChecksum) => (&mut s.bad_checksum, true),
+                Some(RxFault::RepeatedCounter) => (&mut s.repeated_counter, true),
+                Some(RxFault::CounterOutOfWindow) => (&mut s.counter_window, true),
+                None => return Err(e.into()),
+            };
+            *n += 1;
+            if !protection || args.check {
+                s.dropped += u64::from(protection);
                 continue;
             }
-            Err(CodecError::NotData { .. }) => {
-                s.not_data += 1;
-                continue;
-            }
-            Err(CodecError::WrongLength { .. }) => {
-                s.wrong_length += 1;
-                continue;
-            }
-            Err(CodecError::UnknownMux { .. }) => {
-                s.unknown_mux += 1;
-                continue;
-            }
-            Err(CodecError::BadChecksum { .. }) => {
-                s.bad_checksum += 1;
-                if args.check {
-                    s.dropped += 1;
-                    continue;
-                }
-            }
-            Err(CodecError::RepeatedCounter { .. }) => {
-                s.repeated_counter += 1;
-                if args.check {
-                    s.dropped += 1;
-                    continue;
-                }
-            }
-            Err(CodecError::CounterOutOfWindow { .. }) => {
-                s.counter_window += 1;
-                if args.check {
-                    s.dropped += 1;
-                    continue;
-                }
-            }
-            Err(e) => return Err(e.into()),
         }
         let d = codec.decode(&rec.frame)?;
         let mi = d.id.0 as usize;

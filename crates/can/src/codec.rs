@@ -167,6 +167,47 @@ pub enum CodecError {
     },
 }
 
+/// The kind of fault a received frame has: why [`Codec::receive`] (or [`Codec::decode`]) refused
+/// it. Receivers count their dropped frames by it ([`CodecError::rx_fault`]), one counter a kind.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum RxFault {
+    /// No DBC message has the frame's identifier ([`CodecError::UnknownFrame`]).
+    UnknownFrame,
+    /// A remote request or error frame ([`CodecError::NotData`]).
+    NotData,
+    /// A data length other than the message's DBC length ([`CodecError::WrongLength`]).
+    WrongLength,
+    /// The TSC1-style checksum does not match ([`CodecError::BadChecksum`]).
+    BadChecksum,
+    /// The rolling counter repeats the last accepted one ([`CodecError::RepeatedCounter`]).
+    RepeatedCounter,
+    /// The rolling counter is outside the replay window ([`CodecError::CounterOutOfWindow`]).
+    CounterOutOfWindow,
+    /// A multiplexor value that selects no signal ([`CodecError::UnknownMux`]).
+    UnknownMux,
+}
+
+impl CodecError {
+    /// The receive fault this error reports; `None` for the errors of loading DBC files and of
+    /// encoding, which receiving a frame never returns.
+    pub fn rx_fault(&self) -> Option<RxFault> {
+        Some(match self {
+            Self::UnknownFrame { .. } => RxFault::UnknownFrame,
+            Self::NotData { .. } => RxFault::NotData,
+            Self::WrongLength { .. } => RxFault::WrongLength,
+            Self::BadChecksum { .. } => RxFault::BadChecksum,
+            Self::RepeatedCounter { .. } => RxFault::RepeatedCounter,
+            Self::CounterOutOfWindow { .. } => RxFault::CounterOutOfWindow,
+            Self::UnknownMux { .. } => RxFault::UnknownMux,
+            Self::UnknownMessage(_)
+            | Self::UnknownSignal { .. }
+            | Self::BadValue { .. }
+            | Self::ChecksumGiven { .. }
+            | Self::Duplicate { .. } => return None,
+        })
+    }
+}
+
 /// Index of a message in a [`Codec`].
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
 pub struct MsgId(pub u16);
@@ -1612,6 +1653,91 @@ mod tests {
             assert_eq!(decode(&b), codec.decode_bytes(&b));
         }
         assert!(n > 0, "some random frames must decode");
+    }
+
+    #[test]
+    fn every_receive_error_has_its_fault_kind_and_no_other_error_has_one() {
+        type Is = fn(&CodecError) -> bool;
+        let err = |r: Result<Decoded<'_>, CodecError>| r.map(|_| ()).unwrap_err();
+        let mut tx = c();
+        let mut rx = c();
+        let f = tx
+            .encode("GBX_SENSORS", &[("InputShaftSpeed", 1000.0)])
+            .unwrap();
+        let mut flipped = f.data().to_vec();
+        flipped[0] ^= 0x01;
+        let mut seen: Vec<(CodecError, Is, RxFault)> = vec![
+            (
+                err(rx.receive(&Frame::new_extended(0x0CFF3003, f.data()).unwrap())),
+                |e| matches!(e, CodecError::UnknownFrame { .. }),
+                RxFault::UnknownFrame,
+            ),
+            (
+                err(rx.receive(&Frame::new_remote(f.id(), true, 8).unwrap())),
+                |e| matches!(e, CodecError::NotData { .. }),
+                RxFault::NotData,
+            ),
+            (
+                err(rx.receive(&Frame::new_extended(f.id(), &f.data()[..7]).unwrap())),
+                |e| matches!(e, CodecError::WrongLength { .. }),
+                RxFault::WrongLength,
+            ),
+            (
+                err(rx.receive(&Frame::new_extended(f.id(), &flipped).unwrap())),
+                |e| matches!(e, CodecError::BadChecksum { .. }),
+                RxFault::BadChecksum,
+            ),
+        ];
+        rx.receive(&f).unwrap();
+        seen.push((
+            err(rx.receive(&f)),
+            |e| matches!(e, CodecError::RepeatedCounter { .. }),
+            RxFault::RepeatedCounter,
+        ));
+        // counter 7 after the accepted 0: outside the window +1…+3
+        let ahead = sensor_frames(8).pop().unwrap();
+        seen.push((
+            err(rx.receive(&ahead)),
+            |e| matches!(e, CodecError::CounterOutOfWindow { .. }),
+            RxFault::CounterOutOfWindow,
+        ));
+        let mux = "VERSION \"\"\n\nBS_:\n\nBU_: A\n\nBO_ 100 M: 2 A\n SG_ Sel M : 0|8@1+ (1,0) [0|0] \"\" A\n SG_ V m1 : 8|8@1+ (1,0) [0|0] \"\" A\n";
+        let mut m = Codec::from_strs(&[("t", mux)]).unwrap();
+        seen.push((
+            err(m.receive(&Frame::new_standard(100, &[2, 42]).unwrap())),
+            |e| matches!(e, CodecError::UnknownMux { .. }),
+            RxFault::UnknownMux,
+        ));
+        for (e, is, kind) in &seen {
+            assert!(is(e), "{kind:?}: the frame gave {e:?}");
+            assert_eq!(e.rx_fault(), Some(*kind), "{e:?}");
+        }
+        // the errors of loading DBC files and of encoding are no receive faults
+        let two = "VERSION \"\"\n\nBS_:\n\nBU_: A\n\nBO_ 1 One: 8 A\n SG_ S : 0|8@1+ (1,0) [0|0] \"\" A\n\nBO_ 1 Two: 8 A\n SG_ S : 0|8@1+ (1,0) [0|0] \"\" A\n";
+        let others = [
+            tx.encode("NOPE", &[]).unwrap_err(),
+            tx.encode("GW_CSB_CMD", &[("Duty", 1.0)]).unwrap_err(),
+            tx.encode("GW_CSB_CMD", &[("CsbSolenoidDuty", 120.0)])
+                .unwrap_err(),
+            tx.encode("GW_CSB_CMD", &[("Checksum", 1.0)]).unwrap_err(),
+            Codec::new(dbc::parse_str_as(two, "t", false).unwrap()).unwrap_err(),
+        ];
+        assert!(
+            matches!(
+                &others,
+                [
+                    CodecError::UnknownMessage(_),
+                    CodecError::UnknownSignal { .. },
+                    CodecError::BadValue { .. },
+                    CodecError::ChecksumGiven { .. },
+                    CodecError::Duplicate { .. },
+                ]
+            ),
+            "{others:?}"
+        );
+        for e in &others {
+            assert_eq!(e.rx_fault(), None, "{e:?}");
+        }
     }
 }
 

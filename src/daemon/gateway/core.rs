@@ -19,7 +19,7 @@
 use std::time::Duration;
 
 use dogsync_can::bus::RxFilter;
-use dogsync_can::codec::CodecError;
+use dogsync_can::codec::{CodecError, RxFault};
 use dogsync_can::frame::Frame;
 use dogsync_can::gate::{Gate, GateStats, Permit, Rejection};
 use dogsync_can::health::{BusHealth, ControllerState, ErrorFrame, Transition};
@@ -547,15 +547,15 @@ impl GatewayCore {
 
     fn count_rx_error(&mut self, e: &CodecError) {
         let d = &mut self.counters.drops;
-        match e {
-            CodecError::UnknownFrame { .. } => d.rx_unknown += 1,
-            CodecError::NotData { .. } => d.rx_not_data += 1,
-            CodecError::WrongLength { .. } => d.rx_wrong_length += 1,
-            CodecError::BadChecksum { .. } => d.rx_bad_checksum += 1,
-            CodecError::RepeatedCounter { .. } => d.rx_repeated_counter += 1,
-            CodecError::CounterOutOfWindow { .. } => d.rx_counter_window += 1,
-            _ => d.rx_unknown += 1,
-        }
+        *match e.rx_fault() {
+            Some(RxFault::NotData) => &mut d.rx_not_data,
+            Some(RxFault::WrongLength) => &mut d.rx_wrong_length,
+            Some(RxFault::BadChecksum) => &mut d.rx_bad_checksum,
+            Some(RxFault::RepeatedCounter) => &mut d.rx_repeated_counter,
+            Some(RxFault::CounterOutOfWindow) => &mut d.rx_counter_window,
+            // a frame that selects no multiplexed signal matches no message either
+            Some(RxFault::UnknownFrame | RxFault::UnknownMux) | None => &mut d.rx_unknown,
+        } += 1;
     }
 
     /// A decoded GBX_SENSORS: checked, then the input of the next cycles (or a fault).

@@ -24,7 +24,7 @@ use std::sync::atomic::{AtomicU16, AtomicU64, Ordering};
 use std::sync::Arc;
 use std::time::Duration;
 
-use dogsync_can::codec::CodecError;
+use dogsync_can::codec::{CodecError, RxFault};
 use dogsync_can::frame::Frame;
 use dogsync_can::gate::{Gate, Permit, Rejection};
 use dogsync_can::j1939::Id;
@@ -319,9 +319,9 @@ impl Tc1Forwarder {
             Ok(Some(Msg::Tc1(_))) => {}
             Ok(_) => return Err(Tc1Drop::NotTc1 { id: frame.id() }),
             Err(e) => {
-                bump(match e {
-                    CodecError::NotData { .. } => &c.rx_not_data,
-                    CodecError::WrongLength { .. } => &c.rx_wrong_length,
+                bump(match e.rx_fault() {
+                    Some(RxFault::NotData) => &c.rx_not_data,
+                    Some(RxFault::WrongLength) => &c.rx_wrong_length,
                     _ => &c.rx_unknown,
                 });
                 return Err(Tc1Drop::Receive(e));

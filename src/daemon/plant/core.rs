@@ -24,7 +24,7 @@ use std::time::Duration;
 
 use serde::Serialize;
 
-use dogsync_can::codec::CodecError;
+use dogsync_can::codec::{CodecError, RxFault};
 use dogsync_can::frame::Frame;
 use dogsync_can::j1939::Id;
 use dogsync_physics::params::{rad_s_to_rpm, Params, Rig};
@@ -141,16 +141,15 @@ impl Rejected {
     }
 
     fn count(&mut self, e: &CodecError) {
-        match e {
-            CodecError::UnknownFrame { .. } => self.unknown += 1,
-            CodecError::NotData { .. } => self.not_data += 1,
-            CodecError::WrongLength { .. } => self.wrong_length += 1,
-            CodecError::BadChecksum { .. } => self.bad_checksum += 1,
-            CodecError::RepeatedCounter { .. } => self.repeated_counter += 1,
-            CodecError::CounterOutOfWindow { .. } => self.out_of_window += 1,
-            // `receive` returns only the errors above; anything else is a malformed frame too.
-            _ => self.unknown += 1,
-        }
+        *match e.rx_fault() {
+            Some(RxFault::NotData) => &mut self.not_data,
+            Some(RxFault::WrongLength) => &mut self.wrong_length,
+            Some(RxFault::BadChecksum) => &mut self.bad_checksum,
+            Some(RxFault::RepeatedCounter) => &mut self.repeated_counter,
+            Some(RxFault::CounterOutOfWindow) => &mut self.out_of_window,
+            // a frame that selects no multiplexed signal matches no message either
+            Some(RxFault::UnknownFrame | RxFault::UnknownMux) | None => &mut self.unknown,
+        } += 1;
     }
 }
 
