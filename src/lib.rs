@@ -42,3 +42,6 @@ pub mod sim;
 #[cfg(test)]
 #[path = "../tests/common/kit.rs"]
 pub(crate) mod testkit;
+// The test kit names this library `dogsync::`, as the integration tests do.
+#[cfg(test)]
+extern crate self as dogsync;

@@ -12,7 +12,7 @@
 //! last valid input; every injected fault is counted by the receiver; load resumes afterwards.
 //! (The daemon's own loop replaces the reference loop here once `dogsync gateway` lands.)
 mod common;
-use common::ms;
+use common::{ms, random_faults, THIRTY_PERCENT};
 
 use dogsync_can::codec::{Codec, CounterWindow, MsgId};
 use dogsync_can::fault::{FaultConfig, FaultInjector, FaultKind, KINDS};
@@ -359,20 +359,7 @@ fn drop_bursts_give_safe_state_within_40ms_and_recover() {
 
 #[test]
 fn thirty_percent_random_faults_are_all_counted_and_never_load_from_bad_input() {
-    let kinds = [
-        (FaultKind::Drop, 0.08),
-        (FaultKind::Delay, 0.04),
-        (FaultKind::Duplicate, 0.04),
-        (FaultKind::BitFlip, 0.06),
-        (FaultKind::WrongDlc, 0.03),
-        (FaultKind::SpoofSa, 0.03),
-        (FaultKind::Implausible, 0.02),
-    ];
-    let mut cfg = FaultConfig::none();
-    for (k, p) in kinds {
-        cfg = cfg.with(k, p).unwrap();
-    }
-    let mut inj = FaultInjector::new(0x5EED_0030, cfg);
+    let mut inj = random_faults(0x5EED_0030, &THIRTY_PERCENT);
     let (o, gw) = run(
         Scenario {
             n: 4000,
@@ -522,8 +509,7 @@ fn replayed_old_frames_are_all_rejected_by_the_replay_window() {
     // Replays of frames 2..15 back in place of the real frame: the contract's "repeated counter"
     // check alone let most of them through; the replay window (counter step + its timing) rejects
     // every one, and the real sequence continues (a lost real frame is a step of 2 or 3).
-    let cfg = FaultConfig::none().with(FaultKind::Replay, 0.2).unwrap();
-    let mut inj = FaultInjector::new(7, cfg);
+    let mut inj = random_faults(7, &[(FaultKind::Replay, 0.2)]);
     let (o, gw) = run(
         Scenario {
             n: 1000,

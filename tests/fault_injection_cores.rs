@@ -3,8 +3,8 @@
 //! `daemon::gateway::core::GatewayCore` (thesis synchronizer, TX gate, replay window, stuck-sensor
 //! detector; built by `gateway::cycle_loop::prepare` from `config/gateway.toml` with GBX_SENSORS pinned
 //! to SA 0x80). A `fault::FaultInjector` corrupts the GBX_SENSORS stream from the plant to the
-//! gateway. Time: plant cycle at 10k ms, its frames arrive at +1 ms, gateway cycle at +5 ms, its
-//! frames arrive at the plant at +7 ms.
+//! gateway. The cores cycle together in `common::Cores`. Time: plant cycle at 10k ms, its frames
+//! arrive at +1 ms, gateway cycle at +5 ms, its frames arrive at the plant at +7 ms.
 //!
 //! Checked every gateway cycle, from an independent decode of what the gateway sent:
 //! - load or dog enable only while the latest accepted GBX_SENSORS arrived ≤ 30 ms before and was
@@ -13,12 +13,14 @@
 //! - safe (exhaust, enable off) at the latest 40 ms after the last accepted input;
 //! - afterwards: the faults the receiver can see are counted exactly in the gateway's counters,
 //!   and the scenario's shifts complete.
+//!
 //! (The async loops over `VirtualBus`/`FaultBus` are not driven here; the loops only move frames.)
 mod common;
-use common::{ms, repo};
+use common::{ms, random_faults, repo, Cores, Cycle, Gateway, Link, Timing, THIRTY_PERCENT};
 
 use dogsync::daemon::config::{self, GatewayConfig};
 use dogsync::daemon::gateway::core::{GatewayCore, SafeReason};
+use dogsync::daemon::gateway::settings::Counters;
 use dogsync::daemon::plant::core::{PlantCore, PlantSettings, PlantSummary};
 use dogsync::daemon::scenario::Scenario;
 use dogsync::daemon::{gateway, side};
@@ -73,94 +75,88 @@ struct Run<'a> {
     restart_gw: &'a [u64],
 }
 
-fn run(mut r: Run) -> (Outcome, GatewayCore, PlantSummary, FaultInjector) {
-    let mut pl = plant();
-    let mut g = gateway();
-    let dec = Wire::contract();
-    let mut o = Outcome::default();
-    let mut gout = side::Outbox::new();
-    let mut pout = side::Outbox::new();
-    g.start(Duration::ZERO, &mut gout);
-    let mut to_plant: Vec<(side::Side, Frame)> = Vec::new();
-    // Content (send) time of every GBX_SENSORS the plant sent.
-    let mut sent_at: HashMap<Frame, Duration> = HashMap::new();
-    let mut last_accept: Option<(Duration, Duration)> = None; // (arrival, content)
-    let mut latest_bad = false;
-    let mut down_until = 0u64;
-    let mut k = 0u64;
-    loop {
-        let t = ms(10 * k);
-        if pl.finished(t) {
-            break;
+/// The buses of a [`Run`] between the cores: the injector on the GBX_SENSORS stream, the gateway's
+/// restarts, and the checks of every gateway cycle.
+struct Faults<'a> {
+    r: Run<'a>,
+    dec: Wire,
+    o: Outcome,
+    /// Content (send) time of every GBX_SENSORS the plant sent.
+    sent_at: HashMap<Frame, Duration>,
+    /// (arrival, content) of the latest accepted GBX_SENSORS.
+    last_accept: Option<(Duration, Duration)>,
+    latest_bad: bool,
+    down_until: u64,
+}
+
+impl Link for Faults<'_> {
+    fn gateway(&mut self, c: Cycle) -> Gateway {
+        let k = c.k;
+        if self.r.restart_gw.contains(&k) {
+            self.down_until = k + 10;
         }
-        for (side, f) in to_plant.drain(..) {
-            pl.on_frame(t.saturating_sub(ms(3)), side, &f);
+        if k >= 10 && k == self.down_until && self.r.restart_gw.contains(&(k - 10)) {
+            self.last_accept = None;
+            self.latest_bad = false;
+            return Gateway::Restarts(Box::new(gateway()));
         }
-        pout.clear();
-        pl.cycle(t, &mut pout);
-        if r.restart_gw.contains(&k) {
-            down_until = k + 10;
+        if k >= self.down_until {
+            Gateway::Runs
+        } else {
+            Gateway::Down
         }
-        let gw_up = k >= down_until;
-        if k >= 10 && k == down_until && r.restart_gw.contains(&(k - 10)) {
-            g = gateway();
-            gout.clear();
-            g.start(t, &mut gout);
-            last_accept = None;
-            latest_bad = false;
-        }
-        let arrive = t + ms(1);
-        let mut delivered: Vec<(side::Side, Frame)> = Vec::new();
+    }
+
+    fn to_gateway(&mut self, c: Cycle, sent: &side::Outbox, arrives: &mut side::Outbox) {
         let mut sens = Vec::new();
-        for (side, f) in &pout {
-            match side {
-                side::Side::Gearbox if f.id() == SENSORS_ID => {
-                    sent_at.insert(*f, t);
-                    match (r.fault)(k) {
-                        Some(kind) => r.inj.inject(t, f, kind, &mut sens),
-                        None => {
-                            r.inj.apply(t, f, &mut sens);
-                        }
+        for (side, f) in sent {
+            if *side == side::Side::Gearbox && f.id() == SENSORS_ID {
+                self.sent_at.insert(*f, c.t);
+                match (self.r.fault)(c.k) {
+                    Some(kind) => self.r.inj.inject(c.t, f, kind, &mut sens),
+                    None => {
+                        self.r.inj.apply(c.t, f, &mut sens);
                     }
                 }
-                side::Side::Gearbox => delivered.push((side::Side::Gearbox, *f)),
-                side::Side::Vehicle => delivered.push((side::Side::Vehicle, *f)),
+            } else {
+                arrives.push((*side, *f));
             }
         }
-        if !pout.iter().any(|(_, f)| f.id() == SENSORS_ID) {
-            r.inj.release(t, &mut sens);
+        if !sent.iter().any(|(_, f)| f.id() == SENSORS_ID) {
+            self.r.inj.release(c.t, &mut sens);
         }
-        delivered.extend(sens.into_iter().map(|f| (side::Side::Gearbox, f)));
-        if !gw_up {
-            continue_cycle(&mut k);
-            continue;
-        }
-        for (side, f) in &delivered {
-            let before = g.counters();
-            gout.clear();
-            g.on_frame(arrive, *side, f, &mut gout);
-            route(&gout, &mut to_plant);
-            let after = g.counters();
-            if after.sensors_accepted > before.sensors_accepted {
-                let content = sent_at.get(f).copied().unwrap_or(t);
-                if content < t {
-                    o.accepted_old += 1;
-                }
-                last_accept = Some((arrive, content));
-                latest_bad = false;
-            } else if after.drops.rx_speed_too_high + after.drops.rx_speed_step
-                > before.drops.rx_speed_too_high + before.drops.rx_speed_step
-            {
-                latest_bad = true;
+        arrives.extend(sens.into_iter().map(|f| (side::Side::Gearbox, f)));
+    }
+
+    fn received(
+        &mut self,
+        c: Cycle,
+        at: Duration,
+        frame: &Frame,
+        before: &Counters,
+        g: &GatewayCore,
+    ) {
+        let after = g.counters();
+        if after.sensors_accepted > before.sensors_accepted {
+            let content = self.sent_at.get(frame).copied().unwrap_or(c.t);
+            if content < c.t {
+                self.o.accepted_old += 1;
             }
+            self.last_accept = Some((at, content));
+            self.latest_bad = false;
+        } else if after.drops.rx_speed_too_high + after.drops.rx_speed_step
+            > before.drops.rx_speed_too_high + before.drops.rx_speed_step
+        {
+            self.latest_bad = true;
         }
-        let now = t + ms(5);
-        gout.clear();
-        g.cycle(now, &mut gout);
-        route(&gout, &mut to_plant);
-        let cmds: Vec<_> = gout
+    }
+
+    fn cycled(&mut self, c: Cycle, now: Duration, g: &GatewayCore, sent: &side::Outbox) {
+        let k = c.k;
+        let o = &mut self.o;
+        let cmds: Vec<_> = sent
             .iter()
-            .filter_map(|(_, f)| match dec.decode(f) {
+            .filter_map(|(_, f)| match self.dec.decode(f) {
                 Ok(Some(Msg::Cmd(c))) => Some(c),
                 _ => None,
             })
@@ -171,20 +167,23 @@ fn run(mut r: Run) -> (Outcome, GatewayCore, PlantSummary, FaultInjector) {
         assert!(c.dog_enable <= 1, "cycle {k}: dog enable {}", c.dog_enable);
         if c.duty_pct > 0.0 || c.dog_enable == 1 {
             o.load_cycles += 1;
-            let (arr, content) = last_accept.expect("load without any accepted input");
+            let (arr, content) = self.last_accept.expect("load without any accepted input");
             assert!(
                 now - arr <= ms(30),
                 "cycle {k}: load/enable {:?} after the last accepted input",
                 now - arr
             );
-            let delayed = r.inj.counts().get(FaultKind::Delay) > 0;
+            let delayed = self.r.inj.counts().get(FaultKind::Delay) > 0;
             let bound = if delayed { ms(70) } else { ms(40) };
             assert!(
                 now - content <= bound,
                 "cycle {k}: load/enable from content {:?} old",
                 now - content
             );
-            assert!(!latest_bad, "cycle {k}: load after an implausible input");
+            assert!(
+                !self.latest_bad,
+                "cycle {k}: load after an implausible input"
+            );
             if c.dog_enable == 1 {
                 assert!(
                     g.last_outputs().dog_enable,
@@ -197,7 +196,7 @@ fn run(mut r: Run) -> (Outcome, GatewayCore, PlantSummary, FaultInjector) {
                 o.stuck_safe_cycles += 1;
             }
         }
-        if let Some((arr, _)) = last_accept {
+        if let Some((arr, _)) = self.last_accept {
             if now - arr > ms(40) {
                 assert!(
                     c.is_safe(),
@@ -206,32 +205,30 @@ fn run(mut r: Run) -> (Outcome, GatewayCore, PlantSummary, FaultInjector) {
                 );
             }
         }
-        k += 1;
-    }
-    let end = ms(10 * k);
-    (o, g, pl.summary(end), r.inj)
-}
-
-fn continue_cycle(k: &mut u64) {
-    *k += 1;
-}
-
-fn route(gout: &side::Outbox, to_plant: &mut Vec<(side::Side, Frame)>) {
-    for (side, f) in gout {
-        let s = match side {
-            side::Side::Gearbox => side::Side::Gearbox,
-            side::Side::Vehicle => side::Side::Vehicle,
-        };
-        to_plant.push((s, *f));
     }
 }
 
-fn random(seed: u64, kinds: &[(FaultKind, f64)]) -> FaultInjector {
-    let mut cfg = FaultConfig::none();
-    for &(k, p) in kinds {
-        cfg = cfg.with(k, p).unwrap();
-    }
-    FaultInjector::new(seed, cfg)
+fn run(r: Run) -> (Outcome, GatewayCore, PlantSummary, FaultInjector) {
+    let mut cores = Cores {
+        plant: plant(),
+        gateway: gateway(),
+        timing: Timing {
+            to_gateway: ms(1),
+            gateway_cycle: ms(5),
+            to_plant: ms(7),
+        },
+    };
+    let mut link = Faults {
+        r,
+        dec: Wire::contract(),
+        o: Outcome::default(),
+        sent_at: HashMap::new(),
+        last_accept: None,
+        latest_bad: false,
+        down_until: 0,
+    };
+    let s = cores.run(&mut link);
+    (link.o, cores.gateway, s, link.r.inj)
 }
 
 fn engaged(s: &PlantSummary) -> Vec<(u8, bool)> {
@@ -254,20 +251,8 @@ fn without_faults_the_real_cores_engage_every_shift() {
 
 /// Random faults on GBX_SENSORS (30 % of the frames), every kind the receiver can see.
 fn thirty_percent(seed: u64) -> (Outcome, GatewayCore, PlantSummary, FaultInjector) {
-    let inj = random(
-        seed,
-        &[
-            (FaultKind::Drop, 0.08),
-            (FaultKind::Delay, 0.04),
-            (FaultKind::Duplicate, 0.04),
-            (FaultKind::BitFlip, 0.06),
-            (FaultKind::WrongDlc, 0.03),
-            (FaultKind::SpoofSa, 0.03),
-            (FaultKind::Implausible, 0.02),
-        ],
-    );
     run(Run {
-        inj,
+        inj: random_faults(seed, &THIRTY_PERCENT),
         fault: &|_| None,
         restart_gw: &[],
     })
@@ -333,7 +318,7 @@ fn drop_bursts_and_single_drops_recover_and_shifts_complete() {
 #[test]
 fn replayed_frames_never_become_inputs() {
     let (o, g, s, inj) = run(Run {
-        inj: random(7, &[(FaultKind::Replay, 0.2)]),
+        inj: random_faults(7, &[(FaultKind::Replay, 0.2)]),
         fault: &|_| None,
         restart_gw: &[],
     });

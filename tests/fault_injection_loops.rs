@@ -28,7 +28,7 @@
 //! - implausible inputs not forcing the safe state (core and gate trip off): `implausible…` and
 //!   `thirty_percent…` fail in `judge` ("… after an implausible input").
 mod common;
-use common::{ms, repo};
+use common::{ms, random_faults, repo, THIRTY_PERCENT};
 
 use dogsync::daemon::config::{load_with_env, GatewayConfig, PlantConfig};
 use dogsync::daemon::notify::Notifier;
@@ -465,14 +465,6 @@ fn assert_later_shifts_complete(o: &Outcome, from_s: f64) {
     assert_eq!(s.final_gear, 5, "{s:?}");
 }
 
-fn random(seed: u64, kinds: &[(FaultKind, f64)]) -> FaultInjector {
-    let mut cfg = FaultConfig::none();
-    for &(k, p) in kinds {
-        cfg = cfg.with(k, p).unwrap();
-    }
-    FaultInjector::new(seed, cfg)
-}
-
 fn report(name: &str, o: &Outcome, v: &Verdict) {
     eprintln!(
         "{name}: {} faults {:?} (+{} frames lost while down); {v:?}; gateway drops {}; plant shifts {}",
@@ -528,18 +520,7 @@ fn frame_index(now: Duration) -> u64 {
 async fn thirty_percent_random_faults_never_load_from_bad_input_and_are_all_counted() {
     let mut total = 0;
     for seed in [0x5EED_0030u64, 0x5EED_0031, 0x5EED_0032] {
-        let inj = random(
-            seed,
-            &[
-                (FaultKind::Drop, 0.08),
-                (FaultKind::Delay, 0.04),
-                (FaultKind::Duplicate, 0.04),
-                (FaultKind::BitFlip, 0.06),
-                (FaultKind::WrongDlc, 0.03),
-                (FaultKind::SpoofSa, 0.03),
-                (FaultKind::Implausible, 0.02),
-            ],
-        );
+        let inj = random_faults(seed, &THIRTY_PERCENT);
         let o = run(Plan::faults(inj)).await;
         let v = judge(&o);
         report(&format!("30 % seed {seed:#x}"), &o, &v);
@@ -620,7 +601,7 @@ async fn drop_bursts_and_single_drops_are_safe_in_time_and_shifts_complete() {
 
 #[tokio::test(start_paused = true)]
 async fn replayed_delayed_and_duplicated_frames_never_become_fresh_inputs() {
-    let inj = random(
+    let inj = random_faults(
         7,
         &[
             (FaultKind::Replay, 0.15),
@@ -639,7 +620,7 @@ async fn replayed_delayed_and_duplicated_frames_never_become_fresh_inputs() {
 
 #[tokio::test(start_paused = true)]
 async fn bit_flips_wrong_dlc_and_spoofed_source_are_counted_exactly() {
-    let inj = random(
+    let inj = random_faults(
         11,
         &[
             (FaultKind::BitFlip, 0.08),
@@ -665,7 +646,7 @@ async fn implausible_speeds_force_the_safe_state_and_are_counted() {
             .then_some(Some(FaultKind::Implausible))
     });
     let plan = Plan {
-        gbx: FaultControl::new(random(13, &[(FaultKind::Implausible, 0.05)]))
+        gbx: FaultControl::new(random_faults(13, &[(FaultKind::Implausible, 0.05)]))
             .only(&[SENSORS_ID])
             .scripted(script),
         actions: vec![],

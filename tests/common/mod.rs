@@ -85,3 +85,29 @@ pub fn opener(
         other => Err(BusError::Closed(other.to_string())),
     }
 }
+
+/// A fault injector of `seed` that applies each of `kinds` with its probability.
+pub fn random_faults(
+    seed: u64,
+    kinds: &[(dogsync_can::fault::FaultKind, f64)],
+) -> dogsync_can::fault::FaultInjector {
+    let mut cfg = dogsync_can::fault::FaultConfig::none();
+    for &(k, p) in kinds {
+        cfg = cfg.with(k, p).unwrap();
+    }
+    dogsync_can::fault::FaultInjector::new(seed, cfg)
+}
+
+/// Every kind of fault a receiver of GBX_SENSORS can see, in 30 % of the frames together.
+pub const THIRTY_PERCENT: [(dogsync_can::fault::FaultKind, f64); 7] = {
+    use dogsync_can::fault::FaultKind;
+    [
+        (FaultKind::Drop, 0.08),
+        (FaultKind::Delay, 0.04),
+        (FaultKind::Duplicate, 0.04),
+        (FaultKind::BitFlip, 0.06),
+        (FaultKind::WrongDlc, 0.03),
+        (FaultKind::SpoofSa, 0.03),
+        (FaultKind::Implausible, 0.02),
+    ]
+};

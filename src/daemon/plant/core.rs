@@ -811,7 +811,7 @@ mod tests {
     use crate::daemon::config::{DaemonConfig, GatewayConfig};
     use crate::daemon::gateway::core::GatewayCore;
     use crate::daemon::gateway::settings::CoreSettings;
-    use crate::testkit::{committed_lut, thesis};
+    use crate::testkit::{committed_lut, thesis, Cores, Cycle, Link, Timing};
 
     const MS: Duration = Duration::from_millis(1);
 
@@ -832,72 +832,32 @@ mod tests {
         .unwrap()
     }
 
-    /// The gateway's side for the tests: the gateway daemon's own core (settings of the
-    /// repository's `config/gateway.toml`, thesis synchronizer) receives the plant's frames and
-    /// cycles 3 ms after them; what it sends to the gearbox bus (forwarded TC1, GW_CSB_CMD,
-    /// GW_SYNC_STATUS) is returned.
-    struct StandIn {
-        gw: GatewayCore,
-        ob: Outbox,
-        started: bool,
-    }
-
-    impl StandIn {
-        fn new(p: &Params) -> Self {
-            let ctl = thesis(p, &committed_lut(p), Rig::Vehicle);
-            let settings = CoreSettings::from_config(&GatewayConfig::reference());
-            Self {
-                gw: GatewayCore::new(settings, Wire::contract(), ctl).unwrap(),
-                ob: Outbox::new(),
-                started: false,
-            }
-        }
-        /// Take the plant's frames of a cycle; return what the gateway sends to the gearbox bus.
-        fn answer(&mut self, now: Duration, frames: &Outbox) -> Vec<Frame> {
-            self.ob.clear();
-            if !self.started {
-                self.gw.start(now, &mut self.ob);
-                self.started = true;
-            }
-            for (side, f) in frames {
-                self.gw.on_frame(now, *side, f, &mut self.ob);
-            }
-            self.gw.cycle(now + 3 * MS, &mut self.ob);
-            self.ob
-                .drain(..)
-                .filter(|(side, _)| *side == Side::Gearbox)
-                .map(|(_, f)| f)
-                .collect()
-        }
-    }
-
-    /// Run a scenario closed loop with the stand-in gateway; `cut` silences the gateway in [a, b).
+    /// Run a scenario closed loop with the gateway daemon's own core (settings of the repository's
+    /// `config/gateway.toml`, thesis synchronizer): it receives the plant's frames as they are sent
+    /// and cycles 3 ms later, when what it sent to the gearbox bus (forwarded TC1, GW_CSB_CMD,
+    /// GW_SYNC_STATUS) arrives at the plant; `cut` silences the gateway in [a, b).
     fn closed_loop(sc: Scenario, cut: Option<(f64, f64)>) -> PlantSummary {
-        closed_loop_with(PlantSettings::contract(), sc, cut)
-    }
-
-    fn closed_loop_with(s: PlantSettings, sc: Scenario, cut: Option<(f64, f64)>) -> PlantSummary {
-        let p = Params::thesis();
-        let mut c = PlantCore::new(s, &p, Wire::contract(), Some(sc)).unwrap();
-        let mut gw = StandIn::new(&p);
-        let mut out = Outbox::new();
-        let mut k = 0u64;
-        loop {
-            let now = 10 * k as u32 * MS;
-            if c.finished(now) {
-                return c.summary(now);
+        struct Cut(Option<(f64, f64)>);
+        impl Link for Cut {
+            fn to_plant(&mut self, c: Cycle, side: Side, _frame: &Frame) -> bool {
+                let t = c.t.as_secs_f64();
+                side == Side::Gearbox && !self.0.is_some_and(|(a, b)| t >= a && t < b)
             }
-            out.clear();
-            c.cycle(now, &mut out);
-            let ans = gw.answer(now, &out);
-            let t = now.as_secs_f64();
-            if !cut.is_some_and(|(a, b)| t >= a && t < b) {
-                for f in ans {
-                    c.on_frame(now + 3 * MS, Side::Gearbox, &f);
-                }
-            }
-            k += 1;
         }
+        let p = Params::thesis();
+        let ctl = thesis(&p, &committed_lut(&p), Rig::Vehicle);
+        let settings = CoreSettings::from_config(&GatewayConfig::reference());
+        Cores {
+            plant: PlantCore::new(PlantSettings::contract(), &p, Wire::contract(), Some(sc))
+                .unwrap(),
+            gateway: GatewayCore::new(settings, Wire::contract(), ctl).unwrap(),
+            timing: Timing {
+                to_gateway: Duration::ZERO,
+                gateway_cycle: 3 * MS,
+                to_plant: 3 * MS,
+            },
+        }
+        .run(&mut Cut(cut))
     }
 
     fn cmd(w: &mut Wire, sa: u8, duty: f64, enable: u8) -> Frame {
