@@ -163,7 +163,7 @@ fn main() {
                     let est = e.params.get(k).copied().unwrap_or(f64::NAN);
                     let rel = (est - v) / v;
                     errs.push(rel);
-                    if !(rel.abs() <= 0.25) {
+                    if rel.is_nan() || rel.abs() > 0.25 {
                         ok = false;
                     }
                 }

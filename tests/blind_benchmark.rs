@@ -180,7 +180,7 @@ fn a_null_bench_case_is_plausible_physics() {
     let (mut pulses, mut faster) = (0, 0);
     let (mut coast_ratio, mut coasts) = (0.0, 0);
     let mut p_max: f64 = 0.0;
-    for k in 50..rec.t.len() - 10 {
+    for (k, &pk) in p.iter().enumerate().take(rec.t.len() - 10).skip(50) {
         let open = (k - 5..k + 5).all(|j| rec.clutch_pct[j] >= 99.9);
         let w = rec.w_is[k] / i_sp;
         if !open || w < 30.0 {
@@ -188,15 +188,15 @@ fn a_null_bench_case_is_plausible_physics() {
         }
         // deceleration of the countershaft over ±50 ms
         let dec = -(rec.w_is[k + 5] - rec.w_is[k - 5]) / i_sp / (rec.t[k + 5] - rec.t[k - 5]);
-        let loaded = (k - 5..k + 5).all(|j| duty(rec.t[j]) > 0.5) && p[k] > 5.0e5;
-        let quiet = k >= 40 && (k - 40..k + 5).all(|j| duty(rec.t[j]) < 0.5) && p[k] < 1.055e5;
+        let loaded = (k - 5..k + 5).all(|j| duty(rec.t[j]) > 0.5) && pk > 5.0e5;
+        let quiet = k >= 40 && (k - 40..k + 5).all(|j| duty(rec.t[j]) < 0.5) && pk < 1.055e5;
         if loaded {
             pulses += 1;
             // a brake pulse slows the shaft more than twice as fast as the losses alone
             if dec > 2.0 * (c.truth.a_nm + c.truth.b_nms * w) / j_red {
                 faster += 1;
             }
-            p_max = p_max.max(p[k]);
+            p_max = p_max.max(pk);
         }
         if quiet {
             coasts += 1;

@@ -389,7 +389,7 @@ async fn stale_sensors_make_the_gateway_safe_within_40_ms_and_it_recovers() {
         })
         .collect();
     // the precondition that makes this a test: the gateway was loading the brake for 1 → 3
-    let before = cmds.iter().filter(|(t, _)| *t <= last).last().unwrap().1;
+    let before = cmds.iter().rfind(|(t, _)| *t <= last).unwrap().1;
     assert!(
         before.duty_pct > 0.0,
         "loading before the silence: {before:?}"
@@ -433,7 +433,7 @@ async fn a_crashed_gateway_trips_the_plants_50_ms_command_timeout_and_the_next_o
     );
     // plant clock = test clock − 3 ms; the last command on the bus before the gap
     let cmds = of(&r.gearbox.0, 0x0CFF2003);
-    let last = *cmds.iter().filter(|t| **t <= ms(3300)).last().unwrap();
+    let last = *cmds.iter().rfind(|t| **t <= ms(3300)).unwrap();
     let w = Wire::contract();
     let loading = r
         .gearbox

@@ -155,17 +155,17 @@ fn asc_blf_mf4_logs_decode_like_the_candump_original() {
     let dir = std::env::temp_dir().join(format!("dogsync-decode-formats-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
     let os = |s: &str| std::ffi::OsString::from(s);
-    let (c, want, err) = dogsync(&[&os("decode"), golden.as_os_str(), &os("--csv")]);
+    let (c, want, err) = dogsync([&os("decode"), golden.as_os_str(), &os("--csv")]);
     assert_eq!(c, 0, "{err}");
     assert!(want.lines().count() > 1000);
     for ext in ["asc", "blf", "mf4"] {
         // a misleading name: the format is found from the content
         let conv = dir.join(format!("closed-loop-{ext}.data"));
         let named = dir.join(format!("closed-loop.{ext}"));
-        let (c, _, err) = dogsync(&[&os("convert"), golden.as_os_str(), named.as_os_str()]);
+        let (c, _, err) = dogsync([&os("convert"), golden.as_os_str(), named.as_os_str()]);
         assert_eq!(c, 0, "{ext}: {err}");
         std::fs::rename(&named, &conv).unwrap();
-        let (c, got, err) = dogsync(&[
+        let (c, got, err) = dogsync([
             &os("decode"),
             conv.as_os_str(),
             &os("--csv"),
@@ -225,7 +225,7 @@ fn a_file_that_is_no_log_is_an_error_saying_what_it_looks_like() {
     std::fs::create_dir_all(&dir).unwrap();
     let csv = dir.join("signals.log");
     std::fs::write(&csv, "t,interface,message,signal,value\n1.0,can0,EEC1,EngineSpeed,800\n2.0,can0,EEC1,EngineSpeed,810\n").unwrap();
-    let (c, out, err) = dogsync(&[
+    let (c, out, err) = dogsync([
         std::ffi::OsStr::new("decode"),
         csv.as_os_str(),
         std::ffi::OsStr::new("--csv"),

@@ -504,9 +504,12 @@ async fn failed_socket_commands_safe_at_once_and_is_reopened() {
     assert!(veh.iter().any(|(t, f)| *t > ms(700) && from_gw(f)));
 }
 
+/// What a reload answers: the changed settings, or why it was refused.
+type ReloadAnswer = Result<Vec<String>, String>;
+
 fn reload_reply() -> (
-    Option<oneshot::Sender<Result<Vec<String>, String>>>,
-    oneshot::Receiver<Result<Vec<String>, String>>,
+    Option<oneshot::Sender<ReloadAnswer>>,
+    oneshot::Receiver<ReloadAnswer>,
 ) {
     let (tx, rx) = oneshot::channel();
     (Some(tx), rx)

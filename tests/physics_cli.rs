@@ -86,20 +86,20 @@ fn stats_json_contract_and_numbers() {
 
 #[test]
 fn bad_input_is_named() {
-    let (code, _, err) = dogsync(&words(
+    let (code, _, err) = dogsync(words(
         "stats --data data/engagement_statistics.csv --clip 0.7",
     ));
     assert_ne!(code, 0);
     assert!(err.contains("clip epsilon"), "{err}");
-    let (code, _, err) = dogsync(&words("stats --data /nonexistent/x.csv"));
+    let (code, _, err) = dogsync(words("stats --data /nonexistent/x.csv"));
     assert_ne!(code, 0);
     assert!(err.contains("/nonexistent/x.csv"), "{err}");
-    let (code, _, err) = dogsync(&words(
+    let (code, _, err) = dogsync(words(
         "prob --model analytical --gear 13 --rig bench --dw 1 --json",
     ));
     assert_ne!(code, 0);
     assert!(err.contains("13"), "{err}");
-    let (code, _, err) = dogsync(&words(
+    let (code, _, err) = dogsync(words(
         "prob --model numerical --gear 5 --rig bench --dw -1 --json",
     ));
     assert_ne!(code, 0, "input shaft turning backwards must be refused");
@@ -108,7 +108,7 @@ fn bad_input_is_named() {
 
 #[test]
 fn prob_refuses_speeds_outside_the_physical_range() {
-    let (code, _, err) = dogsync(&words(
+    let (code, _, err) = dogsync(words(
         "prob --model analytical --gear 5 --rig bench --dw 1e300",
     ));
     assert_ne!(code, 0);
@@ -116,12 +116,12 @@ fn prob_refuses_speeds_outside_the_physical_range() {
         err.contains("1e300") && err.contains("-1000..1000 rad/s"),
         "{err}"
     );
-    let (code, _, err) = dogsync(&words(
+    let (code, _, err) = dogsync(words(
         "prob --model numerical --gear 5 --rig bench --dw 3 --w-is4-rpm 1e9",
     ));
     assert_ne!(code, 0);
     assert!(err.contains("0..10000 rpm"), "{err}");
-    let (code, _, err) = dogsync(&words(
+    let (code, _, err) = dogsync(words(
         "prob --model numerical --gear 5 --rig bench --dw 3 --p 1e12",
     ));
     assert_ne!(code, 0);
@@ -140,7 +140,7 @@ fn prob_refuses_speeds_outside_the_physical_range() {
 fn map_refuses_a_grid_over_the_limits_with_an_estimate() {
     let out = std::env::temp_dir().join(format!("dogsync-map-limit-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&out);
-    let (code, _, err) = dogsync(&[
+    let (code, _, err) = dogsync([
         "map",
         "--gear",
         "1",
@@ -160,7 +160,7 @@ fn map_refuses_a_grid_over_the_limits_with_an_estimate() {
     );
     // refused from the probe, before the output directory is made
     assert!(!out.exists(), "nothing is written for a refused map");
-    let (code, _, err) = dogsync(&[
+    let (code, _, err) = dogsync([
         "map",
         "--gear",
         "1",

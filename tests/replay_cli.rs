@@ -46,7 +46,7 @@ fn replay_to_files_maps_interfaces_loops_and_keeps_scaled_timing() {
     std::fs::write(&log, &text).unwrap();
     let a = d.join("a.log");
     let b = d.join("b.log");
-    let (code, out, err) = dogsync(&[
+    let (code, out, err) = dogsync([
         "replay",
         log.to_str().unwrap(),
         "--to",
@@ -110,13 +110,13 @@ fn replay_to_files_maps_interfaces_loops_and_keeps_scaled_timing() {
 
 #[test]
 fn replay_refuses_bad_arguments_clearly() {
-    let (code, _, err) = dogsync(&["replay", GOLDEN, "--to", "mem", "--speed", "0"]);
+    let (code, _, err) = dogsync(["replay", GOLDEN, "--to", "mem", "--speed", "0"]);
     assert_ne!(code, 0);
     assert!(err.contains("--speed 0"), "{err}");
-    let (code, _, err) = dogsync(&["replay", GOLDEN, "--to", "mem", "--map", "vcan1"]);
+    let (code, _, err) = dogsync(["replay", GOLDEN, "--to", "mem", "--map", "vcan1"]);
     assert_ne!(code, 0);
     assert!(err.contains("rec_iface=live_iface"), "{err}");
-    let (code, _, err) = dogsync(&["replay", "/nonexistent.log", "--to", "mem"]);
+    let (code, _, err) = dogsync(["replay", "/nonexistent.log", "--to", "mem"]);
     assert_ne!(code, 0);
     assert!(err.contains("/nonexistent.log"), "{err}");
 }
@@ -125,7 +125,7 @@ fn replay_refuses_bad_arguments_clearly() {
 fn plot_writes_one_panel_per_signal() {
     let d = tmpdir("plot");
     let out = d.join("p.svg");
-    let (code, _, err) = dogsync(&[
+    let (code, _, err) = dogsync([
         "plot",
         GOLDEN,
         "--signals",
@@ -152,7 +152,7 @@ fn plot_writes_one_panel_per_signal() {
 
 #[test]
 fn plot_unknown_signal_lists_close_matches() {
-    let (code, _, err) = dogsync(&[
+    let (code, _, err) = dogsync([
         "plot",
         GOLDEN,
         "--signals",

@@ -796,7 +796,7 @@ async fn run_loop_with(case: Option<Case>, overflow: bool) -> (Vec<Sent>, Counte
                 s2.lock().unwrap().push(Sent {
                     t_us,
                     cmd,
-                    cycle: t_us % 10_000 == 0,
+                    cycle: t_us.is_multiple_of(10_000),
                 });
             }
         }

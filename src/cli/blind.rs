@@ -67,17 +67,16 @@ pub fn verdict_label(o: &Outcome) -> String {
     }
 }
 
+/// The effects a diagnosis named, each with its estimated parameters.
+pub type Named = Vec<(String, BTreeMap<String, f64>)>;
+
+/// A hidden effect's parameter as estimated: (effect, parameter, relative error; infinite when
+/// the diagnosis did not estimate it).
+pub type ParamError = (String, String, f64);
+
 /// Compare a diagnosis (its JSON) with the case: right = `none` for a null, `unexplained` for an effect
 /// outside the library, else exactly the hidden effects named with every parameter within ±25 %.
-pub fn judge(
-    c: &Case,
-    d: &Value,
-) -> (
-    String,
-    Vec<(String, BTreeMap<String, f64>)>,
-    bool,
-    Vec<(String, String, f64)>,
-) {
+pub fn judge(c: &Case, d: &Value) -> (String, Named, bool, Vec<ParamError>) {
     let verdict = d["verdict"].as_str().unwrap_or("missing").to_string();
     let mut named = Vec::new();
     if verdict == "effect" {

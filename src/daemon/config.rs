@@ -2,8 +2,8 @@
 //!
 //! Parsed from TOML (`toml`) and layered with environment overrides `DOGSYNC__SECTION__KEY` (e.g.
 //! `DOGSYNC__TIMING__CYCLE_S=0.005`; values read as the `config` crate's `try_parsing` reads them,
-//! but keys never as path expressions). The pure entry point is [`from_sources`] (text + variables
-//! + a [`Files`] checker; no file I/O with [`MemoryFiles`]). Loading reports *every* problem
+//! but keys never as path expressions). The pure entry point is [`from_sources`] (text, variables
+//! and a [`Files`] checker; no file I/O with [`MemoryFiles`]). Loading reports *every* problem
 //! at once — unknown, missing and mistyped fields, out-of-range values, unreadable or invalid
 //! referenced files — each naming the field and where its value came from (file or variable).
 //! Relative paths inside a config file are resolved against that file's directory.

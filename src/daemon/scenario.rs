@@ -254,7 +254,7 @@ impl Scenario {
             .iter()
             .filter(|s| s.at_s <= t_s)
             .filter_map(|s| s.gear)
-            .last()
+            .next_back()
             .unwrap_or(self.initial.gear)
     }
 

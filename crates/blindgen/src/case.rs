@@ -233,6 +233,8 @@ fn sigmas(s: &Setup, base: &[Sample], rec: &Recorded) -> Vec<f64> {
 }
 
 /// Energy of `d` outside the span of the columns `cols` (least squares, normal equations).
+// The Gram matrix and its Cholesky factor are filled element by element: indices, not iterators.
+#[allow(clippy::needless_range_loop)]
 fn energy_outside(d: &[f64], cols: &[Vec<f64>]) -> f64 {
     let n = cols.len();
     let mut g = vec![vec![0.0; n]; n];
@@ -404,7 +406,9 @@ pub fn generate(seed: u64, index: u64, length_s: f64) -> Case {
     };
     let mut replays = 0u32;
     let mut effects = Vec::new();
-    let mut ctx: Option<(Recorded, Vec<f64>, Vec<f64>, Vec<Vec<f64>>)> = None;
+    // the recording without effects, its replay's observations, their sigmas, the nominal directions
+    type Linearised = (Recorded, Vec<f64>, Vec<f64>, Vec<Vec<f64>>);
+    let mut ctx: Option<Linearised> = None;
     while chosen.len() < want && !pool.is_empty() {
         let id = pool.remove(r.index(pool.len()));
         if id == "output_shaft_load" && setup.kind == Kind::Bench && setup.output_rpm == 0.0 {
@@ -455,7 +459,7 @@ pub fn generate(seed: u64, index: u64, length_s: f64) -> Case {
         for _ in 0..4 {
             let e = signature(m);
             replays += 1;
-            if !(e > 1e-12) {
+            if e.is_nan() || e <= 1e-12 {
                 break;
             }
             let next = m * (REVEAL_CHI2 / e).sqrt();
@@ -467,7 +471,7 @@ pub fn generate(seed: u64, index: u64, length_s: f64) -> Case {
             }
             ok = true;
         }
-        if !ok || !(m <= cap(id, setup.kind)) {
+        if !ok || m.is_nan() || m > cap(id, setup.kind) {
             continue;
         }
         let smallest = m;

@@ -398,6 +398,8 @@ pub const H_QUIET_S: f64 = 1e-3;
 /// Default step while the chamber is active or the dog is on its faces (s).
 pub const H_ACTIVE_S: f64 = 1e-4;
 
+// Row operations read one row of the matrix while they write another: indices, not iterators.
+#[allow(clippy::needless_range_loop)]
 fn solve5(mut a: [[f64; 5]; 5], mut b: [f64; 5]) -> Option<[f64; 5]> {
     for c in 0..5 {
         let piv = (c..5).max_by(|&i, &j| a[i][c].abs().partial_cmp(&a[j][c].abs()).unwrap())?;

@@ -399,11 +399,9 @@ impl Sync {
                     self.dog = true;
                 }
             }
-            4 => {
-                if shift_phase >= 6 {
-                    self.phase = 5;
-                    self.dog = false;
-                }
+            4 if shift_phase >= 6 => {
+                self.phase = 5;
+                self.dog = false;
             }
             _ => {}
         }
@@ -805,7 +803,7 @@ pub fn run(s: &Setup, phys: &Physics, replay: Option<&Script>) -> Recorded {
                         }
                     };
                     // TC1 every 50 ms, EEC1 every 10 ms on the vehicle bus
-                    if c % 5 == 0 {
+                    if c.is_multiple_of(5) {
                         emit(
                             &mut frames,
                             base + 0.0002,
@@ -837,7 +835,7 @@ pub fn run(s: &Setup, phys: &Physics, replay: Option<&Script>) -> Recorded {
                         Some(td) => ts <= td + k::T_FLY - 0.02,
                     };
                     let modelled = pos >= 100.0 - 1e-9
-                        && matches!(seq.phase, 3 | 4 | 5)
+                        && matches!(seq.phase, 3..=5)
                         && fly_ok
                         && !engaged
                         && matches!(pl.drive.input, Input::Free { .. });

@@ -1382,8 +1382,8 @@ mod tests {
         let ms = |x: u64| Duration::from_millis(x);
         let mut rx = c();
         let m = rx.message_id("GBX_SENSORS").unwrap();
-        for i in 0..=5 {
-            rx.receive_at(ms(10 * i as u64), &f[i]).unwrap();
+        for (i, fr) in f.iter().enumerate().take(6) {
+            rx.receive_at(ms(10 * i as u64), fr).unwrap();
         }
         // Two lost: f8 30 ms after f5 (step 3, ≥ 25 ms) is accepted, not a silence.
         rx.receive_at(ms(80), &f[8]).unwrap();

@@ -171,7 +171,7 @@ pub fn diagnose_stats(file: &Path, p: &Params) -> Result<Value, DiagnoseError> {
     };
     let a_identifiable = se_a_cond.is_finite() && se_a_cond < 0.5 * a_hat.abs().max(1e-9);
     let b_identifiable = se_b_joint.is_finite() && se_b_joint < 0.5 * b0;
-    let accepted = l_num - l_ana > 12.0 && fixed.len() > 0;
+    let accepted = l_num - l_ana > 12.0 && !fixed.is_empty();
 
     let verdict = if accepted {
         "effect"

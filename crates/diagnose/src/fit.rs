@@ -445,6 +445,8 @@ pub struct FitResult {
     pub iterations: usize,
 }
 
+// Row operations read one row of the matrix while they write another: indices, not iterators.
+#[allow(clippy::needless_range_loop)]
 fn solve(mut a: Vec<Vec<f64>>, mut b: Vec<f64>) -> Option<Vec<f64>> {
     let n = b.len();
     for c in 0..n {
@@ -559,6 +561,8 @@ pub fn fit(
         for _ in 0..8 {
             let mut a = jtj.clone();
             let mut rhs: Vec<f64> = g.iter().map(|v| -v).collect();
+            // a fixed parameter's row and column are cleared together: indices, not iterators
+            #[allow(clippy::needless_range_loop)]
             for d in 0..k {
                 a[d][d] += lambda * jtj[d][d].max(1e-12);
                 if active[d] {

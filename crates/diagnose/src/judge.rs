@@ -817,8 +817,7 @@ pub fn diagnose_rig(
     // pass its threshold after dividing by the dispersion of the final model's held-out residuals (what is
     // left correlated or over-dispersed after all named effects counts for less); the chain ends before
     // the first step that does not
-    loop {
-        let Some(last) = chain.last() else { break };
+    while let Some(last) = chain.last() {
         // the dispersion of the final model fitted on all segments, where the likelihood ratios are taken
         let phi = dispersion(&last.tried.all_res);
         let parts = debug.then(|| super::calibrate::dispersion_parts(&last.tried.all_res));

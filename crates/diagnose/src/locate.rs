@@ -177,7 +177,7 @@ pub fn locate(
 /// Whiteness per measured signal.
 pub fn whiteness(res: &[SegResid]) -> Vec<Whiteness> {
     let mut out = Vec::new();
-    for sig in 0..3 {
+    for (sig, &signal) in SIGNALS.iter().enumerate() {
         let series: Vec<Vec<f64>> = res
             .iter()
             .map(|r| sig_res(r, sig).to_vec())
@@ -193,7 +193,7 @@ pub fn whiteness(res: &[SegResid]) -> Vec<Whiteness> {
         let lag1 = (q1 / (n as f64 * (n as f64 + 2.0)) * (n as f64 - 1.0)).sqrt();
         let q99 = chi2_q99(k);
         out.push(Whiteness {
-            signal: SIGNALS[sig],
+            signal,
             ljung_box_q: q,
             q99,
             white: q < q99,
@@ -209,7 +209,8 @@ pub fn whiteness(res: &[SegResid]) -> Vec<Whiteness> {
 pub fn duty_xcorr(rec: &Recording, segs: &[Segment], res: &[SegResid]) -> Vec<DutyXcorr> {
     let max_lag = 20usize;
     let mut out = Vec::new();
-    for sig in 0..2 {
+    // the input shaft speed and the chamber pressure
+    for (sig, &signal) in SIGNALS.iter().enumerate().take(2) {
         // residual (pressure) or its first difference (speed integrates the brake torque)
         let mut num = vec![0.0; max_lag + 1];
         let (mut sxx, mut syy) = (0.0, 0.0);
@@ -267,10 +268,10 @@ pub fn duty_xcorr(rec: &Recording, segs: &[Segment], res: &[SegResid]) -> Vec<Du
             let (dm, ds) = (d(&meas), d(&simv));
             for (li, lag) in (-(max_lag as i64)..=max_lag as i64).enumerate() {
                 let mut s = 0.0;
-                for k in 0..dm.len() {
+                for (k, dmk) in dm.iter().enumerate() {
                     let j = k as i64 - lag;
                     if j >= 0 && (j as usize) < ds.len() {
-                        s += dm[k] * ds[j as usize];
+                        s += dmk * ds[j as usize];
                     }
                 }
                 rate[li] += s;
@@ -302,7 +303,7 @@ pub fn duty_xcorr(rec: &Recording, segs: &[Segment], res: &[SegResid]) -> Vec<Du
         }
         let dt = 0.01;
         out.push(DutyXcorr {
-            signal: SIGNALS[sig],
+            signal,
             peak_lag_s: lag as f64 * dt,
             peak_corr: c,
             significant: c.abs() > 3.0 / (n as f64).sqrt(),

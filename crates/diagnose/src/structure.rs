@@ -233,11 +233,11 @@ pub fn ripple_probe(
         let mut sn: Vec<Vec<f64>> = Vec::with_capacity(segs.len());
         for (seg, ts) in segs.iter().zip(&t) {
             let (mut c, mut s) = (Vec::with_capacity(seg.len()), Vec::with_capacity(seg.len()));
-            for i in seg.i0..seg.i1 {
+            for (i, &th_i) in th.iter().enumerate().take(seg.i1).skip(seg.i0) {
                 let w = rec.w_is[i] / i_sp;
                 if w > RIPPLE_MIN_RAD_S {
                     let sd = sd_w(i);
-                    let ph = order * th[i];
+                    let ph = order * th_i;
                     c.push(ph.cos() / w / sd);
                     s.push(ph.sin() / w / sd);
                 } else {
@@ -576,7 +576,7 @@ mod tests {
         let mut lost = vec![0.0; rec.len()];
         for s in &segs {
             let mut acc = 0.0;
-            for i in s.i0 + 1..s.i1 {
+            for (i, lost_i) in lost.iter_mut().enumerate().take(s.i1).skip(s.i0 + 1) {
                 let steps = 10;
                 for q in 0..steps {
                     let f = (q as f64 + 0.5) / steps as f64;
@@ -585,7 +585,7 @@ mod tests {
                         acc += ts / J * (-(w / ws).powi(2)).exp() * 0.001;
                     }
                 }
-                lost[i] = if rec.w_is[i] > 0.0 { -acc * I_SP } else { 0.0 };
+                *lost_i = if rec.w_is[i] > 0.0 { -acc * I_SP } else { 0.0 };
             }
         }
         let res = residuals(&rec, &segs, 11, &|i| lost[i]);

@@ -509,7 +509,7 @@ pub fn generate(p: &Params, cfg: &BenchConfig) -> (Vec<BenchFrame>, SessionSumma
                 duty: 0.0,
             });
         }
-        if s.standstill_every > 0 && stretch % s.standstill_every == 0 {
+        if s.standstill_every > 0 && stretch.is_multiple_of(s.standstill_every) {
             // coast to rest, then a short standstill
             let t_stop = j / b * (1.0 + b * w_est / a).ln();
             tt += t_stop + 1.0;

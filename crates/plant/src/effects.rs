@@ -334,18 +334,22 @@ mod tests {
             );
             pr
         };
-        let mut dead = HiddenEffects::default();
-        dead.valve_dead_time = Some(super::super::bench::ValveDeadTime {
-            load_s: 0.004,
-            exhaust_s: 0.0,
-        });
+        let dead = HiddenEffects {
+            valve_dead_time: Some(super::super::bench::ValveDeadTime {
+                load_s: 0.004,
+                exhaust_s: 0.0,
+            }),
+            ..HiddenEffects::default()
+        };
         // with 4 ms dead time the pressure at 4 ms is still ambient, and at 14 ms it is the one at 10 ms
         assert!((run(dead.clone(), 0.004) - p.pneumatics.p_amb_pa).abs() < 1.0);
         let a = run(HiddenEffects::default(), 0.010);
         let b = run(dead, 0.014);
         assert!((a - b).abs() < 50.0, "{a} vs {b}");
-        let mut leak = HiddenEffects::default();
-        leak.chamber_leak = Some(super::super::bench::Leak { area_m2: 5e-5 });
+        let leak = HiddenEffects {
+            chamber_leak: Some(super::super::bench::Leak { area_m2: 5e-5 }),
+            ..HiddenEffects::default()
+        };
         let plateau = run(leak, 1.0);
         let tight = run(HiddenEffects::default(), 1.0);
         // without a leak the chamber reaches the supply; the leak's outflow holds it ≈ 2.4 kPa below

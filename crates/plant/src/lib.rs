@@ -303,7 +303,7 @@ enum DogState {
     Contact {
         t1: f64,
         c: Contact,
-        trace: Trace,
+        trace: Box<Trace>,
     },
     Retracting {
         t_start: f64,
@@ -793,7 +793,7 @@ impl Plant {
         self.dog = DogState::Contact {
             t1,
             c: c.clone(),
-            trace,
+            trace: Box::new(trace),
         };
         c
     }

@@ -17,9 +17,12 @@ use dogsync_can::logfmt::{asc, blf, mf4, ChannelMap, LogError};
 use std::cell::RefCell;
 use std::time::Duration;
 
+/// A fuzz target: its name and its entry.
+pub type Target = (&'static str, fn(&[u8]));
+
 /// Every target by name, as `(name, entry)`; the names are the `fuzz/fuzz_targets/*.rs` file stems
 /// and the `fuzz/corpus/*` directory names.
-pub const TARGETS: &[(&str, fn(&[u8]))] = &[
+pub const TARGETS: &[Target] = &[
     ("candump_line", candump_line),
     ("dbc_parse", dbc_parse),
     ("frame_decode", frame_decode),
@@ -50,7 +53,7 @@ pub fn candump_line(data: &[u8]) {
     let mut reader = Reader::new(std::io::Cursor::new(data), opts);
     let mut records = 0u64;
     let mut out = Vec::with_capacity(256);
-    while let Some(r) = reader.next() {
+    for r in reader.by_ref() {
         let rec = match r {
             Ok(rec) => rec,
             Err(e) => panic!("lenient reader returned an error: {e}"),

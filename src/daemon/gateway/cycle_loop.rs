@@ -92,7 +92,7 @@ pub fn prepare(config: GatewayConfig) -> Result<Prepared, DaemonError> {
                     .pin_source(m, sa)
                     .map_err(|source| DaemonError::PinSource {
                         key,
-                        message: *m,
+                        message: m,
                         source,
                     })?;
             }

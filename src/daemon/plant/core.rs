@@ -998,7 +998,7 @@ mod tests {
                 }
             }
             p_prev = p;
-            if t < 0.495 || t >= 0.8 {
+            if !(0.495..0.8).contains(&t) {
                 // exhaust until 0.45 s, then load
                 let duty = if t < 0.445 { 0.0 } else { 100.0 };
                 c.on_frame(now + 3 * MS, Side::Gearbox, &cmd(&mut gw, 0x03, duty, 1));
