@@ -8,7 +8,7 @@
 //! `pneumatics.p_sup_pa` ([`GearboxFile::curve_params`]) — every other effect is physics the numerical
 //! model does not have yet ([`GearboxFile::not_taken_in`]).
 
-use dogsync_physics::params::{Params, ParamsError};
+use dogsync_physics::params::{join_problems, ParamProblem, Params, ParamsError};
 use dogsync_plant::bench::HiddenEffects;
 use std::path::Path;
 
@@ -56,12 +56,15 @@ pub enum GearboxFileError {
         reason: toml::ser::Error,
     },
     /// The effects make the parameters leave their valid ranges (`problems` of the curve parameters).
-    #[error("parameter file {path}: with effects.supply_pressure_offset the supply is not physical: {}", problems.join("; "))]
+    #[error(
+        "parameter file {path}: with effects.supply_pressure_offset the supply is not physical: {}",
+        join_problems(problems, "; ")
+    )]
     Unphysical {
         /// The file, as given.
         path: String,
-        /// The parameters out of range, one message each.
-        problems: Vec<String>,
+        /// The parameters out of range, one problem each.
+        problems: Vec<ParamProblem>,
     },
     /// The parameters themselves are invalid.
     #[error(transparent)]

@@ -147,10 +147,13 @@ pub enum IdentifyError {
         need: usize,
     },
     /// The identified parameters leave their valid ranges (`problems` name each).
-    #[error("the identified parameters are not physical: {}", problems.join("; "))]
+    #[error(
+        "the identified parameters are not physical: {}",
+        dogsync_physics::params::join_problems(problems, "; ")
+    )]
     Unphysical {
-        /// One message per parameter out of range.
-        problems: Vec<String>,
+        /// One problem per parameter out of range.
+        problems: Vec<dogsync_physics::params::ParamProblem>,
     },
     /// The identified effect parameters leave their valid ranges.
     #[error("the identified effects are not physical: {0}")]

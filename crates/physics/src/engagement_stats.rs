@@ -35,9 +35,22 @@ pub enum EngagementStatsError {
         /// The statistics file.
         path: String,
     },
-    /// A statistics option is out of range.
-    #[error("bad statistics option: {0}")]
-    BadOption(String),
+    /// The number of midpoint-rule points per class is out of its range.
+    #[error("bad statistics option: points per class = {points} must be in {}..={}", range.start(), range.end())]
+    BadPoints {
+        /// The number given.
+        points: usize,
+        /// The numbers allowed.
+        range: std::ops::RangeInclusive<usize>,
+    },
+    /// The clip epsilon is out of its range.
+    #[error("bad statistics option: clip epsilon = {eps} must be in {range}")]
+    BadClip {
+        /// The epsilon given.
+        eps: f64,
+        /// The values allowed.
+        range: crate::numerical::Interval,
+    },
     /// The parameters could not be loaded.
     #[error(transparent)]
     Params(#[from] crate::params::ParamsError),
@@ -226,21 +239,28 @@ impl Default for StatsOptions {
     }
 }
 
+/// Allowed midpoint-rule points per class.
+pub const POINTS_RANGE: std::ops::RangeInclusive<usize> = 1..=100_000;
+/// Allowed clip epsilon.
+pub const CLIP_RANGE: crate::numerical::Interval = crate::numerical::Interval::open(0.0, 0.5);
+
 impl StatsOptions {
     /// Check the options (bad value → error naming it).
     pub fn validate(&self) -> Result<(), EngagementStatsError> {
         if let ClassMean::Uniform { points } = self.mean {
-            if !(1..=100_000).contains(&points) {
-                return Err(EngagementStatsError::BadOption(format!(
-                    "points per class = {points} must be in 1..=100000"
-                )));
+            if !POINTS_RANGE.contains(&points) {
+                return Err(EngagementStatsError::BadPoints {
+                    points,
+                    range: POINTS_RANGE,
+                });
             }
         }
         if let Clip::Eps(e) = self.clip {
-            if !(e > 0.0 && e < 0.5) {
-                return Err(EngagementStatsError::BadOption(format!(
-                    "clip epsilon = {e} must be in (0, 0.5)"
-                )));
+            if !CLIP_RANGE.contains(e) {
+                return Err(EngagementStatsError::BadClip {
+                    eps: e,
+                    range: CLIP_RANGE,
+                });
             }
         }
         Ok(())
@@ -599,6 +619,48 @@ mod tests {
         .unwrap_err()
         .to_string();
         assert!(e.contains("clip epsilon"), "{e}");
+    }
+
+    #[test]
+    fn bad_options_carry_the_value_and_the_range() {
+        let opts = |mean, clip| StatsOptions { mean, clip };
+        for (o, text) in [
+            (
+                opts(ClassMean::Uniform { points: 0 }, Clip::HalfTrial),
+                "bad statistics option: points per class = 0 must be in 1..=100000",
+            ),
+            (
+                opts(ClassMean::Uniform { points: 100_001 }, Clip::HalfTrial),
+                "bad statistics option: points per class = 100001 must be in 1..=100000",
+            ),
+            (
+                opts(ClassMean::Midpoint, Clip::Eps(0.5)),
+                "bad statistics option: clip epsilon = 0.5 must be in (0, 0.5)",
+            ),
+            (
+                opts(ClassMean::Midpoint, Clip::Eps(f64::NAN)),
+                "bad statistics option: clip epsilon = NaN must be in (0, 0.5)",
+            ),
+        ] {
+            assert_eq!(o.validate().unwrap_err().to_string(), text);
+        }
+        assert!(matches!(
+            opts(ClassMean::Uniform { points: 0 }, Clip::HalfTrial).validate(),
+            Err(EngagementStatsError::BadPoints { points: 0, range }) if range == POINTS_RANGE
+        ));
+        assert!(matches!(
+            opts(ClassMean::Midpoint, Clip::Eps(-0.1)).validate(),
+            Err(EngagementStatsError::BadClip { eps, range }) if eps == -0.1 && range == CLIP_RANGE
+        ));
+        // the ends of the ranges
+        assert!(opts(ClassMean::Uniform { points: 1 }, Clip::HalfTrial)
+            .validate()
+            .is_ok());
+        assert!(
+            opts(ClassMean::Uniform { points: 100_000 }, Clip::Eps(0.49))
+                .validate()
+                .is_ok()
+        );
     }
 
     #[test]

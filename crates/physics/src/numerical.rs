@@ -54,11 +54,18 @@ pub enum NumericalError {
         /// Index of the step, 0-based.
         index: usize,
         /// What is wrong with it.
-        why: String,
+        why: DutyProblem,
     },
-    /// An integrator option is out of range.
-    #[error("options: {0}")]
-    BadOptions(String),
+    /// An integrator option is out of its range.
+    #[error("options: {option} = {value} must be in {range}")]
+    BadOption {
+        /// The option's name (a field of [`Options`]).
+        option: &'static str,
+        /// Its value.
+        value: f64,
+        /// The values it may take.
+        range: Interval,
+    },
     /// The face contact is not over-damped: d_f ≤ 2 √(k_f m2) [N s/m] (eq 57).
     #[error("contact is not over-damped: d_f = {d} N s/m must exceed 2 sqrt(k_f m2) = {min} N s/m (eq 57)")]
     Underdamped {
@@ -68,6 +75,100 @@ pub enum NumericalError {
         min: f64,
     },
 }
+
+/// What is wrong with one duty step.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum DutyProblem {
+    /// The duty is outside [0, 1].
+    #[error("u = {0} must be within [0, 1]")]
+    OutOfUnit(f64),
+    /// The step time (s) is not finite or lies before the previous step's.
+    #[error("t = {0} s must be finite and not before the previous step")]
+    OutOfOrder(f64),
+}
+
+/// An interval of allowed values, each end open or closed; displayed as `(0, 100]`, `[1e-6, 0.1]`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Interval {
+    /// Lower end.
+    pub lo: f64,
+    /// Whether the lower end itself is allowed.
+    pub lo_closed: bool,
+    /// Upper end.
+    pub hi: f64,
+    /// Whether the upper end itself is allowed.
+    pub hi_closed: bool,
+}
+
+impl Interval {
+    /// `(lo, hi)`.
+    pub const fn open(lo: f64, hi: f64) -> Interval {
+        Interval {
+            lo,
+            lo_closed: false,
+            hi,
+            hi_closed: false,
+        }
+    }
+    /// `[lo, hi]`.
+    pub const fn closed(lo: f64, hi: f64) -> Interval {
+        Interval {
+            lo,
+            lo_closed: true,
+            hi,
+            hi_closed: true,
+        }
+    }
+    /// `(lo, hi]`.
+    pub const fn open_closed(lo: f64, hi: f64) -> Interval {
+        Interval {
+            lo,
+            lo_closed: false,
+            hi,
+            hi_closed: true,
+        }
+    }
+    /// Whether `x` lies in the interval (false for NaN).
+    pub fn contains(&self, x: f64) -> bool {
+        let above = if self.lo_closed {
+            x >= self.lo
+        } else {
+            x > self.lo
+        };
+        let below = if self.hi_closed {
+            x <= self.hi
+        } else {
+            x < self.hi
+        };
+        above && below
+    }
+}
+
+impl std::fmt::Display for Interval {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        // small ends in exponent form (1e-6), the rest as Rust prints them (0.1, 100)
+        let end = |x: f64| {
+            if x != 0.0 && x.abs() < 1e-3 {
+                format!("{x:e}")
+            } else {
+                format!("{x}")
+            }
+        };
+        write!(
+            f,
+            "{}{}, {}{}",
+            if self.lo_closed { '[' } else { '(' },
+            end(self.lo),
+            end(self.hi),
+            if self.hi_closed { ']' } else { ')' }
+        )
+    }
+}
+
+/// Allowed `Options::t_end_s` (s).
+pub const T_END_RANGE: Interval = Interval::open_closed(0.0, 100.0);
+/// Allowed `Options::step_s` (s).
+pub const STEP_RANGE: Interval = Interval::closed(1e-6, 0.1);
 
 /// Simulation start time.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
@@ -113,14 +214,12 @@ impl Duty {
     fn validate(&self) -> Result<(), NumericalError> {
         let mut last = f64::NEG_INFINITY;
         for (index, (t, u)) in self.steps().into_iter().enumerate() {
-            let bad = |why: String| Err(NumericalError::BadDuty { index, why });
+            let bad = |why: DutyProblem| Err(NumericalError::BadDuty { index, why });
             if !(0.0..=1.0).contains(&u) {
-                return bad(format!("u = {u} must be within [0, 1]"));
+                return bad(DutyProblem::OutOfUnit(u));
             }
             if !t.is_finite() || t < last {
-                return bad(format!(
-                    "t = {t} s must be finite and not before the previous step"
-                ));
+                return bad(DutyProblem::OutOfOrder(t));
             }
             last = t;
         }
@@ -220,17 +319,17 @@ impl Case {
             });
         }
         self.duty.validate()?;
-        if !(o.t_end_s.is_finite() && o.t_end_s > 0.0 && o.t_end_s <= 100.0) {
-            return Err(NumericalError::BadOptions(format!(
-                "t_end_s = {} must be in (0, 100]",
-                o.t_end_s
-            )));
-        }
-        if !(o.step_s.is_finite() && o.step_s >= 1e-6 && o.step_s <= 0.1) {
-            return Err(NumericalError::BadOptions(format!(
-                "step_s = {} must be in [1e-6, 0.1]",
-                o.step_s
-            )));
+        for (option, value, range) in [
+            ("t_end_s", o.t_end_s, T_END_RANGE),
+            ("step_s", o.step_s, STEP_RANGE),
+        ] {
+            if !range.contains(value) {
+                return Err(NumericalError::BadOption {
+                    option,
+                    value,
+                    range,
+                });
+            }
         }
         let d = &p.dog;
         let min = 2.0 * (d.k_f_n_m * d.m2_kg).sqrt();
@@ -1124,6 +1223,111 @@ mod tests {
             Err(NumericalError::Underdamped { .. })
         ));
         assert!(c.validate(&p, &o).is_ok());
+    }
+
+    #[test]
+    fn bad_duty_steps_and_options_carry_the_value_and_the_range() {
+        let p = Params::thesis();
+        let g = gear(&p, 1);
+        let o = Options::default();
+        let base = Case::at_t1(g, Rig::Bench, 0.0, 1.0, 2e5);
+        let c = Case {
+            duty: Duty::Steps(vec![(0.1, 1.0), (0.05, 0.0)]),
+            ..base.clone()
+        };
+        let e = c.validate(&p, &o).unwrap_err();
+        assert_eq!(
+            e,
+            NumericalError::BadDuty {
+                index: 1,
+                why: DutyProblem::OutOfOrder(0.05)
+            }
+        );
+        assert_eq!(
+            e.to_string(),
+            "duty step 1: t = 0.05 s must be finite and not before the previous step"
+        );
+        let c = Case {
+            duty: Duty::Const(1.5),
+            ..base.clone()
+        };
+        let e = c.validate(&p, &o).unwrap_err();
+        assert_eq!(e.to_string(), "duty step 0: u = 1.5 must be within [0, 1]");
+        let cases = [
+            (
+                Options {
+                    t_end_s: 0.0,
+                    ..o.clone()
+                },
+                "t_end_s",
+                0.0,
+                "options: t_end_s = 0 must be in (0, 100]",
+            ),
+            (
+                Options {
+                    t_end_s: f64::INFINITY,
+                    ..o.clone()
+                },
+                "t_end_s",
+                f64::INFINITY,
+                "options: t_end_s = inf must be in (0, 100]",
+            ),
+            (
+                Options {
+                    step_s: 5e-7,
+                    ..o.clone()
+                },
+                "step_s",
+                5e-7,
+                "options: step_s = 0.0000005 must be in [1e-6, 0.1]",
+            ),
+            (
+                Options {
+                    step_s: 0.2,
+                    ..o.clone()
+                },
+                "step_s",
+                0.2,
+                "options: step_s = 0.2 must be in [1e-6, 0.1]",
+            ),
+        ];
+        for (opts, name, value, text) in cases {
+            let e = base.validate(&p, &opts).unwrap_err();
+            match &e {
+                NumericalError::BadOption {
+                    option,
+                    value: v,
+                    range,
+                } => {
+                    assert_eq!((*option, *v), (name, value));
+                    assert!(!range.contains(value));
+                }
+                other => panic!("{other:?}"),
+            }
+            assert_eq!(e.to_string(), text);
+        }
+        // the ends: t_end_s may be 100 but not 0, step_s may be either end
+        assert!(T_END_RANGE.contains(100.0) && !T_END_RANGE.contains(0.0));
+        assert!(STEP_RANGE.contains(1e-6) && STEP_RANGE.contains(0.1));
+        assert!(!STEP_RANGE.contains(f64::NAN));
+        for (opts, ok) in [
+            (
+                Options {
+                    t_end_s: 100.0,
+                    ..o.clone()
+                },
+                true,
+            ),
+            (
+                Options {
+                    step_s: 1e-6,
+                    ..o.clone()
+                },
+                true,
+            ),
+        ] {
+            assert_eq!(base.validate(&p, &opts).is_ok(), ok);
+        }
     }
 
     #[test]

@@ -18,16 +18,83 @@ pub enum ParamsError {
         source: config::ConfigError,
     },
     /// Values are read but non-physical; each problem names its field.
-    #[error("invalid parameters in {path}:\n  - {}", problems.join("\n  - "))]
+    #[error(
+        "invalid parameters in {path}:\n  - {}",
+        join_problems(problems, "\n  - ")
+    )]
     Invalid {
         /// The parameter file.
         path: String,
-        /// One message per non-physical field.
-        problems: Vec<String>,
+        /// One problem per non-physical field.
+        problems: Vec<ParamProblem>,
     },
     /// A gear number outside 1..=12.
     #[error("gear {0} is not in the gear table (valid: 1..=12)")]
     UnknownGear(u8),
+}
+
+/// One non-physical parameter value: the parameter, its value and the rule it breaks.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum ParamProblem {
+    /// A value breaks its rule.
+    #[error("{name} = {value} {rule}")]
+    Value {
+        /// The parameter's key path, e.g. `dog.m2_kg` or `gears[2].i_sp`.
+        name: String,
+        /// Its value (in the parameter's unit).
+        value: f64,
+        /// The rule it breaks.
+        rule: ParamRule,
+    },
+    /// The gear table has no gears.
+    #[error("gears: the gear table is empty")]
+    NoGears,
+}
+
+/// The rule a parameter value breaks (the second half of a [`ParamProblem::Value`] message).
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum ParamRule {
+    /// It must be finite and > 0.
+    #[error("must be a finite positive number")]
+    FinitePositive,
+    /// It must be finite and ≥ 0.
+    #[error("must be finite and >= 0")]
+    FiniteNonNegative,
+    /// It must be > 1 (the heat capacity ratio κ).
+    #[error("must be > 1")]
+    AboveOne,
+    /// It must exceed another parameter's value.
+    #[error("must exceed {other} = {other_value}")]
+    Exceeds {
+        /// The other parameter's key path.
+        other: &'static str,
+        /// The other parameter's value.
+        other_value: f64,
+    },
+    /// It must lie in the open interval (0, 1).
+    #[error("must be in (0, 1)")]
+    InOpenUnit,
+    /// It must be below π/2 (an angle, rad).
+    #[error("must be below pi/2")]
+    BelowHalfPi,
+    /// It must be below the tooth pitch 2π/z_teeth (rad).
+    #[error("must be below the tooth pitch 2*pi/z_teeth")]
+    BelowToothPitch,
+    /// A gear row's number must be its position in the table (1-based).
+    #[error("must be {want} (gears numbered 1.. in order)")]
+    GearNumber {
+        /// The number the row must have.
+        want: usize,
+    },
+}
+
+/// The problems' messages joined by `sep`.
+pub fn join_problems(problems: &[ParamProblem], sep: &str) -> String {
+    problems
+        .iter()
+        .map(ToString::to_string)
+        .collect::<Vec<_>>()
+        .join(sep)
 }
 
 /// Sliding dog and tooth geometry (Table 6).
@@ -277,11 +344,16 @@ impl Params {
     }
 
     /// Every problem with the values, each naming its field. Empty when the parameters are physical.
-    pub fn problems(&self) -> Vec<String> {
+    pub fn problems(&self) -> Vec<ParamProblem> {
         let mut v = Vec::new();
+        let bad = |name: &str, value: f64, rule: ParamRule| ParamProblem::Value {
+            name: name.to_string(),
+            value,
+            rule,
+        };
         let mut pos = |name: &str, x: f64| {
             if !(x.is_finite() && x > 0.0) {
-                v.push(format!("{name} = {x} must be a finite positive number"));
+                v.push(bad(name, x, ParamRule::FinitePositive));
             }
         };
         let d = &self.dog;
@@ -323,56 +395,66 @@ impl Params {
         pos("numerics.sigma", self.numerics.sigma);
         pos("engine.idle_rpm", self.engine.idle_rpm);
         if !(l.a_nm.is_finite() && l.a_nm >= 0.0) {
-            v.push(format!("losses.a_nm = {} must be finite and >= 0", l.a_nm));
+            v.push(bad("losses.a_nm", l.a_nm, ParamRule::FiniteNonNegative));
         }
         if !(l.b_nms_rad.is_finite() && l.b_nms_rad >= 0.0) {
-            v.push(format!(
-                "losses.b_nms_rad = {} must be finite and >= 0",
-                l.b_nms_rad
+            v.push(bad(
+                "losses.b_nms_rad",
+                l.b_nms_rad,
+                ParamRule::FiniteNonNegative,
             ));
         }
         if p.kappa.is_finite() && p.kappa <= 1.0 {
-            v.push(format!("pneumatics.kappa = {} must be > 1", p.kappa));
+            v.push(bad("pneumatics.kappa", p.kappa, ParamRule::AboveOne));
         }
         if p.p_sup_pa <= p.p_amb_pa {
-            v.push(format!(
-                "pneumatics.p_sup_pa = {} must exceed pneumatics.p_amb_pa = {}",
-                p.p_sup_pa, p.p_amb_pa
+            v.push(bad(
+                "pneumatics.p_sup_pa",
+                p.p_sup_pa,
+                ParamRule::Exceeds {
+                    other: "pneumatics.p_amb_pa",
+                    other_value: p.p_amb_pa,
+                },
             ));
         }
         if !(self.stats.delta_conf > 0.0 && self.stats.delta_conf < 1.0) {
-            v.push(format!(
-                "stats.delta_conf = {} must be in (0, 1)",
-                self.stats.delta_conf
+            v.push(bad(
+                "stats.delta_conf",
+                self.stats.delta_conf,
+                ParamRule::InOpenUnit,
             ));
         }
         if d.alpha_f_rad >= std::f64::consts::FRAC_PI_2 {
-            v.push(format!(
-                "dog.alpha_f_rad = {} must be below pi/2",
-                d.alpha_f_rad
+            v.push(bad(
+                "dog.alpha_f_rad",
+                d.alpha_f_rad,
+                ParamRule::BelowHalfPi,
             ));
         }
         if d.z_teeth > 0 && d.phi_backlash_rad >= 2.0 * std::f64::consts::PI / d.z_teeth as f64 {
-            v.push(format!(
-                "dog.phi_backlash_rad = {} must be below the tooth pitch 2*pi/z_teeth",
-                d.phi_backlash_rad
+            v.push(bad(
+                "dog.phi_backlash_rad",
+                d.phi_backlash_rad,
+                ParamRule::BelowToothPitch,
             ));
         }
         if self.gears.is_empty() {
-            v.push("gears: the gear table is empty".into());
+            v.push(ParamProblem::NoGears);
         }
         for (k, g) in self.gears.iter().enumerate() {
             if g.gear as usize != k + 1 {
-                v.push(format!(
-                    "gears[{k}].gear = {} must be {} (gears numbered 1.. in order)",
-                    g.gear,
-                    k + 1
+                v.push(bad(
+                    &format!("gears[{k}].gear"),
+                    g.gear as f64,
+                    ParamRule::GearNumber { want: k + 1 },
                 ));
             }
             for (n, x) in [("i_sp", g.i_sp), ("i_ma", g.i_ma), ("i_ra", g.i_ra)] {
                 if !(x.is_finite() && x > 0.0) {
-                    v.push(format!(
-                        "gears[{k}].{n} = {x} must be a finite positive number"
+                    v.push(bad(
+                        &format!("gears[{k}].{n}"),
+                        x,
+                        ParamRule::FinitePositive,
                     ));
                 }
             }
@@ -489,6 +571,71 @@ mod tests {
         let err = Params::from_toml_str(&bad, "test").unwrap_err().to_string();
         assert!(err.contains("inertia.j_cs_kgm2"), "{err}");
         assert!(err.contains("pneumatics.p_sup_pa"), "{err}");
+    }
+
+    #[test]
+    fn each_problem_names_the_parameter_its_value_and_the_rule() {
+        let mut p = Params::thesis();
+        p.inertia.j_cs_kgm2 = -0.5;
+        p.losses.a_nm = -1.0;
+        p.pneumatics.kappa = 0.9;
+        p.pneumatics.p_sup_pa = 5.0e4;
+        p.stats.delta_conf = 1.5;
+        p.dog.alpha_f_rad = 2.0;
+        p.gears[1].gear = 7;
+        p.gears[2].i_ra = 0.0;
+        let got = p.problems();
+        let amb = p.pneumatics.p_amb_pa;
+        let value = |name: &str, value: f64, rule: ParamRule| ParamProblem::Value {
+            name: name.into(),
+            value,
+            rule,
+        };
+        assert_eq!(
+            got,
+            vec![
+                value("inertia.j_cs_kgm2", -0.5, ParamRule::FinitePositive),
+                value("losses.a_nm", -1.0, ParamRule::FiniteNonNegative),
+                value("pneumatics.kappa", 0.9, ParamRule::AboveOne),
+                value(
+                    "pneumatics.p_sup_pa",
+                    5.0e4,
+                    ParamRule::Exceeds {
+                        other: "pneumatics.p_amb_pa",
+                        other_value: amb,
+                    },
+                ),
+                value("stats.delta_conf", 1.5, ParamRule::InOpenUnit),
+                value("dog.alpha_f_rad", 2.0, ParamRule::BelowHalfPi),
+                value("gears[1].gear", 7.0, ParamRule::GearNumber { want: 2 }),
+                value("gears[2].i_ra", 0.0, ParamRule::FinitePositive),
+            ]
+        );
+        let text: Vec<String> = got.iter().map(ToString::to_string).collect();
+        assert_eq!(
+            text,
+            [
+                "inertia.j_cs_kgm2 = -0.5 must be a finite positive number".to_string(),
+                "losses.a_nm = -1 must be finite and >= 0".into(),
+                "pneumatics.kappa = 0.9 must be > 1".into(),
+                format!("pneumatics.p_sup_pa = 50000 must exceed pneumatics.p_amb_pa = {amb}"),
+                "stats.delta_conf = 1.5 must be in (0, 1)".into(),
+                "dog.alpha_f_rad = 2 must be below pi/2".into(),
+                "gears[1].gear = 7 must be 2 (gears numbered 1.. in order)".into(),
+                "gears[2].i_ra = 0 must be a finite positive number".into(),
+            ]
+        );
+        let err = Params::from_toml_str(&toml::to_string(&p).unwrap(), "p.toml").unwrap_err();
+        assert_eq!(
+            err.to_string(),
+            format!("invalid parameters in p.toml:\n  - {}", text.join("\n  - "))
+        );
+        p.gears.clear();
+        assert!(p.problems().contains(&ParamProblem::NoGears));
+        assert!(p
+            .problems()
+            .iter()
+            .any(|q| q.to_string() == "gears: the gear table is empty"));
     }
 
     #[test]
