@@ -12,9 +12,9 @@
 //! (re-stamping counter and checksum), so safe frames and normal frames form one unbroken counter
 //! sequence at the receiver.
 
-use super::codec::{stamp_tsc1, Codec};
-use super::dbc::SignalDef;
-use super::frame::Frame;
+use super::codec::{stamp_tsc1, Codec, CodecError};
+use super::dbc::{EncodeError, SignalDef};
+use super::frame::{Frame, FrameError};
 use super::j1939::{Id, PGN_ADDRESS_CLAIMED};
 use std::collections::BTreeMap;
 
@@ -67,7 +67,111 @@ pub enum Rejection {
     },
     /// The gate configuration is invalid (names the rule).
     #[error("gate configuration: {0}")]
-    Config(String),
+    Config(GateConfigProblem),
+}
+
+/// What is wrong with a gate configuration ([`Rejection::Config`]): the section (`allow`, `limits`,
+/// `safe`), the message and signal, and the value or the codec's error.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum GateConfigProblem {
+    /// An `AddressClaim` rule without a source address.
+    #[error("AddressClaim needs an sa")]
+    AddressClaimWithoutSa,
+    /// An allowlisted message is not in the DBC files.
+    #[error("allow: {source}")]
+    AllowUnknown {
+        /// The codec's error, naming the message.
+        #[source]
+        source: CodecError,
+    },
+    /// An allowlisted message has an 11-bit identifier.
+    #[error("allow: {message} is not a 29-bit J1939 message")]
+    AllowNotJ1939 {
+        /// The message's DBC name.
+        message: String,
+    },
+    /// Two rules allowlist the same PGN and source address.
+    #[error("allow: {message} listed twice")]
+    AllowTwice {
+        /// The message as the second rule names it.
+        message: String,
+    },
+    /// A limit names a message or signal the DBC files do not have.
+    #[error("limits: {source}")]
+    LimitUnknown {
+        /// The codec's error, naming the message or signal.
+        #[source]
+        source: CodecError,
+    },
+    /// A limit's lower end lies above its upper end (or either is NaN).
+    #[error("limits: {message}.{signal} min {min} > max {max}")]
+    LimitOrder {
+        /// The message's DBC name.
+        message: String,
+        /// The signal.
+        signal: String,
+        /// Lower limit.
+        min: f64,
+        /// Upper limit.
+        max: f64,
+    },
+    /// A limit names a message that is not allowlisted.
+    #[error("limits: {message} is not allowlisted")]
+    LimitNotAllowed {
+        /// The message's DBC name.
+        message: String,
+    },
+    /// A safe rule names a message or signal the DBC files do not have, or its safe frame does not
+    /// encode.
+    #[error("safe: {source}")]
+    SafeCodec {
+        /// The codec's error.
+        #[source]
+        source: CodecError,
+    },
+    /// A safe value does not encode into its signal.
+    #[error("safe: {message}.{signal}: {source}")]
+    SafeValue {
+        /// The message's DBC name.
+        message: String,
+        /// The signal.
+        signal: String,
+        /// Why the value does not encode.
+        #[source]
+        source: EncodeError,
+    },
+    /// More actuating signals than the eight permit bits.
+    #[error("safe: more than 8 actuating signals")]
+    TooManyActuating,
+    /// A signal is both enforced (`values`) and a fill value.
+    #[error("safe: {message}.{signal} is in both values and fill")]
+    ValueAndFill {
+        /// The message's DBC name.
+        message: String,
+        /// The signal.
+        signal: String,
+    },
+    /// The safe frame with a rule's source address is no valid frame.
+    #[error("safe: {source}")]
+    SafeFrame {
+        /// Why the frame is invalid.
+        #[source]
+        source: FrameError,
+    },
+    /// A safe rule names a message that is not allowlisted.
+    #[error("safe: {message} is not allowlisted")]
+    SafeNotAllowed {
+        /// The message's DBC name.
+        message: String,
+    },
+    /// A permit names a signal that has no safe value in the gate.
+    #[error("{message}.{signal} has no safe value in the gate")]
+    NoSafeValue {
+        /// The message's DBC name.
+        message: String,
+        /// The signal.
+        signal: String,
+    },
 }
 
 /// One allowlisted message.
@@ -243,7 +347,7 @@ pub struct Gate {
 impl Gate {
     /// Resolve `cfg` against the codec's DBC messages.
     pub fn new(cfg: &GateConfig, codec: &Codec) -> Result<Gate, Rejection> {
-        let cerr = |s: String| Rejection::Config(s);
+        let cerr = Rejection::Config;
         let mut permit_names: Vec<(String, String)> = Vec::new();
         let mut codec = codec.clone();
         let mut rules: Vec<Rule> = Vec::new();
@@ -252,9 +356,7 @@ impl Gate {
                 Rule {
                     name: a.message.clone(),
                     pgn: PGN_ADDRESS_CLAIMED,
-                    sa: a
-                        .sa
-                        .ok_or_else(|| cerr("AddressClaim needs an sa".into()))?,
+                    sa: a.sa.ok_or(cerr(GateConfigProblem::AddressClaimWithoutSa))?,
                     da: a.da,
                     len: 8,
                     tsc1: false,
@@ -267,13 +369,12 @@ impl Gate {
             } else {
                 let id = codec
                     .message_id(&a.message)
-                    .map_err(|e| cerr(format!("allow: {e}")))?;
+                    .map_err(|source| cerr(GateConfigProblem::AllowUnknown { source }))?;
                 let m = codec.message(id);
                 if !m.extended {
-                    return Err(cerr(format!(
-                        "allow: {} is not a 29-bit J1939 message",
-                        m.name
-                    )));
+                    return Err(cerr(GateConfigProblem::AllowNotJ1939 {
+                        message: m.name.clone(),
+                    }));
                 }
                 let j = Id::from_raw(m.id);
                 Rule {
@@ -291,19 +392,23 @@ impl Gate {
                 }
             };
             if rules.iter().any(|r| r.pgn == rule.pgn && r.sa == rule.sa) {
-                return Err(cerr(format!("allow: {} listed twice", a.message)));
+                return Err(cerr(GateConfigProblem::AllowTwice {
+                    message: a.message.clone(),
+                }));
             }
             rules.push(rule);
         }
         for l in &cfg.limits {
             let r = codec
                 .signal_ref(&l.message, &l.signal)
-                .map_err(|e| cerr(format!("limits: {e}")))?;
+                .map_err(|source| cerr(GateConfigProblem::LimitUnknown { source }))?;
             if l.min.is_nan() || l.max.is_nan() || l.min > l.max {
-                return Err(cerr(format!(
-                    "limits: {}.{} min {} > max {}",
-                    l.message, l.signal, l.min, l.max
-                )));
+                return Err(cerr(GateConfigProblem::LimitOrder {
+                    message: l.message.clone(),
+                    signal: l.signal.clone(),
+                    min: l.min,
+                    max: l.max,
+                }));
             }
             let s = codec.message(r.msg).signals[r.sig as usize].clone();
             let mut any = false;
@@ -312,7 +417,9 @@ impl Gate {
                 any = true;
             }
             if !any {
-                return Err(cerr(format!("limits: {} is not allowlisted", l.message)));
+                return Err(cerr(GateConfigProblem::LimitNotAllowed {
+                    message: l.message.clone(),
+                }));
             }
         }
         for sr in &cfg.safe {
@@ -321,11 +428,15 @@ impl Gate {
             for (sig, v) in &sr.values {
                 let r = codec
                     .signal_ref(&sr.message, sig)
-                    .map_err(|e| cerr(format!("safe: {e}")))?;
+                    .map_err(|source| cerr(GateConfigProblem::SafeCodec { source }))?;
                 let s = codec.message(r.msg).signals[r.sig as usize].clone();
-                let raw = s
-                    .to_raw(*v)
-                    .map_err(|e| cerr(format!("safe: {}.{sig}: {e}", sr.message)))?;
+                let raw = s.to_raw(*v).map_err(|source| {
+                    cerr(GateConfigProblem::SafeValue {
+                        message: sr.message.clone(),
+                        signal: sig.clone(),
+                        source,
+                    })
+                })?;
                 let key = (sr.message.clone(), sig.clone());
                 let bit = match permit_names.iter().position(|k| *k == key) {
                     Some(i) => i,
@@ -335,35 +446,37 @@ impl Gate {
                     }
                 };
                 if bit >= 8 {
-                    return Err(cerr("safe: more than 8 actuating signals".into()));
+                    return Err(cerr(GateConfigProblem::TooManyActuating));
                 }
                 sigs.push((s, raw, *v, 1u8 << bit));
                 values.push((sig.as_str(), *v));
             }
             for (sig, v) in &sr.fill {
                 if sr.values.contains_key(sig) {
-                    return Err(cerr(format!(
-                        "safe: {}.{sig} is in both values and fill",
-                        sr.message
-                    )));
+                    return Err(cerr(GateConfigProblem::ValueAndFill {
+                        message: sr.message.clone(),
+                        signal: sig.clone(),
+                    }));
                 }
                 values.push((sig.as_str(), *v));
             }
             let frame = codec
                 .encode(&sr.message, &values)
-                .map_err(|e| cerr(format!("safe: {e}")))?;
+                .map_err(|source| cerr(GateConfigProblem::SafeCodec { source }))?;
             let mut any = false;
             for rule in rules.iter_mut().filter(|x| x.name == sr.message) {
                 let f = Frame::new_extended(
                     Id::from_raw(frame.id()).with_sa(rule.sa).raw(),
                     frame.data(),
                 )
-                .map_err(|e| cerr(format!("safe: {e}")))?;
+                .map_err(|source| cerr(GateConfigProblem::SafeFrame { source }))?;
                 rule.safe = Some((sigs.clone(), f));
                 any = true;
             }
             if !any {
-                return Err(cerr(format!("safe: {} is not allowlisted", sr.message)));
+                return Err(cerr(GateConfigProblem::SafeNotAllowed {
+                    message: sr.message.clone(),
+                }));
             }
         }
         Ok(Gate {
@@ -382,7 +495,10 @@ impl Gate {
                 .iter()
                 .position(|(m, n)| m == message && n == s)
                 .ok_or_else(|| {
-                    Rejection::Config(format!("{message}.{s} has no safe value in the gate"))
+                    Rejection::Config(GateConfigProblem::NoSafeValue {
+                        message: message.to_string(),
+                        signal: s.to_string(),
+                    })
                 })?;
             bits |= 1 << i;
         }
@@ -746,6 +862,227 @@ mod tests {
         assert!(toml::from_str::<GateConfig>("allow = []\nbogus = 1").is_err());
         // the gate has no timeout of its own any more: the old key is refused, not ignored
         assert!(toml::from_str::<GateConfig>("stale_ms = 30\nallow = []").is_err());
+    }
+
+    /// The gate's configuration error for `cfg` over `codec`: the problem, and the message printed.
+    fn problem(cfg: &GateConfig, codec: &Codec) -> (GateConfigProblem, String) {
+        let e = Gate::new(cfg, codec).unwrap_err();
+        let text = e.to_string();
+        match e {
+            Rejection::Config(p) => (p, text),
+            other => panic!("not a configuration error: {other:?}"),
+        }
+    }
+
+    #[test]
+    fn each_config_problem_names_its_section_message_and_signal() {
+        use std::error::Error;
+        // the contract DBCs plus a 9-signal message, a CAN FD message and an 11-bit message
+        let extra = "VERSION \"\"\n\nBS_:\n\nBU_: Gateway\n\n\
+            BO_ 2566860803 NINE: 8 Gateway\n\
+            \x20SG_ S0 : 0|1@1+ (1,0) [0|1] \"\" Gateway\n\
+            \x20SG_ S1 : 1|1@1+ (1,0) [0|1] \"\" Gateway\n\
+            \x20SG_ S2 : 2|1@1+ (1,0) [0|1] \"\" Gateway\n\
+            \x20SG_ S3 : 3|1@1+ (1,0) [0|1] \"\" Gateway\n\
+            \x20SG_ S4 : 4|1@1+ (1,0) [0|1] \"\" Gateway\n\
+            \x20SG_ S5 : 5|1@1+ (1,0) [0|1] \"\" Gateway\n\
+            \x20SG_ S6 : 6|1@1+ (1,0) [0|1] \"\" Gateway\n\
+            \x20SG_ S7 : 7|1@1+ (1,0) [0|1] \"\" Gateway\n\
+            \x20SG_ S8 : 8|1@1+ (1,0) [0|1] \"\" Gateway\n\n\
+            BO_ 2566861059 WIDE: 64 Gateway\n\
+            \x20SG_ A : 0|8@1+ (1,0) [0|255] \"\" Gateway\n\n\
+            BO_ 100 STD: 8 Gateway\n\
+            \x20SG_ B : 0|8@1+ (1,0) [0|255] \"\" Gateway\n";
+        let codec = Codec::from_strs(&[
+            ("dbc/vehicle.dbc", crate::codec::VEHICLE_DBC),
+            ("dbc/gearbox.dbc", crate::codec::GEARBOX_DBC),
+            ("extra.dbc", extra),
+        ])
+        .unwrap();
+        let allow = |m: &str| AllowRule {
+            message: m.into(),
+            sa: None,
+            da: None,
+        };
+        let base = GateConfig::contract();
+
+        let mut cfg = base.clone();
+        cfg.allow.push(allow("AddressClaim"));
+        cfg.allow
+            .retain(|a| a.message != "AddressClaim" || a.sa.is_none());
+        let (p, text) = problem(&cfg, &codec);
+        assert_eq!(p, GateConfigProblem::AddressClaimWithoutSa);
+        assert_eq!(text, "gate configuration: AddressClaim needs an sa");
+
+        let mut cfg = base.clone();
+        cfg.allow.push(allow("NOPE"));
+        let (p, text) = problem(&cfg, &codec);
+        assert_eq!(
+            text,
+            "gate configuration: allow: no message named NOPE in the loaded DBC files"
+        );
+        assert_eq!(
+            p.source().and_then(|s| s.downcast_ref::<CodecError>()),
+            Some(&CodecError::UnknownMessage("NOPE".into()))
+        );
+
+        let mut cfg = base.clone();
+        cfg.allow.push(allow("STD"));
+        let (p, text) = problem(&cfg, &codec);
+        assert_eq!(
+            p,
+            GateConfigProblem::AllowNotJ1939 {
+                message: "STD".into()
+            }
+        );
+        assert_eq!(
+            text,
+            "gate configuration: allow: STD is not a 29-bit J1939 message"
+        );
+
+        let mut cfg = base.clone();
+        cfg.allow.push(allow("GW_CSB_CMD"));
+        let (_, text) = problem(&cfg, &codec);
+        assert_eq!(text, "gate configuration: allow: GW_CSB_CMD listed twice");
+
+        let mut cfg = base.clone();
+        cfg.limits[0].signal = "Duty".into();
+        let (p, text) = problem(&cfg, &codec);
+        assert_eq!(
+            text,
+            "gate configuration: limits: message GW_CSB_CMD has no signal named Duty"
+        );
+        assert!(matches!(
+            p.source().and_then(|s| s.downcast_ref::<CodecError>()),
+            Some(CodecError::UnknownSignal { signal, .. }) if signal == "Duty"
+        ));
+
+        let mut cfg = base.clone();
+        cfg.limits[0].min = 5.0;
+        cfg.limits[0].max = 1.5;
+        let (p, text) = problem(&cfg, &codec);
+        assert!(
+            matches!(p, GateConfigProblem::LimitOrder { min, max, .. } if min == 5.0 && max == 1.5)
+        );
+        assert_eq!(
+            text,
+            format!(
+                "gate configuration: limits: GW_CSB_CMD.{} min 5 > max 1.5",
+                cfg.limits[0].signal
+            )
+        );
+
+        let mut cfg = base.clone();
+        cfg.limits.push(LimitRule {
+            message: "EEC1".into(),
+            signal: "EngSpeed".into(),
+            min: 0.0,
+            max: 3000.0,
+            allow_na: false,
+        });
+        let (_, text) = problem(&cfg, &codec);
+        assert_eq!(text, "gate configuration: limits: EEC1 is not allowlisted");
+
+        let mut cfg = base.clone();
+        cfg.safe[0].values.insert("Nope".into(), 0.0);
+        let (p, text) = problem(&cfg, &codec);
+        assert_eq!(
+            text,
+            "gate configuration: safe: message GW_CSB_CMD has no signal named Nope"
+        );
+        assert!(p
+            .source()
+            .is_some_and(|s| s.downcast_ref::<CodecError>().is_some()));
+
+        let mut cfg = base.clone();
+        cfg.safe[0].values.insert("CsbSolenoidDuty".into(), 150.0);
+        let (p, text) = problem(&cfg, &codec);
+        assert_eq!(
+            text,
+            "gate configuration: safe: GW_CSB_CMD.CsbSolenoidDuty: value 150 is outside the DBC range [0, 100]"
+        );
+        assert_eq!(
+            p.source().and_then(|s| s.downcast_ref::<EncodeError>()),
+            Some(&EncodeError::OutOfRange {
+                value: 150.0,
+                min: 0.0,
+                max: 100.0
+            })
+        );
+
+        let mut cfg = base.clone();
+        cfg.allow.push(allow("NINE"));
+        cfg.safe.push(SafeRule {
+            message: "NINE".into(),
+            values: (0..9).map(|i| (format!("S{i}"), 0.0)).collect(),
+            fill: BTreeMap::new(),
+        });
+        let (p, text) = problem(&cfg, &codec);
+        assert_eq!(p, GateConfigProblem::TooManyActuating);
+        assert_eq!(
+            text,
+            "gate configuration: safe: more than 8 actuating signals"
+        );
+
+        let mut cfg = base.clone();
+        cfg.safe[0].fill.insert("DogEnable".into(), 0.0);
+        let (_, text) = problem(&cfg, &codec);
+        assert_eq!(
+            text,
+            "gate configuration: safe: GW_CSB_CMD.DogEnable is in both values and fill"
+        );
+
+        let mut cfg = base.clone();
+        cfg.safe[0].fill.insert("SyncPhase".into(), 20.0);
+        let (p, text) = problem(&cfg, &codec);
+        assert!(matches!(
+            p.source().and_then(|s| s.downcast_ref::<CodecError>()),
+            Some(CodecError::BadValue { signal, .. }) if signal == "SyncPhase"
+        ));
+        assert_eq!(
+            text,
+            format!("gate configuration: safe: {}", p.source().unwrap())
+        );
+
+        let mut cfg = base.clone();
+        cfg.allow.push(allow("WIDE"));
+        cfg.safe.push(SafeRule {
+            message: "WIDE".into(),
+            values: [("A".to_string(), 0.0)].into_iter().collect(),
+            fill: BTreeMap::new(),
+        });
+        let (p, text) = problem(&cfg, &codec);
+        assert_eq!(
+            p.source().and_then(|s| s.downcast_ref::<FrameError>()),
+            Some(&FrameError::ClassicTooLong { len: 64 })
+        );
+        assert_eq!(
+            text,
+            "gate configuration: safe: 64 data bytes is too long for a classic CAN frame (max 8)"
+        );
+
+        let mut cfg = base.clone();
+        cfg.safe.push(SafeRule {
+            message: "EEC1".into(),
+            values: [("EngSpeed".to_string(), 0.0)].into_iter().collect(),
+            fill: BTreeMap::new(),
+        });
+        let (_, text) = problem(&cfg, &codec);
+        assert_eq!(text, "gate configuration: safe: EEC1 is not allowlisted");
+
+        let g = Gate::new(&base, &codec).unwrap();
+        let e = g.permit_bits("GW_CSB_CMD", &["SyncMode"]).unwrap_err();
+        assert_eq!(
+            e,
+            Rejection::Config(GateConfigProblem::NoSafeValue {
+                message: "GW_CSB_CMD".into(),
+                signal: "SyncMode".into()
+            })
+        );
+        assert_eq!(
+            e.to_string(),
+            "gate configuration: GW_CSB_CMD.SyncMode has no safe value in the gate"
+        );
     }
 
     #[test]
