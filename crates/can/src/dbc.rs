@@ -22,8 +22,9 @@ pub enum DbcError {
     Parse {
         /// The DBC file or text's name.
         origin: String,
-        /// The parser's message.
-        reason: String,
+        /// The parser's error (printed in this message, so not also the error's source: a
+        /// report would print it twice).
+        reason: can_dbc::DbcError,
     },
     /// A message definition is not supported or inconsistent.
     #[error("DBC {origin}: message {message}: {reason}")]
@@ -551,9 +552,9 @@ pub fn parse_str_as(
     origin: &str,
     force_j1939: bool,
 ) -> Result<Vec<MessageDef>, DbcError> {
-    let dbc = can_dbc::Dbc::try_from(text).map_err(|e| DbcError::Parse {
+    let dbc = can_dbc::Dbc::try_from(text).map_err(|reason| DbcError::Parse {
         origin: origin.to_string(),
-        reason: e.to_string(),
+        reason,
     })?;
     let protocol = dbc
         .attribute_values_database
@@ -943,6 +944,21 @@ mod tests {
         );
         let e = parse_str("BO_ garbage", "y.dbc").unwrap_err().to_string();
         assert!(e.contains("y.dbc"), "{e}");
+    }
+
+    #[test]
+    fn a_parse_error_carries_the_parsers_error() {
+        let text = "VERSION \"\"\n\nBS_:\n\nBU_: A\n\nBO_ x M: 8 A\n";
+        let direct = can_dbc::Dbc::try_from(text).unwrap_err();
+        let e = parse_str(text, "y.dbc").unwrap_err();
+        assert_eq!(e.to_string(), format!("DBC y.dbc does not parse: {direct}"));
+        match e {
+            DbcError::Parse { origin, reason } => {
+                assert_eq!(origin, "y.dbc");
+                assert_eq!(reason, direct);
+            }
+            other => panic!("{other:?}"),
+        }
     }
 
     #[test]
