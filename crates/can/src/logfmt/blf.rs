@@ -11,14 +11,15 @@
 //! SocketCAN's error class; they are read as error frames whose class field is that identifier.
 
 use super::types::{
-    check_vector_time, civil_from_days, days_from_civil, ChannelMap, Format, LogError,
+    check_vector_time, civil_from_days, days_from_civil, BlfProblem, ChannelMap, Format, LogError,
+    ObjectProblem,
 };
 use crate::candump::{Form, IfName, ReadStats, Record};
 use crate::frame::{is_fd_len, len_to_dlc, Frame};
 use std::io::{Read, Seek, SeekFrom, Write};
 use std::time::Duration;
 
-const FILE_HEADER_SIZE: usize = 144;
+pub(crate) const FILE_HEADER_SIZE: usize = 144;
 const LOG_CONTAINER: u32 = 10;
 const CAN_MESSAGE: u32 = 1;
 const CAN_MESSAGE2: u32 = 86;
@@ -115,57 +116,42 @@ impl<R: Read> Reader<R> {
         let mut h = [0u8; FILE_HEADER_SIZE];
         let n = read_full(&mut inner, &mut h)?;
         if n < 4 || &h[..4] != b"LOGG" {
-            return Err(LogError::at(
-                Format::Blf,
-                0,
-                "the file does not start with the BLF signature LOGG",
-            ));
+            return Err(LogError::blf_at(0, BlfProblem::NoSignature));
         }
         if n < 72 {
-            return Err(LogError::at(
-                Format::Blf,
+            return Err(LogError::blf_at(
                 n as u64,
-                format!("the file ends inside its {FILE_HEADER_SIZE}-byte header"),
+                BlfProblem::HeaderCut {
+                    size: FILE_HEADER_SIZE,
+                },
             ));
         }
         let hs = u32_at(&h, 4) as usize;
         if !(72..=1 << 20).contains(&hs) {
-            return Err(LogError::at(
-                Format::Blf,
-                4,
-                format!("header size {hs} is not a BLF header size"),
-            ));
+            return Err(LogError::blf_at(4, BlfProblem::HeaderSize { size: hs }));
         }
         let mut st = [0u16; 8];
         for (i, v) in st.iter_mut().enumerate() {
             *v = u16_at(&h, 40 + 2 * i);
         }
-        let start = systemtime_to_duration(st).ok_or_else(|| {
-            LogError::at(Format::Blf, 40, format!("start time {st:?} is not a date"))
-        })?;
+        let start = systemtime_to_duration(st)
+            .ok_or_else(|| LogError::blf_at(40, BlfProblem::StartTime { time: st }))?;
         // rest of a longer header
         let mut skipped = n;
         let mut junk = [0u8; 256];
         while skipped < hs {
             let k = read_full(&mut inner, &mut junk[..(hs - skipped).min(256)])?;
             if k == 0 {
-                return Err(LogError::at(
-                    Format::Blf,
+                return Err(LogError::blf_at(
                     skipped as u64,
-                    format!("the file ends inside its {hs}-byte header"),
+                    BlfProblem::HeaderCut { size: hs },
                 ));
             }
             skipped += k;
         }
         let offset = hs.max(n) as u64;
         if n > hs {
-            return Err(LogError::at(
-                Format::Blf,
-                4,
-                format!(
-                    "header size {hs} is shorter than the {FILE_HEADER_SIZE} bytes of a BLF header"
-                ),
-            ));
+            return Err(LogError::blf_at(4, BlfProblem::HeaderTooShort { size: hs }));
         }
         Ok(Reader {
             inner,
@@ -190,15 +176,8 @@ impl<R: Read> Reader<R> {
         self.start
     }
 
-    fn err_in_container(&self, at: usize, reason: impl Into<String>) -> LogError {
-        LogError::at(
-            Format::Blf,
-            self.container_at,
-            format!(
-                "in the log container there, at byte {at} of its content: {}",
-                reason.into()
-            ),
-        )
+    fn err_in_container(&self, at: usize, problem: ObjectProblem) -> LogError {
+        LogError::blf_at(self.container_at, BlfProblem::InContainer { at, problem })
     }
 
     /// Next outer object; returns false at a clean end of file.
@@ -214,35 +193,25 @@ impl<R: Read> Reader<R> {
             if base[..n].iter().all(|&b| b == 0) {
                 return Ok(false);
             }
-            return Err(LogError::at(
-                Format::Blf,
+            return Err(LogError::blf_at(
                 at,
-                format!("the file ends {n} bytes into an object header"),
+                BlfProblem::ObjectHeaderCut { present: n },
             ));
         }
         if &base[..4] != b"LOBJ" {
-            return Err(LogError::at(
-                Format::Blf,
-                at,
-                "no object signature LOBJ here",
-            ));
+            return Err(LogError::blf_at(at, BlfProblem::NoObjectSignature));
         }
         let size = u32_at(&base, 8) as usize;
         let typ = u32_at(&base, 12);
         if !(16..=MAX_OBJECT).contains(&size) {
-            return Err(LogError::at(
-                Format::Blf,
-                at + 8,
-                format!("object size {size} is out of range (16..={MAX_OBJECT})"),
-            ));
+            return Err(LogError::blf_at(at + 8, BlfProblem::ObjectSize { size }));
         }
         let mut body = vec![0u8; size - 16];
         let k = read_full(&mut self.inner, &mut body)?;
         if k < body.len() {
-            return Err(LogError::at(
-                Format::Blf,
+            return Err(LogError::blf_at(
                 at + 16 + k as u64,
-                format!("the file ends inside an object of {size} bytes that starts at byte {at}"),
+                BlfProblem::ObjectCut { size, start: at },
             ));
         }
         let pad = size % 4;
@@ -252,19 +221,14 @@ impl<R: Read> Reader<R> {
         self.stats.lines += 1;
         if typ == LOG_CONTAINER {
             if body.len() < 16 {
-                return Err(LogError::at(
-                    Format::Blf,
-                    at + 16,
-                    "log container shorter than its 16-byte header",
-                ));
+                return Err(LogError::blf_at(at + 16, BlfProblem::ContainerTooShort));
             }
             let method = u16_at(&body, 0);
             let usize_ = u32_at(&body, 8) as usize;
             if usize_ > MAX_OBJECT {
-                return Err(LogError::at(
-                    Format::Blf,
+                return Err(LogError::blf_at(
                     at + 24,
-                    format!("uncompressed size {usize_} is larger than {MAX_OBJECT}"),
+                    BlfProblem::UncompressedSize { size: usize_ },
                 ));
             }
             let content = &body[16..];
@@ -272,37 +236,23 @@ impl<R: Read> Reader<R> {
             self.stream.drain(..self.pos);
             self.pos = 0;
             if self.stream.len() > MAX_OBJECT {
-                return Err(LogError::at(
-                    Format::Blf,
-                    at,
-                    "an object spans more than 16 MiB of containers",
-                ));
+                return Err(LogError::blf_at(at, BlfProblem::ObjectSpan));
             }
             match method {
                 0 => self.stream.extend_from_slice(content),
                 2 => {
                     let mut d = flate2::read::ZlibDecoder::new(content).take(MAX_OBJECT as u64 + 1);
                     let before = self.stream.len();
-                    d.read_to_end(&mut self.stream).map_err(|e| {
-                        LogError::at(
-                            Format::Blf,
-                            at + 32,
-                            format!("zlib data of the log container does not decompress: {e}"),
-                        )
-                    })?;
+                    d.read_to_end(&mut self.stream)
+                        .map_err(|source| LogError::blf_at(at + 32, BlfProblem::Zlib { source }))?;
                     if self.stream.len() - before > MAX_OBJECT {
-                        return Err(LogError::at(
-                            Format::Blf,
-                            at + 32,
-                            "log container decompresses to more than 16 MiB",
-                        ));
+                        return Err(LogError::blf_at(at + 32, BlfProblem::Inflated));
                     }
                 }
                 m => {
-                    return Err(LogError::at(
-                        Format::Blf,
+                    return Err(LogError::blf_at(
                         at + 16,
-                        format!("compression method {m} is not one BLF uses (0 none, 2 zlib)"),
+                        BlfProblem::Compression { method: m },
                     ))
                 }
             }
@@ -312,11 +262,7 @@ impl<R: Read> Reader<R> {
             self.stream.drain(..self.pos);
             self.pos = 0;
             if !self.stream.is_empty() {
-                return Err(LogError::at(
-                    Format::Blf,
-                    at,
-                    "an object was left unfinished at the end of the previous log container",
-                ));
+                return Err(LogError::blf_at(at, BlfProblem::Unfinished));
             }
             self.stream.extend_from_slice(&base);
             self.stream.extend_from_slice(&body);
@@ -336,12 +282,12 @@ impl<R: Read> Reader<R> {
         }
         if p + k + 4 > s.len() {
             if s.len() - p >= 8 {
-                return Err(self.err_in_container(p, "no object signature LOBJ here"));
+                return Err(self.err_in_container(p, ObjectProblem::NoSignature));
             }
             return Ok(None);
         }
         if k == 8 {
-            return Err(self.err_in_container(p, "no object signature LOBJ here"));
+            return Err(self.err_in_container(p, ObjectProblem::NoSignature));
         }
         p += k;
         if p + 16 > s.len() {
@@ -353,7 +299,7 @@ impl<R: Read> Reader<R> {
         let size = u32_at(s, p + 8) as usize;
         let typ = u32_at(s, p + 12);
         if !(16..=MAX_OBJECT).contains(&size) {
-            return Err(self.err_in_container(p + 8, format!("object size {size} is out of range")));
+            return Err(self.err_in_container(p + 8, ObjectProblem::Size { size }));
         }
         if p + size > s.len() {
             self.pos = p;
@@ -363,7 +309,7 @@ impl<R: Read> Reader<R> {
         self.pos = p + size;
         self.stats.lines += 1;
         if typ == LOG_CONTAINER {
-            return Err(self.err_in_container(p, "a log container inside a log container"));
+            return Err(self.err_in_container(p, ObjectProblem::NestedContainer));
         }
         let want_hs = match ver {
             1 => 32,
@@ -371,7 +317,14 @@ impl<R: Read> Reader<R> {
             _ => return Ok(Some(None)), // unknown header: pass over, as Vector's reader does
         };
         if hs < want_hs || hs > size {
-            return Err(self.err_in_container(p + 4, format!("header size {hs} does not fit a version {ver} header in an object of {size} bytes")));
+            return Err(self.err_in_container(
+                p + 4,
+                ObjectProblem::HeaderSize {
+                    header: hs,
+                    version: ver,
+                    size,
+                },
+            ));
         }
         let flags = u32_at(obj, 16);
         // the time stamp is at byte 24 in both header versions (version 2 adds the original time after it)
@@ -382,11 +335,15 @@ impl<R: Read> Reader<R> {
             Duration::from_nanos(ts_raw)
         };
         let d = &obj[hs..];
-        let need = |n: usize, what: &str| -> Result<(), LogError> {
+        let need = |n: usize, what: &'static str| -> Result<(), LogError> {
             if d.len() < n {
                 Err(self.err_in_container(
                     p,
-                    format!("{what} object of {} data bytes, needs {n}", d.len()),
+                    ObjectProblem::TooShort {
+                        what,
+                        got: d.len(),
+                        need: n,
+                    },
                 ))
             } else {
                 Ok(())
@@ -406,7 +363,10 @@ impl<R: Read> Reader<R> {
                 } else {
                     Frame::new(id, ext, &d[8..8 + (dlc as usize).min(8)])
                 };
-                (ch, f.map_err(|e| self.err_in_container(p, e.to_string()))?)
+                (
+                    ch,
+                    f.map_err(|e| self.err_in_container(p, ObjectProblem::Frame(e)))?,
+                )
             }
             CAN_ERROR_EXT => {
                 need(32, "CAN error")?;
@@ -416,7 +376,7 @@ impl<R: Read> Reader<R> {
                 (
                     ch,
                     Frame::new_error(id, &d[24..24 + dlc])
-                        .map_err(|e| self.err_in_container(p, e.to_string()))?,
+                        .map_err(|e| self.err_in_container(p, ObjectProblem::Frame(e)))?,
                 )
             }
             CAN_FD_MESSAGE => {
@@ -431,10 +391,9 @@ impl<R: Read> Reader<R> {
                 let id = id & 0x1FFF_FFFF;
                 let f = if fdf & 0x1 != 0 {
                     if !is_fd_len(valid) || valid > 64 {
-                        return Err(self.err_in_container(
-                            p,
-                            format!("CAN FD data length {valid} is not a CAN FD length"),
-                        ));
+                        return Err(
+                            self.err_in_container(p, ObjectProblem::FdLength { len: valid })
+                        );
                     }
                     Frame::new_fd(id, ext, &d[20..20 + valid], fdf & 0x2 != 0, fdf & 0x4 != 0)
                 } else if fl & 0x80 != 0 {
@@ -442,7 +401,10 @@ impl<R: Read> Reader<R> {
                 } else {
                     Frame::new(id, ext, &d[20..20 + dlc.min(8)])
                 };
-                (ch, f.map_err(|e| self.err_in_container(p, e.to_string()))?)
+                (
+                    ch,
+                    f.map_err(|e| self.err_in_container(p, ObjectProblem::Frame(e)))?,
+                )
             }
             CAN_FD_MESSAGE_64 => {
                 need(40, "CAN FD 64 message")?;
@@ -462,19 +424,15 @@ impl<R: Read> Reader<R> {
                 let avail = end.saturating_sub(40);
                 let mut data = [0u8; 64];
                 if valid > 64 {
-                    return Err(self.err_in_container(
-                        p,
-                        format!("CAN FD data length {valid} is larger than 64"),
-                    ));
+                    return Err(self.err_in_container(p, ObjectProblem::FdTooLong { len: valid }));
                 }
                 let n = valid.min(avail);
                 data[..n].copy_from_slice(&d[40..40 + n]);
                 let f = if fl & 0x1000 != 0 {
                     if !is_fd_len(valid) {
-                        return Err(self.err_in_container(
-                            p,
-                            format!("CAN FD data length {valid} is not a CAN FD length"),
-                        ));
+                        return Err(
+                            self.err_in_container(p, ObjectProblem::FdLength { len: valid })
+                        );
                     }
                     Frame::new_fd(id, ext, &data[..valid], fl & 0x2000 != 0, fl & 0x4000 != 0)
                 } else if fl & 0x10 != 0 {
@@ -482,14 +440,17 @@ impl<R: Read> Reader<R> {
                 } else {
                     Frame::new(id, ext, &data[..valid.min(8)])
                 };
-                (ch, f.map_err(|e| self.err_in_container(p, e.to_string()))?)
+                (
+                    ch,
+                    f.map_err(|e| self.err_in_container(p, ObjectProblem::Frame(e)))?,
+                )
             }
             _ => return Ok(Some(None)),
         };
         let iface = self
             .channels
             .iface(ch)
-            .map_err(|e| self.err_in_container(p, e.to_string()))?;
+            .map_err(|e| self.err_in_container(p, ObjectProblem::Channel(Box::new(e))))?;
         Ok(Some(Some(Record {
             t: Some(self.start + ts),
             iface,
@@ -509,23 +470,24 @@ impl<R: Read> Iterator for Reader<R> {
                     return Some(Ok(r));
                 }
                 Ok(Some(None)) => continue,
-                Ok(None) => {
-                    match self.next_outer() {
-                        Ok(true) => continue,
-                        Ok(false) => {
-                            self.done = true;
-                            let left = self.stream.len() - self.pos;
-                            if left > 0 && self.stream[self.pos..].iter().any(|&b| b != 0) {
-                                return Some(Err(self.err_in_container(self.pos, format!("the file ends inside an object ({left} bytes of it present)"))));
-                            }
-                            return None;
+                Ok(None) => match self.next_outer() {
+                    Ok(true) => continue,
+                    Ok(false) => {
+                        self.done = true;
+                        let left = self.stream.len() - self.pos;
+                        if left > 0 && self.stream[self.pos..].iter().any(|&b| b != 0) {
+                            return Some(Err(self.err_in_container(
+                                self.pos,
+                                ObjectProblem::Cut { present: left },
+                            )));
                         }
-                        Err(e) => {
-                            self.done = true;
-                            return Some(Err(e));
-                        }
+                        return None;
                     }
-                }
+                    Err(e) => {
+                        self.done = true;
+                        return Some(Err(e));
+                    }
+                },
                 Err(e) => {
                     self.done = true;
                     return Some(Err(e));
@@ -783,6 +745,275 @@ mod tests {
             .unwrap()
             .unwrap_err();
         assert!(e.to_string().contains("byte 144"), "{e}");
+    }
+
+    /// A valid file header (144 bytes).
+    fn header() -> Vec<u8> {
+        write(&fixture::mixed()[..1])[..FILE_HEADER_SIZE].to_vec()
+    }
+
+    /// An object: `LOBJ`, header size `hs`, version, type, then `data` after the header.
+    fn obj(typ: u32, ver: u16, hs: usize, data: &[u8]) -> Vec<u8> {
+        let mut o = vec![0u8; hs];
+        o[..4].copy_from_slice(b"LOBJ");
+        o[4..6].copy_from_slice(&(hs as u16).to_le_bytes());
+        o[6..8].copy_from_slice(&ver.to_le_bytes());
+        o[8..12].copy_from_slice(&((hs + data.len()) as u32).to_le_bytes());
+        o[12..16].copy_from_slice(&typ.to_le_bytes());
+        o.extend_from_slice(data);
+        o
+    }
+
+    /// A log container (compression `method`, uncompressed size `size`) around `content`, padded.
+    fn container(method: u16, size: u32, content: &[u8]) -> Vec<u8> {
+        let mut body = vec![0u8; 16];
+        body[..2].copy_from_slice(&method.to_le_bytes());
+        body[8..12].copy_from_slice(&size.to_le_bytes());
+        body.extend_from_slice(content);
+        let mut o = obj(LOG_CONTAINER, 1, 16, &body);
+        o.resize(o.len().div_ceil(4) * 4, 0);
+        o
+    }
+
+    /// The first error reading `bytes`.
+    fn first_error(bytes: &[u8]) -> LogError {
+        match Reader::new(bytes, ChannelMap::default()) {
+            Err(e) => e,
+            Ok(mut r) => r.find_map(|x| x.err()).expect("an error"),
+        }
+    }
+
+    /// `bytes` after the file header.
+    fn file(bytes: &[u8]) -> Vec<u8> {
+        let mut f = header();
+        f.extend_from_slice(bytes);
+        f
+    }
+
+    /// The problem of the object inside the log container at byte 144.
+    fn in_container(e: &LogError) -> (usize, &ObjectProblem) {
+        match e {
+            LogError::At {
+                offset: 144,
+                reason: crate::logfmt::Malformed::Blf(BlfProblem::InContainer { at, problem }),
+                ..
+            } => (*at, problem),
+            other => panic!("{other:?}"),
+        }
+    }
+
+    #[test]
+    fn each_header_and_object_problem_is_typed_and_named_by_its_offset() {
+        let text = |b: &[u8]| first_error(b).to_string();
+        assert_eq!(
+            text(b"LOGX"),
+            "BLF log, byte 0: the file does not start with the BLF signature LOGG"
+        );
+        assert_eq!(
+            text(&header()[..100]),
+            "BLF log, byte 100: the file ends inside its 144-byte header"
+        );
+        let with_size = |hs: u32| {
+            let mut h = header();
+            h[4..8].copy_from_slice(&hs.to_le_bytes());
+            h
+        };
+        assert_eq!(
+            text(&with_size(50)),
+            "BLF log, byte 4: header size 50 is not a BLF header size"
+        );
+        assert_eq!(
+            text(&with_size(100)),
+            "BLF log, byte 4: header size 100 is shorter than the 144 bytes of a BLF header"
+        );
+        let mut longer = with_size(200);
+        longer.extend_from_slice(&[0; 6]);
+        assert!(matches!(
+            first_error(&longer),
+            LogError::At {
+                offset: 150,
+                reason: crate::logfmt::Malformed::Blf(BlfProblem::HeaderCut { size: 200 }),
+                ..
+            }
+        ));
+        assert_eq!(
+            text(&longer),
+            "BLF log, byte 150: the file ends inside its 200-byte header"
+        );
+        let mut h = header();
+        h[42..44].copy_from_slice(&13u16.to_le_bytes());
+        let st: Vec<u16> = (0..8).map(|i| u16_at(&h, 40 + 2 * i)).collect();
+        assert_eq!(
+            text(&h),
+            format!("BLF log, byte 40: start time {st:?} is not a date")
+        );
+
+        assert_eq!(
+            text(&file(&[1; 5])),
+            "BLF log, byte 144: the file ends 5 bytes into an object header"
+        );
+        let mut bad_sig = obj(CAN_MESSAGE, 1, 16, &[]);
+        bad_sig[3] = b'X';
+        assert_eq!(
+            text(&file(&bad_sig)),
+            "BLF log, byte 144: no object signature LOBJ here"
+        );
+        let mut small = obj(CAN_MESSAGE, 1, 16, &[]);
+        small[8..12].copy_from_slice(&8u32.to_le_bytes());
+        assert_eq!(
+            text(&file(&small)),
+            "BLF log, byte 152: object size 8 is out of range (16..=16777216)"
+        );
+        let cut = obj(CAN_MESSAGE, 1, 32, &[0; 68]);
+        assert_eq!(
+            text(&file(&cut[..26])),
+            "BLF log, byte 170: the file ends inside an object of 100 bytes that starts at byte 144"
+        );
+    }
+
+    #[test]
+    fn each_log_container_problem_is_typed_and_named_by_its_offset() {
+        let text = |b: &[u8]| first_error(&file(b)).to_string();
+        assert_eq!(
+            text(&obj(LOG_CONTAINER, 1, 16, &[0; 8])),
+            "BLF log, byte 160: log container shorter than its 16-byte header"
+        );
+        assert_eq!(
+            text(&container(0, MAX_OBJECT as u32 + 1, &[])),
+            "BLF log, byte 168: uncompressed size 16777217 is larger than 16777216"
+        );
+        assert_eq!(
+            text(&container(5, 0, &[])),
+            "BLF log, byte 160: compression method 5 is not one BLF uses (0 none, 2 zlib)"
+        );
+        let e = first_error(&file(&container(2, 100, &[1, 2, 3, 4, 5, 6, 7, 8])));
+        let LogError::At {
+            offset: 176,
+            reason: crate::logfmt::Malformed::Blf(p @ BlfProblem::Zlib { .. }),
+            ..
+        } = &e
+        else {
+            panic!("{e:?}")
+        };
+        let zlib = std::error::Error::source(p)
+            .and_then(|s| s.downcast_ref::<std::io::Error>())
+            .expect("the decompressor's error is the source");
+        assert_eq!(
+            e.to_string(),
+            format!(
+                "BLF log, byte 176: zlib data of the log container does not decompress: {zlib}"
+            )
+        );
+        let mut z = flate2::write::ZlibEncoder::new(Vec::new(), flate2::Compression::fast());
+        z.write_all(&vec![0u8; MAX_OBJECT + 1]).unwrap();
+        let big = z.finish().unwrap();
+        assert_eq!(
+            text(&container(2, 0, &big)),
+            "BLF log, byte 176: log container decompresses to more than 16 MiB"
+        );
+        // an object begun in a container, then an object outside any container
+        let begun = obj(CAN_MESSAGE, 1, 32, &[0; 68]);
+        let mut two = container(0, 20, &begun[..20]);
+        let second_at = FILE_HEADER_SIZE + two.len();
+        two.extend_from_slice(&obj(CAN_MESSAGE, 1, 32, &[0; 16]));
+        assert_eq!(
+            text(&two),
+            format!("BLF log, byte {second_at}: an object was left unfinished at the end of the previous log container")
+        );
+        assert_eq!(
+            text(&container(0, 20, &begun[..20])),
+            "BLF log, byte 144: in the log container there, at byte 0 of its content: the file ends inside an object (20 bytes of it present)"
+        );
+    }
+
+    #[test]
+    fn each_problem_of_an_object_in_a_container_is_typed() {
+        let err = |content: &[u8]| first_error(&file(&container(0, 0, content)));
+        let prefix = "BLF log, byte 144: in the log container there, at byte";
+        let e = err(&[b'X'; 12]);
+        assert!(matches!(in_container(&e), (0, ObjectProblem::NoSignature)));
+        assert_eq!(
+            e.to_string(),
+            format!("{prefix} 0 of its content: no object signature LOBJ here")
+        );
+        let mut small = obj(CAN_MESSAGE, 1, 16, &[]);
+        small[8..12].copy_from_slice(&8u32.to_le_bytes());
+        let e = err(&small);
+        assert!(matches!(
+            in_container(&e),
+            (8, ObjectProblem::Size { size: 8 })
+        ));
+        assert_eq!(
+            e.to_string(),
+            format!("{prefix} 8 of its content: object size 8 is out of range")
+        );
+        let e = err(&obj(LOG_CONTAINER, 1, 16, &[]));
+        assert_eq!(
+            e.to_string(),
+            format!("{prefix} 0 of its content: a log container inside a log container")
+        );
+        let e = err(&obj(CAN_MESSAGE, 1, 20, &[0; 28]));
+        assert!(matches!(
+            in_container(&e),
+            (
+                4,
+                ObjectProblem::HeaderSize {
+                    header: 20,
+                    version: 1,
+                    size: 48
+                }
+            )
+        ));
+        assert_eq!(
+            e.to_string(),
+            format!("{prefix} 4 of its content: header size 20 does not fit a version 1 header in an object of 48 bytes")
+        );
+        let e = err(&obj(CAN_MESSAGE, 1, 32, &[0; 8]));
+        assert_eq!(
+            e.to_string(),
+            format!("{prefix} 0 of its content: CAN message object of 8 data bytes, needs 16")
+        );
+        // an 11-bit identifier that does not fit 11 bits
+        let mut d = [0u8; 16];
+        d[0] = 1;
+        d[3] = 8;
+        d[4..8].copy_from_slice(&0x800u32.to_le_bytes());
+        let e = err(&obj(CAN_MESSAGE, 1, 32, &d));
+        let (_, p) = in_container(&e);
+        assert_eq!(
+            std::error::Error::source(p).and_then(|s| s.downcast_ref::<crate::frame::FrameError>()),
+            Some(&crate::frame::FrameError::IdTooLarge {
+                id: 0x800,
+                bits: 11
+            })
+        );
+        assert_eq!(
+            e.to_string(),
+            format!("{prefix} 0 of its content: identifier 0x800 does not fit in 11 bits")
+        );
+        let mut d = [0u8; 84];
+        d[13] = 1;
+        d[14] = 13;
+        let e = err(&obj(CAN_FD_MESSAGE, 1, 32, &d));
+        assert!(matches!(
+            in_container(&e),
+            (0, ObjectProblem::FdLength { len: 13 })
+        ));
+        assert_eq!(
+            e.to_string(),
+            format!("{prefix} 0 of its content: CAN FD data length 13 is not a CAN FD length")
+        );
+        let mut d = [0u8; 40];
+        d[2] = 65;
+        let e = err(&obj(CAN_FD_MESSAGE_64, 1, 32, &d));
+        assert!(matches!(
+            in_container(&e),
+            (0, ObjectProblem::FdTooLong { len: 65 })
+        ));
+        assert_eq!(
+            e.to_string(),
+            format!("{prefix} 0 of its content: CAN FD data length 65 is larger than 64")
+        );
     }
 
     #[test]

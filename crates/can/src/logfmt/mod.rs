@@ -12,7 +12,10 @@ pub mod blf;
 pub mod mf4;
 pub mod types;
 
-pub use types::{ChannelError, ChannelMap, Format, LogError, MAX_VECTOR_TIME};
+pub use types::{
+    BlfProblem, ChannelError, ChannelMap, Format, LogError, Malformed, ObjectProblem,
+    MAX_VECTOR_TIME,
+};
 
 use crate::candump::{self, IfName, ReadOptions, ReadStats, Record};
 use crate::frame::Frame;

@@ -55,7 +55,7 @@ pub enum LogError {
         /// Byte offset in the file.
         offset: u64,
         /// What is wrong.
-        reason: String,
+        reason: Malformed,
     },
     /// A text line is malformed.
     #[error("{format}, line {line} (byte {offset}): {reason}")]
@@ -358,9 +358,190 @@ impl LogError {
         LogError::At {
             format,
             offset,
-            reason: reason.into(),
+            reason: Malformed::Mf4(reason.into()),
         }
     }
+
+    pub(crate) fn blf_at(offset: u64, problem: BlfProblem) -> LogError {
+        LogError::At {
+            format: Format::Blf,
+            offset,
+            reason: Malformed::Blf(problem),
+        }
+    }
+}
+
+/// What is malformed at the byte offset of a [`LogError::At`] (printed in its message, so not
+/// also the error's source).
+#[derive(Debug, thiserror::Error)]
+pub enum Malformed {
+    /// A BLF file's header, object or log container.
+    #[error(transparent)]
+    Blf(#[from] BlfProblem),
+    /// An MF4 file's blocks (the reader's description).
+    #[error("{0}")]
+    Mf4(String),
+}
+
+/// What is wrong with a BLF file at the offset of its [`LogError::At`]: the file header, an object
+/// outside any log container, or a log container.
+#[derive(Debug, thiserror::Error)]
+pub enum BlfProblem {
+    /// The file does not start with `LOGG`.
+    #[error("the file does not start with the BLF signature LOGG")]
+    NoSignature,
+    /// The file ends inside its header.
+    #[error("the file ends inside its {size}-byte header")]
+    HeaderCut {
+        /// Header size (bytes): the standard size, or the one the header gives.
+        size: usize,
+    },
+    /// The header gives a size no BLF header has.
+    #[error("header size {size} is not a BLF header size")]
+    HeaderSize {
+        /// The size given (bytes).
+        size: usize,
+    },
+    /// The header gives a size below that of a BLF header.
+    #[error(
+        "header size {size} is shorter than the {} bytes of a BLF header",
+        super::blf::FILE_HEADER_SIZE
+    )]
+    HeaderTooShort {
+        /// The size given (bytes).
+        size: usize,
+    },
+    /// The header's start time (a Windows SYSTEMTIME) is no date.
+    #[error("start time {time:?} is not a date")]
+    StartTime {
+        /// Year, month, day of week, day, hour, minute, second, millisecond.
+        time: [u16; 8],
+    },
+    /// The file ends inside an object header.
+    #[error("the file ends {present} bytes into an object header")]
+    ObjectHeaderCut {
+        /// Bytes of the header present.
+        present: usize,
+    },
+    /// No `LOBJ` where an object should start.
+    #[error("no object signature LOBJ here")]
+    NoObjectSignature,
+    /// An object's size is below its header or above [`super::blf::MAX_OBJECT`].
+    #[error("object size {size} is out of range (16..={})", super::blf::MAX_OBJECT)]
+    ObjectSize {
+        /// The size given (bytes).
+        size: usize,
+    },
+    /// The file ends inside an object.
+    #[error("the file ends inside an object of {size} bytes that starts at byte {start}")]
+    ObjectCut {
+        /// The object's size (bytes).
+        size: usize,
+        /// Byte offset of the object in the file.
+        start: u64,
+    },
+    /// A log container smaller than its own header.
+    #[error("log container shorter than its 16-byte header")]
+    ContainerTooShort,
+    /// A log container's uncompressed size is above [`super::blf::MAX_OBJECT`].
+    #[error("uncompressed size {size} is larger than {}", super::blf::MAX_OBJECT)]
+    UncompressedSize {
+        /// The size given (bytes).
+        size: usize,
+    },
+    /// One object continues over more than 16 MiB of containers.
+    #[error("an object spans more than 16 MiB of containers")]
+    ObjectSpan,
+    /// A log container's zlib data does not decompress.
+    #[error("zlib data of the log container does not decompress: {source}")]
+    Zlib {
+        /// The decompressor's error.
+        #[source]
+        source: std::io::Error,
+    },
+    /// A log container decompresses to more than 16 MiB.
+    #[error("log container decompresses to more than 16 MiB")]
+    Inflated,
+    /// A compression method BLF does not use.
+    #[error("compression method {method} is not one BLF uses (0 none, 2 zlib)")]
+    Compression {
+        /// The method given.
+        method: u16,
+    },
+    /// An object outside any container follows an object a container left unfinished.
+    #[error("an object was left unfinished at the end of the previous log container")]
+    Unfinished,
+    /// An object inside the log container at the error's offset.
+    #[error("in the log container there, at byte {at} of its content: {problem}")]
+    InContainer {
+        /// Byte offset in the container's (uncompressed) content.
+        at: usize,
+        /// What is wrong with the object there.
+        problem: ObjectProblem,
+    },
+}
+
+/// What is wrong with an object inside a BLF log container ([`BlfProblem::InContainer`]).
+#[derive(Debug, thiserror::Error)]
+pub enum ObjectProblem {
+    /// No `LOBJ` where an object should start.
+    #[error("no object signature LOBJ here")]
+    NoSignature,
+    /// An object's size is below its header or above [`super::blf::MAX_OBJECT`].
+    #[error("object size {size} is out of range")]
+    Size {
+        /// The size given (bytes).
+        size: usize,
+    },
+    /// A log container inside a log container.
+    #[error("a log container inside a log container")]
+    NestedContainer,
+    /// The object header's size does not fit its version or the object.
+    #[error(
+        "header size {header} does not fit a version {version} header in an object of {size} bytes"
+    )]
+    HeaderSize {
+        /// The header size given (bytes).
+        header: usize,
+        /// The header version (1: 32 bytes, 2: 40 bytes).
+        version: u16,
+        /// The object's size (bytes).
+        size: usize,
+    },
+    /// An object with fewer data bytes than its type needs.
+    #[error("{what} object of {got} data bytes, needs {need}")]
+    TooShort {
+        /// The object type, e.g. `CAN FD message`.
+        what: &'static str,
+        /// Data bytes present.
+        got: usize,
+        /// Data bytes the type needs.
+        need: usize,
+    },
+    /// A CAN FD object's data length is not a CAN FD length.
+    #[error("CAN FD data length {len} is not a CAN FD length")]
+    FdLength {
+        /// The length given (bytes).
+        len: usize,
+    },
+    /// A CAN FD 64 object's data length is above 64.
+    #[error("CAN FD data length {len} is larger than 64")]
+    FdTooLong {
+        /// The length given (bytes).
+        len: usize,
+    },
+    /// The object's identifier, flags and data make no valid frame.
+    #[error("{0}")]
+    Frame(#[source] crate::frame::FrameError),
+    /// The object's channel has no interface name.
+    #[error("{0}")]
+    Channel(#[source] Box<LogError>),
+    /// The file ends inside the object.
+    #[error("the file ends inside an object ({present} bytes of it present)")]
+    Cut {
+        /// Bytes of the object present.
+        present: usize,
+    },
 }
 
 /// Channel numbers (1-based, as Vector and ASAM tools count them) ↔ interface names.
