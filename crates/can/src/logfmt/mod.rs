@@ -350,7 +350,7 @@ impl LogRecorder {
                     tracing::info!(file = %path.display(), format = %fmt, "A recording in this format is one file; rotation by size applies to candump recordings only.");
                 }
                 let w = LogWriter::create(path, None, ChannelMap::default())
-                    .map_err(|e| std::io::Error::other(e.to_string()))?;
+                    .map_err(std::io::Error::other)?;
                 Sink::Other(Box::new(w))
             }
         };
@@ -367,12 +367,11 @@ impl LogRecorder {
             Sink::Candump(w) => return w.write(t, iface, frame),
             Sink::Other(o) => o,
         };
-        o.write(t, iface, frame)
-            .map_err(|e| std::io::Error::other(e.to_string()))?;
+        o.write(t, iface, frame).map_err(std::io::Error::other)?;
         match self.last_flush {
             None => self.last_flush = Some(t),
             Some(l) if t.saturating_sub(l) >= FLUSH_INTERVAL => {
-                o.sync().map_err(|e| std::io::Error::other(e.to_string()))?;
+                o.sync().map_err(std::io::Error::other)?;
                 self.last_flush = Some(t);
             }
             Some(_) => {}
@@ -384,7 +383,7 @@ impl LogRecorder {
     pub fn flush(&mut self) -> std::io::Result<()> {
         match &mut self.inner {
             Sink::Candump(w) => w.flush(),
-            Sink::Other(o) => o.sync().map_err(|e| std::io::Error::other(e.to_string())),
+            Sink::Other(o) => o.sync().map_err(std::io::Error::other),
         }
     }
 
@@ -479,6 +478,41 @@ mod tests {
                 "{ext}"
             );
         }
+        std::fs::remove_dir_all(&dir).ok();
+    }
+
+    #[test]
+    fn a_recorder_write_error_keeps_the_log_error() {
+        let dir =
+            std::env::temp_dir().join(format!("dogsync-logfmt-record-err-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let f = Frame::new_extended(0x0CFF1080, &[1, 2, 3, 4, 5, 6, 7, 8]).unwrap();
+        let p = dir.join("rec.blf");
+        let mut w = LogRecorder::create(&p, None).unwrap();
+        let t = Duration::new(1_702_468_800, 0);
+        w.write(t, "vcan1", &f).unwrap();
+        // a frame before the first one's millisecond: the BLF writer refuses it
+        let e = w
+            .write(t - Duration::from_secs(1), "vcan1", &f)
+            .unwrap_err();
+        assert_eq!(e.kind(), std::io::ErrorKind::Other);
+        let inner = e.get_ref().and_then(|i| i.downcast_ref::<LogError>());
+        assert!(
+            matches!(
+                inner,
+                Some(LogError::Unsupported {
+                    format: Format::Blf,
+                    ..
+                })
+            ),
+            "{e:?}"
+        );
+        assert_eq!(e.to_string(), inner.unwrap().to_string());
+        assert_eq!(
+            e.to_string(),
+            "a BLF log cannot hold a frame at 1702468799s, before the log's start at 1702468800s"
+        );
+        drop(w);
         std::fs::remove_dir_all(&dir).ok();
     }
 
