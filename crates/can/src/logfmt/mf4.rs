@@ -24,6 +24,7 @@ const FMT: Format = Format::Mf4;
 /// Largest decompressed data accepted (a bound on memory for damaged files).
 pub const MAX_DATA: usize = 1 << 31;
 
+use super::types::Malformed;
 pub use super::types::RecordError;
 
 fn err(at: u64, reason: impl Into<String>) -> LogError {
@@ -179,7 +180,11 @@ fn data_of<'a>(buf: &'a [u8], at: u64, depth: u32) -> Result<Cow<'a, [u8]>, LogE
             flate2::read::ZlibDecoder::new(z)
                 .take(org_len + 1)
                 .read_to_end(&mut out)
-                .map_err(|e| err(at + 48, format!("deflate data does not decompress: {e}")))?;
+                .map_err(|source| LogError::At {
+                    format: FMT,
+                    offset: at + 48,
+                    reason: Malformed::Mf4Deflate { source },
+                })?;
             if out.len() as u64 != org_len {
                 return Err(err(
                     at + 32,
@@ -1247,5 +1252,39 @@ mod tests {
         d.extend_from_slice(&zd);
         let at = o.block(b"DZ", &[], &d);
         assert_eq!(&*data_of(&o.buf, at, 0).unwrap(), &plain[..]);
+    }
+
+    #[test]
+    fn deflate_data_that_does_not_decompress_carries_the_decompressors_error() {
+        let mut o = Out { buf: vec![0; 8] };
+        let mut d = Vec::new();
+        d.extend_from_slice(b"DT");
+        d.push(0);
+        d.push(0);
+        d.extend_from_slice(&0u32.to_le_bytes());
+        d.extend_from_slice(&7u64.to_le_bytes());
+        d.extend_from_slice(&8u64.to_le_bytes());
+        d.extend_from_slice(&[1, 2, 3, 4, 5, 6, 7, 8]);
+        let at = o.block(b"DZ", &[], &d);
+        let e = data_of(&o.buf, at, 0).unwrap_err();
+        let LogError::At {
+            format: Format::Mf4,
+            offset,
+            reason: r @ Malformed::Mf4Deflate { .. },
+        } = &e
+        else {
+            panic!("{e:?}")
+        };
+        assert_eq!(*offset, at + 48);
+        let inflate = std::error::Error::source(r)
+            .and_then(|s| s.downcast_ref::<std::io::Error>())
+            .expect("the decompressor's error is the source");
+        assert_eq!(
+            e.to_string(),
+            format!(
+                "MF4 file, byte {}: deflate data does not decompress: {inflate}",
+                at + 48
+            )
+        );
     }
 }

@@ -381,6 +381,13 @@ pub enum Malformed {
     /// An MF4 file's blocks (the reader's description).
     #[error("{0}")]
     Mf4(String),
+    /// An MF4 `##DZ` block's deflate data does not decompress.
+    #[error("deflate data does not decompress: {source}")]
+    Mf4Deflate {
+        /// The decompressor's error.
+        #[source]
+        source: std::io::Error,
+    },
 }
 
 /// What is wrong with a BLF file at the offset of its [`LogError::At`]: the file header, an object
