@@ -110,11 +110,9 @@ pub struct Log {
 
 /// Open a log, its format detected from its content.
 pub fn open(path: &Path, opts: &OpenOptions) -> Result<Log, LogError> {
-    let file_err = |e: std::io::Error| {
-        LogError::Io(std::io::Error::new(
-            e.kind(),
-            format!("{}: {e}", path.display()),
-        ))
+    let file_err = |reason: std::io::Error| LogError::File {
+        path: path.to_path_buf(),
+        reason,
     };
     let mut f = std::fs::File::open(path).map_err(file_err)?;
     let mut head = vec![0u8; 4096];
@@ -266,11 +264,9 @@ impl LogWriter {
                 what: "rotation by size (record to a .log file to rotate)".into(),
             });
         }
-        let file_err = |e: std::io::Error| {
-            LogError::Io(std::io::Error::new(
-                e.kind(),
-                format!("{}: {e}", path.display()),
-            ))
+        let file_err = |reason: std::io::Error| LogError::File {
+            path: path.to_path_buf(),
+            reason,
         };
         Ok(match fmt {
             Format::Candump => {
@@ -479,6 +475,30 @@ mod tests {
             );
         }
         std::fs::remove_dir_all(&dir).ok();
+    }
+
+    #[test]
+    fn a_missing_log_names_the_file_and_keeps_the_os_error() {
+        let p = std::env::temp_dir().join(format!("dogsync-missing-{}.blf", std::process::id()));
+        let e = open(&p, &OpenOptions::default())
+            .err()
+            .expect("no such file");
+        let LogError::File { path, reason } = &e else {
+            panic!("{e:?}")
+        };
+        assert_eq!(path, &p);
+        assert_eq!(reason.kind(), std::io::ErrorKind::NotFound);
+        assert_eq!(e.to_string(), format!("{}: {reason}", p.display()));
+        assert!(std::error::Error::source(&e).is_none(), "printed once");
+        let dir = std::env::temp_dir().join(format!("dogsync-no-dir-{}", std::process::id()));
+        let out = dir.join("x.asc");
+        let e = LogWriter::create(&out, None, ChannelMap::default())
+            .err()
+            .expect("no such directory");
+        assert!(
+            matches!(&e, LogError::File { path, reason } if path == &out && reason.kind() == std::io::ErrorKind::NotFound),
+            "{e:?}"
+        );
     }
 
     #[test]

@@ -85,6 +85,15 @@ pub enum LogError {
     /// Reading or writing the file failed.
     #[error(transparent)]
     Io(#[from] std::io::Error),
+    /// The log file cannot be opened, created or read to its end.
+    #[error("{}: {reason}", path.display())]
+    File {
+        /// The file, as given.
+        path: std::path::PathBuf,
+        /// The operating system's error (printed in this message, so not also the error's
+        /// source: a report would print it twice).
+        reason: std::io::Error,
+    },
     /// A channel mapping is malformed, or a channel or interface has none.
     #[error(transparent)]
     Channel(#[from] ChannelError),
