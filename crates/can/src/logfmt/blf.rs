@@ -12,14 +12,14 @@
 
 use super::types::{
     check_vector_time, civil_from_days, days_from_civil, BlfProblem, ChannelMap, Format, LogError,
-    ObjectProblem,
+    ObjectProblem, BLF_HEADER_SIZE, BLF_MAX_OBJECT,
 };
 use crate::candump::{Form, IfName, ReadStats, Record};
 use crate::frame::{is_fd_len, len_to_dlc, Frame};
 use std::io::{Read, Seek, SeekFrom, Write};
 use std::time::Duration;
 
-pub(crate) const FILE_HEADER_SIZE: usize = 144;
+const FILE_HEADER_SIZE: usize = BLF_HEADER_SIZE;
 const LOG_CONTAINER: u32 = 10;
 const CAN_MESSAGE: u32 = 1;
 const CAN_MESSAGE2: u32 = 86;
@@ -27,7 +27,7 @@ const CAN_ERROR_EXT: u32 = 73;
 const CAN_FD_MESSAGE: u32 = 100;
 const CAN_FD_MESSAGE_64: u32 = 101;
 /// Largest object or container content accepted (a bound on memory for damaged files).
-pub const MAX_OBJECT: usize = 16 << 20;
+pub const MAX_OBJECT: usize = BLF_MAX_OBJECT;
 const CONTAINER_SIZE: usize = 128 * 1024;
 
 fn u16_at(b: &[u8], o: usize) -> u16 {

@@ -380,6 +380,11 @@ impl LogError {
     }
 }
 
+/// Size of a BLF file header (bytes).
+pub(crate) const BLF_HEADER_SIZE: usize = 144;
+/// Largest BLF object or log container content accepted (bytes; a bound on memory for damaged files).
+pub(crate) const BLF_MAX_OBJECT: usize = 16 << 20;
+
 /// What is malformed at the byte offset of a [`LogError::At`] (printed in its message, so not
 /// also the error's source).
 #[derive(Debug, thiserror::Error)]
@@ -421,7 +426,7 @@ pub enum BlfProblem {
     /// The header gives a size below that of a BLF header.
     #[error(
         "header size {size} is shorter than the {} bytes of a BLF header",
-        super::blf::FILE_HEADER_SIZE
+        BLF_HEADER_SIZE
     )]
     HeaderTooShort {
         /// The size given (bytes).
@@ -442,8 +447,8 @@ pub enum BlfProblem {
     /// No `LOBJ` where an object should start.
     #[error("no object signature LOBJ here")]
     NoObjectSignature,
-    /// An object's size is below its header or above [`super::blf::MAX_OBJECT`].
-    #[error("object size {size} is out of range (16..={})", super::blf::MAX_OBJECT)]
+    /// An object's size is below its header or above 16 MiB.
+    #[error("object size {size} is out of range (16..={})", BLF_MAX_OBJECT)]
     ObjectSize {
         /// The size given (bytes).
         size: usize,
@@ -459,8 +464,8 @@ pub enum BlfProblem {
     /// A log container smaller than its own header.
     #[error("log container shorter than its 16-byte header")]
     ContainerTooShort,
-    /// A log container's uncompressed size is above [`super::blf::MAX_OBJECT`].
-    #[error("uncompressed size {size} is larger than {}", super::blf::MAX_OBJECT)]
+    /// A log container's uncompressed size is above 16 MiB.
+    #[error("uncompressed size {size} is larger than {}", BLF_MAX_OBJECT)]
     UncompressedSize {
         /// The size given (bytes).
         size: usize,
@@ -503,7 +508,7 @@ pub enum ObjectProblem {
     /// No `LOBJ` where an object should start.
     #[error("no object signature LOBJ here")]
     NoSignature,
-    /// An object's size is below its header or above [`super::blf::MAX_OBJECT`].
+    /// An object's size is below its header or above 16 MiB.
     #[error("object size {size} is out of range")]
     Size {
         /// The size given (bytes).
