@@ -208,6 +208,7 @@ pub fn null_whiteness(
                 w,
                 p,
                 os,
+                os_gap: Vec::new(),
                 sim: Default::default(),
             });
         }

@@ -194,6 +194,9 @@ pub struct Ctx<'a> {
     pub slope_p: Option<Vec<f64>>,
     /// The output shaft as one free coast-down over the whole recording (see [`OutputLine`]).
     pub os_line: Option<OutputLine>,
+    /// With [`Ctx::os_line`]: the output speed samples outside every modelled stretch that each stretch
+    /// answers for (first sample of the stretch → sample indices), see [`Ctx::with_segments`].
+    pub os_gaps: Vec<(usize, Vec<usize>)>,
 }
 
 /// Output shaft speed samples of a whole recording that one straight line explains within the sensor
@@ -218,12 +221,17 @@ pub struct OutputLine {
 /// sawtooth far above it).
 pub const OUTPUT_LINE_RMS_RATIO: f64 = 1.3;
 
+/// Output speed above which a sample belongs to an [`OutputLine`] (rad/s).
+const OUTPUT_LINE_MIN_RAD_S: f64 = 2.0;
+
 /// [`OutputLine`] of a recording when its output shaft coasts freely throughout: more than half of all
 /// samples turning (above 2 rad/s), all of them, and their RMS about the least-squares line at most
 /// [`OUTPUT_LINE_RMS_RATIO`] × the noise (robust second-difference estimate).
 pub fn output_line(rec: &Recording) -> Option<OutputLine> {
     let n_all = rec.len();
-    let idx: Vec<usize> = (0..n_all).filter(|&i| rec.w_os[i] > 2.0).collect();
+    let idx: Vec<usize> = (0..n_all)
+        .filter(|&i| rec.w_os[i] > OUTPUT_LINE_MIN_RAD_S)
+        .collect();
     if idx.len() < 100 || idx.len() * 2 <= n_all || idx.len() < n_all.saturating_sub(n_all / 50) {
         return None;
     }
@@ -268,6 +276,10 @@ pub struct SegResid {
     pub p: Vec<f64>,
     /// Output shaft speed residuals (empty unless the output coasts freely).
     pub os: Vec<f64>,
+    /// Output shaft speed residuals of the samples between the modelled stretches that this stretch
+    /// answers for, when the output coasts freely throughout (see [`Ctx::with_segments`]); counted in
+    /// the SSE, not in the per-sample statistics.
+    pub os_gap: Vec<f64>,
     /// The simulation the residuals were taken from.
     pub sim: SimOut,
 }
@@ -279,12 +291,13 @@ impl SegResid {
             .iter()
             .chain(&self.p)
             .chain(&self.os)
+            .chain(&self.os_gap)
             .map(|r| r * r)
             .sum()
     }
     /// Number of residuals.
     pub fn n(&self) -> usize {
-        self.w.len() + self.p.len() + self.os.len()
+        self.w.len() + self.p.len() + self.os.len() + self.os_gap.len()
     }
 }
 
@@ -302,7 +315,36 @@ impl<'a> Ctx<'a> {
             } else {
                 None
             },
+            os_gaps: Vec::new(),
         }
+    }
+
+    /// The same context with the recording's modelled stretches `segs` (all of them, in time order):
+    /// when the output shaft coasts freely throughout ([`OutputLine`]), its speed samples outside the
+    /// stretches (clutch closed, standstill) follow the same coast-down, so each stretch also answers
+    /// for those before it (the last one also for those after it). A load on the output shaft is then
+    /// fitted on every sample of the line, as its initial speed already is, not on the modelled third.
+    pub fn with_segments(mut self, segs: &[Segment]) -> Self {
+        self.os_gaps = match self.os_line {
+            Some(_) if !segs.is_empty() => {
+                let n = self.rec.len();
+                let turning = |i: &usize| self.rec.w_os[*i] > OUTPUT_LINE_MIN_RAD_S;
+                let mut prev_end = 0;
+                let mut out = Vec::with_capacity(segs.len());
+                for (k, s) in segs.iter().enumerate() {
+                    let mut own: Vec<usize> =
+                        (prev_end..s.i0.max(prev_end)).filter(turning).collect();
+                    if k + 1 == segs.len() {
+                        own.extend((s.i1..n).filter(turning));
+                    }
+                    prev_end = prev_end.max(s.i1);
+                    out.push((s.i0, own));
+                }
+                out
+            }
+            _ => Vec::new(),
+        };
+        self
     }
 
     /// The same context with another noise model (e.g. with the jitter estimated).
@@ -314,6 +356,7 @@ impl<'a> Ctx<'a> {
             slope_w: self.slope_w.clone(),
             slope_p: self.slope_p.clone(),
             os_line: self.os_line,
+            os_gaps: self.os_gaps.clone(),
         }
     }
 
@@ -364,6 +407,7 @@ impl<'a> Ctx<'a> {
                 .collect(),
             _ => Vec::new(),
         };
+        let mut os_gap = Vec::new();
         let os = match (self.noise.w_os, self.os_line) {
             (Some(so), Some(l)) => {
                 // one coast-down over the whole recording, its initial speed profiled over all samples
@@ -373,12 +417,19 @@ impl<'a> Ctx<'a> {
                     0.0
                 };
                 let w0 = (l.sum_w + rate * l.sum_dt) / l.n as f64;
+                let model = |i: usize| (w0 - rate * (rec.t[i] - l.t_ref)).max(0.0);
+                if let Ok(g) = self.os_gaps.binary_search_by_key(&seg.i0, |x| x.0) {
+                    os_gap = self.os_gaps[g]
+                        .1
+                        .iter()
+                        .map(|&i| (rec.w_os[i] - model(i)) / so)
+                        .collect();
+                }
                 (0..seg.len())
                     .map(|k| {
                         let i = seg.i0 + k;
-                        let model = (w0 - rate * (rec.t[i] - l.t_ref)).max(0.0);
-                        sim.w_os[k] = model;
-                        (rec.w_os[i] - model) / so
+                        sim.w_os[k] = model(i);
+                        (rec.w_os[i] - model(i)) / so
                     })
                     .collect()
             }
@@ -403,7 +454,13 @@ impl<'a> Ctx<'a> {
             }
             (None, _) => Vec::new(),
         };
-        SegResid { w, p, os, sim }
+        SegResid {
+            w,
+            p,
+            os,
+            os_gap,
+            sim,
+        }
     }
 
     /// Residuals of many segments (parallel over segments).
@@ -423,7 +480,7 @@ impl<'a> Ctx<'a> {
     fn resid_vec(&self, m: &ModelParams, segs: &[Segment]) -> Vec<f64> {
         self.resid_all(m, segs)
             .into_iter()
-            .flat_map(|s| s.w.into_iter().chain(s.p).chain(s.os))
+            .flat_map(|s| s.w.into_iter().chain(s.p).chain(s.os).chain(s.os_gap))
             .collect()
     }
 }
@@ -821,6 +878,64 @@ mod tests {
             fr_seg.se[0],
             fr.se[0]
         );
+    }
+
+    #[test]
+    fn a_free_output_line_is_fitted_on_its_samples_between_the_stretches_too() {
+        // ten stretches of 300 samples in 6000 (a third of the recording, as on the bench): every
+        // sample of the free coast-down counts towards the load, the samples between the stretches
+        // each owned by one stretch
+        let torque = 0.004;
+        let segs: Vec<Segment> = (0..10)
+            .map(|k| Segment {
+                i0: k * 600 + 100,
+                i1: k * 600 + 300,
+            })
+            .collect();
+        let noise = Noise {
+            w_is: 0.5 * std::f64::consts::PI / 30.0,
+            p: None,
+            w_os: Some(0.5 * std::f64::consts::PI / 30.0),
+            jitter_s: 0.0,
+        };
+        let start = ModelParams::nominal(&dogsync_physics::params::Params::thesis());
+        let (mut err_seg, mut err_all) = (0.0, 0.0);
+        for seed in 0..12 {
+            let (rec, c) = output_rec(torque, false, 40 + seed);
+            let only = Ctx::new(&rec, &c, noise);
+            let all = Ctx::new(&rec, &c, noise).with_segments(&segs);
+            // every turning sample of the recording is in exactly one stretch's residuals
+            let r = all.resid_all(&start, &segs);
+            let n_os: usize = r.iter().map(|x| x.os.len() + x.os_gap.len()).sum();
+            assert_eq!(n_os, rec.len());
+            let a = fit(&only, &segs, &start, &[Field::OutTorque], 20);
+            let b = fit(&all, &segs, &start, &[Field::OutTorque], 20);
+            // a third of the samples: the standard error is about √3 times the whole line's
+            assert!(b.se[0] < 0.75 * a.se[0], "{} vs {}", b.se[0], a.se[0]);
+            err_seg += (Field::OutTorque.get(&a.params) - torque).powi(2);
+            err_all += (Field::OutTorque.get(&b.params) - torque).powi(2);
+            // the training half owns only its stretches' gaps
+            let half: Vec<Segment> = segs.iter().step_by(2).copied().collect();
+            let n_half: usize = all
+                .resid_all(&start, &half)
+                .iter()
+                .map(|x| x.os.len() + x.os_gap.len())
+                .sum();
+            assert!(
+                n_half < rec.len() * 6 / 10 && n_half > rec.len() * 4 / 10,
+                "{n_half}"
+            );
+        }
+        let (rms_seg, rms_all) = ((err_seg / 12.0).sqrt(), (err_all / 12.0).sqrt());
+        assert!(rms_all < 0.15 * torque, "{rms_all}");
+        assert!(rms_all < 0.75 * rms_seg, "{rms_all} vs {rms_seg}");
+        // without a free line (held or redriven output) nothing is owned between the stretches
+        let (_, c) = output_rec(0.0, false, 2);
+        let (saw, _) = output_rec(10.0 * std::f64::consts::PI / 30.0 * c.j_os / 6.0, true, 2);
+        assert!(Ctx::new(&saw, &c, noise)
+            .with_segments(&segs)
+            .os_gaps
+            .is_empty());
     }
 
     #[test]

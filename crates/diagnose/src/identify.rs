@@ -415,7 +415,7 @@ pub fn identify_rig(
             start.a_exh = e.value;
         }
     }
-    let ctx = Ctx::new(rec, &consts, noise);
+    let ctx = Ctx::new(rec, &consts, noise).with_segments(&segs);
     let free = nominal_fields();
     let first = fit(&ctx, &segs, &start, &free, 30);
     // the sampling jitter from the first fit's residuals, then the fit again with every residual

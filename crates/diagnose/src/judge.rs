@@ -570,7 +570,7 @@ pub fn diagnose_rig(
             need: 2,
         });
     }
-    let ctx = Ctx::new(rec, &id.consts, id.noise);
+    let ctx = Ctx::new(rec, &id.consts, id.noise).with_segments(&segs);
     // locate on the nominal model identified from all segments
     let nominal_all = ctx.resid_all(&id.refined.params, &segs);
     let w_split = {

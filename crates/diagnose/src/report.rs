@@ -20,7 +20,7 @@ pub fn identify_json(id: &Identified, rec: &Recording, p: &Params) -> Value {
     let pressure = rec.p.is_some();
     let est = |e: &super::identify::Est| json!({"value": e.value, "se": e.se, "samples": e.n});
     let d = &id.direct;
-    let ctx = super::fit::Ctx::new(rec, &id.consts, id.noise);
+    let ctx = super::fit::Ctx::new(rec, &id.consts, id.noise).with_segments(&id.segments);
     let res = ctx.resid_all(m, &id.segments);
     let white = super::locate::whiteness(&res);
     json!({

@@ -346,6 +346,7 @@ fn speed_dispersion(r: &[Vec<f64>]) -> f64 {
             w: w.clone(),
             p: Vec::new(),
             os: Vec::new(),
+            os_gap: Vec::new(),
             sim: Default::default(),
         })
         .collect();
@@ -529,6 +530,7 @@ mod tests {
                 w: (s.i0..s.i1).map(|i| nz.normal() + signal(i) / SD).collect(),
                 p: Vec::new(),
                 os: Vec::new(),
+                os_gap: Vec::new(),
                 sim: crate::simulate::SimOut {
                     w_is: rec.w_is[s.i0..s.i1].to_vec(),
                     ..Default::default()
