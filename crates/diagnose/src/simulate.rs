@@ -386,6 +386,29 @@ pub fn simulate_from(
         };
         (dw, dg_rate, k_iso * (m_load - m_out))
     };
+    // the sensors have followed the signals for much longer than their lags: at the first sample each
+    // reads its signal's value a lag behind on the current trend, y = x − τ·ẋ (a reading started at
+    // the signal itself misses τ·ẋ there — 0.07 rad/s for a 1 ms lag on a synchronization's first
+    // brake-loaded sample, more than the speed noise)
+    if m.tau_w_s > 0.0 || m.tau_p_s > 0.0 {
+        let (fa, fc) = if drifting {
+            let s = (t_start - t_rec_mid) / t_rec_len;
+            (1.0 + m.drift_a * s, 1.0 + m.drift_c * s)
+        } else {
+            (1.0, 1.0)
+        };
+        let u0 = sw[cur].1;
+        let (dw, dg_rate, dp) = deriv(w, p, u0, fa, fc);
+        let dwos = if m.out_torque_nm > 0.0 && wos > 0.0 {
+            -m.out_torque_nm / c.j_os
+        } else {
+            0.0
+        };
+        wm = w - m.tau_w_s * dw;
+        gm = g - m.tau_w_s * dg_rate * g;
+        wosm = wos - m.tau_w_s * dwos;
+        pm = p - m.tau_p_s * dp;
+    }
     let mut t = t_start;
     for i in seg.i0..seg.i1 {
         let t_next = rec.t[i];
@@ -534,6 +557,53 @@ mod tests {
             // the sensitivity to ω0 is e^(−bt/J)
             assert!((s.g_w0[i] / c.i_sp - (-b * t / j).exp()).abs() < 1e-9);
         }
+    }
+
+    #[test]
+    fn a_lagged_speed_sensor_reads_the_coast_down_a_lag_behind_from_the_first_sample() {
+        // a first-order lag of τ on a smooth coast-down reads ω(t − τ), the first sample included (the
+        // sensor followed the shaft long before the stretch); its sensitivity to ω0 is lagged alike
+        let p = Params::thesis();
+        let c = ModelConsts::new(&p, false);
+        let mut m = ModelParams::nominal(&p);
+        m.tau_w_s = 0.005;
+        let rec = flat_rec(200, 150.0, vec![(f64::NEG_INFINITY, 0.0)]);
+        let seg = Segment { i0: 0, i1: 200 };
+        let w0 = 150.0 / c.i_sp;
+        let s = simulate_from(&c, &m, &rec, &seg, w0, p.pneumatics.p_amb_pa, 0.0);
+        let (a, b, j, tau) = (m.a, m.b, c.j, m.tau_w_s);
+        for (i, w) in s.w_is.iter().enumerate() {
+            let t = rec.t[i] - tau;
+            let exact = ((w0 + a / b) * (-b * t / j).exp() - a / b) * c.i_sp;
+            assert!((w - exact).abs() < 1e-3, "{}: {w} vs {exact}", rec.t[i]);
+            assert!((s.g_w0[i] / c.i_sp - (-b * t / j).exp()).abs() < 1e-6);
+        }
+        // the first sample sits τ·|ω̇| above the shaft speed (≈ 0.27 rad/s here)
+        assert!(s.w_is[0] - w0 * c.i_sp > 0.2, "{}", s.w_is[0] - w0 * c.i_sp);
+    }
+
+    #[test]
+    fn a_lagged_pressure_sensor_reads_a_loading_chamber_a_lag_behind_from_the_first_sample() {
+        // a stretch that starts while the chamber loads (choked: a nearly constant rate)
+        let p = Params::thesis();
+        let c = ModelConsts::new(&p, false);
+        let mut m = ModelParams::nominal(&p);
+        let rec = flat_rec(20, 0.0, vec![(f64::NEG_INFINITY, 1.0)]);
+        let seg = Segment { i0: 0, i1: 20 };
+        let p0 = 2.0e5;
+        let plain = simulate_from(&c, &m, &rec, &seg, 0.0, p0, 0.0);
+        m.tau_p_s = 0.002;
+        let lagged = simulate_from(&c, &m, &rec, &seg, 0.0, p0, 0.0);
+        // ṗ from the first two samples of the unlagged chamber; the reading is τ·ṗ below it
+        let rate = (plain.p[1] - plain.p[0]) / 0.01;
+        assert!(rate > 3e6, "{rate}");
+        let want = plain.p[0] - m.tau_p_s * rate;
+        assert!(
+            (lagged.p[0] - want).abs() < 0.05 * m.tau_p_s * rate,
+            "{} vs {want}",
+            lagged.p[0]
+        );
+        assert!((lagged.p_true[0] - p0).abs() < 1e-9);
     }
 
     #[test]
