@@ -6,8 +6,13 @@
 mod common;
 use common::{ms, repo, tc1, AlwaysLoad};
 use dogsync::daemon::config::{load_with_env, GatewayConfig};
-use dogsync::daemon::gateway::cycle_loop::{self, Control, Options, Prepared, Summary};
+use dogsync::daemon::gateway::core::ReloadRefused;
+use dogsync::daemon::gateway::cycle_loop::{
+    self, Control, Options, Prepared, ReloadError, Summary,
+};
 use dogsync::daemon::notify::Notifier;
+use dogsync::daemon::DaemonError;
+use dogsync_base::error::Chain;
 use dogsync_can::bus::{Bus, BusError, MemoryBus, Received, VirtualBus};
 use dogsync_can::frame::Frame;
 use dogsync_can::wire::{CsbCmd, GbxSensors, GbxStatus, Msg, Wire};
@@ -505,7 +510,7 @@ async fn failed_socket_commands_safe_at_once_and_is_reopened() {
 }
 
 /// What a reload answers: the changed settings, or why it was refused.
-type ReloadAnswer = Result<Vec<String>, String>;
+type ReloadAnswer = Result<Vec<String>, ReloadError>;
 
 fn reload_reply() -> (
     Option<oneshot::Sender<ReloadAnswer>>,
@@ -513,6 +518,29 @@ fn reload_reply() -> (
 ) {
     let (tx, rx) = oneshot::channel();
     (Some(tx), rx)
+}
+
+#[tokio::test(start_paused = true)]
+async fn a_reload_without_a_configuration_file_is_refused_and_the_loop_keeps_cycling() {
+    let mut rig = start(
+        prepared_with(Box::new(AlwaysLoad::AT_2_BAR), config()),
+        None,
+        None,
+    );
+    rig.io.send_modify(|s| s.requested_gear = 0);
+    rig.until(ms(50)).await;
+    let (reply, rx) = reload_reply();
+    rig.ctl.send(Control::Reload { reply }).await.unwrap();
+    let why = rx.await.unwrap().unwrap_err();
+    assert!(matches!(why, ReloadError::NoConfigFile), "{why:?}");
+    assert_eq!(
+        Chain(&why).to_string(),
+        "the gateway was started without a configuration file"
+    );
+    rig.until(ms(150)).await;
+    let (summary, _) = rig.stop().await;
+    assert_eq!((summary.reloads_applied, summary.reloads_refused), (0, 1));
+    assert!(commands(&rig.gbx).len() >= 10);
 }
 
 #[tokio::test(start_paused = true)]
@@ -564,6 +592,14 @@ async fn reload_is_applied_or_refused_with_a_reason() {
         .unwrap();
     let why = rx.await.unwrap().unwrap_err();
     assert!(
+        matches!(
+            why,
+            ReloadError::Refused(ReloadRefused::NeedsRestart { .. })
+        ),
+        "{why:?}"
+    );
+    let why = Chain(&why).to_string();
+    assert!(
         why.contains("interfaces") && why.contains("restart"),
         "{why}"
     );
@@ -577,6 +613,11 @@ async fn reload_is_applied_or_refused_with_a_reason() {
     let (reply, rx) = reload_reply();
     rig.ctl.send(Control::Reload { reply }).await.unwrap();
     let why = rx.await.unwrap().unwrap_err();
+    assert!(
+        matches!(why, ReloadError::Load(DaemonError::ConfigInvalid { .. })),
+        "{why:?}"
+    );
+    let why = Chain(&why).to_string();
     assert!(why.contains("timing.stale_input_s"), "{why}");
     // Valid again with another stats interval → applied (the controller is rebuilt from the files).
     std::fs::write(

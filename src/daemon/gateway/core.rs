@@ -959,14 +959,25 @@ pub(crate) const CONTRACT_STALE_INPUT_S: f64 = 0.030;
 
 /// Why a configuration reload is refused (the running configuration stays).
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
-pub(crate) enum ReloadRefused {
+pub enum ReloadRefused {
+    /// A synchronization is running; its settings do not change under it.
     #[error("a synchronization is in progress (phase {phase:?}); reload again when it is done")]
-    Synchronizing { phase: SyncPhase },
-    /// `fields` name the settings that differ and only take effect at start-up.
+    Synchronizing {
+        /// The synchronizer's phase when the reload came.
+        phase: SyncPhase,
+    },
+    /// Settings that differ and only take effect at start-up.
     #[error("changing {} needs a restart", fields.join(", "))]
-    NeedsRestart { fields: Vec<&'static str> },
+    NeedsRestart {
+        /// The configuration keys that differ.
+        fields: Vec<&'static str>,
+    },
+    /// The new stale-input timeout is longer than the wire contract allows.
     #[error("timing.stale_input_s = {value} s is above the contract's {CONTRACT_STALE_INPUT_S} s (no valid GBX_SENSORS for 30 ms -> exhaust, dog enable off)")]
-    AboveContract { value: f64 },
+    AboveContract {
+        /// The configured timeout (s).
+        value: f64,
+    },
 }
 
 /// What a configuration reload (SIGHUP) changes.

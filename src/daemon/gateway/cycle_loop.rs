@@ -170,7 +170,29 @@ pub(crate) fn prepare_file(path: &Path) -> Result<Prepared, DaemonError> {
 }
 
 /// Answer to a reload: the list of changes applied, or why it was refused.
-pub(crate) type Reply = oneshot::Sender<Result<Vec<String>, String>>;
+pub(crate) type Reply = oneshot::Sender<Result<Vec<String>, ReloadError>>;
+
+/// Why the running loop refused a reload (the running configuration stays). Printed with its
+/// causes on one line ([`dogsync_base::error::Chain`]), as the log line gives it.
+#[derive(Debug, thiserror::Error)]
+pub enum ReloadError {
+    /// A reload was asked for while the previous one was still being loaded.
+    #[error("a reload is already in progress")]
+    InProgress,
+    /// SIGHUP reached a gateway that was given its configuration directly, not as a file.
+    #[error("the gateway was started without a configuration file")]
+    NoConfigFile,
+    /// The configuration file could not be read, parsed, validated or prepared.
+    #[error(transparent)]
+    Load(DaemonError),
+    /// The task that loads the configuration file ended without an answer.
+    #[error("loading the configuration failed")]
+    Loader(#[source] tokio::task::JoinError),
+    /// The new configuration differs in what only takes effect at start-up, or cannot be
+    /// applied now.
+    #[error(transparent)]
+    Refused(#[from] super::core::ReloadRefused),
+}
 
 /// Commands to the running loop.
 pub enum Control {
@@ -513,8 +535,8 @@ where
             Ev::Control(Some(Control::Reload { reply })) => match &config_path {
                 Some(p) => {
                     if reload_task.is_some() {
-                        let why = "a reload is already in progress".to_string();
-                        tracing::warn!(reason = %why, "Refused the configuration reload; keeping the running configuration.");
+                        let why = ReloadError::InProgress;
+                        tracing::warn!(reason = %Chain(&why), "Refused the configuration reload; keeping the running configuration.");
                         l.reloads_refused += 1;
                         if let Some(r) = reply {
                             let _ = r.send(Err(why));
@@ -528,10 +550,7 @@ where
                     }
                 }
                 None => {
-                    l.refuse(
-                        reply,
-                        "the gateway was started without a configuration file".into(),
-                    );
+                    l.refuse(reply, ReloadError::NoConfigFile);
                 }
             },
             Ev::Control(Some(Control::Apply { prepared, reply })) => {
@@ -542,8 +561,8 @@ where
                 let reply = reload_task.take().and_then(|(_, r)| r);
                 match r {
                     Ok(Ok(p)) => l.apply(p, reply),
-                    Ok(Err(e)) => l.refuse(reply, Chain(&e).to_string()),
-                    Err(e) => l.refuse(reply, format!("loading the configuration failed: {e}")),
+                    Ok(Err(e)) => l.refuse(reply, ReloadError::Load(e)),
+                    Err(e) => l.refuse(reply, ReloadError::Loader(e)),
                 }
             }
             Ev::Tick => {
@@ -884,9 +903,9 @@ where
         }
     }
 
-    fn refuse(&mut self, reply: Option<Reply>, why: String) {
+    fn refuse(&mut self, reply: Option<Reply>, why: ReloadError) {
         self.reloads_refused += 1;
-        tracing::warn!(reason = %why, "Refused the configuration reload; keeping the running configuration.");
+        tracing::warn!(reason = %Chain(&why), "Refused the configuration reload; keeping the running configuration.");
         if let Some(r) = reply {
             let _ = r.send(Err(why));
         }
@@ -896,10 +915,10 @@ where
     fn apply(&mut self, p: Prepared, reply: Option<Reply>) {
         let plan = match reload_plan(&self.running, &p.config) {
             Ok(plan) => plan,
-            Err(why) => return self.refuse(reply, why.to_string()),
+            Err(why) => return self.refuse(reply, why.into()),
         };
         if let Err(why) = self.core.reconfigure(plan.settings, Some(p.controller)) {
-            return self.refuse(reply, why.to_string());
+            return self.refuse(reply, why.into());
         }
         self.running = p.config;
         self.reloads_applied += 1;
