@@ -1,11 +1,13 @@
 //! `dogsync validate --config FILE`: check a gateway or plant configuration and report every problem.
 
 use dogsync::daemon::config::{self, ConfigKind, GatewayConfig, PlantConfig};
+use dogsync::daemon::gateway::cycle_loop;
 use dogsync::daemon::scenario::Scenario;
 use dogsync_base::error::Chain;
 use std::path::PathBuf;
 
-/// Check a daemon configuration file (with DOGSYNC__… overrides) and every file it references.
+/// Check a daemon configuration file (with DOGSYNC__… overrides) and every file it references; for the
+/// gateway also what it builds from them at start-up (codec, look-up table, TX gate).
 #[derive(clap::Args, Debug)]
 pub struct Args {
     /// Configuration file (config/gateway.toml or config/plant.toml).
@@ -26,7 +28,8 @@ pub fn run(a: Args) -> anyhow::Result<()> {
     };
     let mut problems: Vec<String> = Vec::new();
     let result = match kind {
-        ConfigKind::Gateway => config::load::<GatewayConfig>(&a.config).map(|_| ()),
+        // what the gateway builds before it opens a bus (DBC, look-up table, TX gate), not only the file
+        ConfigKind::Gateway => config::load::<GatewayConfig>(&a.config).and_then(cycle_loop::check),
         ConfigKind::Plant => config::load::<PlantConfig>(&a.config).map(|_| ()),
     };
     if let Err(e) = result {

@@ -164,6 +164,17 @@ fn load_lut(
     Ok((lut, "generated in memory".into()))
 }
 
+/// Everything the gateway does at start-up before it opens a bus: prepare the configuration (DBC
+/// files, source pins, parameters, look-up table, controller) and build its core with the TX gate and
+/// the address claimer. `dogsync validate` runs this, so a configuration it accepts is one the gateway
+/// starts with.
+pub fn check(config: GatewayConfig) -> Result<(), DaemonError> {
+    let prepared = prepare(config)?;
+    let settings = CoreSettings::from_config(&prepared.config);
+    GatewayCore::new(settings, prepared.wire, prepared.controller)?;
+    Ok(())
+}
+
 /// Load a configuration file and prepare it.
 pub(crate) fn prepare_file(path: &Path) -> Result<Prepared, DaemonError> {
     prepare(crate::daemon::config::load(path)?)

@@ -270,7 +270,8 @@ impl LogWriter {
         };
         Ok(match fmt {
             Format::Candump => {
-                LogWriter::Candump(candump::Writer::create(path, max_bytes).map_err(file_err)?)
+                // the candump writer's error already names the file
+                LogWriter::Candump(candump::Writer::create(path, max_bytes).map_err(LogError::Io)?)
             }
             Format::Asc => LogWriter::Asc(asc::Writer::new(
                 std::io::BufWriter::new(std::fs::File::create(path).map_err(file_err)?),
@@ -499,6 +500,14 @@ mod tests {
             matches!(&e, LogError::File { path, reason } if path == &out && reason.kind() == std::io::ErrorKind::NotFound),
             "{e:?}"
         );
+        // a candump recording into a missing directory names the file once
+        let out = dir.join("x.log");
+        let e = LogWriter::create(&out, None, ChannelMap::default())
+            .err()
+            .expect("no such directory");
+        let text = dogsync_base::error::Chain(&e).to_string();
+        assert_eq!(text.matches("x.log").count(), 1, "{text}");
+        assert!(text.starts_with(&format!("{}: ", out.display())), "{text}");
     }
 
     #[test]
