@@ -842,6 +842,17 @@ mod tests {
         assert!(output_line(&held).is_none());
     }
 
+    /// 0.5 rpm on both speed sensors, no pressure sensor, no timing scatter.
+    fn half_rpm_speed_noise() -> Noise {
+        let w = 0.5 * std::f64::consts::PI / 30.0;
+        Noise {
+            w_is: w,
+            p: None,
+            w_os: Some(w),
+            jitter_s: 0.0,
+        }
+    }
+
     #[test]
     fn the_output_load_is_fitted_from_the_whole_coast_down() {
         // 0.004 N m on J2·i_ra² takes a quarter rpm off over the minute: seen only across the stretches
@@ -853,12 +864,7 @@ mod tests {
                 i1: k * 600 + 400,
             })
             .collect();
-        let noise = Noise {
-            w_is: 0.5 * std::f64::consts::PI / 30.0,
-            p: None,
-            w_os: Some(0.5 * std::f64::consts::PI / 30.0),
-            jitter_s: 0.0,
-        };
+        let noise = half_rpm_speed_noise();
         let ctx = Ctx::new(&rec, &c, noise);
         assert!(ctx.os_line.is_some());
         let start = ModelParams::nominal(&dogsync_physics::params::Params::thesis());
@@ -892,12 +898,7 @@ mod tests {
                 i1: k * 600 + 300,
             })
             .collect();
-        let noise = Noise {
-            w_is: 0.5 * std::f64::consts::PI / 30.0,
-            p: None,
-            w_os: Some(0.5 * std::f64::consts::PI / 30.0),
-            jitter_s: 0.0,
-        };
+        let noise = half_rpm_speed_noise();
         let start = ModelParams::nominal(&dogsync_physics::params::Params::thesis());
         let (mut err_seg, mut err_all) = (0.0, 0.0);
         for seed in 0..12 {

@@ -119,6 +119,15 @@ impl Interval {
             hi_closed: true,
         }
     }
+    /// `[lo, hi)`.
+    pub const fn closed_open(lo: f64, hi: f64) -> Interval {
+        Interval {
+            lo,
+            lo_closed: true,
+            hi,
+            hi_closed: false,
+        }
+    }
     /// `(lo, hi]`.
     pub const fn open_closed(lo: f64, hi: f64) -> Interval {
         Interval {

@@ -11,6 +11,7 @@
 //! [`to_candump`] through the CAN codec.
 
 use dogsync_base::rng::Rng;
+use dogsync_physics::numerical::Interval;
 use dogsync_physics::params::{rad_s_to_rpm, rpm_to_rad_s, Params};
 use dogsync_physics::pneumatics::psi;
 use serde::{Deserialize, Serialize};
@@ -120,40 +121,6 @@ pub enum BenchProblem {
         /// The value read, in the key's unit.
         value: f64,
     },
-}
-
-/// An interval of the real line, each end open or closed; displayed as `(1, 3600]`.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Interval {
-    /// Lower end.
-    pub lo: f64,
-    /// Whether `lo` belongs to the interval.
-    pub lo_closed: bool,
-    /// Upper end.
-    pub hi: f64,
-    /// Whether `hi` belongs to the interval.
-    pub hi_closed: bool,
-}
-
-impl Interval {
-    fn new(lo_closed: bool, lo: f64, hi: f64, hi_closed: bool) -> Self {
-        Interval {
-            lo,
-            lo_closed,
-            hi,
-            hi_closed,
-        }
-    }
-}
-
-impl std::fmt::Display for Interval {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        let (open, close) = (
-            if self.lo_closed { '[' } else { '(' },
-            if self.hi_closed { ']' } else { ')' },
-        );
-        write!(f, "{open}{}, {}{close}", self.lo, self.hi)
-    }
 }
 
 /// The session schedule.
@@ -284,7 +251,7 @@ impl BenchConfig {
             return bad(BenchProblem::OutOfRange {
                 key: "session.duration_s",
                 value: s.duration_s,
-                range: Interval::new(false, 1.0, 3600.0, true),
+                range: Interval::open_closed(1.0, 3600.0),
             });
         }
         if s.split != "low" && s.split != "high" {
@@ -300,14 +267,14 @@ impl BenchConfig {
             return bad(BenchProblem::PairOutside {
                 key: "session.spinup_rpm",
                 value: s.spinup_rpm,
-                range: Interval::new(false, 100.0, 3000.0, false),
+                range: Interval::open(100.0, 3000.0),
             });
         }
         if !(s.pulse_ms[0] >= 10.0 && s.pulse_ms[1] >= s.pulse_ms[0] && s.pulse_ms[1] <= 2000.0) {
             return bad(BenchProblem::PairOutside {
                 key: "session.pulse_ms",
                 value: s.pulse_ms,
-                range: Interval::new(true, 10.0, 2000.0, true),
+                range: Interval::closed(10.0, 2000.0),
             });
         }
         if s.pulses_per_coast[1] < s.pulses_per_coast[0] {
@@ -320,7 +287,7 @@ impl BenchConfig {
             return bad(BenchProblem::OutOfRange {
                 key: "session.output_rpm",
                 value: s.output_rpm,
-                range: Interval::new(true, 0.0, 3000.0, false),
+                range: Interval::closed_open(0.0, 3000.0),
             });
         }
         let n = &self.sensors;
@@ -334,7 +301,7 @@ impl BenchConfig {
                 return bad(BenchProblem::OutOfRange {
                     key,
                     value,
-                    range: Interval::new(true, 0.0, hi, true),
+                    range: Interval::closed(0.0, hi),
                 });
             }
         }
@@ -895,7 +862,7 @@ mod tests {
                 BenchProblem::OutOfRange {
                     key: "session.duration_s",
                     value: 0.5,
-                    range: Interval::new(false, 1.0, 3600.0, true),
+                    range: Interval::open_closed(1.0, 3600.0),
                 },
                 "session.duration_s = 0.5 must be in (1, 3600]",
             ),
@@ -904,7 +871,7 @@ mod tests {
                 BenchProblem::PairOutside {
                     key: "session.spinup_rpm",
                     value: [900.0, 800.0],
-                    range: Interval::new(false, 100.0, 3000.0, false),
+                    range: Interval::open(100.0, 3000.0),
                 },
                 "session.spinup_rpm = [900.0, 800.0] must be increasing within (100, 3000)",
             ),
@@ -921,7 +888,7 @@ mod tests {
                 BenchProblem::OutOfRange {
                     key: "sensors.sample_jitter_s",
                     value: 0.01,
-                    range: Interval::new(true, 0.0, 0.004, true),
+                    range: Interval::closed(0.0, 0.004),
                 },
                 "sensors.sample_jitter_s = 0.01 must be in [0, 0.004]",
             ),
